@@ -1,0 +1,5 @@
+"""``python -m mjquad`` is the ``mjquad`` command."""
+
+from mjquad.cli import main
+
+raise SystemExit(main())
