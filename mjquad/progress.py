@@ -1,0 +1,51 @@
+"""A small progress line on stderr for long work (sims, scans, renders).
+
+Silent when stderr is not a terminal unless ``force`` is set, so logs and tests stay clean; a
+final line is always printed when ``force`` or a terminal is present.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+
+class Progress:
+    """``with Progress(total, "scan") as p: ... p.update(k)``; rate-limited to ~5 updates/s."""
+
+    def __init__(self, total: float, label: str, unit: str = "", force: bool = False, stream=None):
+        self.total = float(total) if total else 1.0
+        self.label = label
+        self.unit = unit
+        self.stream = stream or sys.stderr
+        self.enabled = force or getattr(self.stream, "isatty", lambda: False)()
+        self._t0 = time.perf_counter()
+        self._last = 0.0
+        self.done = 0.0
+
+    def __enter__(self):
+        return self
+
+    def update(self, done: float) -> None:
+        self.done = done
+        if not self.enabled:
+            return
+        now = time.perf_counter()
+        if now - self._last < 0.2 and done < self.total:
+            return
+        self._last = now
+        frac = min(max(done / self.total, 0.0), 1.0)
+        bar = "#" * int(frac * 30)
+        elapsed = now - self._t0
+        eta = elapsed * (1 - frac) / frac if frac > 0 else float("nan")
+        self.stream.write(
+            f"\r{self.label} [{bar:<30}] {frac * 100:5.1f}%  {done:.6g}/{self.total:.6g}{self.unit}"
+            f"  {elapsed:5.1f}s elapsed, ~{eta:4.0f}s left "
+        )
+        self.stream.flush()
+
+    def __exit__(self, *exc):
+        if self.enabled:
+            self.stream.write("\n")
+            self.stream.flush()
+        return False
