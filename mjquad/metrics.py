@@ -1,0 +1,82 @@
+"""Performance measures of a run (thesis (5.5), t_c, the chapter-6 l2-norm) and safety figures.
+
+All functions take recorded arrays: ``times (T,)`` [s], ``states (T, N, 12)`` in thesis order.
+Agent 0 is the leader.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def consensus_error(states: np.ndarray) -> np.ndarray:
+    """(5.5): mean distance of the followers to the leader [m], shape ``states.shape[:-2]``."""
+    pos = states[..., :3]
+    d = pos[..., 1:, :] - pos[..., :1, :]
+    return np.sqrt(np.einsum("...ij,...ij->...i", d, d)).mean(axis=-1)
+
+
+def consensus_time(times: np.ndarray, error: np.ndarray, cutoff: float) -> float | None:
+    """Time after which ``error`` stays at or below ``cutoff`` [s]; None if it never settles.
+
+    The crossing after the last sample above the cutoff is interpolated linearly between samples,
+    so the result does not snap to the recording grid. 0.0 if the error never exceeds the cutoff.
+    """
+    above = np.nonzero(error > cutoff)[0]
+    if above.size == 0:
+        return 0.0
+    k = int(above[-1])
+    if k == error.size - 1:
+        return None
+    e0, e1 = error[k], error[k + 1]
+    frac = (e0 - cutoff) / (e0 - e1) if e0 != e1 else 0.0
+    return float(times[k] + frac * (times[k + 1] - times[k]))
+
+
+def l2_norm(times: np.ndarray, error: np.ndarray) -> float:
+    """``sqrt(integral e_c(t)^2 dt)`` [m s^0.5], trapezoidal. The thesis (chapter 6) names an
+    "l2-norm of the consensus error" without defining it; this is the standard signal 2-norm."""
+    if times.size < 2:
+        return 0.0
+    e2 = error * error
+    return float(np.sqrt(np.sum(0.5 * (e2[1:] + e2[:-1]) * np.diff(times))))
+
+
+def tilt(states: np.ndarray) -> np.ndarray:
+    """Angle between body z and world z [rad], ``cos(tilt) = cos(phi) cos(theta)``."""
+    return np.arccos(np.clip(np.cos(states[..., 3]) * np.cos(states[..., 4]), -1.0, 1.0))
+
+
+def min_separation(states: np.ndarray, chunk: int = 256) -> float:
+    """Smallest distance between any two vehicles over the run [m] (inf for one vehicle)."""
+    n = states.shape[-2]
+    if n < 2:
+        return float("inf")
+    iu = np.triu_indices(n, 1)
+    best = np.inf
+    for start in range(0, states.shape[0], chunk):  # chunks bound the (T, N, N) memory
+        pos = states[start : start + chunk, :, :3]
+        d = pos[:, :, None, :] - pos[:, None, :, :]
+        dist = np.sqrt(np.einsum("tijk,tijk->tij", d, d))[:, iu[0], iu[1]]
+        best = min(best, float(dist.min()))
+    return best
+
+
+def summarize(times, states, controls, cutoff: float) -> dict:
+    """The scalar metrics of a run, JSON-ready (None for undefined values)."""
+    err = consensus_error(states)
+    finite = np.isfinite(err)
+    tc = consensus_time(times[finite], err[finite], cutoff) if finite.any() else None
+    out = {
+        "cutoff": float(cutoff),
+        "t_c": tc,
+        "l2_norm": l2_norm(times[finite], err[finite]) if finite.any() else None,
+        "final_error": float(err[finite][-1]) if finite.any() else None,
+        "max_error": float(err[finite].max()) if finite.any() else None,
+        "max_tilt_deg": float(np.degrees(np.nanmax(tilt(states)))) if states.size else None,
+        "min_separation": min_separation(states),
+    }
+    if controls is not None and controls.size:
+        out["peak_thrust"] = float(np.nanmax(controls[..., 0]))
+        out["peak_torque"] = [float(v) for v in np.nanmax(np.abs(controls[..., 1:4]), axis=(0, 1))]
+    return out
