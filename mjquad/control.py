@@ -123,29 +123,30 @@ class ConsensusController:
         self._L[[Y, YD, W_, WD], 1], self._K[[Y, YD, W_, WD], 1] = k.l4, k.k4
         self._L[[X, XD, V, VD], 2], self._K[[X, XD, V, VD], 2] = k.l4, k.k4
 
-    def network_sum(self, own_delayed: np.ndarray, neighbours: np.ndarray, current=None) -> np.ndarray:
+    def network_sum(self, delivered: np.ndarray, current: np.ndarray | None = None) -> np.ndarray:
         """``sum_j a_ij (s_i(t - tau) - s_j(t - tau_ij))`` in chain coordinates, ``(..., N, 10)``.
 
         Args:
-            own_delayed: ``(..., N, 12)`` each agent's own state at ``t - tau``.
-            neighbours: ``(..., E, 12)`` sender j's state as received by i on each channel.
+            delivered: ``(..., N + E, 12)``: own states at ``t - tau`` (N rows), then the sender's
+                state as received on each channel (E rows) -- :attr:`network.Delivery.stacked`.
             current: ``(..., N, 12)`` current states, only for ``derivative_source="current"``.
         """
-        g = self.config.g
-        thesis_rates = self.config.derivative_source == "current"
-        own = chain_coordinates(own_delayed, g, current if thesis_rates else None)
-        nbr = chain_coordinates(neighbours, g, current[..., self.senders, :] if thesis_rates else None)
-        out = np.zeros(own.shape)
+        n = self.n_agents
+        rates = None
+        if self.config.derivative_source == "current":
+            rates = np.concatenate([current, current[..., self.senders, :]], axis=-2)
+        c = chain_coordinates(delivered, self.config.g, rates)
+        out = np.zeros(c.shape[:-2] + (n, 10))
         if self.receivers.size:
-            diff = (own[..., self.receivers, :] - nbr) * self.weights
+            diff = (c[..., self.receivers, :] - c[..., n:, :]) * self.weights
             out[..., self._has_in, :] = np.add.reduceat(diff, self._starts, axis=-2)
         return out
 
-    def __call__(self, state: np.ndarray, own_delayed: np.ndarray, neighbours: np.ndarray) -> Command:
+    def __call__(self, state: np.ndarray, delivered: np.ndarray) -> Command:
         """Thesis inputs for ``(..., N, 12)`` current states and the delivered delayed states."""
         g = self.config.g
         s = chain_coordinates(state, g)
-        net = self.network_sum(own_delayed, neighbours, state)
+        net = self.network_sum(delivered, state)
         virtual = s @ self._L - net @ self._K  # (..., N, 3): u'_1 (z), u'_2 (y), u'_3 (x)
         phi, theta = state[..., 3], state[..., 4]
         v, vd, w, wd = s[..., V], s[..., VD], s[..., W_], s[..., WD]
@@ -173,23 +174,19 @@ def body_torque(
     a1, a2, a3 = eta_ddot[..., 0], eta_ddot[..., 1], eta_ddot[..., 2]
     cp, sp, ct, st = np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta)
     # nu_dot = W eta_dd + Wdot eta_d (W and Wdot of rotation.py written out)
-    nd = np.stack(
-        [
-            a1 - st * a3 - ct * dtheta * dpsi,
-            cp * a2 + ct * sp * a3 - sp * dphi * dtheta + (-st * sp * dtheta + ct * cp * dphi) * dpsi,
-            -sp * a2 + ct * cp * a3 - cp * dphi * dtheta + (-st * cp * dtheta - ct * sp * dphi) * dpsi,
-        ],
-        axis=-1,
-    )
-    tau = inertia * nd + np.cross(nu, inertia * nu)
+    nd = np.empty(eta.shape)
+    nd[..., 0] = a1 - st * a3 - ct * dtheta * dpsi
+    nd[..., 1] = cp * a2 + ct * sp * a3 - sp * dphi * dtheta + (ct * cp * dphi - st * sp * dtheta) * dpsi
+    nd[..., 2] = -sp * a2 + ct * cp * a3 - cp * dphi * dtheta - (st * cp * dtheta + ct * sp * dphi) * dpsi
+    h = inertia * nu  # angular momentum in body axes
+    tau = inertia * nd
+    tau[..., 0] += nu[..., 1] * h[..., 2] - nu[..., 2] * h[..., 1]  # + nu x (I nu)
+    tau[..., 1] += nu[..., 2] * h[..., 0] - nu[..., 0] * h[..., 2]
+    tau[..., 2] += nu[..., 0] * h[..., 1] - nu[..., 1] * h[..., 0]
     if torque_map == "exact":
         return tau
-    # W^T tau: generalised torque of the Lagrangian (3.11)
-    return np.stack(
-        [
-            tau[..., 0],
-            cp * tau[..., 1] - sp * tau[..., 2],
-            -st * tau[..., 0] + ct * sp * tau[..., 1] + ct * cp * tau[..., 2],
-        ],
-        axis=-1,
-    )
+    gen = np.empty(tau.shape)  # W^T tau: the generalised torque of the Lagrangian (3.11)
+    gen[..., 0] = tau[..., 0]
+    gen[..., 1] = cp * tau[..., 1] - sp * tau[..., 2]
+    gen[..., 2] = -st * tau[..., 0] + ct * sp * tau[..., 1] + ct * cp * tau[..., 2]
+    return gen

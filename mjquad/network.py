@@ -70,14 +70,25 @@ class Delivery:
     """What the receivers see at one instant.
 
     Attributes:
-        own: ``(..., N, 12)`` each agent's own state at ``t - tau``.
-        neighbours: ``(..., E, 12)`` sender's state as received on each channel.
+        stacked: ``(..., N + E, 12)``: the N own states at ``t - tau``, then the E channels' sender
+            states as received (one gather serves both).
+        n_agents: N.
         delays: ``(E,)`` the channel delays used [s].
     """
 
-    own: np.ndarray
-    neighbours: np.ndarray
+    stacked: np.ndarray
+    n_agents: int
     delays: np.ndarray
+
+    @property
+    def own(self) -> np.ndarray:
+        """``(..., N, 12)`` each agent's own state at ``t - tau``."""
+        return self.stacked[..., : self.n_agents, :]
+
+    @property
+    def neighbours(self) -> np.ndarray:
+        """``(..., E, 12)`` each channel's sender state as received by its receiver."""
+        return self.stacked[..., self.n_agents :, :]
 
 
 class History:
@@ -106,14 +117,21 @@ class History:
         snapped = np.rint(p)
         p = np.where(np.abs(p - snapped) < 1e-7, snapped, p)  # float noise in t - tau
         k0 = np.floor(p).astype(np.intp)
-        if np.any(k0 > self.latest):
+        if k0.max(initial=-1) > self.latest:
             raise RuntimeError("history read ahead of the newest published sample")
-        frac = (p - k0)[:, None]
-        k1 = np.minimum(k0 + 1, self.latest)
-        s0 = np.where((k0 < 0)[:, None], self.initial[agents], self.buffer[k0 % self.size, agents])
-        s1 = np.where((k1 < 0)[:, None], self.initial[agents], self.buffer[k1 % self.size, agents])
-        out = np.where(frac > 0, s0 + frac * (s1 - s0), s0)
-        return _unfold(out, self.shape)
+        s0 = self._samples(k0, agents)
+        frac = p - k0
+        if frac.any():  # between publish instants: interpolate towards the next sample
+            s1 = self._samples(np.minimum(k0 + 1, self.latest), agents)
+            s0 = s0 + frac[:, None] * (s1 - s0)
+        return _unfold(s0, self.shape)
+
+    def _samples(self, k: np.ndarray, agents: np.ndarray) -> np.ndarray:
+        """Published samples ``k`` (E,) of ``agents``; the initial fill for k < 0."""
+        s = self.buffer[k % self.size, agents]
+        if k.min(initial=0) < 0:
+            s = np.where((k < 0)[:, None], self.initial[agents], s)
+        return s
 
 
 def _fold(states: np.ndarray) -> np.ndarray:
@@ -171,7 +189,8 @@ class Network:
             raise ConfigError(f"initial_state has shape {init.shape}; expected (..., {self.n_agents}, 12)")
         seed = init if initial_history == "hold" else np.zeros_like(init)
         self.history = History(seed, self.period, max(delay.max_delay, self.own_delay))
-        self._agents = np.arange(self.n_agents)
+        self._readers = np.concatenate([np.arange(self.n_agents), self.senders])  # own rows, then channels
+        self._times = np.empty(self._readers.size)
         self.sent = np.zeros(self.receivers.size, dtype=np.int64)
 
     def publish(self, t: float, states: np.ndarray) -> None:
@@ -183,6 +202,6 @@ class Network:
     def deliver(self, t: float) -> Delivery:
         """Own states at ``t - tau`` and each channel's sender at ``t - tau_ij(t)``."""
         d = self._delays(t)
-        own = self.history.read(np.full(self.n_agents, t - self.own_delay), self._agents)
-        nbr = self.history.read(t - d, self.senders)
-        return Delivery(own=own, neighbours=nbr, delays=d)
+        self._times[: self.n_agents] = t - self.own_delay
+        self._times[self.n_agents :] = t - d
+        return Delivery(self.history.read(self._times, self._readers), self.n_agents, d)

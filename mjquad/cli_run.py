@@ -1,0 +1,153 @@
+"""``mjquad run`` and ``mjquad demo``: simulate a scenario and write its result directory."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+from pathlib import Path
+
+from mjquad import scenario as scenario_mod
+from mjquad.errors import ConfigError
+from mjquad.result import Result, check_output_dir
+
+EXIT_OK, EXIT_FAILED = 0, 1
+
+
+def add_scenario_overrides(p: argparse.ArgumentParser) -> None:
+    """Flags that change one field of the scenario (shared by run and demo)."""
+    g = p.add_argument_group("scenario overrides")
+    g.add_argument("--plant", choices=scenario_mod.PLANTS, help="mujoco (rigid bodies, default) or reference (thesis model 3.24)")
+    g.add_argument("--delay", type=float, metavar="S", help="actual constant delay [s]; the gains are not changed")
+    g.add_argument("--gains", metavar="G", help="gain preset, 'designed' (Theorem 1 at the delay) or 'k2=a,b;k4=a,b,c,d'")
+    g.add_argument("--topology", metavar="T", help="catalog name (a-k, ring:N) or adjacency file")
+    g.add_argument("--duration", type=float, metavar="S", help="simulated time [s]")
+    g.add_argument("--physics-rate", type=float, metavar="HZ", help="physics rate [Hz] (default 1000)")
+    g.add_argument("--control-rate", type=float, metavar="HZ", help="control rate [Hz]; must divide the physics rate")
+    g.add_argument("--record-rate", type=float, metavar="HZ", help="recording rate [Hz]; must divide the control rate")
+    g.add_argument("--cutoff", type=float, metavar="M", help="consensus cutoff for t_c [m]")
+    g.add_argument("--seed", type=int, help="the run's RNG seed")
+    g.add_argument("--initial-history", choices=("hold", "zero"), help="delayed values before t=0: hold the initial state, or zero (Simulink)")
+    g.add_argument("--torque-map", choices=("exact", "thesis"), help="exact rigid-body torque map, or (3.13) as printed")
+    g.add_argument("--thesis-derivatives", action="store_true", help="erratum 1: delayed v', w' from current angles, as Appendix A.3")
+    g.add_argument("--limits", action="store_true", help="realistic rotor limits (the thesis presets run unlimited)")
+
+
+def apply_overrides(sc: scenario_mod.Scenario, a: argparse.Namespace) -> scenario_mod.Scenario:
+    changes = {k: getattr(a, k) for k in ("plant", "gains", "topology", "duration", "physics_rate", "control_rate",
+                                          "record_rate", "cutoff", "seed") if getattr(a, k, None) is not None}
+    if changes.get("topology") and sc.initial.preset == "table-5.1" and changes["topology"] not in "abcdefghijk":
+        changes["initial"] = scenario_mod.InitialConfig(preset="sphere-5.6")
+    sc = dataclasses.replace(sc, **changes)
+    if a.delay is not None:
+        sc = sc.with_delay(a.delay)
+    if a.initial_history:
+        sc = dataclasses.replace(sc, network=dataclasses.replace(sc.network, initial_history=a.initial_history))
+    fleet = {}
+    if a.torque_map:
+        fleet["torque_map"] = a.torque_map
+    if a.thesis_derivatives:
+        fleet["derivative_source"] = "current"
+    if a.limits:
+        fleet["actuator_limits"] = True
+    if fleet:
+        sc = dataclasses.replace(sc, fleet=dataclasses.replace(sc.fleet, **fleet))
+    return sc
+
+
+def load_scenario(spec: str) -> scenario_mod.Scenario:
+    """A preset name or a scenario TOML file."""
+    if spec in scenario_mod.PRESETS:
+        return scenario_mod.preset(spec)
+    if Path(spec).suffix == ".toml" or Path(spec).exists():
+        loader = getattr(scenario_mod, "load_toml", None)
+        if loader is None:
+            raise ConfigError(f"scenario {spec!r}: scenario files are not supported yet; use a preset")
+        return loader(spec)
+    raise ConfigError(f"scenario {spec!r}: unknown preset; expected one of {', '.join(scenario_mod.PRESETS)} or a .toml file")
+
+
+def print_summary(summary: dict, out: Path, stream=sys.stdout) -> None:
+    tc = summary.get("t_c")
+    lines = [
+        f"scenario     {summary.get('scenario')}  (plant {summary.get('plant')}, topology {summary.get('topology')}, delay {summary.get('delay')} s)",
+        f"status       {summary['status']}" + (f" at t = {summary['status_time']:.3f} s: {summary['reason']}" if summary["status"] != "completed" else ""),
+        f"t_c          {'never settles' if tc is None else f'{tc:.2f} s'}  (cutoff {summary['cutoff']} m)",
+        f"l2-norm      {summary['l2_norm']:.4f} m s^0.5" if summary.get("l2_norm") is not None else "l2-norm      n/a",
+        f"final error  {summary['final_error']:.4g} m" if summary.get("final_error") is not None else "final error  n/a",
+        f"max tilt     {summary['max_tilt_deg']:.2f} deg" if summary.get("max_tilt_deg") is not None else "max tilt     n/a",
+        f"sim time     {summary['sim_time']:.2f} s in {summary['wall_time']:.2f} s wall",
+        f"result       {out}/summary.json, {out}/trajectory.npz",
+    ]
+    print("\n".join(lines), file=stream)
+
+
+def execute(sc, out: Path, force: bool, progress: bool) -> Result:
+    """Run ``sc`` and save it to ``out`` (checked before the run, so bad --out loses nothing)."""
+    from mjquad import sim  # mujoco import only once arguments are valid
+
+    check_output_dir(out, force)
+    setup = sim.resolve(sc)  # raises on bad topology / gains before any output exists
+    result = sim.run(sc, gains=setup.gains, progress=progress)
+    result.save(out, force=force)
+    return result
+
+
+def _exit_code(result: Result, strict: bool) -> int:
+    if strict and (result.status != "completed" or result.metrics()["t_c"] is None):
+        return EXIT_FAILED
+    return EXIT_OK
+
+
+def cmd_run(a: argparse.Namespace) -> int:
+    sc = apply_overrides(load_scenario(a.scenario), a)
+    out = Path(a.out) if a.out else Path("mjquad-out") / sc.name
+    result = execute(sc, out, a.force, progress=not a.quiet)
+    summary = json.loads((out / "summary.json").read_text())
+    print(json.dumps(summary, indent=2)) if a.json else print_summary(summary, out)
+    return _exit_code(result, a.strict)
+
+
+def cmd_demo(a: argparse.Namespace) -> int:
+    sc = apply_overrides(scenario_mod.preset(scenario_mod.DEFAULT_PRESET), a)
+    out = Path(a.out)
+    # The demo may replace its own earlier output, never anything else.
+    force = a.force or (out.is_dir() and (out / "summary.json").is_file())
+    result = execute(sc, out, force, progress=not a.quiet)
+    summary = json.loads((out / "summary.json").read_text())
+    print_summary(summary, out)
+    return _exit_code(result, a.strict)
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "run",
+        help="simulate a scenario (preset or TOML file) and write its result directory",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="examples:\n  mjquad run thesis-f --out runs/f\n  mjquad run thesis-f --plant reference --out runs/f-ref\n"
+        "  mjquad run thesis-f --delay 1.2 --out runs/f-1.2\n"
+        "exit codes: 0 ran (also when it diverged: see status in summary.json), 1 diverged or\n"
+        "did not settle with --strict, 2 bad input.",
+    )
+    p.add_argument("scenario", help=f"a preset ({', '.join(scenario_mod.PRESETS)}) or a scenario .toml file")
+    p.add_argument("--out", "-o", metavar="DIR", help="result directory (default mjquad-out/<scenario>)")
+    p.add_argument("--force", action="store_true", help="overwrite a non-empty --out directory")
+    p.add_argument("--strict", action="store_true", help="exit 1 if the run diverged or never settled")
+    p.add_argument("--json", action="store_true", help="print summary.json instead of the table")
+    p.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
+    add_scenario_overrides(p)
+    p.set_defaults(func=cmd_run)
+
+    d = sub.add_parser(
+        "demo",
+        help="the main job: thesis-f on MuJoCo, metrics and result files",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="example:\n  mjquad demo --out mjquad-out/demo",
+    )
+    d.add_argument("--out", "-o", metavar="DIR", default="mjquad-out/demo", help="output directory (default mjquad-out/demo)")
+    d.add_argument("--force", action="store_true", help="overwrite a non-empty --out that is not an earlier result")
+    d.add_argument("--strict", action="store_true", help="exit 1 if the run diverged or never settled")
+    d.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
+    add_scenario_overrides(d)
+    d.set_defaults(func=cmd_demo)

@@ -1,0 +1,215 @@
+"""The closed loop: physics, the delayed-message layer and the consensus controller.
+
+Every control tick (``t = k / control_rate``): read each vehicle's state, publish it to the
+network, let the network deliver the delayed states, evaluate the consensus law, map it to thrust
+and body torques, and step the physics until the next tick with those commands held. A recorder
+samples at ``record_rate``. A run that diverges (non-finite state, roll or pitch beyond 85 deg,
+consensus error beyond 1e3 m, or a MuJoCo instability warning) stops with status ``diverged`` and
+its time; Ctrl-C stops it with status ``interrupted``. Either way a valid :class:`Result` returns.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import platform
+import time
+
+import mujoco
+import numpy as np
+
+import mjquad
+from mjquad import fleet as fleet_mod
+from mjquad import metrics, topology
+from mjquad.control import Command, ConsensusController, ControllerConfig, body_torque
+from mjquad.errors import ConfigError
+from mjquad.gains import Gains, parse_gains
+from mjquad.network import ConstantDelay, Network
+from mjquad.progress import Progress
+from mjquad.reference import ReferencePlant
+from mjquad.result import Result
+from mjquad.rotation import body_rate_to_euler_rate, quat_to_euler
+from mjquad.scenario import Scenario
+
+MAX_TILT = math.radians(85.0)  # roll or pitch beyond this: the decoupling (5.2)-(5.4) has failed
+MAX_CONSENSUS_ERROR = 1e3  # m
+
+
+class MujocoPlant:
+    """The fleet as MuJoCo rigid bodies, commanded with thrust and body torques."""
+
+    name = "mujoco"
+
+    def __init__(self, fleet: fleet_mod.Fleet, torque_map: str):
+        self.fleet = fleet
+        self.model = fleet.model
+        self.data = fleet.make_data()
+        self.n_agents = fleet.n_agents
+        self.torque_map = torque_map
+        n = self.n_agents
+        self._qpos = self.data.qpos.reshape(n, 7)  # views: layout guaranteed by fleet.build
+        self._qvel = self.data.qvel.reshape(n, 6)
+        self._ctrl = self.data.ctrl.reshape(n, 4) if fleet.actuated else None
+        self._nu = np.zeros((n, 3))
+        self._badqacc = int(mujoco.mjtWarning.mjWARN_BADQACC)
+
+    def state(self) -> np.ndarray:
+        """(N, 12) thesis-order states from the free joints (world linear, body angular velocity)."""
+        q, v = self._qpos, self._qvel
+        eta = quat_to_euler(q[:, 3:7])
+        self._nu = v[:, 3:6].copy()
+        return np.concatenate([q[:, 0:3], eta, v[:, 0:3], body_rate_to_euler_rate(eta, self._nu)], axis=1)
+
+    def apply(self, u: np.ndarray, state: np.ndarray) -> np.ndarray:
+        """Thrust ``T = m u1`` and the body torques realising ``eta_dd = u[1:4]``; returns (N, 4)."""
+        act = np.empty_like(u)
+        act[:, 0] = self.fleet.mass * u[:, 0]
+        act[:, 1:4] = body_torque(state[:, 3:6], state[:, 9:12], u[:, 1:4], self._nu, self.fleet.inertia, self.torque_map)
+        if self._ctrl is not None:
+            self._ctrl[:] = act
+        else:
+            fleet_mod.apply_body_wrench(self.data, self.fleet, act[:, 0], act[:, 1:4], self.data.xmat[self.fleet.body_id])
+        return act
+
+    def step(self, n: int) -> None:
+        mujoco.mj_step(self.model, self.data, nstep=n)
+
+    def problem(self) -> str:
+        if self.data.warning[self._badqacc].number > 0:
+            return "MuJoCo reported an unstable acceleration (mjWARN_BADQACC)"
+        return ""
+
+
+class _ReferenceAdapter(ReferencePlant):
+    def apply(self, u, state):  # same signature as MujocoPlant.apply
+        return super().apply(u)
+
+
+@dataclasses.dataclass(frozen=True)
+class Setup:
+    """The pieces a run is built from (resolved from a :class:`Scenario`)."""
+
+    scenario: Scenario
+    topology: topology.Topology
+    gains: Gains
+    positions: np.ndarray
+    euler: np.ndarray
+
+
+def resolve(scenario: Scenario, gains: Gains | None = None) -> Setup:
+    """Resolve the scenario's topology, gains and initial conditions (raises ConfigError)."""
+    topo = topology.resolve(scenario.topology)
+    if gains is None:
+        gains = resolve_gains(scenario.gains, topo, scenario.network.delay.tau)
+    pos, eul = scenario.initial.arrays(topo.n_agents)
+    return Setup(scenario, topo, gains, pos, eul)
+
+
+def resolve_gains(spec: str, topo: topology.Topology, tau: float) -> Gains:
+    """A preset/explicit gain spec, or ``designed``: Theorem 1 at the scenario's delay."""
+    if spec == "designed":
+        from mjquad import design  # cvxpy only when asked for
+
+        return design.design_gains(topo, tau)
+    return parse_gains(spec)
+
+
+def initial_state(positions: np.ndarray, euler: np.ndarray) -> np.ndarray:
+    """(N, 12) hovering at rest at the given poses."""
+    s = np.zeros((positions.shape[0], 12))
+    s[:, 0:3], s[:, 3:6] = positions, euler
+    return s
+
+
+def make_plant(setup: Setup, plant: str | None = None):
+    sc = setup.scenario
+    plant = plant or sc.plant
+    spec = fleet_mod.FleetSpec(
+        positions=setup.positions,
+        euler=setup.euler,
+        actuator_limits=sc.fleet.actuator_limits,
+        vehicle_contacts=sc.fleet.vehicle_contacts,
+        gravity=sc.gravity,
+        timestep=sc.physics_dt,
+    )
+    fl = fleet_mod.build(spec)
+    if plant == "mujoco":
+        return MujocoPlant(fl, sc.fleet.torque_map)
+    if plant == "reference":
+        return _ReferenceAdapter(initial_state(setup.positions, setup.euler), sc.physics_dt, sc.gravity, fl.mass, fl.inertia)
+    raise ConfigError(f"plant = {plant!r}: expected mujoco or reference")
+
+
+def _divergence(state: np.ndarray) -> str:
+    if not np.all(np.isfinite(state)):
+        return "non-finite state"
+    if np.max(np.abs(state[:, 3:5])) > MAX_TILT:
+        return "roll or pitch beyond 85 deg"
+    return ""
+
+
+def run(scenario: Scenario, *, plant: str | None = None, gains: Gains | None = None, progress: bool = False) -> Result:
+    """Simulate ``scenario`` and return its :class:`Result` (never raises for a divergent run)."""
+    setup = resolve(scenario, gains)
+    sc, topo = setup.scenario, setup.topology
+    wall0 = time.perf_counter()
+    pl = make_plant(setup, plant)
+    rng = np.random.default_rng(sc.seed)
+    x0 = initial_state(setup.positions, setup.euler)
+    net = Network(topo.receivers, topo.senders, topo.n_agents, ConstantDelay(sc.network.delay.tau),
+                  1.0 / sc.control_rate, x0, sc.network.initial_history, rng)
+    ctrl = ConsensusController(
+        ControllerConfig(setup.gains, sc.gravity, sc.fleet.torque_map, sc.fleet.derivative_source),
+        topo.receivers, topo.senders, topo.weights, topo.n_agents,
+    )
+    n_ticks = int(round(sc.duration * sc.control_rate))
+    rec_every, per_tick, dt_ctrl = sc.controls_per_record, sc.steps_per_control, 1.0 / sc.control_rate
+    n_rec = n_ticks // rec_every + 1
+    times = np.zeros(n_rec)
+    states = np.zeros((n_rec, topo.n_agents, 12))
+    inputs = np.zeros((n_rec, topo.n_agents, 4))
+    acts = np.zeros((n_rec, topo.n_agents, 4))
+    status, status_time, reason, r = "completed", None, "", 0
+    with Progress(sc.duration, f"{sc.name} ({pl.name})", " s", force=progress) as bar:
+        try:
+            for k in range(n_ticks + 1):
+                t = k * dt_ctrl
+                s = pl.state()
+                reason = _divergence(s) or pl.problem()
+                if not reason:
+                    net.publish(t, s)
+                    d = net.deliver(t)
+                    cmd: Command = ctrl(s, d.stacked)
+                    a = pl.apply(cmd.u, s)
+                if k % rec_every == 0 or reason:
+                    times[r], states[r] = t, s
+                    if not reason:
+                        inputs[r], acts[r] = cmd.u, a
+                        if metrics.consensus_error(s) > MAX_CONSENSUS_ERROR:
+                            reason = f"consensus error beyond {MAX_CONSENSUS_ERROR:g} m"
+                    r += 1
+                    bar.update(t)
+                if reason:
+                    status, status_time = "diverged", t
+                    break
+                if k < n_ticks:
+                    pl.step(per_tick)
+        except KeyboardInterrupt:
+            status, status_time = "interrupted", k * dt_ctrl
+    keep = slice(0, r)
+    result = Result(
+        times=times[keep], states=states[keep], inputs=inputs[keep], actuators=acts[keep],
+        status=status, status_time=status_time, reason=reason, plant=pl.name, cutoff=sc.cutoff,
+        channels={"receivers": topo.receivers, "senders": topo.senders, "sent": net.sent},
+        meta={
+            "scenario": sc.name,
+            "topology": topo.name,
+            "gains": setup.gains.as_dict(),
+            "delay": sc.network.delay.tau,
+            "seed": sc.seed,
+            "wall_time": time.perf_counter() - wall0,
+            "versions": {"mjquad": mjquad.__version__, "mujoco": mujoco.__version__, "numpy": np.__version__,
+                         "python": platform.python_version()},
+        },
+    )
+    return result
