@@ -232,3 +232,22 @@ def test_cli_model_bad_input_exit_2(tmp_path, capsys):
     assert cli_main(["model", "--agents", "0", "-o", str(tmp_path / "f.xml")]) == 2
     err = capsys.readouterr().err
     assert "agents" in err and err.count("\n") == 1
+
+
+def test_fleet_track_camera_follows_the_fleet_centre(site_fleet):
+    m = site_fleet.model
+    data = site_fleet.make_data()
+    cam = m.camera(names.FLEET_TRACK_CAMERA).id
+    offset = data.cam_xpos[cam] - data.subtree_com[0]
+    data.qpos.reshape(4, 7)[:, :3] += [3.0, -2.0, 1.0]
+    mujoco.mj_forward(m, data)
+    np.testing.assert_allclose(data.cam_xpos[cam] - data.subtree_com[0], offset, atol=1e-12)
+    np.testing.assert_allclose(data.subtree_com[0], 
+                               np.mean(site_fleet.spec.positions, axis=0) + [3.0, -2.0, 1.0], atol=1e-12)
+
+
+def test_cli_model_help_shows_an_example(capsys):
+    with pytest.raises(SystemExit) as info:
+        cli_main(["model", "--help"])
+    assert info.value.code == 0
+    assert "mjquad model --agents 4 -o fleet.xml" in capsys.readouterr().out
