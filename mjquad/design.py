@@ -12,22 +12,22 @@ parameters are tau, 1/tau, theta_1..5, theta_i * lambda (one set per LMI), 1/gam
 re-solved by changing their values (cached per subsystem size, theorem, number of agents and
 method).
 
-Feasibility test (:data:`STRICTNESS_MARGIN`). The strict LMIs are solved as::
+Feasibility test (:data:`STRICTNESS_MARGIN` = eps). Each strict LMI is solved as the feasibility
+problem ``H(tau) <= -eps I`` (every LMI matrix) and ``P, Q, R >= eps I``. A point is feasible when
+Clarabel says ``optimal`` **and** a numpy rebuild of every block matrix from the returned values
+has a negative largest eigenvalue (and P, Q, R a positive smallest one). A ``SolverError`` (Clarabel
+stalls on most infeasible points) or an ``*_inaccurate`` status counts as infeasible, and the
+reason is kept in :class:`SolveResult`.
 
-    maximise t  subject to  H(tau) <= -t I,  P, Q, R >= t I,  t <= 1,  [trace X = n]
-
-Theorem 1 is homogeneous in its unknowns (scaling all of them by c > 0 scales H by c), so
-``trace X = n`` loses nothing (``X + X^T > 0`` on any feasible point, from H33) and fixes the scale
-at which t is measured. Theorem 2 is not homogeneous (the fixed ``-1/gamma I`` and ``s I`` blocks),
-so it gets no normalisation. A point is feasible when Clarabel says ``optimal`` **and**
-``t* >= STRICTNESS_MARGIN`` **and** a numpy rebuild of every block matrix from the returned values
-has a negative largest eigenvalue. The margin 1e-6 is chosen on numerical grounds only: it is 100
-times Clarabel's feasibility and gap tolerances (1e-8), so a point accepted at that margin cannot be
-a tolerance artefact and survives the numpy residual check, and it is small against t* at tau = 0
-(order 1e-2 .. 1e-1 with the normalisation), so that near tau_max, where t* falls roughly linearly,
-it moves tau_max by far less than the 1 ms resolution (tests check 1e-7 .. 1e-5 give the same
-tau_max). A ``SolverError`` or an ``*_inaccurate`` status counts as infeasible and is reported as
-such in :class:`SolveResult`.
+Why eps = 1e-6, on numerical grounds only: Theorem 1 is homogeneous in its unknowns (scaling all of
+them by c > 0 scales every matrix by c), so in exact arithmetic any eps > 0 gives the same feasible
+set of tau; eps only sets the scale of the returned point, which grows like eps / (distance to the
+boundary). It must sit well above Clarabel's tolerances (1e-8 feasibility and gap), so that an
+accepted point is strict beyond solver noise and survives the residual check: 100 times. And it
+should be small, so that near tau_max the solution stays well scaled (case e, 1 ms below tau_max:
+largest |X| about 1e2 with 1e-6, 1e5 with 1e-3). A test checks that 1e-7 and 1e-5 give the same
+tau_max to 1 ms. Theorem 2 is not homogeneous (its fixed ``s I`` and ``-1/gamma I`` blocks), where
+eps is a real but negligible tightening against s and 1/gamma.
 
 The full-size LMI (4.18) keeps the whole fleet (all unknowns block diagonal ``I_{N-1} (x) .``, as
 in the proof). For symmetric L it is equivalent to the two decomposed LMIs at the extreme
@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import warnings
 from functools import lru_cache
 from typing import Any, Callable
 
@@ -181,14 +182,18 @@ def _variables(n: int) -> dict:
 class _Spec:
     """What identifies one cached problem."""
 
-    n: int
+    local_gain: tuple[float, ...]
     theorem: int
     n_agents: int
     method: str  # "decomposed" | "full"
     L: tuple | None = None  # full size only: the (N-1)^2 entries of L, row major
 
+    @property
+    def n(self) -> int:
+        return len(self.local_gain)
 
-def _fleet_ops(spec: _Spec, p: dict, kron, eye):
+
+def _fleet_ops(spec: _Spec, p: dict, kron, bmat):
     """(lift, couple-builders, block size m, number of LMIs) for one method."""
     n = spec.n
     if spec.method == "decomposed":
@@ -199,20 +204,24 @@ def _fleet_ops(spec: _Spec, p: dict, kron, eye):
             couples.append(lambda i, m, transpose=False, thl=thl: thl[i] * m)
         return lift, couples, n
     L = np.array(spec.L, dtype=float).reshape(spec.n_agents - 1, spec.n_agents - 1)
-    ident = eye(spec.n_agents - 1)
-    lift = lambda m: kron(ident, m)  # noqa: E731
+    m_agents = spec.n_agents - 1
+    zero = np.zeros((n, n))
+
+    def lift(m):  # I_{N-1} (x) m, as a block diagonal: cvxpy's kron of a parametrised term is not DPP
+        return bmat([[m if i == j else zero for j in range(m_agents)] for i in range(m_agents)])
+
     couple = lambda i, m, transpose=False: p["theta"][i] * kron(L.T if transpose else L, m)  # noqa: E731
     return lift, [couple], (spec.n_agents - 1) * n
 
 
 def _block_matrices(spec: _Spec, v: dict, p: dict, backend: str) -> list:
     """Every LMI matrix of the problem (each must be < 0), in cvxpy or numpy."""
-    acl, b = (Z if spec.n == 2 else XY).closed_loop() if spec.n in (2, 4) else _subsystem(spec.n).closed_loop()
+    acl, b = Subsystem("", spec.local_gain).closed_loop()
     if backend == "cvxpy":
-        kron, eye, bmat = cp.kron, np.eye, cp.bmat
+        kron, bmat = cp.kron, cp.bmat
     else:
-        kron, eye, bmat = np.kron, np.eye, np.block
-    lift, couples, m = _fleet_ops(spec, p, kron, eye)
+        kron, bmat = np.kron, np.block
+    lift, couples, m = _fleet_ops(spec, p, kron, bmat)
     blocks = 6 if spec.theorem == 2 else 5
     out = []
     for couple in couples:
@@ -223,10 +232,6 @@ def _block_matrices(spec: _Spec, v: dict, p: dict, backend: str) -> list:
     return out
 
 
-def _subsystem(n: int) -> Subsystem:
-    return Subsystem(f"chain{n}", tuple(place_local_gain(-np.arange(n, dtype=float))))
-
-
 class _Lmi:
     """One DPP problem, built once and re-solved with new parameter values."""
 
@@ -234,49 +239,336 @@ class _Lmi:
         self.spec = spec
         n = spec.n
         c = float(spec.n_agents - 2)
-        self.params = {
+        p = {
             "tau": cp.Parameter(nonneg=True, name="tau"),
             "inv_tau": cp.Parameter(nonneg=True, name="inv_tau"),
             "theta": cp.Parameter(5, pos=True, name="theta"),
             "theta_lambda": [cp.Parameter(5, name=f"theta_lambda{j}") for j in range(2)],
             "inv_gamma": cp.Parameter(nonneg=True, name="inv_gamma"),
             "s": cp.Parameter(nonneg=True, name="s"),
+            "margin": cp.Parameter(nonneg=True, name="margin"),
         }
-        p = self.params
-        expr = {"c": c, "c_tau": c * p["tau"], "c_inv_tau": c * p["inv_tau"], **p}
+        self.params = p
         self.v = _variables(n)
-        self.t = cp.Variable(name="t")
+        expr = {**p, "c": c, "c_tau": c * p["tau"], "c_inv_tau": c * p["inv_tau"]}
         cons = []
         for mat in _block_matrices(spec, self.v, expr, "cvxpy"):
             sym = (mat + mat.T) / 2  # symmetric by construction; say so to cvxpy
-            cons.append(sym << -self.t * np.eye(sym.shape[0]))
-        cons += [self.v[k] >> self.t * np.eye(n) for k in _SYM]
-        cons.append(self.t <= 1.0)
-        if spec.theorem == 1:
-            cons.append(cp.trace(self.v["X"]) == n)  # homogeneous: fixes the scale of t
-        self.problem = cp.Problem(cp.Maximize(self.t), cons)
-        if not self.problem.is_dpp():  # pragma: no cover - guarded by a test
-            raise AssertionError("LMI problem is not DPP")
+            cons.append(sym << -p["margin"] * np.eye(sym.shape[0]))
+        cons += [self.v[k] >> p["margin"] * np.eye(n) for k in _SYM]
+        self.problem = cp.Problem(cp.Minimize(0), cons)
 
-    def set(self, tau: float, theta, lambdas, gamma: float | None, s: float | None) -> dict:
+    def values(self, tau, theta, lambdas, gamma, s, margin) -> dict:
+        """Numeric parameter values; also sets the cvxpy parameters."""
         th = np.asarray(theta, dtype=float)
-        p = self.params
-        p["tau"].value = tau
-        p["inv_tau"].value = 1.0 / tau
-        p["theta"].value = th
-        lam = list(lambdas) if self.spec.method == "decomposed" else [0.0, 0.0]
-        for j in range(2):
-            p["theta_lambda"][j].value = th * lam[min(j, len(lam) - 1)]
-        p["inv_gamma"].value = 0.0 if gamma is None else 1.0 / gamma
-        p["s"].value = 0.0 if s is None else s
+        lam = (list(lambdas) * 2)[:2] if self.spec.method == "decomposed" else [0.0, 0.0]
+        num = {
+            "tau": tau, "inv_tau": 1.0 / tau, "theta": th, "theta_lambda": [th * lam[0], th * lam[1]],
+            "inv_gamma": 0.0 if gamma is None else 1.0 / gamma, "s": 0.0 if s is None else s, "margin": margin,
+        }
+        for key, par in self.params.items():
+            if key == "theta_lambda":
+                for j in range(2):
+                    par[j].value = num[key][j]
+            else:
+                par.value = num[key]
         c = float(self.spec.n_agents - 2)
+        return {**num, "c": c, "c_tau": c * tau, "c_inv_tau": c / tau}
+
+    def numeric_blocks(self, num: dict) -> list[np.ndarray]:
+        """The LMI matrices rebuilt in numpy from the solver's values (for the residual check)."""
+        v = {k: np.asarray(x.value, dtype=float) for k, x in self.v.items()}
+        return _block_matrices(self.spec, v, num, "numpy")
+
+
+@lru_cache(maxsize=128)
+def _lmi(spec: _Spec) -> _Lmi:
+    return _Lmi(spec)
+
+
+# --------------------------------------------------------------------------- one solve
+@dataclasses.dataclass(frozen=True)
+class SolveResult:
+    """The outcome of one LMI feasibility problem.
+
+    Attributes:
+        feasible: status ``optimal`` and the numpy residual check passed.
+        status: cvxpy status, or ``"solver_error"``.
+        reason: empty when feasible; else why not (infeasible, inaccurate, solver error, residual).
+        max_eig: largest eigenvalue over all LMI matrices rebuilt in numpy (must be < 0); nan if
+            the solver returned no point.
+        k: the network gain ``Y (X^T)^-1`` (row, length n), or None.
+    """
+
+    feasible: bool
+    status: str
+    reason: str
+    max_eig: float
+    k: tuple[float, ...] | None
+
+
+def _check(lmi: _Lmi, num: dict) -> tuple[float, str]:
+    """Largest eigenvalue of every LMI (negated for the positive-definite unknowns)."""
+    worst = -math.inf
+    for mat in lmi.numeric_blocks(num):
+        worst = max(worst, float(np.linalg.eigvalsh((mat + mat.T) / 2)[-1]))
+    for key in _SYM:
+        worst = max(worst, -float(np.linalg.eigvalsh(np.asarray(lmi.v[key].value))[0]))
+    return worst, ("" if worst < 0 else f"residual check failed (largest eigenvalue {worst:.3g} >= 0)")
+
+
+def _solve(lmi: _Lmi, num: dict) -> SolveResult:
+    try:
+        with warnings.catch_warnings():  # an inaccurate status is reported in the result instead
+            warnings.simplefilter("ignore", UserWarning)
+            lmi.problem.solve(solver=SOLVER)
+    except cp.SolverError:
+        return SolveResult(False, "solver_error", "solver error (counted as infeasible)", math.nan, None)
+    status = str(lmi.problem.status)
+    if status != cp.OPTIMAL:
+        why = "inaccurate solution (counted as infeasible)" if "inaccurate" in status else status
+        return SolveResult(False, status, why, math.nan, None)
+    worst, why = _check(lmi, num)
+    if why:
+        return SolveResult(False, status, why, worst, None)
+    X, Y = (np.asarray(lmi.v[k].value, dtype=float) for k in ("X", "Y"))
+    k = np.linalg.solve(X, Y.T).ravel()  # k = Y X^-T, i.e. k^T = X^-1 Y^T
+    return SolveResult(True, status, "", worst, tuple(float(x) for x in k))
+
+
+# --------------------------------------------------------------------------- problems of a fleet
+METHODS = ("decomposed", "full")
+
+
+def _as_topology(topology) -> Topology:
+    if isinstance(topology, Topology):
+        return topology
+    from mjquad.topology import resolve
+
+    return resolve(topology)
+
+
+def _method(top: Topology, method: str) -> str:
+    if method == "auto":
+        return "decomposed" if top.followers_undirected else "full"
+    if method not in METHODS:
+        raise ConfigError(f"method = {method!r}: expected one of {', '.join(METHODS)}")
+    if method == "decomposed" and not top.followers_undirected:
+        raise TopologyError(
+            f"topology {top.name}: follower links are directed (L not symmetric), so the decomposed "
+            "LMIs do not apply; use --method full"
+        )
+    return method
+
+
+def _spec(top: Topology, local_gain: tuple, theorem: int, method: str) -> _Spec:
+    if top.n_agents < 3:
+        raise DesignError(
+            f"topology {top.name}: {top.n_agents} agents; the LMIs need N >= 3 (their blocks scale with N - 2)"
+        )
+    L = tuple(float(x) for x in top.thesis_L.ravel()) if method == "full" else None
+    return _Spec(tuple(local_gain), theorem, top.n_agents, method, L)
+
+
+def _check_theorem(theorem: int, gamma, s) -> tuple[float | None, float | None]:
+    if theorem == 1:
+        return None, None
+    if theorem != 2:
+        raise ConfigError(f"theorem = {theorem!r}: expected 1 (constant delay) or 2 (time-varying)")
+    if gamma is None or s is None:
+        raise ConfigError("Theorem 2 needs gamma > 0 and s >= 0 (--gamma, --s)")
+    return require_positive("gamma", gamma), require_nonnegative("s", s)
+
+
+@dataclasses.dataclass(frozen=True)
+class Problem:
+    """One subsystem's LMI problem on one fleet, ready to solve at any tau [s]."""
+
+    topology: Topology
+    subsystem: Subsystem
+    theorem: int = 1
+    theta: tuple[float, ...] = THETA_DEFAULT
+    gamma: float | None = None
+    s: float | None = None
+    method: str = "decomposed"
+    margin: float = STRICTNESS_MARGIN
+
+    def lmi(self) -> _Lmi:
+        return _lmi(_spec(self.topology, self.subsystem.local_gain, self.theorem, self.method))
+
+    def solve(self, tau: float) -> SolveResult:
+        lmi = self.lmi()
+        lam = self.topology.extreme_eigenvalues()
+        return _solve(lmi, lmi.values(tau, self.theta, lam, self.gamma, self.s, self.margin))
+
+
+def problem(topology, subsystem: Subsystem, *, theorem=1, theta=THETA_DEFAULT, gamma=None, s=None,
+            method="auto", margin=STRICTNESS_MARGIN) -> Problem:
+    """A validated :class:`Problem` (bad theta, gamma, s or method raise one-line errors)."""
+    top = _as_topology(topology)
+    gamma, s = _check_theorem(theorem, gamma, s)
+    return Problem(top, subsystem, theorem, _theta(theta), gamma, s, _method(top, method), float(margin))
+
+
+# --------------------------------------------------------------------------- tau_max
+@dataclasses.dataclass(frozen=True)
+class SubsystemTauMax:
+    """tau_max of one subsystem, found on the 1 ms grid.
+
+    Attributes:
+        subsystem: ``"z"`` or ``"xy"``.
+        tau_max: largest delay [s] found feasible (0.0 if even 1 ms is infeasible).
+        tau_infeasible: the next grid point [s], found infeasible (None past the search ceiling).
+        reason: why ``tau_infeasible`` failed (infeasible, solver error, inaccurate, residual).
+        solves: number of LMI solves spent.
+    """
+
+    subsystem: str
+    tau_max: float
+    tau_infeasible: float | None
+    reason: str
+    solves: int
+
+
+def _search_ms(feasible: Callable[[int], tuple[bool, str]], guess_ms: int | None) -> tuple[int, int | None, str, int]:
+    """Largest feasible integer millisecond, assuming feasibility falls off once with tau.
+
+    Without a guess: test 1000 ms, double while feasible, then bisect. With a guess (the other
+    subsystem's tau_max, usually close): gallop outwards from it in steps 1, 2, 4 ... ms, then
+    bisect; the bracket is certified either way.
+    """
+    calls, last_reason = 0, ""
+
+    def test(ms: int) -> bool:
+        nonlocal calls, last_reason
+        calls += 1
+        ok, why = feasible(ms)
+        if not ok:
+            last_reason = why
+        return ok
+
+    lo, hi, reasons = 0, None, {}
+    start = min(max(guess_ms or _TAU_START_MS, 1), _TAU_CEILING_MS)
+    step = 1 if guess_ms else start
+    if test(start):
+        lo = start
+        while hi is None and lo < _TAU_CEILING_MS:
+            nxt = min(lo + step, _TAU_CEILING_MS)
+            if test(nxt):
+                lo = nxt
+            else:
+                hi, reasons[nxt] = nxt, last_reason
+            step *= 2
+    else:
+        hi, reasons[start] = start, last_reason
+        while lo == 0 and hi > 1:
+            nxt = max(hi - step, 1) if guess_ms else max(hi // 2, 1)
+            if test(nxt):
+                lo = nxt
+            else:
+                hi, reasons[nxt] = nxt, last_reason
+            step *= 2
+    while hi is not None and hi - lo > 1:
+        mid = (lo + hi) // 2
+        if test(mid):
+            lo = mid
+        else:
+            hi, reasons[mid] = mid, last_reason
+    return lo, hi, reasons.get(hi, ""), calls
+
+
+def subsystem_tau_max(prob: Problem, guess: float | None = None) -> SubsystemTauMax:
+    """tau_max [s] of one subsystem's LMI to 1 ms (``guess`` [s] only speeds the search up)."""
+    guess_ms = None if guess is None or guess <= 0 else int(round(guess / TAU_RESOLUTION))
+
+    def feasible(ms: int) -> tuple[bool, str]:
+        r = prob.solve(ms * TAU_RESOLUTION)
+        return r.feasible, r.reason
+
+    lo, hi, why, calls = _search_ms(feasible, guess_ms)
+    res = TAU_RESOLUTION
+    return SubsystemTauMax(prob.subsystem.name, lo * res, None if hi is None else hi * res, why, calls)
+
+
+@dataclasses.dataclass(frozen=True)
+class TauMaxResult:
+    """tau_max of a fleet: the smaller of the z and x, y subsystems' (Tables 5.2-5.4) [s]."""
+
+    topology: str
+    method: str
+    theorem: int
+    theta: tuple[float, ...]
+    gamma: float | None
+    s: float | None
+    eigenvalues: tuple[float, ...]
+    z: SubsystemTauMax
+    xy: SubsystemTauMax
+
+    @property
+    def tau_max(self) -> float:
+        return min(self.z.tau_max, self.xy.tau_max)
+
+    def as_dict(self) -> dict:
         return {
-            "c": c, "c_tau": c * tau, "c_inv_tau": c / tau, "tau": tau, "inv_tau": 1.0 / tau,
-            "theta": th, "theta_lambda": [th * lam[0], th * lam[-1]],
-            "inv_gamma": p["inv_gamma"].value, "s": p["s"].value,
+            "tau_max": self.tau_max,
+            "tau_max_z": self.z.tau_max,
+            "tau_max_xy": self.xy.tau_max,
+            "topology": self.topology,
+            "method": self.method,
+            "theorem": self.theorem,
+            "theta": list(self.theta),
+            "gamma": self.gamma,
+            "s": self.s,
+            "eigenvalues": list(self.eigenvalues),
+            "resolution": TAU_RESOLUTION,
+            "solver": SOLVER,
+            "margin": STRICTNESS_MARGIN,
         }
 
 
-@lru_cache(maxsize=64)
-def _lmi(spec: _Spec) -> _Lmi:
-    return _Lmi(spec)
+def tau_max(topology, *, theta=THETA_DEFAULT, method="auto", theorem=1, gamma=None, s=None,
+            margin=STRICTNESS_MARGIN, subsystems=(Z, XY)) -> TauMaxResult:
+    """Largest delay [s] for which the LMI of ``theorem`` is feasible, per subsystem, to 1 ms.
+
+    ``topology``: a :class:`Topology` or a catalog name / adjacency file path. ``method``:
+    ``"decomposed"`` (the thesis's two LMIs at the extreme eigenvalues of L; symmetric L only),
+    ``"full"`` (4.18) over the whole fleet (also for directed follower links, beyond the thesis),
+    or ``"auto"`` (decomposed when L is symmetric).
+    """
+    top = _as_topology(topology)
+    probs = [problem(top, sub, theorem=theorem, theta=theta, gamma=gamma, s=s, method=method, margin=margin)
+             for sub in subsystems]
+    first = subsystem_tau_max(probs[0])
+    second = subsystem_tau_max(probs[1], guess=first.tau_max)  # the two are usually close
+    p0 = probs[0]
+    return TauMaxResult(top.name, p0.method, theorem, p0.theta, p0.gamma, p0.s,
+                        tuple(float(x) for x in top.eigenvalues()), first, second)
+
+
+# --------------------------------------------------------------------------- gains
+def design_gains(topology, tau, *, theorem=1, theta=THETA_DEFAULT, gamma=None, s=None, method="auto") -> Gains:
+    """Network gains k2 (z) and k4 (x, y) from Theorem 1 or 2 at delay ``tau`` [s].
+
+    ``k = Y (X^T)^-1`` from one feasible point of each subsystem's LMI (Clarabel's, not MATLAB
+    feasp's: compare gains by what they do, not digit by digit). Raises :class:`DesignError` when
+    an LMI is infeasible at ``tau``. ``gamma`` [-] and ``s`` [-] are Theorem 2's (4.19).
+    """
+    tau = require_positive("tau", tau, "s")
+    top = _as_topology(topology)
+    ks, checks = {}, {}
+    for sub in (Z, XY):
+        prob = problem(top, sub, theorem=theorem, theta=theta, gamma=gamma, s=s, method=method)
+        r = prob.solve(tau)
+        if not r.feasible:
+            raise DesignError(
+                f"Theorem {theorem} LMI of subsystem {sub.name} on topology {top.name} is not feasible at "
+                f"tau = {tau:g} s ({r.reason}); see 'mjquad taumax --topology {top.name}'"
+            )
+        ks[sub.name], checks[sub.name] = r.k, r.max_eig
+    provenance = {
+        "source": "mjquad.design", "theorem": theorem, "tau": tau, "theta": list(prob.theta),
+        "gamma": prob.gamma, "s": prob.s, "topology": top.name, "method": prob.method,
+        "eigenvalues": [float(x) for x in top.eigenvalues()], "solver": SOLVER, "margin": prob.margin,
+        "max_eig": checks,
+    }
+    return Gains(ks["z"], ks["xy"], Z.local_gain, XY.local_gain, YAW_PD_THESIS, "designed", provenance)
