@@ -147,13 +147,14 @@ def test_site_and_xfrc_modes_agree():
     assert xfrc.model.nu == 0 and site.model.nu == 4 * n
     d_site, d_xfrc = mujoco.MjData(site.model), mujoco.MjData(xfrc.model)
     rng = np.random.default_rng(3)
-    for _ in range(5):
+    for k in range(6):
         _random_state(site.model, d_site, rng, n)
         d_xfrc.qpos[:], d_xfrc.qvel[:] = d_site.qpos, d_site.qvel
         thrust, torque = rng.uniform(0, 20, n), rng.normal(0, 0.5, (n, 3))
         d_site.ctrl[:] = np.concatenate([thrust[:, None], torque], axis=1).ravel()
         mujoco.mj_kinematics(xfrc.model, d_xfrc)  # xmat for R
-        F.apply_body_wrench(d_xfrc, xfrc, thrust, torque, d_xfrc.xmat[xfrc.body_id])
+        R = d_xfrc.xmat[xfrc.body_rows] if k % 2 else d_xfrc.xmat[xfrc.body_id].reshape(n, 3, 3)  # view, copy
+        F.apply_body_wrench(d_xfrc, xfrc, thrust, torque, R)
         mujoco.mj_forward(site.model, d_site)
         mujoco.mj_forward(xfrc.model, d_xfrc)
         np.testing.assert_allclose(d_xfrc.qacc, d_site.qacc, atol=1e-9)
