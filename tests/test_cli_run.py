@@ -1,0 +1,81 @@
+"""`mjquad run` / `mjquad demo` from a user's seat: exit codes, one-line errors, result files."""
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+ENV = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+
+
+def mjquad(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "mjquad", *args], capture_output=True, text=True, env=ENV, cwd=cwd, timeout=600)
+
+
+def assert_bad_input(proc, *needles):
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert "Traceback" not in proc.stderr
+    for n in needles:
+        assert n in lines[0], lines[0]
+
+
+def test_run_writes_summary(tmp_path):
+    out = tmp_path / "f"
+    p = mjquad("run", "thesis-f", "--duration", "3", "--out", str(out), "-q")
+    assert p.returncode == 0, p.stderr
+    s = json.loads((out / "summary.json").read_text())
+    for key in ("status", "t_c", "cutoff", "l2_norm", "final_error", "max_tilt_deg", "sim_time", "wall_time", "plant"):
+        assert key in s
+    assert s["status"] == "completed" and s["plant"] == "mujoco" and s["sim_time"] == pytest.approx(3.0)
+    assert s["schema"] == "mjquad.result/1"
+    assert (out / "trajectory.npz").is_file()
+    assert "t_c" in p.stdout
+
+
+def test_diverging_run_exit_codes(tmp_path):
+    p = mjquad("run", "thesis-f", "--delay", "3", "--duration", "60", "--out", str(tmp_path / "d"), "-q")
+    assert p.returncode == 0, p.stderr  # it ran; the status says how
+    assert "Traceback" not in p.stderr
+    s = json.loads((tmp_path / "d" / "summary.json").read_text())
+    assert s["status"] == "diverged" and s["status_time"] > 0 and s["reason"]
+    p = mjquad("run", "thesis-f", "--delay", "3", "--duration", "60", "--out", str(tmp_path / "d2"), "-q", "--strict")
+    assert p.returncode == 1
+
+
+@pytest.mark.parametrize(
+    "args,needles",
+    [
+        (["run", "thesis-x"], ["thesis-x", "thesis-f"]),
+        (["run", "thesis-f", "--delay", "-0.5"], ["-0.5", ">= 0"]),
+        (["run", "thesis-f", "--control-rate", "300"], ["control_rate", "300", "physics_rate"]),
+        (["run", "thesis-f", "--record-rate", "0"], ["record_rate", "> 0"]),
+        (["run", "thesis-f", "--gains", "k2=1;k4=1,2,3,4"], ["k2", "2 finite numbers"]),
+        (["run", "thesis-f", "--topology", "ring:2"], ["ring:2"]),
+        (["run", "thesis-f", "--delay", "abc"], ["--delay", "abc"]),
+    ],
+)
+def test_bad_input_one_line_exit_2(tmp_path, args, needles):
+    out = tmp_path / "out"
+    proc = mjquad(*args, "--out", str(out))
+    assert_bad_input(proc, *needles)
+    assert not out.exists()
+
+
+def test_leader_missing_a_follower_names_it(tmp_path):
+    adj = tmp_path / "adj.txt"
+    adj.write_text("0 0 0 0\n1 0 1 0\n0 1 0 0\n0 0 0 0\n")  # agent 4 hears nobody
+    proc = mjquad("run", "thesis-f", "--topology", str(adj), "--out", str(tmp_path / "o"))
+    assert_bad_input(proc, "agent(s) 4")
+    assert not (tmp_path / "o").exists()
+
+
+def test_refuses_to_overwrite_without_force(tmp_path):
+    out = tmp_path / "busy"
+    out.mkdir()
+    (out / "notes.txt").write_text("keep me")
+    assert_bad_input(mjquad("run", "thesis-f", "--duration", "1", "--out", str(out)), "--force")
+    assert (out / "notes.txt").read_text() == "keep me"
