@@ -123,6 +123,10 @@ class ConsensusController:
         self._L[[Y, YD, W_, WD], 1], self._K[[Y, YD, W_, WD], 1] = k.l4, k.k4
         self._L[[X, XD, V, VD], 2], self._K[[X, XD, V, VD], 2] = k.l4, k.k4
 
+    def local_law(self, state: np.ndarray) -> np.ndarray:
+        """``l s`` per chain for ``(..., 12)`` states -> ``(..., 3)`` [z, y, x]."""
+        return chain_coordinates(state, self.config.g) @ self._L
+
     def network_sum(self, delivered: np.ndarray, current: np.ndarray | None = None) -> np.ndarray:
         """``sum_j a_ij (s_i(t - tau) - s_j(t - tau_ij))`` in chain coordinates, ``(..., N, 10)``.
 
@@ -142,12 +146,18 @@ class ConsensusController:
             out[..., self._has_in, :] = np.add.reduceat(diff, self._starts, axis=-2)
         return out
 
-    def __call__(self, state: np.ndarray, delivered: np.ndarray) -> Command:
-        """Thesis inputs for ``(..., N, 12)`` current states and the delivered delayed states."""
+    def __call__(self, state: np.ndarray, delivered: np.ndarray, feedforward: np.ndarray | None = None) -> Command:
+        """Thesis inputs for ``(..., N, 12)`` current states and the delivered delayed states.
+
+        ``feedforward`` (3,) [z, y, x chain inputs] is a virtual leader's input beyond its local
+        law, added undelayed to every follower's virtual input (6.4.2).
+        """
         g = self.config.g
         s = chain_coordinates(state, g)
         net = self.network_sum(delivered, state)
         virtual = s @ self._L - net @ self._K  # (..., N, 3): u'_1 (z), u'_2 (y), u'_3 (x)
+        if feedforward is not None:
+            virtual[..., 1:, :] += feedforward
         phi, theta = state[..., 3], state[..., 4]
         v, vd, w, wd = s[..., V], s[..., VD], s[..., W_], s[..., WD]
         u = np.empty(state.shape[:-1] + (4,))

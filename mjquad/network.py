@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from mjquad.errors import ConfigError, require_nonnegative, require_positive
+from mjquad.errors import ConfigError, require_nonnegative, require_positive, require_probability
 
 INITIAL_HISTORIES = ("hold", "zero")
 
@@ -66,8 +66,247 @@ class ConstantDelay(DelayModel):
 
 
 @dataclasses.dataclass(frozen=True)
+class SinusoidalDelay(DelayModel):
+    """``tau + d sin(2 pi f_ij t)`` per channel (section 6.2.1) [s].
+
+    ``frequencies`` [Hz], one per channel in channel order, or None: drawn uniformly from
+    ``frequency_range`` with the run's RNG (the thesis gives each channel its own frequency but
+    does not list them).
+    """
+
+    tau: float
+    bound: float
+    frequencies: tuple | None = None
+    frequency_range: tuple = (0.1, 1.0)
+
+    def __post_init__(self):
+        _check_bounded(self.tau, self.bound)
+        lo, hi = (require_positive(f"network.delay.frequency_range[{k}]", v, "Hz") for k, v in enumerate(self.frequency_range))
+        if hi < lo:
+            raise ConfigError(f"network.delay.frequency_range = {list(self.frequency_range)}: expected [low, high] with low <= high")
+        if self.frequencies is not None:
+            for k, f in enumerate(self.frequencies):
+                require_positive(f"network.delay.frequencies[{k}]", f, "Hz")
+
+    @property
+    def nominal(self) -> float:
+        return float(self.tau)
+
+    @property
+    def max_delay(self) -> float:
+        return float(self.tau + self.bound)
+
+    def channel_frequencies(self, n_channels: int, rng: np.random.Generator) -> np.ndarray:
+        if self.frequencies is None:
+            return rng.uniform(*self.frequency_range, size=n_channels)
+        if len(self.frequencies) != n_channels:
+            raise ConfigError(
+                f"network.delay.frequencies has {len(self.frequencies)} values; the topology has {n_channels} channels"
+            )
+        return np.asarray(self.frequencies, dtype=float)
+
+    def sampler(self, n_channels, rng):
+        w = 2.0 * np.pi * self.channel_frequencies(n_channels, rng)
+        tau, d = float(self.tau), float(self.bound)
+        return lambda t: tau + d * np.sin(w * t)
+
+
+@dataclasses.dataclass(frozen=True)
+class RandomDelay(DelayModel):
+    """Bounded random delay ``tau + delta``, ``|delta| <= d``, redrawn uniformly ``rate`` times a
+    second on each channel and held in between (Fig. 6.7) [s]."""
+
+    tau: float
+    bound: float
+    rate: float = 10.0
+
+    def __post_init__(self):
+        _check_bounded(self.tau, self.bound)
+        require_positive("network.delay.rate", self.rate, "Hz")
+
+    @property
+    def nominal(self) -> float:
+        return float(self.tau)
+
+    @property
+    def max_delay(self) -> float:
+        return float(self.tau + self.bound)
+
+    def sampler(self, n_channels, rng):
+        draws: list[np.ndarray] = []  # hold segment m -> its delays, drawn in segment order
+
+        def delays(t: float) -> np.ndarray:
+            m = int(np.floor(t * self.rate + 1e-9))
+            while len(draws) <= m:
+                draws.append(self.tau + rng.uniform(-self.bound, self.bound, size=n_channels))
+            return draws[m]
+
+        return delays
+
+
+@dataclasses.dataclass(frozen=True)
+class TraceDelay(DelayModel):
+    """Delays sampled from a measured trace: rows ``time [s], delay [s]`` (linear interpolation).
+
+    Each channel reads the trace from its own start offset, drawn uniformly in ``[0, spread]`` s,
+    so channels are asynchronous. ``tau`` (the own-state delay) defaults to the trace's mean.
+    """
+
+    times: tuple
+    values: tuple
+    spread: float = 0.0
+    tau: float | None = None
+    source: str = "trace"
+
+    def __post_init__(self):
+        t, v = np.asarray(self.times, float), np.asarray(self.values, float)
+        if t.size < 2 or t.shape != v.shape:
+            raise ConfigError(f"network.delay.trace {self.source!r}: expected at least 2 rows of time, delay")
+        if np.any(np.diff(t) <= 0):
+            raise ConfigError(f"network.delay.trace {self.source!r}: times must increase strictly")
+        if np.any(v < 0) or not np.all(np.isfinite(v)):
+            raise ConfigError(f"network.delay.trace {self.source!r}: delays must be finite and >= 0 s")
+        require_nonnegative("network.delay.spread", self.spread, "s")
+        if self.tau is not None:
+            require_nonnegative("network.delay.tau", self.tau, "s")
+
+    @property
+    def nominal(self) -> float:
+        return float(np.mean(self.values) if self.tau is None else self.tau)
+
+    @property
+    def max_delay(self) -> float:
+        return float(max(np.max(self.values), self.nominal))
+
+    def check_covers(self, duration: float) -> None:
+        """Raise if the trace is too short for a run of ``duration`` seconds."""
+        span = self.times[-1] - self.times[0]
+        if span < duration + self.spread:
+            raise ConfigError(
+                f"network.delay.trace {self.source!r}: covers {span:g} s; the run needs "
+                f"{duration + self.spread:g} s (duration {duration:g} s + spread {self.spread:g} s)"
+            )
+
+    def sampler(self, n_channels, rng):
+        t, v = np.asarray(self.times, float), np.asarray(self.values, float)
+        offsets = t[0] + rng.uniform(0.0, self.spread, size=n_channels) if self.spread > 0 else np.full(n_channels, t[0])
+        return lambda now: np.interp(now + offsets, t, v)
+
+    @classmethod
+    def from_csv(cls, path: str, spread: float = 0.0, tau: float | None = None) -> "TraceDelay":
+        """Read ``time, delay`` rows (a header line and ``#`` comments are allowed)."""
+        text = _read_text(path, "network.delay.trace")
+        rows = []
+        for lineno, line in enumerate(text.splitlines(), 1):
+            line = line.split("#", 1)[0].strip()
+            if not line:
+                continue
+            parts = [p.strip() for p in line.replace(";", ",").split(",")]
+            try:
+                values = [float(p) for p in parts]
+            except ValueError:
+                if not rows and lineno == 1 or not rows and all(not _is_number(p) for p in parts):
+                    continue  # a header
+                raise ConfigError(f"network.delay.trace {path!r} line {lineno}: {line!r} is not 'time, delay'") from None
+            if len(values) != 2:
+                raise ConfigError(f"network.delay.trace {path!r} line {lineno}: expected 2 columns (time, delay)")
+            rows.append(values)
+        if len(rows) < 2:
+            raise ConfigError(f"network.delay.trace {path!r}: expected at least 2 rows of time, delay")
+        arr = np.array(rows)
+        return cls(tuple(arr[:, 0]), tuple(arr[:, 1]), spread, tau, source=str(path))
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+        return True
+    except ValueError:
+        return False
+
+
+def _read_text(path: str, key: str) -> str:
+    try:
+        with open(path, encoding="utf-8") as f:
+            return f.read()
+    except FileNotFoundError:
+        raise ConfigError(f"{key} {str(path)!r}: file not found") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"{key} {str(path)!r}: not UTF-8 text") from None
+    except OSError as exc:
+        raise ConfigError(f"{key} {str(path)!r}: cannot be read ({exc.strerror})") from None
+
+
+def _check_bounded(tau: float, bound: float) -> None:
+    require_nonnegative("network.delay.tau", tau, "s")
+    require_nonnegative("network.delay.bound", bound, "s")
+    if bound > tau:
+        raise ConfigError(
+            f"network.delay.bound = {bound:g} s exceeds network.delay.tau = {tau:g} s: the delay would go negative"
+        )
+
+
+class LossModel(abc.ABC):
+    """Which messages are lost. Subclasses are frozen dataclasses (configuration)."""
+
+    @abc.abstractmethod
+    def sampler(self, n_channels: int, rng: np.random.Generator):
+        """A callable ``f() -> (n_channels,) bool``, True where this round's message is lost."""
+
+
+@dataclasses.dataclass(frozen=True)
+class BernoulliLoss(LossModel):
+    """Each message on each channel is lost independently with probability ``p``."""
+
+    p: float
+
+    def __post_init__(self):
+        require_probability("network.loss.p", self.p)
+
+    def sampler(self, n_channels, rng):
+        return lambda: rng.random(n_channels) < self.p
+
+
+@dataclasses.dataclass(frozen=True)
+class GilbertElliottLoss(LossModel):
+    """Bursty loss: a two-state Markov chain per channel, stepped once per message.
+
+    ``p_gb``: probability good -> bad, ``p_bg``: bad -> good; messages are lost with probability
+    ``loss_good`` in the good state and ``loss_bad`` in the bad one. Mean burst length ``1 / p_bg``
+    messages; stationary loss rate ``(p_gb loss_bad + p_bg loss_good) / (p_gb + p_bg)``.
+    """
+
+    p_gb: float
+    p_bg: float
+    loss_good: float = 0.0
+    loss_bad: float = 1.0
+
+    def __post_init__(self):
+        for key in ("p_gb", "p_bg", "loss_good", "loss_bad"):
+            require_probability(f"network.loss.{key}", getattr(self, key))
+        if self.p_gb + self.p_bg == 0:
+            raise ConfigError("network.loss: p_gb and p_bg are both 0; the chain would never move")
+
+    @property
+    def stationary_loss(self) -> float:
+        return (self.p_gb * self.loss_bad + self.p_bg * self.loss_good) / (self.p_gb + self.p_bg)
+
+    def sampler(self, n_channels, rng):
+        pi_bad = self.p_gb / (self.p_gb + self.p_bg)
+        bad = rng.random(n_channels) < pi_bad  # start in the stationary distribution
+
+        def lost() -> np.ndarray:
+            nonlocal bad
+            u = rng.random(n_channels)
+            bad = np.where(bad, u >= self.p_bg, u < self.p_gb)
+            return rng.random(n_channels) < np.where(bad, self.loss_bad, self.loss_good)
+
+        return lost
+
+
+@dataclasses.dataclass(frozen=True)
 class Delivery:
-    """What the receivers see at one instant.
+    """What the receivers see at one instant (``delays``: the age of what each channel shows).
 
     Attributes:
         stacked: ``(..., N + E, 12)``: the N own states at ``t - tau``, then the E channels' sender
@@ -149,17 +388,40 @@ def _unfold(flat: np.ndarray, shape: tuple) -> np.ndarray:
     return np.moveaxis(flat.reshape((e,) + shape[:-2] + shape[-1:]), 0, -2)
 
 
+SEMANTICS = ("signal", "packet")
+
+
 class Network:
-    """Channels ``senders[e] -> receivers[e]`` with a delay model, fed every control tick.
+    """Channels ``senders[e] -> receivers[e]`` with delay and loss models, fed every control tick.
+
+    Two semantics:
+
+    * ``signal`` (the thesis's mathematics, Simulink's variable transport delay): the receiver
+      evaluates neighbour j's published history at ``t - tau_ij(t)``, interpolated linearly. A
+      continuous signal has no packets to lose, so a loss model requires ``packet``.
+    * ``packet``: every ``message_period`` each channel carries a message stamped with its send
+      time, arriving at ``t_send + tau_ij(t_send)`` unless the loss model drops it. A receiver
+      uses the newest stamp that has arrived and discards older arrivals (reordered).
+
+    Either way the receiver's own state enters the network term at ``t - tau`` (nominal delay) from
+    its own memory, which never crosses the network.
+
+    Counters per channel (arrays ``(E,)``): ``sent``, ``delivered`` (arrived), ``dropped`` (lost),
+    ``reordered`` (arrived older than what the receiver had, discarded; in ``signal`` semantics: a
+    read earlier than the previous one, i.e. ``d tau / dt > 1``), and ``age`` of the newest
+    delivered message [s].
 
     Args:
         receivers, senders: ``(E,)`` agent indices of each directed channel.
         n_agents: N.
         delay: a :class:`DelayModel`.
-        period: publish period [s] (the control period).
+        period: publish (control) period [s].
         initial_state: ``(..., N, 12)`` states at ``t = 0``.
-        initial_history: ``"hold"`` or ``"zero"`` (see module docstring).
-        rng: the run's generator (random delay models draw from it).
+        initial_history: ``"hold"`` or ``"zero"`` (module docstring).
+        rng: the run's generator; delay and loss models get independent child streams of it.
+        loss: a :class:`LossModel` or None.
+        semantics: ``"signal"`` or ``"packet"``.
+        message_period: packet send period [s], a whole multiple of ``period`` (default: period).
     """
 
     def __init__(
@@ -172,36 +434,121 @@ class Network:
         initial_state: np.ndarray,
         initial_history: str = "hold",
         rng: np.random.Generator | None = None,
+        loss: LossModel | None = None,
+        semantics: str = "signal",
+        message_period: float | None = None,
     ):
         if initial_history not in INITIAL_HISTORIES:
             raise ConfigError(
                 f"network.initial_history = {initial_history!r}: expected one of {', '.join(INITIAL_HISTORIES)}"
             )
+        if semantics not in SEMANTICS:
+            raise ConfigError(f"network.semantics = {semantics!r}: expected one of {', '.join(SEMANTICS)}")
+        if loss is not None and semantics == "signal":
+            raise ConfigError("network.loss needs network.semantics = 'packet': a continuous signal has no packets to lose")
         self.period = require_positive("network.period", period, "s")
         self.receivers = np.asarray(receivers, dtype=np.intp)
         self.senders = np.asarray(senders, dtype=np.intp)
         self.n_agents = int(n_agents)
-        self.delay = delay
+        self.n_channels = self.receivers.size
+        self.delay, self.loss, self.semantics = delay, loss, semantics
         self.own_delay = float(delay.nominal)
-        self._delays = delay.sampler(self.receivers.size, rng if rng is not None else np.random.default_rng(0))
+        delay_rng, loss_rng = (rng if rng is not None else np.random.default_rng(0)).spawn(2)
+        self._delays = delay.sampler(self.n_channels, delay_rng)
+        self._lost = loss.sampler(self.n_channels, loss_rng) if loss is not None else None
         init = np.asarray(initial_state, dtype=float)
         if init.shape[-2:] != (self.n_agents, 12):
             raise ConfigError(f"initial_state has shape {init.shape}; expected (..., {self.n_agents}, 12)")
         seed = init if initial_history == "hold" else np.zeros_like(init)
-        self.history = History(seed, self.period, max(delay.max_delay, self.own_delay))
+        horizon = self.own_delay if semantics == "packet" else max(delay.max_delay, self.own_delay)
+        self.history = History(seed, self.period, horizon)
         self._readers = np.concatenate([np.arange(self.n_agents), self.senders])  # own rows, then channels
         self._times = np.empty(self._readers.size)
-        self.sent = np.zeros(self.receivers.size, dtype=np.int64)
+        self.counters = {k: np.zeros(self.n_channels, dtype=np.int64) for k in ("sent", "delivered", "dropped", "reordered")}
+        self.age = np.zeros(self.n_channels)
+        self._last_read = np.full(self.n_channels, -np.inf)
+        if semantics == "packet":
+            self._init_packets(seed, message_period, delay.max_delay)
 
+    # -- packets ---------------------------------------------------------------------------------
+    def _init_packets(self, seed: np.ndarray, message_period: float | None, max_delay: float) -> None:
+        mp = self.period if message_period is None else require_positive("network.message_rate (period)", message_period, "s")
+        ratio = mp / self.period
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise ConfigError(
+                f"network.message_rate = {1 / mp:g} Hz: must divide the control rate {1 / self.period:g} Hz by a whole number"
+            )
+        self.message_every = int(round(ratio))
+        self.message_period = mp
+        slots = int(math.ceil(max_delay / mp - 1e-9)) + 2
+        flat = _fold(seed)
+        self._content = np.repeat(flat[None], slots, axis=0)  # (S, N, F) states as sent
+        self._stamp = np.full(slots, -1, dtype=np.int64)  # absolute message index held in each slot
+        self._arrival = np.full((slots, self.n_channels), np.inf)  # inf: lost or empty
+        self._pending = np.zeros((slots, self.n_channels), dtype=bool)
+        self._newest = np.full(self.n_channels, -1, dtype=np.int64)  # newest stamp each receiver holds
+        self._held = flat[self.senders].copy()  # (E, F): its content (the initial fill before any)
+        self._shape = seed.shape
+
+    def _send(self, t: float, k: int, states: np.ndarray) -> None:
+        m = k // self.message_every
+        slot = m % self._stamp.size
+        self._content[slot] = _fold(states)
+        self._stamp[slot] = m
+        lost = self._lost() if self._lost is not None else np.zeros(self.n_channels, dtype=bool)
+        self._arrival[slot] = np.where(lost, np.inf, t + self._delays(t))
+        self._pending[slot] = ~lost
+        self.counters["sent"] += 1
+        self.counters["dropped"] += lost
+
+    def _receive(self, t: float) -> np.ndarray:
+        arrived = self._pending & (self._arrival <= t + 1e-9)
+        self._pending &= ~arrived
+        stamps = np.where(arrived, self._stamp[:, None], -1)
+        best = stamps.max(axis=0)
+        self.counters["delivered"] += arrived.sum(axis=0)
+        keep = np.maximum(best, self._newest)
+        self.counters["reordered"] += (arrived & (self._stamp[:, None] < keep)).sum(axis=0)
+        fresh = np.nonzero(best > self._newest)[0]
+        if fresh.size:
+            slot = best[fresh] % self._stamp.size
+            self._held[fresh] = self._content[slot, self.senders[fresh]]
+            self._newest[fresh] = best[fresh]
+        self.age = t - np.where(self._newest >= 0, self._newest * self.message_period, 0.0)
+        return _unfold(self._held, self._shape[:-2] + (self.n_channels, self._shape[-1]))
+
+    # -- public ----------------------------------------------------------------------------------
     def publish(self, t: float, states: np.ndarray) -> None:
         """Every agent broadcasts ``states`` (..., N, 12) at time ``t`` (a multiple of the period)."""
         k = int(round(t / self.period))
-        self.history.write(k, np.asarray(states, dtype=float))
-        self.sent += 1
+        states = np.asarray(states, dtype=float)
+        self.history.write(k, states)
+        if self.semantics == "packet":
+            if k % self.message_every == 0:
+                self._send(t, k, states)
+        else:
+            self.counters["sent"] += 1
 
     def deliver(self, t: float) -> Delivery:
-        """Own states at ``t - tau`` and each channel's sender at ``t - tau_ij(t)``."""
+        """Own states at ``t - tau`` and, per channel, what the receiver has of its sender."""
+        if self.semantics == "packet":
+            own = self.history.read(np.full(self.n_agents, t - self.own_delay), self._readers[: self.n_agents])
+            nbr = self._receive(t)
+            return Delivery(np.concatenate([own, nbr], axis=-2), self.n_agents, self.age)
         d = self._delays(t)
         self._times[: self.n_agents] = t - self.own_delay
         self._times[self.n_agents :] = t - d
+        self.counters["delivered"] += 1
+        self.counters["reordered"] += self._times[self.n_agents :] < self._last_read
+        self._last_read = self._times[self.n_agents :].copy()
+        self.age = d
         return Delivery(self.history.read(self._times, self._readers), self.n_agents, d)
+
+    @property
+    def sent(self) -> np.ndarray:
+        return self.counters["sent"]
+
+    def channel_report(self) -> dict:
+        """Per-channel arrays for the result: receivers, senders, counters and final age [s]."""
+        return {"receivers": self.receivers, "senders": self.senders, **{k: v.copy() for k, v in self.counters.items()},
+                "age": self.age.copy()}

@@ -17,29 +17,137 @@ PLANTS = ("mujoco", "reference")
 INITIAL_PRESETS = ("table-5.1", "sphere-5.6")
 
 
+DELAY_MODELS = ("constant", "sine", "random", "trace")
+LOSS_MODELS = ("none", "bernoulli", "gilbert")
+LEADER_MOTIONS = ("physical", "waypoints", "helix")
+
+
 @dataclasses.dataclass(frozen=True)
 class DelayConfig:
-    """Per-channel delay. ``model="constant"``: every channel delays by ``tau`` [s]."""
+    """Per-channel delay [s].
+
+    ``constant``: ``tau`` on every channel. ``sine``: ``tau + bound sin(2 pi f_ij t)``, with
+    ``frequencies`` per channel [Hz] or drawn from ``frequency_range``. ``random``: ``tau + delta``,
+    ``|delta| <= bound``, redrawn ``rate`` times a second and held. ``trace``: rows of
+    ``time, delay`` from the CSV file ``trace``, each channel offset by up to ``spread`` seconds.
+    """
 
     model: str = "constant"
     tau: float = 0.5
+    bound: float = 0.0
+    frequencies: tuple | None = None
+    frequency_range: tuple = (0.1, 1.0)
+    rate: float = 10.0
+    trace: str | None = None
+    spread: float = 0.0
 
     def __post_init__(self):
-        if self.model != "constant":
-            raise ConfigError(f"network.delay.model = {self.model!r}: expected one of constant")
-        require_nonnegative("network.delay.tau", self.tau, "s")
+        if self.model not in DELAY_MODELS:
+            raise ConfigError(f"network.delay.model = {self.model!r}: expected one of {', '.join(DELAY_MODELS)}")
+        if self.model == "trace" and not self.trace:
+            raise ConfigError("network.delay.trace: missing; the trace model needs a CSV file of time, delay")
+        self.build()  # validates every parameter now, with its key path
+
+    def build(self):
+        """The :class:`mjquad.network.DelayModel` this describes."""
+        from mjquad import network as nw
+
+        if self.model == "constant":
+            return nw.ConstantDelay(self.tau)
+        if self.model == "sine":
+            return nw.SinusoidalDelay(self.tau, self.bound, self.frequencies, tuple(self.frequency_range))
+        if self.model == "random":
+            return nw.RandomDelay(self.tau, self.bound, self.rate)
+        return nw.TraceDelay.from_csv(self.trace, self.spread, self.tau)
+
+
+@dataclasses.dataclass(frozen=True)
+class LossConfig:
+    """Message loss: ``none``; ``bernoulli`` with probability ``p``; or ``gilbert`` (Gilbert-Elliott
+    bursts: transition probabilities ``p_gb``, ``p_bg`` per message, loss ``loss_good``/``loss_bad``)."""
+
+    model: str = "none"
+    p: float = 0.0
+    p_gb: float = 0.0
+    p_bg: float = 1.0
+    loss_good: float = 0.0
+    loss_bad: float = 1.0
+
+    def __post_init__(self):
+        if self.model not in LOSS_MODELS:
+            raise ConfigError(f"network.loss.model = {self.model!r}: expected one of {', '.join(LOSS_MODELS)}")
+        self.build()
+
+    def build(self):
+        from mjquad import network as nw
+
+        if self.model == "none":
+            return None
+        if self.model == "bernoulli":
+            return nw.BernoulliLoss(self.p)
+        return nw.GilbertElliottLoss(self.p_gb, self.p_bg, self.loss_good, self.loss_bad)
+
+    @classmethod
+    def bursty(cls, rate: float, burst: float) -> "LossConfig":
+        """Gilbert-Elliott with stationary loss ``rate`` and mean burst length ``burst`` messages."""
+        require_finite("network.loss.p", rate)
+        if not 0 <= rate < 1:
+            raise ConfigError(f"network.loss.p = {rate!r}: expected a loss rate in [0, 1) for bursty loss")
+        if burst < 1:
+            raise ConfigError(f"network.loss.burst = {burst!r}: expected a mean burst length >= 1 message")
+        p_bg = 1.0 / burst
+        return cls(model="gilbert", p_gb=rate * p_bg / (1.0 - rate), p_bg=p_bg)
 
 
 @dataclasses.dataclass(frozen=True)
 class NetworkConfig:
-    """The delayed-message layer: delay model and the history before t = 0 (``hold`` or ``zero``)."""
+    """The delayed-message layer: delay and loss models, semantics (``signal`` or ``packet``),
+    packet rate [Hz] (``None``: the control rate) and the history before t = 0 (``hold``/``zero``)."""
 
     delay: DelayConfig = dataclasses.field(default_factory=DelayConfig)
+    loss: LossConfig = dataclasses.field(default_factory=LossConfig)
+    semantics: str = "signal"
+    message_rate: float | None = None
     initial_history: str = "hold"
 
     def __post_init__(self):
         if self.initial_history not in ("hold", "zero"):
             raise ConfigError(f"network.initial_history = {self.initial_history!r}: expected hold or zero")
+        if self.semantics not in ("signal", "packet"):
+            raise ConfigError(f"network.semantics = {self.semantics!r}: expected signal or packet")
+        if self.loss.model != "none" and self.semantics != "packet":
+            raise ConfigError("network.loss needs network.semantics = 'packet': a continuous signal has no packets to lose")
+        if self.message_rate is not None:
+            require_positive("network.message_rate", self.message_rate, "Hz")
+
+
+@dataclasses.dataclass(frozen=True)
+class LeaderConfig:
+    """``physical``: agent 0 flies the law with no neighbours. ``waypoints``: a virtual stationary
+    leader jumping every ``dwell`` s through ``waypoints`` [m]. ``helix``: (6.1) with ``radius`` [m],
+    ``period`` [s], ``climb`` [m/s]."""
+
+    motion: str = "physical"
+    waypoints: tuple = ((0.0, 0.0, 20.0), (20.0, 0.0, 20.0), (20.0, 20.0, 20.0), (0.0, 20.0, 20.0))
+    dwell: float = 30.0
+    radius: float = 10.0
+    period: float = 60.0
+    climb: float = 0.1
+
+    def __post_init__(self):
+        if self.motion not in LEADER_MOTIONS:
+            raise ConfigError(f"leader.motion = {self.motion!r}: expected one of {', '.join(LEADER_MOTIONS)}")
+        self.build(9.8)
+
+    def build(self, g: float):
+        """The :class:`mjquad.trajectory.LeaderMotion`, or None for a physical leader."""
+        from mjquad import trajectory
+
+        if self.motion == "waypoints":
+            return trajectory.Waypoints(tuple(map(tuple, self.waypoints)), self.dwell)
+        if self.motion == "helix":
+            return trajectory.Helix(self.radius, self.period, self.climb, g)
+        return None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -134,6 +242,7 @@ class Scenario:
     network: NetworkConfig = dataclasses.field(default_factory=NetworkConfig)
     fleet: FleetConfig = dataclasses.field(default_factory=FleetConfig)
     initial: InitialConfig = dataclasses.field(default_factory=InitialConfig)
+    leader: LeaderConfig = dataclasses.field(default_factory=LeaderConfig)
     duration: float = 120.0
     physics_rate: float = 1000.0
     control_rate: float = 1000.0
@@ -155,6 +264,10 @@ class Scenario:
             raise ConfigError(f"plant = {self.plant!r}: expected one of {', '.join(PLANTS)}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
             raise ConfigError(f"seed = {self.seed!r}: expected an integer >= 0")
+        if self.network.message_rate is not None:
+            _require_divides("network.message_rate", self.network.message_rate, "control_rate", self.control_rate)
+        if self.network.delay.model == "trace":
+            self.network.delay.build().check_covers(self.duration)
 
     @property
     def physics_dt(self) -> float:
@@ -189,6 +302,44 @@ PRESETS: dict[str, Scenario] = {
         gains="thesis-f-0.5",
         network=NetworkConfig(DelayConfig(tau=0.5)),
         initial=InitialConfig(preset="table-5.1"),
+        duration=120.0,
+        cutoff=0.1,
+    ),
+    "thesis-tv-sine": Scenario(
+        name="thesis-tv-sine",
+        topology="e",
+        gains="thesis-tv-e",
+        network=NetworkConfig(DelayConfig(model="sine", tau=0.1, bound=0.01)),
+        initial=InitialConfig(preset="sphere-5.6"),
+        duration=100.0,
+        cutoff=0.1,
+    ),
+    "thesis-tv-random": Scenario(
+        name="thesis-tv-random",
+        topology="e",
+        gains="thesis-tv-e",
+        network=NetworkConfig(DelayConfig(model="random", tau=0.1, bound=0.05, rate=10.0)),
+        initial=InitialConfig(preset="sphere-5.6"),
+        duration=100.0,
+        cutoff=0.1,
+    ),
+    "thesis-waypoints": Scenario(
+        name="thesis-waypoints",
+        topology="e",
+        gains="thesis-tv-e",
+        network=NetworkConfig(DelayConfig(model="sine", tau=0.1, bound=0.01)),
+        initial=InitialConfig(preset="sphere-5.6"),
+        leader=LeaderConfig(motion="waypoints"),
+        duration=120.0,
+        cutoff=0.1,
+    ),
+    "thesis-helix": Scenario(
+        name="thesis-helix",
+        topology="e",
+        gains="thesis-e-0.1",
+        network=NetworkConfig(DelayConfig(model="constant", tau=0.1)),
+        initial=InitialConfig(preset="sphere-5.6"),
+        leader=LeaderConfig(motion="helix"),
         duration=120.0,
         cutoff=0.1,
     ),

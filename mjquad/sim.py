@@ -24,11 +24,11 @@ from mjquad import metrics, topology
 from mjquad.control import Command, ConsensusController, ControllerConfig, body_torque
 from mjquad.errors import ConfigError
 from mjquad.gains import Gains, parse_gains
-from mjquad.network import ConstantDelay, Network
+from mjquad.network import Network
 from mjquad.progress import Progress
 from mjquad.reference import ReferencePlant
 from mjquad.result import Result
-from mjquad.rotation import body_rate_to_euler_rate, quat_to_euler
+from mjquad.rotation import W, body_rate_to_euler_rate, euler_to_quat, quat_to_euler
 from mjquad.scenario import Scenario
 
 MAX_TILT = math.radians(85.0)  # roll or pitch beyond this: the decoupling (5.2)-(5.4) has failed
@@ -74,6 +74,13 @@ class MujocoPlant:
     def step(self, n: int) -> None:
         mujoco.mj_step(self.model, self.data, nstep=n)
 
+    def set_agent_state(self, i: int, s: np.ndarray) -> None:
+        """Prescribe agent i's state (a virtual leader): pose and velocities of its free joint."""
+        self._qpos[i, 0:3] = s[0:3]
+        self._qpos[i, 3:7] = euler_to_quat(s[3:6])
+        self._qvel[i, 0:3] = s[6:9]
+        self._qvel[i, 3:6] = W(s[3:6]) @ s[9:12]
+
     def problem(self) -> str:
         if self.data.warning[self._badqacc].number > 0:
             return "MuJoCo reported an unstable acceleration (mjWARN_BADQACC)"
@@ -83,6 +90,9 @@ class MujocoPlant:
 class _ReferenceAdapter(ReferencePlant):
     def apply(self, u, state):  # same signature as MujocoPlant.apply
         return super().apply(u)
+
+    def set_agent_state(self, i: int, s: np.ndarray) -> None:
+        self.x[i] = s
 
 
 @dataclasses.dataclass(frozen=True)
@@ -94,6 +104,7 @@ class Setup:
     gains: Gains
     positions: np.ndarray
     euler: np.ndarray
+    leader: object = None  # a trajectory.LeaderMotion for a virtual leader
 
 
 def resolve(scenario: Scenario, gains: Gains | None = None) -> Setup:
@@ -102,7 +113,12 @@ def resolve(scenario: Scenario, gains: Gains | None = None) -> Setup:
     if gains is None:
         gains = resolve_gains(scenario.gains, topo, scenario.network.delay.tau)
     pos, eul = scenario.initial.arrays(topo.n_agents)
-    return Setup(scenario, topo, gains, pos, eul)
+    motion = scenario.leader.build(scenario.gravity)
+    if motion is not None:  # a virtual leader starts on its trajectory
+        s0 = motion.state(0.0)
+        pos, eul = pos.copy(), eul.copy()
+        pos[0], eul[0] = s0[0:3], s0[3:6]
+    return Setup(scenario, topo, gains, pos, eul, motion)
 
 
 def resolve_gains(spec: str, topo: topology.Topology, tau: float) -> Gains:
@@ -114,10 +130,12 @@ def resolve_gains(spec: str, topo: topology.Topology, tau: float) -> Gains:
     return parse_gains(spec)
 
 
-def initial_state(positions: np.ndarray, euler: np.ndarray) -> np.ndarray:
-    """(N, 12) hovering at rest at the given poses."""
+def initial_state(positions: np.ndarray, euler: np.ndarray, leader=None) -> np.ndarray:
+    """(N, 12) hovering at rest at the given poses (a virtual leader: its state at t = 0)."""
     s = np.zeros((positions.shape[0], 12))
     s[:, 0:3], s[:, 3:6] = positions, euler
+    if leader is not None:
+        s[0] = leader.state(0.0)
     return s
 
 
@@ -136,8 +154,27 @@ def make_plant(setup: Setup, plant: str | None = None):
     if plant == "mujoco":
         return MujocoPlant(fl, sc.fleet.torque_map)
     if plant == "reference":
-        return _ReferenceAdapter(initial_state(setup.positions, setup.euler), sc.physics_dt, sc.gravity, fl.mass, fl.inertia)
+        x0 = initial_state(setup.positions, setup.euler, setup.leader)
+        return _ReferenceAdapter(x0, sc.physics_dt, sc.gravity, fl.mass, fl.inertia)
     raise ConfigError(f"plant = {plant!r}: expected mujoco or reference")
+
+
+def make_network(sc: Scenario, topo: topology.Topology, x0: np.ndarray) -> Network:
+    """The scenario's delayed-message layer, seeded from the scenario's one RNG."""
+    nc = sc.network
+    return Network(
+        topo.receivers, topo.senders, topo.n_agents, nc.delay.build(), 1.0 / sc.control_rate, x0,
+        nc.initial_history, np.random.default_rng(sc.seed), loss=nc.loss.build(), semantics=nc.semantics,
+        message_period=None if nc.message_rate is None else 1.0 / nc.message_rate,
+    )
+
+
+def _feedforward(leader, ctrl: ConsensusController, t: float):
+    """A virtual leader's state and the input beyond its local law, ``r = u_L - l x_L`` (6.4.2)."""
+    if leader is None:
+        return None, None
+    s = leader.state(t)
+    return s, leader.chain_input(t) - ctrl.local_law(s)
 
 
 def _divergence(state: np.ndarray) -> str:
@@ -154,10 +191,10 @@ def run(scenario: Scenario, *, plant: str | None = None, gains: Gains | None = N
     sc, topo = setup.scenario, setup.topology
     wall0 = time.perf_counter()
     pl = make_plant(setup, plant)
-    rng = np.random.default_rng(sc.seed)
-    x0 = initial_state(setup.positions, setup.euler)
-    net = Network(topo.receivers, topo.senders, topo.n_agents, ConstantDelay(sc.network.delay.tau),
-                  1.0 / sc.control_rate, x0, sc.network.initial_history, rng)
+    x0 = initial_state(setup.positions, setup.euler, setup.leader)
+    if setup.leader is not None:
+        pl.set_agent_state(0, x0[0])
+    net = make_network(sc, topo, x0)
     ctrl = ConsensusController(
         ControllerConfig(setup.gains, sc.gravity, sc.fleet.torque_map, sc.fleet.derivative_source),
         topo.receivers, topo.senders, topo.weights, topo.n_agents,
@@ -168,23 +205,27 @@ def run(scenario: Scenario, *, plant: str | None = None, gains: Gains | None = N
     times = np.zeros(n_rec)
     states = np.zeros((n_rec, topo.n_agents, 12))
     inputs = np.zeros((n_rec, topo.n_agents, 4))
+    delays = np.zeros((n_rec, topo.n_channels))
     acts = np.zeros((n_rec, topo.n_agents, 4))
     status, status_time, reason, r = "completed", None, "", 0
     with Progress(sc.duration, f"{sc.name} ({pl.name})", " s", force=progress) as bar:
         try:
             for k in range(n_ticks + 1):
                 t = k * dt_ctrl
+                lead, ff = _feedforward(setup.leader, ctrl, t)
+                if lead is not None:
+                    pl.set_agent_state(0, lead)
                 s = pl.state()
                 reason = _divergence(s) or pl.problem()
                 if not reason:
                     net.publish(t, s)
                     d = net.deliver(t)
-                    cmd: Command = ctrl(s, d.stacked)
+                    cmd: Command = ctrl(s, d.stacked, ff)
                     a = pl.apply(cmd.u, s)
                 if k % rec_every == 0 or reason:
                     times[r], states[r] = t, s
                     if not reason:
-                        inputs[r], acts[r] = cmd.u, a
+                        inputs[r], acts[r], delays[r] = cmd.u, a, d.delays
                         if metrics.consensus_error(s) > MAX_CONSENSUS_ERROR:
                             reason = f"consensus error beyond {MAX_CONSENSUS_ERROR:g} m"
                     r += 1
@@ -200,12 +241,17 @@ def run(scenario: Scenario, *, plant: str | None = None, gains: Gains | None = N
     result = Result(
         times=times[keep], states=states[keep], inputs=inputs[keep], actuators=acts[keep],
         status=status, status_time=status_time, reason=reason, plant=pl.name, cutoff=sc.cutoff,
-        channels={"receivers": topo.receivers, "senders": topo.senders, "sent": net.sent},
+        channels=net.channel_report(),
+        extra={"delays": delays[keep]},
         meta={
             "scenario": sc.name,
             "topology": topo.name,
             "gains": setup.gains.as_dict(),
             "delay": sc.network.delay.tau,
+            "delay_model": sc.network.delay.model,
+            "semantics": sc.network.semantics,
+            "loss_model": sc.network.loss.model,
+            "leader_motion": sc.leader.motion,
             "seed": sc.seed,
             "wall_time": time.perf_counter() - wall0,
             "versions": {"mjquad": mjquad.__version__, "mujoco": mujoco.__version__, "numpy": np.__version__,
