@@ -19,7 +19,18 @@ def add_scenario_overrides(p: argparse.ArgumentParser) -> None:
     """Flags that change one field of the scenario (shared by run and demo)."""
     g = p.add_argument_group("scenario overrides")
     g.add_argument("--plant", choices=scenario_mod.PLANTS, help="mujoco (rigid bodies, default) or reference (thesis model 3.24)")
-    g.add_argument("--delay", type=float, metavar="S", help="actual constant delay [s]; the gains are not changed")
+    g.add_argument("--delay", "--tau", dest="delay", type=float, metavar="S",
+                   help="actual (nominal) delay tau [s]; the gains are not changed")
+    g.add_argument("--delay-model", choices=scenario_mod.DELAY_MODELS, help="per-channel delay model")
+    g.add_argument("--bound", type=float, metavar="S", help="time-varying part's bound d [s] (sine, random)")
+    g.add_argument("--delay-rate", type=float, metavar="HZ", help="redraw rate of the random delay [Hz]")
+    g.add_argument("--trace", metavar="CSV", help="delay trace file (time, delay rows) for --delay-model trace")
+    g.add_argument("--loss", type=float, metavar="P", help="message loss rate in [0, 1]; implies --semantics packet")
+    g.add_argument("--loss-model", choices=("bernoulli", "gilbert"), default=None,
+                   help="independent (bernoulli, default) or bursty Gilbert-Elliott loss at rate --loss")
+    g.add_argument("--burst", type=float, metavar="N", default=5.0, help="mean burst length of gilbert loss [messages]")
+    g.add_argument("--semantics", choices=("signal", "packet"), help="network semantics (see README)")
+    g.add_argument("--message-rate", type=float, metavar="HZ", help="packet rate [Hz]; must divide the control rate")
     g.add_argument("--gains", metavar="G", help="gain preset, 'designed' (Theorem 1 at the delay) or 'k2=a,b;k4=a,b,c,d'")
     g.add_argument("--topology", metavar="T", help="catalog name (a-k, ring:N) or adjacency file")
     g.add_argument("--duration", type=float, metavar="S", help="simulated time [s]")
@@ -40,10 +51,7 @@ def apply_overrides(sc: scenario_mod.Scenario, a: argparse.Namespace) -> scenari
     if changes.get("topology") and sc.initial.preset == "table-5.1" and changes["topology"] not in "abcdefghijk":
         changes["initial"] = scenario_mod.InitialConfig(preset="sphere-5.6")
     sc = dataclasses.replace(sc, **changes)
-    if a.delay is not None:
-        sc = sc.with_delay(a.delay)
-    if a.initial_history:
-        sc = dataclasses.replace(sc, network=dataclasses.replace(sc.network, initial_history=a.initial_history))
+    sc = dataclasses.replace(sc, network=_network_overrides(sc.network, a))
     fleet = {}
     if a.torque_map:
         fleet["torque_map"] = a.torque_map
@@ -54,6 +62,25 @@ def apply_overrides(sc: scenario_mod.Scenario, a: argparse.Namespace) -> scenari
     if fleet:
         sc = dataclasses.replace(sc, fleet=dataclasses.replace(sc.fleet, **fleet))
     return sc
+
+
+def _network_overrides(nc: scenario_mod.NetworkConfig, a: argparse.Namespace) -> scenario_mod.NetworkConfig:
+    delay = {k: v for k, v in (("model", a.delay_model), ("tau", a.delay), ("bound", a.bound), ("rate", a.delay_rate),
+                               ("trace", a.trace)) if v is not None}
+    changes = {}
+    if delay:
+        changes["delay"] = dataclasses.replace(nc.delay, **delay)
+    if a.loss is not None or a.loss_model is not None:
+        rate = 0.0 if a.loss is None else a.loss
+        if a.loss_model == "gilbert":
+            changes["loss"] = scenario_mod.LossConfig.bursty(rate, a.burst)
+        else:
+            changes["loss"] = scenario_mod.LossConfig(model="bernoulli", p=rate)
+        changes["semantics"] = "packet"
+    for key in ("semantics", "message_rate", "initial_history"):
+        if getattr(a, key) is not None:
+            changes[key] = getattr(a, key)
+    return dataclasses.replace(nc, **changes) if changes else nc
 
 
 def load_scenario(spec: str) -> scenario_mod.Scenario:
