@@ -121,6 +121,20 @@ def execute(sc, out: Path, force: bool, progress: bool) -> Result:
     return result
 
 
+def make_media(result: Result, out: Path, video: bool, plots: bool, progress: bool) -> list[Path]:
+    """The video (``out/video.mp4``) and figures (PNG in ``out``) of a saved run."""
+    made = []
+    if plots:
+        from mjquad import plots as plots_mod
+
+        made += plots_mod.plot_all(result, out)
+    if video:
+        from mjquad import render
+
+        made.append(render.render_video(result, out / "video.mp4", progress=progress))
+    return made
+
+
 def _exit_code(result: Result, strict: bool) -> int:
     if strict and (result.status != "completed" or result.metrics()["t_c"] is None):
         return EXIT_FAILED
@@ -131,8 +145,11 @@ def cmd_run(a: argparse.Namespace) -> int:
     sc = apply_overrides(load_scenario(a.scenario), a)
     out = Path(a.out) if a.out else Path("mjquad-out") / sc.name
     result = execute(sc, out, a.force, progress=not a.quiet)
+    made = make_media(result, out, a.video, a.plots, progress=not a.quiet)
     summary = json.loads((out / "summary.json").read_text())
     print(json.dumps(summary, indent=2)) if a.json else print_summary(summary, out)
+    for path in made if not a.json else ():
+        print(f"wrote        {path}")
     return _exit_code(result, a.strict)
 
 
@@ -142,8 +159,11 @@ def cmd_demo(a: argparse.Namespace) -> int:
     # The demo may replace its own earlier output, never anything else.
     force = a.force or (out.is_dir() and (out / "summary.json").is_file())
     result = execute(sc, out, force, progress=not a.quiet)
+    made = make_media(result, out, video=not a.no_video, plots=True, progress=not a.quiet)
     summary = json.loads((out / "summary.json").read_text())
     print_summary(summary, out)
+    for path in made:
+        print(f"wrote        {path}")
     return _exit_code(result, a.strict)
 
 
@@ -163,12 +183,14 @@ def register(sub) -> None:
     p.add_argument("--strict", action="store_true", help="exit 1 if the run diverged or never settled")
     p.add_argument("--json", action="store_true", help="print summary.json instead of the table")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
+    p.add_argument("--video", action="store_true", help="also render DIR/video.mp4 (EGL, off-screen)")
+    p.add_argument("--plots", action="store_true", help="also write the figures as PNG into DIR")
     add_scenario_overrides(p)
     p.set_defaults(func=cmd_run)
 
     d = sub.add_parser(
         "demo",
-        help="the main job: thesis-f on MuJoCo, metrics and result files",
+        help="the main job: thesis-f on MuJoCo; video, plots, summary.json, metrics",
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="example:\n  mjquad demo --out mjquad-out/demo",
     )
@@ -176,5 +198,6 @@ def register(sub) -> None:
     d.add_argument("--force", action="store_true", help="overwrite a non-empty --out that is not an earlier result")
     d.add_argument("--strict", action="store_true", help="exit 1 if the run diverged or never settled")
     d.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
+    d.add_argument("--no-video", action="store_true", help="skip the video (plots and metrics only)")
     add_scenario_overrides(d)
     d.set_defaults(func=cmd_demo)

@@ -18,7 +18,9 @@ class Progress:
         self.label = label
         self.unit = unit
         self.stream = stream or sys.stderr
-        self.enabled = force or getattr(self.stream, "isatty", lambda: False)()
+        self.tty = getattr(self.stream, "isatty", lambda: False)()
+        self.enabled = force or self.tty
+        self._next_decile = 0.1  # off a terminal (logs, CI): one line per 10 %
         self._t0 = time.perf_counter()
         self._last = 0.0
         self.done = 0.0
@@ -31,21 +33,25 @@ class Progress:
         if not self.enabled:
             return
         now = time.perf_counter()
-        if now - self._last < 0.2 and done < self.total:
-            return
-        self._last = now
         frac = min(max(done / self.total, 0.0), 1.0)
+        if self.tty and now - self._last < 0.2 and done < self.total:
+            return
+        if not self.tty and frac + 1e-12 < self._next_decile:
+            return
+        if not self.tty:
+            self._next_decile = (int(frac * 10 + 1e-9) + 1) / 10
+        self._last = now
         bar = "#" * int(frac * 30)
         elapsed = now - self._t0
         eta = elapsed * (1 - frac) / frac if frac > 0 else float("nan")
         self.stream.write(
-            f"\r{self.label} [{bar:<30}] {frac * 100:5.1f}%  {done:.6g}/{self.total:.6g}{self.unit}"
-            f"  {elapsed:5.1f}s elapsed, ~{eta:4.0f}s left "
+            ("\r" if self.tty else "") + f"{self.label} [{bar:<30}] {frac * 100:5.1f}%  {done:.6g}/{self.total:.6g}{self.unit}"
+            f"  {elapsed:5.1f}s elapsed, ~{eta:4.0f}s left " + ("" if self.tty else "\n")
         )
         self.stream.flush()
 
     def __exit__(self, *exc):
-        if self.enabled:
+        if self.enabled and self.tty:
             self.stream.write("\n")
             self.stream.flush()
         return False

@@ -340,7 +340,9 @@ PRESETS: dict[str, Scenario] = {
         network=NetworkConfig(DelayConfig(model="constant", tau=0.1)),
         initial=InitialConfig(preset="sphere-5.6"),
         leader=LeaderConfig(motion="helix"),
-        duration=120.0,
+        # Table 5.5's tau = 0.1 s gains are slow in x and y: the closed loop's slowest root is
+        # -0.0058 1/s (a 174 s time constant), so the followers need minutes to join the helix.
+        duration=600.0,
         cutoff=0.1,
     ),
     "thesis-ring6": Scenario(

@@ -1,0 +1,76 @@
+"""Speed of the closed loop (called by ``scripts/bench``): wall time per simulated second of
+``thesis-f`` and its ratio to bare ``mj_step`` of the same fleet, measured in the same run, plus
+where a control tick's time goes. Medians over repeats; plain dicts, seconds."""
+
+from __future__ import annotations
+
+import dataclasses
+import statistics
+import time
+
+import mujoco
+import numpy as np
+
+from mjquad import scenario, sim
+from mjquad.control import ConsensusController, ControllerConfig
+
+
+def _median(fn, repeats: int) -> float:
+    fn()  # warm-up
+    out = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        out.append(time.perf_counter() - t0)
+    return statistics.median(out)
+
+
+def _stage_times(sc: scenario.Scenario, ticks: int) -> dict:
+    """Median microseconds per control tick of each stage of the loop (instrumented copy)."""
+    setup = sim.resolve(sc)
+    topo = setup.topology
+    pl = sim.make_plant(setup)
+    x0 = sim.initial_state(setup.positions, setup.euler)
+    net = sim.make_network(sc, topo, x0)
+    ctrl = ConsensusController(ControllerConfig(setup.gains, sc.gravity), topo.receivers, topo.senders, topo.weights, topo.n_agents)
+    stages = {k: [] for k in ("state", "publish", "deliver", "control", "torque_map", "mj_step")}
+    clock = time.perf_counter
+    for k in range(ticks):
+        t = k / sc.control_rate
+        t0 = clock(); s = pl.state()
+        t1 = clock(); net.publish(t, s)
+        t2 = clock(); d = net.deliver(t)
+        t3 = clock(); cmd = ctrl(s, d.stacked)
+        t4 = clock(); pl.apply(cmd.u, s)
+        t5 = clock(); pl.step(sc.steps_per_control)
+        t6 = clock()
+        for key, a, b in zip(stages, (t0, t1, t2, t3, t4, t5), (t1, t2, t3, t4, t5, t6)):
+            stages[key].append(b - a)
+    return {k: 1e6 * statistics.median(v) for k, v in stages.items()}
+
+
+def bench(repeats: int = 3, sim_seconds: float = 10.0) -> dict:
+    """thesis-f for ``sim_seconds`` on MuJoCo and on the reference plant, against bare mj_step."""
+    sc = dataclasses.replace(scenario.preset("thesis-f"), duration=sim_seconds)
+    loop = _median(lambda: sim.run(sc), repeats) / sim_seconds
+    ref = _median(lambda: sim.run(sc, plant="reference"), repeats) / sim_seconds
+    plant = sim.make_plant(sim.resolve(sc))
+    steps = int(round(sim_seconds * sc.physics_rate))
+
+    def bare():
+        for _ in range(steps):
+            mujoco.mj_step(plant.model, plant.data)
+
+    bare_s = _median(bare, repeats) / sim_seconds
+    return {
+        "scenario": "thesis-f",
+        "sim_seconds": sim_seconds,
+        "mujoco_wall_per_sim_s": loop,
+        "reference_wall_per_sim_s": ref,
+        "bare_mj_step_wall_per_sim_s": bare_s,
+        "ratio_to_bare_mj_step": loop / bare_s,
+        "real_time_factor": 1.0 / loop,
+        "thesis_f_120s_wall_s": 120.0 * loop,
+        "goal_120s_wall_s": 2.4,
+        "per_tick_us": _stage_times(sc, 3000),
+    }
