@@ -1,0 +1,145 @@
+"""Off-screen replay (EGL on the CPU): frames, leader colour, motion, camera, errors, video files."""
+
+import dataclasses
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from mjquad import render  # before mujoco: chooses the GL backend
+
+from mjquad import names, scenario, sim  # noqa: E402
+from mjquad.errors import ConfigError  # noqa: E402
+
+pytestmark = pytest.mark.render
+
+SMALL = dict(width=192, height=108)
+
+
+@pytest.fixture(scope="module")
+def result():
+    return sim.run(dataclasses.replace(scenario.preset("thesis-f"), duration=3.0))
+
+
+@pytest.fixture(scope="module")
+def frames(result):
+    """Frames 0, 1 and the last of the 3 s run, 8x speed at 30 fps (12 frames); no text (its
+    legend is orange too)."""
+    with render.Replay(result, overlay=False, **SMALL) as rep:
+        return [rep.frame_at(k) for k in (0, 1, len(rep) - 1)], len(rep)
+
+
+def _orange(frame):
+    """Pixels close to the leader's orange (fleet.LEADER_RGBA = 0.95, 0.55, 0.10)."""
+    f = frame.astype(int)
+    r, g, b = f[..., 0], f[..., 1], f[..., 2]
+    return (r > 140) & (g > 0.4 * r) & (g < 0.75 * r) & (b < 0.5 * g)
+
+
+def test_frame_is_not_blank(frames):
+    f = frames[0][0]
+    assert f.shape == (108, 192, 3) and f.dtype == np.uint8
+    assert f.std() > 15  # a uniform (blank, all-sky, all-floor) frame has a tiny spread
+    assert len(np.unique(f.reshape(-1, 3), axis=0)) > 200
+
+
+def test_leader_colour_is_present_and_followers_are_not_orange(result, frames):
+    assert _orange(frames[0][0]).sum() >= 4
+    # Control: the same frame with the leader recoloured like a follower has no orange left.
+    with render.Replay(result, overlay=False, **SMALL) as rep:
+        rep.colors[0] = rep.colors[1]
+        rep.model.mat_rgba[rep.model.material(names.scoped(0, names.HULL_MATERIAL)).id] = rep.colors[1]
+        assert _orange(rep.frame_at(0)).sum() < _orange(frames[0][0]).sum() / 4
+
+
+def test_consecutive_frames_differ_while_the_fleet_moves(result, frames):
+    f0, f1 = frames[0][0].astype(int), frames[0][1].astype(int)
+    changed = np.abs(f1 - f0).max(axis=2) > 8
+    assert changed.sum() >= 20  # the vehicles, their halos and links moved by a few pixels
+    # Control: a fleet that does not move gives identical frames (no camera drift, no jitter).
+    still = dataclasses.replace(result, states=np.repeat(result.states[:1], len(result.times), axis=0))
+    with render.Replay(still, overlay=False, **SMALL) as rep:
+        assert np.array_equal(rep.frame_at(1), rep.frame_at(2))
+
+
+def test_tracking_camera_keeps_the_fleet_in_frame_without_jumps():
+    opts = render.RenderOptions(fps=30, smoothing=0.6)
+    t = np.arange(90)
+    pos = np.zeros((90, 2, 3))
+    pos[:, 1, 0] = np.where(t < 30, 10.0, 2.0)  # a follower teleports 8 m closer at frame 30
+    look, dist = render.camera_path(pos, opts, fovy_deg=45.0)
+    step = np.linalg.norm(np.diff(look, axis=0), axis=1)
+    assert step.max() < 0.1 * 8.0  # exponential smoothing: a small fraction of the jump per frame
+    assert abs(np.log(dist[31] / dist[29])) < 0.2
+    half = np.radians(45.0) / 2
+    for f in range(90):  # every vehicle inside the view cone at every frame
+        r = np.linalg.norm(pos[f] - look[f], axis=1).max()
+        assert r < dist[f] * np.sin(half)
+    assert dist[-1] < dist[0]  # it zooms in once the fleet has shrunk
+
+
+def test_bad_camera_name_gives_a_clear_error(result):
+    with pytest.raises(ConfigError) as exc:
+        render.Replay(result, camera="nope", **SMALL)
+    msg = str(exc.value)
+    assert "'nope'" in msg and "fleet" in msg and "workspace" in msg and "track" in msg and "\n" not in msg
+
+
+def test_cli_bad_camera_is_exit_2_one_line(tmp_path, result):
+    result.save(tmp_path / "r")
+    p = subprocess.run([sys.executable, "-m", "mjquad", "render", str(tmp_path / "r"), "--camera", "nope"],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2, p.stderr
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and "camera" in lines[0] and "workspace" in lines[0], p.stderr
+
+
+def test_backend_failure_names_cause_and_remedy(monkeypatch, result):
+    def broken(*a, **k):
+        raise RuntimeError("eglInitialize failed\nno device")
+
+    monkeypatch.setattr(render.mujoco, "Renderer", broken)
+    monkeypatch.setattr(render, "_active_backend", lambda: "egl")
+    monkeypatch.setenv("MUJOCO_GL", "egl")
+    with pytest.raises(render.RenderError) as exc:
+        render.Replay(result, **SMALL)
+    msg = str(exc.value)
+    assert "\n" not in msg and "eglInitialize failed" in msg
+    assert "libegl1" in msg and "libgl1-mesa-dri" in msg and "MUJOCO_GL=osmesa" in msg
+
+
+def test_video_reads_back_with_frame_count_size_and_fps(tmp_path, result):
+    import mediapy
+
+    out = render.render_video(result, tmp_path / "v.mp4", width=160, height=96, fps=10, speed=1.5)
+    expected = len(render.frame_times(result, render.RenderOptions(fps=10, speed=1.5)))
+    assert expected == 21  # 3 s at 1.5x and 10 fps: frames at 0, 0.15, ..., 3.0 s
+    video = mediapy.read_video(out)
+    assert video.shape == (expected, 96, 160, 3)
+    assert video.metadata.fps == pytest.approx(10)
+    assert video[0].std() > 10
+
+
+def test_still_at_time_via_cli(tmp_path, result):
+    import mediapy
+
+    result.save(tmp_path / "r")
+    png = tmp_path / "still.png"
+    p = subprocess.run([sys.executable, "-m", "mjquad", "render", str(tmp_path / "r"), "--frame", "1.5",
+                        "--width", "160", "--height", "90", "--camera", "workspace", "--out", str(png)],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    img = mediapy.read_image(png)
+    assert img.shape == (90, 160, 3) and img.std() > 10
+
+
+@pytest.mark.parametrize("bad", [dict(width=161), dict(fps=0), dict(speed=-1.0), dict(trail=-1.0), dict(height=8)])
+def test_bad_options_are_config_errors(bad):
+    with pytest.raises(ConfigError):
+        render.RenderOptions(**bad)
+
+
+def test_still_outside_the_run_is_an_error(tmp_path, result):
+    with pytest.raises(ConfigError, match="--frame"):
+        render.render_still(result, 99.0, tmp_path / "x.png", **SMALL)
