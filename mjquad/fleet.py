@@ -36,6 +36,7 @@ import numpy as np  # noqa: E402
 from dm_control import mjcf  # noqa: E402
 
 from mjquad import names
+from mjquad.rotation import euler_to_quat
 from mjquad.errors import ConfigError
 
 INTEGRATORS = ("RK4", "Euler", "implicit", "implicitfast")
@@ -110,18 +111,7 @@ class FleetSpec:
 
 def quat_from_euler_zyx(euler: np.ndarray) -> np.ndarray:
     """(..., 3) roll, pitch, yaw [rad] -> (..., 4) unit quaternion (w, x, y, z) of Rz Ry Rx."""
-    half = 0.5 * np.asarray(euler, dtype=float)
-    cr, cp, cy = np.cos(half[..., 0]), np.cos(half[..., 1]), np.cos(half[..., 2])
-    sr, sp, sy = np.sin(half[..., 0]), np.sin(half[..., 1]), np.sin(half[..., 2])
-    return np.stack(
-        [
-            cy * cp * cr + sy * sp * sr,
-            cy * cp * sr - sy * sp * cr,
-            cy * sp * cr + sy * cp * sr,
-            sy * cp * cr - cy * sp * sr,
-        ],
-        axis=-1,
-    )
+    return euler_to_quat(euler)
 
 
 def initial_qpos(spec: FleetSpec) -> np.ndarray:

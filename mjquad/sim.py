@@ -68,7 +68,7 @@ class MujocoPlant:
         if self._ctrl is not None:
             self._ctrl[:] = act
         else:
-            fleet_mod.apply_body_wrench(self.data, self.fleet, act[:, 0], act[:, 1:4], self.data.xmat[self.fleet.body_id])
+            fleet_mod.apply_body_wrench(self.data, self.fleet, act[:, 0], act[:, 1:4], self.data.xmat[self.fleet.body_rows])
         return act
 
     def step(self, n: int) -> None:
