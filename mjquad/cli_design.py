@@ -63,6 +63,10 @@ def register(sub) -> None:
     p.add_argument("--gains", required=True, metavar="G", help="preset name or 'k2=a,b;k4=a,b,c,d'")
     p.set_defaults(func=_margin)
 
+    from mjquad import scans  # the scan command lives beside its machinery
+
+    scans.register(sub, _parser)
+
 
 
 def _print(args, payload: dict, lines: list[str]) -> int:

@@ -53,6 +53,9 @@ from mjquad.gains import Gains, YAW_PD_THESIS
 from mjquad.topology import Topology
 
 SOLVER = "CLARABEL"  # pinned: every result is reproducible with this solver alone
+# Same input, same bits: no reuse of a previous solve's solver object (cvxpy's warm start updates it
+# in place, which made the answer depend on the history), one thread (no parallel reductions).
+SOLVER_OPTIONS = {"max_threads": 1}
 STRICTNESS_MARGIN = 1e-6  # see the module docstring for why
 TAU_RESOLUTION = 1e-3  # s: bisection grid of tau_max
 POLES_Z = (0.0, -1.0)  # local poles of the z chain (5.1): l2 = [0, -1]
@@ -321,7 +324,7 @@ def _solve(lmi: _Lmi, num: dict) -> SolveResult:
     try:
         with warnings.catch_warnings():  # an inaccurate status is reported in the result instead
             warnings.simplefilter("ignore", UserWarning)
-            lmi.problem.solve(solver=SOLVER)
+            lmi.problem.solve(solver=SOLVER, warm_start=False, **SOLVER_OPTIONS)
     except cp.SolverError:
         return SolveResult(False, "solver_error", "solver error (counted as infeasible)", math.nan, None)
     status = str(lmi.problem.status)

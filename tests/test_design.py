@@ -211,3 +211,54 @@ def test_cli_bad_input_one_line_exit_2(capsys, tmp_path, argv_fn, needle):
     code, _, err = _cli(capsys, *argv_fn(tmp_path))
     assert code == 2
     assert len(err.strip().splitlines()) == 1 and needle in err
+
+
+def test_theta_scan_small_grid(tmp_path):
+    from mjquad import scans
+
+    top = topology.case("e")
+    scan = scans.theta_scan(top, values=(0.8, 1.0), pairs=((0, 1),), workers=2)
+    assert scan.tau_max.shape == (1, 2, 2)
+    ref = design.tau_max(top)
+    assert scan.tau_max[0, 1, 1] == ref.tau_max  # theta = 1: the plain tau_max, bit for bit
+    npz, png = scan.save(tmp_path)
+    data = np.load(npz)
+    assert np.array_equal(data["values"], [0.8, 1.0]) and png.stat().st_size > 0
+
+
+def test_gamma_s_scan_and_largest_s(tmp_path):
+    from mjquad import scans
+
+    top = topology.case("e")
+    scan = scans.gamma_s_scan(top, 0.1, gammas=(0.01, 1.0), ss=(0.0, 0.2, 1.0), workers=1)
+    assert scan.feasible[0, 0] and not scan.feasible_xy[1, 2]
+    npz, png = scan.save(tmp_path)
+    assert set(np.load(npz).files) >= {"gammas", "ss", "feasible_z", "feasible_xy"}
+    s_xy = scans.largest_s(top, design.XY, 0.1, 0.01)
+    assert design.problem(top, design.XY, theorem=2, gamma=0.01, s=s_xy).solve(0.1).feasible
+    assert not design.problem(top, design.XY, theorem=2, gamma=0.01, s=s_xy + 2 * scans.S_RESOLUTION).solve(0.1).feasible
+
+
+def test_theorem2_design_has_margin_above_tau():
+    top = topology.case("e")
+    g = design.design_gains(top, 0.1, theorem=2, gamma=0.01, s=0.18)
+    assert g.provenance["theorem"] == 2 and g.provenance["gamma"] == 0.01 and g.provenance["s"] == 0.18
+    assert margin.delay_margin(top, g).margin >= 0.1
+
+
+def test_cli_scan_and_margin(capsys, tmp_path):
+    import json
+
+    code, out, _ = _cli(capsys, "margin", "--topology", "e", "--gains", "thesis-e-0.5", "--json")
+    d = json.loads(out)
+    assert code == 0 and d["margin"] == min(d["margin_z"], d["margin_xy"]) and d["omega_z"] > 0
+    code, out, _ = _cli(capsys, "scan", "gamma-s", "--topology", "e", "--out", str(tmp_path),
+                        "--gammas", "0.01", "--ss", "0,0.1", "--workers", "1")
+    assert code == 0 and (tmp_path / "gamma_s_scan.npz").exists()
+
+
+def test_every_command_help_has_example(capsys):
+    for cmd in ("taumax", "design", "margin", "scan"):
+        with pytest.raises(SystemExit):
+            main([cmd, "--help"])
+        assert "example:" in capsys.readouterr().out
