@@ -75,7 +75,8 @@ class RenderOptions:
         links: draw the communication links.
         overlay: draw the time / consensus error / delay text.
         halo_px: minimum on-screen diameter of each vehicle's halo [px].
-        smoothing: time constant of the tracking camera [s of video].
+        smoothing: time constant of the tracking camera [s of video]; longer is calmer but lags
+            more (a lagging look-at widens the view, so the fleet looks smaller).
         min_radius: smallest bounding-sphere radius the tracking camera zooms to [m], so a
             converged fleet (all vehicles on one point) is still framed with its surroundings.
         azimuth, elevation: tracking camera direction [deg] (MuJoCo's free-camera convention).
@@ -92,7 +93,7 @@ class RenderOptions:
     links: bool = True
     overlay: bool = True
     halo_px: float = 14.0
-    smoothing: float = 0.6
+    smoothing: float = 0.35
     min_radius: float = 0.8
     azimuth: float = -130.0
     elevation: float = -22.0
@@ -320,6 +321,9 @@ class Replay:
         # The off-screen buffer must hold the frame; the scene asks for 1920x1080 only.
         self.model.vis.global_.offwidth = max(self.model.vis.global_.offwidth, o.width)
         self.model.vis.global_.offheight = max(self.model.vis.global_.offheight, o.height)
+        # The spot light's shadow map puts a dark box near the horizon when the camera is close
+        # (seen at t = 120 s of thesis-f); the sun's shadow below each vehicle is the depth cue kept.
+        self.model.light_castshadow[self.model.light_type != mujoco.mjtLightType.mjLIGHT_DIRECTIONAL] = 0
         self.data = mujoco.MjData(self.model)
         self.times = frame_times(r, o)
         self.index = _sample_index(r.times, self.times, self._n)
@@ -429,10 +433,10 @@ class Replay:
         if o.trail > 0:
             self._trails(scn, i, mpp)
         # A halo where the vehicle itself is too small to see; it fades out as the vehicle grows
-        # on screen (full below half the halo size, gone at the halo size) so it never hides it.
+        # on screen (full up to the halo size, gone at twice that) so it never hides the vehicle.
         radius = np.maximum(VEHICLE_RADIUS, 0.5 * o.halo_px * mpp)
         vehicle_px = 2 * VEHICLE_RADIUS / mpp
-        fade = np.clip((o.halo_px - vehicle_px) / (0.5 * o.halo_px), 0.0, 1.0)
+        fade = np.clip(2.0 - vehicle_px / o.halo_px, 0.0, 1.0)
         for a in np.nonzero(fade > 0)[0]:
             rgba = np.array(self.colors[a])
             rgba[3] = (0.75 if a == 0 else 0.45) * fade[a]  # the leader's more opaque: it reads as orange
