@@ -58,6 +58,7 @@ SOLVER = "CLARABEL"  # pinned: every result is reproducible with this solver alo
 SOLVER_OPTIONS = {"max_threads": 1}
 STRICTNESS_MARGIN = 1e-6  # see the module docstring for why
 TAU_RESOLUTION = 1e-3  # s: bisection grid of tau_max
+_PER_S = 1000  # grid points per second; ms / 1000 is the correctly rounded float, ms * 1e-3 is not
 POLES_Z = (0.0, -1.0)  # local poles of the z chain (5.1): l2 = [0, -1]
 POLES_XY = (0.0, -1.0, -2.0, -3.0)  # local poles of the x, y chains: l4 = [0, -6, -11, -6]
 THETA_DEFAULT = (1.0, 1.0, 1.0, 1.0, 1.0)
@@ -482,15 +483,14 @@ def _search_ms(feasible: Callable[[int], tuple[bool, str]], guess_ms: int | None
 
 def subsystem_tau_max(prob: Problem, guess: float | None = None) -> SubsystemTauMax:
     """tau_max [s] of one subsystem's LMI to 1 ms (``guess`` [s] only speeds the search up)."""
-    guess_ms = None if guess is None or guess <= 0 else int(round(guess / TAU_RESOLUTION))
+    guess_ms = None if guess is None or guess <= 0 else int(round(guess * _PER_S))
 
     def feasible(ms: int) -> tuple[bool, str]:
-        r = prob.solve(ms * TAU_RESOLUTION)
+        r = prob.solve(ms / _PER_S)
         return r.feasible, r.reason
 
     lo, hi, why, calls = _search_ms(feasible, guess_ms)
-    res = TAU_RESOLUTION
-    return SubsystemTauMax(prob.subsystem.name, lo * res, None if hi is None else hi * res, why, calls)
+    return SubsystemTauMax(prob.subsystem.name, lo / _PER_S, None if hi is None else hi / _PER_S, why, calls)
 
 
 @dataclasses.dataclass(frozen=True)
