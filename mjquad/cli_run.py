@@ -1,18 +1,29 @@
-"""``mjquad run`` and ``mjquad demo``: simulate a scenario and write its result directory."""
+"""``mjquad run`` and ``mjquad demo``: simulate a scenario and write its result directory.
+
+The result directory holds ``summary.json`` (schema ``mjquad.result/1``: status, metrics, seed,
+versions, wall time), ``trajectory.npz`` and ``scenario.toml``, the fully resolved scenario:
+``mjquad run DIR/scenario.toml`` reproduces the run bit for bit. Exit codes: 0 ran; 1 ran but
+diverged or never settled (``--strict`` only); 2 bad input (nothing written); 130 interrupted
+(Ctrl-C; the partial result is saved with status ``interrupted``).
+"""
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
+import datetime
 import json
 import sys
+import tempfile
 from pathlib import Path
 
 from mjquad import scenario as scenario_mod
 from mjquad.errors import ConfigError
 from mjquad.result import Result, check_output_dir
+from mjquad.topology import CATALOG_CASES
 
-EXIT_OK, EXIT_FAILED = 0, 1
+EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
 
 
 def add_scenario_overrides(p: argparse.ArgumentParser) -> None:
@@ -48,7 +59,7 @@ def add_scenario_overrides(p: argparse.ArgumentParser) -> None:
 def apply_overrides(sc: scenario_mod.Scenario, a: argparse.Namespace) -> scenario_mod.Scenario:
     changes = {k: getattr(a, k) for k in ("plant", "gains", "topology", "duration", "physics_rate", "control_rate",
                                           "record_rate", "cutoff", "seed") if getattr(a, k, None) is not None}
-    if changes.get("topology") and sc.initial.preset == "table-5.1" and changes["topology"] not in "abcdefghijk":
+    if changes.get("topology") and sc.initial.preset == "table-5.1" and changes["topology"] not in CATALOG_CASES:
         changes["initial"] = scenario_mod.InitialConfig(preset="sphere-5.6")
     sc = dataclasses.replace(sc, **changes)
     sc = dataclasses.replace(sc, network=_network_overrides(sc.network, a))
@@ -99,24 +110,46 @@ def print_summary(summary: dict, out: Path, stream=sys.stdout) -> None:
     tc = summary.get("t_c")
     lines = [
         f"scenario     {summary.get('scenario')}  (plant {summary.get('plant')}, topology {summary.get('topology')}, delay {summary.get('delay')} s)",
-        f"status       {summary['status']}" + (f" at t = {summary['status_time']:.3f} s: {summary['reason']}" if summary["status"] != "completed" else ""),
+        f"status       {summary['status']}" + (f" at t = {summary['status_time']:.3f} s" + (f": {summary['reason']}" if summary.get("reason") else "")
+           if summary["status"] != "completed" else ""),
         f"t_c          {'never settles' if tc is None else f'{tc:.2f} s'}  (cutoff {summary['cutoff']} m)",
         f"l2-norm      {summary['l2_norm']:.4f} m s^0.5" if summary.get("l2_norm") is not None else "l2-norm      n/a",
         f"final error  {summary['final_error']:.4g} m" if summary.get("final_error") is not None else "final error  n/a",
         f"max tilt     {summary['max_tilt_deg']:.2f} deg" if summary.get("max_tilt_deg") is not None else "max tilt     n/a",
         f"sim time     {summary['sim_time']:.2f} s in {summary['wall_time']:.2f} s wall",
-        f"result       {out}/summary.json, {out}/trajectory.npz",
+        f"result       {out}/summary.json, {out}/trajectory.npz, {out}/scenario.toml",
     ]
     print("\n".join(lines), file=stream)
 
 
+@contextlib.contextmanager
+def _runnable(sc: scenario_mod.Scenario):
+    """``sc`` as :func:`mjquad.sim.run` takes it: an inline graph goes through a temporary
+    adjacency file (sim resolves topologies from strings); the adjacency is written exactly."""
+    if not isinstance(sc.topology, scenario_mod.GraphConfig):
+        yield sc
+        return
+    with tempfile.TemporaryDirectory(prefix="mjquad-graph-") as tmp:
+        path = Path(tmp) / f"{sc.topology.name}.txt"
+        path.write_text("\n".join(" ".join(repr(float(x)) for x in row) for row in sc.topology.adjacency) + "\n")
+        yield dataclasses.replace(sc, topology=str(path))
+
+
 def execute(sc, out: Path, force: bool, progress: bool) -> Result:
-    """Run ``sc`` and save it to ``out`` (checked before the run, so bad --out loses nothing)."""
+    """Run ``sc`` and save it to ``out`` (checked before the run, so bad input writes nothing).
+
+    An interrupted run (Ctrl-C) is saved too, with status ``interrupted``.
+    """
     from mjquad import sim  # mujoco import only once arguments are valid
 
     check_output_dir(out, force)
-    setup = sim.resolve(sc)  # raises on bad topology / gains before any output exists
-    result = sim.run(sc, gains=setup.gains, progress=progress)
+    topo = scenario_mod.build_topology(sc.topology)
+    gains = scenario_mod.build_gains(sc, topo)  # a designed gain solves its LMI here, before any output
+    started = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+    with _runnable(sc) as runnable:
+        result = sim.run(runnable, gains=gains, progress=progress)
+    result.meta.update(topology=topo.name, started=started, scenario_file="scenario.toml",
+                       _files={"scenario.toml": scenario_mod.to_toml(sc, gains)})
     result.save(out, force=force)
     return result
 
@@ -136,6 +169,8 @@ def make_media(result: Result, out: Path, video: bool, plots: bool, progress: bo
 
 
 def _exit_code(result: Result, strict: bool) -> int:
+    if result.status == "interrupted":
+        return EXIT_INTERRUPTED
     if strict and (result.status != "completed" or result.metrics()["t_c"] is None):
         return EXIT_FAILED
     return EXIT_OK
@@ -145,7 +180,8 @@ def cmd_run(a: argparse.Namespace) -> int:
     sc = apply_overrides(load_scenario(a.scenario), a)
     out = Path(a.out) if a.out else Path("mjquad-out") / sc.name
     result = execute(sc, out, a.force, progress=not a.quiet)
-    made = make_media(result, out, a.video, a.plots, progress=not a.quiet)
+    done = result.status != "interrupted"
+    made = make_media(result, out, a.video and done, a.plots and done, progress=not a.quiet)
     summary = json.loads((out / "summary.json").read_text())
     print(json.dumps(summary, indent=2)) if a.json else print_summary(summary, out)
     for path in made if not a.json else ():
@@ -159,7 +195,8 @@ def cmd_demo(a: argparse.Namespace) -> int:
     # The demo may replace its own earlier output, never anything else.
     force = a.force or (out.is_dir() and (out / "summary.json").is_file())
     result = execute(sc, out, force, progress=not a.quiet)
-    made = make_media(result, out, video=not a.no_video, plots=True, progress=not a.quiet)
+    done = result.status != "interrupted"
+    made = make_media(result, out, video=done and not a.no_video, plots=done, progress=not a.quiet)
     summary = json.loads((out / "summary.json").read_text())
     print_summary(summary, out)
     for path in made:
@@ -174,8 +211,11 @@ def register(sub) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="examples:\n  mjquad run thesis-f --out runs/f\n  mjquad run thesis-f --plant reference --out runs/f-ref\n"
         "  mjquad run thesis-f --delay 1.2 --out runs/f-1.2\n"
+        "  mjquad scenario show thesis-f > my.toml && mjquad run my.toml --out runs/my\n"
+        "  mjquad run runs/f/scenario.toml --out runs/f-again     # the same run, bit for bit\n"
         "exit codes: 0 ran (also when it diverged: see status in summary.json), 1 diverged or\n"
-        "did not settle with --strict, 2 bad input.",
+        "did not settle with --strict, 2 bad input (nothing written), 130 interrupted (Ctrl-C:\n"
+        "the partial result is saved with status 'interrupted').",
     )
     p.add_argument("scenario", help=f"a preset ({', '.join(scenario_mod.PRESETS)}) or a scenario .toml file")
     p.add_argument("--out", "-o", metavar="DIR", help="result directory (default mjquad-out/<scenario>)")
