@@ -1,8 +1,13 @@
-"""Independent work on a local process pool, in order, with a progress line."""
+"""Independent work on a local process pool, in order, with a progress line.
+
+Workers are spawned, not forked: a forked child inherits the parent's solver and OpenGL state
+(Clarabel was seen to deadlock in a child after the parent had solved).
+"""
 
 from __future__ import annotations
 
 import concurrent.futures as cf
+import multiprocessing as mp
 import os
 from typing import Callable, Sequence
 
@@ -19,7 +24,7 @@ def pool_map(fn: Callable, points: Sequence, workers: int | None = None, label: 
                 out[i] = fn(p)
                 bar.update(i + 1)
             return out
-        with cf.ProcessPoolExecutor(workers) as pool:
+        with cf.ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
             futures = {pool.submit(fn, p): i for i, p in enumerate(points)}
             for done, fut in enumerate(cf.as_completed(futures), 1):
                 out[futures[fut]] = fut.result()

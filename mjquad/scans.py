@@ -7,45 +7,21 @@ workers. Each scan saves ``<name>.npz`` (the arrays with their axes) and ``<name
 
 from __future__ import annotations
 
-import concurrent.futures as cf
 import dataclasses
 import itertools
-import multiprocessing
-import os
 from pathlib import Path
-from typing import Callable, Sequence
 
 import numpy as np
 
 from mjquad import design
 from mjquad.errors import ConfigError, require_nonnegative, require_positive
-from mjquad.progress import Progress
+from mjquad.parallel import pool_map
 from mjquad.topology import Topology
 
 THETA_FREE = (0, 1, 3, 4)  # theta_1, theta_2, theta_4, theta_5 (theta_3 = 1 fixes the scale)
 THETA_PAIRS: tuple[tuple[int, int], ...] = tuple(itertools.combinations(THETA_FREE, 2))  # six pairs
 THETA_VALUES = tuple(np.round(np.linspace(0.5, 1.5, 11), 10))  # 0.5, 0.6, ..., 1.5
 S_RESOLUTION = 1e-3  # of largest_s
-
-
-def _pool_map(fn: Callable, points: Sequence, workers: int | None, label: str, progress: bool) -> list:
-    """``[fn(p) for p in points]`` on a process pool, in order, with a progress line."""
-    workers = max(1, min(workers or os.cpu_count() or 1, len(points)))
-    out: list = [None] * len(points)
-    with Progress(len(points), label, " points", force=progress) as bar:
-        if workers == 1:
-            for i, p in enumerate(points):
-                out[i] = fn(p)
-                bar.update(i + 1)
-            return out
-        # spawn, not fork: a forked child inherits Clarabel's linear-algebra thread pool mid-state
-        # and can deadlock in its first solve.
-        with cf.ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-            futures = {pool.submit(fn, p): i for i, p in enumerate(points)}
-            for done, fut in enumerate(cf.as_completed(futures), 1):
-                out[futures[fut]] = fut.result()
-                bar.update(done)
-    return out
 
 
 # --------------------------------------------------------------------------- theta pairs
@@ -91,7 +67,7 @@ def theta_scan(topology: Topology, values=THETA_VALUES, pairs=THETA_PAIRS, worke
             th = [1.0] * 5
             th[a], th[b] = float(va), float(vb)
             points.append((topology, tuple(th)))
-    res = np.array(_pool_map(_theta_point, points, workers, "theta scan", progress)).reshape(len(pairs), len(vals), len(vals), 2)
+    res = np.array(pool_map(_theta_point, points, workers, "theta scan", progress)).reshape(len(pairs), len(vals), len(vals), 2)
     return ThetaScan(topology.name, np.array(pairs), vals, res.min(axis=-1), res[..., 0], res[..., 1])
 
 
@@ -162,7 +138,7 @@ def gamma_s_scan(topology: Topology, tau: float, gammas, ss, workers: int | None
     g = np.asarray([require_positive("gamma", x) for x in gammas])
     s = np.asarray([require_nonnegative("s", x) for x in ss])
     points = [(topology, tau, float(gi), float(sj)) for gi in g for sj in s]
-    res = np.array(_pool_map(_gamma_s_point, points, workers, "gamma-s scan", progress), dtype=bool)
+    res = np.array(pool_map(_gamma_s_point, points, workers, "gamma-s scan", progress), dtype=bool)
     res = res.reshape(len(g), len(s), 2)
     return GammaSScan(topology.name, tau, g, s, res[..., 0], res[..., 1])
 

@@ -169,6 +169,14 @@ def make_network(sc: Scenario, topo: topology.Topology, x0: np.ndarray) -> Netwo
     )
 
 
+def _overdue_age(sc: Scenario, net: Network) -> float:
+    """Age [s] beyond which a channel's newest message is overdue, i.e. packets are being lost:
+    the largest delay plus one message period (and a tick of slack)."""
+    if net.semantics != "packet":
+        return np.inf
+    return net.delay.max_delay + net.message_period + 1.5 / sc.control_rate
+
+
 def _feedforward(leader, ctrl: ConsensusController, t: float):
     """A virtual leader's state and the input beyond its local law, ``r = u_L - l x_L`` (6.4.2)."""
     if leader is None:
@@ -206,6 +214,8 @@ def run(scenario: Scenario, *, plant: str | None = None, gains: Gains | None = N
     states = np.zeros((n_rec, topo.n_agents, 12))
     inputs = np.zeros((n_rec, topo.n_agents, 4))
     delays = np.zeros((n_rec, topo.n_channels))
+    lost = np.zeros((n_rec, topo.n_channels), dtype=bool)
+    overdue = _overdue_age(sc, net)
     acts = np.zeros((n_rec, topo.n_agents, 4))
     status, status_time, reason, r = "completed", None, "", 0
     with Progress(sc.duration, f"{sc.name} ({pl.name})", " s", force=progress) as bar:
@@ -226,6 +236,7 @@ def run(scenario: Scenario, *, plant: str | None = None, gains: Gains | None = N
                     times[r], states[r] = t, s
                     if not reason:
                         inputs[r], acts[r], delays[r] = cmd.u, a, d.delays
+                        lost[r] = d.delays > overdue
                         if metrics.consensus_error(s) > MAX_CONSENSUS_ERROR:
                             reason = f"consensus error beyond {MAX_CONSENSUS_ERROR:g} m"
                     r += 1
@@ -242,7 +253,7 @@ def run(scenario: Scenario, *, plant: str | None = None, gains: Gains | None = N
         times=times[keep], states=states[keep], inputs=inputs[keep], actuators=acts[keep],
         status=status, status_time=status_time, reason=reason, plant=pl.name, cutoff=sc.cutoff,
         channels=net.channel_report(),
-        extra={"delays": delays[keep]},
+        extra={"delays": delays[keep], "lost": lost[keep]},
         meta={
             "scenario": sc.name,
             "topology": topo.name,

@@ -175,3 +175,20 @@ def test_signal_reads_follow_time_varying_delay():
         t = k * DT
         expected = (t - (0.1 + 0.01 * np.sin(2 * np.pi * 2.0 * t))) / DT  # linear interpolation of k
         assert out[k].neighbours[0, 0] == pytest.approx(expected, abs=1e-9)
+
+
+def test_sim_records_overdue_channels_under_loss():
+    import dataclasses
+
+    from mjquad import scenario, sim
+
+    base = scenario.preset("thesis-f")
+    net = dataclasses.replace(base.network, semantics="packet", loss=scenario.LossConfig(model="bernoulli", p=0.5))
+    r = sim.run(dataclasses.replace(base, network=net, duration=3.0))
+    lost = r.extra["lost"]
+    assert lost.shape == r.extra["delays"].shape and lost.dtype == bool
+    # at p = 0.5 a channel misses two messages in a row a quarter of the time
+    assert 0.1 < lost[50:].mean() < 0.4
+    assert np.all(r.channels["dropped"] > 0)
+    clean = sim.run(dataclasses.replace(base, duration=3.0))
+    assert not clean.extra["lost"].any()
