@@ -63,3 +63,16 @@ def require_probability(name: str, value: Any) -> float:
     if not 0.0 <= x <= 1.0:
         raise ConfigError(f"{name} = {value!r}: expected a probability in [0, 1]")
     return x
+
+
+def read_user_text(path, what: str) -> str:
+    """The UTF-8 text of a user's file; ConfigError naming ``what`` and the path otherwise."""
+    try:
+        with open(path, encoding="utf-8") as f:
+            return f.read()
+    except FileNotFoundError:
+        raise ConfigError(f"{what} {str(path)!r}: file not found") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"{what} {str(path)!r}: not UTF-8 text") from None
+    except OSError as exc:
+        raise ConfigError(f"{what} {str(path)!r}: cannot be read ({exc.strerror})") from None

@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from mjquad.errors import ConfigError, require_nonnegative, require_positive, require_probability
+from mjquad.errors import ConfigError, read_user_text, require_nonnegative, require_positive, require_probability
 
 INITIAL_HISTORIES = ("hold", "zero")
 
@@ -195,7 +195,7 @@ class TraceDelay(DelayModel):
     @classmethod
     def from_csv(cls, path: str, spread: float = 0.0, tau: float | None = None) -> "TraceDelay":
         """Read ``time, delay`` rows (a header line and ``#`` comments are allowed)."""
-        text = _read_text(path, "network.delay.trace")
+        text = read_user_text(path, "network.delay.trace")
         rows = []
         for lineno, line in enumerate(text.splitlines(), 1):
             line = line.split("#", 1)[0].strip()
@@ -223,18 +223,6 @@ def _is_number(text: str) -> bool:
         return True
     except ValueError:
         return False
-
-
-def _read_text(path: str, key: str) -> str:
-    try:
-        with open(path, encoding="utf-8") as f:
-            return f.read()
-    except FileNotFoundError:
-        raise ConfigError(f"{key} {str(path)!r}: file not found") from None
-    except UnicodeDecodeError:
-        raise ConfigError(f"{key} {str(path)!r}: not UTF-8 text") from None
-    except OSError as exc:
-        raise ConfigError(f"{key} {str(path)!r}: cannot be read ({exc.strerror})") from None
 
 
 def _check_bounded(tau: float, bound: float) -> None:

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mjquad.errors import ConfigError, TopologyError
+from mjquad.errors import ConfigError, TopologyError, read_user_text
 
 # Cases a-k, agents numbered as in the thesis (1 = leader): (undirected follower links, leader's
 # receivers). Reconstructed from Tables 5.2-5.4 in THESIS.md.
@@ -200,14 +200,7 @@ def load_adjacency_file(path: str | Path) -> Topology:
     Row i lists what agent i receives; the leader's row comes first. ``#`` starts a comment.
     """
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(f"topology file {str(p)!r}: not found") from None
-    except UnicodeDecodeError:
-        raise ConfigError(f"topology file {str(p)!r}: not UTF-8 text") from None
-    except OSError as exc:
-        raise ConfigError(f"topology file {str(p)!r}: cannot be read ({exc.strerror})") from None
+    text = read_user_text(p, "topology file")
     rows = []
     for lineno, line in enumerate(text.splitlines(), 1):
         line = line.split("#", 1)[0].replace(",", " ").strip()
