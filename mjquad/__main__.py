@@ -2,4 +2,5 @@
 
 from mjquad.cli import main
 
-raise SystemExit(main())
+if __name__ == "__main__":  # spawned pool workers import this module: they must not run the CLI
+    raise SystemExit(main())
