@@ -106,7 +106,7 @@ def load_scenario(spec: str) -> scenario_mod.Scenario:
     raise ConfigError(f"scenario {spec!r}: unknown preset; expected one of {', '.join(scenario_mod.PRESETS)} or a .toml file")
 
 
-def print_summary(summary: dict, out: Path, stream=sys.stdout) -> None:
+def print_summary(summary: dict, out: Path, stream=None) -> None:
     tc = summary.get("t_c")
     lines = [
         f"scenario     {summary.get('scenario')}  (plant {summary.get('plant')}, topology {summary.get('topology')}, delay {summary.get('delay')} s)",
@@ -119,7 +119,7 @@ def print_summary(summary: dict, out: Path, stream=sys.stdout) -> None:
         f"sim time     {summary['sim_time']:.2f} s in {summary['wall_time']:.2f} s wall",
         f"result       {out}/summary.json, {out}/trajectory.npz, {out}/scenario.toml",
     ]
-    print("\n".join(lines), file=stream)
+    print("\n".join(lines), file=stream or sys.stdout)
 
 
 @contextlib.contextmanager
