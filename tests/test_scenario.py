@@ -149,3 +149,8 @@ def test_every_command_help_shows_an_example(command, capsys):
     assert exc.value.code == 0
     text = capsys.readouterr().out
     assert "example" in text and f"mjquad {command}" in text.split("example", 1)[1], text
+
+
+def test_example_file_is_valid():
+    sc = S.load_toml(os.path.join(os.path.dirname(__file__), "..", "scripts", "scenario-example.toml"))
+    assert isinstance(sc.topology, S.GraphConfig) and sc.gains.designed and sc.initial.positions[1] == (10.0, 0.0, 10.0)
