@@ -49,6 +49,27 @@ def _stage_times(sc: scenario.Scenario, ticks: int) -> dict:
     return {k: 1e6 * statistics.median(v) for k, v in stages.items()}
 
 
+def _batched_control_us(sc: scenario.Scenario, batches=(1, 16, 64), ticks: int = 2000) -> dict:
+    """Median microseconds of one controller evaluation for B fleets at once, and per fleet:
+    the law is vectorised over a leading batch axis, so its Python overhead is paid once."""
+    setup = sim.resolve(sc)
+    topo = setup.topology
+    ctrl = ConsensusController(ControllerConfig(setup.gains, sc.gravity), topo.receivers, topo.senders, topo.weights, topo.n_agents)
+    rng = np.random.default_rng(0)
+    out = {}
+    for b in batches:
+        s = rng.normal(scale=0.1, size=(b, topo.n_agents, 12))
+        stacked = rng.normal(scale=0.1, size=(b, topo.n_agents + topo.n_channels, 12))
+        times = []
+        for _ in range(ticks):
+            t0 = time.perf_counter()
+            ctrl(s, stacked)
+            times.append(time.perf_counter() - t0)
+        med = 1e6 * statistics.median(times)
+        out[b] = {"per_call_us": med, "per_fleet_us": med / b}
+    return out
+
+
 def bench(repeats: int = 3, sim_seconds: float = 10.0) -> dict:
     """thesis-f for ``sim_seconds`` on MuJoCo and on the reference plant, against bare mj_step."""
     sc = dataclasses.replace(scenario.preset("thesis-f"), duration=sim_seconds)
@@ -73,4 +94,5 @@ def bench(repeats: int = 3, sim_seconds: float = 10.0) -> dict:
         "thesis_f_120s_wall_s": 120.0 * loop,
         "goal_120s_wall_s": 2.4,
         "per_tick_us": _stage_times(sc, 3000),
+        "batched_control": _batched_control_us(sc),
     }
