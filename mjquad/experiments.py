@@ -46,9 +46,11 @@ def _tv(base: Scenario, **delay) -> Scenario:
     return dataclasses.replace(base, network=dataclasses.replace(base.network, delay=d))
 
 
-def nominal_delay_sweep(taus, plant="mujoco", duration=100.0, **kw) -> list[dict]:
-    """6.2.1: Theorem 2 gains (tau = 0.1, d = 0.01) under sinusoidal delays with nominal ``taus``."""
+def nominal_delay_sweep(taus, plant="mujoco", duration=100.0, initial_history="hold", **kw) -> list[dict]:
+    """6.2.1: Theorem 2 gains (tau = 0.1, d = 0.01) under sinusoidal delays with nominal ``taus``.
+    ``initial_history="zero"`` is Simulink's Transport Delay before t = tau."""
     base = dataclasses.replace(sc_mod.preset("thesis-tv-sine"), plant=plant, duration=duration)
+    base = dataclasses.replace(base, network=dataclasses.replace(base.network, initial_history=initial_history))
     rows = run_all([_tv(base, tau=t) for t in taus], label="6.2.1 nominal delay", **kw)
     return [{"tau": t, **r} for t, r in zip(taus, rows)]
 
@@ -93,14 +95,15 @@ def theorem_comparison(gain_sets: dict, plant="mujoco", duration=100.0, **kw) ->
     return [{"gains": name, **r} for name, r in zip(gain_sets, rows)]
 
 
-def loss_sweep(rates, burst=5.0, plant="mujoco", duration=120.0, **kw) -> list[dict]:
-    """Packet loss on ``thesis-f``: Bernoulli and Gilbert-Elliott (mean burst ``burst`` messages)."""
+def loss_sweep(rates, burst=5.0, plant="mujoco", duration=120.0, message_rate=None, **kw) -> list[dict]:
+    """Packet loss on ``thesis-f``: Bernoulli and Gilbert-Elliott (mean burst ``burst`` messages),
+    messages at ``message_rate`` [Hz] (None: the control rate)."""
     base = dataclasses.replace(sc_mod.preset("thesis-f"), plant=plant, duration=duration)
     cases = []
     for model in ("bernoulli", "gilbert"):
         for p in rates:
             loss = LossConfig(model="bernoulli", p=p) if model == "bernoulli" else LossConfig.bursty(p, burst)
-            net = dataclasses.replace(base.network, semantics="packet", loss=loss)
+            net = dataclasses.replace(base.network, semantics="packet", loss=loss, message_rate=message_rate)
             cases.append((model, p, dataclasses.replace(base, network=net)))
     rows = run_all([c for *_, c in cases], label="packet loss", **kw)
     return [{"model": m, "p": p, **r} for (m, p, _), r in zip(cases, rows)]
@@ -122,3 +125,34 @@ def semantics_comparison(message_rates, plant="mujoco", duration=120.0, **kw) ->
         out.append({"semantics": "packet", "message_rate": r, "tau": tau, **rows[1 + 2 * i]})
         out.append({"semantics": "signal", "message_rate": None, "tau": tau + 0.5 / r, **rows[2 + 2 * i]})
     return out
+
+
+def main(argv=None) -> int:
+    """``python -m mjquad.experiments OUT.json [--plant P]``: every chapter-6 table of the notes."""
+    import argparse
+    import json
+
+    p = argparse.ArgumentParser(prog="python -m mjquad.experiments", description=main.__doc__)
+    p.add_argument("out", help="JSON file to write")
+    p.add_argument("--plant", default="mujoco", choices=("mujoco", "reference"))
+    p.add_argument("--workers", type=int, default=None)
+    a = p.parse_args(argv)
+    kw = dict(plant=a.plant, workers=a.workers, progress=True)
+    slim = lambda rows: [{k: v for k, v in r.items() if k != "e_c"} for r in rows]  # noqa: E731
+    out = {}
+    out["semantics"] = slim(semantics_comparison([1000.0, 100.0, 20.0], **kw))
+    out["nominal"] = slim(nominal_delay_sweep([0.01, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4], **kw))
+    out["nominal_zero_history"] = slim(nominal_delay_sweep([0.01, 0.1, 0.2, 0.25, 0.3], initial_history="zero", **kw))
+    out["failure"] = failure_delay(0.2, 0.6, **kw)
+    out["bound"] = slim(bound_sweep([0.01, 0.02, 0.03, 0.04, 0.05, 0.06, 0.07, 0.08, 0.09], **kw))
+    out["type"] = slim(sine_vs_random(**kw))
+    out["theorems"] = slim(theorem_comparison({"Theorem 1 (Table 6.1)": "thesis-e-0.1", "Theorem 2 (Table 6.1)": "thesis-tv-e"}, **kw))
+    out["loss_1kHz"] = slim(loss_sweep([0.0, 0.1, 0.2, 0.3, 0.4, 0.5], **kw))
+    out["loss_10Hz"] = slim(loss_sweep([0.0, 0.1, 0.2, 0.3, 0.4, 0.5], burst=20.0, message_rate=10.0, **kw))
+    with open(a.out, "w") as f:
+        json.dump(out, f, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
