@@ -10,9 +10,13 @@ if [ ! -x "$VENV/bin/python" ]; then
 fi
 STAMP="$VENV/.mjquad-installed"
 if [ ! -f "$STAMP" ] || [ "$ROOT/pyproject.toml" -nt "$STAMP" ] || ! "$VENV/bin/python" -c "import mjquad" 2>/dev/null; then
-  echo "mjquad: installing the package and its dependencies into .venv" >&2
-  "$VENV/bin/python" -m pip install -q --upgrade pip >&2
-  "$VENV/bin/python" -m pip install -q -e "$ROOT[test]" >&2
+  echo "mjquad: installing the package and its dependencies into .venv (log: .venv/install.log)" >&2
+  if ! { "$VENV/bin/python" -m pip install -q --upgrade pip && "$VENV/bin/python" -m pip install -q -e "$ROOT[test]"; } \
+      >"$VENV/install.log" 2>&1; then
+    tail -n 30 "$VENV/install.log" >&2
+    echo "mjquad: installation failed; the full log is $VENV/install.log" >&2
+    exit 1
+  fi
   touch "$STAMP"
 fi
 export MUJOCO_GL="${MUJOCO_GL:-egl}"
