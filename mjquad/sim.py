@@ -193,80 +193,109 @@ def _divergence(state: np.ndarray) -> str:
     return ""
 
 
+class _Recorder:
+    """Samples of the loop at the recording rate, preallocated for the whole run."""
+
+    def __init__(self, n: int, n_agents: int, n_channels: int, overdue: float):
+        self.times = np.zeros(n)
+        self.states = np.zeros((n, n_agents, 12))
+        self.inputs = np.zeros((n, n_agents, 4))
+        self.actuators = np.zeros((n, n_agents, 4))
+        self.delays = np.zeros((n, n_channels))
+        self.lost = np.zeros((n, n_channels), dtype=bool)
+        self.overdue = overdue  # age [s] beyond which a channel counts as losing packets
+        self.n = 0
+
+    def add(self, t: float, state: np.ndarray, cmd: Command | None, act, delivery) -> None:
+        r = self.n
+        self.times[r], self.states[r] = t, state
+        if cmd is not None:  # a diverged tick records its state only
+            self.inputs[r], self.actuators[r], self.delays[r] = cmd.u, act, delivery.delays
+            self.lost[r] = delivery.delays > self.overdue
+        self.n = r + 1
+
+    def arrays(self) -> dict:
+        k = slice(0, self.n)
+        return {"times": self.times[k], "states": self.states[k], "inputs": self.inputs[k], "actuators": self.actuators[k],
+                "extra": {"delays": self.delays[k], "lost": self.lost[k]}}
+
+
+class _Loop:
+    """One run's plant, network, controller and recorder, stepped tick by tick."""
+
+    def __init__(self, setup: Setup, plant: str | None):
+        sc, topo = setup.scenario, setup.topology
+        self.setup, self.sc = setup, sc
+        self.plant = make_plant(setup, plant)
+        x0 = initial_state(setup.positions, setup.euler, setup.leader)
+        if setup.leader is not None:
+            self.plant.set_agent_state(0, x0[0])
+        self.net = make_network(sc, topo, x0)
+        self.ctrl = ConsensusController(
+            ControllerConfig(setup.gains, sc.gravity, sc.fleet.torque_map, sc.fleet.derivative_source),
+            topo.receivers, topo.senders, topo.weights, topo.n_agents,
+        )
+        self.n_ticks = int(round(sc.duration * sc.control_rate))
+        n_rec = self.n_ticks // sc.controls_per_record + 1
+        self.rec = _Recorder(n_rec, topo.n_agents, topo.n_channels, _overdue_age(sc, self.net))
+
+    def tick(self, k: int) -> str:
+        """Control tick k: sense, publish, deliver, control, record; a divergence reason or ''."""
+        t = k / self.sc.control_rate
+        lead, ff = _feedforward(self.setup.leader, self.ctrl, t)
+        if lead is not None:
+            self.plant.set_agent_state(0, lead)
+        s = self.plant.state()
+        reason = _divergence(s) or self.plant.problem()
+        cmd = act = d = None
+        if not reason:
+            self.net.publish(t, s)
+            d = self.net.deliver(t)
+            cmd = self.ctrl(s, d.stacked, ff)
+            act = self.plant.apply(cmd.u, s)
+        if k % self.sc.controls_per_record == 0 or reason:
+            self.rec.add(t, s, cmd, act, d)
+            if not reason and metrics.consensus_error(s) > MAX_CONSENSUS_ERROR:
+                reason = f"consensus error beyond {MAX_CONSENSUS_ERROR:g} m"
+        return reason
+
+    def run(self, progress: bool) -> tuple[str, float | None, str]:
+        """(status, status time [s], reason)."""
+        sc = self.sc
+        k = 0
+        with Progress(sc.duration, f"{sc.name} ({self.plant.name})", " s", force=progress) as bar:
+            try:
+                for k in range(self.n_ticks + 1):
+                    reason = self.tick(k)
+                    if reason:
+                        return "diverged", k / sc.control_rate, reason
+                    if k % sc.controls_per_record == 0:
+                        bar.update(k / sc.control_rate)
+                    if k < self.n_ticks:
+                        self.plant.step(sc.steps_per_control)
+            except KeyboardInterrupt:
+                return "interrupted", k / sc.control_rate, ""
+        return "completed", None, ""
+
+    def result(self, status: str, status_time, reason: str, wall_time: float) -> Result:
+        sc, topo = self.sc, self.setup.topology
+        return Result(
+            **self.rec.arrays(), status=status, status_time=status_time, reason=reason, plant=self.plant.name,
+            cutoff=sc.cutoff, channels=self.net.channel_report(),
+            meta={
+                "scenario": sc.name, "topology": topo.name, "gains": self.setup.gains.as_dict(),
+                "delay": sc.network.delay.tau, "delay_model": sc.network.delay.model, "semantics": sc.network.semantics,
+                "loss_model": sc.network.loss.model, "leader_motion": sc.leader.motion, "seed": sc.seed,
+                "wall_time": wall_time,
+                "versions": {"mjquad": mjquad.__version__, "mujoco": mujoco.__version__, "numpy": np.__version__,
+                             "python": platform.python_version()},
+            },
+        )
+
+
 def run(scenario: Scenario, *, plant: str | None = None, gains: Gains | None = None, progress: bool = False) -> Result:
     """Simulate ``scenario`` and return its :class:`Result` (never raises for a divergent run)."""
-    setup = resolve(scenario, gains)
-    sc, topo = setup.scenario, setup.topology
     wall0 = time.perf_counter()
-    pl = make_plant(setup, plant)
-    x0 = initial_state(setup.positions, setup.euler, setup.leader)
-    if setup.leader is not None:
-        pl.set_agent_state(0, x0[0])
-    net = make_network(sc, topo, x0)
-    ctrl = ConsensusController(
-        ControllerConfig(setup.gains, sc.gravity, sc.fleet.torque_map, sc.fleet.derivative_source),
-        topo.receivers, topo.senders, topo.weights, topo.n_agents,
-    )
-    n_ticks = int(round(sc.duration * sc.control_rate))
-    rec_every, per_tick, dt_ctrl = sc.controls_per_record, sc.steps_per_control, 1.0 / sc.control_rate
-    n_rec = n_ticks // rec_every + 1
-    times = np.zeros(n_rec)
-    states = np.zeros((n_rec, topo.n_agents, 12))
-    inputs = np.zeros((n_rec, topo.n_agents, 4))
-    delays = np.zeros((n_rec, topo.n_channels))
-    lost = np.zeros((n_rec, topo.n_channels), dtype=bool)
-    overdue = _overdue_age(sc, net)
-    acts = np.zeros((n_rec, topo.n_agents, 4))
-    status, status_time, reason, r = "completed", None, "", 0
-    with Progress(sc.duration, f"{sc.name} ({pl.name})", " s", force=progress) as bar:
-        try:
-            for k in range(n_ticks + 1):
-                t = k * dt_ctrl
-                lead, ff = _feedforward(setup.leader, ctrl, t)
-                if lead is not None:
-                    pl.set_agent_state(0, lead)
-                s = pl.state()
-                reason = _divergence(s) or pl.problem()
-                if not reason:
-                    net.publish(t, s)
-                    d = net.deliver(t)
-                    cmd: Command = ctrl(s, d.stacked, ff)
-                    a = pl.apply(cmd.u, s)
-                if k % rec_every == 0 or reason:
-                    times[r], states[r] = t, s
-                    if not reason:
-                        inputs[r], acts[r], delays[r] = cmd.u, a, d.delays
-                        lost[r] = d.delays > overdue
-                        if metrics.consensus_error(s) > MAX_CONSENSUS_ERROR:
-                            reason = f"consensus error beyond {MAX_CONSENSUS_ERROR:g} m"
-                    r += 1
-                    bar.update(t)
-                if reason:
-                    status, status_time = "diverged", t
-                    break
-                if k < n_ticks:
-                    pl.step(per_tick)
-        except KeyboardInterrupt:
-            status, status_time = "interrupted", k * dt_ctrl
-    keep = slice(0, r)
-    result = Result(
-        times=times[keep], states=states[keep], inputs=inputs[keep], actuators=acts[keep],
-        status=status, status_time=status_time, reason=reason, plant=pl.name, cutoff=sc.cutoff,
-        channels=net.channel_report(),
-        extra={"delays": delays[keep], "lost": lost[keep]},
-        meta={
-            "scenario": sc.name,
-            "topology": topo.name,
-            "gains": setup.gains.as_dict(),
-            "delay": sc.network.delay.tau,
-            "delay_model": sc.network.delay.model,
-            "semantics": sc.network.semantics,
-            "loss_model": sc.network.loss.model,
-            "leader_motion": sc.leader.motion,
-            "seed": sc.seed,
-            "wall_time": time.perf_counter() - wall0,
-            "versions": {"mjquad": mjquad.__version__, "mujoco": mujoco.__version__, "numpy": np.__version__,
-                         "python": platform.python_version()},
-        },
-    )
-    return result
+    loop = _Loop(resolve(scenario, gains), plant)
+    status, status_time, reason = loop.run(progress)
+    return loop.result(status, status_time, reason, time.perf_counter() - wall0)
