@@ -244,7 +244,8 @@ def table_tau_max(tm: dict[str, dict], runs: dict, figures: Path) -> Table:
               verdict(THESIS_TC_S[c], tc_t, TOL_TC, "s", relative=True) if thesis_run else "qualitative: no thesis gains")
     fastest = min(THESIS_TC_S, key=lambda c: runs[f"t52:{c}:mjquad"]["t_c"] or math.inf)
     t.add("trend", "n/a (trend row)", "n/a (trend row)", "n/a (trend row)", "d fastest", f"{fastest} fastest",
-          qualitative(fastest == "d", "centralised case d is fastest"), "n/a (trend row)", "n/a (trend row)")
+          qualitative(fastest == "d", "centralised case d is fastest"), "n/a (trend row)",
+          "qualitative: thesis gains published for e and f only")
     from mjquad import plots
 
     t.figures.append(str(plots.tau_max_bars(list(THESIS_TC_S), [tm[c]["tau_max"] for c in THESIS_TC_S],
@@ -264,7 +265,7 @@ def table_ring(tm: dict[str, dict], runs: dict, figures: Path) -> Table:
     for k, (n, v) in enumerate(zip(ns, vals)):
         if n == 4:
             v_e = verdict(THESIS_TAU_MAX_MS["e"] / 1e3, v, TOL_TAU_MAX, "s")
-            t.add(n, f"{v * 1e3:.0f}", f"ring(4) is case e (thesis {THESIS_TAU_MAX_MS['e']} ms): {v_e}")
+            t.add(n, f"{v * 1e3:.0f}", f"{v_e} (ring(4) is case e: thesis {THESIS_TAU_MAX_MS['e']} ms)")
         else:
             t.add(n, f"{v * 1e3:.0f}", qualitative(v < vals[k - 1], "strict decrease from N - 1"))
     r6 = runs["ring6:thesis"]["t_c"]
