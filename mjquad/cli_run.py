@@ -10,12 +10,10 @@ diverged or never settled (``--strict`` only); 2 bad input (nothing written); 13
 from __future__ import annotations
 
 import argparse
-import contextlib
 import dataclasses
 import datetime
 import json
 import sys
-import tempfile
 from pathlib import Path
 
 from mjquad import scenario as scenario_mod
@@ -122,19 +120,6 @@ def print_summary(summary: dict, out: Path, stream=None) -> None:
     print("\n".join(lines), file=stream or sys.stdout)
 
 
-@contextlib.contextmanager
-def _runnable(sc: scenario_mod.Scenario):
-    """``sc`` as :func:`mjquad.sim.run` takes it: an inline graph goes through a temporary
-    adjacency file (sim resolves topologies from strings); the adjacency is written exactly."""
-    if not isinstance(sc.topology, scenario_mod.GraphConfig):
-        yield sc
-        return
-    with tempfile.TemporaryDirectory(prefix="mjquad-graph-") as tmp:
-        path = Path(tmp) / f"{sc.topology.name}.txt"
-        path.write_text("\n".join(" ".join(repr(float(x)) for x in row) for row in sc.topology.adjacency) + "\n")
-        yield dataclasses.replace(sc, topology=str(path))
-
-
 def execute(sc, out: Path, force: bool, progress: bool) -> Result:
     """Run ``sc`` and save it to ``out`` (checked before the run, so bad input writes nothing).
 
@@ -146,8 +131,7 @@ def execute(sc, out: Path, force: bool, progress: bool) -> Result:
     topo = scenario_mod.build_topology(sc.topology)
     gains = scenario_mod.build_gains(sc, topo)  # a designed gain solves its LMI here, before any output
     started = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
-    with _runnable(sc) as runnable:
-        result = sim.run(runnable, gains=gains, progress=progress)
+    result = sim.run(sc, gains=gains, progress=progress)
     result.meta.update(topology=topo.name, started=started, scenario_file="scenario.toml",
                        _files={"scenario.toml": scenario_mod.to_toml(sc, gains)})
     result.save(out, force=force)

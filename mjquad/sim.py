@@ -23,13 +23,13 @@ from mjquad import fleet as fleet_mod
 from mjquad import metrics, topology
 from mjquad.control import Command, ConsensusController, ControllerConfig, body_torque
 from mjquad.errors import ConfigError
-from mjquad.gains import Gains, parse_gains
+from mjquad.gains import Gains
 from mjquad.network import Network
 from mjquad.progress import Progress
 from mjquad.reference import ReferencePlant
 from mjquad.result import Result
 from mjquad.rotation import W, body_rate_to_euler_rate, euler_to_quat, quat_to_euler
-from mjquad.scenario import Scenario
+from mjquad.scenario import Scenario, build_gains, build_topology
 
 MAX_TILT = math.radians(85.0)  # roll or pitch beyond this: the decoupling (5.2)-(5.4) has failed
 MAX_CONSENSUS_ERROR = 1e3  # m
@@ -109,9 +109,9 @@ class Setup:
 
 def resolve(scenario: Scenario, gains: Gains | None = None) -> Setup:
     """Resolve the scenario's topology, gains and initial conditions (raises ConfigError)."""
-    topo = topology.resolve(scenario.topology)
+    topo = build_topology(scenario.topology)
     if gains is None:
-        gains = resolve_gains(scenario.gains, topo, scenario.network.delay.tau)
+        gains = build_gains(scenario, topo)  # "designed" solves its LMI (cvxpy) here
     pos, eul = scenario.initial.arrays(topo.n_agents)
     motion = scenario.leader.build(scenario.gravity)
     if motion is not None:  # a virtual leader starts on its trajectory
@@ -119,15 +119,6 @@ def resolve(scenario: Scenario, gains: Gains | None = None) -> Setup:
         pos, eul = pos.copy(), eul.copy()
         pos[0], eul[0] = s0[0:3], s0[3:6]
     return Setup(scenario, topo, gains, pos, eul, motion)
-
-
-def resolve_gains(spec: str, topo: topology.Topology, tau: float) -> Gains:
-    """A preset/explicit gain spec, or ``designed``: Theorem 1 at the scenario's delay."""
-    if spec == "designed":
-        from mjquad import design  # cvxpy only when asked for
-
-        return design.design_gains(topo, tau)
-    return parse_gains(spec)
 
 
 def initial_state(positions: np.ndarray, euler: np.ndarray, leader=None) -> np.ndarray:
