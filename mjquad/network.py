@@ -65,8 +65,23 @@ class ConstantDelay(DelayModel):
         return lambda t: value
 
 
+class _BoundedDelay(DelayModel):
+    """``tau + delta_ij(t)`` with ``|delta_ij| <= bound`` (4.7): ``tau`` is the nominal delay."""
+
+    tau: float
+    bound: float
+
+    @property
+    def nominal(self) -> float:
+        return float(self.tau)
+
+    @property
+    def max_delay(self) -> float:
+        return float(self.tau + self.bound)
+
+
 @dataclasses.dataclass(frozen=True)
-class SinusoidalDelay(DelayModel):
+class SinusoidalDelay(_BoundedDelay):
     """``tau + d sin(2 pi f_ij t)`` per channel (section 6.2.1) [s].
 
     ``frequencies`` [Hz], one per channel in channel order, or None: drawn uniformly from
@@ -88,14 +103,6 @@ class SinusoidalDelay(DelayModel):
             for k, f in enumerate(self.frequencies):
                 require_positive(f"network.delay.frequencies[{k}]", f, "Hz")
 
-    @property
-    def nominal(self) -> float:
-        return float(self.tau)
-
-    @property
-    def max_delay(self) -> float:
-        return float(self.tau + self.bound)
-
     def channel_frequencies(self, n_channels: int, rng: np.random.Generator) -> np.ndarray:
         if self.frequencies is None:
             return rng.uniform(*self.frequency_range, size=n_channels)
@@ -112,7 +119,7 @@ class SinusoidalDelay(DelayModel):
 
 
 @dataclasses.dataclass(frozen=True)
-class RandomDelay(DelayModel):
+class RandomDelay(_BoundedDelay):
     """Bounded random delay ``tau + delta``, ``|delta| <= d``, redrawn uniformly ``rate`` times a
     second on each channel and held in between (Fig. 6.7) [s]."""
 
@@ -123,14 +130,6 @@ class RandomDelay(DelayModel):
     def __post_init__(self):
         _check_bounded(self.tau, self.bound)
         require_positive("network.delay.rate", self.rate, "Hz")
-
-    @property
-    def nominal(self) -> float:
-        return float(self.tau)
-
-    @property
-    def max_delay(self) -> float:
-        return float(self.tau + self.bound)
 
     def sampler(self, n_channels, rng):
         draws: list[np.ndarray] = []  # hold segment m -> its delays, drawn in segment order
