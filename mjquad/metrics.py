@@ -74,6 +74,8 @@ def summarize(times, states, controls, cutoff: float) -> dict:
         "final_error": float(err[finite][-1]) if finite.any() else None,
         "max_error": float(err[finite].max()) if finite.any() else None,
         "max_tilt_deg": float(np.degrees(np.nanmax(tilt(states)))) if states.size else None,
+        # steady-state attitude: the largest tilt over the second half of the run (6.4.2's check)
+        "late_max_tilt_deg": float(np.degrees(np.nanmax(tilt(states[times >= 0.5 * times[-1]])))) if states.size else None,
         "min_separation": min_separation(states),
     }
     if controls is not None and controls.size:
