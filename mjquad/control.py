@@ -135,11 +135,17 @@ class ConsensusController:
                 state as received on each channel (E rows) -- :attr:`network.Delivery.stacked`.
             current: ``(..., N, 12)`` current states, only for ``derivative_source="current"``.
         """
-        n = self.n_agents
+        return self._network_sum(self._delayed_chains(delivered, current))
+
+    def _delayed_chains(self, delivered: np.ndarray, current: np.ndarray | None) -> np.ndarray:
         rates = None
         if self.config.derivative_source == "current":
             rates = np.concatenate([current, current[..., self.senders, :]], axis=-2)
-        c = chain_coordinates(delivered, self.config.g, rates)
+        return chain_coordinates(delivered, self.config.g, rates)
+
+    def _network_sum(self, c: np.ndarray) -> np.ndarray:
+        """The graph sum from (..., N + E, 10) delayed chain coordinates (own rows, then channels)."""
+        n = self.n_agents
         out = np.zeros(c.shape[:-2] + (n, 10))
         if self.receivers.size:
             diff = (c[..., self.receivers, :] - c[..., n:, :]) * self.weights
@@ -152,9 +158,13 @@ class ConsensusController:
         ``feedforward`` (3,) [z, y, x chain inputs] is a virtual leader's input beyond its local
         law, added undelayed to every follower's virtual input (6.4.2).
         """
-        g = self.config.g
-        s = chain_coordinates(state, g)
-        net = self.network_sum(delivered, state)
+        g, n = self.config.g, self.n_agents
+        if self.config.derivative_source == "delayed":
+            # one pass over current and delayed rows: numpy's per-call cost dominates at small N
+            both = chain_coordinates(np.concatenate([state, delivered], axis=-2), g)
+            s, net = both[..., :n, :], self._network_sum(both[..., n:, :])
+        else:
+            s, net = chain_coordinates(state, g), self.network_sum(delivered, state)
         virtual = s @ self._L - net @ self._K  # (..., N, 3): u'_1 (z), u'_2 (y), u'_3 (x)
         if feedforward is not None:
             virtual[..., 1:, :] += feedforward

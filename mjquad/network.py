@@ -352,12 +352,27 @@ class History:
             s0 = s0 + frac[:, None] * (s1 - s0)
         return _unfold(s0, self.shape)
 
+    def sample(self, k: int, agents: np.ndarray) -> np.ndarray:
+        """Published sample ``k`` (the initial fill for k < 0) of ``agents`` -> (..., E, 12)."""
+        if k > self.latest:
+            raise RuntimeError("history read ahead of the newest published sample")
+        flat = self.buffer[k % self.size, agents] if k >= 0 else self.initial[agents]
+        return _unfold(flat, self.shape)
+
     def _samples(self, k: np.ndarray, agents: np.ndarray) -> np.ndarray:
         """Published samples ``k`` (E,) of ``agents``; the initial fill for k < 0."""
         s = self.buffer[k % self.size, agents]
         if k.min(initial=0) < 0:
             s = np.where((k < 0)[:, None], self.initial[agents], s)
         return s
+
+
+def _whole_periods(delay: DelayModel, period: float) -> int | None:
+    """The lag in publish periods of a constant delay that is a whole number of them, else None."""
+    if not isinstance(delay, ConstantDelay):
+        return None
+    lag = delay.tau / period
+    return int(round(lag)) if abs(lag - round(lag)) < 1e-7 else None
 
 
 def _fold(states: np.ndarray) -> np.ndarray:
@@ -451,6 +466,7 @@ class Network:
         self.history = History(seed, self.period, horizon)
         self._readers = np.concatenate([np.arange(self.n_agents), self.senders])  # own rows, then channels
         self._times = np.empty(self._readers.size)
+        self._lag = _whole_periods(delay, self.period) if semantics == "signal" else None
         self.counters = {k: np.zeros(self.n_channels, dtype=np.int64) for k in ("sent", "delivered", "dropped", "reordered")}
         self.age = np.zeros(self.n_channels)
         self._last_read = np.full(self.n_channels, -np.inf)
@@ -523,6 +539,8 @@ class Network:
             nbr = self._receive(t)
             return Delivery(np.concatenate([own, nbr], axis=-2), self.n_agents, self.age)
         d = self._delays(t)
+        if self._lag is not None:  # a constant delay of whole periods: one indexed read, no interpolation
+            return Delivery(self.history.sample(int(round(t / self.period)) - self._lag, self._readers), self.n_agents, d)
         self._times[: self.n_agents] = t - self.own_delay
         self._times[self.n_agents :] = t - d
         self.counters["delivered"] += 1

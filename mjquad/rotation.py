@@ -13,11 +13,11 @@ import numpy as np
 def quat_to_euler(q: np.ndarray) -> np.ndarray:
     """(..., 4) unit quaternions (w, x, y, z) -> (..., 3) ZYX Euler angles [rad]."""
     w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    r31 = 2.0 * (x * z - w * y)
-    phi = np.arctan2(2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y))
-    theta = -np.arcsin(np.clip(r31, -1.0, 1.0))
-    psi = np.arctan2(2.0 * (x * y + w * z), 1.0 - 2.0 * (y * y + z * z))
-    return np.stack([phi, theta, psi], axis=-1)
+    out = np.empty(q.shape[:-1] + (3,))
+    np.arctan2(2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y), out=out[..., 0])
+    np.arcsin(np.clip(2.0 * (w * y - x * z), -1.0, 1.0), out=out[..., 1])  # theta = -asin(R31)
+    np.arctan2(2.0 * (x * y + w * z), 1.0 - 2.0 * (y * y + z * z), out=out[..., 2])
+    return out
 
 
 def euler_to_quat(eta: np.ndarray) -> np.ndarray:
@@ -104,5 +104,8 @@ def body_rate_to_euler_rate(eta: np.ndarray, nu: np.ndarray) -> np.ndarray:
     cp, sp = np.cos(phi), np.sin(phi)
     p, q, r = nu[..., 0], nu[..., 1], nu[..., 2]
     a = sp * q + cp * r
-    ct = np.cos(theta)
-    return np.stack([p + np.tan(theta) * a, cp * q - sp * r, a / ct], axis=-1)
+    out = np.empty(nu.shape)
+    out[..., 0] = p + np.tan(theta) * a
+    out[..., 1] = cp * q - sp * r
+    out[..., 2] = a / np.cos(theta)
+    return out

@@ -177,9 +177,9 @@ def _feedforward(leader, ctrl: ConsensusController, t: float):
 
 
 def _divergence(state: np.ndarray) -> str:
-    if not np.all(np.isfinite(state)):
+    if not math.isfinite(state.sum()):  # one reduction: any inf or NaN makes the sum non-finite
         return "non-finite state"
-    if np.max(np.abs(state[:, 3:5])) > MAX_TILT:
+    if np.abs(state[:, 3:5]).max() > MAX_TILT:
         return "roll or pitch beyond 85 deg"
     return ""
 

@@ -93,3 +93,17 @@ def test_bad_input():
         ConstantDelay(-0.1)
     with pytest.raises(ConfigError, match="initial_history"):
         Network([1], [0], 2, ConstantDelay(0.1), DT, np.zeros((2, 12)), "ones")
+
+
+def test_whole_period_fast_path_equals_interpolated_read():
+    """A constant delay of whole periods takes one indexed read; it must equal the general path."""
+    rng = np.random.default_rng(8)
+    frames = np.cumsum(rng.normal(size=(700, 3, 12)), axis=0)
+    fast = Network([1, 2, 2], [0, 0, 1], 3, ConstantDelay(0.5), DT, frames[0])
+    assert fast._lag == 500
+    for k, f in enumerate(frames):
+        fast.publish(k * DT, f)
+        got = fast.deliver(k * DT).stacked
+        general = fast.history.read(np.full(fast._readers.size, k * DT - 0.5), fast._readers)
+        np.testing.assert_array_equal(got, general)
+    assert Network([1], [0], 2, ConstantDelay(0.0105), DT, np.zeros((2, 12)))._lag is None
