@@ -37,7 +37,7 @@ def add_scenario_overrides(p: argparse.ArgumentParser) -> None:
     g.add_argument("--loss", type=float, metavar="P", help="message loss rate in [0, 1]; implies --semantics packet")
     g.add_argument("--loss-model", choices=("bernoulli", "gilbert"), default=None,
                    help="independent (bernoulli, default) or bursty Gilbert-Elliott loss at rate --loss")
-    g.add_argument("--burst", type=float, metavar="N", default=5.0, help="mean burst length of gilbert loss [messages]")
+    g.add_argument("--burst", type=float, metavar="N", help="mean burst length of gilbert loss [messages] (default 5)")
     g.add_argument("--semantics", choices=("signal", "packet"), help="network semantics (see README)")
     g.add_argument("--message-rate", type=float, metavar="HZ", help="packet rate [Hz]; must divide the control rate")
     g.add_argument("--gains", metavar="G", help="gain preset, 'designed' (Theorem 1 at the delay) or 'k2=a,b;k4=a,b,c,d'")
@@ -57,6 +57,8 @@ def add_scenario_overrides(p: argparse.ArgumentParser) -> None:
 def apply_overrides(sc: scenario_mod.Scenario, a: argparse.Namespace) -> scenario_mod.Scenario:
     changes = {k: getattr(a, k) for k in ("plant", "gains", "topology", "duration", "physics_rate", "control_rate",
                                           "record_rate", "cutoff", "seed") if getattr(a, k, None) is not None}
+    if changes.get("topology") and Path(changes["topology"]).is_file():
+        changes["topology"] = str(Path(changes["topology"]).resolve())  # the saved scenario.toml reruns from anywhere
     if changes.get("topology") and sc.initial.preset == "table-5.1" and changes["topology"] not in CATALOG_CASES:
         changes["initial"] = scenario_mod.InitialConfig(preset="sphere-5.6")
     sc = dataclasses.replace(sc, **changes)
@@ -74,22 +76,41 @@ def apply_overrides(sc: scenario_mod.Scenario, a: argparse.Namespace) -> scenari
 
 
 def _network_overrides(nc: scenario_mod.NetworkConfig, a: argparse.Namespace) -> scenario_mod.NetworkConfig:
+    trace = str(Path(a.trace).resolve()) if a.trace is not None else None  # reruns from any folder
     delay = {k: v for k, v in (("model", a.delay_model), ("tau", a.delay), ("bound", a.bound), ("rate", a.delay_rate),
-                               ("trace", a.trace)) if v is not None}
+                               ("trace", trace)) if v is not None}
     changes = {}
     if delay:
         changes["delay"] = dataclasses.replace(nc.delay, **delay)
-    if a.loss is not None or a.loss_model is not None:
-        rate = 0.0 if a.loss is None else a.loss
+    if a.loss_model is not None and a.loss is None:
+        raise ConfigError(f"--loss-model {a.loss_model}: give the loss rate with --loss P")
+    if a.burst is not None and a.loss_model != "gilbert":
+        raise ConfigError(f"--burst {a.burst:g}: applies only to --loss-model gilbert")
+    if a.loss is not None:
         if a.loss_model == "gilbert":
-            changes["loss"] = scenario_mod.LossConfig.bursty(rate, a.burst)
+            changes["loss"] = scenario_mod.LossConfig.bursty(a.loss, 5.0 if a.burst is None else a.burst)
         else:
-            changes["loss"] = scenario_mod.LossConfig(model="bernoulli", p=rate)
+            changes["loss"] = scenario_mod.LossConfig(model="bernoulli", p=a.loss)
         changes["semantics"] = "packet"
     for key in ("semantics", "message_rate", "initial_history"):
         if getattr(a, key) is not None:
             changes[key] = getattr(a, key)
-    return dataclasses.replace(nc, **changes) if changes else nc
+    out = dataclasses.replace(nc, **changes) if changes else nc
+    _check_applies(out, a)
+    return out
+
+
+def _check_applies(nc: scenario_mod.NetworkConfig, a: argparse.Namespace) -> None:
+    """Refuse flags that the resulting network would silently ignore."""
+    model = nc.delay.model
+    if a.trace is not None and model != "trace":
+        raise ConfigError(f"--trace {a.trace}: applies only to --delay-model trace (the delay model is {model})")
+    if a.bound is not None and model not in ("sine", "random"):
+        raise ConfigError(f"--bound {a.bound:g}: applies only to --delay-model sine or random (the delay model is {model})")
+    if a.delay_rate is not None and model != "random":
+        raise ConfigError(f"--delay-rate {a.delay_rate:g}: applies only to --delay-model random (the delay model is {model})")
+    if a.message_rate is not None and nc.semantics != "packet":
+        raise ConfigError(f"--message-rate {a.message_rate:g}: applies only to --semantics packet (messages are packets)")
 
 
 def load_scenario(spec: str) -> scenario_mod.Scenario:

@@ -47,11 +47,12 @@ def tilt(states: np.ndarray) -> np.ndarray:
     return np.arccos(np.clip(np.cos(states[..., 3]) * np.cos(states[..., 4]), -1.0, 1.0))
 
 
-def min_separation(states: np.ndarray, chunk: int = 256) -> float:
+def min_separation(states: np.ndarray) -> float:
     """Smallest distance between any two vehicles over the run [m] (inf for one vehicle)."""
     n = states.shape[-2]
     if n < 2:
         return float("inf")
+    chunk = max(1, 2**22 // (n * n * 3))  # frames per chunk: about 32 MB of differences
     iu = np.triu_indices(n, 1)
     best = np.inf
     for start in range(0, states.shape[0], chunk):  # chunks bound the (T, N, N) memory

@@ -510,8 +510,8 @@ class Network:
         stamps = np.where(arrived, self._stamp[:, None], -1)
         best = stamps.max(axis=0)
         self.counters["delivered"] += arrived.sum(axis=0)
-        keep = np.maximum(best, self._newest)
-        self.counters["reordered"] += (arrived & (self._stamp[:, None] < keep)).sum(axis=0)
+        # overtaken: arrived after a newer message had already been delivered (not merely in the same tick)
+        self.counters["reordered"] += (arrived & (self._stamp[:, None] < self._newest)).sum(axis=0)
         fresh = np.nonzero(best > self._newest)[0]
         if fresh.size:
             slot = best[fresh] % self._stamp.size
@@ -539,14 +539,14 @@ class Network:
             nbr = self._receive(t)
             return Delivery(np.concatenate([own, nbr], axis=-2), self.n_agents, self.age)
         d = self._delays(t)
+        self.counters["delivered"] += 1
+        self.age = d
         if self._lag is not None:  # a constant delay of whole periods: one indexed read, no interpolation
             return Delivery(self.history.sample(int(round(t / self.period)) - self._lag, self._readers), self.n_agents, d)
         self._times[: self.n_agents] = t - self.own_delay
         self._times[self.n_agents :] = t - d
-        self.counters["delivered"] += 1
         self.counters["reordered"] += self._times[self.n_agents :] < self._last_read
         self._last_read = self._times[self.n_agents :].copy()
-        self.age = d
         return Delivery(self.history.read(self._times, self._readers), self.n_agents, d)
 
     @property

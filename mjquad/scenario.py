@@ -97,6 +97,11 @@ class LossConfig:
             raise ConfigError(f"network.loss.p = {rate!r}: expected a loss rate in [0, 1) for bursty loss")
         if burst < 1:
             raise ConfigError(f"network.loss.burst = {burst!r}: expected a mean burst length >= 1 message")
+        if burst < rate / (1.0 - rate):
+            raise ConfigError(
+                f"network.loss.burst = {burst:g}: a loss rate of {rate:g} needs a mean burst of at least "
+                f"{rate / (1.0 - rate):.3g} messages"
+            )
         p_bg = 1.0 / burst
         return cls(model="gilbert", p_gb=rate * p_bg / (1.0 - rate), p_bg=p_bg)
 
@@ -171,6 +176,14 @@ class FleetConfig:
             raise ConfigError(f"fleet.derivative_source = {self.derivative_source!r}: expected delayed or current")
 
 
+def _rows(key: str, value) -> np.ndarray:
+    """A matrix of numbers from nested rows; ConfigError for ragged rows or non-numbers."""
+    try:
+        return np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{key}: expected rows of 3 numbers of equal length") from None
+
+
 @dataclasses.dataclass(frozen=True)
 class InitialConfig:
     """Initial conditions: a named thesis set, or explicit positions [m] and Euler angles [deg].
@@ -187,11 +200,11 @@ class InitialConfig:
         if self.preset is None:
             if self.positions is None:
                 raise ConfigError("initial.positions: missing; give initial.preset or explicit positions")
-            pos = np.asarray(self.positions, dtype=float)
+            pos = _rows("initial.positions", self.positions)
             if pos.ndim != 2 or pos.shape[1] != 3 or not np.all(np.isfinite(pos)):
                 raise ConfigError(f"initial.positions: shape {pos.shape}; expected N rows of 3 finite numbers")
             if self.euler_deg is not None:
-                e = np.asarray(self.euler_deg, dtype=float)
+                e = _rows("initial.euler_deg", self.euler_deg)
                 if e.shape != pos.shape or not np.all(np.isfinite(e)):
                     raise ConfigError(f"initial.euler_deg: shape {e.shape}; expected {pos.shape} finite numbers")
         elif self.preset not in INITIAL_PRESETS:

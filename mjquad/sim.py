@@ -227,7 +227,7 @@ class _Loop:
             topo.receivers, topo.senders, topo.weights, topo.n_agents,
         )
         self.n_ticks = int(round(sc.duration * sc.control_rate))
-        n_rec = self.n_ticks // sc.controls_per_record + 1
+        n_rec = self.n_ticks // sc.controls_per_record + 2  # every record tick, and the final tick
         self.rec = _Recorder(n_rec, topo.n_agents, topo.n_channels, _overdue_age(sc, self.net))
 
     def tick(self, k: int) -> str:
@@ -244,7 +244,7 @@ class _Loop:
             d = self.net.deliver(t)
             cmd = self.ctrl(s, d.stacked, ff)
             act = self.plant.apply(cmd.u, s)
-        if k % self.sc.controls_per_record == 0 or reason:
+        if k % self.sc.controls_per_record == 0 or reason or k == self.n_ticks:
             self.rec.add(t, s, cmd, act, d)
             if not reason and metrics.consensus_error(s) > MAX_CONSENSUS_ERROR:
                 reason = f"consensus error beyond {MAX_CONSENSUS_ERROR:g} m"

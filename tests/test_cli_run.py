@@ -56,6 +56,11 @@ def test_diverging_run_exit_codes(tmp_path):
         (["run", "thesis-f", "--gains", "k2=1;k4=1,2,3,4"], ["k2", "2 finite numbers"]),
         (["run", "thesis-f", "--topology", "ring:2"], ["ring:2"]),
         (["run", "thesis-f", "--delay", "abc"], ["--delay", "abc"]),
+        (["run", "thesis-f", "--trace", "t.csv"], ["--trace", "applies only to --delay-model trace"]),
+        (["run", "thesis-f", "--message-rate", "100"], ["--message-rate", "--semantics packet"]),
+        (["run", "thesis-f", "--loss-model", "gilbert"], ["--loss-model", "--loss P"]),
+        (["run", "thesis-f", "--loss", "0.9", "--loss-model", "gilbert", "--burst", "1"], ["burst", "at least 9"]),
+        (["run", "thesis-f", "--bound", "0.1"], ["--bound", "sine or random"]),
     ],
 )
 def test_bad_input_one_line_exit_2(tmp_path, args, needles):
@@ -79,3 +84,13 @@ def test_refuses_to_overwrite_without_force(tmp_path):
     (out / "notes.txt").write_text("keep me")
     assert_bad_input(mjquad("run", "thesis-f", "--duration", "1", "--out", str(out)), "--force")
     assert (out / "notes.txt").read_text() == "keep me"
+
+
+def test_saved_scenario_with_relative_trace_reruns_from_elsewhere(tmp_path):
+    work = tmp_path / "work"
+    work.mkdir()
+    (work / "tr.csv").write_text("time,delay\n0,0.05\n5,0.07\n10,0.06\n")
+    p = mjquad("run", "thesis-f", "--delay-model", "trace", "--trace", "tr.csv", "--duration", "2", "--out", "r", "-q", cwd=work)
+    assert p.returncode == 0, p.stderr
+    check = mjquad("scenario", "check", str(work / "r" / "scenario.toml"), cwd=tmp_path)
+    assert check.returncode == 0, check.stderr

@@ -106,4 +106,5 @@ def test_whole_period_fast_path_equals_interpolated_read():
         got = fast.deliver(k * DT).stacked
         general = fast.history.read(np.full(fast._readers.size, k * DT - 0.5), fast._readers)
         np.testing.assert_array_equal(got, general)
+    assert np.all(fast.counters["delivered"] == 700) and np.all(fast.age == 0.5)
     assert Network([1], [0], 2, ConstantDelay(0.0105), DT, np.zeros((2, 12)))._lag is None

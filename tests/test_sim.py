@@ -58,11 +58,24 @@ def test_large_delay_diverges_with_valid_result():
     assert r.times[-1] == pytest.approx(r.status_time)
 
 
-def test_same_seed_same_bits():
-    sc = dataclasses.replace(scenario.preset("thesis-f"), duration=2.0)
+def test_same_seed_same_bits_and_another_seed_differs():
+    """Random delays and packet loss draw from the seed: same seed, same bits; new seed, new run."""
+    base = dataclasses.replace(scenario.preset("thesis-tv-random"), duration=2.0)
+    net = dataclasses.replace(base.network, semantics="packet", loss=scenario.LossConfig(model="bernoulli", p=0.3))
+    sc = dataclasses.replace(base, network=net)
     a, b = sim.run(sc), sim.run(sc)
     assert a.states.tobytes() == b.states.tobytes()
     assert a.actuators.tobytes() == b.actuators.tobytes()
+    for k in ("delivered", "dropped", "reordered"):
+        np.testing.assert_array_equal(a.channels[k], b.channels[k])
+    c = sim.run(dataclasses.replace(sc, seed=1))
+    assert not np.array_equal(c.extra["delays"], a.extra["delays"])
+    assert not np.array_equal(c.channels["dropped"], a.channels["dropped"])
+
+
+def test_duration_off_the_recording_grid_records_the_end():
+    r = sim.run(dataclasses.replace(scenario.preset("thesis-f"), duration=0.123))
+    assert r.times[-1] == pytest.approx(0.123) and r.times[-2] == pytest.approx(0.12)
 
 
 def test_control_rate_below_physics_rate_holds_commands():

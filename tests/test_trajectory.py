@@ -49,9 +49,14 @@ def test_feedforward_makes_a_follower_on_the_leader_state_follow_exactly():
         np.testing.assert_allclose(cmd.virtual[1:], np.repeat(h.chain_input(t)[None], 3, axis=0), atol=1e-12)
 
 
-def test_virtual_leader_follows_its_trajectory_in_mujoco():
-    sc = dataclasses.replace(scenario.preset("thesis-helix"), duration=5.0)
+def test_followers_join_the_helix_in_mujoco():
+    """With strong (Table 6.1 Theorem 2) gains the followers join the virtual leader's helix on
+    MuJoCo rigid bodies: the feed-forward makes the error vanish, not just stay bounded, and the
+    tilt settles at what the circle needs, atan(r w^2 / g) = 0.64 deg (6.4.2: below 1 deg)."""
+    sc = dataclasses.replace(scenario.preset("thesis-helix"), gains="thesis-tv-e", duration=40.0)
     r = sim.run(sc)
-    h = sc.leader.build(9.8)
-    expected = np.array([h.state(t)[:3] for t in r.times])
-    np.testing.assert_allclose(r.states[:, 0, :3], expected, atol=1e-9)
+    assert r.status == "completed"
+    e = r.consensus_error
+    assert e[0] > 10.0 and e[-1] < 0.01, (e[0], e[-1])
+    m = r.metrics()
+    assert m["late_max_tilt_deg"] == pytest.approx(np.degrees(np.arctan(10 * (2 * np.pi / 60) ** 2 / 9.8)), abs=0.02)
