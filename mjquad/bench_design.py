@@ -8,7 +8,8 @@ import time
 from mjquad import design, topology
 
 
-def _median_time(fn, repeats: int) -> float:
+def median_seconds(fn, repeats: int) -> float:
+    """Median wall time [s] of ``fn()`` over ``repeats`` calls, after one warm-up call."""
     fn()  # warm-up: builds and caches the DPP problems
     times = []
     for _ in range(repeats):
@@ -23,12 +24,12 @@ def bench(repeats: int = 5, theta_scan: bool = False) -> dict:
 
     ``theta_scan=True`` also times the full six-pair theta scan (Figs 5.27-5.38; minutes).
     """
-    out = {"tau_max_e_s": _median_time(lambda: design.tau_max("e"), repeats), "goal_s": 0.5}
+    out = {"tau_max_e_s": median_seconds(lambda: design.tau_max("e"), repeats), "goal_s": 0.5}
     per_n = {}
     for n in range(4, 8):
         top = topology.ring(n)
         per_n[n] = {
-            method: _median_time(lambda m=method: design.tau_max(top, method=m), max(1, repeats // 2))
+            method: median_seconds(lambda m=method: design.tau_max(top, method=m), max(1, repeats // 2))
             for method in design.METHODS
         }
     out["ring_tau_max_s"] = per_n

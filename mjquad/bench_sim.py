@@ -12,17 +12,8 @@ import mujoco
 import numpy as np
 
 from mjquad import scenario, sim
+from mjquad.bench_design import median_seconds
 from mjquad.control import ConsensusController, ControllerConfig
-
-
-def _median(fn, repeats: int) -> float:
-    fn()  # warm-up
-    out = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        out.append(time.perf_counter() - t0)
-    return statistics.median(out)
 
 
 def _stage_times(sc: scenario.Scenario, ticks: int) -> dict:
@@ -73,8 +64,8 @@ def _batched_control_us(sc: scenario.Scenario, batches=(1, 16, 64), ticks: int =
 def bench(repeats: int = 3, sim_seconds: float = 10.0) -> dict:
     """thesis-f for ``sim_seconds`` on MuJoCo and on the reference plant, against bare mj_step."""
     sc = dataclasses.replace(scenario.preset("thesis-f"), duration=sim_seconds)
-    loop = _median(lambda: sim.run(sc), repeats) / sim_seconds
-    ref = _median(lambda: sim.run(sc, plant="reference"), repeats) / sim_seconds
+    loop = median_seconds(lambda: sim.run(sc), repeats) / sim_seconds
+    ref = median_seconds(lambda: sim.run(sc, plant="reference"), repeats) / sim_seconds
     plant = sim.make_plant(sim.resolve(sc))
     steps = int(round(sim_seconds * sc.physics_rate))
 
@@ -82,7 +73,7 @@ def bench(repeats: int = 3, sim_seconds: float = 10.0) -> dict:
         for _ in range(steps):
             mujoco.mj_step(plant.model, plant.data)
 
-    bare_s = _median(bare, repeats) / sim_seconds
+    bare_s = median_seconds(bare, repeats) / sim_seconds
     return {
         "scenario": "thesis-f",
         "sim_seconds": sim_seconds,
