@@ -12,7 +12,7 @@ import numpy as np
 
 from mjquad import scenario as sc_mod
 from mjquad.parallel import pool_map
-from mjquad.scenario import DelayConfig, LossConfig, Scenario
+from mjquad.scenario import LossConfig, Scenario
 
 THESIS_FAILURE_TAU = 0.43  # s, section 6.2.1
 THESIS_D_SPREAD = 0.025  # 2.5 %, section 6.2.2

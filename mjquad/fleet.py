@@ -25,7 +25,6 @@ import dataclasses
 import math
 import os
 import xml.etree.ElementTree as ET
-from typing import Sequence
 
 # dm_control.mjcf imports dm_control's renderer, which warns on import without a display; mjquad
 # is headless (EGL) unless the user chose otherwise. Must precede the dm_control import.

@@ -39,7 +39,7 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 from mjquad import fleet as fleet_mod  # noqa: E402
-from mjquad import metrics, names  # noqa: E402
+from mjquad import metrics  # noqa: E402
 from mjquad.errors import ConfigError, MjquadError  # noqa: E402
 from mjquad.progress import Progress  # noqa: E402
 from mjquad.result import Result  # noqa: E402

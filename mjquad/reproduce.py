@@ -29,7 +29,6 @@ from mjquad import experiments as ex
 from mjquad import scenario as S
 from mjquad.parallel import pool_map
 from mjquad.plots import THESIS_TAU_MAX_MS  # Tables 5.2-5.4, ms
-from mjquad.progress import Progress
 
 # --------------------------------------------------------------------------- the thesis's numbers
 THESIS_TC_S = {"a": 61.0, "b": 46.0, "c": 43.2, "d": 27.7, "e": 60.8, "f": 44.7, "g": 42.7, "h": 61.7, "i": 44.2,

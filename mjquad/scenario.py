@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mjquad.errors import ConfigError, require_finite, require_nonnegative, require_positive
+from mjquad.errors import ConfigError, require_finite, require_positive
 
 PLANTS = ("mujoco", "reference")
 INITIAL_PRESETS = ("table-5.1", "sphere-5.6")

@@ -86,7 +86,7 @@ def test_law_matches_hand_written_equations():
     delayed = rng.normal(scale=0.3, size=(4, 12))
     stacked = np.concatenate([delayed, delayed[topo.senders]])
     u = ctrl(state, stacked).u
-    g, k = PRESETS["thesis-f-0.5"], None
+    g = PRESETS["thesis-f-0.5"]
     i = 2  # agent 3 receives from the leader, 2 and 4 in case f
     a = topo.adjacency
     c_now, c_del = chain_coordinates(state, G), chain_coordinates(delayed, G)

@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 from mjquad import margin, topology
-from mjquad.design import XY, Z
 from mjquad.gains import PRESETS, Gains
 
 
@@ -98,6 +97,5 @@ def test_directed_complex_eigenvalues():
     assert any(abs(l.eigenvalue.imag) > 1e-6 for l in m.z.loops)
     for l in m.z.loops:
         if math.isfinite(l.margin) and l.margin > 0:
-            s = 1j * l.omega * np.sign(l.omega)
             val = min(abs(_char(PRESETS["thesis-e-0.1"].l2, PRESETS["thesis-e-0.1"].k2, l.eigenvalue, sg * 1j * l.omega, l.margin)) for sg in (1, -1))
             assert val < 1e-8
