@@ -6,7 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjquad import names
+from mjquad.vehicles import names
 
 # DESIGN.md / RotorS hummingbird.xacro
 MASS, INERTIA, ARM = 0.716, (0.007, 0.007, 0.012), 0.17

@@ -3,7 +3,11 @@ import dataclasses
 import numpy as np
 import pytest
 
-from mjquad import bound, gains, scenario, sim, topology
+from mjquad.design import bound
+from mjquad.control import gains
+from mjquad.scenario import config as scenario
+from mjquad.sim import loop as sim
+from mjquad.network import topology
 
 
 @pytest.fixture(scope="module")

@@ -7,8 +7,8 @@ import sys
 
 import pytest
 
-from mjquad import cli
-from mjquad.scenario import preset, to_toml
+from mjquad.cli import app as cli
+from mjquad.scenario.config import preset, to_toml
 
 BASE = 'base = "thesis-f"\n'
 FULL = to_toml(preset("thesis-f"))

@@ -4,10 +4,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjquad import fleet, topology
-from mjquad.control import ConsensusController, ControllerConfig, body_torque, chain_coordinates
-from mjquad.gains import PRESETS
-from mjquad.rotation import W_dot, W_inv, body_rate_to_euler_rate, euler_to_quat
+from mjquad.vehicles import fleet
+from mjquad.network import topology
+from mjquad.control.thesis import ConsensusController, ControllerConfig, body_torque, chain_coordinates
+from mjquad.control.gains import PRESETS
+from mjquad.core.rotation import W_dot, W_inv, body_rate_to_euler_rate, euler_to_quat
 
 G = 9.8
 
@@ -66,7 +67,7 @@ def test_thesis_map_is_generalised_torque_of_the_lagrangian():
     rng = np.random.default_rng(2)
     eta, _, cmd = (a[0] for a in _random_states(rng, 1))
     inertia = np.array([0.007, 0.007, 0.012])
-    from mjquad.rotation import W
+    from mjquad.core.rotation import W
 
     J = W(eta).T @ np.diag(inertia) @ W(eta)
     np.testing.assert_allclose(body_torque(eta, np.zeros(3), cmd, np.zeros(3), inertia, "thesis"), J @ cmd, atol=1e-15)

@@ -5,9 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mjquad import design, margin, topology
-from mjquad.cli import main
-from mjquad.errors import ConfigError, DesignError, TopologyError
+from mjquad.design import lmi as design
+from mjquad.design import margin
+from mjquad.network import topology
+from mjquad.cli.app import main
+from mjquad.core.errors import ConfigError, DesignError, TopologyError
 
 # Tables 5.2-5.4 of the thesis, tau_max [ms] with theta_i = 1 (copied from the thesis text).
 THESIS_TAU_MAX_MS = dict(a=608, b=732, c=863, d=999, e=636, f=768, g=863, h=636, i=797, j=909, k=767)
@@ -214,7 +216,7 @@ def test_cli_bad_input_one_line_exit_2(capsys, tmp_path, argv_fn, needle):
 
 
 def test_theta_scan_small_grid(tmp_path):
-    from mjquad import scans
+    from mjquad.design import scans
 
     top = topology.case("e")
     scan = scans.theta_scan(top, values=(0.8, 1.0), pairs=((0, 1),), workers=2)
@@ -227,7 +229,7 @@ def test_theta_scan_small_grid(tmp_path):
 
 
 def test_gamma_s_scan_and_largest_s(tmp_path):
-    from mjquad import scans
+    from mjquad.design import scans
 
     top = topology.case("e")
     scan = scans.gamma_s_scan(top, 0.1, gammas=(0.01, 1.0), ss=(0.0, 0.2, 1.0), workers=1)

@@ -6,10 +6,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjquad import fleet as F
-from mjquad import names
-from mjquad.cli import main as cli_main
-from mjquad.errors import ConfigError
+from mjquad.vehicles import fleet as F
+from mjquad.vehicles import names
+from mjquad.cli.app import main as cli_main
+from mjquad.core.errors import ConfigError
 
 
 def _spec(n=4, **kw):

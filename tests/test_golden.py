@@ -9,7 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mjquad import scenario, sim
+from mjquad.scenario import config as scenario
+from mjquad.sim import loop as sim
 
 GOLDEN = Path(__file__).parent / "golden"
 VOLATILE = ("wall_time", "versions")  # provenance that legitimately changes between runs

@@ -8,8 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from mjquad import margin, topology
-from mjquad.gains import PRESETS, Gains
+from mjquad.design import margin
+from mjquad.network import topology
+from mjquad.control.gains import PRESETS, Gains
 
 
 def _char(local_gain, k, lam, s, tau):

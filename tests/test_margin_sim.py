@@ -5,7 +5,11 @@ import dataclasses
 import numpy as np
 import pytest
 
-from mjquad import gains, margin, scenario, sim, topology
+from mjquad.control import gains
+from mjquad.design import margin
+from mjquad.scenario import config as scenario
+from mjquad.sim import loop as sim
+from mjquad.network import topology
 
 
 def _z_envelope(frac: float) -> tuple[list[float], object]:

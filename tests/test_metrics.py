@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from mjquad import metrics
+from mjquad.core import metrics
 
 
 def _states(pos):

@@ -4,8 +4,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjquad.errors import ConfigError
-from mjquad.network import ConstantDelay, History, Network
+from mjquad.core.errors import ConfigError
+from mjquad.network.delays import ConstantDelay
+from mjquad.network.layer import History, Network
 
 DT = 0.001
 

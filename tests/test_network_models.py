@@ -3,16 +3,10 @@
 import numpy as np
 import pytest
 
-from mjquad.errors import ConfigError
-from mjquad.network import (
-    BernoulliLoss,
-    ConstantDelay,
-    GilbertElliottLoss,
-    Network,
-    RandomDelay,
-    SinusoidalDelay,
-    TraceDelay,
-)
+from mjquad.core.errors import ConfigError
+from mjquad.network.delays import ConstantDelay, RandomDelay, SinusoidalDelay, TraceDelay
+from mjquad.network.layer import Network
+from mjquad.network.loss import BernoulliLoss, GilbertElliottLoss
 
 DT = 0.001
 
@@ -180,7 +174,8 @@ def test_signal_reads_follow_time_varying_delay():
 def test_sim_records_overdue_channels_under_loss():
     import dataclasses
 
-    from mjquad import scenario, sim
+    from mjquad.scenario import config as scenario
+    from mjquad.sim import loop as sim
 
     base = scenario.preset("thesis-f")
     net = dataclasses.replace(base.network, semantics="packet", loss=scenario.LossConfig(model="bernoulli", p=0.5))

@@ -7,7 +7,9 @@ import sys
 import numpy as np
 import pytest
 
-from mjquad import plots, scenario, sim
+from mjquad.viz import plots
+from mjquad.scenario import config as scenario
+from mjquad.sim import loop as sim
 
 
 @pytest.fixture(scope="module")

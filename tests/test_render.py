@@ -7,10 +7,12 @@ import sys
 import numpy as np
 import pytest
 
-from mjquad import render  # before mujoco: chooses the GL backend
+from mjquad.viz import render  # before mujoco: chooses the GL backend
 
-from mjquad import names, scenario, sim  # noqa: E402
-from mjquad.errors import ConfigError  # noqa: E402
+from mjquad.vehicles import names
+from mjquad.scenario import config as scenario
+from mjquad.sim import loop as sim  # noqa: E402
+from mjquad.core.errors import ConfigError  # noqa: E402
 
 pytestmark = pytest.mark.render
 

@@ -1,11 +1,10 @@
 """`mjquad reproduce --quick` end to end: every table present, no empty cells, figures written."""
 
 import re
-import time
 
 import pytest
 
-from mjquad import cli
+from mjquad.cli import app as cli
 
 TABLES = ("Tables 5.2-5.4", "ring tau_max for 4-10 agents", "Table 5.5", "Section 5.4.2", "Section 6.2.1",
           "Section 6.2.2", "Section 6.2.3", "Section 6.3", "packet loss", "signal vs packet", "Errata")
@@ -26,10 +25,8 @@ def _tables(md: str) -> dict[str, list[list[str]]]:
 @pytest.mark.slow
 def test_reproduce_quick(tmp_path):
     out = tmp_path / "report"
-    t0 = time.perf_counter()
+    # No wall-clock assertion: time belongs in scripts/bench, not in a test.
     assert cli.main(["reproduce", "--out", str(out), "--quick", "-q"]) == 0
-    wall = time.perf_counter() - t0
-    assert wall < 300, f"--quick took {wall:.0f} s"
     md = (out / "report.md").read_text()
     tables = _tables(md)
     for name in TABLES:

@@ -1,7 +1,7 @@
 import mujoco
 import numpy as np
 
-from mjquad.rotation import W, W_dot, W_inv, body_rate_to_euler_rate, euler_to_matrix, euler_to_quat, quat_to_euler
+from mjquad.core.rotation import W, W_dot, W_inv, body_rate_to_euler_rate, euler_to_matrix, euler_to_quat, quat_to_euler
 
 
 def _eta(rng, n=200):

@@ -11,8 +11,8 @@ import time
 import numpy as np
 import pytest
 
-from mjquad import cli
-from mjquad import scenario as S
+from mjquad.cli import app as cli
+from mjquad.scenario import config as S
 
 ENV = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
 

@@ -5,8 +5,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from mjquad import scenario, sim
-from mjquad.result import Result
+from mjquad.scenario import config as scenario
+from mjquad.sim import loop as sim
+from mjquad.core.result import Result
 
 THESIS_TC_F = 44.7  # s, Table 5.2, case f, tau = 0.5 s, cutoff 0.1 m
 THESIS_TC_RING6 = 86.3  # s, section 5.3, ring of 6, tau = 0.3 s, cutoff 0.5 m

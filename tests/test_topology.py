@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from mjquad import topology as T
-from mjquad.errors import ConfigError, TopologyError
+from mjquad.network import topology as T
+from mjquad.core.errors import ConfigError, TopologyError
 
 
 def test_case_e_L_matches_4_6_by_hand():

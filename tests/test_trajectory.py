@@ -5,9 +5,10 @@ import dataclasses
 import numpy as np
 import pytest
 
-from mjquad import scenario, sim
-from mjquad.control import chain_coordinates
-from mjquad.trajectory import Helix, Waypoints
+from mjquad.scenario import config as scenario
+from mjquad.sim import loop as sim
+from mjquad.control.thesis import chain_coordinates
+from mjquad.control.leaders import Helix, Waypoints
 
 
 def test_helix_state_is_consistent_with_its_chains():
@@ -34,9 +35,9 @@ def test_waypoints_jump_every_dwell():
 def test_feedforward_makes_a_follower_on_the_leader_state_follow_exactly():
     """A follower in the leader's state, with consistent delayed states, gets the leader's own
     chain input: u'_i = l x_L + (u_L - l x_L) - 0 (6.4.2). Checked at several instants."""
-    from mjquad import topology
-    from mjquad.control import ConsensusController, ControllerConfig
-    from mjquad.gains import PRESETS
+    from mjquad.network import topology
+    from mjquad.control.thesis import ConsensusController, ControllerConfig
+    from mjquad.control.gains import PRESETS
 
     topo = topology.case("e")
     h = Helix()

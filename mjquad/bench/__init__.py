@@ -1,0 +1,2 @@
+"""Benchmarks: ratios against baselines measured in the same run (``mjquad bench``).
+"""

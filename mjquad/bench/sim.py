@@ -1,0 +1,90 @@
+"""Speed of the closed loop (called by ``scripts/bench``): wall time per simulated second of
+``thesis-f`` and its ratio to bare ``mj_step`` of the same fleet, measured in the same run, plus
+where a control tick's time goes. Medians over repeats; plain dicts, seconds."""
+
+from __future__ import annotations
+
+import dataclasses
+import statistics
+import time
+
+import mujoco
+import numpy as np
+
+from mjquad.scenario import config as scenario
+from mjquad.sim import loop as sim
+from mjquad.bench.design import median_seconds
+from mjquad.control.thesis import ConsensusController, ControllerConfig
+
+
+def _stage_times(sc: scenario.Scenario, ticks: int) -> dict:
+    """Median microseconds per control tick of each stage of the loop (instrumented copy)."""
+    setup = sim.resolve(sc)
+    topo = setup.topology
+    pl = sim.make_plant(setup)
+    x0 = sim.initial_state(setup.positions, setup.euler)
+    net = sim.make_network(sc, topo, x0)
+    ctrl = ConsensusController(ControllerConfig(setup.gains, sc.gravity), topo.receivers, topo.senders, topo.weights, topo.n_agents)
+    stages = {k: [] for k in ("state", "publish", "deliver", "control", "torque_map", "mj_step")}
+    clock = time.perf_counter
+    for k in range(ticks):
+        t = k / sc.control_rate
+        t0 = clock(); s = pl.state()
+        t1 = clock(); net.publish(t, s)
+        t2 = clock(); d = net.deliver(t)
+        t3 = clock(); cmd = ctrl(s, d.stacked)
+        t4 = clock(); pl.apply(cmd.u, s)
+        t5 = clock(); pl.step(sc.steps_per_control)
+        t6 = clock()
+        for key, a, b in zip(stages, (t0, t1, t2, t3, t4, t5), (t1, t2, t3, t4, t5, t6)):
+            stages[key].append(b - a)
+    return {k: 1e6 * statistics.median(v) for k, v in stages.items()}
+
+
+def _batched_control_us(sc: scenario.Scenario, batches=(1, 16, 64), ticks: int = 2000) -> dict:
+    """Median microseconds of one controller evaluation for B fleets at once, and per fleet:
+    the law is vectorised over a leading batch axis, so its Python overhead is paid once."""
+    setup = sim.resolve(sc)
+    topo = setup.topology
+    ctrl = ConsensusController(ControllerConfig(setup.gains, sc.gravity), topo.receivers, topo.senders, topo.weights, topo.n_agents)
+    rng = np.random.default_rng(0)
+    out = {}
+    for b in batches:
+        s = rng.normal(scale=0.1, size=(b, topo.n_agents, 12))
+        stacked = rng.normal(scale=0.1, size=(b, topo.n_agents + topo.n_channels, 12))
+        times = []
+        for _ in range(ticks):
+            t0 = time.perf_counter()
+            ctrl(s, stacked)
+            times.append(time.perf_counter() - t0)
+        med = 1e6 * statistics.median(times)
+        out[b] = {"per_call_us": med, "per_fleet_us": med / b}
+    return out
+
+
+def bench(repeats: int = 3, sim_seconds: float = 10.0) -> dict:
+    """thesis-f for ``sim_seconds`` on MuJoCo and on the reference plant, against bare mj_step."""
+    sc = dataclasses.replace(scenario.preset("thesis-f"), duration=sim_seconds)
+    loop = median_seconds(lambda: sim.run(sc), repeats) / sim_seconds
+    ref = median_seconds(lambda: sim.run(sc, plant="reference"), repeats) / sim_seconds
+    plant = sim.make_plant(sim.resolve(sc))
+    steps = int(round(sim_seconds * sc.physics_rate))
+
+    def bare():
+        for _ in range(steps):
+            mujoco.mj_step(plant.model, plant.data)
+
+    bare_s = median_seconds(bare, repeats) / sim_seconds
+    return {
+        "scenario": "thesis-f",
+        "sim_seconds": sim_seconds,
+        "mujoco_wall_per_sim_s": loop,
+        "reference_wall_per_sim_s": ref,
+        "bare_mj_step_wall_per_sim_s": bare_s,
+        "ratio_to_bare_mj_step": loop / bare_s,
+        "real_time_factor": 1.0 / loop,
+        "thesis_f_120s_wall_s": 120.0 * loop,
+        "goal_120s_wall_s": 2.4,
+        "per_tick_us": _stage_times(sc, 3000),
+        "batched_control": _batched_control_us(sc),
+    }

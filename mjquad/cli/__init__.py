@@ -1,0 +1,6 @@
+"""The ``mjquad`` command: one module per sub-command.
+"""
+
+from mjquad.cli.app import main
+
+__all__ = ["main"]

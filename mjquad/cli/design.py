@@ -1,0 +1,125 @@
+"""``mjquad taumax | design | margin | scan``: the thesis LMIs from the command line."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+
+from mjquad.core.errors import ConfigError, require_nonnegative, require_positive
+
+_TOPOLOGY_HELP = "catalog name (a-k, ring:N) or a text file with the N x N adjacency matrix (leader first)"
+
+
+def _theta(text: str) -> tuple[float, ...]:
+    try:
+        values = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        raise ConfigError(f"--theta {text!r}: expected 5 comma-separated numbers > 0") from None
+    if len(values) != 5:
+        raise ConfigError(f"--theta {text!r}: expected 5 comma-separated numbers theta_1..theta_5")
+    for i, x in enumerate(values, 1):
+        require_positive(f"theta_{i}", x)
+    return values
+
+
+def _parser(sub, name: str, help_: str, example: str) -> argparse.ArgumentParser:
+    return sub.add_parser(
+        name, help=help_, description=help_, epilog=f"example:\n  {example}",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--topology", required=True, metavar="T", help=_TOPOLOGY_HELP)
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def register(sub) -> None:
+    p = _parser(sub, "taumax", "largest delay for which the Theorem 1 LMI is feasible (1 ms resolution)",
+                "mjquad taumax --topology e --json")
+    _common(p)
+    p.add_argument("--theta", default="1,1,1,1,1", help="theta_1..theta_5 (default 1,1,1,1,1)")
+    p.add_argument("--method", choices=("decomposed", "full"), default="decomposed",
+                   help="decomposed: two LMIs at the extreme eigenvalues of L (thesis); full: (4.18) over "
+                        "the whole fleet, also for directed follower links (beyond the thesis)")
+    p.set_defaults(func=_taumax)
+
+    p = _parser(sub, "design", "network gains k2, k4 from Theorem 1 (or Theorem 2 with --time-varying)",
+                "mjquad design --topology f --tau 0.5 --json\n  "
+                "mjquad design --topology e --tau 0.1 --time-varying --gamma 0.01 --s 0.18")
+    _common(p)
+    p.add_argument("--tau", required=True, type=float, help="design delay [s], > 0")
+    p.add_argument("--time-varying", action="store_true", help="Theorem 2 (4.19) instead of Theorem 1")
+    p.add_argument("--gamma", type=float, help="Theorem 2's gamma, > 0")
+    p.add_argument("--s", type=float, help="Theorem 2's S = s I, s >= 0")
+    p.add_argument("--theta", default="1,1,1,1,1", help="theta_1..theta_5 (default 1,1,1,1,1)")
+    p.set_defaults(func=_design)
+
+    p = _parser(sub, "margin", "exact delay margin of a gain set (every eigenvalue of L)",
+                "mjquad margin --topology e --gains thesis-e-0.5 --json\n  "
+                "mjquad margin --topology f --gains 'k2=0.23,0.33;k4=0.79,1.42,0.70,0.12'")
+    _common(p)
+    p.add_argument("--gains", required=True, metavar="G", help="preset name or 'k2=a,b;k4=a,b,c,d'")
+    p.set_defaults(func=_margin)
+
+    from mjquad.design import scans  # the scan command lives beside its machinery
+
+    scans.register(sub, _parser)
+
+
+
+def _print(args, payload: dict, lines: list[str]) -> int:
+    print(json.dumps(payload) if args.json else "\n".join(lines))
+    return 0
+
+
+def _taumax(args) -> int:
+    from mjquad.design import lmi as design
+    from mjquad.network import topology
+
+    top = topology.resolve(args.topology)
+    r = design.tau_max(top, theta=_theta(args.theta), method=args.method)
+    ms = lambda x: f"{x * 1000:.0f} ms"  # noqa: E731
+    return _print(args, r.as_dict(), [
+        f"topology {top.name} ({r.method}): tau_max = {ms(r.tau_max)}",
+        f"  z (n = 2):     {ms(r.z.tau_max)}",
+        f"  x, y (n = 4):  {ms(r.xy.tau_max)}",
+    ])
+
+
+def _design(args) -> int:
+    from mjquad.design import lmi as design
+    from mjquad.network import topology
+
+    require_positive("--tau", args.tau, "s")
+    theorem, gamma, s = 1, None, None
+    if args.time_varying:
+        if args.gamma is None or args.s is None:
+            raise ConfigError("--time-varying needs --gamma G (> 0) and --s S (>= 0)")
+        theorem, gamma, s = 2, require_positive("--gamma", args.gamma), require_nonnegative("--s", args.s)
+    elif args.gamma is not None or args.s is not None:
+        raise ConfigError("--gamma and --s belong to Theorem 2; add --time-varying")
+    top = topology.resolve(args.topology)
+    g = design.design_gains(top, args.tau, theorem=theorem, theta=_theta(args.theta), gamma=gamma, s=s)
+    d = g.as_dict()
+    return _print(args, d, [f"k2 = {d['k2']}", f"k4 = {d['k4']}", f"l2 = {d['l2']}", f"l4 = {d['l4']}",
+                            f"theorem {theorem}, tau = {args.tau:g} s, topology {top.name}"])
+
+
+def _margin(args) -> int:
+    from mjquad.control import gains
+    from mjquad.design import margin
+    from mjquad.network import topology
+
+    top = topology.resolve(args.topology)
+    r = margin.delay_margin(top, gains.parse_gains(args.gains))
+    d = r.as_dict()
+    fmt = lambda x, w: "inf (stable for every delay)" if not math.isfinite(x) else f"{x:.4f} s at {w:.4f} rad/s"  # noqa: E731
+    lines = [f"exact delay margin of {r.gains} on {top.name}: {fmt(r.margin, min((r.z, r.xy), key=lambda m: m.margin).omega)}",
+             f"  z:    {fmt(r.z.margin, r.z.omega)}", f"  x, y: {fmt(r.xy.margin, r.xy.omega)}"]
+    if not d["stable_at_zero"]:
+        lines.append("  warning: unstable without delay (margin 0)")
+    if d["stability_switches"]:
+        lines.append("  note: stability switches (a band of larger delays is stable again)")
+    return _print(args, d, lines)

@@ -1,0 +1,248 @@
+"""``mjquad run`` and ``mjquad demo``: simulate a scenario and write its result directory.
+
+The result directory holds ``summary.json`` (schema ``mjquad.result/1``: status, metrics, seed,
+versions, wall time), ``trajectory.npz`` and ``scenario.toml``, the fully resolved scenario:
+``mjquad run DIR/scenario.toml`` reproduces the run bit for bit. Exit codes: 0 ran; 1 ran but
+diverged or never settled (``--strict`` only); 2 bad input (nothing written); 130 interrupted
+(Ctrl-C; the partial result is saved with status ``interrupted``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import datetime
+import json
+import sys
+from pathlib import Path
+
+from mjquad.scenario import config as scenario_mod
+from mjquad.core.errors import ConfigError
+from mjquad.core.result import Result, check_output_dir
+from mjquad.network.topology import CATALOG_CASES
+
+EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
+
+
+def add_scenario_overrides(p: argparse.ArgumentParser) -> None:
+    """Flags that change one field of the scenario (shared by run and demo)."""
+    g = p.add_argument_group("scenario overrides")
+    g.add_argument("--plant", choices=scenario_mod.PLANTS, help="mujoco (rigid bodies, default) or reference (thesis model 3.24)")
+    g.add_argument("--delay", "--tau", dest="delay", type=float, metavar="S",
+                   help="actual (nominal) delay tau [s]; the gains are not changed")
+    g.add_argument("--delay-model", choices=scenario_mod.DELAY_MODELS, help="per-channel delay model")
+    g.add_argument("--bound", type=float, metavar="S", help="time-varying part's bound d [s] (sine, random)")
+    g.add_argument("--delay-rate", type=float, metavar="HZ", help="redraw rate of the random delay [Hz]")
+    g.add_argument("--trace", metavar="CSV", help="delay trace file (time, delay rows) for --delay-model trace")
+    g.add_argument("--loss", type=float, metavar="P", help="message loss rate in [0, 1]; implies --semantics packet")
+    g.add_argument("--loss-model", choices=("bernoulli", "gilbert"), default=None,
+                   help="independent (bernoulli, default) or bursty Gilbert-Elliott loss at rate --loss")
+    g.add_argument("--burst", type=float, metavar="N", help="mean burst length of gilbert loss [messages] (default 5)")
+    g.add_argument("--semantics", choices=("signal", "packet"), help="network semantics (see README)")
+    g.add_argument("--message-rate", type=float, metavar="HZ", help="packet rate [Hz]; must divide the control rate")
+    g.add_argument("--gains", metavar="G", help="gain preset, 'designed' (Theorem 1 at the delay) or 'k2=a,b;k4=a,b,c,d'")
+    g.add_argument("--topology", metavar="T", help="catalog name (a-k, ring:N) or adjacency file")
+    g.add_argument("--duration", type=float, metavar="S", help="simulated time [s]")
+    g.add_argument("--physics-rate", type=float, metavar="HZ", help="physics rate [Hz] (default 1000)")
+    g.add_argument("--control-rate", type=float, metavar="HZ", help="control rate [Hz]; must divide the physics rate")
+    g.add_argument("--record-rate", type=float, metavar="HZ", help="recording rate [Hz]; must divide the control rate")
+    g.add_argument("--cutoff", type=float, metavar="M", help="consensus cutoff for t_c [m]")
+    g.add_argument("--seed", type=int, help="the run's RNG seed")
+    g.add_argument("--initial-history", choices=("hold", "zero"), help="delayed values before t=0: hold the initial state, or zero (Simulink)")
+    g.add_argument("--torque-map", choices=("exact", "thesis"), help="exact rigid-body torque map, or (3.13) as printed")
+    g.add_argument("--thesis-derivatives", action="store_true", help="erratum 1: delayed v', w' from current angles, as Appendix A.3")
+    g.add_argument("--limits", action="store_true", help="realistic rotor limits (the thesis presets run unlimited)")
+
+
+def apply_overrides(sc: scenario_mod.Scenario, a: argparse.Namespace) -> scenario_mod.Scenario:
+    changes = {k: getattr(a, k) for k in ("plant", "gains", "topology", "duration", "physics_rate", "control_rate",
+                                          "record_rate", "cutoff", "seed") if getattr(a, k, None) is not None}
+    if changes.get("topology") and Path(changes["topology"]).is_file():
+        changes["topology"] = str(Path(changes["topology"]).resolve())  # the saved scenario.toml reruns from anywhere
+    if changes.get("topology") and sc.initial.preset == "table-5.1" and changes["topology"] not in CATALOG_CASES:
+        changes["initial"] = scenario_mod.InitialConfig(preset="sphere-5.6")
+    sc = dataclasses.replace(sc, **changes)
+    sc = dataclasses.replace(sc, network=_network_overrides(sc.network, a))
+    fleet = {}
+    if a.torque_map:
+        fleet["torque_map"] = a.torque_map
+    if a.thesis_derivatives:
+        fleet["derivative_source"] = "current"
+    if a.limits:
+        fleet["actuator_limits"] = True
+    if fleet:
+        sc = dataclasses.replace(sc, fleet=dataclasses.replace(sc.fleet, **fleet))
+    return sc
+
+
+def _network_overrides(nc: scenario_mod.NetworkConfig, a: argparse.Namespace) -> scenario_mod.NetworkConfig:
+    trace = str(Path(a.trace).resolve()) if a.trace is not None else None  # reruns from any folder
+    delay = {k: v for k, v in (("model", a.delay_model), ("tau", a.delay), ("bound", a.bound), ("rate", a.delay_rate),
+                               ("trace", trace)) if v is not None}
+    changes = {}
+    if delay:
+        changes["delay"] = dataclasses.replace(nc.delay, **delay)
+    if a.loss_model is not None and a.loss is None:
+        raise ConfigError(f"--loss-model {a.loss_model}: give the loss rate with --loss P")
+    if a.burst is not None and a.loss_model != "gilbert":
+        raise ConfigError(f"--burst {a.burst:g}: applies only to --loss-model gilbert")
+    if a.loss is not None:
+        if a.loss_model == "gilbert":
+            changes["loss"] = scenario_mod.LossConfig.bursty(a.loss, 5.0 if a.burst is None else a.burst)
+        else:
+            changes["loss"] = scenario_mod.LossConfig(model="bernoulli", p=a.loss)
+        changes["semantics"] = "packet"
+    for key in ("semantics", "message_rate", "initial_history"):
+        if getattr(a, key) is not None:
+            changes[key] = getattr(a, key)
+    out = dataclasses.replace(nc, **changes) if changes else nc
+    _check_applies(out, a)
+    return out
+
+
+def _check_applies(nc: scenario_mod.NetworkConfig, a: argparse.Namespace) -> None:
+    """Refuse flags that the resulting network would silently ignore."""
+    model = nc.delay.model
+    if a.trace is not None and model != "trace":
+        raise ConfigError(f"--trace {a.trace}: applies only to --delay-model trace (the delay model is {model})")
+    if a.bound is not None and model not in ("sine", "random"):
+        raise ConfigError(f"--bound {a.bound:g}: applies only to --delay-model sine or random (the delay model is {model})")
+    if a.delay_rate is not None and model != "random":
+        raise ConfigError(f"--delay-rate {a.delay_rate:g}: applies only to --delay-model random (the delay model is {model})")
+    if a.message_rate is not None and nc.semantics != "packet":
+        raise ConfigError(f"--message-rate {a.message_rate:g}: applies only to --semantics packet (messages are packets)")
+
+
+def load_scenario(spec: str) -> scenario_mod.Scenario:
+    """A preset name or a scenario TOML file."""
+    if spec in scenario_mod.PRESETS:
+        return scenario_mod.preset(spec)
+    if Path(spec).suffix == ".toml" or Path(spec).exists():
+        loader = getattr(scenario_mod, "load_toml", None)
+        if loader is None:
+            raise ConfigError(f"scenario {spec!r}: scenario files are not supported yet; use a preset")
+        return loader(spec)
+    raise ConfigError(f"scenario {spec!r}: unknown preset; expected one of {', '.join(scenario_mod.PRESETS)} or a .toml file")
+
+
+def print_summary(summary: dict, out: Path, stream=None) -> None:
+    tc = summary.get("t_c")
+    lines = [
+        f"scenario     {summary.get('scenario')}  (plant {summary.get('plant')}, topology {summary.get('topology')}, delay {summary.get('delay')} s)",
+        f"status       {summary['status']}" + (f" at t = {summary['status_time']:.3f} s" + (f": {summary['reason']}" if summary.get("reason") else "")
+           if summary["status"] != "completed" else ""),
+        f"t_c          {'never settles' if tc is None else f'{tc:.2f} s'}  (cutoff {summary['cutoff']} m)",
+        f"l2-norm      {summary['l2_norm']:.4f} m s^0.5" if summary.get("l2_norm") is not None else "l2-norm      n/a",
+        f"final error  {summary['final_error']:.4g} m" if summary.get("final_error") is not None else "final error  n/a",
+        f"max tilt     {summary['max_tilt_deg']:.2f} deg" if summary.get("max_tilt_deg") is not None else "max tilt     n/a",
+        f"sim time     {summary['sim_time']:.2f} s in {summary['wall_time']:.2f} s wall",
+        f"result       {out}/summary.json, {out}/trajectory.npz, {out}/scenario.toml",
+    ]
+    print("\n".join(lines), file=stream or sys.stdout)
+
+
+def execute(sc, out: Path, force: bool, progress: bool) -> Result:
+    """Run ``sc`` and save it to ``out`` (checked before the run, so bad input writes nothing).
+
+    An interrupted run (Ctrl-C) is saved too, with status ``interrupted``.
+    """
+    from mjquad.sim import loop as sim  # mujoco import only once arguments are valid
+
+    check_output_dir(out, force)
+    topo = scenario_mod.build_topology(sc.topology)
+    gains = scenario_mod.build_gains(sc, topo)  # a designed gain solves its LMI here, before any output
+    started = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+    result = sim.run(sc, gains=gains, progress=progress)
+    result.meta.update(topology=topo.name, started=started, scenario_file="scenario.toml",
+                       _files={"scenario.toml": scenario_mod.to_toml(sc, gains)})
+    result.save(out, force=force)
+    return result
+
+
+def make_media(result: Result, out: Path, video: bool, plots: bool, progress: bool) -> list[Path]:
+    """The video (``out/video.mp4``) and figures (PNG in ``out``) of a saved run."""
+    made = []
+    if plots:
+        from mjquad.viz import plots as plots_mod
+
+        made += plots_mod.plot_all(result, out)
+    if video:
+        from mjquad.viz import render
+
+        made.append(render.render_video(result, out / "video.mp4", progress=progress))
+    return made
+
+
+def _exit_code(result: Result, strict: bool) -> int:
+    if result.status == "interrupted":
+        return EXIT_INTERRUPTED
+    if strict and (result.status != "completed" or result.metrics()["t_c"] is None):
+        return EXIT_FAILED
+    return EXIT_OK
+
+
+def cmd_run(a: argparse.Namespace) -> int:
+    sc = apply_overrides(load_scenario(a.scenario), a)
+    out = Path(a.out) if a.out else Path("mjquad-out") / sc.name
+    result = execute(sc, out, a.force, progress=not a.quiet)
+    done = result.status != "interrupted"
+    made = make_media(result, out, a.video and done, a.plots and done, progress=not a.quiet)
+    summary = json.loads((out / "summary.json").read_text())
+    print(json.dumps(summary, indent=2)) if a.json else print_summary(summary, out)
+    for path in made if not a.json else ():
+        print(f"wrote        {path}")
+    return _exit_code(result, a.strict)
+
+
+def cmd_demo(a: argparse.Namespace) -> int:
+    sc = apply_overrides(scenario_mod.preset(scenario_mod.DEFAULT_PRESET), a)
+    out = Path(a.out)
+    # The demo may replace its own earlier output, never anything else.
+    force = a.force or (out.is_dir() and (out / "summary.json").is_file())
+    result = execute(sc, out, force, progress=not a.quiet)
+    done = result.status != "interrupted"
+    made = make_media(result, out, video=done and not a.no_video, plots=done, progress=not a.quiet)
+    summary = json.loads((out / "summary.json").read_text())
+    print_summary(summary, out)
+    for path in made:
+        print(f"wrote        {path}")
+    return _exit_code(result, a.strict)
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "run",
+        help="simulate a scenario (preset or TOML file) and write its result directory",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="examples:\n  mjquad run thesis-f --out runs/f\n  mjquad run thesis-f --plant reference --out runs/f-ref\n"
+        "  mjquad run thesis-f --delay 1.2 --out runs/f-1.2\n"
+        "  mjquad scenario show thesis-f > my.toml && mjquad run my.toml --out runs/my\n"
+        "  mjquad run runs/f/scenario.toml --out runs/f-again     # the same run, bit for bit\n"
+        "exit codes: 0 ran (also when it diverged: see status in summary.json), 1 diverged or\n"
+        "did not settle with --strict, 2 bad input (nothing written), 130 interrupted (Ctrl-C:\n"
+        "the partial result is saved with status 'interrupted').",
+    )
+    p.add_argument("scenario", help=f"a preset ({', '.join(scenario_mod.PRESETS)}) or a scenario .toml file")
+    p.add_argument("--out", "-o", metavar="DIR", help="result directory (default mjquad-out/<scenario>)")
+    p.add_argument("--force", action="store_true", help="overwrite a non-empty --out directory")
+    p.add_argument("--strict", action="store_true", help="exit 1 if the run diverged or never settled")
+    p.add_argument("--json", action="store_true", help="print summary.json instead of the table")
+    p.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
+    p.add_argument("--video", action="store_true", help="also render DIR/video.mp4 (EGL, off-screen)")
+    p.add_argument("--plots", action="store_true", help="also write the figures as PNG into DIR")
+    add_scenario_overrides(p)
+    p.set_defaults(func=cmd_run)
+
+    d = sub.add_parser(
+        "demo",
+        help="the main job: thesis-f on MuJoCo; video, plots, summary.json, metrics",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="example:\n  mjquad demo --out mjquad-out/demo",
+    )
+    d.add_argument("--out", "-o", metavar="DIR", default="mjquad-out/demo", help="output directory (default mjquad-out/demo)")
+    d.add_argument("--force", action="store_true", help="overwrite a non-empty --out that is not an earlier result")
+    d.add_argument("--strict", action="store_true", help="exit 1 if the run diverged or never settled")
+    d.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
+    d.add_argument("--no-video", action="store_true", help="skip the video (plots and metrics only)")
+    add_scenario_overrides(d)
+    d.set_defaults(func=cmd_demo)

@@ -1,0 +1,222 @@
+"""Delay models: the delay ``tau_ij(t)`` [s] of each directed channel (4.7). Pure numpy."""
+
+from __future__ import annotations
+
+import abc
+import dataclasses
+import math
+
+import numpy as np
+
+from mjquad.core.errors import ConfigError, read_user_text, require_nonnegative, require_positive
+
+
+class DelayModel(abc.ABC):
+    """A per-channel delay ``tau_ij(t)`` [s]. Subclasses are frozen dataclasses (configuration).
+
+    ``nominal`` is the delay the receiver applies to its own state (``tau`` of (4.7));
+    ``max_delay`` bounds every ``tau_ij(t)`` and sizes the history buffer.
+    """
+
+    @property
+    @abc.abstractmethod
+    def nominal(self) -> float: ...
+
+    @property
+    @abc.abstractmethod
+    def max_delay(self) -> float: ...
+
+    @abc.abstractmethod
+    def sampler(self, n_channels: int, rng: np.random.Generator):
+        """A callable ``f(t) -> (n_channels,)`` delays [s]; draws its randomness from ``rng`` now."""
+
+
+@dataclasses.dataclass(frozen=True)
+class ConstantDelay(DelayModel):
+    """The same constant delay ``tau`` [s] on every channel (Theorem 1's setting)."""
+
+    tau: float
+
+    def __post_init__(self):
+        require_nonnegative("network.delay.tau", self.tau, "s")
+
+    @property
+    def nominal(self) -> float:
+        return float(self.tau)
+
+    @property
+    def max_delay(self) -> float:
+        return float(self.tau)
+
+    def sampler(self, n_channels, rng):
+        value = np.full(n_channels, float(self.tau))
+        value.setflags(write=False)
+        return lambda t: value
+
+
+class _BoundedDelay(DelayModel):
+    """``tau + delta_ij(t)`` with ``|delta_ij| <= bound`` (4.7): ``tau`` is the nominal delay."""
+
+    tau: float
+    bound: float
+
+    @property
+    def nominal(self) -> float:
+        return float(self.tau)
+
+    @property
+    def max_delay(self) -> float:
+        return float(self.tau + self.bound)
+
+
+@dataclasses.dataclass(frozen=True)
+class SinusoidalDelay(_BoundedDelay):
+    """``tau + d sin(2 pi f_ij t)`` per channel (section 6.2.1) [s].
+
+    ``frequencies`` [Hz], one per channel in channel order, or None: drawn uniformly from
+    ``frequency_range`` with the run's RNG (the thesis gives each channel its own frequency but
+    does not list them).
+    """
+
+    tau: float
+    bound: float
+    frequencies: tuple | None = None
+    frequency_range: tuple = (0.1, 1.0)
+
+    def __post_init__(self):
+        _check_bounded(self.tau, self.bound)
+        lo, hi = (require_positive(f"network.delay.frequency_range[{k}]", v, "Hz") for k, v in enumerate(self.frequency_range))
+        if hi < lo:
+            raise ConfigError(f"network.delay.frequency_range = {list(self.frequency_range)}: expected [low, high] with low <= high")
+        if self.frequencies is not None:
+            for k, f in enumerate(self.frequencies):
+                require_positive(f"network.delay.frequencies[{k}]", f, "Hz")
+
+    def channel_frequencies(self, n_channels: int, rng: np.random.Generator) -> np.ndarray:
+        if self.frequencies is None:
+            return rng.uniform(*self.frequency_range, size=n_channels)
+        if len(self.frequencies) != n_channels:
+            raise ConfigError(
+                f"network.delay.frequencies has {len(self.frequencies)} values; the topology has {n_channels} channels"
+            )
+        return np.asarray(self.frequencies, dtype=float)
+
+    def sampler(self, n_channels, rng):
+        w = 2.0 * np.pi * self.channel_frequencies(n_channels, rng)
+        tau, d = float(self.tau), float(self.bound)
+        return lambda t: tau + d * np.sin(w * t)
+
+
+@dataclasses.dataclass(frozen=True)
+class RandomDelay(_BoundedDelay):
+    """Bounded random delay ``tau + delta``, ``|delta| <= d``, redrawn uniformly ``rate`` times a
+    second on each channel and held in between (Fig. 6.7) [s]."""
+
+    tau: float
+    bound: float
+    rate: float = 10.0
+
+    def __post_init__(self):
+        _check_bounded(self.tau, self.bound)
+        require_positive("network.delay.rate", self.rate, "Hz")
+
+    def sampler(self, n_channels, rng):
+        draws: list[np.ndarray] = []  # hold segment m -> its delays, drawn in segment order
+
+        def delays(t: float) -> np.ndarray:
+            m = int(np.floor(t * self.rate + 1e-9))
+            while len(draws) <= m:
+                draws.append(self.tau + rng.uniform(-self.bound, self.bound, size=n_channels))
+            return draws[m]
+
+        return delays
+
+
+@dataclasses.dataclass(frozen=True)
+class TraceDelay(DelayModel):
+    """Delays sampled from a measured trace: rows ``time [s], delay [s]`` (linear interpolation).
+
+    Each channel reads the trace from its own start offset, drawn uniformly in ``[0, spread]`` s,
+    so channels are asynchronous. ``tau`` (the own-state delay) defaults to the trace's mean.
+    """
+
+    times: tuple
+    values: tuple
+    spread: float = 0.0
+    tau: float | None = None
+    source: str = "trace"
+
+    def __post_init__(self):
+        t, v = np.asarray(self.times, float), np.asarray(self.values, float)
+        if t.size < 2 or t.shape != v.shape:
+            raise ConfigError(f"network.delay.trace {self.source!r}: expected at least 2 rows of time, delay")
+        if np.any(np.diff(t) <= 0):
+            raise ConfigError(f"network.delay.trace {self.source!r}: times must increase strictly")
+        if np.any(v < 0) or not np.all(np.isfinite(v)):
+            raise ConfigError(f"network.delay.trace {self.source!r}: delays must be finite and >= 0 s")
+        require_nonnegative("network.delay.spread", self.spread, "s")
+        if self.tau is not None:
+            require_nonnegative("network.delay.tau", self.tau, "s")
+
+    @property
+    def nominal(self) -> float:
+        return float(np.mean(self.values) if self.tau is None else self.tau)
+
+    @property
+    def max_delay(self) -> float:
+        return float(max(np.max(self.values), self.nominal))
+
+    def check_covers(self, duration: float) -> None:
+        """Raise if the trace is too short for a run of ``duration`` seconds."""
+        span = self.times[-1] - self.times[0]
+        if span < duration + self.spread:
+            raise ConfigError(
+                f"network.delay.trace {self.source!r}: covers {span:g} s; the run needs "
+                f"{duration + self.spread:g} s (duration {duration:g} s + spread {self.spread:g} s)"
+            )
+
+    def sampler(self, n_channels, rng):
+        t, v = np.asarray(self.times, float), np.asarray(self.values, float)
+        offsets = t[0] + rng.uniform(0.0, self.spread, size=n_channels) if self.spread > 0 else np.full(n_channels, t[0])
+        return lambda now: np.interp(now + offsets, t, v)
+
+    @classmethod
+    def from_csv(cls, path: str, spread: float = 0.0, tau: float | None = None) -> "TraceDelay":
+        """Read ``time, delay`` rows (a header line and ``#`` comments are allowed)."""
+        text = read_user_text(path, "network.delay.trace")
+        rows = []
+        for lineno, line in enumerate(text.splitlines(), 1):
+            line = line.split("#", 1)[0].strip()
+            if not line:
+                continue
+            parts = [p.strip() for p in line.replace(";", ",").split(",")]
+            try:
+                values = [float(p) for p in parts]
+            except ValueError:
+                if not rows and lineno == 1 or not rows and all(not _is_number(p) for p in parts):
+                    continue  # a header
+                raise ConfigError(f"network.delay.trace {path!r} line {lineno}: {line!r} is not 'time, delay'") from None
+            if len(values) != 2:
+                raise ConfigError(f"network.delay.trace {path!r} line {lineno}: expected 2 columns (time, delay)")
+            rows.append(values)
+        if len(rows) < 2:
+            raise ConfigError(f"network.delay.trace {path!r}: expected at least 2 rows of time, delay")
+        arr = np.array(rows)
+        return cls(tuple(arr[:, 0]), tuple(arr[:, 1]), spread, tau, source=str(path))
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+        return True
+    except ValueError:
+        return False
+
+
+def _check_bounded(tau: float, bound: float) -> None:
+    require_nonnegative("network.delay.tau", tau, "s")
+    require_nonnegative("network.delay.bound", bound, "s")
+    if bound > tau:
+        raise ConfigError(
+            f"network.delay.bound = {bound:g} s exceeds network.delay.tau = {tau:g} s: the delay would go negative"
+        )

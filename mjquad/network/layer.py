@@ -1,0 +1,291 @@
+"""The delayed-message layer between vehicles (4.2), (4.7).
+
+Every agent publishes its state each control tick. Each directed channel ``j -> i`` has a delay
+``tau_ij(t)`` given by a delay model; a receiver sees neighbour ``j`` at ``t - tau_ij(t)`` and
+itself at ``t - tau`` (the nominal delay) for the network term. Between publish instants values are
+interpolated linearly (Simulink's transport delay does the same). Before ``t = 0`` the history holds
+the initial state (``initial_history="hold"``: the agents hovered there before the run) or zeros
+(``"zero"``, Simulink's default output before ``t = tau``). The ring buffer is sized from the
+largest delay the model can produce. This module never imports mujoco.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from mjquad.core.errors import ConfigError, require_positive
+from mjquad.network.delays import ConstantDelay, DelayModel
+from mjquad.network.loss import LossModel
+
+INITIAL_HISTORIES = ("hold", "zero")
+
+
+@dataclasses.dataclass(frozen=True)
+class Delivery:
+    """What the receivers see at one instant (``delays``: the age of what each channel shows).
+
+    Attributes:
+        stacked: ``(..., N + E, 12)``: the N own states at ``t - tau``, then the E channels' sender
+            states as received (one gather serves both).
+        n_agents: N.
+        delays: ``(E,)`` the channel delays used [s].
+    """
+
+    stacked: np.ndarray
+    n_agents: int
+    delays: np.ndarray
+
+    @property
+    def own(self) -> np.ndarray:
+        """``(..., N, 12)`` each agent's own state at ``t - tau``."""
+        return self.stacked[..., : self.n_agents, :]
+
+    @property
+    def neighbours(self) -> np.ndarray:
+        """``(..., E, 12)`` each channel's sender state as received by its receiver."""
+        return self.stacked[..., self.n_agents :, :]
+
+
+class History:
+    """Ring buffer of states published every ``period`` seconds, read at arbitrary past times.
+
+    Stored as ``(H, N, F)`` with ``F`` the flattened trailing state (batch axes folded in), so a
+    read is one gather. ``initial`` fills every sample before ``t = 0``.
+    """
+
+    def __init__(self, initial: np.ndarray, period: float, horizon: float):
+        self.period = float(period)
+        self.size = int(math.ceil(horizon / self.period - 1e-9)) + 2
+        self.shape = initial.shape
+        flat = _fold(initial)
+        self.initial = flat
+        self.buffer = np.repeat(flat[None], self.size, axis=0)
+        self.latest = -1  # index of the newest published sample
+
+    def write(self, k: int, states: np.ndarray) -> None:
+        self.buffer[k % self.size] = _fold(states)
+        self.latest = k
+
+    def read(self, times: np.ndarray, agents: np.ndarray) -> np.ndarray:
+        """States of ``agents`` (E,) at ``times`` (E,) [s], linearly interpolated -> (..., E, 12)."""
+        p = times / self.period
+        snapped = np.rint(p)
+        p = np.where(np.abs(p - snapped) < 1e-7, snapped, p)  # float noise in t - tau
+        k0 = np.floor(p).astype(np.intp)
+        if k0.max(initial=-1) > self.latest:
+            raise RuntimeError("history read ahead of the newest published sample")
+        s0 = self._samples(k0, agents)
+        frac = p - k0
+        if frac.any():  # between publish instants: interpolate towards the next sample
+            s1 = self._samples(np.minimum(k0 + 1, self.latest), agents)
+            s0 = s0 + frac[:, None] * (s1 - s0)
+        return _unfold(s0, self.shape)
+
+    def sample(self, k: int, agents: np.ndarray) -> np.ndarray:
+        """Published sample ``k`` (the initial fill for k < 0) of ``agents`` -> (..., E, 12)."""
+        if k > self.latest:
+            raise RuntimeError("history read ahead of the newest published sample")
+        flat = self.buffer[k % self.size, agents] if k >= 0 else self.initial[agents]
+        return _unfold(flat, self.shape)
+
+    def _samples(self, k: np.ndarray, agents: np.ndarray) -> np.ndarray:
+        """Published samples ``k`` (E,) of ``agents``; the initial fill for k < 0."""
+        s = self.buffer[k % self.size, agents]
+        if k.min(initial=0) < 0:
+            s = np.where((k < 0)[:, None], self.initial[agents], s)
+        return s
+
+
+def _whole_periods(delay: DelayModel, period: float) -> int | None:
+    """The lag in publish periods of a constant delay that is a whole number of them, else None."""
+    if not isinstance(delay, ConstantDelay):
+        return None
+    lag = delay.tau / period
+    return int(round(lag)) if abs(lag - round(lag)) < 1e-7 else None
+
+
+def _fold(states: np.ndarray) -> np.ndarray:
+    """(..., N, 12) -> (N, prod(...) * 12)."""
+    if states.ndim == 2:
+        return states
+    return np.moveaxis(states, -2, 0).reshape(states.shape[-2], -1)
+
+
+def _unfold(flat: np.ndarray, shape: tuple) -> np.ndarray:
+    """(E, prod(...) * 12) -> (..., E, 12)."""
+    if len(shape) == 2:
+        return flat
+    e = flat.shape[0]
+    return np.moveaxis(flat.reshape((e,) + shape[:-2] + shape[-1:]), 0, -2)
+
+
+SEMANTICS = ("signal", "packet")
+
+
+class Network:
+    """Channels ``senders[e] -> receivers[e]`` with delay and loss models, fed every control tick.
+
+    Two semantics:
+
+    * ``signal`` (the thesis's mathematics, Simulink's variable transport delay): the receiver
+      evaluates neighbour j's published history at ``t - tau_ij(t)``, interpolated linearly. A
+      continuous signal has no packets to lose, so a loss model requires ``packet``.
+    * ``packet``: every ``message_period`` each channel carries a message stamped with its send
+      time, arriving at ``t_send + tau_ij(t_send)`` unless the loss model drops it. A receiver
+      uses the newest stamp that has arrived and discards older arrivals (reordered).
+
+    Either way the receiver's own state enters the network term at ``t - tau`` (nominal delay) from
+    its own memory, which never crosses the network.
+
+    Counters per channel (arrays ``(E,)``): ``sent``, ``delivered`` (arrived), ``dropped`` (lost),
+    ``reordered`` (arrived older than what the receiver had, discarded; in ``signal`` semantics: a
+    read earlier than the previous one, i.e. ``d tau / dt > 1``), and ``age`` of the newest
+    delivered message [s].
+
+    Args:
+        receivers, senders: ``(E,)`` agent indices of each directed channel.
+        n_agents: N.
+        delay: a :class:`DelayModel`.
+        period: publish (control) period [s].
+        initial_state: ``(..., N, 12)`` states at ``t = 0``.
+        initial_history: ``"hold"`` or ``"zero"`` (module docstring).
+        rng: the run's generator; delay and loss models get independent child streams of it.
+        loss: a :class:`LossModel` or None.
+        semantics: ``"signal"`` or ``"packet"``.
+        message_period: packet send period [s], a whole multiple of ``period`` (default: period).
+    """
+
+    def __init__(
+        self,
+        receivers,
+        senders,
+        n_agents: int,
+        delay: DelayModel,
+        period: float,
+        initial_state: np.ndarray,
+        initial_history: str = "hold",
+        rng: np.random.Generator | None = None,
+        loss: LossModel | None = None,
+        semantics: str = "signal",
+        message_period: float | None = None,
+    ):
+        if initial_history not in INITIAL_HISTORIES:
+            raise ConfigError(
+                f"network.initial_history = {initial_history!r}: expected one of {', '.join(INITIAL_HISTORIES)}"
+            )
+        if semantics not in SEMANTICS:
+            raise ConfigError(f"network.semantics = {semantics!r}: expected one of {', '.join(SEMANTICS)}")
+        if loss is not None and semantics == "signal":
+            raise ConfigError("network.loss needs network.semantics = 'packet': a continuous signal has no packets to lose")
+        self.period = require_positive("network.period", period, "s")
+        self.receivers = np.asarray(receivers, dtype=np.intp)
+        self.senders = np.asarray(senders, dtype=np.intp)
+        self.n_agents = int(n_agents)
+        self.n_channels = self.receivers.size
+        self.delay, self.loss, self.semantics = delay, loss, semantics
+        self.own_delay = float(delay.nominal)
+        delay_rng, loss_rng = (rng if rng is not None else np.random.default_rng(0)).spawn(2)
+        self._delays = delay.sampler(self.n_channels, delay_rng)
+        self._lost = loss.sampler(self.n_channels, loss_rng) if loss is not None else None
+        init = np.asarray(initial_state, dtype=float)
+        if init.shape[-2:] != (self.n_agents, 12):
+            raise ConfigError(f"initial_state has shape {init.shape}; expected (..., {self.n_agents}, 12)")
+        seed = init if initial_history == "hold" else np.zeros_like(init)
+        horizon = self.own_delay if semantics == "packet" else max(delay.max_delay, self.own_delay)
+        self.history = History(seed, self.period, horizon)
+        self._readers = np.concatenate([np.arange(self.n_agents), self.senders])  # own rows, then channels
+        self._times = np.empty(self._readers.size)
+        self._lag = _whole_periods(delay, self.period) if semantics == "signal" else None
+        self.counters = {k: np.zeros(self.n_channels, dtype=np.int64) for k in ("sent", "delivered", "dropped", "reordered")}
+        self.age = np.zeros(self.n_channels)
+        self._last_read = np.full(self.n_channels, -np.inf)
+        if semantics == "packet":
+            self._init_packets(seed, message_period, delay.max_delay)
+
+    # -- packets ---------------------------------------------------------------------------------
+    def _init_packets(self, seed: np.ndarray, message_period: float | None, max_delay: float) -> None:
+        mp = self.period if message_period is None else require_positive("network.message_rate (period)", message_period, "s")
+        ratio = mp / self.period
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise ConfigError(
+                f"network.message_rate = {1 / mp:g} Hz: must divide the control rate {1 / self.period:g} Hz by a whole number"
+            )
+        self.message_every = int(round(ratio))
+        self.message_period = mp
+        slots = int(math.ceil(max_delay / mp - 1e-9)) + 2
+        flat = _fold(seed)
+        self._content = np.repeat(flat[None], slots, axis=0)  # (S, N, F) states as sent
+        self._stamp = np.full(slots, -1, dtype=np.int64)  # absolute message index held in each slot
+        self._arrival = np.full((slots, self.n_channels), np.inf)  # inf: lost or empty
+        self._pending = np.zeros((slots, self.n_channels), dtype=bool)
+        self._newest = np.full(self.n_channels, -1, dtype=np.int64)  # newest stamp each receiver holds
+        self._held = flat[self.senders].copy()  # (E, F): its content (the initial fill before any)
+        self._shape = seed.shape
+
+    def _send(self, t: float, k: int, states: np.ndarray) -> None:
+        m = k // self.message_every
+        slot = m % self._stamp.size
+        self._content[slot] = _fold(states)
+        self._stamp[slot] = m
+        lost = self._lost() if self._lost is not None else np.zeros(self.n_channels, dtype=bool)
+        self._arrival[slot] = np.where(lost, np.inf, t + self._delays(t))
+        self._pending[slot] = ~lost
+        self.counters["sent"] += 1
+        self.counters["dropped"] += lost
+
+    def _receive(self, t: float) -> np.ndarray:
+        arrived = self._pending & (self._arrival <= t + 1e-9)
+        self._pending &= ~arrived
+        stamps = np.where(arrived, self._stamp[:, None], -1)
+        best = stamps.max(axis=0)
+        self.counters["delivered"] += arrived.sum(axis=0)
+        # overtaken: arrived after a newer message had already been delivered (not merely in the same tick)
+        self.counters["reordered"] += (arrived & (self._stamp[:, None] < self._newest)).sum(axis=0)
+        fresh = np.nonzero(best > self._newest)[0]
+        if fresh.size:
+            slot = best[fresh] % self._stamp.size
+            self._held[fresh] = self._content[slot, self.senders[fresh]]
+            self._newest[fresh] = best[fresh]
+        self.age = t - np.where(self._newest >= 0, self._newest * self.message_period, 0.0)
+        return _unfold(self._held, self._shape[:-2] + (self.n_channels, self._shape[-1]))
+
+    # -- public ----------------------------------------------------------------------------------
+    def publish(self, t: float, states: np.ndarray) -> None:
+        """Every agent broadcasts ``states`` (..., N, 12) at time ``t`` (a multiple of the period)."""
+        k = int(round(t / self.period))
+        states = np.asarray(states, dtype=float)
+        self.history.write(k, states)
+        if self.semantics == "packet":
+            if k % self.message_every == 0:
+                self._send(t, k, states)
+        else:
+            self.counters["sent"] += 1
+
+    def deliver(self, t: float) -> Delivery:
+        """Own states at ``t - tau`` and, per channel, what the receiver has of its sender."""
+        if self.semantics == "packet":
+            own = self.history.read(np.full(self.n_agents, t - self.own_delay), self._readers[: self.n_agents])
+            nbr = self._receive(t)
+            return Delivery(np.concatenate([own, nbr], axis=-2), self.n_agents, self.age)
+        d = self._delays(t)
+        self.counters["delivered"] += 1
+        self.age = d
+        if self._lag is not None:  # a constant delay of whole periods: one indexed read, no interpolation
+            return Delivery(self.history.sample(int(round(t / self.period)) - self._lag, self._readers), self.n_agents, d)
+        self._times[: self.n_agents] = t - self.own_delay
+        self._times[self.n_agents :] = t - d
+        self.counters["reordered"] += self._times[self.n_agents :] < self._last_read
+        self._last_read = self._times[self.n_agents :].copy()
+        return Delivery(self.history.read(self._times, self._readers), self.n_agents, d)
+
+    @property
+    def sent(self) -> np.ndarray:
+        return self.counters["sent"]
+
+    def channel_report(self) -> dict:
+        """Per-channel arrays for the result: receivers, senders, counters and final age [s]."""
+        return {"receivers": self.receivers, "senders": self.senders, **{k: v.copy() for k, v in self.counters.items()},
+                "age": self.age.copy()}

@@ -1,0 +1,2 @@
+"""The closed loop: plant, network, controller and recorder stepped tick by tick.
+"""

@@ -1,0 +1,2 @@
+"""The thesis reproduction: chapter-6 experiments and ``mjquad reproduce``.
+"""

@@ -1,0 +1,336 @@
+"""The MuJoCo fleet: N Hummingbirds composed with dm_control.mjcf from ``assets/quadrotor``.
+
+Agent ``i`` is ``hummingbird.xml`` attached under the namescope ``quad_{i}`` (0 = the leader, in
+its own colour) into the arena of ``scene.xml``; the free joint sits on the attachment frame
+(dm_control cannot compile a free joint inside an attached body).
+
+Layout guarantees (checked by :func:`build`, relied on by the closed loop for speed):
+
+- ``data.qpos.reshape(N, 7)[i]`` = agent i's free joint ``[x y z qw qx qy qz]`` (world frame, m);
+- ``data.qvel.reshape(N, 6)[i]`` = ``[world linear velocity (m/s), body angular velocity (rad/s)]``;
+- ``actuation="site"``: ``data.ctrl.reshape(N, 4)[i]`` = ``[T (N) along body z, tau_x, tau_y,
+  tau_z (N m) about body axes]``;
+  ``actuation="xfrc"``: no actuators (``nu == 0``); write the same wrench with
+  :func:`apply_body_wrench` into ``data.xfrc_applied``. Site-transmission actuators make MuJoCo
+  build a dense site Jacobian per actuator, which grows as N^2; ``xfrc_applied`` stays linear in N.
+
+Contacts (bits of contype / conaffinity): the floor is contype 1, conaffinity 2; vehicle collision
+geoms are contype 2, conaffinity 0, so they touch the floor but not each other. With
+``vehicle_contacts=True`` the vehicles' conaffinity becomes 2 and they collide with each other too.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import xml.etree.ElementTree as ET
+
+# dm_control.mjcf imports dm_control's renderer, which warns on import without a display; mjquad
+# is headless (EGL) unless the user chose otherwise. Must precede the dm_control import.
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+from dm_control import mjcf  # noqa: E402
+
+from mjquad.vehicles import names
+from mjquad.core.rotation import euler_to_quat
+from mjquad.core.errors import ConfigError
+
+INTEGRATORS = ("RK4", "Euler", "implicit", "implicitfast")
+ACTUATIONS = ("site", "xfrc")
+LEADER_RGBA = (0.95, 0.55, 0.10, 1.0)  # orange hull: agent 0
+FOLLOWER_RGBA = (0.20, 0.22, 0.25, 1.0)  # the asset's own hull colour
+_VEHICLE_CONTYPE, _VEHICLE_CONAFFINITY_ON = 2, 2  # see the module docstring
+
+
+def _matrix(name: str, value, n_cols: int) -> tuple[tuple[float, ...], ...]:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{name} = {value!r}: expected an (N, {n_cols}) array of finite numbers") from None
+    if arr.ndim != 2 or arr.shape[1] != n_cols or arr.shape[0] < 1:
+        raise ConfigError(f"{name} has shape {arr.shape}: expected (N, {n_cols}) with N >= 1")
+    if not np.all(np.isfinite(arr)):
+        raise ConfigError(f"{name} contains a non-finite value: expected finite numbers")
+    return tuple(tuple(float(x) for x in row) for row in arr)
+
+
+@dataclasses.dataclass(frozen=True)
+class FleetSpec:
+    """What fleet to build.
+
+    Attributes:
+        positions: (N, 3) initial positions [m] in the thesis frame (origin = thesis origin; the
+            floor is at z = -2 m). Row 0 is the leader.
+        euler: (N, 3) initial roll, pitch, yaw (phi, theta, psi) [rad], ZYX:
+            R = Rz(psi) Ry(theta) Rx(phi). ``None``: level, yaw 0.
+        actuator_limits: clamp ctrl to the rotor-limit box of hummingbird.xml when True; the
+            thesis presets run unlimited (False).
+        vehicle_contacts: vehicles collide with each other (the thesis ignores collisions: False).
+        gravity: |g| [m/s^2] (thesis 9.8).
+        timestep: physics step [s].
+        integrator: one of ``INTEGRATORS``.
+        actuation: ``"site"`` (four site motors per agent) or ``"xfrc"`` (no actuators; the loop
+            writes ``data.xfrc_applied`` with :func:`apply_body_wrench`).
+    """
+
+    positions: tuple
+    euler: tuple | None = None
+    actuator_limits: bool = False
+    vehicle_contacts: bool = False
+    gravity: float = 9.8
+    timestep: float = 0.001
+    integrator: str = "RK4"
+    actuation: str = "site"
+
+    def __post_init__(self):
+        pos = _matrix("positions", self.positions, 3)
+        eul = ((0.0, 0.0, 0.0),) * len(pos) if self.euler is None else _matrix("euler", self.euler, 3)
+        if len(eul) != len(pos):
+            raise ConfigError(f"euler has {len(eul)} rows but positions has {len(pos)}: expected one row per agent")
+        for field in ("gravity", "timestep"):
+            x = getattr(self, field)
+            if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) or x <= 0:
+                raise ConfigError(f"{field} = {x!r}: expected a finite number > 0")
+        if self.integrator not in INTEGRATORS:
+            raise ConfigError(f"integrator = {self.integrator!r}: expected one of {', '.join(INTEGRATORS)}")
+        if self.actuation not in ACTUATIONS:
+            raise ConfigError(f"actuation = {self.actuation!r}: expected one of {', '.join(ACTUATIONS)}")
+        object.__setattr__(self, "positions", pos)
+        object.__setattr__(self, "euler", eul)
+        object.__setattr__(self, "gravity", float(self.gravity))
+        object.__setattr__(self, "timestep", float(self.timestep))
+
+    @property
+    def n_agents(self) -> int:
+        return len(self.positions)
+
+
+def quat_from_euler_zyx(euler: np.ndarray) -> np.ndarray:
+    """(..., 3) roll, pitch, yaw [rad] -> (..., 4) unit quaternion (w, x, y, z) of Rz Ry Rx."""
+    return euler_to_quat(euler)
+
+
+def initial_qpos(spec: FleetSpec) -> np.ndarray:
+    """(N, 7) free-joint qpos: position [m] and quaternion (w, x, y, z) from the ZYX Euler angles."""
+    return np.concatenate([np.asarray(spec.positions), quat_from_euler_zyx(np.asarray(spec.euler))], axis=1)
+
+
+def default_layout(n_agents: int) -> tuple[np.ndarray, np.ndarray]:
+    """Thesis initial conditions: Table 5.1 for N = 4, else (5.6).
+
+    (5.6): leader at the origin, followers on a circle of radius 10 m at z = 10 m (a sphere of
+    radius 10 sqrt 2 at 45 degrees), azimuth 360 i / (N - 1) degrees, level, yaw 0.
+    Returns (positions (N, 3) [m], euler (N, 3) [rad]).
+    """
+    if isinstance(n_agents, bool) or not isinstance(n_agents, (int, np.integer)) or n_agents < 1:
+        raise ConfigError(f"agents = {n_agents!r}: expected an integer >= 1")
+    if n_agents == 4:  # Table 5.1: X, Y, Z (m), yaw 0/60/90/120 deg, pitch and roll 0
+        pos = np.array([[0, 0, 0], [10, 0, 10], [0, 10, 10], [0, -10, 10]], dtype=float)
+        eul = np.zeros((4, 3))
+        eul[:, 2] = np.radians([0, 60, 90, 120])
+        return pos, eul
+    pos = np.zeros((n_agents, 3))
+    if n_agents > 1:
+        az = np.radians(360.0 / (n_agents - 1) * np.arange(1, n_agents))
+        rho, polar = 10.0 * math.sqrt(2.0), math.radians(45.0)
+        pos[1:] = np.stack([rho * math.sin(polar) * np.cos(az), rho * math.sin(polar) * np.sin(az),
+                            np.full(n_agents - 1, rho * math.cos(polar))], axis=1)
+    return pos, np.zeros((n_agents, 3))
+
+
+def _arena(spec: FleetSpec) -> mjcf.RootElement:
+    """scene.xml without its standalone vehicle (the <model> asset, its body, its keyframes)."""
+    root = ET.parse(names.SCENE_XML).getroot()
+    for parent, tag, name in (("asset", "model", names.STANDALONE_MODEL_ASSET),
+                              ("worldbody", "body", names.STANDALONE_BODY)):
+        container = root.find(parent)
+        for el in container.findall(tag):
+            if el.get("name") == name:
+                container.remove(el)
+    for key in root.findall("keyframe"):
+        root.remove(key)
+    arena = mjcf.from_xml_string(ET.tostring(root, encoding="unicode"), model_dir=str(names.ASSET_DIR))
+    arena.model = "mjquad_fleet"
+    # Follows the mass-weighted centre of the whole fleet (trackcom on the world body).
+    arena.worldbody.add("camera", name=names.FLEET_TRACK_CAMERA, pos="-12 -12 10",
+                        xyaxes="1 -1 0 0.4 0.4 0.82", mode="trackcom")
+    return arena
+
+
+def _set_option(root: mjcf.RootElement, spec: FleetSpec) -> None:
+    root.option.timestep = spec.timestep
+    root.option.integrator = spec.integrator
+    root.option.gravity = (0.0, 0.0, -spec.gravity)
+
+
+def _vehicle(spec: FleetSpec, i: int) -> mjcf.RootElement:
+    quad = mjcf.from_path(str(names.VEHICLE_XML))
+    quad.model = names.agent(i)
+    # An attached model's <option> overrides the arena's in dm_control: make them agree.
+    _set_option(quad, spec)
+    for key in quad.find_all("key"):  # the fleet gets its own hover key (with qpos)
+        key.remove()
+    for sensor in list(quad.sensor.all_children()):  # not used by the loop; they cost per step
+        sensor.remove()
+    if spec.actuation == "xfrc":
+        for act in list(quad.actuator.all_children()):
+            act.remove()
+    else:
+        for act in quad.find_all("actuator"):
+            act.ctrllimited = bool(spec.actuator_limits)
+    if spec.vehicle_contacts:
+        quad.find("default", names.COLLISION_CLASS).geom.conaffinity = _VEHICLE_CONAFFINITY_ON
+    if i == 0:
+        quad.find("material", names.HULL_MATERIAL).rgba = LEADER_RGBA
+    return quad
+
+
+def build_mjcf(spec: FleetSpec) -> mjcf.RootElement:
+    """The fleet as a dm_control.mjcf model: the scene arena and N attached vehicles, with a
+    ``hover`` keyframe (initial poses, ctrl = m g per agent in site mode)."""
+    arena = _arena(spec)
+    _set_option(arena, spec)
+    qpos0 = initial_qpos(spec)
+    for i in range(spec.n_agents):
+        frame = arena.attach(_vehicle(spec, i))
+        frame.pos = qpos0[i, :3]
+        frame.quat = qpos0[i, 3:]
+        frame.add("freejoint")
+    ctrl = None
+    if spec.actuation == "site":
+        mass = _vehicle_mass()
+        ctrl = np.tile([mass * spec.gravity, 0.0, 0.0, 0.0], spec.n_agents)
+    arena.keyframe.add("key", name=names.HOVER_KEY, qpos=qpos0.ravel(), ctrl=ctrl)
+    return arena
+
+
+def _vehicle_mass() -> float:
+    """The vehicle's mass [kg] as compiled from hummingbird.xml (its explicit inertial)."""
+    model = mujoco.MjModel.from_xml_path(str(names.VEHICLE_XML))
+    return float(model.body(names.VEHICLE_BODY).subtreemass[0])
+
+
+def write_xml(spec: FleetSpec, path: str | os.PathLike) -> None:
+    """Write the fleet as one self-contained MJCF file that plain ``mujoco`` compiles.
+
+    The asset uses only builtin textures, so no asset file has to travel with it.
+    """
+    root = build_mjcf(spec)
+    if root.get_assets():  # pragma: no cover - guards a future asset with files
+        raise ConfigError("the fleet references asset files; write it with mjcf.export_with_assets")
+    with open(path, "w", encoding="utf-8") as f:
+        f.write(root.to_xml_string())
+
+
+@dataclasses.dataclass(frozen=True)
+class Fleet:
+    """A compiled fleet and the indices the closed loop needs (arrays are read-only).
+
+    Attributes:
+        model: the compiled MjModel (layout: module docstring).
+        spec: what it was built from.
+        n_agents: N.
+        mass: (N,) vehicle mass [kg] (the subtree of each free body).
+        inertia: (N, 3) principal inertia diag(Ixx, Iyy, Izz) [kg m^2] about the centre of mass.
+        body_id: (N,) id of each agent's ``quad_{i}/hummingbird`` body (mass, pose, xfrc target).
+        frame_body_id: (N,) id of each agent's attachment frame ``quad_{i}/`` (the free body).
+        body_rows: ``body_id`` as a strided slice (the ids are evenly spaced, checked): indexing
+            ``data.xmat`` or ``data.xfrc_applied`` with it gives views, not copies.
+        hover_key: id of the ``hover`` keyframe (initial poses; ctrl = m g in site mode).
+        hover_ctrl: (N, 4) hover command [T N, tau N m]: m g and zero torque.
+        actuated: True in site mode (ctrl drives the fleet), False in xfrc mode.
+    """
+
+    model: mujoco.MjModel
+    spec: FleetSpec
+    n_agents: int
+    mass: np.ndarray
+    inertia: np.ndarray
+    body_id: np.ndarray
+    frame_body_id: np.ndarray
+    body_rows: slice
+    hover_key: int
+    hover_ctrl: np.ndarray
+    actuated: bool
+
+    def make_data(self) -> mujoco.MjData:
+        """A fresh MjData at the hover keyframe, with ``mj_forward`` applied."""
+        data = mujoco.MjData(self.model)
+        mujoco.mj_resetDataKeyframe(self.model, data, self.hover_key)
+        mujoco.mj_forward(self.model, data)
+        return data
+
+
+def _readonly(a) -> np.ndarray:
+    a = np.array(a)
+    a.setflags(write=False)
+    return a
+
+
+def _check_layout(model: mujoco.MjModel, n: int, actuated: bool) -> None:
+    """Fail loudly if the compiled model breaks the layout of the module docstring."""
+    free = mujoco.mjtJoint.mjJNT_FREE
+    ok = (model.njnt == n and model.nq == 7 * n and model.nv == 6 * n
+          and all(model.jnt_type[i] == free and model.jnt_qposadr[i] == 7 * i and model.jnt_dofadr[i] == 6 * i
+                  for i in range(n)))
+    ok = ok and model.nu == (4 * n if actuated else 0)
+    for i in range(n if actuated else 0):
+        for k, act in enumerate(names.ACTUATORS):
+            ok = ok and model.actuator(names.scoped(i, act)).id == 4 * i + k
+    if not ok:  # pragma: no cover - a change to the asset or to dm_control would trip it
+        raise RuntimeError("compiled fleet does not have the (N,7)/(N,6)/(N,4) layout fleet.py guarantees")
+
+
+def build(spec: FleetSpec) -> Fleet:
+    """Compile the fleet of ``spec`` and return it with its indices."""
+    root = build_mjcf(spec)
+    model = mujoco.MjModel.from_xml_string(root.to_xml_string(), assets=root.get_assets())
+    n, actuated = spec.n_agents, spec.actuation == "site"
+    _check_layout(model, n, actuated)
+    body_id = np.array([model.body(names.scoped(i, names.VEHICLE_BODY)).id for i in range(n)])
+    frame_id = np.array([model.body(names.frame_body(i)).id for i in range(n)])
+    if not np.allclose(model.body_iquat[body_id], [1, 0, 0, 0]):  # pragma: no cover
+        raise RuntimeError("vehicle inertia is not diagonal in the body frame")
+    step = int(body_id[1] - body_id[0]) if n > 1 else 1
+    body_rows = slice(int(body_id[0]), int(body_id[-1]) + 1, step)
+    if not np.array_equal(np.arange(model.nbody)[body_rows], body_id):  # pragma: no cover
+        raise RuntimeError("vehicle body ids are not evenly spaced")
+    mass = model.body_subtreemass[frame_id].copy()
+    hover = np.zeros((n, 4))
+    hover[:, 0] = mass * spec.gravity
+    return Fleet(
+        model=model,
+        spec=spec,
+        n_agents=n,
+        mass=_readonly(mass),
+        inertia=_readonly(model.body_inertia[body_id]),
+        body_id=_readonly(body_id),
+        frame_body_id=_readonly(frame_id),
+        body_rows=body_rows,
+        hover_key=model.key(names.HOVER_KEY).id,
+        hover_ctrl=_readonly(hover),
+        actuated=actuated,
+    )
+
+
+def apply_body_wrench(data: mujoco.MjData, fleet: Fleet, thrust: np.ndarray, torque_body: np.ndarray,
+                      R: np.ndarray) -> None:
+    """Write the thrust and body torques of all agents into ``data.xfrc_applied`` (xfrc mode).
+
+    Args:
+        thrust: (N,) thrust T [N] along each body's z axis.
+        torque_body: (N, 3) torque tau_B [N m] in body axes.
+        R: (N, 3, 3) or (N, 9) body-to-world rotation matrices, e.g. ``data.xmat[fleet.body_rows]``
+            (a view; ``data.xmat[fleet.body_id]`` works too but copies).
+
+    Writes the world-frame force ``R e3 T`` and torque ``R tau_B`` at each body's centre of mass:
+    the same wrench the site motors apply for ``ctrl = [T, tau_B]``. Writes in place through a
+    strided view (about 2.5 us for 4 agents, against 5.5 us with fancy indexing and einsum).
+    """
+    R = np.asarray(R).reshape(-1, 3, 3)
+    xfrc = data.xfrc_applied[fleet.body_rows]
+    np.multiply(R[:, :, 2], np.asarray(thrust, dtype=float)[:, None], out=xfrc[:, :3])
+    np.matmul(R, np.asarray(torque_body, dtype=float)[:, :, None], out=xfrc[:, 3:, None])

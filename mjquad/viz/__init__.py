@@ -1,0 +1,2 @@
+"""Off-screen rendering (EGL, mediapy) and paper figures (matplotlib), from saved results only.
+"""

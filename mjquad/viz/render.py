@@ -1,0 +1,617 @@
+"""Off-screen replay of a recorded :class:`~mjquad.result.Result`: H.264 videos and PNG stills.
+
+The fleet model is rebuilt from the result's initial states (:func:`mjquad.fleet.build`) and
+posed from the recorded states frame by frame (``qpos`` + ``mj_kinematics``); the physics loop
+is never involved. On top of MuJoCo's scene each frame gets:
+
+- a translucent halo at each vehicle, sized to a minimum on-screen diameter (the vehicles have
+  0.17 m arms in a 20 m workspace and would be a few pixels otherwise); the leader in orange;
+- a fading trail per vehicle (capsule segments whose alpha falls with age);
+- the communication links between vehicles that talk (``result.channels`` receivers/senders),
+  dimmed while a channel drops packets when the result records losses;
+- an overlay with time, consensus error and delay.
+
+The default camera, ``fleet``, is a free camera whose look-at point and distance follow the
+fleet's bounding sphere with exponential smoothing, so the whole fleet stays in frame without
+jumps. The model's own cameras (``workspace``, ``track``) can be chosen instead.
+
+Backend: ``MUJOCO_GL=egl`` (Mesa's llvmpipe on a machine without a GPU) unless the user set one;
+it must be set before mujoco or dm_control is imported, hence at the top of this module.
+"""
+
+from __future__ import annotations
+
+import os
+
+# Headless by default; a user's own choice (glfw, osmesa) wins. Must precede the mujoco import.
+os.environ.setdefault("MUJOCO_GL", "egl")
+if os.environ["MUJOCO_GL"] in ("egl", "osmesa"):
+    os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
+
+import dataclasses  # noqa: E402
+import math  # noqa: E402
+import sys  # noqa: E402
+from functools import lru_cache  # noqa: E402
+from pathlib import Path  # noqa: E402
+from typing import Iterator  # noqa: E402
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+from mjquad.vehicles import fleet as fleet_mod  # noqa: E402
+from mjquad.core import metrics  # noqa: E402
+from mjquad.core.errors import ConfigError, MjquadError  # noqa: E402
+from mjquad.core.progress import Progress  # noqa: E402
+from mjquad.core.result import Result  # noqa: E402
+from mjquad.core.rotation import euler_to_quat  # noqa: E402
+
+FLEET_CAMERA = "fleet"  # the smoothed bounding-sphere camera of this module
+LEADER_RGBA = fleet_mod.LEADER_RGBA
+# Followers: hues far from the leader's orange (and from each other), cycled for large fleets.
+FOLLOWER_RGBA = (
+    (0.25, 0.55, 0.95, 1.0), (0.20, 0.78, 0.60, 1.0), (0.72, 0.45, 0.95, 1.0),
+    (0.95, 0.40, 0.60, 1.0), (0.30, 0.85, 0.95, 1.0), (0.60, 0.85, 0.25, 1.0),
+)
+LINK_RGBA = (0.92, 0.95, 1.0, 0.55)
+LOSS_KEYS = ("lost", "dropped", "loss")  # result.extra keys that may hold (T, E) loss flags
+VEHICLE_RADIUS = 0.25  # m: rotor tip to rotor tip is about 0.5 m
+
+
+class RenderError(MjquadError):
+    """The off-screen OpenGL context could not be created."""
+
+
+@dataclasses.dataclass(frozen=True)
+class RenderOptions:
+    """How to replay a result.
+
+    Attributes:
+        width, height: frame size [px]; even (H.264 with yuv420p needs even sizes).
+        fps: video frame rate [frames per second of video].
+        speed: simulated seconds per second of video (8: a 120 s run plays in 15 s).
+        camera: ``fleet`` (smoothed tracking camera) or a camera of the model (``workspace``, ``track``).
+        trail: length of each vehicle's trail [s of simulated time]; 0 turns trails off.
+        trail_segments: capsule segments per trail (more: smoother fade, more geoms).
+        links: draw the communication links.
+        overlay: draw the time / consensus error / delay text.
+        halo_px: minimum on-screen diameter of each vehicle's halo [px].
+        smoothing: time constant of the tracking camera [s of video]; longer is calmer but lags
+            more (a lagging look-at widens the view, so the fleet looks smaller).
+        min_radius: smallest bounding-sphere radius the tracking camera zooms to [m], so a
+            converged fleet (all vehicles on one point) is still framed with its surroundings.
+        azimuth, elevation: tracking camera direction [deg] (MuJoCo's free-camera convention).
+        start, end: replayed interval [s of simulated time]; None: the whole result.
+    """
+
+    width: int = 640
+    height: int = 360
+    fps: float = 30.0
+    speed: float = 8.0
+    camera: str = FLEET_CAMERA
+    trail: float = 8.0
+    trail_segments: int = 24
+    links: bool = True
+    overlay: bool = True
+    halo_px: float = 14.0
+    smoothing: float = 0.35
+    min_radius: float = 0.8
+    azimuth: float = -130.0
+    elevation: float = -22.0
+    start: float | None = None
+    end: float | None = None
+
+    def __post_init__(self):
+        for name in ("width", "height"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not 16 <= v <= 4096 or v % 2:
+                raise ConfigError(f"{name} = {v!r}: expected an even number of pixels in [16, 4096]")
+        for name, unit in (("fps", "frames/s"), ("speed", "x real time"), ("halo_px", "px"),
+                           ("smoothing", "s"), ("min_radius", "m")):
+            _positive(name, getattr(self, name), unit)
+        if isinstance(self.trail, bool) or not isinstance(self.trail, (int, float)) or not (self.trail >= 0):
+            raise ConfigError(f"trail = {self.trail!r}: expected a number >= 0 s")
+        if isinstance(self.trail_segments, bool) or not isinstance(self.trail_segments, int) or not 1 <= self.trail_segments <= 200:
+            raise ConfigError(f"trail_segments = {self.trail_segments!r}: expected an integer in [1, 200]")
+        if not -90.0 < self.elevation < 90.0:
+            raise ConfigError(f"elevation = {self.elevation!r}: expected degrees in (-90, 90)")
+
+
+def _positive(name: str, v, unit: str) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+        raise ConfigError(f"{name} = {v!r}: expected a number > 0 {unit}")
+    return float(v)
+
+
+# --------------------------------------------------------------------------- replay data
+def _load(result: Result | str | os.PathLike) -> Result:
+    return result if isinstance(result, Result) else Result.load(result)
+
+
+def _finite_rows(result: Result) -> int:
+    """Number of leading samples with finite states (a diverged run may end in inf/nan)."""
+    ok = np.all(np.isfinite(result.states.reshape(len(result.times), -1)), axis=1)
+    bad = np.nonzero(~ok)[0]
+    return int(bad[0]) if bad.size else len(result.times)
+
+
+def frame_times(result: Result, opts: RenderOptions) -> np.ndarray:
+    """Simulated instants [s] of the video frames: ``speed / fps`` apart over the replayed interval."""
+    n = _finite_rows(result)
+    if n < 1:
+        raise ConfigError("result has no finite states to render")
+    t0 = float(result.times[0]) if opts.start is None else float(opts.start)
+    t1 = float(result.times[n - 1]) if opts.end is None else float(opts.end)
+    t1 = min(t1, float(result.times[n - 1]))
+    if t1 < t0:
+        raise ConfigError(f"start = {t0!r} s is after the end of the result ({t1:g} s)")
+    step = opts.speed / opts.fps
+    return t0 + step * np.arange(int(math.floor((t1 - t0) / step + 1e-9)) + 1)
+
+
+def _sample_index(times: np.ndarray, t: np.ndarray, n: int) -> np.ndarray:
+    """Index of the recorded sample nearest each ``t`` (recording at 100 Hz is finer than frames)."""
+    i = np.clip(np.searchsorted(times[:n], t), 1, max(n - 1, 1))
+    return np.where(np.abs(times[i - 1] - t) <= np.abs(times[np.minimum(i, n - 1)] - t), i - 1, i).clip(0, n - 1)
+
+
+def _delay_text(result: Result, k: int) -> str:
+    """Delay at sample k: per-channel recorded delays if any, else the scenario's nominal delay."""
+    d = result.extra.get("delays")
+    if d is not None and np.ndim(d) == 2 and d.shape[0] == len(result.times) and d.shape[1] > 0:
+        row = np.asarray(d[k], dtype=float)
+        return f"tau  {np.nanmean(row) * 1e3:5.0f} ms mean, {np.nanmax(row) * 1e3:.0f} max"
+    tau = result.meta.get("delay")
+    return f"tau  {float(tau) * 1e3:5.0f} ms" if isinstance(tau, (int, float)) else "tau  n/a"
+
+
+def _loss_flags(result: Result) -> np.ndarray | None:
+    """(T, E) True while a channel drops packets, if the result records it."""
+    for key in LOSS_KEYS:
+        v = result.extra.get(key)
+        if v is not None and np.ndim(v) == 2 and v.shape[0] == len(result.times):
+            return np.asarray(v) > 0
+    return None
+
+
+def _link_pairs(result: Result) -> tuple[np.ndarray, list[np.ndarray]]:
+    """Unordered vehicle pairs that talk, and for each pair the channel indices it carries."""
+    rx = np.asarray(result.channels.get("receivers", []), dtype=int)
+    tx = np.asarray(result.channels.get("senders", []), dtype=int)
+    pairs: dict[tuple[int, int], list[int]] = {}
+    for e, (a, b) in enumerate(zip(rx, tx)):
+        if a != b:
+            pairs.setdefault((min(a, b), max(a, b)), []).append(e)
+    keys = np.array(sorted(pairs), dtype=int).reshape(-1, 2)
+    return keys, [np.array(pairs[tuple(k)]) for k in keys]
+
+
+# --------------------------------------------------------------------------- camera
+def _fit_half_angle(fovy_deg: float, aspect: float) -> float:
+    """Half of the narrower field of view [rad] (vertical fovy, horizontal from the aspect)."""
+    half_v = math.radians(fovy_deg) / 2
+    return min(half_v, math.atan(math.tan(half_v) * aspect))
+
+
+def camera_path(positions: np.ndarray, opts: RenderOptions, fovy_deg: float) -> tuple[np.ndarray, np.ndarray]:
+    """Look-at points (F, 3) [m] and distances (F,) [m] of the tracking camera for frame positions (F, N, 3).
+
+    The target sphere is centred on the fleet's bounding box; its radius is measured from the
+    smoothed look-at point, so a lagging look-at widens the view instead of cutting vehicles off.
+    The distance grows four times faster than it shrinks (zooming out late would crop).
+    """
+    lo, hi = positions.min(axis=1), positions.max(axis=1)
+    centre = 0.5 * (lo + hi)
+    fit = _fit_half_angle(fovy_deg, opts.width / opts.height)
+    a = 1.0 - math.exp(-1.0 / (opts.fps * opts.smoothing))
+    a_grow = 1.0 - math.exp(-4.0 / (opts.fps * opts.smoothing))
+    look = np.empty_like(centre)
+    dist = np.empty(len(centre))
+    cur = centre[0].copy()
+    cur_d = None
+    for f in range(len(centre)):
+        cur = centre[f] if f == 0 else cur + a * (centre[f] - cur)
+        radius = max(float(np.max(np.linalg.norm(positions[f] - cur, axis=1))) + VEHICLE_RADIUS, opts.min_radius)
+        target = 1.15 * radius / math.sin(fit)  # 15% margin around the sphere
+        if cur_d is None:
+            cur_d = target
+        else:  # smooth in log-distance: zoom speed proportional to the zoom level
+            rate = a_grow if target > cur_d else a
+            cur_d = math.exp(math.log(cur_d) + rate * (math.log(target) - math.log(cur_d)))
+        look[f], dist[f] = cur, cur_d
+    return look, dist
+
+
+def _free_camera_pos(look: np.ndarray, dist: float, azimuth: float, elevation: float) -> np.ndarray:
+    """World position [m] of MuJoCo's free camera (mjv_cameraInModel conventions)."""
+    az, el = math.radians(azimuth), math.radians(elevation)
+    forward = np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
+    return look - dist * forward
+
+
+# --------------------------------------------------------------------------- overlay text
+@lru_cache(maxsize=4)
+def _font(px: int):
+    from matplotlib import font_manager  # the bundled DejaVu fonts: no system font needed
+    from PIL import ImageFont
+
+    return ImageFont.truetype(font_manager.findfont("DejaVu Sans Mono"), px)
+
+
+def _text_panel(lines: list[tuple[str, tuple]], px: int) -> np.ndarray:
+    """An RGBA (h, w, 4) float panel: a dark translucent box with the lines, colours (r, g, b) in [0, 1]."""
+    from PIL import Image, ImageDraw
+
+    font = _font(px)
+    pad, gap = px // 2, px // 4
+    widths = [font.getbbox(s)[2] for s, _ in lines]
+    w, h = max(widths) + 2 * pad, len(lines) * (px + gap) - gap + 2 * pad
+    img = Image.new("RGBA", (w, h), (12, 16, 24, 165))
+    draw = ImageDraw.Draw(img)
+    for i, (s, rgb) in enumerate(lines):
+        draw.text((pad, pad + i * (px + gap)), s, font=font, fill=tuple(int(255 * c) for c in rgb[:3]) + (255,))
+    return np.asarray(img, dtype=np.float32) / 255.0
+
+
+def _blend(frame: np.ndarray, panel: np.ndarray, x: int, y: int) -> None:
+    """Alpha-blend ``panel`` into ``frame`` (H, W, 3 uint8) at (x, y), clipped to the frame."""
+    h = min(panel.shape[0], frame.shape[0] - y)
+    w = min(panel.shape[1], frame.shape[1] - x)
+    if h <= 0 or w <= 0:
+        return
+    p = panel[:h, :w]
+    region = frame[y:y + h, x:x + w].astype(np.float32)
+    alpha = p[..., 3:4]
+    frame[y:y + h, x:x + w] = (region * (1 - alpha) + 255.0 * p[..., :3] * alpha + 0.5).astype(np.uint8)
+
+
+# --------------------------------------------------------------------------- the replay
+def camera_names(model: mujoco.MjModel) -> list[str]:
+    """Cameras a replay accepts: ``fleet`` and the model's named cameras."""
+    return [FLEET_CAMERA] + [model.camera(i).name for i in range(model.ncam) if model.camera(i).name]
+
+
+def _active_backend() -> str:
+    """The GL backend mujoco actually chose (read once, when mujoco was first imported)."""
+    mod = sys.modules.get("mujoco.rendering.classic.gl_context")
+    chosen = getattr(mod, "_MUJOCO_GL", None)
+    return str(chosen if chosen is not None else os.environ.get("MUJOCO_GL", "")).lower()
+
+
+def _make_renderer(model: mujoco.MjModel, height: int, width: int, max_geom: int) -> mujoco.Renderer:
+    """mujoco.Renderer, or a one-line RenderError naming the cause and the remedy."""
+    backend = _active_backend()
+    try:
+        return mujoco.Renderer(model, height=height, width=width, max_geom=max_geom)
+    except Exception as exc:  # EGL/OSMesa failures surface as ImportError, RuntimeError, AttributeError...
+        cause = " ".join(str(exc).split()) or type(exc).__name__
+        if backend != os.environ.get("MUJOCO_GL", "").lower():
+            raise RenderError(
+                f"cannot start off-screen OpenGL: mujoco was imported before MUJOCO_GL was set and chose "
+                f"{backend or 'glfw'!r} ({cause}); import mjquad.viz.render before mujoco, or export MUJOCO_GL=egl"
+            ) from None
+        raise RenderError(
+            f"cannot start off-screen OpenGL (MUJOCO_GL={backend or 'unset'}): {cause}; install the "
+            "Debian packages libegl1 libgl1-mesa-dri libegl-mesa0 (apt-get install libegl1 libgl1-mesa-dri "
+            "libegl-mesa0), or set MUJOCO_GL=osmesa with libosmesa6 installed"
+        ) from None
+
+
+class Replay:
+    """Frames of one result, rendered off-screen. Use as a context manager (frees the GL context).
+
+    ``frame_at(k)`` renders video frame k (simulated time ``times[k]`` [s]); ``frames()`` yields
+    them in order. The camera path is computed for the whole video up front (cheap, no rendering),
+    so a still at time T looks exactly like the video frame at T.
+    """
+
+    def __init__(self, result: Result | str | os.PathLike, options: RenderOptions | None = None, **overrides):
+        self.result = _load(result)
+        self.opts = dataclasses.replace(options or RenderOptions(), **overrides)
+        r, o = self.result, self.opts
+        if r.states.ndim != 3 or r.states.shape[0] < 1:
+            raise ConfigError("result has no recorded states to render")
+        self.n_agents = r.states.shape[1]
+        self._n = _finite_rows(r)
+        s0 = r.states[0]
+        self.fleet = fleet_mod.build(fleet_mod.FleetSpec(positions=s0[:, :3], euler=s0[:, 3:6]))
+        self.model = self.fleet.model
+        valid = camera_names(self.model)
+        if o.camera not in valid:
+            raise ConfigError(f"camera = {o.camera!r}: expected one of {', '.join(valid)}")
+        # The off-screen buffer must hold the frame; the scene asks for 1920x1080 only.
+        self.model.vis.global_.offwidth = max(self.model.vis.global_.offwidth, o.width)
+        self.model.vis.global_.offheight = max(self.model.vis.global_.offheight, o.height)
+        # The spot light's shadow map puts a dark box near the horizon when the camera is close
+        # (seen at t = 120 s of thesis-f); the sun's shadow below each vehicle is the depth cue kept.
+        self.model.light_castshadow[self.model.light_type != mujoco.mjtLightType.mjLIGHT_DIRECTIONAL] = 0
+        self.data = mujoco.MjData(self.model)
+        self.times = frame_times(r, o)
+        self.index = _sample_index(r.times, self.times, self._n)
+        self.error = metrics.consensus_error(r.states[: self._n])
+        self.pairs, self.pair_channels = _link_pairs(r)
+        self.loss = _loss_flags(r)
+        self.colors = np.array([LEADER_RGBA] + [FOLLOWER_RGBA[i % len(FOLLOWER_RGBA)] for i in range(self.n_agents - 1)])
+        extra_geoms = self.n_agents * (o.trail_segments + 1) + len(self.pairs)
+        self.renderer = _make_renderer(self.model, o.height, o.width, max_geom=2000 + extra_geoms)
+        self._cam = None
+        if o.camera == FLEET_CAMERA:
+            self._fovy = float(self.model.vis.global_.fovy)
+            self.look, self.dist = camera_path(r.states[self.index, :, :3], o, self._fovy)
+            self._cam = mujoco.MjvCamera()
+            self._cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+            self._cam.azimuth, self._cam.elevation = o.azimuth, o.elevation
+        else:
+            self._cam_id = self.model.camera(o.camera).id
+            self._fovy = float(self.model.cam_fovy[self._cam_id])
+        self._px = max(11, round(o.height * 0.042))  # text height [px]: 15 at 360p, 30 at 720p
+        self._line_px = max(1.0, o.height / 360)  # link width [px]; trails are twice as wide
+        # A fresh context's first frame shades the floor slightly differently from every later
+        # one; render one here so that all video frames match (and a still matches the video).
+        self._warm = False
+        self._legend = _text_panel([("\u25cf leader", LEADER_RGBA), ("\u25cf followers", FOLLOWER_RGBA[0]),
+                                    ("\u2014 link", LINK_RGBA)] if len(self.pairs) else
+                                   [("\u25cf leader", LEADER_RGBA), ("\u25cf followers", FOLLOWER_RGBA[0])],
+                                   max(10, int(self._px * 0.8)))
+
+    # -- lifecycle
+    def __enter__(self) -> "Replay":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        if getattr(self, "renderer", None) is not None:
+            self.renderer.close()
+            self.renderer = None
+
+    def __len__(self) -> int:
+        return len(self.times)
+
+    # -- per frame
+    def pose(self, k: int) -> None:
+        """Set the model to the recorded state of frame k (kinematics only, no dynamics)."""
+        st = self.result.states[self.index[k]]
+        q = self.data.qpos.reshape(self.n_agents, 7)
+        q[:, :3] = st[:, :3]
+        q[:, 3:] = euler_to_quat(st[:, 3:6])
+        mujoco.mj_kinematics(self.model, self.data)
+        mujoco.mj_camlight(self.model, self.data)  # fixed/tracking cameras and lights follow the bodies
+
+    def camera(self, k: int):
+        """The camera argument for update_scene at frame k, and the camera position [m]."""
+        if self._cam is None:
+            return self._cam_id, self.data.cam_xpos[self._cam_id].copy()
+        self._cam.lookat[:] = self.look[k]
+        self._cam.distance = float(self.dist[k])
+        return self._cam, _free_camera_pos(self.look[k], float(self.dist[k]), self.opts.azimuth, self.opts.elevation)
+
+    def frame_at(self, k: int) -> np.ndarray:
+        """Render video frame k: (height, width, 3) uint8."""
+        if not 0 <= k < len(self.times):
+            raise ConfigError(f"frame {k}: expected 0 <= frame < {len(self.times)}")
+        if not self._warm:
+            self._warm = True
+            self.frame_at(k)
+        self.pose(k)
+        cam, cam_pos = self.camera(k)
+        self.renderer.update_scene(self.data, camera=cam)
+        self._decorate(self.renderer.scene, k, cam_pos)
+        frame = self.renderer.render()
+        if self.opts.overlay:
+            self._draw_overlay(frame, k)
+        return frame
+
+    def frames(self) -> Iterator[np.ndarray]:
+        for k in range(len(self.times)):
+            yield self.frame_at(k)
+
+    def frame_index(self, t: float) -> int:
+        """The video frame nearest simulated time t [s]."""
+        return int(np.argmin(np.abs(self.times - t)))
+
+    # -- scene decoration
+    def _metres_per_px(self, cam_pos: np.ndarray, points: np.ndarray) -> np.ndarray:
+        """Size of one pixel [m] at each point's distance from the camera."""
+        d = np.linalg.norm(points - cam_pos, axis=-1)
+        return 2.0 * d * math.tan(math.radians(self._fovy) / 2) / self.opts.height
+
+    def _decorate(self, scn: mujoco.MjvScene, k: int, cam_pos: np.ndarray) -> None:
+        r, o = self.result, self.opts
+        i = self.index[k]
+        pos = r.states[i, :, :3]
+        mpp = self._metres_per_px(cam_pos, pos)
+        if o.links and len(self.pairs):
+            dropping = None
+            if self.loss is not None:
+                dropping = np.array([self.loss[i, ch].any() for ch in self.pair_channels])
+            for p, (a, b) in enumerate(self.pairs):
+                rgba = np.array(LINK_RGBA)
+                if dropping is not None and dropping[p]:
+                    rgba[3] *= 0.25  # dimmed while the channel drops packets
+                _connector(scn, pos[a], pos[b], self._line_px, rgba)
+        if o.trail > 0:
+            self._trails(scn, i, mpp)
+        # A halo where the vehicle itself is too small to see; it fades out as the vehicle grows
+        # on screen (full up to the halo size, gone at twice that) so it never hides the vehicle.
+        radius = np.maximum(VEHICLE_RADIUS, 0.5 * o.halo_px * mpp)
+        vehicle_px = 2 * VEHICLE_RADIUS / mpp
+        fade = np.clip(2.0 - vehicle_px / o.halo_px, 0.0, 1.0)
+        for a in np.nonzero(fade > 0)[0]:
+            rgba = np.array(self.colors[a])
+            rgba[3] = (0.75 if a == 0 else 0.45) * fade[a]  # the leader's more opaque: it reads as orange
+            _sphere(scn, pos[a], radius[a], rgba)
+
+    def _trails(self, scn: mujoco.MjvScene, i: int, mpp: np.ndarray) -> None:
+        r, o = self.result, self.opts
+        t = r.times[i]
+        ts = t - o.trail * np.arange(o.trail_segments + 1) / o.trail_segments
+        ts = ts[ts >= r.times[0] - 1e-12]
+        if len(ts) < 2:
+            return
+        idx = _sample_index(r.times, ts, self._n)
+        idx[0] = i
+        pts = r.states[idx, :, :3]  # (S+1, N, 3), newest first
+        fade = 1.0 - np.arange(len(ts) - 1) / o.trail_segments
+        width = 2.0 * self._line_px
+        for a in range(self.n_agents):
+            for j in range(len(ts) - 1):
+                rgba = np.array(self.colors[a])
+                rgba[3] = 0.9 * fade[j]
+                _connector(scn, pts[j, a], pts[j + 1, a], width, rgba)
+
+    def _draw_overlay(self, frame: np.ndarray, k: int) -> None:
+        i = self.index[k]
+        r = self.result
+        lines = [
+            (f"t    {self.times[k]:6.1f} s   ({self.opts.speed:g}x)", (1, 1, 1)),
+            (f"e_c  {self.error[i]:9.3f} m", (1, 1, 1)),
+            (_delay_text(r, i), (1, 1, 1)),
+        ]
+        m = max(4, self._px // 2)
+        info = _text_panel(lines, self._px)
+        _blend(frame, info, m, m)
+        title = " ".join(str(x) for x in (r.meta.get("scenario", ""), f"topology {r.meta['topology']}"
+                                           if "topology" in r.meta else "", f"N={self.n_agents}") if x)
+        panel = _title_panel(title, self._px)
+        h, w = frame.shape[:2]
+        # Title and legend only where they fit beside the main panel (small frames keep the numbers).
+        if w - panel.shape[1] - m > info.shape[1] + 2 * m:
+            _blend(frame, panel, w - panel.shape[1] - m, m)
+        if h - self._legend.shape[0] - m > info.shape[0] + 2 * m:
+            _blend(frame, self._legend, m, h - self._legend.shape[0] - m)
+
+
+@lru_cache(maxsize=8)
+def _title_panel(text: str, px: int) -> np.ndarray:
+    return _text_panel([(text, (0.85, 0.9, 1.0))], int(px * 0.85))
+
+
+def _add_geom(scn: mujoco.MjvScene) -> mujoco.MjvGeom | None:
+    if scn.ngeom >= scn.maxgeom:
+        return None  # scene full: drop decorations rather than fail the render
+    g = scn.geoms[scn.ngeom]
+    scn.ngeom += 1
+    return g
+
+
+_EYE = np.eye(3).ravel()
+_ZERO3 = np.zeros(3)
+
+
+def _connector(scn: mujoco.MjvScene, a: np.ndarray, b: np.ndarray, width_px: float, rgba: np.ndarray) -> None:
+    """A line width_px [px] wide from a to b (skipped when a and b coincide).
+
+    Lines, not capsules: a capsule is hundreds of triangles drawn again in the shadow and floor
+    reflection passes, which cost 25% of the frame for 100 trail segments on llvmpipe."""
+    if np.dot(b - a, b - a) < 1e-12:
+        return
+    g = _add_geom(scn)
+    if g is None:
+        return
+    mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_LINE, _ZERO3, _ZERO3, _EYE, rgba.astype(np.float32))
+    mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_LINE, width_px, a, b)
+    g.emission = 0.4  # trails and links stay bright on the shaded side
+    g.category = mujoco.mjtCatBit.mjCAT_DECOR
+
+
+def _sphere(scn: mujoco.MjvScene, p: np.ndarray, radius: float, rgba: np.ndarray) -> None:
+    g = _add_geom(scn)
+    if g is None:
+        return
+    mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_SPHERE, np.full(3, radius), p, _EYE, rgba.astype(np.float32))
+    g.emission = 0.25
+    g.category = mujoco.mjtCatBit.mjCAT_DECOR
+
+
+# --------------------------------------------------------------------------- outputs
+_VSYNC_SHIM = """#!/bin/sh
+# mjquad: mediapy passes -vsync N, which ffmpeg 8 removed; translate it to -fps_mode.
+skip=0
+for a in "$@"; do
+  shift
+  if [ "$skip" = 1 ]; then
+    case "$a" in 0) a=passthrough ;; 1) a=cfr ;; 2) a=vfr ;; -1) a=auto ;; esac
+    skip=0
+  elif [ "$a" = "-vsync" ]; then
+    a=-fps_mode; skip=1
+  fi
+  set -- "$@" "$a"
+done
+exec "{exe}" "$@"
+"""
+
+
+@lru_cache(maxsize=1)
+def _ffmpeg_exe() -> str:
+    """imageio-ffmpeg's binary (no system ffmpeg needed), behind a -vsync shim when it is ffmpeg >= 8.
+
+    mediapy 1.2 reads videos with ``-vsync``, which ffmpeg 8 dropped for ``-fps_mode``; without the
+    shim ``mediapy.read_video`` fails on the files this module writes.
+    """
+    import re
+    import tempfile
+    import zlib
+
+    import imageio_ffmpeg
+
+    exe = imageio_ffmpeg.get_ffmpeg_exe()
+    m = re.match(r"n?(\d+)", imageio_ffmpeg.get_ffmpeg_version() or "")
+    if os.name != "posix" or not m or int(m.group(1)) < 8:
+        return exe
+    shim_dir = Path(tempfile.gettempdir()) / f"mjquad-ffmpeg-{os.getuid()}"
+    shim_dir.mkdir(mode=0o700, exist_ok=True)
+    shim = shim_dir / f"ffmpeg-{zlib.crc32(exe.encode()):08x}"
+    text = _VSYNC_SHIM.replace("{exe}", exe)
+    if not shim.is_file() or shim.read_text() != text:
+        tmp = shim.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_text(text)
+        tmp.chmod(0o700)
+        os.replace(tmp, shim)
+    return str(shim)
+
+
+def _ffmpeg():
+    """mediapy, set to use imageio-ffmpeg's ffmpeg (see :func:`_ffmpeg_exe`)."""
+    import mediapy
+
+    mediapy.set_ffmpeg(_ffmpeg_exe())
+    return mediapy
+
+
+def render_video(result: Result | str | os.PathLike, out_path: str | os.PathLike, *, progress: bool = False,
+                 **options) -> Path:
+    """Replay ``result`` (a Result or a result directory) into an H.264 mp4 at ``out_path``.
+
+    ``options`` are :class:`RenderOptions` fields (width, height, fps, speed, camera, ...).
+    Returns the path written. ``progress`` forces the progress bar (it shows on a terminal anyway).
+    """
+    out = Path(out_path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    mediapy = _ffmpeg()
+    with Replay(result, **options) as rep:
+        o = rep.opts
+        tmp = out.with_name(f".{out.stem}.tmp{out.suffix or '.mp4'}")
+        try:
+            with Progress(len(rep), "render", " frames", force=progress) as bar, \
+                    mediapy.VideoWriter(tmp, shape=(o.height, o.width), fps=o.fps, codec="h264") as writer:
+                for k in range(len(rep)):
+                    writer.add_image(rep.frame_at(k))
+                    bar.update(k + 1)
+            os.replace(tmp, out)  # a reader never sees half a video
+        finally:
+            tmp.unlink(missing_ok=True)
+    return out
+
+
+def render_still(result: Result | str | os.PathLike, t: float, out_path: str | os.PathLike, **options) -> Path:
+    """The video frame nearest simulated time ``t`` [s], written as a PNG (same camera as the video)."""
+    r = _load(result)
+    with Replay(r, **options) as rep:
+        if not rep.times[0] - 1e-9 <= t <= r.times[rep._n - 1] + 1e-9:
+            raise ConfigError(f"--frame {t!r}: expected a time in [{rep.times[0]:g}, {r.times[rep._n - 1]:g}] s")
+        frame = rep.frame_at(rep.frame_index(t))
+    out = Path(out_path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    _ffmpeg().write_image(out, frame)
+    return out
