@@ -13,9 +13,8 @@ import numpy as np
 from mjquad.scenario import config as sc_mod
 from mjquad.core.parallel import pool_map
 from mjquad.scenario.config import LossConfig, Scenario
-
-THESIS_FAILURE_TAU = 0.43  # s, section 6.2.1
-THESIS_D_SPREAD = 0.025  # 2.5 %, section 6.2.2
+from mjquad.thesis.constants import D_SPREAD as THESIS_D_SPREAD
+from mjquad.thesis.constants import FAILURE_TAU as THESIS_FAILURE_TAU
 
 
 def summarize_run(sc: Scenario) -> dict:

@@ -28,15 +28,11 @@ import mjquad
 from mjquad.thesis import experiments as ex
 from mjquad.scenario import config as S
 from mjquad.core.parallel import pool_map
-from mjquad.viz.plots import THESIS_TAU_MAX_MS  # Tables 5.2-5.4, ms
+from mjquad.thesis import constants as C
 
 # --------------------------------------------------------------------------- the thesis's numbers
-THESIS_TC_S = {"a": 61.0, "b": 46.0, "c": 43.2, "d": 27.7, "e": 60.8, "f": 44.7, "g": 42.7, "h": 61.7, "i": 44.2,
-               "j": 50.9, "k": 51.1}  # Tables 5.2-5.4: t_c [s] at tau = 0.5 s, Table 5.1, cutoff 0.1 m
-THESIS_GAINS_AT_05 = {"e": "thesis-e-0.5", "f": "thesis-f-0.5"}  # published: Table 5.5 (tau 0.5), section 5.2
-THESIS_RING6_TC = 86.3  # s, section 5.3: ring(6), tau = 0.3 s, (5.6), cutoff 0.5 m
-THESIS_CASE2_FAIL = 1.33  # s, section 5.4.2: the 0.5 s design fails beyond this actual delay
-TABLE_5_5_TAUS = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6)  # s
+THESIS_TAU_MAX_MS, THESIS_TC_S, THESIS_GAINS_AT_05 = C.TAU_MAX_MS, C.TC_S, C.GAINS_AT_05
+THESIS_RING6_TC, THESIS_CASE2_FAIL, TABLE_5_5_TAUS = C.RING6_TC, C.CASE2_FAIL, C.TABLE_5_5_TAUS
 DESIGN_TAU = 0.5  # s: mjquad's own gains for Tables 5.2-5.4 and 5.4.2
 
 # --------------------------------------------------------------------------- tolerances
@@ -248,7 +244,7 @@ def table_tau_max(tm: dict[str, dict], runs: dict, figures: Path) -> Table:
     from mjquad.viz import plots
 
     t.figures.append(str(plots.tau_max_bars(list(THESIS_TC_S), [tm[c]["tau_max"] for c in THESIS_TC_S],
-                                            figures / "tau_max_cases.png").name))
+                                            figures / "tau_max_cases.png", thesis_ms=THESIS_TAU_MAX_MS).name))
     t.notes += [f"tau_max: Theorem 1 (4.11), theta_i = 1, 1 ms grid; 'matches' within {TOL_TAU_MAX * 1e3:.0f} ms.",
                 f"t_c: 'matches' within {TOL_TC:.0%}. mjquad gains: design_gains(topology, {DESIGN_TAU} s) (Clarabel); "
                 "an LMI has many feasible points, so these gains differ from the thesis's and so does t_c.",

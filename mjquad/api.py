@@ -1,0 +1,96 @@
+"""The public Python API behind ``import mjquad`` (see the package docstring).
+
+Every function here is a thin, documented entry to a layer below; the CLI commands call the same
+layers, so ``mjquad.run("thesis-f")`` and ``mjquad run thesis-f`` produce the same bits.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from mjquad.control.gains import Gains
+from mjquad.core.result import Result
+from mjquad.network.topology import Topology
+from mjquad.scenario import config as _sc
+
+
+def presets() -> tuple[str, ...]:
+    """The names of the built-in scenarios."""
+    return tuple(_sc.PRESETS)
+
+
+def preset(name: str) -> _sc.Scenario:
+    """A built-in scenario by name (``thesis-f``, ``thesis-ring6``, ...); ConfigError if unknown."""
+    return _sc.preset(name)
+
+
+def load_scenario(path: str | Path) -> _sc.Scenario:
+    """Read and validate a scenario TOML file (``mjquad scenario show thesis-f`` writes one)."""
+    return _sc.load_toml(path)
+
+
+def _scenario_of(spec: _sc.Scenario | str | Path) -> _sc.Scenario:
+    if isinstance(spec, _sc.Scenario):
+        return spec
+    if isinstance(spec, Path) or (isinstance(spec, str) and spec.endswith(".toml")):
+        return load_scenario(spec)
+    return preset(spec)
+
+
+def with_overrides(scenario: _sc.Scenario | str | Path, **overrides: Any) -> _sc.Scenario:
+    """The scenario with key-path overrides applied and validated like a TOML file.
+
+    Keys are scenario key paths, with ``.`` or ``__`` between the parts:
+    ``with_overrides("thesis-f", duration=20, network__delay__tau=0.7)`` or
+    ``with_overrides("thesis-f", **{"network.delay.tau": 0.7})``.
+    """
+    sc = _scenario_of(scenario)
+    if not overrides:
+        return sc
+    return _sc.override(sc, {key.replace("__", "."): value for key, value in overrides.items()})
+
+
+def run(scenario: _sc.Scenario | str | Path = "thesis-f", *, controller=None, progress: bool = False,
+        **overrides: Any) -> Result:
+    """Simulate a scenario (a :class:`Scenario`, a preset name or a TOML path) and return its
+    :class:`Result`; ``overrides`` as in :func:`with_overrides`. ``controller``: a controller
+    object or factory to fly instead of the scenario's named one (see ``mjquad.control.protocol``).
+    A run that diverges returns a Result with ``status = "diverged"``; it never raises for that."""
+    from mjquad.sim import loop
+
+    sc = with_overrides(scenario, **overrides)
+    kw = {} if controller is None else {"controller": controller}
+    return loop.run(sc, progress=progress, **kw)
+
+
+def topology(spec: str | Topology) -> Topology:
+    """A communication graph: a catalog case ``a``-``k``, ``ring:N`` or an adjacency file."""
+    from mjquad.network import topology as _topo
+
+    return spec if isinstance(spec, Topology) else _topo.resolve(spec)
+
+
+def design_gains(topology_spec: str | Topology, tau: float, **options: Any) -> Gains:
+    """Network gains from Theorem 1's LMI at delay ``tau`` [s] (``theorem=2``, ``gamma``, ``s`` for
+    Theorem 2; ``theta``; ``method``), solved with cvxpy + Clarabel."""
+    from mjquad.design import lmi
+
+    return lmi.design_gains(topology(topology_spec), tau, **options)
+
+
+def tau_max(topology_spec: str | Topology, **options: Any):
+    """The largest delay [s] for which Theorem 1's LMI is feasible (a ``TauMaxResult``)."""
+    from mjquad.design import lmi
+
+    return lmi.tau_max(topology(topology_spec), **options)
+
+
+def delay_margin(topology_spec: str | Topology, gains: Gains | str):
+    """The exact delay margin [s] of a gain set on a graph (a ``MarginResult``); ``gains`` may be
+    a preset name (``thesis-f-0.5``) or ``k2=a,b;k4=a,b,c,d``."""
+    from mjquad.control.gains import parse_gains
+    from mjquad.design import margin
+
+    g = parse_gains(gains) if isinstance(gains, str) else gains
+    return margin.delay_margin(topology(topology_spec), g)
