@@ -8,7 +8,8 @@ double integrator. The law (4.2)/(4.7) for chain c of agent i is
     u'_i = l_c s_i(t) - k_c sum_j a_ij (s_i(t - tau) - s_j(t - tau_ij(t)))
 
 and (5.2)-(5.4) map the virtual inputs back to ``u1 = T/m`` and ``eta_dd = (u2, u3, u4)``.
-The torque map turns ``eta_dd`` into body torques for a rigid body (see :func:`body_torque`).
+The torque map (:mod:`mjquad.control.torque`) turns ``eta_dd`` into body torques for a rigid
+body; :class:`ThesisController` combines both into the wrench the plant receives.
 This module never imports mujoco.
 """
 
@@ -20,8 +21,10 @@ import numpy as np
 
 from mjquad.core.errors import ConfigError
 from mjquad.control.gains import Gains
+from mjquad.network.layer import Delivery
+from mjquad.control.protocol import ControllerContext, Wrench
+from mjquad.control.torque import TORQUE_MAPS, body_torque  # noqa: F401  (body_torque: re-exported)
 
-TORQUE_MAPS = ("exact", "thesis")
 DERIVATIVE_SOURCES = ("delayed", "current")
 G_THESIS = 9.8  # m/s^2, the thesis code's gravity (erratum 6)
 
@@ -179,34 +182,39 @@ class ConsensusController:
         return Command(u=u, virtual=virtual)
 
 
-def body_torque(
-    eta: np.ndarray, eta_dot: np.ndarray, eta_ddot: np.ndarray, nu: np.ndarray, inertia: np.ndarray, torque_map: str
-) -> np.ndarray:
-    """Body torque [N m] that realises ``eta_ddot`` on a rigid body with diagonal ``inertia`` [kg m^2].
+class ThesisController:
+    """The thesis law as a :class:`~mjquad.control.protocol.Controller`: (5.1)-(5.4) on the
+    delivered delayed states, then ``T = m u1`` and the torque map with the nominal inertia.
 
-    ``exact``: ``tau_B = I (W eta_dd + Wdot eta_d) + nu x (I nu)``, from ``nu = W eta_d`` and Euler's
-    equations. ``thesis``: ``W^T`` times that, which equals ``J eta_dd + C eta_d`` of (3.11)/(3.13)
-    with ``J = W^T I W`` -- the generalised torque, used by the thesis as the body torque (erratum 2).
-    All arguments ``(..., 3)``; written out per component to keep the per-step path short.
+    Built from a :class:`~mjquad.control.protocol.ControllerContext` (registered as ``"thesis"``).
     """
-    phi, theta = eta[..., 0], eta[..., 1]
-    dphi, dtheta, dpsi = eta_dot[..., 0], eta_dot[..., 1], eta_dot[..., 2]
-    a1, a2, a3 = eta_ddot[..., 0], eta_ddot[..., 1], eta_ddot[..., 2]
-    cp, sp, ct, st = np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta)
-    # nu_dot = W eta_dd + Wdot eta_d (W and Wdot of rotation.py written out)
-    nd = np.empty(eta.shape)
-    nd[..., 0] = a1 - st * a3 - ct * dtheta * dpsi
-    nd[..., 1] = cp * a2 + ct * sp * a3 - sp * dphi * dtheta + (ct * cp * dphi - st * sp * dtheta) * dpsi
-    nd[..., 2] = -sp * a2 + ct * cp * a3 - cp * dphi * dtheta - (st * cp * dtheta + ct * sp * dphi) * dpsi
-    h = inertia * nu  # angular momentum in body axes
-    tau = inertia * nd
-    tau[..., 0] += nu[..., 1] * h[..., 2] - nu[..., 2] * h[..., 1]  # + nu x (I nu)
-    tau[..., 1] += nu[..., 2] * h[..., 0] - nu[..., 0] * h[..., 2]
-    tau[..., 2] += nu[..., 0] * h[..., 1] - nu[..., 1] * h[..., 0]
-    if torque_map == "exact":
-        return tau
-    gen = np.empty(tau.shape)  # W^T tau: the generalised torque of the Lagrangian (3.11)
-    gen[..., 0] = tau[..., 0]
-    gen[..., 1] = cp * tau[..., 1] - sp * tau[..., 2]
-    gen[..., 2] = -st * tau[..., 0] + ct * sp * tau[..., 1] + ct * cp * tau[..., 2]
-    return gen
+
+    def __init__(self, ctx: ControllerContext):
+        topo = ctx.topology
+        self.ctx = ctx
+        self.law = ConsensusController(
+            ControllerConfig(ctx.gains, ctx.gravity, ctx.torque_map, ctx.derivative_source),
+            topo.receivers, topo.senders, topo.weights, topo.n_agents,
+        )
+        self.mass = float(ctx.mass)
+        self.inertia = np.asarray(ctx.inertia, dtype=float)
+
+    def feedforward(self, t: float) -> np.ndarray | None:
+        """A virtual leader's input beyond its local law, ``r = u_L - l x_L`` (6.4.2), or None."""
+        leader = self.ctx.leader
+        if leader is None:
+            return None
+        return leader.chain_input(t) - self.law.local_law(leader.state(t))
+
+    def wrench(self, cmd: Command, state: np.ndarray, body_rates: np.ndarray) -> Wrench:
+        """Thrust ``m u1`` [N] and the body torques [N m] realising ``eta_dd = u[1:4]``."""
+        u = cmd.u
+        act = np.empty_like(u)
+        act[..., 0] = self.mass * u[..., 0]
+        act[..., 1:4] = body_torque(state[..., 3:6], state[..., 9:12], u[..., 1:4], body_rates, self.inertia,
+                                    self.law.config.torque_map)
+        return Wrench(act, u, cmd.virtual)
+
+    def __call__(self, t: float, state: np.ndarray, delivery: Delivery, body_rates: np.ndarray) -> Wrench:
+        cmd = self.law(state, delivery.stacked, self.feedforward(t))
+        return self.wrench(cmd, state, body_rates)

@@ -1,8 +1,10 @@
 """The closed loop: physics, the delayed-message layer and the consensus controller.
 
 Every control tick (``t = k / control_rate``): read each vehicle's state, publish it to the
-network, let the network deliver the delayed states, evaluate the consensus law, map it to thrust
-and body torques, and step the physics until the next tick with those commands held. A recorder
+network, let the network deliver the delayed states, ask the controller (a
+:class:`~mjquad.control.protocol.Controller`, by name from ``CONTROLLERS``) for each vehicle's
+thrust and body torques, hand them to the plant (a :class:`~mjquad.vehicles.plant.Plant`, by name
+from ``PLANTS``) and step the physics until the next tick with those commands held. A recorder
 samples at ``record_rate``. A run that diverges (non-finite state, roll or pitch beyond 85 deg,
 consensus error beyond 1e3 m, or a MuJoCo instability warning) stops with status ``diverged`` and
 its time; Ctrl-C stops it with status ``interrupted``. Either way a valid :class:`Result` returns.
@@ -15,85 +17,27 @@ import math
 import platform
 import time
 
+import inspect
+
 import mujoco
 import numpy as np
 
 import mjquad
-from mjquad.vehicles import fleet as fleet_mod
+from mjquad.control.protocol import Controller, ControllerContext, ControllerFactory, Wrench
+from mjquad.control.registry import CONTROLLERS
 from mjquad.core import metrics
-from mjquad.network import topology
-from mjquad.control.thesis import Command, ConsensusController, ControllerConfig, body_torque
-from mjquad.core.errors import ConfigError
-from mjquad.control.gains import Gains
-from mjquad.network.layer import Network
 from mjquad.core.progress import Progress
-from mjquad.vehicles.reference import ReferencePlant
 from mjquad.core.result import Result
-from mjquad.core.rotation import W, body_rate_to_euler_rate, euler_to_quat, quat_to_euler
+from mjquad.network import topology
+from mjquad.network.layer import Network
+from mjquad.control.gains import Gains
 from mjquad.scenario.config import Scenario, build_gains, build_topology
+from mjquad.vehicles.plant import Plant, PlantContext
+from mjquad.vehicles.registry import PLANTS, VEHICLES
+from mjquad.vehicles.spec import VehicleSpec
 
 MAX_TILT = math.radians(85.0)  # roll or pitch beyond this: the decoupling (5.2)-(5.4) has failed
 MAX_CONSENSUS_ERROR = 1e3  # m
-
-
-class MujocoPlant:
-    """The fleet as MuJoCo rigid bodies, commanded with thrust and body torques."""
-
-    name = "mujoco"
-
-    def __init__(self, fleet: fleet_mod.Fleet, torque_map: str):
-        self.fleet = fleet
-        self.model = fleet.model
-        self.data = fleet.make_data()
-        self.n_agents = fleet.n_agents
-        self.torque_map = torque_map
-        n = self.n_agents
-        self._qpos = self.data.qpos.reshape(n, 7)  # views: layout guaranteed by fleet.build
-        self._qvel = self.data.qvel.reshape(n, 6)
-        self._ctrl = self.data.ctrl.reshape(n, 4) if fleet.actuated else None
-        self._nu = np.zeros((n, 3))
-        self._badqacc = int(mujoco.mjtWarning.mjWARN_BADQACC)
-
-    def state(self) -> np.ndarray:
-        """(N, 12) thesis-order states from the free joints (world linear, body angular velocity)."""
-        q, v = self._qpos, self._qvel
-        eta = quat_to_euler(q[:, 3:7])
-        self._nu = v[:, 3:6].copy()
-        return np.concatenate([q[:, 0:3], eta, v[:, 0:3], body_rate_to_euler_rate(eta, self._nu)], axis=1)
-
-    def apply(self, u: np.ndarray, state: np.ndarray) -> np.ndarray:
-        """Thrust ``T = m u1`` and the body torques realising ``eta_dd = u[1:4]``; returns (N, 4)."""
-        act = np.empty_like(u)
-        act[:, 0] = self.fleet.mass * u[:, 0]
-        act[:, 1:4] = body_torque(state[:, 3:6], state[:, 9:12], u[:, 1:4], self._nu, self.fleet.inertia, self.torque_map)
-        if self._ctrl is not None:
-            self._ctrl[:] = act
-        else:
-            fleet_mod.apply_body_wrench(self.data, self.fleet, act[:, 0], act[:, 1:4], self.data.xmat[self.fleet.body_rows])
-        return act
-
-    def step(self, n: int) -> None:
-        mujoco.mj_step(self.model, self.data, nstep=n)
-
-    def set_agent_state(self, i: int, s: np.ndarray) -> None:
-        """Prescribe agent i's state (a virtual leader): pose and velocities of its free joint."""
-        self._qpos[i, 0:3] = s[0:3]
-        self._qpos[i, 3:7] = euler_to_quat(s[3:6])
-        self._qvel[i, 0:3] = s[6:9]
-        self._qvel[i, 3:6] = W(s[3:6]) @ s[9:12]
-
-    def problem(self) -> str:
-        if self.data.warning[self._badqacc].number > 0:
-            return "MuJoCo reported an unstable acceleration (mjWARN_BADQACC)"
-        return ""
-
-
-class _ReferenceAdapter(ReferencePlant):
-    def apply(self, u, state):  # same signature as MujocoPlant.apply
-        return super().apply(u)
-
-    def set_agent_state(self, i: int, s: np.ndarray) -> None:
-        self.x[i] = s
 
 
 @dataclasses.dataclass(frozen=True)
@@ -131,24 +75,65 @@ def initial_state(positions: np.ndarray, euler: np.ndarray, leader=None) -> np.n
     return s
 
 
-def make_plant(setup: Setup, plant: str | None = None):
+def vehicle_spec(sc: Scenario) -> VehicleSpec:
+    """The scenario's vehicle (``fleet.vehicle``, default the Hummingbird)."""
+    return VEHICLES.get(getattr(sc.fleet, "vehicle", "hummingbird"))
+
+
+def make_plant(setup: Setup, plant: str | None = None) -> Plant:
+    """The plant called ``plant`` (default ``scenario.plant``) from ``PLANTS``, at the initial poses."""
     sc = setup.scenario
-    plant = plant or sc.plant
-    spec = fleet_mod.FleetSpec(
+    factory = PLANTS.get(plant or sc.plant)
+    return factory(PlantContext(
+        vehicle=vehicle_spec(sc),
         positions=setup.positions,
         euler=setup.euler,
-        actuator_limits=sc.fleet.actuator_limits,
-        vehicle_contacts=sc.fleet.vehicle_contacts,
+        state0=initial_state(setup.positions, setup.euler, setup.leader),
         gravity=sc.gravity,
         timestep=sc.physics_dt,
+        actuator_limits=sc.fleet.actuator_limits,
+        vehicle_contacts=sc.fleet.vehicle_contacts,
+    ))
+
+
+def controller_context(setup: Setup, own_delay: float | None = None) -> ControllerContext:
+    """What a controller factory is built from, resolved from the scenario."""
+    sc = setup.scenario
+    vehicle = vehicle_spec(sc)
+    return ControllerContext(
+        topology=setup.topology, gains=setup.gains, gravity=sc.gravity, mass=vehicle.mass, inertia=vehicle.inertia,
+        control_rate=sc.control_rate,
+        own_delay=float(sc.network.delay.build().nominal) if own_delay is None else own_delay,
+        torque_map=sc.fleet.torque_map, derivative_source=sc.fleet.derivative_source, leader=setup.leader,
+        options=dict(getattr(sc, "controller_options", None) or {}),
     )
-    fl = fleet_mod.build(spec)
-    if plant == "mujoco":
-        return MujocoPlant(fl, sc.fleet.torque_map)
-    if plant == "reference":
-        x0 = initial_state(setup.positions, setup.euler, setup.leader)
-        return _ReferenceAdapter(x0, sc.physics_dt, sc.gravity, fl.mass, fl.inertia)
-    raise ConfigError(f"plant = {plant!r}: expected mujoco or reference")
+
+
+def make_controller(setup: Setup, controller=None, own_delay: float | None = None) -> Controller:
+    """The run's controller: ``controller`` if it is one, built by it if it is a factory (or the
+    name of one in ``CONTROLLERS``), else the scenario's ``controller`` (default ``"thesis"``).
+
+    A factory is a class or a callable of one argument (the context); anything else is taken as a
+    ready :class:`Controller`.
+    """
+    if controller is None:
+        controller = getattr(setup.scenario, "controller", "thesis")
+    if isinstance(controller, str):
+        controller = CONTROLLERS.get(controller)
+    if _is_factory(controller):
+        return controller(controller_context(setup, own_delay))
+    return controller
+
+
+def _is_factory(obj) -> bool:
+    if isinstance(obj, type):
+        return True
+    try:
+        params = inspect.signature(obj).parameters.values()
+    except (TypeError, ValueError):
+        return False
+    required = [p for p in params if p.default is p.empty and p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)]
+    return len(required) == 1
 
 
 def make_network(sc: Scenario, topo: topology.Topology, x0: np.ndarray) -> Network:
@@ -167,14 +152,6 @@ def _overdue_age(sc: Scenario, net: Network) -> float:
     if net.semantics != "packet":
         return np.inf
     return net.delay.max_delay + net.message_period + 1.5 / sc.control_rate
-
-
-def _feedforward(leader, ctrl: ConsensusController, t: float):
-    """A virtual leader's state and the input beyond its local law, ``r = u_L - l x_L`` (6.4.2)."""
-    if leader is None:
-        return None, None
-    s = leader.state(t)
-    return s, leader.chain_input(t) - ctrl.local_law(s)
 
 
 def _divergence(state: np.ndarray) -> str:
@@ -198,11 +175,12 @@ class _Recorder:
         self.overdue = overdue  # age [s] beyond which a channel counts as losing packets
         self.n = 0
 
-    def add(self, t: float, state: np.ndarray, cmd: Command | None, act, delivery) -> None:
+    def add(self, t: float, state: np.ndarray, cmd: Wrench | None, delivery) -> None:
         r = self.n
         self.times[r], self.states[r] = t, state
         if cmd is not None:  # a diverged tick records its state only
-            self.inputs[r], self.actuators[r], self.delays[r] = cmd.u, act, delivery.delays
+            self.inputs[r] = np.nan if cmd.u is None else cmd.u  # a controller without thesis inputs: NaN
+            self.actuators[r], self.delays[r] = cmd.actuators, delivery.delays
             self.lost[r] = delivery.delays > self.overdue
         self.n = r + 1
 
@@ -215,7 +193,7 @@ class _Recorder:
 class _Loop:
     """One run's plant, network, controller and recorder, stepped tick by tick."""
 
-    def __init__(self, setup: Setup, plant: str | None):
+    def __init__(self, setup: Setup, plant: str | None, controller=None):
         sc, topo = setup.scenario, setup.topology
         self.setup, self.sc = setup, sc
         self.plant = make_plant(setup, plant)
@@ -223,10 +201,7 @@ class _Loop:
         if setup.leader is not None:
             self.plant.set_agent_state(0, x0[0])
         self.net = make_network(sc, topo, x0)
-        self.ctrl = ConsensusController(
-            ControllerConfig(setup.gains, sc.gravity, sc.fleet.torque_map, sc.fleet.derivative_source),
-            topo.receivers, topo.senders, topo.weights, topo.n_agents,
-        )
+        self.ctrl = make_controller(setup, controller, self.net.own_delay)
         self.n_ticks = int(round(sc.duration * sc.control_rate))
         n_rec = self.n_ticks // sc.controls_per_record + 2  # every record tick, and the final tick
         self.rec = _Recorder(n_rec, topo.n_agents, topo.n_channels, _overdue_age(sc, self.net))
@@ -234,19 +209,18 @@ class _Loop:
     def tick(self, k: int) -> str:
         """Control tick k: sense, publish, deliver, control, record; a divergence reason or ''."""
         t = k / self.sc.control_rate
-        lead, ff = _feedforward(self.setup.leader, self.ctrl, t)
-        if lead is not None:
-            self.plant.set_agent_state(0, lead)
+        if self.setup.leader is not None:
+            self.plant.set_agent_state(0, self.setup.leader.state(t))
         s = self.plant.state()
         reason = _divergence(s) or self.plant.problem()
-        cmd = act = d = None
+        cmd = d = None
         if not reason:
             self.net.publish(t, s)
             d = self.net.deliver(t)
-            cmd = self.ctrl(s, d.stacked, ff)
-            act = self.plant.apply(cmd.u, s)
+            cmd = self.ctrl(t, s, d, self.plant.body_rates())
+            self.plant.apply(cmd.thrust, cmd.torques)
         if k % self.sc.controls_per_record == 0 or reason or k == self.n_ticks:
-            self.rec.add(t, s, cmd, act, d)
+            self.rec.add(t, s, cmd, d)
             if not reason and metrics.consensus_error(s) > MAX_CONSENSUS_ERROR:
                 reason = f"consensus error beyond {MAX_CONSENSUS_ERROR:g} m"
         return reason
@@ -285,9 +259,14 @@ class _Loop:
         )
 
 
-def run(scenario: Scenario, *, plant: str | None = None, gains: Gains | None = None, progress: bool = False) -> Result:
-    """Simulate ``scenario`` and return its :class:`Result` (never raises for a divergent run)."""
+def run(scenario: Scenario, *, plant: str | None = None, gains: Gains | None = None,
+        controller: str | Controller | ControllerFactory | None = None, progress: bool = False) -> Result:
+    """Simulate ``scenario`` and return its :class:`Result` (never raises for a divergent run).
+
+    ``plant`` and ``controller`` override the scenario's: a registered name, or for ``controller``
+    a factory ``(ControllerContext) -> Controller`` or a ready controller (see :func:`make_controller`).
+    """
     wall0 = time.perf_counter()
-    loop = _Loop(resolve(scenario, gains), plant)
+    loop = _Loop(resolve(scenario, gains), plant, controller)
     status, status_time, reason = loop.run(progress)
     return loop.result(status, status_time, reason, time.perf_counter() - wall0)

@@ -1,4 +1,5 @@
-"""The MuJoCo fleet: N Hummingbirds composed with dm_control.mjcf from ``assets/quadrotor``.
+"""The MuJoCo fleet: N vehicles (a :class:`~mjquad.vehicles.spec.VehicleSpec`, by default the
+Hummingbird of ``assets/quadrotor``) composed with dm_control.mjcf.
 
 Agent ``i`` is ``hummingbird.xml`` attached under the namescope ``quad_{i}`` (0 = the leader, in
 its own colour) into the arena of ``scene.xml``; the free joint sits on the attachment frame
@@ -35,6 +36,8 @@ import numpy as np  # noqa: E402
 from dm_control import mjcf  # noqa: E402
 
 from mjquad.vehicles import names
+from mjquad.vehicles.registry import vehicle as _vehicle_spec
+from mjquad.vehicles.spec import VehicleSpec
 from mjquad.core.rotation import euler_to_quat
 from mjquad.core.errors import ConfigError
 
@@ -74,6 +77,8 @@ class FleetSpec:
         integrator: one of ``INTEGRATORS``.
         actuation: ``"site"`` (four site motors per agent) or ``"xfrc"`` (no actuators; the loop
             writes ``data.xfrc_applied`` with :func:`apply_body_wrench`).
+        vehicle: a :class:`~mjquad.vehicles.spec.VehicleSpec` or the name of a registered one
+            (``VEHICLES``); stored resolved.
     """
 
     positions: tuple
@@ -84,8 +89,10 @@ class FleetSpec:
     timestep: float = 0.001
     integrator: str = "RK4"
     actuation: str = "site"
+    vehicle: VehicleSpec | str = "hummingbird"
 
     def __post_init__(self):
+        object.__setattr__(self, "vehicle", _vehicle_spec(self.vehicle))
         pos = _matrix("positions", self.positions, 3)
         eul = ((0.0, 0.0, 0.0),) * len(pos) if self.euler is None else _matrix("euler", self.euler, 3)
         if len(eul) != len(pos):
@@ -143,7 +150,7 @@ def default_layout(n_agents: int) -> tuple[np.ndarray, np.ndarray]:
 
 def _arena(spec: FleetSpec) -> mjcf.RootElement:
     """scene.xml without its standalone vehicle (the <model> asset, its body, its keyframes)."""
-    root = ET.parse(names.SCENE_XML).getroot()
+    root = ET.parse(spec.vehicle.scene_xml).getroot()
     for parent, tag, name in (("asset", "model", names.STANDALONE_MODEL_ASSET),
                               ("worldbody", "body", names.STANDALONE_BODY)):
         container = root.find(parent)
@@ -152,7 +159,7 @@ def _arena(spec: FleetSpec) -> mjcf.RootElement:
                 container.remove(el)
     for key in root.findall("keyframe"):
         root.remove(key)
-    arena = mjcf.from_xml_string(ET.tostring(root, encoding="unicode"), model_dir=str(names.ASSET_DIR))
+    arena = mjcf.from_xml_string(ET.tostring(root, encoding="unicode"), model_dir=str(spec.vehicle.asset_dir))
     arena.model = "mjquad_fleet"
     # Follows the mass-weighted centre of the whole fleet (trackcom on the world body).
     arena.worldbody.add("camera", name=names.FLEET_TRACK_CAMERA, pos="-12 -12 10",
@@ -167,7 +174,7 @@ def _set_option(root: mjcf.RootElement, spec: FleetSpec) -> None:
 
 
 def _vehicle(spec: FleetSpec, i: int) -> mjcf.RootElement:
-    quad = mjcf.from_path(str(names.VEHICLE_XML))
+    quad = mjcf.from_path(str(spec.vehicle.vehicle_xml))
     quad.model = names.agent(i)
     # An attached model's <option> overrides the arena's in dm_control: make them agree.
     _set_option(quad, spec)
@@ -182,9 +189,9 @@ def _vehicle(spec: FleetSpec, i: int) -> mjcf.RootElement:
         for act in quad.find_all("actuator"):
             act.ctrllimited = bool(spec.actuator_limits)
     if spec.vehicle_contacts:
-        quad.find("default", names.COLLISION_CLASS).geom.conaffinity = _VEHICLE_CONAFFINITY_ON
+        quad.find("default", spec.vehicle.collision_class).geom.conaffinity = _VEHICLE_CONAFFINITY_ON
     if i == 0:
-        quad.find("material", names.HULL_MATERIAL).rgba = LEADER_RGBA
+        quad.find("material", spec.vehicle.hull_material).rgba = LEADER_RGBA
     return quad
 
 
@@ -201,16 +208,10 @@ def build_mjcf(spec: FleetSpec) -> mjcf.RootElement:
         frame.add("freejoint")
     ctrl = None
     if spec.actuation == "site":
-        mass = _vehicle_mass()
+        mass = spec.vehicle.mass
         ctrl = np.tile([mass * spec.gravity, 0.0, 0.0, 0.0], spec.n_agents)
     arena.keyframe.add("key", name=names.HOVER_KEY, qpos=qpos0.ravel(), ctrl=ctrl)
     return arena
-
-
-def _vehicle_mass() -> float:
-    """The vehicle's mass [kg] as compiled from hummingbird.xml (its explicit inertial)."""
-    model = mujoco.MjModel.from_xml_path(str(names.VEHICLE_XML))
-    return float(model.body(names.VEHICLE_BODY).subtreemass[0])
 
 
 def write_xml(spec: FleetSpec, path: str | os.PathLike) -> None:
@@ -270,7 +271,7 @@ def _readonly(a) -> np.ndarray:
     return a
 
 
-def _check_layout(model: mujoco.MjModel, n: int, actuated: bool) -> None:
+def _check_layout(model: mujoco.MjModel, n: int, actuated: bool, actuators: tuple[str, ...]) -> None:
     """Fail loudly if the compiled model breaks the layout of the module docstring."""
     free = mujoco.mjtJoint.mjJNT_FREE
     ok = (model.njnt == n and model.nq == 7 * n and model.nv == 6 * n
@@ -278,7 +279,7 @@ def _check_layout(model: mujoco.MjModel, n: int, actuated: bool) -> None:
                   for i in range(n)))
     ok = ok and model.nu == (4 * n if actuated else 0)
     for i in range(n if actuated else 0):
-        for k, act in enumerate(names.ACTUATORS):
+        for k, act in enumerate(actuators):
             ok = ok and model.actuator(names.scoped(i, act)).id == 4 * i + k
     if not ok:  # pragma: no cover - a change to the asset or to dm_control would trip it
         raise RuntimeError("compiled fleet does not have the (N,7)/(N,6)/(N,4) layout fleet.py guarantees")
@@ -289,8 +290,8 @@ def build(spec: FleetSpec) -> Fleet:
     root = build_mjcf(spec)
     model = mujoco.MjModel.from_xml_string(root.to_xml_string(), assets=root.get_assets())
     n, actuated = spec.n_agents, spec.actuation == "site"
-    _check_layout(model, n, actuated)
-    body_id = np.array([model.body(names.scoped(i, names.VEHICLE_BODY)).id for i in range(n)])
+    _check_layout(model, n, actuated, spec.vehicle.actuators)
+    body_id = np.array([model.body(names.scoped(i, spec.vehicle.body)).id for i in range(n)])
     frame_id = np.array([model.body(names.frame_body(i)).id for i in range(n)])
     if not np.allclose(model.body_iquat[body_id], [1, 0, 0, 0]):  # pragma: no cover
         raise RuntimeError("vehicle inertia is not diagonal in the body frame")

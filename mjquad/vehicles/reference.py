@@ -3,14 +3,17 @@
 ``xi_dd = u1 R(eta) e3 - g e3`` and ``eta_dd = (u2, u3, u4)``: the rotational dynamics already
 feedback-linearised (3.15). Integrated with fixed-step RK4, the input held over each control
 period, exactly as the MuJoCo loop holds its actuator commands. Driven by the same controller and
-the same network as the MuJoCo plant (see :mod:`mjquad.sim`).
+the same network as the MuJoCo plant (see :mod:`mjquad.sim`), and like it commanded with a wrench:
+``u1 = T / m`` and the ``eta_dd`` that the body torques produce on the rigid vehicle at the instant
+of the command (the inverse of the exact torque map), held over the control period.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from mjquad.control.thesis import body_torque
+from mjquad.control.torque import euler_acceleration
+from mjquad.vehicles.plant import PlantContext
 
 
 def derivative(state: np.ndarray, u: np.ndarray, g: float) -> np.ndarray:
@@ -37,15 +40,15 @@ def rk4_step(state: np.ndarray, u: np.ndarray, g: float, dt: float) -> np.ndarra
 
 
 class ReferencePlant:
-    """(3.24) for N agents, stepped like the MuJoCo plant.
+    """(3.24) for N agents, stepped like the MuJoCo plant (a :class:`~mjquad.vehicles.plant.Plant`).
 
-    ``mass`` [kg] and ``inertia`` [kg m^2] only serve to report the thrust and body torques a rigid
-    vehicle would need (the exact torque map), so the two plants' peak figures compare.
+    ``mass`` [kg] and ``inertia`` [kg m^2] (the vehicle's) turn the commanded wrench back into
+    ``u``: with the exact torque map and the nominal figures, ``u`` is the controller's own.
     """
 
     name = "reference"
 
-    def __init__(self, state0: np.ndarray, dt: float, g: float, mass: np.ndarray, inertia: np.ndarray):
+    def __init__(self, state0: np.ndarray, dt: float, g: float, mass, inertia):
         self.x = np.array(state0, dtype=float)
         self.dt, self.g = float(dt), float(g)
         self.mass, self.inertia = np.asarray(mass, float), np.asarray(inertia, float)
@@ -53,24 +56,34 @@ class ReferencePlant:
         self.u[..., 0] = g
         self.n_agents = self.x.shape[-2]
 
+    @classmethod
+    def from_context(cls, ctx: PlantContext) -> "ReferencePlant":
+        return cls(ctx.state0, ctx.timestep, ctx.gravity, ctx.vehicle.mass, ctx.vehicle.inertia)
+
     def state(self) -> np.ndarray:
         return self.x.copy()
 
-    def apply(self, u: np.ndarray, torque_map: str = "exact") -> np.ndarray:
-        """Hold ``u`` (..., N, 4); returns the equivalent thrust [N] and body torques [N m]."""
-        self.u = np.array(u, dtype=float)
+    def body_rates(self) -> np.ndarray:
+        """``(..., N, 3)`` body rates ``nu = W(eta) eta_d`` [rad/s] of the current state."""
         eta, eta_d = self.x[..., 3:6], self.x[..., 9:12]
         cp, sp, ct, st = np.cos(eta[..., 0]), np.sin(eta[..., 0]), np.cos(eta[..., 1]), np.sin(eta[..., 1])
-        nu = np.stack([eta_d[..., 0] - st * eta_d[..., 2], cp * eta_d[..., 1] + ct * sp * eta_d[..., 2],
-                       -sp * eta_d[..., 1] + ct * cp * eta_d[..., 2]], axis=-1)
-        act = np.empty_like(self.u)
-        act[..., 0] = self.mass * self.u[..., 0]
-        act[..., 1:4] = body_torque(eta, eta_d, self.u[..., 1:4], nu, self.inertia, "exact")
-        return act
+        return np.stack([eta_d[..., 0] - st * eta_d[..., 2], cp * eta_d[..., 1] + ct * sp * eta_d[..., 2],
+                         -sp * eta_d[..., 1] + ct * cp * eta_d[..., 2]], axis=-1)
+
+    def apply(self, thrust: np.ndarray, torques: np.ndarray) -> None:
+        """Hold ``u1 = T / m`` and the ``eta_dd`` the torques [N m] produce now, until the next apply."""
+        u = np.empty(self.x.shape[:-1] + (4,))
+        u[..., 0] = np.asarray(thrust, float) / self.mass
+        u[..., 1:4] = euler_acceleration(self.x[..., 3:6], self.x[..., 9:12], np.asarray(torques, float),
+                                         self.body_rates(), self.inertia)
+        self.u = u
 
     def step(self, n: int) -> None:
         for _ in range(n):
             self.x = rk4_step(self.x, self.u, self.g, self.dt)
+
+    def set_agent_state(self, i: int, s: np.ndarray) -> None:
+        self.x[i] = s
 
     def problem(self) -> str:
         """A plant-level reason to stop (none for this model)."""
