@@ -8,22 +8,20 @@ import numpy as np
 import pytest
 
 from mjquad.viz import plots
-from mjquad.scenario import config as scenario
-from mjquad.sim import loop as sim
 
 
 @pytest.fixture(scope="module")
-def result():
-    return sim.run(dataclasses.replace(scenario.preset("thesis-f"), duration=3.0))
+def result(thesis_f_3s):
+    return thesis_f_3s
 
 
 def assert_figure(path, min_width_px=700):
     """A PNG that is more than a blank canvas: real size, many colours, spread-out ink."""
-    import mediapy
+    from PIL import Image
 
     assert path.is_file() and path.suffix == ".png"
     assert path.stat().st_size > 15_000
-    img = mediapy.read_image(path)[..., :3].astype(float)
+    img = np.asarray(Image.open(path).convert("RGB")).astype(float)
     assert img.shape[1] >= min_width_px  # 3.5 in at 300 dpi is 1050 px before the tight crop trims margins
     assert img.std() > 20
     ink = img.mean(axis=2) < 200
@@ -87,10 +85,25 @@ def test_tau_max_bars_rejects_mismatched_lengths(tmp_path):
         plots.tau_max_bars(["a", "b"], [0.6], tmp_path / "x.png")
 
 
-def test_cli_plot(tmp_path, result):
-    result.save(tmp_path / "r")
-    p = subprocess.run([sys.executable, "-m", "mjquad", "plot", str(tmp_path / "r")], capture_output=True,
+def test_cli_plot(tmp_path, thesis_f_3s_dir):
+    import shutil
+
+    r = tmp_path / "r"
+    shutil.copytree(thesis_f_3s_dir, r)  # the shared result stays as it was
+    p = subprocess.run([sys.executable, "-m", "mjquad", "plot", str(r)], capture_output=True,
                        text=True, timeout=120)
     assert p.returncode == 0, p.stderr
     written = [line for line in p.stdout.splitlines() if line.endswith(".png")]
-    assert len(written) >= 4 and all((tmp_path / "r" / "plots").joinpath(w.rsplit("/", 1)[-1]).is_file() for w in written)
+    assert len(written) >= 4 and all((r / "plots").joinpath(w.rsplit("/", 1)[-1]).is_file() for w in written)
+
+
+def test_plots_leave_pyplot_alone(tmp_path, result):
+    """The figures need no pyplot backend: pyplot is not imported and holds no figure afterwards."""
+    code = ("import sys, dataclasses; from mjquad.viz import plots; from mjquad.core.result import Result; "
+            f"plots.plot_all(Result.load({str(tmp_path / 'r')!r}), {str(tmp_path / 'p')!r}); "
+            "print('matplotlib.pyplot' in sys.modules)")
+    result.save(tmp_path / "r")
+    env = {k: v for k, v in __import__("os").environ.items() if k != "MPLBACKEND"}
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, env=env)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.strip() == "False" and len(list((tmp_path / "p").glob("*.png"))) >= 4

@@ -7,12 +7,10 @@ import sys
 import numpy as np
 import pytest
 
-from mjquad.viz import render  # before mujoco: chooses the GL backend
+from mjquad.viz import render
 
 from mjquad.vehicles import names
-from mjquad.scenario import config as scenario
-from mjquad.sim import loop as sim  # noqa: E402
-from mjquad.core.errors import ConfigError  # noqa: E402
+from mjquad.core.errors import ConfigError
 
 pytestmark = pytest.mark.render
 
@@ -20,8 +18,13 @@ SMALL = dict(width=192, height=108)
 
 
 @pytest.fixture(scope="module")
-def result():
-    return sim.run(dataclasses.replace(scenario.preset("thesis-f"), duration=3.0))
+def result(thesis_f_3s):
+    return thesis_f_3s
+
+
+@pytest.fixture(scope="module")
+def result_dir(thesis_f_3s_dir):
+    return thesis_f_3s_dir
 
 
 @pytest.fixture(scope="module")
@@ -88,9 +91,8 @@ def test_bad_camera_name_gives_a_clear_error(result):
     assert "'nope'" in msg and "fleet" in msg and "workspace" in msg and "track" in msg and "\n" not in msg
 
 
-def test_cli_bad_camera_is_exit_2_one_line(tmp_path, result):
-    result.save(tmp_path / "r")
-    p = subprocess.run([sys.executable, "-m", "mjquad", "render", str(tmp_path / "r"), "--camera", "nope"],
+def test_cli_bad_camera_is_exit_2_one_line(result_dir):
+    p = subprocess.run([sys.executable, "-m", "mjquad", "render", str(result_dir), "--camera", "nope"],
                        capture_output=True, text=True, timeout=120)
     assert p.returncode == 2, p.stderr
     lines = p.stderr.strip().splitlines()
@@ -111,29 +113,78 @@ def test_backend_failure_names_cause_and_remedy(monkeypatch, result):
     assert "libegl1" in msg and "libgl1-mesa-dri" in msg and "MUJOCO_GL=osmesa" in msg
 
 
-def test_video_reads_back_with_frame_count_size_and_fps(tmp_path, result):
-    import mediapy
-
-    out = render.render_video(result, tmp_path / "v.mp4", width=160, height=96, fps=10, speed=1.5)
+def test_video_reads_back_with_frame_count_size_fps_and_content(tmp_path, result):
+    opts = dict(width=160, height=96, fps=10, speed=1.5)
+    out = render.render_video(result, tmp_path / "v.mp4", **opts)
     expected = len(render.frame_times(result, render.RenderOptions(fps=10, speed=1.5)))
     assert expected == 21  # 3 s at 1.5x and 10 fps: frames at 0, 0.15, ..., 3.0 s
-    video = mediapy.read_video(out)
+    video, meta = render.read_video(out)  # imageio-ffmpeg's binary, passed explicitly (no global)
     assert video.shape == (expected, 96, 160, 3)
-    assert video.metadata.fps == pytest.approx(10)
-    assert video[0].std() > 10
+    assert meta["fps"] == pytest.approx(10)
+    assert "h264" in meta["codec"]
+    with render.Replay(result, **opts) as rep:
+        truth = np.stack([rep.frame_at(k) for k in range(len(rep))]).astype(float)
+    err = np.abs(video.astype(float) - truth)
+    psnr = 10 * np.log10(255.0 ** 2 / np.mean(err ** 2))
+    assert err.mean() < 3.0 and psnr > 30, (err.mean(), psnr)  # H.264 + yuv420p chroma subsampling
+    # Control: the same frames in reverse order are far from the video (the check can fail).
+    assert np.abs(video.astype(float) - truth[::-1]).mean() > 2 * err.mean()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["v.mp4"]  # no temporary file left beside it
 
 
-def test_still_at_time_via_cli(tmp_path, result):
-    import mediapy
+def test_video_writer_touches_nothing_but_its_output(tmp_path, monkeypatch):
+    """No shim in $TMPDIR, no library global patched, a failed encode leaves the earlier file."""
+    scratch = tmp_path / "tmpdir"
+    scratch.mkdir()
+    monkeypatch.setenv("TMPDIR", str(scratch))
+    import tempfile
 
-    result.save(tmp_path / "r")
+    monkeypatch.setattr(tempfile, "tempdir", None)  # re-read TMPDIR
+    frames = [np.full((32, 48, 3), 16 * k, np.uint8) for k in range(8)]
+    out = render.write_video(frames, tmp_path / "out" / "g.mp4", 48, 32, 8.0)
+    video, _ = render.read_video(out)
+    assert video.shape == (8, 32, 48, 3)
+    assert np.allclose(video[:, 8:-8, 8:-8].mean(axis=(1, 2, 3)), [16 * k for k in range(8)], atol=3)
+    assert list(scratch.iterdir()) == [] and sorted(p.name for p in out.parent.iterdir()) == ["g.mp4"]
+    before = out.read_bytes()
+
+    def failing():
+        yield frames[0]
+        raise RuntimeError("render failed")
+
+    with pytest.raises(RuntimeError, match="render failed"):
+        render.write_video(failing(), out, 48, 32, 8.0)
+    assert out.read_bytes() == before and sorted(p.name for p in out.parent.iterdir()) == ["g.mp4"]
+
+
+def test_still_at_time_via_cli(tmp_path, result_dir):
+    from PIL import Image
+
     png = tmp_path / "still.png"
-    p = subprocess.run([sys.executable, "-m", "mjquad", "render", str(tmp_path / "r"), "--frame", "1.5",
+    p = subprocess.run([sys.executable, "-m", "mjquad", "render", str(result_dir), "--frame", "1.5",
                         "--width", "160", "--height", "90", "--camera", "workspace", "--out", str(png)],
                        capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stderr
-    img = mediapy.read_image(png)
+    img = np.asarray(Image.open(png))
     assert img.shape == (90, 160, 3) and img.std() > 10
+    with render.Replay(result_dir, width=160, height=90, camera="workspace") as rep:
+        assert np.array_equal(img, rep.frame_at(rep.frame_index(1.5)))  # PNG is lossless
+
+
+@pytest.mark.parametrize("out, needle", [("doc.txt", ".mp4"), ("sub", ".mp4")])
+def test_cli_render_refuses_an_out_that_is_not_a_video(tmp_path, result_dir, out, needle):
+    target = tmp_path / out
+    if out == "sub":
+        target = tmp_path / "sub.mp4"
+        target.mkdir()
+        (target / "keep").write_text("mine")
+    else:
+        target.write_text("my document")
+    p = subprocess.run([sys.executable, "-m", "mjquad", "render", str(result_dir), "--out", str(target), "-q"],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1 and needle in p.stderr, p.stderr
+    assert "Traceback" not in p.stderr
+    assert (target / "keep").read_text() == "mine" if target.is_dir() else target.read_text() == "my document"
 
 
 @pytest.mark.parametrize("bad", [dict(width=161), dict(fps=0), dict(speed=-1.0), dict(trail=-1.0), dict(height=8)])

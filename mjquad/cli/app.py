@@ -47,6 +47,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from mjquad.viz.render import choose_gl_backend
+
+    # The command is headless by default: EGL unless the user set MUJOCO_GL, chosen here, before
+    # any sub-command imports mujoco (importing an mjquad module never sets it).
+    choose_gl_backend()
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):

@@ -63,10 +63,28 @@ def register(sub) -> None:
     p.add_argument("--gains", required=True, metavar="G", help="preset name or 'k2=a,b;k4=a,b,c,d'")
     p.set_defaults(func=_margin)
 
-    from mjquad.design import scans  # the scan command lives beside its machinery
+    # The scan command's arguments are declared here, not by mjquad.design.scans.register: importing
+    # scans imports the LMI module and cvxpy (about a second), which `mjquad --help` must not pay.
+    p = _parser(
+        sub, "scan", "theta-pair tau_max scan (Figs 5.27-5.38) or Theorem 2 (gamma, s) feasibility scan (Fig 6.1)",
+        "mjquad scan theta --topology e --out scans/theta\n  "
+        "mjquad scan gamma-s --topology e --tau 0.1 --out scans/gamma_s --gammas log:1e-3:1:13 --ss 0:1:21",
+    )
+    p.add_argument("kind", choices=("theta", "gamma-s"))
+    p.add_argument("--topology", default="e", metavar="T", help="catalog name or adjacency file (default e)")
+    p.add_argument("--out", required=True, help="directory for <scan>.npz and <scan>.png")
+    p.add_argument("--values", default="0.5:1.5:11", help="theta grid (default 0.5:1.5:11)")
+    p.add_argument("--tau", type=float, default=0.1, help="gamma-s: delay [s] (default 0.1)")
+    p.add_argument("--gammas", default="log:1e-3:1:13", help="gamma-s: gamma grid (default log:1e-3:1:13)")
+    p.add_argument("--ss", default="0:1:21", help="gamma-s: s grid (default 0:1:21)")
+    p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
+    p.set_defaults(func=_scan)
 
-    scans.register(sub, _parser)
 
+def _scan(args) -> int:
+    from mjquad.design import scans  # cvxpy: only when a scan runs
+
+    return scans._scan(args)
 
 
 def _print(args, payload: dict, lines: list[str]) -> int:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from mjquad.core.errors import ConfigError
 from mjquad.core.result import Result
 
 _RENDER_EPILOG = """examples:
@@ -26,16 +27,27 @@ def _options(a: argparse.Namespace) -> dict:
     return opts
 
 
+def _check_out(out: Path, suffix: str, what: str) -> None:
+    """--out names a file of the kind written (``.mp4`` / ``.png``): an existing one of that kind is
+    replaced, never a directory or a file of another kind (a typo must not overwrite a document)."""
+    if out.suffix.lower() != suffix:
+        raise ConfigError(f"--out {str(out)!r}: expected a {suffix} file name for {what}")
+    if out.is_dir():
+        raise ConfigError(f"--out {str(out)!r}: is a directory; expected a {suffix} file name for {what}")
+
+
 def cmd_render(a: argparse.Namespace) -> int:
-    from mjquad.viz import render  # sets MUJOCO_GL before mujoco is imported
+    from mjquad.viz import render
 
     result = Result.load(a.result)
     opts = _options(a)
     if a.frame is not None:
         out = Path(a.out) if a.out else Path(a.result) / f"frame_{a.frame:g}s.png"
+        _check_out(out, ".png", "a PNG still")
         path = render.render_still(result, a.frame, out, **opts)
     else:
         out = Path(a.out) if a.out else Path(a.result) / "video.mp4"
+        _check_out(out, ".mp4", "an H.264 video")
         path = render.render_video(result, out, progress=not a.quiet, **opts)
     print(path)
     return 0

@@ -1,4 +1,4 @@
-"""Paper figures (matplotlib, Agg, headless): the figure types of the thesis, from any result.
+"""Paper figures (matplotlib, headless): the figure types of the thesis, from any result.
 
 From a :class:`~mjquad.result.Result`: position profile (3-D), translational response, angular
 response, consensus error with the cutoff and t_c, delay signals per channel (when recorded).
@@ -8,6 +8,10 @@ Theorem 2 (gamma, s) feasibility region.
 
 Every figure is sized for one paper column (3.5 in wide), fonts >= 8 pt, units on every axis,
 saved as PNG at 300 dpi. Each function returns the path it wrote.
+
+Figures are ``matplotlib.figure.Figure`` objects saved by their own Agg canvas: pyplot is never
+imported, so no backend is chosen or forced (the same code runs headless, in a notebook, or
+beside a GUI), and no figure lingers in pyplot's registry.
 """
 
 from __future__ import annotations
@@ -18,13 +22,10 @@ from pathlib import Path
 from typing import Sequence
 
 import matplotlib
+import numpy as np
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")  # headless: never needs a display
-
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from mjquad.core.result import Result  # noqa: E402
+from mjquad.core.result import Result
 
 COLUMN_WIDTH = 3.5  # in: one column of a two-column paper
 DPI = 300
@@ -65,8 +66,13 @@ def _save(fig, path: str | os.PathLike) -> Path:
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=DPI)
-    plt.close(fig)
     return out
+
+
+def _subplots(*grid, figsize, constrained_layout=False, **kw):
+    """pyplot.subplots without pyplot: a detached Figure and its axes."""
+    fig = Figure(figsize=figsize, constrained_layout=constrained_layout)
+    return fig, fig.subplots(*grid, **kw)
 
 
 def _finite(result: Result) -> tuple[np.ndarray, np.ndarray]:
@@ -88,8 +94,8 @@ def _title(result: Result) -> str:
 def position_profile(result: Result, path: str | os.PathLike) -> Path:
     """3-D paths of all agents [m], start (circle) and end (cross) marked."""
     times, states = _finite(result)
-    with plt.rc_context(_STYLE):
-        fig = plt.figure(figsize=(COLUMN_WIDTH, 3.1))
+    with matplotlib.rc_context(_STYLE):
+        fig = Figure(figsize=(COLUMN_WIDTH, 3.1))
         ax = fig.add_subplot(projection="3d")
         for i, c in enumerate(_colors(states.shape[1])):
             p = states[:, i, :3]
@@ -123,8 +129,8 @@ def angular_response(result: Result, path: str | os.PathLike) -> Path:
 
 def _stacked(times: np.ndarray, y: np.ndarray, labels: Sequence[str], title: str, path) -> Path:
     """Three stacked panels sharing t [s]; y is (T, N, 3)."""
-    with plt.rc_context(_STYLE):
-        fig, axes = plt.subplots(3, 1, figsize=(COLUMN_WIDTH, 3.6), sharex=True)
+    with matplotlib.rc_context(_STYLE):
+        fig, axes = _subplots(3, 1, figsize=(COLUMN_WIDTH, 3.6), sharex=True)
         colors = _colors(y.shape[1])
         for k, ax in enumerate(axes):
             for i in range(y.shape[1] - 1, -1, -1):  # leader drawn last: on top
@@ -148,8 +154,8 @@ def consensus_error(result: Result, path: str | os.PathLike) -> Path:
 
     err = metrics.consensus_error(states)
     tc = metrics.consensus_time(times, err, result.cutoff) if len(times) else None
-    with plt.rc_context(_STYLE):
-        fig, ax = plt.subplots(figsize=(COLUMN_WIDTH, 2.2))
+    with matplotlib.rc_context(_STYLE):
+        fig, ax = _subplots(figsize=(COLUMN_WIDTH, 2.2))
         positive = err[err > 0]
         floor = max(float(positive.min()) if positive.size else 1e-6, 1e-6 * max(float(err.max(initial=0)), 1e-12))
         ax.semilogy(times, np.maximum(err, floor), color="k", label="e_c")
@@ -174,9 +180,9 @@ def delay_signals(result: Result, path: str | os.PathLike) -> Path | None:
     d = np.asarray(d, dtype=float) * 1e3
     rx = np.asarray(result.channels.get("receivers", []), dtype=int)
     tx = np.asarray(result.channels.get("senders", []), dtype=int)
-    with plt.rc_context(_STYLE):
-        fig, ax = plt.subplots(figsize=(COLUMN_WIDTH, 2.2))
-        cmap = plt.get_cmap("tab10" if d.shape[1] <= 10 else "viridis")
+    with matplotlib.rc_context(_STYLE):
+        fig, ax = _subplots(figsize=(COLUMN_WIDTH, 2.2))
+        cmap = matplotlib.colormaps.get_cmap("tab10" if d.shape[1] <= 10 else "viridis")
         for e in range(d.shape[1]):
             name = f"{tx[e]}→{rx[e]}" if e < len(rx) and e < len(tx) else f"channel {e}"
             ax.plot(result.times, d[:, e], lw=0.8, color=cmap(e / max(d.shape[1] - 1, 1) if d.shape[1] > 10 else e),
@@ -221,8 +227,8 @@ def tau_max_bars(topologies: Sequence[str], tau_max_s: Sequence[float], path: st
         raise ValueError(f"{len(tops)} topologies but {len(ours)} tau_max values")
     ref = np.array([(thesis_ms or {}).get(t, np.nan) for t in tops], dtype=float)
     x = np.arange(len(tops))
-    with plt.rc_context(_STYLE):
-        fig, ax = plt.subplots(figsize=(COLUMN_WIDTH, 2.3))
+    with matplotlib.rc_context(_STYLE):
+        fig, ax = _subplots(figsize=(COLUMN_WIDTH, 2.3))
         has_ref = np.isfinite(ref).any()
         w = 0.4 if has_ref else 0.7
         ax.bar(x - (w / 2 if has_ref else 0), ours, w, color="#2471a3", label="mjquad (Theorem 1)")
@@ -254,8 +260,8 @@ def theta_surfaces(values: np.ndarray, pairs: np.ndarray, tau_max_s: np.ndarray,
     rows = -(-n // cols)
     lo, hi = np.nanmin(grid), np.nanmax(grid)
     levels = np.linspace(lo, hi if hi > lo else lo + 1.0, 12)
-    with plt.rc_context(_STYLE):
-        fig, axes = plt.subplots(rows, cols, figsize=(COLUMN_WIDTH * (1.0 if cols == 1 else 1.6), 1.55 * rows + 0.5),
+    with matplotlib.rc_context(_STYLE):
+        fig, axes = _subplots(rows, cols, figsize=(COLUMN_WIDTH * (1.0 if cols == 1 else 1.6), 1.55 * rows + 0.5),
                                  squeeze=False, sharex=True, sharey=True, constrained_layout=True)
         cs = None
         for ax, (a, b), g in zip(axes.flat, pairs, grid):
@@ -282,8 +288,8 @@ def feasibility_region(gammas: np.ndarray, ss: np.ndarray, feasible: np.ndarray,
     g = np.asarray(gammas, dtype=float)
     s = np.asarray(ss, dtype=float)
     f = np.asarray(feasible, dtype=bool)
-    with plt.rc_context(_STYLE):
-        fig, ax = plt.subplots(figsize=(COLUMN_WIDTH, 2.4))
+    with matplotlib.rc_context(_STYLE):
+        fig, ax = _subplots(figsize=(COLUMN_WIDTH, 2.4))
         if feasible_xy is None:
             code, labels, colors = f.astype(int), ["infeasible", "feasible"], ["#f2f3f4", "#27ae60"]
         else:

@@ -15,38 +15,80 @@ The default camera, ``fleet``, is a free camera whose look-at point and distance
 fleet's bounding sphere with exponential smoothing, so the whole fleet stays in frame without
 jumps. The model's own cameras (``workspace``, ``track``) can be chosen instead.
 
-Backend: ``MUJOCO_GL=egl`` (Mesa's llvmpipe on a machine without a GPU) unless the user set one;
-it must be set before mujoco or dm_control is imported, hence at the top of this module.
+Backend: mujoco picks its OpenGL backend once, when it is first imported, from ``MUJOCO_GL``.
+Importing this module changes nothing (no environment variable, no mujoco import); the entry
+points (:class:`Replay`, :func:`render_video`, :func:`render_still`) and the ``mjquad`` command
+call :func:`choose_gl_backend`, which picks EGL (Mesa's llvmpipe on a machine without a GPU) only
+when the user set no ``MUJOCO_GL``, and then import mujoco. Videos are written through
+imageio-ffmpeg's own ffmpeg binary (H.264, yuv420p); no global of any library is patched.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import math
 import os
+import sys
+from functools import lru_cache
+from pathlib import Path
+from typing import Iterator
 
-# Headless by default; a user's own choice (glfw, osmesa) wins. Must precede the mujoco import.
-os.environ.setdefault("MUJOCO_GL", "egl")
-if os.environ["MUJOCO_GL"] in ("egl", "osmesa"):
-    os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
+import numpy as np
 
-import dataclasses  # noqa: E402
-import math  # noqa: E402
-import sys  # noqa: E402
-from functools import lru_cache  # noqa: E402
-from pathlib import Path  # noqa: E402
-from typing import Iterator  # noqa: E402
+from mjquad.core import metrics
+from mjquad.core.errors import ConfigError, MjquadError
+from mjquad.core.progress import Progress
+from mjquad.core.result import Result
+from mjquad.core.rotation import euler_to_quat
 
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
 
-from mjquad.vehicles import fleet as fleet_mod  # noqa: E402
-from mjquad.core import metrics  # noqa: E402
-from mjquad.core.errors import ConfigError, MjquadError  # noqa: E402
-from mjquad.core.progress import Progress  # noqa: E402
-from mjquad.core.result import Result  # noqa: E402
-from mjquad.core.rotation import euler_to_quat  # noqa: E402
+def choose_gl_backend(environ=None) -> str:
+    """Headless OpenGL unless the user chose: ``MUJOCO_GL=egl`` (and ``PYOPENGL_PLATFORM``) when unset.
+
+    Call before mujoco or dm_control is first imported (they read the variable then). A value the
+    user set (glfw, osmesa, egl) is left alone. Returns the backend in effect.
+    """
+    env = os.environ if environ is None else environ
+    if not env.get("MUJOCO_GL"):
+        env["MUJOCO_GL"] = "egl"
+    if env["MUJOCO_GL"] in ("egl", "osmesa") and not env.get("PYOPENGL_PLATFORM"):
+        env["PYOPENGL_PLATFORM"] = env["MUJOCO_GL"]
+    return env["MUJOCO_GL"]
+
+
+_MJ = None
+
+
+def _mujoco():
+    """The mujoco module, imported on first use after :func:`choose_gl_backend`."""
+    global _MJ
+    if _MJ is None:
+        choose_gl_backend()
+        import mujoco
+
+        _MJ = mujoco
+    return _MJ
+
+
+def _fleet():
+    _mujoco()  # the backend first: fleet imports mujoco and dm_control
+    from mjquad.vehicles import fleet
+
+    return fleet
+
+
+def __getattr__(name: str):
+    """``render.mujoco``, ``render.fleet_mod`` and ``render.LEADER_RGBA``, imported on first access."""
+    if name == "mujoco":
+        return _mujoco()
+    if name == "fleet_mod":
+        return _fleet()
+    if name == "LEADER_RGBA":
+        return _fleet().LEADER_RGBA
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 FLEET_CAMERA = "fleet"  # the smoothed bounding-sphere camera of this module
-LEADER_RGBA = fleet_mod.LEADER_RGBA
 # Followers: hues far from the leader's orange (and from each other), cycled for large fleets.
 FOLLOWER_RGBA = (
     (0.25, 0.55, 0.95, 1.0), (0.20, 0.78, 0.60, 1.0), (0.72, 0.45, 0.95, 1.0),
@@ -265,7 +307,7 @@ def _blend(frame: np.ndarray, panel: np.ndarray, x: int, y: int) -> None:
 
 
 # --------------------------------------------------------------------------- the replay
-def camera_names(model: mujoco.MjModel) -> list[str]:
+def camera_names(model) -> list[str]:
     """Cameras a replay accepts: ``fleet`` and the model's named cameras."""
     return [FLEET_CAMERA] + [model.camera(i).name for i in range(model.ncam) if model.camera(i).name]
 
@@ -277,8 +319,9 @@ def _active_backend() -> str:
     return str(chosen if chosen is not None else os.environ.get("MUJOCO_GL", "")).lower()
 
 
-def _make_renderer(model: mujoco.MjModel, height: int, width: int, max_geom: int) -> mujoco.Renderer:
+def _make_renderer(model, height: int, width: int, max_geom: int):
     """mujoco.Renderer, or a one-line RenderError naming the cause and the remedy."""
+    mujoco = _mujoco()
     backend = _active_backend()
     try:
         return mujoco.Renderer(model, height=height, width=width, max_geom=max_geom)
@@ -305,6 +348,7 @@ class Replay:
     """
 
     def __init__(self, result: Result | str | os.PathLike, options: RenderOptions | None = None, **overrides):
+        mujoco, fleet_mod = _mujoco(), _fleet()
         self.result = _load(result)
         self.opts = dataclasses.replace(options or RenderOptions(), **overrides)
         r, o = self.result, self.opts
@@ -330,7 +374,7 @@ class Replay:
         self.error = metrics.consensus_error(r.states[: self._n])
         self.pairs, self.pair_channels = _link_pairs(r)
         self.loss = _loss_flags(r)
-        self.colors = np.array([LEADER_RGBA] + [FOLLOWER_RGBA[i % len(FOLLOWER_RGBA)] for i in range(self.n_agents - 1)])
+        self.colors = np.array([fleet_mod.LEADER_RGBA] + [FOLLOWER_RGBA[i % len(FOLLOWER_RGBA)] for i in range(self.n_agents - 1)])
         extra_geoms = self.n_agents * (o.trail_segments + 1) + len(self.pairs)
         self.renderer = _make_renderer(self.model, o.height, o.width, max_geom=2000 + extra_geoms)
         self._cam = None
@@ -348,9 +392,9 @@ class Replay:
         # A fresh context's first frame shades the floor slightly differently from every later
         # one; render one here so that all video frames match (and a still matches the video).
         self._warm = False
-        self._legend = _text_panel([("\u25cf leader", LEADER_RGBA), ("\u25cf followers", FOLLOWER_RGBA[0]),
+        self._legend = _text_panel([("\u25cf leader", fleet_mod.LEADER_RGBA), ("\u25cf followers", FOLLOWER_RGBA[0]),
                                     ("\u2014 link", LINK_RGBA)] if len(self.pairs) else
-                                   [("\u25cf leader", LEADER_RGBA), ("\u25cf followers", FOLLOWER_RGBA[0])],
+                                   [("\u25cf leader", fleet_mod.LEADER_RGBA), ("\u25cf followers", FOLLOWER_RGBA[0])],
                                    max(10, int(self._px * 0.8)))
 
     # -- lifecycle
@@ -375,6 +419,7 @@ class Replay:
         q = self.data.qpos.reshape(self.n_agents, 7)
         q[:, :3] = st[:, :3]
         q[:, 3:] = euler_to_quat(st[:, 3:6])
+        mujoco = _mujoco()
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_camlight(self.model, self.data)  # fixed/tracking cameras and lights follow the bodies
 
@@ -416,7 +461,7 @@ class Replay:
         d = np.linalg.norm(points - cam_pos, axis=-1)
         return 2.0 * d * math.tan(math.radians(self._fovy) / 2) / self.opts.height
 
-    def _decorate(self, scn: mujoco.MjvScene, k: int, cam_pos: np.ndarray) -> None:
+    def _decorate(self, scn, k: int, cam_pos: np.ndarray) -> None:
         r, o = self.result, self.opts
         i = self.index[k]
         pos = r.states[i, :, :3]
@@ -442,7 +487,7 @@ class Replay:
             rgba[3] = (0.75 if a == 0 else 0.45) * fade[a]  # the leader's more opaque: it reads as orange
             _sphere(scn, pos[a], radius[a], rgba)
 
-    def _trails(self, scn: mujoco.MjvScene, i: int, mpp: np.ndarray) -> None:
+    def _trails(self, scn, i: int, mpp: np.ndarray) -> None:
         r, o = self.result, self.opts
         t = r.times[i]
         ts = t - o.trail * np.arange(o.trail_segments + 1) / o.trail_segments
@@ -487,7 +532,7 @@ def _title_panel(text: str, px: int) -> np.ndarray:
     return _text_panel([(text, (0.85, 0.9, 1.0))], int(px * 0.85))
 
 
-def _add_geom(scn: mujoco.MjvScene) -> mujoco.MjvGeom | None:
+def _add_geom(scn):
     if scn.ngeom >= scn.maxgeom:
         return None  # scene full: drop decorations rather than fail the render
     g = scn.geoms[scn.ngeom]
@@ -499,7 +544,7 @@ _EYE = np.eye(3).ravel()
 _ZERO3 = np.zeros(3)
 
 
-def _connector(scn: mujoco.MjvScene, a: np.ndarray, b: np.ndarray, width_px: float, rgba: np.ndarray) -> None:
+def _connector(scn, a: np.ndarray, b: np.ndarray, width_px: float, rgba: np.ndarray) -> None:
     """A line width_px [px] wide from a to b (skipped when a and b coincide).
 
     Lines, not capsules: a capsule is hundreds of triangles drawn again in the shadow and floor
@@ -509,74 +554,76 @@ def _connector(scn: mujoco.MjvScene, a: np.ndarray, b: np.ndarray, width_px: flo
     g = _add_geom(scn)
     if g is None:
         return
+    mujoco = _mujoco()
     mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_LINE, _ZERO3, _ZERO3, _EYE, rgba.astype(np.float32))
     mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_LINE, width_px, a, b)
     g.emission = 0.4  # trails and links stay bright on the shaded side
     g.category = mujoco.mjtCatBit.mjCAT_DECOR
 
 
-def _sphere(scn: mujoco.MjvScene, p: np.ndarray, radius: float, rgba: np.ndarray) -> None:
+def _sphere(scn, p: np.ndarray, radius: float, rgba: np.ndarray) -> None:
     g = _add_geom(scn)
     if g is None:
         return
+    mujoco = _mujoco()
     mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_SPHERE, np.full(3, radius), p, _EYE, rgba.astype(np.float32))
     g.emission = 0.25
     g.category = mujoco.mjtCatBit.mjCAT_DECOR
 
 
 # --------------------------------------------------------------------------- outputs
-_VSYNC_SHIM = """#!/bin/sh
-# mjquad: mediapy passes -vsync N, which ffmpeg 8 removed; translate it to -fps_mode.
-skip=0
-for a in "$@"; do
-  shift
-  if [ "$skip" = 1 ]; then
-    case "$a" in 0) a=passthrough ;; 1) a=cfr ;; 2) a=vfr ;; -1) a=auto ;; esac
-    skip=0
-  elif [ "$a" = "-vsync" ]; then
-    a=-fps_mode; skip=1
-  fi
-  set -- "$@" "$a"
-done
-exec "{exe}" "$@"
-"""
-
-
-@lru_cache(maxsize=1)
 def _ffmpeg_exe() -> str:
-    """imageio-ffmpeg's binary (no system ffmpeg needed), behind a -vsync shim when it is ffmpeg >= 8.
-
-    mediapy 1.2 reads videos with ``-vsync``, which ffmpeg 8 dropped for ``-fps_mode``; without the
-    shim ``mediapy.read_video`` fails on the files this module writes.
-    """
-    import re
-    import tempfile
-    import zlib
-
+    """imageio-ffmpeg's own ffmpeg binary (no system ffmpeg needed)."""
     import imageio_ffmpeg
 
-    exe = imageio_ffmpeg.get_ffmpeg_exe()
-    m = re.match(r"n?(\d+)", imageio_ffmpeg.get_ffmpeg_version() or "")
-    if os.name != "posix" or not m or int(m.group(1)) < 8:
-        return exe
-    shim_dir = Path(tempfile.gettempdir()) / f"mjquad-ffmpeg-{os.getuid()}"
-    shim_dir.mkdir(mode=0o700, exist_ok=True)
-    shim = shim_dir / f"ffmpeg-{zlib.crc32(exe.encode()):08x}"
-    text = _VSYNC_SHIM.replace("{exe}", exe)
-    if not shim.is_file() or shim.read_text() != text:
-        tmp = shim.with_suffix(f".{os.getpid()}.tmp")
-        tmp.write_text(text)
-        tmp.chmod(0o700)
-        os.replace(tmp, shim)
-    return str(shim)
+    return imageio_ffmpeg.get_ffmpeg_exe()
 
 
-def _ffmpeg():
-    """mediapy, set to use imageio-ffmpeg's ffmpeg (see :func:`_ffmpeg_exe`)."""
-    import mediapy
+VIDEO_QUALITY = 7  # imageio-ffmpeg's 0-10 scale; 7 is x264 CRF 15 (visually lossless for these scenes)
 
-    mediapy.set_ffmpeg(_ffmpeg_exe())
-    return mediapy
+
+def write_video(frames, out_path: str | os.PathLike, width: int, height: int, fps: float) -> Path:
+    """Encode ``frames`` ((height, width, 3) uint8 each) as an H.264 (yuv420p) mp4 at ``out_path``.
+
+    The frames stream into ffmpeg (imageio-ffmpeg's ``write_frames``) and go to a hidden sibling of
+    ``out_path`` renamed into place at the end, so a reader never sees half a video and a failure
+    leaves no file behind (an earlier video at ``out_path`` survives it).
+    """
+    import imageio_ffmpeg
+
+    out = Path(out_path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
+    writer = imageio_ffmpeg.write_frames(
+        str(tmp), (width, height), pix_fmt_in="rgb24", pix_fmt_out="yuv420p", fps=fps, codec="libx264",
+        quality=VIDEO_QUALITY, macro_block_size=2,  # the sizes are even (RenderOptions): never rescaled
+        ffmpeg_log_level="error", output_params=["-f", "mp4"],  # the container whatever the suffix
+    )
+    try:
+        writer.send(None)  # start ffmpeg
+        for frame in frames:
+            f = np.ascontiguousarray(frame, dtype=np.uint8)
+            if f.shape != (height, width, 3):
+                raise ValueError(f"frame of shape {f.shape}: expected ({height}, {width}, 3)")
+            writer.send(f)
+        writer.close()  # waits for ffmpeg to finish the file
+        os.replace(tmp, out)
+    except BaseException:
+        writer.close()
+        tmp.unlink(missing_ok=True)
+        raise
+    return out
+
+
+def read_video(path: str | os.PathLike) -> tuple[np.ndarray, dict]:
+    """Frames (F, H, W, 3) uint8 and ffmpeg's metadata (``fps``, ``size``...) of a video file."""
+    import imageio_ffmpeg
+
+    gen = imageio_ffmpeg.read_frames(str(path))
+    meta = next(gen)
+    w, h = meta["size"]
+    frames = [np.frombuffer(b, dtype=np.uint8).reshape(h, w, 3) for b in gen]
+    return (np.stack(frames) if frames else np.zeros((0, h, w, 3), np.uint8)), meta
 
 
 def render_video(result: Result | str | os.PathLike, out_path: str | os.PathLike, *, progress: bool = False,
@@ -586,22 +633,15 @@ def render_video(result: Result | str | os.PathLike, out_path: str | os.PathLike
     ``options`` are :class:`RenderOptions` fields (width, height, fps, speed, camera, ...).
     Returns the path written. ``progress`` forces the progress bar (it shows on a terminal anyway).
     """
-    out = Path(out_path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    mediapy = _ffmpeg()
     with Replay(result, **options) as rep:
         o = rep.opts
-        tmp = out.with_name(f".{out.stem}.tmp{out.suffix or '.mp4'}")
-        try:
-            with Progress(len(rep), "render", " frames", force=progress) as bar, \
-                    mediapy.VideoWriter(tmp, shape=(o.height, o.width), fps=o.fps, codec="h264") as writer:
+        with Progress(len(rep), "render", " frames", force=progress) as bar:
+            def frames():
                 for k in range(len(rep)):
-                    writer.add_image(rep.frame_at(k))
+                    yield rep.frame_at(k)
                     bar.update(k + 1)
-            os.replace(tmp, out)  # a reader never sees half a video
-        finally:
-            tmp.unlink(missing_ok=True)
-    return out
+
+            return write_video(frames(), out_path, o.width, o.height, o.fps)
 
 
 def render_still(result: Result | str | os.PathLike, t: float, out_path: str | os.PathLike, **options) -> Path:
@@ -611,7 +651,14 @@ def render_still(result: Result | str | os.PathLike, t: float, out_path: str | o
         if not rep.times[0] - 1e-9 <= t <= r.times[rep._n - 1] + 1e-9:
             raise ConfigError(f"--frame {t!r}: expected a time in [{rep.times[0]:g}, {r.times[rep._n - 1]:g}] s")
         frame = rep.frame_at(rep.frame_index(t))
+    from PIL import Image
+
     out = Path(out_path)
     out.parent.mkdir(parents=True, exist_ok=True)
-    _ffmpeg().write_image(out, frame)
+    tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
+    try:
+        Image.fromarray(frame).save(tmp, format="PNG")
+        os.replace(tmp, out)
+    finally:
+        tmp.unlink(missing_ok=True)
     return out
