@@ -114,8 +114,13 @@ def test_refuses_to_overwrite_without_force(tmp_path, capsys):
     (out / "keep.txt").write_text("mine")
     assert cli.main(["run", "thesis-f", "--duration", "0.5", "--out", str(out), "-q"]) == 2
     assert "--force" in capsys.readouterr().err and (out / "keep.txt").read_text() == "mine"
-    _run("thesis-f", "--duration", "0.5", "--out", str(out), "--force")
-    assert not (out / "keep.txt").exists() and (out / "scenario.toml").is_file()
+    # --force replaces only an earlier result, never a folder of other files
+    assert cli.main(["run", "thesis-f", "--duration", "0.5", "--out", str(out), "-q", "--force"]) == 2
+    assert (out / "keep.txt").read_text() == "mine"
+    res = tmp_path / "res"
+    _run("thesis-f", "--duration", "0.5", "--out", str(res))
+    _run("thesis-f", "--duration", "0.25", "--out", str(res), "--force")
+    assert S.load_toml(res / "scenario.toml").duration == 0.25
 
 
 def test_sigint_leaves_an_interrupted_result(tmp_path):

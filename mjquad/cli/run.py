@@ -13,7 +13,10 @@ import argparse
 import dataclasses
 import datetime
 import json
+import os
+import shutil
 import sys
+import tempfile
 from pathlib import Path
 
 from mjquad.scenario import config as scenario_mod
@@ -22,15 +25,25 @@ from mjquad.core.result import Result, check_output_dir
 from mjquad.network.topology import CATALOG_CASES
 
 EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
+INPUTS = "inputs"  # the result directory's copies of the scenario's input files
+
+
+def _spec(key: str):
+    return scenario_mod.key_spec(scenario_mod.Scenario(), key)
 
 
 def add_scenario_overrides(p: argparse.ArgumentParser) -> None:
-    """Flags that change one field of the scenario (shared by run and demo)."""
+    """Flags that change one field of the scenario (shared by run and demo); choices and help
+    come from the scenario keys' descriptions and the plug-in registries."""
     g = p.add_argument_group("scenario overrides")
-    g.add_argument("--plant", choices=scenario_mod.PLANTS, help="mujoco (rigid bodies, default) or reference (thesis model 3.24)")
+    g.add_argument("--set", dest="set", action="append", default=[], metavar="KEY=VALUE",
+                   help="set any scenario key, as in a TOML file (repeatable; after the other flags): "
+                   "--set network.delay.tau=0.7 --set initial.positions='[[0,0,0],[1,0,1]]'")
+    plant = _spec("plant")
+    g.add_argument("--plant", choices=_Choices(plant), help=plant.help())
     g.add_argument("--delay", "--tau", dest="delay", type=float, metavar="S",
                    help="actual (nominal) delay tau [s]; the gains are not changed")
-    g.add_argument("--delay-model", choices=scenario_mod.DELAY_MODELS, help="per-channel delay model")
+    g.add_argument("--delay-model", choices=_Choices(_spec("network.delay.model")), help="per-channel delay model")
     g.add_argument("--bound", type=float, metavar="S", help="time-varying part's bound d [s] (sine, random)")
     g.add_argument("--delay-rate", type=float, metavar="HZ", help="redraw rate of the random delay [Hz]")
     g.add_argument("--trace", metavar="CSV", help="delay trace file (time, delay rows) for --delay-model trace")
@@ -38,20 +51,33 @@ def add_scenario_overrides(p: argparse.ArgumentParser) -> None:
     g.add_argument("--loss-model", choices=("bernoulli", "gilbert"), default=None,
                    help="independent (bernoulli, default) or bursty Gilbert-Elliott loss at rate --loss")
     g.add_argument("--burst", type=float, metavar="N", help="mean burst length of gilbert loss [messages] (default 5)")
-    g.add_argument("--semantics", choices=("signal", "packet"), help="network semantics (see README)")
+    for flag, key in (("--semantics", "network.semantics"), ("--initial-history", "network.initial_history"),
+                      ("--torque-map", "fleet.torque_map")):
+        spec = _spec(key)
+        g.add_argument(flag, choices=_Choices(spec), help=spec.help())
     g.add_argument("--message-rate", type=float, metavar="HZ", help="packet rate [Hz]; must divide the control rate")
     g.add_argument("--gains", metavar="G", help="gain preset, 'designed' (Theorem 1 at the delay) or 'k2=a,b;k4=a,b,c,d'")
     g.add_argument("--topology", metavar="T", help="catalog name (a-k, ring:N) or adjacency file")
-    g.add_argument("--duration", type=float, metavar="S", help="simulated time [s]")
-    g.add_argument("--physics-rate", type=float, metavar="HZ", help="physics rate [Hz] (default 1000)")
-    g.add_argument("--control-rate", type=float, metavar="HZ", help="control rate [Hz]; must divide the physics rate")
-    g.add_argument("--record-rate", type=float, metavar="HZ", help="recording rate [Hz]; must divide the control rate")
-    g.add_argument("--cutoff", type=float, metavar="M", help="consensus cutoff for t_c [m]")
-    g.add_argument("--seed", type=int, help="the run's RNG seed")
-    g.add_argument("--initial-history", choices=("hold", "zero"), help="delayed values before t=0: hold the initial state, or zero (Simulink)")
-    g.add_argument("--torque-map", choices=("exact", "thesis"), help="exact rigid-body torque map, or (3.13) as printed")
+    for flag, key, metavar, kind in (("--duration", "duration", "S", float), ("--physics-rate", "physics_rate", "HZ", float),
+                                     ("--control-rate", "control_rate", "HZ", float),
+                                     ("--record-rate", "record_rate", "HZ", float), ("--cutoff", "cutoff", "M", float),
+                                     ("--seed", "seed", None, int)):
+        g.add_argument(flag, type=kind, metavar=metavar, help=_spec(key).help())
     g.add_argument("--thesis-derivatives", action="store_true", help="erratum 1: delayed v', w' from current angles, as Appendix A.3")
     g.add_argument("--limits", action="store_true", help="realistic rotor limits (the thesis presets run unlimited)")
+
+
+class _Choices:
+    """argparse choices read from a key's Spec when parsed (a registry's later entries count)."""
+
+    def __init__(self, spec):
+        self.spec = spec
+
+    def __contains__(self, value) -> bool:
+        return value in self.spec.names()
+
+    def __iter__(self):
+        return iter(self.spec.names())
 
 
 def apply_overrides(sc: scenario_mod.Scenario, a: argparse.Namespace) -> scenario_mod.Scenario:
@@ -72,7 +98,7 @@ def apply_overrides(sc: scenario_mod.Scenario, a: argparse.Namespace) -> scenari
         fleet["actuator_limits"] = True
     if fleet:
         sc = dataclasses.replace(sc, fleet=dataclasses.replace(sc.fleet, **fleet))
-    return sc
+    return scenario_mod.override_assignments(sc, getattr(a, "set", None) or [])
 
 
 def _network_overrides(nc: scenario_mod.NetworkConfig, a: argparse.Namespace) -> scenario_mod.NetworkConfig:
@@ -141,21 +167,62 @@ def print_summary(summary: dict, out: Path, stream=None) -> None:
     print("\n".join(lines), file=stream or sys.stdout)
 
 
+def _inputs(sc) -> dict[str, tuple[Path, str]]:
+    """Key path -> (file the scenario refers to, its copy's path in the result directory)."""
+    out: dict[str, tuple[Path, str]] = {}
+    names: dict[Path, str] = {}
+    for key, path in scenario_mod.input_files(sc).items():
+        src = Path(path).resolve()
+        if src not in names:
+            name, k = src.name, 2
+            while name in names.values():  # two files of one name: the later one is renamed
+                name, k = f"{src.stem}-{k}{src.suffix}", k + 1
+            names[src] = name
+        out[key] = (src, f"{INPUTS}/{names[src]}")
+    return out
+
+
+def _copy_inputs(out: Path, inputs: dict[str, tuple[Path, str]]) -> None:
+    """Copy the input files into ``out/inputs`` (through a temporary folder renamed into place)."""
+    if not inputs:
+        return
+    tmp = Path(tempfile.mkdtemp(prefix=".inputs.", dir=out))
+    try:
+        for src, rel in inputs.values():
+            shutil.copyfile(src, tmp / Path(rel).name)
+        os.replace(tmp, out / INPUTS)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+def _topology_label(sc, topo) -> str:
+    """The topology's name in the summary; a file by its name only, so a moved result reruns to
+    the same summary."""
+    return Path(sc.topology).name if "topology" in scenario_mod.input_files(sc) else topo.name
+
+
 def execute(sc, out: Path, force: bool, progress: bool) -> Result:
     """Run ``sc`` and save it to ``out`` (checked before the run, so bad input writes nothing).
 
-    An interrupted run (Ctrl-C) is saved too, with status ``interrupted``.
+    The files the scenario refers to (adjacency file, delay trace) are copied into
+    ``out/inputs/`` and the saved ``scenario.toml`` points at the copies by relative path, so the
+    result directory reruns bit for bit wherever it is moved. An interrupted run (Ctrl-C) is saved
+    too, with status ``interrupted``.
     """
     from mjquad.sim import loop as sim  # mujoco import only once arguments are valid
 
     check_output_dir(out, force)
     topo = scenario_mod.build_topology(sc.topology)
     gains = scenario_mod.build_gains(sc, topo)  # a designed gain solves its LMI here, before any output
+    inputs = _inputs(sc)
+    saved = scenario_mod.to_toml(sc, gains, files={key: rel for key, (_, rel) in inputs.items()})
     started = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
     result = sim.run(sc, gains=gains, progress=progress)
-    result.meta.update(topology=topo.name, started=started, scenario_file="scenario.toml",
-                       _files={"scenario.toml": scenario_mod.to_toml(sc, gains)})
+    result.meta.update(topology=_topology_label(sc, topo), started=started, scenario_file="scenario.toml",
+                       _files={"scenario.toml": saved})
     result.save(out, force=force)
+    _copy_inputs(out, inputs)
     return result
 
 

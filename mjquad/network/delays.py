@@ -1,4 +1,17 @@
-"""Delay models: the delay ``tau_ij(t)`` [s] of each directed channel (4.7). Pure numpy."""
+"""Delay models: the delay ``tau_ij(t)`` [s] of each directed channel (4.7). Pure numpy.
+
+:data:`DELAY_MODELS` names every model a scenario can pick (``[network.delay] model = "..."``).
+An entry is a frozen dataclass subclassing :class:`DelayModel`; its init fields are the model's
+parameters, i.e. the other keys of ``[network.delay]`` (validated in ``__post_init__`` with
+one-line :class:`ConfigError` naming ``network.delay.<key>``). A user adds one before the run::
+
+    @DELAY_MODELS.register("two-level")
+    @dataclasses.dataclass(frozen=True)
+    class TwoLevel(DelayModel):
+        low: float = param(0.1, "delay in the first half of each period", "s")
+        high: float = param(0.3, "delay in the second half", "s")
+        ...
+"""
 
 from __future__ import annotations
 
@@ -9,6 +22,13 @@ import math
 import numpy as np
 
 from mjquad.core.errors import ConfigError, read_user_text, require_nonnegative, require_positive
+from mjquad.core.registry import Registry
+
+
+def param(default=dataclasses.MISSING, doc: str = "", unit: str = "", **meta):
+    """A model parameter: a dataclass field whose ``doc`` and ``unit`` the scenario file's comments
+    and ``mjquad scenario show`` print (``meta``: ``file=True`` marks a path to a file)."""
+    return dataclasses.field(default=default, metadata={"doc": doc, "unit": unit, **meta})
 
 
 class DelayModel(abc.ABC):
@@ -220,3 +240,40 @@ def _check_bounded(tau: float, bound: float) -> None:
         raise ConfigError(
             f"network.delay.bound = {bound:g} s exceeds network.delay.tau = {tau:g} s: the delay would go negative"
         )
+
+
+@dataclasses.dataclass(frozen=True)
+class TraceFileDelay(DelayModel):
+    """:class:`TraceDelay` read from the CSV file ``trace`` (the scenario's ``trace`` model):
+    ``spread`` [s] start offsets, ``tau`` [s] the own-state delay (None: the trace's mean)."""
+
+    trace: str = param(doc="CSV file of time [s], delay [s] rows", file=True)
+    spread: float = 0.0
+    tau: float | None = None
+    _data: TraceDelay = dataclasses.field(init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        if not self.trace:
+            raise ConfigError("network.delay.trace: missing; the trace model needs a CSV file of time, delay")
+        object.__setattr__(self, "_data", TraceDelay.from_csv(self.trace, self.spread, self.tau))
+
+    @property
+    def nominal(self) -> float:
+        return self._data.nominal
+
+    @property
+    def max_delay(self) -> float:
+        return self._data.max_delay
+
+    def check_covers(self, duration: float) -> None:
+        self._data.check_covers(duration)
+
+    def sampler(self, n_channels, rng):
+        return self._data.sampler(n_channels, rng)
+
+
+DELAY_MODELS: Registry[type[DelayModel]] = Registry("network.delay.model", "delay model")
+DELAY_MODELS.register("constant", ConstantDelay)
+DELAY_MODELS.register("sine", SinusoidalDelay)
+DELAY_MODELS.register("random", RandomDelay)
+DELAY_MODELS.register("trace", TraceFileDelay)

@@ -1,4 +1,10 @@
-"""Loss models: which messages a channel loses (packet semantics). Pure numpy."""
+"""Loss models: which messages a channel loses (packet semantics). Pure numpy.
+
+:data:`LOSS_MODELS` names every model a scenario can pick (``[network.loss] model = "..."``); an
+entry is a frozen dataclass subclassing :class:`LossModel` whose init fields are its parameters
+(the other keys of ``[network.loss]``), registered like a delay model (see
+:mod:`mjquad.network.delays`). ``none`` (:class:`NoLoss`) builds no loss model at all.
+"""
 
 from __future__ import annotations
 
@@ -8,6 +14,10 @@ import dataclasses
 import numpy as np
 
 from mjquad.core.errors import ConfigError, require_probability
+from mjquad.core.registry import Registry
+from mjquad.network.delays import param
+
+__all__ = ["LOSS_MODELS", "LossModel", "NoLoss", "BernoulliLoss", "GilbertElliottLoss", "param"]
 
 
 class LossModel(abc.ABC):
@@ -16,6 +26,15 @@ class LossModel(abc.ABC):
     @abc.abstractmethod
     def sampler(self, n_channels: int, rng: np.random.Generator):
         """A callable ``f() -> (n_channels,) bool``, True where this round's message is lost."""
+
+
+@dataclasses.dataclass(frozen=True)
+class NoLoss(LossModel):
+    """Every message arrives (the network then runs without a loss model)."""
+
+    def sampler(self, n_channels, rng):
+        none = np.zeros(n_channels, dtype=bool)
+        return lambda: none
 
 
 @dataclasses.dataclass(frozen=True)
@@ -66,3 +85,9 @@ class GilbertElliottLoss(LossModel):
             return rng.random(n_channels) < np.where(bad, self.loss_bad, self.loss_good)
 
         return lost
+
+
+LOSS_MODELS: Registry[type[LossModel]] = Registry("network.loss.model", "loss model")
+LOSS_MODELS.register("none", NoLoss)
+LOSS_MODELS.register("bernoulli", BernoulliLoss)
+LOSS_MODELS.register("gilbert", GilbertElliottLoss)

@@ -1,0 +1,522 @@
+"""The scenario's frozen config dataclasses: each key described once (:func:`fields.entry`).
+
+A :class:`Scenario` is a tree of these; every value is checked when it is built, and errors name
+the key path (``network.delay.tau``), the value and what is accepted. Names chosen from a registry
+(delay and loss models, controllers, vehicles, plants) are looked up when checked, so a user's
+plug-in registered before the scenario is built is accepted.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from mjquad.core.errors import ConfigError
+from mjquad.network.delays import DELAY_MODELS, DelayModel
+from mjquad.network.loss import LOSS_MODELS, LossModel, NoLoss
+from mjquad.scenario import fields
+from mjquad.scenario.fields import entry
+
+INITIAL_PRESETS = ("table-5.1", "sphere-5.6")
+LEADER_MOTIONS = ("physical", "waypoints", "helix")
+
+
+def _registry_names(module: str, name: str):
+    """Accepted names of a registry in a layer below, imported when a value is checked."""
+    def names():
+        import importlib
+
+        return importlib.import_module(module).__dict__[name].names()
+
+    return names
+
+
+def _gain_preset_names():
+    from mjquad.control.gains import PRESETS as GAIN_PRESETS
+
+    return tuple(GAIN_PRESETS)
+
+
+# --------------------------------------------------------------------------- plug-in parameters
+def _params(registry, cfg, section: str) -> tuple:
+    """``cfg.params`` resolved for its model: a sorted tuple of (key, value) with every own
+    parameter of the model class (defaults filled); unknown or missing ones raise."""
+    cls = registry.get(cfg.model)
+    shared = set(fields.specs(cfg)) - {"model"}
+    own = fields.param_specs(cls, shared)
+    given = dict(cfg.params)
+    for key in given:
+        if key not in own:
+            accepted = ", ".join([*shared, *own]) if own else ", ".join(shared)
+            raise ConfigError(f"{section}.{key}: not a parameter of the {cfg.model} model; expected one of {accepted}")
+    values = {**{k: v for k, v in fields.defaults(cls).items() if k in own}, **given}
+    for key in fields.missing_params(cls, [*values, *shared]):
+        raise ConfigError(f"{section}.{key}: missing; the {cfg.model} model needs it")
+    for key, v in values.items():
+        values[key] = fields.as_tuple(v)
+        fields.check_value(f"{section}.{key}", values[key], own[key])
+    return tuple(sorted(values.items()))
+
+
+def _instance(registry, cfg, base: type, section: str):
+    """The runtime model ``cfg`` names: its class built from the shared keys it takes and its own
+    parameters; any error becomes one line naming the section and the model."""
+    cls = registry.get(cfg.model)
+    takes = {f.name for f in dataclasses.fields(cls) if f.init}
+    kwargs = {k: getattr(cfg, k) for k in fields.specs(cfg) if k in takes and k != "model"}
+    kwargs.update(dict(cfg.params))
+    try:
+        model = cls(**kwargs)
+    except ConfigError:
+        raise
+    except (TypeError, ValueError, ArithmeticError) as exc:
+        raise ConfigError(f"{section}: the {cfg.model} model refused its parameters: {exc}") from None
+    if not isinstance(model, base):
+        raise ConfigError(f"{section}.model = {cfg.model!r}: the registered entry is not a {base.__name__}")
+    return model
+
+
+@dataclasses.dataclass(frozen=True)
+class DelayConfig:
+    """Per-channel delay [s] (``[network.delay]``).
+
+    ``constant``: ``tau`` on every channel. ``sine``: ``tau + bound sin(2 pi f_ij t)``, with
+    ``frequencies`` per channel [Hz] or drawn from ``frequency_range``. ``random``: ``tau + delta``,
+    ``|delta| <= bound``, redrawn ``rate`` times a second and held. ``trace``: rows of
+    ``time, delay`` from the CSV file ``trace``, each channel offset by up to ``spread`` seconds.
+    A model registered in :data:`mjquad.network.delays.DELAY_MODELS` takes the keys above that
+    match its fields, and its other fields from ``params`` ((key, value) pairs, or a dict).
+    """
+
+    model: str = entry("constant", "str", "the per-channel delay model", choices=DELAY_MODELS.names)
+    tau: float = entry(0.5, "float", "nominal delay (constant: every channel; own state always)", "s", low=0.0)
+    bound: float = entry(0.0, "float", "sine amplitude / random half-width d, <= tau", "s", low=0.0)
+    frequencies: tuple | None = entry(None, "floats", "sine: one frequency per channel; unset: drawn from frequency_range",
+                                      "Hz", optional=True, example=(0.5,))
+    frequency_range: tuple = entry((0.1, 1.0), "floats", "sine: [low, high] the frequencies are drawn from", "Hz")
+    rate: float = entry(10.0, "float", "random: redraws per second, held in between", "Hz", low=0.0, open_low=True)
+    trace: str | None = entry(None, "str", "trace: CSV file of time [s], delay [s] rows", optional=True,
+                              example="delays.csv", file=True)
+    spread: float = entry(0.0, "float", "trace: each channel starts up to this far into the trace", "s", low=0.0)
+    params: tuple = ()
+
+    def __post_init__(self):
+        fields.check(self, "network.delay")
+        object.__setattr__(self, "params", _params(DELAY_MODELS, self, "network.delay"))
+        self.build()  # validates every parameter now, with its key path
+
+    def build(self) -> DelayModel:
+        """The :class:`mjquad.network.delays.DelayModel` this describes."""
+        return _instance(DELAY_MODELS, self, DelayModel, "network.delay")
+
+
+@dataclasses.dataclass(frozen=True)
+class LossConfig:
+    """Message loss (``[network.loss]``): ``none``; ``bernoulli`` with probability ``p``; or
+    ``gilbert`` (Gilbert-Elliott bursts: transition probabilities ``p_gb``, ``p_bg`` per message,
+    loss ``loss_good``/``loss_bad``); or a model registered in
+    :data:`mjquad.network.loss.LOSS_MODELS` (its own parameters in ``params``)."""
+
+    model: str = entry("none", "str", "the message loss model", choices=LOSS_MODELS.names)
+    p: float = entry(0.0, "float", "bernoulli: loss probability per message", low=0.0, high=1.0)
+    p_gb: float = entry(0.0, "float", "gilbert: good -> bad transition probability per message", low=0.0, high=1.0)
+    p_bg: float = entry(1.0, "float", "gilbert: bad -> good transition probability per message", low=0.0, high=1.0)
+    loss_good: float = entry(0.0, "float", "gilbert: loss probability in the good state", low=0.0, high=1.0)
+    loss_bad: float = entry(1.0, "float", "gilbert: loss probability in the bad state", low=0.0, high=1.0)
+    params: tuple = ()
+
+    def __post_init__(self):
+        fields.check(self, "network.loss")
+        object.__setattr__(self, "params", _params(LOSS_MODELS, self, "network.loss"))
+        self.build()
+
+    def build(self) -> LossModel | None:
+        """The :class:`mjquad.network.loss.LossModel`, or None for no loss."""
+        model = _instance(LOSS_MODELS, self, LossModel, "network.loss")
+        return None if isinstance(model, NoLoss) else model
+
+    @classmethod
+    def bursty(cls, rate: float, burst: float) -> "LossConfig":
+        """Gilbert-Elliott with stationary loss ``rate`` and mean burst length ``burst`` messages."""
+        fields.check_value("network.loss.p", rate, fields.Spec("float", ""))
+        if not 0 <= rate < 1:
+            raise ConfigError(f"network.loss.p = {rate!r}: expected a loss rate in [0, 1) for bursty loss")
+        if burst < 1:
+            raise ConfigError(f"network.loss.burst = {burst!r}: expected a mean burst length >= 1 message")
+        if burst < rate / (1.0 - rate):
+            raise ConfigError(
+                f"network.loss.burst = {burst:g}: a loss rate of {rate:g} needs a mean burst of at least "
+                f"{rate / (1.0 - rate):.3g} messages"
+            )
+        p_bg = 1.0 / burst
+        return cls(model="gilbert", p_gb=rate * p_bg / (1.0 - rate), p_bg=p_bg)
+
+
+@dataclasses.dataclass(frozen=True)
+class NetworkConfig:
+    """The delayed-message layer (``[network]``)."""
+
+    delay: DelayConfig = entry(kind="table", doc="the delay model", factory=DelayConfig)
+    loss: LossConfig = entry(kind="table", doc="the loss model", factory=LossConfig)
+    semantics: str = entry("signal", "str", "continuous, interpolated signal, or sampled, lossy packets",
+                           choices=("signal", "packet"))
+    message_rate: float | None = entry(None, "float", "packet rate, must divide control_rate; unset: the control rate",
+                                       "Hz", low=0.0, open_low=True, optional=True, example=100.0)
+    initial_history: str = entry("hold", "str", "the history before t = 0: the initial state held, or zero (Simulink, erratum 4)",
+                                 choices=("hold", "zero"))
+
+    def __post_init__(self):
+        fields.check(self, "network")
+        if self.loss.model != "none" and self.semantics != "packet":
+            raise ConfigError("network.loss needs network.semantics = 'packet': a continuous signal has no packets to lose")
+
+
+@dataclasses.dataclass(frozen=True)
+class LeaderConfig:
+    """``physical``: agent 0 flies the law with no neighbours. ``waypoints``: a virtual stationary
+    leader jumping every ``dwell`` s through ``waypoints`` [m]. ``helix``: (6.1) with ``radius`` [m],
+    ``period`` [s], ``climb`` [m/s]."""
+
+    motion: str = entry("physical", "str", "agent 0 flies the law, or a virtual leader", choices=LEADER_MOTIONS)
+    waypoints: tuple = entry(((0.0, 0.0, 20.0), (20.0, 0.0, 20.0), (20.0, 20.0, 20.0), (0.0, 20.0, 20.0)),
+                             "matrix", "waypoints: [x, y, z] rows", "m")
+    dwell: float = entry(30.0, "float", "waypoints: time at each", "s", low=0.0, open_low=True)
+    radius: float = entry(10.0, "float", "helix: radius", "m", low=0.0)
+    period: float = entry(60.0, "float", "helix: period", "s", low=0.0, open_low=True)
+    climb: float = entry(0.1, "float", "helix: climb rate", "m/s")
+
+    def __post_init__(self):
+        fields.check(self, "leader")
+        self.build(9.8)
+
+    def build(self, g: float):
+        """The :class:`mjquad.control.leaders.LeaderMotion`, or None for a physical leader."""
+        from mjquad.control import leaders as trajectory
+
+        if self.motion == "waypoints":
+            return trajectory.Waypoints(tuple(map(tuple, self.waypoints)), self.dwell)
+        if self.motion == "helix":
+            return trajectory.Helix(self.radius, self.period, self.climb, g)
+        return None
+
+
+@dataclasses.dataclass(frozen=True)
+class FleetConfig:
+    """Vehicle options (``[fleet]``): the vehicle, rotor limits, contacts, torque map, erratum 1."""
+
+    actuator_limits: bool = entry(False, "bool", "realistic rotor limits (the thesis runs unlimited)")
+    vehicle_contacts: bool = entry(False, "bool", "vehicle-vehicle collisions (the thesis ignores them, erratum 5)")
+    torque_map: str = entry("exact", "str", "the exact rigid-body map, or (3.13) as printed (erratum 2)",
+                            choices=("exact", "thesis"))
+    derivative_source: str = entry("delayed", "str", "angles of the delayed derivatives: delayed, or current as Appendix A.3 (erratum 1)",
+                                   choices=("delayed", "current"))
+    vehicle: str = entry("hummingbird", "str", "the vehicle model of every agent",
+                         choices=_registry_names("mjquad.vehicles.registry", "VEHICLES"))
+
+    def __post_init__(self):
+        fields.check(self, "fleet")
+
+
+def _rows(key: str, value) -> np.ndarray:
+    """A matrix of numbers from nested rows; ConfigError for ragged rows or non-numbers."""
+    try:
+        return np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{key}: expected rows of 3 numbers of equal length") from None
+
+
+@dataclasses.dataclass(frozen=True)
+class InitialConfig:
+    """Initial conditions (``[initial]``): a named thesis set, or explicit positions [m] and Euler
+    angles [deg].
+
+    ``table-5.1``: 4 agents of Table 5.1. ``sphere-5.6``: the leader at the origin and N - 1
+    followers on a circle of radius 10 m at 10 m altitude ((5.6) with rho = 10 sqrt 2, 45 deg).
+    """
+
+    preset: str | None = entry("table-5.1", "str", "a thesis set of initial conditions", choices=INITIAL_PRESETS,
+                               optional=True)
+    positions: tuple | None = entry(None, "matrix", "N rows of [x, y, z], leader first", "m", optional=True,
+                                    example=((0.0, 0.0, 0.0), (10.0, 0.0, 10.0)))
+    euler_deg: tuple | None = entry(None, "matrix", "N rows of [roll, pitch, yaw]; unset: level", "deg", optional=True,
+                                    example=((0.0, 0.0, 0.0), (0.0, 0.0, 60.0)))
+
+    def __post_init__(self):
+        fields.check(self, "initial")
+        if self.preset is not None:
+            return
+        if self.positions is None:
+            raise ConfigError("initial.positions: missing; give initial.preset or explicit positions")
+        pos = _rows("initial.positions", self.positions)
+        if pos.ndim != 2 or pos.shape[1] != 3 or not np.all(np.isfinite(pos)):
+            raise ConfigError(f"initial.positions: shape {pos.shape}; expected N rows of 3 finite numbers")
+        if self.euler_deg is not None:
+            e = _rows("initial.euler_deg", self.euler_deg)
+            if e.shape != pos.shape or not np.all(np.isfinite(e)):
+                raise ConfigError(f"initial.euler_deg: shape {e.shape}; expected {pos.shape} finite numbers")
+
+    def arrays(self, n_agents: int) -> tuple[np.ndarray, np.ndarray]:
+        """(positions (N,3) [m], euler (N,3) [rad] roll, pitch, yaw)."""
+        if self.preset == "table-5.1":
+            if n_agents != 4:
+                raise ConfigError(f"initial.preset = 'table-5.1' needs 4 agents; the topology has {n_agents}")
+            pos = np.array([[0, 0, 0], [10, 0, 10], [0, 10, 10], [0, -10, 10]], dtype=float)
+            eul = np.radians([[0, 0, 0], [0, 0, 60], [0, 0, 90], [0, 0, 120]])
+            return pos, eul
+        if self.preset == "sphere-5.6":
+            return _sphere(n_agents), np.zeros((n_agents, 3))
+        pos = np.asarray(self.positions, dtype=float)
+        if pos.shape[0] != n_agents:
+            raise ConfigError(f"initial.positions: {pos.shape[0]} rows; the topology has {n_agents} agents")
+        eul = np.zeros_like(pos) if self.euler_deg is None else np.radians(np.asarray(self.euler_deg, dtype=float))
+        return pos, eul
+
+
+def _sphere(n_agents: int) -> np.ndarray:
+    """(5.6): the leader at the origin, followers on a circle, rho = 10 sqrt 2 at 45 deg [m]."""
+    rho, polar = 10.0 * math.sqrt(2.0), math.radians(45.0)
+    i = np.arange(1, n_agents)
+    az = np.radians(360.0 / (n_agents - 1) * i)
+    pos = np.zeros((n_agents, 3))
+    pos[1:] = np.stack(
+        [rho * math.sin(polar) * np.cos(az), rho * math.sin(polar) * np.sin(az), np.full(i.size, rho * math.cos(polar))],
+        axis=-1,
+    )
+    return pos
+
+
+@dataclasses.dataclass(frozen=True)
+class GraphConfig:
+    """An inline communication graph (``[topology]``): ``adjacency[i][j] > 0`` when agent ``i``
+    receives from agent ``j`` (0-based, agent 0 the leader, whose row is all zeros). A TOML table
+    gives either ``adjacency`` or ``agents`` and ``edges`` (``[receiver, sender]`` or
+    ``[receiver, sender, weight]``, 0-based)."""
+
+    name: str = entry("inline", "str", "the graph's name in summaries")
+    adjacency: tuple = entry((), "matrix", "adjacency[i][j] > 0 when agent i receives from agent j (0 = leader)")
+
+    def __post_init__(self):
+        object.__setattr__(self, "adjacency", fields.as_tuple(self.adjacency))
+        self.build()  # validates: square, leader row empty, every follower reached
+
+    def build(self):
+        """The :class:`mjquad.network.topology.Topology` this describes."""
+        from mjquad.network import topology
+
+        try:
+            a = np.asarray(self.adjacency, dtype=float)
+        except ValueError:
+            raise ConfigError("topology.adjacency: rows of different lengths; expected a square N x N matrix") from None
+        return topology.from_adjacency(a, self.name)
+
+    @classmethod
+    def from_edges(cls, agents: int, edges, name: str = "inline") -> "GraphConfig":
+        """From ``[receiver, sender(, weight)]`` rows, 0-based."""
+        if isinstance(agents, bool) or not isinstance(agents, int) or agents < 2:
+            raise ConfigError(f"topology.agents = {agents!r}: expected an integer >= 2")
+        a = [[0.0] * agents for _ in range(agents)]
+        for k, e in enumerate(edges):
+            if len(e) not in (2, 3) or any(not float(x).is_integer() for x in e[:2]):
+                raise ConfigError(f"topology.edges[{k}] = {list(e)!r}: expected [receiver, sender] or [receiver, sender, weight]")
+            i, j = int(e[0]), int(e[1])
+            if not (0 <= i < agents and 0 <= j < agents):
+                raise ConfigError(f"topology.edges[{k}] = {list(e)!r}: agents are numbered 0..{agents - 1} (0 = leader)")
+            a[i][j] = float(e[2]) if len(e) == 3 else 1.0
+        return cls(name, a)
+
+
+# Keys of a [topology] table that are not GraphConfig fields (from_edges' arguments).
+GRAPH_TABLE_KEYS = {
+    "agents": fields.Spec("int", "number of agents, leader included", low=2),
+    "edges": fields.Spec("matrix", "[receiver, sender] or [receiver, sender, weight] rows, 0-based"),
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class GainsConfig:
+    """Gains as a TOML ``[gains]`` table: exactly one of ``preset`` (a name of
+    :data:`mjquad.control.gains.PRESETS`), explicit ``k2``/``k4`` (with optional ``l2``, ``l4``,
+    ``yaw_pd``; default the thesis's local gains), or ``designed = true`` (Theorem ``theorem`` at
+    ``tau`` [s], default the scenario's nominal delay, with ``theta``, Theorem 2's ``gamma`` and
+    ``s``, and ``method`` = auto, decomposed or full)."""
+
+    preset: str | None = entry(None, "str", "a gain preset", choices=_gain_preset_names, optional=True)
+    k2: tuple | None = entry(None, "floats", "network gain, z chain", optional=True)
+    k4: tuple | None = entry(None, "floats", "network gain, x and y chains", optional=True)
+    l2: tuple | None = entry(None, "floats", "local gain, z chain; unset: the thesis's [0, -1]", optional=True,
+                             example=(0.0, -1.0))
+    l4: tuple | None = entry(None, "floats", "local gain, x and y; unset: [0, -6, -11, -6]", optional=True,
+                             example=(0.0, -6.0, -11.0, -6.0))
+    yaw_pd: tuple | None = entry(None, "floats", "yaw PD (kp, kd); unset: [4, 4]", optional=True, example=(4.0, 4.0))
+    designed: bool = entry(False, "bool", "LMI design when the run starts (cvxpy + Clarabel)")
+    theorem: int = entry(1, "int", "1: constant delay (4.11); 2: time-varying (4.19)")
+    tau: float | None = entry(None, "float", "design delay; unset: network.delay.tau", "s", optional=True, example=0.5)
+    theta: tuple | None = entry(None, "floats", "theta_1..theta_5 of the LMI; unset: all 1", optional=True,
+                                example=(1.0, 1.0, 1.0, 1.0, 1.0))
+    gamma: float | None = entry(None, "float", "Theorem 2 only", optional=True, example=0.01)
+    s: float | None = entry(None, "float", "Theorem 2 only", optional=True, example=0.18)
+    method: str = entry("auto", "str", "decomposed (extreme eigenvalues of L) or full (4.18)",
+                        choices=("auto", "decomposed", "full"))
+
+    def __post_init__(self):
+        forms = [self.preset is not None, self.k2 is not None or self.k4 is not None, self.designed]
+        if sum(forms) != 1:
+            raise ConfigError("gains: give exactly one of preset, k2 and k4, or designed = true")
+        if self.designed:
+            self._check_design()
+        fields.check(self, "gains")
+        if not self.designed and self.preset is None:
+            self.build(None, 0.0)  # explicit: lengths and finiteness now
+
+    def _check_design(self):
+        if self.theorem not in (1, 2) or isinstance(self.theorem, bool):
+            raise ConfigError(f"gains.theorem = {self.theorem!r}: expected 1 (constant delay) or 2 (time-varying)")
+        if self.tau is not None:
+            fields.check_value("gains.tau", self.tau, fields.Spec("float", "", "s", low=0.0, open_low=True))
+        if self.theorem == 2 and (self.gamma is None or self.s is None):
+            raise ConfigError("gains.gamma, gains.s: missing; Theorem 2 needs both (e.g. gamma = 0.01, s = 0.18)")
+        if self.theta is not None and (len(self.theta) != 5 or not all(math.isfinite(x) and x > 0 for x in self.theta)):
+            raise ConfigError(f"gains.theta = {list(self.theta)!r}: expected 5 numbers > 0")
+
+    def build(self, topo, tau: float):
+        """The :class:`mjquad.control.gains.Gains`; ``tau`` [s] is the scenario's nominal delay."""
+        from mjquad.control import gains as gains_mod
+
+        if self.preset is not None:
+            return gains_mod.PRESETS[self.preset]
+        if not self.designed:
+            d = gains_mod.Gains(self.k2 or (), self.k4 or ())
+            return gains_mod.Gains(self.k2, self.k4, self.l2 or d.l2, self.l4 or d.l4, self.yaw_pd or d.yaw_pd,
+                                   name="explicit", provenance={"source": "scenario gains table"})
+        from mjquad.design import lmi as design
+
+        kw = {} if self.theta is None else {"theta": self.theta}
+        return design.design_gains(topo, self.tau or tau, theorem=self.theorem, gamma=self.gamma, s=self.s,
+                                   method=self.method, **kw)
+
+
+def _check_topology_spec(spec):
+    if isinstance(spec, GraphConfig):
+        return spec.build()
+    if not isinstance(spec, str) or not spec.strip():
+        raise ConfigError(f"topology = {spec!r}: expected a catalog name (a-k, ring:N), an adjacency file or a [topology] table")
+    return build_topology(spec)
+
+
+def _check_gains_spec(spec) -> None:
+    if isinstance(spec, GainsConfig) or spec == "designed":
+        return
+    if not isinstance(spec, str):
+        raise ConfigError(f"gains = {spec!r}: expected a preset name, 'designed', 'k2=a,b;k4=a,b,c,d' or a [gains] table")
+    from mjquad.control.gains import parse_gains
+
+    parse_gains(spec)
+
+
+def build_topology(spec):
+    """The :class:`mjquad.network.topology.Topology` of a scenario's ``topology`` (string or table)."""
+    if isinstance(spec, GraphConfig):
+        return spec.build()
+    from mjquad.network import topology
+
+    return topology.resolve(spec)
+
+
+def build_gains(sc: "Scenario", topo=None):
+    """The :class:`mjquad.control.gains.Gains` of a scenario (``designed`` solves the LMI: cvxpy)."""
+    topo = topo if topo is not None else build_topology(sc.topology)
+    if isinstance(sc.gains, GainsConfig):
+        return sc.gains.build(topo, sc.network.delay.tau)
+    if sc.gains == "designed":
+        from mjquad.design import lmi as design
+
+        return design.design_gains(topo, sc.network.delay.tau)
+    from mjquad.control.gains import parse_gains
+
+    return parse_gains(sc.gains)
+
+
+_TOPOLOGY_DOC = "catalog a-k (Figs 5.1-5.3), ring:N (Fig 5.10), an adjacency file, or a [topology] table"
+_GAINS_DOC = "a gain preset, 'designed', 'k2=a,b;k4=a,b,c,d', or a [gains] table"
+
+
+@dataclasses.dataclass(frozen=True)
+class Scenario:
+    """Everything a run needs; each key's description is its :func:`fields.entry`.
+
+    ``topology``: a catalog name (``a``-``k``, ``ring:N``), an adjacency file path, or an inline
+    :class:`GraphConfig`. ``gains``: a gain preset (``thesis-f-0.5``), ``designed`` (Theorem 1 at
+    the delay), explicit ``k2=a,b;k4=a,b,c,d``, or a :class:`GainsConfig`.
+    """
+
+    name: str = entry("custom", "str", "names the default result directory mjquad-out/<name>")
+    topology: "str | GraphConfig" = entry("f", "any", _TOPOLOGY_DOC)
+    gains: "str | GainsConfig" = entry("thesis-f-0.5", "any", _GAINS_DOC)
+    network: NetworkConfig = entry(kind="table", doc="the delayed-message layer", factory=NetworkConfig)
+    fleet: FleetConfig = entry(kind="table", doc="the vehicles", factory=FleetConfig)
+    initial: InitialConfig = entry(kind="table", doc="initial conditions", factory=InitialConfig)
+    leader: LeaderConfig = entry(kind="table", doc="the leader's motion", factory=LeaderConfig)
+    duration: float = entry(120.0, "float", "simulated time", "s", low=0.0, open_low=True)
+    physics_rate: float = entry(1000.0, "float", "physics steps per second", "Hz", low=0.0, open_low=True)
+    control_rate: float = entry(1000.0, "float", "control ticks per second; divides physics_rate", "Hz",
+                                low=0.0, open_low=True)
+    record_rate: float = entry(100.0, "float", "recorded samples per second; divides control_rate", "Hz",
+                               low=0.0, open_low=True)
+    cutoff: float = entry(0.1, "float", "consensus cutoff for t_c", "m", low=0.0, open_low=True)
+    gravity: float = entry(9.8, "float", "gravity; the thesis uses 9.8 (erratum 6)", "m/s^2", low=0.0, open_low=True)
+    plant: str = entry("mujoco", "str", "the plant: rigid bodies (mujoco) or the thesis model (3.24) (reference)",
+                       choices=_registry_names("mjquad.vehicles.registry", "PLANTS"))
+    seed: int = entry(0, "int", "the run's one RNG seed (delay frequencies, random delays, losses)", low=0)
+    controller: str = entry("thesis", "str", "the control law every follower flies",
+                            choices=_registry_names("mjquad.control.registry", "CONTROLLERS"))
+
+    def __post_init__(self):
+        if not isinstance(self.name, str) or not self.name:
+            raise ConfigError(f"name = {self.name!r}: expected a non-empty string")
+        topo = _check_topology_spec(self.topology)
+        _check_gains_spec(self.gains)
+        self._check_sizes(topo)
+        fields.check(self, "")
+        _require_divides("control_rate", self.control_rate, "physics_rate", self.physics_rate)
+        _require_divides("record_rate", self.record_rate, "control_rate", self.control_rate)
+        if self.network.message_rate is not None:
+            _require_divides("network.message_rate", self.network.message_rate, "control_rate", self.control_rate)
+        delay = self.network.delay.build()
+        if hasattr(delay, "check_covers"):  # a trace (or a user's model) too short for the run
+            delay.check_covers(self.duration)
+
+    def _check_sizes(self, topo) -> None:
+        """Per-agent and per-channel arrays against the topology's N agents and E channels."""
+        self.initial.arrays(topo.n_agents)
+        f = self.network.delay.frequencies
+        if self.network.delay.model == "sine" and f is not None and len(f) != topo.n_channels:
+            raise ConfigError(
+                f"network.delay.frequencies: {len(f)} values; the topology has {topo.n_channels} channels"
+            )
+
+    @property
+    def physics_dt(self) -> float:
+        return 1.0 / self.physics_rate
+
+    @property
+    def steps_per_control(self) -> int:
+        return int(round(self.physics_rate / self.control_rate))
+
+    @property
+    def controls_per_record(self) -> int:
+        return int(round(self.control_rate / self.record_rate))
+
+    def with_delay(self, tau: float) -> "Scenario":
+        """The same scenario with a different actual delay (the gains are unchanged)."""
+        delay = dataclasses.replace(self.network.delay, tau=tau)
+        return dataclasses.replace(self, network=dataclasses.replace(self.network, delay=delay))
+
+
+def _require_divides(name: str, rate: float, of_name: str, of_rate: float) -> None:
+    ratio = of_rate / rate
+    if ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-9:
+        raise ConfigError(
+            f"{name} = {rate:g} Hz: must divide {of_name} = {of_rate:g} Hz by a whole number"
+        )
