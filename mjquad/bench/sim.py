@@ -14,7 +14,7 @@ import numpy as np
 from mjquad.scenario import config as scenario
 from mjquad.sim import loop as sim
 from mjquad.bench.design import median_seconds
-from mjquad.control.thesis import ConsensusController, ControllerConfig
+from mjquad.control.thesis import ConsensusController, ControllerConfig, ThesisController
 
 
 def _stage_times(sc: scenario.Scenario, ticks: int) -> dict:
@@ -24,7 +24,7 @@ def _stage_times(sc: scenario.Scenario, ticks: int) -> dict:
     pl = sim.make_plant(setup)
     x0 = sim.initial_state(setup.positions, setup.euler)
     net = sim.make_network(sc, topo, x0)
-    ctrl = ConsensusController(ControllerConfig(setup.gains, sc.gravity), topo.receivers, topo.senders, topo.weights, topo.n_agents)
+    ctrl = ThesisController(sim.controller_context(setup, net.own_delay))
     stages = {k: [] for k in ("state", "publish", "deliver", "control", "torque_map", "mj_step")}
     clock = time.perf_counter
     for k in range(ticks):
@@ -32,8 +32,8 @@ def _stage_times(sc: scenario.Scenario, ticks: int) -> dict:
         t0 = clock(); s = pl.state()
         t1 = clock(); net.publish(t, s)
         t2 = clock(); d = net.deliver(t)
-        t3 = clock(); cmd = ctrl(s, d.stacked)
-        t4 = clock(); pl.apply(cmd.u, s)
+        t3 = clock(); cmd = ctrl.law(s, d.stacked)
+        t4 = clock(); w = ctrl.wrench(cmd, s, pl.body_rates()); pl.apply(w.thrust, w.torques)
         t5 = clock(); pl.step(sc.steps_per_control)
         t6 = clock()
         for key, a, b in zip(stages, (t0, t1, t2, t3, t4, t5), (t1, t2, t3, t4, t5, t6)):

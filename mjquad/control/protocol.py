@@ -14,7 +14,7 @@ the vehicle's *nominal* mass and inertia from the context. Pure numpy; never imp
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Callable, Mapping, Protocol
+from typing import Any, Callable, Mapping, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -93,6 +93,7 @@ class ControllerContext:
         return self.topology.n_agents
 
 
+@runtime_checkable
 class Controller(Protocol):
     """Called once per control tick (vectorised over agents; no per-agent Python loop)."""
 

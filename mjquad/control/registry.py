@@ -12,9 +12,11 @@ A user adds one before the run::
 
 from __future__ import annotations
 
+from mjquad.control.predictor import PredictorController
 from mjquad.control.protocol import ControllerFactory
 from mjquad.control.thesis import ThesisController
 from mjquad.core.registry import Registry
 
 CONTROLLERS: Registry[ControllerFactory] = Registry("controller", "controller")
 CONTROLLERS.register("thesis", ThesisController)
+CONTROLLERS.register("predictor", PredictorController)

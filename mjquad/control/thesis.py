@@ -168,6 +168,12 @@ class ConsensusController:
             s, net = both[..., :n, :], self._network_sum(both[..., n:, :])
         else:
             s, net = chain_coordinates(state, g), self.network_sum(delivered, state)
+        return self.decouple(state, s, net, feedforward)
+
+    def decouple(self, state: np.ndarray, s: np.ndarray, net: np.ndarray, feedforward: np.ndarray | None) -> Command:
+        """The virtual inputs ``l s - k net`` and (5.1)-(5.4) from current chain coordinates ``s``
+        ``(..., N, 10)`` and the graph sum ``net`` ``(..., N, 10)``."""
+        g = self.config.g
         virtual = s @ self._L - net @ self._K  # (..., N, 3): u'_1 (z), u'_2 (y), u'_3 (x)
         if feedforward is not None:
             virtual[..., 1:, :] += feedforward

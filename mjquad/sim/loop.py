@@ -125,6 +125,13 @@ def make_controller(setup: Setup, controller=None, own_delay: float | None = Non
     return controller
 
 
+def _label(controller) -> str:
+    """A controller's name for the result: its registry name, else its (class's) qualified name."""
+    if isinstance(controller, str):
+        return controller
+    return getattr(controller, "__qualname__", type(controller).__qualname__)
+
+
 def _is_factory(obj) -> bool:
     if isinstance(obj, type):
         return True
@@ -202,6 +209,7 @@ class _Loop:
             self.plant.set_agent_state(0, x0[0])
         self.net = make_network(sc, topo, x0)
         self.ctrl = make_controller(setup, controller, self.net.own_delay)
+        self.controller_name = _label(getattr(sc, "controller", "thesis") if controller is None else controller)
         self.n_ticks = int(round(sc.duration * sc.control_rate))
         n_rec = self.n_ticks // sc.controls_per_record + 2  # every record tick, and the final tick
         self.rec = _Recorder(n_rec, topo.n_agents, topo.n_channels, _overdue_age(sc, self.net))
@@ -250,6 +258,7 @@ class _Loop:
             cutoff=sc.cutoff, channels=self.net.channel_report(),
             meta={
                 "scenario": sc.name, "topology": topo.name, "gains": self.setup.gains.as_dict(),
+                "controller": self.controller_name, "vehicle": vehicle_spec(sc).name,
                 "delay": sc.network.delay.tau, "delay_model": sc.network.delay.model, "semantics": sc.network.semantics,
                 "loss_model": sc.network.loss.model, "leader_motion": sc.leader.motion, "seed": sc.seed,
                 "wall_time": wall_time,

@@ -8,7 +8,7 @@ controller's wrench: per tick ``state()``, ``body_rates()``, ``apply(thrust, tor
 from __future__ import annotations
 
 import dataclasses
-from typing import Callable, Protocol
+from typing import Callable, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -40,6 +40,7 @@ class PlantContext:
     vehicle_contacts: bool = False
 
 
+@runtime_checkable
 class Plant(Protocol):
     """N vehicles stepped by the closed loop; arrays ``(N, ...)``, thesis state order."""
 
