@@ -94,3 +94,73 @@ def test_saved_scenario_with_relative_trace_reruns_from_elsewhere(tmp_path):
     assert p.returncode == 0, p.stderr
     check = mjquad("scenario", "check", str(work / "r" / "scenario.toml"), cwd=tmp_path)
     assert check.returncode == 0, check.stderr
+
+
+VOLATILE = ("wall_time", "versions", "started")
+
+
+def _summary(d):
+    s = json.loads((d / "summary.json").read_text())
+    return {k: v for k, v in s.items() if k not in VOLATILE}
+
+
+def test_result_directory_is_self_contained_and_reruns_after_a_move(tmp_path, monkeypatch):
+    import shutil
+
+    import numpy as np
+
+    from mjquad.cli import app as cli
+
+    src = tmp_path / "src"
+    src.mkdir()
+    (src / "adj.txt").write_text("0 0 0 0\n1 0 1 0\n0 1 0 1\n0 0 1 0\n")
+    (src / "tr.csv").write_text("time,delay\n0,0.05\n1,0.09\n2,0.06\n3,0.08\n")
+    monkeypatch.chdir(src)
+    args = ["--topology", "adj.txt", "--delay-model", "trace", "--trace", "tr.csv", "--set", "network.delay.spread=0.5",
+            "--duration", "2", "-q"]
+    assert cli.main(["run", "thesis-f", *args, "--out", str(tmp_path / "a")]) == 0
+    a = tmp_path / "a"
+    assert (a / "inputs" / "adj.txt").read_text() == (src / "adj.txt").read_text()
+    assert (a / "inputs" / "tr.csv").read_text() == (src / "tr.csv").read_text()
+    text = (a / "scenario.toml").read_text()
+    assert 'topology = "inputs/adj.txt"' in text and 'trace = "inputs/tr.csv"' in text
+    moved = tmp_path / "elsewhere" / "moved"
+    moved.parent.mkdir()
+    shutil.move(str(a), str(moved))
+    shutil.rmtree(src)
+    monkeypatch.chdir(tmp_path / "elsewhere")
+    assert cli.main(["run", str(moved / "scenario.toml"), "--out", str(tmp_path / "b"), "-q"]) == 0
+    b = tmp_path / "b"
+    assert _summary(b) == _summary(moved) and _summary(b)["topology"] == "adj.txt"
+    with np.load(moved / "trajectory.npz") as x, np.load(b / "trajectory.npz") as y:
+        assert x.files == y.files
+        for k in x.files:
+            assert np.array_equal(x[k], y[k]), k
+    assert (b / "scenario.toml").read_text() == (moved / "scenario.toml").read_text()
+
+
+def test_set_overrides_any_key_like_the_flags(tmp_path):
+    from mjquad.cli import app as cli
+    from mjquad.cli import run as run_mod
+    from mjquad.scenario import config as S
+
+    def scenario(*argv):
+        return run_mod.apply_overrides(S.preset("thesis-f"), cli.build_parser().parse_args(["run", "thesis-f", *argv]))
+
+    assert scenario("--set", "network.delay.tau=0.7") == scenario("--delay", "0.7")
+    assert scenario("--set", "fleet.torque_map=thesis", "--set", "seed=4") == scenario("--torque-map", "thesis", "--seed", "4")
+    sc = scenario("--set", "initial.positions=[[0,0,0],[1,0,1],[0,1,1],[0,-1,1]]", "--set", "duration=5",
+                  "--delay", "0.2", "--set", "network.delay.tau=0.3")
+    assert sc.initial.preset is None and sc.initial.positions[1] == (1.0, 0.0, 1.0)
+    assert sc.duration == 5.0 and sc.network.delay.tau == 0.3  # --set comes after the flags
+    out = tmp_path / "s"
+    p = mjquad("run", "thesis-f", "--set", "duration=0.5", "--set", "network.delay.tau=0.7", "--out", str(out), "-q")
+    assert p.returncode == 0, p.stderr
+    saved = S.load_toml(out / "scenario.toml")
+    assert saved.duration == 0.5 and saved.network.delay.tau == 0.7
+
+
+def test_set_unknown_key_lists_the_table(tmp_path):
+    proc = mjquad("run", "thesis-f", "--set", "network.loss.q=0.1", "--out", str(tmp_path / "o"))
+    assert_bad_input(proc, "network.loss.q: unknown key", "model, p, p_gb")
+    assert not (tmp_path / "o").exists()
