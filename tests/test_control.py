@@ -158,3 +158,36 @@ def test_erratum_1_switch_uses_current_rates():
     # With current == delayed states the two modes coincide.
     same = np.concatenate([s, s[topo.senders]])
     np.testing.assert_allclose(_controller(topo)(s, same).u, _controller(topo, derivative_source="current")(s, same).u)
+
+
+def test_euler_acceleration_inverts_the_exact_torque_map():
+    from mjquad.control.torque import euler_acceleration
+
+    rng = np.random.default_rng(3)
+    eta, nu, cmd = _random_states(rng, 200)
+    inertia = np.array([0.007, 0.007, 0.012])
+    eta_dot = body_rate_to_euler_rate(eta, nu)
+    tau = body_torque(eta, eta_dot, cmd, nu, inertia, "exact")
+    np.testing.assert_allclose(euler_acceleration(eta, eta_dot, tau, nu, inertia), cmd, rtol=0, atol=1e-9)
+
+
+def test_predictor_propagates_by_the_local_closed_loop():
+    """Zero age: the thesis law exactly; an age: the transition matrix solves s' = A_cl s."""
+    from mjquad.control.predictor import PredictorLaw, closed_loop_matrix
+
+    topo = topology.case("f")
+    cfg = ControllerConfig(PRESETS["thesis-f-0.5"], G)
+    law = PredictorLaw(cfg, topo.receivers, topo.senders, topo.weights, topo.n_agents)
+    rng = np.random.default_rng(4)
+    state = rng.normal(scale=0.1, size=(topo.n_agents, 12))
+    delivered = rng.normal(scale=0.1, size=(topo.n_agents + topo.n_channels, 12))
+    zero = np.zeros(topo.n_agents + topo.n_channels)
+    np.testing.assert_allclose(law.predicted(state, delivered, zero).u, _controller(topo)(state, delivered).u,
+                               rtol=0, atol=1e-12)
+    a4 = closed_loop_matrix(cfg.gains.l4)
+    ages = np.full(zero.shape, 0.5)
+    phi2, phi4 = law.transitions(ages)
+    h = 1e-6  # d/dtau expm(A tau) = A expm(A tau), by a central difference
+    d4 = (law.transitions(ages + h)[1] - law.transitions(ages - h)[1]) / (2 * h)
+    np.testing.assert_allclose(d4, a4 @ phi4, rtol=1e-6, atol=1e-8)
+    np.testing.assert_allclose(phi2[0] @ [1.0, 0.0], [1.0, 0.0])  # no local position feedback: a held position stays

@@ -96,7 +96,7 @@ FOLLOWER_RGBA = (
 )
 LINK_RGBA = (0.92, 0.95, 1.0, 0.55)
 LOSS_KEYS = ("lost", "dropped", "loss")  # result.extra keys that may hold (T, E) loss flags
-VEHICLE_RADIUS = 0.25  # m: rotor tip to rotor tip is about 0.5 m
+VEHICLE_RADIUS = 0.27  # m: the Hummingbird's rotor-tip radius; a Replay uses its vehicle spec's `radius`
 
 
 class RenderError(MjquadError):
@@ -234,7 +234,8 @@ def _fit_half_angle(fovy_deg: float, aspect: float) -> float:
     return min(half_v, math.atan(math.tan(half_v) * aspect))
 
 
-def camera_path(positions: np.ndarray, opts: RenderOptions, fovy_deg: float) -> tuple[np.ndarray, np.ndarray]:
+def camera_path(positions: np.ndarray, opts: RenderOptions, fovy_deg: float,
+                vehicle_radius: float = VEHICLE_RADIUS) -> tuple[np.ndarray, np.ndarray]:
     """Look-at points (F, 3) [m] and distances (F,) [m] of the tracking camera for frame positions (F, N, 3).
 
     The target sphere is centred on the fleet's bounding box; its radius is measured from the
@@ -252,7 +253,7 @@ def camera_path(positions: np.ndarray, opts: RenderOptions, fovy_deg: float) -> 
     cur_d = None
     for f in range(len(centre)):
         cur = centre[f] if f == 0 else cur + a * (centre[f] - cur)
-        radius = max(float(np.max(np.linalg.norm(positions[f] - cur, axis=1))) + VEHICLE_RADIUS, opts.min_radius)
+        radius = max(float(np.max(np.linalg.norm(positions[f] - cur, axis=1))) + vehicle_radius, opts.min_radius)
         target = 1.15 * radius / math.sin(fit)  # 15% margin around the sphere
         if cur_d is None:
             cur_d = target
@@ -357,7 +358,9 @@ class Replay:
         self.n_agents = r.states.shape[1]
         self._n = _finite_rows(r)
         s0 = r.states[0]
-        self.fleet = fleet_mod.build(fleet_mod.FleetSpec(positions=s0[:, :3], euler=s0[:, 3:6]))
+        self.fleet = fleet_mod.build(fleet_mod.FleetSpec(positions=s0[:, :3], euler=s0[:, 3:6],
+                                                         vehicle=r.meta.get("vehicle", "hummingbird")))
+        self.vehicle_radius = self.fleet.spec.vehicle.radius  # m, rotor tip, from the compiled vehicle
         self.model = self.fleet.model
         valid = camera_names(self.model)
         if o.camera not in valid:
@@ -380,7 +383,7 @@ class Replay:
         self._cam = None
         if o.camera == FLEET_CAMERA:
             self._fovy = float(self.model.vis.global_.fovy)
-            self.look, self.dist = camera_path(r.states[self.index, :, :3], o, self._fovy)
+            self.look, self.dist = camera_path(r.states[self.index, :, :3], o, self._fovy, self.vehicle_radius)
             self._cam = mujoco.MjvCamera()
             self._cam.type = mujoco.mjtCamera.mjCAMERA_FREE
             self._cam.azimuth, self._cam.elevation = o.azimuth, o.elevation
@@ -479,8 +482,8 @@ class Replay:
             self._trails(scn, i, mpp)
         # A halo where the vehicle itself is too small to see; it fades out as the vehicle grows
         # on screen (full up to the halo size, gone at twice that) so it never hides the vehicle.
-        radius = np.maximum(VEHICLE_RADIUS, 0.5 * o.halo_px * mpp)
-        vehicle_px = 2 * VEHICLE_RADIUS / mpp
+        radius = np.maximum(self.vehicle_radius, 0.5 * o.halo_px * mpp)
+        vehicle_px = 2 * self.vehicle_radius / mpp
         fade = np.clip(2.0 - vehicle_px / o.halo_px, 0.0, 1.0)
         for a in np.nonzero(fade > 0)[0]:
             rgba = np.array(self.colors[a])
