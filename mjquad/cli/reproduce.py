@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import json
 import time
+from pathlib import Path
 
 from mjquad.core.errors import ConfigError
 from mjquad.core.result import check_output_dir
@@ -14,12 +16,22 @@ EXAMPLES = """examples:
 exit codes: 0 written, 2 bad input (nothing written)."""
 
 
+def is_report_dir(path: str | Path) -> bool:
+    """True when ``path`` holds an earlier report (its ``report.json`` has the settings and tables)."""
+    try:
+        data = json.loads((Path(path) / "report.json").read_text())
+    except (OSError, UnicodeDecodeError, ValueError):
+        return False
+    return isinstance(data, dict) and {"settings", "tables"} <= set(data)
+
+
 def cmd_reproduce(a: argparse.Namespace) -> int:
     from mjquad.thesis import reproduce
 
     if a.workers is not None and a.workers < 1:
         raise ConfigError(f"--workers = {a.workers}: expected an integer >= 1")
-    check_output_dir(a.out, a.force)
+    # --force writes over an earlier report only: never into a directory of the user's own files.
+    check_output_dir(a.out, a.force, accept=is_report_dir, kind="an mjquad report (report.json)")
     plant = a.plant or ("reference" if a.quick else "mujoco")
     settings = reproduce.Settings(quick=a.quick, plant=plant, workers=a.workers, progress=not a.quiet)
     t0 = time.perf_counter()
@@ -37,6 +49,6 @@ def register(sub) -> None:
     p.add_argument("--plant", choices=("mujoco", "reference"), default=None,
                    help="plant of the chapter 5-6 runs (default: mujoco; reference with --quick); errata always MuJoCo")
     p.add_argument("--workers", type=int, default=None, metavar="N", help="processes (default: all cores)")
-    p.add_argument("--force", action="store_true", help="write into a non-empty DIR")
+    p.add_argument("--force", action="store_true", help="write over an earlier report in DIR (a DIR of other files is refused)")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress lines")
     p.set_defaults(func=cmd_reproduce)

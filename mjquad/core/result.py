@@ -83,7 +83,13 @@ class Result:
         return _clean(out)
 
     def save(self, out_dir: str | Path, force: bool = False) -> Path:
-        """Write ``trajectory.npz`` and ``summary.json`` into ``out_dir`` atomically."""
+        """Write ``trajectory.npz`` and ``summary.json`` into ``out_dir`` atomically.
+
+        The files go into a temporary sibling directory first. With ``force``, an earlier result at
+        ``out_dir`` (and only a result: see :func:`check_output_dir`) is renamed aside, the new one
+        renamed into place, and the old one removed only then; a failure at any point leaves the
+        old result where it was and no temporary directory behind.
+        """
         out = Path(out_dir)
         check_output_dir(out, force)
         out.parent.mkdir(parents=True, exist_ok=True)
@@ -99,11 +105,13 @@ class Result:
             }
             np.savez_compressed(tmp / "trajectory.npz", **arrays)
             (tmp / "summary.json").write_text(json.dumps(self.summary(), indent=2) + "\n")
-            for name, text in self.meta.get("_files", {}).items():
-                (tmp / name).write_text(text)
-            if out.exists():
-                shutil.rmtree(out)
-            os.replace(tmp, out)
+            for name, content in self.meta.get("_files", {}).items():  # relative paths: str or bytes
+                dest = tmp / name
+                if dest.resolve().parent != tmp.resolve() and tmp.resolve() not in dest.resolve().parents:
+                    raise ValueError(f"result file {name!r}: expected a path inside the result directory")
+                dest.parent.mkdir(parents=True, exist_ok=True)
+                dest.write_bytes(content) if isinstance(content, bytes) else dest.write_text(content)
+            _swap_into_place(tmp, out)
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
             raise
@@ -132,13 +140,82 @@ class Result:
         )
 
 
-def check_output_dir(out: str | Path, force: bool) -> None:
-    """Refuse to overwrite a non-empty directory (or a file) unless ``force``."""
+def is_result_dir(path: str | Path) -> bool:
+    """True when ``path`` is a directory holding an mjquad result (``summary.json`` of schema ``mjquad.result/1``)."""
+    summary = Path(path) / "summary.json"
+    try:
+        data = json.loads(summary.read_text())
+    except (OSError, UnicodeDecodeError, ValueError):
+        return False
+    return isinstance(data, dict) and data.get("schema") == SCHEMA
+
+
+def _protected(p: Path) -> str | None:
+    """Why ``p`` may never be replaced (the file-system root, the home directory, the working directory
+    or one of its parents), or None."""
+    try:
+        real = p.resolve()
+    except OSError:
+        return None
+    if real == Path(real.anchor):
+        return "the file-system root"
+    home = os.environ.get("HOME")
+    if home and real == Path(home).resolve():
+        return "the home directory"
+    cwd = Path.cwd().resolve()
+    if real == cwd or real in cwd.parents:
+        return "the working directory or one of its parents"
+    return None
+
+
+def check_output_dir(out: str | Path, force: bool, accept=is_result_dir, kind: str = "an mjquad result",
+                     flag: str = "--out") -> None:
+    """Refuse an output directory that would overwrite something not ours.
+
+    A missing or empty directory is fine. A non-empty one needs ``force``, and even then only a
+    directory that ``accept`` recognises (by default: an earlier mjquad result, whose
+    ``summary.json`` has schema ``mjquad.result/1``) may be replaced; anything else, or the root,
+    the home directory and the working directory, is refused with a one-line ConfigError and left
+    untouched.
+    """
     p = Path(out)
     if p.exists() and not p.is_dir():
-        raise ConfigError(f"--out {str(p)!r}: exists and is not a directory")
-    if p.is_dir() and any(p.iterdir()) and not force:
-        raise ConfigError(f"--out {str(p)!r}: directory is not empty; pass --force to overwrite it")
+        raise ConfigError(f"{flag} {str(p)!r}: exists and is not a directory")
+    if not p.is_dir():
+        return
+    try:
+        empty = not any(p.iterdir())
+    except OSError as exc:
+        raise ConfigError(f"{flag} {str(p)!r}: cannot read the directory ({exc.strerror})") from None
+    if empty:
+        return
+    if not force:
+        raise ConfigError(f"{flag} {str(p)!r}: directory is not empty; pass --force to replace {kind} there")
+    if not accept(p):
+        raise ConfigError(f"{flag} {str(p)!r}: directory is not empty and does not hold {kind}; --force replaces "
+                          f"only {kind}, so nothing was written or deleted (choose a new or empty directory)")
+    why = _protected(p)
+    if why:
+        raise ConfigError(f"{flag} {str(p)!r}: is {why}; --force never replaces it (choose a new or empty directory)")
+
+
+def _swap_into_place(new: Path, out: Path) -> None:
+    """Rename directory ``new`` to ``out``; an existing ``out`` is renamed aside first and removed last."""
+    if not os.path.lexists(out):
+        os.replace(new, out)
+        return
+    aside = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".old", dir=out.parent))
+    os.rmdir(aside)  # a unique name on the same file system; rename needs it free
+    os.replace(out, aside)
+    try:
+        os.replace(new, out)
+    except BaseException:
+        os.replace(aside, out)  # put the old result back
+        raise
+    if aside.is_symlink():  # --out was a link to a result: drop the link, not its target
+        aside.unlink()
+    else:
+        shutil.rmtree(aside, ignore_errors=True)
 
 
 def _clean(x: Any) -> Any:
