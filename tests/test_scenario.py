@@ -147,7 +147,7 @@ COMMANDS = ["run", "demo", "design", "taumax", "margin", "scan", "render", "plot
             "scenario"]
 
 
-@pytest.mark.parametrize("command", COMMANDS + ["scenario show", "scenario check", "scenario list"])
+@pytest.mark.parametrize("command", COMMANDS + ["scenario show", "scenario check", "scenario list", "scenario keys"])
 def test_every_command_help_shows_an_example(command, capsys):
     with pytest.raises(SystemExit) as exc:
         cli.main([*command.split(), "--help"])
@@ -159,3 +159,14 @@ def test_every_command_help_shows_an_example(command, capsys):
 def test_example_file_is_valid():
     sc = S.load_toml(os.path.join(os.path.dirname(__file__), "..", "scripts", "scenario-example.toml"))
     assert isinstance(sc.topology, S.GraphConfig) and sc.gains.designed and sc.initial.positions[1] == (10.0, 0.0, 10.0)
+
+
+def test_scenario_keys_lists_every_key_with_its_value(capsys):
+    assert cli.main(["scenario", "keys", "thesis-tv-sine"]) == 0
+    out = capsys.readouterr().out
+    keys = {line.split()[0]: line.split()[1] for line in out.splitlines()}
+    assert keys["network.delay.model"] == '"sine"' and keys["network.delay.bound"] == "0.01"
+    assert keys["fleet.vehicle"] == '"hummingbird"' and keys["controller"] == '"thesis"'
+    assert "one of hold, zero" in out and "a number > 0 Hz" in out
+    for key in keys:  # every listed key is one --set accepts
+        S.key_spec(S.preset("thesis-tv-sine"), key)

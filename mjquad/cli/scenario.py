@@ -1,4 +1,5 @@
-"""``mjquad scenario``: list the presets, print one as a complete TOML file, check a file."""
+"""``mjquad scenario``: list the presets, print one as a complete TOML file, check a file, list
+every key (what ``--set KEY=VALUE`` and a scenario file accept)."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ EXAMPLES = """examples:
   mjquad scenario list
   mjquad scenario show thesis-f > my.toml      # a complete, commented file to start from
   mjquad scenario check my.toml                # validate only (exit 2 and one line if bad)
+  mjquad scenario keys                         # every key: type, default, accepted values, meaning
   mjquad run my.toml --out runs/my"""
 
 
@@ -49,6 +51,35 @@ def cmd_check(a: argparse.Namespace) -> int:
     return 0
 
 
+def _key_rows(section: str, cfg, prefix: str = "") -> list[tuple[str, str, str]]:
+    """(key path, default, accepted and meaning) of every key of a table and its sub-tables."""
+    from mjquad.scenario import fields
+
+    rows = []
+    model = getattr(cfg, "model", None) if section in ("network.delay", "network.loss") else None
+    own = dict(getattr(cfg, "params", ()))
+    for key, spec in scenario_mod.table_specs(section, model).items():
+        path = fields.path_of(section, key)
+        if key in ("schema", "base") and not section:
+            continue
+        if spec.kind == "table" and hasattr(cfg, key):
+            rows += _key_rows(path, getattr(cfg, key))
+            continue
+        value = own[key] if key in own else getattr(cfg, key, None)
+        shown = "table" if not isinstance(value, (str, int, float, tuple, type(None))) else fields.literal(value) if value is not None else "unset"
+        rows.append((path, shown, f"{fields.accepted(spec)}: {spec.doc}" if spec.kind != "any" else spec.doc))
+    return rows
+
+
+def cmd_keys(a: argparse.Namespace) -> int:
+    sc = _load(a.scenario)
+    rows = _key_rows("", sc)
+    width = max(len(r[0]) for r in rows)
+    for path, value, what in rows:
+        print(f"{path:<{width}}  {value}  ({what})")
+    return 0
+
+
 def register(sub) -> None:
     p = sub.add_parser("scenario", help="list presets, print one as TOML, or check a scenario file",
                        formatter_class=argparse.RawDescriptionHelpFormatter, epilog=EXAMPLES)
@@ -68,3 +99,9 @@ def register(sub) -> None:
     check.add_argument("--no-gains", dest="gains", action="store_false",
                        help="skip resolving the gains (a designed gain solves its LMI)")
     check.set_defaults(func=cmd_check)
+    keys = cmds.add_parser("keys", help="every key a scenario file and --set KEY=VALUE accept, with its value",
+                           epilog="example:\n  mjquad scenario keys thesis-f\n  mjquad run thesis-f --set network.delay.tau=0.7",
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
+    keys.add_argument("scenario", nargs="?", default=scenario_mod.DEFAULT_PRESET,
+                      help="whose values to show: a preset or a .toml file (default thesis-f)")
+    keys.set_defaults(func=cmd_keys)

@@ -282,7 +282,7 @@ def literal(v) -> str:
             raise ConfigError(f"value {x!r}: TOML scenario files hold finite numbers only")
         return repr(x)
     if isinstance(v, str):
-        return json.dumps(v, ensure_ascii=False)
+        return json.dumps(v, ensure_ascii=False).replace("\x7f", "\\u007f")  # TOML wants DEL escaped too
     if isinstance(v, (list, tuple)):
         return "[" + ", ".join(literal(x) for x in v) + "]"
     raise ConfigError(f"value {v!r}: cannot be written to a scenario file")

@@ -183,7 +183,7 @@ class LeaderConfig:
     waypoints: tuple = entry(((0.0, 0.0, 20.0), (20.0, 0.0, 20.0), (20.0, 20.0, 20.0), (0.0, 20.0, 20.0)),
                              "matrix", "waypoints: [x, y, z] rows", "m")
     dwell: float = entry(30.0, "float", "waypoints: time at each", "s", low=0.0, open_low=True)
-    radius: float = entry(10.0, "float", "helix: radius", "m", low=0.0)
+    radius: float = entry(10.0, "float", "helix: radius", "m", low=0.0, open_low=True)
     period: float = entry(60.0, "float", "helix: period", "s", low=0.0, open_low=True)
     climb: float = entry(0.1, "float", "helix: climb rate", "m/s")
 

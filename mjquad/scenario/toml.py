@@ -294,7 +294,7 @@ def to_toml(sc: Scenario, gains=None, files: dict | None = None) -> str:
     if not inline:  # the topology line sits with the run's other top-level keys, after the name
         top[1:1] = _toml_topology(sc.topology, files)
     lines = [
-        f"# mjquad scenario: {sc.name}. Every key is written; units in the comments.",
+        f"# mjquad scenario {fields.literal(sc.name)}. Every key is written; units in the comments.",
         "# Run it with 'mjquad run FILE.toml'; check it with 'mjquad scenario check FILE.toml'.",
         line("schema", SCENARIO_SCHEMA),
         *top,

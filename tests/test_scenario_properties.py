@@ -1,0 +1,124 @@
+"""Property test: random valid scenarios, drawn from the keys' descriptions, survive the TOML
+round trip exactly (``from_dict(tomllib.loads(to_toml(sc))) == sc``)."""
+
+import tempfile
+import tomllib
+from pathlib import Path
+
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from mjquad.scenario import config as S
+from mjquad.scenario import fields
+
+N_CHANNELS = S.build_topology("f").n_channels  # every drawn scenario flies topology f (4 agents)
+TRACE = Path(tempfile.mkdtemp(prefix="mjquad-trace-")) / "trace.csv"
+TRACE.write_text("time,delay\n0,0.1\n5000,0.3\n20000,0.2\n")
+
+
+def number(spec: fields.Spec, high: float = 1e6):
+    """Finite floats inside a Spec's bounds."""
+    low = -high if spec.low is None else spec.low
+    top = spec.high if spec.high is not None else high
+    return st.floats(min_value=low, max_value=top, allow_nan=False, allow_infinity=False, exclude_min=spec.open_low)
+
+
+def spec(cls, key):
+    return fields.specs(cls)[key]
+
+
+def choice(cls, key):
+    return st.sampled_from(spec(cls, key).names())
+
+
+@st.composite
+def delays(draw):
+    model = draw(st.sampled_from(["constant", "sine", "random", "trace"]))
+    tau = draw(number(spec(S.DelayConfig, "tau"), 10.0))
+    kw = dict(model=model, tau=tau, bound=draw(st.floats(0.0, tau)),
+              rate=draw(number(spec(S.DelayConfig, "rate"), 1e3)))
+    if model == "sine":
+        lo, hi = sorted(draw(st.lists(st.floats(1e-3, 1e3), min_size=2, max_size=2)))
+        kw["frequency_range"] = (lo, hi)
+        kw["frequencies"] = draw(st.none() | st.tuples(*[st.floats(1e-3, 1e3)] * N_CHANNELS))
+    if model == "trace":
+        kw.update(trace=str(TRACE), spread=draw(st.floats(0.0, 1000.0)))
+    return S.DelayConfig(**kw)
+
+
+@st.composite
+def losses(draw):
+    model = draw(choice(S.LossConfig, "model"))
+    prob = st.floats(0.0, 1.0)
+    if model == "bernoulli":
+        return S.LossConfig(model=model, p=draw(prob))
+    if model == "gilbert":
+        p_gb, p_bg = draw(prob), draw(st.floats(1e-6, 1.0))
+        return S.LossConfig(model=model, p_gb=p_gb, p_bg=p_bg, loss_good=draw(prob), loss_bad=draw(prob))
+    return S.LossConfig()
+
+
+rows = st.tuples(*[st.floats(-1e3, 1e3)] * 3)
+
+
+@st.composite
+def initials(draw):
+    if draw(st.booleans()):
+        return S.InitialConfig(preset="table-5.1")
+    pos = draw(st.tuples(*[rows] * 4))
+    return S.InitialConfig(preset=None, positions=pos, euler_deg=draw(st.none() | st.tuples(*[rows] * 4)))
+
+
+@st.composite
+def scenarios(draw):
+    physics = draw(st.sampled_from([250.0, 500.0, 1000.0, 2000.0]))
+    control = physics / draw(st.sampled_from([1, 2, 5]))
+    record = control / draw(st.sampled_from([1, 2, 5, 10]))
+    loss = draw(losses())
+    packet = loss.model != "none" or draw(st.booleans())
+    network = S.NetworkConfig(
+        draw(delays()), loss, semantics="packet" if packet else "signal",
+        message_rate=(control / draw(st.sampled_from([1, 2, 4]))) if packet and draw(st.booleans()) else None,
+        initial_history=draw(choice(S.NetworkConfig, "initial_history")),
+    )
+    fleet = S.FleetConfig(**{k: draw(st.booleans() if s.kind == "bool" else st.sampled_from(s.names()))
+                             for k, s in fields.specs(S.FleetConfig).items()})
+    leader = S.LeaderConfig(motion=draw(choice(S.LeaderConfig, "motion")), waypoints=draw(st.tuples(rows, rows)),
+                            dwell=draw(st.floats(1e-3, 1e3)), radius=draw(st.floats(1e-3, 1e3)),
+                            period=draw(st.floats(1e-3, 1e3)), climb=draw(st.floats(-10, 10)))
+    gains = draw(st.sampled_from(list(spec(S.GainsConfig, "preset").names())) | st.builds(
+        S.GainsConfig, k2=st.tuples(*[st.floats(-10, 10)] * 2), k4=st.tuples(*[st.floats(-10, 10)] * 4)))
+    name = draw(st.text(st.characters(exclude_categories=("Cs",)), min_size=1, max_size=12))
+    return S.Scenario(
+        name=name, topology="f", gains=gains, network=network, fleet=fleet, initial=draw(initials()), leader=leader,
+        duration=draw(st.floats(1e-3, 1e4)), physics_rate=physics, control_rate=control, record_rate=record,
+        cutoff=draw(number(spec(S.Scenario, "cutoff"), 1e3)), gravity=draw(number(spec(S.Scenario, "gravity"), 100.0)),
+        plant=draw(choice(S.Scenario, "plant")), seed=draw(st.integers(0, 2**63 - 1)),
+        controller=draw(choice(S.Scenario, "controller")),
+    )
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(scenarios())
+def test_toml_round_trip_of_random_scenarios(sc):
+    text = S.to_toml(sc)
+    assert S.from_dict(tomllib.loads(text)) == sc
+
+
+def _flat(data: dict, prefix: str = "") -> dict:
+    out = {}
+    for key, value in data.items():
+        path = f"{prefix}{key}"
+        if isinstance(value, dict):
+            out.update(_flat(value, path + "."))
+        else:
+            out[path] = value
+    return out
+
+
+@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(scenarios())
+def test_override_with_every_key_of_a_scenario_gives_that_scenario(sc):
+    changes = _flat(tomllib.loads(S.to_toml(sc)))
+    changes.pop("schema")
+    assert S.override(S.preset("thesis-f"), changes) == sc
