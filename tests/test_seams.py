@@ -71,10 +71,7 @@ def neighbour_pd():
 
 def test_user_controller_by_name_flies_thesis_f_through_the_delayed_network(neighbour_pd):
     sc = dataclasses.replace(scenario.preset("thesis-f"), duration=60.0)
-    if hasattr(sc, "controller"):  # by name from the scenario, once the field exists
-        r = sim.run(dataclasses.replace(sc, controller=neighbour_pd))
-    else:
-        r = sim.run(sc, controller=neighbour_pd)
+    r = sim.run(dataclasses.replace(sc, controller=neighbour_pd))  # by name, from the scenario
     assert r.status == "completed", r.reason
     assert r.meta["controller"] == neighbour_pd
     assert np.isnan(r.inputs).all()  # no thesis inputs from this law
@@ -167,3 +164,29 @@ def test_mujoco_and_reference_plants_agree_under_the_same_wrench():
             p.step(10)
     gap = np.abs(plants[0].state() - plants[1].state())
     assert gap[:, 0:6].max() < 1e-3, gap.max()  # m, rad: held torque vs held eta_dd over 10 ms
+
+
+def test_a_registered_vehicle_flies_by_name_with_its_own_compiled_mass(tmp_path):
+    """A heavier twin of the Hummingbird: the controller takes its nominal mass and inertia from
+    the spec, so the feedback-linearised closed loop -- hence the trajectory -- is unchanged."""
+    from mjquad.vehicles import names
+    from mjquad.vehicles.spec import VehicleSpec
+
+    xml = names.VEHICLE_XML.read_text().replace('mass="0.716" diaginertia="0.007 0.007 0.012"',
+                                                'mass="1.5" diaginertia="0.02 0.02 0.035"')
+    assert 'mass="1.5"' in xml
+    (tmp_path / "heavy.xml").write_text(xml)
+    heavy = VehicleSpec("test-heavy", tmp_path / "heavy.xml", names.SCENE_XML, names.ASSET_DIR, names.VEHICLE_BODY,
+                        names.IMU_SITE)
+    VEHICLES.register("test-heavy", heavy, replace=True)
+    try:
+        base = dataclasses.replace(scenario.preset("thesis-f"), duration=10.0)
+        sc = dataclasses.replace(base, fleet=dataclasses.replace(base.fleet, vehicle="test-heavy"))
+        r, ref = sim.run(sc), sim.run(base)
+    finally:
+        VEHICLES.unregister("test-heavy")
+    assert heavy.mass == 1.5 and r.meta["vehicle"] == "test-heavy"
+    assert r.actuators[0, 0, 0] == pytest.approx(1.5 * sc.gravity, rel=1e-12)  # the leader hovers: m g
+    np.testing.assert_allclose(r.actuators[..., 0], ref.actuators[..., 0] * 1.5 / 0.716, rtol=1e-6)  # T = m u1
+    # same closed loop up to the torque held over each 10 ms period (exact only at the command instant)
+    assert np.abs(r.states - ref.states).max() < 1e-4  # m, rad, m/s, rad/s

@@ -14,7 +14,7 @@ the vehicle's *nominal* mass and inertia from the context. Pure numpy; never imp
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Callable, Mapping, Protocol, runtime_checkable
+from typing import Any, Callable, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -73,7 +73,6 @@ class ControllerContext:
         torque_map: ``"exact"`` or ``"thesis"`` (``scenario.fleet.torque_map``).
         derivative_source: ``"delayed"`` or ``"current"`` (``scenario.fleet.derivative_source``).
         leader: a virtual leader's motion (``state(t)``, ``chain_input(t)``) or None.
-        options: free-form options for a user's controller.
     """
 
     topology: Topology
@@ -86,7 +85,6 @@ class ControllerContext:
     torque_map: str = "exact"
     derivative_source: str = "delayed"
     leader: Any = None
-    options: Mapping[str, Any] = dataclasses.field(default_factory=dict)
 
     @property
     def n_agents(self) -> int:

@@ -77,7 +77,7 @@ def initial_state(positions: np.ndarray, euler: np.ndarray, leader=None) -> np.n
 
 def vehicle_spec(sc: Scenario) -> VehicleSpec:
     """The scenario's vehicle (``fleet.vehicle``, default the Hummingbird)."""
-    return VEHICLES.get(getattr(sc.fleet, "vehicle", "hummingbird"))
+    return VEHICLES.get(sc.fleet.vehicle)
 
 
 def make_plant(setup: Setup, plant: str | None = None) -> Plant:
@@ -105,7 +105,6 @@ def controller_context(setup: Setup, own_delay: float | None = None) -> Controll
         control_rate=sc.control_rate,
         own_delay=float(sc.network.delay.build().nominal) if own_delay is None else own_delay,
         torque_map=sc.fleet.torque_map, derivative_source=sc.fleet.derivative_source, leader=setup.leader,
-        options=dict(getattr(sc, "controller_options", None) or {}),
     )
 
 
@@ -117,7 +116,7 @@ def make_controller(setup: Setup, controller=None, own_delay: float | None = Non
     ready :class:`Controller`.
     """
     if controller is None:
-        controller = getattr(setup.scenario, "controller", "thesis")
+        controller = setup.scenario.controller
     if isinstance(controller, str):
         controller = CONTROLLERS.get(controller)
     if _is_factory(controller):
@@ -209,7 +208,7 @@ class _Loop:
             self.plant.set_agent_state(0, x0[0])
         self.net = make_network(sc, topo, x0)
         self.ctrl = make_controller(setup, controller, self.net.own_delay)
-        self.controller_name = _label(getattr(sc, "controller", "thesis") if controller is None else controller)
+        self.controller_name = _label(sc.controller if controller is None else controller)
         self.n_ticks = int(round(sc.duration * sc.control_rate))
         n_rec = self.n_ticks // sc.controls_per_record + 2  # every record tick, and the final tick
         self.rec = _Recorder(n_rec, topo.n_agents, topo.n_channels, _overdue_age(sc, self.net))
