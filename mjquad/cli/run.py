@@ -1,8 +1,9 @@
 """``mjquad run`` and ``mjquad demo``: simulate a scenario and write its result directory.
 
 The result directory holds ``summary.json`` (schema ``mjquad.result/1``: status, metrics, seed,
-versions, wall time), ``trajectory.npz`` and ``scenario.toml``, the fully resolved scenario:
-``mjquad run DIR/scenario.toml`` reproduces the run bit for bit. Exit codes: 0 ran; 1 ran but
+versions, wall time), ``trajectory.npz``, ``scenario.toml``, the fully resolved scenario, and
+``inputs/``, copies of the files it refers to: ``mjquad run DIR/scenario.toml`` reproduces the run
+bit for bit, wherever DIR was moved. ``--set KEY=VALUE`` sets any scenario key. Exit codes: 0 ran; 1 ran but
 diverged or never settled (``--strict`` only); 2 bad input (nothing written); 130 interrupted
 (Ctrl-C; the partial result is saved with status ``interrupted``).
 """
@@ -283,6 +284,7 @@ def register(sub) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="examples:\n  mjquad run thesis-f --out runs/f\n  mjquad run thesis-f --plant reference --out runs/f-ref\n"
         "  mjquad run thesis-f --delay 1.2 --out runs/f-1.2\n"
+        "  mjquad run thesis-f --set network.delay.tau=0.7 --set fleet.torque_map=thesis --out runs/f-0.7\n"
         "  mjquad scenario show thesis-f > my.toml && mjquad run my.toml --out runs/my\n"
         "  mjquad run runs/f/scenario.toml --out runs/f-again     # the same run, bit for bit\n"
         "exit codes: 0 ran (also when it diverged: see status in summary.json), 1 diverged or\n"
