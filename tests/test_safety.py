@@ -198,3 +198,11 @@ def test_extra_files_are_part_of_the_atomic_save(tmp_path):
         bad.save(out, force=True)
     assert not (tmp_path / "escape.txt").exists() and (out / "inputs" / "adjacency.txt").is_file()
     assert sorted(x.name for x in tmp_path.iterdir()) == ["r"]
+
+
+def test_out_dot_in_an_empty_working_directory_is_refused_not_renamed(tmp_path):
+    work = tmp_path / "empty"
+    work.mkdir()
+    p = mjquad("run", "thesis-f", "--duration", "1", "--out", ".", "-q", cwd=work)
+    assert_refused(p, "working directory")
+    assert work.is_dir() and list(work.iterdir()) == [] and sorted(x.name for x in tmp_path.iterdir()) == ["empty"]

@@ -183,6 +183,9 @@ def check_output_dir(out: str | Path, force: bool, accept=is_result_dir, kind: s
         raise ConfigError(f"{flag} {str(p)!r}: exists and is not a directory")
     if not p.is_dir():
         return
+    why = _protected(p)  # even empty: a result is swapped in by renaming, which these must never undergo
+    if why:
+        raise ConfigError(f"{flag} {str(p)!r}: is {why}; mjquad never replaces it (choose a new directory)")
     try:
         empty = not any(p.iterdir())
     except OSError as exc:
@@ -194,9 +197,6 @@ def check_output_dir(out: str | Path, force: bool, accept=is_result_dir, kind: s
     if not accept(p):
         raise ConfigError(f"{flag} {str(p)!r}: directory is not empty and does not hold {kind}; --force replaces "
                           f"only {kind}, so nothing was written or deleted (choose a new or empty directory)")
-    why = _protected(p)
-    if why:
-        raise ConfigError(f"{flag} {str(p)!r}: is {why}; --force never replaces it (choose a new or empty directory)")
 
 
 def _swap_into_place(new: Path, out: Path) -> None:
