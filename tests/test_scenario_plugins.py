@@ -183,3 +183,11 @@ def test_parse_assignment_reads_toml_values_and_bare_strings():
     assert S.parse_assignment("fleet.actuator_limits=true", sc) == ("fleet.actuator_limits", True)
     with pytest.raises(ConfigError, match="expected KEY=VALUE"):
         S.parse_assignment("duration", sc)
+
+
+def test_override_takes_a_whole_table_and_config_objects():
+    base = S.preset("thesis-f")
+    sc = S.override(base, {"network.delay": {"model": "sine", "tau": 0.1, "bound": (0.01)}})
+    assert sc.network.delay == S.DelayConfig(model="sine", tau=0.1, bound=0.01)
+    graph = S.GraphConfig.from_edges(4, [[1, 0], [2, 0], [3, 0]], name="star")
+    assert S.override(base, {"topology": graph}).topology is graph

@@ -1,6 +1,8 @@
 """Property test: random valid scenarios, drawn from the keys' descriptions, survive the TOML
 round trip exactly (``from_dict(tomllib.loads(to_toml(sc))) == sc``)."""
 
+import atexit
+import shutil
 import tempfile
 import tomllib
 from pathlib import Path
@@ -13,6 +15,7 @@ from mjquad.scenario import fields
 
 N_CHANNELS = S.build_topology("f").n_channels  # every drawn scenario flies topology f (4 agents)
 TRACE = Path(tempfile.mkdtemp(prefix="mjquad-trace-")) / "trace.csv"
+atexit.register(shutil.rmtree, TRACE.parent, True)
 TRACE.write_text("time,delay\n0,0.1\n5000,0.3\n20000,0.2\n")
 
 

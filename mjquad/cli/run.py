@@ -30,7 +30,9 @@ INPUTS = "inputs"  # the result directory's copies of the scenario's input files
 
 
 def _spec(key: str):
-    return scenario_mod.key_spec(scenario_mod.Scenario(), key)
+    """The description of a scenario key (``network.delay.model``)."""
+    section, _, leaf = key.rpartition(".")
+    return scenario_mod.table_specs(section)[leaf]
 
 
 def add_scenario_overrides(p: argparse.ArgumentParser) -> None:
@@ -130,12 +132,13 @@ def _network_overrides(nc: scenario_mod.NetworkConfig, a: argparse.Namespace) ->
 def _check_applies(nc: scenario_mod.NetworkConfig, a: argparse.Namespace) -> None:
     """Refuse flags that the resulting network would silently ignore."""
     model = nc.delay.model
-    if a.trace is not None and model != "trace":
-        raise ConfigError(f"--trace {a.trace}: applies only to --delay-model trace (the delay model is {model})")
-    if a.bound is not None and model not in ("sine", "random"):
-        raise ConfigError(f"--bound {a.bound:g}: applies only to --delay-model sine or random (the delay model is {model})")
-    if a.delay_rate is not None and model != "random":
-        raise ConfigError(f"--delay-rate {a.delay_rate:g}: applies only to --delay-model random (the delay model is {model})")
+    for flag, value, key in (("--trace", a.trace, "trace"), ("--bound", a.bound, "bound"),
+                             ("--delay-rate", a.delay_rate, "rate")):
+        takers = scenario_mod.models_taking(scenario_mod.DELAY_MODELS, key)
+        if value is not None and model not in takers:
+            shown = value if isinstance(value, str) else f"{value:g}"
+            either = " or ".join([", ".join(takers[:-1]), takers[-1]] if len(takers) > 1 else takers)
+            raise ConfigError(f"{flag} {shown}: applies only to --delay-model {either} (the delay model is {model})")
     if a.message_rate is not None and nc.semantics != "packet":
         raise ConfigError(f"--message-rate {a.message_rate:g}: applies only to --semantics packet (messages are packets)")
 

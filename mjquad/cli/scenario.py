@@ -24,7 +24,7 @@ def _load(spec: str) -> scenario_mod.Scenario:
 
 def _describe(sc: scenario_mod.Scenario) -> str:
     d = sc.network.delay
-    delay = f"{d.model} tau={d.tau:g} s" + (f" d={d.bound:g} s" if d.model in ("sine", "random") else "")
+    delay = f"{d.model} tau={d.tau:g} s" + (f" d={d.bound:g} s" if d.model in scenario_mod.models_taking(scenario_mod.DELAY_MODELS, "bound") else "")
     topo = sc.topology if isinstance(sc.topology, str) else f"inline {sc.topology.name}"
     gains = sc.gains if isinstance(sc.gains, str) else "table"
     return f"topology {topo}, gains {gains}, delay {delay}, leader {sc.leader.motion}, {sc.duration:g} s, plant {sc.plant}"

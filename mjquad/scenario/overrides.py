@@ -27,10 +27,11 @@ def _model(sc: Scenario, section: str, changes: Mapping[str, Any]):
     return changes.get(f"{section}.model", cfg.model)
 
 
-def key_spec(sc: Scenario, key: str, changes: Mapping[str, Any] = {}) -> Spec:
+def key_spec(sc: Scenario, key: str, changes: Mapping[str, Any] | None = None) -> Spec:
     """The Spec of a key path (``network.delay.tau``), or a one-line ConfigError naming the keys
     of the table it is not in. ``changes``: other overrides (a new delay model's parameters)."""
     parts = key.split(".")
+    changes = changes or {}
     section = ""
     for i, part in enumerate(parts):
         path = ".".join(parts[: i + 1])
@@ -58,6 +59,8 @@ def _plain(v):
         return v.item()
     if isinstance(v, (list, tuple)):
         return [_plain(x) for x in v]
+    if isinstance(v, dict):
+        return {k: _plain(x) for k, x in v.items()}
     if isinstance(v, Path):
         return str(v)
     return v

@@ -60,6 +60,11 @@ def _params(registry, cfg, section: str) -> tuple:
     return tuple(sorted(values.items()))
 
 
+def models_taking(registry, key: str) -> tuple[str, ...]:
+    """The registered models whose class takes ``key`` (in ``DELAY_MODELS``, ``bound``: sine, random)."""
+    return tuple(n for n in registry.names() if key in {f.name for f in dataclasses.fields(registry.get(n)) if f.init})
+
+
 def _instance(registry, cfg, base: type, section: str):
     """The runtime model ``cfg`` names: its class built from the shared keys it takes and its own
     parameters; any error becomes one line naming the section and the model."""

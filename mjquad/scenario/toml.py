@@ -146,9 +146,9 @@ def _check_required(data: dict) -> None:
                               "(start from 'mjquad scenario show thesis-f')")
     delay = data["network"]["delay"]
     model = delay["model"]
-    need = {"sine": "bound", "random": "bound", "trace": "trace"}.get(model)
-    if need and need not in delay:
-        raise ConfigError(f"network.delay.{need}: missing; the {model} delay model needs it")
+    if isinstance(model, str) and model in DELAY_MODELS:  # an unknown one: DelayConfig names the known ones
+        for key in fields.missing_params(DELAY_MODELS.get(model), delay):  # its keys without a default
+            raise ConfigError(f"network.delay.{key}: missing; the {model} delay model needs it")
 
 
 def from_dict(data: dict, base_dir: Path | None = None) -> Scenario:
