@@ -14,10 +14,7 @@ import argparse
 import dataclasses
 import datetime
 import json
-import os
-import shutil
 import sys
-import tempfile
 from pathlib import Path
 
 from mjquad.scenario import config as scenario_mod
@@ -186,20 +183,6 @@ def _inputs(sc) -> dict[str, tuple[Path, str]]:
     return out
 
 
-def _copy_inputs(out: Path, inputs: dict[str, tuple[Path, str]]) -> None:
-    """Copy the input files into ``out/inputs`` (through a temporary folder renamed into place)."""
-    if not inputs:
-        return
-    tmp = Path(tempfile.mkdtemp(prefix=".inputs.", dir=out))
-    try:
-        for src, rel in inputs.values():
-            shutil.copyfile(src, tmp / Path(rel).name)
-        os.replace(tmp, out / INPUTS)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-
-
 def _topology_label(sc, topo) -> str:
     """The topology's name in the summary; a file by its name only, so a moved result reruns to
     the same summary."""
@@ -220,13 +203,13 @@ def execute(sc, out: Path, force: bool, progress: bool) -> Result:
     topo = scenario_mod.build_topology(sc.topology)
     gains = scenario_mod.build_gains(sc, topo)  # a designed gain solves its LMI here, before any output
     inputs = _inputs(sc)
-    saved = scenario_mod.to_toml(sc, gains, files={key: rel for key, (_, rel) in inputs.items()})
+    files = {"scenario.toml": scenario_mod.to_toml(sc, gains, files={key: rel for key, (_, rel) in inputs.items()})}
+    files.update({rel: src.read_bytes() for src, rel in inputs.values()})  # the bytes this run reads
     started = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
     result = sim.run(sc, gains=gains, progress=progress)
     result.meta.update(topology=_topology_label(sc, topo), started=started, scenario_file="scenario.toml",
-                       _files={"scenario.toml": saved})
-    result.save(out, force=force)
-    _copy_inputs(out, inputs)
+                       _files=files)
+    result.save(out, force=force)  # every file in one atomic step
     return result
 
 
