@@ -191,3 +191,43 @@ def test_override_takes_a_whole_table_and_config_objects():
     assert sc.network.delay == S.DelayConfig(model="sine", tau=0.1, bound=0.01)
     graph = S.GraphConfig.from_edges(4, [[1, 0], [2, 0], [3, 0]], name="star")
     assert S.override(base, {"topology": graph}).topology is graph
+
+
+@dataclasses.dataclass(frozen=True)
+class TableDelay(DelayModel):
+    """One constant delay [s] read from the first line of a text file ``table``."""
+
+    table: str = param(doc="text file whose first line is the delay [s]", file=True)
+
+    @property
+    def nominal(self) -> float:
+        with open(self.table, encoding="utf-8") as f:
+            return float(f.readline())
+
+    @property
+    def max_delay(self) -> float:
+        return self.nominal
+
+    def sampler(self, n_channels, rng):
+        value = np.full(n_channels, self.nominal)
+        return lambda t: value
+
+
+def test_a_user_models_file_parameter_is_relative_to_the_file_and_copied_into_the_result(tmp_path):
+    from mjquad.cli import run as run_mod
+
+    DELAY_MODELS.register("table", TableDelay)
+    try:
+        (tmp_path / "d.txt").write_text("0.2\n")
+        (tmp_path / "s.toml").write_text('base = "thesis-f"\nduration = 0.5\n[network.delay]\nmodel = "table"\n'
+                                         'table = "d.txt"\n')
+        sc = S.load_toml(tmp_path / "s.toml")
+        assert dict(sc.network.delay.params)["table"] == str(tmp_path / "d.txt")
+        out = tmp_path / "out"
+        result = run_mod.execute(sc, out, force=False, progress=False)
+        assert np.all(result.extra["delays"] == 0.2)
+        assert (out / "inputs" / "d.txt").read_text() == "0.2\n"
+        assert 'table = "inputs/d.txt"' in (out / "scenario.toml").read_text()
+        assert dict(S.load_toml(out / "scenario.toml").network.delay.params)["table"] == str(out / "inputs" / "d.txt")
+    finally:
+        DELAY_MODELS.unregister("table")
