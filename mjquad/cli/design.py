@@ -6,6 +6,8 @@ import argparse
 import json
 import math
 
+import numpy as np
+
 from mjquad.core.errors import ConfigError, require_nonnegative, require_positive
 
 _TOPOLOGY_HELP = "catalog name (a-k, ring:N) or a text file with the N x N adjacency matrix (leader first)"
@@ -63,8 +65,8 @@ def register(sub) -> None:
     p.add_argument("--gains", required=True, metavar="G", help="preset name or 'k2=a,b;k4=a,b,c,d'")
     p.set_defaults(func=_margin)
 
-    # The scan command's arguments are declared here, not by mjquad.design.scans.register: importing
-    # scans imports the LMI module and cvxpy (about a second), which `mjquad --help` must not pay.
+    # Declared here, not in mjquad.design.scans: importing scans imports the LMI module and cvxpy
+    # (about a second), which `mjquad --help` must not pay.
     p = _parser(
         sub, "scan", "theta-pair tau_max scan (Figs 5.27-5.38) or Theorem 2 (gamma, s) feasibility scan (Fig 6.1)",
         "mjquad scan theta --topology e --out scans/theta\n  "
@@ -81,10 +83,36 @@ def register(sub) -> None:
     p.set_defaults(func=_scan)
 
 
-def _scan(args) -> int:
-    from mjquad.design import scans  # cvxpy: only when a scan runs
+def _floats(text: str, what: str) -> list[float]:
+    """``a,b,c`` or ``start:stop:count`` (linear) or ``log:start:stop:count``."""
+    parts = text.split(":")
+    try:
+        if parts[0] == "log" and len(parts) == 4:
+            return list(np.geomspace(float(parts[1]), float(parts[2]), int(parts[3])))
+        if len(parts) == 3:
+            return list(np.linspace(float(parts[0]), float(parts[1]), int(parts[2])))
+        return [float(x) for x in text.split(",")]
+    except ValueError:
+        raise ConfigError(f"{what} {text!r}: expected a,b,c or start:stop:count or log:start:stop:count") from None
 
-    return scans._scan(args)
+
+def _scan(args) -> int:
+    from mjquad.core.result import check_output_dir
+    from mjquad.design import scans  # cvxpy: only when a scan runs
+    from mjquad.network.topology import resolve
+
+    if args.workers is not None and args.workers < 1:
+        raise ConfigError(f"--workers = {args.workers}: expected an integer >= 1")
+    check_output_dir(args.out, force=False)  # never write into a folder of the user's own files
+    top = resolve(args.topology)
+    if args.kind == "theta":
+        scan = scans.theta_scan(top, _floats(args.values, "--values"), workers=args.workers, progress=True)
+    else:
+        scan = scans.gamma_s_scan(top, args.tau, _floats(args.gammas, "--gammas"), _floats(args.ss, "--ss"),
+                                  workers=args.workers, progress=True)
+    for path in scan.save(args.out):
+        print(path)
+    return 0
 
 
 def _print(args, payload: dict, lines: list[str]) -> int:

@@ -72,15 +72,13 @@ def theta_scan(topology: Topology, values=THETA_VALUES, pairs=THETA_PAIRS, worke
 
 
 def _plot_theta(scan: ThetaScan, path: Path) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure  # a detached figure: no pyplot, no global backend
 
     n = len(scan.pairs)
     cols = min(3, n)
     rows = -(-n // cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.6 * rows), squeeze=False)
+    fig = Figure(figsize=(4.2 * cols, 3.6 * rows))
+    axes = fig.subplots(rows, cols, squeeze=False)
     v = scan.values
     for ax, (a, b), grid in zip(axes.flat, scan.pairs, scan.tau_max):
         im = ax.pcolormesh(v, v, grid.T * 1000, shading="nearest", cmap="viridis")
@@ -93,7 +91,6 @@ def _plot_theta(scan: ThetaScan, path: Path) -> Path:
     fig.suptitle(f"Theorem 1 tau_max over theta pairs, topology {scan.topology} (Figs 5.27-5.38)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     return path
 
 
@@ -163,12 +160,10 @@ def largest_s(topology: Topology, subsystem: design.Subsystem, tau: float, gamma
 
 
 def _plot_gamma_s(scan: GammaSScan, path: Path) -> Path:
-    import matplotlib
+    from matplotlib.figure import Figure  # a detached figure: no pyplot, no global backend
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4), squeeze=False)
+    fig = Figure(figsize=(10, 4))
+    axes = fig.subplots(1, 2, squeeze=False)
     for ax, grid, name in zip(axes.flat, (scan.feasible_z, scan.feasible_xy), ("z (n = 2)", "x, y (n = 4)")):
         ax.pcolormesh(scan.gammas, scan.ss, grid.T.astype(float), shading="nearest", cmap="Greens", vmin=0, vmax=1)
         ax.set_xscale("log")
@@ -178,52 +173,4 @@ def _plot_gamma_s(scan: GammaSScan, path: Path) -> Path:
     fig.suptitle(f"Theorem 2 (4.19) feasibility, topology {scan.topology}, tau = {scan.tau:g} s (Fig 6.1)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     return path
-
-
-# --------------------------------------------------------------------------- CLI
-def _floats(text: str, what: str) -> list[float]:
-    """``a,b,c`` or ``start:stop:count`` (linear) or ``log:start:stop:count``."""
-    parts = text.split(":")
-    try:
-        if parts[0] == "log" and len(parts) == 4:
-            return list(np.geomspace(float(parts[1]), float(parts[2]), int(parts[3])))
-        if len(parts) == 3:
-            return list(np.linspace(float(parts[0]), float(parts[1]), int(parts[2])))
-        return [float(x) for x in text.split(",")]
-    except ValueError:
-        raise ConfigError(f"{what} {text!r}: expected a,b,c or start:stop:count or log:start:stop:count") from None
-
-
-def register(sub, make_parser) -> None:
-    p = make_parser(
-        sub, "scan", "theta-pair tau_max scan (Figs 5.27-5.38) or Theorem 2 (gamma, s) feasibility scan (Fig 6.1)",
-        "mjquad scan theta --topology e --out scans/theta\n  "
-        "mjquad scan gamma-s --topology e --tau 0.1 --out scans/gamma_s --gammas log:1e-3:1:13 --ss 0:1:21",
-    )
-    p.add_argument("kind", choices=("theta", "gamma-s"))
-    p.add_argument("--topology", default="e", metavar="T", help="catalog name or adjacency file (default e)")
-    p.add_argument("--out", required=True, help="directory for <scan>.npz and <scan>.png")
-    p.add_argument("--values", default="0.5:1.5:11", help="theta grid (default 0.5:1.5:11)")
-    p.add_argument("--tau", type=float, default=0.1, help="gamma-s: delay [s] (default 0.1)")
-    p.add_argument("--gammas", default="log:1e-3:1:13", help="gamma-s: gamma grid (default log:1e-3:1:13)")
-    p.add_argument("--ss", default="0:1:21", help="gamma-s: s grid (default 0:1:21)")
-    p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
-    p.set_defaults(func=_scan)
-
-
-def _scan(args) -> int:
-    from mjquad.network.topology import resolve
-
-    if args.workers is not None and args.workers < 1:
-        raise ConfigError(f"--workers = {args.workers}: expected an integer >= 1")
-    top = resolve(args.topology)
-    if args.kind == "theta":
-        scan = theta_scan(top, _floats(args.values, "--values"), workers=args.workers, progress=True)
-    else:
-        scan = gamma_s_scan(top, args.tau, _floats(args.gammas, "--gammas"), _floats(args.ss, "--ss"),
-                            workers=args.workers, progress=True)
-    for path in scan.save(args.out):
-        print(path)
-    return 0

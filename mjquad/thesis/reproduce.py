@@ -59,6 +59,11 @@ class Settings:
     def ch6_duration(self) -> float:
         return 60.0 if self.quick else 100.0
 
+    @property
+    def ch6_rate(self) -> float | None:
+        """Control rate [Hz] of the chapter-6 runs; None: the presets' 1 kHz."""
+        return 200.0 if self.quick else None
+
     def ch5(self, sc: S.Scenario) -> S.Scenario:
         """``sc`` on this mode's plant and rates (chapter 5)."""
         sc = dataclasses.replace(sc, plant=self.plant)
@@ -75,7 +80,7 @@ class Settings:
         if not self.quick:
             return f"full: plant {self.plant} at the presets' rates (1 kHz physics and control)"
         return (f"quick: plant {self.plant}, {self.ch5_rate:g} Hz control for chapter 5, chapter-6 runs of "
-                f"{self.ch6_duration:g} s at 1 kHz, coarse grids; errata on MuJoCo at 200 Hz control, 1 kHz physics")
+                f"{self.ch6_duration:g} s at {self.ch6_rate:g} Hz control, coarse grids; errata on MuJoCo at 200 Hz control, 1 kHz physics")
 
 
 @dataclasses.dataclass
@@ -328,8 +333,8 @@ def table_case2(designed: dict, runs: dict, settings: Settings, figures: Path) -
 
 # --------------------------------------------------------------------------- chapter 6
 def _ch6_kw(settings: Settings) -> dict:
-    return {"plant": settings.plant, "duration": settings.ch6_duration, "workers": settings.workers,
-            "progress": settings.progress}
+    return {"plant": settings.plant, "duration": settings.ch6_duration, "rate": settings.ch6_rate,
+            "workers": settings.workers, "progress": settings.progress}
 
 
 def _l2(row) -> str:
@@ -442,12 +447,10 @@ def table_errata(runs: dict) -> Table:
 
 # --------------------------------------------------------------------------- figures
 def _line_figure(path: Path, series: dict, xlabel: str, ylabel: str, title: str, logy: bool = False) -> str:
-    import matplotlib
+    from matplotlib.figure import Figure  # a detached figure: no pyplot, no global backend
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(5.5, 3.2))
+    fig = Figure(figsize=(5.5, 3.2))
+    ax = fig.subplots()
     for label, (x, y) in series.items():
         ax.plot(x, y, marker="o" if len(x) < 20 else None, ms=3, label=label)
     if logy:
@@ -457,7 +460,6 @@ def _line_figure(path: Path, series: dict, xlabel: str, ylabel: str, title: str,
     ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
-    plt.close(fig)
     return path.name
 
 
