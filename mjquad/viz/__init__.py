@@ -1,2 +1,2 @@
-"""Off-screen rendering (EGL, mediapy) and paper figures (matplotlib), from saved results only.
+"""Off-screen rendering (EGL, imageio-ffmpeg) and paper figures (matplotlib), from saved results only.
 """
