@@ -201,6 +201,7 @@ def test_actuator_limits_switch(limits):
         (dict(positions=np.zeros((1, 3)), gravity=-9.8), "gravity"),
         (dict(positions=np.zeros((1, 3)), integrator="RK45"), "integrator"),
         (dict(positions=np.zeros((1, 3)), actuation="rotors"), "actuation"),
+        (dict(positions=np.zeros((1, 3)), vehicle="blimp"), "fleet.vehicle = 'blimp': unknown vehicle; expected one of"),
     ],
 )
 def test_bad_spec_is_a_one_line_config_error(kw, fragment):
