@@ -6,7 +6,8 @@ import pytest
 
 from mjquad.vehicles import fleet
 from mjquad.network import topology
-from mjquad.control.thesis import ConsensusController, ControllerConfig, body_torque, chain_coordinates
+from mjquad.control.thesis import ConsensusController, ControllerConfig, chain_coordinates
+from mjquad.control.torque import body_torque
 from mjquad.control.gains import PRESETS
 from mjquad.core.rotation import W_dot, W_inv, body_rate_to_euler_rate, euler_to_quat
 
