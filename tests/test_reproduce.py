@@ -43,6 +43,25 @@ def test_reproduce_quick(tmp_path):
     for img in re.findall(r"!\[[^\]]*\]\(([^)]+)\)", md):
         assert (out / img).is_file() and (out / img).stat().st_size > 1000, img
     assert "quick" in md.splitlines()[2]
+    _assert_must_match(tables)
+
+
+def _rows(tables: dict, title_part: str) -> list[list[str]]:
+    return next(rows for t, rows in tables.items() if title_part in t)[1:]
+
+
+def _assert_must_match(tables: dict) -> None:
+    """The rows the reproduction claims, even in quick mode: every tau_max of Tables 5.2-5.4 within
+    2 ms, ring(4) = case e, and the qualitative claims that hold on MuJoCo and the reference model."""
+    t52 = _rows(tables, "Tables 5.2-5.4")
+    assert [r[0] for r in t52[:11]] == list("abcdefghijk")
+    assert all(r[3] == "matches" for r in t52[:11]), [r[:4] for r in t52[:11]]
+    assert t52[11][6] == "qualitative: centralised case d is fastest holds"
+    ring = _rows(tables, "ring tau_max")
+    assert ring[0][2].startswith("matches")  # ring(4) is case e
+    assert all(r[2] == "qualitative: strict decrease from N - 1 holds" for r in ring[1:7])
+    assert all(r[-1].endswith(" holds") for r in _rows(tables, "Section 6.2.3"))
+    assert all(r[-1].endswith(" holds") for r in _rows(tables, "Section 6.3"))
 
 
 def test_reproduce_refuses_a_non_empty_dir(tmp_path, capsys):

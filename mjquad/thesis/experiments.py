@@ -40,23 +40,33 @@ def run_all(scenarios: list[Scenario], workers: int | None = None, progress: boo
     return pool_map(summarize_run, scenarios, workers, label, progress)
 
 
+def _base(name: str, plant: str, duration: float, rate: float | None) -> Scenario:
+    """A preset on ``plant`` for ``duration`` [s]; ``rate`` [Hz] (quick mode): the control rate, and
+    the physics rate of the reference plant (MuJoCo keeps its 1 kHz)."""
+    sc = dataclasses.replace(sc_mod.preset(name), plant=plant, duration=duration)
+    if rate is None:
+        return sc
+    physics = rate if plant == "reference" else sc.physics_rate
+    return dataclasses.replace(sc, control_rate=rate, physics_rate=physics, record_rate=min(sc.record_rate, rate))
+
+
 def _tv(base: Scenario, **delay) -> Scenario:
     d = dataclasses.replace(base.network.delay, **delay)
     return dataclasses.replace(base, network=dataclasses.replace(base.network, delay=d))
 
 
-def nominal_delay_sweep(taus, plant="mujoco", duration=100.0, initial_history="hold", **kw) -> list[dict]:
+def nominal_delay_sweep(taus, plant="mujoco", duration=100.0, initial_history="hold", rate=None, **kw) -> list[dict]:
     """6.2.1: Theorem 2 gains (tau = 0.1, d = 0.01) under sinusoidal delays with nominal ``taus``.
     ``initial_history="zero"`` is Simulink's Transport Delay before t = tau."""
-    base = dataclasses.replace(sc_mod.preset("thesis-tv-sine"), plant=plant, duration=duration)
+    base = _base("thesis-tv-sine", plant, duration, rate)
     base = dataclasses.replace(base, network=dataclasses.replace(base.network, initial_history=initial_history))
     rows = run_all([_tv(base, tau=t) for t in taus], label="6.2.1 nominal delay", **kw)
     return [{"tau": t, **r} for t, r in zip(taus, rows)]
 
 
-def failure_delay(lo: float, hi: float, plant="mujoco", duration=100.0, resolution=0.01, **kw) -> dict:
+def failure_delay(lo: float, hi: float, plant="mujoco", duration=100.0, resolution=0.01, rate=None, **kw) -> dict:
     """Smallest nominal delay in ``[lo, hi]`` at which the 6.2.1 run stops converging, by bisection."""
-    base = dataclasses.replace(sc_mod.preset("thesis-tv-sine"), plant=plant, duration=duration)
+    base = _base("thesis-tv-sine", plant, duration, rate)
     ok_lo = run_all([_tv(base, tau=lo)], **kw)[0]["converged"]
     if not ok_lo:
         return {"tau_fail": lo, "bracket": [None, lo]}
@@ -72,32 +82,32 @@ def failure_delay(lo: float, hi: float, plant="mujoco", duration=100.0, resoluti
     return {"tau_fail": hi, "bracket": [lo, hi]}
 
 
-def bound_sweep(bounds, tau=0.1, plant="mujoco", duration=100.0, **kw) -> list[dict]:
+def bound_sweep(bounds, tau=0.1, plant="mujoco", duration=100.0, rate=None, **kw) -> list[dict]:
     """6.2.2: the same controller at fixed ``tau`` with sinusoidal bound ``d`` swept."""
-    base = dataclasses.replace(sc_mod.preset("thesis-tv-sine"), plant=plant, duration=duration)
+    base = _base("thesis-tv-sine", plant, duration, rate)
     rows = run_all([_tv(base, tau=tau, bound=d) for d in bounds], label="6.2.2 delay bound", **kw)
     return [{"d": d, **r} for d, r in zip(bounds, rows)]
 
 
-def sine_vs_random(bound=0.05, tau=0.1, plant="mujoco", duration=100.0, **kw) -> list[dict]:
+def sine_vs_random(bound=0.05, tau=0.1, plant="mujoco", duration=100.0, rate=None, **kw) -> list[dict]:
     """6.2.3: sinusoidal vs bounded random delay with the same bound."""
-    base = dataclasses.replace(sc_mod.preset("thesis-tv-sine"), plant=plant, duration=duration)
+    base = _base("thesis-tv-sine", plant, duration, rate)
     cases = [("sine", _tv(base, model="sine", tau=tau, bound=bound)), ("random", _tv(base, model="random", tau=tau, bound=bound))]
     rows = run_all([c for _, c in cases], label="6.2.3 delay type", **kw)
     return [{"model": m, **r} for (m, _), r in zip(cases, rows)]
 
 
-def theorem_comparison(gain_sets: dict, plant="mujoco", duration=100.0, **kw) -> list[dict]:
+def theorem_comparison(gain_sets: dict, plant="mujoco", duration=100.0, rate=None, **kw) -> list[dict]:
     """6.3: gain sets (name -> gains spec) under tau = 0.1 s, d = 0.01 s sinusoidal delays."""
-    base = dataclasses.replace(sc_mod.preset("thesis-tv-sine"), plant=plant, duration=duration)
+    base = _base("thesis-tv-sine", plant, duration, rate)
     rows = run_all([dataclasses.replace(base, gains=g) for g in gain_sets.values()], label="6.3 theorems", **kw)
     return [{"gains": name, **r} for name, r in zip(gain_sets, rows)]
 
 
-def loss_sweep(rates, burst=5.0, plant="mujoco", duration=120.0, message_rate=None, **kw) -> list[dict]:
+def loss_sweep(rates, burst=5.0, plant="mujoco", duration=120.0, message_rate=None, rate=None, **kw) -> list[dict]:
     """Packet loss on ``thesis-f``: Bernoulli and Gilbert-Elliott (mean burst ``burst`` messages),
     messages at ``message_rate`` [Hz] (None: the control rate)."""
-    base = dataclasses.replace(sc_mod.preset("thesis-f"), plant=plant, duration=duration)
+    base = _base("thesis-f", plant, duration, rate)
     cases = []
     for model in ("bernoulli", "gilbert"):
         for p in rates:
@@ -108,11 +118,11 @@ def loss_sweep(rates, burst=5.0, plant="mujoco", duration=120.0, message_rate=No
     return [{"model": m, "p": p, **r} for (m, p, _), r in zip(cases, rows)]
 
 
-def semantics_comparison(message_rates, plant="mujoco", duration=120.0, **kw) -> list[dict]:
+def semantics_comparison(message_rates, plant="mujoco", duration=120.0, rate=None, **kw) -> list[dict]:
     """``signal`` vs ``packet`` on ``thesis-f`` at its constant delay. A packet at rate r is held up
     to 1/r, i.e. on average 1/(2r) older than the signal: each packet run is paired with a signal
     run at ``tau + 1/(2r)`` that the rate explains."""
-    base = dataclasses.replace(sc_mod.preset("thesis-f"), plant=plant, duration=duration)
+    base = _base("thesis-f", plant, duration, rate)
     tau = base.network.delay.tau
     runs = [base]
     for r in message_rates:
