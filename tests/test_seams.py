@@ -190,3 +190,9 @@ def test_a_registered_vehicle_flies_by_name_with_its_own_compiled_mass(tmp_path)
     np.testing.assert_allclose(r.actuators[..., 0], ref.actuators[..., 0] * 1.5 / 0.716, rtol=1e-6)  # T = m u1
     # same closed loop up to the torque held over each 10 ms period (exact only at the command instant)
     assert np.abs(r.states - ref.states).max() < 1e-4  # m, rad, m/s, rad/s
+
+
+def test_a_controller_that_is_neither_name_factory_nor_controller_is_a_config_error():
+    sc = dataclasses.replace(scenario.preset("thesis-f"), duration=0.1)
+    with pytest.raises(ConfigError, match=r"^controller = 5: expected a registered name \(thesis, predictor"):
+        sim.run(sc, controller=5)

@@ -13,11 +13,10 @@ its time; Ctrl-C stops it with status ``interrupted``. Either way a valid :class
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import math
 import platform
 import time
-
-import inspect
 
 import mujoco
 import numpy as np
@@ -26,6 +25,7 @@ import mjquad
 from mjquad.control.protocol import Controller, ControllerContext, ControllerFactory, Wrench
 from mjquad.control.registry import CONTROLLERS
 from mjquad.core import metrics
+from mjquad.core.errors import ConfigError
 from mjquad.core.progress import Progress
 from mjquad.core.result import Result
 from mjquad.network import topology
@@ -119,6 +119,9 @@ def make_controller(setup: Setup, controller=None, own_delay: float | None = Non
         controller = setup.scenario.controller
     if isinstance(controller, str):
         controller = CONTROLLERS.get(controller)
+    if not callable(controller):
+        raise ConfigError(f"controller = {controller!r}: expected a registered name ({', '.join(CONTROLLERS)}), "
+                          "a factory (context) -> controller, or a controller")
     if _is_factory(controller):
         return controller(controller_context(setup, own_delay))
     return controller
