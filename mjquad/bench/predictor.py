@@ -9,7 +9,15 @@ non-converged delay, both run. A finite horizon overstates the margin: just past
 mode grows so slowly that the error still dips below the cutoff (thesis law, tau = 1.6 s: 2 mm at
 120-180 s, 2.3 m at 360-420 s). The *exact* linear margins are printed beside: the thesis law's
 (``design.margin``) and the predictor's, which for a constant delay is the thesis law's with the
-network gains ``k expm(A_cl tau)`` -- the smallest tau with ``tau = margin(k expm(A_cl tau))``. Rerun::
+network gains ``k expm(A_cl tau)`` -- the smallest tau with ``tau = margin(k expm(A_cl tau))``.
+
+Measured (MuJoCo, 2026-12-13)::
+
+    controller  t_c @ 0.5 s  margin, 120 s t_c only  margin, 360 s + not growing  exact linear
+    thesis      43.17 s      1.73 / 1.74 s           1.49 / 1.50 s                1.4916 s
+    predictor   43.05 s      1.92 / 1.93 s           1.69 / 1.70 s                1.6948 s
+
+Rerun::
 
     .venv/bin/python -m mjquad.bench.predictor            # both controllers, two processes
     .venv/bin/python -m mjquad.bench.predictor --json out.json --duration 360 --strict --bracket 140 180
