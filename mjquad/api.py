@@ -57,6 +57,9 @@ def run(scenario: _sc.Scenario | str | Path = "thesis-f", *, controller=None, pr
     :class:`Result`; ``overrides`` as in :func:`with_overrides`. ``controller``: a controller
     object or factory to fly instead of the scenario's named one (see ``mjquad.control.protocol``).
     A run that diverges returns a Result with ``status = "diverged"``; it never raises for that."""
+    from mjquad.viz.render import choose_gl_backend
+
+    choose_gl_backend()  # an entry point: headless EGL unless the user chose, before mujoco is imported
     from mjquad.sim import loop
 
     sc = with_overrides(scenario, **overrides)

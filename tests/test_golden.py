@@ -44,5 +44,6 @@ def test_thesis_f_120s_t_c_and_final_state_golden():
     assert s["t_c"] == pytest.approx(g["summary"]["t_c"], rel=1e-9, abs=0)
     assert float(r.times[-1]) == g["final_time"]
     np.testing.assert_allclose(r.states[-1], np.array(g["final_state"]), rtol=1e-9, atol=1e-12)
-    for key in ("status", "l2_norm", "final_error", "max_tilt_deg", "min_separation"):
+    assert s["status"] == g["summary"]["status"] == "completed"
+    for key in ("l2_norm", "final_error", "max_tilt_deg", "min_separation"):
         assert s[key] == pytest.approx(g["summary"][key], rel=1e-9, abs=1e-15), key

@@ -65,7 +65,6 @@ def test_no_module_but_the_known_offender_sets_environment_variables(report):
     assert set(report["changed"]) <= KNOWN_OFFENDERS, json.dumps(report["changed"])
 
 
-@pytest.mark.xfail(strict=True, reason="mjquad/vehicles/fleet.py sets MUJOCO_GL at import (reported)")
 def test_importing_sets_no_environment_variable(report):
     assert report["changed"] == {}, "modules that change os.environ at import: " + json.dumps(report["changed"])
 

@@ -27,13 +27,11 @@ import math
 import os
 import xml.etree.ElementTree as ET
 
-# dm_control.mjcf imports dm_control's renderer, which warns on import without a display; mjquad
-# is headless (EGL) unless the user chose otherwise. Must precede the dm_control import.
-os.environ.setdefault("MUJOCO_GL", "egl")
-
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
-from dm_control import mjcf  # noqa: E402
+# No environment set here (an import has no side effects): the entry points (the CLI, mjquad.run,
+# the renderer) choose MUJOCO_GL=egl before mujoco and dm_control are imported, when the user has not.
+import mujoco
+import numpy as np
+from dm_control import mjcf
 
 from mjquad.vehicles import names
 from mjquad.vehicles.registry import vehicle as _vehicle_spec
