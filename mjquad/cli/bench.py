@@ -5,12 +5,13 @@ from __future__ import annotations
 import argparse
 import json
 
-SECTIONS = ("sim", "design", "render")
+SECTIONS = ("sim", "design", "render", "stream")
+DEFAULT_SECTIONS = ("sim", "design", "render")  # stream takes minutes: only when asked for
 
 
 def cmd_bench(a: argparse.Namespace) -> int:
     out = {}
-    only = a.only or SECTIONS
+    only = a.only or DEFAULT_SECTIONS
     if "sim" in only:
         from mjquad.bench import sim as bench_sim
 
@@ -23,6 +24,10 @@ def cmd_bench(a: argparse.Namespace) -> int:
         from mjquad.bench import render as bench_render
 
         out["render"] = bench_render.bench()
+    if "stream" in only:
+        from mjquad.bench import stream as bench_stream
+
+        out["stream"] = bench_stream.bench(duration=a.stream_duration, record_rate=a.stream_record_rate)
     if a.json:
         print(json.dumps(out, indent=2, default=float))
     else:
@@ -39,14 +44,32 @@ def _print(out: dict, indent: str = "") -> None:
             print(f"{indent}{k:32s} {v:.6g}" if isinstance(v, float) else f"{indent}{k:32s} {v}")
 
 
+def _positive(text: str) -> float:
+    import math
+
+    try:
+        v = float(text)
+    except ValueError:
+        v = math.nan
+    if not math.isfinite(v) or v <= 0:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a number > 0")
+    return v
+
+
 def register(sub) -> None:
     p = sub.add_parser(
         "bench",
         help="benchmarks: the loop vs bare mj_step, tau_max solve time, render vs bare Renderer",
         formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog="examples:\n  mjquad bench\n  mjquad bench --only sim --json",
+        epilog="examples:\n  mjquad bench\n  mjquad bench --only sim --json\n"
+        "  mjquad bench --only stream                 # peak memory of a streamed 3600 s x 1 kHz run (minutes)\n"
+        "  mjquad bench --only stream --stream-duration 60",
     )
-    p.add_argument("--only", nargs="+", choices=SECTIONS, help="sections to run (default all)")
+    p.add_argument("--only", nargs="+", choices=SECTIONS, help="sections to run (default sim, design, render)")
+    p.add_argument("--stream-duration", type=_positive, default=3600.0, metavar="S",
+                   help="simulated seconds of the stream section's run (default 3600)")
+    p.add_argument("--stream-record-rate", type=_positive, default=1000.0, metavar="HZ",
+                   help="recording rate of the stream section's run (default 1000)")
     p.add_argument("--repeats", type=int, default=3, help="repeats per timing (median)")
     p.add_argument("--theta-scan", action="store_true", help="also time the full six-pair theta scan (minutes)")
     p.add_argument("--json", action="store_true", help="print JSON")

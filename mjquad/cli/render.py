@@ -1,4 +1,7 @@
-"""``mjquad render`` (video or still of a saved result) and ``mjquad plot`` (its figures)."""
+"""``mjquad render`` (video or still of a saved result) and ``mjquad plot`` (its figures).
+
+A streamed result (``mjquad run --stream``) is memory-mapped, never loaded whole: a video reads
+the samples of its frames and trails, a plot at most ``plots.MAX_POINTS`` samples per line."""
 
 from __future__ import annotations
 
@@ -66,7 +69,7 @@ def cmd_plot(a: argparse.Namespace) -> int:
 def register(sub) -> None:
     p = sub.add_parser("render", help="replay a saved result into an H.264 video (or a PNG still with --frame)",
                        formatter_class=argparse.RawDescriptionHelpFormatter, epilog=_RENDER_EPILOG)
-    p.add_argument("result", metavar="RESULT_DIR", help="a result directory (summary.json + trajectory.npz)")
+    p.add_argument("result", metavar="RESULT_DIR", help="a result directory (summary.json + trajectory.npz, or trajectory/ of a streamed run)")
     p.add_argument("--out", "-o", metavar="PATH", help="video .mp4 (default RESULT_DIR/video.mp4) or, with --frame, .png")
     p.add_argument("--frame", type=float, metavar="T", help="write one still at simulated time T [s] instead of a video")
     p.add_argument("--width", type=int, metavar="PX", help="frame width [px], even (default 640)")
@@ -85,6 +88,6 @@ def register(sub) -> None:
     q = sub.add_parser("plot", help="write the thesis figures of a saved result as PNGs",
                        formatter_class=argparse.RawDescriptionHelpFormatter,
                        epilog="example:\n  mjquad plot mjquad-out/thesis-f            # -> mjquad-out/thesis-f/plots/*.png")
-    q.add_argument("result", metavar="RESULT_DIR", help="a result directory (summary.json + trajectory.npz)")
+    q.add_argument("result", metavar="RESULT_DIR", help="a result directory (summary.json + trajectory.npz, or trajectory/ of a streamed run)")
     q.add_argument("--out", "-o", metavar="DIR", help="output directory (default RESULT_DIR/plots)")
     q.set_defaults(func=cmd_plot)

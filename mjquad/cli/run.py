@@ -24,6 +24,8 @@ from mjquad.network.topology import CATALOG_CASES
 
 EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
 INPUTS = "inputs"  # the result directory's copies of the scenario's input files
+STREAM_HELP = ("write the samples to DIR/trajectory/*.npy in chunks as the run goes (flat memory for any duration; "
+               "on by itself past 1 GiB of samples)")
 
 
 def _spec(key: str):
@@ -163,7 +165,8 @@ def print_summary(summary: dict, out: Path, stream=None) -> None:
         f"final error  {summary['final_error']:.4g} m" if summary.get("final_error") is not None else "final error  n/a",
         f"max tilt     {summary['max_tilt_deg']:.2f} deg" if summary.get("max_tilt_deg") is not None else "max tilt     n/a",
         f"sim time     {summary['sim_time']:.2f} s in {summary['wall_time']:.2f} s wall",
-        f"result       {out}/summary.json, {out}/trajectory.npz, {out}/scenario.toml",
+        f"result       {out}/summary.json, {out}/{'trajectory/' if (out / 'trajectory').is_dir() else 'trajectory.npz'}, "
+        f"{out}/scenario.toml",
     ]
     print("\n".join(lines), file=stream or sys.stdout)
 
@@ -189,8 +192,12 @@ def _topology_label(sc, topo) -> str:
     return Path(sc.topology).name if "topology" in scenario_mod.input_files(sc) else topo.name
 
 
-def execute(sc, out: Path, force: bool, progress: bool) -> Result:
+def execute(sc, out: Path, force: bool, progress: bool, stream: bool = False) -> Result:
     """Run ``sc`` and save it to ``out`` (checked before the run, so bad input writes nothing).
+
+    With ``stream`` (``--stream``), or on its own when the recording would exceed
+    :data:`mjquad.sim.recorder.AUTO_STREAM_BYTES` (said on stderr), the samples are written into a
+    temporary sibling of ``out`` chunk by chunk as the run goes and renamed into place at the end.
 
     The files the scenario refers to (adjacency file, delay trace) are copied into
     ``out/inputs/`` and the saved ``scenario.toml`` points at the copies by relative path, so the
@@ -203,14 +210,27 @@ def execute(sc, out: Path, force: bool, progress: bool) -> Result:
     topo = scenario_mod.build_topology(sc.topology)
     gains = scenario_mod.build_gains(sc, topo)  # a designed gain solves its LMI here, before any output
     inputs = _inputs(sc)
+    stream = stream or _auto_stream(sc, topo)
     files = {"scenario.toml": scenario_mod.to_toml(sc, gains, files={key: rel for key, (_, rel) in inputs.items()})}
     files.update({rel: src.read_bytes() for src, rel in inputs.values()})  # the bytes this run reads
     started = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
-    result = sim.run(sc, gains=gains, progress=progress)
+    result = sim.run(sc, gains=gains, progress=progress, stream=out if stream else False)
     result.meta.update(topology=_topology_label(sc, topo), started=started, scenario_file="scenario.toml",
                        _files=files)
     result.save(out, force=force)  # every file in one atomic step
     return result
+
+
+def _auto_stream(sc, topo) -> bool:
+    """True (and a line on stderr) when the in-memory recording would exceed AUTO_STREAM_BYTES."""
+    from mjquad.sim import recorder
+
+    need = recorder.recording_bytes(sc, topo)
+    if need <= recorder.AUTO_STREAM_BYTES:
+        return False
+    print(f"mjquad: the recording would hold {need / 2**30:.3g} GiB (> {recorder.AUTO_STREAM_BYTES / 2**30:g} GiB); "
+          "streaming it to disk as the run goes (--stream)", file=sys.stderr)
+    return True
 
 
 def make_media(result: Result, out: Path, video: bool, plots: bool, progress: bool) -> list[Path]:
@@ -238,7 +258,7 @@ def _exit_code(result: Result, strict: bool) -> int:
 def cmd_run(a: argparse.Namespace) -> int:
     sc = apply_overrides(load_scenario(a.scenario), a)
     out = Path(a.out) if a.out else Path("mjquad-out") / sc.name
-    result = execute(sc, out, a.force, progress=not a.quiet)
+    result = execute(sc, out, a.force, progress=not a.quiet, stream=a.stream)
     done = result.status != "interrupted"
     made = make_media(result, out, a.video and done, a.plots and done, progress=not a.quiet)
     summary = json.loads((out / "summary.json").read_text())
@@ -253,7 +273,7 @@ def cmd_demo(a: argparse.Namespace) -> int:
     out = Path(a.out)
     # The demo may replace its own earlier output, never anything else.
     force = a.force or (out.is_dir() and (out / "summary.json").is_file())
-    result = execute(sc, out, force, progress=not a.quiet)
+    result = execute(sc, out, force, progress=not a.quiet, stream=a.stream)
     done = result.status != "interrupted"
     made = make_media(result, out, video=done and not a.no_video, plots=done, progress=not a.quiet)
     summary = json.loads((out / "summary.json").read_text())
@@ -285,6 +305,7 @@ def register(sub) -> None:
     p.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
     p.add_argument("--video", action="store_true", help="also render DIR/video.mp4 (EGL, off-screen)")
     p.add_argument("--plots", action="store_true", help="also write the figures as PNG into DIR")
+    p.add_argument("--stream", action="store_true", help=STREAM_HELP)
     add_scenario_overrides(p)
     p.set_defaults(func=cmd_run)
 
@@ -299,5 +320,6 @@ def register(sub) -> None:
     d.add_argument("--strict", action="store_true", help="exit 1 if the run diverged or never settled")
     d.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
     d.add_argument("--no-video", action="store_true", help="skip the video (plots and metrics only)")
+    d.add_argument("--stream", action="store_true", help=STREAM_HELP)
     add_scenario_overrides(d)
     d.set_defaults(func=cmd_demo)

@@ -1,8 +1,16 @@
 """The result of one run: recorded trajectories, status, channel counters and metrics.
 
-Saved as a directory holding ``trajectory.npz`` (arrays) and ``summary.json`` (status, metrics,
-provenance). A save writes into a temporary sibling directory and renames it into place, so a
-reader never sees half a result.
+Saved as a directory holding ``summary.json`` (status, metrics, provenance) and the arrays,
+either as one compressed ``trajectory.npz`` (an ordinary run) or, for a streamed run
+(``mjquad run --stream``), as a folder ``trajectory/`` of one ``.npy`` file per array (``times``,
+``states``, ``inputs``, ``actuators``, ``extra_<name>``, ``channel_<name>``), appended chunk by
+chunk while the run goes. A save writes into a temporary sibling directory and renames it into
+place, so a reader never sees half a result.
+
+:meth:`Result.load` maps a streamed result's ``.npy`` files read-only (``np.load(mmap_mode="r")``)
+instead of reading them, and :meth:`Result.metrics`, :meth:`Result.finite_rows` and
+:meth:`Result.consensus_error` evaluate mapped arrays a block of rows at a time, giving back each
+block's pages once read, so a 3600 s x 1 kHz result is summarised without being loaded whole.
 """
 
 from __future__ import annotations
@@ -10,6 +18,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import mmap
 import os
 import shutil
 import tempfile
@@ -23,6 +32,9 @@ from mjquad.core.errors import ConfigError
 
 SCHEMA = "mjquad.result/1"
 STATUSES = ("completed", "diverged", "interrupted")
+NPZ = "trajectory.npz"  # an ordinary result's arrays
+STREAM_DIR = "trajectory"  # a streamed result's arrays: one .npy per array
+BLOCK_BYTES = 32 << 20  # bytes of a mapped array read at a time by the chunked evaluations
 
 
 @dataclasses.dataclass
@@ -42,6 +54,8 @@ class Result:
         channels: per-channel arrays (receivers, senders, counters), each ``(E,)``.
         meta: provenance: scenario name, seed, versions, wall time, etc.
         extra: further recorded arrays (e.g. per-channel delays ``(T, E)``).
+        storage: the directory whose ``trajectory/*.npy`` the arrays are memory-mapped from (a
+            streamed run or a loaded streamed result), else None (arrays in memory).
     """
 
     times: np.ndarray
@@ -56,14 +70,45 @@ class Result:
     channels: dict = dataclasses.field(default_factory=dict)
     meta: dict = dataclasses.field(default_factory=dict)
     extra: dict = dataclasses.field(default_factory=dict)
+    storage: Path | None = dataclasses.field(default=None, repr=False, compare=False)
+
+    @property
+    def mapped(self) -> bool:
+        """True when the arrays are memory-mapped from files (evaluated block by block)."""
+        return isinstance(self.states, np.memmap)
 
     @property
     def consensus_error(self) -> np.ndarray:
         """e_c(t) of (5.5) at each recording instant [m]."""
-        return metrics.consensus_error(self.states)
+        if not self.mapped:
+            return metrics.consensus_error(self.states)
+        return np.concatenate([metrics.consensus_error(b) for _, b in blocks(self.states)] or [np.zeros(0)])
 
     def metrics(self) -> dict:
-        return metrics.summarize(self.times, self.states, self.actuators, self.cutoff)
+        if not self.mapped:
+            return metrics.summarize(self.times, self.states, self.actuators, self.cutoff)
+        return summarize_blocks(self.times, self.states, self.actuators, self.cutoff)
+
+    def finite_rows(self) -> int:
+        """Number of leading samples with finite states (a diverged run may end in inf/nan); of a
+        memory-mapped result (read-only) counted once and kept."""
+        cached = self.__dict__.get("_finite_rows")
+        if cached is not None and cached[0] is self.states:
+            return cached[1]
+        n = len(self.states)
+        for start, b in blocks(self.states):
+            bad = np.nonzero(~np.all(np.isfinite(b.reshape(len(b), -1)), axis=1))[0]
+            if bad.size:
+                n = start + int(bad[0])
+                break
+        if self.mapped:
+            self.__dict__["_finite_rows"] = (self.states, n)
+        return n
+
+    def decimation(self, max_points: int, n: int | None = None) -> np.ndarray:
+        """Indices of at most about ``max_points`` samples evenly spread over the first ``n``
+        (default all), the first and the last included: every sample when there are few enough."""
+        return decimation(len(self.times) if n is None else n, max_points)
 
     def summary(self) -> dict:
         """JSON-ready summary (schema ``mjquad.result/1``)."""
@@ -93,6 +138,8 @@ class Result:
         out = Path(out_dir)
         check_output_dir(out, force)
         out.parent.mkdir(parents=True, exist_ok=True)
+        if self.storage is not None and self.mapped:
+            return self._save_streamed(out)
         tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
         try:
             arrays = {
@@ -103,29 +150,64 @@ class Result:
                 **{f"channel_{k}": np.asarray(v) for k, v in self.channels.items()},
                 **{f"extra_{k}": np.asarray(v) for k, v in self.extra.items()},
             }
-            np.savez_compressed(tmp / "trajectory.npz", **arrays)
-            (tmp / "summary.json").write_text(json.dumps(self.summary(), indent=2) + "\n")
-            for name, content in self.meta.get("_files", {}).items():  # relative paths: str or bytes
-                dest = tmp / name
-                if dest.resolve().parent != tmp.resolve() and tmp.resolve() not in dest.resolve().parents:
-                    raise ValueError(f"result file {name!r}: expected a path inside the result directory")
-                dest.parent.mkdir(parents=True, exist_ok=True)
-                dest.write_bytes(content) if isinstance(content, bytes) else dest.write_text(content)
+            np.savez_compressed(tmp / NPZ, **arrays)
+            self._write_rest(tmp)
             _swap_into_place(tmp, out)
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
             raise
         return out
 
+    def _save_streamed(self, out: Path) -> Path:
+        """Save a memory-mapped result: its ``trajectory/`` folder is renamed into place when it is
+        a temporary sibling of ``out`` (the run streamed there), else copied file by file.
+
+        A failure leaves an earlier result at ``out`` as it was; the folder the run streamed into
+        (a hidden sibling, never taken for the result) is kept, so a long run's samples survive it."""
+        src = Path(self.storage)
+        own = src.parent.resolve() == out.parent.resolve() and src.name.startswith(f".{out.name}.") and src.name.endswith(".tmp")
+        tmp = src if own else Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
+        try:
+            if not own:
+                (tmp / STREAM_DIR).mkdir()
+                for f in sorted((src / STREAM_DIR).glob("*.npy")):
+                    if not f.name.startswith("channel_"):
+                        shutil.copyfile(f, tmp / STREAM_DIR / f.name)  # streamed by the OS, never loaded
+            for k, v in self.channels.items():
+                np.save(tmp / STREAM_DIR / f"channel_{k}.npy", np.asarray(v))
+            self._write_rest(tmp)
+            _swap_into_place(tmp, out)
+        except BaseException:
+            if not own:
+                shutil.rmtree(tmp, ignore_errors=True)
+            raise
+        self.storage = out  # the mapped files moved with the folder (open mappings stay valid)
+        return out
+
+    def _write_rest(self, tmp: Path) -> None:
+        """summary.json and the result's own files (``meta['_files']``) into ``tmp``."""
+        (tmp / "summary.json").write_text(json.dumps(self.summary(), indent=2) + "\n")
+        for name, content in self.meta.get("_files", {}).items():  # relative paths: str or bytes
+            dest = tmp / name
+            if dest.resolve().parent != tmp.resolve() and tmp.resolve() not in dest.resolve().parents:
+                raise ValueError(f"result file {name!r}: expected a path inside the result directory")
+            dest.parent.mkdir(parents=True, exist_ok=True)
+            dest.write_bytes(content) if isinstance(content, bytes) else dest.write_text(content)
+
     @classmethod
     def load(cls, out_dir: str | Path) -> "Result":
-        """Read a saved result directory."""
+        """Read a saved result directory; a streamed one's arrays are memory-mapped, not read."""
         d = Path(out_dir)
-        if not (d / "summary.json").is_file() or not (d / "trajectory.npz").is_file():
-            raise ConfigError(f"result {str(d)!r}: expected a directory with summary.json and trajectory.npz")
+        streamed = (d / STREAM_DIR).is_dir()
+        if not (d / "summary.json").is_file() or not ((d / NPZ).is_file() or streamed):
+            raise ConfigError(f"result {str(d)!r}: expected a directory with summary.json and trajectory.npz "
+                              "(or trajectory/ of a streamed run)")
         summary = json.loads((d / "summary.json").read_text())
-        with np.load(d / "trajectory.npz") as z:
-            arr = {k: z[k] for k in z.files}
+        if streamed:
+            arr = load_arrays(d / STREAM_DIR)
+        else:
+            with np.load(d / NPZ) as z:
+                arr = {k: z[k] for k in z.files}
         channels = {k[8:]: v for k, v in arr.items() if k.startswith("channel_")}
         extra = {k[6:]: v for k, v in arr.items() if k.startswith("extra_")}
         known = set(metrics.summarize(arr["times"][:2], arr["states"][:2], None, 1.0)) | {
@@ -137,7 +219,117 @@ class Result:
             times=arr["times"], states=arr["states"], inputs=arr["inputs"], actuators=arr["actuators"],
             status=summary["status"], status_time=summary.get("status_time"), reason=summary.get("reason", ""),
             plant=summary.get("plant", ""), cutoff=summary["cutoff"], channels=channels, meta=meta, extra=extra,
+            storage=d if streamed else None,
         )
+
+
+def load_arrays(folder: str | Path, names=None) -> dict[str, np.ndarray]:
+    """The ``.npy`` files of a streamed result's ``trajectory/`` (all, or ``names``), mapped
+    read-only (channel counters, a few numbers each, are read)."""
+    folder = Path(folder)
+    files = sorted(folder.glob("*.npy")) if names is None else [folder / f"{n}.npy" for n in names]
+    out = {}
+    for f in files:
+        try:
+            a = np.load(f, mmap_mode=None if f.name.startswith("channel_") else "r")
+        except (OSError, ValueError) as exc:
+            raise ConfigError(f"result array {str(f)!r}: not a readable .npy file ({exc})") from None
+        out[f.stem] = a
+    for k in ("times", "states", "inputs", "actuators"):
+        if names is None and k not in out:
+            raise ConfigError(f"result {str(folder.parent)!r}: trajectory/{k}.npy is missing")
+    return out
+
+
+def _release(a: np.ndarray) -> None:
+    """Give back the pages of a memory-mapped array that were read (they stay in the page cache,
+    not in this process's resident memory)."""
+    mm = getattr(a, "_mmap", None)
+    if mm is not None and hasattr(mmap, "MADV_DONTNEED"):
+        try:
+            mm.madvise(mmap.MADV_DONTNEED)
+        except (OSError, ValueError):
+            pass
+
+
+def blocks(a: np.ndarray, block_bytes: int | None = None, multiple: int = 1):
+    """``(start, rows)`` blocks of ``a`` along its first axis (a multiple of ``multiple`` rows each),
+    each read into memory; the pages of a memory-mapped ``a`` are given back after each block."""
+    row = max(1, int(np.prod(a.shape[1:], dtype=np.int64)) * a.dtype.itemsize)
+    rows = max(1, int(BLOCK_BYTES if block_bytes is None else block_bytes) // row)
+    rows = max(multiple, rows // multiple * multiple)
+    for start in range(0, len(a), rows):
+        b = np.array(a[start : start + rows])
+        _release(a)
+        yield start, b
+
+
+def decimation(n: int, max_points: int) -> np.ndarray:
+    """Indices of at most about ``max_points`` of ``n`` samples, evenly strided, first and last kept."""
+    if n <= max_points:
+        return np.arange(n)
+    step = -(-n // max(1, max_points - 1))
+    idx = np.arange(0, n, step)
+    return idx if idx[-1] == n - 1 else np.append(idx, n - 1)
+
+
+def take(a: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """``a[idx]`` in memory (pages of a mapped ``a`` given back)."""
+    out = np.asarray(a[idx])
+    _release(a)
+    return out
+
+
+def summarize_blocks(times, states, controls, cutoff: float, block_bytes: int | None = None) -> dict:
+    """:func:`metrics.summarize` evaluated a block of rows at a time: the same numbers, bit for bit
+    (per-row quantities are computed row by row either way; the rest are maxima and minima, which
+    do not depend on grouping, and sums over the whole (T,) error series, kept whole)."""
+    times = np.array(times)
+    err_parts, tilt_max, late_max, sep, thrust, torque = [], [], [], np.inf, [], []
+    n = states.shape[-2] if states.ndim >= 2 else 0
+    # metrics.min_separation skips a whole chunk of 2**22 // (3 N^2) frames whose minimum is NaN:
+    # blocks made of whole such chunks give the same minimum as over the whole run.
+    per = max(1, 2**22 // (n * n * 3)) if n >= 2 else 1
+    late = times >= 0.5 * times[-1] if times.size else np.zeros(0, bool)
+    with np.errstate(invalid="ignore"):
+        import warnings
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN blocks: NaN, as over the whole
+            for start, b in blocks(states, block_bytes, multiple=per):
+                err_parts.append(metrics.consensus_error(b))
+                tl = metrics.tilt(b)
+                tilt_max.append(np.nanmax(tl))
+                lt = tl[late[start : start + len(b)]]
+                if lt.size:
+                    late_max.append(np.nanmax(lt))
+                sep = min(sep, metrics.min_separation(b))
+            if controls is not None and controls.size:
+                for _, c in blocks(controls, block_bytes):
+                    thrust.append(np.nanmax(c[..., 0]))
+                    torque.append(np.nanmax(np.abs(c[..., 1:4]), axis=(0, 1)))
+            tilt_all = np.nanmax(np.array(tilt_max)) if tilt_max else None
+            late_all = np.nanmax(np.array(late_max)) if late_max else None
+    err = np.concatenate(err_parts) if err_parts else np.zeros(0)
+    del err_parts
+    finite = np.isfinite(err)
+    every = bool(finite.all())
+    tf, ef = (times, err) if every else (times[finite], err[finite])  # the same values either way, no copies
+    tc = metrics.consensus_time(tf, ef, cutoff) if finite.any() else None
+    out = {
+        "cutoff": float(cutoff),
+        "t_c": tc,
+        "l2_norm": metrics.l2_norm(tf, ef) if finite.any() else None,
+        "final_error": float(err[finite][-1]) if finite.any() else None,
+        "max_error": float(err[finite].max()) if finite.any() else None,
+        "max_tilt_deg": float(np.degrees(tilt_all)) if states.size else None,
+        "late_max_tilt_deg": float(np.degrees(late_all)) if states.size else None,
+        "min_separation": float(sep),
+    }
+    if controls is not None and controls.size:
+        out["peak_thrust"] = float(np.nanmax(np.array(thrust)))
+        out["peak_torque"] = [float(v) for v in np.nanmax(np.stack(torque), axis=0)]
+    return out
 
 
 def is_result_dir(path: str | Path) -> bool:

@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import inspect
 import math
+import os
 import platform
 import time
 
@@ -32,6 +33,7 @@ from mjquad.network import topology
 from mjquad.network.layer import Network
 from mjquad.control.gains import Gains
 from mjquad.scenario.config import Scenario, build_gains, build_topology
+from mjquad.sim.recorder import Recorder, StreamRecorder, sample_count, stream_directory
 from mjquad.vehicles.plant import Plant, PlantContext
 from mjquad.vehicles.registry import PLANTS, VEHICLES
 from mjquad.vehicles.spec import VehicleSpec
@@ -171,38 +173,10 @@ def _divergence(state: np.ndarray) -> str:
     return ""
 
 
-class _Recorder:
-    """Samples of the loop at the recording rate, preallocated for the whole run."""
-
-    def __init__(self, n: int, n_agents: int, n_channels: int, overdue: float):
-        self.times = np.zeros(n)
-        self.states = np.zeros((n, n_agents, 12))
-        self.inputs = np.zeros((n, n_agents, 4))
-        self.actuators = np.zeros((n, n_agents, 4))
-        self.delays = np.zeros((n, n_channels))
-        self.lost = np.zeros((n, n_channels), dtype=bool)
-        self.overdue = overdue  # age [s] beyond which a channel counts as losing packets
-        self.n = 0
-
-    def add(self, t: float, state: np.ndarray, cmd: Wrench | None, delivery) -> None:
-        r = self.n
-        self.times[r], self.states[r] = t, state
-        if cmd is not None:  # a diverged tick records its state only
-            self.inputs[r] = np.nan if cmd.u is None else cmd.u  # a controller without thesis inputs: NaN
-            self.actuators[r], self.delays[r] = cmd.actuators, delivery.delays
-            self.lost[r] = delivery.delays > self.overdue
-        self.n = r + 1
-
-    def arrays(self) -> dict:
-        k = slice(0, self.n)
-        return {"times": self.times[k], "states": self.states[k], "inputs": self.inputs[k], "actuators": self.actuators[k],
-                "extra": {"delays": self.delays[k], "lost": self.lost[k]}}
-
-
 class _Loop:
     """One run's plant, network, controller and recorder, stepped tick by tick."""
 
-    def __init__(self, setup: Setup, plant: str | None, controller=None):
+    def __init__(self, setup: Setup, plant: str | None, controller=None, stream=False):
         sc, topo = setup.scenario, setup.topology
         self.setup, self.sc = setup, sc
         self.plant = make_plant(setup, plant)
@@ -213,8 +187,12 @@ class _Loop:
         self.ctrl = make_controller(setup, controller, self.net.own_delay)
         self.controller_name = _label(sc.controller if controller is None else controller)
         self.n_ticks = int(round(sc.duration * sc.control_rate))
-        n_rec = self.n_ticks // sc.controls_per_record + 2  # every record tick, and the final tick
-        self.rec = _Recorder(n_rec, topo.n_agents, topo.n_channels, _overdue_age(sc, self.net))
+        overdue = _overdue_age(sc, self.net)
+        if stream is False or stream is None:
+            n_rec = sample_count(sc.duration, sc.control_rate, sc.controls_per_record)  # record ticks and the final one
+            self.rec = Recorder(n_rec, topo.n_agents, topo.n_channels, overdue)
+        else:
+            self.rec = StreamRecorder(topo.n_agents, topo.n_channels, overdue, stream_directory(stream))
 
     def tick(self, k: int) -> str:
         """Control tick k: sense, publish, deliver, control, record; a divergence reason or ''."""
@@ -257,7 +235,7 @@ class _Loop:
         sc, topo = self.sc, self.setup.topology
         return Result(
             **self.rec.arrays(), status=status, status_time=status_time, reason=reason, plant=self.plant.name,
-            cutoff=sc.cutoff, channels=self.net.channel_report(),
+            cutoff=sc.cutoff, channels=self.net.channel_report(), storage=self.rec.storage,
             meta={
                 "scenario": sc.name, "topology": topo.name, "gains": self.setup.gains.as_dict(),
                 "controller": self.controller_name, "vehicle": vehicle_spec(sc).name,
@@ -271,13 +249,26 @@ class _Loop:
 
 
 def run(scenario: Scenario, *, plant: str | None = None, gains: Gains | None = None,
-        controller: str | Controller | ControllerFactory | None = None, progress: bool = False) -> Result:
+        controller: str | Controller | ControllerFactory | None = None, progress: bool = False,
+        stream=False) -> Result:
     """Simulate ``scenario`` and return its :class:`Result` (never raises for a divergent run).
 
     ``plant`` and ``controller`` override the scenario's: a registered name, or for ``controller``
     a factory ``(ControllerContext) -> Controller`` or a ready controller (see :func:`make_controller`).
+
+    ``stream`` writes the samples to disk chunk by chunk as the run goes (memory stays flat for
+    any duration; see :mod:`mjquad.sim.recorder`) and returns a Result whose arrays are
+    memory-mapped: ``True`` streams into a fresh temporary directory, an output directory streams
+    into a hidden temporary sibling of it, which ``result.save(that directory)`` renames into place.
+    A run that raises removes what it streamed.
     """
     wall0 = time.perf_counter()
-    loop = _Loop(resolve(scenario, gains), plant, controller)
-    status, status_time, reason = loop.run(progress)
-    return loop.result(status, status_time, reason, time.perf_counter() - wall0)
+    if stream is not False and stream is not None and stream is not True and not isinstance(stream, (str, os.PathLike)):
+        stream_directory(stream)  # the one-line ConfigError, before anything is built
+    loop = _Loop(resolve(scenario, gains), plant, controller, stream)
+    try:
+        status, status_time, reason = loop.run(progress)
+        return loop.result(status, status_time, reason, time.perf_counter() - wall0)
+    except BaseException:
+        loop.rec.discard()
+        raise

@@ -25,9 +25,10 @@ import matplotlib
 import numpy as np
 from matplotlib.figure import Figure
 
-from mjquad.core.result import Result
+from mjquad.core.result import Result, take
 
 COLUMN_WIDTH = 3.5  # in: one column of a two-column paper
+MAX_POINTS = 20_000  # samples drawn per line at most: a longer result is decimated (evenly strided, ends kept)
 DPI = 300
 LEADER_COLOR = "#f28c1a"  # the renderer's leader orange (fleet.LEADER_RGBA)
 FOLLOWER_COLORS = ("#3f8cf2", "#33c799", "#b873f2", "#f26699", "#4dd9f2", "#99d940")
@@ -76,11 +77,11 @@ def _subplots(*grid, figsize, constrained_layout=False, **kw):
 
 
 def _finite(result: Result) -> tuple[np.ndarray, np.ndarray]:
-    """Times and states up to the first non-finite sample (a diverged run may end in nan)."""
-    ok = np.all(np.isfinite(result.states.reshape(len(result.times), -1)), axis=1)
-    bad = np.nonzero(~ok)[0]
-    n = int(bad[0]) if bad.size else len(result.times)
-    return result.times[:n], result.states[:n]
+    """Times and states up to the first non-finite sample (a diverged run may end in nan), at most
+    :data:`MAX_POINTS` of them (every sample of a shorter result); a memory-mapped (streamed)
+    result is read only at the samples drawn."""
+    idx = result.decimation(MAX_POINTS, result.finite_rows())
+    return take(result.times, idx), take(result.states, idx)
 
 
 def _title(result: Result) -> str:
@@ -154,6 +155,9 @@ def consensus_error(result: Result, path: str | os.PathLike) -> Path:
 
     err = metrics.consensus_error(states)
     tc = metrics.consensus_time(times, err, result.cutoff) if len(times) else None
+    n = result.finite_rows()
+    if n > len(times):  # decimated: t_c from every sample, as in the summary
+        tc = metrics.consensus_time(np.asarray(result.times[:n]), result.consensus_error[:n], result.cutoff)
     with matplotlib.rc_context(_STYLE):
         fig, ax = _subplots(figsize=(COLUMN_WIDTH, 2.2))
         positive = err[err > 0]
@@ -177,7 +181,9 @@ def delay_signals(result: Result, path: str | os.PathLike) -> Path | None:
     d = result.extra.get("delays")
     if d is None or np.ndim(d) != 2 or d.shape[0] != len(result.times) or d.shape[1] == 0:
         return None
-    d = np.asarray(d, dtype=float) * 1e3
+    idx = result.decimation(MAX_POINTS)
+    d = np.asarray(take(d, idx), dtype=float) * 1e3
+    times = take(result.times, idx)
     rx = np.asarray(result.channels.get("receivers", []), dtype=int)
     tx = np.asarray(result.channels.get("senders", []), dtype=int)
     with matplotlib.rc_context(_STYLE):
@@ -185,11 +191,11 @@ def delay_signals(result: Result, path: str | os.PathLike) -> Path | None:
         cmap = matplotlib.colormaps.get_cmap("tab10" if d.shape[1] <= 10 else "viridis")
         for e in range(d.shape[1]):
             name = f"{tx[e]}→{rx[e]}" if e < len(rx) and e < len(tx) else f"channel {e}"
-            ax.plot(result.times, d[:, e], lw=0.8, color=cmap(e / max(d.shape[1] - 1, 1) if d.shape[1] > 10 else e),
+            ax.plot(times, d[:, e], lw=0.8, color=cmap(e / max(d.shape[1] - 1, 1) if d.shape[1] > 10 else e),
                     label=name)
         ax.set_xlabel("t [s]")
         ax.set_ylabel("delay τ [ms]")
-        ax.set_xlim(result.times[0], result.times[-1])
+        ax.set_xlim(times[0], times[-1])
         ax.grid(True)
         if d.shape[1] <= 12:  # below the axes: delay signals fill the whole plot area
             ax.legend(ncol=4, loc="upper left", bbox_to_anchor=(0.0, -0.28), fontsize=7, title="sender→receiver",

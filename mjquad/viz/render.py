@@ -38,7 +38,7 @@ import numpy as np
 from mjquad.core import metrics
 from mjquad.core.errors import ConfigError, MjquadError
 from mjquad.core.progress import Progress
-from mjquad.core.result import Result
+from mjquad.core.result import Result, take
 from mjquad.core.rotation import euler_to_quat
 
 
@@ -170,10 +170,9 @@ def _load(result: Result | str | os.PathLike) -> Result:
 
 
 def _finite_rows(result: Result) -> int:
-    """Number of leading samples with finite states (a diverged run may end in inf/nan)."""
-    ok = np.all(np.isfinite(result.states.reshape(len(result.times), -1)), axis=1)
-    bad = np.nonzero(~ok)[0]
-    return int(bad[0]) if bad.size else len(result.times)
+    """Number of leading samples with finite states (a diverged run may end in inf/nan); a
+    memory-mapped (streamed) result is scanned a block at a time."""
+    return result.finite_rows()
 
 
 def frame_times(result: Result, opts: RenderOptions) -> np.ndarray:
@@ -206,12 +205,13 @@ def _delay_text(result: Result, k: int) -> str:
     return f"tau  {float(tau) * 1e3:5.0f} ms" if isinstance(tau, (int, float)) else "tau  n/a"
 
 
-def _loss_flags(result: Result) -> np.ndarray | None:
-    """(T, E) True while a channel drops packets, if the result records it."""
+def _loss_flags(result: Result, index: np.ndarray | None = None) -> np.ndarray | None:
+    """(T, E) True while a channel drops packets, if the result records it; with ``index``, only
+    those samples' rows (a long memory-mapped result is never read whole)."""
     for key in LOSS_KEYS:
         v = result.extra.get(key)
         if v is not None and np.ndim(v) == 2 and v.shape[0] == len(result.times):
-            return np.asarray(v) > 0
+            return (np.asarray(v) if index is None else take(v, index)) > 0
     return None
 
 
@@ -374,16 +374,17 @@ class Replay:
         self.data = mujoco.MjData(self.model)
         self.times = frame_times(r, o)
         self.index = _sample_index(r.times, self.times, self._n)
-        self.error = metrics.consensus_error(r.states[: self._n])
+        frame_states = take(r.states, self.index)  # (F, N, 12): the frames' samples only, however long the result
+        self.frame_error = metrics.consensus_error(frame_states)  # e_c at each video frame
         self.pairs, self.pair_channels = _link_pairs(r)
-        self.loss = _loss_flags(r)
+        self.loss = _loss_flags(r, self.index)  # (F, E) at each video frame, or None
         self.colors = np.array([fleet_mod.LEADER_RGBA] + [FOLLOWER_RGBA[i % len(FOLLOWER_RGBA)] for i in range(self.n_agents - 1)])
         extra_geoms = self.n_agents * (o.trail_segments + 1) + len(self.pairs)
         self.renderer = _make_renderer(self.model, o.height, o.width, max_geom=2000 + extra_geoms)
         self._cam = None
         if o.camera == FLEET_CAMERA:
             self._fovy = float(self.model.vis.global_.fovy)
-            self.look, self.dist = camera_path(r.states[self.index, :, :3], o, self._fovy, self.vehicle_radius)
+            self.look, self.dist = camera_path(frame_states[:, :, :3], o, self._fovy, self.vehicle_radius)
             self._cam = mujoco.MjvCamera()
             self._cam.type = mujoco.mjtCamera.mjCAMERA_FREE
             self._cam.azimuth, self._cam.elevation = o.azimuth, o.elevation
@@ -472,7 +473,7 @@ class Replay:
         if o.links and len(self.pairs):
             dropping = None
             if self.loss is not None:
-                dropping = np.array([self.loss[i, ch].any() for ch in self.pair_channels])
+                dropping = np.array([self.loss[k, ch].any() for ch in self.pair_channels])
             for p, (a, b) in enumerate(self.pairs):
                 rgba = np.array(LINK_RGBA)
                 if dropping is not None and dropping[p]:
@@ -513,7 +514,7 @@ class Replay:
         r = self.result
         lines = [
             (f"t    {self.times[k]:6.1f} s   ({self.opts.speed:g}x)", (1, 1, 1)),
-            (f"e_c  {self.error[i]:9.3f} m", (1, 1, 1)),
+            (f"e_c  {self.frame_error[k]:9.3f} m", (1, 1, 1)),
             (_delay_text(r, i), (1, 1, 1)),
         ]
         m = max(4, self._px // 2)

@@ -1,0 +1,193 @@
+"""Recorders: the loop's samples at the recording rate, in memory or streamed to disk.
+
+:class:`Recorder` preallocates every sample of the run in memory (the default: small runs, and
+the arrays the golden numbers are computed from). :class:`StreamRecorder` keeps one chunk of
+samples in memory and appends each full chunk to one ``.npy`` file per array (the format of
+:mod:`mjquad.core.result`'s streamed results), so memory stays flat however long the run.
+
+Why one appended ``.npy`` per array, not a preallocated memory map or chunk files: a chunk is
+written with ``os.pwrite`` (no mapping, so the run's resident memory is one chunk, not the
+page cache of a growing file mapped into it); after each chunk the file's fixed-size header is
+rewritten with the rows written so far, so every file is a valid ``.npy`` at every chunk boundary
+(even after a hard kill, the temporary directory holds readable arrays); and a finished file is
+what ``np.load(..., mmap_mode="r")`` maps directly, with no index of chunks to stitch.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import struct
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from mjquad.core.errors import ConfigError
+from mjquad.core.result import STREAM_DIR, load_arrays
+
+CHUNK_BYTES = 4 << 20  # bytes of samples (all arrays together) buffered before a chunk is written ...
+CHUNK_ROWS = 4096  # ... and at most this many rows (preflight.STREAM_CHUNK_ROWS counts on it)
+HEADER_BYTES = 128  # a streamed .npy header, fixed so that it is rewritten in place as rows are added
+AUTO_STREAM_BYTES = 1 << 30  # the CLI streams on its own past this estimated recording size
+
+
+def _row_shapes(n_agents: int, n_channels: int) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
+    """Per-sample shape and dtype of each recorded array (``extra_*`` files hold Result.extra)."""
+    f8, b1 = np.dtype(np.float64), np.dtype(np.bool_)
+    return {"times": ((), f8), "states": ((n_agents, 12), f8), "inputs": ((n_agents, 4), f8),
+            "actuators": ((n_agents, 4), f8), "extra_delays": ((n_channels,), f8), "extra_lost": ((n_channels,), b1)}
+
+
+def sample_count(duration: float, control_rate: float, controls_per_record: int) -> int:
+    """Samples a run records at most: every record tick and the final tick."""
+    return int(round(duration * control_rate)) // controls_per_record + 2
+
+
+def estimate_bytes(n_samples: int, n_agents: int, n_channels: int) -> int:
+    """Bytes the recording of ``n_samples`` samples holds (what :class:`Recorder` preallocates)."""
+    row = sum(int(np.prod(shape, dtype=np.int64)) * dt.itemsize for shape, dt in _row_shapes(n_agents, n_channels).values())
+    return int(n_samples) * row
+
+
+def recording_bytes(scenario, topology) -> int:
+    """Bytes the in-memory recording of ``scenario`` on ``topology`` would preallocate."""
+    n = sample_count(scenario.duration, scenario.control_rate, scenario.controls_per_record)
+    return estimate_bytes(n, topology.n_agents, topology.n_channels)
+
+
+class Recorder:
+    """Samples of the loop at the recording rate, preallocated for the whole run."""
+
+    def __init__(self, n: int, n_agents: int, n_channels: int, overdue: float):
+        self.times = np.zeros(n)
+        self.states = np.zeros((n, n_agents, 12))
+        self.inputs = np.zeros((n, n_agents, 4))
+        self.actuators = np.zeros((n, n_agents, 4))
+        self.delays = np.zeros((n, n_channels))
+        self.lost = np.zeros((n, n_channels), dtype=bool)
+        self.overdue = overdue  # age [s] beyond which a channel counts as losing packets
+        self.n = 0
+        self.storage = None  # in memory: no directory behind the arrays
+
+    def _row(self, r: int, t: float, state: np.ndarray, cmd, delivery) -> None:
+        self.times[r], self.states[r] = t, state
+        if cmd is not None:  # a diverged tick records its state only
+            self.inputs[r] = np.nan if cmd.u is None else cmd.u  # a controller without thesis inputs: NaN
+            self.actuators[r], self.delays[r] = cmd.actuators, delivery.delays
+            self.lost[r] = delivery.delays > self.overdue
+
+    def add(self, t: float, state: np.ndarray, cmd, delivery) -> None:
+        r = self.n
+        self._row(r, t, state, cmd, delivery)
+        self.n = r + 1
+
+    def arrays(self) -> dict:
+        k = slice(0, self.n)
+        return {"times": self.times[k], "states": self.states[k], "inputs": self.inputs[k], "actuators": self.actuators[k],
+                "extra": {"delays": self.delays[k], "lost": self.lost[k]}}
+
+    def discard(self) -> None:
+        """Drop what was recorded (the run failed)."""
+
+
+def npy_header(dtype: np.dtype, shape: tuple[int, ...]) -> bytes:
+    """A version 1.0 ``.npy`` header of exactly HEADER_BYTES bytes for a C-order array."""
+    d = {"descr": np.lib.format.dtype_to_descr(np.dtype(dtype)), "fortran_order": False, "shape": tuple(int(s) for s in shape)}
+    text = repr(d)
+    width = HEADER_BYTES - 10 - 1  # magic (6) + version (2) + length (2); the text ends in a newline
+    if len(text) > width:
+        raise ValueError(f"shape {shape}: too long for a {HEADER_BYTES}-byte .npy header")
+    return b"\x93NUMPY\x01\x00" + struct.pack("<H", width + 1) + (text.ljust(width) + "\n").encode("latin1")
+
+
+class StreamRecorder(Recorder):
+    """Samples buffered one chunk at a time and appended to ``<dir>/trajectory/<name>.npy``.
+
+    ``directory`` is created here (a fresh temporary one when None; callers pass a temporary
+    sibling of the output directory, so that saving the result is a rename). ``arrays()`` writes
+    the last partial chunk, truncates each file to its rows and returns the arrays memory-mapped
+    read-only. ``discard()`` removes the directory.
+    """
+
+    def __init__(self, n_agents: int, n_channels: int, overdue: float, directory: str | os.PathLike | None = None,
+                 chunk_bytes: int | None = None):
+        self.shapes = _row_shapes(n_agents, n_channels)
+        row = estimate_bytes(1, n_agents, n_channels)
+        rows = max(1, min(CHUNK_ROWS, int(CHUNK_BYTES if chunk_bytes is None else chunk_bytes) // row))
+        super().__init__(rows, n_agents, n_channels, overdue)
+        self.dir = Path(tempfile.mkdtemp(prefix="mjquad-stream-")) if directory is None else Path(directory)
+        self.dir.mkdir(parents=True, exist_ok=True)
+        (self.dir / STREAM_DIR).mkdir(exist_ok=True)
+        self.storage = self.dir
+        self.rows = rows
+        self.written = 0  # rows on disk (and in every header)
+        self._fds: dict[str, int] = {}
+        for name, (shape, dt) in self.shapes.items():
+            fd = os.open(self.dir / STREAM_DIR / f"{name}.npy", os.O_RDWR | os.O_CREAT | os.O_TRUNC, 0o644)
+            self._fds[name] = fd
+            os.pwrite(fd, npy_header(dt, (0, *shape)), 0)
+
+    def _buffers(self) -> dict[str, np.ndarray]:
+        return {"times": self.times, "states": self.states, "inputs": self.inputs, "actuators": self.actuators,
+                "extra_delays": self.delays, "extra_lost": self.lost}
+
+    def add(self, t: float, state: np.ndarray, cmd, delivery) -> None:
+        r = self.n - self.written
+        self.inputs[r] = 0.0  # a reused buffer row: what a diverged tick leaves unset reads as at first
+        self.actuators[r], self.delays[r], self.lost[r] = 0.0, 0.0, False
+        self._row(r, t, state, cmd, delivery)
+        self.n += 1
+        if self.n - self.written == self.rows:
+            self.flush()
+
+    def flush(self) -> None:
+        """Append the buffered rows to every file, then record the new length in every header.
+
+        Idempotent: rows are written at their own offsets, so a flush interrupted part way is
+        simply done again by the next one."""
+        k = self.n - self.written
+        if k <= 0 or not self._fds:
+            return
+        bufs = self._buffers()
+        for name, (shape, dt) in self.shapes.items():
+            row_bytes = int(np.prod(shape, dtype=np.int64)) * dt.itemsize
+            os.pwrite(self._fds[name], np.ascontiguousarray(bufs[name][:k]).data.cast("B"),
+                      HEADER_BYTES + self.written * row_bytes)
+        for name, (shape, dt) in self.shapes.items():
+            os.pwrite(self._fds[name], npy_header(dt, (self.n, *shape)), 0)
+        self.written = self.n
+
+    def close(self) -> None:
+        """Write what is buffered, cut every file to its rows and close it."""
+        if not self._fds:
+            return
+        self.flush()
+        for name, (shape, dt) in self.shapes.items():
+            row_bytes = int(np.prod(shape, dtype=np.int64)) * dt.itemsize
+            os.ftruncate(self._fds[name], HEADER_BYTES + self.written * row_bytes)
+            os.close(self._fds.pop(name))
+
+    def arrays(self) -> dict:
+        self.close()
+        arr = load_arrays(self.dir / STREAM_DIR, names=self.shapes)
+        return {"times": arr["times"], "states": arr["states"], "inputs": arr["inputs"], "actuators": arr["actuators"],
+                "extra": {k[6:]: v for k, v in arr.items() if k.startswith("extra_")}}
+
+    def discard(self) -> None:
+        for fd in self._fds.values():
+            os.close(fd)
+        self._fds.clear()
+        shutil.rmtree(self.dir, ignore_errors=True)
+
+
+def stream_directory(stream) -> Path | None:
+    """Where a run streams to: ``stream`` True: a fresh temporary directory (None here); a path:
+    a new hidden temporary sibling of that output directory (so saving there is a rename)."""
+    if stream is True:
+        return None
+    if isinstance(stream, (str, os.PathLike)):
+        out = Path(stream)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        return Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
+    raise ConfigError(f"stream = {stream!r}: expected False, True or the output directory the result will be saved to")
