@@ -264,3 +264,53 @@ def test_every_command_help_has_example(capsys):
         with pytest.raises(SystemExit):
             main([cmd, "--help"])
         assert "example:" in capsys.readouterr().out
+
+
+# --------------------------------------------------------------------------- sparse graphs, large fleets
+SHORTCUT_CASES = [*sorted(THESIS_TAU_MAX_MS), *(f"ring:{n}" for n in range(4, 11))]
+
+
+@pytest.mark.parametrize("case", SHORTCUT_CASES)
+def test_extreme_eigenvalues_give_the_all_eigenvalue_tau_max(catalog_tau_max, case):
+    """The LMIs are affine in lambda: feasible at the two extremes is feasible at every eigenvalue
+    between, so one LMI per distinct eigenvalue gives the same tau_max (to the 1 ms grid)."""
+    ext = catalog_tau_max.get(case) or design.tau_max(case)
+    every = design.tau_max(case, eigenvalues="all")
+    assert abs(ext.z.tau_max - every.z.tau_max) <= 1e-3 + 1e-12
+    assert abs(ext.xy.tau_max - every.xy.tau_max) <= 1e-3 + 1e-12
+
+
+def test_all_eigenvalue_problem_poses_one_lmi_per_distinct_eigenvalue():
+    prob = design.problem("e", design.XY, eigenvalues="all")
+    assert prob.lambdas() == pytest.approx(np.linalg.eigvalsh(topology.case("e").thesis_L))
+    assert len(prob.lmi().problem.constraints) == 3 + len(design._SYM)
+    assert len(design.problem("d", design.XY, eigenvalues="all").lambdas()) == 1  # L = -I
+    with pytest.raises(ConfigError, match="eigenvalues"):
+        design.problem("e", design.XY, eigenvalues="some")
+
+
+def test_taumax_ring_100000_answers_in_seconds():
+    """Extreme eigenvalues in closed form, an LMI whose size does not grow with N: no N x N array."""
+    import json
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-m", "mjquad", "taumax", "--topology", "ring:100000", "--json"],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    d = json.loads(proc.stdout)
+    assert d["eigenvalues_complete"] is False and d["method"] == "decomposed"
+    assert d["eigenvalues"] == pytest.approx(topology.ring_extreme_eigenvalues(100_000), rel=1e-12)
+    assert d["eigenvalues"][0] == pytest.approx(-(2 + np.sqrt(5)), rel=1e-9)
+    assert d["tau_max"] == min(d["tau_max_z"], d["tau_max_xy"])
+    # The ring's trend: tau_max falls like 1/N (about 5.6 / N s: ring:200 gives 27 ms), so at N = 100000
+    # it is about 0.06 ms, below the 1 ms grid: the search reports 0 (1 ms already infeasible).
+    r200 = design.tau_max("ring:200")
+    assert 4.0 < r200.tau_max * 200 < 7.0
+    assert r200.tau_max * 200 / 100_000 < 1e-3 and d["tau_max"] == 0.0
+
+
+def test_full_method_refused_for_large_fleets():
+    with pytest.raises(TopologyError, match=rf"{design.FULL_MAX_AGENTS} agents") as exc:
+        design.tau_max("ring:500", method="full")
+    assert "\n" not in str(exc.value) and "decomposed" in str(exc.value)

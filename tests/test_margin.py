@@ -100,3 +100,12 @@ def test_directed_complex_eigenvalues():
         if math.isfinite(l.margin) and l.margin > 0:
             val = min(abs(_char(PRESETS["thesis-e-0.1"].l2, PRESETS["thesis-e-0.1"].k2, l.eigenvalue, sg * 1j * l.omega, l.margin)) for sg in (1, -1))
             assert val < 1e-8
+
+
+def test_margin_refused_above_its_size_limit():
+    from mjquad.core.errors import TopologyError
+
+    top = topology.ring(margin.MARGIN_MAX_AGENTS + 1)
+    with pytest.raises(TopologyError, match=rf"{margin.MARGIN_MAX_AGENTS + 1} agents") as exc:
+        margin.delay_margin(top, PRESETS["thesis-ring6-0.3"])
+    assert "\n" not in str(exc.value) and "taumax" in str(exc.value)

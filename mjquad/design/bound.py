@@ -62,8 +62,7 @@ def theorem2_bound(result: Result, topology: Topology, gains: Gains, gamma: floa
     delays = np.asarray(result.extra["delays"])  # (T, E)
     chains = chain_coordinates(result.states, g)  # (T, N, 10)
     t = result.times
-    a = topology.adjacency
-    deg2 = float((a[1:] ** 2).sum(axis=1).max())
+    deg2 = float(np.bincount(topology.receivers, topology.weights**2, minlength=topology.n_agents)[1:].max())
     senders = topology.senders
     nominal = _interp_agents(t, chains, np.clip(np.broadcast_to(t[:, None] - tau, delays.shape), t[0], None), senders)
     actual = _interp_agents(t, chains, np.clip(t[:, None] - delays, t[0], None), senders)

@@ -34,7 +34,18 @@ in the proof). For symmetric L it is equivalent to the two decomposed LMIs at th
 eigenvalues; it is also the only route when follower links are **directed** (non-symmetric L), which
 goes beyond the thesis: the thesis's theorems assume symmetric L, but the proof of (4.18) never uses
 the symmetry -- only the decomposition does. Note the printed decomposed (4.18) writes ``I_N`` in
-the H11 Kronecker term; the blocks are (N-1)n square, so it is ``I_{N-1}`` here.
+the H11 Kronecker term; the blocks are (N-1)n square, so it is ``I_{N-1}`` here. The full size is
+dense in the fleet (its LMI is 5(N-1)n square) and refused above :data:`FULL_MAX_AGENTS` agents.
+
+Why the two extreme eigenvalues suffice (large fleets). Every decomposed LMI matrix is affine in
+lambda (lambda enters only through ``theta_i lambda``), with the unknowns shared by all followers.
+So if ``H(lambda_1) < 0`` and ``H(lambda_{N-1}) < 0`` for one set of unknowns, then for any lambda
+between, ``H(lambda) = t H(lambda_1) + (1 - t) H(lambda_{N-1}) < 0`` too: feasibility at the two
+extremes is feasibility at every eigenvalue. tau_max therefore needs only
+:meth:`Topology.extreme_eigenvalues` (closed form for rings, sparse ``eigsh`` otherwise), never an
+N x N matrix; the LMI's size does not grow with N (N enters as the constant N - 2). ``eigenvalues =
+"all"`` (:func:`tau_max`) poses one LMI per distinct eigenvalue instead, as a check of this
+(tests/test_design.py: equal to 1 ms on cases a-k and ring:4-10).
 """
 
 from __future__ import annotations
@@ -64,6 +75,9 @@ POLES_XY = (0.0, -1.0, -2.0, -3.0)  # local poles of the x, y chains: l4 = [0, -
 THETA_DEFAULT = (1.0, 1.0, 1.0, 1.0, 1.0)
 _TAU_START_MS = 1000  # first upper bracket of the bisection; doubled while feasible
 _TAU_CEILING_MS = 64000  # give up doubling here (report tau_max >= ceiling)
+FULL_MAX_AGENTS = 100  # full-size (4.18): a 5(N-1)n square dense LMI, (N-1)^2 blocks
+EIGENVALUE_SETS = ("extreme", "all")  # which eigenvalues of L the decomposed LMIs are posed at
+_DISTINCT_TOL = 1e-9  # eigenvalues closer than this (relative) count as one (eigenvalues="all")
 
 
 # --------------------------------------------------------------------------- subsystems
@@ -191,6 +205,7 @@ class _Spec:
     n_agents: int
     method: str  # "decomposed" | "full"
     L: tuple | None = None  # full size only: the (N-1)^2 entries of L, row major
+    n_lambdas: int = 2  # decomposed only: one LMI per eigenvalue (2: the extremes)
 
     @property
     def n(self) -> int:
@@ -203,7 +218,7 @@ def _fleet_ops(spec: _Spec, p: dict, kron, bmat):
     if spec.method == "decomposed":
         lift = lambda m: m  # noqa: E731
         couples = []
-        for j in range(2):
+        for j in range(spec.n_lambdas):
             thl = p["theta_lambda"][j]
             couples.append(lambda i, m, transpose=False, thl=thl: thl[i] * m)
         return lift, couples, n
@@ -247,7 +262,7 @@ class _Lmi:
             "tau": cp.Parameter(nonneg=True, name="tau"),
             "inv_tau": cp.Parameter(nonneg=True, name="inv_tau"),
             "theta": cp.Parameter(5, pos=True, name="theta"),
-            "theta_lambda": [cp.Parameter(5, name=f"theta_lambda{j}") for j in range(2)],
+            "theta_lambda": [cp.Parameter(5, name=f"theta_lambda{j}") for j in range(spec.n_lambdas)],
             "inv_gamma": cp.Parameter(nonneg=True, name="inv_gamma"),
             "s": cp.Parameter(nonneg=True, name="s"),
             "margin": cp.Parameter(nonneg=True, name="margin"),
@@ -265,14 +280,15 @@ class _Lmi:
     def values(self, tau, theta, lambdas, gamma, s, margin) -> dict:
         """Numeric parameter values; also sets the cvxpy parameters."""
         th = np.asarray(theta, dtype=float)
-        lam = (list(lambdas) * 2)[:2] if self.spec.method == "decomposed" else [0.0, 0.0]
+        k = self.spec.n_lambdas
+        lam = (list(lambdas) * k)[:k] if self.spec.method == "decomposed" else [0.0] * k
         num = {
-            "tau": tau, "inv_tau": 1.0 / tau, "theta": th, "theta_lambda": [th * lam[0], th * lam[1]],
+            "tau": tau, "inv_tau": 1.0 / tau, "theta": th, "theta_lambda": [th * x for x in lam],
             "inv_gamma": 0.0 if gamma is None else 1.0 / gamma, "s": 0.0 if s is None else s, "margin": margin,
         }
         for key, par in self.params.items():
             if key == "theta_lambda":
-                for j in range(2):
+                for j in range(k):
                     par[j].value = num[key][j]
             else:
                 par.value = num[key]
@@ -365,13 +381,34 @@ def _method(top: Topology, method: str) -> str:
     return method
 
 
-def _spec(top: Topology, local_gain: tuple, theorem: int, method: str) -> _Spec:
+def _spec(top: Topology, local_gain: tuple, theorem: int, method: str, n_lambdas: int = 2) -> _Spec:
     if top.n_agents < 3:
         raise DesignError(
             f"topology {top.name}: {top.n_agents} agents; the LMIs need N >= 3 (their blocks scale with N - 2)"
         )
+    if method == "full" and top.n_agents > FULL_MAX_AGENTS:
+        raise TopologyError(
+            f"topology {top.name}: {top.n_agents} agents; the full-size LMI (4.18) is dense in the fleet and "
+            f"posed only up to {FULL_MAX_AGENTS} agents; for symmetric follower links use --method decomposed"
+        )
     L = tuple(float(x) for x in top.thesis_L.ravel()) if method == "full" else None
-    return _Spec(tuple(local_gain), theorem, top.n_agents, method, L)
+    return _Spec(tuple(local_gain), theorem, top.n_agents, method, L, n_lambdas)
+
+
+def distinct_eigenvalues(top: Topology) -> tuple[float, ...]:
+    """Every distinct eigenvalue of L, ascending (dense: small fleets; ``eigenvalues="all"``)."""
+    lam = np.asarray(top.eigenvalues(), dtype=float)
+    keep = np.concatenate([[True], np.diff(lam) > _DISTINCT_TOL * np.maximum(1.0, np.abs(lam[1:]))])
+    return tuple(float(x) for x in lam[keep])
+
+
+def reported_eigenvalues(top: Topology) -> tuple[tuple[float, ...], bool]:
+    """(eigenvalues of L for a report, complete?): all of them while dense is allowed, else the extremes."""
+    from mjquad.network.topology import DENSE_MAX_AGENTS
+
+    if top.n_agents <= DENSE_MAX_AGENTS:
+        return tuple(float(x) for x in top.eigenvalues()), True
+    return tuple(top.extreme_eigenvalues()), False
 
 
 def _check_theorem(theorem: int, gamma, s) -> tuple[float | None, float | None]:
@@ -396,22 +433,30 @@ class Problem:
     s: float | None = None
     method: str = "decomposed"
     margin: float = STRICTNESS_MARGIN
+    eigenvalues: str = "extreme"  # decomposed: "extreme" (the thesis's two LMIs) or "all" (one per distinct)
+
+    def lambdas(self) -> tuple[float, ...]:
+        if self.method == "decomposed" and self.eigenvalues == "all":
+            return distinct_eigenvalues(self.topology)
+        return self.topology.extreme_eigenvalues() if self.method == "decomposed" else (0.0, 0.0)
 
     def lmi(self) -> _Lmi:
-        return _lmi(_spec(self.topology, self.subsystem.local_gain, self.theorem, self.method))
+        k = len(self.lambdas()) if self.eigenvalues == "all" and self.method == "decomposed" else 2
+        return _lmi(_spec(self.topology, self.subsystem.local_gain, self.theorem, self.method, k))
 
     def solve(self, tau: float) -> SolveResult:
         lmi = self.lmi()
-        lam = self.topology.extreme_eigenvalues()
-        return _solve(lmi, lmi.values(tau, self.theta, lam, self.gamma, self.s, self.margin))
+        return _solve(lmi, lmi.values(tau, self.theta, self.lambdas(), self.gamma, self.s, self.margin))
 
 
 def problem(topology, subsystem: Subsystem, *, theorem=1, theta=THETA_DEFAULT, gamma=None, s=None,
-            method="auto", margin=STRICTNESS_MARGIN) -> Problem:
-    """A validated :class:`Problem` (bad theta, gamma, s or method raise one-line errors)."""
+            method="auto", margin=STRICTNESS_MARGIN, eigenvalues="extreme") -> Problem:
+    """A validated :class:`Problem` (bad theta, gamma, s, method or eigenvalues raise one-line errors)."""
     top = _as_topology(topology)
     gamma, s = _check_theorem(theorem, gamma, s)
-    return Problem(top, subsystem, theorem, _theta(theta), gamma, s, _method(top, method), float(margin))
+    if eigenvalues not in EIGENVALUE_SETS:
+        raise ConfigError(f"eigenvalues = {eigenvalues!r}: expected one of {', '.join(EIGENVALUE_SETS)}")
+    return Problem(top, subsystem, theorem, _theta(theta), gamma, s, _method(top, method), float(margin), eigenvalues)
 
 
 # --------------------------------------------------------------------------- tau_max
@@ -506,6 +551,7 @@ class TauMaxResult:
     eigenvalues: tuple[float, ...]
     z: SubsystemTauMax
     xy: SubsystemTauMax
+    eigenvalues_complete: bool = True  # False: only (lambda_1, lambda_{N-1}) (fleets above DENSE_MAX_AGENTS)
 
     @property
     def tau_max(self) -> float:
@@ -523,6 +569,7 @@ class TauMaxResult:
             "gamma": self.gamma,
             "s": self.s,
             "eigenvalues": list(self.eigenvalues),
+            "eigenvalues_complete": self.eigenvalues_complete,
             "resolution": TAU_RESOLUTION,
             "solver": SOLVER,
             "margin": STRICTNESS_MARGIN,
@@ -530,22 +577,25 @@ class TauMaxResult:
 
 
 def tau_max(topology, *, theta=THETA_DEFAULT, method="auto", theorem=1, gamma=None, s=None,
-            margin=STRICTNESS_MARGIN, subsystems=(Z, XY)) -> TauMaxResult:
+            margin=STRICTNESS_MARGIN, subsystems=(Z, XY), eigenvalues="extreme") -> TauMaxResult:
     """Largest delay [s] for which the LMI of ``theorem`` is feasible, per subsystem, to 1 ms.
 
     ``topology``: a :class:`Topology` or a catalog name / adjacency file path. ``method``:
     ``"decomposed"`` (the thesis's two LMIs at the extreme eigenvalues of L; symmetric L only),
     ``"full"`` (4.18) over the whole fleet (also for directed follower links, beyond the thesis),
-    or ``"auto"`` (decomposed when L is symmetric).
+    or ``"auto"`` (decomposed when L is symmetric). ``eigenvalues``: ``"extreme"`` (the thesis's,
+    enough by the affinity argument of the module docstring; any N) or ``"all"`` (one LMI per
+    distinct eigenvalue, a check; small fleets). The reported eigenvalues are all N - 1 up to
+    ``DENSE_MAX_AGENTS`` agents, the two extremes above (``eigenvalues_complete``).
     """
     top = _as_topology(topology)
-    probs = [problem(top, sub, theorem=theorem, theta=theta, gamma=gamma, s=s, method=method, margin=margin)
-             for sub in subsystems]
+    probs = [problem(top, sub, theorem=theorem, theta=theta, gamma=gamma, s=s, method=method, margin=margin,
+                     eigenvalues=eigenvalues) for sub in subsystems]
     first = subsystem_tau_max(probs[0])
     second = subsystem_tau_max(probs[1], guess=first.tau_max)  # the two are usually close
     p0 = probs[0]
-    return TauMaxResult(top.name, p0.method, theorem, p0.theta, p0.gamma, p0.s,
-                        tuple(float(x) for x in top.eigenvalues()), first, second)
+    lam, complete = reported_eigenvalues(top)
+    return TauMaxResult(top.name, p0.method, theorem, p0.theta, p0.gamma, p0.s, lam, first, second, complete)
 
 
 # --------------------------------------------------------------------------- gains
@@ -571,7 +621,7 @@ def design_gains(topology, tau, *, theorem=1, theta=THETA_DEFAULT, gamma=None, s
     provenance = {
         "source": "mjquad.design", "theorem": theorem, "tau": tau, "theta": list(prob.theta),
         "gamma": prob.gamma, "s": prob.s, "topology": top.name, "method": prob.method,
-        "eigenvalues": [float(x) for x in top.eigenvalues()], "solver": SOLVER, "margin": prob.margin,
+        "eigenvalues": list(reported_eigenvalues(top)[0]), "solver": SOLVER, "margin": prob.margin,
         "max_eig": checks,
     }
     return Gains(ks["z"], ks["xy"], Z.local_gain, XY.local_gain, YAW_PD_THESIS, "designed", provenance)

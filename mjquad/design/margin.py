@@ -23,10 +23,12 @@ import math
 import numpy as np
 
 from mjquad.control.gains import Gains
+from mjquad.core.errors import TopologyError
 from mjquad.network.topology import Topology
 
 _REAL_TOL = 1e-7  # |imag| / max(1, |w|) under which a root of F counts as real
 _SWITCH_EVENTS = 400  # crossing events followed after the margin to look for stability switches
+MARGIN_MAX_AGENTS = 1000  # every eigenvalue (dense eigvals of the N-1 square L) and 2 loops each
 
 
 @dataclasses.dataclass(frozen=True)
@@ -185,7 +187,19 @@ def subsystem_margin(name: str, local_gain, k, eigenvalues) -> SubsystemMargin:
 
 
 def delay_margin(topology: Topology, gains: Gains) -> MarginResult:
-    """Exact delay margin [s] of ``gains`` on ``topology`` (every eigenvalue of L, not only extremes)."""
+    """Exact delay margin [s] of ``gains`` on ``topology`` (every eigenvalue of L, not only extremes).
+
+    Unlike the LMIs (affine in lambda, so the two extremes suffice), the loop margin is not monotone
+    in lambda: the minimum needs every eigenvalue, here from a dense eigensolver, and one loop
+    analysis per eigenvalue and subsystem. Refused above :data:`MARGIN_MAX_AGENTS` agents with a
+    one-line error (``mjquad taumax``, extreme eigenvalues only, has no such limit).
+    """
+    if topology.n_agents > MARGIN_MAX_AGENTS:
+        raise TopologyError(
+            f"topology {topology.name}: {topology.n_agents} agents; the exact delay margin needs every eigenvalue "
+            f"of L (dense, one loop each) and is computed only up to {MARGIN_MAX_AGENTS} agents; "
+            "use 'mjquad taumax' (extreme eigenvalues only) for larger fleets"
+        )
     lam = np.linalg.eigvals(topology.thesis_L)
     lam = np.where(np.abs(lam.imag) < 1e-12, lam.real, lam)
     lam = lam[np.lexsort((lam.imag, lam.real))]  # a fixed order: same input, same bits

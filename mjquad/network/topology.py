@@ -7,15 +7,30 @@ every thesis theorem; directed follower links are accepted here and flagged by
 
 The catalog holds the eleven 4-agent cases ``a``-``k`` of Figs 5.1-5.3 (reconstructed in
 THESIS.md, since the figures are missing) and the ring of Fig 5.10 (``ring:N``).
+
+Storage is sparse: a :class:`Topology` holds its directed channels as an edge list
+(:attr:`~Topology.receivers`, :attr:`~Topology.senders`, :attr:`~Topology.weights`, sorted by
+receiver then sender) and ``n_agents``; nothing here is N x N unless asked for. The dense
+:attr:`~Topology.adjacency` and :attr:`~Topology.thesis_L` are conveniences for small graphs,
+refused above :data:`DENSE_MAX_AGENTS` (use :meth:`~Topology.thesis_L_sparse` there).
+
+Eigenvalues of L (4.6). :meth:`~Topology.eigenvalues` (all N - 1) is dense and limited to
+:data:`DENSE_MAX_AGENTS`. :meth:`~Topology.extreme_eigenvalues` (the two the decomposed LMIs need)
+is dense up to :data:`EIG_DENSE_MAX_AGENTS` (the same bits as ever for the catalogue and small
+fleets); above, rings use the closed form of :func:`ring_extreme_eigenvalues` and other symmetric
+graphs ``scipy.sparse.linalg.eigsh`` (largest by Lanczos, smallest by shift-invert at 0, L being
+definite); a directed (non-symmetric) L above that size is refused.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from collections import deque
+import math
 from pathlib import Path
 
 import numpy as np
+import scipy.sparse as sp
+from scipy.sparse import csgraph
 
 from mjquad.core.errors import ConfigError, TopologyError, read_user_text
 
@@ -36,78 +51,218 @@ _CASES: dict[str, tuple[tuple[tuple[int, int], ...], tuple[int, ...]]] = {
 }
 CATALOG_CASES: tuple[str, ...] = tuple(_CASES)
 RING_MIN_AGENTS = 3
+DENSE_MAX_AGENTS = 2000  # adjacency, thesis_L, eigenvalues(): N x N doubles (32 MB at 2000)
+EIG_DENSE_MAX_AGENTS = 400  # extreme_eigenvalues(): dense eigvalsh up to here, closed form / eigsh above
+_EIGSH_MIN_SIZE = 64  # sparse_extreme_eigenvalues() on smaller L: dense eigvalsh
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class Topology:
-    """A validated leader-follower communication graph.
+    """A validated leader-follower communication graph, held as an edge list.
 
     Attributes:
         name: catalog name (``"f"``, ``"ring:6"``) or a description of where it came from.
-        adjacency: ``(N, N)`` weights, ``adjacency[i, j]`` > 0 when ``i`` receives from ``j``.
+        n_agents: N (agent 0 is the leader).
+        receivers: receiver index of each directed channel ``j -> i``, sorted by receiver then sender.
+        senders: sender index of each channel (same order).
+        weights: ``a_ij`` > 0 of each channel.
+        structure: ``"ring"`` for :func:`ring` (closed-form eigenvalues), else ``""``.
     """
 
     name: str
-    adjacency: np.ndarray
+    n_agents: int
+    receivers: np.ndarray
+    senders: np.ndarray
+    weights: np.ndarray
+    structure: str = ""
 
     def __post_init__(self):
-        a = np.array(self.adjacency, dtype=float)
-        _validate_adjacency(a, self.name)
-        a.setflags(write=False)
-        object.__setattr__(self, "adjacency", a)
+        n = self.n_agents
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 2:
+            raise TopologyError(f"topology {self.name}: {n!r} agent(s); expected at least 2 (a leader and a follower)")
+        r, s, w = (np.asarray(x).ravel() for x in (self.receivers, self.senders, self.weights))
+        if not (r.size == s.size == w.size):
+            raise TopologyError(f"topology {self.name}: {r.size} receivers, {s.size} senders, {w.size} weights; "
+                                "expected one of each per channel")
+        try:
+            w = w.astype(float)
+        except (TypeError, ValueError):
+            raise TopologyError(f"topology {self.name}: weights must be numbers") from None
+        if r.size and (not np.all(np.isfinite(w)) or np.any(w <= 0)):
+            raise TopologyError(f"topology {self.name}: channel weights must be finite and > 0")
+        for what, x in (("receiver", r), ("sender", s)):
+            if x.size and (not np.issubdtype(x.dtype, np.integer) or x.min() < 0 or x.max() >= n):
+                raise TopologyError(f"topology {self.name}: a {what} index outside 0..{n - 1}")
+        r, s = r.astype(np.intp), s.astype(np.intp)
+        order = np.lexsort((s, r))
+        r, s, w = r[order], s[order], w[order]
+        key = r.astype(np.int64) * n + s
+        if key.size > 1 and np.any(key[1:] == key[:-1]):
+            k = int(np.nonzero(key[1:] == key[:-1])[0][0])
+            raise TopologyError(f"topology {self.name}: channel [{r[k]}, {s[k]}] given twice")
+        n = int(n)
+        _validate_edges(n, r, s, self.name)
+        for x in (r, s, w):
+            x.setflags(write=False)
+        for k, v in (("n_agents", n), ("receivers", r), ("senders", s), ("weights", w)):
+            object.__setattr__(self, k, v)
+        object.__setattr__(self, "_cache", {})
 
-    @property
-    def n_agents(self) -> int:
-        return self.adjacency.shape[0]
-
-    @property
-    def receivers(self) -> np.ndarray:
-        """Receiver index of each directed channel, sorted by receiver then sender."""
-        return np.nonzero(self.adjacency)[0]
-
-    @property
-    def senders(self) -> np.ndarray:
-        """Sender index of each directed channel (same order as :attr:`receivers`)."""
-        return np.nonzero(self.adjacency)[1]
-
-    @property
-    def weights(self) -> np.ndarray:
-        """``a_ij`` of each directed channel."""
-        return self.adjacency[np.nonzero(self.adjacency)]
+    @classmethod
+    def from_dense(cls, name: str, adjacency) -> "Topology":
+        """From an ``(N, N)`` matrix (small graphs; what adjacency files and inline tables give)."""
+        a = np.array(adjacency, dtype=float)
+        _validate_dense(a, name)
+        r, s = np.nonzero(a)
+        return cls(name, a.shape[0], r, s, a[r, s])
 
     @property
     def n_channels(self) -> int:
-        return int(np.count_nonzero(self.adjacency))
+        return int(self.receivers.size)
 
     @property
     def followers_undirected(self) -> bool:
-        f = self.adjacency[1:, 1:]
-        return bool(np.array_equal(f, f.T))
+        """Every follower link ``j -> i`` (j, i >= 1) has its reverse ``i -> j`` with the same weight."""
+        if "undirected" not in self._cache:
+            f = self.senders > 0
+            r, s, w = self.receivers[f], self.senders[f], self.weights[f]
+            back = np.lexsort((r, s))  # the transposed list, sorted the same way
+            self._cache["undirected"] = bool(
+                np.array_equal(r, s[back]) and np.array_equal(s, r[back]) and np.array_equal(w, w[back]))
+        return self._cache["undirected"]
+
+    def _refuse_dense(self, what: str, alternative: str) -> None:
+        if self.n_agents > DENSE_MAX_AGENTS:
+            raise TopologyError(
+                f"topology {self.name}: {self.n_agents} agents; the dense {what} is formed only up to "
+                f"{DENSE_MAX_AGENTS} agents; use {alternative}"
+            )
+
+    @property
+    def adjacency(self) -> np.ndarray:
+        """Dense ``(N, N)`` weights, ``adjacency[i, j]`` > 0 when ``i`` receives from ``j`` (small graphs only)."""
+        self._refuse_dense("N x N adjacency", "the edge list (receivers, senders, weights)")
+        a = np.zeros((self.n_agents, self.n_agents))
+        a[self.receivers, self.senders] = self.weights
+        a.setflags(write=False)
+        return a
 
     @property
     def thesis_L(self) -> np.ndarray:
-        """The ``(N-1, N-1)`` matrix L of (4.6) over followers 2..N.
+        """The dense ``(N-1, N-1)`` matrix L of (4.6) over followers 2..N (small graphs only).
 
         ``L = A_ff - diag(sum_j a_ij)``, i.e. ``-(Laplacian of the followers + diag(leader links))``;
         negative definite when the leader reaches every follower and L is symmetric.
         """
+        self._refuse_dense("(N-1) x (N-1) L", "thesis_L_sparse()")
         a = self.adjacency
         return a[1:, 1:] - np.diag(a[1:, :].sum(axis=1))
 
+    def in_degrees(self) -> np.ndarray:
+        """``sum_j a_ij`` of every agent (N,), from the edge list."""
+        return np.bincount(self.receivers, self.weights, minlength=self.n_agents)
+
+    def thesis_L_sparse(self) -> sp.csr_matrix:
+        """L of (4.6) as a ``scipy.sparse`` CSR matrix, O(N + E) memory."""
+        f = self.senders > 0
+        m = self.n_agents - 1
+        rows = np.concatenate([self.receivers[f] - 1, np.arange(m)])
+        cols = np.concatenate([self.senders[f] - 1, np.arange(m)])
+        vals = np.concatenate([self.weights[f], -self.in_degrees()[1:]])
+        return sp.csr_matrix((vals, (rows, cols)), shape=(m, m))
+
     def eigenvalues(self) -> np.ndarray:
-        """Eigenvalues of :attr:`thesis_L` in ascending order (real parts if L is not symmetric)."""
+        """All eigenvalues of :attr:`thesis_L` in ascending order (real parts if L is not symmetric).
+
+        Dense, so only up to :data:`DENSE_MAX_AGENTS` agents; :meth:`extreme_eigenvalues` has no limit
+        for symmetric L.
+        """
+        self._refuse_dense("eigendecomposition of L", "extreme_eigenvalues() (the two the LMIs need)")
         L = self.thesis_L
         if self.followers_undirected:
             return np.linalg.eigvalsh(L)
         return np.sort(np.linalg.eigvals(L).real)
 
     def extreme_eigenvalues(self) -> tuple[float, float]:
-        """(lambda_1, lambda_{N-1}): the two the decomposed LMIs need (remark after Theorem 1)."""
-        lam = self.eigenvalues()
+        """(lambda_1, lambda_{N-1}): the two the decomposed LMIs need (remark after Theorem 1).
+
+        Dense up to :data:`EIG_DENSE_MAX_AGENTS` agents; above, the ring's closed form or a sparse
+        eigensolver for symmetric L (a directed L is refused there). Computed once per topology.
+        """
+        if "extremes" not in self._cache:
+            self._cache["extremes"] = self._extremes()
+        return self._cache["extremes"]
+
+    def _extremes(self) -> tuple[float, float]:
+        if self.n_agents <= EIG_DENSE_MAX_AGENTS:
+            lam = self.eigenvalues()
+            return float(lam[0]), float(lam[-1])
+        if self.structure == "ring":
+            return ring_extreme_eigenvalues(self.n_agents)
+        if not self.followers_undirected:
+            raise TopologyError(
+                f"topology {self.name}: {self.n_agents} agents with directed follower links (L not symmetric); "
+                f"its eigenvalues are computed densely, only up to {EIG_DENSE_MAX_AGENTS} agents"
+            )
+        return sparse_extreme_eigenvalues(self.thesis_L_sparse())
+
+
+def sparse_extreme_eigenvalues(L: sp.spmatrix) -> tuple[float, float]:
+    """(lambda_1, lambda_{N-1}) of a symmetric negative definite sparse L (4.6).
+
+    ``M = -L`` is positive definite (the leader reaches every follower): its largest eigenvalue by
+    Lanczos, its smallest as the one nearest 0 by shift-invert (a sparse LU of M), O(N + E) memory.
+    """
+    from scipy.sparse.linalg import eigsh
+
+    if L.shape[0] <= _EIGSH_MIN_SIZE:  # ARPACK wants room for its Krylov space: dense is cheaper here
+        lam = np.linalg.eigvalsh(L.toarray())
         return float(lam[0]), float(lam[-1])
+    M = (-L).tocsc()
+    v0 = np.ones(M.shape[0])  # a fixed start vector: same input, same bits
+    big = eigsh(M, k=1, which="LA", v0=v0, return_eigenvectors=False, tol=1e-12)
+    small = eigsh(M, k=1, sigma=0.0, which="LM", v0=v0, return_eigenvectors=False, tol=1e-12)
+    return -float(big[0]), -float(small[0])
 
 
-def _validate_adjacency(a: np.ndarray, name: str) -> None:
+def ring_extreme_eigenvalues(n_agents: int) -> tuple[float, float]:
+    """(lambda_1, lambda_{N-1}) of L (4.6) for :func:`ring` ``(N)``, in closed form (O(1)).
+
+    With m = N - 1 followers on a cycle and the leader sending to the first, ``-L = C + e_1 e_1^T``
+    (C the cycle's Laplacian). Its eigenvectors symmetric about follower 1 are
+    ``v_k = cos((k - 1 - m/2) theta)`` (k = 1..m), which satisfy every row but the first for
+    ``lambda = 4 sin^2(theta/2)``; the first row (the leader's extra 1) then reads
+    ``cos(m theta/2) = 2 sin(theta) sin(m theta/2)``. The eigenvector of the smallest eigenvalue
+    is one of these (Perron), with theta in (0, pi/m):
+
+        lambda_{N-1} = -4 sin^2(theta/2),  cos(m theta/2) = 2 sin(theta) sin(m theta/2).
+
+    The largest sits above 4 (theta = pi + i phi): ``lambda_1 = -(2 + 2 cosh(phi))`` with
+    ``2 sinh(phi) tanh(m phi/2) = 1`` for even m, ``2 sinh(phi) = tanh(m phi/2)`` for odd m >= 5;
+    m = 3 (ring:4, case e) gives ``-(2 + sqrt 3)`` and ``-(2 - sqrt 3)``. Each root is one bracketed
+    scalar equation (Brent, to machine precision). As m grows, lambda_1 -> -(2 + sqrt 5) and
+    lambda_{N-1} ~ -pi^2 / m^2 -> 0. Checked against dense eigenvalues in tests/test_topology.py.
+    """
+    from scipy.optimize import brentq
+
+    n = int(n_agents)
+    if n < RING_MIN_AGENTS:
+        raise ConfigError(f"ring:{n}: expected an integer number of agents >= {RING_MIN_AGENTS}")
+    m = n - 1
+    if m == 2:  # ring:3 is a single follower link, not a cycle
+        return -(3.0 + math.sqrt(5.0)) / 2.0, -(3.0 - math.sqrt(5.0)) / 2.0
+    if m == 3:
+        return -(2.0 + math.sqrt(3.0)), -(2.0 - math.sqrt(3.0))
+    tol = dict(xtol=1e-300, rtol=4.5 * np.finfo(float).eps, maxiter=400)
+    theta = brentq(lambda t: math.cos(m * t / 2) - 2.0 * math.sin(t) * math.sin(m * t / 2), 0.0, math.pi / m, **tol)
+    if m % 2 == 0:
+        phi = brentq(lambda p: 2.0 * math.sinh(p) * math.tanh(m * p / 2) - 1.0, math.asinh(0.5), math.asinh(1.0), **tol)
+    else:
+        phi = brentq(lambda p: math.tanh(m * p / 2) - 2.0 * math.sinh(p), 1.0 / m, math.asinh(0.5), **tol)
+    return -(2.0 + 2.0 * math.cosh(phi)), -4.0 * math.sin(theta / 2) ** 2
+
+
+def _validate_dense(a: np.ndarray, name: str) -> None:
     if a.ndim != 2 or a.shape[0] != a.shape[1]:
         raise TopologyError(f"topology {name}: adjacency has shape {a.shape}; expected a square N x N matrix")
     n = a.shape[0]
@@ -115,46 +270,51 @@ def _validate_adjacency(a: np.ndarray, name: str) -> None:
         raise TopologyError(f"topology {name}: {n} agent(s); expected at least 2 (a leader and a follower)")
     if not np.all(np.isfinite(a)) or np.any(a < 0):
         raise TopologyError(f"topology {name}: adjacency entries must be finite and >= 0")
-    diag = np.nonzero(np.diag(a))[0]
-    if diag.size:
+
+
+def _validate_edges(n: int, r: np.ndarray, s: np.ndarray, name: str) -> None:
+    """Self-loops, a leader that receives, followers the leader does not reach (O(N + E))."""
+    loops = np.unique(r[r == s])
+    if loops.size:
         raise TopologyError(
-            f"topology {name}: self-loop at agent(s) {', '.join(str(i + 1) for i in diag)}; the diagonal must be 0"
+            f"topology {name}: self-loop at agent(s) {', '.join(str(i + 1) for i in loops)}; the diagonal must be 0"
         )
-    if np.any(a[0] != 0):
-        senders = ", ".join(str(j + 1) for j in np.nonzero(a[0])[0])
+    if r.size and r[0] == 0:  # receiver-sorted: the leader's channels come first
+        senders = ", ".join(str(j + 1) for j in s[r == 0])
         raise TopologyError(
             f"topology {name}: the leader (agent 1) receives from agent(s) {senders}; its row must be all zeros"
         )
-    unreachable = unreachable_followers(a)
+    unreachable = _unreachable(n, r, s)
     if unreachable:
-        names = ", ".join(str(i + 1) for i in unreachable)
+        shown = ", ".join(str(i + 1) for i in unreachable[:20]) + (f" (and {len(unreachable) - 20} more)" if len(unreachable) > 20 else "")
         raise TopologyError(
-            f"topology {name}: the leader (agent 1) does not reach agent(s) {names}; "
+            f"topology {name}: the leader (agent 1) does not reach agent(s) {shown}; "
             "every follower needs a path of links from the leader"
         )
 
 
+def _unreachable(n: int, r: np.ndarray, s: np.ndarray) -> list[int]:
+    """Agents (0-based) no chain of channels from the leader reaches: BFS over sender -> receiver."""
+    g = sp.csr_matrix((np.ones(r.size, dtype=np.int8), (s, r)), shape=(n, n))
+    seen = np.zeros(n, dtype=bool)
+    seen[csgraph.breadth_first_order(g, 0, directed=True, return_predecessors=False)] = True
+    return [int(i) for i in np.nonzero(~seen)[0]]
+
+
 def unreachable_followers(adjacency: np.ndarray) -> list[int]:
-    """Indices (0-based) of the agents no chain of channels from the leader reaches."""
+    """Indices (0-based) of the agents no chain of channels from the leader reaches (dense input)."""
     a = np.asarray(adjacency)
-    seen = {0}
-    queue = deque([0])
-    while queue:
-        j = queue.popleft()
-        for i in np.nonzero(a[:, j])[0]:  # agents that receive from j
-            if int(i) not in seen:
-                seen.add(int(i))
-                queue.append(int(i))
-    return [i for i in range(a.shape[0]) if i not in seen]
+    r, s = np.nonzero(a)
+    return _unreachable(a.shape[0], r, s)
 
 
-def _from_links(name: str, n: int, links, leader_to) -> Topology:
-    a = np.zeros((n, n))
-    for p, q in links:  # undirected follower link, thesis numbering
-        a[p - 1, q - 1] = a[q - 1, p - 1] = 1.0
-    for i in leader_to:
-        a[i - 1, 0] = 1.0
-    return Topology(name, a)
+def _from_links(name: str, n: int, links, leader_to, structure: str = "") -> Topology:
+    """Undirected follower links and the leader's receivers, thesis numbering (1 = leader), as edges."""
+    p = np.asarray(links, dtype=np.intp).reshape(-1, 2) - 1
+    lead = np.asarray(leader_to, dtype=np.intp) - 1
+    r = np.concatenate([p[:, 0], p[:, 1], lead])
+    s = np.concatenate([p[:, 1], p[:, 0], np.zeros_like(lead)])
+    return Topology(name, n, r, s, np.ones(r.size), structure)
 
 
 def case(name: str) -> Topology:
@@ -166,32 +326,34 @@ def case(name: str) -> Topology:
 
 
 def ring(n_agents: int) -> Topology:
-    """Fig 5.10: followers 2..N in an undirected ring, the leader sends to agent 2 only."""
+    """Fig 5.10: followers 2..N in an undirected ring, the leader sends to agent 2 only (O(N) edges)."""
     if isinstance(n_agents, bool) or not isinstance(n_agents, (int, np.integer)) or n_agents < RING_MIN_AGENTS:
         raise ConfigError(f"ring:{n_agents}: expected an integer number of agents >= {RING_MIN_AGENTS}")
     n = int(n_agents)
-    followers = list(range(2, n + 1))
-    links = {tuple(sorted((followers[k], followers[(k + 1) % len(followers)]))) for k in range(len(followers))}
-    links.discard((2, 2))
-    return _from_links(f"ring:{n}", n, sorted(links), (2,))
+    f = np.arange(2, n + 1)  # thesis numbering
+    nxt = np.roll(f, -1)
+    links = np.stack([np.minimum(f, nxt), np.maximum(f, nxt)], axis=1)
+    links = np.unique(links[links[:, 0] != links[:, 1]], axis=0)  # ring:3: the one link 2-3, once
+    return _from_links(f"ring:{n}", n, links, (2,), "ring")
 
 
 def from_adjacency(adjacency, name: str = "adjacency") -> Topology:
     """A topology from an explicit ``(N, N)`` matrix (row i lists what agent i receives)."""
-    return Topology(name, np.asarray(adjacency, dtype=float))
+    return Topology.from_dense(name, adjacency)
 
 
 def from_edges(n_agents: int, edges, name: str = "edges") -> Topology:
-    """A topology from directed channels ``(receiver, sender)``, 0-based (leader = 0)."""
-    a = np.zeros((n_agents, n_agents))
+    """A topology from directed channels ``(receiver, sender)``, 0-based (leader = 0), weight 1."""
+    rows = []
     for e in edges:
         if len(e) != 2:
             raise ConfigError(f"topology {name}: edge {e!r}; expected [receiver, sender]")
         i, j = int(e[0]), int(e[1])
         if not (0 <= i < n_agents and 0 <= j < n_agents):
             raise ConfigError(f"topology {name}: edge {list(e)} names an agent outside 0..{n_agents - 1}")
-        a[i, j] = 1.0
-    return Topology(name, a)
+        rows.append((i, j))
+    e = np.unique(np.asarray(rows, dtype=np.intp).reshape(-1, 2), axis=0)  # a repeated edge counts once
+    return Topology(name, int(n_agents), e[:, 0], e[:, 1], np.ones(len(e)))
 
 
 def load_adjacency_file(path: str | Path) -> Topology:
@@ -218,7 +380,7 @@ def load_adjacency_file(path: str | Path) -> Topology:
             f"topology file {str(p)!r}: {len(rows)} rows of lengths {sorted({len(r) for r in rows})}; "
             "expected a square N x N matrix"
         )
-    return Topology(str(p), np.array(rows))
+    return Topology.from_dense(str(p), np.array(rows))
 
 
 def resolve(spec: str) -> Topology:
