@@ -127,11 +127,14 @@ def _taumax(args) -> int:
     top = topology.resolve(args.topology)
     r = design.tau_max(top, theta=_theta(args.theta), method=args.method)
     ms = lambda x: f"{x * 1000:.0f} ms"  # noqa: E731
-    return _print(args, r.as_dict(), [
+    lines = [
         f"topology {top.name} ({r.method}): tau_max = {ms(r.tau_max)}",
         f"  z (n = 2):     {ms(r.z.tau_max)}",
         f"  x, y (n = 4):  {ms(r.xy.tau_max)}",
-    ])
+    ]
+    if r.tau_max == 0.0:
+        lines.append(f"  note: already infeasible at {ms(design.TAU_RESOLUTION)} (the grid): tau_max is below it")
+    return _print(args, r.as_dict(), lines)
 
 
 def _design(args) -> int:

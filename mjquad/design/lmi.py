@@ -46,6 +46,13 @@ extremes is feasibility at every eigenvalue. tau_max therefore needs only
 N x N matrix; the LMI's size does not grow with N (N enters as the constant N - 2). ``eigenvalues =
 "all"`` (:func:`tau_max`) poses one LMI per distinct eigenvalue instead, as a check of this
 (tests/test_design.py: equal to 1 ms on cases a-k and ring:4-10).
+
+Large rings, measured: tau_max falls like 1/N (about 5.6 / N s: ring:20 239 ms, ring:200 27 ms,
+ring:1000 5 ms for z), so from a few thousand agents it is below the 1 ms grid and reported as 0
+(ring:100000: 0, in about 3 s). Above about 300 agents Clarabel starts to fail on the x, y LMI
+(solver errors at some tau below feasible ones: ring:400 fails at 2 ms, solves at 5 ms), so the
+search's single fall-off assumption breaks there; every reported tau_max is still a solved point
+that passed the residual check (feasible), but it may not be the largest.
 """
 
 from __future__ import annotations
