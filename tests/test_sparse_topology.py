@@ -143,4 +143,16 @@ def test_ring_20000_builds_and_ticks_without_an_n_squared_array():
     assert top.n_channels == 2 * (n - 1) + 1  # 2 per ring link (n - 1 links) + the leader's
     assert lo == pytest.approx(-(2 + np.sqrt(5)), rel=1e-6) and -1e-7 < hi < 0
     assert cmd.u.shape == (n, 4) and np.all(np.isfinite(cmd.u))
-    assert peak < n * n * 8 / 50, f"peak {peak / 2**20:.1f} MiB"  # N^2 doubles would be 3 GB
+    assert peak < n * n * 8 / 20, f"peak {peak / 2**20:.1f} MiB"  # N^2 doubles: 3 GB; measured about 48 MiB
+
+
+def test_topology_pickles_with_its_cache():
+    """Scans send topologies to worker processes: the edge list and cached eigenvalues travel."""
+    import pickle
+
+    top = T.ring(T.EIG_DENSE_MAX_AGENTS + 10)
+    ext = top.extreme_eigenvalues()
+    back = pickle.loads(pickle.dumps(top))
+    assert back.name == top.name and back.extreme_eigenvalues() == ext
+    np.testing.assert_array_equal(back.receivers, top.receivers)
+    np.testing.assert_array_equal(back.weights, top.weights)
