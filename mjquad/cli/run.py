@@ -192,7 +192,24 @@ def _topology_label(sc, topo) -> str:
     return Path(sc.topology).name if "topology" in scenario_mod.input_files(sc) else topo.name
 
 
-def execute(sc, out: Path, force: bool, progress: bool, stream: bool = False) -> Result:
+MAX_MEMORY_HELP = ("refuse a run whose pre-flight estimate needs more memory than SIZE (8G, 512M, bytes); "
+                   "default $MJQUAD_MAX_MEMORY, else half the available memory")
+
+
+def _preflight(sc, topo, out: Path, stream: bool, max_memory) -> None:
+    """Refuse, with one line, a run that memory, the disk or MuJoCo cannot hold (the estimate of
+    :mod:`mjquad.sim.preflight`, with the streaming this command would choose), before any output;
+    its notes and a long run's expected wall time go to stderr."""
+    from mjquad.sim import preflight
+
+    auto = preflight.streamed_by_cli(preflight.estimate(sc, topology=topo))
+    est = preflight.check(sc, topology=topo, stream=out if stream or auto else False, max_memory=max_memory)
+    for note in (*est.notes, est.eta_line()):
+        if note:
+            print(f"mjquad: note: {note}", file=sys.stderr)
+
+
+def execute(sc, out: Path, force: bool, progress: bool, stream: bool = False, max_memory=None) -> Result:
     """Run ``sc`` and save it to ``out`` (checked before the run, so bad input writes nothing).
 
     With ``stream`` (``--stream``), or on its own when the recording would exceed
@@ -208,13 +225,14 @@ def execute(sc, out: Path, force: bool, progress: bool, stream: bool = False) ->
 
     check_output_dir(out, force)
     topo = scenario_mod.build_topology(sc.topology)
+    _preflight(sc, topo, out, stream, max_memory)  # what memory, disk or MuJoCo cannot hold: refused now
     gains = scenario_mod.build_gains(sc, topo)  # a designed gain solves its LMI here, before any output
     inputs = _inputs(sc)
     stream = stream or _auto_stream(sc, topo)
     files = {"scenario.toml": scenario_mod.to_toml(sc, gains, files={key: rel for key, (_, rel) in inputs.items()})}
     files.update({rel: src.read_bytes() for src, rel in inputs.values()})  # the bytes this run reads
     started = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
-    result = sim.run(sc, gains=gains, progress=progress, stream=out if stream else False)
+    result = sim.run(sc, gains=gains, progress=progress, stream=out if stream else False, max_memory=max_memory)
     result.meta.update(topology=_topology_label(sc, topo), started=started, scenario_file="scenario.toml",
                        _files=files)
     result.save(out, force=force)  # every file in one atomic step
@@ -258,7 +276,7 @@ def _exit_code(result: Result, strict: bool) -> int:
 def cmd_run(a: argparse.Namespace) -> int:
     sc = apply_overrides(load_scenario(a.scenario), a)
     out = Path(a.out) if a.out else Path("mjquad-out") / sc.name
-    result = execute(sc, out, a.force, progress=not a.quiet, stream=a.stream)
+    result = execute(sc, out, a.force, progress=not a.quiet, stream=a.stream, max_memory=a.max_memory)
     done = result.status != "interrupted"
     made = make_media(result, out, a.video and done, a.plots and done, progress=not a.quiet)
     summary = json.loads((out / "summary.json").read_text())
@@ -273,7 +291,7 @@ def cmd_demo(a: argparse.Namespace) -> int:
     out = Path(a.out)
     # The demo may replace its own earlier output, never anything else.
     force = a.force or (out.is_dir() and (out / "summary.json").is_file())
-    result = execute(sc, out, force, progress=not a.quiet, stream=a.stream)
+    result = execute(sc, out, force, progress=not a.quiet, stream=a.stream, max_memory=a.max_memory)
     done = result.status != "interrupted"
     made = make_media(result, out, video=done and not a.no_video, plots=done, progress=not a.quiet)
     summary = json.loads((out / "summary.json").read_text())
@@ -306,6 +324,7 @@ def register(sub) -> None:
     p.add_argument("--video", action="store_true", help="also render DIR/video.mp4 (EGL, off-screen)")
     p.add_argument("--plots", action="store_true", help="also write the figures as PNG into DIR")
     p.add_argument("--stream", action="store_true", help=STREAM_HELP)
+    p.add_argument("--max-memory", metavar="SIZE", help=MAX_MEMORY_HELP)
     add_scenario_overrides(p)
     p.set_defaults(func=cmd_run)
 
@@ -321,5 +340,6 @@ def register(sub) -> None:
     d.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
     d.add_argument("--no-video", action="store_true", help="skip the video (plots and metrics only)")
     d.add_argument("--stream", action="store_true", help=STREAM_HELP)
+    d.add_argument("--max-memory", metavar="SIZE", help=MAX_MEMORY_HELP)
     add_scenario_overrides(d)
     d.set_defaults(func=cmd_demo)

@@ -43,11 +43,20 @@ def cmd_show(a: argparse.Namespace) -> int:
 
 
 def cmd_check(a: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from mjquad.sim import preflight
+
     sc = _load(a.file)
     topo = scenario_mod.build_topology(sc.topology)
     if a.gains:
         scenario_mod.build_gains(sc, topo)  # a designed gain solves its LMI
+    # The estimate `mjquad run` makes (it streams on its own past recorder.AUTO_STREAM_BYTES), and its refusal.
+    stream = a.stream or preflight.streamed_by_cli(preflight.estimate(sc, topology=topo))
+    est = preflight.check(sc, topology=topo, stream=Path("mjquad-out") / sc.name if stream else False,
+                          max_memory=a.max_memory)
     print(f"ok: {a.file}: {sc.name}: {topo.n_agents} agents, {topo.n_channels} channels; {_describe(sc)}")
+    print("\n".join(est.lines(preflight.memory_limit(a.max_memory))))
     return 0
 
 
@@ -93,11 +102,16 @@ def register(sub) -> None:
     show.add_argument("scenario", help=f"a preset ({', '.join(scenario_mod.PRESETS)}) or a .toml file")
     show.set_defaults(func=cmd_show)
     check = cmds.add_parser("check", help="validate a scenario file without running it",
-                            epilog="example:\n  mjquad scenario check my.toml",
+                            epilog="example:\n  mjquad scenario check my.toml\n"
+                            "prints the pre-flight estimate (steps, samples, network history, MuJoCo model, memory,\n"
+                            "wall time) and refuses, like mjquad run, what the memory limit or MuJoCo cannot hold",
                             formatter_class=argparse.RawDescriptionHelpFormatter)
     check.add_argument("file", help="a scenario .toml file (or a preset name)")
     check.add_argument("--no-gains", dest="gains", action="store_false",
                        help="skip resolving the gains (a designed gain solves its LMI)")
+    check.add_argument("--stream", action="store_true", help="estimate for mjquad run --stream (samples written in chunks)")
+    check.add_argument("--max-memory", metavar="SIZE",
+                       help="the memory limit to check against, as mjquad run --max-memory (8G, 512M, bytes)")
     check.set_defaults(func=cmd_check)
     keys = cmds.add_parser("keys", help="every key a scenario file and --set KEY=VALUE accept, with its value",
                            epilog="example:\n  mjquad scenario keys thesis-f\n  mjquad run thesis-f --set network.delay.tau=0.7",

@@ -6,7 +6,10 @@ itself at ``t - tau`` (the nominal delay) for the network term. Between publish 
 interpolated linearly (Simulink's transport delay does the same). Before ``t = 0`` the history holds
 the initial state (``initial_history="hold"``: the agents hovered there before the run) or zeros
 (``"zero"``, Simulink's default output before ``t = tau``). The ring buffer is sized from the
-largest delay the model can produce. This module never imports mujoco.
+largest delay the model can produce, capped by the run's duration when it is given: a delay longer
+than the run delivers nothing but the initial fill (every read falls before ``t = 0``), so no slot is
+kept for time that will not be simulated, and the results are those of the uncapped buffer. This
+module never imports mujoco.
 """
 
 from __future__ import annotations
@@ -156,6 +159,8 @@ class Network:
         loss: a :class:`LossModel` or None.
         semantics: ``"signal"`` or ``"packet"``.
         message_period: packet send period [s], a whole multiple of ``period`` (default: period).
+        duration: the run's length [s], or None: caps the history and the packets in flight (a
+            delay longer than the run is not refused; nothing arrives during it).
     """
 
     def __init__(
@@ -171,6 +176,7 @@ class Network:
         loss: LossModel | None = None,
         semantics: str = "signal",
         message_period: float | None = None,
+        duration: float | None = None,
     ):
         if initial_history not in INITIAL_HISTORIES:
             raise ConfigError(
@@ -194,8 +200,9 @@ class Network:
         if init.shape[-2:] != (self.n_agents, 12):
             raise ConfigError(f"initial_state has shape {init.shape}; expected (..., {self.n_agents}, 12)")
         seed = init if initial_history == "hold" else np.zeros_like(init)
+        self.duration = math.inf if duration is None else require_positive("duration", duration, "s")
         horizon = self.own_delay if semantics == "packet" else max(delay.max_delay, self.own_delay)
-        self.history = History(seed, self.period, horizon)
+        self.history = History(seed, self.period, min(horizon, self.duration))
         self._readers = np.concatenate([np.arange(self.n_agents), self.senders])  # own rows, then channels
         self._times = np.empty(self._readers.size)
         self._lag = _whole_periods(delay, self.period) if semantics == "signal" else None
@@ -203,7 +210,7 @@ class Network:
         self.age = np.zeros(self.n_channels)
         self._last_read = np.full(self.n_channels, -np.inf)
         if semantics == "packet":
-            self._init_packets(seed, message_period, delay.max_delay)
+            self._init_packets(seed, message_period, min(delay.max_delay, self.duration))
 
     # -- packets ---------------------------------------------------------------------------------
     def _init_packets(self, seed: np.ndarray, message_period: float | None, max_delay: float) -> None:

@@ -160,7 +160,7 @@ def accepted(spec: Spec) -> str:
             "table": "a table", "any": "a value"}[spec.kind]
     if spec.kind in ("float", "int"):
         if spec.low is not None and spec.high is not None:
-            return f"{what} in [{spec.low:g}, {spec.high:g}]{unit}"
+            return f"{what} in {'(' if spec.open_low else '['}{spec.low:g}, {spec.high:g}]{unit}"
         if spec.low is not None:
             return f"{what} {'>' if spec.open_low else '>='} {spec.low:g}{unit}"
         return f"{what}{unit}" if not unit else f"{what} [{spec.unit}]"

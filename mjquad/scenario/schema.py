@@ -20,6 +20,8 @@ from mjquad.scenario import fields
 from mjquad.scenario.fields import entry
 
 INITIAL_PRESETS = ("table-5.1", "sphere-5.6")
+MAX_DURATION = 1e9  # s: the tick times k / control_rate (k up to 1e14) stay exact in float64
+MAX_PHYSICS_RATE = 1e5  # Hz: MuJoCo's step finer than 10 us gains nothing for these vehicles
 LEADER_MOTIONS = ("physical", "waypoints", "helix")
 
 
@@ -463,10 +465,15 @@ class Scenario:
     fleet: FleetConfig = entry(kind="table", doc="the vehicles", factory=FleetConfig)
     initial: InitialConfig = entry(kind="table", doc="initial conditions", factory=InitialConfig)
     leader: LeaderConfig = entry(kind="table", doc="the leader's motion", factory=LeaderConfig)
-    duration: float = entry(120.0, "float", "simulated time", "s", low=0.0, open_low=True)
-    physics_rate: float = entry(1000.0, "float", "physics steps per second", "Hz", low=0.0, open_low=True)
-    control_rate: float = entry(1000.0, "float", "control ticks per second; divides physics_rate", "Hz",
-                                low=0.0, open_low=True)
+    duration: float = entry(120.0, "float", "simulated time (at most 1e9 s, about 32 years: beyond it the tick "
+                            "times k / control_rate lose their exactness; the pre-flight check refuses what memory "
+                            "cannot hold and shows the wall time of a long run)", "s", low=0.0, open_low=True, high=MAX_DURATION)
+    physics_rate: float = entry(1000.0, "float", "physics steps per second (at most 100 kHz: a finer MuJoCo step gains "
+                                "nothing for these vehicles, whose fastest motion takes milliseconds, and costs a step "
+                                "per 10 us simulated)", "Hz", low=0.0, open_low=True, high=MAX_PHYSICS_RATE)
+    control_rate: float = entry(1000.0, "float", "control ticks per second; divides physics_rate (at most 100 kHz, "
+                                "the physics bound: a tick runs at least one physics step)", "Hz",
+                                low=0.0, open_low=True, high=MAX_PHYSICS_RATE)
     record_rate: float = entry(100.0, "float", "recorded samples per second; divides control_rate", "Hz",
                                low=0.0, open_low=True)
     cutoff: float = entry(0.1, "float", "consensus cutoff for t_c", "m", low=0.0, open_low=True)

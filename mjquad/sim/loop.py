@@ -153,7 +153,7 @@ def make_network(sc: Scenario, topo: topology.Topology, x0: np.ndarray) -> Netwo
     return Network(
         topo.receivers, topo.senders, topo.n_agents, nc.delay.build(), 1.0 / sc.control_rate, x0,
         nc.initial_history, np.random.default_rng(sc.seed), loss=nc.loss.build(), semantics=nc.semantics,
-        message_period=None if nc.message_rate is None else 1.0 / nc.message_rate,
+        message_period=None if nc.message_rate is None else 1.0 / nc.message_rate, duration=sc.duration,
     )
 
 
@@ -250,7 +250,7 @@ class _Loop:
 
 def run(scenario: Scenario, *, plant: str | None = None, gains: Gains | None = None,
         controller: str | Controller | ControllerFactory | None = None, progress: bool = False,
-        stream=False) -> Result:
+        stream=False, max_memory=None) -> Result:
     """Simulate ``scenario`` and return its :class:`Result` (never raises for a divergent run).
 
     ``plant`` and ``controller`` override the scenario's: a registered name, or for ``controller``
@@ -261,10 +261,18 @@ def run(scenario: Scenario, *, plant: str | None = None, gains: Gains | None = N
     memory-mapped: ``True`` streams into a fresh temporary directory, an output directory streams
     into a hidden temporary sibling of it, which ``result.save(that directory)`` renames into place.
     A run that raises removes what it streamed.
+
+    Before anything is built, :func:`mjquad.sim.preflight.check` refuses (one-line ConfigError) a
+    run that needs more memory than ``max_memory`` (a size such as ``"8G"``, or bytes; default
+    ``$MJQUAD_MAX_MEMORY``, else half the available memory), more disk than is free for what it
+    streams, or a MuJoCo fleet too large to compose.
     """
     wall0 = time.perf_counter()
     if stream is not False and stream is not None and stream is not True and not isinstance(stream, (str, os.PathLike)):
         stream_directory(stream)  # the one-line ConfigError, before anything is built
+    from mjquad.sim import preflight
+
+    preflight.check(scenario, plant=plant, stream=stream, max_memory=max_memory)
     loop = _Loop(resolve(scenario, gains), plant, controller, stream)
     try:
         status, status_time, reason = loop.run(progress)

@@ -1,0 +1,261 @@
+"""Inputs at the edge: each either runs within bounded memory or exits 2 with one line naming the
+cost and the knob, within seconds, with no traceback and nothing left behind; and the pre-flight
+estimate (mjquad/sim/preflight.py) that decides it."""
+
+import dataclasses
+import math
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from mjquad.cli import app as cli
+from mjquad.core.errors import ConfigError
+from mjquad.network.delays import ConstantDelay, SinusoidalDelay
+from mjquad.network.layer import Network
+from mjquad.scenario import config as S
+from mjquad.sim import preflight
+
+START_UP = 5  # s of interpreter and import start-up allowed on top of the 10 s answer
+
+
+def mjquad(*args, cwd, env=None, timeout=10 + START_UP):
+    """``mjquad ARGS`` as a user runs it; a hang fails through the subprocess timeout."""
+    full_env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"), **(env or {})}
+    return subprocess.run([sys.executable, "-m", "mjquad", *args], capture_output=True, text=True, cwd=cwd,
+                          env=full_env, timeout=timeout)
+
+
+def refused(p, out, *needles):
+    """Exit 2, one stderr line holding every needle, no traceback, no result directory left."""
+    assert p.returncode == 2, p.stdout[-2000:] + p.stderr[-2000:]
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1, p.stderr
+    assert "Traceback" not in p.stderr
+    for needle in needles:
+        assert needle in lines[0], lines[0]
+    if out is not None:
+        assert not out.exists()
+        assert not list(out.parent.glob(f".{out.name}.*"))  # no temporary (streamed) sibling either
+    return lines[0]
+
+
+# --------------------------------------------------------------------------- the commands of the issue
+def test_duration_1e7_is_refused_with_the_cost_and_the_knob(tmp_path):
+    out = tmp_path / "out"
+    p = mjquad("run", "thesis-f", "--duration", "1e7", "--out", str(out), cwd=tmp_path)
+    # The CLI would stream a recording this large on its own; the disk cannot hold it either.
+    line = refused(p, out, "duration 1e7 s at record_rate 100 Hz", "GiB of samples", "lower record_rate")
+
+
+def test_duration_1e7_through_the_python_api_says_stream():
+    from mjquad.sim import loop
+
+    sc = dataclasses.replace(S.preset("thesis-f"), duration=1e7)
+    with pytest.raises(ConfigError, match=r"duration 1e7 s at record_rate 100 Hz needs .* GiB of samples.*"
+                                          r"stream with --stream"):
+        loop.run(sc)
+
+
+def test_duration_1e300_is_one_line(tmp_path):
+    out = tmp_path / "out"
+    p = mjquad("run", "thesis-f", "--duration", "1e300", "--out", str(out), cwd=tmp_path)
+    refused(p, out, "duration = 1e+300", "(0, 1e+09] s")
+
+
+def test_physics_rate_1e12_is_refused_at_once(tmp_path):
+    out = tmp_path / "out"
+    p = mjquad("run", "thesis-f", "--physics-rate", "1e12", "--out", str(out), cwd=tmp_path)
+    refused(p, out, "physics_rate = 1000000000000.0", "expected a number in (0, 100000] Hz")
+
+
+def test_control_rate_has_the_same_bound(tmp_path):
+    out = tmp_path / "out"
+    p = mjquad("run", "thesis-f", "--control-rate", "1e6", "--out", str(out), cwd=tmp_path)
+    refused(p, out, "control_rate = 1000000.0", "(0, 100000] Hz")
+
+
+def test_delay_1e6_runs_with_a_history_sized_by_the_run(tmp_path):
+    """The delay is longer than the run: nothing is delivered, which is said on stderr; the history
+    holds the run's 2 s, not 1e6 s (358 GiB before)."""
+    out = tmp_path / "out"
+    p = mjquad("run", "thesis-f", "--delay", "1e6", "--duration", "2", "-q", "--out", str(out), cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    assert "Traceback" not in p.stderr
+    assert "longer than the run" in p.stderr
+    assert (out / "summary.json").is_file()
+
+
+@pytest.mark.slow
+def test_delay_1e6_on_the_preset_duration_is_bounded(tmp_path):
+    """The exact command of the issue: the whole 120 s (about 30 s of wall time), history sized by the run."""
+    import resource
+
+    out = tmp_path / "out"
+    p = mjquad("run", "thesis-f", "--delay", "1e6", "-q", "--out", str(out), cwd=tmp_path, timeout=300)
+    assert resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss < 2 * 2**20  # KiB: under 2 GiB (358 GiB before)
+    assert p.returncode == 0, p.stderr
+    assert "Traceback" not in p.stderr and "longer than the run" in p.stderr
+
+
+def test_ring_20000_on_mujoco_is_refused_up_front(tmp_path):
+    out = tmp_path / "out"
+    p = mjquad("run", "thesis-ring6", "--topology", "ring:20000", "--duration", "0.01", "--out", str(out),
+               cwd=tmp_path, timeout=60)  # the topology is built in seconds once graphs are sparse
+    refused(p, out, "ring:20000 on the mujoco plant", "use --plant reference or fewer agents")
+
+
+def test_ring_20000_on_the_reference_plant_is_refused_for_its_metrics(tmp_path):
+    """The graphs are sparse now; what does not fit is the result's min_separation, which compares
+    all 2e8 pairs at once (core/metrics.py): refused up front instead of killed after the run."""
+    out = tmp_path / "out"
+    p = mjquad("run", "thesis-ring6", "--topology", "ring:20000", "--duration", "0.01", "--plant", "reference",
+               "--max-memory", "8G", "--out", str(out), cwd=tmp_path, timeout=60)
+    refused(p, out, "ring:20000", "min_separation compares all 199,990,000 pairs", "use fewer agents")
+
+
+@pytest.mark.xfail(reason="core.metrics.min_separation holds every pair of vehicles at once (~16 GiB at N = 20000); "
+                          "an O(N) nearest-neighbour version (and preflight._metrics_bytes with it) makes this pass",
+                   strict=False)
+def test_ring_20000_on_the_reference_plant_completes(tmp_path):
+    out = tmp_path / "out"
+    p = mjquad("run", "thesis-ring6", "--topology", "ring:20000", "--duration", "0.01", "--plant", "reference",
+               "-q", "--out", str(out), cwd=tmp_path, timeout=60)
+    assert p.returncode == 0, p.stderr
+    assert "Traceback" not in p.stderr
+    assert (out / "summary.json").is_file()
+
+
+def test_max_memory_refuses_samples_and_names_stream(tmp_path):
+    out = tmp_path / "out"
+    p = mjquad("run", "thesis-f", "--duration", "1200", "--max-memory", "100M", "--out", str(out), cwd=tmp_path)
+    refused(p, out, "duration 1200 s at record_rate 100 Hz needs 82.4 MiB of samples", "over the 100 MiB limit (--max-memory)",
+            "stream with --stream")
+
+
+@pytest.mark.parametrize("value", ["8X", "-1G", "0", "nan", "1e999G"])
+def test_bad_max_memory_is_one_line(value, tmp_path):
+    out = tmp_path / "out"
+    p = mjquad("run", "thesis-f", f"--max-memory={value}", "--out", str(out), cwd=tmp_path)
+    refused(p, out, "--max-memory", "expected a memory size such as 8G")
+
+
+def test_max_memory_from_the_environment(tmp_path):
+    out = tmp_path / "out"
+    p = mjquad("run", "thesis-f", "--out", str(out), cwd=tmp_path, env={"MJQUAD_MAX_MEMORY": "2M"})
+    refused(p, out, "limit (MJQUAD_MAX_MEMORY)")
+    p = mjquad("run", "thesis-f", "--out", str(out), cwd=tmp_path, env={"MJQUAD_MAX_MEMORY": "lots"})
+    refused(p, out, "MJQUAD_MAX_MEMORY 'lots'")
+
+
+# --------------------------------------------------------------------------- scenario check
+def test_scenario_check_prints_the_estimate(tmp_path, capsys):
+    assert cli.main(["scenario", "check", "thesis-f"]) == 0
+    out = capsys.readouterr().out
+    assert "estimate: 120 s on the mujoco plant, 4 agents" in out
+    assert "120,000 physics steps at 1000 Hz, 120,000 control ticks" in out
+    assert "12,002 rows at 100 Hz" in out and "held in memory" in out
+    assert "model     4 vehicles: 9 bodies, 16 actuators" in out
+    assert "memory    ~" in out and "limit" in out
+
+
+def test_scenario_check_refuses_what_run_refuses(tmp_path, capsys):
+    toml = tmp_path / "big.toml"
+    toml.write_text('base = "thesis-ring6"\ntopology = "ring:5000"\nduration = 0.01\n')
+    assert cli.main(["scenario", "check", str(toml)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "use --plant reference or fewer agents" in err[0], err
+    long = tmp_path / "long.toml"
+    long.write_text('base = "thesis-f"\nduration = 1200.0\n')
+    assert cli.main(["scenario", "check", str(long), "--max-memory", "100M"]) == 2
+    assert "stream with --stream" in capsys.readouterr().err
+    assert cli.main(["scenario", "check", str(long), "--max-memory", "100M", "--stream"]) == 0
+    assert "streamed to disk" in capsys.readouterr().out
+
+
+# --------------------------------------------------------------------------- the estimate itself
+def test_estimate_counts_what_the_loop_allocates():
+    from mjquad.sim import recorder
+
+    sc = S.preset("thesis-f")
+    topo = S.build_topology(sc.topology)
+    est = preflight.estimate(sc)
+    assert (est.physics_steps, est.control_ticks, est.record_rows) == (120_000, 120_000, 12_002)
+    assert est.row_bytes == 8 + 4 * 20 * 8 + topo.n_channels * 9
+    assert est.sample_bytes == recorder.recording_bytes(sc, topo)
+    assert est.history_slots == 502 and est.history_bytes == 502 * 4 * 12 * 8  # 0.5 s at 1 kHz, + 2
+    assert est.model_bodies == 9 and est.model_actuators == 16
+    streamed = preflight.estimate(sc, stream=True)
+    assert streamed.held_sample_bytes < est.sample_bytes == streamed.sample_bytes
+    assert preflight.estimate(sc, plant="reference").model_bytes == 0
+
+
+def test_estimate_of_a_delay_longer_than_the_run():
+    sc = dataclasses.replace(S.preset("thesis-f"), duration=2.0).with_delay(1e6)
+    est = preflight.estimate(sc)
+    assert est.history_slots == 2002  # the run's 2 s at 1 kHz, + 2; not 1e9
+    assert any("longer than the run" in n for n in est.notes)
+
+
+def test_random_delay_draws_are_counted():
+    sc = S.override(S.preset("thesis-tv-random"), {"network.delay.rate": 1e9})
+    with pytest.raises(ConfigError, match="lower network.delay.rate"):
+        preflight.check(sc)
+
+
+@pytest.mark.parametrize("text, want", [("8G", 8 * 2**30), ("512M", 512 * 2**20), ("1.5GiB", 3 * 2**29),
+                                        ("1073741824", 2**30), ("64 kb", 64 * 1024), (4096, 4096)])
+def test_parse_size(text, want):
+    assert preflight.parse_size(text) == want
+
+
+def test_memory_limit_default_and_fallback(monkeypatch, tmp_path):
+    monkeypatch.delenv(preflight.MEMORY_ENV, raising=False)
+    meminfo = tmp_path / "meminfo"
+    meminfo.write_text("MemTotal:       16000000 kB\nMemAvailable:    8000000 kB\n")
+    assert preflight.available_memory(str(meminfo)) == 8_000_000 * 1024
+    assert preflight.available_memory(str(tmp_path / "none")) is None
+    monkeypatch.setattr(preflight, "available_memory", lambda: 8_000_000 * 1024)
+    assert preflight.memory_limit() == (4_000_000 * 1024, "50% of available memory; set --max-memory")
+    monkeypatch.setattr(preflight, "available_memory", lambda: None)
+    assert preflight.memory_limit()[0] == preflight.FALLBACK_MEMORY
+    assert preflight.memory_limit("2G")[0] == 2 * 2**30
+
+
+def test_eta_is_shown_for_a_long_run_only():
+    sc = S.preset("thesis-f")
+    assert preflight.estimate(sc).eta_line() is None
+    long = preflight.estimate(dataclasses.replace(sc, duration=1e6), stream=True)
+    assert "expect ~" in long.eta_line() and "days" in long.eta_line()
+
+
+# --------------------------------------------------------------------------- network history sizing
+def _run_network(delay, duration, capped: bool, semantics="signal"):
+    rng = np.random.default_rng(3)
+    x0 = rng.standard_normal((3, 12))
+    net = Network([1, 2], [0, 1], 3, delay, 0.01, x0, rng=np.random.default_rng(0), semantics=semantics,
+                  duration=duration if capped else None)
+    seen = []
+    for k in range(int(round(duration / 0.01)) + 1):
+        t = k * 0.01
+        net.publish(t, x0 + t)
+        seen.append(net.deliver(t).stacked.copy())
+    return net, np.array(seen)
+
+
+@pytest.mark.parametrize("delay", [ConstantDelay(1e6), ConstantDelay(0.3), SinusoidalDelay(0.75, 0.5, (0.3, 0.7)),
+                                   SinusoidalDelay(5.0, 4.9, (0.5, 1.0))])
+@pytest.mark.parametrize("semantics", ["signal", "packet"])
+def test_history_capped_by_the_run_delivers_the_same(delay, semantics):
+    capped, got = _run_network(delay, 1.0, True, semantics)
+    if delay.max_delay < 1e3:
+        _, want = _run_network(delay, 1.0, False, semantics)
+        np.testing.assert_array_equal(got, want)
+    assert capped.history.size <= int(math.ceil(1.0 / 0.01)) + 2
+
+
+def test_network_refuses_a_bad_duration():
+    with pytest.raises(ConfigError, match="duration"):
+        Network([1], [0], 2, ConstantDelay(0.1), 0.01, np.zeros((2, 12)), duration=-1.0)
