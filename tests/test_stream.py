@@ -134,6 +134,32 @@ def test_interrupted_streamed_run_keeps_its_chunks_and_a_valid_summary(tmp_path,
     assert np.isfinite(back.states).all() and np.any(back.states[-1] != 0)
 
 
+def test_ctrl_c_on_a_streamed_cli_run_exits_130_with_its_samples(tmp_path):
+    """A real SIGINT to ``mjquad run --stream``: exit 130, status interrupted in summary.json, every
+    sample up to the interrupt in trajectory/, nothing left beside the result."""
+    import signal
+    import time
+
+    out = tmp_path / "c"
+    proc = subprocess.Popen([sys.executable, "-m", "mjquad", "run", "thesis-f", "--stream", "--duration", "600",
+                             "--out", str(out), "-q"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not list(tmp_path.glob(".c.*.tmp/trajectory/times.npy")):
+        time.sleep(0.2)
+    time.sleep(1.0)  # some ticks into the run
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "interrupted" and s["status_time"] > 0
+    r = Result.load(out)
+    k = int(round(s["status_time"] * 1000))  # the control tick it stopped at
+    assert r.mapped and r.states.shape[0] in (-(-k // 10), k // 10 + 1)  # record ticks 0, 10, ... up to it
+    assert r.times[-1] <= s["status_time"] and r.times[-1] > s["status_time"] - 0.011
+    assert np.isfinite(r.states).all()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c"]
+
+
 def test_cli_stream_flag_and_a_failed_streamed_run_leaves_nothing(tmp_path):
     out = tmp_path / "s"
     p = subprocess.run([sys.executable, "-m", "mjquad", "run", "thesis-f", "--stream", "--duration", "2", "--out", str(out),

@@ -34,7 +34,7 @@ SCHEMA = "mjquad.result/1"
 STATUSES = ("completed", "diverged", "interrupted")
 NPZ = "trajectory.npz"  # an ordinary result's arrays
 STREAM_DIR = "trajectory"  # a streamed result's arrays: one .npy per array
-BLOCK_BYTES = 32 << 20  # bytes of a mapped array read at a time by the chunked evaluations
+BLOCK_BYTES = 8 << 20  # bytes of a mapped array read at a time by the chunked evaluations
 
 
 @dataclasses.dataclass
@@ -283,45 +283,52 @@ def take(a: np.ndarray, idx: np.ndarray) -> np.ndarray:
 def summarize_blocks(times, states, controls, cutoff: float, block_bytes: int | None = None) -> dict:
     """:func:`metrics.summarize` evaluated a block of rows at a time: the same numbers, bit for bit
     (per-row quantities are computed row by row either way; the rest are maxima and minima, which
-    do not depend on grouping, and sums over the whole (T,) error series, kept whole)."""
-    times = np.array(times)
-    err_parts, tilt_max, late_max, sep, thrust, torque = [], [], [], np.inf, [], []
-    n = states.shape[-2] if states.ndim >= 2 else 0
-    # metrics.min_separation skips a whole chunk of 2**22 // (3 N^2) frames whose minimum is NaN:
-    # blocks made of whole such chunks give the same minimum as over the whole run.
-    per = max(1, 2**22 // (n * n * 3)) if n >= 2 else 1
-    late = times >= 0.5 * times[-1] if times.size else np.zeros(0, bool)
-    with np.errstate(invalid="ignore"):
-        import warnings
+    do not depend on grouping, and the l2-norm's sum, taken over the whole (T,) series at once).
 
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN blocks: NaN, as over the whole
-            for start, b in blocks(states, block_bytes, multiple=per):
-                err_parts.append(metrics.consensus_error(b))
-                tl = metrics.tilt(b)
-                tilt_max.append(np.nanmax(tl))
-                lt = tl[late[start : start + len(b)]]
-                if lt.size:
-                    late_max.append(np.nanmax(lt))
-                sep = min(sep, metrics.min_separation(b))
-            if controls is not None and controls.size:
-                for _, c in blocks(controls, block_bytes):
-                    thrust.append(np.nanmax(c[..., 0]))
-                    torque.append(np.nanmax(np.abs(c[..., 1:4]), axis=(0, 1)))
-            tilt_all = np.nanmax(np.array(tilt_max)) if tilt_max else None
-            late_all = np.nanmax(np.array(late_max)) if late_max else None
-    err = np.concatenate(err_parts) if err_parts else np.zeros(0)
-    del err_parts
+    Held at once: the (T,) error series and the l2-norm's (T-1,) terms, one block of rows, and
+    metrics.min_separation's own chunk of differences (about 32 MB)."""
+    import warnings
+
+    T = len(times)
+    n = states.shape[-2] if states.ndim >= 2 else 0
+    err = np.empty(T)
+    tilt_max, late_max, sep, thrust, torque = [], [], np.inf, [], []
+    half = 0.5 * times[-1] if T else 0.0
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN blocks: NaN, as over the whole
+        for start, b in blocks(states, block_bytes):
+            err[start : start + len(b)] = metrics.consensus_error(b)
+            tl = metrics.tilt(b)
+            tilt_max.append(np.nanmax(tl))
+            lt = tl[np.asarray(times[start : start + len(b)]) >= half]
+            if lt.size:
+                late_max.append(np.nanmax(lt))
+        _release(times)
+        if n >= 2:
+            # metrics.min_separation skips a whole chunk of 2**22 // (3 N^2) frames whose minimum is
+            # NaN: blocks of exactly one such chunk (positions only) give the same minimum.
+            per = max(1, 2**22 // (n * n * 3))
+            for _, p in blocks(states[:, :, :3], 1, multiple=per):
+                sep = min(sep, metrics.min_separation(p))
+        if controls is not None and controls.size:
+            for _, c in blocks(controls, block_bytes):
+                thrust.append(np.nanmax(c[..., 0]))
+                torque.append(np.nanmax(np.abs(c[..., 1:4]), axis=(0, 1)))
+        tilt_all = np.nanmax(np.array(tilt_max)) if tilt_max else None
+        late_all = np.nanmax(np.array(late_max)) if late_max else None
     finite = np.isfinite(err)
-    every = bool(finite.all())
-    tf, ef = (times, err) if every else (times[finite], err[finite])  # the same values either way, no copies
-    tc = metrics.consensus_time(tf, ef, cutoff) if finite.any() else None
+    any_finite = bool(finite.any())
+    if finite.all():
+        tf, ef = times, err  # the same values as times[finite], err[finite], without copies
+    else:
+        tf, ef = np.asarray(times)[finite], err[finite]
+    del finite
     out = {
         "cutoff": float(cutoff),
-        "t_c": tc,
-        "l2_norm": metrics.l2_norm(tf, ef) if finite.any() else None,
-        "final_error": float(err[finite][-1]) if finite.any() else None,
-        "max_error": float(err[finite].max()) if finite.any() else None,
+        "t_c": metrics.consensus_time(tf, ef, cutoff) if any_finite else None,
+        "l2_norm": _l2_norm_blocks(tf, ef) if any_finite else None,
+        "final_error": float(ef[-1]) if any_finite else None,
+        "max_error": float(ef.max()) if any_finite else None,
         "max_tilt_deg": float(np.degrees(tilt_all)) if states.size else None,
         "late_max_tilt_deg": float(np.degrees(late_all)) if states.size else None,
         "min_separation": float(sep),
@@ -330,6 +337,21 @@ def summarize_blocks(times, states, controls, cutoff: float, block_bytes: int | 
         out["peak_thrust"] = float(np.nanmax(np.array(thrust)))
         out["peak_torque"] = [float(v) for v in np.nanmax(np.stack(torque), axis=0)]
     return out
+
+
+def _l2_norm_blocks(times, error, rows: int = 1 << 18) -> float:
+    """:func:`metrics.l2_norm` with its (T-1,) trapezoid terms computed a block at a time into one
+    array (each term by the same operations) and summed at once, as there: the same float, without
+    its three (T,) temporaries."""
+    if times.size < 2:
+        return 0.0
+    terms = np.empty(times.size - 1)
+    for i in range(0, times.size - 1, rows):
+        j = min(i + rows, times.size - 1)
+        e2 = error[i : j + 1] * error[i : j + 1]
+        terms[i:j] = 0.5 * (e2[1:] + e2[:-1]) * np.diff(np.asarray(times[i : j + 1]))
+    _release(times)
+    return float(np.sqrt(np.sum(terms)))
 
 
 def is_result_dir(path: str | Path) -> bool:
