@@ -196,14 +196,18 @@ MAX_MEMORY_HELP = ("refuse a run whose pre-flight estimate needs more memory tha
                    "default $MJQUAD_MAX_MEMORY, else half the available memory")
 
 
-def _preflight(sc, topo, out: Path, stream: bool, max_memory) -> None:
+def _preflight(sc, topo, out: Path, stream: bool, max_memory):
     """Refuse, with one line, a run that memory, the disk or MuJoCo cannot hold (the estimate of
     :mod:`mjquad.sim.preflight`, with the streaming this command would choose), before any output;
-    its notes and a long run's expected wall time go to stderr."""
+    returns the estimate (:func:`_print_notes` says its notes once nothing else can refuse)."""
     from mjquad.sim import preflight
 
     auto = preflight.streamed_by_cli(preflight.estimate(sc, topology=topo))
-    est = preflight.check(sc, topology=topo, stream=out if stream or auto else False, max_memory=max_memory)
+    return preflight.check(sc, topology=topo, stream=out if stream or auto else False, max_memory=max_memory)
+
+
+def _print_notes(est) -> None:
+    """The estimate's notes and a long run's expected wall time, on stderr."""
     for note in (*est.notes, est.eta_line()):
         if note:
             print(f"mjquad: note: {note}", file=sys.stderr)
@@ -225,8 +229,9 @@ def execute(sc, out: Path, force: bool, progress: bool, stream: bool = False, ma
 
     check_output_dir(out, force)
     topo = scenario_mod.build_topology(sc.topology)
-    _preflight(sc, topo, out, stream, max_memory)  # what memory, disk or MuJoCo cannot hold: refused now
+    estimate = _preflight(sc, topo, out, stream, max_memory)  # what memory, disk or MuJoCo cannot hold: refused now
     gains = scenario_mod.build_gains(sc, topo)  # a designed gain solves its LMI here, before any output
+    _print_notes(estimate)
     inputs = _inputs(sc)
     stream = stream or _auto_stream(sc, topo)
     files = {"scenario.toml": scenario_mod.to_toml(sc, gains, files={key: rel for key, (_, rel) in inputs.items()})}
