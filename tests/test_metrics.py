@@ -39,3 +39,15 @@ def test_min_separation_and_tilt():
     m = metrics.summarize(np.arange(4.0), s, None, 0.1)
     assert m["max_tilt_deg"] == pytest.approx(30)
     assert m["late_max_tilt_deg"] == pytest.approx(2)  # t >= 1.5 s
+
+
+def test_min_separation_of_a_large_fleet_uses_nearest_neighbours_and_agrees_with_all_pairs(monkeypatch):
+    rng = np.random.default_rng(3)
+    s = rng.normal(size=(4, 700, 12)) * 20.0
+    s[2, 5, 0] = np.nan  # a diverged frame is skipped by both routes
+    tree = metrics.min_separation(s)  # 700 > DENSE_SEPARATION_MAX: the k-d tree route
+    finite = s[[0, 1, 3]]
+    pos = finite[..., :3]
+    d = np.linalg.norm(pos[:, :, None, :] - pos[:, None, :, :], axis=-1)
+    d[:, np.arange(700), np.arange(700)] = np.inf
+    assert tree == pytest.approx(float(d.min()), rel=1e-12)

@@ -47,11 +47,16 @@ def tilt(states: np.ndarray) -> np.ndarray:
     return np.arccos(np.clip(np.cos(states[..., 3]) * np.cos(states[..., 4]), -1.0, 1.0))
 
 
+DENSE_SEPARATION_MAX = 512  # vehicles: above this, nearest neighbours from a k-d tree, not all N^2 pairs
+
+
 def min_separation(states: np.ndarray) -> float:
     """Smallest distance between any two vehicles over the run [m] (inf for one vehicle)."""
     n = states.shape[-2]
     if n < 2:
         return float("inf")
+    if n > DENSE_SEPARATION_MAX:
+        return _min_separation_tree(states)
     chunk = max(1, 2**22 // (n * n * 3))  # frames per chunk: about 32 MB of differences
     iu = np.triu_indices(n, 1)
     best = np.inf
@@ -60,6 +65,20 @@ def min_separation(states: np.ndarray) -> float:
         d = pos[:, :, None, :] - pos[:, None, :, :]
         dist = np.sqrt(np.einsum("tijk,tijk->tij", d, d))[:, iu[0], iu[1]]
         best = min(best, float(dist.min()))
+    return best
+
+
+def _min_separation_tree(states: np.ndarray) -> float:
+    """The same minimum for a large fleet in O(T N log N): each frame's nearest pairs from a k-d
+    tree (exact); a frame with non-finite positions (a diverged tick) is skipped."""
+    from scipy.spatial import cKDTree
+
+    best = np.inf
+    for pos in states[..., :3]:
+        if not np.isfinite(pos).all():
+            continue
+        d, _ = cKDTree(pos).query(pos, k=2)  # column 0 is each point itself
+        best = min(best, float(d[:, 1].min()))
     return best
 
 
