@@ -103,26 +103,23 @@ def test_delay_1e6_on_the_preset_duration_is_bounded(tmp_path):
 def test_ring_20000_on_mujoco_is_refused_up_front(tmp_path):
     out = tmp_path / "out"
     p = mjquad("run", "thesis-ring6", "--topology", "ring:20000", "--duration", "0.01", "--out", str(out),
-               cwd=tmp_path, timeout=60)  # the topology is built in seconds once graphs are sparse
+               cwd=tmp_path)
     refused(p, out, "ring:20000 on the mujoco plant", "use --plant reference or fewer agents")
 
 
-def test_ring_20000_on_the_reference_plant_is_refused_for_its_metrics(tmp_path):
-    """The graphs are sparse now; what does not fit is the result's min_separation, which compares
-    all 2e8 pairs at once (core/metrics.py): refused up front instead of killed after the run."""
-    out = tmp_path / "out"
-    p = mjquad("run", "thesis-ring6", "--topology", "ring:20000", "--duration", "0.01", "--plant", "reference",
-               "--max-memory", "8G", "--out", str(out), cwd=tmp_path, timeout=60)
-    refused(p, out, "ring:20000", "min_separation compares all 199,990,000 pairs", "use fewer agents")
+def _pairwise_separation() -> bool:
+    from mjquad.core import metrics
+
+    return not hasattr(metrics, "DENSE_SEPARATION_MAX")
 
 
-@pytest.mark.xfail(reason="core.metrics.min_separation holds every pair of vehicles at once (~16 GiB at N = 20000); "
-                          "an O(N) nearest-neighbour version (and preflight._metrics_bytes with it) makes this pass",
-                   strict=False)
+@pytest.mark.xfail(_pairwise_separation(), strict=True,
+                   reason="core.metrics.min_separation holds every pair of vehicles at once (~16 GiB at N = 20000): "
+                          "the pre-flight refuses it (use fewer agents) until the k-d tree version lands")
 def test_ring_20000_on_the_reference_plant_completes(tmp_path):
     out = tmp_path / "out"
     p = mjquad("run", "thesis-ring6", "--topology", "ring:20000", "--duration", "0.01", "--plant", "reference",
-               "-q", "--out", str(out), cwd=tmp_path, timeout=60)
+               "-q", "--out", str(out), cwd=tmp_path)
     assert p.returncode == 0, p.stderr
     assert "Traceback" not in p.stderr
     assert (out / "summary.json").is_file()
@@ -203,6 +200,17 @@ def test_random_delay_draws_are_counted():
     sc = S.override(S.preset("thesis-tv-random"), {"network.delay.rate": 1e9})
     with pytest.raises(ConfigError, match="lower network.delay.rate"):
         preflight.check(sc)
+
+
+def test_all_pairs_metrics_are_counted(monkeypatch):
+    """Where min_separation compares every pair (a fleet under core.metrics.DENSE_SEPARATION_MAX, or
+    any fleet before the k-d tree), its N^2 working memory counts against the limit."""
+    from mjquad.core import metrics
+
+    monkeypatch.setattr(metrics, "DENSE_SEPARATION_MAX", math.inf, raising=False)
+    sc = dataclasses.replace(S.preset("thesis-ring6"), topology="ring:20000", duration=0.01, plant="reference")
+    with pytest.raises(ConfigError, match=r"min_separation compares all 199,990,000 pairs.*use fewer agents"):
+        preflight.check(sc, max_memory="8G")
 
 
 @pytest.mark.parametrize("text, want", [("8G", 8 * 2**30), ("512M", 512 * 2**20), ("1.5GiB", 3 * 2**29),

@@ -306,11 +306,16 @@ def _delay_draws(sc, n_channels: int) -> int:
 
 
 def _metrics_bytes(n_agents: int, rows: int) -> int:
-    """Peak bytes of :func:`mjquad.core.metrics.min_separation` (mirrors its chunking: about 32 MB
-    of differences per chunk, at least one frame; the pair indices; update both together)."""
+    """Peak bytes of :func:`mjquad.core.metrics.min_separation` (mirrors it; update both together):
+    up to ``DENSE_SEPARATION_MAX`` vehicles every pair, about 32 MB of differences per chunk of
+    frames (at least one) and the pair indices; above, a k-d tree per frame, linear in N."""
+    from mjquad.core import metrics
+
     n2 = n_agents * n_agents
     if n_agents < 2:
         return 0
+    if n_agents > getattr(metrics, "DENSE_SEPARATION_MAX", math.inf):
+        return n_agents * 128  # the frame's positions, the tree and the (N, 2) distances and indices
     frames = min(max(1, 2**22 // (n2 * 3)), rows)
     # differences (3 floats), distances, the upper-triangle copy, and the two index arrays of the pairs
     return frames * n2 * (3 * F8 + F8 + F8 // 2) + n2 * F8
