@@ -217,3 +217,13 @@ def test_plot_decimates_a_long_result(tmp_path, monkeypatch):
     times, states = plots._finite(Result.load(tmp_path / "d"))
     assert len(times) <= 51 and times[0] == 0.0 and times[-1] == pytest.approx(5.0) and states.shape[1:] == (4, 12)
     assert plots.consensus_error(Result.load(tmp_path / "d"), tmp_path / "e.png").is_file()
+
+
+def test_a_loaded_streamed_result_saves_elsewhere_as_a_copy(pair, tmp_path):
+    _, _, out = pair
+    r = Result.load(out)
+    again = r.save(tmp_path / "copy")
+    back = Result.load(again)
+    assert back.mapped and (out / "trajectory" / "states.npy").is_file()  # the original is left where it was
+    np.testing.assert_array_equal(back.states, r.states)
+    assert back.summary() == r.summary()
