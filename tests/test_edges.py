@@ -197,9 +197,12 @@ def test_estimate_of_a_delay_longer_than_the_run():
 
 
 def test_random_delay_draws_are_counted():
-    sc = S.override(S.preset("thesis-tv-random"), {"network.delay.rate": 1e9})
-    with pytest.raises(ConfigError, match="lower network.delay.rate"):
-        preflight.check(sc)
+    sc = S.override(S.preset("thesis-tv-random"), {"network.delay.rate": 1e5, "duration": 1e6})
+    with pytest.raises(ConfigError, match=r"the random delay redrawn over 1e6 s on \d+ channels needs .*"
+                                          r"lower network.delay.rate or shorten the run"):
+        preflight.check(sc, stream=True)
+    with pytest.raises(ConfigError, match=r"network.delay.rate = 1000000.0: expected a number in \(0, 100000\] Hz"):
+        S.override(S.preset("thesis-tv-random"), {"network.delay.rate": 1e6})
 
 
 def test_all_pairs_metrics_are_counted(monkeypatch):

@@ -103,7 +103,9 @@ class DelayConfig:
     frequencies: tuple | None = entry(None, "floats", "sine: one frequency per channel; unset: drawn from frequency_range",
                                       "Hz", optional=True, example=(0.5,))
     frequency_range: tuple = entry((0.1, 1.0), "floats", "sine: [low, high] the frequencies are drawn from", "Hz")
-    rate: float = entry(10.0, "float", "random: redraws per second, held in between", "Hz", low=0.0, open_low=True)
+    rate: float = entry(10.0, "float", "random: redraws per second, held in between (at most 100 kHz, the fastest "
+                        "control rate: the delay is read once a tick, and every redraw is kept)", "Hz", low=0.0,
+                        open_low=True, high=1e5)
     trace: str | None = entry(None, "str", "trace: CSV file of time [s], delay [s] rows", optional=True,
                               example="delays.csv", file=True)
     spread: float = entry(0.0, "float", "trace: each channel starts up to this far into the trace", "s", low=0.0)

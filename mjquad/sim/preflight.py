@@ -88,7 +88,7 @@ def parse_size(text, what: str = "--max-memory") -> int:
 
 def size_text(n: float) -> str:
     """``1536`` -> ``1.5 KiB``; any size, however large."""
-    x = float(n)
+    x = float(min(n, 2**1000))
     for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
         if x < 1024 or unit == "PiB":
             break
@@ -302,7 +302,8 @@ def _delay_draws(sc, n_channels: int) -> int:
     """Bytes of a random delay's held draws (it keeps every redraw of the run)."""
     if sc.network.delay.model != "random":
         return 0
-    return (math.floor(sc.duration * sc.network.delay.rate) + 1) * n_channels * F8
+    draws = min(sc.duration * sc.network.delay.rate, 2.0**62)  # beyond: refused all the same, without overflow
+    return (math.floor(draws) + 1) * n_channels * F8
 
 
 def _metrics_bytes(n_agents: int, rows: int) -> int:
