@@ -10,6 +10,8 @@ import sys
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from mjquad.cli import app as cli
 from mjquad.core.errors import ConfigError
@@ -147,6 +149,37 @@ def test_max_memory_from_the_environment(tmp_path):
     refused(p, out, "MJQUAD_MAX_MEMORY 'lots'")
 
 
+def test_demo_takes_max_memory_too(tmp_path):
+    out = tmp_path / "demo"
+    p = mjquad("demo", "--max-memory", "1K", "--out", str(out), cwd=tmp_path)
+    refused(p, out, "over the 1 KiB limit (--max-memory)")
+
+
+def test_a_long_run_shows_its_wall_time_before_it_starts(tmp_path):
+    """1e5 s of thesis-f: the expected hours are on stderr before the first step; Ctrl-C then
+    stops it with exit 130 and its partial result."""
+    import signal
+
+    out = tmp_path / "out"
+    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    p = subprocess.Popen([sys.executable, "-m", "mjquad", "run", "thesis-f", "--duration", "1e5", "--record-rate", "1",
+                          "-q", "--out", str(out)], stderr=subprocess.PIPE, text=True, cwd=tmp_path, env=env)
+    try:
+        import select
+
+        ready, _, _ = select.select([p.stderr], [], [], 10 + START_UP)  # no note: fail, not hang
+        assert ready, "no line on stderr before the run started"
+        line = p.stderr.readline()  # the note comes before the run starts
+        assert "physics steps and 1e+08 control ticks on the mujoco plant: expect ~" in line, line
+        assert " h of wall time" in line or "days of wall time" in line, line
+        p.send_signal(signal.SIGINT)
+        assert p.wait(timeout=10 + START_UP) == 130
+    finally:
+        p.kill()
+        p.wait()
+    assert "Traceback" not in p.stderr.read()
+
+
 # --------------------------------------------------------------------------- scenario check
 def test_scenario_check_prints_the_estimate(tmp_path, capsys):
     assert cli.main(["scenario", "check", "thesis-f"]) == 0
@@ -270,3 +303,27 @@ def test_history_capped_by_the_run_delivers_the_same(delay, semantics):
 def test_network_refuses_a_bad_duration():
     with pytest.raises(ConfigError, match="duration"):
         Network([1], [0], 2, ConstantDelay(0.1), 0.01, np.zeros((2, 12)), duration=-1.0)
+
+
+# --------------------------------------------------------------------------- the estimate against the real buffers
+@settings(max_examples=200, deadline=None, derandomize=True)
+@given(tau=st.sampled_from([0.0, 1e-6, 0.01, 0.5, 3.0, 1e6, 1e300]), duration=st.sampled_from([1e-3, 0.3, 2.0, 1e3]),
+       rate=st.sampled_from([1.0, 50.0, 1000.0]), semantics=st.sampled_from(["signal", "packet"]),
+       every=st.sampled_from([1, 2, 5]), model=st.sampled_from(["constant", "sine"]))
+def test_history_estimate_is_what_the_network_allocates(tau, duration, rate, semantics, every, model):
+    """The pre-flight's slots are the buffers Network really builds, for any delay and duration."""
+    from mjquad.sim import loop
+
+    delay = {"model": model, "tau": tau, "bound": tau / 2 if model == "sine" else 0.0}
+    try:
+        sc = S.override(S.preset("thesis-f"), {"network.delay": delay, "duration": duration, "physics_rate": rate,
+                                                "control_rate": rate, "record_rate": rate, "network.semantics": semantics,
+                                                **({"network.message_rate": rate / every} if semantics == "packet" else {})})
+    except ConfigError:
+        return
+    est = preflight.estimate(sc)
+    topo = S.build_topology(sc.topology)
+    net = loop.make_network(sc, topo, np.zeros((topo.n_agents, 12)))
+    slots = net.history.size + (net._stamp.size if semantics == "packet" else 0)
+    assert est.history_slots == slots
+    assert slots <= 2 * (duration * rate + 3)  # never more than the run itself
