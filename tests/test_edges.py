@@ -222,6 +222,12 @@ def test_estimate_counts_what_the_loop_allocates():
     assert preflight.estimate(sc, plant="reference").model_bytes == 0
 
 
+def test_stream_chunk_is_the_recorders():
+    from mjquad.sim import recorder
+
+    assert (preflight.STREAM_CHUNK_ROWS, preflight.STREAM_CHUNK_BYTES) == (recorder.CHUNK_ROWS, recorder.CHUNK_BYTES)
+
+
 def test_estimate_of_a_delay_longer_than_the_run():
     sc = dataclasses.replace(S.preset("thesis-f"), duration=2.0).with_delay(1e6)
     est = preflight.estimate(sc)

@@ -3,12 +3,14 @@
 :func:`estimate` returns an :class:`Estimate` (frozen): the physics steps and control ticks, the
 samples the recorder keeps (rows x bytes per row of times, states, inputs, actuators, delays and
 lost flags), the network's history slots and bytes, the MuJoCo model (bodies, actuators, bytes, the
-time dm_control takes to compose it) and the memory all of them need, with an expected wall time.
-:func:`check` refuses, with one line naming the cost and the knob that lowers it, a run that
+time dm_control takes to compose it), the working memory of the result's metrics, and the memory
+all of them need, with an expected wall time. :func:`check` refuses, with one line naming the cost
+and the knob that lowers it, a run that
 
 - needs more memory than the limit (:func:`memory_limit`: ``--max-memory SIZE``, else the
   ``MJQUAD_MAX_MEMORY`` environment variable, else half of ``MemAvailable`` in ``/proc/meminfo``,
-  else 4 GiB when that cannot be read), or
+  else 4 GiB when that cannot be read),
+- streams more samples than :data:`DISK_FRACTION` of the free disk where they are written, or
 - asks MuJoCo for a fleet dm_control cannot compose in :data:`MAX_COMPOSE_S` seconds (the
   reference plant, (3.24) in numpy, has no such cost).
 
@@ -22,8 +24,8 @@ smoke-test run under the presets' delays is legitimate), but the history is size
 duration, never by the delay (:class:`mjquad.network.layer.Network`), and :attr:`Estimate.notes`
 says so.
 
-The per-vehicle constants below were measured once (2026-12-13, mujoco 3 / dm_control on the
-project's 2-core CPU machine, hummingbird vehicle, RK4 at 1 kHz) with ``scripts/preflight_costs.py``;
+The per-vehicle constants below were measured once (2026-12-13, mujoco 4.0.1, dm_control 1.0.52, on
+the project's 2-core CPU machine, hummingbird vehicle, RK4 at 1 kHz) with ``scripts/preflight_costs.py``;
 they are estimates, good to a factor of about two, and the wall time is only shown, never enforced.
 This module never imports mujoco.
 """
