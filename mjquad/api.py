@@ -52,11 +52,14 @@ def with_overrides(scenario: _sc.Scenario | str | Path, **overrides: Any) -> _sc
 
 
 def run(scenario: _sc.Scenario | str | Path = "thesis-f", *, controller=None, progress: bool = False,
-        **overrides: Any) -> Result:
+        stream: bool | str | Path = False, max_memory: int | str | None = None, **overrides: Any) -> Result:
     """Simulate a scenario (a :class:`Scenario`, a preset name or a TOML path) and return its
     :class:`Result`; ``overrides`` as in :func:`with_overrides`. ``controller``: a controller
     object or factory to fly instead of the scenario's named one (see ``mjquad.control.protocol``).
-    A run that diverges returns a Result with ``status = "diverged"``; it never raises for that."""
+    ``stream``: write the samples to disk as the run goes (True, or the output directory);
+    ``max_memory``: the pre-flight limit (bytes or ``"8G"``; default half the available memory).
+    A run that diverges returns a Result with ``status = "diverged"``; it never raises for that.
+    A run that would not fit is refused before it starts (ConfigError, one line)."""
     from mjquad.viz.render import choose_gl_backend
 
     choose_gl_backend()  # an entry point: headless EGL unless the user chose, before mujoco is imported
@@ -64,7 +67,7 @@ def run(scenario: _sc.Scenario | str | Path = "thesis-f", *, controller=None, pr
 
     sc = with_overrides(scenario, **overrides)
     kw = {} if controller is None else {"controller": controller}
-    return loop.run(sc, progress=progress, **kw)
+    return loop.run(sc, progress=progress, stream=stream, max_memory=max_memory, **kw)
 
 
 def topology(spec: str | Topology) -> Topology:
