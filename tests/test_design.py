@@ -257,6 +257,11 @@ def test_cli_scan_and_margin(capsys, tmp_path):
     code, out, _ = _cli(capsys, "scan", "gamma-s", "--topology", "e", "--out", str(tmp_path),
                         "--gammas", "0.01", "--ss", "0,0.1", "--workers", "1")
     assert code == 0 and (tmp_path / "gamma_s_scan.npz").exists()
+    again = ("scan", "gamma-s", "--topology", "e", "--out", str(tmp_path), "--gammas", "0.01", "--ss", "0", "--workers", "1")
+    assert _cli(capsys, *again)[0] == 0  # a folder of earlier scans is rewritten
+    (tmp_path / "notes.txt").write_text("mine")
+    code, _, err = _cli(capsys, *again)
+    assert code == 2 and "--out" in err and (tmp_path / "notes.txt").read_text() == "mine"  # the user's file stays
 
 
 def test_every_command_help_has_example(capsys):

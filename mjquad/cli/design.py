@@ -96,6 +96,13 @@ def _floats(text: str, what: str) -> list[float]:
         raise ConfigError(f"{what} {text!r}: expected a,b,c or start:stop:count or log:start:stop:count") from None
 
 
+SCAN_FILES = {f"{name}.{ext}" for name in ("theta_scan", "gamma_s_scan") for ext in ("npz", "png")}
+
+
+def _holds_only_scans(path) -> bool:
+    return all(p.name in SCAN_FILES for p in path.iterdir())
+
+
 def _scan(args) -> int:
     from mjquad.core.result import check_output_dir
     from mjquad.design import scans  # cvxpy: only when a scan runs
@@ -103,7 +110,8 @@ def _scan(args) -> int:
 
     if args.workers is not None and args.workers < 1:
         raise ConfigError(f"--workers = {args.workers}: expected an integer >= 1")
-    check_output_dir(args.out, force=False)  # never write into a folder of the user's own files
+    # an empty folder, or one holding only earlier scans' files; never a folder of the user's own files
+    check_output_dir(args.out, force=True, accept=_holds_only_scans, kind="an mjquad scan")
     top = resolve(args.topology)
     if args.kind == "theta":
         scan = scans.theta_scan(top, _floats(args.values, "--values"), workers=args.workers, progress=True)
