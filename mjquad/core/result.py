@@ -273,11 +273,23 @@ def decimation(n: int, max_points: int) -> np.ndarray:
     return idx if idx[-1] == n - 1 else np.append(idx, n - 1)
 
 
-def take(a: np.ndarray, idx: np.ndarray) -> np.ndarray:
-    """``a[idx]`` in memory (pages of a mapped ``a`` given back)."""
-    out = np.asarray(a[idx])
-    _release(a)
+def take(a: np.ndarray, idx: np.ndarray, group: int = 256) -> np.ndarray:
+    """``a[idx]`` in memory. From a memory-mapped ``a``, ``group`` rows at a time with the pages
+    given back in between: the kernel maps the pages around each one read (fault-around), so
+    20 000 rows strided over a 1.4 GB file would otherwise map most of it."""
+    if getattr(a, "_mmap", None) is None:
+        return np.asarray(a[idx])
+    idx = np.asarray(idx)
+    out = np.empty((len(idx), *a.shape[1:]), dtype=a.dtype)
+    for g in range(0, len(idx), group):
+        out[g : g + group] = a[idx[g : g + group]]
+        _release(a)
     return out
+
+
+def release_pages(a: np.ndarray) -> None:
+    """Give back the pages of a memory-mapped ``a`` read so far (no-op for an array in memory)."""
+    _release(a)
 
 
 def summarize_blocks(times, states, controls, cutoff: float, block_bytes: int | None = None) -> dict:

@@ -38,7 +38,7 @@ import numpy as np
 from mjquad.core import metrics
 from mjquad.core.errors import ConfigError, MjquadError
 from mjquad.core.progress import Progress
-from mjquad.core.result import Result, take
+from mjquad.core.result import Result, release_pages, take
 from mjquad.core.rotation import euler_to_quat
 
 
@@ -449,6 +449,8 @@ class Replay:
         frame = self.renderer.render()
         if self.opts.overlay:
             self._draw_overlay(frame, k)
+        if k % 64 == 0:  # a streamed result: the trails' pages read so far go back to the page cache
+            release_pages(self.result.states)
         return frame
 
     def frames(self) -> Iterator[np.ndarray]:
