@@ -227,3 +227,15 @@ def test_a_loaded_streamed_result_saves_elsewhere_as_a_copy(pair, tmp_path):
     assert back.mapped and (out / "trajectory" / "states.npy").is_file()  # the original is left where it was
     np.testing.assert_array_equal(back.states, r.states)
     assert back.summary() == r.summary()
+
+
+def test_stream_true_uses_a_temporary_folder_removed_with_the_result(tmp_path):
+    import gc
+
+    r = sim.run(dataclasses.replace(scenario.preset("thesis-f"), duration=1.0), stream=True)
+    d = r.storage
+    assert r.mapped and (d / "trajectory" / "states.npy").is_file()
+    r.save(tmp_path / "kept")  # copied: the folder is not a sibling of the output
+    del r
+    gc.collect()
+    assert not d.exists() and Result.load(tmp_path / "kept").states.shape[0] == 101

@@ -17,7 +17,9 @@ import inspect
 import math
 import os
 import platform
+import shutil
 import time
+import weakref
 
 import mujoco
 import numpy as np
@@ -232,6 +234,12 @@ class _Loop:
         return "completed", None, ""
 
     def result(self, status: str, status_time, reason: str, wall_time: float) -> Result:
+        result = self._result(status, status_time, reason, wall_time)
+        if getattr(self.rec, "temporary", False):  # stream=True: the temporary folder goes with the Result
+            weakref.finalize(result, shutil.rmtree, self.rec.dir, ignore_errors=True)
+        return result
+
+    def _result(self, status: str, status_time, reason: str, wall_time: float) -> Result:
         sc, topo = self.sc, self.setup.topology
         return Result(
             **self.rec.arrays(), status=status, status_time=status_time, reason=reason, plant=self.plant.name,
@@ -258,7 +266,8 @@ def run(scenario: Scenario, *, plant: str | None = None, gains: Gains | None = N
 
     ``stream`` writes the samples to disk chunk by chunk as the run goes (memory stays flat for
     any duration; see :mod:`mjquad.sim.recorder`) and returns a Result whose arrays are
-    memory-mapped: ``True`` streams into a fresh temporary directory, an output directory streams
+    memory-mapped: ``True`` streams into a fresh temporary directory (removed with the Result;
+    ``result.save(dir)`` keeps a copy), an output directory streams
     into a hidden temporary sibling of it, which ``result.save(that directory)`` renames into place.
     A run that raises removes what it streamed.
 

@@ -116,6 +116,7 @@ class StreamRecorder(Recorder):
         row = estimate_bytes(1, n_agents, n_channels)
         rows = max(1, min(CHUNK_ROWS, int(CHUNK_BYTES if chunk_bytes is None else chunk_bytes) // row))
         super().__init__(rows, n_agents, n_channels, overdue)
+        self.temporary = directory is None  # removed with the Result (a saved copy stays)
         self.dir = Path(tempfile.mkdtemp(prefix="mjquad-stream-")) if directory is None else Path(directory)
         self.dir.mkdir(parents=True, exist_ok=True)
         (self.dir / STREAM_DIR).mkdir(exist_ok=True)
