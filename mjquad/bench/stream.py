@@ -5,6 +5,27 @@ against the goal, and whether ``mjquad plot`` draws the result (its peak memory 
 
 The default, 3600 s at 1 kHz (3.6 M control ticks and samples, ~1.7 GiB of samples on disk),
 takes several minutes of wall time; ``--stream-duration`` shortens it. Not part of the tests.
+
+Measured 2026-12-13 on the project's 2-core CPU machine, shared with three other developers'
+test runs (so wall times are long; memory is what this measures), ``mjquad bench --only stream``:
+
+==============================  ===========  ==========  ===========  ===============
+run (samples)                   peak RSS     wall        on disk      ``mjquad plot``
+==============================  ===========  ==========  ===========  ===============
+3600 s x 1 kHz (3 600 001)      297.0 MB     673 s       2592 MB      205.4 MB
+3600 s x 1 kHz, earlier run     283.5 MB     953 s       2592 MB      1526.6 MB (*)
+600 s x 1 kHz (600 001)         251.6 MB     224 s       432 MB       179.0 MB
+==============================  ===========  ==========  ===========  ===============
+
+(*) before ``result.take`` read strided rows in groups: fault-around had mapped most of the
+1.4 GB states file. The two 3600 s runs ran the same code; they differ by the machine's load.
+Goal 300 MB (10^6 bytes): met, with little margin; the per-block page release of the times
+array in the summary (after these measurements) lowers the summary's peak by up to ~29 MB.
+
+The in-memory recorder would have preallocated the same 2.59 GB for the 3600 s run. During the run
+the resident memory is flat (~170 MB: Python, MuJoCo, dm_control, one 4096-row chunk); the peak
+is the summary at the end, which holds the (T,) error series and the l2-norm's terms (8 bytes a
+sample each) and metrics.min_separation's ~32 MB chunk, so it grows slowly with T.
 """
 
 from __future__ import annotations

@@ -313,9 +313,9 @@ def summarize_blocks(times, states, controls, cutoff: float, block_bytes: int | 
             tl = metrics.tilt(b)
             tilt_max.append(np.nanmax(tl))
             lt = tl[np.asarray(times[start : start + len(b)]) >= half]
+            _release(times)
             if lt.size:
                 late_max.append(np.nanmax(lt))
-        _release(times)
         if n >= 2:
             # metrics.min_separation skips a whole chunk of 2**22 // (3 N^2) frames whose minimum is
             # NaN: blocks of exactly one such chunk (positions only) give the same minimum.
@@ -362,7 +362,7 @@ def _l2_norm_blocks(times, error, rows: int = 1 << 18) -> float:
         j = min(i + rows, times.size - 1)
         e2 = error[i : j + 1] * error[i : j + 1]
         terms[i:j] = 0.5 * (e2[1:] + e2[:-1]) * np.diff(np.asarray(times[i : j + 1]))
-    _release(times)
+        _release(times)
     return float(np.sqrt(np.sum(terms)))
 
 
