@@ -12,15 +12,16 @@ test runs (so wall times are long; memory is what this measures), ``mjquad bench
 ==============================  ===========  ==========  ===========  ===============
 run (samples)                   peak RSS     wall        on disk      ``mjquad plot``
 ==============================  ===========  ==========  ===========  ===============
-3600 s x 1 kHz (3 600 001)      297.0 MB     673 s       2592 MB      205.4 MB
-3600 s x 1 kHz, earlier run     283.5 MB     953 s       2592 MB      1526.6 MB (*)
+3600 s x 1 kHz (3 600 001)      274.1 MB     566 s       2592 MB      205.0 MB
+3600 s x 1 kHz, earlier code    297.0 MB     673 s       2592 MB      205.4 MB
+3600 s x 1 kHz, earlier code    283.5 MB     953 s       2592 MB      1526.6 MB (*)
 600 s x 1 kHz (600 001)         251.6 MB     224 s       432 MB       179.0 MB
 ==============================  ===========  ==========  ===========  ===============
 
-(*) before ``result.take`` read strided rows in groups: fault-around had mapped most of the
-1.4 GB states file. The two 3600 s runs ran the same code; they differ by the machine's load.
-Goal 300 MB (10^6 bytes): met, with little margin; the per-block page release of the times
-array in the summary (after these measurements) lowers the summary's peak by up to ~29 MB.
+The first row is this code. The rows below it ran before the summary gave the times array's pages
+back after each block (the two differ by ~14 MB, by the machine's load alone). (*) Before
+``result.take`` read strided rows in groups: fault-around had mapped most of the 1.4 GB states
+file. Goal 300 MB (10^6 bytes): met, with ~26 MB to spare.
 
 The in-memory recorder would have preallocated the same 2.59 GB for the 3600 s run. During the run
 the resident memory is flat (~170 MB: Python, MuJoCo, dm_control, one 4096-row chunk); the peak
