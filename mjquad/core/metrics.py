@@ -38,8 +38,19 @@ def l2_norm(times: np.ndarray, error: np.ndarray) -> float:
     "l2-norm of the consensus error" without defining it; this is the standard signal 2-norm."""
     if times.size < 2:
         return 0.0
+    return float(np.sqrt(np.sum(l2_terms(times, error))))
+
+
+def l2_terms(times: np.ndarray, error: np.ndarray) -> np.ndarray:
+    """The (T-1,) trapezoid terms of :func:`l2_norm` [m^2 s] (also summed block by block for a
+    memory-mapped result, with the same operations)."""
     e2 = error * error
-    return float(np.sqrt(np.sum(0.5 * (e2[1:] + e2[:-1]) * np.diff(times))))
+    return 0.5 * (e2[1:] + e2[:-1]) * np.diff(times)
+
+
+def separation_chunk(n: int) -> int:
+    """Frames per chunk of :func:`min_separation`'s all-pairs route: about 32 MB of differences."""
+    return max(1, 2**22 // (n * n * 3))
 
 
 def tilt(states: np.ndarray) -> np.ndarray:
@@ -57,7 +68,7 @@ def min_separation(states: np.ndarray) -> float:
         return float("inf")
     if n > DENSE_SEPARATION_MAX:
         return _min_separation_tree(states)
-    chunk = max(1, 2**22 // (n * n * 3))  # frames per chunk: about 32 MB of differences
+    chunk = separation_chunk(n)
     iu = np.triu_indices(n, 1)
     best = np.inf
     for start in range(0, states.shape[0], chunk):  # chunks bound the (T, N, N) memory

@@ -319,7 +319,7 @@ def summarize_blocks(times, states, controls, cutoff: float, block_bytes: int | 
         if n >= 2:
             # metrics.min_separation skips a whole chunk of 2**22 // (3 N^2) frames whose minimum is
             # NaN: blocks of exactly one such chunk (positions only) give the same minimum.
-            per = max(1, 2**22 // (n * n * 3))
+            per = metrics.separation_chunk(n)
             for _, p in blocks(states[:, :, :3], 1, multiple=per):
                 sep = min(sep, metrics.min_separation(p))
         if controls is not None and controls.size:
@@ -360,8 +360,7 @@ def _l2_norm_blocks(times, error, rows: int = 1 << 18) -> float:
     terms = np.empty(times.size - 1)
     for i in range(0, times.size - 1, rows):
         j = min(i + rows, times.size - 1)
-        e2 = error[i : j + 1] * error[i : j + 1]
-        terms[i:j] = 0.5 * (e2[1:] + e2[:-1]) * np.diff(np.asarray(times[i : j + 1]))
+        terms[i:j] = metrics.l2_terms(np.asarray(times[i : j + 1]), error[i : j + 1])
         _release(times)
     return float(np.sqrt(np.sum(terms)))
 
