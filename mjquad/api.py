@@ -92,11 +92,12 @@ def tau_max(topology_spec: str | Topology, **options: Any):
     return lmi.tau_max(topology(topology_spec), **options)
 
 
-def delay_margin(topology_spec: str | Topology, gains: Gains | str):
+def delay_margin(topology_spec: str | Topology, gains: Gains | str, motor_tau: float = 0.0):
     """The exact delay margin [s] of a gain set on a graph (a ``MarginResult``); ``gains`` may be
-    a preset name (``thesis-f-0.5``) or ``k2=a,b;k4=a,b,c,d``."""
+    a preset name (``thesis-f-0.5``) or ``k2=a,b;k4=a,b,c,d``; ``motor_tau`` [s] puts a first-order
+    actuator lag in front of every chain."""
     from mjquad.control.gains import parse_gains
     from mjquad.design import margin
 
     g = parse_gains(gains) if isinstance(gains, str) else gains
-    return margin.delay_margin(topology(topology_spec), g)
+    return margin.delay_margin(topology(topology_spec), g, motor_tau)

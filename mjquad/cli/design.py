@@ -60,9 +60,13 @@ def register(sub) -> None:
 
     p = _parser(sub, "margin", "exact delay margin of a gain set (every eigenvalue of L)",
                 "mjquad margin --topology e --gains thesis-e-0.5 --json\n  "
-                "mjquad margin --topology f --gains 'k2=0.23,0.33;k4=0.79,1.42,0.70,0.12'")
+                "mjquad margin --topology f --gains 'k2=0.23,0.33;k4=0.79,1.42,0.70,0.12'\n  "
+                "mjquad margin --topology f --gains thesis-f-0.5 --motor-tau 0,0.0125,0.025,0.05,0.1,0.15")
     _common(p)
     p.add_argument("--gains", required=True, metavar="G", help="preset name or 'k2=a,b;k4=a,b,c,d'")
+    p.add_argument("--motor-tau", default="0", metavar="S",
+                   help="first-order actuator lag [s] in front of every chain (thrust and torques), >= 0; "
+                        "a comma-separated list prints the margin for each (default 0: ideal actuators)")
     p.set_defaults(func=_margin)
 
     # Declared here, not in mjquad.design.scans: importing scans imports the LMI module and cvxpy
@@ -169,14 +173,41 @@ def _margin(args) -> int:
     from mjquad.design import margin
     from mjquad.network import topology
 
+    lags = _lags(args.motor_tau)
     top = topology.resolve(args.topology)
-    r = margin.delay_margin(top, gains.parse_gains(args.gains))
+    g = gains.parse_gains(args.gains)
+    if len(lags) > 1:
+        return _margin_table(args, [margin.delay_margin(top, g, s) for s in lags])
+    r = margin.delay_margin(top, g, lags[0])
     d = r.as_dict()
     fmt = lambda x, w: "inf (stable for every delay)" if not math.isfinite(x) else f"{x:.4f} s at {w:.4f} rad/s"  # noqa: E731
-    lines = [f"exact delay margin of {r.gains} on {top.name}: {fmt(r.margin, min((r.z, r.xy), key=lambda m: m.margin).omega)}",
+    lag = f" with a {r.motor_tau:g} s actuator lag" if r.motor_tau else ""
+    lines = [f"exact delay margin of {r.gains} on {top.name}{lag}: {fmt(r.margin, min((r.z, r.xy), key=lambda m: m.margin).omega)}",
              f"  z:    {fmt(r.z.margin, r.z.omega)}", f"  x, y: {fmt(r.xy.margin, r.xy.omega)}"]
     if not d["stable_at_zero"]:
         lines.append("  warning: unstable without delay (margin 0)")
     if d["stability_switches"]:
         lines.append("  note: stability switches (a band of larger delays is stable again)")
     return _print(args, d, lines)
+
+
+def _lags(text: str) -> list[float]:
+    try:
+        values = [float(x) for x in str(text).split(",")]
+    except ValueError:
+        raise ConfigError(f"--motor-tau {text!r}: expected a lag in seconds >= 0 or a comma-separated list") from None
+    return [require_nonnegative("--motor-tau", x, "s") for x in values]
+
+
+def _margin_table(args, results) -> int:
+    """One row per actuator lag: the margin and which subsystem sets it."""
+    if args.json:
+        print(json.dumps([r.as_dict() for r in results]))
+        return 0
+    sec = lambda x: "inf" if not math.isfinite(x) else f"{x:.4f}"  # noqa: E731
+    r0 = results[0]
+    lines = [f"exact delay margin of {r0.gains} on {r0.topology} vs actuator lag",
+             "| motor_tau [s] | margin [s] | z [s] | x, y [s] |", "|---|---|---|---|"]
+    lines += [f"| {r.motor_tau:g} | {sec(r.margin)} | {sec(r.z.margin)} | {sec(r.xy.margin)} |" for r in results]
+    print("\n".join(lines))
+    return 0

@@ -13,6 +13,26 @@ the loop ``q/d``; real roots of the polynomial ``F(w) = |d(jw)|^2 - |q(jw)|^2``)
 with complex lambda work). If the loop is stable at tau = 0, the smallest such tau is the exact delay
 margin. Later crossings are followed to report stability switches (a band of larger delays that is
 stable again).
+
+Actuator lag (beyond the thesis; ``motor_tau = S`` [s], 0 = the ideal actuator above): a
+first-order lag in front of each chain's input, from the vehicle's thrust and torque lag,
+linearised at hover:
+
+- z: ``z_dd = (T/m) cos(phi) cos(theta) - g``; with the lagged thrust ``T_a`` (``S T_a' = T - T_a``)
+  and the decoupling (5.2), ``a = T_a/m - g`` near level flight gives ``z_dd = a``, ``S a' = u'_1 - a``.
+- x (y alike): ``x_dd = g tan(theta)`` at hover thrust; a thrust deviation enters multiplied by the
+  tilt (second order at hover), so the thrust lag drops out of the x, y chains. The torque lag
+  gives ``theta_dd = c`` with ``S c' = u3 - c``, and (5.4) linearised is ``u3 = u'_3 / g``; with
+  ``v = g tan(theta) ~ g theta`` the fourth-order chain becomes ``x^(4) = v_dd = b``,
+  ``S b' = u'_3 - b`` (``b = g c``): its input is lagged the same way.
+
+Both chains therefore get ``d_S(s) = (S s + 1) s^n - l(s) = S s^(n+1) + d(s)``, ``q(s)`` unchanged
+(the whole input, local and network parts, passes through the actuator). ``S = 0`` takes the code
+path above unchanged (same bits). In rotor mode the lag acts per rotor; with equal spin-up and
+spin-down constants and a linear mixer, a per-rotor lag is the same first-order lag on
+``[T, tau_B]``, so the analysis holds there too. Separate up/down constants are not linear and not
+covered; neither is the sample-and-hold of the control rate (about half a control period of extra
+delay).
 """
 
 from __future__ import annotations
@@ -23,7 +43,7 @@ import math
 import numpy as np
 
 from mjquad.control.gains import Gains
-from mjquad.core.errors import TopologyError
+from mjquad.core.errors import TopologyError, require_nonnegative
 from mjquad.network.topology import Topology
 
 _REAL_TOL = 1e-7  # |imag| / max(1, |w|) under which a root of F counts as real
@@ -75,6 +95,7 @@ class MarginResult:
     gains: str
     z: SubsystemMargin
     xy: SubsystemMargin
+    motor_tau: float = 0.0  # first-order actuator lag [s] the margin was computed with
 
     @property
     def margin(self) -> float:
@@ -94,13 +115,16 @@ class MarginResult:
             "stability_switches": self.z.stability_switches or self.xy.stability_switches,
             "topology": self.topology,
             "gains": self.gains,
+            "motor_tau": float(self.motor_tau),
         }
 
 
-def _polys(local_gain, k, lam) -> tuple[np.ndarray, np.ndarray]:
-    """(d, q) coefficient arrays in s, highest power first."""
+def _polys(local_gain, k, lam, motor_tau: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """(d, q) coefficient arrays in s, highest power first; ``d_S = S s^(n+1) + d`` with a lag S."""
     d = np.concatenate([[1.0], -np.asarray(local_gain, dtype=float)[::-1]]).astype(complex)
     q = lam * np.asarray(k, dtype=float)[::-1].astype(complex)
+    if motor_tau > 0:  # S = 0 keeps the degree-n d exactly (a leading zero would change np.roots)
+        d = np.concatenate([[complex(motor_tau)], d])
     return d, q
 
 
@@ -143,9 +167,10 @@ def _events(d, q, omegas) -> list[tuple[float, int, float]]:
     return sorted(events)
 
 
-def loop_margin(local_gain, k, lam: complex) -> EigenMargin:
-    """Exact delay margin [s] of ``e' = (A + B l) e + lam B k e(t - tau)``."""
-    d, q = _polys(local_gain, k, lam)
+def loop_margin(local_gain, k, lam: complex, motor_tau: float = 0.0) -> EigenMargin:
+    """Exact delay margin [s] of ``e' = (A + B l) e + lam B k e(t - tau)``, the input behind a
+    first-order lag of ``motor_tau`` [s] (0: none)."""
+    d, q = _polys(local_gain, k, lam, require_nonnegative("motor_tau", motor_tau, "s"))
     roots0 = np.roots(np.polysub(d, q))
     unstable0 = int(np.sum(roots0.real >= 0))
     omegas = _crossovers(d, q)
@@ -171,9 +196,9 @@ def _first_stable(events, unstable: int) -> float | None:
     return None
 
 
-def subsystem_margin(name: str, local_gain, k, eigenvalues) -> SubsystemMargin:
+def subsystem_margin(name: str, local_gain, k, eigenvalues, motor_tau: float = 0.0) -> SubsystemMargin:
     """Minimum over all eigenvalues of L of the loop margins of one subsystem."""
-    loops = tuple(loop_margin(local_gain, k, lam) for lam in eigenvalues)
+    loops = tuple(loop_margin(local_gain, k, lam, motor_tau) for lam in eigenvalues)
     worst = min(loops, key=lambda m: m.margin)
     return SubsystemMargin(
         name,
@@ -186,14 +211,16 @@ def subsystem_margin(name: str, local_gain, k, eigenvalues) -> SubsystemMargin:
     )
 
 
-def delay_margin(topology: Topology, gains: Gains) -> MarginResult:
-    """Exact delay margin [s] of ``gains`` on ``topology`` (every eigenvalue of L, not only extremes).
+def delay_margin(topology: Topology, gains: Gains, motor_tau: float = 0.0) -> MarginResult:
+    """Exact delay margin [s] of ``gains`` on ``topology`` (every eigenvalue of L, not only extremes),
+    with a first-order actuator lag of ``motor_tau`` [s] in front of every chain (0: ideal actuators).
 
     Unlike the LMIs (affine in lambda, so the two extremes suffice), the loop margin is not monotone
     in lambda: the minimum needs every eigenvalue, here from a dense eigensolver, and one loop
     analysis per eigenvalue and subsystem. Refused above :data:`MARGIN_MAX_AGENTS` agents with a
     one-line error (``mjquad taumax``, extreme eigenvalues only, has no such limit).
     """
+    motor_tau = require_nonnegative("motor_tau", motor_tau, "s")
     if topology.n_agents > MARGIN_MAX_AGENTS:
         raise TopologyError(
             f"topology {topology.name}: {topology.n_agents} agents; the exact delay margin needs every eigenvalue "
@@ -203,6 +230,6 @@ def delay_margin(topology: Topology, gains: Gains) -> MarginResult:
     lam = np.linalg.eigvals(topology.thesis_L)
     lam = np.where(np.abs(lam.imag) < 1e-12, lam.real, lam)
     lam = lam[np.lexsort((lam.imag, lam.real))]  # a fixed order: same input, same bits
-    z = subsystem_margin("z", gains.l2, gains.k2, lam)
-    xy = subsystem_margin("xy", gains.l4, gains.k4, lam)
-    return MarginResult(topology.name, gains.name, z, xy)
+    z = subsystem_margin("z", gains.l2, gains.k2, lam, motor_tau)
+    xy = subsystem_margin("xy", gains.l4, gains.k4, lam, motor_tau)
+    return MarginResult(topology.name, gains.name, z, xy, motor_tau)
