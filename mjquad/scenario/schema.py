@@ -447,6 +447,139 @@ def build_gains(sc: "Scenario", topo=None):
     return parse_gains(sc.gains)
 
 
+# --------------------------------------------------------------------------- realism (issue 10, part C)
+# Aerodynamics, wind, sensing and model mismatch: every key off (or zero) by default, so a scenario
+# that does not name them runs bit for bit as before. The models are mjquad.vehicles.{aero, wind,
+# sensors, mismatch}; the vehicle constants they use are in each asset's README.
+def _check_vector(path: str, v, n: int = 3) -> None:
+    if v is not None and len(v) != n:
+        raise ConfigError(f"{path} = {list(v)!r}: expected {n} numbers")
+
+
+@dataclasses.dataclass(frozen=True)
+class AeroConfig:
+    """Aerodynamic forces on each vehicle (``[aero]``), computed from the airspeed
+    ``v_air = v - wind``; all off by default (the thesis's vehicles fly in vacuum)."""
+
+    rotor_drag: bool = entry(False, "bool", "rotor H-force -c_rd w_i v_perp per rotor (RotorS), w_i from the rotor thrust")
+    body_drag: bool = entry(False, "bool", "quadratic body drag -|v_b| diag(c_D) v_b in body axes (RotorPy)")
+    ground_effect: bool = entry(False, "bool", "Cheeseman-Bennett thrust gain 1/(1 - (R/4h)^2) per rotor above the floor (z = -2 m)")
+    downwash: bool = entry(False, "bool", "downward force on a vehicle below another (gym-pybullet-drones' fit)")
+    rotor_drag_coefficient: float | None = entry(None, "float", "c_rd; unset: the vehicle's", "kg/rad", low=0.0,
+                                                 optional=True, example=8.06e-5)
+    body_drag_coefficients: tuple | None = entry(None, "floats", "c_D per body axis x, y, z; unset: the vehicle's",
+                                                 "N/(m/s)^2", optional=True, example=(0.005, 0.005, 0.01))
+    downwash_coefficients: tuple | None = entry(None, "floats", "c1 [N], c2 [-], c3 [m] of the downwash fit; unset: the "
+                                                "vehicle's", optional=True, example=(2267.18, 0.16, -0.11))
+
+    def __post_init__(self):
+        fields.check(self, "aero")
+        _check_vector("aero.body_drag_coefficients", self.body_drag_coefficients)
+        if self.body_drag_coefficients is not None and min(self.body_drag_coefficients) < 0:
+            raise ConfigError(f"aero.body_drag_coefficients = {list(self.body_drag_coefficients)!r}: expected 3 numbers >= 0")
+        _check_vector("aero.downwash_coefficients", self.downwash_coefficients)
+        if self.downwash_coefficients is not None and (self.downwash_coefficients[0] < 0 or self.downwash_coefficients[1] <= 0):
+            raise ConfigError(f"aero.downwash_coefficients = {list(self.downwash_coefficients)!r}: expected c1 >= 0, c2 > 0, c3")
+
+    @property
+    def enabled(self) -> bool:
+        return self.rotor_drag or self.body_drag or self.ground_effect or self.downwash
+
+
+@dataclasses.dataclass(frozen=True)
+class WindConfig:
+    """Wind (``[wind]``): a constant ``mean`` plus Dryden turbulence (MIL-F-8785C, low altitude) of
+    vertical intensity ``sigma``, one independent gust per vehicle, seeded from the scenario's seed
+    (its own child stream). It acts through the ``[aero]`` terms only."""
+
+    mean: tuple = entry((0.0, 0.0, 0.0), "floats", "constant wind velocity, world frame", "m/s")
+    sigma: float = entry(0.0, "float", "turbulence intensity sigma_w (vertical; horizontal sigma_u = sigma_v from "
+                         "MIL-F-8785C's low-altitude ratio); 0: no turbulence", "m/s", low=0.0)
+    altitude: float = entry(10.0, "float", "height above ground of the MIL-F-8785C length scales (at least 10 ft)", "m",
+                            low=3.048)
+    length_scale: tuple | None = entry(None, "floats", "L_u, L_v, L_w; unset: MIL-F-8785C at altitude", "m",
+                                       optional=True, example=(67.0, 67.0, 10.0))
+    airspeed: float | None = entry(None, "float", "speed the frozen turbulence passes a vehicle at; unset: "
+                                   "max(|mean|, 1 m/s)", "m/s", low=0.0, open_low=True, optional=True, example=5.0)
+
+    def __post_init__(self):
+        fields.check(self, "wind")
+        _check_vector("wind.mean", self.mean)
+        _check_vector("wind.length_scale", self.length_scale)
+        if self.length_scale is not None and min(self.length_scale) <= 0:
+            raise ConfigError(f"wind.length_scale = {list(self.length_scale)!r}: expected 3 numbers > 0 [m]")
+
+    @property
+    def enabled(self) -> bool:
+        return self.sigma > 0 or any(x != 0 for x in self.mean)
+
+
+_ZERO3 = (0.0, 0.0, 0.0)
+REALISM_TABLES = ("aero", "wind", "sensing", "mismatch")  # Scenario fields; TOML tables of these names
+
+
+@dataclasses.dataclass(frozen=True)
+class SensingConfig:
+    """What the controller and the network see (``[sensing]``): the true state plus a constant bias
+    and white Gaussian noise per state group, sampled at ``rate`` and held, delivered ``latency``
+    later. Divergence checks, metrics and the recording use the true state. Off by default."""
+
+    position_noise: float = entry(0.0, "float", "noise standard deviation of x, y, z", "m", low=0.0)
+    attitude_noise: float = entry(0.0, "float", "noise standard deviation of roll, pitch, yaw", "rad", low=0.0)
+    velocity_noise: float = entry(0.0, "float", "noise standard deviation of the world velocity", "m/s", low=0.0)
+    rate_noise: float = entry(0.0, "float", "noise standard deviation of the body rates (gyro)", "rad/s", low=0.0)
+    position_bias: tuple = entry(_ZERO3, "floats", "constant bias of x, y, z", "m")
+    attitude_bias: tuple = entry(_ZERO3, "floats", "constant bias of roll, pitch, yaw", "rad")
+    velocity_bias: tuple = entry(_ZERO3, "floats", "constant bias of the world velocity", "m/s")
+    rate_bias: tuple = entry(_ZERO3, "floats", "constant bias of the body rates", "rad/s")
+    rate: float | None = entry(None, "float", "sample rate, held between samples; divides control_rate; unset: every "
+                               "control tick", "Hz", low=0.0, open_low=True, optional=True, example=100.0)
+    latency: float = entry(0.0, "float", "age of a measurement when the controller gets it (whole control ticks)", "s",
+                           low=0.0, high=10.0)
+
+    def __post_init__(self):
+        fields.check(self, "sensing")
+        for group in ("position", "attitude", "velocity", "rate"):
+            _check_vector(f"sensing.{group}_bias", getattr(self, f"{group}_bias"))
+
+    @property
+    def enabled(self) -> bool:
+        noisy = any(getattr(self, f"{g}_noise") > 0 or any(getattr(self, f"{g}_bias"))
+                    for g in ("position", "attitude", "velocity", "rate"))
+        return noisy or self.rate is not None or self.latency > 0
+
+
+@dataclasses.dataclass(frozen=True)
+class MismatchConfig:
+    """The plant differs from the controller's nominal vehicle (``[mismatch]``): relative mass and
+    inertia errors and a centre-of-mass offset, the same for every vehicle plus a per-vehicle spread
+    drawn from the scenario's seed (its own child stream), and a payload at the centre of mass. The
+    controller keeps the nominal mass and inertia. Off by default."""
+
+    mass: float = entry(0.0, "float", "relative mass error (0.05: 5 % heavier)", "", low=-0.9, high=10.0)
+    inertia: tuple = entry(_ZERO3, "floats", "relative errors of Ixx, Iyy, Izz")
+    com_offset: tuple = entry(_ZERO3, "floats", "centre-of-mass offset from the thrust axis, body frame", "m")
+    spread: float = entry(0.0, "float", "per-vehicle relative standard deviation of mass and inertia", "", low=0.0,
+                          high=0.3)
+    com_spread: float = entry(0.0, "float", "per-vehicle standard deviation of the centre-of-mass offset", "m", low=0.0,
+                              high=0.1)
+    payload: float = entry(0.0, "float", "extra point mass at the centre of mass", "kg", low=0.0)
+
+    def __post_init__(self):
+        fields.check(self, "mismatch")
+        _check_vector("mismatch.inertia", self.inertia)
+        _check_vector("mismatch.com_offset", self.com_offset)
+        if min(self.inertia) <= -0.9 or max(self.inertia) > 10.0:
+            raise ConfigError(f"mismatch.inertia = {list(self.inertia)!r}: expected 3 relative errors in (-0.9, 10]")
+        if max(abs(x) for x in self.com_offset) > 0.1:
+            raise ConfigError(f"mismatch.com_offset = {list(self.com_offset)!r}: expected 3 numbers in [-0.1, 0.1] m")
+
+    @property
+    def enabled(self) -> bool:
+        return bool(self.mass or any(self.inertia) or any(self.com_offset) or self.spread or self.com_spread
+                    or self.payload)
+
+
 _TOPOLOGY_DOC = "catalog a-k (Figs 5.1-5.3), ring:N (Fig 5.10), an adjacency file, or a [topology] table"
 _GAINS_DOC = "a gain preset, 'designed', 'k2=a,b;k4=a,b,c,d', or a [gains] table"
 
@@ -467,6 +600,12 @@ class Scenario:
     fleet: FleetConfig = entry(kind="table", doc="the vehicles", factory=FleetConfig)
     initial: InitialConfig = entry(kind="table", doc="initial conditions", factory=InitialConfig)
     leader: LeaderConfig = entry(kind="table", doc="the leader's motion", factory=LeaderConfig)
+    aero: AeroConfig = entry(kind="table", doc="aerodynamics (off: the thesis)", factory=AeroConfig)
+    wind: WindConfig = entry(kind="table", doc="wind and turbulence (off: the thesis)", factory=WindConfig)
+    sensing: SensingConfig = entry(kind="table", doc="measurement noise, rate, latency (off: the thesis)",
+                                   factory=SensingConfig)
+    mismatch: MismatchConfig = entry(kind="table", doc="plant vs nominal vehicle (off: the thesis)",
+                                     factory=MismatchConfig)
     duration: float = entry(120.0, "float", "simulated time (at most 1e9 s, about 32 years: beyond it the tick "
                             "times k / control_rate lose their exactness; the pre-flight check refuses what memory "
                             "cannot hold and shows the wall time of a long run)", "s", low=0.0, open_low=True, high=MAX_DURATION)
@@ -497,6 +636,8 @@ class Scenario:
         _require_divides("record_rate", self.record_rate, "control_rate", self.control_rate)
         if self.network.message_rate is not None:
             _require_divides("network.message_rate", self.network.message_rate, "control_rate", self.control_rate)
+        if self.sensing.rate is not None:
+            _require_divides("sensing.rate", self.sensing.rate, "control_rate", self.control_rate)
         delay = self.network.delay.build()
         if hasattr(delay, "check_covers"):  # a trace (or a user's model) too short for the run
             delay.check_covers(self.duration)
