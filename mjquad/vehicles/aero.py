@@ -1,0 +1,193 @@
+"""Aerodynamic forces on each vehicle, in numpy, for the closed loop to add as an external wrench.
+
+Every term reads the airspeed ``v_air = v - wind`` (world frame; body axes ``v_b = R^T v_air``):
+
+- **rotor drag** (the H-force; RotorS ``rotor_drag_coefficient``, RotorPy ``k_d``): each rotor
+  ``i`` spinning at ``w_i = sqrt(f_i / k_T)`` feels ``-c_rd w_i v_perp`` with ``v_perp`` the
+  in-rotor-plane part of ``v_b`` (the vehicle's airspeed at its centre of mass: the ``w x r``
+  part of each hub's airspeed is neglected), acting at the hub, so it also gives a torque
+  ``sum_i r_i x F_i``.
+- **body drag** (RotorPy's parasitic drag): ``F_b = -|v_b| diag(c_D) v_b`` at the centre of mass.
+  With ``c_Dx = c_Dy = c_Dz`` it is ``-c_D |v_air| v_air`` in any attitude.
+- **ground effect** (Cheeseman and Bennett 1955, the in-ground-effect thrust of a rotor at height
+  ``h`` above the floor): rotor ``i``'s thrust grows by ``f_i ((1 - (R / 4 h_i)^2)^-1 - 1)``,
+  along the body z axis at its hub. ``h`` is held at ``R / 2`` and above (the model's
+  singularity at ``h = R / 4``; measured gains level off near ``h = R / 2``).
+- **downwash** (gym-pybullet-drones ``BaseAviary._downwash``, the fit of SiQi Zhou, Dynamic
+  Systems Lab): a vehicle ``dz > 0`` below another, ``dxy`` away horizontally, is pushed down
+  (world -z) by ``c1 (R / 4 dz)^2 exp(-(dxy / beta)^2 / 2)``, ``beta = c2 dz + c3``, up to 10 m
+  apart horizontally. Below ``dz_min`` (where ``beta = 1 cm``; the fit's jet width is negative
+  under ``-c3 / c2``) ``dz`` is held at ``dz_min``, and the force never exceeds the upper vehicle's
+  weight (the momentum its wake carries). The fit applies the force in the lower vehicle's link
+  frame; here it is world -z (the same for a level vehicle). All pairs are compared (``N^2``
+  per tick): it is meant for the small fleets where stacking happens.
+
+Forces are world-frame, at each centre of mass, with torques ``(N, 3)`` world frame too. The
+floor is at ``z = -2 m`` in the thesis frame (``scene.xml``'s ``floor`` geom; tested).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+FLOOR_Z = -2.0  # m: scene.xml's floor plane in the thesis frame (tests/test_aero.py checks the asset)
+DOWNWASH_RANGE = 10.0  # m: pairs farther apart horizontally are ignored (the fit's cut-off)
+
+
+@dataclasses.dataclass(frozen=True)
+class AeroParams:
+    """A vehicle's aerodynamic constants (sources in the asset's README).
+
+    Attributes:
+        thrust_constant: k_T [N/(rad/s)^2]: rotor speed ``w = sqrt(f / k_T)``.
+        rotor_drag: c_rd [kg/rad] (N per rad/s per m/s).
+        body_drag: c_D per body axis [N/(m/s)^2].
+        rotor_radius: R [m].
+        rotor_positions: ``(4, 3)`` rotor hubs in the body frame [m].
+        downwash: (c1 [N], c2 [-], c3 [m]) of the downwash fit.
+    """
+
+    thrust_constant: float
+    rotor_drag: float
+    body_drag: tuple[float, float, float]
+    rotor_radius: float
+    rotor_positions: tuple
+    downwash: tuple[float, float, float]
+
+
+def _plus(arm: float, height: float) -> tuple:
+    return ((arm, 0.0, height), (0.0, arm, height), (-arm, 0.0, height), (0.0, -arm, height))
+
+
+def _cross(arm: float, height: float) -> tuple:
+    a = arm / np.sqrt(2.0)
+    return ((a, -a, height), (-a, -a, height), (-a, a, height), (a, a, height))
+
+
+# gym-pybullet-drones' cf2x.urdf: DW_COEFF_1, DW_COEFF_2, DW_COEFF_3, PROP_RADIUS; m = 0.027 kg.
+_CF_DOWNWASH = (2267.18, 0.16, -0.11)
+_CF_RADIUS, _CF_MASS = 2.31348e-2, 0.027
+_HB_RADIUS, _HB_MASS = 0.1, 0.716
+
+# By vehicle name (fleet.vehicle). The Hummingbird's downwash is the Crazyflie fit scaled to its
+# size: c1 by the weight ratio (the wake's momentum flux is the upper vehicle's thrust), c3 by the
+# rotor-radius ratio (the jet's width scales with the rotor); no published fit exists for it.
+PARAMS = {
+    "hummingbird": AeroParams(
+        thrust_constant=8.54858e-6, rotor_drag=8.06e-5, body_drag=(0.5e-2, 0.5e-2, 1e-2), rotor_radius=_HB_RADIUS,
+        rotor_positions=_plus(0.17, 0.01),
+        downwash=(_CF_DOWNWASH[0] * _HB_MASS / _CF_MASS, _CF_DOWNWASH[1], _CF_DOWNWASH[2] * _HB_RADIUS / _CF_RADIUS),
+    ),
+    "crazyflie2": AeroParams(
+        # cf2x.urdf: kf = 3.16e-10 N/rpm^2 = 3.16e-10 (60 / 2 pi)^2 N/(rad/s)^2; drag_coeff_xy = 9.1785e-7
+        # (Foerster 2015's K_aero, per rad/s of the summed rotor speeds); no published body drag.
+        thrust_constant=3.16e-10 * (60.0 / (2.0 * np.pi)) ** 2, rotor_drag=9.1785e-7, body_drag=(0.0, 0.0, 0.0),
+        rotor_radius=_CF_RADIUS, rotor_positions=_cross(0.046, 0.0), downwash=_CF_DOWNWASH,
+    ),
+}
+
+
+def params_for(vehicle: str, cfg, rotor_positions=None) -> AeroParams:
+    """The vehicle's :class:`AeroParams` with the ``[aero]`` table's overrides applied;
+    ``rotor_positions`` ``(4, 3)`` [m] (the compiled asset's, :attr:`VehicleSpec.rotors`) replace the table's."""
+    from mjquad.core.errors import ConfigError
+
+    if vehicle not in PARAMS:
+        raise ConfigError(f"aero: no aerodynamic constants for vehicle {vehicle!r}; known: {', '.join(PARAMS)}")
+    p = PARAMS[vehicle]
+    changes = {}
+    if rotor_positions is not None:
+        changes["rotor_positions"] = tuple(map(tuple, np.asarray(rotor_positions, dtype=float)))
+    if cfg.rotor_drag_coefficient is not None:
+        changes["rotor_drag"] = float(cfg.rotor_drag_coefficient)
+    if cfg.body_drag_coefficients is not None:
+        changes["body_drag"] = tuple(map(float, cfg.body_drag_coefficients))
+    if cfg.downwash_coefficients is not None:
+        changes["downwash"] = tuple(map(float, cfg.downwash_coefficients))
+    return dataclasses.replace(p, **changes)
+
+
+class Aerodynamics:
+    """The enabled terms of an ``[aero]`` table for N vehicles of mass ``mass`` [kg] each.
+
+    :meth:`wrench` returns views of two preallocated ``(N, 3)`` arrays (force [N], torque [N m],
+    world frame), overwritten by the next call.
+    """
+
+    def __init__(self, cfg, params: AeroParams, n_agents: int, mass: np.ndarray | float, gravity: float,
+                 floor_z: float = FLOOR_Z):
+        self.cfg, self.p, self.n = cfg, params, n_agents
+        self._r = np.asarray(params.rotor_positions, dtype=float)  # (4, 3)
+        self._cd = np.asarray(params.body_drag, dtype=float)
+        self._floor = floor_z
+        self._weight = np.broadcast_to(np.asarray(mass, dtype=float) * gravity, (n_agents,)).copy()
+        c1, c2, c3 = params.downwash
+        self._dz_min = max((0.01 - c3) / c2, 1e-3)  # m: beta = 1 cm there
+        self._force = np.zeros((n_agents, 3))
+        self._torque = np.zeros((n_agents, 3))
+        self._fb = np.zeros((n_agents, 3))  # body-frame force
+        self._tb = np.zeros((n_agents, 3))  # body-frame torque
+
+    def wrench(self, pos: np.ndarray, vel: np.ndarray, R: np.ndarray, thrusts: np.ndarray,
+               wind: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """World force and torque ``(N, 3)`` from positions, world velocities [m/s], body-to-world
+        rotations ``(N, 3, 3)``, rotor thrusts ``(N, 4)`` [N] and the wind at each vehicle ``(N, 3)``."""
+        cfg = self.cfg
+        v_air = vel if wind is None else vel - wind
+        v_b = np.matmul(v_air[:, None, :], R)[:, 0, :]  # R^T v per vehicle
+        fb, tb = self._fb, self._tb
+        fb.fill(0.0)
+        tb.fill(0.0)
+        if cfg.body_drag:
+            fb -= np.sqrt(np.einsum("ni,ni->n", v_b, v_b))[:, None] * self._cd * v_b
+        if cfg.rotor_drag:
+            self._rotor_drag(v_b, thrusts)
+        if cfg.ground_effect:
+            self._ground_effect(pos, R, thrusts)
+        np.matmul(R, fb[:, :, None], out=self._force[:, :, None])
+        np.matmul(R, tb[:, :, None], out=self._torque[:, :, None])
+        if cfg.downwash:
+            self._force[:, 2] += self.downwash(pos)
+        return self._force, self._torque
+
+    def _rotor_drag(self, v_b: np.ndarray, thrusts: np.ndarray) -> None:
+        w = np.sqrt(np.maximum(thrusts, 0.0) * (1.0 / self.p.thrust_constant))  # (N, 4) rad/s
+        c = self.p.rotor_drag
+        h = (c * w.sum(axis=1))[:, None] * v_b[:, 0:2]  # (N, 2): minus the in-plane H-force
+        self._fb[:, 0:2] -= h
+        # sum_i r_i x (-c w_i v_perp) = -(sum_i w_i r_i) x (c v_perp), with v_perp = (vx, vy, 0)
+        a = w @ self._r  # (N, 3)
+        cv = c * v_b
+        self._tb[:, 0] += a[:, 2] * cv[:, 1]
+        self._tb[:, 1] -= a[:, 2] * cv[:, 0]
+        self._tb[:, 2] -= a[:, 0] * cv[:, 1] - a[:, 1] * cv[:, 0]
+
+    def ground_gain(self, pos: np.ndarray, R: np.ndarray) -> np.ndarray:
+        """``(N, 4)`` relative thrust gain ``(1 - (R / 4 h_i)^2)^-1 - 1`` of each rotor."""
+        hub_z = pos[:, 2:3] + R[:, 2, :] @ self._r.T  # (N, 4) world z of each hub
+        h = np.maximum(hub_z - self._floor, 0.5 * self.p.rotor_radius)
+        q = (self.p.rotor_radius / (4.0 * h)) ** 2
+        return q / (1.0 - q)
+
+    def _ground_effect(self, pos: np.ndarray, R: np.ndarray, thrusts: np.ndarray) -> None:
+        extra = thrusts * self.ground_gain(pos, R)  # (N, 4) N along body z at each hub
+        self._fb[:, 2] += extra.sum(axis=1)
+        # r_i x (0, 0, f) = (r_y f, -r_x f, 0)
+        self._tb[:, 0] += extra @ self._r[:, 1]
+        self._tb[:, 1] -= extra @ self._r[:, 0]
+
+    def downwash(self, pos: np.ndarray) -> np.ndarray:
+        """``(N,)`` world z force [N] (<= 0) on each vehicle from the wakes of those above it."""
+        c1, c2, c3 = self.p.downwash
+        d = pos[None, :, :] - pos[:, None, :]  # [i, j] = p_j - p_i: j above i when dz > 0
+        dz = d[:, :, 2]
+        dxy2 = d[:, :, 0] ** 2 + d[:, :, 1] ** 2
+        above = (dz > 0) & (dxy2 < DOWNWASH_RANGE**2)
+        dz = np.maximum(dz, self._dz_min)
+        beta = c2 * dz + c3
+        f = (c1 * (self.p.rotor_radius / 4.0) ** 2) / dz**2 * np.exp(-0.5 * dxy2 / beta**2)
+        np.minimum(f, self._weight[None, :], out=f)  # at most the upper vehicle's weight
+        f[~above] = 0.0
+        return -f.sum(axis=1)
