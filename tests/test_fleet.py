@@ -200,7 +200,7 @@ def test_actuator_limits_switch(limits):
         (dict(positions=np.zeros((1, 3)), timestep=0.0), "timestep"),
         (dict(positions=np.zeros((1, 3)), gravity=-9.8), "gravity"),
         (dict(positions=np.zeros((1, 3)), integrator="RK45"), "integrator"),
-        (dict(positions=np.zeros((1, 3)), actuation="rotors"), "actuation"),
+        (dict(positions=np.zeros((1, 3)), actuation="propellers"), "actuation"),
         (dict(positions=np.zeros((1, 3)), vehicle="blimp"), "fleet.vehicle = 'blimp': unknown vehicle; expected one of"),
     ],
 )

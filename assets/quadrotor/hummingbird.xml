@@ -7,9 +7,14 @@
   body does not compile there). For a standalone, flying vehicle load scene.xml, which attaches
   this body under a body that carries the free joint.
 
-  Actuation is body-frame thrust and torques rather than four rotor speeds: the thesis's control
-  inputs are T and tau_B directly, so the mixer is left out (the ctrl ranges below are the box
-  that the rotor speed limit implies; README.md derives them).
+  Two actuator sets (README.md, "Actuators"); a fleet keeps one of them (fleet.actuation):
+  - body wrench (ctrl 0-3, the thesis presets): thrust and body torques on the imu site, the
+    thesis's control inputs T and tau_B directly; their ctrl ranges are the box that the rotor
+    limit implies;
+  - rotors (ctrl 4-7): one actuator per rotor at its rotor site, thrust f [N] along the rotor axis
+    and the reaction torque +-c_M f about it (the sign is the spin direction), limited to
+    [0, f_max], with a first-order motor lag (dynprm = the spin-up time constant).
+  Loaded standalone, both sets act (their forces add); the hover keyframe drives the wrench set.
 -->
 <mujoco model="hummingbird">
   <compiler angle="radian" autolimits="true"/>
@@ -22,6 +27,10 @@
     <default class="hummingbird">
       <!-- Thrust 0..4 kT w_max^2; roll/pitch +-arm kT w_max^2; yaw +-c_M 2 kT w_max^2 (README). -->
       <motor ctrllimited="true"/>
+      <!-- Rotor actuators: gain 1 (ctrl = commanded rotor thrust [N]), a first-order lag on it
+           (dyntype filter: act' = (ctrl - act) / tau, integrated by RK4 exactly like the state;
+           MuJoCo's filterexact is exact only under Euler/implicit, see README.md). -->
+      <general ctrllimited="true" dyntype="filter" dynprm="0.0125"/>
       <site group="5"/>
       <default class="visual">
         <!-- Visual only: no contacts, no mass (the explicit inertial below is the vehicle). -->
@@ -49,6 +58,12 @@
            I = diag(0.007, 0.007, 0.012) kg m^2 about the centre of mass at the body origin. -->
       <inertial pos="0 0 0" mass="0.716" diaginertia="0.007 0.007 0.012"/>
       <site name="imu" pos="0 0 0"/>
+      <!-- Rotor sites: the rotor hubs (RotorS arm_length 0.17 m, rotor_offset_top 0.01 m); each
+           site's z axis is its rotor axis (= body z), along which its actuator pushes. -->
+      <site name="rotor_front" pos="0.17 0 0.01"/>
+      <site name="rotor_left" pos="0 0.17 0.01"/>
+      <site name="rotor_back" pos="-0.17 0 0.01"/>
+      <site name="rotor_right" pos="0 -0.17 0.01"/>
 
       <!-- Plus configuration: rotors on +x (front), +y (left), -x (back), -y (right). -->
       <geom name="hull" class="visual" type="box" size="0.05 0.05 0.03" material="hull"/>
@@ -73,7 +88,20 @@
     <motor class="hummingbird" name="roll" site="imu" gear="0 0 0 1 0 0" ctrlrange="-1.02054 1.02054"/>
     <motor class="hummingbird" name="pitch" site="imu" gear="0 0 0 0 1 0" ctrlrange="-1.02054 1.02054"/>
     <motor class="hummingbird" name="yaw" site="imu" gear="0 0 0 0 0 1" ctrlrange="-0.192102 0.192102"/>
+    <!-- Rotors: f_max = k_T w_max^2 = 6.00319 N; gear[5] = +-c_M = +-0.016 m: the front and back
+         rotors spin clockwise seen from above (RotorS direction="cw"), so their drag torque on the
+         body is +z; left and right spin counter-clockwise (-z). Spin-up time constant 0.0125 s. -->
+    <general class="hummingbird" name="rotor_front" site="rotor_front" gear="0 0 1 0 0 0.016" ctrlrange="0 6.00319"/>
+    <general class="hummingbird" name="rotor_left" site="rotor_left" gear="0 0 1 0 0 -0.016" ctrlrange="0 6.00319"/>
+    <general class="hummingbird" name="rotor_back" site="rotor_back" gear="0 0 1 0 0 0.016" ctrlrange="0 6.00319"/>
+    <general class="hummingbird" name="rotor_right" site="rotor_right" gear="0 0 1 0 0 -0.016" ctrlrange="0 6.00319"/>
   </actuator>
+
+  <!-- Figures MuJoCo's actuators cannot hold: the spin-down time constant [s] (RotorS
+       time_constant_down; the actuators' dynprm is the spin-up one, time_constant_up). -->
+  <custom>
+    <numeric name="motor_tau_down" data="0.025"/>
+  </custom>
 
   <sensor>
     <gyro name="body_gyro" site="imu"/>
@@ -81,9 +109,9 @@
     <framequat name="body_quat" objtype="site" objname="imu"/>
   </sensor>
 
-  <!-- Hover: thrust = m g = 0.716 x 9.8 = 7.0168 N, no torque. No qpos: this file has no joint
-       (scene.xml's hover keyframe adds the pose). -->
+  <!-- Hover: thrust = m g = 0.716 x 9.8 = 7.0168 N, no torque, rotors idle. No qpos: this file has
+       no joint (scene.xml's hover keyframe adds the pose). -->
   <keyframe>
-    <key name="hover" ctrl="7.0168 0 0 0"/>
+    <key name="hover" ctrl="7.0168 0 0 0 0 0 0 0"/>
   </keyframe>
 </mujoco>

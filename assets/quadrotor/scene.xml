@@ -49,6 +49,6 @@
   </worldbody>
 
   <keyframe>
-    <key name="hover" qpos="0 0 0 1 0 0 0" ctrl="7.0168 0 0 0"/>
+    <key name="hover" qpos="0 0 0 1 0 0 0" ctrl="7.0168 0 0 0 0 0 0 0"/>
   </keyframe>
 </mujoco>

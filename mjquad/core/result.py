@@ -53,7 +53,10 @@ class Result:
         cutoff: consensus cutoff for t_c [m].
         channels: per-channel arrays (receivers, senders, counters), each ``(E,)``.
         meta: provenance: scenario name, seed, versions, wall time, etc.
-        extra: further recorded arrays (e.g. per-channel delays ``(T, E)``).
+        extra: further recorded arrays (e.g. per-channel delays ``(T, E)``; in rotor mode
+            ``rotor_commands`` and ``rotor_thrusts`` ``(T, N, 4)`` [N], commanded and actual, and
+            ``saturated`` ``(T, N)``: any rotor command at or beyond [0, f_max]; saved as
+            ``extra_<name>`` in trajectory.npz).
         storage: the directory whose ``trajectory/*.npy`` the arrays are memory-mapped from (a
             streamed run or a loaded streamed result), else None (arrays in memory).
     """
@@ -86,8 +89,10 @@ class Result:
 
     def metrics(self) -> dict:
         if not self.mapped:
-            return metrics.summarize(self.times, self.states, self.actuators, self.cutoff)
-        return summarize_blocks(self.times, self.states, self.actuators, self.cutoff)
+            out = metrics.summarize(self.times, self.states, self.actuators, self.cutoff)
+        else:
+            out = summarize_blocks(self.times, self.states, self.actuators, self.cutoff)
+        return {**out, **rotor_summary(self.extra)}
 
     def finite_rows(self) -> int:
         """Number of leading samples with finite states (a diverged run may end in inf/nan); of a
@@ -212,7 +217,7 @@ class Result:
         extra = {k[6:]: v for k, v in arr.items() if k.startswith("extra_")}
         known = set(metrics.summarize(arr["times"][:2], arr["states"][:2], None, 1.0)) | {
             "schema", "status", "status_time", "reason", "plant", "sim_time", "n_agents", "channels",
-            "peak_thrust", "peak_torque",
+            "peak_thrust", "peak_torque", *ROTOR_SUMMARY,
         }
         meta = {k: v for k, v in summary.items() if k not in known}
         return cls(
@@ -221,6 +226,23 @@ class Result:
             plant=summary.get("plant", ""), cutoff=summary["cutoff"], channels=channels, meta=meta, extra=extra,
             storage=d if streamed else None,
         )
+
+
+ROTOR_SUMMARY = ("saturated_fraction", "peak_rotor_thrust")
+
+
+def rotor_summary(extra: dict) -> dict:
+    """``saturated_fraction``: the fraction of recorded samples at which any rotor of any vehicle
+    is at or beyond its limit; ``peak_rotor_thrust``: the largest actual rotor thrust [N]. Empty
+    without rotor records (a wrench-mode run). Block by block for mapped arrays."""
+    if "saturated" not in extra or "rotor_thrusts" not in extra:
+        return {}
+    sat, f = extra["saturated"], extra["rotor_thrusts"]
+    if len(sat) == 0:
+        return {"saturated_fraction": None, "peak_rotor_thrust": None}
+    hits = sum(int(b.reshape(len(b), -1).any(axis=1).sum()) for _, b in blocks(sat))
+    peaks = [np.nanmax(b) for _, b in blocks(f) if np.isfinite(b).any()]
+    return {"saturated_fraction": hits / len(sat), "peak_rotor_thrust": float(max(peaks)) if peaks else None}
 
 
 def load_arrays(folder: str | Path, names=None) -> dict[str, np.ndarray]:

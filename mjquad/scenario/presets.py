@@ -3,7 +3,12 @@
 from __future__ import annotations
 
 from mjquad.core.errors import ConfigError
-from mjquad.scenario.schema import DelayConfig, InitialConfig, LeaderConfig, NetworkConfig, Scenario
+from mjquad.scenario.schema import DelayConfig, FleetConfig, InitialConfig, LeaderConfig, NetworkConfig, Scenario
+
+# RotorS hummingbird.xacro's motor time constants (up, down) [s]; the asset's rotor actuators and
+# its motor_tau_down numeric hold the same values (tests/test_rotors.py checks they agree).
+HUMMINGBIRD_MOTOR_TAU = (0.0125, 0.025)
+CRAZYFLIE_MOTOR_TAU = 0.05  # s: the lower end of the 0.05-0.14 s measured (assets/crazyflie2/README.md)
 
 PRESETS: dict[str, Scenario] = {
     "thesis-f": Scenario(
@@ -63,6 +68,38 @@ PRESETS: dict[str, Scenario] = {
         initial=InitialConfig(preset="sphere-5.6"),
         duration=200.0,
         cutoff=0.5,
+    ),
+    # Beyond the thesis (issue 10): thesis-f on the real Hummingbird: four rotors through the mixer,
+    # each limited to [0, f_max] (6.00 N), with RotorS's motor lag. Issue 10's aerodynamics, wind,
+    # sensing and model mismatch join this preset as they are added.
+    "thesis-f-realistic": Scenario(
+        name="thesis-f-realistic",
+        topology="f",
+        gains="thesis-f-0.5",
+        network=NetworkConfig(DelayConfig(tau=0.5)),
+        fleet=FleetConfig(actuation="rotors", actuator_limits=True, motor_tau=HUMMINGBIRD_MOTOR_TAU[0],
+                          motor_tau_down=HUMMINGBIRD_MOTOR_TAU[1]),
+        initial=InitialConfig(preset="table-5.1"),
+        duration=120.0,
+        cutoff=0.1,
+    ),
+    # thesis-f at the Crazyflie's scale: Table 5.1's positions and the cutoff divided by 10 (metres,
+    # not tens of metres), its rotors limited to 0.149 N each, with a 0.05 s motor lag. The gains
+    # are thesis-f's: the law's chains (5.2)-(5.4) are the same for any mass and inertia (the torque
+    # map cancels them), so the delay margin is the same, and at a tenth of the distances the
+    # linear law asks a tenth of the accelerations and tilts; the lag (0.05 s against a 0.5 s delay
+    # and closed-loop poles slower than 3 rad/s) and the thrust margin are checked by the run.
+    "crazyflie-f": Scenario(
+        name="crazyflie-f",
+        topology="f",
+        gains="thesis-f-0.5",
+        network=NetworkConfig(DelayConfig(tau=0.5)),
+        fleet=FleetConfig(vehicle="crazyflie2", actuation="rotors", actuator_limits=True,
+                          motor_tau=CRAZYFLIE_MOTOR_TAU),
+        initial=InitialConfig(preset=None, positions=((0.0, 0.0, 0.0), (1.0, 0.0, 1.0), (0.0, 1.0, 1.0), (0.0, -1.0, 1.0)),
+                              euler_deg=((0.0, 0.0, 0.0), (0.0, 0.0, 60.0), (0.0, 0.0, 90.0), (0.0, 0.0, 120.0))),
+        duration=120.0,
+        cutoff=0.01,
     ),
 }
 DEFAULT_PRESET = "thesis-f"

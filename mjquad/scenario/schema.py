@@ -20,6 +20,8 @@ from mjquad.scenario import fields
 from mjquad.scenario.fields import entry
 
 INITIAL_PRESETS = ("table-5.1", "sphere-5.6")
+ACTUATIONS = ("wrench", "rotors")  # fleet.actuation
+ALLOCATIONS = ("yaw-first", "clip")  # fleet.allocation: mjquad.control.mixer.ALLOCATIONS (tested equal)
 MAX_DURATION = 1e9  # s: the tick times k / control_rate (k up to 1e14) stay exact in float64
 MAX_PHYSICS_RATE = 1e5  # Hz: MuJoCo's step finer than 10 us gains nothing for these vehicles
 LEADER_MOTIONS = ("physical", "waypoints", "helix")
@@ -223,9 +225,39 @@ class FleetConfig:
                                    choices=("delayed", "current"))
     vehicle: str = entry("hummingbird", "str", "the vehicle model of every agent",
                          choices=_registry_names("mjquad.vehicles.registry", "VEHICLES"))
+    # Issue 10: real vehicles. All off by default (the thesis presets command the wrench directly).
+    actuation: str = entry("wrench", "str", "thrust and body torques act directly (the thesis), or are mixed "
+                           "into four rotor thrusts (rotor limits and motor lag apply to these)", choices=ACTUATIONS)
+    motor_tau: float = entry(0.0, "float", "rotors: first-order motor lag time constant (spin-up); 0 = instant",
+                             "s", low=0.0)
+    motor_tau_down: float | None = entry(None, "float", "rotors: spin-down time constant; unset: motor_tau", "s",
+                                         low=0.0, optional=True, example=0.025)
+    allocation: str = entry("yaw-first", "str", "rotors: an infeasible command gives up yaw, then roll/pitch, never "
+                            "thrust (yaw-first), or each rotor is clamped alone (clip)", choices=ALLOCATIONS)
+    rotor_max_thrust: float | None = entry(None, "float", "rotors: the rotor thrust limit f_max; unset: the "
+                                           "vehicle's (its MJCF)", "N", low=0.0, open_low=True, optional=True,
+                                           example=6.0)
 
     def __post_init__(self):
         fields.check(self, "fleet")
+        rotor_only = {"motor_tau": self.motor_tau > 0, "motor_tau_down": self.motor_tau_down is not None,
+                      "rotor_max_thrust": self.rotor_max_thrust is not None}
+        for key, used in rotor_only.items():
+            if used and self.actuation != "rotors":
+                raise ConfigError(f"fleet.{key} = {getattr(self, key)!r}: needs fleet.actuation = 'rotors' "
+                                  f"(it is {self.actuation!r})")
+        if self.motor_tau_down is not None and (self.motor_tau_down > 0) != (self.motor_tau > 0):
+            raise ConfigError(f"fleet.motor_tau_down = {self.motor_tau_down!r}: expected > 0 exactly when "
+                              f"fleet.motor_tau > 0 (it is {self.motor_tau!r})")
+
+    def check_hover(self, gravity: float) -> None:
+        """A rotor limit set here must hold the vehicle up: ``n f_max >= m g`` (ConfigError naming
+        fleet.rotor_max_thrust). Compiles the vehicle's MJCF, so only when the limit is given."""
+        if self.rotor_max_thrust is not None:
+            from mjquad.vehicles.registry import VEHICLES
+            from mjquad.vehicles.spec import check_hover
+
+            check_hover(VEHICLES.get(self.vehicle), gravity, self.rotor_max_thrust)
 
 
 def _rows(key: str, value) -> np.ndarray:
@@ -632,6 +664,7 @@ class Scenario:
         _check_gains_spec(self.gains)
         self._check_sizes(topo)
         fields.check(self, "")
+        self.fleet.check_hover(self.gravity)
         _require_divides("control_rate", self.control_rate, "physics_rate", self.physics_rate)
         _require_divides("record_rate", self.record_rate, "control_rate", self.control_rate)
         if self.network.message_rate is not None:

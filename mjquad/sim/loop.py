@@ -35,7 +35,7 @@ from mjquad.network import topology
 from mjquad.network.layer import Network
 from mjquad.control.gains import Gains
 from mjquad.scenario.config import Scenario, build_gains, build_topology
-from mjquad.sim.recorder import Recorder, StreamRecorder, sample_count, stream_directory
+from mjquad.sim.recorder import Recorder, StreamRecorder, rotor_extras, sample_count, stream_directory
 from mjquad.vehicles.plant import Plant, PlantContext
 from mjquad.vehicles.registry import PLANTS, VEHICLES
 from mjquad.vehicles.spec import VehicleSpec
@@ -87,7 +87,12 @@ def vehicle_spec(sc: Scenario) -> VehicleSpec:
 def make_plant(setup: Setup, plant: str | None = None) -> Plant:
     """The plant called ``plant`` (default ``scenario.plant``) from ``PLANTS``, at the initial poses."""
     sc = setup.scenario
-    factory = PLANTS.get(plant or sc.plant)
+    name = plant or sc.plant
+    factory = PLANTS.get(name)
+    if name == "reference" and sc.fleet.actuation != "wrench":
+        raise ConfigError(f"fleet.actuation = {sc.fleet.actuation!r}: the reference plant is the thesis model (3.24), "
+                          "driven by the wrench; rotors need plant = 'mujoco'")
+    fc = sc.fleet
     return factory(PlantContext(
         vehicle=vehicle_spec(sc),
         positions=setup.positions,
@@ -97,6 +102,8 @@ def make_plant(setup: Setup, plant: str | None = None) -> Plant:
         timestep=sc.physics_dt,
         actuator_limits=sc.fleet.actuator_limits,
         vehicle_contacts=sc.fleet.vehicle_contacts,
+        actuation=fc.actuation, motor_tau=fc.motor_tau, motor_tau_down=fc.motor_tau_down,
+        allocation=fc.allocation, rotor_max_thrust=fc.rotor_max_thrust,
     ))
 
 
@@ -190,11 +197,13 @@ class _Loop:
         self.controller_name = _label(sc.controller if controller is None else controller)
         self.n_ticks = int(round(sc.duration * sc.control_rate))
         overdue = _overdue_age(sc, self.net)
+        self.rotors = bool(getattr(self.plant, "rotors", False))  # rotor mode: rotor thrusts are recorded
+        extras = rotor_extras(topo.n_agents) if self.rotors else None
         if stream is False or stream is None:
             n_rec = sample_count(sc.duration, sc.control_rate, sc.controls_per_record)  # record ticks and the final one
-            self.rec = Recorder(n_rec, topo.n_agents, topo.n_channels, overdue)
+            self.rec = Recorder(n_rec, topo.n_agents, topo.n_channels, overdue, extras)
         else:
-            self.rec = StreamRecorder(topo.n_agents, topo.n_channels, overdue, stream_directory(stream))
+            self.rec = StreamRecorder(topo.n_agents, topo.n_channels, overdue, stream_directory(stream), extras=extras)
 
     def tick(self, k: int) -> str:
         """Control tick k: sense, publish, deliver, control, record; a divergence reason or ''."""
@@ -210,10 +219,15 @@ class _Loop:
             cmd = self.ctrl(t, s, d, self.plant.body_rates())
             self.plant.apply(cmd.thrust, cmd.torques)
         if k % self.sc.controls_per_record == 0 or reason or k == self.n_ticks:
-            self.rec.add(t, s, cmd, d)
+            extra = self._rotor_record() if self.rotors and cmd is not None else None
+            self.rec.add(t, s, cmd, d, extra)
             if not reason and metrics.consensus_error(s) > MAX_CONSENSUS_ERROR:
                 reason = f"consensus error beyond {MAX_CONSENSUS_ERROR:g} m"
         return reason
+
+    def _rotor_record(self) -> dict:
+        pl = self.plant
+        return {"rotor_commands": pl.rotor_commands(), "rotor_thrusts": pl.rotor_thrusts(), "saturated": pl.saturated()}
 
     def run(self, progress: bool) -> tuple[str, float | None, str]:
         """(status, status time [s], reason)."""
@@ -247,6 +261,7 @@ class _Loop:
             meta={
                 "scenario": sc.name, "topology": topo.name, "gains": self.setup.gains.as_dict(),
                 "controller": self.controller_name, "vehicle": vehicle_spec(sc).name,
+                **({"actuation": sc.fleet.actuation, "motor_tau": sc.fleet.motor_tau} if self.rotors else {}),
                 "delay": sc.network.delay.tau, "delay_model": sc.network.delay.model, "semantics": sc.network.semantics,
                 "loss_model": sc.network.loss.model, "leader_motion": sc.leader.motion, "seed": sc.seed,
                 "wall_time": wall_time,

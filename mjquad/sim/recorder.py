@@ -32,11 +32,20 @@ HEADER_BYTES = 128  # a streamed .npy header, fixed so that it is rewritten in p
 AUTO_STREAM_BYTES = 1 << 30  # the CLI streams on its own past this estimated recording size
 
 
-def _row_shapes(n_agents: int, n_channels: int) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
+def _row_shapes(n_agents: int, n_channels: int, extras: dict | None = None) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
     """Per-sample shape and dtype of each recorded array (``extra_*`` files hold Result.extra)."""
     f8, b1 = np.dtype(np.float64), np.dtype(np.bool_)
-    return {"times": ((), f8), "states": ((n_agents, 12), f8), "inputs": ((n_agents, 4), f8),
-            "actuators": ((n_agents, 4), f8), "extra_delays": ((n_channels,), f8), "extra_lost": ((n_channels,), b1)}
+    out = {"times": ((), f8), "states": ((n_agents, 12), f8), "inputs": ((n_agents, 4), f8),
+           "actuators": ((n_agents, 4), f8), "extra_delays": ((n_channels,), f8), "extra_lost": ((n_channels,), b1)}
+    out.update({f"extra_{k}": (tuple(shape), np.dtype(dt)) for k, (shape, dt) in (extras or {}).items()})
+    return out
+
+
+def rotor_extras(n_agents: int) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
+    """The rotor records of a rotor-mode run: commanded and actual rotor thrusts [N], and
+    whether any rotor command is at its limit."""
+    return {"rotor_commands": ((n_agents, 4), np.dtype(np.float64)), "rotor_thrusts": ((n_agents, 4), np.dtype(np.float64)),
+            "saturated": ((n_agents,), np.dtype(np.bool_))}
 
 
 def sample_count(duration: float, control_rate: float, controls_per_record: int) -> int:
@@ -57,38 +66,50 @@ def recording_bytes(scenario, topology) -> int:
 
 
 class Recorder:
-    """Samples of the loop at the recording rate, preallocated for the whole run."""
+    """Samples of the loop at the recording rate, preallocated for the whole run.
 
-    def __init__(self, n: int, n_agents: int, n_channels: int, overdue: float):
+    ``extras``: further per-sample arrays, name -> (shape, dtype), given to :meth:`add` as a
+    dict and returned in ``Result.extra`` (a sample without them: NaN, or False for booleans).
+    """
+
+    def __init__(self, n: int, n_agents: int, n_channels: int, overdue: float, extras: dict | None = None):
         self.times = np.zeros(n)
         self.states = np.zeros((n, n_agents, 12))
         self.inputs = np.zeros((n, n_agents, 4))
         self.actuators = np.zeros((n, n_agents, 4))
         self.delays = np.zeros((n, n_channels))
         self.lost = np.zeros((n, n_channels), dtype=bool)
+        self.extras = {k: np.full((n, *shape), _blank(dt), dtype=dt) for k, (shape, dt) in (extras or {}).items()}
         self.overdue = overdue  # age [s] beyond which a channel counts as losing packets
         self.n = 0
         self.storage = None  # in memory: no directory behind the arrays
 
-    def _row(self, r: int, t: float, state: np.ndarray, cmd, delivery) -> None:
+    def _row(self, r: int, t: float, state: np.ndarray, cmd, delivery, extra=None) -> None:
         self.times[r], self.states[r] = t, state
+        if extra:
+            for k, v in extra.items():
+                self.extras[k][r] = v
         if cmd is not None:  # a diverged tick records its state only
             self.inputs[r] = np.nan if cmd.u is None else cmd.u  # a controller without thesis inputs: NaN
             self.actuators[r], self.delays[r] = cmd.actuators, delivery.delays
             self.lost[r] = delivery.delays > self.overdue
 
-    def add(self, t: float, state: np.ndarray, cmd, delivery) -> None:
+    def add(self, t: float, state: np.ndarray, cmd, delivery, extra: dict | None = None) -> None:
         r = self.n
-        self._row(r, t, state, cmd, delivery)
+        self._row(r, t, state, cmd, delivery, extra)
         self.n = r + 1
 
     def arrays(self) -> dict:
         k = slice(0, self.n)
         return {"times": self.times[k], "states": self.states[k], "inputs": self.inputs[k], "actuators": self.actuators[k],
-                "extra": {"delays": self.delays[k], "lost": self.lost[k]}}
+                "extra": {"delays": self.delays[k], "lost": self.lost[k], **{n: a[k] for n, a in self.extras.items()}}}
 
     def discard(self) -> None:
         """Drop what was recorded (the run failed)."""
+
+
+def _blank(dtype) -> object:
+    return False if np.dtype(dtype) == np.bool_ else np.nan
 
 
 def npy_header(dtype: np.dtype, shape: tuple[int, ...]) -> bytes:
@@ -111,11 +132,11 @@ class StreamRecorder(Recorder):
     """
 
     def __init__(self, n_agents: int, n_channels: int, overdue: float, directory: str | os.PathLike | None = None,
-                 chunk_bytes: int | None = None):
-        self.shapes = _row_shapes(n_agents, n_channels)
-        row = estimate_bytes(1, n_agents, n_channels)
+                 chunk_bytes: int | None = None, extras: dict | None = None):
+        self.shapes = _row_shapes(n_agents, n_channels, extras)
+        row = sum(int(np.prod(shape, dtype=np.int64)) * dt.itemsize for shape, dt in self.shapes.values())
         rows = max(1, min(CHUNK_ROWS, int(CHUNK_BYTES if chunk_bytes is None else chunk_bytes) // row))
-        super().__init__(rows, n_agents, n_channels, overdue)
+        super().__init__(rows, n_agents, n_channels, overdue, extras)
         self.temporary = directory is None  # removed with the Result (a saved copy stays)
         self.dir = Path(tempfile.mkdtemp(prefix="mjquad-stream-")) if directory is None else Path(directory)
         self.dir.mkdir(parents=True, exist_ok=True)
@@ -131,13 +152,15 @@ class StreamRecorder(Recorder):
 
     def _buffers(self) -> dict[str, np.ndarray]:
         return {"times": self.times, "states": self.states, "inputs": self.inputs, "actuators": self.actuators,
-                "extra_delays": self.delays, "extra_lost": self.lost}
+                "extra_delays": self.delays, "extra_lost": self.lost, **{f"extra_{k}": a for k, a in self.extras.items()}}
 
-    def add(self, t: float, state: np.ndarray, cmd, delivery) -> None:
+    def add(self, t: float, state: np.ndarray, cmd, delivery, extra: dict | None = None) -> None:
         r = self.n - self.written
         self.inputs[r] = 0.0  # a reused buffer row: what a diverged tick leaves unset reads as at first
         self.actuators[r], self.delays[r], self.lost[r] = 0.0, 0.0, False
-        self._row(r, t, state, cmd, delivery)
+        for a in self.extras.values():
+            a[r] = _blank(a.dtype)
+        self._row(r, t, state, cmd, delivery, extra)
         self.n += 1
         if self.n - self.written == self.rows:
             self.flush()

@@ -11,6 +11,9 @@ Layout guarantees (checked by :func:`build`, relied on by the closed loop for sp
 - ``data.qvel.reshape(N, 6)[i]`` = ``[world linear velocity (m/s), body angular velocity (rad/s)]``;
 - ``actuation="site"``: ``data.ctrl.reshape(N, 4)[i]`` = ``[T (N) along body z, tau_x, tau_y,
   tau_z (N m) about body axes]``;
+  ``actuation="rotors"``: ``data.ctrl.reshape(N, 4)[i]`` = agent i's four rotor thrusts [N] (the
+  vehicle's ``rotor_actuators``, at its rotor sites); with a motor lag (``motor_tau > 0``)
+  ``data.act.reshape(N, 4)[i]`` = the actual rotor thrusts;
   ``actuation="xfrc"``: no actuators (``nu == 0``); write the same wrench with
   :func:`apply_body_wrench` into ``data.xfrc_applied``. Site-transmission actuators make MuJoCo
   build a dense site Jacobian per actuator, which grows as N^2; ``xfrc_applied`` stays linear in N.
@@ -35,12 +38,17 @@ from dm_control import mjcf
 
 from mjquad.vehicles import names
 from mjquad.vehicles.registry import vehicle as _vehicle_spec
-from mjquad.vehicles.spec import VehicleSpec
+from mjquad.vehicles.spec import VehicleSpec, check_hover
 from mjquad.core.rotation import euler_to_quat
 from mjquad.core.errors import ConfigError
 
 INTEGRATORS = ("RK4", "Euler", "implicit", "implicitfast")
-ACTUATIONS = ("site", "xfrc")
+ACTUATIONS = ("site", "xfrc", "rotors")
+# The lag's dyntype per integrator: under RK4, MuJoCo's "filterexact" is not exact (it applies the
+# exact one-step update inside each Runge-Kutta stage: a step of tau = 12.5 steps reaches 60.2 %
+# instead of 61.7 % after 12 steps), while "filter" (act' = (ctrl - act)/tau) is integrated by RK4
+# with the state, to 1e-7 per step; under Euler and the implicit integrators "filterexact" is exact.
+LAG_DYNTYPE = {"RK4": "filter", "Euler": "filterexact", "implicit": "filterexact", "implicitfast": "filterexact"}
 LEADER_RGBA = (0.95, 0.55, 0.10, 1.0)  # orange hull: agent 0
 FOLLOWER_RGBA = (0.20, 0.22, 0.25, 1.0)  # the asset's own hull colour
 _VEHICLE_CONTYPE, _VEHICLE_CONAFFINITY_ON = 2, 2  # see the module docstring
@@ -73,8 +81,14 @@ class FleetSpec:
         gravity: |g| [m/s^2] (thesis 9.8).
         timestep: physics step [s].
         integrator: one of ``INTEGRATORS``.
-        actuation: ``"site"`` (four site motors per agent) or ``"xfrc"`` (no actuators; the loop
-            writes ``data.xfrc_applied`` with :func:`apply_body_wrench`).
+        actuation: ``"site"`` (four body-wrench site motors per agent), ``"xfrc"`` (no actuators;
+            the loop writes ``data.xfrc_applied`` with :func:`apply_body_wrench`) or ``"rotors"``
+            (one actuator per rotor at its rotor site; ``actuator_limits`` is then the box
+            ``[0, f_max]`` of each rotor).
+        motor_tau: rotors: first-order motor lag (spin-up) time constant [s]; 0 = instant.
+        motor_tau_down: rotors: spin-down time constant [s]; None = motor_tau. (The plant switches
+            each rotor's constant by the sign of command minus actual thrust every control tick.)
+        rotor_max_thrust: rotors: the rotor limit f_max [N]; None = the vehicle's (its MJCF).
         vehicle: a :class:`~mjquad.vehicles.spec.VehicleSpec` or the name of a registered one
             (``VEHICLES``); stored resolved.
     """
@@ -88,6 +102,9 @@ class FleetSpec:
     integrator: str = "RK4"
     actuation: str = "site"
     vehicle: VehicleSpec | str = "hummingbird"
+    motor_tau: float = 0.0
+    motor_tau_down: float | None = None
+    rotor_max_thrust: float | None = None
 
     def __post_init__(self):
         object.__setattr__(self, "vehicle", _vehicle_spec(self.vehicle))
@@ -103,14 +120,46 @@ class FleetSpec:
             raise ConfigError(f"integrator = {self.integrator!r}: expected one of {', '.join(INTEGRATORS)}")
         if self.actuation not in ACTUATIONS:
             raise ConfigError(f"actuation = {self.actuation!r}: expected one of {', '.join(ACTUATIONS)}")
+        self._check_rotors()
         object.__setattr__(self, "positions", pos)
         object.__setattr__(self, "euler", eul)
         object.__setattr__(self, "gravity", float(self.gravity))
         object.__setattr__(self, "timestep", float(self.timestep))
 
+    def _check_rotors(self) -> None:
+        """The rotor options: non-negative lags, a rotor limit that can hold the vehicle up."""
+        for key in ("motor_tau", "motor_tau_down", "rotor_max_thrust"):
+            x = getattr(self, key)
+            if x is None:
+                continue
+            if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) or x < 0:
+                raise ConfigError(f"fleet.{key} = {x!r}: expected a finite number >= 0 [s]"
+                                  if key != "rotor_max_thrust" else f"fleet.{key} = {x!r}: expected a finite number > 0 [N]")
+        rotor_only = {"motor_tau": self.motor_tau > 0, "motor_tau_down": self.motor_tau_down is not None,
+                      "rotor_max_thrust": self.rotor_max_thrust is not None}
+        for key, used in rotor_only.items():
+            if used and self.actuation != "rotors":
+                raise ConfigError(f"fleet.{key} = {getattr(self, key)!r}: needs fleet.actuation = 'rotors' "
+                                  f"(this fleet has {self.actuation!r} actuation)")
+        if self.motor_tau_down is not None and (self.motor_tau_down > 0) != (self.motor_tau > 0):
+            raise ConfigError(f"fleet.motor_tau_down = {self.motor_tau_down!r}: expected > 0 exactly when "
+                              f"fleet.motor_tau > 0 (it is {self.motor_tau!r}); a lag has both constants or neither")
+        if self.actuation == "rotors":
+            check_hover(self.vehicle, self.gravity, self.rotor_max_thrust)
+
     @property
     def n_agents(self) -> int:
         return len(self.positions)
+
+    @property
+    def f_max(self) -> np.ndarray:
+        """``(4,)`` the rotor limits [N]: ``rotor_max_thrust``, else the vehicle's."""
+        r = self.vehicle.rotors
+        return r.f_max.copy() if self.rotor_max_thrust is None else np.full(len(r.names), float(self.rotor_max_thrust))
+
+    @property
+    def lagged(self) -> bool:
+        return self.actuation == "rotors" and self.motor_tau > 0
 
 
 def quat_from_euler_zyx(euler: np.ndarray) -> np.ndarray:
@@ -149,7 +198,7 @@ def default_layout(n_agents: int) -> tuple[np.ndarray, np.ndarray]:
 def _arena(spec: FleetSpec) -> mjcf.RootElement:
     """scene.xml without its standalone vehicle (the <model> asset, its body, its keyframes)."""
     root = ET.parse(spec.vehicle.scene_xml).getroot()
-    for parent, tag, name in (("asset", "model", names.STANDALONE_MODEL_ASSET),
+    for parent, tag, name in (("asset", "model", spec.vehicle.standalone_model),
                               ("worldbody", "body", names.STANDALONE_BODY)):
         container = root.find(parent)
         for el in container.findall(tag):
@@ -180,12 +229,14 @@ def _vehicle(spec: FleetSpec, i: int) -> mjcf.RootElement:
         key.remove()
     for sensor in list(quad.sensor.all_children()):  # not used by the loop; they cost per step
         sensor.remove()
-    if spec.actuation == "xfrc":
-        for act in list(quad.actuator.all_children()):
+    keep = {"xfrc": (), "site": spec.vehicle.actuators, "rotors": spec.vehicle.rotor_actuators}[spec.actuation]
+    for act in list(quad.actuator.all_children()):  # one actuator set (or none) per fleet
+        if act.name not in keep:
             act.remove()
-    else:
-        for act in quad.find_all("actuator"):
+        else:
             act.ctrllimited = bool(spec.actuator_limits)
+    if spec.actuation == "rotors":
+        _rotor_actuators(spec, quad)
     if spec.vehicle_contacts:
         quad.find("default", spec.vehicle.collision_class).geom.conaffinity = _VEHICLE_CONAFFINITY_ON
     if i == 0:
@@ -193,9 +244,26 @@ def _vehicle(spec: FleetSpec, i: int) -> mjcf.RootElement:
     return quad
 
 
+def _rotor_actuators(spec: FleetSpec, quad: mjcf.RootElement) -> None:
+    """Rotor limits and motor lag of one vehicle's rotor actuators (the spin-up constant; the
+    plant switches to the spin-down one per tick)."""
+    for act, f_max in zip((quad.find("actuator", a) for a in spec.vehicle.rotor_actuators), spec.f_max):
+        act.ctrlrange = (0.0, float(f_max) / float(act.gear[2]) if act.gear is not None else float(f_max))
+        if spec.lagged:
+            act.dyntype, act.dynprm = LAG_DYNTYPE[spec.integrator], (spec.motor_tau,)
+        else:
+            act.dyntype, act.dynprm = "none", None
+
+
+def hover_rotor_thrusts(spec: FleetSpec) -> np.ndarray:
+    """``(4,)`` the rotor thrusts [N] that hold the vehicle: A^-1 [m g, 0, 0, 0]."""
+    return np.linalg.solve(spec.vehicle.rotors.allocation(), [spec.vehicle.mass * spec.gravity, 0.0, 0.0, 0.0])
+
+
 def build_mjcf(spec: FleetSpec) -> mjcf.RootElement:
     """The fleet as a dm_control.mjcf model: the scene arena and N attached vehicles, with a
-    ``hover`` keyframe (initial poses, ctrl = m g per agent in site mode)."""
+    ``hover`` keyframe (initial poses, ctrl = m g per agent in site mode, the hover rotor thrusts
+    in rotor mode)."""
     arena = _arena(spec)
     _set_option(arena, spec)
     qpos0 = initial_qpos(spec)
@@ -204,11 +272,14 @@ def build_mjcf(spec: FleetSpec) -> mjcf.RootElement:
         frame.pos = qpos0[i, :3]
         frame.quat = qpos0[i, 3:]
         frame.add("freejoint")
-    ctrl = None
+    ctrl = act = None
     if spec.actuation == "site":
         mass = spec.vehicle.mass
         ctrl = np.tile([mass * spec.gravity, 0.0, 0.0, 0.0], spec.n_agents)
-    arena.keyframe.add("key", name=names.HOVER_KEY, qpos=qpos0.ravel(), ctrl=ctrl)
+    elif spec.actuation == "rotors":  # hovering rotors, spun up already when they lag
+        ctrl = np.tile(hover_rotor_thrusts(spec), spec.n_agents)
+        act = ctrl if spec.lagged else None
+    arena.keyframe.add("key", name=names.HOVER_KEY, qpos=qpos0.ravel(), ctrl=ctrl, act=act)
     return arena
 
 
@@ -239,8 +310,9 @@ class Fleet:
         body_rows: ``body_id`` as a strided slice (the ids are evenly spaced, checked): indexing
             ``data.xmat`` or ``data.xfrc_applied`` with it gives views, not copies.
         hover_key: id of the ``hover`` keyframe (initial poses; ctrl = m g in site mode).
-        hover_ctrl: (N, 4) hover command [T N, tau N m]: m g and zero torque.
-        actuated: True in site mode (ctrl drives the fleet), False in xfrc mode.
+        hover_ctrl: (N, 4) hover command: [T N, tau N m] = m g and zero torque (site and xfrc
+            modes), or the four hover rotor thrusts [N] (rotor mode).
+        actuated: True in site and rotor modes (ctrl drives the fleet), False in xfrc mode.
     """
 
     model: mujoco.MjModel
@@ -269,13 +341,13 @@ def _readonly(a) -> np.ndarray:
     return a
 
 
-def _check_layout(model: mujoco.MjModel, n: int, actuated: bool, actuators: tuple[str, ...]) -> None:
+def _check_layout(model: mujoco.MjModel, n: int, actuated: bool, actuators: tuple[str, ...], lagged: bool = False) -> None:
     """Fail loudly if the compiled model breaks the layout of the module docstring."""
     free = mujoco.mjtJoint.mjJNT_FREE
     ok = (model.njnt == n and model.nq == 7 * n and model.nv == 6 * n
           and all(model.jnt_type[i] == free and model.jnt_qposadr[i] == 7 * i and model.jnt_dofadr[i] == 6 * i
                   for i in range(n)))
-    ok = ok and model.nu == (4 * n if actuated else 0)
+    ok = ok and model.nu == (4 * n if actuated else 0) and model.na == (4 * n if lagged else 0)
     for i in range(n if actuated else 0):
         for k, act in enumerate(actuators):
             ok = ok and model.actuator(names.scoped(i, act)).id == 4 * i + k
@@ -287,8 +359,9 @@ def build(spec: FleetSpec) -> Fleet:
     """Compile the fleet of ``spec`` and return it with its indices."""
     root = build_mjcf(spec)
     model = mujoco.MjModel.from_xml_string(root.to_xml_string(), assets=root.get_assets())
-    n, actuated = spec.n_agents, spec.actuation == "site"
-    _check_layout(model, n, actuated, spec.vehicle.actuators)
+    n, actuated = spec.n_agents, spec.actuation != "xfrc"
+    acts = spec.vehicle.rotor_actuators if spec.actuation == "rotors" else spec.vehicle.actuators
+    _check_layout(model, n, actuated, acts, spec.lagged)
     body_id = np.array([model.body(names.scoped(i, spec.vehicle.body)).id for i in range(n)])
     frame_id = np.array([model.body(names.frame_body(i)).id for i in range(n)])
     if not np.allclose(model.body_iquat[body_id], [1, 0, 0, 0]):  # pragma: no cover
@@ -300,6 +373,8 @@ def build(spec: FleetSpec) -> Fleet:
     mass = model.body_subtreemass[frame_id].copy()
     hover = np.zeros((n, 4))
     hover[:, 0] = mass * spec.gravity
+    if spec.actuation == "rotors":
+        hover[:] = hover_rotor_thrusts(spec)
     return Fleet(
         model=model,
         spec=spec,

@@ -1,39 +1,78 @@
-"""The fleet as MuJoCo rigid bodies, commanded with thrust and body torques (registered ``"mujoco"``)."""
+"""The fleet as MuJoCo rigid bodies (registered ``"mujoco"``), driven by the controller's wrench:
+directly (body-wrench site motors, ``fleet.actuation = "wrench"``) or through the mixer into four
+rotor actuators per vehicle (``"rotors"``), with rotor limits and a first-order motor lag.
+
+Besides the :class:`~mjquad.vehicles.plant.Plant` protocol it offers what the effects of a real
+vehicle need: :meth:`MujocoPlant.rotor_commands`, :meth:`~MujocoPlant.rotor_thrusts`,
+:meth:`~MujocoPlant.saturated`, :meth:`~MujocoPlant.rotation` and
+:meth:`~MujocoPlant.apply_external` (a world-frame wrench at each centre of mass).
+"""
 
 from __future__ import annotations
 
 import mujoco
 import numpy as np
 
+from mjquad.control.mixer import Mixer
 from mjquad.core.rotation import W, body_rate_to_euler_rate, euler_to_quat, quat_to_euler
 from mjquad.vehicles import fleet as fleet_mod
 from mjquad.vehicles.plant import PlantContext
 
+_ACTUATION = {"wrench": "site", "rotors": "rotors"}  # scenario's fleet.actuation -> FleetSpec.actuation
+
 
 class MujocoPlant:
-    """N free bodies of one compiled :class:`~mjquad.vehicles.fleet.Fleet` (a :class:`Plant`)."""
+    """N free bodies of one compiled :class:`~mjquad.vehicles.fleet.Fleet` (a :class:`Plant`).
+
+    In rotor mode :meth:`apply` mixes each wrench into rotor thrusts (``allocation`` policy, box
+    ``[0, f_max]`` when the fleet has actuator limits) and writes them to ``ctrl``; with separate
+    spin-up and spin-down constants it sets each rotor's time constant by the sign of command
+    minus actual thrust (exact for a command held over the tick: the first-order response moves
+    monotonically towards it).
+    """
 
     name = "mujoco"
 
-    def __init__(self, fleet: fleet_mod.Fleet):
+    def __init__(self, fleet: fleet_mod.Fleet, allocation: str = "yaw-first"):
         self.fleet = fleet
         self.model = fleet.model
         self.data = fleet.make_data()
         self.n_agents = fleet.n_agents
-        n = self.n_agents
+        n, spec = self.n_agents, fleet.spec
         self._qpos = self.data.qpos.reshape(n, 7)  # views: layout guaranteed by fleet.build
         self._qvel = self.data.qvel.reshape(n, 6)
         self._ctrl = self.data.ctrl.reshape(n, 4) if fleet.actuated else None
         self._nu = np.zeros((n, 3))
         self._badqacc = int(mujoco.mjtWarning.mjWARN_BADQACC)
+        self.rotors = spec.actuation == "rotors"
+        self._allocation = allocation
+        self._mixer = None  # built on first use: a wrench-mode vehicle needs no rotor data
+        self._wrench = self.mixer.wrench(fleet.hover_ctrl) if self.rotors else fleet.hover_ctrl.copy()
+        self._cmd = fleet.hover_ctrl.copy()  # rotor mode: the last mixed command
+        self._act = self.data.act.reshape(n, 4) if spec.lagged else None
+        down = spec.motor_tau if spec.motor_tau_down is None else spec.motor_tau_down
+        self._updown = (spec.motor_tau, down) if spec.lagged and down != spec.motor_tau else None
+        self._dynprm = self.model.actuator_dynprm[:, 0]  # a view: the lag's time constant per rotor
+        self._external = None  # (N, 6) world force and torque held on every centre of mass, or None
+
+    @property
+    def mixer(self) -> Mixer:
+        """The vehicle's mixer (rotor limits of the fleet; enforced when it has actuator limits)."""
+        if self._mixer is None:
+            spec = self.fleet.spec
+            self._mixer = Mixer(spec.vehicle.rotors.allocation(), spec.f_max, limited=bool(spec.actuator_limits),
+                                policy=self._allocation)
+        return self._mixer
 
     @classmethod
     def from_context(cls, ctx: PlantContext) -> "MujocoPlant":
         spec = fleet_mod.FleetSpec(
             positions=ctx.positions, euler=ctx.euler, actuator_limits=ctx.actuator_limits,
             vehicle_contacts=ctx.vehicle_contacts, gravity=ctx.gravity, timestep=ctx.timestep, vehicle=ctx.vehicle,
+            actuation=_ACTUATION.get(ctx.actuation, ctx.actuation), motor_tau=ctx.motor_tau,
+            motor_tau_down=ctx.motor_tau_down, rotor_max_thrust=ctx.rotor_max_thrust,
         )
-        return cls(fleet_mod.build(spec))
+        return cls(fleet_mod.build(spec), ctx.allocation)
 
     def state(self) -> np.ndarray:
         """(N, 12) thesis-order states from the free joints (world linear, body angular velocity)."""
@@ -47,12 +86,65 @@ class MujocoPlant:
         return self._nu
 
     def apply(self, thrust: np.ndarray, torques: np.ndarray) -> None:
-        """Site motors (ctrl) or, in xfrc mode, the same wrench written into ``xfrc_applied``."""
-        if self._ctrl is not None:
-            self._ctrl[:, 0] = thrust
-            self._ctrl[:, 1:4] = torques
+        """Rotor mode: the mixed rotor thrusts (ctrl); site mode: the wrench (ctrl); xfrc mode:
+        the same wrench written into ``xfrc_applied`` (plus any :meth:`apply_external` wrench)."""
+        w = self._wrench
+        w[:, 0] = thrust
+        w[:, 1:4] = torques
+        if self.rotors:
+            self._cmd = f = self.mixer(w)
+            self._ctrl[:] = f
+            if self._updown is not None:
+                up, down = self._updown
+                self._dynprm[:] = np.where(f.ravel() >= self._act.ravel(), up, down)
+        elif self._ctrl is not None:
+            self._ctrl[:] = w
         else:
             fleet_mod.apply_body_wrench(self.data, self.fleet, thrust, torques, self.data.xmat[self.fleet.body_rows])
+            if self._external is not None:
+                self.data.xfrc_applied[self.fleet.body_rows] += self._external
+
+    def apply_external(self, force_world: np.ndarray, torque_world: np.ndarray) -> None:
+        """Hold an extra world-frame force ``(N, 3)`` [N] and torque ``(N, 3)`` [N m] on each
+        vehicle's centre of mass until the next call (``data.xfrc_applied``; in xfrc mode added
+        to the commanded wrench, which :meth:`apply` rewrites each tick)."""
+        ext = np.concatenate([np.asarray(force_world, dtype=float), np.asarray(torque_world, dtype=float)], axis=1)
+        xfrc = self.data.xfrc_applied[self.fleet.body_rows]
+        if self._ctrl is None:  # xfrc mode: remove the previous external part, keep the command
+            if self._external is not None:
+                xfrc -= self._external
+            xfrc += ext
+        else:
+            xfrc[:] = ext
+        self._external = ext
+
+    def rotor_commands(self) -> np.ndarray:
+        """``(N, 4)`` commanded rotor thrusts [N]: the mixer's output in rotor mode; in wrench
+        mode the exact rotor image ``A^-1 w`` of the commanded wrench (unlimited)."""
+        return self._cmd.copy() if self.rotors else self.mixer.exact(self._wrench)
+
+    def rotor_thrusts(self) -> np.ndarray:
+        """``(N, 4)`` actual rotor thrusts [N] now: the lag's state (``data.act``) or the held
+        command; in wrench mode the rotor image of the wrench being applied."""
+        if self._act is not None:
+            return self._act.copy()
+        if self.rotors:
+            return self._ctrl.copy()
+        return self.mixer.exact(self._applied_wrench())
+
+    def _applied_wrench(self) -> np.ndarray:
+        if self._ctrl is None or not self.fleet.spec.actuator_limits:
+            return self._wrench
+        r = self.model.actuator_ctrlrange.reshape(self.n_agents, 4, 2)
+        return np.clip(self._wrench, r[..., 0], r[..., 1])
+
+    def saturated(self) -> np.ndarray:
+        """``(N,)`` True where a commanded rotor thrust is at or beyond its box [0, f_max]."""
+        return self.mixer.at_limit(self.rotor_commands())
+
+    def rotation(self) -> np.ndarray:
+        """``(N, 3, 3)`` body-to-world rotation matrices (a copy of ``data.xmat``'s rows)."""
+        return self.data.xmat[self.fleet.body_rows].reshape(self.n_agents, 3, 3).copy()
 
     def step(self, n: int) -> None:
         mujoco.mj_step(self.model, self.data, nstep=n)

@@ -20,10 +20,21 @@ SCENE_XML = ASSET_DIR / "scene.xml"
 VEHICLE_BODY = "hummingbird"  # carries the explicit inertial (mass, inertia)
 IMU_SITE = "imu"  # at the centre of mass; the four motors act on it
 ACTUATORS = ("thrust", "roll", "pitch", "yaw")  # ctrl order: T [N], tau_x, tau_y, tau_z [N m]
+# rotor actuators (fleet.actuation = "rotors"), ctrl order: one rotor thrust [N] each, at the site of the same name
+ROTOR_ACTUATORS = ("rotor_front", "rotor_left", "rotor_back", "rotor_right")
+MOTOR_TAU_DOWN = "motor_tau_down"  # <custom><numeric>: the spin-down time constant [s]
 HULL_MATERIAL = "hull"  # recoloured for the leader
 VISUAL_CLASS = "visual"
 COLLISION_CLASS = "collision"
 HOVER_KEY = "hover"
+
+# --- the Crazyflie 2.x (assets/crazyflie2/crazyflie2.xml): X frame, motors m1..m4 as Bitcraze numbers them ---
+CRAZYFLIE_DIR = Path(str(resources.files("mjquad") / "assets" / "crazyflie2"))
+CRAZYFLIE_XML = CRAZYFLIE_DIR / "crazyflie2.xml"
+CRAZYFLIE_SCENE_XML = CRAZYFLIE_DIR / "scene.xml"
+CRAZYFLIE_BODY = "crazyflie2"
+CRAZYFLIE_ROTOR_ACTUATORS = ("m1", "m2", "m3", "m4")
+CRAZYFLIE_MODEL_ASSET = "crazyflie2"  # its scene.xml's <model> asset
 
 # --- arena (scene.xml) ---
 FLOOR_GEOM = "floor"

@@ -26,8 +26,15 @@ class PlantContext:
         state0: ``(N, 12)`` initial thesis-order states (a virtual leader: its state at t = 0).
         gravity: |g| [m/s^2].
         timestep: physics step [s].
-        actuator_limits: clamp commands to the vehicle's actuator ranges (MuJoCo only).
+        actuator_limits: clamp commands to the vehicle's actuator ranges; with rotors, the box
+            [0, f_max] of every rotor (MuJoCo only).
         vehicle_contacts: vehicles collide with each other (MuJoCo only).
+        actuation: ``"wrench"`` (thrust and body torques act directly) or ``"rotors"`` (mixed
+            into four rotor thrusts; MuJoCo only).
+        motor_tau: rotors: spin-up motor time constant [s]; 0 = instant.
+        motor_tau_down: rotors: spin-down time constant [s]; None = motor_tau.
+        allocation: rotors: the mixer's policy for infeasible commands (``mjquad.control.mixer``).
+        rotor_max_thrust: rotors: the rotor limit [N]; None = the vehicle's.
     """
 
     vehicle: VehicleSpec
@@ -38,6 +45,11 @@ class PlantContext:
     timestep: float
     actuator_limits: bool = False
     vehicle_contacts: bool = False
+    actuation: str = "wrench"
+    motor_tau: float = 0.0
+    motor_tau_down: float | None = None
+    allocation: str = "yaw-first"
+    rotor_max_thrust: float | None = None
 
 
 @runtime_checkable

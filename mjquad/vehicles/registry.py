@@ -9,12 +9,13 @@ from __future__ import annotations
 
 from mjquad.core.registry import Registry
 from mjquad.vehicles.plant import PlantContext, PlantFactory
-from mjquad.vehicles.spec import HUMMINGBIRD, VehicleSpec
+from mjquad.vehicles.spec import CRAZYFLIE2, HUMMINGBIRD, VehicleSpec
 
 VEHICLES: Registry[VehicleSpec] = Registry("fleet.vehicle", "vehicle")
 PLANTS: Registry[PlantFactory] = Registry("plant", "plant")
 
 VEHICLES.register("hummingbird", HUMMINGBIRD)
+VEHICLES.register("crazyflie2", CRAZYFLIE2)
 
 
 @PLANTS.register("mujoco")
