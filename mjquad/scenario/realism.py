@@ -21,21 +21,34 @@ from mjquad.core.errors import ConfigError
 from mjquad.scenario.overrides import override
 from mjquad.scenario.schema import Scenario
 
+# Every effect flies the vehicle on its four rotors (the ideal rung commands the wrench directly):
+# rotor thrusts are what limits, lag, rotor drag and ground effect act on.
+_ROTORS = {"fleet.actuation": "rotors"}
 _DRAG = {"aero.rotor_drag": True, "aero.body_drag": True}  # what wind acts through ([wind] docstring)
 
+
+def _fx(changes: dict) -> Mapping[str, object]:
+    return MappingProxyType({**_ROTORS, **changes})
+
+
 EFFECTS: Mapping[str, Mapping[str, object]] = MappingProxyType({
-    # RotorS rotor drag (H-force) and RotorPy-style quadratic body drag, ground effect below 1 m of
-    # the floor, downwash between stacked vehicles (consensus stacks followers on the leader)
-    "aero": MappingProxyType({**_DRAG, "aero.ground_effect": True, "aero.downwash": True}),
+    # four rotors and the mixer, unlimited and instant: the same wrench as the ideal rung
+    "rotors": _fx({}),
+    # each rotor in [0, f_max] (the vehicle's MJCF: w_max 838 rad/s, about 6 N), yaw given up first
+    "rotor_limits": _fx({"fleet.actuator_limits": True, "fleet.allocation": "yaw-first"}),
+    # RotorS's Hummingbird: 0.0125 s spin-up, 0.025 s spin-down
+    "motor_lag": _fx({"fleet.motor_tau": 0.0125, "fleet.motor_tau_down": 0.025}),
+    # RotorS rotor drag (H-force) and RotorPy-style quadratic body drag, ground effect near the
+    # floor, downwash between stacked vehicles (consensus stacks followers on the leader)
+    "aero": _fx({**_DRAG, "aero.ground_effect": True, "aero.downwash": True}),
     # 2 m/s steady wind plus light Dryden turbulence (sigma_w = 0.5 m/s), through the drag terms
-    "wind": MappingProxyType({**_DRAG, "wind.mean": (2.0, 0.0, 0.0), "wind.sigma": 0.5}),
+    "wind": _fx({**_DRAG, "wind.mean": (2.0, 0.0, 0.0), "wind.sigma": 0.5}),
     # motion capture at 100 Hz with 10 ms latency: 5 mm position, 0.5 deg attitude, gyro noise
-    "sensing": MappingProxyType({"sensing.position_noise": 0.005, "sensing.attitude_noise": 0.0087,
-                                 "sensing.velocity_noise": 0.02, "sensing.rate_noise": 0.01,
-                                 "sensing.rate": 100.0, "sensing.latency": 0.01}),
+    "sensing": _fx({"sensing.position_noise": 0.005, "sensing.attitude_noise": 0.0087, "sensing.velocity_noise": 0.02,
+                    "sensing.rate_noise": 0.01, "sensing.rate": 100.0, "sensing.latency": 0.01}),
     # the plant 5 % heavier, inertia 10 % off, 5 mm centre-of-mass offset; 2 % spread per vehicle
-    "mismatch": MappingProxyType({"mismatch.mass": 0.05, "mismatch.inertia": (0.1, 0.1, 0.1),
-                                  "mismatch.com_offset": (0.005, 0.0, 0.0), "mismatch.spread": 0.02}),
+    "mismatch": _fx({"mismatch.mass": 0.05, "mismatch.inertia": (0.1, 0.1, 0.1),
+                     "mismatch.com_offset": (0.005, 0.0, 0.0), "mismatch.spread": 0.02}),
 })
 
 

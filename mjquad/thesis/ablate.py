@@ -160,38 +160,13 @@ def ladder(sc: Scenario, settings: Settings = Settings()) -> dict:
     steps = rungs(sc, settings.effects)
     names = list(steps)
     predicted = {n: linear_margin(s) for n, s in steps.items()}
-    kw = {"workers": settings.workers, "progress": settings.progress}
-    # round 0: every rung at its own delay, and the bracket's ends (the low end is usually that run)
-    searches = {n: _Search(*_search_start(steps[n], settings, predicted[n])) for n in names}
-    jobs = [(n, "base", steps[n]) for n in names]
-    if settings.bisect:
-        jobs += [(n, "lo", steps[n].with_delay(srch.lo)) for n, srch in searches.items()
-                 if srch.lo != steps[n].network.delay.tau]
-        jobs += [(n, "hi", steps[n].with_delay(srch.hi)) for n, srch in searches.items()]
-    results = pool_map(probe, [j[2] for j in jobs], label="ablate: rungs and bracket ends", **kw)
-    base = {n: r for (n, role, _), r in zip(jobs, results) if role == "base"}
-    for (n, role, s), r in zip(jobs, results):
-        srch = searches[n]
-        if role == "lo" or (role == "base" and settings.bisect and srch.lo == s.network.delay.tau):
-            srch.lo_ok = r["converged"]
-            srch.record(srch.lo, r)
-        elif role == "hi":
-            srch.hi_ok = r["converged"]
-            srch.record(srch.hi, r)
-    for k in range(settings.steps if settings.bisect else 0):
-        active = [n for n in names if searches[n].valid]
-        if not active:
-            break
-        taus = [searches[n].mid() for n in active]
-        rs = pool_map(probe, [steps[n].with_delay(t) for n, t in zip(active, taus)],
-                      label=f"ablate: bisection step {k + 1}/{settings.steps}", **kw)
-        for n, t, r in zip(active, taus, rs):
-            searches[n].record(t, r)
-            searches[n].update(t, r["converged"])
+    base = dict(zip(names, _map(settings, [steps[n] for n in names], "ablate: every rung at the scenario's delay")))
+    searches = _search(steps, predicted, base, settings) if settings.bisect else {}
     rows = []
     for n in names:
-        row = {"rung": n, "overrides": _overrides(n, settings.effects), **base[n], "linear_margin": predicted[n], "motor_lag": motor_lag(steps[n])}
-        if settings.bisect:
+        row = {"rung": n, "overrides": _overrides(n, settings.effects), **base[n], "linear_margin": predicted[n],
+               "motor_lag": motor_lag(steps[n])}
+        if n in searches:
             row["convergence_lost"] = {**searches[n].report(), "probes": searches[n].probes}
         rows.append(row)
     return {"scenario": sc.name, "delay": float(sc.network.delay.tau), "duration": sc.duration,
@@ -200,6 +175,36 @@ def ladder(sc: Scenario, settings: Settings = Settings()) -> dict:
                          "bracket": None if settings.bracket is None else list(settings.bracket),
                          "hi_factor": HI_FACTOR, "bisect": settings.bisect},
             "rungs": rows, "wall_time": time.perf_counter() - t0}
+
+
+def _map(settings: Settings, scenarios: list, label: str) -> list[dict]:
+    return pool_map(probe, scenarios, settings.workers, label, settings.progress) if scenarios else []
+
+
+def _search(steps: dict, predicted: dict, base: dict, settings: Settings) -> dict[str, _Search]:
+    """The delay bisection of every rung, a round at a time: the low ends (the rung's own run when
+    the bracket starts at its delay), the high ends where the low end converged, then the steps."""
+    searches = {n: _Search(*_search_start(steps[n], settings, predicted[n])) for n in steps}
+    for n, srch in searches.items():
+        if srch.lo == steps[n].network.delay.tau:
+            srch.lo_ok = base[n]["converged"]
+            srch.record(srch.lo, base[n])
+    todo = [n for n, srch in searches.items() if srch.lo_ok is None]
+    for n, r in zip(todo, _map(settings, [steps[n].with_delay(searches[n].lo) for n in todo], "ablate: low ends")):
+        searches[n].lo_ok = r["converged"]
+        searches[n].record(searches[n].lo, r)
+    todo = [n for n, srch in searches.items() if srch.lo_ok]  # a failed low end: lost at or below it
+    for n, r in zip(todo, _map(settings, [steps[n].with_delay(searches[n].hi) for n in todo], "ablate: high ends")):
+        searches[n].hi_ok = r["converged"]
+        searches[n].record(searches[n].hi, r)
+    for k in range(settings.steps):
+        active = [n for n in steps if searches[n].valid]
+        taus = [searches[n].mid() for n in active]
+        label = f"ablate: bisection step {k + 1}/{settings.steps}"
+        for n, t, r in zip(active, taus, _map(settings, [steps[n].with_delay(t) for n, t in zip(active, taus)], label)):
+            searches[n].record(t, r)
+            searches[n].update(t, r["converged"])
+    return searches
 
 
 def _overrides(rung: str, effects) -> dict:
