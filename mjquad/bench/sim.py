@@ -1,6 +1,8 @@
 """Speed of the closed loop (called by ``scripts/bench``): wall time per simulated second of
 ``thesis-f`` and its ratio to bare ``mj_step`` of the same fleet, measured in the same run, plus
-where a control tick's time goes. Medians over repeats; plain dicts, seconds."""
+where a control tick's time goes, and the realistic loop (``thesis-f-realistic``: rotors, limits,
+motor lag and whatever effects that preset has on) against the ideal one. Medians over repeats;
+plain dicts, seconds."""
 
 from __future__ import annotations
 
@@ -62,6 +64,45 @@ def _batched_control_us(sc: scenario.Scenario, batches=(1, 16, 64), ticks: int =
     return out
 
 
+REALISTIC_GOAL = 1.5  # issue 10: the realistic loop costs at most 1.5x the ideal one
+
+
+def _effects(sc: scenario.Scenario) -> list[str]:
+    """What the realistic preset has on beyond the ideal loop (fleet keys and effect tables)."""
+    f = sc.fleet
+    on = [f"actuation={f.actuation}"] + (["rotor limits"] if f.actuator_limits else [])
+    on += [f"motor_tau={f.motor_tau:g}"] if f.motor_tau else []
+    on += [t for t in ("aero", "wind", "sensing", "mismatch") if getattr(getattr(sc, t, None), "enabled", False)]
+    return on
+
+
+def realistic(repeats: int = 5, sim_seconds: float = 5.0) -> dict:
+    """``thesis-f-realistic`` against ``thesis-f`` for ``sim_seconds`` each, run alternately
+    (ideal, realistic, ideal, ...) after one warm-up of each, so that a machine shared with other
+    work loads both alike: the median ratio of each pair, its spread, and the medians."""
+    ideal = dataclasses.replace(scenario.preset("thesis-f"), duration=sim_seconds)
+    real = dataclasses.replace(scenario.preset("thesis-f-realistic"), duration=sim_seconds)
+    sim.run(ideal), sim.run(real)  # warm-up: compiled vehicle specs, imports
+    t_ideal, t_real = [], []
+    for _ in range(repeats):
+        for runs, sc in ((t_ideal, ideal), (t_real, real)):
+            t0 = time.perf_counter()
+            sim.run(sc)
+            runs.append(time.perf_counter() - t0)
+    ratios = [r / i for r, i in zip(t_real, t_ideal)]
+    return {
+        "effects": ", ".join(_effects(real)),
+        "sim_seconds": sim_seconds,
+        "repeats": repeats,
+        "ideal_wall_per_sim_s": statistics.median(t_ideal) / sim_seconds,
+        "realistic_wall_per_sim_s": statistics.median(t_real) / sim_seconds,
+        "ratio_realistic_to_ideal": statistics.median(ratios),
+        "ratio_min": min(ratios),
+        "ratio_max": max(ratios),
+        "goal_ratio": REALISTIC_GOAL,
+    }
+
+
 def bench(repeats: int = 3, sim_seconds: float = 10.0) -> dict:
     """thesis-f for ``sim_seconds`` on MuJoCo and on the reference plant, against bare mj_step."""
     sc = dataclasses.replace(scenario.preset("thesis-f"), duration=sim_seconds)
@@ -87,4 +128,5 @@ def bench(repeats: int = 3, sim_seconds: float = 10.0) -> dict:
         "goal_120s_wall_s": 2.4,
         "per_tick_us": _stage_times(sc, 3000),
         "batched_control": _batched_control_us(sc),
+        "realistic": realistic(max(5, repeats), sim_seconds),
     }

@@ -68,25 +68,33 @@ class Mixer:
         share = inv[:, 0]  # rotor thrusts per newton of collective thrust (1/4 each when symmetric)
         if not (share > 0).all():
             raise ValueError("allocation: pure collective thrust must load every rotor positively")
-        for name, arr in (("allocation", a), ("_inv", inv), ("f_max", hi), ("_share", share)):
+        inv_t = np.ascontiguousarray(inv.T)  # f = w . inv^T: np.dot on a contiguous matrix (the fast path)
+        for name, arr in (("allocation", a), ("_inv", inv), ("_inv_t", inv_t), ("f_max", hi), ("_share", share)):
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
         object.__setattr__(self, "_lo", np.zeros(4))
         object.__setattr__(self, "_t_max", float((hi / share).min()))  # largest thrust equal shares reach
+        object.__setattr__(self, "_f_low", float(hi.min()))  # every rotor command below it is feasible
 
     def exact(self, wrench: np.ndarray) -> np.ndarray:
         """``A^-1 w``: the rotor thrusts that realise ``wrench`` exactly (no limits)."""
         return np.asarray(wrench, dtype=float) @ self._inv.T
 
-    def __call__(self, wrench: np.ndarray) -> np.ndarray:
-        """Rotor thrusts for ``wrench`` ``(..., 4)``: exact where feasible, else the policy's."""
+    def __call__(self, wrench: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """Rotor thrusts for ``wrench`` ``(..., 4)``: exact where feasible, else the policy's.
+
+        ``out``: a C-contiguous float array of the result's shape to write into (the plant
+        passes its ``ctrl`` rows), returned."""
         w = np.asarray(wrench, dtype=float)
-        f = w @ self._inv.T
-        if not self.limited or (f.min() >= 0.0 and (f <= self.f_max).all()):  # the common case: one check
+        f = np.dot(w, self._inv_t) if out is None else np.dot(w, self._inv_t, out=out)
+        if not self.limited or (f.min() >= 0.0 and f.max() <= self._f_low):  # the common case: two reductions
             return f
         ok = ((f >= 0.0) & (f <= self.f_max)).all(axis=-1, keepdims=True)
+        if ok.all():
+            return f
         fixed = np.clip(f, 0.0, self.f_max) if self.policy == "clip" else self._yaw_first(w)
-        return np.where(ok, f, fixed)
+        f[...] = np.where(ok, f, fixed)
+        return f
 
     def _yaw_first(self, w: np.ndarray) -> np.ndarray:
         lo, hi, inv = self._lo, self.f_max, self._inv

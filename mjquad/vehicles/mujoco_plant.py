@@ -48,7 +48,7 @@ class MujocoPlant:
         self._allocation = allocation
         self._mixer = None  # built on first use: a wrench-mode vehicle needs no rotor data
         self._wrench = self.mixer.wrench(fleet.hover_ctrl) if self.rotors else fleet.hover_ctrl.copy()
-        self._cmd = fleet.hover_ctrl.copy()  # rotor mode: the last mixed command
+        self._rising = np.zeros(4 * n, dtype=bool)
         self._act = self.data.act.reshape(n, 4) if spec.lagged else None
         down = spec.motor_tau if spec.motor_tau_down is None else spec.motor_tau_down
         self._updown = (spec.motor_tau, down) if spec.lagged and down != spec.motor_tau else None
@@ -92,11 +92,12 @@ class MujocoPlant:
         w[:, 0] = thrust
         w[:, 1:4] = torques
         if self.rotors:
-            self._cmd = f = self.mixer(w)
-            self._ctrl[:] = f
-            if self._updown is not None:
+            f = self.mixer(w, out=self._ctrl)  # straight into ctrl
+            if self._updown is not None:  # spin-up where the command is above the actual thrust
                 up, down = self._updown
-                self._dynprm[:] = np.where(f.ravel() >= self._act.ravel(), up, down)
+                np.greater_equal(f.ravel(), self._act.ravel(), out=self._rising)
+                self._dynprm[:] = down
+                np.copyto(self._dynprm, up, where=self._rising)
         elif self._ctrl is not None:
             self._ctrl[:] = w
         else:
@@ -121,14 +122,14 @@ class MujocoPlant:
     def rotor_commands(self) -> np.ndarray:
         """``(N, 4)`` commanded rotor thrusts [N]: the mixer's output in rotor mode; in wrench
         mode the exact rotor image ``A^-1 w`` of the commanded wrench (unlimited)."""
-        return self._cmd.copy() if self.rotors else self.mixer.exact(self._wrench)
+        return self._ctrl.copy() if self.rotors else self.mixer.exact(self._wrench)
 
     def rotor_thrusts(self) -> np.ndarray:
         """``(N, 4)`` actual rotor thrusts [N] now: the lag's state (``data.act``) or the held
         command; in wrench mode the rotor image of the wrench being applied."""
         if self._act is not None:
             return self._act.copy()
-        if self.rotors:
+        if self.rotors:  # instant rotors: the command (within the box when the mixer enforced it)
             return self._ctrl.copy()
         return self.mixer.exact(self._applied_wrench())
 
