@@ -182,6 +182,46 @@ def _divergence(state: np.ndarray) -> str:
     return ""
 
 
+class _Realism:
+    """Issue 10 C's effects of one run (each None when its table is off): mismatch edits the
+    compiled plant once; per tick the sensors turn the true state into the measured one, and the
+    wind and aerodynamics give an external wrench held over the tick's physics steps."""
+
+    def __init__(self, sc: Scenario, plant, n: int):
+        from mjquad.vehicles import aero, mismatch, sensors, wind
+
+        self.sensors = self.wind = self.aero = None
+        needs_model = sc.mismatch.enabled or sc.aero.enabled
+        if needs_model and not hasattr(plant, "apply_external"):
+            raise ConfigError(f"plant = {plant.name!r}: [aero] and [mismatch] need the MuJoCo plant (plant = 'mujoco')")
+        if sc.mismatch.enabled:
+            self.mismatch = mismatch.apply(plant.model, plant.fleet.body_id, sc.mismatch, sc.seed)
+        if sc.sensing.enabled:
+            self.sensors = sensors.Sensors(sc.sensing, n, sc.control_rate, sc.seed)
+        if sc.wind.enabled:
+            self.wind = wind.Wind(sc.wind, n, 1.0 / sc.control_rate, sc.seed)
+        if sc.aero.enabled:
+            spec = vehicle_spec(sc)
+            params = aero.params_for(spec.name, sc.aero, spec.rotors.positions)
+            self.aero = aero.Aerodynamics(sc.aero, params, n, spec.mass, sc.gravity)
+            self._thrusts = sc.aero.rotor_drag or sc.aero.ground_effect
+
+    def wind_now(self, k: int):
+        """The wind at control tick k (advanced once a tick, k = 0, 1, ...), or None."""
+        if self.wind is None:
+            return None
+        return self.wind.current() if k == 0 else self.wind.step()
+
+    def push(self, k: int, s: np.ndarray, plant) -> None:
+        """Tick k's aerodynamic wrench from the true state ``s`` onto the plant."""
+        w = self.wind_now(k)
+        if self.aero is None:
+            return
+        thrusts = plant.rotor_thrusts() if self._thrusts else None
+        f, t = self.aero.wrench(s[:, 0:3], s[:, 6:9], plant.rotation(), thrusts, w)
+        plant.apply_external(f, t)
+
+
 class _Loop:
     """One run's plant, network, controller and recorder, stepped tick by tick."""
 
@@ -199,6 +239,9 @@ class _Loop:
         overdue = _overdue_age(sc, self.net)
         self.rotors = bool(getattr(self.plant, "rotors", False))  # rotor mode: rotor thrusts are recorded
         extras = rotor_extras(topo.n_agents) if self.rotors else None
+        self.real = _Realism(sc, self.plant, topo.n_agents)  # issue 10 C: sensing, wind, aero, mismatch
+        if self.real.wind is not None:  # the wind at each vehicle is recorded
+            extras = {**(extras or {}), "wind": ((topo.n_agents, 3), np.dtype(np.float64))}
         if stream is False or stream is None:
             n_rec = sample_count(sc.duration, sc.control_rate, sc.controls_per_record)  # record ticks and the final one
             self.rec = Recorder(n_rec, topo.n_agents, topo.n_channels, overdue, extras)
@@ -214,12 +257,17 @@ class _Loop:
         reason = _divergence(s) or self.plant.problem()
         cmd = d = None
         if not reason:
-            self.net.publish(t, s)
+            m, nu = (s, self.plant.body_rates()) if self.real.sensors is None else \
+                self.real.sensors(k, s, self.plant.body_rates())  # measured (sensing) or true
+            self.net.publish(t, m)
             d = self.net.deliver(t)
-            cmd = self.ctrl(t, s, d, self.plant.body_rates())
+            cmd = self.ctrl(t, m, d, nu)
             self.plant.apply(cmd.thrust, cmd.torques)
+            self.real.push(k, s, self.plant)
         if k % self.sc.controls_per_record == 0 or reason or k == self.n_ticks:
             extra = self._rotor_record() if self.rotors and cmd is not None else None
+            if self.real.wind is not None:
+                extra = {**(extra or {}), "wind": self.real.wind.current()}
             self.rec.add(t, s, cmd, d, extra)
             if not reason and metrics.consensus_error(s) > MAX_CONSENSUS_ERROR:
                 reason = f"consensus error beyond {MAX_CONSENSUS_ERROR:g} m"

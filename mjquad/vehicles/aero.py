@@ -125,6 +125,7 @@ class Aerodynamics:
         self._weight = np.broadcast_to(np.asarray(mass, dtype=float) * gravity, (n_agents,)).copy()
         c1, c2, c3 = params.downwash
         self._dz_min = max((0.01 - c3) / c2, 1e-3)  # m: beta = 1 cm there
+        self._torques = cfg.rotor_drag or cfg.ground_effect
         self._force = np.zeros((n_agents, 3))
         self._torque = np.zeros((n_agents, 3))
         self._fb = np.zeros((n_agents, 3))  # body-frame force
@@ -139,7 +140,8 @@ class Aerodynamics:
         v_b = np.matmul(v_air[:, None, :], R)[:, 0, :]  # R^T v per vehicle
         fb, tb = self._fb, self._tb
         fb.fill(0.0)
-        tb.fill(0.0)
+        if self._torques:
+            tb.fill(0.0)
         if cfg.body_drag:
             fb -= np.sqrt(np.einsum("ni,ni->n", v_b, v_b))[:, None] * self._cd * v_b
         if cfg.rotor_drag:
@@ -147,7 +149,8 @@ class Aerodynamics:
         if cfg.ground_effect:
             self._ground_effect(pos, R, thrusts)
         np.matmul(R, fb[:, :, None], out=self._force[:, :, None])
-        np.matmul(R, tb[:, :, None], out=self._torque[:, :, None])
+        if self._torques:  # body drag alone acts at the centre of mass
+            np.matmul(R, tb[:, :, None], out=self._torque[:, :, None])
         if cfg.downwash:
             self._force[:, 2] += self.downwash(pos)
         return self._force, self._torque
@@ -191,3 +194,25 @@ class Aerodynamics:
         np.minimum(f, self._weight[None, :], out=f)  # at most the upper vehicle's weight
         f[~above] = 0.0
         return -f.sum(axis=1)
+
+
+def hover_tilt(aero: Aerodynamics, wind_speed: float, mass: float, gravity: float) -> float:
+    """The tilt [rad] at which a vehicle at rest in a horizontal wind of ``wind_speed`` [m/s]
+    balances the model's forces: ``F_aero(theta, T) + T R(theta) e3 = m g e3`` (the vehicle pitches
+    into the wind; ground effect and downwash left out: far from the floor, alone)."""
+    import scipy.optimize
+
+    one = Aerodynamics(aero.cfg, aero.p, 1, mass, gravity)
+    wind = np.array([[wind_speed, 0.0, 0.0]])
+
+    def residual(x):
+        theta, thrust = x
+        c, s = np.cos(theta), np.sin(theta)
+        R = np.array([[[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]]])  # pitch about y: body z = (s, 0, c)
+        f, _ = one.wrench(np.zeros((1, 3)), np.zeros((1, 3)), R, np.full((1, 4), thrust / 4), wind)
+        return [f[0, 0] + thrust * s, f[0, 2] + thrust * c - mass * gravity]
+
+    sol, info, ok, msg = scipy.optimize.fsolve(residual, [0.0, mass * gravity], full_output=True, xtol=1e-13)
+    if ok != 1:  # pragma: no cover
+        raise RuntimeError(f"hover_tilt: {msg}")
+    return abs(float(sol[0]))

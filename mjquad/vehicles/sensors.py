@@ -40,6 +40,8 @@ class Sensors:
         depth = self.latency // self.period + 2  # samples that can be in flight at once
         self._ring = np.zeros((depth, n_agents, 12))  # [x y z, eta, v, nu] per sample
         self._taken = -1  # index of the newest sample taken
+        self._held = -1  # index of the sample delivered now
+        self._out, self._out_nu = np.empty((n_agents, 12)), np.empty((n_agents, 3))
 
     def _draw(self) -> np.ndarray:
         if self._j == len(self._noise):
@@ -61,10 +63,11 @@ class Sensors:
         if k % self.period == 0:
             self._taken = k // self.period
             self._ring[self._taken % len(self._ring)] = self._sample(s, nu)
-        ready = max((k - self.latency) // self.period, 0)  # newest sample at least latency old
-        m = self._ring[min(ready, self._taken) % len(self._ring)]
-        out = np.empty((self.n, 12))  # fresh arrays: the network keeps what it is given
-        out[:, 0:9] = m[:, 0:9]
-        nu_m = m[:, 9:12].copy()
-        out[:, 9:12] = body_rate_to_euler_rate(m[:, 3:6], nu_m)
-        return out, nu_m
+        j = min(max((k - self.latency) // self.period, 0), self._taken)  # newest sample >= latency old
+        if j != self._held:  # a new sample reaches the controller
+            m = self._ring[j % len(self._ring)]
+            self._out[:, 0:9] = m[:, 0:9]
+            self._out_nu[:] = m[:, 9:12]
+            self._out[:, 9:12] = body_rate_to_euler_rate(m[:, 3:6], self._out_nu)
+            self._held = j
+        return self._out.copy(), self._out_nu.copy()  # copies: the network keeps what it is given
