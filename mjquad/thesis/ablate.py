@@ -83,11 +83,9 @@ def motor_lag(sc: Scenario) -> float:
     """The first-order lag [s] the linear margin of a rung uses: the mean of the spin-up and
     spin-down constants in rotor mode (the margin's model has one constant), else 0."""
     f = sc.fleet
-    if getattr(f, "actuation", "wrench") != "rotors":
+    if f.actuation != "rotors":
         return 0.0
-    up = float(getattr(f, "motor_tau", 0.0) or 0.0)
-    down = getattr(f, "motor_tau_down", None)
-    return up if down is None else 0.5 * (up + float(down))
+    return f.motor_tau if f.motor_tau_down is None else 0.5 * (f.motor_tau + f.motor_tau_down)
 
 
 def linear_margin(sc: Scenario) -> float:
@@ -157,15 +155,15 @@ class _Search:
 def ladder(sc: Scenario, settings: Settings = Settings()) -> dict:
     """Every rung's figures and delay bracket (JSON-ready); see the module docstring."""
     t0 = time.perf_counter()
-    steps = rungs(sc, settings.effects)
-    names = list(steps)
-    predicted = {n: linear_margin(s) for n, s in steps.items()}
-    base = dict(zip(names, _map(settings, [steps[n] for n in names], "ablate: every rung at the scenario's delay")))
-    searches = _search(steps, predicted, base, settings) if settings.bisect else {}
+    scen = rungs(sc, settings.effects)
+    names = list(scen)
+    predicted = {n: linear_margin(s) for n, s in scen.items()}
+    base = dict(zip(names, _map(settings, [scen[n] for n in names], "ablate: every rung at the scenario's delay")))
+    searches = _search(scen, predicted, base, settings) if settings.bisect else {}
     rows = []
     for n in names:
         row = {"rung": n, "overrides": _overrides(n, settings.effects), **base[n], "linear_margin": predicted[n],
-               "motor_lag": motor_lag(steps[n])}
+               "motor_lag": motor_lag(scen[n])}
         if n in searches:
             row["convergence_lost"] = {**searches[n].report(), "probes": searches[n].probes}
         rows.append(row)
@@ -181,27 +179,27 @@ def _map(settings: Settings, scenarios: list, label: str) -> list[dict]:
     return pool_map(probe, scenarios, settings.workers, label, settings.progress) if scenarios else []
 
 
-def _search(steps: dict, predicted: dict, base: dict, settings: Settings) -> dict[str, _Search]:
+def _search(scen: dict, predicted: dict, base: dict, settings: Settings) -> dict[str, _Search]:
     """The delay bisection of every rung, a round at a time: the low ends (the rung's own run when
     the bracket starts at its delay), the high ends where the low end converged, then the steps."""
-    searches = {n: _Search(*_search_start(steps[n], settings, predicted[n])) for n in steps}
+    searches = {n: _Search(*_search_start(scen[n], settings, predicted[n])) for n in scen}
     for n, srch in searches.items():
-        if srch.lo == steps[n].network.delay.tau:
+        if srch.lo == scen[n].network.delay.tau:
             srch.lo_ok = base[n]["converged"]
             srch.record(srch.lo, base[n])
     todo = [n for n, srch in searches.items() if srch.lo_ok is None]
-    for n, r in zip(todo, _map(settings, [steps[n].with_delay(searches[n].lo) for n in todo], "ablate: low ends")):
+    for n, r in zip(todo, _map(settings, [scen[n].with_delay(searches[n].lo) for n in todo], "ablate: low ends")):
         searches[n].lo_ok = r["converged"]
         searches[n].record(searches[n].lo, r)
     todo = [n for n, srch in searches.items() if srch.lo_ok]  # a failed low end: lost at or below it
-    for n, r in zip(todo, _map(settings, [steps[n].with_delay(searches[n].hi) for n in todo], "ablate: high ends")):
+    for n, r in zip(todo, _map(settings, [scen[n].with_delay(searches[n].hi) for n in todo], "ablate: high ends")):
         searches[n].hi_ok = r["converged"]
         searches[n].record(searches[n].hi, r)
     for k in range(settings.steps):
-        active = [n for n in steps if searches[n].valid]
+        active = [n for n in scen if searches[n].valid]
         taus = [searches[n].mid() for n in active]
         label = f"ablate: bisection step {k + 1}/{settings.steps}"
-        for n, t, r in zip(active, taus, _map(settings, [steps[n].with_delay(t) for n, t in zip(active, taus)], label)):
+        for n, t, r in zip(active, taus, _map(settings, [scen[n].with_delay(t) for n, t in zip(active, taus)], label)):
             searches[n].record(t, r)
             searches[n].update(t, r["converged"])
     return searches
