@@ -174,3 +174,52 @@ def test_plant_rotation_and_external_wrench():
     np.testing.assert_allclose(s1[:, 8], 0.0, atol=1e-12)
     np.testing.assert_allclose(plant.rotor_thrusts(), m * G / 4, rtol=1e-12)
     assert s0[:, 6].max() == 0.0
+
+
+def test_crazyflie_asset_parameters_and_standalone_hover():
+    import mujoco
+
+    m = mujoco.MjModel.from_xml_path(str(CRAZYFLIE2.vehicle_xml))
+    body = m.body(CRAZYFLIE2.body)
+    assert body.mass[0] == 0.027 and tuple(body.inertia) == (1.4e-5, 1.4e-5, 2.17e-5)  # README's table
+    r = CRAZYFLIE2.rotors
+    np.testing.assert_allclose(np.hypot(r.positions[:, 0], r.positions[:, 1]), 0.046, rtol=1e-6)
+    np.testing.assert_allclose(r.f_max, 2.25 * 0.027 * G / 4, rtol=1e-12)  # thrust-to-weight 2.25
+    np.testing.assert_array_equal(r.yaw_moment, [-0.005964552, 0.005964552, -0.005964552, 0.005964552])
+    A = r.allocation()
+    f_max = r.f_max[0]
+    ranges = {a: m.actuator(a).ctrlrange for a in ("thrust", "roll", "pitch", "yaw")}
+    np.testing.assert_allclose(ranges["thrust"], (0, 4 * f_max), atol=1e-6)
+    for k, a in enumerate(("roll", "pitch", "yaw"), start=1):  # the box the rotor limit implies
+        np.testing.assert_allclose(ranges[a][1], np.abs(A[k]).sum() / 2 * f_max * 1.0, rtol=1e-5)
+    scene = mujoco.MjModel.from_xml_path(str(CRAZYFLIE2.scene_xml))
+    d = mujoco.MjData(scene)
+    mujoco.mj_resetDataKeyframe(scene, d, scene.key("hover").id)
+    mujoco.mj_step(scene, d, nstep=1000)
+    assert abs(d.qpos[:3]).max() < 1e-6
+
+
+@pytest.mark.slow
+def test_crazyflie_f_converges_through_the_delayed_network():
+    """crazyflie-f for 60 s: it converges (to its 1 cm cutoff) under the thesis law through the
+    0.5 s network, and, the law being linear and the chains vehicle-independent, its t_c is
+    thesis-f's (43.17 s, golden) within 2 % despite the rotor limits and the 0.05 s motor lag."""
+    r = sim.run(dataclasses.replace(preset("crazyflie-f"), duration=60.0))
+    s = r.summary()
+    assert s["status"] == "completed" and s["t_c"] is not None
+    assert s["t_c"] == pytest.approx(43.174, rel=0.02)
+    assert s["final_error"] < 0.5 * s["cutoff"]  # 2.5 mm at 60 s (2e-5 m at 120 s)
+    f = r.extra["rotor_thrusts"]
+    assert f.min() >= 0 and f.max() <= CRAZYFLIE2.rotors.f_max[0]
+
+
+def test_streamed_rotor_records_equal_the_in_memory_ones(tmp_path):
+    sc = _scenario("thesis-f-realistic", duration=0.6)
+    a = sim.run(sc)
+    b = sim.run(sc, stream=tmp_path / "s")
+    b.save(tmp_path / "s")
+    back = Result.load(tmp_path / "s")
+    assert back.mapped
+    for key in ("rotor_commands", "rotor_thrusts", "saturated"):
+        np.testing.assert_array_equal(np.asarray(back.extra[key]), a.extra[key])
+    assert back.summary()["peak_rotor_thrust"] == a.summary()["peak_rotor_thrust"]

@@ -53,16 +53,19 @@ def sample_count(duration: float, control_rate: float, controls_per_record: int)
     return int(round(duration * control_rate)) // controls_per_record + 2
 
 
-def estimate_bytes(n_samples: int, n_agents: int, n_channels: int) -> int:
+def estimate_bytes(n_samples: int, n_agents: int, n_channels: int, extras: dict | None = None) -> int:
     """Bytes the recording of ``n_samples`` samples holds (what :class:`Recorder` preallocates)."""
-    row = sum(int(np.prod(shape, dtype=np.int64)) * dt.itemsize for shape, dt in _row_shapes(n_agents, n_channels).values())
+    row = sum(int(np.prod(shape, dtype=np.int64)) * dt.itemsize
+              for shape, dt in _row_shapes(n_agents, n_channels, extras).values())
     return int(n_samples) * row
 
 
 def recording_bytes(scenario, topology) -> int:
-    """Bytes the in-memory recording of ``scenario`` on ``topology`` would preallocate."""
+    """Bytes the in-memory recording of ``scenario`` on ``topology`` would preallocate (the rotor
+    records included in rotor mode)."""
     n = sample_count(scenario.duration, scenario.control_rate, scenario.controls_per_record)
-    return estimate_bytes(n, topology.n_agents, topology.n_channels)
+    extras = rotor_extras(topology.n_agents) if getattr(scenario.fleet, "actuation", "wrench") == "rotors" else None
+    return estimate_bytes(n, topology.n_agents, topology.n_channels, extras)
 
 
 class Recorder:
