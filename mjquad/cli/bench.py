@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
-SECTIONS = ("sim", "design", "render", "stream")
+SECTIONS = ("sim", "design", "render", "stream", "effects")  # effects: issue 10 C's per-tick cost
 DEFAULT_SECTIONS = ("sim", "design", "render")  # stream takes minutes: only when asked for
 
 
@@ -24,6 +24,10 @@ def cmd_bench(a: argparse.Namespace) -> int:
         from mjquad.bench import render as bench_render
 
         out["render"] = bench_render.bench()
+    if "effects" in only:
+        from mjquad.bench import effects as bench_effects
+
+        out["effects"] = bench_effects.bench(repeats=a.repeats)
     if "stream" in only:
         from mjquad.bench import stream as bench_stream
 

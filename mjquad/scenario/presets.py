@@ -4,11 +4,27 @@ from __future__ import annotations
 
 from mjquad.core.errors import ConfigError
 from mjquad.scenario.schema import DelayConfig, FleetConfig, InitialConfig, LeaderConfig, NetworkConfig, Scenario
+from mjquad.scenario.schema import AeroConfig, MismatchConfig, SensingConfig, WindConfig
 
 # RotorS hummingbird.xacro's motor time constants (up, down) [s]; the asset's rotor actuators and
 # its motor_tau_down numeric hold the same values (tests/test_rotors.py checks they agree).
 HUMMINGBIRD_MOTOR_TAU = (0.0125, 0.025)
 CRAZYFLIE_MOTOR_TAU = 0.05  # s: the lower end of the 0.05-0.14 s measured (assets/crazyflie2/README.md)
+
+# Issue 10 C's effects in thesis-f-realistic: the Hummingbird's aerodynamics (asset README), a
+# 2 m/s wind with light Dryden turbulence (sigma_w = 0.5 m/s at 10 m), motion-capture / IMU grade
+# sensing (5 mm, 0.5 deg, 2 cm/s, 0.01 rad/s at 100 Hz, 10 ms old; scenario/realism.EFFECTS' values)
+# and a 5 % inertia mismatch. No mass or centre-of-mass mismatch: the thesis's physical leader has
+# no position feedback (local gains l2[0] = l4[0] = 0), so a heavier plant sinks it at a constant
+# rate (5 % heavier: 0.05 g = 0.49 m/s, on the floor in 4 s) and a CoM offset drives it sideways (5 mm:
+# about 5 m/s); the ladder (mjquad ablate) shows that rung on its own.
+REALISTIC_EFFECTS = dict(
+    aero=AeroConfig(rotor_drag=True, body_drag=True, ground_effect=True, downwash=True),
+    wind=WindConfig(mean=(2.0, 0.0, 0.0), sigma=0.5),
+    sensing=SensingConfig(position_noise=0.005, attitude_noise=0.0087, velocity_noise=0.02, rate_noise=0.01,
+                          rate=100.0, latency=0.01),
+    mismatch=MismatchConfig(inertia=(0.05, 0.05, 0.05)),
+)
 
 PRESETS: dict[str, Scenario] = {
     "thesis-f": Scenario(
@@ -82,6 +98,7 @@ PRESETS: dict[str, Scenario] = {
         initial=InitialConfig(preset="table-5.1"),
         duration=120.0,
         cutoff=0.1,
+        **REALISTIC_EFFECTS,
     ),
     # thesis-f at the Crazyflie's scale: Table 5.1's positions and the cutoff divided by 10 (metres,
     # not tens of metres), its rotors limited to 0.149 N each, with a 0.05 s motor lag. The gains
