@@ -136,3 +136,10 @@ def test_cli_bad_lag_is_one_line_exit_2(capsys, bad):
     assert main(["margin", "--topology", "f", "--gains", "thesis-f-0.5", "--motor-tau", bad]) == 2
     err = capsys.readouterr().err.strip()
     assert "--motor-tau" in err and "\n" not in err and "Traceback" not in err
+
+
+def test_python_api_takes_the_lag():
+    import mjquad
+
+    m = mjquad.delay_margin("f", "thesis-f-0.5", motor_tau=0.1)
+    assert m.margin == margin.delay_margin(topology.case("f"), PRESETS["thesis-f-0.5"], 0.1).margin and m.motor_tau == 0.1
