@@ -176,6 +176,20 @@ def test_plant_rotation_and_external_wrench():
     assert s0[:, 6].max() == 0.0
 
 
+def test_wrench_mode_reports_the_rotor_image_of_its_wrench():
+    """In wrench mode rotor_thrusts() is A^-1 w of the applied wrench (what rotors would carry)."""
+    plant = sim.make_plant(sim.resolve(_scenario(duration=0.01)))
+    n = plant.n_agents
+    tq = np.tile([0.01, -0.02, 0.003], (n, 1))
+    plant.apply(np.full(n, 8.0), tq)
+    f = plant.rotor_thrusts()
+    w = f @ HUMMINGBIRD.rotors.allocation().T
+    np.testing.assert_allclose(w[:, 0], 8.0, rtol=1e-12)
+    np.testing.assert_allclose(w[:, 1:], tq, atol=1e-15)
+    np.testing.assert_array_equal(plant.rotor_commands(), f)
+    assert not hasattr(plant, "rotors") or plant.rotors is False
+
+
 def test_crazyflie_asset_parameters_and_standalone_hover():
     import mujoco
 
