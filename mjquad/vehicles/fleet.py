@@ -144,6 +144,11 @@ class FleetSpec:
         if self.motor_tau_down is not None and (self.motor_tau_down > 0) != (self.motor_tau > 0):
             raise ConfigError(f"fleet.motor_tau_down = {self.motor_tau_down!r}: expected > 0 exactly when "
                               f"fleet.motor_tau > 0 (it is {self.motor_tau!r}); a lag has both constants or neither")
+        for key in ("motor_tau", "motor_tau_down"):  # RK4 on act' = (ctrl - act)/tau needs tau >= the step
+            x = getattr(self, key)
+            if self.integrator == "RK4" and x is not None and 0 < x < self.timestep:
+                raise ConfigError(f"fleet.{key} = {x!r} s: shorter than the physics step {self.timestep:g} s, which RK4 "
+                                  "cannot integrate accurately; expected 0 (instant) or >= the step (raise physics_rate)")
         if self.actuation == "rotors":
             check_hover(self.vehicle, self.gravity, self.rotor_max_thrust)
 
