@@ -3,6 +3,11 @@
 A plant is built once per run by a factory registered in :data:`mjquad.vehicles.registry.PLANTS`
 (``plant = "mujoco"`` in a scenario) from a :class:`PlantContext`, and is then driven with the
 controller's wrench: per tick ``state()``, ``body_rates()``, ``apply(thrust, torques)``, ``step(n)``.
+
+The MuJoCo plant also offers what a real vehicle's effects need (not part of the protocol; the loop
+checks for them): ``rotors`` (True in rotor mode), ``rotor_commands()`` and ``rotor_thrusts()``
+``(N, 4)`` [N], ``saturated()`` ``(N,)``, ``rotation()`` ``(N, 3, 3)`` and
+``apply_external(force_world, torque_world)`` (see :mod:`mjquad.vehicles.mujoco_plant`).
 """
 
 from __future__ import annotations
