@@ -445,6 +445,66 @@ def table_errata(runs: dict) -> Table:
     return t
 
 
+# --------------------------------------------------------------------------- beyond the thesis: real vehicles
+MOTOR_LAGS = (0.0, 0.0125, 0.025, 0.05, 0.1, 0.15)  # s: the margin-vs-lag table's grid
+REAL_TITLE = "Beyond the thesis: real vehicles"
+
+
+def margin_vs_lag(lags: Sequence[float] = MOTOR_LAGS) -> dict[str, list[float]]:
+    """The exact delay margin [s] with a first-order motor lag, for thesis-f's gains on f and each of
+    Table 5.5's on e: ``{gain preset: [margin at each lag]}``."""
+    from mjquad.control.gains import PRESETS
+    from mjquad.design import margin
+    from mjquad.network import topology
+
+    sets = [("thesis-f-0.5", "f")] + [(f"thesis-e-{tau}", "e") for tau in TABLE_5_5_TAUS]
+    return {name: [margin.delay_margin(topology.resolve(case), PRESETS[name], s).margin for s in lags]
+            for name, case in sets}
+
+
+def table_margin_lag() -> Table:
+    table = margin_vs_lag()
+    t = Table(f"{REAL_TITLE}: exact delay margin [s] vs motor lag",
+              ["motor lag [s]", *[f"{n} ({'f' if n.startswith('thesis-f') else 'e'})" for n in table]])
+    for i, lag in enumerate(MOTOR_LAGS):
+        t.add(f"{lag:g}", *[f"{v[i]:.4f}" for v in table.values()])
+    t.notes.append("A first-order lag S a' = u - a in front of every chain's input (thrust on z, torques on x, y), "
+                   "linearised at hover: d_S(s) = S s^(n+1) + d(s) (mjquad.design.margin). "
+                   "`mjquad margin --topology f --gains thesis-f-0.5 --motor-tau 0,0.0125,0.025,0.05,0.1,0.15` prints the first column.")
+    return t
+
+
+def real_vehicles_settings(settings: Settings):
+    """The ladder's settings: quick mode runs each rung once at thesis-f's delay (no delay search)."""
+    from mjquad.thesis import ablate
+
+    return ablate.Settings(bisect=not settings.quick, workers=settings.workers, progress=settings.progress)
+
+
+def real_vehicles_scenario(settings: Settings) -> S.Scenario:
+    """thesis-f on MuJoCo; quick mode: 60 s at 200 Hz control (t_c is about 43 s)."""
+    sc = dataclasses.replace(S.preset("thesis-f"), plant="mujoco")
+    return dataclasses.replace(sc, control_rate=200.0, record_rate=10.0, duration=60.0) if settings.quick else sc
+
+
+def table_real_vehicles(settings: Settings, figures: Path, sc: S.Scenario | None = None, ladder=None) -> Table:
+    """The ladder of thesis-f (or of ``sc``, with ablate Settings ``ladder``) as a report table."""
+    from mjquad.thesis import ablate
+
+    sc = real_vehicles_scenario(settings) if sc is None else sc
+    result = ablate.ladder(sc, real_vehicles_settings(settings) if ladder is None else ladder)
+    t = Table(f"{REAL_TITLE}: the realism ladder of {sc.name} (mjquad ablate)", list(ablate.COLUMNS))
+    for row in ablate.table_rows(result):
+        t.add(*row)
+    t.figures.append(ablate.figure(result, figures / "ablate.png").name)
+    t.notes += [f"{sc.duration:g} s at {sc.control_rate:g} Hz control on {sc.plant}; every rung but 'ideal' flies "
+                "per-rotor actuation; the effects and their values: mjquad.scenario.realism.EFFECTS.",
+                "converged = completed and settled below the cutoff within the duration; 'convergence lost at' "
+                "brackets the delay by bisection over network.delay.tau (real runs), 'linear margin' is "
+                "mjquad margin with the rung's motor lag." + (" Quick mode: no delay search." if settings.quick else "")]
+    return t
+
+
 # --------------------------------------------------------------------------- figures
 def _line_figure(path: Path, series: dict, xlabel: str, ylabel: str, title: str, logy: bool = False) -> str:
     from matplotlib.figure import Figure  # a detached figure: no pyplot, no global backend
@@ -496,6 +556,8 @@ def reproduce(out_dir: str | Path, settings: Settings) -> Path:
         stage("packet loss", lambda: table_loss(settings)),
         stage("semantics", lambda: table_semantics(settings)),
         table_errata(runs),
+        stage("margin vs motor lag", table_margin_lag),
+        stage("real vehicles (ablate)", lambda: table_real_vehicles(settings, out)),
     ]
     wall = time.perf_counter() - t0
     (out / "report.md").write_text(render(tables, settings, wall, log))
