@@ -198,19 +198,21 @@ class _Realism:
             self.mismatch = mismatch.apply(plant.model, plant.fleet.body_id, sc.mismatch, sc.seed)
         if sc.sensing.enabled:
             self.sensors = sensors.Sensors(sc.sensing, n, sc.control_rate, sc.seed)
-        if sc.wind.enabled:
-            self.wind = wind.Wind(sc.wind, n, 1.0 / sc.control_rate, sc.seed)
+        if sc.wind.enabled:  # gusts drawn at wind.UPDATE_RATE (or each tick, if slower) and held
+            self._wind_hold = max(1, int(round(sc.control_rate / wind.UPDATE_RATE)))
+            self.wind = wind.Wind(sc.wind, n, self._wind_hold / sc.control_rate, sc.seed)
         if sc.aero.enabled:
             spec = vehicle_spec(sc)
             params = aero.params_for(spec.name, sc.aero, spec.rotors.positions)
             self.aero = aero.Aerodynamics(sc.aero, params, n, spec.mass, sc.gravity)
             self._thrusts = sc.aero.rotor_drag or sc.aero.ground_effect
+            self._hold = max(1, int(round(aero.HOLD * sc.control_rate)))  # ticks between position factors
 
     def wind_now(self, k: int):
-        """The wind at control tick k (advanced once a tick, k = 0, 1, ...), or None."""
+        """The wind at control tick k (called once a tick, k = 0, 1, ...), or None."""
         if self.wind is None:
             return None
-        return self.wind.current() if k == 0 else self.wind.step()
+        return self.wind.step() if k and k % self._wind_hold == 0 else self.wind.current()
 
     def push(self, k: int, s: np.ndarray, plant) -> None:
         """Tick k's aerodynamic wrench from the true state ``s`` onto the plant."""
@@ -218,8 +220,12 @@ class _Realism:
         if self.aero is None:
             return
         thrusts = plant.rotor_thrusts() if self._thrusts else None
-        f, t = self.aero.wrench(s[:, 0:3], s[:, 6:9], plant.rotation(), thrusts, w)
-        plant.apply_external(f, t)
+        R = plant.rotation()
+        f, tb = self.aero.joint_wrench(s[:, 0:3], s[:, 6:9], R, thrusts, w, k % self._hold == 0)
+        if hasattr(plant, "apply_joint_wrench"):  # qfrc_applied: no per-body Jacobians in mj_step
+            plant.apply_joint_wrench(f, tb)
+        else:
+            plant.apply_external(f, np.matmul(R, tb[:, :, None])[:, :, 0])
 
 
 class _Loop:

@@ -22,8 +22,13 @@ Every term reads the airspeed ``v_air = v - wind`` (world frame; body axes ``v_b
   frame; here it is world -z (the same for a level vehicle). All pairs are compared (``N^2``
   per tick): it is meant for the small fleets where stacking happens.
 
-Forces are world-frame, at each centre of mass, with torques ``(N, 3)`` world frame too. The
-floor is at ``z = -2 m`` in the thesis frame (``scene.xml``'s ``floor`` geom; tested).
+Forces are world-frame, at each vehicle's frame origin (the nominal centre of mass, about which
+the rotor hubs are given), with torques in world (:meth:`Aerodynamics.wrench`) or body axes
+(:meth:`Aerodynamics.joint_wrench`, what the loop hands the free joints). The drags follow every
+control tick; the position-dependent factors (ground-effect gains, downwash) are re-evaluated
+every :data:`HOLD` = 10 ms and held (positions move millimetres in that time; it halves the cost
+of the four terms). The floor is at ``z = -2 m`` in the thesis frame (``scene.xml``'s ``floor``
+geom; tested).
 """
 
 from __future__ import annotations
@@ -34,6 +39,7 @@ import numpy as np
 
 FLOOR_Z = -2.0  # m: scene.xml's floor plane in the thesis frame (tests/test_aero.py checks the asset)
 DOWNWASH_RANGE = 10.0  # m: pairs farther apart horizontally are ignored (the fit's cut-off)
+HOLD = 0.01  # s: the loop re-evaluates the position-dependent factors this often (see Aerodynamics)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -55,6 +61,17 @@ class AeroParams:
     rotor_radius: float
     rotor_positions: tuple
     downwash: tuple[float, float, float]
+
+
+def _h_force_maps(r: np.ndarray, c: float) -> np.ndarray:
+    """``(4, 18)``: per rotor, the (6, 3) map from body airspeed to [force; torque] of its H-force
+    per rad/s of rotor speed: ``[-c P; -c [r_i]x P]``, ``P = diag(1, 1, 0)``."""
+    P = np.diag([1.0, 1.0, 0.0])
+    out = np.empty((len(r), 6, 3))
+    for i, ri in enumerate(r):  # four rotors, once at construction
+        skew = np.array([[0.0, -ri[2], ri[1]], [ri[2], 0.0, -ri[0]], [-ri[1], ri[0], 0.0]])
+        out[i, 0:3], out[i, 3:6] = -c * P, -c * skew @ P
+    return out.reshape(len(r), 18)
 
 
 def _plus(arm: float, height: float) -> tuple:
@@ -113,59 +130,74 @@ class Aerodynamics:
     """The enabled terms of an ``[aero]`` table for N vehicles of mass ``mass`` [kg] each.
 
     :meth:`wrench` returns views of two preallocated ``(N, 3)`` arrays (force [N], torque [N m],
-    world frame), overwritten by the next call.
+    world frame), overwritten by the next call. The position-dependent factors (each rotor's
+    ground-effect gain, the downwash force) are re-evaluated when ``refresh`` is true (the loop:
+    every :data:`HOLD` seconds) and held in between; the drags follow every call.
     """
 
     def __init__(self, cfg, params: AeroParams, n_agents: int, mass: np.ndarray | float, gravity: float,
                  floor_z: float = FLOOR_Z):
         self.cfg, self.p, self.n = cfg, params, n_agents
+        self._body, self._rotor = bool(cfg.body_drag), bool(cfg.rotor_drag)
+        self._ground, self._down = bool(cfg.ground_effect), bool(cfg.downwash)
         self._r = np.asarray(params.rotor_positions, dtype=float)  # (4, 3)
-        self._cd = np.asarray(params.body_drag, dtype=float)
+        self._neg_cd = -np.asarray(params.body_drag, dtype=float)
         self._floor = floor_z
         self._weight = np.broadcast_to(np.asarray(mass, dtype=float) * gravity, (n_agents,)).copy()
         c1, c2, c3 = params.downwash
         self._dz_min = max((0.01 - c3) / c2, 1e-3)  # m: beta = 1 cm there
-        self._torques = cfg.rotor_drag or cfg.ground_effect
+        self._c1r2 = c1 * (params.rotor_radius / 4.0) ** 2
+        self._torques = self._rotor or self._ground
+        self._rz = np.stack([self._r[:, 1], -self._r[:, 0], np.ones(4)], axis=1)  # (4, 3)
+        self._Ms = _h_force_maps(self._r, params.rotor_drag)  # (4, 18): rotor i's (6, 3) map per rad/s
+        self._inv_kT = 1.0 / params.thrust_constant
+        self._gain = np.zeros((n_agents, 4))  # held ground-effect gains
+        self._dw = np.zeros(n_agents)  # held downwash forces [N]
+        self._k = np.zeros((n_agents, 3))  # minus the per-axis body-drag coefficient [N/(m/s)]
+        self._fb = np.zeros((n_agents, 3))  # body-frame force
+        self._tb = np.zeros((n_agents, 3))  # body-frame torque (zero with body drag alone)
         self._force = np.zeros((n_agents, 3))
         self._torque = np.zeros((n_agents, 3))
-        self._fb = np.zeros((n_agents, 3))  # body-frame force
-        self._tb = np.zeros((n_agents, 3))  # body-frame torque
 
     def wrench(self, pos: np.ndarray, vel: np.ndarray, R: np.ndarray, thrusts: np.ndarray,
-               wind: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+               wind: np.ndarray | None, refresh: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """World force and torque ``(N, 3)`` from positions, world velocities [m/s], body-to-world
         rotations ``(N, 3, 3)``, rotor thrusts ``(N, 4)`` [N] and the wind at each vehicle ``(N, 3)``."""
-        cfg = self.cfg
+        force, tb = self.joint_wrench(pos, vel, R, thrusts, wind, refresh)
+        np.matmul(R, tb[:, :, None], out=self._torque[:, :, None])
+        return force, self._torque
+
+    def joint_wrench(self, pos: np.ndarray, vel: np.ndarray, R: np.ndarray, thrusts: np.ndarray,
+                     wind: np.ndarray | None, refresh: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """As :meth:`wrench`, with the torque in body axes (what a free joint's rotational dofs take)."""
         v_air = vel if wind is None else vel - wind
         v_b = np.matmul(v_air[:, None, :], R)[:, 0, :]  # R^T v per vehicle
         fb, tb = self._fb, self._tb
-        fb.fill(0.0)
-        if self._torques:
-            tb.fill(0.0)
-        if cfg.body_drag:
-            fb -= np.sqrt(np.einsum("ni,ni->n", v_b, v_b))[:, None] * self._cd * v_b
-        if cfg.rotor_drag:
+        if self._body:  # -|v_b| c_D (per axis) v_b
+            np.multiply(np.sqrt(np.add.reduce(v_b * v_b, axis=1))[:, None], self._neg_cd, out=self._k)
+            np.multiply(self._k, v_b, out=fb)
+        else:
+            fb.fill(0.0)
+        if self._rotor:
             self._rotor_drag(v_b, thrusts)
-        if cfg.ground_effect:
-            self._ground_effect(pos, R, thrusts)
+        elif self._torques:
+            tb.fill(0.0)
+        if self._ground:
+            self._ground_effect(pos, R, thrusts, refresh)
         np.matmul(R, fb[:, :, None], out=self._force[:, :, None])
-        if self._torques:  # body drag alone acts at the centre of mass
-            np.matmul(R, tb[:, :, None], out=self._torque[:, :, None])
-        if cfg.downwash:
-            self._force[:, 2] += self.downwash(pos)
-        return self._force, self._torque
+        if self._down:
+            if refresh:
+                self._dw[:] = self.downwash(pos)
+            self._force[:, 2] += self._dw
+        return self._force, tb
 
     def _rotor_drag(self, v_b: np.ndarray, thrusts: np.ndarray) -> None:
-        w = np.sqrt(np.maximum(thrusts, 0.0) * (1.0 / self.p.thrust_constant))  # (N, 4) rad/s
-        c = self.p.rotor_drag
-        h = (c * w.sum(axis=1))[:, None] * v_b[:, 0:2]  # (N, 2): minus the in-plane H-force
-        self._fb[:, 0:2] -= h
-        # sum_i r_i x (-c w_i v_perp) = -(sum_i w_i r_i) x (c v_perp), with v_perp = (vx, vy, 0)
-        a = w @ self._r  # (N, 3)
-        cv = c * v_b
-        self._tb[:, 0] += a[:, 2] * cv[:, 1]
-        self._tb[:, 1] -= a[:, 2] * cv[:, 0]
-        self._tb[:, 2] -= a[:, 0] * cv[:, 1] - a[:, 1] * cv[:, 0]
+        """Rotor i's H-force -c w_i P v_b (P drops the body z part) at its hub r_i, summed: force and
+        torque are linear in v_b, with the (6, 3) map sum_i w_i [-c P; -c [r_i]x P]."""
+        w = np.sqrt(np.maximum(thrusts, 0.0) * self._inv_kT)  # (N, 4) rad/s
+        ft = np.matmul((w @ self._Ms).reshape(-1, 6, 3), v_b[:, :, None])  # (N, 6, 1)
+        self._fb += ft[:, 0:3, 0]
+        self._tb[:] = ft[:, 3:6, 0]
 
     def ground_gain(self, pos: np.ndarray, R: np.ndarray) -> np.ndarray:
         """``(N, 4)`` relative thrust gain ``(1 - (R / 4 h_i)^2)^-1 - 1`` of each rotor."""
@@ -174,12 +206,14 @@ class Aerodynamics:
         q = (self.p.rotor_radius / (4.0 * h)) ** 2
         return q / (1.0 - q)
 
-    def _ground_effect(self, pos: np.ndarray, R: np.ndarray, thrusts: np.ndarray) -> None:
-        extra = thrusts * self.ground_gain(pos, R)  # (N, 4) N along body z at each hub
-        self._fb[:, 2] += extra.sum(axis=1)
-        # r_i x (0, 0, f) = (r_y f, -r_x f, 0)
-        self._tb[:, 0] += extra @ self._r[:, 1]
-        self._tb[:, 1] -= extra @ self._r[:, 0]
+    def _ground_effect(self, pos: np.ndarray, R: np.ndarray, thrusts: np.ndarray, refresh: bool) -> None:
+        if refresh:
+            self._gain[:] = self.ground_gain(pos, R)
+        # extra thrust f_i gain_i along body z at each hub: sum_i r_i x (0, 0, f_i) =
+        # (sum r_y f, -sum r_x f, 0), and the force sum_i f_i: one product
+        m = (thrusts * self._gain) @ self._rz  # (N, 3)
+        self._tb[:, 0:2] += m[:, 0:2]
+        self._fb[:, 2] += m[:, 2]
 
     def downwash(self, pos: np.ndarray) -> np.ndarray:
         """``(N,)`` world z force [N] (<= 0) on each vehicle from the wakes of those above it."""
@@ -187,12 +221,12 @@ class Aerodynamics:
         d = pos[None, :, :] - pos[:, None, :]  # [i, j] = p_j - p_i: j above i when dz > 0
         dz = d[:, :, 2]
         dxy2 = d[:, :, 0] ** 2 + d[:, :, 1] ** 2
-        above = (dz > 0) & (dxy2 < DOWNWASH_RANGE**2)
+        near = (dz > 0) & (dxy2 < DOWNWASH_RANGE**2)
         dz = np.maximum(dz, self._dz_min)
         beta = c2 * dz + c3
-        f = (c1 * (self.p.rotor_radius / 4.0) ** 2) / dz**2 * np.exp(-0.5 * dxy2 / beta**2)
-        np.minimum(f, self._weight[None, :], out=f)  # at most the upper vehicle's weight
-        f[~above] = 0.0
+        f = self._c1r2 / (dz * dz) * np.exp(-0.5 * dxy2 / (beta * beta))
+        np.minimum(f, self._weight, out=f)  # at most the upper vehicle's weight (column j)
+        f *= near
         return -f.sum(axis=1)
 
 

@@ -119,6 +119,17 @@ class MujocoPlant:
             xfrc[:] = ext
         self._external = ext
 
+    def apply_joint_wrench(self, force_world: np.ndarray, torque_body: np.ndarray) -> None:
+        """Hold an extra force ``(N, 3)`` [N, world frame] and torque ``(N, 3)`` [N m, body frame]
+        at each vehicle's frame origin (the nominal centre of mass and thrust centre) until the next
+        call, as the free joints' generalised forces (``qfrc_applied``: translational dofs in world
+        axes, rotational ones in body axes). The same as :meth:`apply_external` when the centre of
+        mass is at the origin, without the per-body Jacobians ``xfrc_applied`` costs MuJoCo each
+        step (measured 8 us of a 36 us RK4 step of 4 vehicles). Issue 10 C's aerodynamics."""
+        q = self.data.qfrc_applied.reshape(self.n_agents, 6)
+        q[:, 0:3] = force_world
+        q[:, 3:6] = torque_body
+
     def rotor_commands(self) -> np.ndarray:
         """``(N, 4)`` commanded rotor thrusts [N]: the mixer's output in rotor mode; in wrench
         mode the exact rotor image ``A^-1 w`` of the commanded wrench (unlimited)."""

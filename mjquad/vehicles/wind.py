@@ -16,7 +16,10 @@ vehicle (Taylor's hypothesis): a hovering vehicle sees the mean wind carry it, s
 
 Each filter is discretised exactly (the matrix exponential, and the noise covariance by Van
 Loan's method) and started from its stationary distribution, so the gust's variance is sigma^2
-at every tick, for any step. One draw per control tick, held over its physics steps.
+at every step, for any step. The loop draws the gusts at :data:`UPDATE_RATE` (the control rate
+if that is lower) and holds them: the Dryden corners are far below it (V / L = 0.03 rad/s for u,
+0.2 rad/s for w at 10 m and 2 m/s), so a 100 Hz update keeps the spectrum, and a gust moves by
+about sigma sqrt(2 dt V / L), 2-6 % of sigma, per update.
 The random numbers come from ``default_rng([seed, WIND_STREAM])``: a child stream of the
 scenario's seed that no other consumer draws from (the network's delays keep their bits).
 """
@@ -29,6 +32,7 @@ import scipy.linalg
 WIND_STREAM = 0x77696E64  # "wind": the child stream's tag next to the scenario seed
 FT = 0.3048  # m
 MIN_SPEED = 1.0  # m/s: the passing speed of the turbulence when the mean wind is calmer
+UPDATE_RATE = 100.0  # Hz: how often the closed loop draws new gusts (held in between)
 _BLOCK = 256  # ticks of noise drawn at once
 
 
