@@ -101,3 +101,22 @@ def test_downwash_pushes_the_lower_vehicle_down_in_mujoco():
     force = 2267.18 * (0.1 / 4) ** 2 * math.exp(-0.5 * (0.02 / beta) ** 2)  # N, with the Hummingbird's R
     acc = plant.data.qacc.reshape(2, 6)
     np.testing.assert_allclose(acc[:, 2], [-force / m, 0.0], rtol=1e-6, atol=1e-9)
+
+
+def test_joint_wrench_equals_the_body_wrench_at_the_origin():
+    """qfrc_applied [F world, tau body] on the free joints gives the same accelerations as
+    xfrc_applied [F, R tau] at a centre of mass at the frame origin (the loop's route)."""
+    sc = S.Scenario(name="q", aero=S.AeroConfig(body_drag=True))
+    a, b = (loop.make_plant(loop.resolve(sc)) for _ in range(2))
+    rng = np.random.default_rng(0)
+    qvel = rng.standard_normal(a.data.qvel.shape)
+    F, tau_b = rng.standard_normal((4, 3)), 0.1 * rng.standard_normal((4, 3))
+    for p in (a, b):
+        p.data.qvel[:] = qvel
+        mujoco.mj_forward(p.model, p.data)
+    a.apply_external(F, np.einsum("nij,nj->ni", a.rotation(), tau_b))
+    b.apply_joint_wrench(F, tau_b)
+    for p in (a, b):
+        mujoco.mj_forward(p.model, p.data)
+    np.testing.assert_allclose(b.data.qacc, a.data.qacc, rtol=1e-12, atol=1e-12)
+    assert np.abs(a.data.qacc).max() > 1.0
