@@ -1,8 +1,9 @@
 """Cost of issue 10 C's effects in the closed loop (``mjquad bench --only effects``): thesis-f
 (4 agents, 1 kHz) with each of aerodynamics' terms, wind, sensing and mismatch alone and all
-together, against the same loop without them, measured alternately in one run. Microseconds per
-control tick (tick plus its physics steps; the loop's own timing, no recording overhead differs),
-the minimum over repeats (the least disturbed), and the ratio to the ideal loop."""
+together, against the same loop without them, measured alternately in one run, in blocks of 100
+ticks. Microseconds of the thread's CPU time per control tick (tick plus its physics steps), the
+minimum over blocks (on a shared machine the CPU time of the least disturbed block is the
+steadiest figure), and the ratio to the ideal loop."""
 
 from __future__ import annotations
 
@@ -35,21 +36,22 @@ def cases(sim_seconds: float) -> dict:
     return {k: dataclasses.replace(base, **v) for k, v in one.items()}
 
 
-def _us_per_tick(sc) -> float:
-    lp = sim._Loop(sim.resolve(sc), None)
-    clock = time.perf_counter
-    t0 = clock()
-    for k in range(lp.n_ticks):
-        lp.tick(k)
-        lp.plant.step(sc.steps_per_control)
-    return (clock() - t0) / lp.n_ticks * 1e6
-
-
-def bench(repeats: int = 3, sim_seconds: float = 2.0) -> dict:
+def bench(repeats: int = 3, sim_seconds: float = 2.0, block: int = 100) -> dict:
     runs = cases(sim_seconds)
+    loops = {name: sim._Loop(sim.resolve(sc), None) for name, sc in runs.items()}
+    n_blocks = max(1, loops["ideal"].n_ticks // block)
     best = {k: float("inf") for k in runs}
-    for _ in range(max(repeats, 1)):
-        for name, sc in runs.items():
-            best[name] = min(best[name], _us_per_tick(sc))
+    clock = time.thread_time
+    for b in range(n_blocks * max(repeats, 1)):
+        for name, lp in loops.items():
+            if b and b % n_blocks == 0:  # a fresh run for the next repeat
+                lp = loops[name] = sim._Loop(sim.resolve(runs[name]), None)
+            k0 = (b % n_blocks) * block
+            steps = runs[name].steps_per_control
+            t0 = clock()
+            for k in range(k0, k0 + block):
+                lp.tick(k)
+                lp.plant.step(steps)
+            best[name] = min(best[name], (clock() - t0) / block * 1e6)
     ideal = best["ideal"]
     return {name: {"us_per_tick": us, "ratio_to_ideal": us / ideal, "extra_us": us - ideal} for name, us in best.items()}
