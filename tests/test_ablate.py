@@ -162,3 +162,17 @@ def test_cli_ablate_refuses_a_folder_of_other_files(tmp_path, capsys):
     (tmp_path / "mine.txt").write_text("keep")
     assert main(["ablate", "thesis-f", "--out", str(tmp_path), "--no-bisect"]) == 2
     assert (tmp_path / "mine.txt").read_text() == "keep"
+
+
+def _without_wall_time(x):
+    if isinstance(x, dict):
+        return {k: _without_wall_time(v) for k, v in x.items() if k != "wall_time"}
+    if isinstance(x, list):
+        return [_without_wall_time(v) for v in x]
+    return x
+
+
+def test_two_workers_give_the_same_ladder(cheap_ladder):
+    sc, res = cheap_ladder  # one worker, in this process
+    pooled = ablate.ladder(sc, ablate.Settings(effects=("mismatch",), steps=1, workers=2))
+    assert _without_wall_time(pooled) == _without_wall_time(res)

@@ -30,3 +30,9 @@ def pool_map(fn: Callable, points: Sequence, workers: int | None = None, label: 
                 out[futures[fut]] = fut.result()
                 bar.update(done)
     return out
+
+
+def process_pool(workers: int) -> cf.ProcessPoolExecutor:
+    """A spawned process pool of ``workers`` for work that submits as it goes (``pool_map``'s
+    context, for callers that cannot list their points up front)."""
+    return cf.ProcessPoolExecutor(max(1, int(workers)), mp_context=mp.get_context("spawn"))

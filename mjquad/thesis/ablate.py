@@ -13,19 +13,23 @@ just below it that settles after the duration, is therefore judged by what it di
 The bracket starts at ``[tau, HI_FACTOR x the linear margin]`` (``tau`` the scenario's delay, the
 margin from :func:`mjquad.design.margin.delay_margin` with the rung's motor lag), unless given.
 Both ends are runs: if the low end fails the loss is reported as ``<= lo``, if the high end
-converges as ``> hi``. Each bisection step halves the bracket; ``steps`` rounds leave a bracket
-of width ``(hi - lo) / 2**steps``. The probes of every rung in a round share one process pool.
+converges as ``> hi``. Each bisection step halves the bracket; ``steps`` steps leave a bracket
+of width ``(hi - lo) / 2**steps``. The rungs share one process pool; each submits its next probe
+as soon as its last one returns.
 """
 
 from __future__ import annotations
 
+import concurrent.futures as cf
 import dataclasses
 import math
+import os
+import sys
 import time
 from pathlib import Path
 
 from mjquad.core.errors import ConfigError
-from mjquad.core.parallel import pool_map
+from mjquad.core.parallel import process_pool
 from mjquad.scenario import realism
 from mjquad.scenario.config import Scenario
 
@@ -156,16 +160,15 @@ def ladder(sc: Scenario, settings: Settings = Settings()) -> dict:
     """Every rung's figures and delay bracket (JSON-ready); see the module docstring."""
     t0 = time.perf_counter()
     scen = rungs(sc, settings.effects)
-    names = list(scen)
     predicted = {n: linear_margin(s) for n, s in scen.items()}
-    base = dict(zip(names, _map(settings, [scen[n] for n in names], "ablate: every rung at the scenario's delay")))
-    searches = _search(scen, predicted, base, settings) if settings.bisect else {}
+    plans = {n: _plan(s, settings, predicted[n]) for n, s in scen.items()}
+    done = _drive(plans, settings)
     rows = []
-    for n in names:
-        row = {"rung": n, "overrides": _overrides(n, settings.effects), **base[n], "linear_margin": predicted[n],
+    for n, (base, search) in done.items():
+        row = {"rung": n, "overrides": _overrides(n, settings.effects), **base, "linear_margin": predicted[n],
                "motor_lag": motor_lag(scen[n])}
-        if n in searches:
-            row["convergence_lost"] = {**searches[n].report(), "probes": searches[n].probes}
+        if search is not None:
+            row["convergence_lost"] = {**search.report(), "probes": search.probes}
         rows.append(row)
     return {"scenario": sc.name, "delay": float(sc.network.delay.tau), "duration": sc.duration,
             "control_rate": sc.control_rate, "physics_rate": sc.physics_rate, "cutoff": sc.cutoff,
@@ -175,34 +178,73 @@ def ladder(sc: Scenario, settings: Settings = Settings()) -> dict:
             "rungs": rows, "wall_time": time.perf_counter() - t0}
 
 
-def _map(settings: Settings, scenarios: list, label: str) -> list[dict]:
-    return pool_map(probe, scenarios, settings.workers, label, settings.progress) if scenarios else []
+def _plan(sc: Scenario, settings: Settings, predicted: float):
+    """One rung as a generator: it yields the scenarios to run, is sent each one's :func:`probe`
+    result, and returns ``(the run at the scenario's delay, its _Search or None)``."""
+    base = yield sc
+    if not settings.bisect:
+        return base, None
+    srch = _Search(*_search_start(sc, settings, predicted))
+    low = base if srch.lo == sc.network.delay.tau else (yield sc.with_delay(srch.lo))
+    srch.lo_ok = low["converged"]
+    srch.record(srch.lo, low)
+    if not srch.lo_ok:  # lost at or below the low end: nothing to bisect
+        return base, srch
+    high = yield sc.with_delay(srch.hi)
+    srch.hi_ok = high["converged"]
+    srch.record(srch.hi, high)
+    for _ in range(settings.steps if srch.valid else 0):
+        tau = srch.mid()
+        r = yield sc.with_delay(tau)
+        srch.record(tau, r)
+        srch.update(tau, r["converged"])
+    return base, srch
 
 
-def _search(scen: dict, predicted: dict, base: dict, settings: Settings) -> dict[str, _Search]:
-    """The delay bisection of every rung, a round at a time: the low ends (the rung's own run when
-    the bracket starts at its delay), the high ends where the low end converged, then the steps."""
-    searches = {n: _Search(*_search_start(scen[n], settings, predicted[n])) for n in scen}
-    for n, srch in searches.items():
-        if srch.lo == scen[n].network.delay.tau:
-            srch.lo_ok = base[n]["converged"]
-            srch.record(srch.lo, base[n])
-    todo = [n for n, srch in searches.items() if srch.lo_ok is None]
-    for n, r in zip(todo, _map(settings, [scen[n].with_delay(searches[n].lo) for n in todo], "ablate: low ends")):
-        searches[n].lo_ok = r["converged"]
-        searches[n].record(searches[n].lo, r)
-    todo = [n for n, srch in searches.items() if srch.lo_ok]  # a failed low end: lost at or below it
-    for n, r in zip(todo, _map(settings, [scen[n].with_delay(searches[n].hi) for n in todo], "ablate: high ends")):
-        searches[n].hi_ok = r["converged"]
-        searches[n].record(searches[n].hi, r)
-    for k in range(settings.steps):
-        active = [n for n in scen if searches[n].valid]
-        taus = [searches[n].mid() for n in active]
-        label = f"ablate: bisection step {k + 1}/{settings.steps}"
-        for n, t, r in zip(active, taus, _map(settings, [scen[n].with_delay(t) for n, t in zip(active, taus)], label)):
-            searches[n].record(t, r)
-            searches[n].update(t, r["converged"])
-    return searches
+def _drive(plans: dict, settings: Settings) -> dict:
+    """Run every rung's plan: in this process for one worker, else on one process pool that the
+    rungs share as they go (a rung's next probe is submitted when its last one returns, so both
+    cores stay busy without waiting for a round). Returns ``{rung: plan's return value}``."""
+    out, count = {}, 0
+
+    def advance(name, result=None):
+        try:
+            return plans[name].send(result)
+        except StopIteration as stop:
+            out[name] = stop.value
+            return None
+
+    def note(name, sc, r):
+        nonlocal count
+        count += 1
+        if settings.progress:
+            tc = "never" if r["t_c"] is None else f"{r['t_c']:.1f} s"
+            print(f"ablate: {count} runs done; {name} at tau = {sc.network.delay.tau:.4g} s: {r['status']}, "
+                  f"t_c {tc} ({r['wall_time']:.0f} s)", file=sys.stderr, flush=True)
+
+    workers = max(1, min(settings.workers or os.cpu_count() or 1, len(plans)))
+    if workers == 1:
+        for name in plans:
+            sc = advance(name)
+            while sc is not None:
+                r = probe(sc)
+                note(name, sc, r)
+                sc = advance(name, r)
+        return {n: out[n] for n in plans}
+    with process_pool(workers) as pool:
+        pending = {}
+        for name in plans:  # every rung's run at the scenario's delay first (the pool's queue is FIFO)
+            sc = advance(name)
+            pending[pool.submit(probe, sc)] = (name, sc)
+        while pending:
+            finished, _ = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
+            for fut in finished:
+                name, sc = pending.pop(fut)
+                note(name, sc, fut.result())
+                nxt = advance(name, fut.result())
+                if nxt is not None:
+                    pending[pool.submit(probe, nxt)] = (name, nxt)
+    return {n: out[n] for n in plans}
 
 
 def _overrides(rung: str, effects) -> dict:
