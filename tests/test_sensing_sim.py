@@ -49,3 +49,15 @@ def test_wind_is_recorded_in_memory_and_streamed(tmp_path):
     assert abs(w[..., 0].mean() - 3.0) < 1.5 and w[..., 0].std() > 0.05  # gusts about the mean
     calm = loop.run(dataclasses.replace(sc, wind=S.WindConfig()))
     assert "wind" not in calm.extra
+
+
+def test_preflight_counts_the_wind_record():
+    from mjquad.sim import recorder
+
+    sc = _scenario(aero=S.AeroConfig(body_drag=True), wind=S.WindConfig(mean=(3.0, 0.0, 0.0)))
+    topo = loop.resolve(sc).topology
+    n = recorder.sample_count(sc.duration, sc.control_rate, sc.controls_per_record)
+    calm = recorder.recording_bytes(dataclasses.replace(sc, wind=S.WindConfig()), topo)
+    assert recorder.recording_bytes(sc, topo) - calm == n * 2 * 3 * 8  # (T, N, 3) float64
+    rec = loop._Loop(loop.resolve(sc), None).rec
+    assert sum(a.nbytes for a in rec.extras.values()) == n * 2 * 3 * 8

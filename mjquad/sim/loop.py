@@ -35,7 +35,7 @@ from mjquad.network import topology
 from mjquad.network.layer import Network
 from mjquad.control.gains import Gains
 from mjquad.scenario.config import Scenario, build_gains, build_topology
-from mjquad.sim.recorder import Recorder, StreamRecorder, rotor_extras, sample_count, stream_directory
+from mjquad.sim.recorder import Recorder, StreamRecorder, rotor_extras, sample_count, stream_directory, wind_extras
 from mjquad.vehicles.plant import Plant, PlantContext
 from mjquad.vehicles.registry import PLANTS, VEHICLES
 from mjquad.vehicles.spec import VehicleSpec
@@ -247,7 +247,7 @@ class _Loop:
         extras = rotor_extras(topo.n_agents) if self.rotors else None
         self.real = _Realism(sc, self.plant, topo.n_agents)  # issue 10 C: sensing, wind, aero, mismatch
         if self.real.wind is not None:  # the wind at each vehicle is recorded
-            extras = {**(extras or {}), "wind": ((topo.n_agents, 3), np.dtype(np.float64))}
+            extras = {**(extras or {}), **wind_extras(topo.n_agents)}
         if stream is False or stream is None:
             n_rec = sample_count(sc.duration, sc.control_rate, sc.controls_per_record)  # record ticks and the final one
             self.rec = Recorder(n_rec, topo.n_agents, topo.n_channels, overdue, extras)

@@ -65,7 +65,14 @@ def recording_bytes(scenario, topology) -> int:
     records included in rotor mode)."""
     n = sample_count(scenario.duration, scenario.control_rate, scenario.controls_per_record)
     extras = rotor_extras(topology.n_agents) if getattr(scenario.fleet, "actuation", "wrench") == "rotors" else None
+    if getattr(getattr(scenario, "wind", None), "enabled", False):
+        extras = {**(extras or {}), **wind_extras(topology.n_agents)}
     return estimate_bytes(n, topology.n_agents, topology.n_channels, extras)
+
+
+def wind_extras(n_agents: int) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
+    """The record of a run with ``[wind]``: the wind at each vehicle [m/s], world frame."""
+    return {"wind": ((n_agents, 3), np.dtype(np.float64))}
 
 
 class Recorder:
