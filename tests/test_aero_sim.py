@@ -120,3 +120,19 @@ def test_joint_wrench_equals_the_body_wrench_at_the_origin():
         mujoco.mj_forward(p.model, p.data)
     np.testing.assert_allclose(b.data.qacc, a.data.qacc, rtol=1e-12, atol=1e-12)
     assert np.abs(a.data.qacc).max() > 1.0
+
+
+def test_crazyflie_flies_with_every_effect():
+    """The Crazyflie's constants (its README) drive the same terms: a short crazyflie-f run with
+    all of them and a light wind completes, in its rotor box, and the wind is recorded."""
+    import dataclasses
+
+    from mjquad.scenario import config as C
+
+    sc = dataclasses.replace(C.preset("crazyflie-f"), duration=1.0,
+                             aero=S.AeroConfig(rotor_drag=True, body_drag=True, ground_effect=True, downwash=True),
+                             wind=S.WindConfig(mean=(0.5, 0.0, 0.0), sigma=0.1))
+    r = loop.run(sc)
+    assert r.status == "completed" and r.extra["wind"].shape == (len(r.times), 4, 3)
+    f = r.extra["rotor_thrusts"]
+    assert f.min() >= 0 and f.max() <= loop.vehicle_spec(sc).rotors.f_max[0]
