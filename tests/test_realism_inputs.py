@@ -66,3 +66,40 @@ def test_bad_value_in_a_file_exits_2(tmp_path):
     path.write_text('base = "thesis-f"\nduration = 0.01\n[wind]\nsigma = -1.0\n')
     p = subprocess.run([sys.executable, "-m", "mjquad", "run", str(path)], capture_output=True, text=True, timeout=120)
     assert p.returncode == 2 and "wind.sigma = -1.0" in p.stderr and len(p.stderr.strip().splitlines()) == 1
+
+
+def _realism_tables():
+    from hypothesis import strategies as st
+
+    f = st.floats
+    vec = lambda lo, hi: st.tuples(f(lo, hi), f(lo, hi), f(lo, hi))  # noqa: E731
+    opt = lambda s: st.none() | s  # noqa: E731
+    aero = st.builds(AeroConfig, rotor_drag=st.booleans(), body_drag=st.booleans(), ground_effect=st.booleans(),
+                     downwash=st.booleans(), rotor_drag_coefficient=opt(f(0, 1)),
+                     body_drag_coefficients=opt(vec(0, 1)),
+                     downwash_coefficients=opt(st.tuples(f(0, 1e4), f(1e-3, 1), f(-1, 1))))
+    wind = st.builds(WindConfig, mean=vec(-30, 30), sigma=f(0, 10), altitude=f(3.048, 300),
+                     length_scale=opt(vec(0.1, 1e3)), airspeed=opt(f(0.1, 50)))
+    sensing = st.builds(SensingConfig, position_noise=f(0, 1), attitude_noise=f(0, 1), velocity_noise=f(0, 1),
+                        rate_noise=f(0, 1), position_bias=vec(-1, 1), rate_bias=vec(-1, 1),
+                        rate=st.sampled_from([None, 10.0, 100.0, 500.0]), latency=f(0, 10))
+    mismatch = st.builds(MismatchConfig, mass=f(-0.9, 10), inertia=vec(-0.89, 10), com_offset=vec(-0.1, 0.1),
+                         spread=f(0, 0.3), com_spread=f(0, 0.1), payload=f(0, 10))
+    return st.tuples(aero, wind, sensing, mismatch)
+
+
+def test_random_realism_tables_roundtrip():
+    """Any valid [aero], [wind], [sensing], [mismatch] survives TOML exactly (hypothesis, seeded)."""
+    import tomllib
+
+    from hypothesis import HealthCheck, given, seed, settings
+
+    @seed(10)
+    @settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+    @given(_realism_tables())
+    def check(tables):
+        aero, wind, sensing, mismatch = tables
+        sc = dataclasses.replace(S.preset("thesis-f"), aero=aero, wind=wind, sensing=sensing, mismatch=mismatch)
+        assert S.from_dict(tomllib.loads(S.to_toml(sc))) == sc
+
+    check()
