@@ -85,7 +85,8 @@ def scenarios(draw):
         initial_history=draw(choice(S.NetworkConfig, "initial_history")),
     )
     fleet = S.FleetConfig(**{k: draw(st.booleans() if s.kind == "bool" else st.sampled_from(s.names()))
-                             for k, s in fields.specs(S.FleetConfig).items()})
+                             for k, s in fields.specs(S.FleetConfig).items()
+                             if s.kind == "bool" or s.names()})  # numeric rotor keys keep their defaults
     leader = S.LeaderConfig(motion=draw(choice(S.LeaderConfig, "motion")), waypoints=draw(st.tuples(rows, rows)),
                             dwell=draw(st.floats(1e-3, 1e3)), radius=draw(st.floats(1e-3, 1e3)),
                             period=draw(st.floats(1e-3, 1e3)), climb=draw(st.floats(-10, 10)))
