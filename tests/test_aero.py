@@ -136,3 +136,10 @@ def test_airspeed_is_velocity_minus_wind():
     f2, t2 = a.wrench(np.zeros((5, 3)), -w, R, thr, None)
     np.testing.assert_allclose(f1, f2, rtol=1e-13)
     np.testing.assert_allclose(t1, t2, rtol=1e-13)
+
+
+@pytest.mark.parametrize("name", sorted(aero.PARAMS))
+def test_table_rotor_hubs_are_the_compiled_assets(name):
+    from mjquad.vehicles.registry import VEHICLES
+
+    np.testing.assert_allclose(aero.PARAMS[name].rotor_positions, VEHICLES.get(name).rotors.positions, atol=1e-7)

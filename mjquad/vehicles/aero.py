@@ -101,7 +101,7 @@ PARAMS = {
         # cf2x.urdf: kf = 3.16e-10 N/rpm^2 = 3.16e-10 (60 / 2 pi)^2 N/(rad/s)^2; drag_coeff_xy = 9.1785e-7
         # (Foerster 2015's K_aero, per rad/s of the summed rotor speeds); no published body drag.
         thrust_constant=3.16e-10 * (60.0 / (2.0 * np.pi)) ** 2, rotor_drag=9.1785e-7, body_drag=(0.0, 0.0, 0.0),
-        rotor_radius=_CF_RADIUS, rotor_positions=_cross(0.046, 0.0), downwash=_CF_DOWNWASH,
+        rotor_radius=_CF_RADIUS, rotor_positions=_cross(0.046, 0.01), downwash=_CF_DOWNWASH,
     ),
 }
 
