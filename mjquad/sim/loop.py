@@ -190,7 +190,7 @@ class _Realism:
     def __init__(self, sc: Scenario, plant, n: int):
         from mjquad.vehicles import aero, mismatch, sensors, wind
 
-        self.sensors = self.wind = self.aero = None
+        self.sensors = self.wind = self.aero = self.mismatch = None  # mismatch: what was compiled
         needs_model = sc.mismatch.enabled or sc.aero.enabled
         if needs_model and not hasattr(plant, "apply_external"):
             raise ConfigError(f"plant = {plant.name!r}: [aero] and [mismatch] need the MuJoCo plant (plant = 'mujoco')")
