@@ -132,7 +132,8 @@ class _Search:
     hi_ok: bool | None = None
 
     def record(self, tau: float, r: dict) -> None:
-        self.probes.append({"tau": tau, "converged": r["converged"], "status": r["status"], "t_c": r["t_c"]})
+        self.probes.append({"tau": tau, "converged": r["converged"], "status": r["status"], "t_c": r["t_c"],
+                            "wall_time": r["wall_time"]})
 
     @property
     def valid(self) -> bool:
