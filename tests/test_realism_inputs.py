@@ -103,3 +103,9 @@ def test_random_realism_tables_roundtrip():
         assert S.from_dict(tomllib.loads(S.to_toml(sc))) == sc
 
     check()
+
+
+def test_aero_on_the_reference_plant_exits_2():
+    p = _run(["--set", "plant=reference", "--set", "aero.body_drag=true"])
+    assert p.returncode == 2 and "[aero] and [mismatch] need the MuJoCo plant" in p.stderr.strip().splitlines()[-1]
+    assert "Traceback" not in p.stderr
