@@ -17,9 +17,9 @@ WIND = 4.0  # m/s along +x
 M, G = HUMMINGBIRD.mass, 9.8
 
 
-def _hold(aero_cfg, duration=40.0, wind=(WIND, 0.0, 0.0), z=10.0):
+def _hold(aero_cfg, duration=40.0, wind=(WIND, 0.0, 0.0), z=10.0, fleet=None):
     """A follower holding station on a stationary virtual leader at (0, 0, z), in the wind."""
-    sc = S.Scenario(
+    sc = S.Scenario(fleet=fleet or S.FleetConfig(),
         name="hold", topology=S.GraphConfig(adjacency=((0, 0), (1, 0))), gains="thesis-f-0.5",
         network=S.NetworkConfig(delay=S.DelayConfig(tau=0.05)),
         initial=S.InitialConfig(preset=None, positions=((0, 0, z), (0, 0, z))),
@@ -48,9 +48,15 @@ def test_isotropic_body_drag_tilt_is_atan_drag_over_weight():
     np.testing.assert_array_equal(r.extra["wind"][-1], np.tile([WIND, 0.0, 0.0], (2, 1)))  # recorded
 
 
-def test_rotor_and_body_drag_tilt_is_the_models_force_balance():
+ROTORS = S.FleetConfig(actuation="rotors", actuator_limits=True, motor_tau=0.0125, motor_tau_down=0.025)
+
+
+@pytest.mark.parametrize("fleet", [None, ROTORS], ids=["wrench", "rotors-lagged"])
+def test_rotor_and_body_drag_tilt_is_the_models_force_balance(fleet):
+    """Wrench mode (rotor thrusts: the rotor image of the wrench) and real rotors (the lagged
+    actual thrusts feed the H-force) settle at the same force balance."""
     cfg = S.AeroConfig(body_drag=True, rotor_drag=True)  # the Hummingbird's RotorS / RotorPy constants
-    r, tilt = _hold(cfg)
+    r, tilt = _hold(cfg, fleet=fleet)
     mean, wobble, _ = _settled(r, tilt)
     model = aero.Aerodynamics(cfg, aero.params_for("hummingbird", cfg, HUMMINGBIRD.rotors.positions), 1, M, G)
     want = aero.hover_tilt(model, WIND, M, G)
