@@ -36,9 +36,10 @@ from mjquad.scenario.config import Scenario
 HI_FACTOR = 1.25  # top of the default bracket: the rung's linear delay margin times this
 DEFAULT_STEPS = 3
 FILES = ("ablate.md", "ablate.json", "ablate.png")
-METRICS = ("t_c", "l2_norm", "final_error", "max_tilt_deg", "saturated_fraction", "min_separation")
+METRICS = ("t_c", "l2_norm", "final_error", "max_tilt_deg", "saturated_fraction", "peak_rotor_thrust", "min_separation")
 COLUMNS = ("rung", "status", "t_c [s]", "l2-norm [m s^0.5]", "final error [m]", "peak tilt [deg]",
-           "rotor saturated [% of time]", "min separation [m]", "convergence lost at [s]", "linear margin [s]")
+           "rotor saturated [% of time]", "peak rotor thrust [N]", "min separation [m]", "convergence lost at [s]",
+           "linear margin [s]")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -270,7 +271,9 @@ def table_rows(result: dict) -> list[list[str]]:
         out.append([
             r["rung"], r["status"], _num(r["t_c"]) if r["t_c"] is not None else "never",
             _num(r["l2_norm"]), _num(r["final_error"]), _num(r["max_tilt_deg"]),
-            "n/a (no rotor limits)" if sat is None else _num(100.0 * sat, ".3g"), _num(r["min_separation"]),
+            "n/a (no rotors)" if sat is None else _num(100.0 * sat, ".3g"),
+            "n/a (no rotors)" if r.get("peak_rotor_thrust") is None else _num(r["peak_rotor_thrust"]),
+            _num(r["min_separation"]),
             "not searched" if lost is None else lost["text"], _num(r["linear_margin"]),
         ])
     return out
@@ -282,9 +285,10 @@ def markdown(result: dict) -> str:
             f"- delay {result['delay']:g} s, {result['duration']:g} s at {result['control_rate']:g} Hz control, "
             f"{result['physics_rate']:g} Hz physics, cutoff {result['cutoff']:g} m; wall time {result['wall_time']:.0f} s",
             "- converged: the run completed and its consensus error settled below the cutoff within the duration",
-            f"- convergence lost: bisection over network.delay.tau, {s['steps']} steps from the bracket "
-            + (f"{s['bracket']} s" if s["bracket"] else f"[delay, {s['hi_factor']:g} x linear margin]")
-            + "; the loss lies between the last converged and the first failed probe",
+            (f"- convergence lost: bisection over network.delay.tau, {s['steps']} steps from the bracket "
+             + (f"{s['bracket']} s" if s["bracket"] else f"[delay, {s['hi_factor']:g} x linear margin]")
+             + "; the loss lies between the last converged and the first failed probe") if s["bisect"]
+            else "- convergence lost: not searched (--no-bisect)",
             "- linear margin: mjquad margin with the rung's motor lag (the mean of spin-up and spin-down)", ""]
     lines = ["| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
     lines += ["| " + " | ".join(row) + " |" for row in table_rows(result)]
