@@ -59,10 +59,16 @@
       <geom name="rotor_back" class="visual" type="cylinder" size="0.1 0.0015" pos="-0.17 0 0.01" material="rotor"/>
       <geom name="rotor_right" class="visual" type="cylinder" size="0.1 0.0015" pos="0 -0.17 0.01" material="rotor"/>
 
-      <!-- Collision hull: the RotorS body box (0.1 x 0.1 x 0.12 m) and a disc that covers the
-           four rotors (radius arm + rotor radius = 0.27 m). -->
+      <!-- Collision geometry that matches the vehicle: the RotorS body box (0.1 x 0.1 x 0.12 m),
+           the two arms and the four rotor disks (radius 0.1 m at the arm tips, 0.17 m), so two
+           vehicles touch where their rotors or arms do, not inside one 0.27 m disc. -->
       <geom name="hull_collision" class="collision" type="box" size="0.05 0.05 0.06"/>
-      <geom name="rotor_disc_collision" class="collision" type="cylinder" size="0.27 0.005" pos="0 0 0.01"/>
+      <geom name="arm_x_collision" class="collision" type="box" size="0.17 0.008 0.005"/>
+      <geom name="arm_y_collision" class="collision" type="box" size="0.008 0.17 0.005"/>
+      <geom name="rotor_front_collision" class="collision" type="cylinder" size="0.1 0.005" pos="0.17 0 0.01"/>
+      <geom name="rotor_left_collision" class="collision" type="cylinder" size="0.1 0.005" pos="0 0.17 0.01"/>
+      <geom name="rotor_back_collision" class="collision" type="cylinder" size="0.1 0.005" pos="-0.17 0 0.01"/>
+      <geom name="rotor_right_collision" class="collision" type="cylinder" size="0.1 0.005" pos="0 -0.17 0.01"/>
     </body>
   </worldbody>
 

@@ -73,6 +73,9 @@ class ControllerContext:
         torque_map: ``"exact"`` or ``"thesis"`` (``scenario.fleet.torque_map``).
         derivative_source: ``"delayed"`` or ``"current"`` (``scenario.fleet.derivative_source``).
         leader: a virtual leader's motion (``state(t)``, ``chain_input(t)``) or None.
+        formation: a :class:`mjquad.control.formation.Formation` (offsets from the leader), or
+            None: no offsets (the thesis law, bit for bit).
+        safety: a :class:`mjquad.control.safety.SafetyFilter` settings object, or None (no filter).
     """
 
     topology: Topology
@@ -85,6 +88,8 @@ class ControllerContext:
     torque_map: str = "exact"
     derivative_source: str = "delayed"
     leader: Any = None
+    formation: Any = None
+    safety: Any = None
 
     @property
     def n_agents(self) -> int:

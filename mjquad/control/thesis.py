@@ -155,26 +155,40 @@ class ConsensusController:
             out[..., self._has_in, :] = np.add.reduceat(diff, self._starts, axis=-2)
         return out
 
-    def __call__(self, state: np.ndarray, delivered: np.ndarray, feedforward: np.ndarray | None = None) -> Command:
+    def __call__(self, state: np.ndarray, delivered: np.ndarray, feedforward: np.ndarray | None = None,
+                 offsets: np.ndarray | None = None) -> Command:
         """Thesis inputs for ``(..., N, 12)`` current states and the delivered delayed states.
 
         ``feedforward`` (3,) [z, y, x chain inputs] is a virtual leader's input beyond its local
-        law, added undelayed to every follower's virtual input (6.4.2).
+        law, added undelayed to every follower's virtual input (6.4.2) (or ``(N - 1, 3)``, one per
+        follower). ``offsets`` ``(2N + E, 10)``: formation offsets in chain coordinates of the
+        current rows, then the delivered rows (:mod:`mjquad.control.formation`); the law acts on
+        ``s - offsets`` (None: no formation, the thesis law as it is).
         """
         g, n = self.config.g, self.n_agents
         if self.config.derivative_source == "delayed":
             # one pass over current and delayed rows: numpy's per-call cost dominates at small N
             both = chain_coordinates(np.concatenate([state, delivered], axis=-2), g)
-            s, net = both[..., :n, :], self._network_sum(both[..., n:, :])
+            if offsets is None:
+                s, net = both[..., :n, :], self._network_sum(both[..., n:, :])
+            else:
+                rel = both - offsets
+                s, net = both[..., :n, :], self._network_sum(rel[..., n:, :])
+                return self.decouple(state, s, net, feedforward, rel[..., :n, :])
         else:
             s, net = chain_coordinates(state, g), self.network_sum(delivered, state)
+            if offsets is not None:
+                net = self._network_sum(self._delayed_chains(delivered, state) - offsets[..., n:, :])
+                return self.decouple(state, s, net, feedforward, s - offsets[..., :n, :])
         return self.decouple(state, s, net, feedforward)
 
-    def decouple(self, state: np.ndarray, s: np.ndarray, net: np.ndarray, feedforward: np.ndarray | None) -> Command:
+    def decouple(self, state: np.ndarray, s: np.ndarray, net: np.ndarray, feedforward: np.ndarray | None,
+                 s_law: np.ndarray | None = None) -> Command:
         """The virtual inputs ``l s - k net`` and (5.1)-(5.4) from current chain coordinates ``s``
-        ``(..., N, 10)`` and the graph sum ``net`` ``(..., N, 10)``."""
+        ``(..., N, 10)`` and the graph sum ``net`` ``(..., N, 10)``; ``s_law`` (formation:
+        ``s - offsets``) replaces ``s`` in the local law, never in the inverse maps (5.2)-(5.4)."""
         g = self.config.g
-        virtual = s @ self._L - net @ self._K  # (..., N, 3): u'_1 (z), u'_2 (y), u'_3 (x)
+        virtual = (s if s_law is None else s_law) @ self._L - net @ self._K  # (..., N, 3): u'_1 (z), u'_2 (y), u'_3 (x)
         if feedforward is not None:
             virtual[..., 1:, :] += feedforward
         phi, theta = state[..., 3], state[..., 4]
@@ -204,6 +218,11 @@ class ThesisController:
         )
         self.mass = float(ctx.mass)
         self.inertia = np.asarray(ctx.inertia, dtype=float)
+        self.formation = None  # formation offsets (ctx.formation), else the thesis law untouched
+        if getattr(ctx, "formation", None) is not None:
+            from mjquad.control.formation import FormationTerms
+
+            self.formation = FormationTerms(ctx.formation, topo.senders, ctx.own_delay, ctx.leader)
 
     def feedforward(self, t: float) -> np.ndarray | None:
         """A virtual leader's input beyond its local law, ``r = u_L - l x_L`` (6.4.2), or None."""
@@ -222,5 +241,16 @@ class ThesisController:
         return Wrench(act, u, cmd.virtual)
 
     def __call__(self, t: float, state: np.ndarray, delivery: Delivery, body_rates: np.ndarray) -> Wrench:
-        cmd = self.law(state, delivery.stacked, self.feedforward(t))
+        if self.formation is None:
+            cmd = self.law(state, delivery.stacked, self.feedforward(t))
+        else:
+            cmd = self._formation_law(t, state, delivery)
         return self.wrench(cmd, state, body_rates)
+
+    def _formation_law(self, t: float, state: np.ndarray, delivery: Delivery) -> Command:
+        """The law on ``s - D`` (formation offsets lifted to the chains, fed forward when they turn)."""
+        offsets, ff_formation = self.formation(t, delivery.delays, float(delivery.own[..., 0, 5]))
+        ff = self.feedforward(t)
+        if ff_formation is not None:
+            ff = ff_formation if ff is None else ff + ff_formation
+        return self.law(state, delivery.stacked, ff, offsets)

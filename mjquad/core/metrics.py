@@ -9,11 +9,48 @@ from __future__ import annotations
 import numpy as np
 
 
-def consensus_error(states: np.ndarray) -> np.ndarray:
-    """(5.5): mean distance of the followers to the leader [m], shape ``states.shape[:-2]``."""
+def consensus_error(states: np.ndarray, formation: dict | None = None) -> np.ndarray:
+    """(5.5): mean distance of the followers to the leader [m], shape ``states.shape[:-2]``.
+
+    ``formation`` (``{"offsets": (N, 3) [m], "frame": "world" | "leader"}``, a result's
+    ``meta["formation"]``): the formation error instead, each follower's distance from its slot
+    ``p_L + R(heading) delta_i`` (:func:`slots`)."""
     pos = states[..., :3]
-    d = pos[..., 1:, :] - pos[..., :1, :]
+    if formation is not None:
+        d = pos[..., 1:, :] - slots(states, formation["offsets"], formation.get("frame", "world"))[..., 1:, :]
+    else:
+        d = pos[..., 1:, :] - pos[..., :1, :]
     return np.sqrt(np.einsum("...ij,...ij->...i", d, d)).mean(axis=-1)
+
+
+def formation_heading(leader_states: np.ndarray, frame: str) -> np.ndarray:
+    """The formation frame's yaw [rad] from leader states ``(..., 12)``: 0 for ``world``; for
+    ``leader`` the horizontal velocity direction, or the yaw where the leader is (nearly) still."""
+    if frame == "world":
+        return np.zeros(leader_states.shape[:-1])
+    vx, vy = leader_states[..., 6], leader_states[..., 7]
+    moving = np.hypot(vx, vy) > 1e-6
+    return np.where(moving, np.arctan2(vy, vx), leader_states[..., 5])
+
+
+def rotate_offsets(offsets: np.ndarray, yaw) -> np.ndarray:
+    """Offsets ``(N, 3)`` turned by yaw ``(...,)`` [rad] about world z -> ``(..., N, 3)``."""
+    offsets = np.asarray(offsets, dtype=float)
+    c, s = np.cos(yaw)[..., None], np.sin(yaw)[..., None]
+    out = np.empty(np.shape(yaw) + offsets.shape)
+    out[..., 0] = c * offsets[:, 0] - s * offsets[:, 1]
+    out[..., 1] = s * offsets[:, 0] + c * offsets[:, 1]
+    out[..., 2] = offsets[:, 2]
+    return out
+
+
+def slots(states: np.ndarray, offsets, frame: str = "world") -> np.ndarray:
+    """Each agent's desired position ``p_L + R(heading) delta_i`` ``(..., N, 3)`` [m] from states
+    ``(..., N, 12)`` (offsets None: the leader's position for every agent)."""
+    lead = states[..., 0, :]
+    if offsets is None:
+        return np.broadcast_to(lead[..., None, :3], states.shape[:-1] + (3,))
+    return lead[..., None, :3] + rotate_offsets(offsets, formation_heading(lead, frame))
 
 
 def consensus_time(times: np.ndarray, error: np.ndarray, cutoff: float) -> float | None:
@@ -93,9 +130,10 @@ def _min_separation_tree(states: np.ndarray) -> float:
     return best
 
 
-def summarize(times, states, controls, cutoff: float) -> dict:
-    """The scalar metrics of a run, JSON-ready (None for undefined values)."""
-    err = consensus_error(states)
+def summarize(times, states, controls, cutoff: float, formation: dict | None = None) -> dict:
+    """The scalar metrics of a run, JSON-ready (None for undefined values); ``formation``: the
+    errors are formation errors (:func:`consensus_error`)."""
+    err = consensus_error(states, formation)
     finite = np.isfinite(err)
     tc = consensus_time(times[finite], err[finite], cutoff) if finite.any() else None
     out = {

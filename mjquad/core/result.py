@@ -31,7 +31,7 @@ from mjquad.core import metrics
 from mjquad.core.errors import ConfigError
 
 SCHEMA = "mjquad.result/1"
-STATUSES = ("completed", "diverged", "interrupted")
+STATUSES = ("completed", "diverged", "interrupted", "collided")  # collided: mjquad/vehicles/contacts.py
 NPZ = "trajectory.npz"  # an ordinary result's arrays
 STREAM_DIR = "trajectory"  # a streamed result's arrays: one .npy per array
 BLOCK_BYTES = 8 << 20  # bytes of a mapped array read at a time by the chunked evaluations
@@ -80,14 +80,23 @@ class Result:
     @property
     def consensus_error(self) -> np.ndarray:
         """e_c(t) of (5.5) at each recording instant [m]."""
+        f = self.formation
         if not self.mapped:
-            return metrics.consensus_error(self.states)
-        return np.concatenate([metrics.consensus_error(b) for _, b in blocks(self.states)] or [np.zeros(0)])
+            return metrics.consensus_error(self.states, f)
+        return np.concatenate([metrics.consensus_error(b, f) for _, b in blocks(self.states)] or [np.zeros(0)])
+
+    @property
+    def formation(self) -> dict | None:
+        """``{"offsets", "frame"}`` of a formation run (``meta["formation"]``): its errors are
+        formation errors (each follower's distance from leader + offset); None otherwise."""
+        return self.meta.get("formation")
 
     def metrics(self) -> dict:
         if not self.mapped:
-            return metrics.summarize(self.times, self.states, self.actuators, self.cutoff)
-        return summarize_blocks(self.times, self.states, self.actuators, self.cutoff)
+            out = metrics.summarize(self.times, self.states, self.actuators, self.cutoff, self.formation)
+        else:
+            out = summarize_blocks(self.times, self.states, self.actuators, self.cutoff, formation=self.formation)
+        return out
 
     def finite_rows(self) -> int:
         """Number of leading samples with finite states (a diverged run may end in inf/nan); of a
@@ -292,7 +301,8 @@ def release_pages(a: np.ndarray) -> None:
     _release(a)
 
 
-def summarize_blocks(times, states, controls, cutoff: float, block_bytes: int | None = None) -> dict:
+def summarize_blocks(times, states, controls, cutoff: float, block_bytes: int | None = None,
+                     formation: dict | None = None) -> dict:
     """:func:`metrics.summarize` evaluated a block of rows at a time: the same numbers, bit for bit
     (per-row quantities are computed row by row either way; the rest are maxima and minima, which
     do not depend on grouping, and the l2-norm's sum, taken over the whole (T,) series at once).
@@ -309,7 +319,7 @@ def summarize_blocks(times, states, controls, cutoff: float, block_bytes: int | 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN blocks: NaN, as over the whole
         for start, b in blocks(states, block_bytes):
-            err[start : start + len(b)] = metrics.consensus_error(b)
+            err[start : start + len(b)] = metrics.consensus_error(b, formation)
             tl = metrics.tilt(b)
             tilt_max.append(np.nanmax(tl))
             lt = tl[np.asarray(times[start : start + len(b)]) >= half]

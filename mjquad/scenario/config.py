@@ -16,6 +16,7 @@ from mjquad.scenario.schema import (
     INITIAL_PRESETS, LEADER_MOTIONS, DelayConfig, FleetConfig, GainsConfig, GraphConfig, InitialConfig, LeaderConfig,
     LossConfig, NetworkConfig, Scenario, build_gains, build_topology, models_taking,
 )
+from mjquad.scenario.schema import FormationConfig, SafetyConfig
 from mjquad.scenario.toml import (
     SCENARIO_SCHEMA, apply, from_dict, input_files, load_toml, read_text, table_specs, to_toml,
 )
@@ -25,5 +26,5 @@ __all__ = [
     "GraphConfig", "InitialConfig", "LeaderConfig", "LossConfig", "NetworkConfig", "Scenario", "build_gains",
     "build_topology", "models_taking", "DEFAULT_PRESET", "PRESETS", "preset", "SCENARIO_SCHEMA", "apply", "from_dict", "input_files",
     "load_toml", "read_text", "table_specs", "to_toml", "key_spec", "override", "override_assignments",
-    "parse_assignment",
+    "parse_assignment", "FormationConfig", "SafetyConfig",
 ]

@@ -228,6 +228,83 @@ class FleetConfig:
         fields.check(self, "fleet")
 
 
+FORMATION_SHAPES = ("line", "v", "circle", "grid", "explicit")
+SAFETY_MODES = ("off", "delay-unaware", "delay-aware")
+
+
+@dataclasses.dataclass(frozen=True)
+class FormationConfig:
+    """Formation offsets from the leader (``[formation]``, :mod:`mjquad.control.formation`):
+    unset ``shape`` and ``offsets``: none (the thesis law). ``explicit``: ``offsets``, N rows of
+    [x, y, z] [m], leader first (its row zeros); a named shape is laid out ``spacing`` apart
+    (``circle``: its radius). ``frame = "leader"`` turns the offsets with the leader's heading
+    (a virtual leader's velocity direction)."""
+
+    shape: str | None = entry(None, "str", "line, v, circle, grid, or explicit offsets; unset: no formation",
+                              choices=FORMATION_SHAPES, optional=True, example="v")
+    spacing: float = entry(2.0, "float", "distance between neighbouring slots (circle: its radius)", "m",
+                           low=0.0, open_low=True)
+    offsets: tuple | None = entry(None, "matrix", "explicit: N rows of [x, y, z], leader first, its row zeros",
+                                  "m", optional=True, example=((0.0, 0.0, 0.0), (-2.0, 1.0, 0.5)))
+    frame: str = entry("world", "str", "offsets in world axes, or turning with the leader's heading",
+                       choices=("world", "leader"))
+    yaw: float = entry(0.0, "float", "a named shape turned by this about z in its frame (0: the shape "
+                       "points along +x, the followers behind)", "deg")
+
+    def __post_init__(self):
+        fields.check(self, "formation")
+        if self.offsets is not None and self.shape not in (None, "explicit"):
+            raise ConfigError(f"formation.offsets: given with formation.shape = {self.shape!r}; "
+                              "expected shape = 'explicit' (or no offsets)")
+        if self.shape == "explicit" and self.offsets is None:
+            raise ConfigError("formation.offsets: missing; formation.shape = 'explicit' needs N rows of [x, y, z]")
+        if self.offsets is not None:
+            from mjquad.control.formation import check_offsets
+
+            check_offsets(_rows("formation.offsets", self.offsets), len(self.offsets))
+
+    @property
+    def active(self) -> bool:
+        return self.shape is not None or self.offsets is not None
+
+    def build(self, n_agents: int):
+        """The :class:`mjquad.control.formation.Formation` for N agents, or None (no formation)."""
+        from mjquad.control import formation
+
+        if not self.active:
+            return None
+        if self.offsets is not None:
+            offsets = formation.check_offsets(self.offsets, n_agents)
+        else:
+            offsets = formation.shape_offsets(self.shape, n_agents, self.spacing)
+            offsets = formation.rotate(offsets, np.radians(self.yaw))
+        return formation.Formation(offsets, self.frame)
+
+
+@dataclasses.dataclass(frozen=True)
+class SafetyConfig:
+    """Collision avoidance on delayed information (``[safety]``, :mod:`mjquad.control.safety`):
+    a pairwise control-barrier-function filter on the double-integrator abstraction of each
+    follower's position, keeping every pair ``distance`` apart; ``delay-aware`` inflates it by
+    ``v_max age + a_max age^2 / 2`` for a message of that age."""
+
+    mode: str = entry("off", "str", "no filter, the filter on delayed states as if current, or with the delay margin",
+                      choices=SAFETY_MODES)
+    distance: float | None = entry(None, "float", "safety distance D between centres; unset: twice the vehicle's "
+                                   "rotor-tip radius", "m", low=0.0, open_low=True, optional=True, example=0.6)
+    v_max: float = entry(1.5, "float", "speed bound of a neighbour, for the delay margin", "m/s", low=0.0)
+    a_max: float = entry(1.5, "float", "acceleration bound of a neighbour, for the delay margin", "m/s^2", low=0.0)
+    rate: float = entry(0.5, "float", "barrier rate lambda: h'' + 2 lambda h' + lambda^2 h >= 0", "1/s",
+                        low=0.0, open_low=True)
+    accel_limit: float = entry(4.0, "float", "largest correction of a follower's acceleration", "m/s^2",
+                               low=0.0, open_low=True)
+    graph: str = entry("all", "str", "whose states the filter hears: every agent (beacons over the scenario's "
+                       "delay model) or the consensus graph's channels", choices=("all", "consensus"))
+
+    def __post_init__(self):
+        fields.check(self, "safety")
+
+
 def _rows(key: str, value) -> np.ndarray:
     """A matrix of numbers from nested rows; ConfigError for ragged rows or non-numbers."""
     try:
@@ -485,6 +562,8 @@ class Scenario:
     seed: int = entry(0, "int", "the run's one RNG seed (delay frequencies, random delays, losses)", low=0)
     controller: str = entry("thesis", "str", "the control law every follower flies",
                             choices=_registry_names("mjquad.control.registry", "CONTROLLERS"))
+    formation: FormationConfig = entry(kind="table", doc="formation offsets from the leader", factory=FormationConfig)
+    safety: SafetyConfig = entry(kind="table", doc="collision avoidance on delayed information", factory=SafetyConfig)
 
     def __post_init__(self):
         if not isinstance(self.name, str) or not self.name:
@@ -504,6 +583,10 @@ class Scenario:
     def _check_sizes(self, topo) -> None:
         """Per-agent and per-channel arrays against the topology's N agents and E channels."""
         self.initial.arrays(topo.n_agents)
+        if self.formation.offsets is not None:
+            from mjquad.control.formation import check_offsets
+
+            check_offsets(self.formation.offsets, topo.n_agents)
         f = self.network.delay.frequencies
         if self.network.delay.model == "sine" and f is not None and len(f) != topo.n_channels:
             raise ConfigError(

@@ -18,7 +18,7 @@ from mjquad.scenario.fields import Spec, line
 from mjquad.scenario.presets import PRESETS
 from mjquad.scenario.schema import (
     GRAPH_TABLE_KEYS, DelayConfig, FleetConfig, GainsConfig, GraphConfig, InitialConfig, LeaderConfig, LossConfig,
-    NetworkConfig, Scenario,
+    NetworkConfig, Scenario, FormationConfig, SafetyConfig,
 )
 
 SCENARIO_SCHEMA = "mjquad.scenario/1"
@@ -31,7 +31,7 @@ FILE_KEYS = {
 # Table path -> the config class whose fields are its keys.
 SECTIONS = {"": Scenario, "network": NetworkConfig, "network.delay": DelayConfig, "network.loss": LossConfig,
             "fleet": FleetConfig, "initial": InitialConfig, "leader": LeaderConfig, "topology": GraphConfig,
-            "gains": GainsConfig}
+            "gains": GainsConfig, "formation": FormationConfig, "safety": SafetyConfig}
 _MODEL_REGISTRIES = {"network.delay": DELAY_MODELS, "network.loss": LOSS_MODELS}
 _REQUIRED = ("topology", "gains", "duration", "network.delay.model", "network.delay.tau", "initial")
 
@@ -117,7 +117,7 @@ def apply(base: Scenario, data: dict, base_dir: Path | None = None) -> Scenario:
     delay = _model_config(base.network.delay, net.pop("delay", {}), "network.delay", base_dir)
     loss = _model_config(base.network.loss, net.pop("loss", {}), "network.loss", base_dir)
     changes = {}
-    for name in ("fleet", "initial", "leader"):
+    for name in ("fleet", "initial", "leader", "formation", "safety"):
         vals = fields.read_table(top.pop(name, {}), name, table_specs(name))
         if name == "initial" and "positions" in vals and "preset" not in vals:
             vals["preset"] = None
@@ -278,6 +278,8 @@ def _toml_vehicles(sc: Scenario, files: dict) -> list[str]:
         "", "[initial]  # a preset, or explicit positions [m] (and euler_deg [deg]) per agent, leader first",
         *_lines(sc.initial, "initial", files),
         "", "[leader]", *_lines(sc.leader, "leader", files),
+        "", "[formation]  # offsets from the leader; unset shape and offsets: none", *_lines(sc.formation, "formation", files),
+        "", "[safety]  # collision avoidance on delayed information", *_lines(sc.safety, "safety", files),
     ]
 
 

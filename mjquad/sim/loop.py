@@ -109,15 +109,17 @@ def controller_context(setup: Setup, own_delay: float | None = None) -> Controll
         control_rate=sc.control_rate,
         own_delay=float(sc.network.delay.build().nominal) if own_delay is None else own_delay,
         torque_map=sc.fleet.torque_map, derivative_source=sc.fleet.derivative_source, leader=setup.leader,
+        formation=sc.formation.build(setup.topology.n_agents),
     )
 
 
-def make_controller(setup: Setup, controller=None, own_delay: float | None = None) -> Controller:
+def make_controller(setup: Setup, controller=None, own_delay: float | None = None, safety=None) -> Controller:
     """The run's controller: ``controller`` if it is one, built by it if it is a factory (or the
     name of one in ``CONTROLLERS``), else the scenario's ``controller`` (default ``"thesis"``).
 
     A factory is a class or a callable of one argument (the context); anything else is taken as a
-    ready :class:`Controller`.
+    ready :class:`Controller`. ``safety`` (a :class:`mjquad.control.safety.SafetySettings`, see
+    :func:`safety_settings`) wraps it in the collision-avoidance filter.
     """
     if controller is None:
         controller = setup.scenario.controller
@@ -127,7 +129,11 @@ def make_controller(setup: Setup, controller=None, own_delay: float | None = Non
         raise ConfigError(f"controller = {controller!r}: expected a registered name ({', '.join(CONTROLLERS)}), "
                           "a factory (context) -> controller, or a controller")
     if _is_factory(controller):
-        return controller(controller_context(setup, own_delay))
+        controller = controller(controller_context(setup, own_delay))
+    if safety is not None:  # the CBF filter between the law and the vehicles (control/safety.py)
+        from mjquad.control.safety import SafetyFilter
+
+        controller = SafetyFilter(controller, dataclasses.replace(controller_context(setup, own_delay), safety=safety))
     return controller
 
 
@@ -167,6 +173,39 @@ def _overdue_age(sc: Scenario, net: Network) -> float:
     return net.delay.max_delay + net.message_period + 1.5 / sc.control_rate
 
 
+def safety_distance(sc: Scenario) -> float:
+    """The safety distance D [m]: ``safety.distance``, else twice the vehicle's rotor-tip radius."""
+    return float(sc.safety.distance) if sc.safety.distance is not None else 2.0 * vehicle_spec(sc).radius
+
+
+def safety_settings(sc: Scenario, topo: topology.Topology, x0: np.ndarray):
+    """The filter's settings for ``sc.safety`` (None when ``mode = "off"``). ``graph = "all"``: a
+    beacon network of its own, every follower hearing every agent through the scenario's delay
+    model, seeded from its own child stream of the scenario seed (the consensus network's draws
+    are untouched)."""
+    cfg = sc.safety
+    if cfg.mode == "off":
+        return None
+    from mjquad.control.safety import SafetySettings, all_pairs
+
+    rec = snd = beacons = None
+    if cfg.graph == "all":
+        rec, snd = all_pairs(topo.n_agents)
+        nc = sc.network
+        rng = np.random.default_rng(np.random.SeedSequence(sc.seed, spawn_key=(0x5AFE,)))
+        beacons = Network(rec, snd, topo.n_agents, nc.delay.build(), 1.0 / sc.control_rate, x0, nc.initial_history,
+                          rng, loss=nc.loss.build(), semantics=nc.semantics,
+                          message_period=None if nc.message_rate is None else 1.0 / nc.message_rate,
+                          duration=sc.duration)
+    return SafetySettings(cfg.mode, safety_distance(sc), cfg.v_max, cfg.a_max, cfg.rate, cfg.accel_limit,
+                          rec, snd, beacons)
+
+
+def _monitored(sc: Scenario) -> bool:
+    """Contacts and separation are watched at the control rate when the scenario asks about them."""
+    return sc.fleet.vehicle_contacts or sc.safety.mode != "off" or sc.formation.active
+
+
 def _divergence(state: np.ndarray) -> str:
     if not math.isfinite(state.sum()):  # one reduction: any inf or NaN makes the sum non-finite
         return "non-finite state"
@@ -186,7 +225,10 @@ class _Loop:
         if setup.leader is not None:
             self.plant.set_agent_state(0, x0[0])
         self.net = make_network(sc, topo, x0)
-        self.ctrl = make_controller(setup, controller, self.net.own_delay)
+        self.ctrl = make_controller(setup, controller, self.net.own_delay, safety_settings(sc, topo, x0))
+        self.contacts = self.separation = None
+        if _monitored(sc):
+            self._monitors()
         self.controller_name = _label(sc.controller if controller is None else controller)
         self.n_ticks = int(round(sc.duration * sc.control_rate))
         overdue = _overdue_age(sc, self.net)
@@ -196,12 +238,28 @@ class _Loop:
         else:
             self.rec = StreamRecorder(topo.n_agents, topo.n_channels, overdue, stream_directory(stream))
 
+    def _monitors(self) -> None:
+        """Collision events from MuJoCo's contacts and the separation at the control rate."""
+        from mjquad.vehicles import contacts
+
+        period = 1.0 / self.sc.control_rate
+        self.separation = contacts.SeparationMonitor(self.setup.topology.n_agents, safety_distance(self.sc), period)
+        fleet = getattr(self.plant, "fleet", None)
+        if fleet is not None and hasattr(self.plant, "data"):
+            self.contacts = contacts.ContactMonitor(fleet.model, self.plant.data,
+                                                    contacts.agent_of_body(fleet.model, fleet.body_id),
+                                                    self.plant.data.qvel.reshape(-1, 6), period)
+
     def tick(self, k: int) -> str:
         """Control tick k: sense, publish, deliver, control, record; a divergence reason or ''."""
         t = k / self.sc.control_rate
         if self.setup.leader is not None:
             self.plant.set_agent_state(0, self.setup.leader.state(t))
         s = self.plant.state()
+        if self.separation is not None:
+            self.separation.tick(t, s[:, :3])
+            if self.contacts is not None:
+                self.contacts.tick(t)
         reason = _divergence(s) or self.plant.problem()
         cmd = d = None
         if not reason:
@@ -233,6 +291,24 @@ class _Loop:
                 return "interrupted", k / sc.control_rate, ""
         return "completed", None, ""
 
+    def _safety_meta(self) -> dict:
+        """Formation, contacts, separation and filter figures for the result's meta (empty when unused)."""
+        sc, out = self.sc, {}
+        formation = sc.formation.build(self.setup.topology.n_agents)
+        if formation is not None:
+            out["formation"] = formation.meta()
+        if self.separation is not None:
+            out.update(self.separation.summary())
+        if self.contacts is not None:
+            out.update(self.contacts.summary())
+        if sc.safety.mode != "off":
+            f = self.ctrl
+            out["safety"] = {"mode": sc.safety.mode, "distance": safety_distance(sc), "v_max": sc.safety.v_max,
+                             "a_max": sc.safety.a_max, "rate": sc.safety.rate, "graph": sc.safety.graph,
+                             "filtered_ticks": getattr(f, "ticks", None), "corrected_ticks": getattr(f, "active", None),
+                             "speed_bound_exceeded_ticks": getattr(f, "violations", None)}
+        return out
+
     def result(self, status: str, status_time, reason: str, wall_time: float) -> Result:
         result = self._result(status, status_time, reason, wall_time)
         if getattr(self.rec, "temporary", False):  # stream=True: the temporary folder goes with the Result
@@ -241,6 +317,13 @@ class _Loop:
 
     def _result(self, status: str, status_time, reason: str, wall_time: float) -> Result:
         sc, topo = self.sc, self.setup.topology
+        meta = self._safety_meta()
+        first = meta.get("first_collision_time")
+        if status == "completed" and first is not None:  # a collision fails the run (contacts.py)
+            ev = self.contacts.first_collision
+            a, b = ev["bodies"]
+            status, status_time = "collided", first
+            reason = f"agent {a} hit {'the floor' if b == 'floor' else f'agent {b}'} at {ev['relative_speed']:.3g} m/s"
         return Result(
             **self.rec.arrays(), status=status, status_time=status_time, reason=reason, plant=self.plant.name,
             cutoff=sc.cutoff, channels=self.net.channel_report(), storage=self.rec.storage,
@@ -249,7 +332,7 @@ class _Loop:
                 "controller": self.controller_name, "vehicle": vehicle_spec(sc).name,
                 "delay": sc.network.delay.tau, "delay_model": sc.network.delay.model, "semantics": sc.network.semantics,
                 "loss_model": sc.network.loss.model, "leader_motion": sc.leader.motion, "seed": sc.seed,
-                "wall_time": wall_time,
+                "wall_time": wall_time, **meta,
                 "versions": {"mjquad": mjquad.__version__, "mujoco": mujoco.__version__, "numpy": np.__version__,
                              "python": platform.python_version()},
             },

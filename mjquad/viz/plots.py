@@ -153,7 +153,7 @@ def consensus_error(result: Result, path: str | os.PathLike) -> Path:
     times, states = _finite(result)
     from mjquad.core import metrics
 
-    err = metrics.consensus_error(states)
+    err = metrics.consensus_error(states, result.formation)
     tc = metrics.consensus_time(times, err, result.cutoff) if len(times) else None
     n = result.finite_rows()
     if n > len(times):  # decimated: t_c from every sample, as in the summary

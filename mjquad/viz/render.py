@@ -375,7 +375,7 @@ class Replay:
         self.times = frame_times(r, o)
         self.index = _sample_index(r.times, self.times, self._n)
         frame_states = take(r.states, self.index)  # (F, N, 12): the frames' samples only, however long the result
-        self.frame_error = metrics.consensus_error(frame_states)  # e_c at each video frame
+        self.frame_error = metrics.consensus_error(frame_states, getattr(r, "formation", None))  # e_c at each video frame
         self.pairs, self.pair_channels = _link_pairs(r)
         self.loss = _loss_flags(r, self.index)  # (F, E) at each video frame, or None
         self.colors = np.array([fleet_mod.LEADER_RGBA] + [FOLLOWER_RGBA[i % len(FOLLOWER_RGBA)] for i in range(self.n_agents - 1)])

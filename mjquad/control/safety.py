@@ -1,0 +1,187 @@
+"""Collision avoidance on delayed information: a control-barrier-function filter between a
+consensus law and the vehicles (a controller wrapper: :class:`SafetyFilter` composes with any
+controller whose :class:`~mjquad.control.protocol.Wrench` reports its virtual inputs).
+
+The abstraction (assumptions, stated once):
+
+1. Each follower's position is a double integrator ``p'' = a``. The z chain is one exactly
+   (``u'_z = z''``). The x and y chains are fourth order (``x'''' = u'``); their local law
+   ``l4 = [0, -l_v, -k_a, -k_j]`` makes the acceleration ``v`` a second-order servo
+   ``u' = k_a (a_ref - v) - k_j v'`` (``k_a = 11``, ``k_j = 6`` for the thesis's l4: natural
+   frequency 3.3 rad/s, damping 0.9), so the law's *implied* acceleration is
+   ``a_nom = v + (u' + k_j v') / k_a`` and a correction ``da`` of it is the input change
+   ``k_a da``. The servo's lag is not modelled: the barrier rate ``lambda`` (default 0.5 1/s) is
+   kept well below the servo's bandwidth.
+2. Pairwise barrier ``h = |p_i - p_j|^2 - D_ij^2`` of relative degree 2, enforced as
+   ``h'' + 2 lambda h' + lambda^2 h >= 0`` (an exponential CBF, both poles at ``-lambda``), i.e.
+   ``2 p . (a_i - a_j) >= -(2 |v|^2 + 4 lambda p . v + lambda^2 h)``. Responsibility is shared:
+   a follower takes half of a follower pair that hears it back, all of a pair with the leader (the
+   leader never yields) or with an agent that does not hear it; the other agent's acceleration is
+   taken as zero. Each pair's constraint is met by the smallest correction (closed form: the
+   projection onto its half-space); the corrections of an agent's pairs are summed and clipped to
+   ``accel_limit``: exact with one active pair, an approximation of the small QP otherwise.
+3. Information: the agent's own state is current (it measures it); a neighbour's is what the
+   network delivered, ``age`` seconds old. ``delay-unaware`` uses it as if current, with
+   ``D_ij = D``. ``delay-aware`` inflates the distance by what the neighbour may have moved since:
+   ``D_ij = D + v_max age + a_max age^2 / 2`` (``v_max``, ``a_max`` are bounds on any vehicle's
+   speed and acceleration, the scenario's ``safety`` table; a run that breaks them voids the
+   guarantee, and :attr:`SafetyFilter.violations` counts the ticks where a delivered speed did).
+
+Vectorised over the P = (number of heard pairs) channels: one gather and a few (P, 3) operations
+per tick, no loop over agents. Never imports mujoco.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from mjquad.control.protocol import ControllerContext, Wrench
+from mjquad.control.torque import body_torque
+from mjquad.core.errors import ConfigError
+
+MODES = ("off", "delay-unaware", "delay-aware")
+
+
+@dataclasses.dataclass(frozen=True)
+class SafetySettings:
+    """The filter's parameters (from the scenario's ``[safety]`` table).
+
+    Attributes:
+        mode: ``delay-unaware`` or ``delay-aware`` (``off`` builds no filter).
+        distance: D [m], > 0: the closest the centres of two vehicles may come.
+        v_max: speed bound of any vehicle [m/s] (delay-aware margin).
+        a_max: acceleration bound [m/s^2] (delay-aware margin).
+        rate: barrier rate lambda [1/s].
+        accel_limit: largest acceleration correction of one follower [m/s^2].
+        receivers, senders: the ``(P,)`` heard pairs ``j -> i`` (receiver i filters), or None for
+            the consensus graph's channels.
+        beacons: a network (``publish(t, states)``, ``deliver(t)``) carrying the pairs' states when
+            they are not the consensus channels, else None.
+    """
+
+    mode: str
+    distance: float
+    v_max: float = 1.5
+    a_max: float = 1.5
+    rate: float = 0.5
+    accel_limit: float = 4.0
+    receivers: np.ndarray | None = None
+    senders: np.ndarray | None = None
+    beacons: object = None
+
+    def __post_init__(self):
+        if self.mode not in MODES[1:]:
+            raise ConfigError(f"safety.mode = {self.mode!r}: expected one of {', '.join(MODES)}")
+        if not (np.isfinite(self.distance) and self.distance > 0):
+            raise ConfigError(f"safety.distance = {self.distance!r}: expected a number > 0 m")
+
+    def margin(self, age: np.ndarray) -> np.ndarray:
+        """The distance D_ij [m] for messages ``age`` [s] old (the margin rule)."""
+        if self.mode == "delay-unaware":
+            return np.full(np.shape(age), self.distance)
+        return self.distance + self.v_max * age + 0.5 * self.a_max * age * age
+
+
+def all_pairs(n_agents: int) -> tuple[np.ndarray, np.ndarray]:
+    """Every follower hears every other agent: receiver-sorted ``(receivers, senders)``."""
+    rec, snd = np.meshgrid(np.arange(1, n_agents), np.arange(n_agents), indexing="ij")
+    keep = rec != snd
+    return rec[keep].astype(np.intp), snd[keep].astype(np.intp)
+
+
+class SafetyFilter:
+    """``inner`` (a controller) followed by the CBF filter of the module docstring.
+
+    Built from the context (``ctx.safety`` a :class:`SafetySettings`); call as a controller.
+    Attributes after a run: ``ticks`` (filtered ticks), ``active`` (ticks with a correction),
+    ``violations`` (ticks where a delivered speed exceeded ``v_max``).
+    """
+
+    def __init__(self, inner, ctx: ControllerContext):
+        cfg: SafetySettings = ctx.safety
+        self.inner, self.cfg, self.ctx = inner, cfg, ctx
+        topo = ctx.topology
+        self.n = topo.n_agents
+        if cfg.receivers is None:
+            rec, snd = np.asarray(topo.receivers, dtype=np.intp), np.asarray(topo.senders, dtype=np.intp)
+        else:
+            rec, snd = np.asarray(cfg.receivers, dtype=np.intp), np.asarray(cfg.senders, dtype=np.intp)
+        self.rec, self.snd = rec, snd
+        heard = set(zip(rec.tolist(), snd.tolist()))
+        # Share of the pair's constraint: half when the other one hears back and yields (a follower).
+        back = np.array([(j, i) in heard and j != 0 for i, j in zip(rec.tolist(), snd.tolist())], dtype=bool)
+        self.share = np.where(back, 0.5, 1.0)
+        l4 = np.asarray(ctx.gains.l4, dtype=float)
+        self.k_a, self.k_j = -float(l4[2]), -float(l4[3])
+        if self.k_a <= 0:
+            raise ConfigError(f"gains.l4 = {l4.tolist()}: the safety filter needs a stabilising local law (l4[2] < 0)")
+        self.mass, self.inertia = float(ctx.mass), np.asarray(ctx.inertia, dtype=float)
+        self.ticks = self.active = self.violations = 0
+
+    def _neighbours(self, t: float, state: np.ndarray, delivery) -> tuple[np.ndarray, np.ndarray]:
+        """``(P, 12)`` the heard states and ``(P,)`` their ages [s]."""
+        if self.cfg.beacons is None:
+            return delivery.neighbours, np.asarray(delivery.delays, dtype=float)
+        self.cfg.beacons.publish(t, state)
+        d = self.cfg.beacons.deliver(t)
+        return d.neighbours, np.asarray(d.delays, dtype=float)
+
+    def correction(self, t: float, state: np.ndarray, delivery, virtual: np.ndarray) -> np.ndarray:
+        """``(N, 3)`` acceleration corrections da [m/s^2] (world x, y, z); the leader's row zero."""
+        g = self.ctx.gravity
+        other, age = self._neighbours(t, state, delivery)
+        # the implied accelerations (assumption 1): z exact, x/y through the servo
+        th, ph = state[:, 4], state[:, 3]
+        acc = np.empty((self.n, 3))
+        acc[:, 2] = virtual[:, 0]
+        vd = g * state[:, 10] / np.cos(th) ** 2
+        wd = -g * state[:, 9] / np.cos(ph) ** 2
+        acc[:, 0] = g * np.tan(th) + (virtual[:, 2] + self.k_j * vd) / self.k_a
+        acc[:, 1] = -g * np.tan(ph) + (virtual[:, 1] + self.k_j * wd) / self.k_a
+        p = state[self.rec, 0:3] - other[:, 0:3]
+        v = state[self.rec, 6:9] - other[:, 6:9]
+        lam = self.cfg.rate
+        dist = self.cfg.margin(age)
+        pp = np.einsum("ij,ij->i", p, p)
+        h = pp - dist * dist
+        b = 2.0 * np.einsum("ij,ij->i", v, v) + 4.0 * lam * np.einsum("ij,ij->i", p, v) + lam * lam * h
+        c = 2.0 * np.einsum("ij,ij->i", p, acc[self.rec]) + self.share * b  # >= 0 is safe
+        need = np.minimum(c, 0.0) / np.maximum(2.0 * pp, 1e-12)  # projection: da = -c p / (2 |p|^2)
+        da = np.zeros((self.n, 3))
+        for k in range(3):  # three components, not a loop over agents
+            da[:, k] = np.bincount(self.rec, weights=-need * p[:, k], minlength=self.n)
+        norm = np.linalg.norm(da, axis=1, keepdims=True)
+        da *= np.minimum(1.0, self.cfg.accel_limit / np.maximum(norm, 1e-12))
+        da[0] = 0.0
+        if np.any(np.linalg.norm(other[:, 6:9], axis=1) > self.cfg.v_max):
+            self.violations += 1
+        return da
+
+    def __call__(self, t: float, state: np.ndarray, delivery, body_rates: np.ndarray) -> Wrench:
+        w = self.inner(t, state, delivery, body_rates)
+        if w.virtual is None or w.u is None:
+            raise ConfigError("safety.mode: the controller reports no virtual inputs; the safety filter needs "
+                              "a decoupling controller (thesis, predictor)")
+        self.ticks += 1
+        da = self.correction(t, state, delivery, w.virtual)
+        if not da.any():
+            return w
+        self.active += 1
+        return self.apply(w, da, state, body_rates)
+
+    def apply(self, w: Wrench, da: np.ndarray, state: np.ndarray, body_rates: np.ndarray) -> Wrench:
+        """The wrench with virtual inputs ``+ (da_z, k_a da_y, k_a da_x)`` through (5.2)-(5.4)."""
+        g = self.ctx.gravity
+        dv = np.stack([da[:, 2], self.k_a * da[:, 1], self.k_a * da[:, 0]], axis=1)
+        ph, th = state[:, 3], state[:, 4]
+        vv, ww = g * np.tan(th), -g * np.tan(ph)
+        u = w.u.copy()
+        u[:, 0] += dv[:, 0] / (np.cos(ph) * np.cos(th))  # (5.2)
+        u[:, 1] += dv[:, 1] / -(g + ww * ww / g)  # (5.3), linear in the virtual input
+        u[:, 2] += dv[:, 2] / (g + vv * vv / g)  # (5.4)
+        act = np.empty_like(u)
+        act[:, 0] = self.mass * u[:, 0]
+        act[:, 1:4] = body_torque(state[:, 3:6], state[:, 9:12], u[:, 1:4], body_rates, self.inertia, self.ctx.torque_map)
+        return Wrench(act, u, w.virtual + dv)
