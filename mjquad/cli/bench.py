@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
-SECTIONS = ("sim", "design", "render", "stream")
+SECTIONS = ("sim", "design", "render", "stream", "safety")
 DEFAULT_SECTIONS = ("sim", "design", "render")  # stream takes minutes: only when asked for
 
 
@@ -28,6 +28,10 @@ def cmd_bench(a: argparse.Namespace) -> int:
         from mjquad.bench import stream as bench_stream
 
         out["stream"] = bench_stream.bench(duration=a.stream_duration, record_rate=a.stream_record_rate)
+    if "safety" in only:  # issue 11: the avoidance filter's cost, only when asked for
+        from mjquad.bench import safety as bench_safety
+
+        out["safety"] = bench_safety.bench(repeats=a.repeats)
     if a.json:
         print(json.dumps(out, indent=2, default=float))
     else:

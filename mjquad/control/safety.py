@@ -10,8 +10,8 @@ The abstraction (assumptions, stated once):
    ``u' = k_a (a_ref - v) - k_j v'`` (``k_a = 11``, ``k_j = 6`` for the thesis's l4: natural
    frequency 3.3 rad/s, damping 0.9), so the law's *implied* acceleration is
    ``a_nom = v + (u' + k_j v') / k_a`` and a correction ``da`` of it is the input change
-   ``k_a da``. The servo's lag is not modelled: the barrier rate ``lambda`` (default 0.5 1/s) is
-   kept well below the servo's bandwidth.
+   ``k_a da``. The servo's lag is not modelled: the barrier rate ``lambda`` (default 1 1/s) is
+   kept below the servo's bandwidth (3.3 rad/s).
 2. Pairwise barrier ``h = |p_i - p_j|^2 - D_ij^2`` of relative degree 2, enforced as
    ``h'' + 2 lambda h' + lambda^2 h >= 0`` (an exponential CBF, both poles at ``-lambda``), i.e.
    ``2 p . (a_i - a_j) >= -(2 |v|^2 + 4 lambda p . v + lambda^2 h)``. Responsibility is shared:
@@ -38,6 +38,7 @@ import dataclasses
 import numpy as np
 
 from mjquad.control.protocol import ControllerContext, Wrench
+from mjquad.control.thesis import Command, ThesisController
 from mjquad.control.torque import body_torque
 from mjquad.core.errors import ConfigError
 
@@ -55,6 +56,10 @@ class SafetySettings:
         a_max: acceleration bound [m/s^2] (delay-aware margin).
         rate: barrier rate lambda [1/s].
         accel_limit: largest acceleration correction of one follower [m/s^2].
+        damping: on a pair whose constraint is active, the relative velocity across the pair's
+            line is damped at this rate [1/s] (the share of it): it does not change ``p . a``, so
+            the pair's constraint still holds, and it stops the pairs sliding round each other
+            for ever (the consensus pull is not along the line between two blocked vehicles).
         receivers, senders: the ``(P,)`` heard pairs ``j -> i`` (receiver i filters), or None for
             the consensus graph's channels.
         beacons: a network (``publish(t, states)``, ``deliver(t)``) carrying the pairs' states when
@@ -63,10 +68,11 @@ class SafetySettings:
 
     mode: str
     distance: float
-    v_max: float = 1.5
+    v_max: float = 2.0
     a_max: float = 1.5
-    rate: float = 0.5
+    rate: float = 1.0
     accel_limit: float = 4.0
+    damping: float = 0.0
     receivers: np.ndarray | None = None
     senders: np.ndarray | None = None
     beacons: object = None
@@ -118,6 +124,10 @@ class SafetyFilter:
         if self.k_a <= 0:
             raise ConfigError(f"gains.l4 = {l4.tolist()}: the safety filter needs a stabilising local law (l4[2] < 0)")
         self.mass, self.inertia = float(ctx.mass), np.asarray(ctx.inertia, dtype=float)
+        self.scatter = np.zeros((self.n, rec.size))
+        self.scatter[rec, np.arange(rec.size)] = 1.0
+        # the thesis controller (not a subclass with its own law) is corrected before its torque map
+        self.fast = type(inner).__call__ is ThesisController.__call__
         self.ticks = self.active = self.violations = 0
 
     def _neighbours(self, t: float, state: np.ndarray, delivery) -> tuple[np.ndarray, np.ndarray]:
@@ -130,58 +140,69 @@ class SafetyFilter:
 
     def correction(self, t: float, state: np.ndarray, delivery, virtual: np.ndarray) -> np.ndarray:
         """``(N, 3)`` acceleration corrections da [m/s^2] (world x, y, z); the leader's row zero."""
-        g = self.ctx.gravity
+        g, lam = self.ctx.gravity, self.cfg.rate
         other, age = self._neighbours(t, state, delivery)
-        # the implied accelerations (assumption 1): z exact, x/y through the servo
-        th, ph = state[:, 4], state[:, 3]
+        # the implied accelerations (assumption 1): z exact, x and y through the servo
         acc = np.empty((self.n, 3))
         acc[:, 2] = virtual[:, 0]
-        vd = g * state[:, 10] / np.cos(th) ** 2
-        wd = -g * state[:, 9] / np.cos(ph) ** 2
-        acc[:, 0] = g * np.tan(th) + (virtual[:, 2] + self.k_j * vd) / self.k_a
-        acc[:, 1] = -g * np.tan(ph) + (virtual[:, 1] + self.k_j * wd) / self.k_a
-        p = state[self.rec, 0:3] - other[:, 0:3]
-        v = state[self.rec, 6:9] - other[:, 6:9]
-        lam = self.cfg.rate
+        c2 = np.cos(state[:, 3:5]) ** 2  # phi, theta
+        acc[:, 0] = g * np.tan(state[:, 4]) + (virtual[:, 2] + self.k_j * g * state[:, 10] / c2[:, 1]) / self.k_a
+        acc[:, 1] = -g * np.tan(state[:, 3]) + (virtual[:, 1] - self.k_j * g * state[:, 9] / c2[:, 0]) / self.k_a
+        mine = state[self.rec]
+        p = mine[:, 0:3] - other[:, 0:3]
+        v = mine[:, 6:9] - other[:, 6:9]
         dist = self.cfg.margin(age)
-        pp = np.einsum("ij,ij->i", p, p)
-        h = pp - dist * dist
-        b = 2.0 * np.einsum("ij,ij->i", v, v) + 4.0 * lam * np.einsum("ij,ij->i", p, v) + lam * lam * h
-        c = 2.0 * np.einsum("ij,ij->i", p, acc[self.rec]) + self.share * b  # >= 0 is safe
-        need = np.minimum(c, 0.0) / np.maximum(2.0 * pp, 1e-12)  # projection: da = -c p / (2 |p|^2)
-        da = np.zeros((self.n, 3))
-        for k in range(3):  # three components, not a loop over agents
-            da[:, k] = np.bincount(self.rec, weights=-need * p[:, k], minlength=self.n)
-        norm = np.linalg.norm(da, axis=1, keepdims=True)
-        da *= np.minimum(1.0, self.cfg.accel_limit / np.maximum(norm, 1e-12))
+        pp = (p * p).sum(axis=1)
+        pv = (p * v).sum(axis=1)
+        b = 2.0 * (v * v).sum(axis=1) + 4.0 * lam * pv + lam * lam * (pp - dist * dist)
+        c = 2.0 * (p * acc[self.rec]).sum(axis=1) + self.share * b  # >= 0 is safe
+        active = c < 0
+        if not active.any():
+            return None
+        pair = (-0.5 * np.minimum(c, 0.0) / pp)[:, None] * p  # projection: da = -c p / (2 |p|^2)
+        if self.cfg.damping > 0:  # across-line damping on active pairs (p . correction = 0)
+            across = v - (pv / pp)[:, None] * p
+            pair -= (active * self.share * self.cfg.damping)[:, None] * across
+        da = self.scatter @ pair  # (N, P) @ (P, 3): each agent's sum over its pairs
+        norm = np.sqrt((da * da).sum(axis=1))
+        da *= np.minimum(1.0, self.cfg.accel_limit / np.maximum(norm, 1e-12))[:, None]
         da[0] = 0.0
-        if np.any(np.linalg.norm(other[:, 6:9], axis=1) > self.cfg.v_max):
+        if (other[:, 6:9] ** 2).sum(axis=1).max() > self.cfg.v_max ** 2:
             self.violations += 1
         return da
 
     def __call__(self, t: float, state: np.ndarray, delivery, body_rates: np.ndarray) -> Wrench:
+        self.ticks += 1
+        if self.fast:  # the thesis controller: correct its command, then one torque map
+            cmd = self.inner.command(t, state, delivery)
+            da = self.correction(t, state, delivery, cmd.virtual)
+            if da is not None:
+                self.active += 1
+                cmd = self._corrected(cmd, da, state)
+            return self.inner.wrench(cmd, state, body_rates)
         w = self.inner(t, state, delivery, body_rates)
         if w.virtual is None or w.u is None:
             raise ConfigError("safety.mode: the controller reports no virtual inputs; the safety filter needs "
                               "a decoupling controller (thesis, predictor)")
-        self.ticks += 1
         da = self.correction(t, state, delivery, w.virtual)
-        if not da.any():
+        if da is None:
             return w
         self.active += 1
-        return self.apply(w, da, state, body_rates)
+        cmd = self._corrected(Command(w.u, w.virtual), da, state)
+        act = np.empty_like(cmd.u)
+        act[:, 0] = self.mass * cmd.u[:, 0]
+        act[:, 1:4] = body_torque(state[:, 3:6], state[:, 9:12], cmd.u[:, 1:4], body_rates, self.inertia,
+                                  self.ctx.torque_map)
+        return Wrench(act, cmd.u, cmd.virtual)
 
-    def apply(self, w: Wrench, da: np.ndarray, state: np.ndarray, body_rates: np.ndarray) -> Wrench:
-        """The wrench with virtual inputs ``+ (da_z, k_a da_y, k_a da_x)`` through (5.2)-(5.4)."""
+    def _corrected(self, cmd: Command, da: np.ndarray, state: np.ndarray) -> Command:
+        """Virtual inputs ``+ (da_z, k_a da_y, k_a da_x)`` and (5.2)-(5.4), which are linear in them."""
         g = self.ctx.gravity
-        dv = np.stack([da[:, 2], self.k_a * da[:, 1], self.k_a * da[:, 0]], axis=1)
-        ph, th = state[:, 3], state[:, 4]
-        vv, ww = g * np.tan(th), -g * np.tan(ph)
-        u = w.u.copy()
-        u[:, 0] += dv[:, 0] / (np.cos(ph) * np.cos(th))  # (5.2)
-        u[:, 1] += dv[:, 1] / -(g + ww * ww / g)  # (5.3), linear in the virtual input
-        u[:, 2] += dv[:, 2] / (g + vv * vv / g)  # (5.4)
-        act = np.empty_like(u)
-        act[:, 0] = self.mass * u[:, 0]
-        act[:, 1:4] = body_torque(state[:, 3:6], state[:, 9:12], u[:, 1:4], body_rates, self.inertia, self.ctx.torque_map)
-        return Wrench(act, u, w.virtual + dv)
+        dv = np.empty_like(da)
+        dv[:, 0], dv[:, 1], dv[:, 2] = da[:, 2], self.k_a * da[:, 1], self.k_a * da[:, 0]
+        tan = np.tan(state[:, 3:5])
+        u = cmd.u.copy()
+        u[:, 0] += dv[:, 0] / np.prod(np.cos(state[:, 3:5]), axis=1)  # (5.2)
+        u[:, 1] += dv[:, 1] / -(g + g * tan[:, 0] ** 2)  # (5.3): w = -g tan(phi)
+        u[:, 2] += dv[:, 2] / (g + g * tan[:, 1] ** 2)  # (5.4): v = g tan(theta)
+        return Command(u, cmd.virtual + dv)

@@ -241,11 +241,14 @@ class ThesisController:
         return Wrench(act, u, cmd.virtual)
 
     def __call__(self, t: float, state: np.ndarray, delivery: Delivery, body_rates: np.ndarray) -> Wrench:
+        return self.wrench(self.command(t, state, delivery), state, body_rates)
+
+    def command(self, t: float, state: np.ndarray, delivery: Delivery) -> Command:
+        """The thesis inputs and virtual inputs of this tick, before the torque map (a safety
+        filter corrects them here, so the torque map runs once)."""
         if self.formation is None:
-            cmd = self.law(state, delivery.stacked, self.feedforward(t))
-        else:
-            cmd = self._formation_law(t, state, delivery)
-        return self.wrench(cmd, state, body_rates)
+            return self.law(state, delivery.stacked, self.feedforward(t))
+        return self._formation_law(t, state, delivery)
 
     def _formation_law(self, t: float, state: np.ndarray, delivery: Delivery) -> Command:
         """The law on ``s - D`` (formation offsets lifted to the chains, fed forward when they turn)."""

@@ -292,12 +292,14 @@ class SafetyConfig:
                       choices=SAFETY_MODES)
     distance: float | None = entry(None, "float", "safety distance D between centres; unset: twice the vehicle's "
                                    "rotor-tip radius", "m", low=0.0, open_low=True, optional=True, example=0.6)
-    v_max: float = entry(1.5, "float", "speed bound of a neighbour, for the delay margin", "m/s", low=0.0)
+    v_max: float = entry(2.0, "float", "speed bound of a neighbour, for the delay margin", "m/s", low=0.0)
     a_max: float = entry(1.5, "float", "acceleration bound of a neighbour, for the delay margin", "m/s^2", low=0.0)
-    rate: float = entry(0.5, "float", "barrier rate lambda: h'' + 2 lambda h' + lambda^2 h >= 0", "1/s",
+    rate: float = entry(1.0, "float", "barrier rate lambda: h'' + 2 lambda h' + lambda^2 h >= 0", "1/s",
                         low=0.0, open_low=True)
     accel_limit: float = entry(4.0, "float", "largest correction of a follower's acceleration", "m/s^2",
                                low=0.0, open_low=True)
+    damping: float = entry(0.0, "float", "on an active pair, damping of the relative velocity across the pair's line",
+                           "1/s", low=0.0)
     graph: str = entry("all", "str", "whose states the filter hears: every agent (beacons over the scenario's "
                        "delay model) or the consensus graph's channels", choices=("all", "consensus"))
 

@@ -198,7 +198,7 @@ def safety_settings(sc: Scenario, topo: topology.Topology, x0: np.ndarray):
                           message_period=None if nc.message_rate is None else 1.0 / nc.message_rate,
                           duration=sc.duration)
     return SafetySettings(cfg.mode, safety_distance(sc), cfg.v_max, cfg.a_max, cfg.rate, cfg.accel_limit,
-                          rec, snd, beacons)
+                          cfg.damping, rec, snd, beacons)
 
 
 def _monitored(sc: Scenario) -> bool:

@@ -9,7 +9,8 @@ pyramidal cone; ``mj_contactForce`` gives the same normal component).
 
 An *event* is a pair (agent, agent or floor) that touches at a tick and did not at the previous
 one. It records the onset time [s], the two bodies, the relative speed of their centres of mass at
-onset [m/s] and the impulse [N s]: the normal force summed over the ticks the pair stays in
+onset [m/s] (at the previous tick, where the step that found the contact began, so before its first
+impulse) and the impulse [N s]: the normal force summed over the ticks the pair stays in
 contact times the control period (the force sampled once a tick, held over it).
 
 A *collision* (status ``collided``) is a vehicle-vehicle event with a relative speed above
@@ -41,6 +42,7 @@ class ContactMonitor:
         self.model, self.data = model, data
         self.agent_of_geom = np.asarray(agent_of_body)[model.geom_bodyid]
         self.qvel = qvel
+        self.prev_vel = np.array(qvel[:, :3])  # the velocities the last step's contacts were found at
         self.period = float(period)
         self.active: dict[tuple[int, int], int] = {}  # pair -> index of its open event
         self.events: list[dict] = []
@@ -52,6 +54,7 @@ class ContactMonitor:
         if self.data.ncon == 0:
             if self.active:
                 self.active = {}
+            np.copyto(self.prev_vel, self.qvel[:, :3])
             return
         pairs, force, pos = self._pairs()
         now = {}
@@ -63,6 +66,7 @@ class ContactMonitor:
                 self.events[idx]["impulse"] += float(force[k]) * self.period
             now[(a, b)] = idx
         self.active = now
+        np.copyto(self.prev_vel, self.qvel[:, :3])
 
     def _pairs(self):
         """Unique (a, b) body pairs in contact (a > b; FLOOR last), their summed normal forces [N]
@@ -84,8 +88,8 @@ class ContactMonitor:
         return uniq, force, np.asarray(c.pos[:n])[ok][first]
 
     def _open(self, t: float, a: int, b: int, pos: np.ndarray) -> int | None:
-        va = self.qvel[a, :3]
-        vb = self.qvel[b, :3] if b != FLOOR else np.zeros(3)
+        va = self.prev_vel[a]  # before the contact's first impulse (its step began from them)
+        vb = self.prev_vel[b] if b != FLOOR else np.zeros(3)
         speed = float(np.linalg.norm(va - vb))
         self.count += 1
         floor = b == FLOOR

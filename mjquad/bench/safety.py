@@ -1,0 +1,77 @@
+"""Cost of collision avoidance (issue 11): the closed loop of ``rendezvous-avoid`` with its
+delay-aware filter against the same loop without it (``safety.mode = "off"``, contacts on in
+both), measured alternately in the same run (A, B, A, B, ...) so that load drifts hit both;
+the ratio's median and spread, and the filter's own cost per agent-tick (plain dicts, seconds)."""
+
+from __future__ import annotations
+
+import dataclasses
+import statistics
+import time
+
+import numpy as np
+
+from mjquad.scenario import config as scenario
+from mjquad.sim import loop as sim
+
+
+def _scenarios(sim_seconds: float) -> tuple[scenario.Scenario, scenario.Scenario]:
+    on = dataclasses.replace(scenario.preset("rendezvous-avoid"), duration=sim_seconds)
+    off = dataclasses.replace(on, safety=dataclasses.replace(on.safety, mode="off"))
+    return on, off
+
+
+def _wall(sc: scenario.Scenario) -> float:
+    t0 = time.perf_counter()
+    sim.run(sc)
+    return time.perf_counter() - t0
+
+
+def filter_cost_us(ticks: int = 2000) -> dict:
+    """Median microseconds of one filtered tick minus the unfiltered law, per tick and per agent."""
+    on, _ = _scenarios(1.0)
+    setup = sim.resolve(on)
+    x0 = sim.initial_state(setup.positions, setup.euler)
+    net = sim.make_network(on, setup.topology, x0)
+    inner = sim.make_controller(setup, own_delay=net.own_delay)
+    filt = sim.make_controller(setup, own_delay=net.own_delay,
+                               safety=sim.safety_settings(on, setup.topology, x0))
+    rates = np.zeros((setup.topology.n_agents, 3))
+    base, full = [], []
+    for k in range(ticks):
+        t = k / on.control_rate
+        net.publish(t, x0)
+        d = net.deliver(t)
+        t0 = time.perf_counter()
+        inner(t, x0, d, rates)
+        t1 = time.perf_counter()
+        filt(t, x0, d, rates)
+        t2 = time.perf_counter()
+        base.append(t1 - t0)
+        full.append(t2 - t1)
+    per_tick = 1e6 * (statistics.median(full) - statistics.median(base))
+    return {"law_us": 1e6 * statistics.median(base), "law_and_filter_us": 1e6 * statistics.median(full),
+            "filter_us_per_tick": per_tick, "filter_us_per_agent_tick": per_tick / setup.topology.n_agents,
+            "n_agents": setup.topology.n_agents}
+
+
+def bench(repeats: int = 5, sim_seconds: float = 3.0) -> dict:
+    """Alternating runs of rendezvous-avoid with and without the filter: the wall-time ratio."""
+    on, off = _scenarios(sim_seconds)
+    _wall(on), _wall(off)  # warm-up
+    ratios, t_on, t_off = [], [], []
+    for _ in range(repeats):
+        a, b = _wall(off), _wall(on)
+        t_off.append(a), t_on.append(b), ratios.append(b / a)
+    return {
+        "scenario": "rendezvous-avoid",
+        "sim_seconds": sim_seconds,
+        "repeats": repeats,
+        "wall_per_sim_s_without": statistics.median(t_off) / sim_seconds,
+        "wall_per_sim_s_with": statistics.median(t_on) / sim_seconds,
+        "ratio_median": statistics.median(ratios),
+        "ratio_min": min(ratios),
+        "ratio_max": max(ratios),
+        "goal_ratio_max": 1.20,
+        "filter": filter_cost_us(),
+    }
