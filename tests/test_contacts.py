@@ -92,6 +92,16 @@ def test_thesis_f_with_contacts_collides_and_reports_it(tmp_path):
     r.save(tmp_path / "r")
     saved = json.loads((tmp_path / "r" / "summary.json").read_text())
     assert saved["status"] == "collided" and saved["collision_pairs"] == s["collision_pairs"]
+    # the renderer flashes red at the contact: red pixels just after it, none just before
+    from PIL import Image
+
+    from mjquad.viz import render
+
+    def red(t):
+        img = np.asarray(Image.open(render.render_still(r, t, tmp_path / f"{t}.png"))).astype(int)
+        return int(((img[..., 0] > 180) & (img[..., 1] < 90) & (img[..., 2] < 90)).sum())
+
+    assert red(7.0) == 0 and red(7.4) > 20
 
 
 def test_collided_exits_1_under_strict_and_0_without(tmp_path):

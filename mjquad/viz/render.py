@@ -215,6 +215,17 @@ def _loss_flags(result: Result, index: np.ndarray | None = None) -> np.ndarray |
     return None
 
 
+COLLISION_FLASH = 0.6  # s of simulated time a contact's red flash lasts
+
+
+def _collision_marks(result: Result) -> tuple[np.ndarray, np.ndarray]:
+    """Onset times [s] and positions [m] of the result's contact events (``collision_events``)."""
+    ev = result.meta.get("collision_events") or []
+    times = np.array([e["time"] for e in ev], dtype=float)
+    where = np.array([e["position"] for e in ev], dtype=float).reshape(-1, 3)
+    return times, where
+
+
 def _link_pairs(result: Result) -> tuple[np.ndarray, list[np.ndarray]]:
     """Unordered vehicle pairs that talk, and for each pair the channel indices it carries."""
     rx = np.asarray(result.channels.get("receivers", []), dtype=int)
@@ -377,9 +388,10 @@ class Replay:
         frame_states = take(r.states, self.index)  # (F, N, 12): the frames' samples only, however long the result
         self.frame_error = metrics.consensus_error(frame_states, getattr(r, "formation", None))  # e_c at each video frame
         self.pairs, self.pair_channels = _link_pairs(r)
+        self.hits = _collision_marks(r)  # (times (K,), positions (K, 3)) of contact events, for the flash
         self.loss = _loss_flags(r, self.index)  # (F, E) at each video frame, or None
         self.colors = np.array([fleet_mod.LEADER_RGBA] + [FOLLOWER_RGBA[i % len(FOLLOWER_RGBA)] for i in range(self.n_agents - 1)])
-        extra_geoms = self.n_agents * (o.trail_segments + 1) + len(self.pairs)
+        extra_geoms = self.n_agents * (o.trail_segments + 1) + len(self.pairs) + len(self.hits[0])
         self.renderer = _make_renderer(self.model, o.height, o.width, max_geom=2000 + extra_geoms)
         self._cam = None
         if o.camera == FLEET_CAMERA:
@@ -492,6 +504,20 @@ class Replay:
             rgba = np.array(self.colors[a])
             rgba[3] = (0.75 if a == 0 else 0.45) * fade[a]  # the leader's more opaque: it reads as orange
             _sphere(scn, pos[a], radius[a], rgba)
+        self._collision_flash(scn, r.times[i], cam_pos)
+
+    def _collision_flash(self, scn, t: float, cam_pos: np.ndarray) -> None:
+        """A red flash at each contact for COLLISION_FLASH s after it began (grows and fades)."""
+        times, where = self.hits
+        if not len(times):
+            return
+        age = t - times
+        recent = np.nonzero((age >= 0) & (age < COLLISION_FLASH))[0]
+        for e in recent:
+            grow = age[e] / COLLISION_FLASH
+            mpp = self._metres_per_px(cam_pos, where[e][None])[0]
+            radius = max(2.0 * self.vehicle_radius, 0.6 * self.opts.halo_px * mpp) * (0.6 + 0.8 * grow)
+            _sphere(scn, where[e], radius, np.array([1.0, 0.1, 0.05, 0.7 * (1.0 - grow)]))
 
     def _trails(self, scn, i: int, mpp: np.ndarray) -> None:
         r, o = self.result, self.opts
