@@ -104,3 +104,21 @@ def test_at_tau_half_a_second_delay_unaware_breaks_d_where_delay_aware_holds():
     d = aw["safety_distance"]
     assert un["min_separation_control_rate"] < d or un["collision_count"] > 0, un
     assert aw["min_separation_control_rate"] >= d and aw["contact_events"] == 0, aw
+
+
+@pytest.mark.slow
+def test_rendezvous_avoid_keeps_d_has_no_contacts_and_settles():
+    """Settled: over the last 30 s every pairwise distance (leader included) varies by less than
+    2 cm, i.e. the fleet holds one shape (the followers then circle the leader slowly as a rigid
+    body: the delayed consensus pull has a tangential part the filter does not cancel)."""
+    r = sim.run(S.preset("rendezvous-avoid"))
+    s = r.summary()
+    d = s["safety_distance"]
+    assert d == pytest.approx(2 * 0.27) and s["status"] == "completed"
+    assert s["min_separation_control_rate"] >= d and s["time_below_safety_distance"] == 0.0
+    assert s["contact_events"] == 0 and s["collision_count"] == 0
+    late = r.times >= r.times[-1] - 30.0
+    pos = r.states[late, :, :3]
+    iu = np.triu_indices(4, 1)
+    dist = np.linalg.norm(pos[:, :, None] - pos[:, None], axis=-1)[:, iu[0], iu[1]]
+    assert np.ptp(dist, axis=0).max() < 0.02, np.ptp(dist, axis=0)

@@ -1,7 +1,8 @@
 """Cost of collision avoidance (issue 11): the closed loop of ``rendezvous-avoid`` with its
 delay-aware filter against the same loop without it (``safety.mode = "off"``, contacts on in
 both), measured alternately in the same run (A, B, A, B, ...) so that load drifts hit both;
-the ratio's median and spread, and the filter's own cost per agent-tick (plain dicts, seconds)."""
+the ratio's median and spread, and the filter's own cost per agent-tick (plain dicts, seconds
+unless the key says us)."""
 
 from __future__ import annotations
 
@@ -19,12 +20,6 @@ def _scenarios(sim_seconds: float) -> tuple[scenario.Scenario, scenario.Scenario
     on = dataclasses.replace(scenario.preset("rendezvous-avoid"), duration=sim_seconds)
     off = dataclasses.replace(on, safety=dataclasses.replace(on.safety, mode="off"))
     return on, off
-
-
-def _wall(sc: scenario.Scenario) -> float:
-    t0 = time.perf_counter()
-    sim.run(sc)
-    return time.perf_counter() - t0
 
 
 def filter_cost_us(ticks: int = 2000) -> dict:
@@ -55,20 +50,37 @@ def filter_cost_us(ticks: int = 2000) -> dict:
             "n_agents": setup.topology.n_agents}
 
 
-def bench(repeats: int = 5, sim_seconds: float = 3.0) -> dict:
-    """Alternating runs of rendezvous-avoid with and without the filter: the wall-time ratio."""
-    on, off = _scenarios(sim_seconds)
-    _wall(on), _wall(off)  # warm-up
+def _block(lp, k0: int, ticks: int) -> float:
+    """Wall time [s] of ``ticks`` control ticks of a loop (tick and physics), from tick ``k0``."""
+    steps = lp.sc.steps_per_control
+    t0 = time.perf_counter()
+    for k in range(k0, k0 + ticks):
+        lp.tick(k)
+        lp.plant.step(steps)
+    return time.perf_counter() - t0
+
+
+def bench(repeats: int = 5, sim_seconds: float = 6.0, blocks: int = 12) -> dict:
+    """The loop of rendezvous-avoid with and without the filter, built once each and stepped in
+    alternating blocks of ticks (off, on, off, on, ...): the per-block wall-time ratio's median
+    and spread (setup excluded; load drifts hit both sides alike)."""
+    on, off = _scenarios(sim_seconds + 1.0)  # the recorder holds the warm-up ticks too
+    loops = {name: sim._Loop(sim.resolve(sc), None) for name, sc in (("on", on), ("off", off))}
+    n = int(round(sim_seconds * on.control_rate)) // blocks
+    _block(loops["off"], 0, 50), _block(loops["on"], 0, 50)  # warm-up
     ratios, t_on, t_off = [], [], []
-    for _ in range(repeats):
-        a, b = _wall(off), _wall(on)
-        t_off.append(a), t_on.append(b), ratios.append(b / a)
+    for b in range(blocks):
+        k0 = 50 + b * n
+        a = _block(loops["off"], k0, n)
+        c = _block(loops["on"], k0, n)
+        t_off.append(a / n), t_on.append(c / n), ratios.append(c / a)
     return {
         "scenario": "rendezvous-avoid",
         "sim_seconds": sim_seconds,
-        "repeats": repeats,
-        "wall_per_sim_s_without": statistics.median(t_off) / sim_seconds,
-        "wall_per_sim_s_with": statistics.median(t_on) / sim_seconds,
+        "blocks": blocks,
+        "ticks_per_block": n,
+        "tick_us_without": 1e6 * statistics.median(t_off),
+        "tick_us_with": 1e6 * statistics.median(t_on),
         "ratio_median": statistics.median(ratios),
         "ratio_min": min(ratios),
         "ratio_max": max(ratios),

@@ -31,7 +31,7 @@ def cmd_bench(a: argparse.Namespace) -> int:
     if "safety" in only:  # issue 11: the avoidance filter's cost, only when asked for
         from mjquad.bench import safety as bench_safety
 
-        out["safety"] = bench_safety.bench(repeats=a.repeats)
+        out["safety"] = bench_safety.bench()
     if a.json:
         print(json.dumps(out, indent=2, default=float))
     else:

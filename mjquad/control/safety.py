@@ -148,13 +148,12 @@ class SafetyFilter:
         c2 = np.cos(state[:, 3:5]) ** 2  # phi, theta
         acc[:, 0] = g * np.tan(state[:, 4]) + (virtual[:, 2] + self.k_j * g * state[:, 10] / c2[:, 1]) / self.k_a
         acc[:, 1] = -g * np.tan(state[:, 3]) + (virtual[:, 1] - self.k_j * g * state[:, 9] / c2[:, 0]) / self.k_a
-        mine = state[self.rec]
-        p = mine[:, 0:3] - other[:, 0:3]
-        v = mine[:, 6:9] - other[:, 6:9]
+        rel = (state[self.rec] - other).reshape(-1, 4, 3)  # rows: p, angles, v, rates
+        p, v = rel[:, 0], rel[:, 2]
         dist = self.cfg.margin(age)
-        pp = (p * p).sum(axis=1)
-        pv = (p * v).sum(axis=1)
-        b = 2.0 * (v * v).sum(axis=1) + 4.0 * lam * pv + lam * lam * (pp - dist * dist)
+        gram = np.einsum("pik,pjk->pij", rel[:, 0:3:2], rel[:, 0:3:2])  # |p|^2, p.v, |v|^2 at once
+        pp, pv = gram[:, 0, 0], gram[:, 0, 1]
+        b = 2.0 * gram[:, 1, 1] + 4.0 * lam * pv + lam * lam * (pp - dist * dist)
         c = 2.0 * (p * acc[self.rec]).sum(axis=1) + self.share * b  # >= 0 is safe
         active = c < 0
         if not active.any():
