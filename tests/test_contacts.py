@@ -102,6 +102,12 @@ def test_thesis_f_with_contacts_collides_and_reports_it(tmp_path):
         return int(((img[..., 0] > 180) & (img[..., 1] < 90) & (img[..., 2] < 90)).sum())
 
     assert red(7.0) == 0 and red(7.4) > 20
+    # the inset chase view of agent 1 shows the vehicles themselves in the bottom-right third
+    plain = np.asarray(Image.open(tmp_path / "7.4.png")).astype(int)
+    chase = np.asarray(Image.open(render.render_still(r, 7.4, tmp_path / "chase.png", chase=1))).astype(int)
+    h, w = plain.shape[:2]
+    assert np.abs(chase[2 * h // 3 :, 2 * w // 3 :] - plain[2 * h // 3 :, 2 * w // 3 :]).mean() > 5
+    assert np.abs(chase[: h // 2, : w // 2] - plain[: h // 2, : w // 2]).mean() < 1  # the rest as it was
 
 
 def test_collided_exits_1_under_strict_and_0_without(tmp_path):

@@ -21,7 +21,7 @@ The GL backend is EGL on the CPU unless MUJOCO_GL is set (e.g. MUJOCO_GL=osmesa)
 
 def _options(a: argparse.Namespace) -> dict:
     """RenderOptions fields given on the command line (the rest keep their defaults)."""
-    keys = ("width", "height", "fps", "speed", "camera", "trail", "start", "end")
+    keys = ("width", "height", "fps", "speed", "camera", "trail", "start", "end", "chase")
     opts = {k: getattr(a, k) for k in keys if getattr(a, k) is not None}
     if a.no_overlay:
         opts["overlay"] = False
@@ -80,6 +80,7 @@ def register(sub) -> None:
     p.add_argument("--trail", type=float, metavar="S", help="trail length [s of simulated time] (default 8; 0: off)")
     p.add_argument("--start", type=float, metavar="S", help="first simulated instant to replay [s]")
     p.add_argument("--end", type=float, metavar="S", help="last simulated instant to replay [s]")
+    p.add_argument("--chase", type=int, metavar="AGENT", help="an inset chase view of this agent (0 = leader): the vehicle itself")
     p.add_argument("--no-overlay", action="store_true", help="no time / error / delay text")
     p.add_argument("--no-links", action="store_true", help="do not draw the communication links")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress bar")

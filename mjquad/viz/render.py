@@ -123,6 +123,9 @@ class RenderOptions:
             converged fleet (all vehicles on one point) is still framed with its surroundings.
         azimuth, elevation: tracking camera direction [deg] (MuJoCo's free-camera convention).
         start, end: replayed interval [s of simulated time]; None: the whole result.
+        chase: agent index of an inset chase view (bottom right, a third of the frame) that
+            follows that vehicle from CHASE_DISTANCE, so the vehicle itself is seen at any fleet
+            size; None: no inset.
     """
 
     width: int = 640
@@ -141,8 +144,12 @@ class RenderOptions:
     elevation: float = -22.0
     start: float | None = None
     end: float | None = None
+    chase: int | None = None
 
     def __post_init__(self):
+        if self.chase is not None and (isinstance(self.chase, bool) or not isinstance(self.chase, (int, np.integer))
+                                       or self.chase < 0):
+            raise ConfigError(f"chase = {self.chase!r}: expected an agent index >= 0 (0 = the leader)")
         for name in ("width", "height"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not 16 <= v <= 4096 or v % 2:
@@ -216,6 +223,7 @@ def _loss_flags(result: Result, index: np.ndarray | None = None) -> np.ndarray |
 
 
 COLLISION_FLASH = 0.6  # s of simulated time a contact's red flash lasts
+CHASE_DISTANCE = 1.2  # m from the chased vehicle: its 0.54 m rotor span fills a good part of the inset
 
 
 def _collision_marks(result: Result) -> tuple[np.ndarray, np.ndarray]:
@@ -394,6 +402,12 @@ class Replay:
         extra_geoms = self.n_agents * (o.trail_segments + 1) + len(self.pairs) + len(self.hits[0])
         self.renderer = _make_renderer(self.model, o.height, o.width, max_geom=2000 + extra_geoms)
         self._cam = None
+        if o.chase is not None and o.chase >= self.n_agents:
+            raise ConfigError(f"chase = {o.chase}: expected an agent index in 0..{self.n_agents - 1}")
+        if o.chase is not None:
+            self._chase = mujoco.MjvCamera()
+            self._chase.type = mujoco.mjtCamera.mjCAMERA_FREE
+            self._chase.azimuth, self._chase.elevation, self._chase.distance = o.azimuth, -20.0, CHASE_DISTANCE
         if o.camera == FLEET_CAMERA:
             self._fovy = float(self.model.vis.global_.fovy)
             self.look, self.dist = camera_path(frame_states[:, :, :3], o, self._fovy, self.vehicle_radius)
@@ -459,11 +473,26 @@ class Replay:
         self.renderer.update_scene(self.data, camera=cam)
         self._decorate(self.renderer.scene, k, cam_pos)
         frame = self.renderer.render()
+        if self.opts.chase is not None:
+            self._chase_inset(frame, k)
         if self.opts.overlay:
             self._draw_overlay(frame, k)
         if k % 64 == 0:  # a streamed result: the trails' pages read so far go back to the page cache
             release_pages(self.result.states)
         return frame
+
+    def _chase_inset(self, frame: np.ndarray, k: int) -> None:
+        """Render the chase view of agent ``opts.chase`` (no decorations) and paste it, a third of
+        the size (3 x 3 pixel means), into the bottom-right corner with a thin frame."""
+        self._chase.lookat[:] = self.result.states[self.index[k], self.opts.chase, :3]
+        self.renderer.update_scene(self.data, camera=self._chase)
+        view = self.renderer.render().astype(np.float32)
+        h, w = (view.shape[0] // 3) // 2 * 2, (view.shape[1] // 3) // 2 * 2
+        small = view[: 3 * h, : 3 * w].reshape(h, 3, w, 3, 3).mean(axis=(1, 3)).astype(np.uint8)
+        m = max(2, self._px // 3)
+        y, x = frame.shape[0] - h - m, frame.shape[1] - w - m
+        frame[y - 2 : y + h + 2, x - 2 : x + w + 2] = 230
+        frame[y : y + h, x : x + w] = small
 
     def frames(self) -> Iterator[np.ndarray]:
         for k in range(len(self.times)):
