@@ -44,10 +44,16 @@ def filter_cost_us(ticks: int = 2000) -> dict:
         t2 = time.perf_counter()
         base.append(t1 - t0)
         full.append(t2 - t1)
-    per_tick = 1e6 * (statistics.median(full) - statistics.median(base))
-    return {"law_us": 1e6 * statistics.median(base), "law_and_filter_us": 1e6 * statistics.median(full),
-            "filter_us_per_tick": per_tick, "filter_us_per_agent_tick": per_tick / setup.topology.n_agents,
-            "n_agents": setup.topology.n_agents}
+    # the correction is recomputed every filt.every ticks: its cost on those ticks, and amortised
+    every = filt.every
+    upd = [f - b for k, (f, b) in enumerate(zip(full, base)) if k % every == 0]
+    held = [f - b for k, (f, b) in enumerate(zip(full, base)) if k % every]
+    per_update = 1e6 * statistics.median(upd)
+    per_tick = 1e6 * (statistics.median(upd) + (every - 1) * statistics.median(held)) / every
+    n = setup.topology.n_agents
+    return {"law_us": 1e6 * statistics.median(base), "update_every_ticks": every,
+            "filter_us_per_update": per_update, "filter_us_per_tick": per_tick,
+            "filter_us_per_agent_tick": per_tick / n, "filter_us_per_agent_update": per_update / n, "n_agents": n}
 
 
 def _block(lp, k0: int, ticks: int) -> float:

@@ -60,6 +60,8 @@ class SafetySettings:
             line is damped at this rate [1/s] (the share of it): it does not change ``p . a``, so
             the pair's constraint still holds, and it stops the pairs sliding round each other
             for ever (the consensus pull is not along the line between two blocked vehicles).
+        update_rate: how often the correction is recomputed [Hz] (it is held in between and, for
+            the thesis controller, applied from the next tick on: 1 ms late at 1 kHz).
         receivers, senders: the ``(P,)`` heard pairs ``j -> i`` (receiver i filters), or None for
             the consensus graph's channels.
         beacons: a network (``publish(t, states)``, ``deliver(t)``) carrying the pairs' states when
@@ -73,6 +75,7 @@ class SafetySettings:
     rate: float = 1.0
     accel_limit: float = 4.0
     damping: float = 0.0
+    update_rate: float = 100.0
     receivers: np.ndarray | None = None
     senders: np.ndarray | None = None
     beacons: object = None
@@ -129,6 +132,10 @@ class SafetyFilter:
         # the thesis controller (not a subclass with its own law) is corrected before its torque map
         self.fast = type(inner).__call__ is ThesisController.__call__
         self.ticks = self.active = self.violations = 0
+        # the correction is recomputed every `every` ticks and held in between (cfg.update_rate)
+        self.every = max(1, int(round(ctx.control_rate / cfg.update_rate)))
+        self._k = 0
+        self.dv = np.zeros((self.n, 3))  # held virtual-input correction (z, y, x chains)
 
     def _neighbours(self, t: float, state: np.ndarray, delivery) -> tuple[np.ndarray, np.ndarray]:
         """``(P, 12)`` the heard states and ``(P,)`` their ages [s]."""
@@ -172,33 +179,42 @@ class SafetyFilter:
 
     def __call__(self, t: float, state: np.ndarray, delivery, body_rates: np.ndarray) -> Wrench:
         self.ticks += 1
-        if self.fast:  # the thesis controller: correct its command, then one torque map
-            cmd = self.inner.command(t, state, delivery)
-            da = self.correction(t, state, delivery, cmd.virtual)
-            if da is not None:
-                self.active += 1
-                cmd = self._corrected(cmd, da, state)
-            return self.inner.wrench(cmd, state, body_rates)
+        update = self._k % self.every == 0
+        self._k += 1
+        if self.fast:  # the thesis controller adds the held correction to its virtual inputs itself
+            w = self.inner(t, state, delivery, body_rates)
+            if update:
+                self._update(t, state, delivery, w.virtual - self.dv)  # the law's own virtual inputs
+                self.inner.safety_feedforward = self.dv[1:] if self.dv.any() else None
+            self.active += bool(self.dv.any())
+            return w
         w = self.inner(t, state, delivery, body_rates)
         if w.virtual is None or w.u is None:
             raise ConfigError("safety.mode: the controller reports no virtual inputs; the safety filter needs "
                               "a decoupling controller (thesis, predictor)")
-        da = self.correction(t, state, delivery, w.virtual)
-        if da is None:
+        if update:
+            self._update(t, state, delivery, w.virtual)
+        if not self.dv.any():
             return w
         self.active += 1
-        cmd = self._corrected(Command(w.u, w.virtual), da, state)
+        cmd = self._corrected(Command(w.u, w.virtual), self.dv, state)
         act = np.empty_like(cmd.u)
         act[:, 0] = self.mass * cmd.u[:, 0]
         act[:, 1:4] = body_torque(state[:, 3:6], state[:, 9:12], cmd.u[:, 1:4], body_rates, self.inertia,
                                   self.ctx.torque_map)
         return Wrench(act, cmd.u, cmd.virtual)
 
-    def _corrected(self, cmd: Command, da: np.ndarray, state: np.ndarray) -> Command:
-        """Virtual inputs ``+ (da_z, k_a da_y, k_a da_x)`` and (5.2)-(5.4), which are linear in them."""
+    def _update(self, t: float, state: np.ndarray, delivery, virtual: np.ndarray) -> None:
+        """A new held correction ``dv`` [virtual-input units] from this tick's states."""
+        da = self.correction(t, state, delivery, virtual)
+        if da is None:
+            self.dv[:] = 0.0
+        else:
+            self.dv[:, 0], self.dv[:, 1], self.dv[:, 2] = da[:, 2], self.k_a * da[:, 1], self.k_a * da[:, 0]
+
+    def _corrected(self, cmd: Command, dv: np.ndarray, state: np.ndarray) -> Command:
+        """Virtual inputs ``+ dv`` and (5.2)-(5.4), which are linear in them."""
         g = self.ctx.gravity
-        dv = np.empty_like(da)
-        dv[:, 0], dv[:, 1], dv[:, 2] = da[:, 2], self.k_a * da[:, 1], self.k_a * da[:, 0]
         tan = np.tan(state[:, 3:5])
         u = cmd.u.copy()
         u[:, 0] += dv[:, 0] / np.prod(np.cos(state[:, 3:5]), axis=1)  # (5.2)

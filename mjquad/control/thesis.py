@@ -219,6 +219,8 @@ class ThesisController:
         self.mass = float(ctx.mass)
         self.inertia = np.asarray(ctx.inertia, dtype=float)
         self.formation = None  # formation offsets (ctx.formation), else the thesis law untouched
+        # (N - 1, 3) virtual-input correction a safety filter holds (control/safety.py), else None
+        self.safety_feedforward = None
         if getattr(ctx, "formation", None) is not None:
             from mjquad.control.formation import FormationTerms
 
@@ -244,10 +246,12 @@ class ThesisController:
         return self.wrench(self.command(t, state, delivery), state, body_rates)
 
     def command(self, t: float, state: np.ndarray, delivery: Delivery) -> Command:
-        """The thesis inputs and virtual inputs of this tick, before the torque map (a safety
-        filter corrects them here, so the torque map runs once)."""
+        """The thesis inputs and virtual inputs of this tick, before the torque map."""
         if self.formation is None:
-            return self.law(state, delivery.stacked, self.feedforward(t))
+            ff = self.feedforward(t)
+            if self.safety_feedforward is not None:
+                ff = self.safety_feedforward if ff is None else ff + self.safety_feedforward
+            return self.law(state, delivery.stacked, ff)
         return self._formation_law(t, state, delivery)
 
     def _formation_law(self, t: float, state: np.ndarray, delivery: Delivery) -> Command:
@@ -256,4 +260,6 @@ class ThesisController:
         ff = self.feedforward(t)
         if ff_formation is not None:
             ff = ff_formation if ff is None else ff + ff_formation
+        if self.safety_feedforward is not None:
+            ff = self.safety_feedforward if ff is None else ff + self.safety_feedforward
         return self.law(state, delivery.stacked, ff, offsets)

@@ -300,6 +300,8 @@ class SafetyConfig:
                                low=0.0, open_low=True)
     damping: float = entry(0.0, "float", "on an active pair, damping of the relative velocity across the pair's line",
                            "1/s", low=0.0)
+    update_rate: float = entry(100.0, "float", "how often the filter recomputes its correction (held in between); "
+                               "divides control_rate", "Hz", low=0.0, open_low=True)
     graph: str = entry("all", "str", "whose states the filter hears: every agent (beacons over the scenario's "
                        "delay model) or the consensus graph's channels", choices=("all", "consensus"))
 
@@ -578,6 +580,8 @@ class Scenario:
         _require_divides("record_rate", self.record_rate, "control_rate", self.control_rate)
         if self.network.message_rate is not None:
             _require_divides("network.message_rate", self.network.message_rate, "control_rate", self.control_rate)
+        if self.safety.mode != "off":
+            _require_divides("safety.update_rate", self.safety.update_rate, "control_rate", self.control_rate)
         delay = self.network.delay.build()
         if hasattr(delay, "check_covers"):  # a trace (or a user's model) too short for the run
             delay.check_covers(self.duration)

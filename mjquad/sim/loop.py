@@ -180,8 +180,8 @@ def safety_distance(sc: Scenario) -> float:
 
 def safety_settings(sc: Scenario, topo: topology.Topology, x0: np.ndarray):
     """The filter's settings for ``sc.safety`` (None when ``mode = "off"``). ``graph = "all"``: a
-    beacon network of its own, every follower hearing every agent through the scenario's delay
-    model, seeded from its own child stream of the scenario seed (the consensus network's draws
+    beacon network of its own (a message every 1 / ``update_rate`` s), every follower hearing every
+    agent through the scenario's delay model, seeded from its own child stream of the scenario seed (the consensus network's draws
     are untouched)."""
     cfg = sc.safety
     if cfg.mode == "off":
@@ -193,12 +193,12 @@ def safety_settings(sc: Scenario, topo: topology.Topology, x0: np.ndarray):
         rec, snd = all_pairs(topo.n_agents)
         nc = sc.network
         rng = np.random.default_rng(np.random.SeedSequence(sc.seed, spawn_key=(0x5AFE,)))
-        beacons = Network(rec, snd, topo.n_agents, nc.delay.build(), 1.0 / sc.control_rate, x0, nc.initial_history,
+        beacons = Network(rec, snd, topo.n_agents, nc.delay.build(), 1.0 / cfg.update_rate, x0, nc.initial_history,
                           rng, loss=nc.loss.build(), semantics=nc.semantics,
                           message_period=None if nc.message_rate is None else 1.0 / nc.message_rate,
                           duration=sc.duration)
     return SafetySettings(cfg.mode, safety_distance(sc), cfg.v_max, cfg.a_max, cfg.rate, cfg.accel_limit,
-                          cfg.damping, rec, snd, beacons)
+                          cfg.damping, cfg.update_rate, rec, snd, beacons)
 
 
 def _monitored(sc: Scenario) -> bool:
