@@ -105,7 +105,7 @@ class SafetyFilter:
 
     Built from the context (``ctx.safety`` a :class:`SafetySettings`); call as a controller.
     Attributes after a run: ``ticks`` (filtered ticks), ``active`` (ticks with a correction),
-    ``violations`` (ticks where a delivered speed exceeded ``v_max``).
+    ``violations`` (updates where a delivered speed exceeded ``v_max``).
     """
 
     def __init__(self, inner, ctx: ControllerContext):
@@ -162,6 +162,8 @@ class SafetyFilter:
         pp, pv = gram[:, 0, 0], gram[:, 0, 1]
         b = 2.0 * gram[:, 1, 1] + 4.0 * lam * pv + lam * lam * (pp - dist * dist)
         c = 2.0 * (p * acc[self.rec]).sum(axis=1) + self.share * b  # >= 0 is safe
+        if (other[:, 6:9] ** 2).sum(axis=1).max() > self.cfg.v_max ** 2:  # the margin's speed bound broken
+            self.violations += 1
         active = c < 0
         if not active.any():
             return None
@@ -173,8 +175,6 @@ class SafetyFilter:
         norm = np.sqrt((da * da).sum(axis=1))
         da *= np.minimum(1.0, self.cfg.accel_limit / np.maximum(norm, 1e-12))[:, None]
         da[0] = 0.0
-        if (other[:, 6:9] ** 2).sum(axis=1).max() > self.cfg.v_max ** 2:
-            self.violations += 1
         return da
 
     def __call__(self, t: float, state: np.ndarray, delivery, body_rates: np.ndarray) -> Wrench:

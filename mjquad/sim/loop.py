@@ -181,8 +181,8 @@ def safety_distance(sc: Scenario) -> float:
 def safety_settings(sc: Scenario, topo: topology.Topology, x0: np.ndarray):
     """The filter's settings for ``sc.safety`` (None when ``mode = "off"``). ``graph = "all"``: a
     beacon network of its own (a message every 1 / ``update_rate`` s), every follower hearing every
-    agent through the scenario's delay model, seeded from its own child stream of the scenario seed (the consensus network's draws
-    are untouched)."""
+    agent through the scenario's delay model, seeded from its own child stream of the scenario
+    seed (the consensus network's draws are untouched)."""
     cfg = sc.safety
     if cfg.mode == "off":
         return None
@@ -306,7 +306,8 @@ class _Loop:
             out["safety"] = {"mode": sc.safety.mode, "distance": safety_distance(sc), "v_max": sc.safety.v_max,
                              "a_max": sc.safety.a_max, "rate": sc.safety.rate, "graph": sc.safety.graph,
                              "filtered_ticks": getattr(f, "ticks", None), "corrected_ticks": getattr(f, "active", None),
-                             "speed_bound_exceeded_ticks": getattr(f, "violations", None)}
+                             "speed_bound_exceeded_updates": getattr(f, "violations", None),
+                             "update_rate": sc.safety.update_rate}
         return out
 
     def result(self, status: str, status_time, reason: str, wall_time: float) -> Result:
