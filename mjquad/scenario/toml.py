@@ -18,7 +18,7 @@ from mjquad.scenario.fields import Spec, line
 from mjquad.scenario.presets import PRESETS
 from mjquad.scenario.schema import (
     GRAPH_TABLE_KEYS, DelayConfig, FleetConfig, GainsConfig, GraphConfig, InitialConfig, LeaderConfig, LossConfig,
-    NetworkConfig, Scenario,
+    NetworkConfig, Scenario, FormationConfig, SafetyConfig,
 )
 from mjquad.scenario.schema import REALISM_TABLES, AeroConfig, MismatchConfig, SensingConfig, WindConfig
 
@@ -33,7 +33,8 @@ FILE_KEYS = {
 SECTIONS = {"": Scenario, "network": NetworkConfig, "network.delay": DelayConfig, "network.loss": LossConfig,
             "fleet": FleetConfig, "initial": InitialConfig, "leader": LeaderConfig, "topology": GraphConfig,
             "gains": GainsConfig, "aero": AeroConfig, "wind": WindConfig, "sensing": SensingConfig,
-            "mismatch": MismatchConfig}
+            "mismatch": MismatchConfig,
+            "formation": FormationConfig, "safety": SafetyConfig}
 _MODEL_REGISTRIES = {"network.delay": DELAY_MODELS, "network.loss": LOSS_MODELS}
 _REQUIRED = ("topology", "gains", "duration", "network.delay.model", "network.delay.tau", "initial")
 
@@ -119,7 +120,7 @@ def apply(base: Scenario, data: dict, base_dir: Path | None = None) -> Scenario:
     delay = _model_config(base.network.delay, net.pop("delay", {}), "network.delay", base_dir)
     loss = _model_config(base.network.loss, net.pop("loss", {}), "network.loss", base_dir)
     changes = {}
-    for name in ("fleet", "initial", "leader", *REALISM_TABLES):
+    for name in ("fleet", "initial", "leader", *REALISM_TABLES, "formation", "safety"):
         vals = fields.read_table(top.pop(name, {}), name, table_specs(name))
         if name == "initial" and "positions" in vals and "preset" not in vals:
             vals["preset"] = None
@@ -281,6 +282,8 @@ def _toml_vehicles(sc: Scenario, files: dict) -> list[str]:
         *_lines(sc.initial, "initial", files),
         "", "[leader]", *_lines(sc.leader, "leader", files),
         *[x for name in REALISM_TABLES for x in ("", f"[{name}]", *_lines(getattr(sc, name), name, files))],
+        "", "[formation]  # offsets from the leader; unset shape and offsets: none", *_lines(sc.formation, "formation", files),
+        "", "[safety]  # collision avoidance on delayed information", *_lines(sc.safety, "safety", files),
     ]
 
 

@@ -123,6 +123,9 @@ class RenderOptions:
             converged fleet (all vehicles on one point) is still framed with its surroundings.
         azimuth, elevation: tracking camera direction [deg] (MuJoCo's free-camera convention).
         start, end: replayed interval [s of simulated time]; None: the whole result.
+        chase: agent index of an inset chase view (bottom right, a third of the frame) that
+            follows that vehicle from CHASE_DISTANCE, so the vehicle itself is seen at any fleet
+            size; None: no inset.
     """
 
     width: int = 640
@@ -141,8 +144,12 @@ class RenderOptions:
     elevation: float = -22.0
     start: float | None = None
     end: float | None = None
+    chase: int | None = None
 
     def __post_init__(self):
+        if self.chase is not None and (isinstance(self.chase, bool) or not isinstance(self.chase, (int, np.integer))
+                                       or self.chase < 0):
+            raise ConfigError(f"chase = {self.chase!r}: expected an agent index >= 0 (0 = the leader)")
         for name in ("width", "height"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not 16 <= v <= 4096 or v % 2:
@@ -213,6 +220,18 @@ def _loss_flags(result: Result, index: np.ndarray | None = None) -> np.ndarray |
         if v is not None and np.ndim(v) == 2 and v.shape[0] == len(result.times):
             return (np.asarray(v) if index is None else take(v, index)) > 0
     return None
+
+
+COLLISION_FLASH = 0.6  # s of simulated time a contact's red flash lasts
+CHASE_DISTANCE = 1.2  # m from the chased vehicle: its 0.54 m rotor span fills a good part of the inset
+
+
+def _collision_marks(result: Result) -> tuple[np.ndarray, np.ndarray]:
+    """Onset times [s] and positions [m] of the result's contact events (``collision_events``)."""
+    ev = result.meta.get("collision_events") or []
+    times = np.array([e["time"] for e in ev], dtype=float)
+    where = np.array([e["position"] for e in ev], dtype=float).reshape(-1, 3)
+    return times, where
 
 
 def _link_pairs(result: Result) -> tuple[np.ndarray, list[np.ndarray]]:
@@ -375,13 +394,20 @@ class Replay:
         self.times = frame_times(r, o)
         self.index = _sample_index(r.times, self.times, self._n)
         frame_states = take(r.states, self.index)  # (F, N, 12): the frames' samples only, however long the result
-        self.frame_error = metrics.consensus_error(frame_states)  # e_c at each video frame
+        self.frame_error = metrics.consensus_error(frame_states, getattr(r, "formation", None))  # e_c at each video frame
         self.pairs, self.pair_channels = _link_pairs(r)
+        self.hits = _collision_marks(r)  # (times (K,), positions (K, 3)) of contact events, for the flash
         self.loss = _loss_flags(r, self.index)  # (F, E) at each video frame, or None
         self.colors = np.array([fleet_mod.LEADER_RGBA] + [FOLLOWER_RGBA[i % len(FOLLOWER_RGBA)] for i in range(self.n_agents - 1)])
-        extra_geoms = self.n_agents * (o.trail_segments + 1) + len(self.pairs)
+        extra_geoms = self.n_agents * (o.trail_segments + 1) + len(self.pairs) + len(self.hits[0])
         self.renderer = _make_renderer(self.model, o.height, o.width, max_geom=2000 + extra_geoms)
         self._cam = None
+        if o.chase is not None and o.chase >= self.n_agents:
+            raise ConfigError(f"chase = {o.chase}: expected an agent index in 0..{self.n_agents - 1}")
+        if o.chase is not None:
+            self._chase = mujoco.MjvCamera()
+            self._chase.type = mujoco.mjtCamera.mjCAMERA_FREE
+            self._chase.azimuth, self._chase.elevation, self._chase.distance = o.azimuth, -20.0, CHASE_DISTANCE
         if o.camera == FLEET_CAMERA:
             self._fovy = float(self.model.vis.global_.fovy)
             self.look, self.dist = camera_path(frame_states[:, :, :3], o, self._fovy, self.vehicle_radius)
@@ -447,11 +473,26 @@ class Replay:
         self.renderer.update_scene(self.data, camera=cam)
         self._decorate(self.renderer.scene, k, cam_pos)
         frame = self.renderer.render()
+        if self.opts.chase is not None:
+            self._chase_inset(frame, k)
         if self.opts.overlay:
             self._draw_overlay(frame, k)
         if k % 64 == 0:  # a streamed result: the trails' pages read so far go back to the page cache
             release_pages(self.result.states)
         return frame
+
+    def _chase_inset(self, frame: np.ndarray, k: int) -> None:
+        """Render the chase view of agent ``opts.chase`` (no decorations) and paste it, a third of
+        the size (3 x 3 pixel means), into the bottom-right corner with a thin frame."""
+        self._chase.lookat[:] = self.result.states[self.index[k], self.opts.chase, :3]
+        self.renderer.update_scene(self.data, camera=self._chase)
+        view = self.renderer.render().astype(np.float32)
+        h, w = (view.shape[0] // 3) // 2 * 2, (view.shape[1] // 3) // 2 * 2
+        small = view[: 3 * h, : 3 * w].reshape(h, 3, w, 3, 3).mean(axis=(1, 3)).astype(np.uint8)
+        m = max(2, self._px // 3)
+        y, x = frame.shape[0] - h - m, frame.shape[1] - w - m
+        frame[y - 2 : y + h + 2, x - 2 : x + w + 2] = 230
+        frame[y : y + h, x : x + w] = small
 
     def frames(self) -> Iterator[np.ndarray]:
         for k in range(len(self.times)):
@@ -492,6 +533,20 @@ class Replay:
             rgba = np.array(self.colors[a])
             rgba[3] = (0.75 if a == 0 else 0.45) * fade[a]  # the leader's more opaque: it reads as orange
             _sphere(scn, pos[a], radius[a], rgba)
+        self._collision_flash(scn, r.times[i], cam_pos)
+
+    def _collision_flash(self, scn, t: float, cam_pos: np.ndarray) -> None:
+        """A red flash at each contact for COLLISION_FLASH s after it began (grows and fades)."""
+        times, where = self.hits
+        if not len(times):
+            return
+        age = t - times
+        recent = np.nonzero((age >= 0) & (age < COLLISION_FLASH))[0]
+        for e in recent:
+            grow = age[e] / COLLISION_FLASH
+            mpp = self._metres_per_px(cam_pos, where[e][None])[0]
+            radius = max(2.0 * self.vehicle_radius, 0.6 * self.opts.halo_px * mpp) * (0.6 + 0.8 * grow)
+            _sphere(scn, where[e], radius, np.array([1.0, 0.1, 0.05, 0.7 * (1.0 - grow)]))
 
     def _trails(self, scn, i: int, mpp: np.ndarray) -> None:
         r, o = self.result, self.opts
