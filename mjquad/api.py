@@ -100,3 +100,32 @@ def delay_margin(topology_spec: str | Topology, gains: Gains | str):
 
     g = parse_gains(gains) if isinstance(gains, str) else gains
     return margin.delay_margin(topology(topology_spec), g)
+
+
+def sweep(base: _sc.Scenario | str | Path, grid: dict, *, out: str | Path | None = None, draws: dict | None = None,
+          fixed: dict | None = None, draw_seed: int = 0, workers: int | None = None, scheduler: str | None = None,
+          keep_trajectories: bool = False, progress: bool = False):
+    """Run a grid of scenarios and return its table as a pandas DataFrame (one row per run).
+
+    ``base``: a Scenario, a preset name or a scenario TOML path. ``grid``: key path -> values, as a
+    sweep file's ``[grid]`` (a list, ``{"range": [0, 16]}``, ``{"linspace": [a, b, n]}``,
+    ``{"uniform": [a, b], "count": n}``), crossed in order; ``draws``: key path -> ``{"uniform":
+    [a, b]}``, one value per run; ``fixed``: overrides of every run. ``out``: the sweep directory
+    (resumed when it holds this sweep; default a temporary one, removed). ``workers`` local
+    processes, or the Dask ``scheduler`` address. Same as ``mjquad sweep`` (see mjquad.sweep.grid).
+    """
+    import tempfile
+
+    import pandas as pd
+
+    from mjquad.sweep import grid as _grid
+    from mjquad.sweep import runner as _runner
+
+    sc = _scenario_of(base)
+    label = base if isinstance(base, (str, Path)) else sc.name
+    data = {"grid": dict(grid), "draws": dict(draws or {}), "set": dict(fixed or {}), "draw_seed": draw_seed}
+    spec = _grid.from_dict(data, Path.cwd(), base=sc, base_label=str(label))
+    with tempfile.TemporaryDirectory(prefix="mjquad-sweep-") as tmp:
+        outcome = _runner.run(spec, out if out is not None else Path(tmp) / "sweep", workers=workers,
+                              scheduler=scheduler, keep_trajectories=keep_trajectories, progress=progress)
+        return pd.read_parquet(outcome.table)

@@ -13,7 +13,8 @@ import time
 class Progress:
     """``with Progress(total, "scan") as p: ... p.update(k)``; rate-limited to ~5 updates/s."""
 
-    def __init__(self, total: float, label: str, unit: str = "", force: bool = False, stream=None):
+    def __init__(self, total: float, label: str, unit: str = "", force: bool = False, stream=None, rate: bool = False):
+        self.rate = rate  # also show the rate, units per second (sweeps)
         self.total = float(total) if total else 1.0
         self.label = label
         self.unit = unit
@@ -44,9 +45,10 @@ class Progress:
         bar = "#" * int(frac * 30)
         elapsed = now - self._t0
         eta = elapsed * (1 - frac) / frac if frac > 0 else float("nan")
+        speed = f"  {done / elapsed:.3g}{self.unit}/s" if self.rate and elapsed > 0 else ""
         self.stream.write(
             ("\r" if self.tty else "") + f"{self.label} [{bar:<30}] {frac * 100:5.1f}%  {done:.6g}/{self.total:.6g}{self.unit}"
-            f"  {elapsed:5.1f}s elapsed, ~{eta:4.0f}s left " + ("" if self.tty else "\n")
+            f"{speed}  {elapsed:5.1f}s elapsed, ~{eta:4.0f}s left " + ("" if self.tty else "\n")
         )
         self.stream.flush()
 

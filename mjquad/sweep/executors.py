@@ -1,0 +1,234 @@
+"""Where a sweep's runs execute: local processes (the default) or a Dask cluster.
+
+The unit of work is a *batch*: a few runs sent to a worker together (cheap runs are batched so
+the cost of a round trip is paid once per batch; a long run travels alone, so a finished run is
+on disk within seconds of its end). :func:`run_batch` runs on the worker and returns one row of
+measurements per run; a run that raises gives a row with status ``error`` and the exception's
+one-line text, and the batch goes on. Where :mod:`mjquad.sim.batch` is installed, the runs of a
+batch that may fly together (same fleet, rates and duration; seeds, delays and losses free) run
+as one batched simulation on the worker, each fleet's result bit-identical to its run alone.
+
+Local: a :class:`concurrent.futures.ProcessPoolExecutor` on spawned processes (a forked child
+inherits the parent's solver state: DESIGN.md); the workers ignore SIGINT, so Ctrl-C reaches the
+parent only, which terminates them and keeps what finished. A worker that dies (killed, out of
+memory) breaks the pool: its unfinished batches go to a fresh pool, up to :data:`POOL_ATTEMPTS`.
+
+Dask: ``distributed.Client(address)`` to a scheduler the user started (``dask scheduler``,
+``dask worker ADDRESS``). Every batch is submitted with a unique key and ``pure=False`` (Dask
+deduplicates identical pure calls) and ``retries``; the scheduler reruns the tasks of a worker
+that dies on another worker. The workers need this mjquad and its dependencies installed, and
+for ``--keep-trajectories`` a file system shared with the parent.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import dataclasses
+import math
+import multiprocessing as mp
+import os
+import signal
+import time
+import uuid
+from concurrent.futures.process import BrokenProcessPool
+from pathlib import Path
+from typing import Callable
+
+from mjquad.core.errors import ConfigError
+from mjquad.scenario.config import Scenario, to_toml
+
+POOL_ATTEMPTS = 3  # fresh local pools tried after a worker died, before its batches are recorded as errors
+DASK_RETRIES = 3  # Dask reruns of a batch whose task raised (a dead worker's tasks are rerun by the scheduler)
+CONNECT_TIMEOUT = 8.0  # s: an unreachable scheduler is reported within this (the command within 10 s), not hung on
+BATCH_STEPS = 20_000  # physics steps per batch (about a second of wall time): cheap runs travel together
+MAX_BATCH = 32  # runs a batch, one at a time
+MAX_FLEETS = 64  # runs a batch through the batched runner (B fleets ticking together)
+_SUMMARY_KEYS = ("t_c", "l2_norm", "final_error", "max_tilt_deg", "min_separation", "status_time", "sim_time")
+
+
+@dataclasses.dataclass(frozen=True)
+class RunTask:
+    """One run as sent to a worker (picklable)."""
+
+    index: int
+    hash: str
+    scenario: Scenario
+    keep_dir: str | None = None  # save the run's result directory under here (named by its hash)
+
+
+def batched_available() -> bool:
+    """Whether the batched runner (:mod:`mjquad.sim.batch`: B fleets in one process) is installed;
+    found without importing it, so the parent process never imports the physics."""
+    import importlib.util
+
+    try:
+        return importlib.util.find_spec("mjquad.sim.batch") is not None
+    except (ImportError, ValueError):
+        return False
+
+
+def batches(tasks: list[RunTask], workers: int, batched: bool | None = None) -> list[list[RunTask]]:
+    """Tasks in grid order, grouped into the batches sent to the workers.
+
+    Batched runner: up to :data:`MAX_FLEETS` runs a batch, at least two batches per worker (the
+    runs of a batch tick in lockstep and finish together). Otherwise: about :data:`BATCH_STEPS`
+    physics steps a batch (a long run travels alone) and a few batches per worker."""
+    if not tasks:
+        return []
+    batched = batched_available() if batched is None else batched
+    if batched:
+        size = max(1, min(MAX_FLEETS, math.ceil(len(tasks) / (2 * max(1, workers)))))
+    else:
+        steps = max(1.0, max(t.scenario.duration * t.scenario.physics_rate for t in tasks))
+        size = max(1, min(MAX_BATCH, int(BATCH_STEPS // steps), math.ceil(len(tasks) / (4 * max(1, workers)))))
+    return [tasks[i:i + size] for i in range(0, len(tasks), size)]
+
+
+def _one_line(exc: BaseException) -> str:
+    return f"{type(exc).__name__}: {' '.join(str(exc).split())}"
+
+
+def _row(task: RunTask, result, wall_time: float) -> dict:
+    """The measurements of one finished run (a row without its swept keys)."""
+    s = result.summary()
+    row = {k: s.get(k) for k in _SUMMARY_KEYS}
+    row.update(status=result.status, seed=task.scenario.seed, scenario_hash=task.hash, error=None, wall_time=wall_time)
+    if task.keep_dir is not None:
+        result.meta["_files"] = {"scenario.toml": to_toml(task.scenario)}
+        result.save(Path(task.keep_dir) / task.hash[:16], force=True)
+    return row
+
+
+def _run_one(task: RunTask) -> dict:
+    """One run alone; a run that raises is a row with status ``error`` and the exception's text."""
+    from mjquad.sim import loop
+
+    t0 = time.perf_counter()
+    try:
+        return _row(task, loop.run(task.scenario), time.perf_counter() - t0)
+    except Exception as exc:  # the run's failure is its row's; the sweep goes on
+        return {**error_rows([task], _one_line(exc))[0], "wall_time": time.perf_counter() - t0}
+
+
+def _run_group(batch_mod, group: list[RunTask]) -> list[dict]:
+    """Compatible runs as one batch (each fleet's result bit-identical to its run alone); if the
+    batch refuses or raises, each run alone, so every run gets its own row and error."""
+    if len(group) == 1:
+        return [_run_one(group[0])]
+    t0 = time.perf_counter()
+    try:
+        results = batch_mod.run_batch([t.scenario for t in group], nthread=1)  # one core per worker process
+    except Exception:
+        return [_run_one(t) for t in group]
+    wall = (time.perf_counter() - t0) / len(group)
+    return [_row(t, r, wall) for t, r in zip(group, results)]
+
+
+def run_batch(tasks: list[RunTask]) -> list[dict]:
+    """Run a batch on this worker; one row per task, in order. Uses :mod:`mjquad.sim.batch` for
+    the runs it can take together (:func:`mjquad.sim.batch.groups`), one run at a time otherwise."""
+    from mjquad.viz.render import choose_gl_backend
+
+    choose_gl_backend()  # a worker is an entry point: headless before mujoco is imported
+    try:
+        from mjquad.sim import batch as batch_mod
+    except ImportError:
+        batch_mod = None
+    if batch_mod is None or len(tasks) < 2:
+        return [_run_one(t) for t in tasks]
+    rows: list = [None] * len(tasks)
+    for idx in batch_mod.groups([t.scenario for t in tasks]):
+        for i, row in zip(idx, _run_group(batch_mod, [tasks[i] for i in idx])):
+            rows[i] = row
+    return rows
+
+
+def error_rows(tasks: list[RunTask], why: str) -> list[dict]:
+    """Rows for runs that raised or never returned (their worker kept dying)."""
+    return [{"status": "error", "seed": t.scenario.seed, "scenario_hash": t.hash, "error": why} for t in tasks]
+
+
+Done = Callable[[list[RunTask], list[dict]], None]
+
+
+# --------------------------------------------------------------------------- local processes
+def _ignore_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+
+
+def _terminate(pool: cf.ProcessPoolExecutor) -> None:
+    """Stop a pool now: cancel what is queued, terminate the workers (their runs are dropped)."""
+    procs = list(getattr(pool, "_processes", {}).values())  # no public way before Python 3.14
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        p.terminate()
+    for p in procs:
+        p.join(5)
+
+
+def run_local(work: list[list[RunTask]], workers: int, on_done: Done) -> None:
+    """Run the batches on ``workers`` spawned processes; ``on_done(batch, rows)`` as each ends."""
+    pending = dict(enumerate(work))
+    ctx = mp.get_context("spawn")
+    for _ in range(POOL_ATTEMPTS):
+        if not pending:
+            return
+        pool = cf.ProcessPoolExecutor(max(1, min(workers, len(pending))), mp_context=ctx, initializer=_ignore_sigint)
+        try:
+            futures = {pool.submit(run_batch, b): i for i, b in pending.items()}
+            try:
+                for fut in cf.as_completed(futures):
+                    on_done(pending.pop(futures[fut]), fut.result())
+            except BrokenProcessPool:  # a worker died: keep what returned, retry the rest on a fresh pool
+                for fut, i in futures.items():
+                    if i in pending and fut.done() and not fut.cancelled() and fut.exception() is None:
+                        on_done(pending.pop(i), fut.result())
+            pool.shutdown(wait=True)
+        except BaseException:
+            _terminate(pool)
+            raise
+    for i in sorted(pending):
+        on_done(pending[i], error_rows(pending[i], f"a worker process died {POOL_ATTEMPTS} times running this batch"))
+
+
+# --------------------------------------------------------------------------- Dask
+def connect(address: str, timeout: float = CONNECT_TIMEOUT):
+    """A ``distributed.Client`` of the scheduler at ``address``; ConfigError (one line) within
+    ``timeout`` seconds when none answers."""
+    if not isinstance(address, str) or "://" not in address and ":" not in address:
+        raise ConfigError(f"--scheduler {address!r}: expected a scheduler address such as tcp://HOST:PORT")
+    try:
+        from distributed import Client
+    except ImportError:  # pragma: no cover - a main dependency
+        raise ConfigError("--scheduler: needs the 'distributed' package (pip install distributed)") from None
+    try:
+        return Client(address, timeout=f"{timeout}s", set_as_default=False)
+    except (OSError, TimeoutError, ValueError, TypeError) as exc:
+        raise ConfigError(f"--scheduler {address!r}: no Dask scheduler answered within {timeout:g} s "
+                          f"({_one_line(exc)[:200]}); start one with 'dask scheduler' and 'dask worker ADDRESS'") from None
+
+
+def run_dask(client, work: list[list[RunTask]], on_done: Done, retries: int = DASK_RETRIES) -> None:
+    """Run the batches on the cluster behind ``client``; ``on_done(batch, rows)`` as each ends."""
+    from distributed import as_completed
+
+    futures = {}
+    for i, b in enumerate(work):
+        key = f"mjquad-sweep-{b[0].hash[:12]}-{uuid.uuid4().hex}"  # unique: seeded runs are never deduplicated
+        futures[client.submit(run_batch, b, key=key, pure=False, retries=retries)] = i
+    try:
+        for fut in as_completed(list(futures)):
+            i = futures.pop(fut)
+            try:
+                rows = fut.result()
+            except Exception as exc:  # KilledWorker: the batch took down workers too often
+                rows = error_rows(work[i], f"on the cluster: {_one_line(exc)}"[:500])
+            fut.release()
+            on_done(work[i], rows)
+    except BaseException:
+        client.cancel(list(futures))
+        raise
+
+
+def default_workers() -> int:
+    return max(1, os.cpu_count() or 1)
