@@ -7,6 +7,8 @@ import json
 
 SECTIONS = ("sim", "design", "render", "stream")
 DEFAULT_SECTIONS = ("sim", "design", "render")  # stream takes minutes: only when asked for
+SECTIONS += ("batch",)  # issue 12 goal 3: batched fleets per fleet-tick vs bare mj_step (its own line: merges)
+DEFAULT_SECTIONS += ("batch",)
 
 
 def cmd_bench(a: argparse.Namespace) -> int:
@@ -24,6 +26,10 @@ def cmd_bench(a: argparse.Namespace) -> int:
         from mjquad.bench import render as bench_render
 
         out["render"] = bench_render.bench()
+    if "batch" in only:
+        from mjquad.bench import batch as bench_batch
+
+        out["batch"] = bench_batch.bench(repeats=a.repeats)
     if "stream" in only:
         from mjquad.bench import stream as bench_stream
 

@@ -1,0 +1,83 @@
+"""Batched fleets (``mjquad bench --only batch``): the cost per fleet-tick of :func:`mjquad.sim.batch.run_batch`
+against bare ``mj_step`` of one fleet of the same model, measured alternately in the same run.
+
+B copies of thesis-f, each with its own delay (``tau`` spread over 0.3-0.7 s) and seed, tick in
+lockstep on ``nthread`` physics threads (default every CPU, at most B). Per repeat, in turn:
+bare ``mj_step`` of one fleet on its own MjData (the baseline), the batched loop (construction
+excluded: compile, resolve and the LMI-free gains are per batch, not per tick), and the batch's
+physics alone (``mujoco.batch.Batch.step`` with no controller or network), which splits the
+fleet-tick into physics and the rest (state extraction, network, controller, recording). Ratios
+are taken within a repeat (so load that comes and goes cancels) and reported as median, min and
+max; times in microseconds. Not part of the tests.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import statistics
+import time
+
+import mujoco
+import mujoco.batch  # Batch: the physics-only reference of the batched loop
+import numpy as np
+
+from mjquad.scenario import config as scenario
+from mjquad.sim import batch as sim_batch
+from mjquad.sim import loop as sim
+
+GOAL_RATIO = 1.5  # issue 12, goal 3: a fleet-tick at most 1.5x bare mj_step of one fleet
+
+
+def _scenarios(n: int, sim_seconds: float) -> list[scenario.Scenario]:
+    base = dataclasses.replace(scenario.preset("thesis-f"), duration=sim_seconds)
+    return [scenario.override(base, {"network.delay.tau": 0.3 + 0.4 * i / max(n - 1, 1), "seed": i}) for i in range(n)]
+
+
+def _timed(fn) -> float:
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
+
+
+def _one_repeat(scs, setups, nthread: int) -> dict:
+    """Seconds per step / fleet-tick of bare mj_step, the batched loop and the batch's physics."""
+    sc, b = scs[0], len(scs)
+    ticks = int(round(sc.duration * sc.control_rate)) + 1
+    steps = (ticks - 1) * sc.steps_per_control
+    plant = sim.make_plant(setups[0])
+    bare = _timed(lambda: mujoco.mj_step(plant.model, plant.data, nstep=steps)) / steps
+    loop = sim_batch._BatchLoop(scs, setups, None, nthread)
+    run = _timed(lambda: loop.run(False)) / (b * ticks)
+    if not all(s == "completed" for s in loop.status):  # pragma: no cover - thesis-f is stable at these delays
+        raise RuntimeError(f"bench fleets did not complete: {loop.status}")
+    phys = mujoco.batch.Batch(plant.model, b, nthread)
+    phys.reset(keyframe=plant.fleet.hover_key)
+    if plant.fleet.actuated:
+        phys.bind("ctrl")[:] = np.tile(plant.fleet.hover_ctrl.ravel(), (b, 1))
+    physics = _timed(lambda: [phys.step(nstep=sc.steps_per_control) for _ in range(ticks - 1)]) / (b * (ticks - 1))
+    return {"bare": bare * sc.steps_per_control, "fleet_tick": run, "physics": physics * sc.steps_per_control}
+
+
+def bench(batches=(16, 64), repeats: int = 3, sim_seconds: float = 0.5, nthread: int | None = None) -> dict:
+    """Per fleet-tick cost of B batched thesis-f fleets against bare mj_step of one fleet, per B."""
+    out = {"scenario": "thesis-f", "sim_seconds": sim_seconds, "goal_ratio": GOAL_RATIO, "cpus": os.cpu_count()}
+    for b in batches:
+        threads = min(b, os.cpu_count() or 1) if nthread is None else nthread
+        scs = _scenarios(b, sim_seconds)
+        setups = [sim.resolve(s) for s in scs]
+        reps = [_one_repeat(scs, setups, threads) for _ in range(repeats)]
+        ratio = [r["fleet_tick"] / r["bare"] for r in reps]
+        med = {k: 1e6 * statistics.median(r[k] for r in reps) for k in ("bare", "fleet_tick", "physics")}
+        out[f"B={b}"] = {
+            "nthread": threads,
+            "bare_mj_step_us": med["bare"],
+            "fleet_tick_us": med["fleet_tick"],
+            "of_which_physics_us": med["physics"],
+            "of_which_rest_us": med["fleet_tick"] - med["physics"],
+            "ratio_to_bare_mj_step": statistics.median(ratio),
+            "ratio_min": min(ratio),
+            "ratio_max": max(ratio),
+            "within_goal": statistics.median(ratio) <= GOAL_RATIO,
+        }
+    return out
