@@ -223,6 +223,7 @@ def test_cli_unreachable_scheduler_is_exit_2_within_10_s(tmp_path):
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.slow  # 12 runs of 3 s, twice started: about 30 s on 2 shared cores
 def test_cli_interrupted_sweep_resumes_without_rerunning_a_finished_run(tmp_path):
     f = _write(tmp_path / "s.toml", 'base = "thesis-f"\n[set]\nduration = 3.0\n[grid]\nseed = { range = [0, 12] }\n')
     out = tmp_path / "out"

@@ -217,7 +217,7 @@ def run_dask(client, work: list[list[RunTask]], on_done: Done, retries: int = DA
         key = f"mjquad-sweep-{b[0].hash[:12]}-{uuid.uuid4().hex}"  # unique: seeded runs are never deduplicated
         futures[client.submit(run_batch, b, key=key, pure=False, retries=retries)] = i
     try:
-        for fut in as_completed(list(futures)):
+        for fut in as_completed(list(futures), loop=client.loop):
             i = futures.pop(fut)
             try:
                 rows = fut.result()
