@@ -223,6 +223,10 @@ class FleetConfig:
                                    choices=("delayed", "current"))
     vehicle: str = entry("hummingbird", "str", "the vehicle model of every agent",
                          choices=_registry_names("mjquad.vehicles.registry", "VEHICLES"))
+    # why a choice: site motors make MuJoCo build a dense site Jacobian per actuator (O(N^2) a step);
+    # xfrc writes the same wrench into xfrc_applied (O(N)), held in world axes over a physics step
+    transmission: str = entry("site", "str", "MuJoCo wrench route: site motors, or xfrc_applied (no actuators, "
+                              "linear in N; the same accelerations at the step's start)", choices=("site", "xfrc"))
 
     def __post_init__(self):
         fields.check(self, "fleet")
@@ -478,6 +482,9 @@ class Scenario:
                                 low=0.0, open_low=True, high=MAX_PHYSICS_RATE)
     record_rate: float = entry(100.0, "float", "recorded samples per second; divides control_rate", "Hz",
                                low=0.0, open_low=True)
+    # why a key: RK4 (the presets, golden numbers) costs four model evaluations a step; Euler one
+    integrator: str = entry("RK4", "str", "MuJoCo's integrator (the thesis presets: RK4)",
+                            choices=("RK4", "Euler", "implicit", "implicitfast"))
     cutoff: float = entry(0.1, "float", "consensus cutoff for t_c", "m", low=0.0, open_low=True)
     gravity: float = entry(9.8, "float", "gravity; the thesis uses 9.8 (erratum 6)", "m/s^2", low=0.0, open_low=True)
     plant: str = entry("mujoco", "str", "the plant: rigid bodies (mujoco) or the thesis model (3.24) (reference)",

@@ -97,6 +97,8 @@ def make_plant(setup: Setup, plant: str | None = None) -> Plant:
         timestep=sc.physics_dt,
         actuator_limits=sc.fleet.actuator_limits,
         vehicle_contacts=sc.fleet.vehicle_contacts,
+        integrator=sc.integrator,
+        transmission=sc.fleet.transmission,
     ))
 
 
@@ -178,7 +180,7 @@ def _divergence(state: np.ndarray) -> str:
 class _Loop:
     """One run's plant, network, controller and recorder, stepped tick by tick."""
 
-    def __init__(self, setup: Setup, plant: str | None, controller=None, stream=False):
+    def __init__(self, setup: Setup, plant: str | None, controller=None, stream=False, fused: bool | None = None):
         sc, topo = setup.scenario, setup.topology
         self.setup, self.sc = setup, sc
         self.plant = make_plant(setup, plant)
@@ -195,6 +197,14 @@ class _Loop:
             self.rec = Recorder(n_rec, topo.n_agents, topo.n_channels, overdue)
         else:
             self.rec = StreamRecorder(topo.n_agents, topo.n_channels, overdue, stream_directory(stream))
+        self.fused = None  # the compiled tick (mjquad.sim.kernel) where it computes the same floats
+        if fused is not False:
+            from mjquad.sim import kernel
+
+            if kernel.eligible(self.plant, self.ctrl, self.net, setup):
+                self.fused = kernel.FusedTick(self, MAX_TILT)
+            elif fused:
+                raise ConfigError("fused = True: this run is not one the fused tick covers (mjquad.sim.kernel.eligible)")
 
     def tick(self, k: int) -> str:
         """Control tick k: sense, publish, deliver, control, record; a divergence reason or ''."""
@@ -209,6 +219,10 @@ class _Loop:
             d = self.net.deliver(t)
             cmd = self.ctrl(t, s, d, self.plant.body_rates())
             self.plant.apply(cmd.thrust, cmd.torques)
+        return self.record(k, t, s, cmd, d, reason)
+
+    def record(self, k: int, t: float, s: np.ndarray, cmd, d, reason: str) -> str:
+        """Record tick k when it is due (and a divergence); a consensus-error reason or ``reason``."""
         if k % self.sc.controls_per_record == 0 or reason or k == self.n_ticks:
             self.rec.add(t, s, cmd, d)
             if not reason and metrics.consensus_error(s) > MAX_CONSENSUS_ERROR:
@@ -219,10 +233,11 @@ class _Loop:
         """(status, status time [s], reason)."""
         sc = self.sc
         k = 0
+        tick = self.tick if self.fused is None else self.fused.tick
         with Progress(sc.duration, f"{sc.name} ({self.plant.name})", " s", force=progress) as bar:
             try:
                 for k in range(self.n_ticks + 1):
-                    reason = self.tick(k)
+                    reason = tick(k)
                     if reason:
                         return "diverged", k / sc.control_rate, reason
                     if k % sc.controls_per_record == 0:
@@ -258,7 +273,7 @@ class _Loop:
 
 def run(scenario: Scenario, *, plant: str | None = None, gains: Gains | None = None,
         controller: str | Controller | ControllerFactory | None = None, progress: bool = False,
-        stream=False, max_memory=None) -> Result:
+        stream=False, max_memory=None, fused: bool | None = None) -> Result:
     """Simulate ``scenario`` and return its :class:`Result` (never raises for a divergent run).
 
     ``plant`` and ``controller`` override the scenario's: a registered name, or for ``controller``
@@ -275,6 +290,10 @@ def run(scenario: Scenario, *, plant: str | None = None, gains: Gains | None = N
     run that needs more memory than ``max_memory`` (a size such as ``"8G"``, or bytes; default
     ``$MJQUAD_MAX_MEMORY``, else half the available memory), more disk than is free for what it
     streams, or a MuJoCo fleet too large to compose.
+
+    ``fused``: None (default) runs the compiled tick of :mod:`mjquad.sim.kernel` where it covers
+    the run (same floats as the numpy tick, several times faster), False the numpy tick, True
+    insists on the compiled one (ConfigError where it does not cover the run).
     """
     wall0 = time.perf_counter()
     if stream is not False and stream is not None and stream is not True and not isinstance(stream, (str, os.PathLike)):
@@ -282,7 +301,7 @@ def run(scenario: Scenario, *, plant: str | None = None, gains: Gains | None = N
     from mjquad.sim import preflight
 
     preflight.check(scenario, plant=plant, stream=stream, max_memory=max_memory)
-    loop = _Loop(resolve(scenario, gains), plant, controller, stream)
+    loop = _Loop(resolve(scenario, gains), plant, controller, stream, fused)
     try:
         status, status_time, reason = loop.run(progress)
         return loop.result(status, status_time, reason, time.perf_counter() - wall0)

@@ -28,6 +28,8 @@ class PlantContext:
         timestep: physics step [s].
         actuator_limits: clamp commands to the vehicle's actuator ranges (MuJoCo only).
         vehicle_contacts: vehicles collide with each other (MuJoCo only).
+        integrator: MuJoCo's integrator (MuJoCo only).
+        transmission: ``"site"`` motors or ``"xfrc"`` (xfrc_applied) for the wrench (MuJoCo only).
     """
 
     vehicle: VehicleSpec
@@ -38,6 +40,8 @@ class PlantContext:
     timestep: float
     actuator_limits: bool = False
     vehicle_contacts: bool = False
+    integrator: str = "RK4"
+    transmission: str = "site"
 
 
 @runtime_checkable

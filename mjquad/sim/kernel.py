@@ -1,0 +1,493 @@
+"""The fused control tick: state extraction, publish, delivery, the thesis law, the torque map and
+the command write, compiled with numba, for the common case of the closed loop
+(:class:`~mjquad.vehicles.mujoco_plant.MujocoPlant`, :class:`~mjquad.control.thesis.ThesisController`,
+``signal`` semantics, no virtual leader, ``derivative_source = "delayed"``, N >= 2).
+
+Why: a numpy tick is about 150 small calls (about 140 us for 4 vehicles, 7x bare ``mj_step``).
+Here a tick is three compiled calls and three numpy ufunc calls.
+
+Same floats as the numpy path, operation for operation (tests/test_kernel.py checks them bit for
+bit, tests/test_golden.py the presets):
+
+- ``tan``, ``arctan2`` and ``arcsin`` stay numpy calls: numpy's SIMD versions of them differ from
+  libm's in the last bit on this machine, so they are computed by numpy on gathered arguments
+  (numpy's results do not depend on an element's position in the array, which is checked);
+  ``sin``/``cos`` are libm's in both.
+- ``s @ L`` is the sequential fused multiply-add over the 10 chain coordinates that OpenBLAS's
+  dgemm computes here (an FMA intrinsic; numba never contracts a multiply and an add itself);
+  numpy forwards a one-row product to gemv, so N = 1 stays on the numpy path.
+- ``np.add.reduceat`` over a receiver's channels is ``first + pairwise_sum(rest)`` of numpy's
+  reduction loop (8 accumulators past 8 terms, halved past 128).
+- the tangents of delayed rows are those computed when the row was published (kept beside the
+  history): a delayed state is a published state, so it is the same number; an interpolated
+  delivery computes them afresh.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+from numba.core import types
+from numba.extending import intrinsic
+
+from mjquad.control.protocol import Wrench
+from mjquad.control.thesis import ThesisController
+from mjquad.network.layer import Delivery
+
+_OK, _NON_FINITE, _TILT, _AHEAD = 0, 1, 2, 3
+REASONS = {_NON_FINITE: "non-finite state", _TILT: "roll or pitch beyond 85 deg"}
+
+
+@intrinsic
+def _fma(typingctx, a, b, c):
+    """``a * b + c`` rounded once (llvm.fma): what OpenBLAS's dgemm kernel does per term."""
+    sig = types.float64(types.float64, types.float64, types.float64)
+
+    def codegen(context, builder, signature, args):
+        return builder.fma(*args)
+
+    return sig, codegen
+
+
+@numba.njit(cache=True)
+def euler_arguments(qpos, num, den, sarg):
+    """quat_to_euler's arguments: arctan2 (num, den) for [psi (N), phi (N)], arcsin's clipped one."""
+    n = qpos.shape[0]
+    for i in range(n):
+        w, x, y, z = qpos[i, 3], qpos[i, 4], qpos[i, 5], qpos[i, 6]
+        num[n + i] = 2.0 * (y * z + w * x)
+        den[n + i] = 1.0 - 2.0 * (x * x + y * y)
+        num[i] = 2.0 * (x * y + w * z)
+        den[i] = 1.0 - 2.0 * (y * y + z * z)
+        a = 2.0 * (w * y - x * z)
+        sarg[i] = min(max(a, -1.0), 1.0)  # np.clip (NaN passes through)
+
+
+@numba.njit(cache=True)
+def assemble(qpos, qvel, ang, tanc, s, nu, max_tilt):
+    """The (N, 12) thesis state from the free joints and the angles ``ang`` = [psi, phi, theta]
+    (N each) with ``tanc`` = [tan phi, tan theta]; a divergence code."""
+    n = qpos.shape[0]
+    total = 0.0
+    tilt = 0.0
+    for i in range(n):
+        phi, theta, psi = ang[n + i], ang[2 * n + i], ang[i]
+        for j in range(3):
+            s[i, j] = qpos[i, j]
+            s[i, 6 + j] = qvel[i, j]
+            nu[i, j] = qvel[i, 3 + j]
+        s[i, 3], s[i, 4], s[i, 5] = phi, theta, psi
+        cp, sp = math.cos(phi), math.sin(phi)
+        p, q, r = nu[i, 0], nu[i, 1], nu[i, 2]
+        a = sp * q + cp * r
+        s[i, 9] = p + tanc[n + i] * a
+        s[i, 10] = cp * q - sp * r
+        s[i, 11] = a / math.cos(theta)
+        for j in range(12):
+            total += s[i, j]
+        tilt = max(tilt, abs(phi), abs(theta))
+    if not math.isfinite(total):
+        return _NON_FINITE
+    if tilt > max_tilt:
+        return _TILT
+    return _OK
+
+
+@numba.njit(cache=True)
+def publish_sample(s, tanc, hist, hist_tan, slot, k_src, initial, initial_tan, readers, stacked, tan_stacked):
+    """Write state and tangents into history slot ``slot``; deliver published sample ``k_src``
+    (the initial fill when negative) of ``readers`` (a constant delay of whole periods)."""
+    n = s.shape[0]
+    for i in range(n):
+        for j in range(12):
+            hist[slot, i, j] = s[i, j]
+        hist_tan[slot, 0, i] = tanc[i]
+        hist_tan[slot, 1, i] = tanc[n + i]
+    size = hist.shape[0]
+    for r in range(readers.size):
+        a = readers[r]
+        if k_src >= 0:
+            src = k_src % size
+            for j in range(12):
+                stacked[r, j] = hist[src, a, j]
+            tan_stacked[0, r], tan_stacked[1, r] = hist_tan[src, 0, a], hist_tan[src, 1, a]
+        else:
+            for j in range(12):
+                stacked[r, j] = initial[a, j]
+            tan_stacked[0, r], tan_stacked[1, r] = initial_tan[0, a], initial_tan[1, a]
+
+
+@numba.njit(cache=True)
+def _sample(hist, initial, k, a, j):
+    return hist[k % hist.shape[0], a, j] if k >= 0 else initial[a, j]
+
+
+@numba.njit(cache=True)
+def publish_interpolate(s, k, hist, initial, readers, times, period, last_read, reordered, stacked, targ):
+    """Write state into slot k; History.read of ``readers`` at ``times`` (linear interpolation);
+    the reordered count; ``targ`` = [phi, theta] of the delivered rows; a code (_AHEAD)."""
+    n, m = s.shape[0], readers.size
+    size = hist.shape[0]
+    for i in range(n):
+        for j in range(12):
+            hist[k % size, i, j] = s[i, j]
+    e = m - n
+    for c in range(e):
+        if times[n + c] < last_read[c]:
+            reordered[c] += 1
+        last_read[c] = times[n + c]
+    p = np.empty(m)
+    k0 = np.empty(m, dtype=np.int64)
+    any_frac = False
+    for r in range(m):
+        pr = times[r] / period
+        snapped = np.rint(pr)
+        if abs(pr - snapped) < 1e-7:
+            pr = snapped
+        k0[r] = int(math.floor(pr))
+        if k0[r] > k:
+            return _AHEAD
+        p[r] = pr - k0[r]
+        any_frac = any_frac or p[r] != 0.0
+    for r in range(m):
+        a = readers[r]
+        k1 = min(k0[r] + 1, k)
+        for j in range(12):
+            v = _sample(hist, initial, k0[r], a, j)
+            if any_frac:
+                v = v + p[r] * (_sample(hist, initial, k1, a, j) - v)
+            stacked[r, j] = v
+        targ[0, r], targ[1, r] = stacked[r, 3], stacked[r, 4]
+    return _OK
+
+
+@numba.njit(cache=True)
+def _chains(st, tphi, ttheta, g, out):
+    """chain_coordinates of one (12,) state with its tangents -> out (10,)."""
+    out[0], out[1] = st[2], st[8]
+    out[2], out[3] = st[0], st[6]
+    out[4] = g * ttheta
+    ct, cp = math.cos(st[4]), math.cos(st[3])
+    out[5] = g * st[10] / (ct * ct)
+    out[6], out[7] = st[1], st[7]
+    out[8] = -g * tphi
+    out[9] = -g * st[9] / (cp * cp)
+
+
+@numba.njit(cache=True)
+def _pairwise(a, start, n, col):
+    """numpy's pairwise_sum of rows start..start+n-1 of column ``col``."""
+    if n < 8:
+        res = -0.0
+        for i in range(n):
+            res = res + a[start + i, col]
+        return res
+    if n <= 128:
+        r0, r1, r2, r3 = a[start, col], a[start + 1, col], a[start + 2, col], a[start + 3, col]
+        r4, r5, r6, r7 = a[start + 4, col], a[start + 5, col], a[start + 6, col], a[start + 7, col]
+        i = 8
+        while i < n - (n % 8):
+            b = start + i
+            r0, r1, r2, r3 = r0 + a[b, col], r1 + a[b + 1, col], r2 + a[b + 2, col], r3 + a[b + 3, col]
+            r4, r5, r6, r7 = r4 + a[b + 4, col], r5 + a[b + 5, col], r6 + a[b + 6, col], r7 + a[b + 7, col]
+            i += 8
+        res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+        while i < n:
+            res = res + a[start + i, col]
+            i += 1
+        return res
+    n2 = n // 2
+    n2 -= n2 % 8
+    return _pairwise(a, start, n2, col) + _pairwise(a, start + n2, n - n2, col)
+
+
+@numba.njit(cache=True)
+def law(s, nu, stacked, tanc, tan_stacked, g, L, K, receivers, weights, starts, has_in, kp, kd, mass, inertia,
+        thesis_map, u, virtual, act, chains, diff):
+    """ConsensusController (delayed derivatives) and ThesisController.wrench for one fleet."""
+    n = s.shape[0]
+    m = stacked.shape[0]
+    for r in range(m):
+        _chains(stacked[r], tan_stacked[0, r], tan_stacked[1, r], g, chains[n + r])
+    for i in range(n):
+        _chains(s[i], tanc[i], tanc[n + i], g, chains[i])
+    e = receivers.size
+    for c in range(e):
+        w = weights[c]
+        for j in range(10):
+            diff[c, j] = (chains[n + receivers[c], j] - chains[2 * n + c, j]) * w
+    net = np.zeros((n, 10))
+    for h in range(has_in.size):
+        a, b = starts[h], (starts[h + 1] if h + 1 < starts.size else e)
+        for j in range(10):
+            v = diff[a, j]
+            if b - a > 1:
+                v = v + _pairwise(diff, a + 1, b - a - 1, j)
+            net[has_in[h], j] = v
+    gg = g * g
+    for i in range(n):
+        for col in range(3):
+            al, ak = 0.0, 0.0
+            for j in range(10):
+                al = _fma(chains[i, j], L[j, col], al)
+                ak = _fma(net[i, j], K[j, col], ak)
+            virtual[i, col] = al - ak
+        phi, theta = s[i, 3], s[i, 4]
+        v, vd, w, wd = chains[i, 4], chains[i, 5], chains[i, 8], chains[i, 9]
+        cp, sp, ct, st = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta)
+        u[i, 0] = (virtual[i, 0] + g) / (cp * ct)
+        u[i, 1] = (virtual[i, 1] - 2.0 * wd * wd * w / (gg + w * w)) / -(g + w * w / g)
+        u[i, 2] = (virtual[i, 2] - 2.0 * vd * vd * v / (gg + v * v)) / (g + v * v / g)
+        u[i, 3] = -kp * s[i, 5] - kd * s[i, 11]
+        act[i, 0] = mass * u[i, 0]
+        # torque.body_torque, term for term
+        dphi, dtheta, dpsi = s[i, 9], s[i, 10], s[i, 11]
+        a1, a2, a3 = u[i, 1], u[i, 2], u[i, 3]
+        nd0 = a1 - st * a3 - ct * dtheta * dpsi
+        nd1 = cp * a2 + ct * sp * a3 - sp * dphi * dtheta + (ct * cp * dphi - st * sp * dtheta) * dpsi
+        nd2 = -sp * a2 + ct * cp * a3 - cp * dphi * dtheta - (st * cp * dtheta + ct * sp * dphi) * dpsi
+        n0, n1, n2 = nu[i, 0], nu[i, 1], nu[i, 2]
+        h0, h1, h2 = inertia[0] * n0, inertia[1] * n1, inertia[2] * n2
+        t0 = inertia[0] * nd0 + (n1 * h2 - n2 * h1)
+        t1 = inertia[1] * nd1 + (n2 * h0 - n0 * h2)
+        t2 = inertia[2] * nd2 + (n0 * h1 - n1 * h0)
+        if thesis_map:
+            t0, t1, t2 = t0, cp * t1 - sp * t2, -st * t0 + ct * sp * t1 + ct * cp * t2
+        act[i, 1], act[i, 2], act[i, 3] = t0, t1, t2
+
+
+@numba.njit(cache=True)
+def write_ctrl(act, ctrl):
+    """Site motors: ctrl = [T, tau_B]."""
+    for i in range(act.shape[0]):
+        for j in range(4):
+            ctrl[i, j] = act[i, j]
+
+
+@numba.njit(cache=True)
+def _turn(k0, k1, k2, c, sn, v0, v1, v2):
+    """Rodrigues: v turned by the angle (cos c, sin sn) about the unit axis k."""
+    kv = k0 * v0 + k1 * v1 + k2 * v2
+    x0, x1, x2 = k1 * v2 - k2 * v1, k2 * v0 - k0 * v2, k0 * v1 - k1 * v0
+    return (v0 * c + x0 * sn + k0 * kv * (1.0 - c), v1 * c + x1 * sn + k1 * kv * (1.0 - c),
+            v2 * c + x2 * sn + k2 * kv * (1.0 - c))
+
+
+@numba.njit(cache=True)
+def write_xfrc(act, qpos, qvel, half_hold, xfrc):
+    """The wrench in world axes at each body's centre of mass: force ``R' e3 T``, torque
+    ``R' tau_B``, with ``R'`` the attitude ``half_hold`` seconds ahead at the current body rate
+    (``half_hold = 0``: the pose now; MuJoCo normalises the quaternion the same way).
+
+    Why ahead: xfrc_applied is held in world axes over the step, while a site motor turns with
+    the body inside RK4's substeps; the mid-hold attitude matches their average to second order.
+    """
+    for i in range(act.shape[0]):
+        w, x, y, z = qpos[i, 3], qpos[i, 4], qpos[i, 5], qpos[i, 6]
+        nrm = math.sqrt(w * w + x * x + y * y + z * z)
+        w, x, y, z = w / nrm, x / nrm, y / nrm, z / nrm
+        r00, r01, r02 = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
+        r10, r11, r12 = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
+        r20, r21, r22 = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
+        thrust, t0, t1, t2 = act[i, 0], act[i, 1], act[i, 2], act[i, 3]
+        f0, f1, f2 = 0.0, 0.0, thrust
+        p, q, r = qvel[i, 3], qvel[i, 4], qvel[i, 5]
+        rate = math.sqrt(p * p + q * q + r * r)
+        if half_hold > 0.0 and rate > 0.0:
+            c, sn = math.cos(rate * half_hold), math.sin(rate * half_hold)
+            f0, f1, f2 = _turn(p / rate, q / rate, r / rate, c, sn, f0, f1, f2)
+            t0, t1, t2 = _turn(p / rate, q / rate, r / rate, c, sn, t0, t1, t2)
+        xfrc[i, 0] = r00 * f0 + r01 * f1 + r02 * f2
+        xfrc[i, 1] = r10 * f0 + r11 * f1 + r12 * f2
+        xfrc[i, 2] = r20 * f0 + r21 * f1 + r22 * f2
+        xfrc[i, 3] = r00 * t0 + r01 * t1 + r02 * t2
+        xfrc[i, 4] = r10 * t0 + r11 * t1 + r12 * t2
+        xfrc[i, 5] = r20 * t0 + r21 * t1 + r22 * t2
+
+
+# ------------------------------------------------------------------------------------ one workspace
+# Every buffer of a run lives in one float and one int array, sliced by offsets inside the
+# compiled code: numba unboxes each argument of a call (about 60 ns an array), so a tick passes a
+# handful of arrays, not forty.
+_F = ("num", "den", "ang", "sarg", "tanc", "s", "nu", "stacked", "tan_stacked", "u", "virtual", "act", "chains",
+      "diff", "params", "LK", "weights", "initial", "initial_tan", "times", "targ", "last_read", "d")
+_I = ("counts", "readers", "receivers", "starts", "has_in", "sent", "delivered", "reordered")
+(NUM, DEN, ANG, SARG, TANC, S, NU, STACKED, TAN_STACKED, U, VIRTUAL, ACT, CHAINS, DIFF, PARAMS, LK, WEIGHTS, INITIAL,
+ INITIAL_TAN, TIMES, TARG, LAST_READ, D) = range(len(_F))
+COUNTS, READERS, RECEIVERS, STARTS, HAS_IN, SENT, DELIVERED, REORDERED = range(len(_I))
+_PROBLEM, _LAW_PENDING = 4, -1
+
+
+def _shapes(n: int, e: int, n_in: int) -> tuple[dict, dict]:
+    m = n + e
+    f = {"num": (2 * n,), "den": (2 * n,), "ang": (3 * n,), "sarg": (n,), "tanc": (2 * n,), "s": (n, 12),
+         "nu": (n, 3), "stacked": (m, 12), "tan_stacked": (2, m), "u": (n, 4), "virtual": (n, 3), "act": (n, 4),
+         "chains": (n + m, 10), "diff": (e, 10), "params": (8,), "LK": (2, 10, 3), "weights": (e,),
+         "initial": (n, 12), "initial_tan": (2, n), "times": (m,), "targ": (2, m), "last_read": (e,), "d": (e,)}
+    i = {"counts": (2,), "readers": (m,), "receivers": (e,), "starts": (n_in,), "has_in": (n_in,),
+         "sent": (e,), "delivered": (e,), "reordered": (e,)}
+    return f, i
+
+
+def _pack(shapes: dict, order: tuple, dtype) -> tuple[np.ndarray, np.ndarray, dict]:
+    """One array holding every buffer, the offsets (len(order) + 1), and named views of it."""
+    offsets = np.zeros(len(order) + 1, dtype=np.int64)
+    for j, name in enumerate(order):
+        offsets[j + 1] = offsets[j] + int(np.prod(shapes[name]))
+    ws = np.zeros(int(offsets[-1]), dtype=dtype)
+    views = {name: ws[offsets[j]: offsets[j + 1]].reshape(shapes[name]) for j, name in enumerate(order)}
+    return ws, offsets, views
+
+
+@numba.njit(cache=True)
+def _v1(ws, off, j):
+    return ws[off[j]: off[j + 1]]
+
+
+@numba.njit(cache=True)
+def _v2(ws, off, j, cols):
+    return ws[off[j]: off[j + 1]].reshape((-1, cols))
+
+
+@numba.njit(cache=True)
+def k_euler(qpos, F, fo):
+    euler_arguments(qpos, _v1(F, fo, NUM), _v1(F, fo, DEN), _v1(F, fo, SARG))
+
+
+@numba.njit(cache=True)
+def k_front(qpos, qvel, F, fo, I, io, hist, hist_tan, k, lag, t, own_delay, period, max_tilt, problem):
+    """assemble and the divergence code; publish and deliver: a whole-period constant delay
+    (``lag >= 0``) reads published rows and their tangents (returns _OK: the law may run), an
+    interpolated read returns _LAW_PENDING (np.tan of the delivered angles first)."""
+    n = qpos.shape[0]
+    s, tanc = _v2(F, fo, S, 12), _v1(F, fo, TANC)
+    code = assemble(qpos, qvel, _v1(F, fo, ANG), tanc, s, _v2(F, fo, NU, 3), max_tilt)
+    if code != _OK:
+        return code
+    if problem:
+        return _PROBLEM
+    sent, delivered = _v1(I, io, SENT), _v1(I, io, DELIVERED)
+    for c in range(sent.size):
+        sent[c] += 1
+        delivered[c] += 1
+    readers = _v1(I, io, READERS)
+    m = readers.size
+    stacked, initial = _v2(F, fo, STACKED, 12), _v2(F, fo, INITIAL, 12)
+    if lag >= 0:
+        publish_sample(s, tanc, hist, hist_tan, k % hist.shape[0], k - lag, initial, _v2(F, fo, INITIAL_TAN, n),
+                       readers, stacked, _v2(F, fo, TAN_STACKED, m))
+        return _OK
+    times, d = _v1(F, fo, TIMES), _v1(F, fo, D)
+    for r in range(n):
+        times[r] = t - own_delay
+    for c in range(m - n):
+        times[n + c] = t - d[c]
+    code = publish_interpolate(s, k, hist, initial, readers, times, period, _v1(F, fo, LAST_READ),
+                               _v1(I, io, REORDERED), stacked, _v2(F, fo, TARG, m))
+    return code if code != _OK else _LAW_PENDING
+
+
+@numba.njit(cache=True)
+def k_law(F, fo, I, io, out, qpos, qvel, half_hold, xfrc_mode):
+    """The law and the torque map from the delivered rows; the command into ctrl (site motors)
+    or, ``xfrc_mode``, into the xfrc_applied rows ``out``."""
+    p = _v1(F, fo, PARAMS)
+    lk = _v1(F, fo, LK).reshape((2, 10, 3))
+    m = _v1(I, io, READERS).size
+    act = _v2(F, fo, ACT, 4)
+    law(_v2(F, fo, S, 12), _v2(F, fo, NU, 3), _v2(F, fo, STACKED, 12), _v1(F, fo, TANC), _v2(F, fo, TAN_STACKED, m),
+        p[0], lk[0], lk[1], _v1(I, io, RECEIVERS), _v1(F, fo, WEIGHTS), _v1(I, io, STARTS), _v1(I, io, HAS_IN),
+        p[1], p[2], p[3], p[4:7], p[7] != 0.0, _v2(F, fo, U, 4), _v2(F, fo, VIRTUAL, 3), act,
+        _v2(F, fo, CHAINS, 10), _v2(F, fo, DIFF, 10))
+    if xfrc_mode:
+        write_xfrc(act, qpos, qvel, half_hold, out)
+    else:
+        write_ctrl(act, out)
+
+
+def eligible(plant, ctrl, net, setup) -> bool:
+    """Whether :class:`FusedTick` computes what the numpy path computes for this run."""
+    from mjquad.vehicles.mujoco_plant import MujocoPlant
+
+    law_ = getattr(ctrl, "law", None)
+    return (type(plant) is MujocoPlant and type(ctrl) is ThesisController and setup.leader is None
+            and net.semantics == "signal" and net.n_agents >= 2 and net.history.buffer.ndim == 3
+            and law_.config.derivative_source == "delayed")
+
+
+class FusedTick:
+    """One run's workspace and the tick of :class:`mjquad.sim.loop._Loop`, fused (module docstring).
+
+    The network's counters and its last-read times become views of the workspace (the kernel
+    updates them; ``channel_report`` reads them as before)."""
+
+    def __init__(self, loop, max_tilt: float):
+        plant, net, ctrl = loop.plant, loop.net, loop.ctrl
+        lw = ctrl.law
+        self.loop, self.plant, self.net, self.sc = loop, plant, net, loop.sc
+        n, e = net.n_agents, net.n_channels
+        self.n, self.max_tilt, self.rate = n, float(max_tilt), loop.sc.control_rate
+        self.F, self.fo, f = _pack(*_shapes(n, e, lw._has_in.size)[:1], _F, np.float64)
+        self.I, self.io, i = _pack(_shapes(n, e, lw._has_in.size)[1], _I, np.int64)
+        hist = net.history
+        f["initial"][:] = hist.initial
+        f["initial_tan"][:] = np.tan(np.stack([hist.initial[:, 3], hist.initial[:, 4]]))
+        f["LK"][0], f["LK"][1] = lw._L, lw._K
+        f["weights"][:] = lw.weights[:, 0]
+        kp, kd = lw.config.gains.yaw_pd
+        f["params"][:] = (lw.config.g, kp, kd, ctrl.mass, *np.asarray(ctrl.inertia, dtype=float),
+                          float(lw.config.torque_map == "thesis"))
+        i["counts"][:] = (e, lw._has_in.size)
+        i["readers"][:], i["receivers"][:] = net._readers, lw.receivers
+        i["starts"][:], i["has_in"][:] = lw._starts, lw._has_in
+        for name in ("sent", "delivered", "reordered"):
+            i[name][:] = net.counters[name]
+            net.counters[name] = i[name]
+        f["last_read"][:] = net._last_read
+        net._last_read = f["last_read"]
+        self.f = f
+        self.hist_tan = np.empty((hist.size, 2, n))
+        n2 = 2 * n
+        self._ang_a, self._ang_b, self._ang_tan = f["ang"][:n2], f["ang"][n2:], f["ang"][n:]
+        self.lag = -1 if net._lag is None else int(net._lag)
+        self.cmd = Wrench(f["act"], f["u"], f["virtual"])
+        self.xfrc = plant._ctrl is None
+        self.half_hold = 0.5 * loop.sc.steps_per_control * loop.sc.physics_dt  # the wrench is held this long
+        self.out = plant.data.xfrc_applied[plant.fleet.body_rows] if self.xfrc else plant._ctrl
+        plant._nu = f["nu"]  # body_rates() reads the kernel's
+        self.every, self.last = loop.sc.controls_per_record, loop.n_ticks
+
+    def tick(self, k: int) -> str:
+        """:meth:`mjquad.sim.loop._Loop.tick` for this run (same floats)."""
+        f, net, plant = self.f, self.net, self.plant
+        t = k / self.rate
+        q = plant._qpos
+        k_euler(q, self.F, self.fo)
+        np.arctan2(f["num"], f["den"], out=self._ang_a)
+        np.arcsin(f["sarg"], out=self._ang_b)
+        np.tan(self._ang_tan, out=f["tanc"])
+        problem = plant._warnings[plant._badqacc] > 0
+        d = None
+        if self.lag < 0:  # a whole-period constant delay needs no times (its sampler is a constant)
+            d = net._delays(t)
+            f["d"][:] = d
+            net.age = d
+        hist = net.history
+        code = k_front(q, plant._qvel, self.F, self.fo, self.I, self.io, hist.buffer, self.hist_tan, k, self.lag, t,
+                       net.own_delay, net.period, self.max_tilt, problem)
+        if code > _OK:
+            if code == _AHEAD:
+                raise RuntimeError("history read ahead of the newest published sample")
+            return self.loop.record(k, t, f["s"], None, None, REASONS.get(code) or plant.problem())
+        hist.latest = k
+        if code == _LAW_PENDING:
+            np.tan(f["targ"], out=f["tan_stacked"])
+        k_law(self.F, self.fo, self.I, self.io, self.out, q, plant._qvel, self.half_hold, self.xfrc)
+        if k % self.every == 0 or k == self.last:
+            if d is None:
+                d = net._delays(t)
+            net.age = d
+            return self.loop.record(k, t, f["s"], self.cmd, Delivery(f["stacked"], self.n, d), "")
+        return ""

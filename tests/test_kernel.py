@@ -1,0 +1,118 @@
+"""The fused tick (mjquad.sim.kernel) against the numpy tick, and the xfrc transmission against
+the site motors: same bits where the kernel claims them, same accelerations to 1e-9."""
+
+import dataclasses
+
+import mujoco
+import numpy as np
+import pytest
+
+from mjquad.core.errors import ConfigError
+from mjquad.core.rotation import quat_to_matrix
+from mjquad.scenario import config as scenario
+from mjquad.scenario.schema import GraphConfig
+from mjquad.sim import kernel
+from mjquad.sim import loop as sim
+from mjquad.vehicles import fleet as fleet_mod
+
+
+def _short(name: str, duration: float = 2.0, **changes) -> scenario.Scenario:
+    return dataclasses.replace(scenario.preset(name), duration=duration, **changes)
+
+
+def _fleet(sc, **changes):
+    return dataclasses.replace(sc, fleet=dataclasses.replace(sc.fleet, **changes))
+
+
+CASES = {
+    "thesis-f (whole-period constant delay)": _short("thesis-f"),
+    "thesis-tv-sine (interpolated reads)": _short("thesis-tv-sine"),
+    "thesis-tv-random (held random delays)": _short("thesis-tv-random"),
+    "thesis-ring6": _short("thesis-ring6"),
+    "torque_map thesis": _fleet(_short("thesis-f"), torque_map="thesis"),
+    "ring:3": dataclasses.replace(_short("thesis-ring6"), topology="ring:3"),
+    "two agents": dataclasses.replace(_short("thesis-ring6"), topology=GraphConfig(adjacency=((0, 0), (1, 0)))),
+}
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_fused_tick_gives_the_numpy_ticks_bits(name):
+    sc = CASES[name]
+    a, b = sim.run(sc, fused=False), sim.run(sc, fused=True)
+    for key in ("times", "states", "inputs", "actuators"):
+        np.testing.assert_array_equal(getattr(b, key), getattr(a, key), err_msg=key)
+    for key in ("delays", "lost"):
+        np.testing.assert_array_equal(b.extra[key], a.extra[key], err_msg=key)
+    for key, value in a.channels.items():
+        np.testing.assert_array_equal(b.channels[key], value, err_msg=key)
+    sa, sb = a.summary(), b.summary()
+    for key in ("wall_time",):
+        sa.pop(key), sb.pop(key)
+    assert sa == sb
+
+
+def test_fused_tick_covers_only_what_it_computes_the_same():
+    sc = _short("thesis-f", duration=0.1)
+    assert sim._Loop(sim.resolve(sc), None).fused is not None
+    assert sim._Loop(sim.resolve(sc), "reference").fused is None
+    packet = dataclasses.replace(sc, network=dataclasses.replace(sc.network, semantics="packet"))
+    assert sim._Loop(sim.resolve(packet), None).fused is None
+    with pytest.raises(ConfigError, match="fused = True"):
+        sim.run(packet, fused=True)
+    current = _fleet(sc, derivative_source="current")
+    assert sim._Loop(sim.resolve(current), None).fused is None
+    leader = dataclasses.replace(_short("thesis-waypoints", duration=0.1))
+    assert sim._Loop(sim.resolve(leader), None).fused is None
+
+
+def test_fused_tick_diverges_like_the_numpy_tick():
+    sc = _short("thesis-f", duration=5.0, gains="k2=0.26,0.43;k4=11,20,9.8,1.4")  # tilts past 85 deg at 2.3 s
+    a, b = sim.run(sc, fused=False), sim.run(sc, fused=True)
+    assert a.status == b.status == "diverged"
+    assert (a.status_time, a.reason) == (b.status_time, b.reason)
+    np.testing.assert_array_equal(a.states, b.states)
+
+
+def _pair(n=6, seed=0):
+    rng = np.random.default_rng(seed)
+    pos, eul = rng.normal(scale=5.0, size=(n, 3)), rng.normal(scale=0.3, size=(n, 3))
+    site = fleet_mod.build(fleet_mod.FleetSpec(positions=pos, euler=eul))
+    xfrc = fleet_mod.build(fleet_mod.FleetSpec(positions=pos, euler=eul, actuation="xfrc"))
+    return rng, site, xfrc
+
+
+def test_xfrc_route_gives_the_site_motors_accelerations_to_1e_9():
+    """mj_forward on one state with one wrench both ways: qacc agrees to 1e-9 (relative)."""
+    rng, site, xfrc = _pair()
+    n = site.n_agents
+    ds, dx = site.make_data(), xfrc.make_data()
+    qpos = ds.qpos.reshape(n, 7).copy()
+    qpos[:, 3:] += rng.normal(scale=0.2, size=(n, 4))  # an arbitrary attitude (MuJoCo normalises it)
+    qvel = rng.normal(size=6 * n)
+    for d in (ds, dx):
+        d.qpos[:], d.qvel[:] = qpos.ravel(), qvel
+    thrust, torque = rng.uniform(5.0, 9.0, size=n), rng.normal(scale=0.1, size=(n, 3))
+    ds.ctrl.reshape(n, 4)[:, 0], ds.ctrl.reshape(n, 4)[:, 1:] = thrust, torque
+    fleet_mod.apply_body_wrench(dx, xfrc, thrust, torque, quat_to_matrix(qpos[:, 3:]))
+    mujoco.mj_forward(site.model, ds)
+    mujoco.mj_forward(xfrc.model, dx)
+    scale = np.abs(ds.qacc).max()
+    assert np.abs(ds.qacc - dx.qacc).max() <= 1e-9 * scale
+    # the kernel's own write (R from the quaternion in compiled code) gives the same
+    dx.xfrc_applied[:] = 0.0
+    kernel.write_xfrc(np.column_stack([thrust, torque]), dx.qpos.reshape(n, 7), dx.qvel.reshape(n, 6), 0.0,
+                      dx.xfrc_applied[xfrc.body_rows])
+    mujoco.mj_forward(xfrc.model, dx)
+    assert np.abs(ds.qacc - dx.qacc).max() <= 1e-9 * scale
+
+
+def test_xfrc_transmission_over_a_run_stays_far_below_a_centimetre():
+    """The wrench held in world axes over a step (site motors turn with the body inside RK4's
+    substeps): over 20 s of thesis-f the positions differ by micrometres."""
+    sc = _short("thesis-f", duration=20.0)
+    site, xfrc = sim.run(sc), sim.run(_fleet(sc, transmission="xfrc"))
+    gap = np.abs(site.states[..., :3] - xfrc.states[..., :3]).max()
+    print(f"site vs xfrc over 20 s: {gap:.3g} m")
+    assert 0.0 < gap < 1e-4, gap
+    short = _fleet(_short("thesis-f", duration=3.0), transmission="xfrc")  # the numpy route writes the same wrench
+    np.testing.assert_allclose(sim.run(short, fused=False).states, sim.run(short).states, rtol=0, atol=1e-9)
