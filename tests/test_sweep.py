@@ -278,3 +278,25 @@ def test_exact_margin_of_the_plot_is_the_design_layer_s():
     m = plot.exact_margin(s)
     assert m == margin.delay_margin(topology.resolve("f"), PRESETS["thesis-f-0.5"]).margin and 0.5 < m < 5
     assert plot.exact_margin(_sweep({"grid": {"gains": ["thesis-f-0.5", "designed"]}})) is None
+
+
+def test_thesis_sweep_files_are_the_runs_of_mjquad_reproduce():
+    import dataclasses
+
+    from mjquad.thesis import experiments, reproduce
+
+    s542 = grid.load(ROOT / "scripts" / "sweep-5.4.2.toml")
+    assert [dict(p.values)["network.delay.tau"] for p in s542.points][-1] == 1.5
+    for p in s542.points:  # reproduce's 5.4.2 runs (thesis gains), but for the run's name
+        tau = p.scenario.network.delay.tau
+        assert dataclasses.replace(p.scenario, name="x") == dataclasses.replace(reproduce._case_e("thesis-e-0.5", tau, 200.0), name="x")
+    s621 = grid.load(ROOT / "scripts" / "sweep-6.2.1.toml")
+    base = experiments._base("thesis-tv-sine", "mujoco", 100.0, None)
+    assert [p.scenario for p in s621.points] == [experiments._tv(base, tau=dict(p.values)["network.delay.tau"]) for p in s621.points]
+    mc = grid.load(ROOT / "scripts" / "sweep-montecarlo-f.toml")
+    taus = [p.scenario.network.delay.tau for p in mc.points]
+    assert len(mc.points) == 256 and {p.scenario.seed for p in mc.points} == set(range(256))
+    assert 0.3 <= min(taus) < 0.35 and 0.65 < max(taus) < 0.7 and {p.scenario.duration for p in mc.points} == {120.0}
+    from mjquad.bench import sweep as bench_sweep  # the bench times these very runs
+
+    assert [p.hash for p in grid.from_dict(bench_sweep.MONTE_CARLO).points] == [p.hash for p in mc.points]

@@ -9,6 +9,7 @@ SECTIONS = ("sim", "design", "render", "stream")
 DEFAULT_SECTIONS = ("sim", "design", "render")  # stream takes minutes: only when asked for
 SECTIONS += ("batch",)  # issue 12 goal 3: batched fleets per fleet-tick vs bare mj_step (its own line: merges)
 DEFAULT_SECTIONS += ("batch",)
+SECTIONS += ("sweep", "montecarlo")  # issue 12 goal 4: sweep parent memory, the 256-run Monte Carlo (only when asked)
 
 
 def cmd_bench(a: argparse.Namespace) -> int:
@@ -34,6 +35,14 @@ def cmd_bench(a: argparse.Namespace) -> int:
         from mjquad.bench import stream as bench_stream
 
         out["stream"] = bench_stream.bench(duration=a.stream_duration, record_rate=a.stream_record_rate)
+    if "sweep" in only:  # the sweep's parent memory over 1,000 cheap runs (a minute or two)
+        from mjquad.bench import sweep as bench_sweep
+
+        out["sweep"] = bench_sweep.bench()
+    if "montecarlo" in only:  # 256 runs of thesis-f, 120 s each, random delays (minutes)
+        from mjquad.bench import sweep as bench_sweep
+
+        out["montecarlo"] = bench_sweep.montecarlo()
     if a.json:
         print(json.dumps(out, indent=2, default=float))
     else:
@@ -69,7 +78,9 @@ def register(sub) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="examples:\n  mjquad bench\n  mjquad bench --only sim --json\n"
         "  mjquad bench --only stream                 # peak memory of a streamed 3600 s x 1 kHz run (minutes)\n"
-        "  mjquad bench --only stream --stream-duration 60",
+        "  mjquad bench --only stream --stream-duration 60\n"
+        "  mjquad bench --only sweep                  # the sweep parent's memory over 1,000 runs\n"
+        "  mjquad bench --only montecarlo             # 256 x 120 s runs of thesis-f (minutes)",
     )
     p.add_argument("--only", nargs="+", choices=SECTIONS, help="sections to run (default sim, design, render)")
     p.add_argument("--stream-duration", type=_positive, default=3600.0, metavar="S",

@@ -79,7 +79,7 @@ def figure(rows: list[dict], x: str, margin: float | None, title: str):
             low.plot(xs[sel], np.full(sel.sum(), _STATUS_ROWS.index(name)), "s", ms=5, color=_COLOURS[name])
     for ax in (top, low):
         if margin is not None and math.isfinite(margin):
-            ax.axvline(margin, color="k", ls="--", lw=1, label=f"exact margin {margin:.4g} s" if ax is top else None)
+            ax.axvline(margin, color="k", ls="--", lw=1, label=f"exact margin {margin:.4g} s (constant delay)" if ax is top else None)
         ax.grid(True, alpha=0.3)
     low.set_yticks(range(len(_STATUS_ROWS)), _STATUS_ROWS, fontsize=7)
     low.set_ylim(-0.6, len(_STATUS_ROWS) - 0.4)
@@ -101,7 +101,8 @@ def plot_dir(sweep: Sweep, out: str | Path) -> Path:
     rows = pq.read_table(out / TABLE).to_pylist()
     x = x_key(sweep)
     m = exact_margin(sweep)
-    title = f"{sweep.base_label}: {len(rows)} runs" + ("" if m is None else " (margin: constant delay, every eigenvalue of L)")
+    name = sweep.points[0].scenario.name
+    title = f"{name} ({sweep.base_label}): {len(rows)} runs" if name != sweep.base_label else f"{name}: {len(rows)} runs"
     fig = figure(rows, x, m, title)
     path = out / FIGURE
     tmp = out / f".{FIGURE}.tmp.png"

@@ -1,0 +1,121 @@
+"""Sweep benchmarks: the parent's memory over many cheap runs, and the 256-run Monte Carlo of thesis-f.
+
+``memory``: a sweep of ``runs`` short thesis-f runs on local processes while a thread samples the
+parent's resident memory (psutil) every 0.1 s; the goal is growth under 200 MB over 1,000 runs.
+``montecarlo``: the sweep of ``scripts/sweep-montecarlo-f.toml`` (256 runs of 120 s, random delays)
+timed end to end, with bare ``mj_step`` of the thesis-f fleet on this machine as its baseline
+(wall seconds per simulated second, one core), measured in the same call.
+"""
+
+from __future__ import annotations
+
+import statistics
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+MB = 1 << 20
+# The runs of scripts/sweep-montecarlo-f.toml (tests/test_sweep.py checks that they are the same).
+MONTE_CARLO = {
+    "base": "thesis-f", "draw_seed": 0,
+    "set": {"network.delay.model": "random", "network.delay.bound": 0.1},
+    "grid": {"seed": {"range": [0, 256]}},
+    "draws": {"network.delay.tau": {"uniform": [0.3, 0.7]}},
+}
+
+
+class _RssSampler:
+    """The process's resident memory every ``period`` seconds in a thread, as (time, bytes)."""
+
+    def __init__(self, period: float = 0.1):
+        import psutil  # installed with distributed
+
+        self.proc = psutil.Process()
+        self.period = period
+        self.samples: list[tuple[float, int]] = []
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def _run(self):
+        while not self._stop.is_set():
+            self.samples.append((time.perf_counter(), self.proc.memory_info().rss))
+            self._stop.wait(self.period)
+
+    def __enter__(self):
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc):
+        self._stop.set()
+        self._thread.join()
+        self.samples.append((time.perf_counter(), self.proc.memory_info().rss))
+        return False
+
+
+def memory(runs: int = 1000, duration: float = 0.1, workers: int | None = None) -> dict:
+    """Resident memory of the sweep's parent process over ``runs`` thesis-f runs of ``duration`` s."""
+    from mjquad.sweep import grid, runner
+
+    s = grid.from_dict({"base": "thesis-f", "set": {"duration": duration}, "grid": {"seed": {"range": [0, runs]}}})
+    with tempfile.TemporaryDirectory(prefix="mjquad-bench-sweep-") as tmp:
+        t0 = time.perf_counter()
+        with _RssSampler() as rss:
+            out = runner.run(s, Path(tmp) / "sweep", workers=workers)
+        wall = time.perf_counter() - t0
+    t = [a for a, _ in rss.samples]
+    b = [v for _, v in rss.samples]
+    tenth = next(i for i, ti in enumerate(t) if ti >= t[0] + 0.1 * (t[-1] - t[0]))
+    return {
+        "runs": runs, "run_duration_s": duration, "statuses": out.statuses, "wall_s": wall, "runs_per_s": runs / wall,
+        "parent_rss_start_mb": b[0] / MB, "parent_rss_peak_mb": max(b) / MB, "parent_rss_end_mb": b[-1] / MB,
+        "parent_rss_growth_mb": (max(b) - b[0]) / MB,
+        "parent_rss_growth_after_first_10pct_mb": (max(b[tenth:]) - b[tenth]) / MB,
+        "goal_growth_mb": 200.0,
+    }
+
+
+def bare_mj_step_per_sim_s(repeats: int = 3, sim_seconds: float = 5.0) -> float:
+    """Wall seconds of bare ``mj_step`` per simulated second of the thesis-f fleet (median)."""
+    import mujoco
+
+    from mjquad.scenario import config as S
+    from mjquad.sim import loop
+
+    sc = S.override(S.preset("thesis-f"), {"duration": sim_seconds})
+    plant = loop.make_plant(loop.resolve(sc))
+    steps = int(round(sim_seconds * sc.physics_rate))
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            mujoco.mj_step(plant.model, plant.data)
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times) / sim_seconds
+
+
+def montecarlo(workers: int | None = None, runs: int = 256) -> dict:
+    """The Monte Carlo of thesis-f (``runs`` of 120 s; 256: the sweep file's), end to end."""
+    from mjquad.sweep import executors, grid, runner
+
+    spec = dict(MONTE_CARLO, grid={"seed": {"range": [0, runs]}})
+    s = grid.from_dict(spec)
+    bare = bare_mj_step_per_sim_s()
+    with tempfile.TemporaryDirectory(prefix="mjquad-bench-mc-") as tmp:
+        t0 = time.perf_counter()
+        out = runner.run(s, Path(tmp) / "sweep", workers=workers)
+        wall = time.perf_counter() - t0
+    sim_s = runs * s.points[0].scenario.duration
+    return {
+        "runs": runs, "run_duration_s": s.points[0].scenario.duration, "statuses": out.statuses,
+        "batched_runner": executors.batched_available(), "workers": workers or executors.default_workers(),
+        "wall_s": wall, "goal_wall_s": 300.0, "wall_per_run_s": wall / runs,
+        "bare_mj_step_wall_per_sim_s": bare,
+        "bare_mj_step_wall_of_all_runs_one_core_s": bare * sim_s,
+        "ratio_wall_to_bare_one_core": wall / (bare * sim_s),
+    }
+
+
+def bench(runs: int = 1000, duration: float = 0.1) -> dict:
+    """``mjquad bench --only sweep``: the parent's memory over ``runs`` cheap runs."""
+    return {"memory": memory(runs, duration)}
