@@ -168,6 +168,13 @@ def test_batch_network_signal_equals_solo_networks_past_a_refill_of_the_random_d
                       [None] * 6, "signal", ticks)
 
 
+def test_batch_network_of_constant_whole_period_delays_reads_each_fleets_lag():
+    _compare_networks([ConstantDelay(0.004), ConstantDelay(0.0), ConstantDelay(0.05)], [None] * 3, "signal", 200)
+    net = BatchNetwork([1], [0], 2, [ConstantDelay(0.004), ConstantDelay(0.0)], 1e-3, np.zeros((2, 2, 12)), "hold",
+                       [np.random.default_rng(0)] * 2, [None, None])
+    assert net._lag is not None  # the indexed read was the one compared
+
+
 def test_batch_network_packets_equal_solo_networks_past_a_refill_of_the_loss_draws():
     ticks = BLOCK + 300  # a message every tick: the loss draws' table is refilled once
     _compare_networks([RandomDelay(0.02, 0.015, rate=300.0), ConstantDelay(0.01), SinusoidalDelay(0.03, 0.02),
@@ -201,3 +208,14 @@ def test_groups_split_a_list_into_batches_run_batch_accepts():
     assert batch.groups(scs) == [[0, 1, 3], [2, 5], [4]]
     for g in batch.groups(scs):
         batch.check_compatible([scs[i] for i in g])
+
+
+def test_run_grouped_runs_any_list_in_batches_and_keeps_its_order():
+    f = dataclasses.replace(S.preset("thesis-f"), duration=0.2)
+    scs = [_o(f, seed=1), _o(f, topology="ring:4"), _o(f, **{"network.delay.tau": 0.3}), _o(f, seed=4)]
+    got = batch.run_grouped(scs, batch_size=2)
+    assert [r.meta["batch"]["size"] for r in got] == [2, 1, 2, 1]  # [0, 2], [1], [3]
+    for sc, r in zip(scs, got):
+        _assert_same(sim.run(sc), r)
+    with pytest.raises(ConfigError, match="batch_size = 0"):
+        batch.run_grouped(scs, batch_size=0)

@@ -37,7 +37,7 @@ import numpy as np
 
 from mjquad.core.errors import ConfigError, require_positive
 from mjquad.network.delays import ConstantDelay, DelayModel, RandomDelay, SinusoidalDelay, TraceDelay, TraceFileDelay
-from mjquad.network.layer import INITIAL_HISTORIES, SEMANTICS, Delivery
+from mjquad.network.layer import INITIAL_HISTORIES, SEMANTICS, Delivery, _whole_periods
 from mjquad.network.loss import BernoulliLoss, GilbertElliottLoss, LossModel
 
 BLOCK = 4096  # segments / messages of random draws taken per fleet at a time
@@ -334,6 +334,9 @@ class BatchNetwork:
         self.history = BatchHistory(seed, self.period, min(horizon, self.duration))
         self._readers = np.concatenate([np.arange(self.n_agents), self.senders])
         self._own_rows = self._readers[: self.n_agents]
+        # every fleet a constant delay of whole periods (each its own): one indexed read, as Network's
+        lags = [_whole_periods(d, self.period) for d in delays] if semantics == "signal" else [None]
+        self._lag = None if None in lags else np.array(lags, dtype=np.int64)[:, None]
         shape = (self.n_fleets, self.n_channels)
         self.counters = {k: np.zeros(shape, dtype=np.int64) for k in ("sent", "delivered", "dropped", "reordered")}
         self.age = np.zeros(shape)
@@ -407,11 +410,22 @@ class BatchNetwork:
         d = self._delays(t)
         self.counters["delivered"] += 1
         self.age = d
+        if self._lag is not None:
+            return Delivery(self._lagged(int(round(t / self.period))), self.n_agents, d)
         read = t - d
         self.counters["reordered"] += read < self._last_read
         self._last_read = read
         times = np.concatenate([self._own_times(t), read], axis=1)
         return Delivery(self.history.read(times, self._readers), self.n_agents, d)
+
+    def _lagged(self, k: int) -> np.ndarray:
+        """Sample ``k - lag`` of every reader, per fleet (Network's whole-period read) -> (B, N + E, 12)."""
+        h = self.history
+        kk = k - self._lag  # (B, 1)
+        s = h.buffer[kk % h.size, h._b, self._readers]
+        if kk.min() < 0:  # before t = 0: the initial fill
+            s = np.where((kk < 0)[..., None], h.initial[h._b, self._readers], s)
+        return s
 
     def channel_report(self, b: int) -> dict:
         """Fleet b's per-channel arrays, as :meth:`Network.channel_report`."""

@@ -2,6 +2,13 @@
 
     results = run_batch([sc_a, sc_b, ...])        # one Result per scenario, in order
     for idx in groups(scenarios): ...              # split a list into batches run_batch accepts
+    results = run_grouped(scenarios, batch_size=64)  # any list: grouped, chunked, in input order
+
+For the sweep runner: pass resolved :class:`Scenario` objects (overrides applied); a batch that
+raises (a scenario's gains cannot be designed, a refusal) raises for all of it, so run its
+scenarios one by one with ``mjquad.run`` to attribute the error to its row. Memory: a batch holds
+B recordings at once (``B x`` what one run preallocates; 64 thesis-f runs of 120 s at 100 Hz:
+about 0.55 GB), so ``batch_size`` bounds it.
 
 What may differ between the scenarios of a batch: ``seed``, ``network.delay`` (any model and its
 parameters), ``network.loss`` and ``name``; ``gains`` when they resolve to the same numbers. The
@@ -280,6 +287,7 @@ class _BatchLoop:
         n_rec = sample_count(sc.duration, sc.control_rate, sc.controls_per_record)
         self.rec = _Recording(b, n_rec, topo.n_agents, topo.n_channels, _overdue(sc, self.net))
         self.alive = np.ones(b, dtype=bool)
+        self._none = np.zeros(0, dtype=np.intp)
         self.status = ["completed"] * b
         self.status_time: list[float | None] = [None] * b
         self.reason = [""] * b
@@ -293,11 +301,14 @@ class _BatchLoop:
 
     def _diverging(self, s: np.ndarray) -> tuple[np.ndarray, list[str]]:
         """Running fleets whose state or plant says stop (loop._divergence, plant.problem), with reasons."""
+        problems = self.plant.problems()
         with np.errstate(invalid="ignore", over="ignore"):
+            if (math.isfinite(s.sum()) and np.abs(s[..., 3:5]).max() <= solo.MAX_TILT
+                    and not problems.any()):  # the usual tick: every fleet fine, three reductions
+                return self._none, []
             flag = ~np.isfinite(s.sum(axis=(1, 2))) | (np.abs(s[..., 3:5]).max(axis=(1, 2)) > solo.MAX_TILT)
-        flag |= self.plant.problems()
-        idx = np.nonzero(flag & self.alive)[0]
-        reasons = [solo._divergence(s[f]) or (BADQACC if self.plant.problems()[f] else "") for f in idx]
+        idx = np.nonzero((flag | problems) & self.alive)[0]
+        reasons = [solo._divergence(s[f]) or (BADQACC if problems[f] else "") for f in idx]
         keep = [i for i, why in enumerate(reasons) if why]  # the batched test is a superset of the solo one
         return idx[keep], [reasons[i] for i in keep]
 
@@ -369,6 +380,21 @@ class _BatchLoop:
                              "python": platform.python_version()},
             },
         )
+
+
+def run_grouped(scenarios: Sequence[Scenario], *, batch_size: int = 64, **kw) -> list[Result]:
+    """Results of any list of scenarios, in its order: :func:`groups` of compatible ones, each run in
+    batches of at most ``batch_size`` by :func:`run_batch` (``kw``: its options)."""
+    if isinstance(batch_size, bool) or not isinstance(batch_size, (int, np.integer)) or batch_size < 1:
+        raise ConfigError(f"batch_size = {batch_size!r}: expected an integer >= 1")
+    scenarios = list(scenarios)
+    out: list[Result | None] = [None] * len(scenarios)
+    for group in groups(scenarios):
+        for start in range(0, len(group), batch_size):
+            idx = group[start:start + batch_size]
+            for i, r in zip(idx, run_batch([scenarios[i] for i in idx], **kw)):
+                out[i] = r
+    return out
 
 
 def _check_memory(scenarios: Sequence[Scenario], plant: str | None, max_memory) -> None:
