@@ -95,10 +95,14 @@ def test_reference_plant_and_virtual_leader_batches_equal_their_solo_runs():
     _check_batch([_o(w, seed=1), _o(w, seed=2, **{"network.delay.tau": 0.3})])
 
 
-@pytest.mark.skipif(not hasattr(S.FleetConfig(), "transmission"), reason="no fleet.transmission key (issue 12A)")
-def test_xfrc_transmission_batch_equals_its_solo_runs():
+def test_xfrc_transmission_batch_equals_its_solo_numpy_runs():
+    # Against the numpy tick (fused=False): in xfrc mode sim.kernel's fused tick differs from the
+    # numpy tick by ~1e-17 m (measured 2026-12-13), so "alone" has two answers there; the batch
+    # computes the numpy tick's floats (MujocoPlant._write_xfrc itself on the flattened fleets).
     f = _o(dataclasses.replace(S.preset("thesis-f"), duration=1.0), **{"fleet.transmission": "xfrc"})
-    _check_batch([_o(f, seed=1, **{"network.delay.tau": 0.3}), _o(f, seed=2)])
+    scs = [_o(f, seed=1, **{"network.delay.tau": 0.3}), _o(f, seed=2)]
+    for sc, got in zip(scs, batch.run_batch(scs, nthread=2)):
+        _assert_same(sim.run(sc, fused=False), got)
 
 
 # -- the network alone: B solo Networks against one BatchNetwork, tick by tick --------------------

@@ -42,6 +42,7 @@ import math
 import os
 import platform
 import time
+import types
 from typing import Sequence
 
 import mujoco
@@ -59,6 +60,7 @@ from mjquad.network.batch import BatchNetwork
 from mjquad.scenario.config import Scenario
 from mjquad.sim import loop as solo
 from mjquad.sim.recorder import sample_count
+from mjquad.vehicles.mujoco_plant import MujocoPlant
 
 # Keys that may differ between the scenarios of one batch (gains: compared once resolved).
 FREE_KEYS = ("name", "seed", "network.delay", "network.loss", "gains")
@@ -142,6 +144,8 @@ class _MujocoFleets:
         self._qvel = self.batch.bind("qvel").reshape(b, n, 6)
         self._ctrl = self.batch.bind("ctrl").reshape(b, n, 4) if fleet.actuated else None
         self._xfrc = None if fleet.actuated else self.batch.bind("xfrc_applied")  # (B, nbody, 6) view
+        self._wrench = None  # xfrc mode: the last applied (thrust, torques), (B, N) and (B, N, 3)
+        self.model = plant.model
         self._nu = np.zeros((b, n, 3))
         self._badqacc = int(mujoco.mjtWarning.mjWARN_BADQACC)
 
@@ -159,17 +163,23 @@ class _MujocoFleets:
         if self._ctrl is not None:
             self._ctrl[..., 0] = thrust
             self._ctrl[..., 1:4] = torques
-            return
-        # xfrc: MujocoPlant.apply -> fleet.apply_body_wrench with a fleet axis, the same ufuncs and
-        # out= views (R of the pose the next step starts from, from qpos, as the plant computes it)
-        from mjquad.core import rotation  # looked up here: quat_to_matrix comes with the xfrc transmission
+        else:  # xfrc: written by step(n), which knows how long it is held (as MujocoPlant)
+            self._wrench = (np.asarray(thrust, dtype=float), np.asarray(torques, dtype=float))
 
-        R = rotation.quat_to_matrix(self._qpos[..., 3:7])
-        xfrc = self._xfrc[:, self.fleet.body_rows]
-        np.multiply(R[..., :, 2], np.asarray(thrust, dtype=float)[..., None], out=xfrc[..., :3])
-        np.matmul(R, np.asarray(torques, dtype=float)[..., None], out=xfrc[..., 3:, None])
+    def _write_xfrc(self, half_hold: float) -> None:
+        """MujocoPlant._write_xfrc itself, on the B x N vehicles as one flat fleet: one definition of
+        the xfrc wrench (it is elementwise per vehicle, so the flat rows get the solo floats)."""
+        b, n = self._qpos.shape[:2]
+        thrust, torques = self._wrench
+        flat = types.SimpleNamespace(
+            _qpos=self._qpos.reshape(b * n, 7), _qvel=self._qvel.reshape(b * n, 6), n_agents=b * n,
+            fleet=types.SimpleNamespace(body_rows=slice(None)), data=types.SimpleNamespace(xfrc_applied=np.zeros((b * n, 6))))
+        MujocoPlant._write_xfrc(flat, thrust.reshape(b * n), torques.reshape(b * n, 3), half_hold)
+        self._xfrc[:, self.fleet.body_rows] = flat.data.xfrc_applied.reshape(b, n, 6)
 
     def step(self, n: int, ids=None) -> None:
+        if self._ctrl is None and self._wrench is not None:
+            self._write_xfrc(0.5 * n * self.model.opt.timestep)
         self.batch.step(ids, nstep=n)
 
     def set_leader(self, s: np.ndarray) -> None:
