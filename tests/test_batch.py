@@ -203,6 +203,26 @@ def test_a_batch_refuses_fleets_of_another_shape_naming_the_key():
         batch.run_batch([])
     with pytest.raises(ConfigError, match="nthread = 0"):
         batch.run_batch([f], nthread=0)
+    batch._check_memory([f], None, "50M")  # one run: about 19 MB (its model), accepted ...
+    with pytest.raises(ConfigError, match=r"run_batch: 1000 fleets need about .* over the 50 MiB limit") as e:
+        batch.run_batch([f] * 1000, max_memory="50M")  # ... 1000 recordings and histories: 0.28 GB, refused
+    assert "\n" not in str(e.value)
+
+
+def test_ctrl_c_stops_every_running_fleet_as_interrupted_with_its_rows(monkeypatch):
+    f = dataclasses.replace(S.preset("thesis-f"), duration=1.0)
+    calls = []
+
+    def step(self, n, ids=None):
+        calls.append(ids)
+        if len(calls) == 50:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(batch._MujocoFleets, "step", step)
+    got = batch.run_batch([f, _o(f, seed=3)])
+    assert [(r.status, r.status_time) for r in got] == [("interrupted", 0.049)] * 2
+    assert [len(r.times) for r in got] == [5, 5] and got[0].times[-1] == 0.04  # rows of ticks 0, 10, .., 40
+    assert got[0].channels["sent"].tolist() == [50] * len(got[0].channels["sent"])  # ticks 0..49 published
 
 
 def test_groups_split_a_list_into_batches_run_batch_accepts():

@@ -408,17 +408,17 @@ def run_grouped(scenarios: Sequence[Scenario], *, batch_size: int = 64, **kw) ->
 
 
 def _check_memory(scenarios: Sequence[Scenario], plant: str | None, max_memory) -> None:
-    """The pre-flight check of one run, and the batch's recording (B runs') against the memory limit."""
+    """The pre-flight check of one run, then the batch's memory against the same limit: one model,
+    B recordings and B histories (the pre-flight estimate's figures)."""
     from mjquad.sim import preflight
-    from mjquad.sim.recorder import recording_bytes
 
     est = preflight.check(scenarios[0], plant=plant, max_memory=max_memory)
     limit, source = preflight.memory_limit(max_memory)
-    need = len(scenarios) * recording_bytes(scenarios[0], solo.build_topology(scenarios[0].topology))
+    b = len(scenarios)
+    need = est.model_bytes + b * (est.record_rows * est.row_bytes + est.history_bytes)
     if need > limit:
-        raise ConfigError(f"run_batch: {len(scenarios)} recordings need {preflight.size_text(need)}, over the "
+        raise ConfigError(f"run_batch: {b} fleets need about {preflight.size_text(need)}, over the "
                           f"{preflight.size_text(limit)} limit ({source}); run fewer scenarios per batch")
-    return est
 
 
 def run_batch(scenarios: Sequence[Scenario], *, plant: str | None = None, nthread: int | None = None,
@@ -433,13 +433,13 @@ def run_batch(scenarios: Sequence[Scenario], *, plant: str | None = None, nthrea
     """
     wall0 = time.perf_counter()
     scenarios = list(scenarios)
+    if nthread is not None and (isinstance(nthread, bool) or not isinstance(nthread, (int, np.integer)) or nthread < 1):
+        raise ConfigError(f"nthread = {nthread!r}: expected an integer >= 1")
     check_compatible(scenarios)
     _check_memory(scenarios, plant, max_memory)
     setups = [solo.resolve(sc) for sc in scenarios]
     check_compatible(scenarios, setups)
     threads = min(len(scenarios), os.cpu_count() or 1) if nthread is None else int(nthread)
-    if threads < 1:
-        raise ConfigError(f"nthread = {nthread!r}: expected an integer >= 1")
     loop = _BatchLoop(scenarios, setups, plant, threads)
     loop.run(progress)
     wall = (time.perf_counter() - wall0) / len(scenarios)
