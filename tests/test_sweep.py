@@ -142,16 +142,28 @@ def test_local_sweep_rows_match_single_runs_and_read_in_pandas_and_polars(tmp_pa
     assert df["final_error"].iloc[3] != df["final_error"].iloc[4]
 
 
-def test_same_rows_on_one_or_two_workers_and_a_raising_run_is_a_row(tmp_path):
+def test_same_rows_one_at_a_time_or_batched(tmp_path):
+    s = _sweep({"set": {"duration": 0.5, "network.delay.model": "random", "network.delay.bound": 0.1},
+                "grid": {"network.delay.tau": [0.3, 0.5], "seed": [0, 1]}})
+    a = pq.read_table(runner.run(s, tmp_path / "a", workers=1, batched=False).table).to_pylist()
+    b = pq.read_table(runner.run(s, tmp_path / "b", workers=1, batched=True).table).to_pylist()
+    assert executors.batched_available()
+    w = [r["wall_time"] for r in b]  # two batches of 2 fleets: each row gets half its batch's wall time
+    assert w[0] == w[1] and w[2] == w[3] and w[1] != w[2]
+    assert len({r["wall_time"] for r in a}) == 4
+    assert len({r["final_error"] for r in a}) == 4  # the runs differ: the comparison can fail
+    for ra, rb in zip(a, b):
+        assert {k: ra[k] for k in table.DETERMINISTIC} == {k: rb[k] for k in table.DETERMINISTIC}
+
+
+def test_a_raising_run_is_a_row_and_the_sweep_goes_on(tmp_path):
     # tau = 3 s with designed gains: the LMI is infeasible, the run raises DesignError
     s = _sweep({"set": {"duration": 0.2, "gains": "designed"}, "grid": {"network.delay.tau": [0.5, 3.0]}})
-    a = pq.read_table(runner.run(s, tmp_path / "a", workers=1).table).to_pylist()
-    b = pq.read_table(runner.run(s, tmp_path / "b", workers=2).table).to_pylist()
+    a = pq.read_table(runner.run(s, tmp_path / "a", workers=2).table).to_pylist()
     assert [r["status"] for r in a] == ["completed", "error"]
     assert a[1]["error"].startswith("DesignError: Theorem 1 LMI") and "\n" not in a[1]["error"]
     assert a[1]["t_c"] is None and a[1]["scenario_hash"] == s.points[1].hash
-    for ra, rb in zip(a, b):
-        assert {k: ra[k] for k in table.DETERMINISTIC} == {k: rb[k] for k in table.DETERMINISTIC}
+    assert a[0]["final_error"] > 0 and a[0]["error"] is None
 
 
 def test_resume_skips_finished_hashes_and_a_crash_leftover_part_is_not_a_duplicate(tmp_path):

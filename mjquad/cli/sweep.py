@@ -25,7 +25,7 @@ def cmd_sweep(a: argparse.Namespace) -> int:
         plot.check(sweep)
     print(f"mjquad sweep: {len(sweep.points)} runs of {sweep.base_label} over {', '.join(sweep.keys)}", file=sys.stderr)
     outcome = runner.run(sweep, a.out, workers=a.workers, scheduler=a.scheduler,
-                         keep_trajectories=a.keep_trajectories, progress=True)
+                         keep_trajectories=a.keep_trajectories, progress=True, batched=a.batched)
     counts = ", ".join(f"{n} {s}" for s, n in sorted(outcome.statuses.items())) or "none"
     print(f"ran {outcome.ran} ({counts}); skipped {outcome.skipped} finished earlier; table {outcome.table}")
     if a.plot:
@@ -66,6 +66,9 @@ def register(sub) -> None:
     p.add_argument("--keep-trajectories", action="store_true", help="also write each run's result to DIR/runs/<hash>/")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="set a scenario key in every run, after the file's [set] (repeatable)")
+    p.add_argument("--batched", action=argparse.BooleanOptionalAction, default=None,
+                   help="run compatible runs together in one process (mjquad.sim.batch; default: when installed); "
+                   "--no-batched: one run at a time (same rows)")
     p.add_argument("--plot", action="store_true",
                    help="write DIR/sweep.png: t_c and status against the swept delay, exact margin drawn in")
     p.set_defaults(func=cmd_sweep)

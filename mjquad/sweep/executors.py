@@ -124,16 +124,19 @@ def _run_group(batch_mod, group: list[RunTask]) -> list[dict]:
     return [_row(t, r, wall) for t, r in zip(group, results)]
 
 
-def run_batch(tasks: list[RunTask]) -> list[dict]:
-    """Run a batch on this worker; one row per task, in order. Uses :mod:`mjquad.sim.batch` for
-    the runs it can take together (:func:`mjquad.sim.batch.groups`), one run at a time otherwise."""
+def run_batch(tasks: list[RunTask], batched: bool = True) -> list[dict]:
+    """Run a batch on this worker; one row per task, in order. With ``batched``, uses
+    :mod:`mjquad.sim.batch` for the runs it can take together (:func:`mjquad.sim.batch.groups`);
+    one run at a time otherwise."""
     from mjquad.viz.render import choose_gl_backend
 
     choose_gl_backend()  # a worker is an entry point: headless before mujoco is imported
-    try:
-        from mjquad.sim import batch as batch_mod
-    except ImportError:
-        batch_mod = None
+    batch_mod = None
+    if batched:
+        try:
+            from mjquad.sim import batch as batch_mod
+        except ImportError:
+            pass
     if batch_mod is None or len(tasks) < 2:
         return [_run_one(t) for t in tasks]
     rows: list = [None] * len(tasks)
@@ -166,7 +169,7 @@ def _terminate(pool: cf.ProcessPoolExecutor) -> None:
         p.join(5)
 
 
-def run_local(work: list[list[RunTask]], workers: int, on_done: Done) -> None:
+def run_local(work: list[list[RunTask]], workers: int, on_done: Done, batched: bool = True) -> None:
     """Run the batches on ``workers`` spawned processes; ``on_done(batch, rows)`` as each ends."""
     pending = dict(enumerate(work))
     ctx = mp.get_context("spawn")
@@ -175,7 +178,7 @@ def run_local(work: list[list[RunTask]], workers: int, on_done: Done) -> None:
             return
         pool = cf.ProcessPoolExecutor(max(1, min(workers, len(pending))), mp_context=ctx, initializer=_ignore_sigint)
         try:
-            futures = {pool.submit(run_batch, b): i for i, b in pending.items()}
+            futures = {pool.submit(run_batch, b, batched): i for i, b in pending.items()}
             try:
                 for fut in cf.as_completed(futures):
                     on_done(pending.pop(futures[fut]), fut.result())
@@ -208,14 +211,14 @@ def connect(address: str, timeout: float = CONNECT_TIMEOUT):
                           f"({_one_line(exc)[:200]}); start one with 'dask scheduler' and 'dask worker ADDRESS'") from None
 
 
-def run_dask(client, work: list[list[RunTask]], on_done: Done, retries: int = DASK_RETRIES) -> None:
+def run_dask(client, work: list[list[RunTask]], on_done: Done, retries: int = DASK_RETRIES, batched: bool = True) -> None:
     """Run the batches on the cluster behind ``client``; ``on_done(batch, rows)`` as each ends."""
     from distributed import as_completed
 
     futures = {}
     for i, b in enumerate(work):
         key = f"mjquad-sweep-{b[0].hash[:12]}-{uuid.uuid4().hex}"  # unique: seeded runs are never deduplicated
-        futures[client.submit(run_batch, b, key=key, pure=False, retries=retries)] = i
+        futures[client.submit(run_batch, b, batched, key=key, pure=False, retries=retries)] = i
     try:
         for fut in as_completed(list(futures), loop=client.loop):
             i = futures.pop(fut)

@@ -37,9 +37,11 @@ def _check_out(out: Path) -> None:
 
 
 def run(sweep: Sweep, out: str | Path, *, workers: int | None = None, scheduler: str | None = None,
-        keep_trajectories: bool = False, progress: bool = False, client=None) -> Outcome:
+        keep_trajectories: bool = False, progress: bool = False, client=None, batched: bool | None = None) -> Outcome:
     """Run every point of ``sweep`` not yet in ``out``'s table, on local processes (``workers``,
-    default every core) or the Dask scheduler at ``scheduler`` (or a ready ``client``)."""
+    default every core) or the Dask scheduler at ``scheduler`` (or a ready ``client``).
+    ``batched``: run compatible runs together through :mod:`mjquad.sim.batch` (default: when it
+    is installed); False: one run at a time (same rows, bit for bit)."""
     out = Path(out)
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise ConfigError(f"--workers = {workers!r}: expected an integer >= 1")
@@ -50,13 +52,14 @@ def run(sweep: Sweep, out: str | Path, *, workers: int | None = None, scheduler:
     if own_client:
         client = ex.connect(scheduler)  # unreachable: a ConfigError here, before anything is written
     try:
-        return _run(sweep, out, workers or ex.default_workers(), client, keep_trajectories, progress)
+        batched = ex.batched_available() if batched is None else bool(batched)
+        return _run(sweep, out, workers or ex.default_workers(), client, keep_trajectories, progress, batched)
     finally:
         if own_client:
             client.close()
 
 
-def _run(sweep: Sweep, out: Path, workers: int, client, keep: bool, progress: bool) -> Outcome:
+def _run(sweep: Sweep, out: Path, workers: int, client, keep: bool, progress: bool, batched: bool) -> Outcome:
     kinds = sweep.column_kinds()
     table = SweepTable(out, kinds)
     table.prepare(sweep.base_label)
@@ -75,12 +78,12 @@ def _run(sweep: Sweep, out: Path, workers: int, client, keep: bool, progress: bo
                 statuses[r["status"]] = statuses.get(r["status"], 0) + 1
             bar.update(bar.done + len(batch))
 
-        work = ex.batches(tasks, workers if client is None else _cluster_threads(client))
+        work = ex.batches(tasks, workers if client is None else _cluster_threads(client), batched)
         try:
             if client is None:
-                ex.run_local(work, workers, on_done)
+                ex.run_local(work, workers, on_done, batched)
             else:
-                ex.run_dask(client, work, on_done)
+                ex.run_dask(client, work, on_done, batched=batched)
         finally:
             path = table.compact()  # interrupted or not: what finished is in runs.parquet
     return Outcome(path, sum(statuses.values()), len(sweep.points) - len(tasks), statuses)
