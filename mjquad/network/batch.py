@@ -260,18 +260,23 @@ class BatchHistory:
         self.period = float(period)
         self.size = int(math.ceil(horizon / self.period - 1e-9)) + 2
         self.initial = np.array(initial, dtype=float)
+        b, n = self.initial.shape[:2]
         self.buffer = np.repeat(self.initial[None], self.size, axis=0)
         self.latest = -1
-        self._b = np.arange(self.initial.shape[0])[:, None]
+        # reads are one take of flat rows (slot, fleet, agent): far cheaper than a three-array gather
+        self._flat, self._flat_initial = self.buffer.reshape(-1, 12), self.initial.reshape(-1, 12)
+        self._fleet_row, self._slot_rows = (np.arange(b) * n)[:, None], b * n
 
     def write(self, k: int, states: np.ndarray) -> None:
         self.buffer[k % self.size] = states
         self.latest = k
 
     def _samples(self, k: np.ndarray, agents: np.ndarray) -> np.ndarray:
-        s = self.buffer[k % self.size, self._b, agents]
+        """Published samples ``k`` (B, R) (or (B, 1)) of ``agents`` (R,) -> (B, R, 12); the initial fill for k < 0."""
+        rows = self._fleet_row + agents
+        s = self._flat.take((k % self.size) * self._slot_rows + rows, axis=0)
         if k.min(initial=0) < 0:
-            s = np.where((k < 0)[..., None], self.initial[self._b, agents], s)
+            s = np.where((k < 0)[..., None], self._flat_initial.take(rows, axis=0), s)
         return s
 
     def read(self, times: np.ndarray, agents: np.ndarray) -> np.ndarray:
@@ -420,12 +425,7 @@ class BatchNetwork:
 
     def _lagged(self, k: int) -> np.ndarray:
         """Sample ``k - lag`` of every reader, per fleet (Network's whole-period read) -> (B, N + E, 12)."""
-        h = self.history
-        kk = k - self._lag  # (B, 1)
-        s = h.buffer[kk % h.size, h._b, self._readers]
-        if kk.min() < 0:  # before t = 0: the initial fill
-            s = np.where((kk < 0)[..., None], h.initial[h._b, self._readers], s)
-        return s
+        return self.history._samples(k - self._lag, self._readers)
 
     def channel_report(self, b: int) -> dict:
         """Fleet b's per-channel arrays, as :meth:`Network.channel_report`."""
