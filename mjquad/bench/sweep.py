@@ -53,24 +53,30 @@ class _RssSampler:
         return False
 
 
-def memory(runs: int = 1000, duration: float = 0.1, workers: int | None = None) -> dict:
+def memory(runs: int = 1000, duration: float = 0.1, workers: int | None = None, batched: bool | None = None) -> dict:
     """Resident memory of the sweep's parent process over ``runs`` thesis-f runs of ``duration`` s."""
-    from mjquad.sweep import grid, runner
+    from mjquad.sweep import executors, grid, runner
 
     s = grid.from_dict({"base": "thesis-f", "set": {"duration": duration}, "grid": {"seed": {"range": [0, runs]}}})
     with tempfile.TemporaryDirectory(prefix="mjquad-bench-sweep-") as tmp:
         t0 = time.perf_counter()
         with _RssSampler() as rss:
-            out = runner.run(s, Path(tmp) / "sweep", workers=workers)
+            out = runner.run(s, Path(tmp) / "sweep", workers=workers, batched=batched)
         wall = time.perf_counter() - t0
     t = [a for a, _ in rss.samples]
     b = [v for _, v in rss.samples]
-    tenth = next(i for i, ti in enumerate(t) if ti >= t[0] + 0.1 * (t[-1] - t[0]))
+
+    def at(frac: float) -> float:  # the RSS sampled at this fraction of the sweep's wall time [MB]
+        return b[next(i for i, ti in enumerate(t) if ti >= t[0] + frac * (t[-1] - t[0]))] / MB
+
     return {
         "runs": runs, "run_duration_s": duration, "statuses": out.statuses, "wall_s": wall, "runs_per_s": runs / wall,
+        "batched_runner": executors.batched_available() if batched is None else batched,
         "parent_rss_start_mb": b[0] / MB, "parent_rss_peak_mb": max(b) / MB, "parent_rss_end_mb": b[-1] / MB,
         "parent_rss_growth_mb": (max(b) - b[0]) / MB,
-        "parent_rss_growth_after_first_10pct_mb": (max(b[tenth:]) - b[tenth]) / MB,
+        # flat means: no growth from a quarter of the way (pyarrow's writer loaded) to the end
+        "parent_rss_mb_at": {f"{q:.0%}": at(q) for q in (0.1, 0.25, 0.5, 0.75, 1.0)},
+        "parent_rss_growth_after_first_25pct_mb": (max(b) / MB - at(0.25)),
         "goal_growth_mb": 200.0,
     }
 
@@ -94,7 +100,7 @@ def bare_mj_step_per_sim_s(repeats: int = 3, sim_seconds: float = 5.0) -> float:
     return statistics.median(times) / sim_seconds
 
 
-def montecarlo(workers: int | None = None, runs: int = 256) -> dict:
+def montecarlo(workers: int | None = None, runs: int = 256, batched: bool | None = None) -> dict:
     """The Monte Carlo of thesis-f (``runs`` of 120 s; 256: the sweep file's), end to end."""
     from mjquad.sweep import executors, grid, runner
 
@@ -103,12 +109,12 @@ def montecarlo(workers: int | None = None, runs: int = 256) -> dict:
     bare = bare_mj_step_per_sim_s()
     with tempfile.TemporaryDirectory(prefix="mjquad-bench-mc-") as tmp:
         t0 = time.perf_counter()
-        out = runner.run(s, Path(tmp) / "sweep", workers=workers)
+        out = runner.run(s, Path(tmp) / "sweep", workers=workers, batched=batched)
         wall = time.perf_counter() - t0
     sim_s = runs * s.points[0].scenario.duration
     return {
         "runs": runs, "run_duration_s": s.points[0].scenario.duration, "statuses": out.statuses,
-        "batched_runner": executors.batched_available(), "workers": workers or executors.default_workers(),
+        "batched_runner": executors.batched_available() if batched is None else batched, "workers": workers or executors.default_workers(),
         "wall_s": wall, "goal_wall_s": 300.0, "wall_per_run_s": wall / runs,
         "bare_mj_step_wall_per_sim_s": bare,
         "bare_mj_step_wall_of_all_runs_one_core_s": bare * sim_s,
@@ -117,5 +123,6 @@ def montecarlo(workers: int | None = None, runs: int = 256) -> dict:
 
 
 def bench(runs: int = 1000, duration: float = 0.1) -> dict:
-    """``mjquad bench --only sweep``: the parent's memory over ``runs`` cheap runs."""
-    return {"memory": memory(runs, duration)}
+    """``mjquad bench --only sweep``: the parent's memory over ``runs`` cheap runs, batched (when
+    mjquad.sim.batch is installed) and one run at a time (more, smaller parts)."""
+    return {"memory": memory(runs, duration), "memory_one_at_a_time": memory(runs, duration, batched=False)}
