@@ -86,6 +86,8 @@ def test_fleets_that_diverge_stop_at_their_own_tick_as_alone():
     results = _check_batch([_o(base, **{"network.delay.tau": t}) for t in (0.0, 0.5, 1.0)])
     assert [r.status for r in results] == ["completed", "diverged", "diverged"]
     assert results[2].status_time < results[1].status_time < 2.5
+    ref = _check_batch([_o(base, **{"network.delay.tau": t}) for t in (0.0, 0.5)], plant="reference")
+    assert [r.status for r in ref] == ["completed", "diverged"]
 
 
 def test_reference_plant_and_virtual_leader_batches_equal_their_solo_runs():

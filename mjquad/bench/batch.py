@@ -60,7 +60,9 @@ def _one_repeat(scs, setups, nthread: int) -> dict:
 
 
 def bench(batches=(16, 64), repeats: int = 3, sim_seconds: float = 0.5, nthread: int | None = None) -> dict:
-    """Per fleet-tick cost of B batched thesis-f fleets against bare mj_step of one fleet, per B."""
+    """Per fleet-tick cost of B batched thesis-f fleets against bare mj_step of one fleet, per B;
+    the headline ``ratio_to_bare_mj_step`` is that of the largest B (the per-tick numpy cost is
+    paid once per batch, so the ratio falls with B towards physics / bare)."""
     out = {"scenario": "thesis-f", "sim_seconds": sim_seconds, "goal_ratio": GOAL_RATIO, "cpus": os.cpu_count()}
     for b in batches:
         threads = min(b, os.cpu_count() or 1) if nthread is None else nthread
@@ -80,4 +82,6 @@ def bench(batches=(16, 64), repeats: int = 3, sim_seconds: float = 0.5, nthread:
             "ratio_max": max(ratio),
             "within_goal": statistics.median(ratio) <= GOAL_RATIO,
         }
+    top = out[f"B={max(batches)}"]
+    out.update(headline_batch=max(batches), ratio_to_bare_mj_step=top["ratio_to_bare_mj_step"], within_goal=top["within_goal"])
     return out

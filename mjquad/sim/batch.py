@@ -37,6 +37,7 @@ Result holds views of its fleet's rows.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 import os
@@ -204,17 +205,15 @@ class _ReferenceFleets:
 
         self.plant = ReferencePlant(state0, plant.dt, plant.g, plant.mass, plant.inertia)
         self.state, self.body_rates, self.apply = self.plant.state, self.plant.body_rates, self.plant.apply
-        self.alive = np.ones(state0.shape[0], dtype=bool)
 
     def step(self, n: int, ids=None) -> None:
         if ids is None:
             self.plant.step(n)
             return
-        frozen = self.plant.x.copy()  # a stopped fleet keeps its state
-        self.plant.step(n)
-        keep = np.ones(len(frozen), dtype=bool)
-        keep[ids] = False
-        self.plant.x[keep] = frozen[keep]
+        sub = copy.copy(self.plant)  # only the running fleets: ReferencePlant.step on their rows
+        sub.x, sub.u = self.plant.x[ids], self.plant.u[ids]
+        sub.step(n)
+        self.plant.x[ids] = sub.x
 
     def set_leader(self, s: np.ndarray) -> None:
         self.plant.x[:, 0] = s
