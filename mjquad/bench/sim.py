@@ -1,10 +1,20 @@
 """Speed of the closed loop (called by ``scripts/bench``): wall time per simulated second of
-``thesis-f`` and its ratio to bare ``mj_step`` of the same fleet, measured in the same run, plus
-where a control tick's time goes. Medians over repeats; plain dicts, seconds."""
+``thesis-f`` against bare ``mj_step`` of the same model and integrator, measured in the same run.
+
+Subject and baseline alternate (loop, bare, loop, bare, ...) and repeat until the median ratio
+moves by less than 2 % between rounds (at least ``repeats`` rounds), so that a shared machine's
+load falls on both alike; medians and the spread (min, max) of the ratios are reported.
+
+Figures: the presets' path (RK4 at 1 kHz, the fused tick, golden bits), the same with
+``integrator = "Euler"`` (one model evaluation a step instead of four), the numpy tick (the
+figure before the fused tick), and for each integrator the largest position gap to the reference
+plant (3.24) over the full 120 s run (the goal: 1 cm). Plain dicts, seconds.
+"""
 
 from __future__ import annotations
 
 import dataclasses
+import os
 import statistics
 import time
 
@@ -13,78 +23,79 @@ import numpy as np
 
 from mjquad.scenario import config as scenario
 from mjquad.sim import loop as sim
-from mjquad.bench.design import median_seconds
-from mjquad.control.thesis import ConsensusController, ControllerConfig, ThesisController
+
+GOAL_RATIO, GOAL_REAL_TIME = 1.5, 50.0
 
 
-def _stage_times(sc: scenario.Scenario, ticks: int) -> dict:
-    """Median microseconds per control tick of each stage of the loop (instrumented copy)."""
-    setup = sim.resolve(sc)
-    topo = setup.topology
-    pl = sim.make_plant(setup)
-    x0 = sim.initial_state(setup.positions, setup.euler)
-    net = sim.make_network(sc, topo, x0)
-    ctrl = ThesisController(sim.controller_context(setup, net.own_delay))
-    stages = {k: [] for k in ("state", "publish", "deliver", "control", "torque_map", "mj_step")}
-    clock = time.perf_counter
-    for k in range(ticks):
-        t = k / sc.control_rate
-        t0 = clock(); s = pl.state()
-        t1 = clock(); net.publish(t, s)
-        t2 = clock(); d = net.deliver(t)
-        t3 = clock(); cmd = ctrl.law(s, d.stacked)
-        t4 = clock(); w = ctrl.wrench(cmd, s, pl.body_rates()); pl.apply(w.thrust, w.torques)
-        t5 = clock(); pl.step(sc.steps_per_control)
-        t6 = clock()
-        for key, a, b in zip(stages, (t0, t1, t2, t3, t4, t5), (t1, t2, t3, t4, t5, t6)):
-            stages[key].append(b - a)
-    return {k: 1e6 * statistics.median(v) for k, v in stages.items()}
+def load() -> dict:
+    """The machine's load when measured (the bench's figures are ratios; load shifts them a little)."""
+    one, five, _ = os.getloadavg()
+    return {"cpus": os.cpu_count(), "loadavg_1min": one, "loadavg_5min": five}
 
 
-def _batched_control_us(sc: scenario.Scenario, batches=(1, 16, 64), ticks: int = 2000) -> dict:
-    """Median microseconds of one controller evaluation for B fleets at once, and per fleet:
-    the law is vectorised over a leading batch axis, so its Python overhead is paid once."""
-    setup = sim.resolve(sc)
-    topo = setup.topology
-    ctrl = ConsensusController(ControllerConfig(setup.gains, sc.gravity), topo.receivers, topo.senders, topo.weights, topo.n_agents)
-    rng = np.random.default_rng(0)
-    out = {}
-    for b in batches:
-        s = rng.normal(scale=0.1, size=(b, topo.n_agents, 12))
-        stacked = rng.normal(scale=0.1, size=(b, topo.n_agents + topo.n_channels, 12))
-        times = []
-        for _ in range(ticks):
-            t0 = time.perf_counter()
-            ctrl(s, stacked)
-            times.append(time.perf_counter() - t0)
-        med = 1e6 * statistics.median(times)
-        out[b] = {"per_call_us": med, "per_fleet_us": med / b}
-    return out
+def alternate(subject, baseline, repeats: int = 3, max_rounds: int = 15, tol: float = 0.02) -> dict:
+    """Seconds of ``subject()`` and ``baseline()`` called alternately; rounds until the median
+    ratio is stable to ``tol`` (at least ``repeats``, at most ``max_rounds``). One warm-up each."""
+    subject(), baseline()
+    subj, base, ratios = [], [], []
+    previous = None
+    for k in range(max_rounds):
+        t0 = time.perf_counter()
+        subject()
+        t1 = time.perf_counter()
+        baseline()
+        t2 = time.perf_counter()
+        subj.append(t1 - t0), base.append(t2 - t1), ratios.append((t1 - t0) / (t2 - t1))
+        med = statistics.median(ratios)
+        if k + 1 >= repeats and previous is not None and abs(med - previous) <= tol * previous:
+            break
+        previous = med
+    return {"subject_s": statistics.median(subj), "baseline_s": statistics.median(base),
+            "ratio": statistics.median(ratios), "ratio_min": min(ratios), "ratio_max": max(ratios), "rounds": len(ratios)}
 
 
-def bench(repeats: int = 3, sim_seconds: float = 10.0) -> dict:
-    """thesis-f for ``sim_seconds`` on MuJoCo and on the reference plant, against bare mj_step."""
-    sc = dataclasses.replace(scenario.preset("thesis-f"), duration=sim_seconds)
-    loop = median_seconds(lambda: sim.run(sc), repeats) / sim_seconds
-    ref = median_seconds(lambda: sim.run(sc, plant="reference"), repeats) / sim_seconds
+def _bare(sc: scenario.Scenario, steps: int):
+    """mj_step alone on a fresh plant of the scenario's model (site motors holding hover)."""
     plant = sim.make_plant(sim.resolve(sc))
-    steps = int(round(sim_seconds * sc.physics_rate))
+    model, data = plant.model, plant.data
 
     def bare():
         for _ in range(steps):
-            mujoco.mj_step(plant.model, plant.data)
+            mujoco.mj_step(model, data)
 
-    bare_s = median_seconds(bare, repeats) / sim_seconds
-    return {
-        "scenario": "thesis-f",
-        "sim_seconds": sim_seconds,
-        "mujoco_wall_per_sim_s": loop,
-        "reference_wall_per_sim_s": ref,
-        "bare_mj_step_wall_per_sim_s": bare_s,
-        "ratio_to_bare_mj_step": loop / bare_s,
-        "real_time_factor": 1.0 / loop,
-        "thesis_f_120s_wall_s": 120.0 * loop,
-        "goal_120s_wall_s": 2.4,
-        "per_tick_us": _stage_times(sc, 3000),
-        "batched_control": _batched_control_us(sc),
-    }
+    return bare
+
+
+def loop_vs_bare(sc: scenario.Scenario, repeats: int, fused: bool | None = None) -> dict:
+    """Wall per simulated second of ``sim.run(sc)`` against bare mj_step, alternated."""
+    steps = int(round(sc.duration * sc.physics_rate))
+    r = alternate(lambda: sim.run(sc, fused=fused), _bare(sc, steps), repeats)
+    return {"integrator": sc.integrator, "loop_wall_per_sim_s": r["subject_s"] / sc.duration,
+            "bare_mj_step_wall_per_sim_s": r["baseline_s"] / sc.duration, "ratio_to_bare_mj_step": r["ratio"],
+            "ratio_spread": [r["ratio_min"], r["ratio_max"]], "rounds": r["rounds"],
+            "real_time_factor": sc.duration / r["subject_s"]}
+
+
+def reference_gap(sc: scenario.Scenario, reference=None) -> tuple[float, object]:
+    """Largest position difference [m] between MuJoCo and the reference plant over the run."""
+    ref = reference if reference is not None else sim.run(sc, plant="reference")
+    mj = sim.run(sc)
+    return float(np.abs(mj.states[..., :3] - ref.states[..., :3]).max()), ref
+
+
+def bench(repeats: int = 3, sim_seconds: float = 10.0, gap: bool = True) -> dict:
+    """thesis-f for ``sim_seconds``: the presets' path, Euler, and the numpy tick, each against
+    bare mj_step of its own model; the reference-plant gaps over 120 s when ``gap``."""
+    base = scenario.preset("thesis-f")
+    sc = dataclasses.replace(base, duration=sim_seconds)
+    out = {"scenario": "thesis-f", "sim_seconds": sim_seconds, "load": load(),
+           "goal_ratio": GOAL_RATIO, "goal_real_time_factor": GOAL_REAL_TIME}
+    out["rk4_fused"] = loop_vs_bare(sc, repeats)
+    out["euler_fused"] = loop_vs_bare(dataclasses.replace(sc, integrator="Euler"), repeats)
+    out["rk4_numpy_tick"] = loop_vs_bare(sc, max(1, repeats - 1), fused=False)
+    if gap:
+        g_rk4, ref = reference_gap(base)
+        g_euler, _ = reference_gap(dataclasses.replace(base, integrator="Euler"), ref)
+        out["reference_gap_120s_m"] = {"RK4": g_rk4, "Euler": g_euler, "goal": 0.01}
+    out["load_after"] = load()
+    return out

@@ -10,6 +10,7 @@ DEFAULT_SECTIONS = ("sim", "design", "render")  # stream takes minutes: only whe
 SECTIONS += ("batch",)  # issue 12 goal 3: batched fleets per fleet-tick vs bare mj_step (its own line: merges)
 DEFAULT_SECTIONS += ("batch",)
 SECTIONS += ("sweep", "montecarlo")  # issue 12 goal 4: sweep parent memory, the 256-run Monte Carlo (only when asked)
+SECTIONS += ("scale",)  # issue 12 goal 2: per-vehicle cost at 4 ... 1024 vehicles, ring and rgg (minutes: only when asked)
 
 
 def cmd_bench(a: argparse.Namespace) -> int:
@@ -31,6 +32,10 @@ def cmd_bench(a: argparse.Namespace) -> int:
         from mjquad.bench import batch as bench_batch
 
         out["batch"] = bench_batch.bench(repeats=a.repeats)
+    if "scale" in only:
+        from mjquad.bench import scale as bench_scale
+
+        out["scale"] = bench_scale.bench(repeats=a.repeats)
     if "stream" in only:
         from mjquad.bench import stream as bench_stream
 
@@ -80,7 +85,8 @@ def register(sub) -> None:
         "  mjquad bench --only stream                 # peak memory of a streamed 3600 s x 1 kHz run (minutes)\n"
         "  mjquad bench --only stream --stream-duration 60\n"
         "  mjquad bench --only sweep                  # the sweep parent's memory over 1,000 runs\n"
-        "  mjquad bench --only montecarlo             # 256 x 120 s runs of thesis-f (minutes)",
+        "  mjquad bench --only montecarlo             # 256 x 120 s runs of thesis-f (minutes)\n"
+        "  mjquad bench --only scale                  # per-vehicle cost at 4 ... 1024 vehicles (minutes)",
     )
     p.add_argument("--only", nargs="+", choices=SECTIONS, help="sections to run (default sim, design, render)")
     p.add_argument("--stream-duration", type=_positive, default=3600.0, metavar="S",

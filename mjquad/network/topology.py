@@ -337,6 +337,50 @@ def ring(n_agents: int) -> Topology:
     return _from_links(f"ring:{n}", n, links, (2,), "ring")
 
 
+def sphere_layout(n_agents: int) -> np.ndarray:
+    """(N, 3) positions [m] of (5.6), the scenario's ``sphere-5.6`` preset: the leader at the
+    origin, the followers on a circle of radius 10 m at z = 10 m, azimuth 360 i / (N - 1) deg."""
+    rho, polar = 10.0 * math.sqrt(2.0), math.radians(45.0)
+    i = np.arange(1, n_agents)
+    az = np.radians(360.0 / (n_agents - 1) * i)
+    pos = np.zeros((n_agents, 3))
+    pos[1:] = np.stack([rho * math.sin(polar) * np.cos(az), rho * math.sin(polar) * np.sin(az),
+                        np.full(i.size, rho * math.cos(polar))], axis=-1)
+    return pos
+
+
+def rgg(n_agents: int, radius: float) -> Topology:
+    """``rgg:N:R``, a geometric graph on the initial positions of :func:`sphere_layout` (the
+    ``sphere-5.6`` preset every N != 4 scenario starts from): an undirected link between two
+    followers within ``radius`` [m] of each other; the leader sends to every follower within
+    ``radius`` of it and, when none is (they all sit 10 sqrt 2 m away), to agent 2 (0-based 1),
+    so that it reaches at least one. Deterministic: the layout has no randomness. Pairs are found
+    with a k-d tree (O(N log N + E)); a follower no path reaches is refused (TopologyError).
+    """
+    from scipy.spatial import cKDTree
+
+    n = int(n_agents)
+    if n < 2:
+        raise ConfigError(f"rgg:{n_agents}: expected an integer number of agents >= 2")
+    if not (math.isfinite(radius) and radius > 0):
+        raise ConfigError(f"rgg:{n}:{radius}: expected a radius R > 0 m")
+    pos = sphere_layout(n)
+    pairs = cKDTree(pos[1:]).query_pairs(radius, output_type="ndarray") + 2  # thesis numbering
+    near = np.nonzero(np.linalg.norm(pos[1:], axis=1) <= radius)[0] + 2
+    return _from_links(f"rgg:{n}:{radius:g}", n, pairs, near if near.size else (2,))
+
+
+def _rgg_spec(spec: str) -> Topology:
+    parts = spec.split(":")
+    try:
+        n, radius = int(parts[1]), float(parts[2])
+        if len(parts) != 3:
+            raise ValueError
+    except (ValueError, IndexError):
+        raise ConfigError(f"topology {spec!r}: expected rgg:N:R with an integer N >= 2 and a radius R > 0 m") from None
+    return rgg(n, radius)
+
+
 def from_adjacency(adjacency, name: str = "adjacency") -> Topology:
     """A topology from an explicit ``(N, N)`` matrix (row i lists what agent i receives)."""
     return Topology.from_dense(name, adjacency)
@@ -384,7 +428,7 @@ def load_adjacency_file(path: str | Path) -> Topology:
 
 
 def resolve(spec: str) -> Topology:
-    """A catalog name (``a``-``k``, ``ring:N``) or a path to an adjacency text file."""
+    """A catalog name (``a``-``k``, ``ring:N``, ``rgg:N:R``) or a path to an adjacency text file."""
     spec = str(spec).strip()
     if spec in _CASES:
         return case(spec)
@@ -393,8 +437,10 @@ def resolve(spec: str) -> Topology:
         if not tail.isdigit():
             raise ConfigError(f"topology {spec!r}: expected ring:N with an integer N >= {RING_MIN_AGENTS}")
         return ring(int(tail))
+    if spec.startswith("rgg:"):
+        return _rgg_spec(spec)
     if Path(spec).exists():
         return load_adjacency_file(spec)
     raise ConfigError(
-        f"topology {spec!r}: not a catalog name ({', '.join(CATALOG_CASES)}, ring:N) nor an existing adjacency file"
+        f"topology {spec!r}: not a catalog name ({', '.join(CATALOG_CASES)}, ring:N, rgg:N:R) nor an existing adjacency file"
     )

@@ -451,7 +451,8 @@ def build_gains(sc: "Scenario", topo=None):
     return parse_gains(sc.gains)
 
 
-_TOPOLOGY_DOC = "catalog a-k (Figs 5.1-5.3), ring:N (Fig 5.10), an adjacency file, or a [topology] table"
+_TOPOLOGY_DOC = ("catalog a-k (Figs 5.1-5.3), ring:N (Fig 5.10), rgg:N:R (links within R m on the sphere-5.6 "
+                 "layout), an adjacency file, or a [topology] table")
 _GAINS_DOC = "a gain preset, 'designed', 'k2=a,b;k4=a,b,c,d', or a [gains] table"
 
 

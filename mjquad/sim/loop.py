@@ -198,7 +198,7 @@ class _Loop:
         else:
             self.rec = StreamRecorder(topo.n_agents, topo.n_channels, overdue, stream_directory(stream))
         self.fused = None  # the compiled tick (mjquad.sim.kernel) where it computes the same floats
-        if fused is not False:
+        if fused is not False and (fused or self.plant.name == "mujoco"):  # numba only imported for MuJoCo
             from mjquad.sim import kernel
 
             if kernel.eligible(self.plant, self.ctrl, self.net, setup):

@@ -58,6 +58,9 @@ MUJOCO_BASE_BYTES = 15_000_000  # the arena (floor, lights, cameras) and MuJoCo'
 MUJOCO_COMPOSE_S_PER_VEHICLE = 0.012  # dm_control compose + compile, per vehicle ...
 MUJOCO_COMPOSE_S_QUADRATIC = 1.5e-5  # ... and the part that grows as N^2
 MUJOCO_STEP_S = (10e-6, 4e-6, 2e-7)  # one mj_step: a + b N + c N^2
+# fleet.transmission = "xfrc" (no actuators): mj_step 0.07, 0.09, 0.37, 2.1, 17.6 ms at N = 4 ... 1024
+# on this machine under a load of 7 (about twice the idle figures): linear, no site Jacobians
+MUJOCO_XFRC_STEP_S = (10e-6, 8e-6, 0.0)
 REFERENCE_STEP_S = (40e-6, 0.3e-6)  # one RK4 step of (3.24) in numpy: a + b N
 TICK_S = (200e-6, 0.8e-6)  # one control tick besides the physics: a + b (N + E)
 
@@ -342,11 +345,12 @@ def estimate(scenario, *, plant: str | None = None, topology=None, stream: bool 
     row_bytes = F8 + n * (STATE + INPUTS + ACTUATORS) * F8 + e * (F8 + 1)
     slots, hist_bytes, notes = _history(sc, n, e, sc.network.delay.build())
     if plant == "mujoco":
+        xfrc = getattr(sc.fleet, "transmission", "site") == "xfrc"
         bodies = 1 + MUJOCO_BODIES_PER_VEHICLE * n
-        actuators = MUJOCO_ACTUATORS_PER_VEHICLE * n
+        actuators = 0 if xfrc else MUJOCO_ACTUATORS_PER_VEHICLE * n
         model_bytes = MUJOCO_BASE_BYTES + MUJOCO_BYTES_PER_VEHICLE * n
         compose = MUJOCO_COMPOSE_S_PER_VEHICLE * n + MUJOCO_COMPOSE_S_QUADRATIC * n * n
-        a, b, c = MUJOCO_STEP_S
+        a, b, c = MUJOCO_XFRC_STEP_S if xfrc else MUJOCO_STEP_S
         step_s = a + b * n + c * n * n
     else:  # the reference plant (and a user's plant, of unknown cost: counted like it)
         bodies = actuators = model_bytes = 0

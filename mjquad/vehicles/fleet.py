@@ -23,6 +23,7 @@ geoms are contype 2, conaffinity 0, so they touch the floor but not each other. 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import os
 import xml.etree.ElementTree as ET
@@ -313,6 +314,15 @@ def build(spec: FleetSpec) -> Fleet:
         hover_ctrl=_readonly(hover),
         actuated=actuated,
     )
+
+
+@functools.lru_cache(maxsize=2)
+def build_cached(spec: FleetSpec) -> Fleet:
+    """:func:`build`, remembered for the two most recent specs (a FleetSpec is frozen and hashed by
+    value): runs that differ only in delays, gains, topology or seed share one compiled model
+    (MuJoCo never writes to an MjModel while stepping; each plant gets its own MjData). Why:
+    dm_control composes 1024 vehicles in about 30 s, and a sweep would pay that per run."""
+    return build(spec)
 
 
 def apply_body_wrench(data: mujoco.MjData, fleet: Fleet, thrust: np.ndarray, torque_body: np.ndarray,

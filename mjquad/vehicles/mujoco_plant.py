@@ -36,7 +36,7 @@ class MujocoPlant:
             vehicle_contacts=ctx.vehicle_contacts, gravity=ctx.gravity, timestep=ctx.timestep, vehicle=ctx.vehicle,
             integrator=ctx.integrator, actuation=ctx.transmission,
         )
-        return cls(fleet_mod.build(spec))
+        return cls(fleet_mod.build_cached(spec))
 
     def state(self) -> np.ndarray:
         """(N, 12) thesis-order states from the free joints (world linear, body angular velocity)."""
