@@ -2,13 +2,14 @@
 against bare ``mj_step`` of one fleet of the same model, measured alternately in the same run.
 
 B copies of thesis-f, each with its own delay (``tau`` spread over 0.3-0.7 s) and seed, tick in
-lockstep on ``nthread`` physics threads (default every CPU, at most B). Per repeat, in turn:
-bare ``mj_step`` of one fleet on its own MjData (the baseline), the batched loop (construction
-excluded: compile, resolve and the LMI-free gains are per batch, not per tick), and the batch's
-physics alone (``mujoco.batch.Batch.step`` with no controller or network), which splits the
-fleet-tick into physics and the rest (state extraction, network, controller, recording). Ratios
-are taken within a repeat (so load that comes and goes cancels) and reported as median, min and
-max; times in microseconds. Not part of the tests.
+lockstep on ``nthread`` physics threads (default every CPU, at most B). The run is cut into
+slices (three per repeat); in each slice, in turn: bare ``mj_step`` of one fleet on its own
+MjData for the slice's steps (the baseline), the batched loop over the slice's ticks
+(construction excluded: compile and resolve are per batch, not per tick), and the batch's physics
+alone (``mujoco.batch.Batch.step``, no controller or network), which splits a fleet-tick into
+physics and the rest (state extraction, network, controller, recording). Ratios are taken within
+a slice (so load that comes and goes on a shared machine largely cancels) and reported as median,
+min and max over the slices; times are medians in microseconds. Not part of the tests.
 """
 
 from __future__ import annotations
@@ -40,38 +41,52 @@ def _timed(fn) -> float:
     return time.perf_counter() - t0
 
 
-def _one_repeat(scs, setups, nthread: int) -> dict:
-    """Seconds per step / fleet-tick of bare mj_step, the batched loop and the batch's physics."""
+def _chunks(scs, setups, nthread: int, chunks: int) -> list[dict]:
+    """Seconds per step / fleet-tick of bare mj_step, the batched loop and the batch's physics,
+    measured in turn over ``chunks`` slices of the run (each slice: bare, batch, physics)."""
     sc, b = scs[0], len(scs)
-    ticks = int(round(sc.duration * sc.control_rate)) + 1
-    steps = (ticks - 1) * sc.steps_per_control
+    spc, n_ticks = sc.steps_per_control, int(round(sc.duration * sc.control_rate))
     plant = sim.make_plant(setups[0])
-    bare = _timed(lambda: mujoco.mj_step(plant.model, plant.data, nstep=steps)) / steps
     loop = sim_batch._BatchLoop(scs, setups, None, nthread)
-    run = _timed(lambda: loop.run(False)) / (b * ticks)
-    if not all(s == "completed" for s in loop.status):  # pragma: no cover - thesis-f is stable at these delays
-        raise RuntimeError(f"bench fleets did not complete: {loop.status}")
     phys = mujoco.batch.Batch(plant.model, b, nthread)
     phys.reset(keyframe=plant.fleet.hover_key)
     if plant.fleet.actuated:
         phys.bind("ctrl")[:] = np.tile(plant.fleet.hover_ctrl.ravel(), (b, 1))
-    physics = _timed(lambda: [phys.step(nstep=sc.steps_per_control) for _ in range(ticks - 1)]) / (b * (ticks - 1))
-    return {"bare": bare * sc.steps_per_control, "fleet_tick": run, "physics": physics * sc.steps_per_control}
+
+    def batched(ks):
+        for k in ks:  # _BatchLoop.run's body: tick, then step every fleet
+            loop.tick(k)
+            if k < n_ticks:
+                loop.plant.step(spc)
+
+    out, size = [], -(-(n_ticks + 1) // chunks)
+    for k0 in range(0, n_ticks + 1, size):
+        ks = range(k0, min(k0 + size, n_ticks + 1))
+        bare = _timed(lambda: mujoco.mj_step(plant.model, plant.data, nstep=len(ks) * spc)) / len(ks)
+        run = _timed(lambda: batched(ks)) / (b * len(ks))
+        physics = _timed(lambda: phys.step(nstep=len(ks) * spc)) / (b * len(ks))
+        out.append({"bare": bare, "fleet_tick": run, "physics": physics})
+    if not loop.alive.all():  # pragma: no cover - thesis-f is stable at these delays
+        raise RuntimeError(f"bench fleets did not complete: {loop.status}")
+    return out
 
 
-def bench(batches=(16, 64), repeats: int = 3, sim_seconds: float = 0.5, nthread: int | None = None) -> dict:
+def bench(batches=(16, 64), repeats: int = 3, sim_seconds: float = 1.0, nthread: int | None = None) -> dict:
     """Per fleet-tick cost of B batched thesis-f fleets against bare mj_step of one fleet, per B;
     the headline ``ratio_to_bare_mj_step`` is that of the largest B (the per-tick numpy cost is
     paid once per batch, so the ratio falls with B towards physics / bare)."""
     out = {"scenario": "thesis-f", "sim_seconds": sim_seconds, "goal_ratio": GOAL_RATIO, "cpus": os.cpu_count()}
-    for b in batches:
-        threads = min(b, os.cpu_count() or 1) if nthread is None else nthread
+    cpus = os.cpu_count() or 1
+    runs = [(b, min(b, cpus) if nthread is None else nthread, f"B={b}") for b in batches]
+    if nthread is None and cpus > 1:  # the physics on the caller's thread alone, for comparison
+        runs.append((max(batches), 1, f"B={max(batches)},nthread=1"))
+    for b, threads, label in runs:
         scs = _scenarios(b, sim_seconds)
         setups = [sim.resolve(s) for s in scs]
-        reps = [_one_repeat(scs, setups, threads) for _ in range(repeats)]
+        reps = _chunks(scs, setups, threads, chunks=max(3, 3 * repeats))  # 3 slices per repeat asked for
         ratio = [r["fleet_tick"] / r["bare"] for r in reps]
         med = {k: 1e6 * statistics.median(r[k] for r in reps) for k in ("bare", "fleet_tick", "physics")}
-        out[f"B={b}"] = {
+        out[label] = {
             "nthread": threads,
             "bare_mj_step_us": med["bare"],
             "fleet_tick_us": med["fleet_tick"],
@@ -80,6 +95,7 @@ def bench(batches=(16, 64), repeats: int = 3, sim_seconds: float = 0.5, nthread:
             "ratio_to_bare_mj_step": statistics.median(ratio),
             "ratio_min": min(ratio),
             "ratio_max": max(ratio),
+            "slices": len(reps),
             "within_goal": statistics.median(ratio) <= GOAL_RATIO,
         }
     top = out[f"B={max(batches)}"]
