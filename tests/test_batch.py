@@ -232,6 +232,8 @@ def test_groups_split_a_list_into_batches_run_batch_accepts():
     scs = [f, _o(f, seed=3), dataclasses.replace(f, duration=2.0), _o(f, **{"network.delay.tau": 0.7}),
            _o(f, topology="ring:4"), dataclasses.replace(f, duration=2.0, seed=9)]
     assert batch.groups(scs) == [[0, 1, 3], [2, 5], [4]]
+    d = _o(f, gains="designed")  # designed at the delay: another delay, other gains, another group
+    assert batch.groups([d, _o(d, seed=2), _o(d, **{"network.delay.tau": 0.7})]) == [[0, 1], [2]]
     for g in batch.groups(scs):
         batch.check_compatible([scs[i] for i in g])
 

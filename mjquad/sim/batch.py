@@ -65,6 +65,9 @@ from mjquad.vehicles.mujoco_plant import MujocoPlant
 
 # Keys that may differ between the scenarios of one batch (gains: compared once resolved).
 FREE_KEYS = ("name", "seed", "network.delay", "network.loss", "gains")
+# Beyond this magnitude a state is checked by the solo test: below it no sum of a fleet's values
+# overflows, so "every element within it" implies loop._divergence's finite sum (a safe superset).
+_BIG = 1e150
 BADQACC = "MuJoCo reported an unstable acceleration (mjWARN_BADQACC)"  # MujocoPlant.problem's reason
 
 
@@ -87,6 +90,14 @@ def _first_difference(a, b, prefix: str = "") -> str | None:
 
 def _gains_key(gains) -> tuple:
     return tuple(tuple(np.asarray(getattr(gains, k), float).ravel()) for k in ("k2", "k4", "l2", "l4", "yaw_pd"))
+
+
+def _gains_source(sc: Scenario) -> tuple:
+    """What a scenario's gains resolve from: the key, and the delay where the gains are designed at
+    it (``designed``, or a table with ``designed = true`` and no ``tau`` of its own)."""
+    g = sc.gains
+    designed = g == "designed" or (getattr(g, "designed", False) and getattr(g, "tau", None) is None)
+    return g, sc.network.delay.tau if designed else None
 
 
 def _lookup(sc, path: str):
@@ -114,13 +125,13 @@ def check_compatible(scenarios: Sequence[Scenario], setups: Sequence[solo.Setup]
 def groups(scenarios: Sequence[Scenario]) -> list[list[int]]:
     """Indices of ``scenarios`` split into batches :func:`run_batch` accepts, in first-seen order.
 
-    Compared by key (not resolving gains): scenarios whose gains are given by different names or
-    values land in different groups."""
+    Compared by key, without resolving gains: scenarios whose gains are given by different names or
+    values land in different groups, and so do designed gains at different delays."""
     out: list[list[int]] = []
     heads: list[Scenario] = []
     for i, sc in enumerate(scenarios):
         for head, members in zip(heads, out):
-            if _first_difference(head, sc) is None and head.gains == sc.gains:
+            if _first_difference(head, sc) is None and _gains_source(head) == _gains_source(sc):
                 members.append(i)
                 break
         else:
@@ -311,11 +322,11 @@ class _BatchLoop:
     def _diverging(self, s: np.ndarray) -> tuple[np.ndarray, list[str]]:
         """Running fleets whose state or plant says stop (loop._divergence, plant.problem), with reasons."""
         problems = self.plant.problems()
-        with np.errstate(invalid="ignore", over="ignore"):
-            if (math.isfinite(s.sum()) and np.abs(s[..., 3:5]).max() <= solo.MAX_TILT
-                    and not problems.any()):  # the usual tick: every fleet fine, three reductions
-                return self._none, []
-            flag = ~np.isfinite(s.sum(axis=(1, 2))) | (np.abs(s[..., 3:5]).max(axis=(1, 2)) > solo.MAX_TILT)
+        a = np.abs(s)
+        with np.errstate(invalid="ignore"):
+            if a.max() <= _BIG and a[..., 3:5].max() <= solo.MAX_TILT and not problems.any():
+                return self._none, []  # the usual tick: every fleet finite and level enough
+            flag = ~(a <= _BIG).all(axis=(1, 2)) | (a[..., 3:5].max(axis=(1, 2)) > solo.MAX_TILT)
         idx = np.nonzero((flag | problems) & self.alive)[0]
         reasons = [solo._divergence(s[f]) or (BADQACC if problems[f] else "") for f in idx]
         keep = [i for i, why in enumerate(reasons) if why]  # the batched test is a superset of the solo one
