@@ -26,7 +26,9 @@ the batch's ctrl rows, and ``mujoco.batch.Batch.step`` on ``nthread`` threads (o
 row per fleet; bit-identical to a loop of ``mj_step``). The reference plant (3.24) is vectorised
 over the fleet axis as it is. There is no Python loop over fleets per tick, except at a fleet's
 divergence (its exact reason is taken from the solo check) and in the documented fallbacks of
-:mod:`mjquad.network.batch`.
+:mod:`mjquad.network.batch`. What the batch reproduces is the loop's tick as it is (plant,
+network, controller, recorder); a new per-run element of that tick (sensor noise, wind: each its
+own child stream of the seed) needs its batched form here too, and a test in tests/test_batch.py.
 
 A fleet that diverges stops at its tick, as alone: its last row records its state, its channel
 counters are taken at that point, and it is no longer stepped; the others go on. Ctrl-C stops
