@@ -31,6 +31,7 @@ CASES = {
     "thesis-ring6": _short("thesis-ring6"),
     "torque_map thesis": _fleet(_short("thesis-f"), torque_map="thesis"),
     "ring:3": dataclasses.replace(_short("thesis-ring6"), topology="ring:3"),
+    "rgg:40:6 (14 links each: numpy's pairwise sums)": dataclasses.replace(_short("thesis-ring6", 1.0), topology="rgg:40:6"),
     "two agents": dataclasses.replace(_short("thesis-ring6"), topology=GraphConfig(adjacency=((0, 0), (1, 0)))),
 }
 

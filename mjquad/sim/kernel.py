@@ -25,8 +25,10 @@ bit, tests/test_golden.py the presets):
 
 from __future__ import annotations
 
+import functools
 import math
 
+import mujoco
 import numba
 import numpy as np
 from numba.core import types
@@ -407,6 +409,15 @@ def k_law(F, fo, I, io, out, qpos, qvel, half_hold, xfrc_mode):
         write_ctrl(act, out)
 
 
+def _entry(fn, *args):
+    """``fn`` compiled for the types of ``args`` (without calling it), as its entry point: the
+    compiled wrapper without the dispatcher's per-call type resolution (about a third of the cost
+    of a call here). The tick passes arguments of exactly these types every time."""
+    sig = tuple(numba.typeof(a) for a in args)
+    fn.compile(sig)
+    return fn.overloads[sig].entry_point
+
+
 def eligible(plant, ctrl, net, setup) -> bool:
     """Whether :class:`FusedTick` computes what the numpy path computes for this run."""
     from mjquad.vehicles.mujoco_plant import MujocoPlant
@@ -429,6 +440,7 @@ class FusedTick:
         self.loop, self.plant, self.net, self.sc = loop, plant, net, loop.sc
         n, e = net.n_agents, net.n_channels
         self.n, self.max_tilt, self.rate = n, float(max_tilt), loop.sc.control_rate
+        self.own_delay, self.period = float(net.own_delay), float(net.period)
         self.F, self.fo, f = _pack(*_shapes(n, e, lw._has_in.size)[:1], _F, np.float64)
         self.I, self.io, i = _pack(_shapes(n, e, lw._has_in.size)[1], _I, np.int64)
         hist = net.history
@@ -458,13 +470,19 @@ class FusedTick:
         self.out = plant.data.xfrc_applied[plant.fleet.body_rows] if self.xfrc else plant._ctrl
         plant._nu = f["nu"]  # body_rates() reads the kernel's
         self.every, self.last = loop.sc.controls_per_record, loop.n_ticks
+        q, v, hist = plant._qpos, plant._qvel, net.history
+        self._euler = _entry(k_euler, q, self.F, self.fo)
+        self._front = _entry(k_front, q, v, self.F, self.fo, self.I, self.io, hist.buffer, self.hist_tan, 0, self.lag,
+                             0.0, float(net.own_delay), float(net.period), self.max_tilt, plant._warnings[0] > 0)
+        self._law = _entry(k_law, self.F, self.fo, self.I, self.io, self.out, q, v, self.half_hold, self.xfrc)
+        self.step = functools.partial(mujoco.mj_step, plant.model, plant.data)  # (nstep=n): no plant frame
 
     def tick(self, k: int) -> str:
         """:meth:`mjquad.sim.loop._Loop.tick` for this run (same floats)."""
         f, net, plant = self.f, self.net, self.plant
         t = k / self.rate
         q = plant._qpos
-        k_euler(q, self.F, self.fo)
+        self._euler(q, self.F, self.fo)
         np.arctan2(f["num"], f["den"], out=self._ang_a)
         np.arcsin(f["sarg"], out=self._ang_b)
         np.tan(self._ang_tan, out=f["tanc"])
@@ -475,8 +493,8 @@ class FusedTick:
             f["d"][:] = d
             net.age = d
         hist = net.history
-        code = k_front(q, plant._qvel, self.F, self.fo, self.I, self.io, hist.buffer, self.hist_tan, k, self.lag, t,
-                       net.own_delay, net.period, self.max_tilt, problem)
+        code = self._front(q, plant._qvel, self.F, self.fo, self.I, self.io, hist.buffer, self.hist_tan, k, self.lag, t,
+                           self.own_delay, self.period, self.max_tilt, problem)
         if code > _OK:
             if code == _AHEAD:
                 raise RuntimeError("history read ahead of the newest published sample")
@@ -484,7 +502,7 @@ class FusedTick:
         hist.latest = k
         if code == _LAW_PENDING:
             np.tan(f["targ"], out=f["tan_stacked"])
-        k_law(self.F, self.fo, self.I, self.io, self.out, q, plant._qvel, self.half_hold, self.xfrc)
+        self._law(self.F, self.fo, self.I, self.io, self.out, q, plant._qvel, self.half_hold, self.xfrc)
         if k % self.every == 0 or k == self.last:
             if d is None:
                 d = net._delays(t)

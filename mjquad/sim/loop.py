@@ -233,7 +233,7 @@ class _Loop:
         """(status, status time [s], reason)."""
         sc = self.sc
         k = 0
-        tick = self.tick if self.fused is None else self.fused.tick
+        tick, step = (self.tick, self.plant.step) if self.fused is None else (self.fused.tick, self.fused.step)
         with Progress(sc.duration, f"{sc.name} ({self.plant.name})", " s", force=progress) as bar:
             try:
                 for k in range(self.n_ticks + 1):
@@ -243,7 +243,7 @@ class _Loop:
                     if k % sc.controls_per_record == 0:
                         bar.update(k / sc.control_rate)
                     if k < self.n_ticks:
-                        self.plant.step(sc.steps_per_control)
+                        step(sc.steps_per_control)
             except KeyboardInterrupt:
                 return "interrupted", k / sc.control_rate, ""
         return "completed", None, ""

@@ -1,0 +1,35 @@
+"""Large fleets: the xfrc route and the fused tick at 64 and 1024 vehicles."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from mjquad.bench.scale import scenario_for
+from mjquad.sim import loop as sim
+from mjquad.sim import preflight
+
+
+def test_xfrc_fleet_of_64_on_rgg_fused_matches_the_numpy_tick():
+    sc = scenario_for(64, "rgg", 0.3)
+    a, b = sim.run(sc, fused=False), sim.run(sc)
+    assert a.status == b.status == "completed"
+    np.testing.assert_allclose(b.states, a.states, rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(b.inputs[0], a.inputs[0])
+
+
+def test_preflight_costs_the_xfrc_route_without_actuators_or_n_squared_steps():
+    site, xfrc = (preflight.estimate(scenario_for(1024, "ring", 10.0, t)) for t in ("site", "xfrc"))
+    assert site.model_actuators == 4096 and xfrc.model_actuators == 0
+    assert xfrc.wall_s < site.wall_s / 10
+
+
+@pytest.mark.slow
+def test_1024_vehicles_for_10_simulated_seconds_complete_and_record():
+    sc = scenario_for(1024, "ring", 10.0)
+    r = sim.run(sc)
+    assert r.status == "completed", r.reason
+    assert r.states.shape == (1002, 1024, 12) and np.all(np.isfinite(r.states))
+    # the followers move towards the leader (consensus has begun; it takes minutes at this size)
+    err = np.linalg.norm(r.states[:, 1:, :3] - r.states[:, :1, :3], axis=-1).mean(axis=1)
+    assert err[-1] < err[0]
