@@ -77,6 +77,8 @@ def bench(repeats: int = 3, sizes=SIZES, big: bool = True) -> dict:
                                                       / rows[lo]["loop_us_per_vehicle_step"])
         out[f"{graph}_bare_per_vehicle_{hi}_over_{lo}"] = (rows[hi]["bare_us_per_vehicle_step"]
                                                            / rows[lo]["bare_us_per_vehicle_step"])
+    out["goal_met"] = all(out[f"{g}_per_vehicle_{max(sizes)}_over_{min(sizes)}"] <= GOAL_PER_VEHICLE_RATIO
+                          for g in ("ring", "rgg"))
     out["site_motors_4"] = per_vehicle(min(sizes), "ring", repeats, "site")
     if big:
         out["big_run"] = big_run()

@@ -97,5 +97,8 @@ def bench(repeats: int = 3, sim_seconds: float = 10.0, gap: bool = True) -> dict
         g_rk4, ref = reference_gap(base)
         g_euler, _ = reference_gap(dataclasses.replace(base, integrator="Euler"), ref)
         out["reference_gap_120s_m"] = {"RK4": g_rk4, "Euler": g_euler, "goal": 0.01}
+    out["goals_met"] = {"rk4_ratio_le_1.5": out["rk4_fused"]["ratio_to_bare_mj_step"] <= GOAL_RATIO,
+                        "euler_real_time_ge_50": out["euler_fused"]["real_time_factor"] >= GOAL_REAL_TIME,
+                        "rk4_real_time_ge_50": out["rk4_fused"]["real_time_factor"] >= GOAL_REAL_TIME}
     out["load_after"] = load()
     return out
