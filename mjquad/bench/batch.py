@@ -2,14 +2,16 @@
 against bare ``mj_step`` of one fleet of the same model, measured alternately in the same run.
 
 B copies of thesis-f, each with its own delay (``tau`` spread over 0.3-0.7 s) and seed, tick in
-lockstep on ``nthread`` physics threads (default every CPU, at most B). The run is cut into
+lockstep on ``nthread`` physics threads (default one, and every CPU for the largest B). The run is cut into
 slices (three per repeat); in each slice, in turn: bare ``mj_step`` of one fleet on its own
 MjData for the slice's steps (the baseline), the batched loop over the slice's ticks
 (construction excluded: compile and resolve are per batch, not per tick), and the batch's physics
 alone (``mujoco.batch.Batch.step``, no controller or network), which splits a fleet-tick into
 physics and the rest (state extraction, network, controller, recording). Ratios are taken within
 a slice (so load that comes and goes on a shared machine largely cancels) and reported as median,
-min and max over the slices; times are medians in microseconds. Not part of the tests.
+min and max over the slices, for wall time and for the process's CPU time (``cpu_*``: on a
+machine shared with other work, CPU time is the steadier measure of cost); times are medians in
+microseconds. Not part of the tests.
 """
 
 from __future__ import annotations
@@ -35,10 +37,12 @@ def _scenarios(n: int, sim_seconds: float) -> list[scenario.Scenario]:
     return [scenario.override(base, {"network.delay.tau": 0.3 + 0.4 * i / max(n - 1, 1), "seed": i}) for i in range(n)]
 
 
-def _timed(fn) -> float:
-    t0 = time.perf_counter()
+def _timed(fn) -> np.ndarray:
+    """(wall, CPU) seconds of ``fn()``; CPU is the process's (every thread's), which the other
+    processes of a shared machine do not inflate the way they inflate wall time."""
+    w0, c0 = time.perf_counter(), time.process_time()
     fn()
-    return time.perf_counter() - t0
+    return np.array([time.perf_counter() - w0, time.process_time() - c0])
 
 
 def _chunks(scs, setups, nthread: int, chunks: int) -> list[dict]:
@@ -71,33 +75,51 @@ def _chunks(scs, setups, nthread: int, chunks: int) -> list[dict]:
     return out
 
 
-def bench(batches=(16, 64), repeats: int = 3, sim_seconds: float = 1.0, nthread: int | None = None) -> dict:
-    """Per fleet-tick cost of B batched thesis-f fleets against bare mj_step of one fleet, per B;
-    the headline ``ratio_to_bare_mj_step`` is that of the largest B (the per-tick numpy cost is
-    paid once per batch, so the ratio falls with B towards physics / bare)."""
-    out = {"scenario": "thesis-f", "sim_seconds": sim_seconds, "goal_ratio": GOAL_RATIO, "cpus": os.cpu_count()}
+def _row(reps: list[dict], threads: int) -> dict:
+    """Medians [us] and per-slice ratios of wall (index 0) and CPU (index 1) times."""
+    med = {k: [1e6 * float(statistics.median(r[k][j] for r in reps)) for j in (0, 1)] for k in ("bare", "fleet_tick", "physics")}
+    ratio = [[float(r["fleet_tick"][j] / r["bare"][j]) for r in reps] for j in (0, 1)]
+    return {
+        "nthread": threads,
+        "cpu_bare_mj_step_us": med["bare"][1],
+        "cpu_fleet_tick_us": med["fleet_tick"][1],
+        "cpu_of_which_physics_us": med["physics"][1],
+        "cpu_ratio_to_bare_mj_step": statistics.median(ratio[1]),
+        "cpu_ratio_min": min(ratio[1]),
+        "cpu_ratio_max": max(ratio[1]),
+        "wall_bare_mj_step_us": med["bare"][0],
+        "wall_fleet_tick_us": med["fleet_tick"][0],
+        "wall_of_which_physics_us": med["physics"][0],
+        "wall_ratio_to_bare_mj_step": statistics.median(ratio[0]),
+        "wall_ratio_min": min(ratio[0]),
+        "wall_ratio_max": max(ratio[0]),
+        "slices": len(reps),
+    }
+
+
+def bench(batches=(16, 64), repeats: int = 3, sim_seconds: float = 1.0, nthread: int = 1) -> dict:
+    """Per fleet-tick cost of B batched thesis-f fleets against bare mj_step of one fleet, per B.
+
+    ``nthread`` physics threads (default 1: a fleet-tick's cost against one mj_step, both on one
+    core); with more than one CPU the largest B is also run on every CPU (``B=..,nthread=..``),
+    whose wall time is what a batch takes there (its CPU time counts every thread). The headline
+    ``ratio_to_bare_mj_step`` is the CPU-time ratio of the largest B at ``nthread`` (wall beside
+    it): under load a short bare slice tends to run within one scheduler quantum while the longer
+    batched slice is preempted, which biases wall time against the batch; CPU time has no such
+    bias. The per-tick numpy cost is paid once per batch, so the ratio falls with B towards
+    physics / bare.
+    """
     cpus = os.cpu_count() or 1
-    runs = [(b, min(b, cpus) if nthread is None else nthread, f"B={b}") for b in batches]
-    if nthread is None and cpus > 1:  # the physics on the caller's thread alone, for comparison
-        runs.append((max(batches), 1, f"B={max(batches)},nthread=1"))
+    out = {"scenario": "thesis-f", "sim_seconds": sim_seconds, "goal_ratio": GOAL_RATIO, "cpus": cpus}
+    runs = [(b, nthread, f"B={b}") for b in batches]
+    if cpus > 1 and nthread != cpus:
+        runs.append((max(batches), cpus, f"B={max(batches)},nthread={cpus}"))
     for b, threads, label in runs:
         scs = _scenarios(b, sim_seconds)
         setups = [sim.resolve(s) for s in scs]
-        reps = _chunks(scs, setups, threads, chunks=max(3, 3 * repeats))  # 3 slices per repeat asked for
-        ratio = [r["fleet_tick"] / r["bare"] for r in reps]
-        med = {k: 1e6 * statistics.median(r[k] for r in reps) for k in ("bare", "fleet_tick", "physics")}
-        out[label] = {
-            "nthread": threads,
-            "bare_mj_step_us": med["bare"],
-            "fleet_tick_us": med["fleet_tick"],
-            "of_which_physics_us": med["physics"],
-            "of_which_rest_us": med["fleet_tick"] - med["physics"],
-            "ratio_to_bare_mj_step": statistics.median(ratio),
-            "ratio_min": min(ratio),
-            "ratio_max": max(ratio),
-            "slices": len(reps),
-            "within_goal": statistics.median(ratio) <= GOAL_RATIO,
-        }
+        out[label] = _row(_chunks(scs, setups, threads, chunks=max(3, 3 * repeats)), threads)  # 3 slices a repeat
     top = out[f"B={max(batches)}"]
-    out.update(headline_batch=max(batches), ratio_to_bare_mj_step=top["ratio_to_bare_mj_step"], within_goal=top["within_goal"])
+    out.update(headline_batch=max(batches), ratio_to_bare_mj_step=top["cpu_ratio_to_bare_mj_step"],
+               wall_ratio_to_bare_mj_step=top["wall_ratio_to_bare_mj_step"],
+               within_goal=bool(top["cpu_ratio_to_bare_mj_step"] <= GOAL_RATIO))
     return out
