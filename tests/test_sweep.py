@@ -185,6 +185,18 @@ def test_resume_skips_finished_hashes_and_a_crash_leftover_part_is_not_a_duplica
         runner.run(_sweep({"grid": {"cutoff": [0.1, 0.2]}}), tmp_path / "sw")
 
 
+def test_list_and_string_keys_get_json_and_string_columns(tmp_path):
+    s = _sweep({"set": {"duration": 0.1}, "grid": {
+        "initial.positions": [[[0, 0, 0], [10, 0, 10], [0, 10, 10], [0, -10, 10]],
+                              [[0, 0, 0], [5, 0, 10], [0, 5, 10], [0, -5, 10]]],
+        "fleet.torque_map": ["exact", "thesis"]}})
+    assert s.column_kinds() == {"initial.positions": "json", "fleet.torque_map": "str"}
+    rows = pq.read_table(runner.run(s, tmp_path / "o", workers=1).table).to_pylist()
+    assert [json.loads(r["initial.positions"])[1] for r in rows] == [[10, 0, 10], [10, 0, 10], [5, 0, 10], [5, 0, 10]]
+    assert [r["fleet.torque_map"] for r in rows] == ["exact", "thesis", "exact", "thesis"]
+    assert rows[0]["min_separation"] != rows[2]["min_separation"]  # the positions reached the runs
+
+
 def test_out_refuses_a_directory_of_other_files(tmp_path):
     (tmp_path / "mine.txt").write_text("keep")
     with pytest.raises(ConfigError, match="does not hold an mjquad sweep"):

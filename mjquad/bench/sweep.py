@@ -81,8 +81,8 @@ def memory(runs: int = 1000, duration: float = 0.1, workers: int | None = None, 
     }
 
 
-def bare_mj_step_per_sim_s(repeats: int = 3, sim_seconds: float = 5.0) -> float:
-    """Wall seconds of bare ``mj_step`` per simulated second of the thesis-f fleet (median)."""
+def bare_mj_step_per_sim_s(repeats: int = 3, sim_seconds: float = 5.0) -> tuple[float, float]:
+    """(wall, CPU) seconds of bare ``mj_step`` per simulated second of the thesis-f fleet (medians)."""
     import mujoco
 
     from mjquad.scenario import config as S
@@ -91,34 +91,49 @@ def bare_mj_step_per_sim_s(repeats: int = 3, sim_seconds: float = 5.0) -> float:
     sc = S.override(S.preset("thesis-f"), {"duration": sim_seconds})
     plant = loop.make_plant(loop.resolve(sc))
     steps = int(round(sim_seconds * sc.physics_rate))
-    times = []
+    wall, cpu = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for _ in range(steps):
             mujoco.mj_step(plant.model, plant.data)
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times) / sim_seconds
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return statistics.median(wall) / sim_seconds, statistics.median(cpu) / sim_seconds
+
+
+def _cpu_seconds() -> float:
+    """CPU seconds of this process and of its finished children (the sweep's worker processes)."""
+    import resource
+
+    me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
 
 
 def montecarlo(workers: int | None = None, runs: int = 256, batched: bool | None = None) -> dict:
-    """The Monte Carlo of thesis-f (``runs`` of 120 s; 256: the sweep file's), end to end."""
+    """The Monte Carlo of thesis-f (``runs`` of 120 s; 256: the sweep file's), end to end.
+
+    Besides the wall time, the CPU seconds of every process of the sweep: on a shared machine the
+    wall time measures the other users too, and CPU / workers is the wall time the same work takes
+    on that many idle cores (perfect sharing assumed: an estimate, labelled as one)."""
     from mjquad.sweep import executors, grid, runner
 
     spec = dict(MONTE_CARLO, grid={"seed": {"range": [0, runs]}})
     s = grid.from_dict(spec)
-    bare = bare_mj_step_per_sim_s()
+    bare_wall, bare_cpu = bare_mj_step_per_sim_s()
+    workers = workers or executors.default_workers()
     with tempfile.TemporaryDirectory(prefix="mjquad-bench-mc-") as tmp:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), _cpu_seconds()
         out = runner.run(s, Path(tmp) / "sweep", workers=workers, batched=batched)
-        wall = time.perf_counter() - t0
+        wall, cpu = time.perf_counter() - t0, _cpu_seconds() - c0
     sim_s = runs * s.points[0].scenario.duration
     return {
         "runs": runs, "run_duration_s": s.points[0].scenario.duration, "statuses": out.statuses,
-        "batched_runner": executors.batched_available() if batched is None else batched, "workers": workers or executors.default_workers(),
-        "wall_s": wall, "goal_wall_s": 300.0, "wall_per_run_s": wall / runs,
-        "bare_mj_step_wall_per_sim_s": bare,
-        "bare_mj_step_wall_of_all_runs_one_core_s": bare * sim_s,
-        "ratio_wall_to_bare_one_core": wall / (bare * sim_s),
+        "batched_runner": executors.batched_available() if batched is None else batched, "workers": workers,
+        "wall_s": wall, "goal_wall_s_for_256": 300.0, "wall_per_run_s": wall / runs,
+        "cpu_s": cpu, "cpu_per_run_s": cpu / runs, "idle_wall_estimate_s": cpu / workers,
+        "idle_wall_estimate_for_256_runs_s": cpu / workers * 256 / runs,
+        "bare_mj_step_wall_per_sim_s": bare_wall, "bare_mj_step_cpu_per_sim_s": bare_cpu,
+        "cpu_per_sim_s_over_bare_cpu": cpu / sim_s / bare_cpu,
     }
 
 

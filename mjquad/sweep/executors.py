@@ -204,11 +204,28 @@ def connect(address: str, timeout: float = CONNECT_TIMEOUT):
         from distributed import Client
     except ImportError:  # pragma: no cover - a main dependency
         raise ConfigError("--scheduler: needs the 'distributed' package (pip install distributed)") from None
+    _probe(address, timeout)
     try:
         return Client(address, timeout=f"{timeout}s", set_as_default=False)
     except (OSError, TimeoutError, ValueError, TypeError) as exc:
         raise ConfigError(f"--scheduler {address!r}: no Dask scheduler answered within {timeout:g} s "
                           f"({_one_line(exc)[:200]}); start one with 'dask scheduler' and 'dask worker ADDRESS'") from None
+
+
+def _probe(address: str, timeout: float) -> None:
+    """A plain TCP connect to a ``tcp://HOST:PORT`` scheduler first: a closed port is refused at
+    once (Dask's client would retry until its timeout)."""
+    import socket
+
+    scheme, _, rest = address.rpartition("://")
+    host, _, port = rest.rpartition(":")
+    if scheme not in ("", "tcp") or not host or not port.isdigit():
+        return  # another transport (tls, ucx, inproc): Dask's client checks it
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=timeout).close()
+    except OSError as exc:
+        raise ConfigError(f"--scheduler {address!r}: no Dask scheduler answered within {timeout:g} s ({_one_line(exc)[:200]}); "
+                          "start one with 'dask scheduler' and 'dask worker ADDRESS'") from None
 
 
 def run_dask(client, work: list[list[RunTask]], on_done: Done, retries: int = DASK_RETRIES, batched: bool = True) -> None:
