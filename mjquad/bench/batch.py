@@ -2,8 +2,9 @@
 against bare ``mj_step`` of one fleet of the same model, measured alternately in the same run.
 
 B copies of thesis-f, each with its own delay (``tau`` spread over 0.3-0.7 s) and seed, tick in
-lockstep on ``nthread`` physics threads (default one, and every CPU for the largest B). The run is cut into
-slices (three per repeat); in each slice, in turn: bare ``mj_step`` of one fleet on its own
+lockstep on ``nthread`` physics threads (default one, and every CPU for the largest B). The first
+0.75 s (past the largest delay, while the fleets read the initial fill) run untimed; the rest of the
+run is cut into slices (three per repeat); in each slice, in turn: bare ``mj_step`` of one fleet on its own
 MjData for the slice's steps (the baseline), the batched loop over the slice's ticks
 (construction excluded: compile and resolve are per batch, not per tick), and the batch's physics
 alone (``mujoco.batch.Batch.step``, no controller or network), which splits a fleet-tick into
@@ -12,6 +13,25 @@ a slice (so load that comes and goes on a shared machine largely cancels) and re
 min and max over the slices, for wall time and for the process's CPU time (``cpu_*``: on a
 machine shared with other work, CPU time is the steadier measure of cost); times are medians in
 microseconds. Not part of the tests.
+
+Measured 2026-12-13 on the project's 2-core CPU machine while four other helpers ran tests and
+benches (load average 11-13), ``scripts/bench --only batch`` (1.25 s, 9 slices):
+
+=================  =========  ==============  ================  ===============  ==========
+B, nthread         bare [us]  fleet-tick      batch physics     CPU ratio        wall ratio
+                   (CPU)      (CPU) [us]      alone (CPU) [us]  median (range)   median
+=================  =========  ==============  ================  ===============  ==========
+16, 1              21.7       46.7            21.6              2.15 (1.89-2.24) 6.8
+64, 1              22.3       34.8            21.2              1.56 (1.39-1.72) 4.5
+256, 1             22.2       34.8            22.3              1.53 (1.01-1.78) 5.2
+256, 2             23.3       34.9            22.3              1.48 (1.16-2.19) 5.0
+=================  =========  ==============  ================  ===============  ==========
+
+Where the rest goes (B=256, steady state, CPU): the numpy tick alone costs 4.8 us a fleet (1.2 ms
+a tick: network read 1/3, the thesis controller 2/5, state extraction 1/8); interleaved with the
+physics both slow down (the tick to about 8.5 us a fleet, MuJoCo from 22 to about 26 us), which
+is the cache traffic of the (B, ...) temporaries between the steps. Wall time here is 3-5x CPU
+time: the machine had a sixth of a core per process.
 """
 
 from __future__ import annotations
@@ -30,11 +50,18 @@ from mjquad.sim import batch as sim_batch
 from mjquad.sim import loop as sim
 
 GOAL_RATIO = 1.5  # issue 12, goal 3: a fleet-tick at most 1.5x bare mj_step of one fleet
+MAX_TAU = 0.7  # s, the largest delay of the bench's fleets
+
+
+def warmup_ticks(sc) -> int:
+    """Ticks run before timing: past the largest delay, the steady state a long run spends its time in."""
+    return int(round((MAX_TAU + 0.05) * sc.control_rate))
 
 
 def _scenarios(n: int, sim_seconds: float) -> list[scenario.Scenario]:
     base = dataclasses.replace(scenario.preset("thesis-f"), duration=sim_seconds)
-    return [scenario.override(base, {"network.delay.tau": 0.3 + 0.4 * i / max(n - 1, 1), "seed": i}) for i in range(n)]
+    return [scenario.override(base, {"network.delay.tau": 0.3 + (MAX_TAU - 0.3) * i / max(n - 1, 1), "seed": i})
+            for i in range(n)]
 
 
 def _timed(fn) -> np.ndarray:
@@ -63,8 +90,10 @@ def _chunks(scs, setups, nthread: int, chunks: int) -> list[dict]:
             if k < n_ticks:
                 loop.plant.step(spc)
 
-    out, size = [], -(-(n_ticks + 1) // chunks)
-    for k0 in range(0, n_ticks + 1, size):
+    warm = warmup_ticks(sc)  # untimed: the first max-delay seconds read the initial fill
+    batched(range(warm))
+    out, size = [], -(-(n_ticks + 1 - warm) // chunks)
+    for k0 in range(warm, n_ticks + 1, size):
         ks = range(k0, min(k0 + size, n_ticks + 1))
         bare = _timed(lambda: mujoco.mj_step(plant.model, plant.data, nstep=len(ks) * spc)) / len(ks)
         run = _timed(lambda: batched(ks)) / (b * len(ks))
@@ -97,7 +126,7 @@ def _row(reps: list[dict], threads: int) -> dict:
     }
 
 
-def bench(batches=(16, 64), repeats: int = 3, sim_seconds: float = 1.0, nthread: int = 1) -> dict:
+def bench(batches=(16, 64, 256), repeats: int = 3, sim_seconds: float = 1.25, nthread: int = 1) -> dict:
     """Per fleet-tick cost of B batched thesis-f fleets against bare mj_step of one fleet, per B.
 
     ``nthread`` physics threads (default 1: a fleet-tick's cost against one mj_step, both on one
