@@ -271,9 +271,10 @@ class BatchHistory:
         self.buffer[k % self.size] = states
         self.latest = k
 
-    def _samples(self, k: np.ndarray, agents: np.ndarray) -> np.ndarray:
-        """Published samples ``k`` (B, R) (or (B, 1)) of ``agents`` (R,) -> (B, R, 12); the initial fill for k < 0."""
-        rows = self._fleet_row + agents
+    def _samples(self, k: np.ndarray, agents: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
+        """Published samples ``k`` (B, R) (or (B, 1)) of ``agents`` (R,) -> (B, R, 12); the initial fill for k < 0.
+        ``rows``: ``agents``' flat rows per fleet (B, R), when the caller has them."""
+        rows = self._fleet_row + agents if rows is None else rows
         s = self._flat.take((k % self.size) * self._slot_rows + rows, axis=0)
         if k.min(initial=0) < 0:
             s = np.where((k < 0)[..., None], self._flat_initial.take(rows, axis=0), s)
@@ -287,13 +288,15 @@ class BatchHistory:
         k0 = np.floor(p).astype(np.intp)
         if k0.max(initial=-1) > self.latest:
             raise RuntimeError("history read ahead of the newest published sample")
-        s0 = self._samples(k0, agents)
+        rows = self._fleet_row + agents
+        s0 = self._samples(k0, agents, rows)
         frac = p - k0
         lerp = frac.any(axis=-1)  # per fleet: its solo read interpolates all rows or none
         if not lerp.any():
             return s0
-        s1 = self._samples(np.minimum(k0 + 1, self.latest), agents)
-        return np.where(lerp[:, None, None], s0 + frac[..., None] * (s1 - s0), s0)
+        s1 = self._samples(np.minimum(k0 + 1, self.latest), agents, rows)
+        mixed = s0 + frac[..., None] * (s1 - s0)
+        return mixed if lerp.all() else np.where(lerp[:, None, None], mixed, s0)
 
 
 class BatchNetwork:
@@ -339,6 +342,7 @@ class BatchNetwork:
         self.history = BatchHistory(seed, self.period, min(horizon, self.duration))
         self._readers = np.concatenate([np.arange(self.n_agents), self.senders])
         self._own_rows = self._readers[: self.n_agents]
+        self._times = np.empty((self.n_fleets, self._readers.size))  # read times, refilled every tick
         # every fleet a constant delay of whole periods (each its own): one indexed read, as Network's
         lags = [_whole_periods(d, self.period) for d in delays] if semantics == "signal" else [None]
         self._lag = None if None in lags else np.array(lags, dtype=np.int64)[:, None]
@@ -407,6 +411,13 @@ class BatchNetwork:
     def _own_times(self, t: float) -> np.ndarray:
         return np.repeat((t - self.own_delay)[:, None], self.n_agents, axis=1)
 
+    def _read_times(self, t: float, read: np.ndarray) -> np.ndarray:
+        """(B, N + E): each fleet's own rows at ``t - tau``, then its channels at ``read``."""
+        times = self._times
+        times[:, : self.n_agents] = (t - self.own_delay)[:, None]
+        times[:, self.n_agents :] = read
+        return times
+
     def deliver(self, t: float) -> Delivery:
         """Per fleet: own states at ``t - tau`` and each channel's sender as received: ``stacked`` (B, N + E, 12)."""
         if self.semantics == "packet":
@@ -420,8 +431,7 @@ class BatchNetwork:
         read = t - d
         self.counters["reordered"] += read < self._last_read
         self._last_read = read
-        times = np.concatenate([self._own_times(t), read], axis=1)
-        return Delivery(self.history.read(times, self._readers), self.n_agents, d)
+        return Delivery(self.history.read(self._read_times(t, read), self._readers), self.n_agents, d)
 
     def _lagged(self, k: int) -> np.ndarray:
         """Sample ``k - lag`` of every reader, per fleet (Network's whole-period read) -> (B, N + E, 12)."""
