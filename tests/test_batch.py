@@ -107,6 +107,24 @@ def test_xfrc_transmission_batch_equals_its_solo_numpy_runs():
         _assert_same(sim.run(sc, fused=False), got)
 
 
+@pytest.mark.parametrize("n", [1, 2, 4, 14, 40])
+def test_the_thesis_law_on_a_fleet_axis_gives_each_fleet_its_solo_floats(n):
+    # what run_batch relies on: the law vectorised over a leading axis, here on complete graphs
+    # (in-degree up to 39: reduceat's pairwise sums past 8 terms) and N = 1 (numpy's gemv path)
+    from mjquad.control.thesis import ConsensusController, ControllerConfig
+
+    rec = np.repeat(np.arange(1, n), n - 1)
+    snd = np.array([j for i in range(1, n) for j in range(n) if j != i], dtype=np.intp)
+    gains = sim.resolve(S.preset("thesis-f")).gains
+    law = ConsensusController(ControllerConfig(gains, 9.8), rec, snd, np.random.default_rng(2).uniform(0.5, 2, rec.size), n)
+    rng = np.random.default_rng(1)
+    s, stacked = rng.normal(scale=0.3, size=(6, n, 12)), rng.normal(scale=0.3, size=(6, n + rec.size, 12))
+    got = law(s, stacked)
+    for b in range(6):
+        want = law(s[b], stacked[b])
+        assert np.array_equal(want.u, got.u[b]) and np.array_equal(want.virtual, got.virtual[b])
+
+
 # -- the network alone: B solo Networks against one BatchNetwork, tick by tick --------------------
 @dataclasses.dataclass(frozen=True)
 class _StepDelay(DelayModel):
