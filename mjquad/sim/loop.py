@@ -191,13 +191,8 @@ class _Loop:
         self.ctrl = make_controller(setup, controller, self.net.own_delay)
         self.controller_name = _label(sc.controller if controller is None else controller)
         self.n_ticks = int(round(sc.duration * sc.control_rate))
-        overdue = _overdue_age(sc, self.net)
-        if stream is False or stream is None:
-            n_rec = sample_count(sc.duration, sc.control_rate, sc.controls_per_record)  # record ticks and the final one
-            self.rec = Recorder(n_rec, topo.n_agents, topo.n_channels, overdue)
-        else:
-            self.rec = StreamRecorder(topo.n_agents, topo.n_channels, overdue, stream_directory(stream))
-        self.fused = None  # the compiled tick (mjquad.sim.kernel) where it computes the same floats
+        self.fused = None  # the compiled tick (mjquad.sim.kernel) where it computes the same floats; built before
+        # the recorder, so a streamed run's files appear once the ticks are about to start
         if fused is not False and (fused or self.plant.name == "mujoco"):  # numba only imported for MuJoCo
             from mjquad.sim import kernel
 
@@ -205,9 +200,17 @@ class _Loop:
                 self.fused = kernel.FusedTick(self, MAX_TILT)
             elif fused:
                 raise ConfigError("fused = True: this run is not one the fused tick covers (mjquad.sim.kernel.eligible)")
+        overdue = _overdue_age(sc, self.net)
+        if stream is False or stream is None:
+            n_rec = sample_count(sc.duration, sc.control_rate, sc.controls_per_record)  # record ticks and the final one
+            self.rec = Recorder(n_rec, topo.n_agents, topo.n_channels, overdue)
+        else:
+            self.rec = StreamRecorder(topo.n_agents, topo.n_channels, overdue, stream_directory(stream))
 
     def tick(self, k: int) -> str:
         """Control tick k: sense, publish, deliver, control, record; a divergence reason or ''."""
+        if self.fused is not None:  # the compiled tick (same floats)
+            return self.fused.tick(k)
         t = k / self.sc.control_rate
         if self.setup.leader is not None:
             self.plant.set_agent_state(0, self.setup.leader.state(t))
@@ -233,11 +236,11 @@ class _Loop:
         """(status, status time [s], reason)."""
         sc = self.sc
         k = 0
-        tick, step = (self.tick, self.plant.step) if self.fused is None else (self.fused.tick, self.fused.step)
+        step = self.plant.step if self.fused is None else self.fused.step
         with Progress(sc.duration, f"{sc.name} ({self.plant.name})", " s", force=progress) as bar:
             try:
                 for k in range(self.n_ticks + 1):
-                    reason = tick(k)
+                    reason = self.tick(k)
                     if reason:
                         return "diverged", k / sc.control_rate, reason
                     if k % sc.controls_per_record == 0:
