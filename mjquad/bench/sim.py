@@ -55,11 +55,16 @@ def alternate(subject, baseline, repeats: int = 3, max_rounds: int = 15, tol: fl
 
 
 def _bare(sc: scenario.Scenario, steps: int):
-    """mj_step alone on a fresh plant of the scenario's model (site motors holding hover)."""
+    """mj_step alone on a plant of the scenario's model, from the hover keyframe each call and
+    holding hover (site motors: the keyframe's ctrl; xfrc: m g upwards written once), so that no
+    call falls to the floor and pays for contacts the closed loop never makes."""
     plant = sim.make_plant(sim.resolve(sc))
-    model, data = plant.model, plant.data
+    fleet, model, data = plant.fleet, plant.model, plant.data
 
     def bare():
+        mujoco.mj_resetDataKeyframe(model, data, fleet.hover_key)
+        if not fleet.actuated:
+            data.xfrc_applied[fleet.body_rows, 2] = fleet.mass * sc.gravity
         for _ in range(steps):
             mujoco.mj_step(model, data)
 
