@@ -32,6 +32,7 @@ CASES = {
     "torque_map thesis": _fleet(_short("thesis-f"), torque_map="thesis"),
     "ring:3": dataclasses.replace(_short("thesis-ring6"), topology="ring:3"),
     "rgg:40:6 (14 links each: numpy's pairwise sums)": dataclasses.replace(_short("thesis-ring6", 1.0), topology="rgg:40:6"),
+    "physics at 2 kHz, records at 50 Hz": _short("thesis-f", 1.0, physics_rate=2000.0, record_rate=50.0),
     "two agents": dataclasses.replace(_short("thesis-ring6"), topology=GraphConfig(adjacency=((0, 0), (1, 0)))),
 }
 
