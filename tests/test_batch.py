@@ -158,15 +158,15 @@ class _EveryThird(LossModel):
         return lost
 
 
-def _compare_networks(delays, losses, semantics, ticks, period=1e-3, message_period=None):
+def _compare_networks(delays, losses, semantics, ticks, period=1e-3, message_period=None, initial_history="hold"):
     rng = np.random.default_rng(123)
     receivers, senders, n = np.array([1, 1, 2, 3, 3]), np.array([0, 2, 1, 0, 2]), 4
     b = len(delays)
     x0 = rng.normal(size=(b, n, 12))
-    solo = [Network(receivers, senders, n, d, period, x0[i], "hold", np.random.default_rng(10 + i), loss=l,
+    solo = [Network(receivers, senders, n, d, period, x0[i], initial_history, np.random.default_rng(10 + i), loss=l,
                     semantics=semantics, message_period=message_period, duration=ticks * period)
             for i, (d, l) in enumerate(zip(delays, losses))]
-    net = BatchNetwork(receivers, senders, n, delays, period, x0, "hold", [np.random.default_rng(10 + i) for i in range(b)],
+    net = BatchNetwork(receivers, senders, n, delays, period, x0, initial_history, [np.random.default_rng(10 + i) for i in range(b)],
                        losses, semantics, message_period, ticks * period)
     for k in range(ticks):
         t = k * period
@@ -194,6 +194,9 @@ def test_batch_network_signal_equals_solo_networks_past_a_refill_of_the_random_d
 
 def test_batch_network_of_constant_whole_period_delays_reads_each_fleets_lag():
     _compare_networks([ConstantDelay(0.004), ConstantDelay(0.0), ConstantDelay(0.05)], [None] * 3, "signal", 200)
+    _compare_networks([ConstantDelay(0.004), ConstantDelay(0.0105)], [None] * 2, "signal", 100, initial_history="zero")
+    _compare_networks([ConstantDelay(0.02), RandomDelay(0.02, 0.01, rate=50.0)], [BernoulliLoss(0.2), None], "packet", 100,
+                      message_period=2e-3, initial_history="zero")
     net = BatchNetwork([1], [0], 2, [ConstantDelay(0.004), ConstantDelay(0.0)], 1e-3, np.zeros((2, 2, 12)), "hold",
                        [np.random.default_rng(0)] * 2, [None, None])
     assert net._lag is not None  # the indexed read was the one compared
