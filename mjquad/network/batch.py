@@ -266,22 +266,32 @@ class BatchHistory:
         # reads are one take of flat rows (slot, fleet, agent): far cheaper than a three-array gather
         self._flat, self._flat_initial = self.buffer.reshape(-1, 12), self.initial.reshape(-1, 12)
         self._fleet_row, self._slot_rows = (np.arange(b) * n)[:, None], b * n
+        self._out: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
     def write(self, k: int, states: np.ndarray) -> None:
         self.buffer[k % self.size] = states
         self.latest = k
 
-    def _samples(self, k: np.ndarray, agents: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
+    def _buffers(self, r: int) -> tuple[np.ndarray, np.ndarray]:
+        """Two (B, r, 12) output arrays for reads of r rows, reused every tick. Why: at a few
+        hundred fleets a fresh temporary of this size is mmap'd and page-faulted per tick by glibc
+        (an interpolation of 256 x 12 rows: 300-550 us with temporaries, 45-62 us into buffers)."""
+        if r not in self._out:
+            self._out[r] = (np.empty((self.initial.shape[0], r, 12)), np.empty((self.initial.shape[0], r, 12)))
+        return self._out[r]
+
+    def _samples(self, k: np.ndarray, agents: np.ndarray, rows: np.ndarray | None = None,
+                 out: np.ndarray | None = None) -> np.ndarray:
         """Published samples ``k`` (B, R) (or (B, 1)) of ``agents`` (R,) -> (B, R, 12); the initial fill for k < 0.
-        ``rows``: ``agents``' flat rows per fleet (B, R), when the caller has them."""
+        ``rows``: ``agents``' flat rows per fleet (B, R), when the caller has them; ``out``: where to write."""
         rows = self._fleet_row + agents if rows is None else rows
-        s = self._flat.take((k % self.size) * self._slot_rows + rows, axis=0)
+        s = self._flat.take((k % self.size) * self._slot_rows + rows, axis=0, out=out, mode="clip")  # indices valid
         if k.min(initial=0) < 0:
-            s = np.where((k < 0)[..., None], self._flat_initial.take(rows, axis=0), s)
+            np.copyto(s, self._flat_initial.take(rows, axis=0), where=(k < 0)[..., None])
         return s
 
     def read(self, times: np.ndarray, agents: np.ndarray) -> np.ndarray:
-        """States of ``agents`` (R,) at ``times`` (B, R) [s] -> (B, R, 12)."""
+        """States of ``agents`` (R,) at ``times`` (B, R) [s] -> (B, R, 12), in a buffer valid until the next read."""
         p = times / self.period
         snapped = np.rint(p)
         p = np.where(np.abs(p - snapped) < 1e-7, snapped, p)
@@ -289,14 +299,19 @@ class BatchHistory:
         if k0.max(initial=-1) > self.latest:
             raise RuntimeError("history read ahead of the newest published sample")
         rows = self._fleet_row + agents
-        s0 = self._samples(k0, agents, rows)
+        b0, b1 = self._buffers(agents.size)
+        s0 = self._samples(k0, agents, rows, b0)
         frac = p - k0
         lerp = frac.any(axis=-1)  # per fleet: its solo read interpolates all rows or none
         if not lerp.any():
             return s0
-        s1 = self._samples(np.minimum(k0 + 1, self.latest), agents, rows)
-        mixed = s0 + frac[..., None] * (s1 - s0)
-        return mixed if lerp.all() else np.where(lerp[:, None, None], mixed, s0)
+        s1 = self._samples(np.minimum(k0 + 1, self.latest), agents, rows, b1)
+        np.subtract(s1, s0, out=s1)  # s0 + frac (s1 - s0), the solo read's operations in place
+        np.multiply(frac[..., None], s1, out=s1)
+        np.add(s0, s1, out=s1)
+        if not lerp.all():
+            np.copyto(s1, s0, where=~lerp[:, None, None])
+        return s1
 
 
 class BatchNetwork:
@@ -419,7 +434,8 @@ class BatchNetwork:
         return times
 
     def deliver(self, t: float) -> Delivery:
-        """Per fleet: own states at ``t - tau`` and each channel's sender as received: ``stacked`` (B, N + E, 12)."""
+        """Per fleet: own states at ``t - tau`` and each channel's sender as received: ``stacked`` (B, N + E, 12),
+        which may be a buffer of the network's: valid until the next ``deliver``."""
         if self.semantics == "packet":
             own = self.history.read(self._own_times(t), self._own_rows)
             return Delivery(np.concatenate([own, self._receive(t)], axis=-2), self.n_agents, self.age)
