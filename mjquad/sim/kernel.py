@@ -476,36 +476,48 @@ class FusedTick:
                              0.0, float(net.own_delay), float(net.period), self.max_tilt, plant._warnings[0] > 0)
         self._law = _entry(k_law, self.F, self.fo, self.I, self.io, self.out, q, v, self.half_hold, self.xfrc)
         self.step = functools.partial(mujoco.mj_step, plant.model, plant.data)  # (nstep=n): no plant frame
+        self.tick = self._tick_function()
 
-    def tick(self, k: int) -> str:
-        """:meth:`mjquad.sim.loop._Loop.tick` for this run (same floats)."""
-        f, net, plant = self.f, self.net, self.plant
-        t = k / self.rate
-        q = plant._qpos
-        self._euler(q, self.F, self.fo)
-        np.arctan2(f["num"], f["den"], out=self._ang_a)
-        np.arcsin(f["sarg"], out=self._ang_b)
-        np.tan(self._ang_tan, out=f["tanc"])
-        problem = plant._warnings[plant._badqacc] > 0
-        d = None
-        if self.lag < 0:  # a whole-period constant delay needs no times (its sampler is a constant)
-            d = net._delays(t)
-            f["d"][:] = d
-            net.age = d
-        hist = net.history
-        code = self._front(q, plant._qvel, self.F, self.fo, self.I, self.io, hist.buffer, self.hist_tan, k, self.lag, t,
-                           self.own_delay, self.period, self.max_tilt, problem)
-        if code > _OK:
-            if code == _AHEAD:
-                raise RuntimeError("history read ahead of the newest published sample")
-            return self.loop.record(k, t, f["s"], None, None, REASONS.get(code) or plant.problem())
-        hist.latest = k
-        if code == _LAW_PENDING:
-            np.tan(f["targ"], out=f["tan_stacked"])
-        self._law(self.F, self.fo, self.I, self.io, self.out, q, plant._qvel, self.half_hold, self.xfrc)
-        if k % self.every == 0 or k == self.last:
-            if d is None:
-                d = net._delays(t)
-            net.age = d
-            return self.loop.record(k, t, f["s"], self.cmd, Delivery(f["stacked"], self.n, d), "")
-        return ""
+    def _tick_function(self):
+        """:meth:`mjquad.sim.loop._Loop.tick` for this run (same floats), as a closure over its
+        buffers (a tick then looks up locals, not some thirty attributes)."""
+        f, net, plant, loop = self.f, self.net, self.plant, self.loop
+        F, fo, I, io, hist, hist_tan, out = self.F, self.fo, self.I, self.io, net.history, self.hist_tan, self.out
+        q, v, warnings, badqacc = plant._qpos, plant._qvel, plant._warnings, plant._badqacc
+        num, den, sarg, tanc, targ, tan_stacked = f["num"], f["den"], f["sarg"], f["tanc"], f["targ"], f["tan_stacked"]
+        ang_a, ang_b, ang_tan, d_buf, s, stacked = self._ang_a, self._ang_b, self._ang_tan, f["d"], f["s"], f["stacked"]
+        euler_, front, law_ = self._euler, self._front, self._law
+        arctan2, arcsin, tan = np.arctan2, np.arcsin, np.tan
+        rate, lag, own_delay, period, max_tilt = self.rate, self.lag, self.own_delay, self.period, self.max_tilt
+        half_hold, xfrc, every, last, n, cmd = self.half_hold, self.xfrc, self.every, self.last, self.n, self.cmd
+        record, delays = loop.record, net._delays
+
+        def tick(k: int) -> str:
+            t = k / rate
+            euler_(q, F, fo)
+            arctan2(num, den, out=ang_a)
+            arcsin(sarg, out=ang_b)
+            tan(ang_tan, out=tanc)
+            d = None
+            if lag < 0:  # a whole-period constant delay needs no times (its sampler is a constant)
+                d = delays(t)
+                d_buf[:] = d
+                net.age = d
+            code = front(q, v, F, fo, I, io, hist.buffer, hist_tan, k, lag, t, own_delay, period, max_tilt,
+                         warnings[badqacc] > 0)
+            if code > _OK:
+                if code == _AHEAD:
+                    raise RuntimeError("history read ahead of the newest published sample")
+                return record(k, t, s, None, None, REASONS.get(code) or plant.problem())
+            hist.latest = k
+            if code == _LAW_PENDING:
+                tan(targ, out=tan_stacked)
+            law_(F, fo, I, io, out, q, v, half_hold, xfrc)
+            if k % every == 0 or k == last:
+                if d is None:
+                    d = delays(t)
+                net.age = d
+                return record(k, t, s, cmd, Delivery(stacked, n, d), "")
+            return ""
+
+        return tick
