@@ -21,17 +21,18 @@ benches (load average 11-13), ``scripts/bench --only batch`` (1.25 s, 9 slices):
 B, nthread         bare [us]  fleet-tick      batch physics     CPU ratio        wall ratio
                    (CPU)      (CPU) [us]      alone (CPU) [us]  median (range)   median
 =================  =========  ==============  ================  ===============  ==========
-16, 1              21.7       46.7            21.6              2.15 (1.89-2.24) 6.8
-64, 1              22.3       34.8            21.2              1.56 (1.39-1.72) 4.5
-256, 1             22.2       34.8            22.3              1.53 (1.01-1.78) 5.2
-256, 2             23.3       34.9            22.3              1.48 (1.16-2.19) 5.0
+16, 1              22.2       50.1            21.8              2.28 (2.06-2.48) 6.7
+64, 1              23.9       35.8            21.6              1.48 (1.44-1.66) 0.67
+256, 1             22.2       33.1            22.1              1.47 (1.35-1.60) 4.6
+256, 2             22.2       32.3            21.9              1.44 (1.23-1.50) 4.3
 =================  =========  ==============  ================  ===============  ==========
 
-Where the rest goes (B=256, steady state, CPU): the numpy tick alone costs 4.8 us a fleet (1.2 ms
-a tick: network read 1/3, the thesis controller 2/5, state extraction 1/8); interleaved with the
-physics both slow down (the tick to about 8.5 us a fleet, MuJoCo from 22 to about 26 us), which
-is the cache traffic of the (B, ...) temporaries between the steps. Wall time here is 3-5x CPU
-time: the machine had a sixth of a core per process.
+(Before the network's interpolated reads wrote into reused buffers: 2.15, 1.56, 1.53, 1.48.)
+Where the rest goes (CPU, steady state, physics stubbed out): the numpy tick costs 431 us at
+B=64 (6.7 us a fleet) and 1110 us at B=256 (4.3 us a fleet; the thesis controller about 2/5,
+the network about 1/4, state extraction 1/8); interleaved with the numpy tick, MuJoCo's steps
+cost a few us more than alone (cache traffic between the steps). Wall time here swings with the
+load (a sixth of a core per process): its ratios range from 0.67 to 6.7 and are not the figure.
 """
 
 from __future__ import annotations
