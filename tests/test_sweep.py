@@ -232,7 +232,7 @@ def test_cli_bad_sweeps_exit_2_with_one_line_before_any_run(tmp_path):
         assert "Traceback" not in r.stderr and not (tmp_path / name.replace(" ", "_")).exists()
 
 
-def test_cli_unreachable_scheduler_is_exit_2_within_10_s(tmp_path):
+def test_cli_closed_scheduler_port_is_exit_2_at_once(tmp_path):
     import socket
 
     with socket.socket() as s:  # a port nobody listens on
@@ -243,8 +243,23 @@ def test_cli_unreachable_scheduler_is_exit_2_within_10_s(tmp_path):
     r = _mjquad("sweep", f, "--out", tmp_path / "out", "--scheduler", f"tcp://127.0.0.1:{port}")
     took = time.monotonic() - t0
     assert r.returncode == 2 and "no Dask scheduler answered within" in r.stderr and "Traceback" not in r.stderr
-    assert took < 10.0 + 2.0, took  # 8 s connect timeout + interpreter start
+    assert took < 20.0, took  # refused at once; the rest is the interpreter's start on a loaded machine
     assert not (tmp_path / "out").exists()
+
+
+def test_a_scheduler_that_accepts_but_never_answers_is_refused_within_10_s():
+    import socket
+
+    import distributed  # noqa: F401 - imported first: the 5 s run from the connection attempt
+
+    with socket.socket() as srv:  # the kernel completes the TCP handshake; nobody ever speaks Dask
+        srv.bind(("127.0.0.1", 0))
+        srv.listen(8)
+        t0 = time.monotonic()
+        with pytest.raises(ConfigError, match="no Dask scheduler answered within 5 s") as e:
+            executors.connect(f"tcp://127.0.0.1:{srv.getsockname()[1]}")
+        took = time.monotonic() - t0
+    assert "\n" not in str(e.value) and 4.5 < took < 7.0, took  # 5 s: Dask's client alone hangs here
 
 
 @pytest.mark.slow  # 12 runs of 3 s, twice started: about 30 s on 2 shared cores

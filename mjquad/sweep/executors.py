@@ -39,7 +39,7 @@ from mjquad.scenario.config import Scenario, to_toml
 
 POOL_ATTEMPTS = 3  # fresh local pools tried after a worker died, before its batches are recorded as errors
 DASK_RETRIES = 3  # Dask reruns of a batch whose task raised (a dead worker's tasks are rerun by the scheduler)
-CONNECT_TIMEOUT = 8.0  # s: an unreachable scheduler is reported within this (the command within 10 s), not hung on
+CONNECT_TIMEOUT = 5.0  # s: an unreachable scheduler is reported within this (the command, started, within 10 s)
 BATCH_STEPS = 20_000  # physics steps per batch (about a second of wall time): cheap runs travel together
 MAX_BATCH = 32  # runs a batch, one at a time
 MAX_FLEETS = 64  # runs a batch through the batched runner (B fleets ticking together)
@@ -197,35 +197,73 @@ def run_local(work: list[list[RunTask]], workers: int, on_done: Done, batched: b
 # --------------------------------------------------------------------------- Dask
 def connect(address: str, timeout: float = CONNECT_TIMEOUT):
     """A ``distributed.Client`` of the scheduler at ``address``; ConfigError (one line) within
-    ``timeout`` seconds when none answers."""
+    ``timeout`` seconds when none answers.
+
+    Two probes first, within the same deadline: a plain TCP connect (a closed port is refused at
+    once; Dask's client would retry until its timeout), then Dask's ``identity`` call under
+    ``asyncio.wait_for`` (a listener that never answers hangs ``Client()`` past its timeout:
+    distributed 2026.11, seen here)."""
     if not isinstance(address, str) or "://" not in address and ":" not in address:
         raise ConfigError(f"--scheduler {address!r}: expected a scheduler address such as tcp://HOST:PORT")
     try:
         from distributed import Client
     except ImportError:  # pragma: no cover - a main dependency
         raise ConfigError("--scheduler: needs the 'distributed' package (pip install distributed)") from None
-    _probe(address, timeout)
+    deadline = time.monotonic() + timeout
     try:
-        return Client(address, timeout=f"{timeout}s", set_as_default=False)
+        _probe_tcp(address, timeout)
+        _probe_identity(address, max(0.5, deadline - time.monotonic()))
+        return Client(address, timeout=f"{max(1.0, deadline - time.monotonic()):.3f}s", set_as_default=False)
     except (OSError, TimeoutError, ValueError, TypeError) as exc:
         raise ConfigError(f"--scheduler {address!r}: no Dask scheduler answered within {timeout:g} s "
                           f"({_one_line(exc)[:200]}); start one with 'dask scheduler' and 'dask worker ADDRESS'") from None
 
 
-def _probe(address: str, timeout: float) -> None:
-    """A plain TCP connect to a ``tcp://HOST:PORT`` scheduler first: a closed port is refused at
-    once (Dask's client would retry until its timeout)."""
+def _probe_tcp(address: str, timeout: float) -> None:
+    """A plain TCP connect to a ``tcp://HOST:PORT`` address (other transports: left to Dask)."""
     import socket
 
     scheme, _, rest = address.rpartition("://")
     host, _, port = rest.rpartition(":")
     if scheme not in ("", "tcp") or not host or not port.isdigit():
-        return  # another transport (tls, ucx, inproc): Dask's client checks it
-    try:
-        socket.create_connection((host.strip("[]"), int(port)), timeout=timeout).close()
-    except OSError as exc:
-        raise ConfigError(f"--scheduler {address!r}: no Dask scheduler answered within {timeout:g} s ({_one_line(exc)[:200]}); "
-                          "start one with 'dask scheduler' and 'dask worker ADDRESS'") from None
+        return
+    socket.create_connection((host.strip("[]"), int(port)), timeout=timeout).close()
+
+
+def _probe_identity(address: str, timeout: float) -> None:
+    """Dask's ``identity`` call to the scheduler, given up after ``timeout`` seconds (TimeoutError).
+    In a thread of its own, so a caller inside a running event loop (a notebook) can use it."""
+    import asyncio
+    import threading
+
+    from distributed.core import rpc
+
+    async def ask():
+        r = rpc(address, timeout=timeout)
+        try:
+            return await r.identity()
+        finally:
+            await r.close_rpc()
+
+    out: dict = {}
+
+    def probe():
+        try:
+            out["identity"] = asyncio.run(asyncio.wait_for(ask(), timeout))
+        except BaseException as exc:  # handed to the caller's thread
+            out["error"] = exc
+
+    t = threading.Thread(target=probe, daemon=True)
+    t.start()
+    t.join(timeout + 0.2)  # not waiting on the abandoned connection's clean-up (a daemon thread)
+    if "identity" in out:
+        return
+    exc = out.get("error")
+    if exc is None or isinstance(exc, asyncio.TimeoutError):
+        raise TimeoutError(f"no answer to Dask's identity call in {timeout:.3g} s")
+    if isinstance(exc, (OSError, TimeoutError, ValueError, TypeError)):
+        raise exc
+    raise OSError(_one_line(exc))
 
 
 def run_dask(client, work: list[list[RunTask]], on_done: Done, retries: int = DASK_RETRIES, batched: bool = True) -> None:
