@@ -68,9 +68,10 @@ def euler_arguments(qpos, num, den, sarg):
 
 
 @numba.njit(cache=True)
-def assemble(qpos, qvel, ang, tanc, s, nu, max_tilt):
+def assemble(qpos, qvel, ang, tanc, s, nu, trig, max_tilt):
     """The (N, 12) thesis state from the free joints and the angles ``ang`` = [psi, phi, theta]
-    (N each) with ``tanc`` = [tan phi, tan theta]; a divergence code."""
+    (N each) with ``tanc`` = [tan phi, tan theta]; ``trig`` = [cos phi, sin phi, cos theta,
+    sin theta] (libm's, computed once a tick for the law); a divergence code."""
     n = qpos.shape[0]
     total = 0.0
     tilt = 0.0
@@ -81,12 +82,13 @@ def assemble(qpos, qvel, ang, tanc, s, nu, max_tilt):
             s[i, 6 + j] = qvel[i, j]
             nu[i, j] = qvel[i, 3 + j]
         s[i, 3], s[i, 4], s[i, 5] = phi, theta, psi
-        cp, sp = math.cos(phi), math.sin(phi)
+        cp, sp, ct = math.cos(phi), math.sin(phi), math.cos(theta)
+        trig[0, i], trig[1, i], trig[2, i], trig[3, i] = cp, sp, ct, math.sin(theta)
         p, q, r = nu[i, 0], nu[i, 1], nu[i, 2]
         a = sp * q + cp * r
         s[i, 9] = p + tanc[n + i] * a
         s[i, 10] = cp * q - sp * r
-        s[i, 11] = a / math.cos(theta)
+        s[i, 11] = a / ct
         for j in range(12):
             total += s[i, j]
         tilt = max(tilt, abs(phi), abs(theta))
@@ -98,15 +100,18 @@ def assemble(qpos, qvel, ang, tanc, s, nu, max_tilt):
 
 
 @numba.njit(cache=True)
-def publish_sample(s, tanc, hist, hist_tan, slot, k_src, initial, initial_tan, readers, stacked, tan_stacked):
-    """Write state and tangents into history slot ``slot``; deliver published sample ``k_src``
-    (the initial fill when negative) of ``readers`` (a constant delay of whole periods)."""
+def publish_sample(s, tanc, trig, hist, hist_tan, slot, k_src, initial, initial_tan, readers, stacked, tan_stacked):
+    """Write state, tangents and cosines [tan phi, tan theta, cos phi, cos theta] into history
+    slot ``slot``; deliver published sample ``k_src`` (the initial fill when negative) of
+    ``readers`` (a constant delay of whole periods) with its tangents and cosines."""
     n = s.shape[0]
     for i in range(n):
         for j in range(12):
             hist[slot, i, j] = s[i, j]
         hist_tan[slot, 0, i] = tanc[i]
         hist_tan[slot, 1, i] = tanc[n + i]
+        hist_tan[slot, 2, i] = trig[0, i]
+        hist_tan[slot, 3, i] = trig[2, i]
     size = hist.shape[0]
     for r in range(readers.size):
         a = readers[r]
@@ -114,11 +119,13 @@ def publish_sample(s, tanc, hist, hist_tan, slot, k_src, initial, initial_tan, r
             src = k_src % size
             for j in range(12):
                 stacked[r, j] = hist[src, a, j]
-            tan_stacked[0, r], tan_stacked[1, r] = hist_tan[src, 0, a], hist_tan[src, 1, a]
+            for j in range(4):
+                tan_stacked[j, r] = hist_tan[src, j, a]
         else:
             for j in range(12):
                 stacked[r, j] = initial[a, j]
-            tan_stacked[0, r], tan_stacked[1, r] = initial_tan[0, a], initial_tan[1, a]
+            for j in range(4):
+                tan_stacked[j, r] = initial_tan[j, a]
 
 
 @numba.njit(cache=True)
@@ -127,9 +134,10 @@ def _sample(hist, initial, k, a, j):
 
 
 @numba.njit(cache=True)
-def publish_interpolate(s, k, hist, initial, readers, times, period, last_read, reordered, stacked, targ):
+def publish_interpolate(s, k, hist, initial, readers, times, period, last_read, reordered, stacked, targ, tan_stacked):
     """Write state into slot k; History.read of ``readers`` at ``times`` (linear interpolation);
-    the reordered count; ``targ`` = [phi, theta] of the delivered rows; a code (_AHEAD)."""
+    the reordered count; ``targ`` = [phi, theta] of the delivered rows (for np.tan), their
+    cosines into rows 2 and 3 of ``tan_stacked``; a code (_AHEAD)."""
     n, m = s.shape[0], readers.size
     size = hist.shape[0]
     for i in range(n):
@@ -162,16 +170,16 @@ def publish_interpolate(s, k, hist, initial, readers, times, period, last_read, 
                 v = v + p[r] * (_sample(hist, initial, k1, a, j) - v)
             stacked[r, j] = v
         targ[0, r], targ[1, r] = stacked[r, 3], stacked[r, 4]
+        tan_stacked[2, r], tan_stacked[3, r] = math.cos(stacked[r, 3]), math.cos(stacked[r, 4])
     return _OK
 
 
 @numba.njit(cache=True)
-def _chains(st, tphi, ttheta, g, out):
-    """chain_coordinates of one (12,) state with its tangents -> out (10,)."""
+def _chains(st, tphi, ttheta, cp, ct, g, out):
+    """chain_coordinates of one (12,) state with its tangents and cosines -> out (10,)."""
     out[0], out[1] = st[2], st[8]
     out[2], out[3] = st[0], st[6]
     out[4] = g * ttheta
-    ct, cp = math.cos(st[4]), math.cos(st[3])
     out[5] = g * st[10] / (ct * ct)
     out[6], out[7] = st[1], st[7]
     out[8] = -g * tphi
@@ -206,15 +214,15 @@ def _pairwise(a, start, n, col):
 
 
 @numba.njit(cache=True)
-def law(s, nu, stacked, tanc, tan_stacked, g, L, K, receivers, weights, starts, has_in, kp, kd, mass, inertia,
+def law(s, nu, stacked, tanc, trig, tan_stacked, g, L, K, receivers, weights, starts, has_in, kp, kd, mass, inertia,
         thesis_map, u, virtual, act, chains, diff):
     """ConsensusController (delayed derivatives) and ThesisController.wrench for one fleet."""
     n = s.shape[0]
     m = stacked.shape[0]
     for r in range(m):
-        _chains(stacked[r], tan_stacked[0, r], tan_stacked[1, r], g, chains[n + r])
+        _chains(stacked[r], tan_stacked[0, r], tan_stacked[1, r], tan_stacked[2, r], tan_stacked[3, r], g, chains[n + r])
     for i in range(n):
-        _chains(s[i], tanc[i], tanc[n + i], g, chains[i])
+        _chains(s[i], tanc[i], tanc[n + i], trig[0, i], trig[2, i], g, chains[i])
     e = receivers.size
     for c in range(e):
         w = weights[c]
@@ -236,9 +244,8 @@ def law(s, nu, stacked, tanc, tan_stacked, g, L, K, receivers, weights, starts, 
                 al = _fma(chains[i, j], L[j, col], al)
                 ak = _fma(net[i, j], K[j, col], ak)
             virtual[i, col] = al - ak
-        phi, theta = s[i, 3], s[i, 4]
         v, vd, w, wd = chains[i, 4], chains[i, 5], chains[i, 8], chains[i, 9]
-        cp, sp, ct, st = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta)
+        cp, sp, ct, st = trig[0, i], trig[1, i], trig[2, i], trig[3, i]
         u[i, 0] = (virtual[i, 0] + g) / (cp * ct)
         u[i, 1] = (virtual[i, 1] - 2.0 * wd * wd * w / (gg + w * w)) / -(g + w * w / g)
         u[i, 2] = (virtual[i, 2] - 2.0 * vd * vd * v / (gg + v * v)) / (g + v * v / g)
@@ -314,10 +321,10 @@ def write_xfrc(act, qpos, qvel, half_hold, xfrc):
 # compiled code: numba unboxes each argument of a call (about 60 ns an array), so a tick passes a
 # handful of arrays, not forty.
 _F = ("num", "den", "ang", "sarg", "tanc", "s", "nu", "stacked", "tan_stacked", "u", "virtual", "act", "chains",
-      "diff", "params", "LK", "weights", "initial", "initial_tan", "times", "targ", "last_read", "d")
+      "diff", "params", "LK", "weights", "initial", "initial_tan", "times", "targ", "last_read", "d", "trig")
 _I = ("counts", "readers", "receivers", "starts", "has_in", "sent", "delivered", "reordered")
 (NUM, DEN, ANG, SARG, TANC, S, NU, STACKED, TAN_STACKED, U, VIRTUAL, ACT, CHAINS, DIFF, PARAMS, LK, WEIGHTS, INITIAL,
- INITIAL_TAN, TIMES, TARG, LAST_READ, D) = range(len(_F))
+ INITIAL_TAN, TIMES, TARG, LAST_READ, D, TRIG) = range(len(_F))
 COUNTS, READERS, RECEIVERS, STARTS, HAS_IN, SENT, DELIVERED, REORDERED = range(len(_I))
 _PROBLEM, _LAW_PENDING = 4, -1
 
@@ -325,9 +332,10 @@ _PROBLEM, _LAW_PENDING = 4, -1
 def _shapes(n: int, e: int, n_in: int) -> tuple[dict, dict]:
     m = n + e
     f = {"num": (2 * n,), "den": (2 * n,), "ang": (3 * n,), "sarg": (n,), "tanc": (2 * n,), "s": (n, 12),
-         "nu": (n, 3), "stacked": (m, 12), "tan_stacked": (2, m), "u": (n, 4), "virtual": (n, 3), "act": (n, 4),
+         "nu": (n, 3), "stacked": (m, 12), "tan_stacked": (4, m), "u": (n, 4), "virtual": (n, 3), "act": (n, 4),
          "chains": (n + m, 10), "diff": (e, 10), "params": (8,), "LK": (2, 10, 3), "weights": (e,),
-         "initial": (n, 12), "initial_tan": (2, n), "times": (m,), "targ": (2, m), "last_read": (e,), "d": (e,)}
+         "initial": (n, 12), "initial_tan": (4, n), "times": (m,), "targ": (2, m), "last_read": (e,), "d": (e,),
+         "trig": (4, n)}
     i = {"counts": (2,), "readers": (m,), "receivers": (e,), "starts": (n_in,), "has_in": (n_in,),
          "sent": (e,), "delivered": (e,), "reordered": (e,)}
     return f, i
@@ -365,7 +373,8 @@ def k_front(qpos, qvel, F, fo, I, io, hist, hist_tan, k, lag, t, own_delay, peri
     interpolated read returns _LAW_PENDING (np.tan of the delivered angles first)."""
     n = qpos.shape[0]
     s, tanc = _v2(F, fo, S, 12), _v1(F, fo, TANC)
-    code = assemble(qpos, qvel, _v1(F, fo, ANG), tanc, s, _v2(F, fo, NU, 3), max_tilt)
+    trig = _v2(F, fo, TRIG, n)
+    code = assemble(qpos, qvel, _v1(F, fo, ANG), tanc, s, _v2(F, fo, NU, 3), trig, max_tilt)
     if code != _OK:
         return code
     if problem:
@@ -378,7 +387,7 @@ def k_front(qpos, qvel, F, fo, I, io, hist, hist_tan, k, lag, t, own_delay, peri
     m = readers.size
     stacked, initial = _v2(F, fo, STACKED, 12), _v2(F, fo, INITIAL, 12)
     if lag >= 0:
-        publish_sample(s, tanc, hist, hist_tan, k % hist.shape[0], k - lag, initial, _v2(F, fo, INITIAL_TAN, n),
+        publish_sample(s, tanc, trig, hist, hist_tan, k % hist.shape[0], k - lag, initial, _v2(F, fo, INITIAL_TAN, n),
                        readers, stacked, _v2(F, fo, TAN_STACKED, m))
         return _OK
     times, d = _v1(F, fo, TIMES), _v1(F, fo, D)
@@ -387,7 +396,7 @@ def k_front(qpos, qvel, F, fo, I, io, hist, hist_tan, k, lag, t, own_delay, peri
     for c in range(m - n):
         times[n + c] = t - d[c]
     code = publish_interpolate(s, k, hist, initial, readers, times, period, _v1(F, fo, LAST_READ),
-                               _v1(I, io, REORDERED), stacked, _v2(F, fo, TARG, m))
+                               _v1(I, io, REORDERED), stacked, _v2(F, fo, TARG, m), _v2(F, fo, TAN_STACKED, m))
     return code if code != _OK else _LAW_PENDING
 
 
@@ -399,7 +408,8 @@ def k_law(F, fo, I, io, out, qpos, qvel, half_hold, xfrc_mode):
     lk = _v1(F, fo, LK).reshape((2, 10, 3))
     m = _v1(I, io, READERS).size
     act = _v2(F, fo, ACT, 4)
-    law(_v2(F, fo, S, 12), _v2(F, fo, NU, 3), _v2(F, fo, STACKED, 12), _v1(F, fo, TANC), _v2(F, fo, TAN_STACKED, m),
+    law(_v2(F, fo, S, 12), _v2(F, fo, NU, 3), _v2(F, fo, STACKED, 12), _v1(F, fo, TANC),
+        _v2(F, fo, TRIG, _v2(F, fo, S, 12).shape[0]), _v2(F, fo, TAN_STACKED, m),
         p[0], lk[0], lk[1], _v1(I, io, RECEIVERS), _v1(F, fo, WEIGHTS), _v1(I, io, STARTS), _v1(I, io, HAS_IN),
         p[1], p[2], p[3], p[4:7], p[7] != 0.0, _v2(F, fo, U, 4), _v2(F, fo, VIRTUAL, 3), act,
         _v2(F, fo, CHAINS, 10), _v2(F, fo, DIFF, 10))
@@ -445,7 +455,8 @@ class FusedTick:
         self.I, self.io, i = _pack(_shapes(n, e, lw._has_in.size)[1], _I, np.int64)
         hist = net.history
         f["initial"][:] = hist.initial
-        f["initial_tan"][:] = np.tan(np.stack([hist.initial[:, 3], hist.initial[:, 4]]))
+        f["initial_tan"][:2] = np.tan(np.stack([hist.initial[:, 3], hist.initial[:, 4]]))
+        f["initial_tan"][2:] = [[math.cos(x) for x in hist.initial[:, j]] for j in (3, 4)]  # libm's, as numba's
         f["LK"][0], f["LK"][1] = lw._L, lw._K
         f["weights"][:] = lw.weights[:, 0]
         kp, kd = lw.config.gains.yaw_pd
@@ -460,7 +471,7 @@ class FusedTick:
         f["last_read"][:] = net._last_read
         net._last_read = f["last_read"]
         self.f = f
-        self.hist_tan = np.empty((hist.size, 2, n))
+        self.hist_tan = np.empty((hist.size, 4, n))  # [tan phi, tan theta, cos phi, cos theta] of each slot
         n2 = 2 * n
         self._ang_a, self._ang_b, self._ang_tan = f["ang"][:n2], f["ang"][n2:], f["ang"][n:]
         self.lag = -1 if net._lag is None else int(net._lag)
@@ -484,7 +495,7 @@ class FusedTick:
         f, net, plant, loop = self.f, self.net, self.plant, self.loop
         F, fo, I, io, hist, hist_tan, out = self.F, self.fo, self.I, self.io, net.history, self.hist_tan, self.out
         q, v, warnings, badqacc = plant._qpos, plant._qvel, plant._warnings, plant._badqacc
-        num, den, sarg, tanc, targ, tan_stacked = f["num"], f["den"], f["sarg"], f["tanc"], f["targ"], f["tan_stacked"]
+        num, den, sarg, tanc, targ, tan_stacked = f["num"], f["den"], f["sarg"], f["tanc"], f["targ"], f["tan_stacked"][:2]
         ang_a, ang_b, ang_tan, d_buf, s, stacked = self._ang_a, self._ang_b, self._ang_tan, f["d"], f["s"], f["stacked"]
         euler_, front, law_ = self._euler, self._front, self._law
         arctan2, arcsin, tan = np.arctan2, np.arcsin, np.tan
