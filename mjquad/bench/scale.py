@@ -54,7 +54,10 @@ def per_vehicle(n: int, graph: str, repeats: int, transmission: str = "xfrc") ->
     return {"topology": sim.resolve(sc).topology.name, "channels": sim.resolve(sc).topology.n_channels,
             "loop_us_per_vehicle_step": 1e6 * r["subject_s"] / (steps * n),
             "bare_us_per_vehicle_step": 1e6 * r["baseline_s"] / (steps * n),
+            "loop_cpu_us_per_vehicle_step": 1e6 * r["subject_cpu_s"] / (steps * n),
+            "bare_cpu_us_per_vehicle_step": 1e6 * r["baseline_cpu_s"] / (steps * n),
             "ratio_to_bare_mj_step": r["ratio"], "ratio_spread": [r["ratio_min"], r["ratio_max"]],
+            "cpu_ratio_to_bare_mj_step": r["cpu_ratio"],
             "rounds": r["rounds"], "setup_s": compose}
 
 
@@ -77,6 +80,8 @@ def bench(repeats: int = 3, sizes=SIZES, big: bool = True) -> dict:
                                                       / rows[lo]["loop_us_per_vehicle_step"])
         out[f"{graph}_bare_per_vehicle_{hi}_over_{lo}"] = (rows[hi]["bare_us_per_vehicle_step"]
                                                            / rows[lo]["bare_us_per_vehicle_step"])
+        out[f"{graph}_cpu_per_vehicle_{hi}_over_{lo}"] = (rows[hi]["loop_cpu_us_per_vehicle_step"]
+                                                          / rows[lo]["loop_cpu_us_per_vehicle_step"])
     out["goal_met"] = all(out[f"{g}_per_vehicle_{max(sizes)}_over_{min(sizes)}"] <= GOAL_PER_VEHICLE_RATIO
                           for g in ("ring", "rgg"))
     out["site_motors_4"] = per_vehicle(min(sizes), "ring", repeats, "site")

@@ -3,7 +3,8 @@
 
 Subject and baseline alternate (loop, bare, loop, bare, ...) and repeat until the median ratio
 moves by less than 2 % between rounds (at least ``repeats`` rounds), so that a shared machine's
-load falls on both alike; medians and the spread (min, max) of the ratios are reported.
+load falls on both alike; medians and the spread (min, max) of the ratios are reported, of wall
+time and of this process's CPU time (the figure that holds on a loaded machine).
 
 Figures: the presets' path (RK4 at 1 kHz, the fused tick, golden bits), the same with
 ``integrator = "Euler"`` (one model evaluation a step instead of four), the numpy tick (the
@@ -35,23 +36,31 @@ def load() -> dict:
 
 def alternate(subject, baseline, repeats: int = 3, max_rounds: int = 15, tol: float = 0.02) -> dict:
     """Seconds of ``subject()`` and ``baseline()`` called alternately; rounds until the median
-    ratio is stable to ``tol`` (at least ``repeats``, at most ``max_rounds``). One warm-up each."""
+    ratio is stable to ``tol`` (at least ``repeats``, at most ``max_rounds``). One warm-up each.
+
+    Wall and CPU time (``time.process_time``, this process) both: on a loaded machine a short
+    baseline slice often runs within one scheduler quantum while the longer subject is preempted,
+    so wall ratios read high; CPU ratios do not count the waiting."""
     subject(), baseline()
-    subj, base, ratios = [], [], []
+    subj, base, ratios, cpu_ratios, subj_cpu, base_cpu = [], [], [], [], [], []
     previous = None
+    clock, cpu = time.perf_counter, time.process_time
     for k in range(max_rounds):
-        t0 = time.perf_counter()
+        t0, c0 = clock(), cpu()
         subject()
-        t1 = time.perf_counter()
+        t1, c1 = clock(), cpu()
         baseline()
-        t2 = time.perf_counter()
+        t2, c2 = clock(), cpu()
         subj.append(t1 - t0), base.append(t2 - t1), ratios.append((t1 - t0) / (t2 - t1))
+        cpu_ratios.append((c1 - c0) / (c2 - c1)), subj_cpu.append(c1 - c0), base_cpu.append(c2 - c1)
         med = statistics.median(ratios)
         if k + 1 >= repeats and previous is not None and abs(med - previous) <= tol * previous:
             break
         previous = med
     return {"subject_s": statistics.median(subj), "baseline_s": statistics.median(base),
-            "ratio": statistics.median(ratios), "ratio_min": min(ratios), "ratio_max": max(ratios), "rounds": len(ratios)}
+            "ratio": statistics.median(ratios), "ratio_min": min(ratios), "ratio_max": max(ratios), "rounds": len(ratios),
+            "subject_cpu_s": statistics.median(subj_cpu), "baseline_cpu_s": statistics.median(base_cpu),
+            "cpu_ratio": statistics.median(cpu_ratios), "cpu_ratio_min": min(cpu_ratios), "cpu_ratio_max": max(cpu_ratios)}
 
 
 def _bare(sc: scenario.Scenario, steps: int):
@@ -78,7 +87,8 @@ def loop_vs_bare(sc: scenario.Scenario, repeats: int, fused: bool | None = None)
     return {"integrator": sc.integrator, "loop_wall_per_sim_s": r["subject_s"] / sc.duration,
             "bare_mj_step_wall_per_sim_s": r["baseline_s"] / sc.duration, "ratio_to_bare_mj_step": r["ratio"],
             "ratio_spread": [r["ratio_min"], r["ratio_max"]], "rounds": r["rounds"],
-            "real_time_factor": sc.duration / r["subject_s"]}
+            "cpu_ratio_to_bare_mj_step": r["cpu_ratio"], "cpu_ratio_spread": [r["cpu_ratio_min"], r["cpu_ratio_max"]],
+            "real_time_factor": sc.duration / r["subject_s"], "cpu_real_time_factor": sc.duration / r["subject_cpu_s"]}
 
 
 def reference_gap(sc: scenario.Scenario, reference=None) -> tuple[float, object]:
@@ -103,7 +113,9 @@ def bench(repeats: int = 3, sim_seconds: float = 10.0, gap: bool = True) -> dict
         g_euler, _ = reference_gap(dataclasses.replace(base, integrator="Euler"), ref)
         out["reference_gap_120s_m"] = {"RK4": g_rk4, "Euler": g_euler, "goal": 0.01}
     out["goals_met"] = {"rk4_ratio_le_1.5": out["rk4_fused"]["ratio_to_bare_mj_step"] <= GOAL_RATIO,
+                        "rk4_cpu_ratio_le_1.5": out["rk4_fused"]["cpu_ratio_to_bare_mj_step"] <= GOAL_RATIO,
                         "euler_real_time_ge_50": out["euler_fused"]["real_time_factor"] >= GOAL_REAL_TIME,
+                        "euler_cpu_real_time_ge_50": out["euler_fused"]["cpu_real_time_factor"] >= GOAL_REAL_TIME,
                         "rk4_real_time_ge_50": out["rk4_fused"]["real_time_factor"] >= GOAL_REAL_TIME}
     out["load_after"] = load()
     return out
