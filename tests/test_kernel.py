@@ -118,3 +118,53 @@ def test_xfrc_transmission_over_a_run_stays_far_below_a_centimetre():
     assert 0.0 < gap < 1e-4, gap
     short = _fleet(_short("thesis-f", duration=3.0), transmission="xfrc")  # the numpy route writes the same wrench
     np.testing.assert_allclose(sim.run(short, fused=False).states, sim.run(short).states, rtol=0, atol=1e-9)
+
+
+# The facts the kernel's bit-exactness rests on, checked on this machine's numpy and BLAS (when one
+# fails, the fused-vs-numpy tests above fail too; these name the reason).
+def test_numpy_transcendentals_do_not_depend_on_an_elements_position():
+    rng = np.random.default_rng(3)
+    x, y = rng.uniform(-1.4, 1.4, 301), rng.uniform(0.1, 1.0, 301)
+    for f, args in ((np.tan, (x,)), (np.arcsin, (x / 1.5,)), (np.arctan2, (x, y))):
+        whole = f(*args)
+        for start, length in ((0, 1), (5, 3), (17, 8), (100, 13), (290, 11)):
+            part = f(*(a[start: start + length] for a in args))
+            np.testing.assert_array_equal(part, whole[start: start + length], err_msg=f.__name__)
+        strided = f(*(a[::3] for a in args))
+        np.testing.assert_array_equal(strided, whole[::3], err_msg=f.__name__)
+
+
+def test_numpy_cos_and_sin_are_libms():
+    import math
+
+    x = np.random.default_rng(4).normal(scale=0.7, size=2000)
+    assert np.array_equal(np.cos(x), [math.cos(v) for v in x]) and np.array_equal(np.sin(x), [math.sin(v) for v in x])
+
+
+def test_matmul_is_the_sequential_fma_chain_and_reduceat_the_pairwise_sum():
+    import numba
+
+    @numba.njit
+    def chain(s, L, out):
+        for i in range(s.shape[0]):
+            for c in range(L.shape[1]):
+                acc = 0.0
+                for j in range(L.shape[0]):
+                    acc = kernel._fma(s[i, j], L[j, c], acc)
+                out[i, c] = acc
+
+    rng = np.random.default_rng(5)
+    L = np.zeros((10, 3))
+    L[[0, 1], 0], L[[6, 7, 8, 9], 1], L[[2, 3, 4, 5], 2] = rng.normal(size=2), rng.normal(size=4), rng.normal(size=4)
+    for n in (2, 4, 7, 64, 1024):
+        s, out = rng.normal(size=(n, 10)), np.empty((n, 3))
+        chain(s, L, out)
+        np.testing.assert_array_equal(out, s @ L, err_msg=f"N = {n}")
+    diff = rng.normal(size=(300, 10))
+    starts = np.array([0, 1, 3, 12, 40, 200])
+    want = np.add.reduceat(diff, starts, axis=-2)
+    ends = list(starts[1:]) + [300]
+    for h, (a, b) in enumerate(zip(starts, ends)):
+        for j in range(10):
+            got = diff[a, j] if b - a == 1 else diff[a, j] + kernel._pairwise(diff, a + 1, b - a - 1, j)
+            assert got == want[h, j], (a, b, j)
