@@ -367,10 +367,30 @@ def k_euler(qpos, F, fo):
 
 
 @numba.njit(cache=True)
-def k_front(qpos, qvel, F, fo, I, io, hist, hist_tan, k, lag, t, own_delay, period, max_tilt, problem):
+def k_law(F, fo, I, io, out, qpos, qvel, half_hold, xfrc_mode):
+    """The law and the torque map from the delivered rows; the command into ctrl (site motors)
+    or, ``xfrc_mode``, into the xfrc_applied rows ``out``."""
+    p = _v1(F, fo, PARAMS)
+    lk = _v1(F, fo, LK).reshape((2, 10, 3))
+    m = _v1(I, io, READERS).size
+    act = _v2(F, fo, ACT, 4)
+    law(_v2(F, fo, S, 12), _v2(F, fo, NU, 3), _v2(F, fo, STACKED, 12), _v1(F, fo, TANC),
+        _v2(F, fo, TRIG, _v2(F, fo, S, 12).shape[0]), _v2(F, fo, TAN_STACKED, m),
+        p[0], lk[0], lk[1], _v1(I, io, RECEIVERS), _v1(F, fo, WEIGHTS), _v1(I, io, STARTS), _v1(I, io, HAS_IN),
+        p[1], p[2], p[3], p[4:7], p[7] != 0.0, _v2(F, fo, U, 4), _v2(F, fo, VIRTUAL, 3), act,
+        _v2(F, fo, CHAINS, 10), _v2(F, fo, DIFF, 10))
+    if xfrc_mode:
+        write_xfrc(act, qpos, qvel, half_hold, out)
+    else:
+        write_ctrl(act, out)
+
+
+@numba.njit(cache=True)
+def k_front(qpos, qvel, F, fo, I, io, hist, hist_tan, k, lag, t, own_delay, period, max_tilt, problem, out, half_hold,
+            xfrc_mode):
     """assemble and the divergence code; publish and deliver: a whole-period constant delay
-    (``lag >= 0``) reads published rows and their tangents (returns _OK: the law may run), an
-    interpolated read returns _LAW_PENDING (np.tan of the delivered angles first)."""
+    (``lag >= 0``) reads published rows and their tangents and runs the law too (returns _OK), an
+    interpolated read returns _LAW_PENDING (np.tan of the delivered angles, then :func:`k_law`)."""
     n = qpos.shape[0]
     s, tanc = _v2(F, fo, S, 12), _v1(F, fo, TANC)
     trig = _v2(F, fo, TRIG, n)
@@ -389,6 +409,7 @@ def k_front(qpos, qvel, F, fo, I, io, hist, hist_tan, k, lag, t, own_delay, peri
     if lag >= 0:
         publish_sample(s, tanc, trig, hist, hist_tan, k % hist.shape[0], k - lag, initial, _v2(F, fo, INITIAL_TAN, n),
                        readers, stacked, _v2(F, fo, TAN_STACKED, m))
+        k_law(F, fo, I, io, out, qpos, qvel, half_hold, xfrc_mode)  # one call from Python instead of two
         return _OK
     times, d = _v1(F, fo, TIMES), _v1(F, fo, D)
     for r in range(n):
@@ -398,25 +419,6 @@ def k_front(qpos, qvel, F, fo, I, io, hist, hist_tan, k, lag, t, own_delay, peri
     code = publish_interpolate(s, k, hist, initial, readers, times, period, _v1(F, fo, LAST_READ),
                                _v1(I, io, REORDERED), stacked, _v2(F, fo, TARG, m), _v2(F, fo, TAN_STACKED, m))
     return code if code != _OK else _LAW_PENDING
-
-
-@numba.njit(cache=True)
-def k_law(F, fo, I, io, out, qpos, qvel, half_hold, xfrc_mode):
-    """The law and the torque map from the delivered rows; the command into ctrl (site motors)
-    or, ``xfrc_mode``, into the xfrc_applied rows ``out``."""
-    p = _v1(F, fo, PARAMS)
-    lk = _v1(F, fo, LK).reshape((2, 10, 3))
-    m = _v1(I, io, READERS).size
-    act = _v2(F, fo, ACT, 4)
-    law(_v2(F, fo, S, 12), _v2(F, fo, NU, 3), _v2(F, fo, STACKED, 12), _v1(F, fo, TANC),
-        _v2(F, fo, TRIG, _v2(F, fo, S, 12).shape[0]), _v2(F, fo, TAN_STACKED, m),
-        p[0], lk[0], lk[1], _v1(I, io, RECEIVERS), _v1(F, fo, WEIGHTS), _v1(I, io, STARTS), _v1(I, io, HAS_IN),
-        p[1], p[2], p[3], p[4:7], p[7] != 0.0, _v2(F, fo, U, 4), _v2(F, fo, VIRTUAL, 3), act,
-        _v2(F, fo, CHAINS, 10), _v2(F, fo, DIFF, 10))
-    if xfrc_mode:
-        write_xfrc(act, qpos, qvel, half_hold, out)
-    else:
-        write_ctrl(act, out)
 
 
 def _entry(fn, *args):
@@ -484,7 +486,8 @@ class FusedTick:
         q, v, hist = plant._qpos, plant._qvel, net.history
         self._euler = _entry(k_euler, q, self.F, self.fo)
         self._front = _entry(k_front, q, v, self.F, self.fo, self.I, self.io, hist.buffer, self.hist_tan, 0, self.lag,
-                             0.0, float(net.own_delay), float(net.period), self.max_tilt, plant._warnings[0] > 0)
+                             0.0, float(net.own_delay), float(net.period), self.max_tilt, plant._warnings[0] > 0,
+                             self.out, self.half_hold, self.xfrc)
         self._law = _entry(k_law, self.F, self.fo, self.I, self.io, self.out, q, v, self.half_hold, self.xfrc)
         self.step = functools.partial(mujoco.mj_step, plant.model, plant.data)  # (nstep=n): no plant frame
         self.tick = self._tick_function()
@@ -515,7 +518,7 @@ class FusedTick:
                 d_buf[:] = d
                 net.age = d
             code = front(q, v, F, fo, I, io, hist.buffer, hist_tan, k, lag, t, own_delay, period, max_tilt,
-                         warnings[badqacc] > 0)
+                         warnings[badqacc] > 0, out, half_hold, xfrc)
             if code > _OK:
                 if code == _AHEAD:
                     raise RuntimeError("history read ahead of the newest published sample")
@@ -523,7 +526,7 @@ class FusedTick:
             hist.latest = k
             if code == _LAW_PENDING:
                 tan(targ, out=tan_stacked)
-            law_(F, fo, I, io, out, q, v, half_hold, xfrc)
+                law_(F, fo, I, io, out, q, v, half_hold, xfrc)
             if k % every == 0 or k == last:
                 if d is None:
                     d = delays(t)
