@@ -4,7 +4,11 @@ the command write, compiled with numba, for the common case of the closed loop
 ``signal`` semantics, no virtual leader, ``derivative_source = "delayed"``, N >= 2).
 
 Why: a numpy tick is about 150 small calls (about 140 us for 4 vehicles, 7x bare ``mj_step``).
-Here a tick is three compiled calls and three numpy ufunc calls.
+Here a tick is two compiled calls and three numpy ufunc calls (an interpolated delivery: one
+more of each). Where the rest goes (CPU time, loaded machine, thesis-f): the tick alone 6.5 us
+(3 ufuncs 1.0, state and law 3.4, a record every 10 ticks 1.0 a tick, Python the rest) against
+26.5 us of RK4 ``mj_step``; interleaved with ``mj_step`` it costs about twice that (each evicts
+the other's code and data from the caches).
 
 Same floats as the numpy path, operation for operation (tests/test_kernel.py checks them bit for
 bit, tests/test_golden.py the presets):
@@ -18,9 +22,9 @@ bit, tests/test_golden.py the presets):
   numpy forwards a one-row product to gemv, so N = 1 stays on the numpy path.
 - ``np.add.reduceat`` over a receiver's channels is ``first + pairwise_sum(rest)`` of numpy's
   reduction loop (8 accumulators past 8 terms, halved past 128).
-- the tangents of delayed rows are those computed when the row was published (kept beside the
-  history): a delayed state is a published state, so it is the same number; an interpolated
-  delivery computes them afresh.
+- the tangents and cosines of delayed rows are those computed when the row was published (kept
+  beside the history): a delayed state is a published state, so they are the same numbers; an
+  interpolated delivery computes them afresh.
 """
 
 from __future__ import annotations
