@@ -109,8 +109,10 @@ def _cpu_seconds() -> float:
     return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
 
 
-def montecarlo(workers: int | None = None, runs: int = 256, batched: bool | None = None) -> dict:
-    """The Monte Carlo of thesis-f (``runs`` of 120 s; 256: the sweep file's), end to end.
+def montecarlo(workers: int | None = None, runs: int = 256, batched: bool | None = None,
+               duration: float | None = None) -> dict:
+    """The Monte Carlo of thesis-f (``runs`` of 120 s; 256: the sweep file's), end to end;
+    ``duration`` [s]: shorter runs (a sample whose CPU seconds per simulated second scale up).
 
     Besides the wall time, the CPU seconds of every process of the sweep: on a shared machine the
     wall time measures the other users too, and CPU / workers is the wall time the same work takes
@@ -118,6 +120,8 @@ def montecarlo(workers: int | None = None, runs: int = 256, batched: bool | None
     from mjquad.sweep import executors, grid, runner
 
     spec = dict(MONTE_CARLO, grid={"seed": {"range": [0, runs]}})
+    if duration is not None:
+        spec["set"] = {**spec["set"], "duration": duration}
     s = grid.from_dict(spec)
     bare_wall, bare_cpu = bare_mj_step_per_sim_s()
     workers = workers or executors.default_workers()
@@ -131,7 +135,7 @@ def montecarlo(workers: int | None = None, runs: int = 256, batched: bool | None
         "batched_runner": executors.batched_available() if batched is None else batched, "workers": workers,
         "wall_s": wall, "goal_wall_s_for_256": 300.0, "wall_per_run_s": wall / runs,
         "cpu_s": cpu, "cpu_per_run_s": cpu / runs, "idle_wall_estimate_s": cpu / workers,
-        "idle_wall_estimate_for_256_runs_s": cpu / workers * 256 / runs,
+        "idle_wall_estimate_for_256_runs_of_120_s": cpu / workers * (256 * 120.0) / sim_s,
         "bare_mj_step_wall_per_sim_s": bare_wall, "bare_mj_step_cpu_per_sim_s": bare_cpu,
         "cpu_per_sim_s_over_bare_cpu": cpu / sim_s / bare_cpu,
     }
