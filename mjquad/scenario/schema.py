@@ -237,6 +237,10 @@ class FleetConfig:
     rotor_max_thrust: float | None = entry(None, "float", "rotors: the rotor thrust limit f_max; unset: the "
                                            "vehicle's (its MJCF)", "N", low=0.0, open_low=True, optional=True,
                                            example=6.0)
+    # why a choice: site motors make MuJoCo build a dense site Jacobian per actuator (O(N^2) a step);
+    # xfrc writes the same wrench into xfrc_applied (O(N)), held in world axes over a physics step
+    transmission: str = entry("site", "str", "MuJoCo wrench route: site motors, or xfrc_applied (no actuators, "
+                              "linear in N; the same accelerations at the step's start)", choices=("site", "xfrc"))
 
     def __post_init__(self):
         fields.check(self, "fleet")
@@ -246,6 +250,9 @@ class FleetConfig:
             if used and self.actuation != "rotors":
                 raise ConfigError(f"fleet.{key} = {getattr(self, key)!r}: needs fleet.actuation = 'rotors' "
                                   f"(it is {self.actuation!r})")
+        if self.transmission == "xfrc" and self.actuation == "rotors":  # the lag is MuJoCo's actuator state
+            raise ConfigError("fleet.transmission = 'xfrc': needs fleet.actuation = 'wrench' (rotor actuators are "
+                              "MuJoCo actuators; use transmission = 'site')")
         if self.motor_tau_down is not None and (self.motor_tau_down > 0) != (self.motor_tau > 0):
             raise ConfigError(f"fleet.motor_tau_down = {self.motor_tau_down!r}: expected > 0 exactly when "
                               f"fleet.motor_tau > 0 (it is {self.motor_tau!r})")
@@ -693,7 +700,8 @@ class MismatchConfig:
                     or self.payload)
 
 
-_TOPOLOGY_DOC = "catalog a-k (Figs 5.1-5.3), ring:N (Fig 5.10), an adjacency file, or a [topology] table"
+_TOPOLOGY_DOC = ("catalog a-k (Figs 5.1-5.3), ring:N (Fig 5.10), rgg:N:R (links within R m on the sphere-5.6 "
+                 "layout), an adjacency file, or a [topology] table")
 _GAINS_DOC = "a gain preset, 'designed', 'k2=a,b;k4=a,b,c,d', or a [gains] table"
 
 
@@ -730,6 +738,9 @@ class Scenario:
                                 low=0.0, open_low=True, high=MAX_PHYSICS_RATE)
     record_rate: float = entry(100.0, "float", "recorded samples per second; divides control_rate", "Hz",
                                low=0.0, open_low=True)
+    # why a key: RK4 (the presets, golden numbers) costs four model evaluations a step; Euler one
+    integrator: str = entry("RK4", "str", "MuJoCo's integrator (the thesis presets: RK4)",
+                            choices=("RK4", "Euler", "implicit", "implicitfast"))
     cutoff: float = entry(0.1, "float", "consensus cutoff for t_c", "m", low=0.0, open_low=True)
     gravity: float = entry(9.8, "float", "gravity; the thesis uses 9.8 (erratum 6)", "m/s^2", low=0.0, open_low=True)
     plant: str = entry("mujoco", "str", "the plant: rigid bodies (mujoco) or the thesis model (3.24) (reference)",

@@ -104,6 +104,8 @@ def make_plant(setup: Setup, plant: str | None = None) -> Plant:
         vehicle_contacts=sc.fleet.vehicle_contacts,
         actuation=fc.actuation, motor_tau=fc.motor_tau, motor_tau_down=fc.motor_tau_down,
         allocation=fc.allocation, rotor_max_thrust=fc.rotor_max_thrust,
+        integrator=sc.integrator,
+        transmission=sc.fleet.transmission,
     ))
 
 
@@ -270,7 +272,7 @@ class _Realism:
 class _Loop:
     """One run's plant, network, controller and recorder, stepped tick by tick."""
 
-    def __init__(self, setup: Setup, plant: str | None, controller=None, stream=False):
+    def __init__(self, setup: Setup, plant: str | None, controller=None, stream=False, fused: bool | None = None):
         sc, topo = setup.scenario, setup.topology
         self.setup, self.sc = setup, sc
         self.plant = make_plant(setup, plant)
@@ -284,10 +286,19 @@ class _Loop:
             self._monitors()
         self.controller_name = _label(sc.controller if controller is None else controller)
         self.n_ticks = int(round(sc.duration * sc.control_rate))
+        self.real = _Realism(sc, self.plant, topo.n_agents)  # issue 10 C: sensing, wind, aero, mismatch
+        self.fused = None  # the compiled tick (mjquad.sim.kernel) where it computes the same floats; built before
+        # the recorder, so a streamed run's files appear once the ticks are about to start
+        if fused is not False and (fused or self.plant.name == "mujoco"):  # numba only imported for MuJoCo
+            from mjquad.sim import kernel
+
+            if self._plain() and kernel.eligible(self.plant, self.ctrl, self.net, setup):
+                self.fused = kernel.FusedTick(self, MAX_TILT)
+            elif fused:
+                raise ConfigError("fused = True: this run is not one the fused tick covers (mjquad.sim.kernel.eligible)")
         overdue = _overdue_age(sc, self.net)
         self.rotors = bool(getattr(self.plant, "rotors", False))  # rotor mode: rotor thrusts are recorded
         extras = rotor_extras(topo.n_agents) if self.rotors else None
-        self.real = _Realism(sc, self.plant, topo.n_agents)  # issue 10 C: sensing, wind, aero, mismatch
         if self.real.wind is not None:  # the wind at each vehicle is recorded
             extras = {**(extras or {}), **wind_extras(topo.n_agents)}
         if stream is False or stream is None:
@@ -295,6 +306,15 @@ class _Loop:
             self.rec = Recorder(n_rec, topo.n_agents, topo.n_channels, overdue, extras)
         else:
             self.rec = StreamRecorder(topo.n_agents, topo.n_channels, overdue, stream_directory(stream), extras=extras)
+
+    def _plain(self) -> bool:
+        """No per-tick step the fused tick lacks: rotor mixing, sensing, wind and aerodynamics, model
+        mismatch, contact and separation monitors, formation offsets (the safety filter is a wrapper:
+        kernel.eligible refuses it by type)."""
+        real = self.real
+        return (not getattr(self.plant, "rotors", False) and self.separation is None
+                and getattr(self.ctrl, "formation", None) is None
+                and all(x is None for x in (real.sensors, real.wind, real.aero, real.mismatch)))
 
     def _monitors(self) -> None:
         """Collision events from MuJoCo's contacts and the separation at the control rate."""
@@ -310,6 +330,8 @@ class _Loop:
 
     def tick(self, k: int) -> str:
         """Control tick k: sense, publish, deliver, control, record; a divergence reason or ''."""
+        if self.fused is not None:  # the compiled tick (same floats)
+            return self.fused.tick(k)
         t = k / self.sc.control_rate
         if self.setup.leader is not None:
             self.plant.set_agent_state(0, self.setup.leader.state(t))
@@ -328,6 +350,10 @@ class _Loop:
             cmd = self.ctrl(t, m, d, nu)
             self.plant.apply(cmd.thrust, cmd.torques)
             self.real.push(k, s, self.plant)
+        return self.record(k, t, s, cmd, d, reason)
+
+    def record(self, k: int, t: float, s: np.ndarray, cmd, d, reason: str) -> str:
+        """Record tick k when it is due (and a divergence); a consensus-error reason or ``reason``."""
         if k % self.sc.controls_per_record == 0 or reason or k == self.n_ticks:
             extra = self._rotor_record() if self.rotors and cmd is not None else None
             if self.real.wind is not None:
@@ -345,6 +371,7 @@ class _Loop:
         """(status, status time [s], reason)."""
         sc = self.sc
         k = 0
+        step = self.plant.step if self.fused is None else self.fused.step
         with Progress(sc.duration, f"{sc.name} ({self.plant.name})", " s", force=progress) as bar:
             try:
                 for k in range(self.n_ticks + 1):
@@ -354,7 +381,7 @@ class _Loop:
                     if k % sc.controls_per_record == 0:
                         bar.update(k / sc.control_rate)
                     if k < self.n_ticks:
-                        self.plant.step(sc.steps_per_control)
+                        step(sc.steps_per_control)
             except KeyboardInterrupt:
                 return "interrupted", k / sc.control_rate, ""
         return "completed", None, ""
@@ -411,7 +438,7 @@ class _Loop:
 
 def run(scenario: Scenario, *, plant: str | None = None, gains: Gains | None = None,
         controller: str | Controller | ControllerFactory | None = None, progress: bool = False,
-        stream=False, max_memory=None) -> Result:
+        stream=False, max_memory=None, fused: bool | None = None) -> Result:
     """Simulate ``scenario`` and return its :class:`Result` (never raises for a divergent run).
 
     ``plant`` and ``controller`` override the scenario's: a registered name, or for ``controller``
@@ -428,6 +455,10 @@ def run(scenario: Scenario, *, plant: str | None = None, gains: Gains | None = N
     run that needs more memory than ``max_memory`` (a size such as ``"8G"``, or bytes; default
     ``$MJQUAD_MAX_MEMORY``, else half the available memory), more disk than is free for what it
     streams, or a MuJoCo fleet too large to compose.
+
+    ``fused``: None (default) runs the compiled tick of :mod:`mjquad.sim.kernel` where it covers
+    the run (same floats as the numpy tick, several times faster), False the numpy tick, True
+    insists on the compiled one (ConfigError where it does not cover the run).
     """
     wall0 = time.perf_counter()
     if stream is not False and stream is not None and stream is not True and not isinstance(stream, (str, os.PathLike)):
@@ -435,7 +466,7 @@ def run(scenario: Scenario, *, plant: str | None = None, gains: Gains | None = N
     from mjquad.sim import preflight
 
     preflight.check(scenario, plant=plant, stream=stream, max_memory=max_memory)
-    loop = _Loop(resolve(scenario, gains), plant, controller, stream)
+    loop = _Loop(resolve(scenario, gains), plant, controller, stream, fused)
     try:
         status, status_time, reason = loop.run(progress)
         return loop.result(status, status_time, reason, time.perf_counter() - wall0)

@@ -10,15 +10,21 @@ vehicle need: :meth:`MujocoPlant.rotor_commands`, :meth:`~MujocoPlant.rotor_thru
 
 from __future__ import annotations
 
+import copy
+
 import mujoco
 import numpy as np
 
 from mjquad.control.mixer import Mixer
-from mjquad.core.rotation import W, body_rate_to_euler_rate, euler_to_quat, quat_to_euler
+from mjquad.core.rotation import W, body_rate_to_euler_rate, euler_to_quat, quat_to_euler, quat_to_matrix
 from mjquad.vehicles import fleet as fleet_mod
 from mjquad.vehicles.plant import PlantContext
 
-_ACTUATION = {"wrench": "site", "rotors": "rotors"}  # scenario's fleet.actuation -> FleetSpec.actuation
+def _actuation(ctx: PlantContext) -> str:
+    """FleetSpec.actuation from the scenario's fleet.actuation and fleet.transmission: rotor
+    actuators (always MuJoCo actuators: their lag is MuJoCo's actuator state), else the wrench
+    through site motors or xfrc_applied."""
+    return "rotors" if ctx.actuation == "rotors" else ctx.transmission
 
 
 class MujocoPlant:
@@ -35,7 +41,9 @@ class MujocoPlant:
 
     def __init__(self, fleet: fleet_mod.Fleet, allocation: str = "yaw-first"):
         self.fleet = fleet
-        self.model = fleet.model
+        # A private copy: build_cached shares one compiled fleet between runs, and a run may write
+        # into its model (the spin-up/down lag's dynprm, [mismatch]'s masses): never into another's.
+        self.model = copy.copy(fleet.model)
         self.data = fleet.make_data()
         self.n_agents = fleet.n_agents
         n, spec = self.n_agents, fleet.spec
@@ -44,6 +52,7 @@ class MujocoPlant:
         self._ctrl = self.data.ctrl.reshape(n, 4) if fleet.actuated else None
         self._nu = np.zeros((n, 3))
         self._badqacc = int(mujoco.mjtWarning.mjWARN_BADQACC)
+        self._warnings = self.data.warning.number  # a live view: one index per tick, not a struct
         self.rotors = spec.actuation == "rotors"
         self._allocation = allocation
         self._mixer = None  # built on first use: a wrench-mode vehicle needs no rotor data
@@ -53,6 +62,7 @@ class MujocoPlant:
         down = spec.motor_tau if spec.motor_tau_down is None else spec.motor_tau_down
         self._updown = (spec.motor_tau, down) if spec.lagged and down != spec.motor_tau else None
         self._dynprm = self.model.actuator_dynprm[:, 0]  # a view: the lag's time constant per rotor
+        self._xfrc_pending = False  # xfrc mode: a wrench applied, written by step(n)
         self._external = None  # (N, 6) world force and torque held on every centre of mass, or None
 
     @property
@@ -69,10 +79,10 @@ class MujocoPlant:
         spec = fleet_mod.FleetSpec(
             positions=ctx.positions, euler=ctx.euler, actuator_limits=ctx.actuator_limits,
             vehicle_contacts=ctx.vehicle_contacts, gravity=ctx.gravity, timestep=ctx.timestep, vehicle=ctx.vehicle,
-            actuation=_ACTUATION.get(ctx.actuation, ctx.actuation), motor_tau=ctx.motor_tau,
+            actuation=_actuation(ctx), motor_tau=ctx.motor_tau, integrator=ctx.integrator,
             motor_tau_down=ctx.motor_tau_down, rotor_max_thrust=ctx.rotor_max_thrust,
         )
-        return cls(fleet_mod.build(spec), ctx.allocation)
+        return cls(fleet_mod.build_cached(spec), ctx.allocation)
 
     def state(self) -> np.ndarray:
         """(N, 12) thesis-order states from the free joints (world linear, body angular velocity)."""
@@ -100,23 +110,16 @@ class MujocoPlant:
                 np.copyto(self._dynprm, up, where=self._rising)
         elif self._ctrl is not None:
             self._ctrl[:] = w
-        else:
-            fleet_mod.apply_body_wrench(self.data, self.fleet, thrust, torques, self.data.xmat[self.fleet.body_rows])
-            if self._external is not None:
-                self.data.xfrc_applied[self.fleet.body_rows] += self._external
+        else:  # xfrc: written by step(n), which knows how long it is held
+            self._xfrc_pending = True
 
     def apply_external(self, force_world: np.ndarray, torque_world: np.ndarray) -> None:
         """Hold an extra world-frame force ``(N, 3)`` [N] and torque ``(N, 3)`` [N m] on each
         vehicle's centre of mass until the next call (``data.xfrc_applied``; in xfrc mode added
-        to the commanded wrench, which :meth:`apply` rewrites each tick)."""
+        to the commanded wrench when :meth:`step` writes it)."""
         ext = np.concatenate([np.asarray(force_world, dtype=float), np.asarray(torque_world, dtype=float)], axis=1)
-        xfrc = self.data.xfrc_applied[self.fleet.body_rows]
-        if self._ctrl is None:  # xfrc mode: remove the previous external part, keep the command
-            if self._external is not None:
-                xfrc -= self._external
-            xfrc += ext
-        else:
-            xfrc[:] = ext
+        if self._ctrl is not None:
+            self.data.xfrc_applied[self.fleet.body_rows] = ext
         self._external = ext
 
     def apply_joint_wrench(self, force_world: np.ndarray, torque_body: np.ndarray) -> None:
@@ -159,7 +162,28 @@ class MujocoPlant:
         return self.data.xmat[self.fleet.body_rows].reshape(self.n_agents, 3, 3).copy()
 
     def step(self, n: int) -> None:
+        if self._ctrl is None and self._xfrc_pending:
+            self._write_xfrc(self._wrench[:, 0], self._wrench[:, 1:4], 0.5 * n * self.model.opt.timestep)
+            if self._external is not None:
+                self.data.xfrc_applied[self.fleet.body_rows] += self._external
         mujoco.mj_step(self.model, self.data, nstep=n)
+
+    def _write_xfrc(self, thrust: np.ndarray, torques: np.ndarray, half_hold: float) -> None:
+        """xfrc_applied held over the next steps: the body wrench turned to the attitude
+        ``half_hold`` [s] ahead at the current body rate (a site motor turns with the body inside
+        RK4's substeps; the mid-hold attitude matches their average to second order)."""
+        nu = self._qvel[:, 3:6]
+        rate = np.linalg.norm(nu, axis=1)
+        axis = nu / np.where(rate > 0, rate, 1.0)[:, None]
+        c, sn = np.cos(rate * half_hold)[:, None], np.sin(rate * half_hold)[:, None]
+        force = np.zeros((self.n_agents, 3))
+        force[:, 2] = thrust
+        turned = [v * c + np.cross(axis, v) * sn + axis * np.sum(axis * v, axis=1, keepdims=True) * (1.0 - c)
+                  for v in (force, torques)]
+        R = quat_to_matrix(self._qpos[:, 3:7])  # the pose the step starts from (data.xmat: the last one's)
+        xfrc = self.data.xfrc_applied[self.fleet.body_rows]
+        xfrc[:, :3] = np.einsum("nij,nj->ni", R, turned[0])
+        xfrc[:, 3:] = np.einsum("nij,nj->ni", R, turned[1])
 
     def set_agent_state(self, i: int, s: np.ndarray) -> None:
         """Prescribe agent i's state (a virtual leader): pose and velocities of its free joint."""
@@ -169,6 +193,6 @@ class MujocoPlant:
         self._qvel[i, 3:6] = W(s[3:6]) @ s[9:12]
 
     def problem(self) -> str:
-        if self.data.warning[self._badqacc].number > 0:
+        if self._warnings[self._badqacc] > 0:
             return "MuJoCo reported an unstable acceleration (mjWARN_BADQACC)"
         return ""

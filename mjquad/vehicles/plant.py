@@ -40,6 +40,8 @@ class PlantContext:
         motor_tau_down: rotors: spin-down time constant [s]; None = motor_tau.
         allocation: rotors: the mixer's policy for infeasible commands (``mjquad.control.mixer``).
         rotor_max_thrust: rotors: the rotor limit [N]; None = the vehicle's.
+        integrator: MuJoCo's integrator (MuJoCo only).
+        transmission: ``"site"`` motors or ``"xfrc"`` (xfrc_applied) for the wrench (MuJoCo only).
     """
 
     vehicle: VehicleSpec
@@ -55,6 +57,8 @@ class PlantContext:
     motor_tau_down: float | None = None
     allocation: str = "yaw-first"
     rotor_max_thrust: float | None = None
+    integrator: str = "RK4"
+    transmission: str = "site"
 
 
 @runtime_checkable
