@@ -209,6 +209,7 @@ class Network:
         self.counters = {k: np.zeros(self.n_channels, dtype=np.int64) for k in ("sent", "delivered", "dropped", "reordered")}
         self.age = np.zeros(self.n_channels)
         self._last_read = np.full(self.n_channels, -np.inf)
+        self._up = self._hold = self._extra_lost = self._last_nbr = None  # set_channels(): faults, range, switching
         if semantics == "packet":
             self._init_packets(seed, message_period, min(delay.max_delay, self.duration))
 
@@ -238,12 +239,21 @@ class Network:
         self._content[slot] = _fold(states)
         self._stamp[slot] = m
         lost = self._lost() if self._lost is not None else np.zeros(self.n_channels, dtype=bool)
+        if self._up is not None:  # a silent channel carries nothing; radio losses count as drops
+            self.counters["blocked"] += ~self._up
+            if self._extra_lost is not None:
+                lost = lost | (self._extra_lost & self._up)
+            lost = lost | ~self._up
         self._arrival[slot] = np.where(lost, np.inf, t + self._delays(t))
         self._pending[slot] = ~lost
         self.counters["sent"] += 1
-        self.counters["dropped"] += lost
+        self.counters["dropped"] += lost if self._up is None else lost & self._up
 
     def _receive(self, t: float) -> np.ndarray:
+        if self._up is not None:  # messages in flight on a channel that went silent are lost with it
+            cut = self._pending & ~self._up
+            self._pending &= ~cut
+            self.counters["blocked"] += cut.sum(axis=0)
         arrived = self._pending & (self._arrival <= t + 1e-9)
         self._pending &= ~arrived
         stamps = np.where(arrived, self._stamp[:, None], -1)
@@ -276,17 +286,47 @@ class Network:
         if self.semantics == "packet":
             own = self.history.read(np.full(self.n_agents, t - self.own_delay), self._readers[: self.n_agents])
             nbr = self._receive(t)
-            return Delivery(np.concatenate([own, nbr], axis=-2), self.n_agents, self.age)
+            return self._gated(Delivery(np.concatenate([own, nbr], axis=-2), self.n_agents, self.age))
         d = self._delays(t)
-        self.counters["delivered"] += 1
+        self.counters["delivered"] += 1 if self._up is None else self._up
         self.age = d
         if self._lag is not None:  # a constant delay of whole periods: one indexed read, no interpolation
-            return Delivery(self.history.sample(int(round(t / self.period)) - self._lag, self._readers), self.n_agents, d)
+            return self._gated(Delivery(self.history.sample(int(round(t / self.period)) - self._lag, self._readers), self.n_agents, d))
         self._times[: self.n_agents] = t - self.own_delay
         self._times[self.n_agents :] = t - d
         self.counters["reordered"] += self._times[self.n_agents :] < self._last_read
         self._last_read = self._times[self.n_agents :].copy()
-        return Delivery(self.history.read(self._times, self._readers), self.n_agents, d)
+        return self._gated(Delivery(self.history.read(self._times, self._readers), self.n_agents, d))
+
+    # -- channel masks (mjquad.network.faults.Gate) ----------------------------------------------
+    def set_channels(self, up: np.ndarray, hold: np.ndarray, lost: np.ndarray | None = None) -> None:
+        """From now on only the channels ``up`` (E,) carry messages; a silent channel shows its
+        receiver's own delayed state (its graph term vanishes: the edge leaves the graph) unless
+        ``hold`` (E,), where it shows the last message it carried (stale). ``lost`` (E,): this
+        tick's extra message losses (packet semantics: radio path loss). Counter ``blocked``:
+        messages a silent channel did not carry."""
+        if self._up is None:
+            self.counters["blocked"] = np.zeros(self.n_channels, dtype=np.int64)
+        self._up, self._hold, self._extra_lost = np.asarray(up, dtype=bool), np.asarray(hold, dtype=bool), lost
+
+    def _gated(self, d: Delivery) -> Delivery:
+        """``d`` with the silent channels' rows replaced (own state, or the last one carried)."""
+        if self._up is None:
+            return d
+        n, stacked = self.n_agents, d.stacked
+        nbr = stacked[..., n:, :]
+        if self.semantics == "signal":
+            self.counters["blocked"] += ~self._up
+        if self._last_nbr is None:
+            self._last_nbr = nbr.copy()
+        drop = ~self._up & ~self._hold
+        if self._up.all():
+            self._last_nbr = nbr
+            return d
+        held = np.where(self._hold[:, None], self._last_nbr, nbr)  # packet semantics already holds
+        rows = np.where(drop[:, None], stacked[..., self.receivers, :], held)
+        self._last_nbr = np.where(self._up[:, None], nbr, self._last_nbr)
+        return Delivery(np.concatenate([stacked[..., :n, :], rows], axis=-2), n, d.delays)
 
     @property
     def sent(self) -> np.ndarray:

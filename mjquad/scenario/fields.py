@@ -22,8 +22,9 @@ import numpy as np
 from mjquad.core.errors import ConfigError, require_finite
 
 # Kinds: str, float, int, bool, floats (a list of numbers), matrix (a list of rows of numbers),
-# table (a sub-table: a nested config), any (checked by the owner: topology, gains).
-KINDS = ("str", "float", "int", "bool", "floats", "matrix", "table", "any")
+# table (a sub-table: a nested config), any (checked by the owner: topology, gains), strs (a list
+# of strings), tables (an array of tables, TOML's [[key]]: a tuple of ``Spec.item`` configs).
+KINDS = ("str", "float", "int", "bool", "floats", "matrix", "table", "any", "strs", "tables")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -45,6 +46,7 @@ class Spec:
     optional: bool = False
     example: Any = None
     file: bool = False
+    item: Any = None  # kind "tables": the config dataclass of one table
 
     def names(self) -> tuple[str, ...] | None:
         """The accepted names now (a registry's names include the user's entries)."""
@@ -97,7 +99,7 @@ def check(obj, section: str) -> None:
     tuples. Raises a one-line ConfigError naming ``section.key``, the value and what is accepted."""
     for key, spec in specs(obj).items():
         value = getattr(obj, key)
-        if spec.kind in ("floats", "matrix") and isinstance(value, (list, np.ndarray)):
+        if spec.kind in ("floats", "matrix", "strs", "tables") and isinstance(value, (list, np.ndarray)):
             value = as_tuple(value)
             object.__setattr__(obj, key, value)
         check_value(path_of(section, key), value, spec)
@@ -133,6 +135,14 @@ def check_value(path: str, v, spec: Spec) -> None:
         for k, row in enumerate(v):
             check_value(f"{path}[{k}]", row, dataclasses.replace(spec, kind="floats"))
         return
+    elif kind == "strs":
+        if not isinstance(v, tuple) or not all(isinstance(x, str) for x in v):
+            raise ConfigError(f"{path} = {v!r}: expected {accepted(spec)}")
+        return
+    elif kind == "tables":
+        if not isinstance(v, tuple) or not all(isinstance(x, spec.item) for x in v):
+            raise ConfigError(f"{path} = {v!r}: expected {accepted(spec)}")
+        return
     _check_range(path, v, spec)
 
 
@@ -157,7 +167,8 @@ def accepted(spec: Spec) -> str:
         return f"one of {', '.join(names)}"
     what = {"str": "a string", "bool": "true or false", "int": "an integer", "float": "a number",
             "floats": "a list of numbers", "matrix": "a list of rows of numbers, e.g. [[0, 0, 0], [10, 0, 10]]",
-            "table": "a table", "any": "a value"}[spec.kind]
+            "table": "a table", "any": "a value", "strs": "a list of strings",
+            "tables": f"an array of tables [[{spec.item.__name__ if spec.item else 'table'}]]"}[spec.kind]
     if spec.kind in ("float", "int"):
         if spec.low is not None and spec.high is not None:
             return f"{what} in {'(' if spec.open_low else '['}{spec.low:g}, {spec.high:g}]{unit}"
@@ -190,7 +201,26 @@ def read(path: str, v, spec: Spec):
         return tuple(_numbers(f"{path}[{k}]", r, spec.unit) for k, r in enumerate(v))
     if kind == "table" and not isinstance(v, dict):
         raise ConfigError(f"{path} = {v!r}: expected a table [{path}]")
+    if kind == "strs":
+        if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
+            raise ConfigError(f"{path} = {v!r}: expected a list of strings")
+        return tuple(v)
+    if kind == "tables":
+        return _tables(path, v, spec.item)
     return as_tuple(v) if kind == "any" else v
+
+
+def _tables(path: str, v, item) -> tuple:
+    """An array of tables (``[[path]]``) read into a tuple of ``item`` configs."""
+    if not isinstance(v, list) or not all(isinstance(t, dict) for t in v):
+        raise ConfigError(f"{path} = {v!r}: expected an array of tables [[{path}]] (or --set {path}='[{{...}}]')")
+    out = []
+    for k, t in enumerate(v):
+        try:
+            out.append(item(**read_table(t, f"{path}[{k}]", specs(item))))
+        except ConfigError as exc:  # the item's own checks say "path[]": name the table's index
+            raise ConfigError(str(exc).replace(f"{path}[]", f"{path}[{k}]")) from None
+    return tuple(out)
 
 
 def _number(path: str, v, unit: str) -> float:
@@ -300,7 +330,7 @@ def lines(obj, skip: Iterable[str] = ()) -> list[str]:
     """Every described, non-table key of ``obj`` as a commented TOML line."""
     out = []
     for key, spec in specs(obj).items():
-        if spec.kind == "table" or key in skip:
+        if spec.kind in ("table", "tables") or key in skip:
             continue
         out.append(line(key, getattr(obj, key), spec.comment(), spec.example))
     return out

@@ -15,6 +15,7 @@ import numpy as np
 
 from mjquad.core.errors import ConfigError
 from mjquad.network.delays import DELAY_MODELS, DelayModel
+from mjquad.network.faults import FAULT_KINDS, SILENCES
 from mjquad.network.loss import LOSS_MODELS, LossModel, NoLoss
 from mjquad.scenario import fields
 from mjquad.scenario.fields import entry
@@ -447,6 +448,45 @@ def build_gains(sc: "Scenario", topo=None):
     return parse_gains(sc.gains)
 
 
+@dataclasses.dataclass(frozen=True)
+class FaultConfig:
+    """One scheduled fault (a ``[[faults]]`` table; see :mod:`mjquad.network.faults`): from
+    ``time`` until ``until`` (unset: to the end of the run), on ``links`` (link-down) or ``agent``
+    (motor-failure, sensor-freeze); outage and leader-loss take neither. Checked against the
+    topology and the duration by the :class:`Scenario`."""
+
+    time: float = entry(0.0, "float", "when the fault begins", "s", low=0.0)
+    kind: str = entry("link-down", "str", "what fails", choices=FAULT_KINDS)
+    until: float | None = entry(None, "float", "when it ends; unset: it lasts to the end of the run", "s",
+                                optional=True, example=40.0)
+    links: tuple | None = entry(None, "matrix", "link-down: the channels [receiver, sender] (0 = leader)",
+                                optional=True, example=((3.0, 1.0),))
+    agent: int | None = entry(None, "int", "motor-failure, sensor-freeze: the agent (0 = leader)", optional=True,
+                              example=2, low=0)
+    silence: str = entry("drop", "str", "a silent channel's receiver drops the term (the edge leaves the graph) or "
+                         "holds the last message (stale data)", choices=SILENCES)
+
+    def __post_init__(self):
+        for key in ("time", "until"):  # 10 and 10.0 are one time (and one TOML literal)
+            v = getattr(self, key)
+            if isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_)):
+                object.__setattr__(self, key, float(v))
+        if self.links is not None:  # [[3, 1]] as read from TOML, or as given in Python
+            object.__setattr__(self, "links", tuple(tuple(float(x) for x in row) for row in fields.as_tuple(self.links)))
+        fields.check(self, "faults[]")
+        for k, row in enumerate(self.links or ()):
+            if len(row) != 2 or not all(float(x).is_integer() for x in row):
+                raise ConfigError(f"faults[].links[{k}] = {list(row)!r}: expected [receiver, sender] agent indices")
+
+    def fault(self):
+        """The :class:`mjquad.network.faults.Fault` this describes."""
+        from mjquad.network.faults import Fault
+
+        links = tuple((int(a), int(b)) for a, b in (self.links or ()))
+        return Fault(float(self.time), self.kind, None if self.until is None else float(self.until), links,
+                     self.agent, self.silence)
+
+
 _TOPOLOGY_DOC = "catalog a-k (Figs 5.1-5.3), ring:N (Fig 5.10), an adjacency file, or a [topology] table"
 _GAINS_DOC = "a gain preset, 'designed', 'k2=a,b;k4=a,b,c,d', or a [gains] table"
 
@@ -485,6 +525,8 @@ class Scenario:
     seed: int = entry(0, "int", "the run's one RNG seed (delay frequencies, random delays, losses)", low=0)
     controller: str = entry("thesis", "str", "the control law every follower flies",
                             choices=_registry_names("mjquad.control.registry", "CONTROLLERS"))
+    faults: tuple = entry((), "tables", "the fault schedule: [[faults]] tables of time, kind, until, links or agent, "
+                          "silence (mjquad run --fault KIND@TIME[:UNTIL][:TARGETS])", item=FaultConfig)
 
     def __post_init__(self):
         if not isinstance(self.name, str) or not self.name:
@@ -500,6 +542,16 @@ class Scenario:
         delay = self.network.delay.build()
         if hasattr(delay, "check_covers"):  # a trace (or a user's model) too short for the run
             delay.check_covers(self.duration)
+        if self.faults:
+            self.fault_schedule(topo)
+
+    def fault_schedule(self, topo=None):
+        """The :class:`mjquad.network.faults.Schedule` of ``faults`` on the topology's channels."""
+        from mjquad.network import faults
+
+        topo = topo if topo is not None else build_topology(self.topology)
+        return faults.resolve([f.fault() for f in self.faults], topo.receivers, topo.senders, topo.n_agents,
+                              self.duration)
 
     def _check_sizes(self, topo) -> None:
         """Per-agent and per-channel arrays against the topology's N agents and E channels."""

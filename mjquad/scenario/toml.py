@@ -203,7 +203,7 @@ def _lines(obj, section: str, files: dict, skip=()) -> list[str]:
     """A table's described keys as commented lines; ``files`` replaces file paths by key path."""
     out = []
     for key, spec in fields.specs(obj).items():
-        if spec.kind == "table" or key in skip:
+        if spec.kind in ("table", "tables") or key in skip:
             continue
         value = files.get(fields.path_of(section, key), getattr(obj, key))
         out.append(line(key, value, spec.comment(), spec.example))
@@ -302,8 +302,19 @@ def to_toml(sc: Scenario, gains=None, files: dict | None = None) -> str:
         *_toml_gains(sc.gains, gains),
         *_toml_network(sc.network, files),
         *_toml_vehicles(sc, files),
+        *_toml_faults(sc.faults, files),
     ]
     return "\n".join(lines) + "\n"
+
+
+def _toml_faults(faults: tuple, files: dict) -> list[str]:
+    """The fault schedule as ``[[faults]]`` tables (last: an array of tables closes no other table)."""
+    if not faults:
+        return ["", "# [[faults]]  # none; each: time, kind, until, links or agent, silence (mjquad scenario keys)"]
+    out = []
+    for f in faults:
+        out += ["", "[[faults]]", *_lines(f, "faults", files)]
+    return out
 
 
 def input_files(sc: Scenario) -> dict[str, str]:

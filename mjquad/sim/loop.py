@@ -31,6 +31,7 @@ from mjquad.core import metrics
 from mjquad.core.errors import ConfigError
 from mjquad.core.progress import Progress
 from mjquad.core.result import Result
+from mjquad.network import faults as faults_mod
 from mjquad.network import topology
 from mjquad.network.layer import Network
 from mjquad.control.gains import Gains
@@ -159,6 +160,21 @@ def make_network(sc: Scenario, topo: topology.Topology, x0: np.ndarray) -> Netwo
     )
 
 
+def make_gate(sc: Scenario, topo: topology.Topology) -> faults_mod.Gate | None:
+    """The run's channel gate (faults, radio range, switching graphs), or None when it has none:
+    then nothing is masked and a run is bit for bit what it was without this layer."""
+    schedule = sc.fault_schedule(topo) if sc.faults else None
+    radio = getattr(sc.network, "radio", None)
+    radio = radio.build() if radio is not None else None
+    switching = getattr(sc.network, "switching", None)
+    switching = switching.build(topo, sc.duration, sc.seed) if switching is not None else None
+    if schedule is None and radio is None and switching is None:
+        return None
+    # Own streams, keyed by purpose: the existing streams (delays, losses) keep their bits.
+    rng = np.random.default_rng([sc.seed, faults_mod.RADIO_STREAM])
+    return faults_mod.Gate(topo.receivers, topo.senders, topo.n_agents, schedule, radio, switching, rng)
+
+
 def _overdue_age(sc: Scenario, net: Network) -> float:
     """Age [s] beyond which a channel's newest message is overdue, i.e. packets are being lost:
     the largest delay plus one message period (and a tick of slack)."""
@@ -187,6 +203,7 @@ class _Loop:
             self.plant.set_agent_state(0, x0[0])
         self.net = make_network(sc, topo, x0)
         self.ctrl = make_controller(setup, controller, self.net.own_delay)
+        self.gate = make_gate(sc, topo)
         self.controller_name = _label(sc.controller if controller is None else controller)
         self.n_ticks = int(round(sc.duration * sc.control_rate))
         overdue = _overdue_age(sc, self.net)
@@ -202,9 +219,11 @@ class _Loop:
         if self.setup.leader is not None:
             self.plant.set_agent_state(0, self.setup.leader.state(t))
         s = self.plant.state()
-        reason = _divergence(s) or self.plant.problem()
+        reason = _divergence(s if self.gate is None else s[self.gate.flying()]) or self.plant.problem()
         cmd = d = None
-        if not reason:
+        if not reason and self.gate is not None:
+            cmd, d = self._gated_tick(t, s)
+        elif not reason:
             self.net.publish(t, s)
             d = self.net.deliver(t)
             cmd = self.ctrl(t, s, d, self.plant.body_rates())
@@ -214,6 +233,20 @@ class _Loop:
             if not reason and metrics.consensus_error(s) > MAX_CONSENSUS_ERROR:
                 reason = f"consensus error beyond {MAX_CONSENSUS_ERROR:g} m"
         return reason
+
+    def _gated_tick(self, t: float, s: np.ndarray):
+        """A tick through the gate: masks onto the network, frozen sensors, cut motors."""
+        gate = self.gate
+        gate.update(t, s[:, 0:3])
+        self.net.set_channels(gate.up, gate.hold, gate.lost)
+        sensed, rates = gate.sensed(s, self.plant.body_rates())
+        self.net.publish(t, sensed)
+        d = self.net.deliver(t)
+        cmd = self.ctrl(t, sensed, d, rates)
+        if gate.cut.any():  # every rotor of a failed vehicle stops: zero thrust and torque
+            cmd = dataclasses.replace(cmd, actuators=np.where(gate.cut[:, None], 0.0, cmd.actuators))
+        self.plant.apply(cmd.thrust, cmd.torques)
+        return cmd, d
 
     def run(self, progress: bool) -> tuple[str, float | None, str]:
         """(status, status time [s], reason)."""
@@ -240,6 +273,12 @@ class _Loop:
         return result
 
     def _result(self, status: str, status_time, reason: str, wall_time: float) -> Result:
+        result = self._plain_result(status, status_time, reason, wall_time)
+        if self.gate is not None:
+            result.meta.update(faults_mod.summary(self.gate, result.times, result.states, self.sc.cutoff))
+        return result
+
+    def _plain_result(self, status: str, status_time, reason: str, wall_time: float) -> Result:
         sc, topo = self.sc, self.setup.topology
         return Result(
             **self.rec.arrays(), status=status, status_time=status_time, reason=reason, plant=self.plant.name,
