@@ -73,6 +73,28 @@ def initials(draw):
 
 
 @st.composite
+def fault_schedules(draw, duration: float):
+    """Up to 3 faults that never overlap (each in its own third of the run), of any kind."""
+    out = []
+    for k in range(draw(st.integers(0, 3))):
+        lo, hi = duration * k / 3, duration * (k + 1) / 3
+        t = draw(st.floats(lo, hi, exclude_max=True))
+        until = draw(st.none() | st.floats(t, hi, exclude_min=True)) if k < 2 else draw(st.none() | st.just(duration))
+        if until is None and k < 2:
+            until = hi  # an open-ended fault would overlap the next third's
+        kind = draw(st.sampled_from(list(spec(S.FaultConfig, "kind").names())))
+        target = {}
+        if kind == "link-down":
+            target["links"] = draw(st.lists(st.sampled_from([(3.0, 1.0), (1.0, 0.0), (2.0, 3.0)]), min_size=1,
+                                            max_size=2, unique=True))
+        if kind in ("motor-failure", "sensor-freeze"):
+            target["agent"] = draw(st.integers(0, 3))
+        out.append(S.FaultConfig(time=t, kind=kind, until=until, silence=draw(choice(S.FaultConfig, "silence")),
+                                 **target))
+    return tuple(out)
+
+
+@st.composite
 def scenarios(draw):
     physics = draw(st.sampled_from([250.0, 500.0, 1000.0, 2000.0]))
     control = physics / draw(st.sampled_from([1, 2, 5]))
@@ -92,12 +114,13 @@ def scenarios(draw):
     gains = draw(st.sampled_from(list(spec(S.GainsConfig, "preset").names())) | st.builds(
         S.GainsConfig, k2=st.tuples(*[st.floats(-10, 10)] * 2), k4=st.tuples(*[st.floats(-10, 10)] * 4)))
     name = draw(st.text(st.characters(exclude_categories=("Cs",)), min_size=1, max_size=12))
+    duration = draw(st.floats(1e-3, 1e4))
     return S.Scenario(
         name=name, topology="f", gains=gains, network=network, fleet=fleet, initial=draw(initials()), leader=leader,
-        duration=draw(st.floats(1e-3, 1e4)), physics_rate=physics, control_rate=control, record_rate=record,
+        duration=duration, physics_rate=physics, control_rate=control, record_rate=record,
         cutoff=draw(number(spec(S.Scenario, "cutoff"), 1e3)), gravity=draw(number(spec(S.Scenario, "gravity"), 100.0)),
         plant=draw(choice(S.Scenario, "plant")), seed=draw(st.integers(0, 2**63 - 1)),
-        controller=draw(choice(S.Scenario, "controller")),
+        controller=draw(choice(S.Scenario, "controller")), faults=draw(fault_schedules(duration)),
     )
 
 

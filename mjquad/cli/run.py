@@ -41,6 +41,10 @@ def add_scenario_overrides(p: argparse.ArgumentParser) -> None:
     g.add_argument("--set", dest="set", action="append", default=[], metavar="KEY=VALUE",
                    help="set any scenario key, as in a TOML file (repeatable; after the other flags): "
                    "--set network.delay.tau=0.7 --set initial.positions='[[0,0,0],[1,0,1]]'")
+    g.add_argument("--fault", action="append", default=[], metavar="KIND@TIME[:UNTIL[:TARGETS[:SILENCE]]]",
+                   help="add a fault to the schedule (repeatable): link-down@10:40:3,1 (channel 1 -> 3 down from 10 "
+                   "to 40 s; more links joined by /), motor-failure@30::2 (agent 2 from 30 s on), outage@5:6, "
+                   "leader-loss@20, sensor-freeze@8:9:1; SILENCE drop (default) or hold")
     plant = _spec("plant")
     g.add_argument("--plant", choices=_Choices(plant), help=plant.help())
     g.add_argument("--delay", "--tau", dest="delay", type=float, metavar="S",
@@ -100,6 +104,11 @@ def apply_overrides(sc: scenario_mod.Scenario, a: argparse.Namespace) -> scenari
         fleet["actuator_limits"] = True
     if fleet:
         sc = dataclasses.replace(sc, fleet=dataclasses.replace(sc.fleet, **fleet))
+    if getattr(a, "fault", None):
+        from mjquad.scenario.schema import FaultConfig
+
+        added = tuple(FaultConfig.parse(f, len(sc.faults) + k) for k, f in enumerate(a.fault))
+        sc = dataclasses.replace(sc, faults=sc.faults + added)
     return scenario_mod.override_assignments(sc, getattr(a, "set", None) or [])
 
 

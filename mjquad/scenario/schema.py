@@ -478,6 +478,33 @@ class FaultConfig:
             if len(row) != 2 or not all(float(x).is_integer() for x in row):
                 raise ConfigError(f"faults[].links[{k}] = {list(row)!r}: expected [receiver, sender] agent indices")
 
+    @classmethod
+    def parse(cls, text: str, index: int = 0) -> "FaultConfig":
+        """``KIND@TIME[:UNTIL[:TARGETS[:SILENCE]]]`` (``mjquad run --fault``): TARGETS are links
+        ``r,s`` joined by ``/`` for link-down, or an agent index; UNTIL may be empty. E.g.
+        ``link-down@10:40:3,1/3,2``, ``motor-failure@30::2``, ``outage@5:6``, ``leader-loss@20``.
+        ``index``: its place in the scenario's ``faults``, named by errors."""
+        form = "expected KIND@TIME[:UNTIL[:TARGETS[:SILENCE]]], e.g. link-down@10:40:3,1 or motor-failure@30::2"
+        kind, at, rest = str(text).partition("@")
+        parts = rest.split(":")
+        if not at or not kind or len(parts) > 4:
+            raise ConfigError(f"--fault {text!r}: {form}")
+        parts += [""] * (4 - len(parts))
+        try:
+            time, until = float(parts[0]), float(parts[1]) if parts[1] else None
+            targets = parts[2].strip()
+            links = agent = None
+            if targets and kind == "link-down":
+                links = tuple(tuple(float(int(x)) for x in pair.split(",")) for pair in targets.split("/"))
+            elif targets:
+                agent = int(targets)
+        except ValueError:
+            raise ConfigError(f"--fault {text!r}: {form}") from None
+        try:
+            return cls(time=time, kind=kind, until=until, links=links, agent=agent, silence=parts[3] or "drop")
+        except ConfigError as exc:
+            raise ConfigError(str(exc).replace("faults[]", f"faults[{index}]")) from None
+
     def fault(self):
         """The :class:`mjquad.network.faults.Fault` this describes."""
         from mjquad.network.faults import Fault
