@@ -165,6 +165,90 @@ class LossConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class RadioConfig:
+    """Radio range (``[network.radio]``): a channel exists only while receiver and sender are
+    within ``range``; inside it a message is lost with the log-distance path-loss probability
+    ``Phi(10 n log10(d / range) / shadowing)`` (``n`` = ``exponent``; shadowing = 0: none). Unset
+    range: no radio model (every channel always in range)."""
+
+    range: float | None = entry(None, "float", "links exist only within this distance; unset: unlimited", "m",
+                                low=0.0, open_low=True, optional=True, example=15.0)
+    exponent: float = entry(2.0, "float", "path-loss exponent n (2 free space, 3-4 cluttered)", low=0.0, open_low=True)
+    shadowing: float = entry(0.0, "float", "log-normal shadowing sigma; > 0 needs semantics = 'packet'", "dB", low=0.0)
+
+    def __post_init__(self):
+        fields.check(self, "network.radio")
+
+    def build(self):
+        """The :class:`mjquad.network.faults.Radio`, or None without a range."""
+        from mjquad.network.faults import Radio
+
+        return None if self.range is None else Radio(float(self.range), float(self.exponent), float(self.shadowing))
+
+
+SWITCHING_MODES = ("none", "schedule", "markov")
+SWITCH_STREAM = 0x5717C4  # the Markov chain's stream key beside the scenario seed (its own child stream)
+
+
+@dataclasses.dataclass(frozen=True)
+class SwitchingConfig:
+    """Switching graphs (``[network.switching]``): each of ``graphs`` (catalog names, ring:N or
+    adjacency files) is a sub-graph of the scenario's topology (same channels and weights: the
+    topology is their union); ``schedule``: graph k from ``times[k]`` on (times[0] = 0);
+    ``markov``: exponential holding times of mean ``dwell``, each jump to another graph chosen
+    uniformly, drawn from the run's seed on a stream of its own."""
+
+    mode: str = entry("none", "str", "no switching, a schedule of graphs, or a Markov chain among them",
+                      choices=SWITCHING_MODES)
+    graphs: tuple = entry((), "strs", "the graphs switched among (sub-graphs of the topology)")
+    times: tuple = entry((), "floats", "schedule: when each graph takes over (the first 0)", "s")
+    dwell: float = entry(10.0, "float", "markov: mean time in a graph", "s", low=0.0, open_low=True)
+
+    def __post_init__(self):
+        fields.check(self, "network.switching")
+        if self.mode == "none":
+            return
+        if len(self.graphs) < 1:
+            raise ConfigError(f"network.switching.graphs = {list(self.graphs)!r}: expected at least one graph for mode {self.mode}")
+        if self.mode == "schedule":
+            t = np.asarray(self.times, dtype=float)
+            if t.size != len(self.graphs) or t.size == 0 or t[0] != 0.0 or np.any(np.diff(t) <= 0):
+                raise ConfigError(f"network.switching.times = {list(self.times)!r}: expected one ascending time per "
+                                  f"graph ({len(self.graphs)}), the first 0")
+
+    def build(self, topo, duration: float, seed: int):
+        """The :class:`mjquad.network.faults.Switching` on ``topo``'s channels, or None."""
+        if self.mode == "none":
+            return None
+        from mjquad.network import faults
+
+        masks = np.stack([_sub_graph(topo, g, k) for k, g in enumerate(self.graphs)])
+        names = tuple(self.graphs)
+        if self.mode == "schedule":
+            return faults.Switching(np.asarray(self.times, dtype=float), np.arange(len(names)), masks, names)
+        return faults.Switching.markov(masks, names, self.dwell, duration, np.random.default_rng([seed, SWITCH_STREAM]))
+
+
+def _sub_graph(topo, spec: str, k: int) -> np.ndarray:
+    """(E,) the channels of ``topo`` that graph ``spec`` has; refused unless it is a sub-graph."""
+    g = build_topology(spec)
+    where = f"network.switching.graphs[{k}] = {spec!r}"
+    if g.n_agents != topo.n_agents:
+        raise ConfigError(f"{where}: {g.n_agents} agents; the topology has {topo.n_agents}")
+    key = topo.receivers * topo.n_agents + topo.senders
+    gkey = g.receivers * g.n_agents + g.senders
+    pos = np.searchsorted(key, gkey)  # channels are sorted by receiver, then sender
+    ok = (pos < key.size) & (key[np.minimum(pos, key.size - 1)] == gkey)
+    if not ok.all() or not np.array_equal(topo.weights[pos], g.weights):
+        bad = int(np.nonzero(~ok)[0][0]) if not ok.all() else 0
+        raise ConfigError(f"{where}: channel {int(g.senders[bad])} -> {int(g.receivers[bad])} (or its weight) is not "
+                          "the topology's; the topology must be the union of the switched graphs")
+    mask = np.zeros(topo.n_channels, dtype=bool)
+    mask[pos] = True
+    return mask
+
+
+@dataclasses.dataclass(frozen=True)
 class NetworkConfig:
     """The delayed-message layer (``[network]``)."""
 
@@ -176,11 +260,16 @@ class NetworkConfig:
                                        "Hz", low=0.0, open_low=True, optional=True, example=100.0)
     initial_history: str = entry("hold", "str", "the history before t = 0: the initial state held, or zero (Simulink, erratum 4)",
                                  choices=("hold", "zero"))
+    radio: RadioConfig = entry(kind="table", doc="radio range and path loss", factory=RadioConfig)
+    switching: SwitchingConfig = entry(kind="table", doc="switching graphs", factory=SwitchingConfig)
 
     def __post_init__(self):
         fields.check(self, "network")
         if self.loss.model != "none" and self.semantics != "packet":
             raise ConfigError("network.loss needs network.semantics = 'packet': a continuous signal has no packets to lose")
+        if self.radio.shadowing > 0 and self.semantics != "packet":
+            raise ConfigError(f"network.radio.shadowing = {self.radio.shadowing!r}: needs network.semantics = 'packet' "
+                              "(a continuous signal has no packets to lose)")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -571,6 +660,7 @@ class Scenario:
             delay.check_covers(self.duration)
         if self.faults:
             self.fault_schedule(topo)
+        self.network.switching.build(topo, self.duration, self.seed)  # sub-graphs of the topology
 
     def fault_schedule(self, topo=None):
         """The :class:`mjquad.network.faults.Schedule` of ``faults`` on the topology's channels."""

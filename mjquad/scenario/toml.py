@@ -18,7 +18,7 @@ from mjquad.scenario.fields import Spec, line
 from mjquad.scenario.presets import PRESETS
 from mjquad.scenario.schema import (
     GRAPH_TABLE_KEYS, DelayConfig, FleetConfig, GainsConfig, GraphConfig, InitialConfig, LeaderConfig, LossConfig,
-    NetworkConfig, Scenario,
+    NetworkConfig, RadioConfig, Scenario, SwitchingConfig,
 )
 
 SCENARIO_SCHEMA = "mjquad.scenario/1"
@@ -31,7 +31,7 @@ FILE_KEYS = {
 # Table path -> the config class whose fields are its keys.
 SECTIONS = {"": Scenario, "network": NetworkConfig, "network.delay": DelayConfig, "network.loss": LossConfig,
             "fleet": FleetConfig, "initial": InitialConfig, "leader": LeaderConfig, "topology": GraphConfig,
-            "gains": GainsConfig}
+            "gains": GainsConfig, "network.radio": RadioConfig, "network.switching": SwitchingConfig}
 _MODEL_REGISTRIES = {"network.delay": DELAY_MODELS, "network.loss": LOSS_MODELS}
 _REQUIRED = ("topology", "gains", "duration", "network.delay.model", "network.delay.tau", "initial")
 
@@ -116,6 +116,10 @@ def apply(base: Scenario, data: dict, base_dir: Path | None = None) -> Scenario:
     net = fields.read_table(top.pop("network", {}), "network", table_specs("network"))
     delay = _model_config(base.network.delay, net.pop("delay", {}), "network.delay", base_dir)
     loss = _model_config(base.network.loss, net.pop("loss", {}), "network.loss", base_dir)
+    for sub in ("radio", "switching"):  # plain sub-tables: their keys change the base's
+        if sub in net:
+            vals = fields.read_table(net.pop(sub), f"network.{sub}", table_specs(f"network.{sub}"))
+            net[sub] = dataclasses.replace(getattr(base.network, sub), **vals)
     changes = {}
     for name in ("fleet", "initial", "leader"):
         vals = fields.read_table(top.pop(name, {}), name, table_specs(name))
@@ -269,6 +273,8 @@ def _toml_network(nc: NetworkConfig, files: dict) -> list[str]:
         "", "[network.delay]", *_lines(nc.delay, "network.delay", files), *_param_lines(nc.delay, "network.delay", files),
         "", "[network.loss]  # needs semantics = \"packet\"", *_lines(nc.loss, "network.loss", files),
         *_param_lines(nc.loss, "network.loss", files),
+        "", "[network.radio]  # links only within range; log-distance path loss", *_lines(nc.radio, "network.radio", files),
+        "", "[network.switching]", *_lines(nc.switching, "network.switching", files),
     ]
 
 
