@@ -136,3 +136,46 @@ def test_bad_switching_is_refused(sets, message):
     base = ["network.switching.mode=\"schedule\"", "network.switching.graphs=[\"f\", \"a\"]", "network.switching.times=[0, 5]"]
     with pytest.raises(ConfigError, match=message):
         S.override_assignments(S.preset("thesis-f"), base + sets)
+
+
+# --------------------------------------------------------------------------- queues
+def _queued_network(**kw):
+    from mjquad.network.delays import ConstantDelay
+    from mjquad.network.layer import Network
+
+    x0 = np.zeros((4, 12))
+    return Network(F.receivers, F.senders, 4, ConstantDelay(0.05), 0.01, x0, semantics="packet", **kw)
+
+
+def _drive(net, ticks=400):
+    ages = []
+    for k in range(ticks):
+        t = k * 0.01
+        net.publish(t, np.full((4, 12), t))
+        net.deliver(t)
+        ages.append(net.age.copy())
+    return np.array(ages)
+
+
+def test_queue_limits_throughput_to_the_channel_rate_and_overflow_drops_the_rest():
+    net = _queued_network(capacity=3, channel_rate=40.0)  # 100 messages/s offered, 40 carried
+    ages = _drive(net)
+    c = net.counters
+    carried = c["sent"] - c["overflow"]
+    assert np.all(np.abs(carried - 40.0 * 4.0) <= 3)  # 4 s at 40 Hz (+ the queue's first fill)
+    np.testing.assert_array_equal(c["dropped"], c["overflow"])
+    assert np.all(c["delivered"] <= carried) and np.all(carried - c["delivered"] <= 4)  # in flight at the end
+    # late, never later than the delay + a full queue's wait + one message period
+    assert ages[100:].max() <= 0.05 + 3 / 40.0 + 0.01 + 1e-9 and ages[100:].min() > 0.05
+
+
+def test_queue_that_keeps_up_changes_nothing():
+    plain, queued = _queued_network(), _queued_network(capacity=1, channel_rate=100.0)
+    np.testing.assert_array_equal(_drive(plain), _drive(queued))
+    assert queued.counters["queued"].sum() == 0 and queued.counters["overflow"].sum() == 0
+
+
+@pytest.mark.parametrize("sets", [["network.capacity=4"], ["network.channel_rate=50", "network.capacity=4"]])
+def test_queue_keys_need_each_other_and_packets(sets):
+    with pytest.raises(ConfigError, match="give both or neither, with semantics = 'packet'"):
+        S.override_assignments(S.preset("thesis-f"), sets)

@@ -161,6 +161,11 @@ class Network:
         message_period: packet send period [s], a whole multiple of ``period`` (default: period).
         duration: the run's length [s], or None: caps the history and the packets in flight (a
             delay longer than the run is not refused; nothing arrives during it).
+        capacity, channel_rate: a per-channel FIFO queue (packet semantics): a channel transmits
+            ``channel_rate`` messages a second [Hz]; a message waits while those ahead of it are
+            sent (it then arrives ``tau`` after it leaves: late), and one that finds ``capacity``
+            messages queued (the one being sent included) is dropped. Counters ``queued``
+            (messages that waited) and ``overflow`` (dropped full; also counted in ``dropped``).
     """
 
     def __init__(
@@ -177,6 +182,8 @@ class Network:
         semantics: str = "signal",
         message_period: float | None = None,
         duration: float | None = None,
+        capacity: int | None = None,
+        channel_rate: float | None = None,
     ):
         if initial_history not in INITIAL_HISTORIES:
             raise ConfigError(
@@ -210,8 +217,41 @@ class Network:
         self.age = np.zeros(self.n_channels)
         self._last_read = np.full(self.n_channels, -np.inf)
         self._up = self._hold = self._extra_lost = self._last_nbr = None  # set_channels(): faults, range, switching
+        self._queue_rate = None
+        wait = 0.0
+        if capacity is not None or channel_rate is not None:
+            wait = self._init_queue(capacity, channel_rate)
         if semantics == "packet":
-            self._init_packets(seed, message_period, min(delay.max_delay, self.duration))
+            self._init_packets(seed, message_period, min(delay.max_delay + wait, self.duration))
+
+    def _init_queue(self, capacity, channel_rate) -> float:
+        """Per-channel queues; returns the longest wait a message can have [s]."""
+        if self.semantics != "packet":
+            raise ConfigError("network.capacity, network.channel_rate: need network.semantics = 'packet' (queues hold packets)")
+        if capacity is None or channel_rate is None:
+            raise ConfigError("network.capacity, network.channel_rate: give both (a queue of capacity messages, "
+                              "emptied at channel_rate messages a second)")
+        if isinstance(capacity, bool) or int(capacity) != capacity or capacity < 1:
+            raise ConfigError(f"network.capacity = {capacity!r}: expected an integer >= 1 (messages)")
+        self._queue_rate = require_positive("network.channel_rate", channel_rate, "Hz")
+        self.capacity = int(capacity)
+        self._free_at = np.full(self.n_channels, -np.inf)  # when each channel has sent all it holds [s]
+        self.counters["queued"] = np.zeros(self.n_channels, dtype=np.int64)
+        self.counters["overflow"] = np.zeros(self.n_channels, dtype=np.int64)
+        return self.capacity / self._queue_rate
+
+    def _queue(self, t: float, arrival: np.ndarray, lost: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Messages sent at ``t`` join their channels' queues: (arrival times, lost incl. overflow)."""
+        service = 1.0 / self._queue_rate
+        ahead = np.ceil(np.maximum(self._free_at - t, 0.0) / service - 1e-9)  # messages still to send
+        full = ~lost & (ahead >= self.capacity)
+        ok = ~lost & ~full
+        start = np.maximum(self._free_at, t)
+        self._free_at = np.where(ok, start + service, self._free_at)
+        wait = start - t
+        self.counters["overflow"] += full
+        self.counters["queued"] += ok & (wait > 1e-12)
+        return arrival + wait, lost | full
 
     # -- packets ---------------------------------------------------------------------------------
     def _init_packets(self, seed: np.ndarray, message_period: float | None, max_delay: float) -> None:
@@ -244,7 +284,10 @@ class Network:
             if self._extra_lost is not None:
                 lost = lost | (self._extra_lost & self._up)
             lost = lost | ~self._up
-        self._arrival[slot] = np.where(lost, np.inf, t + self._delays(t))
+        arrival = t + self._delays(t)
+        if self._queue_rate is not None:
+            arrival, lost = self._queue(t, arrival, lost)
+        self._arrival[slot] = np.where(lost, np.inf, arrival)
         self._pending[slot] = ~lost
         self.counters["sent"] += 1
         self.counters["dropped"] += lost if self._up is None else lost & self._up

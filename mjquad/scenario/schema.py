@@ -260,6 +260,11 @@ class NetworkConfig:
                                        "Hz", low=0.0, open_low=True, optional=True, example=100.0)
     initial_history: str = entry("hold", "str", "the history before t = 0: the initial state held, or zero (Simulink, erratum 4)",
                                  choices=("hold", "zero"))
+    capacity: int | None = entry(None, "int", "packet: messages a channel's queue holds (with channel_rate); unset: "
+                                 "no queue", optional=True, example=4, low=1)
+    channel_rate: float | None = entry(None, "float", "packet: messages a channel sends per second, the rest wait "
+                                       "(late) or overflow (dropped); unset: no limit", "Hz", low=0.0, open_low=True,
+                                       optional=True, example=50.0)
     radio: RadioConfig = entry(kind="table", doc="radio range and path loss", factory=RadioConfig)
     switching: SwitchingConfig = entry(kind="table", doc="switching graphs", factory=SwitchingConfig)
 
@@ -267,6 +272,9 @@ class NetworkConfig:
         fields.check(self, "network")
         if self.loss.model != "none" and self.semantics != "packet":
             raise ConfigError("network.loss needs network.semantics = 'packet': a continuous signal has no packets to lose")
+        if (self.capacity is None) != (self.channel_rate is None) or (self.capacity and self.semantics != "packet"):
+            raise ConfigError(f"network.capacity = {self.capacity!r}, network.channel_rate = {self.channel_rate!r}: "
+                              "give both or neither, with semantics = 'packet' (queues hold packets)")
         if self.radio.shadowing > 0 and self.semantics != "packet":
             raise ConfigError(f"network.radio.shadowing = {self.radio.shadowing!r}: needs network.semantics = 'packet' "
                               "(a continuous signal has no packets to lose)")

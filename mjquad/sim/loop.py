@@ -157,6 +157,7 @@ def make_network(sc: Scenario, topo: topology.Topology, x0: np.ndarray) -> Netwo
         topo.receivers, topo.senders, topo.n_agents, nc.delay.build(), 1.0 / sc.control_rate, x0,
         nc.initial_history, np.random.default_rng(sc.seed), loss=nc.loss.build(), semantics=nc.semantics,
         message_period=None if nc.message_rate is None else 1.0 / nc.message_rate, duration=sc.duration,
+        **({"capacity": nc.capacity, "channel_rate": nc.channel_rate} if getattr(nc, "capacity", None) else {}),
     )
 
 
