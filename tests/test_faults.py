@@ -55,6 +55,32 @@ def test_leader_loss_and_motor_failure_masks():
     assert gate.unreached() == []
 
 
+def test_outage_silences_every_channel_and_motor_failure_can_hold_stale_data():
+    gate = _gate(faults.Fault(1.0, "outage", 2.0), faults.Fault(3.0, "motor-failure", agent=3, silence="hold"))
+    pos = np.zeros((4, 3))
+    gate.update(1.0, pos)
+    assert not gate.up.any() and not gate.hold.any() and gate.unreached() == [1, 2, 3]
+    gate.update(3.0, pos)
+    np.testing.assert_array_equal(gate.hold, F.senders == 3)  # its neighbours keep its last message
+    np.testing.assert_array_equal(gate.flying(), [True, True, True, False])
+
+
+def test_sensor_freeze_holds_the_sensed_state_of_its_tick_then_lets_go():
+    gate = _gate(faults.Fault(1.0, "sensor-freeze", 2.0, agent=2))
+    pos = np.zeros((4, 3))
+    states = [np.full((4, 12), float(k)) for k in range(4)]
+    rates = [np.full((4, 3), -float(k)) for k in range(4)]
+    seen = []
+    for k, t in enumerate((0.5, 1.0, 1.5, 2.0)):
+        gate.update(t, pos)
+        seen.append(gate.sensed(states[k], rates[k]))
+    np.testing.assert_array_equal(seen[2][0][2], states[1][2])  # frozen at t = 1.0
+    np.testing.assert_array_equal(seen[2][1][2], rates[1][2])
+    np.testing.assert_array_equal(seen[2][0][[0, 1, 3]], states[2][[0, 1, 3]])  # the others sense as ever
+    np.testing.assert_array_equal(seen[3][0], states[3])  # recovered at 2.0
+    assert [e["kind"] for e in gate.events] == ["sensor-freeze", "recovery"]
+
+
 def _network(semantics="signal"):
     x0 = np.arange(48, dtype=float).reshape(4, 12)
     return Network(F.receivers, F.senders, 4, ConstantDelay(0.0), 0.01, x0, semantics=semantics), x0
@@ -205,3 +231,23 @@ def test_overlaps_that_agree_are_accepted():
                                                                         links=((3, 1),)),
           FaultConfig(time=20.0, kind="outage", until=25.0))  # touching end to start: no overlap
     assert len(dataclasses.replace(S.preset("thesis-f"), faults=fs).fault_schedule().faults) == 3
+
+
+def test_cli_fault_flag_runs_and_lists_the_events(tmp_path):
+    out = tmp_path / "r"
+    p = subprocess.run([sys.executable, "-m", "mjquad", "run", "thesis-f", "--duration", "2", "--fault",
+                        "link-down@0.5:1:3,1/3,2", "--out", str(out), "-q"], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    assert "t_c flying" in p.stdout and "network events" in p.stdout
+    s = json.loads((out / "summary.json").read_text())
+    assert [(e["time"], e["kind"]) for e in s["events"] if e["kind"] in ("unreached", "reached")] == [
+        (0.5, "unreached"), (1.0, "reached")]
+    assert S.load_toml(out / "scenario.toml").faults == (FaultConfig.parse("link-down@0.5:1:3,1/3,2"),)
+
+
+@pytest.mark.parametrize("name", ["faults-f", "radio-f"])
+def test_fault_presets_round_trip(name):
+    sc = S.preset(name)
+    assert S.from_dict(tomllib.loads(S.to_toml(sc))) == sc
+    assert loop.make_gate(sc, S.build_topology(sc.topology)) is not None
+    assert loop.make_gate(S.preset("thesis-f"), S.build_topology("f")) is None  # thesis presets: no gate

@@ -87,6 +87,8 @@ def test_show_then_run_reproduces_the_preset_bit_for_bit(name, tmp_path, capsys)
     assert cli.main(["scenario", "show", name]) == 0
     (tmp_path / "s.toml").write_text(capsys.readouterr().out)
     dur = ["--duration", "1.5"]
+    if S.PRESETS[name].faults:  # faults beyond 1.5 s are refused: one that fits, set together with the duration
+        dur = ["--set", "duration=1.5", "--set", 'faults=[{time = 0.5, kind = "link-down", until = 1.0, links = [[3, 1]]}]']
     _run(name, *dur, "--out", str(tmp_path / "preset"))
     _run(str(tmp_path / "s.toml"), *dur, "--out", str(tmp_path / "file"))
     _run(str(tmp_path / "preset" / "scenario.toml"), "--out", str(tmp_path / "saved"))  # override recorded

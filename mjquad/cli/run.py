@@ -177,6 +177,12 @@ def print_summary(summary: dict, out: Path, stream=None) -> None:
         f"result       {out}/summary.json, {out}/{'trajectory/' if (out / 'trajectory').is_dir() else 'trajectory.npz'}, "
         f"{out}/scenario.toml",
     ]
+    nf = summary.get("network_faults")
+    if nf is not None:  # a run with faults, radio range or switching graphs
+        tcf = nf.get("t_c_flying")
+        lines.insert(3, f"t_c flying   {'never settles' if tcf is None else f'{tcf:.2f} s'}  (agents {nf['flying']}; "
+                        f"{len(summary.get('events', []))} network events in summary.json"
+                        + (f"; never reached again: {nf['unreached_at_end']})" if nf["unreached_at_end"] else ")"))
     print("\n".join(lines), file=stream or sys.stdout)
 
 

@@ -359,7 +359,9 @@ def summary(gate: Gate, times: np.ndarray, states: np.ndarray, cutoff: float) ->
     out = {"flying": flying.tolist(), "unreached_at_end": gate.unreached()}
     n = min(len(times), len(states))
     if flying.size >= 2 and flying[0] == 0 and n:
-        err = metrics.consensus_error(np.asarray(states[:n][:, flying]))
+        from mjquad.core.result import blocks  # a streamed (memory-mapped) run: a block at a time
+
+        err = np.concatenate([metrics.consensus_error(b[:, flying]) for _, b in blocks(states[:n])])
         ok = np.isfinite(err)
         out["t_c_flying"] = metrics.consensus_time(np.asarray(times[:n])[ok], err[ok], cutoff) if ok.any() else None
         out["final_error_flying"] = float(err[ok][-1]) if ok.any() else None

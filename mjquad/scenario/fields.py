@@ -168,7 +168,7 @@ def accepted(spec: Spec) -> str:
     what = {"str": "a string", "bool": "true or false", "int": "an integer", "float": "a number",
             "floats": "a list of numbers", "matrix": "a list of rows of numbers, e.g. [[0, 0, 0], [10, 0, 10]]",
             "table": "a table", "any": "a value", "strs": "a list of strings",
-            "tables": f"an array of tables [[{spec.item.__name__ if spec.item else 'table'}]]"}[spec.kind]
+            "tables": "an array of tables"}[spec.kind]
     if spec.kind in ("float", "int"):
         if spec.low is not None and spec.high is not None:
             return f"{what} in {'(' if spec.open_low else '['}{spec.low:g}, {spec.high:g}]{unit}"

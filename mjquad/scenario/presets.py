@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 from mjquad.core.errors import ConfigError
-from mjquad.scenario.schema import DelayConfig, InitialConfig, LeaderConfig, NetworkConfig, Scenario
+from mjquad.scenario.schema import (
+    DelayConfig, FaultConfig, InitialConfig, LeaderConfig, NetworkConfig, RadioConfig, Scenario,
+)
 
 PRESETS: dict[str, Scenario] = {
     "thesis-f": Scenario(
@@ -63,6 +65,28 @@ PRESETS: dict[str, Scenario] = {
         initial=InitialConfig(preset="sphere-5.6"),
         duration=200.0,
         cutoff=0.5,
+    ),
+    # Issue 13's network faults (not thesis runs). Agent 3 of topology f hears agents 1 and 2 only.
+    "faults-f": Scenario(
+        name="faults-f",
+        topology="f",
+        gains="thesis-f-0.5",
+        network=NetworkConfig(DelayConfig(tau=0.5)),
+        initial=InitialConfig(preset="table-5.1"),
+        duration=120.0,
+        cutoff=0.1,
+        faults=(FaultConfig(time=5.0, kind="link-down", until=20.0, links=((3.0, 1.0), (3.0, 2.0))),  # 3 cut off
+                FaultConfig(time=70.0, kind="motor-failure", agent=2)),  # 2 falls; 1 still relays to 3
+    ),
+    "radio-f": Scenario(  # agent 3 starts out of range of its senders 1 and 2; joins when 1 closes in
+        name="radio-f",
+        topology="f",
+        gains="thesis-f-0.5",
+        network=NetworkConfig(DelayConfig(tau=0.5), radio=RadioConfig(range=12.0)),
+        initial=InitialConfig(preset=None, positions=((0.0, 0.0, 0.0), (8.0, 0.0, 4.0), (0.0, 8.0, 4.0),
+                                                      (0.0, -11.0, 0.0))),
+        duration=90.0,
+        cutoff=0.1,
     ),
 }
 DEFAULT_PRESET = "thesis-f"

@@ -650,7 +650,7 @@ class Scenario:
     controller: str = entry("thesis", "str", "the control law every follower flies",
                             choices=_registry_names("mjquad.control.registry", "CONTROLLERS"))
     faults: tuple = entry((), "tables", "the fault schedule: [[faults]] tables of time, kind, until, links or agent, "
-                          "silence (mjquad run --fault KIND@TIME[:UNTIL][:TARGETS])", item=FaultConfig)
+                          "silence (mjquad run --fault KIND@TIME[:UNTIL[:TARGETS[:SILENCE]]])", item=FaultConfig)
 
     def __post_init__(self):
         if not isinstance(self.name, str) or not self.name:
