@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
-SECTIONS = ("sim", "design", "render", "stream")
+SECTIONS = ("sim", "design", "render", "stream", "faults")
 DEFAULT_SECTIONS = ("sim", "design", "render")  # stream takes minutes: only when asked for
 
 
@@ -28,6 +28,10 @@ def cmd_bench(a: argparse.Namespace) -> int:
         from mjquad.bench import stream as bench_stream
 
         out["stream"] = bench_stream.bench(duration=a.stream_duration, record_rate=a.stream_record_rate)
+    if "faults" in only:  # the channel gate's cost (issue 13): only when asked for
+        from mjquad.bench import faults as bench_faults
+
+        out["faults"] = bench_faults.bench(repeats=a.repeats)
     if a.json:
         print(json.dumps(out, indent=2, default=float))
     else:

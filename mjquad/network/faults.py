@@ -117,10 +117,14 @@ def _check_times(f: Fault, where: str, duration: float) -> None:
 def _channels(f: Fault, where: str, r: np.ndarray, s: np.ndarray, n: int) -> np.ndarray:
     """(E,) the channels fault ``f`` silences (agent and link targets checked)."""
     wants_agent, wants_links = f.kind in _AGENT_KINDS, f.kind == "link-down"
-    if wants_agent != (f.agent is not None):
-        raise ConfigError(f"{where}.agent: {'missing; ' + f.kind + ' needs agent = i' if wants_agent else 'given; ' + f.kind + ' takes no agent'}")
-    if wants_links != bool(f.links):
-        raise ConfigError(f"{where}.links: {'missing; link-down needs links = [[receiver, sender], ...]' if wants_links else 'given; ' + f.kind + ' takes no links'}")
+    if wants_agent and f.agent is None:
+        raise ConfigError(f"{where}.agent: missing; {f.kind} needs agent = i (0 = leader)")
+    if not wants_agent and f.agent is not None:
+        raise ConfigError(f"{where}.agent: given; {f.kind} takes no agent")
+    if wants_links and not f.links:
+        raise ConfigError(f"{where}.links: missing; link-down needs links = [[receiver, sender], ...]")
+    if not wants_links and f.links:
+        raise ConfigError(f"{where}.links: given; {f.kind} takes no links")
     if wants_agent and not (0 <= f.agent < n):
         raise ConfigError(f"{where}.agent = {f.agent!r}: unknown agent; expected 0..{n - 1} (0 = leader)")
     if f.kind == "outage":
