@@ -4,6 +4,7 @@ in the same run (medians of ``repeats``)."""
 from __future__ import annotations
 
 import dataclasses
+import statistics
 
 from mjquad.bench.design import median_seconds
 from mjquad.scenario import config as scenario
@@ -17,9 +18,12 @@ def bench(repeats: int = 3, sim_seconds: float = 10.0) -> dict:
     sc = dataclasses.replace(scenario.preset("thesis-f"), duration=sim_seconds)
     link = dataclasses.replace(sc, faults=(scenario.FaultConfig(time=0.0, kind="link-down", links=((3, 1), (3, 2))),))
     radio = scenario.override(sc, {"network.radio.range": 100.0})
-    plain = median_seconds(lambda: sim.run(sc), repeats) / sim_seconds
-    faulted = median_seconds(lambda: sim.run(link), repeats) / sim_seconds
-    ranged = median_seconds(lambda: sim.run(radio), repeats) / sim_seconds
+    runs = {"plain": sc, "link": link, "radio": radio}
+    times = {k: [] for k in runs}
+    for _ in range(repeats):  # alternated rounds: a load that drifts (a shared machine) hits all alike
+        for k, scn in runs.items():
+            times[k].append(median_seconds(lambda: sim.run(scn), 1) / sim_seconds)
+    plain, faulted, ranged = (statistics.median(times[k]) for k in runs)
     return {
         "scenario": "thesis-f",
         "sim_seconds": sim_seconds,

@@ -256,6 +256,7 @@ class Gate:
         self._reached = np.ones(n, dtype=bool)
         self._first = True
         self.lost = None  # (E,) this tick's radio losses (packet semantics), or None
+        self.keeps_last = schedule is not None and bool(schedule.hold.any())  # may a channel hold?
 
     # -- per tick --------------------------------------------------------------------------------
     def update(self, t: float, positions: np.ndarray) -> bool:
@@ -271,9 +272,11 @@ class Gate:
             if self.radio.shadowing > 0.0:
                 self.lost = self.rng.random(self.n_channels) < self.radio.loss_probability(d)
         changed = self._first or not np.array_equal(up, self.up)
-        if changed:
+        if changed:  # new arrays only on a change: the network reuses what it derived from the old
             self._graph_changed(t, up)
-        self.up, self.hold = up, self._fault_hold & ~up
+            self.up, self.hold = up, self._fault_hold & ~up
+        elif not np.array_equal(self._fault_hold & ~up, self.hold):
+            self.hold = self._fault_hold & ~up
         self._first = False
         return changed
 

@@ -342,34 +342,46 @@ class Network:
         return self._gated(Delivery(self.history.read(self._times, self._readers), self.n_agents, d))
 
     # -- channel masks (mjquad.network.faults.Gate) ----------------------------------------------
-    def set_channels(self, up: np.ndarray, hold: np.ndarray, lost: np.ndarray | None = None) -> None:
+    def set_channels(self, up: np.ndarray, hold: np.ndarray, lost: np.ndarray | None = None,
+                     keep_last: bool = True) -> None:
         """From now on only the channels ``up`` (E,) carry messages; a silent channel shows its
         receiver's own delayed state (its graph term vanishes: the edge leaves the graph) unless
         ``hold`` (E,), where it shows the last message it carried (stale). ``lost`` (E,): this
-        tick's extra message losses (packet semantics: radio path loss). Counter ``blocked``:
-        messages a silent channel did not carry."""
+        tick's extra message losses (packet semantics: radio path loss). ``keep_last``: track
+        the last message of each channel (needed only where a channel may hold). Counter
+        ``blocked``: messages a silent channel did not carry. The same ``up`` and ``hold``
+        objects as last time cost nothing (the gate hands them on unchanged)."""
+        self._extra_lost = lost
+        if up is self._up and hold is self._hold:
+            return
         if self._up is None:
             self.counters["blocked"] = np.zeros(self.n_channels, dtype=np.int64)
-        self._up, self._hold, self._extra_lost = np.asarray(up, dtype=bool), np.asarray(hold, dtype=bool), lost
+        self._up, self._hold, self._keep_last = np.asarray(up, dtype=bool), np.asarray(hold, dtype=bool), keep_last
+        self._all_up = bool(self._up.all())
+        drop = np.nonzero(~self._up & ~self._hold)[0]
+        self._drop_rows, self._drop_from = self.n_agents + drop, self.receivers[drop]
+        self._hold_idx = np.nonzero(self._hold)[0]
+        self._up_idx = np.nonzero(self._up)[0]
 
     def _gated(self, d: Delivery) -> Delivery:
-        """``d`` with the silent channels' rows replaced (own state, or the last one carried)."""
+        """``d`` with the silent channels' rows replaced (own state, or the last one carried), in
+        place: every delivery's stacked array is a fresh gather."""
         if self._up is None:
             return d
         n, stacked = self.n_agents, d.stacked
-        nbr = stacked[..., n:, :]
         if self.semantics == "signal":
             self.counters["blocked"] += ~self._up
-        if self._last_nbr is None:
-            self._last_nbr = nbr.copy()
-        drop = ~self._up & ~self._hold
-        if self._up.all():
-            self._last_nbr = nbr
+        if self._keep_last and self._last_nbr is None:
+            self._last_nbr = stacked[..., n:, :].copy()
+        if self._all_up:
+            if self._keep_last:
+                self._last_nbr[...] = stacked[..., n:, :]
             return d
-        held = np.where(self._hold[:, None], self._last_nbr, nbr)  # packet semantics already holds
-        rows = np.where(drop[:, None], stacked[..., self.receivers, :], held)
-        self._last_nbr = np.where(self._up[:, None], nbr, self._last_nbr)
-        return Delivery(np.concatenate([stacked[..., :n, :], rows], axis=-2), n, d.delays)
+        if self._keep_last:  # what each channel carries now, before the silent rows are replaced
+            self._last_nbr[..., self._up_idx, :] = stacked[..., n + self._up_idx, :]
+            stacked[..., n + self._hold_idx, :] = self._last_nbr[..., self._hold_idx, :]
+        stacked[..., self._drop_rows, :] = stacked[..., self._drop_from, :]
+        return d
 
     @property
     def sent(self) -> np.ndarray:

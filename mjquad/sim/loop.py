@@ -239,7 +239,7 @@ class _Loop:
         """A tick through the gate: masks onto the network, frozen sensors, cut motors."""
         gate = self.gate
         gate.update(t, s[:, 0:3])
-        self.net.set_channels(gate.up, gate.hold, gate.lost)
+        self.net.set_channels(gate.up, gate.hold, gate.lost, gate.keeps_last)
         sensed, rates = gate.sensed(s, self.plant.body_rates())
         self.net.publish(t, sensed)
         d = self.net.deliver(t)
