@@ -261,10 +261,15 @@ class Gate:
     # -- per tick --------------------------------------------------------------------------------
     def update(self, t: float, positions: np.ndarray) -> bool:
         """Advance to time ``t`` [s] with ``positions`` ``(N, 3)`` [m]; True when the mask changed."""
-        if self._next < self._instants.size and self._instants[self._next] <= t + _EPS:
+        due = self._next < self._instants.size and self._instants[self._next] <= t + _EPS
+        if due:
             self._faults_at(t)
-        if self.switching is not None:
+        sw = self.switching
+        switch = sw is not None and self._graph + 1 < sw.times.size and sw.times[self._graph + 1] <= t + _EPS
+        if switch:
             self._switch_at(t)
+        if not (due or switch or self._first or self.radio is not None):
+            return False  # nothing can have changed: a tick between fault instants costs two comparisons
         up = ~self._fault_down & self._in_graph
         if self.radio is not None:
             d = np.linalg.norm(positions[self.receivers] - positions[self.senders], axis=-1)

@@ -358,6 +358,7 @@ class Network:
             self.counters["blocked"] = np.zeros(self.n_channels, dtype=np.int64)
         self._up, self._hold, self._keep_last = np.asarray(up, dtype=bool), np.asarray(hold, dtype=bool), keep_last
         self._all_up = bool(self._up.all())
+        self._silent = ~self._up  # what a tick adds to the blocked counter (signal semantics)
         drop = np.nonzero(~self._up & ~self._hold)[0]
         self._drop_rows, self._drop_from = self.n_agents + drop, self.receivers[drop]
         self._hold_idx = np.nonzero(self._hold)[0]
@@ -369,8 +370,8 @@ class Network:
         if self._up is None:
             return d
         n, stacked = self.n_agents, d.stacked
-        if self.semantics == "signal":
-            self.counters["blocked"] += ~self._up
+        if self.semantics == "signal" and not self._all_up:
+            self.counters["blocked"] += self._silent
         if self._keep_last and self._last_nbr is None:
             self._last_nbr = stacked[..., n:, :].copy()
         if self._all_up:
