@@ -75,8 +75,10 @@ def _key_rows(section: str, cfg, prefix: str = "") -> list[tuple[str, str, str]]
             rows += _key_rows(path, getattr(cfg, key))
             continue
         value = own[key] if key in own else getattr(cfg, key, None)
-        if spec.kind == "tables":  # an array of tables: how many, not their contents
-            rows.append((path, f"{len(value)} table(s)", f"{fields.accepted(spec)}: {spec.doc}"))
+        if spec.kind == "tables":  # an array of tables ([[faults]]): how many, and each one's keys
+            each = "; ".join(f"{k}: {fields.accepted(sub)}" for k, sub in fields.specs(spec.item).items())
+            rows.append((path, f"{len(value)} table(s)", f"{fields.accepted(spec)}: {spec.doc}; each table's keys: "
+                         f"{each} (their meaning: mjquad scenario show faults-f)"))
             continue
         shown = "table" if not isinstance(value, (str, int, float, tuple, type(None))) else fields.literal(value) if value is not None else "unset"
         rows.append((path, shown, f"{fields.accepted(spec)}: {spec.doc}" if spec.kind != "any" else spec.doc))

@@ -9,6 +9,11 @@ loses the edge, as if ``a_ij = 0``) or keeps using the last message it had (``"h
 data). Why masks: the controller, its gains and the buffers stay those of the fixed graph, so a
 schedule of faults costs nothing when no fault is active and never rebuilds anything.
 
+When a silence takes effect: in ``signal`` semantics the mask gates what a receiver reads at
+``t`` (the sender's history at ``t - tau_ij``), so just after a recovery it reads values sent
+while the link was down; in ``packet`` semantics a message sent while its channel is silent is
+never delivered, nor is one in flight when the channel goes silent.
+
 Fault kinds (each from ``time`` [s] until ``until`` [s], or to the end of the run):
 
 * ``link-down``: the listed channels ``[receiver, sender]`` (agent indices, leader 0).
