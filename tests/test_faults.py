@@ -251,3 +251,11 @@ def test_fault_presets_round_trip(name):
     assert S.from_dict(tomllib.loads(S.to_toml(sc))) == sc
     assert loop.make_gate(sc, S.build_topology(sc.topology)) is not None
     assert loop.make_gate(S.preset("thesis-f"), S.build_topology("f")) is None  # thesis presets: no gate
+
+
+def test_streamed_run_with_faults_has_the_same_events_and_flying_metrics():
+    sc = dataclasses.replace(S.preset("thesis-f"), duration=2.0,
+                             faults=(FaultConfig(time=0.5, kind="motor-failure", agent=3),))
+    mem, streamed = loop.run(sc).summary(), loop.run(sc, stream=True).summary()
+    assert streamed["events"] == mem["events"] and streamed["network_faults"] == mem["network_faults"]
+    assert mem["network_faults"]["final_error_flying"] is not None
