@@ -101,10 +101,19 @@ def scenarios(draw):
     record = control / draw(st.sampled_from([1, 2, 5, 10]))
     loss = draw(losses())
     packet = loss.model != "none" or draw(st.booleans())
+    radio = S.RadioConfig(range=draw(st.none() | st.floats(1e-3, 1e4)), exponent=draw(st.floats(0.5, 6.0)),
+                          shadowing=draw(st.floats(0.0, 20.0)) if packet else 0.0)
+    mode = draw(choice(S.SwitchingConfig, "mode"))
+    graphs = tuple(draw(st.lists(st.sampled_from(["f", "a", "e", "h"]), min_size=1, max_size=3)))
+    switching = S.SwitchingConfig() if mode == "none" else S.SwitchingConfig(
+        mode=mode, graphs=graphs, dwell=draw(st.floats(1e-2, 1e3)),
+        times=tuple(float(k) for k in range(len(graphs))) if mode == "schedule" else ())
+    queue = {"capacity": draw(st.integers(1, 64)), "channel_rate": draw(st.floats(1e-2, 1e4))} \
+        if packet and draw(st.booleans()) else {}
     network = S.NetworkConfig(
         draw(delays()), loss, semantics="packet" if packet else "signal",
         message_rate=(control / draw(st.sampled_from([1, 2, 4]))) if packet and draw(st.booleans()) else None,
-        initial_history=draw(choice(S.NetworkConfig, "initial_history")),
+        initial_history=draw(choice(S.NetworkConfig, "initial_history")), radio=radio, switching=switching, **queue,
     )
     fleet = S.FleetConfig(**{k: draw(st.booleans() if s.kind == "bool" else st.sampled_from(s.names()))
                              for k, s in fields.specs(S.FleetConfig).items()})

@@ -14,7 +14,7 @@ from mjquad.scenario.overrides import key_spec, override, override_assignments, 
 from mjquad.scenario.presets import DEFAULT_PRESET, PRESETS, preset
 from mjquad.scenario.schema import (
     INITIAL_PRESETS, LEADER_MOTIONS, DelayConfig, FaultConfig, FleetConfig, GainsConfig, GraphConfig, InitialConfig, LeaderConfig,
-    LossConfig, NetworkConfig, Scenario, build_gains, build_topology, models_taking,
+    LossConfig, NetworkConfig, RadioConfig, Scenario, SwitchingConfig, build_gains, build_topology, models_taking,
 )
 from mjquad.scenario.toml import (
     SCENARIO_SCHEMA, apply, from_dict, input_files, load_toml, read_text, table_specs, to_toml,
@@ -22,7 +22,8 @@ from mjquad.scenario.toml import (
 
 __all__ = [
     "DELAY_MODELS", "LOSS_MODELS", "INITIAL_PRESETS", "LEADER_MOTIONS", "DelayConfig", "FaultConfig", "FleetConfig", "GainsConfig",
-    "GraphConfig", "InitialConfig", "LeaderConfig", "LossConfig", "NetworkConfig", "Scenario", "build_gains",
+    "GraphConfig", "InitialConfig", "LeaderConfig", "LossConfig", "NetworkConfig", "RadioConfig", "Scenario",
+    "SwitchingConfig", "build_gains",
     "build_topology", "models_taking", "DEFAULT_PRESET", "PRESETS", "preset", "SCENARIO_SCHEMA", "apply", "from_dict", "input_files",
     "load_toml", "read_text", "table_specs", "to_toml", "key_spec", "override", "override_assignments",
     "parse_assignment",
