@@ -200,7 +200,8 @@ class SwitchingConfig:
 
     mode: str = entry("none", "str", "no switching, a schedule of graphs, or a Markov chain among them",
                       choices=SWITCHING_MODES)
-    graphs: tuple = entry((), "strs", "the graphs switched among (sub-graphs of the topology)")
+    graphs: tuple = entry((), "strs", "the graphs switched among (sub-graphs of the topology): catalog names, "
+                          "ring:N, or adjacency files by absolute path (not copied into a result's inputs/)")
     times: tuple = entry((), "floats", "schedule: when each graph takes over (the first 0)", "s")
     dwell: float = entry(10.0, "float", "markov: mean time in a graph", "s", low=0.0, open_low=True)
 
