@@ -121,8 +121,9 @@ def test_until_its_time_a_fault_changes_no_bit_of_the_run():
 # --------------------------------------------------------------------------- acceptance runs
 @pytest.fixture(scope="module")
 def link_cut():
-    """Both of agent 3's channels down from 2 s to 10 s on thesis-f (60 s; unfaulted t_c is 43 s)."""
-    sc = dataclasses.replace(S.preset("thesis-f"), duration=60.0,
+    """Both of agent 3's channels down from 2 s to 10 s on thesis-f (60 s; unfaulted t_c is 43 s),
+    physics and control at 500 Hz to halve the test's time."""
+    sc = dataclasses.replace(S.preset("thesis-f"), duration=60.0, physics_rate=500.0, control_rate=500.0,
                              faults=(FaultConfig(time=2.0, kind="link-down", until=10.0, links=((3, 1), (3, 2))),))
     return loop.run(sc)
 
@@ -136,8 +137,8 @@ def test_link_failure_cutting_agent_3_is_reported_at_its_time_and_recovers_to_co
     s = r.summary()
     assert s["status"] == "completed" and s["t_c"] is not None and s["t_c"] > 10.0
     assert s["final_error"] < s["cutoff"]
-    # 8 s at 1 kHz carried nothing on either channel
-    assert s["channels"]["blocked"] == [0, 0, 0, 0, 0, 0, 8000, 8000]
+    # 8 s at 500 Hz carried nothing on either channel
+    assert s["channels"]["blocked"] == [0, 0, 0, 0, 0, 0, 4000, 4000]
     json.dumps(s)  # summary.json holds it
 
 
@@ -154,7 +155,7 @@ def test_cut_off_follower_brakes_to_a_stop_on_its_local_law(link_cut):
 
 @pytest.fixture(scope="module")
 def motor_failure():
-    sc = dataclasses.replace(S.preset("thesis-f"), duration=40.0,
+    sc = dataclasses.replace(S.preset("thesis-f"), duration=40.0, physics_rate=500.0, control_rate=500.0,
                              faults=(FaultConfig(time=10.0, kind="motor-failure", agent=3),))
     return loop.run(sc)
 
