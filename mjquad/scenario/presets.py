@@ -3,8 +3,27 @@
 from __future__ import annotations
 
 from mjquad.core.errors import ConfigError
-from mjquad.scenario.schema import (
-    DelayConfig, FaultConfig, InitialConfig, LeaderConfig, NetworkConfig, RadioConfig, Scenario,
+from mjquad.scenario.schema import DelayConfig, FleetConfig, InitialConfig, LeaderConfig, NetworkConfig, Scenario
+from mjquad.scenario.schema import AeroConfig, FaultConfig, MismatchConfig, RadioConfig, SensingConfig, WindConfig
+
+# RotorS hummingbird.xacro's motor time constants (up, down) [s]; the asset's rotor actuators and
+# its motor_tau_down numeric hold the same values (tests/test_rotors.py checks they agree).
+HUMMINGBIRD_MOTOR_TAU = (0.0125, 0.025)
+CRAZYFLIE_MOTOR_TAU = 0.05  # s: the lower end of the 0.05-0.14 s measured (assets/crazyflie2/README.md)
+
+# Issue 10 C's effects in thesis-f-realistic: the Hummingbird's aerodynamics (asset README), a
+# 2 m/s wind with light Dryden turbulence (sigma_w = 0.5 m/s at 10 m), motion-capture / IMU grade
+# sensing (5 mm, 0.5 deg, 2 cm/s, 0.01 rad/s at 100 Hz, 10 ms old; scenario/realism.EFFECTS' values)
+# and a 5 % inertia mismatch. No mass or centre-of-mass mismatch: the thesis's physical leader has
+# no position feedback (local gains l2[0] = l4[0] = 0), so a heavier plant sinks it at a constant
+# rate (5 % heavier: 0.05 g = 0.49 m/s, on the floor in 4 s) and a CoM offset drives it sideways (5 mm:
+# about 5 m/s); the ladder (mjquad ablate) shows that rung on its own.
+REALISTIC_EFFECTS = dict(
+    aero=AeroConfig(rotor_drag=True, body_drag=True, ground_effect=True, downwash=True),
+    wind=WindConfig(mean=(2.0, 0.0, 0.0), sigma=0.5),
+    sensing=SensingConfig(position_noise=0.005, attitude_noise=0.0087, velocity_noise=0.02, rate_noise=0.01,
+                          rate=100.0, latency=0.01),
+    mismatch=MismatchConfig(inertia=(0.05, 0.05, 0.05)),
 )
 
 PRESETS: dict[str, Scenario] = {
@@ -65,6 +84,39 @@ PRESETS: dict[str, Scenario] = {
         initial=InitialConfig(preset="sphere-5.6"),
         duration=200.0,
         cutoff=0.5,
+    ),
+    # Beyond the thesis (issue 10): thesis-f on the real Hummingbird: four rotors through the mixer,
+    # each limited to [0, f_max] (6.00 N), with RotorS's motor lag. Issue 10's aerodynamics, wind,
+    # sensing and model mismatch join this preset as they are added.
+    "thesis-f-realistic": Scenario(
+        name="thesis-f-realistic",
+        topology="f",
+        gains="thesis-f-0.5",
+        network=NetworkConfig(DelayConfig(tau=0.5)),
+        fleet=FleetConfig(actuation="rotors", actuator_limits=True, motor_tau=HUMMINGBIRD_MOTOR_TAU[0],
+                          motor_tau_down=HUMMINGBIRD_MOTOR_TAU[1]),
+        initial=InitialConfig(preset="table-5.1"),
+        duration=120.0,
+        cutoff=0.1,
+        **REALISTIC_EFFECTS,
+    ),
+    # thesis-f at the Crazyflie's scale: Table 5.1's positions and the cutoff divided by 10 (metres,
+    # not tens of metres), its rotors limited to 0.149 N each, with a 0.05 s motor lag. The gains
+    # are thesis-f's: the law's chains (5.2)-(5.4) are the same for any mass and inertia (the torque
+    # map cancels them), so the delay margin is the same, and at a tenth of the distances the
+    # linear law asks a tenth of the accelerations and tilts; the lag (0.05 s against a 0.5 s delay
+    # and closed-loop poles slower than 3 rad/s) and the thrust margin are checked by the run.
+    "crazyflie-f": Scenario(
+        name="crazyflie-f",
+        topology="f",
+        gains="thesis-f-0.5",
+        network=NetworkConfig(DelayConfig(tau=0.5)),
+        fleet=FleetConfig(vehicle="crazyflie2", actuation="rotors", actuator_limits=True,
+                          motor_tau=CRAZYFLIE_MOTOR_TAU),
+        initial=InitialConfig(preset=None, positions=((0.0, 0.0, 0.0), (1.0, 0.0, 1.0), (0.0, 1.0, 1.0), (0.0, -1.0, 1.0)),
+                              euler_deg=((0.0, 0.0, 0.0), (0.0, 0.0, 60.0), (0.0, 0.0, 90.0), (0.0, 0.0, 120.0))),
+        duration=120.0,
+        cutoff=0.01,
     ),
     # Issue 13's network faults (not thesis runs). Agent 3 of topology f hears agents 1 and 2 only.
     "faults-f": Scenario(

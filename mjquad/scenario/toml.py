@@ -20,6 +20,7 @@ from mjquad.scenario.schema import (
     GRAPH_TABLE_KEYS, DelayConfig, FleetConfig, GainsConfig, GraphConfig, InitialConfig, LeaderConfig, LossConfig,
     NetworkConfig, RadioConfig, Scenario, SwitchingConfig,
 )
+from mjquad.scenario.schema import REALISM_TABLES, AeroConfig, MismatchConfig, SensingConfig, WindConfig
 
 SCENARIO_SCHEMA = "mjquad.scenario/1"
 
@@ -31,7 +32,8 @@ FILE_KEYS = {
 # Table path -> the config class whose fields are its keys.
 SECTIONS = {"": Scenario, "network": NetworkConfig, "network.delay": DelayConfig, "network.loss": LossConfig,
             "fleet": FleetConfig, "initial": InitialConfig, "leader": LeaderConfig, "topology": GraphConfig,
-            "gains": GainsConfig, "network.radio": RadioConfig, "network.switching": SwitchingConfig}
+            "gains": GainsConfig, "aero": AeroConfig, "wind": WindConfig, "sensing": SensingConfig,
+            "mismatch": MismatchConfig, "network.radio": RadioConfig, "network.switching": SwitchingConfig}
 _MODEL_REGISTRIES = {"network.delay": DELAY_MODELS, "network.loss": LOSS_MODELS}
 _REQUIRED = ("topology", "gains", "duration", "network.delay.model", "network.delay.tau", "initial")
 
@@ -121,7 +123,7 @@ def apply(base: Scenario, data: dict, base_dir: Path | None = None) -> Scenario:
             vals = fields.read_table(net.pop(sub), f"network.{sub}", table_specs(f"network.{sub}"))
             net[sub] = dataclasses.replace(getattr(base.network, sub), **vals)
     changes = {}
-    for name in ("fleet", "initial", "leader"):
+    for name in ("fleet", "initial", "leader", *REALISM_TABLES):
         vals = fields.read_table(top.pop(name, {}), name, table_specs(name))
         if name == "initial" and "positions" in vals and "preset" not in vals:
             vals["preset"] = None
@@ -284,6 +286,7 @@ def _toml_vehicles(sc: Scenario, files: dict) -> list[str]:
         "", "[initial]  # a preset, or explicit positions [m] (and euler_deg [deg]) per agent, leader first",
         *_lines(sc.initial, "initial", files),
         "", "[leader]", *_lines(sc.leader, "leader", files),
+        *[x for name in REALISM_TABLES for x in ("", f"[{name}]", *_lines(getattr(sc, name), name, files))],
     ]
 
 

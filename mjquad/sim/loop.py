@@ -36,7 +36,7 @@ from mjquad.network import topology
 from mjquad.network.layer import Network
 from mjquad.control.gains import Gains
 from mjquad.scenario.config import Scenario, build_gains, build_topology
-from mjquad.sim.recorder import Recorder, StreamRecorder, sample_count, stream_directory
+from mjquad.sim.recorder import Recorder, StreamRecorder, rotor_extras, sample_count, stream_directory, wind_extras
 from mjquad.vehicles.plant import Plant, PlantContext
 from mjquad.vehicles.registry import PLANTS, VEHICLES
 from mjquad.vehicles.spec import VehicleSpec
@@ -88,7 +88,12 @@ def vehicle_spec(sc: Scenario) -> VehicleSpec:
 def make_plant(setup: Setup, plant: str | None = None) -> Plant:
     """The plant called ``plant`` (default ``scenario.plant``) from ``PLANTS``, at the initial poses."""
     sc = setup.scenario
-    factory = PLANTS.get(plant or sc.plant)
+    name = plant or sc.plant
+    factory = PLANTS.get(name)
+    if name == "reference" and sc.fleet.actuation != "wrench":
+        raise ConfigError(f"fleet.actuation = {sc.fleet.actuation!r}: the reference plant is the thesis model (3.24), "
+                          "driven by the wrench; rotors need plant = 'mujoco'")
+    fc = sc.fleet
     return factory(PlantContext(
         vehicle=vehicle_spec(sc),
         positions=setup.positions,
@@ -98,6 +103,8 @@ def make_plant(setup: Setup, plant: str | None = None) -> Plant:
         timestep=sc.physics_dt,
         actuator_limits=sc.fleet.actuator_limits,
         vehicle_contacts=sc.fleet.vehicle_contacts,
+        actuation=fc.actuation, motor_tau=fc.motor_tau, motor_tau_down=fc.motor_tau_down,
+        allocation=fc.allocation, rotor_max_thrust=fc.rotor_max_thrust,
     ))
 
 
@@ -192,6 +199,52 @@ def _divergence(state: np.ndarray) -> str:
     return ""
 
 
+class _Realism:
+    """Issue 10 C's effects of one run (each None when its table is off): mismatch edits the
+    compiled plant once; per tick the sensors turn the true state into the measured one, and the
+    wind and aerodynamics give an external wrench held over the tick's physics steps."""
+
+    def __init__(self, sc: Scenario, plant, n: int):
+        from mjquad.vehicles import aero, mismatch, sensors, wind
+
+        self.sensors = self.wind = self.aero = self.mismatch = None  # mismatch: what was compiled
+        needs_model = sc.mismatch.enabled or sc.aero.enabled
+        if needs_model and not hasattr(plant, "apply_external"):
+            raise ConfigError(f"plant = {plant.name!r}: [aero] and [mismatch] need the MuJoCo plant (plant = 'mujoco')")
+        if sc.mismatch.enabled:
+            self.mismatch = mismatch.apply(plant.model, plant.fleet.body_id, sc.mismatch, sc.seed)
+        if sc.sensing.enabled:
+            self.sensors = sensors.Sensors(sc.sensing, n, sc.control_rate, sc.seed)
+        if sc.wind.enabled:  # gusts drawn at wind.UPDATE_RATE (or each tick, if slower) and held
+            self._wind_hold = max(1, int(round(sc.control_rate / wind.UPDATE_RATE)))
+            self.wind = wind.Wind(sc.wind, n, self._wind_hold / sc.control_rate, sc.seed)
+        if sc.aero.enabled:
+            spec = vehicle_spec(sc)
+            params = aero.params_for(spec.name, sc.aero, spec.rotors.positions)
+            self.aero = aero.Aerodynamics(sc.aero, params, n, spec.mass, sc.gravity)
+            self._thrusts = sc.aero.rotor_drag or sc.aero.ground_effect
+            self._hold = max(1, int(round(aero.HOLD * sc.control_rate)))  # ticks between position factors
+
+    def wind_now(self, k: int):
+        """The wind at control tick k (called once a tick, k = 0, 1, ...), or None."""
+        if self.wind is None:
+            return None
+        return self.wind.step() if k and k % self._wind_hold == 0 else self.wind.current()
+
+    def push(self, k: int, s: np.ndarray, plant) -> None:
+        """Tick k's aerodynamic wrench from the true state ``s`` onto the plant."""
+        w = self.wind_now(k)
+        if self.aero is None:
+            return
+        thrusts = plant.rotor_thrusts() if self._thrusts else None
+        R = plant.rotation()
+        f, tb = self.aero.joint_wrench(s[:, 0:3], s[:, 6:9], R, thrusts, w, k % self._hold == 0)
+        if hasattr(plant, "apply_joint_wrench"):  # qfrc_applied: no per-body Jacobians in mj_step
+            plant.apply_joint_wrench(f, tb)
+        else:
+            plant.apply_external(f, np.matmul(R, tb[:, :, None])[:, :, 0])
+
+
 class _Loop:
     """One run's plant, network, controller and recorder, stepped tick by tick."""
 
@@ -208,11 +261,16 @@ class _Loop:
         self.controller_name = _label(sc.controller if controller is None else controller)
         self.n_ticks = int(round(sc.duration * sc.control_rate))
         overdue = _overdue_age(sc, self.net)
+        self.rotors = bool(getattr(self.plant, "rotors", False))  # rotor mode: rotor thrusts are recorded
+        extras = rotor_extras(topo.n_agents) if self.rotors else None
+        self.real = _Realism(sc, self.plant, topo.n_agents)  # issue 10 C: sensing, wind, aero, mismatch
+        if self.real.wind is not None:  # the wind at each vehicle is recorded
+            extras = {**(extras or {}), **wind_extras(topo.n_agents)}
         if stream is False or stream is None:
             n_rec = sample_count(sc.duration, sc.control_rate, sc.controls_per_record)  # record ticks and the final one
-            self.rec = Recorder(n_rec, topo.n_agents, topo.n_channels, overdue)
+            self.rec = Recorder(n_rec, topo.n_agents, topo.n_channels, overdue, extras)
         else:
-            self.rec = StreamRecorder(topo.n_agents, topo.n_channels, overdue, stream_directory(stream))
+            self.rec = StreamRecorder(topo.n_agents, topo.n_channels, overdue, stream_directory(stream), extras=extras)
 
     def tick(self, k: int) -> str:
         """Control tick k: sense, publish, deliver, control, record; a divergence reason or ''."""
@@ -222,32 +280,42 @@ class _Loop:
         s = self.plant.state()
         reason = _divergence(s if self.gate is None else s[self.gate.flying()]) or self.plant.problem()
         cmd = d = None
-        if not reason and self.gate is not None:
-            cmd, d = self._gated_tick(t, s)
-        elif not reason:
-            self.net.publish(t, s)
+        if not reason:
+            m, nu = (s, self.plant.body_rates()) if self.real.sensors is None else \
+                self.real.sensors(k, s, self.plant.body_rates())  # measured (sensing) or true
+            if self.gate is not None:  # faults, radio range, switching graphs
+                m, nu = self._gate_tick(t, s, m, nu)
+            self.net.publish(t, m)
             d = self.net.deliver(t)
-            cmd = self.ctrl(t, s, d, self.plant.body_rates())
+            cmd = self.ctrl(t, m, d, nu)
+            if self.gate is not None and self.gate.cut.any():
+                cmd = self._cut(cmd)
             self.plant.apply(cmd.thrust, cmd.torques)
+            self.real.push(k, s, self.plant)
         if k % self.sc.controls_per_record == 0 or reason or k == self.n_ticks:
-            self.rec.add(t, s, cmd, d)
+            extra = self._rotor_record() if self.rotors and cmd is not None else None
+            if self.real.wind is not None:
+                extra = {**(extra or {}), "wind": self.real.wind.current()}
+            self.rec.add(t, s, cmd, d, extra)
             if not reason and metrics.consensus_error(s) > MAX_CONSENSUS_ERROR:
                 reason = f"consensus error beyond {MAX_CONSENSUS_ERROR:g} m"
         return reason
 
-    def _gated_tick(self, t: float, s: np.ndarray):
-        """A tick through the gate: masks onto the network, frozen sensors, cut motors."""
+    def _gate_tick(self, t: float, s: np.ndarray, m: np.ndarray, nu: np.ndarray):
+        """The gate's masks onto the network (from the true positions) and the agents' sensed
+        values with frozen sensors held; returns (m, nu)."""
         gate = self.gate
         gate.update(t, s[:, 0:3])
         self.net.set_channels(gate.up, gate.hold, gate.lost, gate.keeps_last)
-        sensed, rates = gate.sensed(s, self.plant.body_rates())
-        self.net.publish(t, sensed)
-        d = self.net.deliver(t)
-        cmd = self.ctrl(t, sensed, d, rates)
-        if gate.cut.any():  # every rotor of a failed vehicle stops: zero thrust and torque
-            cmd = dataclasses.replace(cmd, actuators=np.where(gate.cut[:, None], 0.0, cmd.actuators))
-        self.plant.apply(cmd.thrust, cmd.torques)
-        return cmd, d
+        return gate.sensed(m, nu)
+
+    def _cut(self, cmd):
+        """A failed vehicle's commands cut: zero thrust and torque (every rotor commanded to stop)."""
+        return dataclasses.replace(cmd, actuators=np.where(self.gate.cut[:, None], 0.0, cmd.actuators))
+
+    def _rotor_record(self) -> dict:
+        pl = self.plant
+        return {"rotor_commands": pl.rotor_commands(), "rotor_thrusts": pl.rotor_thrusts(), "saturated": pl.saturated()}
 
     def run(self, progress: bool) -> tuple[str, float | None, str]:
         """(status, status time [s], reason)."""
@@ -287,6 +355,7 @@ class _Loop:
             meta={
                 "scenario": sc.name, "topology": topo.name, "gains": self.setup.gains.as_dict(),
                 "controller": self.controller_name, "vehicle": vehicle_spec(sc).name,
+                **({"actuation": sc.fleet.actuation, "motor_tau": sc.fleet.motor_tau} if self.rotors else {}),
                 "delay": sc.network.delay.tau, "delay_model": sc.network.delay.model, "semantics": sc.network.semantics,
                 "loss_model": sc.network.loss.model, "leader_motion": sc.leader.motion, "seed": sc.seed,
                 "wall_time": wall_time,

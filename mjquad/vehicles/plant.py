@@ -3,6 +3,11 @@
 A plant is built once per run by a factory registered in :data:`mjquad.vehicles.registry.PLANTS`
 (``plant = "mujoco"`` in a scenario) from a :class:`PlantContext`, and is then driven with the
 controller's wrench: per tick ``state()``, ``body_rates()``, ``apply(thrust, torques)``, ``step(n)``.
+
+The MuJoCo plant also offers what a real vehicle's effects need (not part of the protocol; the loop
+checks for them): ``rotors`` (True in rotor mode), ``rotor_commands()`` and ``rotor_thrusts()``
+``(N, 4)`` [N], ``saturated()`` ``(N,)``, ``rotation()`` ``(N, 3, 3)`` and
+``apply_external(force_world, torque_world)`` (see :mod:`mjquad.vehicles.mujoco_plant`).
 """
 
 from __future__ import annotations
@@ -26,8 +31,15 @@ class PlantContext:
         state0: ``(N, 12)`` initial thesis-order states (a virtual leader: its state at t = 0).
         gravity: |g| [m/s^2].
         timestep: physics step [s].
-        actuator_limits: clamp commands to the vehicle's actuator ranges (MuJoCo only).
+        actuator_limits: clamp commands to the vehicle's actuator ranges; with rotors, the box
+            [0, f_max] of every rotor (MuJoCo only).
         vehicle_contacts: vehicles collide with each other (MuJoCo only).
+        actuation: ``"wrench"`` (thrust and body torques act directly) or ``"rotors"`` (mixed
+            into four rotor thrusts; MuJoCo only).
+        motor_tau: rotors: spin-up motor time constant [s]; 0 = instant.
+        motor_tau_down: rotors: spin-down time constant [s]; None = motor_tau.
+        allocation: rotors: the mixer's policy for infeasible commands (``mjquad.control.mixer``).
+        rotor_max_thrust: rotors: the rotor limit [N]; None = the vehicle's.
     """
 
     vehicle: VehicleSpec
@@ -38,6 +50,11 @@ class PlantContext:
     timestep: float
     actuator_limits: bool = False
     vehicle_contacts: bool = False
+    actuation: str = "wrench"
+    motor_tau: float = 0.0
+    motor_tau_down: float | None = None
+    allocation: str = "yaw-first"
+    rotor_max_thrust: float | None = None
 
 
 @runtime_checkable

@@ -1,0 +1,57 @@
+"""Cost of issue 10 C's effects in the closed loop (``mjquad bench --only effects``): thesis-f
+(4 agents, 1 kHz) with each of aerodynamics' terms, wind, sensing and mismatch alone and all
+together, against the same loop without them, measured alternately in one run, in blocks of 100
+ticks. Microseconds of the thread's CPU time per control tick (tick plus its physics steps), the
+minimum over blocks (on a shared machine the CPU time of the least disturbed block is the
+steadiest figure), and the ratio to the ideal loop."""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+from mjquad.scenario import config as scenario
+from mjquad.scenario import schema as S
+from mjquad.sim import loop as sim
+
+_SENSING = S.SensingConfig(position_noise=0.005, attitude_noise=0.0087, velocity_noise=0.02, rate_noise=0.01,
+                           rate=100.0, latency=0.01)
+
+
+def cases(sim_seconds: float) -> dict:
+    base = dataclasses.replace(scenario.preset("thesis-f"), duration=sim_seconds)
+    wind = S.WindConfig(mean=(2.0, 0.0, 0.0), sigma=0.5)
+    one = {
+        "ideal": {},
+        "body_drag": {"aero": S.AeroConfig(body_drag=True)},
+        "rotor_drag": {"aero": S.AeroConfig(rotor_drag=True)},
+        "ground_effect": {"aero": S.AeroConfig(ground_effect=True)},
+        "downwash": {"aero": S.AeroConfig(downwash=True)},
+        "dryden_wind+body_drag": {"aero": S.AeroConfig(body_drag=True), "wind": wind},
+        "sensing": {"sensing": _SENSING},
+        "mismatch": {"mismatch": S.MismatchConfig(mass=0.05, spread=0.02)},
+        "all": {"aero": S.AeroConfig(rotor_drag=True, body_drag=True, ground_effect=True, downwash=True),
+                "wind": wind, "sensing": _SENSING, "mismatch": S.MismatchConfig(inertia=(0.05, 0.05, 0.05))},
+    }
+    return {k: dataclasses.replace(base, **v) for k, v in one.items()}
+
+
+def bench(repeats: int = 3, sim_seconds: float = 2.0, block: int = 100) -> dict:
+    runs = cases(sim_seconds)
+    loops = {name: sim._Loop(sim.resolve(sc), None) for name, sc in runs.items()}
+    n_blocks = max(1, loops["ideal"].n_ticks // block)
+    best = {k: float("inf") for k in runs}
+    clock = time.thread_time
+    for b in range(n_blocks * max(repeats, 1)):
+        for name, lp in loops.items():
+            if b and b % n_blocks == 0:  # a fresh run for the next repeat
+                lp = loops[name] = sim._Loop(sim.resolve(runs[name]), None)
+            k0 = (b % n_blocks) * block
+            steps = runs[name].steps_per_control
+            t0 = clock()
+            for k in range(k0, k0 + block):
+                lp.tick(k)
+                lp.plant.step(steps)
+            best[name] = min(best[name], (clock() - t0) / block * 1e6)
+    ideal = best["ideal"]
+    return {name: {"us_per_tick": us, "ratio_to_ideal": us / ideal, "extra_us": us - ideal} for name, us in best.items()}
