@@ -260,3 +260,27 @@ def test_streamed_run_with_faults_has_the_same_events_and_flying_metrics():
     mem, streamed = loop.run(sc).summary(), loop.run(sc, stream=True).summary()
     assert streamed["events"] == mem["events"] and streamed["network_faults"] == mem["network_faults"]
     assert mem["network_faults"]["final_error_flying"] is not None
+
+
+def test_one_rotor_failure_tumbles_the_vehicle_and_it_falls_while_the_run_goes_on():
+    """Rotor 0 of agent 3 stops (rotor actuation with limits): the three others cannot hold its
+    attitude, it tumbles past 45 deg within 1.5 s (75 deg measured at 1.5 s) and drops more than 10 m by 4 s; the run goes on."""
+    from mjquad.core import metrics
+
+    sc = S.override_assignments(S.preset("thesis-f"), [
+        "duration=4", 'fleet.actuation="rotors"', "fleet.actuator_limits=true",
+        'faults=[{time = 1.0, kind = "motor-failure", agent = 3, rotor = 0}]'])
+    r = loop.run(sc)
+    s = r.summary()
+    assert s["status"] == "completed" and s["network_faults"]["flying"] == [0, 1, 2]
+    i = int(np.searchsorted(r.times, 1.0))
+    cmd = r.extra["rotor_commands"]
+    assert np.all(cmd[i + 1 :, 3, 0] == 0.0) and np.all(cmd[i + 1 :, 3, 1:] >= 0.0) and cmd[i + 1, 3, 1:].min() > 0.5
+    tilt = np.degrees(metrics.tilt(r.states[:, 3]))
+    assert tilt[: i + 1].max() < 15.0 and tilt[r.times <= 2.5].max() > 45.0  # 11 deg at 1 s: thesis-f's own manoeuvre
+    assert r.states[0, 3, 2] - r.states[-1, 3, 2] > 10.0
+
+
+def test_one_rotor_failure_needs_rotor_actuation():
+    with pytest.raises(ConfigError, match=r"faults\[0\].rotor = 0: one rotor's failure needs fleet.actuation = 'rotors'"):
+        S.override_assignments(S.preset("thesis-f"), ['faults=[{time = 1.0, kind = "motor-failure", agent = 3, rotor = 0}]'])

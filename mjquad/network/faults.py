@@ -64,6 +64,7 @@ class Fault:
     links: tuple = ()
     agent: int | None = None
     silence: str = "drop"
+    rotor: int | None = None  # motor-failure: the one rotor that stops (None: all)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -78,6 +79,7 @@ class Schedule:
     hold: np.ndarray
     cut: np.ndarray
     freeze: np.ndarray
+    rotor_cut: np.ndarray | None = None  # (F, N, R): the single rotors each stops
 
     @property
     def instants(self) -> np.ndarray:
@@ -86,7 +88,8 @@ class Schedule:
         return np.unique(t)
 
 
-def resolve(faults, receivers, senders, n_agents: int, duration: float, key: str = "faults") -> Schedule:
+def resolve(faults, receivers, senders, n_agents: int, duration: float, key: str = "faults",
+            n_rotors: int = 0) -> Schedule:
     """Check ``faults`` (a sequence of :class:`Fault`) against the channels and the run; one-line
     ConfigError naming ``faults[k].<key>``, the value and what is accepted."""
     r, s = np.asarray(receivers, dtype=np.intp), np.asarray(senders, dtype=np.intp)
@@ -94,15 +97,19 @@ def resolve(faults, receivers, senders, n_agents: int, duration: float, key: str
     start, end = np.zeros(n_f), np.full(n_f, np.inf)
     hits = np.zeros((n_f, n_e), dtype=bool)
     cut, freeze = np.zeros((n_f, n_agents), dtype=bool), np.zeros((n_f, n_agents), dtype=bool)
+    rotor_cut = np.zeros((n_f, n_agents, max(n_rotors, 1)), dtype=bool)
     for k, f in enumerate(faults):  # configuration time: a few faults
         where = f"{key}[{k}]"
         _check_times(f, where, duration)
         start[k], end[k] = f.time, np.inf if f.until is None else f.until
         hits[k] = _channels(f, where, r, s, n_agents)
-        if f.kind in _AGENT_KINDS:
+        if f.rotor is not None:
+            _check_rotor(f, where, n_rotors)
+            rotor_cut[k, f.agent, f.rotor] = True
+        elif f.kind in _AGENT_KINDS:
             (cut if f.kind == "motor-failure" else freeze)[k, f.agent] = True
     hold = np.array([f.silence == "hold" for f in faults], dtype=bool)
-    sched = Schedule(tuple(faults), start, end, hits, hold, cut, freeze)
+    sched = Schedule(tuple(faults), start, end, hits, hold, cut, freeze, rotor_cut)
     _check_overlaps(sched, key)
     return sched
 
@@ -117,6 +124,16 @@ def _check_times(f: Fault, where: str, duration: float) -> None:
                           "(after the fault's time, inside the run; leave it unset for a fault that lasts)")
     if f.silence not in SILENCES:
         raise ConfigError(f"{where}.silence = {f.silence!r}: expected one of {', '.join(SILENCES)}")
+
+
+def _check_rotor(f: Fault, where: str, n_rotors: int) -> None:
+    if f.kind != "motor-failure":
+        raise ConfigError(f"{where}.rotor: given; {f.kind} takes no rotor")
+    if n_rotors == 0:
+        raise ConfigError(f"{where}.rotor = {f.rotor!r}: one rotor's failure needs fleet.actuation = 'rotors' "
+                          "(in wrench mode a failure stops every rotor: leave rotor unset)")
+    if not (0 <= f.rotor < n_rotors):
+        raise ConfigError(f"{where}.rotor = {f.rotor!r}: unknown rotor; expected 0..{n_rotors - 1}")
 
 
 def _channels(f: Fault, where: str, r: np.ndarray, s: np.ndarray, n: int) -> np.ndarray:
@@ -251,6 +268,7 @@ class Gate:
         self.up = np.ones(e, dtype=bool)
         self.hold = np.zeros(e, dtype=bool)
         self.cut = np.zeros(n, dtype=bool)
+        self.rotor_cut = np.zeros((n, 1), dtype=bool)  # (N, R) single rotors stopped
         self.frozen = np.zeros(n, dtype=bool)
         self.ever_cut = np.zeros(n, dtype=bool)
         self._fault_down = np.zeros(e, dtype=bool)
@@ -306,7 +324,7 @@ class Gate:
 
     def flying(self) -> np.ndarray:
         """``(N,)`` True for the agents whose motors run (a falling vehicle may tumble)."""
-        return ~self.cut
+        return ~(self.cut | self.rotor_cut.any(axis=1))
 
     # -- changes ---------------------------------------------------------------------------------
     def _faults_at(self, t: float) -> None:
@@ -321,9 +339,11 @@ class Gate:
         self._fault_down = sc.hits[active].any(axis=0)
         self._fault_hold = sc.hits[active & sc.hold].any(axis=0)
         self.cut = sc.cut[active].any(axis=0)
+        if sc.rotor_cut is not None:
+            self.rotor_cut = sc.rotor_cut[active].any(axis=0)
         self.frozen = sc.freeze[active].any(axis=0)
         self._freeze_new = self.frozen & ~was_frozen
-        self.ever_cut |= self.cut
+        self.ever_cut |= self.cut | self.rotor_cut.any(axis=1)
 
     def _fault_event(self, t: float, f: Fault, starts: bool) -> dict:
         ev = {"time": t, "kind": f.kind if starts else "recovery"}

@@ -595,6 +595,8 @@ class FaultConfig:
                               example=2, low=0)
     silence: str = entry("drop", "str", "a silent channel's receiver drops the term (the edge leaves the graph) or "
                          "holds the last message (stale data)", choices=SILENCES)
+    rotor: int | None = entry(None, "int", "motor-failure: the one rotor that stops (needs fleet.actuation = 'rotors'); "
+                              "unset: every rotor", optional=True, example=0, low=0)
 
     def __post_init__(self):
         for key in ("time", "until"):  # 10 and 10.0 are one time (and one TOML literal)
@@ -641,7 +643,7 @@ class FaultConfig:
 
         links = tuple((int(a), int(b)) for a, b in (self.links or ()))
         return Fault(float(self.time), self.kind, None if self.until is None else float(self.until), links,
-                     self.agent, self.silence)
+                     self.agent, self.silence, self.rotor)
 
 
 # --------------------------------------------------------------------------- realism (issue 10, part C)
@@ -851,7 +853,7 @@ class Scenario:
 
         topo = topo if topo is not None else build_topology(self.topology)
         return faults.resolve([f.fault() for f in self.faults], topo.receivers, topo.senders, topo.n_agents,
-                              self.duration)
+                              self.duration, n_rotors=4 if self.fleet.actuation == "rotors" else 0)
 
     def _check_sizes(self, topo) -> None:
         """Per-agent and per-channel arrays against the topology's N agents and E channels."""

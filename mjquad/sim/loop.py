@@ -258,6 +258,8 @@ class _Loop:
         self.net = make_network(sc, topo, x0)
         self.ctrl = make_controller(setup, controller, self.net.own_delay)
         self.gate = make_gate(sc, topo)
+        if any(f.rotor is not None for f in sc.faults) and not hasattr(self.plant, "cut_rotors"):
+            raise ConfigError(f"faults: one rotor's failure needs a plant with rotors; plant {self.plant.name!r} has none")
         self.controller_name = _label(sc.controller if controller is None else controller)
         self.n_ticks = int(round(sc.duration * sc.control_rate))
         overdue = _overdue_age(sc, self.net)
@@ -291,6 +293,8 @@ class _Loop:
             if self.gate is not None and self.gate.cut.any():
                 cmd = self._cut(cmd)
             self.plant.apply(cmd.thrust, cmd.torques)
+            if self.gate is not None and self.gate.rotor_cut.any():  # one rotor stopped, the others mixed as ever
+                self.plant.cut_rotors(self.gate.rotor_cut)
             self.real.push(k, s, self.plant)
         if k % self.sc.controls_per_record == 0 or reason or k == self.n_ticks:
             extra = self._rotor_record() if self.rotors and cmd is not None else None

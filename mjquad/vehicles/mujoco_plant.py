@@ -130,6 +130,13 @@ class MujocoPlant:
         q[:, 0:3] = force_world
         q[:, 3:6] = torque_body
 
+    def cut_rotors(self, stopped: np.ndarray) -> None:
+        """Rotor mode: the rotors ``stopped`` ``(N, 4)`` get a zero command (a motor failure, issue
+        13), spinning down with the lag's spin-down constant; call after :meth:`apply`."""
+        self._ctrl[stopped] = 0.0
+        if self._updown is not None:
+            self._dynprm[stopped.ravel()] = self._updown[1]
+
     def rotor_commands(self) -> np.ndarray:
         """``(N, 4)`` commanded rotor thrusts [N]: the mixer's output in rotor mode; in wrench
         mode the exact rotor image ``A^-1 w`` of the commanded wrench (unlimited)."""
