@@ -284,3 +284,7 @@ def test_one_rotor_failure_tumbles_the_vehicle_and_it_falls_while_the_run_goes_o
 def test_one_rotor_failure_needs_rotor_actuation():
     with pytest.raises(ConfigError, match=r"faults\[0\].rotor = 0: one rotor's failure needs fleet.actuation = 'rotors'"):
         S.override_assignments(S.preset("thesis-f"), ['faults=[{time = 1.0, kind = "motor-failure", agent = 3, rotor = 0}]'])
+
+
+def test_fault_flag_names_one_rotor():
+    assert FaultConfig.parse("motor-failure@30::3/0") == FaultConfig(time=30.0, kind="motor-failure", agent=3, rotor=0)

@@ -43,7 +43,7 @@ def add_scenario_overrides(p: argparse.ArgumentParser) -> None:
                    "--set network.delay.tau=0.7 --set initial.positions='[[0,0,0],[1,0,1]]'")
     g.add_argument("--fault", action="append", default=[], metavar="KIND@TIME[:UNTIL[:TARGETS[:SILENCE]]]",
                    help="add a fault to the schedule (repeatable): link-down@10:40:3,1 (channel 1 -> 3 down from 10 "
-                   "to 40 s; more links joined by /), motor-failure@30::2 (agent 2 from 30 s on), outage@5:6, "
+                   "to 40 s; more links joined by /), motor-failure@30::2 (agent 2 from 30 s on; 30::2/0: its rotor 0 only, rotor actuation), outage@5:6, "
                    "leader-loss@20, sensor-freeze@8:9:1; SILENCE drop (default) or hold")
     plant = _spec("plant")
     g.add_argument("--plant", choices=_Choices(plant), help=plant.help())

@@ -614,7 +614,8 @@ class FaultConfig:
     def parse(cls, text: str, index: int = 0) -> "FaultConfig":
         """``KIND@TIME[:UNTIL[:TARGETS[:SILENCE]]]`` (``mjquad run --fault``): TARGETS are links
         ``r,s`` joined by ``/`` for link-down, or an agent index; UNTIL may be empty. E.g.
-        ``link-down@10:40:3,1/3,2``, ``motor-failure@30::2``, ``outage@5:6``, ``leader-loss@20``.
+        ``link-down@10:40:3,1/3,2``, ``motor-failure@30::2``, ``motor-failure@30::2/0`` (rotor 0 of
+        agent 2 only), ``outage@5:6``, ``leader-loss@20``.
         ``index``: its place in the scenario's ``faults``, named by errors."""
         form = "expected KIND@TIME[:UNTIL[:TARGETS[:SILENCE]]], e.g. link-down@10:40:3,1 or motor-failure@30::2"
         kind, at, rest = str(text).partition("@")
@@ -625,15 +626,17 @@ class FaultConfig:
         try:
             time, until = float(parts[0]), float(parts[1]) if parts[1] else None
             targets = parts[2].strip()
-            links = agent = None
+            links = agent = rotor = None
             if targets and kind == "link-down":
                 links = tuple(tuple(float(int(x)) for x in pair.split(",")) for pair in targets.split("/"))
-            elif targets:
-                agent = int(targets)
+            elif targets:  # an agent, or agent/rotor (one rotor's failure)
+                agent, _, r = targets.partition("/")
+                agent, rotor = int(agent), int(r) if r else None
         except ValueError:
             raise ConfigError(f"--fault {text!r}: {form}") from None
         try:
-            return cls(time=time, kind=kind, until=until, links=links, agent=agent, silence=parts[3] or "drop")
+            return cls(time=time, kind=kind, until=until, links=links, agent=agent, silence=parts[3] or "drop",
+                       rotor=rotor)
         except ConfigError as exc:
             raise ConfigError(str(exc).replace("faults[]", f"faults[{index}]")) from None
 
