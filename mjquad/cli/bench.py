@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
-SECTIONS = ("sim", "design", "render", "stream", "effects", "safety")  # effects: issue 10 C's per-tick cost
+SECTIONS = ("sim", "design", "render", "stream", "effects", "safety", "faults")  # effects: issue 10 C's per-tick cost
 DEFAULT_SECTIONS = ("sim", "design", "render")  # stream takes minutes: only when asked for
 SECTIONS += ("batch",)  # issue 12 goal 3: batched fleets per fleet-tick vs bare mj_step (its own line: merges)
 DEFAULT_SECTIONS += ("batch",)
@@ -56,6 +56,10 @@ def cmd_bench(a: argparse.Namespace) -> int:
         from mjquad.bench import sweep as bench_sweep
 
         out["montecarlo"] = bench_sweep.montecarlo()
+    if "faults" in only:  # the channel gate's cost (issue 13): only when asked for
+        from mjquad.bench import faults as bench_faults
+
+        out["faults"] = bench_faults.bench(repeats=a.repeats)
     if a.json:
         print(json.dumps(out, indent=2, default=float))
     else:

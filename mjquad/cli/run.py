@@ -41,6 +41,10 @@ def add_scenario_overrides(p: argparse.ArgumentParser) -> None:
     g.add_argument("--set", dest="set", action="append", default=[], metavar="KEY=VALUE",
                    help="set any scenario key, as in a TOML file (repeatable; after the other flags): "
                    "--set network.delay.tau=0.7 --set initial.positions='[[0,0,0],[1,0,1]]'")
+    g.add_argument("--fault", action="append", default=[], metavar="KIND@TIME[:UNTIL[:TARGETS[:SILENCE]]]",
+                   help="add a fault to the schedule (repeatable): link-down@10:40:3,1 (channel 1 -> 3 down from 10 "
+                   "to 40 s; more links joined by /), motor-failure@30::2 (agent 2 from 30 s on; 30::2/0: its rotor 0 only, rotor actuation), outage@5:6, "
+                   "leader-loss@20, sensor-freeze@8:9:1; SILENCE drop (default) or hold")
     plant = _spec("plant")
     g.add_argument("--plant", choices=_Choices(plant), help=plant.help())
     g.add_argument("--delay", "--tau", dest="delay", type=float, metavar="S",
@@ -100,6 +104,11 @@ def apply_overrides(sc: scenario_mod.Scenario, a: argparse.Namespace) -> scenari
         fleet["actuator_limits"] = True
     if fleet:
         sc = dataclasses.replace(sc, fleet=dataclasses.replace(sc.fleet, **fleet))
+    if getattr(a, "fault", None):
+        from mjquad.scenario.schema import FaultConfig
+
+        added = tuple(FaultConfig.parse(f, len(sc.faults) + k) for k, f in enumerate(a.fault))
+        sc = dataclasses.replace(sc, faults=sc.faults + added)
     return scenario_mod.override_assignments(sc, getattr(a, "set", None) or [])
 
 
@@ -168,6 +177,12 @@ def print_summary(summary: dict, out: Path, stream=None) -> None:
         f"result       {out}/summary.json, {out}/{'trajectory/' if (out / 'trajectory').is_dir() else 'trajectory.npz'}, "
         f"{out}/scenario.toml",
     ]
+    nf = summary.get("network_faults")
+    if nf is not None:  # a run with faults, radio range or switching graphs
+        tcf = nf.get("t_c_flying")
+        lines.insert(3, f"t_c flying   {'never settles' if tcf is None else f'{tcf:.2f} s'}  (agents {nf['flying']}; "
+                        f"{len(summary.get('events', []))} network events in summary.json"
+                        + (f"; never reached again: {nf['unreached_at_end']})" if nf["unreached_at_end"] else ")"))
     print("\n".join(lines), file=stream or sys.stdout)
 
 

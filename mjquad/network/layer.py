@@ -161,6 +161,11 @@ class Network:
         message_period: packet send period [s], a whole multiple of ``period`` (default: period).
         duration: the run's length [s], or None: caps the history and the packets in flight (a
             delay longer than the run is not refused; nothing arrives during it).
+        capacity, channel_rate: a per-channel FIFO queue (packet semantics): a channel transmits
+            ``channel_rate`` messages a second [Hz]; a message waits while those ahead of it are
+            sent (it then arrives ``tau`` after it leaves: late), and one that finds ``capacity``
+            messages queued (the one being sent included) is dropped. Counters ``queued``
+            (messages that waited) and ``overflow`` (dropped full; also counted in ``dropped``).
     """
 
     def __init__(
@@ -177,6 +182,8 @@ class Network:
         semantics: str = "signal",
         message_period: float | None = None,
         duration: float | None = None,
+        capacity: int | None = None,
+        channel_rate: float | None = None,
     ):
         if initial_history not in INITIAL_HISTORIES:
             raise ConfigError(
@@ -209,8 +216,42 @@ class Network:
         self.counters = {k: np.zeros(self.n_channels, dtype=np.int64) for k in ("sent", "delivered", "dropped", "reordered")}
         self.age = np.zeros(self.n_channels)
         self._last_read = np.full(self.n_channels, -np.inf)
+        self._up = self._hold = self._extra_lost = self._last_nbr = None  # set_channels(): faults, range, switching
+        self._queue_rate = None
+        wait = 0.0
+        if capacity is not None or channel_rate is not None:
+            wait = self._init_queue(capacity, channel_rate)
         if semantics == "packet":
-            self._init_packets(seed, message_period, min(delay.max_delay, self.duration))
+            self._init_packets(seed, message_period, min(delay.max_delay + wait, self.duration))
+
+    def _init_queue(self, capacity, channel_rate) -> float:
+        """Per-channel queues; returns the longest wait a message can have [s]."""
+        if self.semantics != "packet":
+            raise ConfigError("network.capacity, network.channel_rate: need network.semantics = 'packet' (queues hold packets)")
+        if capacity is None or channel_rate is None:
+            raise ConfigError("network.capacity, network.channel_rate: give both (a queue of capacity messages, "
+                              "emptied at channel_rate messages a second)")
+        if isinstance(capacity, bool) or int(capacity) != capacity or capacity < 1:
+            raise ConfigError(f"network.capacity = {capacity!r}: expected an integer >= 1 (messages)")
+        self._queue_rate = require_positive("network.channel_rate", channel_rate, "Hz")
+        self.capacity = int(capacity)
+        self._free_at = np.full(self.n_channels, -np.inf)  # when each channel has sent all it holds [s]
+        self.counters["queued"] = np.zeros(self.n_channels, dtype=np.int64)
+        self.counters["overflow"] = np.zeros(self.n_channels, dtype=np.int64)
+        return self.capacity / self._queue_rate
+
+    def _queue(self, t: float, arrival: np.ndarray, lost: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Messages sent at ``t`` join their channels' queues: (arrival times, lost incl. overflow)."""
+        service = 1.0 / self._queue_rate
+        ahead = np.ceil(np.maximum(self._free_at - t, 0.0) / service - 1e-9)  # messages still to send
+        full = ~lost & (ahead >= self.capacity)
+        ok = ~lost & ~full
+        start = np.maximum(self._free_at, t)
+        self._free_at = np.where(ok, start + service, self._free_at)
+        wait = start - t
+        self.counters["overflow"] += full
+        self.counters["queued"] += ok & (wait > 1e-12)
+        return arrival + wait, lost | full
 
     # -- packets ---------------------------------------------------------------------------------
     def _init_packets(self, seed: np.ndarray, message_period: float | None, max_delay: float) -> None:
@@ -238,12 +279,24 @@ class Network:
         self._content[slot] = _fold(states)
         self._stamp[slot] = m
         lost = self._lost() if self._lost is not None else np.zeros(self.n_channels, dtype=bool)
-        self._arrival[slot] = np.where(lost, np.inf, t + self._delays(t))
+        if self._up is not None:  # a silent channel carries nothing; radio losses count as drops
+            self.counters["blocked"] += ~self._up
+            if self._extra_lost is not None:
+                lost = lost | (self._extra_lost & self._up)
+            lost = lost | ~self._up
+        arrival = t + self._delays(t)
+        if self._queue_rate is not None:
+            arrival, lost = self._queue(t, arrival, lost)
+        self._arrival[slot] = np.where(lost, np.inf, arrival)
         self._pending[slot] = ~lost
         self.counters["sent"] += 1
-        self.counters["dropped"] += lost
+        self.counters["dropped"] += lost if self._up is None else lost & self._up
 
     def _receive(self, t: float) -> np.ndarray:
+        if self._up is not None:  # messages in flight on a channel that went silent are lost with it
+            cut = self._pending & ~self._up
+            self._pending &= ~cut
+            self.counters["blocked"] += cut.sum(axis=0)
         arrived = self._pending & (self._arrival <= t + 1e-9)
         self._pending &= ~arrived
         stamps = np.where(arrived, self._stamp[:, None], -1)
@@ -276,17 +329,60 @@ class Network:
         if self.semantics == "packet":
             own = self.history.read(np.full(self.n_agents, t - self.own_delay), self._readers[: self.n_agents])
             nbr = self._receive(t)
-            return Delivery(np.concatenate([own, nbr], axis=-2), self.n_agents, self.age)
+            return self._gated(Delivery(np.concatenate([own, nbr], axis=-2), self.n_agents, self.age))
         d = self._delays(t)
-        self.counters["delivered"] += 1
+        self.counters["delivered"] += 1 if self._up is None else self._up
         self.age = d
         if self._lag is not None:  # a constant delay of whole periods: one indexed read, no interpolation
-            return Delivery(self.history.sample(int(round(t / self.period)) - self._lag, self._readers), self.n_agents, d)
+            return self._gated(Delivery(self.history.sample(int(round(t / self.period)) - self._lag, self._readers), self.n_agents, d))
         self._times[: self.n_agents] = t - self.own_delay
         self._times[self.n_agents :] = t - d
         self.counters["reordered"] += self._times[self.n_agents :] < self._last_read
         self._last_read = self._times[self.n_agents :].copy()
-        return Delivery(self.history.read(self._times, self._readers), self.n_agents, d)
+        return self._gated(Delivery(self.history.read(self._times, self._readers), self.n_agents, d))
+
+    # -- channel masks (mjquad.network.faults.Gate) ----------------------------------------------
+    def set_channels(self, up: np.ndarray, hold: np.ndarray, lost: np.ndarray | None = None,
+                     keep_last: bool = True) -> None:
+        """From now on only the channels ``up`` (E,) carry messages; a silent channel shows its
+        receiver's own delayed state (its graph term vanishes: the edge leaves the graph) unless
+        ``hold`` (E,), where it shows the last message it carried (stale). ``lost`` (E,): this
+        tick's extra message losses (packet semantics: radio path loss). ``keep_last``: track
+        the last message of each channel (needed only where a channel may hold). Counter
+        ``blocked``: messages a silent channel did not carry. The same ``up`` and ``hold``
+        objects as last time cost nothing (the gate hands them on unchanged)."""
+        self._extra_lost = lost
+        if up is self._up and hold is self._hold:
+            return
+        if self._up is None:
+            self.counters["blocked"] = np.zeros(self.n_channels, dtype=np.int64)
+        self._up, self._hold, self._keep_last = np.asarray(up, dtype=bool), np.asarray(hold, dtype=bool), keep_last
+        self._all_up = bool(self._up.all())
+        self._silent = ~self._up  # what a tick adds to the blocked counter (signal semantics)
+        drop = np.nonzero(~self._up & ~self._hold)[0]
+        self._drop_rows, self._drop_from = self.n_agents + drop, self.receivers[drop]
+        self._hold_idx = np.nonzero(self._hold)[0]
+        self._up_idx = np.nonzero(self._up)[0]
+
+    def _gated(self, d: Delivery) -> Delivery:
+        """``d`` with the silent channels' rows replaced (own state, or the last one carried), in
+        place: every delivery's stacked array is a fresh gather."""
+        if self._up is None:
+            return d
+        n, stacked = self.n_agents, d.stacked
+        if self.semantics == "signal" and not self._all_up:
+            self.counters["blocked"] += self._silent
+        if self._keep_last and self._last_nbr is None:
+            self._last_nbr = stacked[..., n:, :].copy()
+        if self._all_up:
+            if self._keep_last:
+                self._last_nbr[...] = stacked[..., n:, :]
+            return d
+        if self._keep_last:  # what each channel carries now, before the silent rows are replaced
+            self._last_nbr[..., self._up_idx, :] = stacked[..., n + self._up_idx, :]
+            stacked[..., n + self._hold_idx, :] = self._last_nbr[..., self._hold_idx, :]
+        stacked[..., self._drop_rows, :] = stacked[..., self._drop_from, :]
+        return d
 
     @property
     def sent(self) -> np.ndarray:

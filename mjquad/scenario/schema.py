@@ -15,6 +15,7 @@ import numpy as np
 
 from mjquad.core.errors import ConfigError
 from mjquad.network.delays import DELAY_MODELS, DelayModel
+from mjquad.network.faults import FAULT_KINDS, SILENCES
 from mjquad.network.loss import LOSS_MODELS, LossModel, NoLoss
 from mjquad.scenario import fields
 from mjquad.scenario.fields import entry
@@ -166,6 +167,91 @@ class LossConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class RadioConfig:
+    """Radio range (``[network.radio]``): a channel exists only while receiver and sender are
+    within ``range``; inside it a message is lost with the log-distance path-loss probability
+    ``Phi(10 n log10(d / range) / shadowing)`` (``n`` = ``exponent``; shadowing = 0: none). Unset
+    range: no radio model (every channel always in range)."""
+
+    range: float | None = entry(None, "float", "links exist only within this distance; unset: unlimited", "m",
+                                low=0.0, open_low=True, optional=True, example=15.0)
+    exponent: float = entry(2.0, "float", "path-loss exponent n (2 free space, 3-4 cluttered)", low=0.0, open_low=True)
+    shadowing: float = entry(0.0, "float", "log-normal shadowing sigma; > 0 needs semantics = 'packet'", "dB", low=0.0)
+
+    def __post_init__(self):
+        fields.check(self, "network.radio")
+
+    def build(self):
+        """The :class:`mjquad.network.faults.Radio`, or None without a range."""
+        from mjquad.network.faults import Radio
+
+        return None if self.range is None else Radio(float(self.range), float(self.exponent), float(self.shadowing))
+
+
+SWITCHING_MODES = ("none", "schedule", "markov")
+SWITCH_STREAM = 0x5717C4  # the Markov chain's stream key beside the scenario seed (its own child stream)
+
+
+@dataclasses.dataclass(frozen=True)
+class SwitchingConfig:
+    """Switching graphs (``[network.switching]``): each of ``graphs`` (catalog names, ring:N or
+    adjacency files) is a sub-graph of the scenario's topology (same channels and weights: the
+    topology is their union); ``schedule``: graph k from ``times[k]`` on (times[0] = 0);
+    ``markov``: exponential holding times of mean ``dwell``, each jump to another graph chosen
+    uniformly, drawn from the run's seed on a stream of its own."""
+
+    mode: str = entry("none", "str", "no switching, a schedule of graphs, or a Markov chain among them",
+                      choices=SWITCHING_MODES)
+    graphs: tuple = entry((), "strs", "the graphs switched among (sub-graphs of the topology): catalog names, "
+                          "ring:N, or adjacency files by absolute path (not copied into a result's inputs/)")
+    times: tuple = entry((), "floats", "schedule: when each graph takes over (the first 0)", "s")
+    dwell: float = entry(10.0, "float", "markov: mean time in a graph", "s", low=0.0, open_low=True)
+
+    def __post_init__(self):
+        fields.check(self, "network.switching")
+        if self.mode == "none":
+            return
+        if len(self.graphs) < 1:
+            raise ConfigError(f"network.switching.graphs = {list(self.graphs)!r}: expected at least one graph for mode {self.mode}")
+        if self.mode == "schedule":
+            t = np.asarray(self.times, dtype=float)
+            if t.size != len(self.graphs) or t.size == 0 or t[0] != 0.0 or np.any(np.diff(t) <= 0):
+                raise ConfigError(f"network.switching.times = {list(self.times)!r}: expected one ascending time per "
+                                  f"graph ({len(self.graphs)}), the first 0")
+
+    def build(self, topo, duration: float, seed: int):
+        """The :class:`mjquad.network.faults.Switching` on ``topo``'s channels, or None."""
+        if self.mode == "none":
+            return None
+        from mjquad.network import faults
+
+        masks = np.stack([_sub_graph(topo, g, k) for k, g in enumerate(self.graphs)])
+        names = tuple(self.graphs)
+        if self.mode == "schedule":
+            return faults.Switching(np.asarray(self.times, dtype=float), np.arange(len(names)), masks, names)
+        return faults.Switching.markov(masks, names, self.dwell, duration, np.random.default_rng([seed, SWITCH_STREAM]))
+
+
+def _sub_graph(topo, spec: str, k: int) -> np.ndarray:
+    """(E,) the channels of ``topo`` that graph ``spec`` has; refused unless it is a sub-graph."""
+    g = build_topology(spec)
+    where = f"network.switching.graphs[{k}] = {spec!r}"
+    if g.n_agents != topo.n_agents:
+        raise ConfigError(f"{where}: {g.n_agents} agents; the topology has {topo.n_agents}")
+    key = topo.receivers * topo.n_agents + topo.senders
+    gkey = g.receivers * g.n_agents + g.senders
+    pos = np.searchsorted(key, gkey)  # channels are sorted by receiver, then sender
+    ok = (pos < key.size) & (key[np.minimum(pos, key.size - 1)] == gkey)
+    if not ok.all() or not np.array_equal(topo.weights[pos], g.weights):
+        bad = int(np.nonzero(~ok)[0][0]) if not ok.all() else 0
+        raise ConfigError(f"{where}: channel {int(g.senders[bad])} -> {int(g.receivers[bad])} (or its weight) is not "
+                          "the topology's; the topology must be the union of the switched graphs")
+    mask = np.zeros(topo.n_channels, dtype=bool)
+    mask[pos] = True
+    return mask
+
+
+@dataclasses.dataclass(frozen=True)
 class NetworkConfig:
     """The delayed-message layer (``[network]``)."""
 
@@ -177,11 +263,24 @@ class NetworkConfig:
                                        "Hz", low=0.0, open_low=True, optional=True, example=100.0)
     initial_history: str = entry("hold", "str", "the history before t = 0: the initial state held, or zero (Simulink, erratum 4)",
                                  choices=("hold", "zero"))
+    capacity: int | None = entry(None, "int", "packet: messages a channel's queue holds (with channel_rate); unset: "
+                                 "no queue", optional=True, example=4, low=1)
+    channel_rate: float | None = entry(None, "float", "packet: messages a channel sends per second, the rest wait "
+                                       "(late) or overflow (dropped); unset: no limit", "Hz", low=0.0, open_low=True,
+                                       optional=True, example=50.0)
+    radio: RadioConfig = entry(kind="table", doc="radio range and path loss", factory=RadioConfig)
+    switching: SwitchingConfig = entry(kind="table", doc="switching graphs", factory=SwitchingConfig)
 
     def __post_init__(self):
         fields.check(self, "network")
         if self.loss.model != "none" and self.semantics != "packet":
             raise ConfigError("network.loss needs network.semantics = 'packet': a continuous signal has no packets to lose")
+        if (self.capacity is None) != (self.channel_rate is None) or (self.capacity and self.semantics != "packet"):
+            raise ConfigError(f"network.capacity = {self.capacity!r}, network.channel_rate = {self.channel_rate!r}: "
+                              "give both or neither, with semantics = 'packet' (queues hold packets)")
+        if self.radio.shadowing > 0 and self.semantics != "packet":
+            raise ConfigError(f"network.radio.shadowing = {self.radio.shadowing!r}: needs network.semantics = 'packet' "
+                              "(a continuous signal has no packets to lose)")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -567,6 +666,77 @@ def build_gains(sc: "Scenario", topo=None):
     return parse_gains(sc.gains)
 
 
+@dataclasses.dataclass(frozen=True)
+class FaultConfig:
+    """One scheduled fault (a ``[[faults]]`` table; see :mod:`mjquad.network.faults`): from
+    ``time`` until ``until`` (unset: to the end of the run), on ``links`` (link-down) or ``agent``
+    (motor-failure, sensor-freeze); outage and leader-loss take neither. Checked against the
+    topology and the duration by the :class:`Scenario`."""
+
+    time: float = entry(0.0, "float", "when the fault begins", "s", low=0.0)
+    kind: str = entry("link-down", "str", "what fails", choices=FAULT_KINDS)
+    until: float | None = entry(None, "float", "when it ends; unset: it lasts to the end of the run", "s",
+                                optional=True, example=40.0)
+    links: tuple | None = entry(None, "matrix", "link-down: the channels [receiver, sender] (0 = leader)",
+                                optional=True, example=((3.0, 1.0),))
+    agent: int | None = entry(None, "int", "motor-failure, sensor-freeze: the agent (0 = leader)", optional=True,
+                              example=2, low=0)
+    silence: str = entry("drop", "str", "a silent channel's receiver drops the term (the edge leaves the graph) or "
+                         "holds the last message (stale data)", choices=SILENCES)
+    rotor: int | None = entry(None, "int", "motor-failure: the one rotor that stops (needs fleet.actuation = 'rotors'); "
+                              "unset: every rotor", optional=True, example=0, low=0)
+
+    def __post_init__(self):
+        for key in ("time", "until"):  # 10 and 10.0 are one time (and one TOML literal)
+            v = getattr(self, key)
+            if isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_)):
+                object.__setattr__(self, key, float(v))
+        if self.links is not None:  # [[3, 1]] as read from TOML, or as given in Python
+            object.__setattr__(self, "links", tuple(tuple(float(x) for x in row) for row in fields.as_tuple(self.links)))
+        fields.check(self, "faults[]")
+        for k, row in enumerate(self.links or ()):
+            if len(row) != 2 or not all(float(x).is_integer() for x in row):
+                raise ConfigError(f"faults[].links[{k}] = {list(row)!r}: expected [receiver, sender] agent indices")
+
+    @classmethod
+    def parse(cls, text: str, index: int = 0) -> "FaultConfig":
+        """``KIND@TIME[:UNTIL[:TARGETS[:SILENCE]]]`` (``mjquad run --fault``): TARGETS are links
+        ``r,s`` joined by ``/`` for link-down, or an agent index; UNTIL may be empty. E.g.
+        ``link-down@10:40:3,1/3,2``, ``motor-failure@30::2``, ``motor-failure@30::2/0`` (rotor 0 of
+        agent 2 only), ``outage@5:6``, ``leader-loss@20``.
+        ``index``: its place in the scenario's ``faults``, named by errors."""
+        form = "expected KIND@TIME[:UNTIL[:TARGETS[:SILENCE]]], e.g. link-down@10:40:3,1 or motor-failure@30::2"
+        kind, at, rest = str(text).partition("@")
+        parts = rest.split(":")
+        if not at or not kind or len(parts) > 4:
+            raise ConfigError(f"--fault {text!r}: {form}")
+        parts += [""] * (4 - len(parts))
+        try:
+            time, until = float(parts[0]), float(parts[1]) if parts[1] else None
+            targets = parts[2].strip()
+            links = agent = rotor = None
+            if targets and kind == "link-down":
+                links = tuple(tuple(float(int(x)) for x in pair.split(",")) for pair in targets.split("/"))
+            elif targets:  # an agent, or agent/rotor (one rotor's failure)
+                agent, _, r = targets.partition("/")
+                agent, rotor = int(agent), int(r) if r else None
+        except ValueError:
+            raise ConfigError(f"--fault {text!r}: {form}") from None
+        try:
+            return cls(time=time, kind=kind, until=until, links=links, agent=agent, silence=parts[3] or "drop",
+                       rotor=rotor)
+        except ConfigError as exc:
+            raise ConfigError(str(exc).replace("faults[]", f"faults[{index}]")) from None
+
+    def fault(self):
+        """The :class:`mjquad.network.faults.Fault` this describes."""
+        from mjquad.network.faults import Fault
+
+        links = tuple((int(a), int(b)) for a, b in (self.links or ()))
+        return Fault(float(self.time), self.kind, None if self.until is None else float(self.until), links,
+                     self.agent, self.silence, self.rotor)
+
+
 # --------------------------------------------------------------------------- realism (issue 10, part C)
 # Aerodynamics, wind, sensing and model mismatch: every key off (or zero) by default, so a scenario
 # that does not name them runs bit for bit as before. The models are mjquad.vehicles.{aero, wind,
@@ -750,6 +920,8 @@ class Scenario:
                             choices=_registry_names("mjquad.control.registry", "CONTROLLERS"))
     formation: FormationConfig = entry(kind="table", doc="formation offsets from the leader", factory=FormationConfig)
     safety: SafetyConfig = entry(kind="table", doc="collision avoidance on delayed information", factory=SafetyConfig)
+    faults: tuple = entry((), "tables", "the fault schedule: [[faults]] tables of time, kind, until, links or agent, "
+                          "silence (mjquad run --fault KIND@TIME[:UNTIL[:TARGETS[:SILENCE]]])", item=FaultConfig)
 
     def __post_init__(self):
         if not isinstance(self.name, str) or not self.name:
@@ -770,6 +942,17 @@ class Scenario:
         delay = self.network.delay.build()
         if hasattr(delay, "check_covers"):  # a trace (or a user's model) too short for the run
             delay.check_covers(self.duration)
+        if self.faults:
+            self.fault_schedule(topo)
+        self.network.switching.build(topo, self.duration, self.seed)  # sub-graphs of the topology
+
+    def fault_schedule(self, topo=None):
+        """The :class:`mjquad.network.faults.Schedule` of ``faults`` on the topology's channels."""
+        from mjquad.network import faults
+
+        topo = topo if topo is not None else build_topology(self.topology)
+        return faults.resolve([f.fault() for f in self.faults], topo.receivers, topo.senders, topo.n_agents,
+                              self.duration, n_rotors=4 if self.fleet.actuation == "rotors" else 0)
 
     def _check_sizes(self, topo) -> None:
         """Per-agent and per-channel arrays against the topology's N agents and E channels."""

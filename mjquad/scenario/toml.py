@@ -18,7 +18,7 @@ from mjquad.scenario.fields import Spec, line
 from mjquad.scenario.presets import PRESETS
 from mjquad.scenario.schema import (
     GRAPH_TABLE_KEYS, DelayConfig, FleetConfig, GainsConfig, GraphConfig, InitialConfig, LeaderConfig, LossConfig,
-    NetworkConfig, Scenario, FormationConfig, SafetyConfig,
+    NetworkConfig, RadioConfig, Scenario, SwitchingConfig, FormationConfig, SafetyConfig,
 )
 from mjquad.scenario.schema import REALISM_TABLES, AeroConfig, MismatchConfig, SensingConfig, WindConfig
 
@@ -33,7 +33,7 @@ FILE_KEYS = {
 SECTIONS = {"": Scenario, "network": NetworkConfig, "network.delay": DelayConfig, "network.loss": LossConfig,
             "fleet": FleetConfig, "initial": InitialConfig, "leader": LeaderConfig, "topology": GraphConfig,
             "gains": GainsConfig, "aero": AeroConfig, "wind": WindConfig, "sensing": SensingConfig,
-            "mismatch": MismatchConfig,
+            "mismatch": MismatchConfig, "network.radio": RadioConfig, "network.switching": SwitchingConfig,
             "formation": FormationConfig, "safety": SafetyConfig}
 _MODEL_REGISTRIES = {"network.delay": DELAY_MODELS, "network.loss": LOSS_MODELS}
 _REQUIRED = ("topology", "gains", "duration", "network.delay.model", "network.delay.tau", "initial")
@@ -119,6 +119,10 @@ def apply(base: Scenario, data: dict, base_dir: Path | None = None) -> Scenario:
     net = fields.read_table(top.pop("network", {}), "network", table_specs("network"))
     delay = _model_config(base.network.delay, net.pop("delay", {}), "network.delay", base_dir)
     loss = _model_config(base.network.loss, net.pop("loss", {}), "network.loss", base_dir)
+    for sub in ("radio", "switching"):  # plain sub-tables: their keys change the base's
+        if sub in net:
+            vals = fields.read_table(net.pop(sub), f"network.{sub}", table_specs(f"network.{sub}"))
+            net[sub] = dataclasses.replace(getattr(base.network, sub), **vals)
     changes = {}
     for name in ("fleet", "initial", "leader", *REALISM_TABLES, "formation", "safety"):
         vals = fields.read_table(top.pop(name, {}), name, table_specs(name))
@@ -206,7 +210,7 @@ def _lines(obj, section: str, files: dict, skip=()) -> list[str]:
     """A table's described keys as commented lines; ``files`` replaces file paths by key path."""
     out = []
     for key, spec in fields.specs(obj).items():
-        if spec.kind == "table" or key in skip:
+        if spec.kind in ("table", "tables") or key in skip:
             continue
         value = files.get(fields.path_of(section, key), getattr(obj, key))
         out.append(line(key, value, spec.comment(), spec.example))
@@ -272,6 +276,8 @@ def _toml_network(nc: NetworkConfig, files: dict) -> list[str]:
         "", "[network.delay]", *_lines(nc.delay, "network.delay", files), *_param_lines(nc.delay, "network.delay", files),
         "", "[network.loss]  # needs semantics = \"packet\"", *_lines(nc.loss, "network.loss", files),
         *_param_lines(nc.loss, "network.loss", files),
+        "", "[network.radio]  # links only within range; log-distance path loss", *_lines(nc.radio, "network.radio", files),
+        "", "[network.switching]", *_lines(nc.switching, "network.switching", files),
     ]
 
 
@@ -308,8 +314,19 @@ def to_toml(sc: Scenario, gains=None, files: dict | None = None) -> str:
         *_toml_gains(sc.gains, gains),
         *_toml_network(sc.network, files),
         *_toml_vehicles(sc, files),
+        *_toml_faults(sc.faults, files),
     ]
     return "\n".join(lines) + "\n"
+
+
+def _toml_faults(faults: tuple, files: dict) -> list[str]:
+    """The fault schedule as ``[[faults]]`` tables (last: an array of tables closes no other table)."""
+    if not faults:
+        return ["", "# [[faults]]  # none; each: time, kind, until, links or agent, silence (mjquad scenario keys)"]
+    out = []
+    for f in faults:
+        out += ["", "[[faults]]", *_lines(f, "faults", files)]
+    return out
 
 
 def input_files(sc: Scenario) -> dict[str, str]:

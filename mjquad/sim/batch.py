@@ -59,7 +59,7 @@ from mjquad.core.progress import Progress
 from mjquad.core.result import Result
 from mjquad.core.rotation import W, body_rate_to_euler_rate, euler_to_quat, quat_to_euler
 from mjquad.network.batch import BatchNetwork
-from mjquad.scenario.config import Scenario
+from mjquad.scenario.config import Scenario, build_topology
 from mjquad.sim import loop as solo
 from mjquad.sim.recorder import sample_count
 from mjquad.vehicles.mujoco_plant import MujocoPlant
@@ -109,12 +109,17 @@ def _lookup(sc, path: str):
 
 def unsupported(sc: Scenario) -> str | None:
     """The key of the first feature a batch does not fly (it has no fleet axis for it), or None:
-    rotor actuation, the realism tables, formations, the safety filter, contact monitors. Such a
+    rotor actuation, the realism tables, formations, the safety filter, contact monitors, channel
+    queues, faults, radio range and switching graphs (the channel gate). Such a
     scenario runs alone (:func:`groups` puts it in a group of its own; :func:`run_batch` refuses it)."""
     checks = (("fleet.actuation", sc.fleet.actuation != "wrench"), ("fleet.vehicle_contacts", sc.fleet.vehicle_contacts),
               *((t, getattr(getattr(sc, t, None), "enabled", False)) for t in ("aero", "wind", "sensing", "mismatch")),
-              ("formation", getattr(sc.formation, "active", False)), ("safety.mode", sc.safety.mode != "off"))
-    return next((key for key, on in checks if on), None)
+              ("formation", getattr(sc.formation, "active", False)), ("safety.mode", sc.safety.mode != "off"),
+              ("network.capacity", sc.network.capacity is not None))
+    key = next((key for key, on in checks if on), None)
+    if key is None and solo.make_gate(sc, build_topology(sc.topology)) is not None:
+        key = "faults" if sc.faults else "network.radio or network.switching"
+    return key
 
 
 def check_compatible(scenarios: Sequence[Scenario], setups: Sequence[solo.Setup] | None = None) -> None:

@@ -31,6 +31,7 @@ from mjquad.core import metrics
 from mjquad.core.errors import ConfigError
 from mjquad.core.progress import Progress
 from mjquad.core.result import Result
+from mjquad.network import faults as faults_mod
 from mjquad.network import topology
 from mjquad.network.layer import Network
 from mjquad.control.gains import Gains
@@ -171,7 +172,23 @@ def make_network(sc: Scenario, topo: topology.Topology, x0: np.ndarray) -> Netwo
         topo.receivers, topo.senders, topo.n_agents, nc.delay.build(), 1.0 / sc.control_rate, x0,
         nc.initial_history, np.random.default_rng(sc.seed), loss=nc.loss.build(), semantics=nc.semantics,
         message_period=None if nc.message_rate is None else 1.0 / nc.message_rate, duration=sc.duration,
+        **({"capacity": nc.capacity, "channel_rate": nc.channel_rate} if getattr(nc, "capacity", None) else {}),
     )
+
+
+def make_gate(sc: Scenario, topo: topology.Topology) -> faults_mod.Gate | None:
+    """The run's channel gate (faults, radio range, switching graphs), or None when it has none:
+    then nothing is masked and a run is bit for bit what it was without this layer."""
+    schedule = sc.fault_schedule(topo) if sc.faults else None
+    radio = getattr(sc.network, "radio", None)
+    radio = radio.build() if radio is not None else None
+    switching = getattr(sc.network, "switching", None)
+    switching = switching.build(topo, sc.duration, sc.seed) if switching is not None else None
+    if schedule is None and radio is None and switching is None:
+        return None
+    # Own streams, keyed by purpose: the existing streams (delays, losses) keep their bits.
+    rng = np.random.default_rng([sc.seed, faults_mod.RADIO_STREAM])
+    return faults_mod.Gate(topo.receivers, topo.senders, topo.n_agents, schedule, radio, switching, rng)
 
 
 def _overdue_age(sc: Scenario, net: Network) -> float:
@@ -284,6 +301,9 @@ class _Loop:
         self.contacts = self.separation = None
         if _monitored(sc):
             self._monitors()
+        self.gate = make_gate(sc, topo)
+        if any(f.rotor is not None for f in sc.faults) and not hasattr(self.plant, "cut_rotors"):
+            raise ConfigError(f"faults: one rotor's failure needs a plant with rotors; plant {self.plant.name!r} has none")
         self.controller_name = _label(sc.controller if controller is None else controller)
         self.n_ticks = int(round(sc.duration * sc.control_rate))
         self.real = _Realism(sc, self.plant, topo.n_agents)  # issue 10 C: sensing, wind, aero, mismatch
@@ -309,10 +329,11 @@ class _Loop:
 
     def _plain(self) -> bool:
         """No per-tick step the fused tick lacks: rotor mixing, sensing, wind and aerodynamics, model
-        mismatch, contact and separation monitors, formation offsets (the safety filter is a wrapper:
+        mismatch, contact and separation monitors, formation offsets, the fault/radio/switching gate
+        (the safety filter is a wrapper:
         kernel.eligible refuses it by type)."""
         real = self.real
-        return (not getattr(self.plant, "rotors", False) and self.separation is None
+        return (not getattr(self.plant, "rotors", False) and self.separation is None and self.gate is None
                 and getattr(self.ctrl, "formation", None) is None
                 and all(x is None for x in (real.sensors, real.wind, real.aero, real.mismatch)))
 
@@ -340,15 +361,21 @@ class _Loop:
             self.separation.tick(t, s[:, :3])
             if self.contacts is not None:
                 self.contacts.tick(t)
-        reason = _divergence(s) or self.plant.problem()
+        reason = _divergence(s if self.gate is None else s[self.gate.flying()]) or self.plant.problem()
         cmd = d = None
         if not reason:
             m, nu = (s, self.plant.body_rates()) if self.real.sensors is None else \
                 self.real.sensors(k, s, self.plant.body_rates())  # measured (sensing) or true
+            if self.gate is not None:  # faults, radio range, switching graphs
+                m, nu = self._gate_tick(t, s, m, nu)
             self.net.publish(t, m)
             d = self.net.deliver(t)
             cmd = self.ctrl(t, m, d, nu)
+            if self.gate is not None and self.gate.cut.any():
+                cmd = self._cut(cmd)
             self.plant.apply(cmd.thrust, cmd.torques)
+            if self.gate is not None and self.gate.rotor_cut.any():  # one rotor stopped, the others mixed as ever
+                self.plant.cut_rotors(self.gate.rotor_cut)
             self.real.push(k, s, self.plant)
         return self.record(k, t, s, cmd, d, reason)
 
@@ -362,6 +389,18 @@ class _Loop:
             if not reason and metrics.consensus_error(s) > MAX_CONSENSUS_ERROR:
                 reason = f"consensus error beyond {MAX_CONSENSUS_ERROR:g} m"
         return reason
+
+    def _gate_tick(self, t: float, s: np.ndarray, m: np.ndarray, nu: np.ndarray):
+        """The gate's masks onto the network (from the true positions) and the agents' sensed
+        values with frozen sensors held; returns (m, nu)."""
+        gate = self.gate
+        gate.update(t, s[:, 0:3])
+        self.net.set_channels(gate.up, gate.hold, gate.lost, gate.keeps_last)
+        return gate.sensed(m, nu)
+
+    def _cut(self, cmd):
+        """A failed vehicle's commands cut: zero thrust and torque (every rotor commanded to stop)."""
+        return dataclasses.replace(cmd, actuators=np.where(self.gate.cut[:, None], 0.0, cmd.actuators))
 
     def _rotor_record(self) -> dict:
         pl = self.plant
@@ -412,6 +451,12 @@ class _Loop:
         return result
 
     def _result(self, status: str, status_time, reason: str, wall_time: float) -> Result:
+        result = self._plain_result(status, status_time, reason, wall_time)
+        if self.gate is not None:
+            result.meta.update(faults_mod.summary(self.gate, result.times, result.states, self.sc.cutoff))
+        return result
+
+    def _plain_result(self, status: str, status_time, reason: str, wall_time: float) -> Result:
         sc, topo = self.sc, self.setup.topology
         meta = self._safety_meta()
         first = meta.get("first_collision_time")
