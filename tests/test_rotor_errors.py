@@ -24,6 +24,7 @@ CASES = [
     ("unknown-actuation", BASE + '[fleet]\nactuation = "jets"\n', [], "fleet.actuation = 'jets'"),
     ("unknown-allocation", ROTORS + 'allocation = "pray"\n', [], "fleet.allocation = 'pray'"),
     ("unknown-vehicle", BASE + '[fleet]\nvehicle = "crazyflie3"\n', [], "fleet.vehicle = 'crazyflie3'"),
+    ("rotors-on-xfrc", ROTORS + 'transmission = "xfrc"\n', [], "fleet.transmission = 'xfrc': needs fleet.actuation = 'wrench'"),
     ("lag-shorter-than-the-step", ROTORS + "motor_tau = 0.0002\n", [], "fleet.motor_tau = 0.0002 s: shorter than the physics step"),
     ("cli-set-negative-lag", None, ["--set", "fleet.actuation=rotors", "--set", "fleet.motor_tau=-1"], "fleet.motor_tau = -1"),
     ("cli-set-rotor-limit-below-hover", None,

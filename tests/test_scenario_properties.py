@@ -115,9 +115,12 @@ def scenarios(draw):
         message_rate=(control / draw(st.sampled_from([1, 2, 4]))) if packet and draw(st.booleans()) else None,
         initial_history=draw(choice(S.NetworkConfig, "initial_history")), radio=radio, switching=switching, **queue,
     )
-    fleet = S.FleetConfig(**{k: draw(st.booleans() if s.kind == "bool" else st.sampled_from(s.names()))
-                             for k, s in fields.specs(S.FleetConfig).items()
-                             if s.kind == "bool" or s.names()})  # numeric rotor keys keep their defaults
+    fleet_keys = {k: draw(st.booleans() if s.kind == "bool" else st.sampled_from(s.names()))
+                  for k, s in fields.specs(S.FleetConfig).items()
+                  if s.kind == "bool" or s.names()}  # numeric rotor keys keep their defaults
+    if fleet_keys.get("actuation") == "rotors":  # rotor actuators are MuJoCo actuators: no xfrc route
+        fleet_keys["transmission"] = "site"
+    fleet = S.FleetConfig(**fleet_keys)
     leader = S.LeaderConfig(motion=draw(choice(S.LeaderConfig, "motion")), waypoints=draw(st.tuples(rows, rows)),
                             dwell=draw(st.floats(1e-3, 1e3)), radius=draw(st.floats(1e-3, 1e3)),
                             period=draw(st.floats(1e-3, 1e3)), climb=draw(st.floats(-10, 10)))
