@@ -10,6 +10,13 @@ more of each). Where the rest goes (CPU time, loaded machine, thesis-f): the tic
 26.5 us of RK4 ``mj_step``; interleaved with ``mj_step`` it costs about twice that (each evicts
 the other's code and data from the caches).
 
+Whole chunks of ticks, one record tick to the next, run in one compiled call (:func:`k_run`,
+:meth:`FusedTick.run_chunks`): MuJoCo's C ``mj_step`` is called from the compiled code (the
+bindings' ``_address`` of the model and data), and so are numpy's own float64 inner loops of
+arctan2, arcsin and tan (read from each ufunc's loop table, checked against numpy at first use:
+:func:`native`), so a chunk computes exactly what ticking from Python computes. Python runs
+once a chunk: the delay sampler (tick by tick, in order), the record, the progress bar.
+
 Same floats as the numpy path, operation for operation (tests/test_kernel.py checks them bit for
 bit, tests/test_golden.py the presets):
 
@@ -29,12 +36,15 @@ bit, tests/test_golden.py the presets):
 
 from __future__ import annotations
 
+import ctypes
 import functools
 import math
+import os
 
 import mujoco
 import numba
 import numpy as np
+from llvmlite import ir
 from numba.core import types
 from numba.extending import intrinsic
 
@@ -55,6 +65,99 @@ def _fma(typingctx, a, b, c):
         return builder.fma(*args)
 
     return sig, codegen
+
+
+def _indirect(n: int):
+    """An intrinsic ``call(fn, p1..pn)``: the C function at address ``fn`` taking ``n`` pointers
+    (given as integers), returning nothing. The address is an argument, not a constant baked into
+    the code, so callers stay cacheable (numba refuses to cache a ctypes global)."""
+
+    def codegen(context, builder, signature, llargs):
+        ptr = ir.IntType(8).as_pointer()
+        f = builder.inttoptr(llargs[0], ir.FunctionType(ir.VoidType(), [ptr] * n).as_pointer())
+        builder.call(f, [builder.inttoptr(a, ptr) for a in llargs[1:]])
+        return context.get_dummy_value()
+
+    def typer(typingctx, fn, *args):
+        return types.void(fn, *args), codegen
+
+    return typer
+
+
+@intrinsic
+def _call2(typingctx, fn, a, b):
+    return _indirect(2)(typingctx, fn, a, b)
+
+
+@intrinsic
+def _call4(typingctx, fn, a, b, c, d):
+    return _indirect(4)(typingctx, fn, a, b, c, d)
+
+
+class _UFunc(ctypes.Structure):
+    """The head of numpy's PyUFuncObject (numpy/ufuncobject.h, stable C API): its loop table."""
+
+    _fields_ = [("ob_refcnt", ctypes.c_ssize_t), ("ob_type", ctypes.c_void_p), ("nin", ctypes.c_int),
+                ("nout", ctypes.c_int), ("nargs", ctypes.c_int), ("identity", ctypes.c_int),
+                ("functions", ctypes.POINTER(ctypes.c_void_p)), ("data", ctypes.POINTER(ctypes.c_void_p)),
+                ("ntypes", ctypes.c_int), ("reserved1", ctypes.c_int), ("name", ctypes.c_char_p),
+                ("types", ctypes.POINTER(ctypes.c_char))]
+
+
+def _double_loop(uf) -> tuple[int, int]:
+    """(address, data) of ``uf``'s all-float64 inner loop: the very loop numpy runs for float64
+    arrays, SIMD dispatch included (so its floats are numpy's, not libm's)."""
+    s = _UFunc.from_address(id(uf))
+    if s.name is None or s.name.decode() != uf.__name__ or s.nargs != uf.nargs:
+        raise RuntimeError(f"numpy.{uf.__name__}: unexpected PyUFuncObject layout")
+    want = bytes([np.dtype(np.float64).num]) * s.nargs
+    for i in range(s.ntypes):
+        if bytes(s.types[i * s.nargs:(i + 1) * s.nargs]) == want:
+            return int(s.functions[i]), int(s.data[i] or 0)
+    raise RuntimeError(f"numpy.{uf.__name__}: no float64 loop")
+
+
+def _mj_step_address() -> int:
+    """The address of MuJoCo's C ``mj_step`` (the library the bindings load: one process, one copy)."""
+    lib = os.path.join(os.path.dirname(mujoco.__file__), f"libmujoco.so.{mujoco.__version__}")
+    return ctypes.cast(ctypes.CDLL(lib).mj_step, ctypes.c_void_p).value
+
+
+@numba.njit(cache=True)
+def _ufunc(fn, data, call, a, b, out):
+    """numpy's inner loop ``fn`` over 1-D contiguous float64 ``a`` (and ``b``, two-input loops) into
+    ``out``; ``call`` = [args (3), dimensions (1), steps (3)] scratch."""
+    call[3] = out.size
+    call[4] = call[5] = call[6] = 8
+    call[0] = a.ctypes.data
+    if b.size:
+        call[1], call[2] = b.ctypes.data, out.ctypes.data
+    else:
+        call[1] = out.ctypes.data
+    _call4(fn, call.ctypes.data, call.ctypes.data + 24, call.ctypes.data + 32, data)
+
+
+def _check_loops(loops: np.ndarray) -> bool:
+    """Whether the loops found give numpy's own results (a wrong table would not)."""
+    rng = np.random.default_rng(1)
+    a, b, s = rng.normal(size=9), rng.normal(size=9), rng.uniform(-1, 1, 9)
+    out, call, none = np.empty((3, 9)), np.zeros(7, np.int64), np.empty(0)
+    _ufunc(loops[0], loops[1], call, a, b, out[0])
+    _ufunc(loops[2], loops[3], call, s, none, out[1])
+    _ufunc(loops[4], loops[5], call, a, none, out[2])
+    return bool(np.array_equal(out, [np.arctan2(a, b), np.arcsin(s), np.tan(a)]))
+
+
+@functools.cache
+def native() -> np.ndarray | None:
+    """[arctan2, arcsin, tan (address, data each), mj_step] for :func:`k_run`, or None where they
+    cannot be found or do not give numpy's floats (the run then ticks from Python, same floats)."""
+    try:
+        loops = np.array([*_double_loop(np.arctan2), *_double_loop(np.arcsin), *_double_loop(np.tan),
+                          _mj_step_address()], dtype=np.int64)
+        return loops if _check_loops(loops) else None
+    except (OSError, RuntimeError, AttributeError, ValueError, TypeError):
+        return None
 
 
 @numba.njit(cache=True)
@@ -425,6 +528,49 @@ def k_front(qpos, qvel, F, fo, I, io, hist, hist_tan, k, lag, t, own_delay, peri
     return code if code != _OK else _LAW_PENDING
 
 
+@numba.njit(cache=True)
+def consensus_error(s):
+    """metrics.consensus_error of one (N, 12) state (the mean follower distance to the leader [m]),
+    to rounding: only its comparison with the loop's divergence limit is used."""
+    total = 0.0
+    for i in range(1, s.shape[0]):
+        d0, d1, d2 = s[i, 0] - s[0, 0], s[i, 1] - s[0, 1], s[i, 2] - s[0, 2]
+        total += math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    return total / (s.shape[0] - 1)
+
+
+@numba.njit(cache=True)
+def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own_delay, period, max_tilt, warnings,
+          badqacc, out, half_hold, xfrc_mode, delays, nat, call, model, data, nstep):
+    """Ticks ``ka..kb`` as :meth:`FusedTick.tick` computes them, with MuJoCo's ``mj_step`` called
+    ``nstep`` times between ticks (and before ``ka`` when ``lead``) and numpy's own float64 loops
+    for arctan2, arcsin and tan (``nat``, see :func:`native`); ``delays[k - ka]`` the channels'
+    delays of tick k (interpolated deliveries). Returns (code, the tick it stopped at)."""
+    n = qpos.shape[0]
+    ang, num, den = _v1(F, fo, ANG), _v1(F, fo, NUM), _v1(F, fo, DEN)
+    sarg, tanc, targ, d_buf = _v1(F, fo, SARG), _v1(F, fo, TANC), _v1(F, fo, TARG), _v1(F, fo, D)
+    tan_st = _v1(F, fo, TAN_STACKED)[:targ.size]  # rows 0 and 1: tan of the delivered phi, theta
+    none = ang[:0]
+    for k in range(ka, kb + 1):
+        if k > ka or lead:
+            for _ in range(nstep):
+                _call2(nat[6], model, data)
+        k_euler(qpos, F, fo)
+        _ufunc(nat[0], nat[1], call, num, den, ang[:2 * n])
+        _ufunc(nat[2], nat[3], call, sarg, none, ang[2 * n:])
+        _ufunc(nat[4], nat[5], call, ang[n:], none, tanc)
+        if lag < 0:
+            d_buf[:] = delays[k - ka]
+        code = k_front(qpos, qvel, F, fo, I, io, hist, hist_tan, k, lag, k / rate, own_delay, period, max_tilt,
+                       warnings[badqacc] > 0, out, half_hold, xfrc_mode)
+        if code > _OK:
+            return code, k
+        if code == _LAW_PENDING:
+            _ufunc(nat[4], nat[5], call, targ, none, tan_st)
+            k_law(F, fo, I, io, out, qpos, qvel, half_hold, xfrc_mode)
+    return _OK, kb
+
+
 def _entry(fn, *args):
     """``fn`` compiled for the types of ``args`` (without calling it), as its entry point: the
     compiled wrapper without the dispatcher's per-call type resolution (about a third of the cost
@@ -495,6 +641,60 @@ class FusedTick:
         self._law = _entry(k_law, self.F, self.fo, self.I, self.io, self.out, q, v, self.half_hold, self.xfrc)
         self.step = functools.partial(mujoco.mj_step, plant.model, plant.data)  # (nstep=n): no plant frame
         self.tick = self._tick_function()
+        self.nat = native()
+        if self.nat is not None:  # whole chunks of ticks in one compiled call (run_chunks)
+            self._D = np.zeros((self.every, e))
+            self._call = np.zeros(7, np.int64)
+            self._run = _entry(k_run, q, v, self.F, self.fo, self.I, self.io, hist.buffer, self.hist_tan, 0, 0, False,
+                               self.lag, float(self.rate), self.own_delay, self.period, self.max_tilt, plant._warnings,
+                               plant._badqacc, self.out, self.half_hold, self.xfrc, self._D, self.nat, self._call,
+                               plant.model._address, plant.data._address, loop.sc.steps_per_control)
+
+    def run_chunks(self, bar) -> tuple[str, float | None, str]:
+        """:meth:`mjquad.sim.loop._Loop.run` in compiled chunks, one record tick to the next (the
+        same floats as ticking from Python: the same calls in the same order, numpy's own loops).
+        Python runs once a chunk: the delay samplers (called tick by tick, as the tick does), the
+        record, the progress bar; Ctrl-C is seen between chunks (``every`` ticks)."""
+        loop, net, hist, plant = self.loop, self.net, self.net.history, self.plant
+        rate, every, last, n, lag, D = self.rate, self.every, self.last, self.n, self.lag, self._D
+        delays, record, s, stacked, cmd = net._delays, loop.record, self.f["s"], self.f["stacked"], self.cmd
+        q, v, F, fo, I, io, hist_tan, out = plant._qpos, plant._qvel, self.F, self.fo, self.I, self.io, self.hist_tan, self.out
+        args = (self.own_delay, self.period, self.max_tilt, plant._warnings, plant._badqacc, out, self.half_hold,
+                self.xfrc, D, self.nat, self._call, plant.model._address, plant.data._address, loop.sc.steps_per_control)
+        from mjquad.sim.loop import MAX_CONSENSUS_ERROR as limit
+
+        run, ka, add = self._run, 0, loop.rec.add
+        try:
+            while True:
+                kb = min(last, -(-ka // every) * every)  # the next record tick
+                if lag < 0:
+                    for j in range(kb - ka + 1):
+                        D[j] = delays((ka + j) / rate)
+                code, k = run(q, v, F, fo, I, io, hist.buffer, hist_tan, ka, kb, ka > 0, lag, rate, *args)
+                t = k / rate
+                d = D[k - ka].copy() if lag < 0 else None
+                if lag < 0:
+                    net.age = d
+                if code > _OK:
+                    hist.latest = k - 1
+                    if code == _AHEAD:
+                        raise RuntimeError("history read ahead of the newest published sample")
+                    reason = record(k, t, s, None, None, REASONS.get(code) or plant.problem())
+                    return "diverged", t, reason
+                hist.latest = k
+                if d is None:
+                    d = delays(t)
+                net.age = d
+                add(t, s, cmd, Delivery(stacked, n, d))  # loop.record of a plain run, its check compiled
+                if consensus_error(s) > limit:
+                    return "diverged", t, f"consensus error beyond {limit:g} m"
+                if k % every == 0:
+                    bar.update(t)
+                if k == last:
+                    return "completed", None, ""
+                ka = k + 1
+        except KeyboardInterrupt:
+            return "interrupted", ka / rate, ""
 
     def _tick_function(self):
         """:meth:`mjquad.sim.loop._Loop.tick` for this run (same floats), as a closure over its

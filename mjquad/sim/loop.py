@@ -412,6 +412,8 @@ class _Loop:
         k = 0
         step = self.plant.step if self.fused is None else self.fused.step
         with Progress(sc.duration, f"{sc.name} ({self.plant.name})", " s", force=progress) as bar:
+            if self.fused is not None and self.fused.nat is not None:  # compiled chunks of ticks, same floats
+                return self.fused.run_chunks(bar)
             try:
                 for k in range(self.n_ticks + 1):
                     reason = self.tick(k)
