@@ -2,7 +2,6 @@
 CLI (errors, a tiny real map, resume), and the claim verdicts on synthetic rows."""
 
 import json
-import math
 
 import numpy as np
 import pyarrow.parquet as pq
@@ -169,7 +168,9 @@ def test_a_tiny_map_writes_rows_json_and_png_and_a_rerun_skips_every_run(tmp_pat
         np.testing.assert_allclose(got, v, atol=1e-12, equal_nan=True, err_msg=k)
     assert meta["cells"]["converged"][0][0] == 1.0  # tau 0.5 s, no loss: settles within the 1 m cutoff in 25 s
     assert meta["cells"]["converged"][0][1] == 0.0  # tau 2.5 s, far beyond the 1.49 s margin
-    assert meta["margin"]["kind"] == "constant" and math.isclose(meta["margin"]["values"][0], 1.4920, abs_tol=5e-4)
+    topo = S.build_topology("f")
+    exact = delay_margin(topo, S.build_gains(S.preset("thesis-f"), topo)).margin
+    assert meta["margin"]["kind"] == "constant" and meta["margin"]["values"] == [exact, exact]
     img = mpimg.imread(out / "map.png")
     assert img.ndim == 3 and img.shape[0] > 300 and img.shape[1] > 900
     stamp = (out / "runs.parquet").stat().st_mtime_ns
@@ -209,7 +210,8 @@ def test_decreasing_delay_holds_only_when_non_increasing_and_lower_at_the_end():
     rise = _rows([[1, 1, 0], [1, 1, 1], [1, 0, 0]], ["ring:4", "ring:5", "ring:6"])
     v = claims.decreasing_delay(rise, 0.5)
     assert not v.holds and "ring:4 -> ring:5" in v.why
-    assert not claims.decreasing_delay(_rows([[1, 1, 0], [1, 1, 0]], ["ring:4", "ring:5"]), 0.5).holds  # flat
+    flat = claims.decreasing_delay(_rows([[1, 1, 0], [1, 1, 0]], ["ring:4", "ring:5"]), 0.5)
+    assert not flat.holds and "no lower at ring:5" in flat.why
 
 
 def test_insensitive_uses_the_relative_spread_per_delay_column():

@@ -142,9 +142,13 @@ def decreasing_delay(r: Rows, threshold: float, lmi: Sequence | None = None) -> 
     body = [[lab, _num(t if math.isfinite(t) else None), _num(m, "{:.4g}"), *([_num(lmi[i], "{:.3f}")] if lmi else [])]
             for i, (lab, t, m) in enumerate(zip(r.labels, tol, r.margins))]
     header = ["row", "tolerated delay [s]", "exact margin [s]", *(["LMI tau_max [s]"] if lmi else [])]
-    why = ("non-increasing along the rows" + (f" and lower at {r.labels[-1]} than at {r.labels[0]}" if holds else "")
-           + (f"; rises at {', '.join(rises)}" if rises else "") + (" ; first and last equal" if not rises and not holds else "")
-           + f" (delay grid step {_num(r.delays[1] - r.delays[0]) if len(r.delays) > 1 else '-'} s).")
+    if rises:
+        why = f"rises at {', '.join(rises)}"
+    elif holds:
+        why = f"non-increasing along the rows and lower at {r.labels[-1]} than at {r.labels[0]}"
+    else:
+        why = f"non-increasing, but no lower at {r.labels[-1]} than at {r.labels[0]}"
+    why += f" (delay grid step {_num(r.delays[1] - r.delays[0]) if len(r.delays) > 1 else '-'} s)."
     return Verdict("the tolerated delay decreases along the rows", holds, _table(header, body), why)
 
 
