@@ -77,7 +77,7 @@ def _annotate(ax, a: np.ndarray, fmt: str, lo: float, hi: float) -> None:
     for (r, c), v in np.ndenumerate(a):
         text = "-" if not math.isfinite(v) else fmt.format(v)
         dark = math.isfinite(v) and hi > lo and (v - lo) / (hi - lo) > 0.6
-        ax.text(c, r, text, ha="center", va="center", fontsize=6, color="w" if dark else "k")
+        ax.text(c, r, text, ha="center", va="center", fontsize=7, color="w" if dark else "k")
 
 
 def _numeric(values) -> bool:
@@ -104,12 +104,13 @@ def figure(res: MapResult):
     from matplotlib.figure import Figure
 
     nx, ny = len(res.x_values), len(res.y_values)
-    w = max(4.2, 0.55 * nx + 2.2)
-    fig = Figure(figsize=(3 * w, max(3.6, 0.42 * ny + 2.0)))
-    axes = fig.subplots(1, 3)
+    w, h = max(4.2, 0.55 * nx + 2.2), max(3.0, 0.36 * ny + 1.6)
+    stacked = nx > 6  # wide maps: the panels one above the other, so the cells stay readable
+    fig = Figure(figsize=(w, 3 * h + 0.4) if stacked else (3 * w, h + 0.4))
+    axes = fig.subplots(3, 1) if stacked else fig.subplots(1, 3)
     for k, (ax, (attr, title, cmap, limits, fmt)) in enumerate(zip(axes, _PANELS)):
         _panel(fig, ax, res, attr, title, cmap, limits, fmt, k == 0)
     s = res.spec
     fig.suptitle(f"{s.sweep.base_label}: {res.runs} runs, {s.repeats} a cell", fontsize=9)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 1, 0.985))  # room for the suptitle above the first panel
     return fig
