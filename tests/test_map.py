@@ -200,6 +200,8 @@ def test_most_delay_holds_and_does_not_hold():
     v = claims.most_delay(r, "k", 0.5)
     assert not v.holds and "does not hold" in v.markdown() and "d (1.5 s)" in v.why
     assert claims.most_delay(_rows([[1, 1, 1], [1, 1, 1]], "cd"), "d", 0.5).holds  # a tie: d tolerates no less
+    assert "lies below" in claims.most_delay(_rows(r.grid["converged"], "cdk", margins=[1.2, 2.0, 0.8]), "d", 0.5).why
+    assert "above the exact margin: d (1.5 > 1.4 s)" in claims.most_delay(_rows(r.grid["converged"], "cdk", margins=[1.2, 1.4, 0.8]), "d", 0.5).why
     with pytest.raises(ConfigError, match="claim.row = 'z'"):
         claims.most_delay(r, "z", 0.5)
 

@@ -116,6 +116,16 @@ def _table(header: Sequence[str], rows: Sequence[Sequence]) -> str:
     return "\n".join(lines + ["| " + " | ".join(str(c) for c in row) + " |" for row in rows])
 
 
+def _margin_check(r: Rows, tol: Sequence) -> str:
+    """A sentence: whether every row's tolerated delay lies below its exact margin (linear theory)."""
+    pairs = [(lab, t, m) for lab, t, m in zip(r.labels, tol, r.margins) if t is not None and m is not None and math.isfinite(t)]
+    above = [f"{lab} ({_num(t)} > {_num(m, '{:.4g}')} s)" for lab, t, m in pairs if t > m]
+    if not pairs:
+        return ""
+    return (" Every tolerated delay lies below its row's exact margin." if not above
+            else f" Converged above the exact margin: {', '.join(above)}.")
+
+
 def most_delay(r: Rows, row, threshold: float, lmi: Sequence | None = None) -> Verdict:
     """``row`` tolerates at least as much delay as every other row."""
     if row not in r.labels:
@@ -129,7 +139,7 @@ def most_delay(r: Rows, row, threshold: float, lmi: Sequence | None = None) -> V
             for i, (lab, t, m) in enumerate(zip(r.labels, tol, r.margins))]
     header = ["row", "tolerated delay [s]", "exact margin [s]", *(["LMI tau_max [s]"] if lmi else [])]
     why = (f"{row}: {_num(mine)} s" + (f"; more: {', '.join(beaten)}" if beaten else "; no row tolerates more")
-           + f" (delay grid {_num(r.delays[0])}..{_num(r.delays[-1])} s, {len(r.delays)} values).")
+           + f" (delay grid {_num(r.delays[0])}..{_num(r.delays[-1])} s, {len(r.delays)} values)." + _margin_check(r, tol))
     return Verdict(f"row {row!r} tolerates the most delay", holds, _table(header, body), why)
 
 
@@ -149,6 +159,7 @@ def decreasing_delay(r: Rows, threshold: float, lmi: Sequence | None = None) -> 
     else:
         why = f"non-increasing, but no lower at {r.labels[-1]} than at {r.labels[0]}"
     why += f" (delay grid step {_num(r.delays[1] - r.delays[0]) if len(r.delays) > 1 else '-'} s)."
+    why += _margin_check(r, [t if math.isfinite(t) else None for t in tol])
     return Verdict("the tolerated delay decreases along the rows", holds, _table(header, body), why)
 
 
