@@ -224,3 +224,11 @@ def test_insensitive_uses_the_relative_spread_per_delay_column():
     bad = _rows(conv, ["0", "0.05"], median_tc=[[40, 50, np.nan], [40, 60, np.nan]])
     assert not claims.insensitive(bad, 0.5, ["median_tc"], 0.1).holds  # 20 / 50 = 40 % at 1.0 s
     assert not claims.insensitive(_rows([[0, 0, 0], [1, 1, 1]], "ab", median_tc=np.ones((2, 3))), 0.5, ["median_tc"], 0.1).holds
+
+
+def test_gains_designed_at_each_delay_have_no_single_margin_per_row():
+    spec = maps.from_dict({"base": "thesis-f", "set": {**LOSSY, "gains": "designed"},
+                           "grid": {"network.delay.tau": [0.3, 0.5], "network.loss.p": [0.0, 0.5]},
+                           "map": {"x": "network.delay.tau", "y": "network.loss.p"}})
+    line = maps.margin_line(spec)
+    assert line.kind == "per-row" and line.values == (None, None)  # each delay its own design: no line to draw

@@ -209,8 +209,9 @@ def scenario_margin(sc: S.Scenario, cache: dict | None = None) -> float | None:
     from mjquad.design import margin
 
     cache = {} if cache is None else cache
-    designed = sc.gains == "designed" or getattr(sc.gains, "designed", False)
-    key = (repr(sc.topology), repr(sc.gains), sc.network.delay.tau if designed else None, _lag(sc))
+    # gains designed at the run's own delay differ per delay; designed at a given tau they do not
+    at_delay = sc.gains == "designed" or (getattr(sc.gains, "designed", False) and sc.gains.tau is None)
+    key = (repr(sc.topology), repr(sc.gains), sc.network.delay.tau if at_delay else None, _lag(sc))
     if key not in cache:
         try:
             topo = S.build_topology(sc.topology)
