@@ -19,7 +19,7 @@ MB = 1 << 20
 # The runs of scripts/sweep-montecarlo-f.toml (tests/test_sweep.py checks that they are the same).
 MONTE_CARLO = {
     "base": "thesis-f", "draw_seed": 0,
-    "set": {"network.delay.model": "random", "network.delay.bound": 0.1},
+    "set": {"network.delay.model": "random", "network.delay.bound": 0.1, "integrator": "Euler"},
     "grid": {"seed": {"range": [0, 256]}},
     "draws": {"network.delay.tau": {"uniform": [0.3, 0.7]}},
 }
@@ -81,14 +81,14 @@ def memory(runs: int = 1000, duration: float = 0.1, workers: int | None = None, 
     }
 
 
-def bare_mj_step_per_sim_s(repeats: int = 3, sim_seconds: float = 5.0) -> tuple[float, float]:
+def bare_mj_step_per_sim_s(repeats: int = 3, sim_seconds: float = 5.0, integrator: str = "RK4") -> tuple[float, float]:
     """(wall, CPU) seconds of bare ``mj_step`` per simulated second of the thesis-f fleet (medians)."""
     import mujoco
 
     from mjquad.scenario import config as S
     from mjquad.sim import loop
 
-    sc = S.override(S.preset("thesis-f"), {"duration": sim_seconds})
+    sc = S.override(S.preset("thesis-f"), {"duration": sim_seconds, "integrator": integrator})
     plant = loop.make_plant(loop.resolve(sc))
     steps = int(round(sim_seconds * sc.physics_rate))
     wall, cpu = [], []
@@ -123,7 +123,9 @@ def montecarlo(workers: int | None = None, runs: int = 256, batched: bool | None
     if duration is not None:
         spec["set"] = {**spec["set"], "duration": duration}
     s = grid.from_dict(spec)
-    bare_wall, bare_cpu = bare_mj_step_per_sim_s()
+    integrator = s.points[0].scenario.integrator
+    bare_wall, bare_cpu = bare_mj_step_per_sim_s(integrator=integrator)
+    rk4_wall, _ = bare_mj_step_per_sim_s() if integrator != "RK4" else (bare_wall, bare_cpu)
     workers = workers or executors.default_workers()
     with tempfile.TemporaryDirectory(prefix="mjquad-bench-mc-") as tmp:
         t0, c0 = time.perf_counter(), _cpu_seconds()
@@ -136,7 +138,9 @@ def montecarlo(workers: int | None = None, runs: int = 256, batched: bool | None
         "wall_s": wall, "goal_wall_s_for_256": 300.0, "wall_per_run_s": wall / runs,
         "cpu_s": cpu, "cpu_per_run_s": cpu / runs, "idle_wall_estimate_s": cpu / workers,
         "idle_wall_estimate_for_256_runs_of_120_s": cpu / workers * (256 * 120.0) / sim_s,
-        "bare_mj_step_wall_per_sim_s": bare_wall, "bare_mj_step_cpu_per_sim_s": bare_cpu,
+        "integrator": integrator, "bare_mj_step_wall_per_sim_s": bare_wall, "bare_mj_step_cpu_per_sim_s": bare_cpu,
+        "bare_rk4_mj_step_wall_per_sim_s": rk4_wall,
+        "wall_per_sim_s_over_bare_wall": wall * workers / sim_s / bare_wall,
         "cpu_per_sim_s_over_bare_cpu": cpu / sim_s / bare_cpu,
     }
 

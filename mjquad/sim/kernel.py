@@ -46,7 +46,10 @@ import numba
 import numpy as np
 from llvmlite import ir
 from numba.core import types
+from numba.core import cgutils
+from numba.core.imputils import impl_ret_borrowed
 from numba.extending import intrinsic
+from numba.np.arrayobj import make_array, populate_array
 
 from mjquad.control.protocol import Wrench
 from mjquad.control.thesis import ThesisController
@@ -236,45 +239,50 @@ def publish_sample(s, tanc, trig, hist, hist_tan, slot, k_src, initial, initial_
 
 
 @numba.njit(cache=True)
-def _sample(hist, initial, k, a, j):
-    return hist[k % hist.shape[0], a, j] if k >= 0 else initial[a, j]
+def _position(t, period):
+    """History.read's place of time ``t``: (sample k0, fraction p) with ``t = (k0 + p) period``,
+    snapped to a whole sample within 1e-7."""
+    pr = t / period
+    snapped = np.rint(pr)
+    if abs(pr - snapped) < 1e-7:
+        pr = snapped
+    k0 = int(math.floor(pr))
+    return k0, pr - k0
 
 
 @numba.njit(cache=True)
 def publish_interpolate(s, k, hist, initial, readers, times, period, last_read, reordered, stacked, targ, tan_stacked):
     """Write state into slot k; History.read of ``readers`` at ``times`` (linear interpolation);
     the reordered count; ``targ`` = [phi, theta] of the delivered rows (for np.tan), their
-    cosines into rows 2 and 3 of ``tan_stacked``; a code (_AHEAD)."""
+    cosines into rows 2 and 3 of ``tan_stacked``; a code (_AHEAD). The places are computed twice
+    (a check pass, then the reads: the same numbers) rather than kept in arrays allocated a tick."""
     n, m = s.shape[0], readers.size
     size = hist.shape[0]
+    slot = k % size
     for i in range(n):
         for j in range(12):
-            hist[k % size, i, j] = s[i, j]
+            hist[slot, i, j] = s[i, j]
     e = m - n
     for c in range(e):
         if times[n + c] < last_read[c]:
             reordered[c] += 1
         last_read[c] = times[n + c]
-    p = np.empty(m)
-    k0 = np.empty(m, dtype=np.int64)
     any_frac = False
     for r in range(m):
-        pr = times[r] / period
-        snapped = np.rint(pr)
-        if abs(pr - snapped) < 1e-7:
-            pr = snapped
-        k0[r] = int(math.floor(pr))
-        if k0[r] > k:
+        k0, p = _position(times[r], period)
+        if k0 > k:
             return _AHEAD
-        p[r] = pr - k0[r]
-        any_frac = any_frac or p[r] != 0.0
+        any_frac = any_frac or p != 0.0
     for r in range(m):
         a = readers[r]
-        k1 = min(k0[r] + 1, k)
+        k0, p = _position(times[r], period)
+        k1 = min(k0 + 1, k)
+        r0, r1 = k0 % size, k1 % size  # used only where k0, k1 >= 0 (else the initial fill)
         for j in range(12):
-            v = _sample(hist, initial, k0[r], a, j)
+            v = hist[r0, a, j] if k0 >= 0 else initial[a, j]
             if any_frac:
-                v = v + p[r] * (_sample(hist, initial, k1, a, j) - v)
+                w = hist[r1, a, j] if k1 >= 0 else initial[a, j]
+                v = v + p * (w - v)
             stacked[r, j] = v
         targ[0, r], targ[1, r] = stacked[r, 3], stacked[r, 4]
         tan_stacked[2, r], tan_stacked[3, r] = math.cos(stacked[r, 3]), math.cos(stacked[r, 4])
@@ -282,15 +290,17 @@ def publish_interpolate(s, k, hist, initial, readers, times, period, last_read, 
 
 
 @numba.njit(cache=True)
-def _chains(st, tphi, ttheta, cp, ct, g, out):
-    """chain_coordinates of one (12,) state with its tangents and cosines -> out (10,)."""
-    out[0], out[1] = st[2], st[8]
-    out[2], out[3] = st[0], st[6]
-    out[4] = g * ttheta
-    out[5] = g * st[10] / (ct * ct)
-    out[6], out[7] = st[1], st[7]
-    out[8] = -g * tphi
-    out[9] = -g * st[9] / (cp * cp)
+def _chains(x, r, tphi, ttheta, cp, ct, g, out, o):
+    """chain_coordinates of state row ``x[r]`` (12,) with its tangents and cosines -> ``out[o]``
+    (10,). Rows by index, not as views: each view of a workspace array costs two atomic
+    reference-count updates."""
+    out[o, 0], out[o, 1] = x[r, 2], x[r, 8]
+    out[o, 2], out[o, 3] = x[r, 0], x[r, 6]
+    out[o, 4] = g * ttheta
+    out[o, 5] = g * x[r, 10] / (ct * ct)
+    out[o, 6], out[o, 7] = x[r, 1], x[r, 7]
+    out[o, 8] = -g * tphi
+    out[o, 9] = -g * x[r, 9] / (cp * cp)
 
 
 @numba.njit(cache=True)
@@ -327,9 +337,9 @@ def law(s, nu, stacked, tanc, trig, tan_stacked, g, L, K, receivers, weights, st
     n = s.shape[0]
     m = stacked.shape[0]
     for r in range(m):
-        _chains(stacked[r], tan_stacked[0, r], tan_stacked[1, r], tan_stacked[2, r], tan_stacked[3, r], g, chains[n + r])
+        _chains(stacked, r, tan_stacked[0, r], tan_stacked[1, r], tan_stacked[2, r], tan_stacked[3, r], g, chains, n + r)
     for i in range(n):
-        _chains(s[i], tanc[i], tanc[n + i], trig[0, i], trig[2, i], g, chains[i])
+        _chains(s, i, tanc[i], tanc[n + i], trig[0, i], trig[2, i], g, chains, i)
     e = receivers.size
     for c in range(e):
         w = weights[c]
@@ -463,9 +473,32 @@ def _v1(ws, off, j):
     return ws[off[j]: off[j + 1]]
 
 
+@intrinsic
+def _rows(typingctx, a, cols):
+    """The contiguous 1-D ``a`` viewed as ``(a.size // cols, cols)``: what ``a.reshape((-1,
+    cols))`` gives, without its runtime call (numba's reshape calls a C helper, about 60 ns: a
+    tick takes some twenty such views)."""
+    if not (isinstance(a, types.Array) and a.ndim == 1 and a.layout == "C" and isinstance(cols, types.Integer)):
+        return None
+    ret = types.Array(a.dtype, 2, "C")
+
+    def codegen(context, builder, signature, args):
+        src = make_array(signature.args[0])(context, builder, args[0])
+        out = make_array(ret)(context, builder)
+        intp = context.get_value_type(types.intp)
+        ncols = context.cast(builder, args[1], signature.args[1], types.intp)
+        shape = cgutils.pack_array(builder, [builder.sdiv(src.nitems, ncols), ncols], ty=intp)
+        strides = cgutils.pack_array(builder, [builder.mul(ncols, src.itemsize), src.itemsize], ty=intp)
+        populate_array(out, data=src.data, shape=shape, strides=strides, itemsize=src.itemsize, meminfo=src.meminfo,
+                       parent=src.parent)
+        return impl_ret_borrowed(context, builder, ret, out._getvalue())
+
+    return ret(a, cols), codegen
+
+
 @numba.njit(cache=True)
 def _v2(ws, off, j, cols):
-    return ws[off[j]: off[j + 1]].reshape((-1, cols))
+    return _rows(ws[off[j]: off[j + 1]], cols)
 
 
 @numba.njit(cache=True)
@@ -474,22 +507,64 @@ def k_euler(qpos, F, fo):
 
 
 @numba.njit(cache=True)
-def k_law(F, fo, I, io, out, qpos, qvel, half_hold, xfrc_mode):
-    """The law and the torque map from the delivered rows; the command into ctrl (site motors)
-    or, ``xfrc_mode``, into the xfrc_applied rows ``out``."""
-    p = _v1(F, fo, PARAMS)
-    lk = _v1(F, fo, LK).reshape((2, 10, 3))
-    m = _v1(I, io, READERS).size
-    act = _v2(F, fo, ACT, 4)
-    law(_v2(F, fo, S, 12), _v2(F, fo, NU, 3), _v2(F, fo, STACKED, 12), _v1(F, fo, TANC),
-        _v2(F, fo, TRIG, _v2(F, fo, S, 12).shape[0]), _v2(F, fo, TAN_STACKED, m),
-        p[0], lk[0], lk[1], _v1(I, io, RECEIVERS), _v1(F, fo, WEIGHTS), _v1(I, io, STARTS), _v1(I, io, HAS_IN),
-        p[1], p[2], p[3], p[4:7], p[7] != 0.0, _v2(F, fo, U, 4), _v2(F, fo, VIRTUAL, 3), act,
-        _v2(F, fo, CHAINS, 10), _v2(F, fo, DIFF, 10))
+def views(F, fo, I, io):
+    """The workspace's named views, made once (a chunk of ticks reuses them; each view of a
+    workspace array costs a reshape and two atomic reference-count updates)."""
+    s = _v2(F, fo, S, 12)
+    n, m, lk = s.shape[0], _v1(I, io, READERS).size, _v1(F, fo, LK)
+    law_views = (s, _v2(F, fo, NU, 3), _v2(F, fo, STACKED, 12), _v1(F, fo, TANC), _v2(F, fo, TRIG, n),
+                 _v2(F, fo, TAN_STACKED, m), _v1(F, fo, PARAMS), _rows(lk[:30], 3), _rows(lk[30:], 3),
+                 _v1(I, io, RECEIVERS), _v1(F, fo, WEIGHTS), _v1(I, io, STARTS), _v1(I, io, HAS_IN), _v2(F, fo, U, 4),
+                 _v2(F, fo, VIRTUAL, 3), _v2(F, fo, ACT, 4), _v2(F, fo, CHAINS, 10), _v2(F, fo, DIFF, 10))
+    front_views = (_v1(F, fo, ANG), _v1(I, io, SENT), _v1(I, io, DELIVERED), _v1(I, io, READERS),
+                   _v2(F, fo, INITIAL, 12), _v2(F, fo, INITIAL_TAN, n), _v1(F, fo, TIMES), _v1(F, fo, D),
+                   _v1(F, fo, LAST_READ), _v1(I, io, REORDERED), _v2(F, fo, TARG, m))
+    return law_views, front_views
+
+
+@numba.njit(cache=True, inline="always")  # the views stay local: no tuple passed by value
+def _law(V, out, qpos, qvel, half_hold, xfrc_mode):
+    s, nu, stacked, tanc, trig, tan_stacked, p, Lm, Km, receivers, weights, starts, has_in, u, virtual, act, chains, diff = V
+    law(s, nu, stacked, tanc, trig, tan_stacked, p[0], Lm, Km, receivers, weights, starts, has_in, p[1], p[2], p[3],
+        p[4:7], p[7] != 0.0, u, virtual, act, chains, diff)
     if xfrc_mode:
         write_xfrc(act, qpos, qvel, half_hold, out)
     else:
         write_ctrl(act, out)
+
+
+@numba.njit(cache=True)
+def k_law(F, fo, I, io, out, qpos, qvel, half_hold, xfrc_mode):
+    """The law and the torque map from the delivered rows; the command into ctrl (site motors)
+    or, ``xfrc_mode``, into the xfrc_applied rows ``out``."""
+    _law(views(F, fo, I, io)[0], out, qpos, qvel, half_hold, xfrc_mode)
+
+
+@numba.njit(cache=True, inline="always")
+def _front(V, W, qpos, qvel, hist, hist_tan, k, lag, t, own_delay, period, max_tilt, problem, out, half_hold, xfrc_mode):
+    s, nu, stacked, tanc, trig, tan_stacked = V[0], V[1], V[2], V[3], V[4], V[5]
+    ang, sent, delivered, readers, initial, initial_tan, times, d, last_read, reordered, targ = W
+    n, m = qpos.shape[0], readers.size
+    code = assemble(qpos, qvel, ang, tanc, s, nu, trig, max_tilt)
+    if code != _OK:
+        return code
+    if problem:
+        return _PROBLEM
+    for c in range(sent.size):
+        sent[c] += 1
+        delivered[c] += 1
+    if lag >= 0:
+        publish_sample(s, tanc, trig, hist, hist_tan, k % hist.shape[0], k - lag, initial, initial_tan, readers,
+                       stacked, tan_stacked)
+        _law(V, out, qpos, qvel, half_hold, xfrc_mode)  # one call from Python instead of two
+        return _OK
+    for r in range(n):
+        times[r] = t - own_delay
+    for c in range(m - n):
+        times[n + c] = t - d[c]
+    code = publish_interpolate(s, k, hist, initial, readers, times, period, last_read, reordered, stacked, targ,
+                               tan_stacked)
+    return code if code != _OK else _LAW_PENDING
 
 
 @numba.njit(cache=True)
@@ -498,34 +573,9 @@ def k_front(qpos, qvel, F, fo, I, io, hist, hist_tan, k, lag, t, own_delay, peri
     """assemble and the divergence code; publish and deliver: a whole-period constant delay
     (``lag >= 0``) reads published rows and their tangents and runs the law too (returns _OK), an
     interpolated read returns _LAW_PENDING (np.tan of the delivered angles, then :func:`k_law`)."""
-    n = qpos.shape[0]
-    s, tanc = _v2(F, fo, S, 12), _v1(F, fo, TANC)
-    trig = _v2(F, fo, TRIG, n)
-    code = assemble(qpos, qvel, _v1(F, fo, ANG), tanc, s, _v2(F, fo, NU, 3), trig, max_tilt)
-    if code != _OK:
-        return code
-    if problem:
-        return _PROBLEM
-    sent, delivered = _v1(I, io, SENT), _v1(I, io, DELIVERED)
-    for c in range(sent.size):
-        sent[c] += 1
-        delivered[c] += 1
-    readers = _v1(I, io, READERS)
-    m = readers.size
-    stacked, initial = _v2(F, fo, STACKED, 12), _v2(F, fo, INITIAL, 12)
-    if lag >= 0:
-        publish_sample(s, tanc, trig, hist, hist_tan, k % hist.shape[0], k - lag, initial, _v2(F, fo, INITIAL_TAN, n),
-                       readers, stacked, _v2(F, fo, TAN_STACKED, m))
-        k_law(F, fo, I, io, out, qpos, qvel, half_hold, xfrc_mode)  # one call from Python instead of two
-        return _OK
-    times, d = _v1(F, fo, TIMES), _v1(F, fo, D)
-    for r in range(n):
-        times[r] = t - own_delay
-    for c in range(m - n):
-        times[n + c] = t - d[c]
-    code = publish_interpolate(s, k, hist, initial, readers, times, period, _v1(F, fo, LAST_READ),
-                               _v1(I, io, REORDERED), stacked, _v2(F, fo, TARG, m), _v2(F, fo, TAN_STACKED, m))
-    return code if code != _OK else _LAW_PENDING
+    V, W = views(F, fo, I, io)
+    return _front(V, W, qpos, qvel, hist, hist_tan, k, lag, t, own_delay, period, max_tilt, problem, out, half_hold,
+                  xfrc_mode)
 
 
 @numba.njit(cache=True)
@@ -547,6 +597,7 @@ def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own
     for arctan2, arcsin and tan (``nat``, see :func:`native`); ``delays[k - ka]`` the channels'
     delays of tick k (interpolated deliveries). Returns (code, the tick it stopped at)."""
     n = qpos.shape[0]
+    V, W = views(F, fo, I, io)
     ang, num, den = _v1(F, fo, ANG), _v1(F, fo, NUM), _v1(F, fo, DEN)
     sarg, tanc, targ, d_buf = _v1(F, fo, SARG), _v1(F, fo, TANC), _v1(F, fo, TARG), _v1(F, fo, D)
     tan_st = _v1(F, fo, TAN_STACKED)[:targ.size]  # rows 0 and 1: tan of the delivered phi, theta
@@ -555,19 +606,19 @@ def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own
         if k > ka or lead:
             for _ in range(nstep):
                 _call2(nat[6], model, data)
-        k_euler(qpos, F, fo)
+        euler_arguments(qpos, num, den, sarg)
         _ufunc(nat[0], nat[1], call, num, den, ang[:2 * n])
         _ufunc(nat[2], nat[3], call, sarg, none, ang[2 * n:])
         _ufunc(nat[4], nat[5], call, ang[n:], none, tanc)
         if lag < 0:
             d_buf[:] = delays[k - ka]
-        code = k_front(qpos, qvel, F, fo, I, io, hist, hist_tan, k, lag, k / rate, own_delay, period, max_tilt,
-                       warnings[badqacc] > 0, out, half_hold, xfrc_mode)
+        code = _front(V, W, qpos, qvel, hist, hist_tan, k, lag, k / rate, own_delay, period, max_tilt,
+                      warnings[badqacc] > 0, out, half_hold, xfrc_mode)
         if code > _OK:
             return code, k
         if code == _LAW_PENDING:
             _ufunc(nat[4], nat[5], call, targ, none, tan_st)
-            k_law(F, fo, I, io, out, qpos, qvel, half_hold, xfrc_mode)
+            _law(V, out, qpos, qvel, half_hold, xfrc_mode)
     return _OK, kb
 
 

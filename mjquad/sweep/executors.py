@@ -113,8 +113,8 @@ def _run_one(task: RunTask) -> dict:
 def _run_group(batch_mod, group: list[RunTask]) -> list[dict]:
     """Compatible runs as one batch (each fleet's result bit-identical to its run alone); if the
     batch refuses or raises, each run alone, so every run gets its own row and error."""
-    if len(group) == 1:
-        return [_run_one(group[0])]
+    if len(group) == 1 or _compiled_alone(group[0].scenario):
+        return [_run_one(t) for t in group]
     t0 = time.perf_counter()
     try:
         results = batch_mod.run_batch([t.scenario for t in group], nthread=1)  # one core per worker process
@@ -122,6 +122,19 @@ def _run_group(batch_mod, group: list[RunTask]) -> list[dict]:
         return [_run_one(t) for t in group]
     wall = (time.perf_counter() - t0) / len(group)
     return [_row(t, r, wall) for t, r in zip(group, results)]
+
+
+def _compiled_alone(sc: Scenario) -> bool:
+    """Whether a run of ``sc`` alone ticks in compiled chunks (mjquad.sim.kernel: about 1.3x bare
+    mj_step, against the batch's 1.5x): then its group runs one at a time (the same rows, bit for
+    bit). A group differs only in seeds, delays, losses and gains, so one scenario decides."""
+    from mjquad.sim import loop
+
+    try:
+        fused = loop._Loop(loop.resolve(sc), None).fused
+    except Exception:  # the runs themselves will report it, each in its row
+        return False
+    return fused is not None and fused.nat is not None
 
 
 def run_batch(tasks: list[RunTask], batched: bool = True) -> list[dict]:
