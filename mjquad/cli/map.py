@@ -76,7 +76,7 @@ def cmd_map(a: argparse.Namespace) -> int:
 
 
 def register(sub) -> None:
-    from mjquad.cli.sweep import _workers
+    from mjquad.cli.sweep import add_run_options
 
     p = sub.add_parser(
         "map",
@@ -90,14 +90,7 @@ def register(sub) -> None:
     )
     p.add_argument("map", nargs="?", metavar="MAP.toml", help="the map file")
     p.add_argument("--out", required=True, metavar="DIR", help="the map's directory (an earlier one resumes); with --report: the markdown file")
-    where = p.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=_workers, metavar="N", help="local processes (default: every core)")
-    where.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="a Dask scheduler's address (dask scheduler)")
-    p.add_argument("--keep-trajectories", action="store_true", help="also write each run's result to DIR/runs/<hash>/")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="set a scenario key in every run, after the file's [set] (repeatable)")
-    p.add_argument("--batched", action=argparse.BooleanOptionalAction, default=None,
-                   help="run compatible runs together in one process (default: when installed); --no-batched: one at a time")
+    add_run_options(p)
     p.add_argument("--replot", action="store_true", help="only redraw map.json and map.png from DIR/runs.parquet")
     p.add_argument("--report", nargs="+", metavar="DIR", help="test each map directory's [claim]; write markdown to --out")
     p.set_defaults(func=cmd_map)

@@ -43,6 +43,19 @@ def _workers(text: str) -> int:
     return n
 
 
+def add_run_options(p) -> None:
+    """Where and how a sweep's runs go (``mjquad sweep`` and ``mjquad map``)."""
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=_workers, metavar="N", help="local processes (default: every core)")
+    where.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="a Dask scheduler's address (dask scheduler)")
+    p.add_argument("--keep-trajectories", action="store_true", help="also write each run's result to DIR/runs/<hash>/")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="set a scenario key in every run, after the file's [set] (repeatable)")
+    p.add_argument("--batched", action=argparse.BooleanOptionalAction, default=None,
+                   help="run compatible runs together in one process (mjquad.sim.batch; default: when installed); "
+                   "--no-batched: one run at a time (same rows)")
+
+
 def register(sub) -> None:
     p = sub.add_parser(
         "sweep",
@@ -60,15 +73,7 @@ def register(sub) -> None:
     )
     p.add_argument("sweep", metavar="SWEEP.toml", help="the sweep file")
     p.add_argument("--out", required=True, metavar="DIR", help="the sweep's directory (an earlier one resumes)")
-    where = p.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=_workers, metavar="N", help="local processes (default: every core)")
-    where.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="a Dask scheduler's address (dask scheduler)")
-    p.add_argument("--keep-trajectories", action="store_true", help="also write each run's result to DIR/runs/<hash>/")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="set a scenario key in every run, after the file's [set] (repeatable)")
-    p.add_argument("--batched", action=argparse.BooleanOptionalAction, default=None,
-                   help="run compatible runs together in one process (mjquad.sim.batch; default: when installed); "
-                   "--no-batched: one run at a time (same rows)")
+    add_run_options(p)
     p.add_argument("--plot", action="store_true",
                    help="write DIR/sweep.png: t_c and status against the swept delay, exact margin drawn in")
     p.set_defaults(func=cmd_sweep)

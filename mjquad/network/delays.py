@@ -144,11 +144,23 @@ class RandomDelay(_BoundedDelay):
         draws: list[np.ndarray] = []  # hold segment m -> its delays, drawn in segment order
 
         def delays(t: float) -> np.ndarray:
-            m = int(np.floor(t * self.rate + 1e-9))
+            m = math.floor(t * self.rate + 1e-9)  # exact, as np.floor (a tick's Python call: no numpy scalar)
             while len(draws) <= m:
                 draws.append(self.tau + rng.uniform(-self.bound, self.bound, size=n_channels))
             return draws[m]
 
+        def block(times: np.ndarray, out: np.ndarray) -> None:
+            """``out[j] = delays(times[j])`` for increasing ``times``: the same draws, in the same
+            order (a chunk of compiled ticks fills its delays in one call)."""
+            ms = np.floor(times * self.rate + 1e-9).astype(np.int64)  # elementwise as in delays(): exact
+            delays(float(times[-1]))  # draws up to the last segment, in segment order
+            if ms[0] == ms[-1]:  # the usual chunk: one hold segment
+                out[:] = draws[ms[0]]
+                return
+            for m in range(ms[0], ms[-1] + 1):
+                out[ms == m] = draws[m]
+
+        delays.block = block
         return delays
 
 

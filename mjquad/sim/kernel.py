@@ -715,10 +715,13 @@ class FusedTick:
         from mjquad.sim.loop import MAX_CONSENSUS_ERROR as limit
 
         run, ka, add = self._run, 0, loop.rec.add
+        block = getattr(delays, "block", None)  # a sampler's vectorised form (network.delays.RandomDelay)
         try:
             while True:
                 kb = min(last, -(-ka // every) * every)  # the next record tick
-                if lag < 0:
+                if lag < 0 and block is not None:
+                    block(np.arange(ka, kb + 1) / rate, D[:kb - ka + 1])
+                elif lag < 0:
                     for j in range(kb - ka + 1):
                         D[j] = delays((ka + j) / rate)
                 code, k = run(q, v, F, fo, I, io, hist.buffer, hist_tan, ka, kb, ka > 0, lag, rate, *args)

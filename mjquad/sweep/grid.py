@@ -286,11 +286,15 @@ def scenario_hash(sc: S.Scenario) -> str:
     return h.hexdigest()
 
 
+def read_toml(path: str | Path, kind: str = "sweep file") -> dict:
+    """The parsed TOML of a sweep or map file; a one-line ConfigError for an unreadable or invalid one."""
+    text = S.read_text(path, kind)
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{kind} {str(path)!r}: invalid TOML: {' '.join(str(exc).split())}") from None
+
+
 def load(path: str | Path, extra_set: Mapping[str, Any] | None = None) -> Sweep:
     """Read, resolve and validate a sweep file (see the module docstring)."""
-    text = S.read_text(path, "sweep file")
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"sweep file {str(path)!r}: invalid TOML: {exc}") from None
-    return from_dict(data, Path(path).resolve().parent, extra_set=extra_set)
+    return from_dict(read_toml(path), Path(path).resolve().parent, extra_set=extra_set)

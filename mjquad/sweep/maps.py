@@ -30,7 +30,6 @@ import dataclasses
 import json
 import math
 import os
-import tomllib
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -123,12 +122,7 @@ def from_dict(data: Mapping, base_dir: Path | None = None, extra_set: Mapping[st
 
 def load(path: str | Path, extra_set: Mapping[str, Any] | None = None) -> MapSpec:
     """Read, resolve and validate a map file (see the module docstring)."""
-    text = S.read_text(path, "map file")
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"map file {str(path)!r}: invalid TOML: {' '.join(str(exc).split())}") from None
-    return from_dict(data, Path(path).resolve().parent, extra_set=extra_set)
+    return from_dict(G.read_toml(path, "map file"), Path(path).resolve().parent, extra_set=extra_set)
 
 
 # --------------------------------------------------------------------------- per-cell aggregation
