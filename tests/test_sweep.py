@@ -143,7 +143,9 @@ def test_local_sweep_rows_match_single_runs_and_read_in_pandas_and_polars(tmp_pa
 
 
 def test_same_rows_one_at_a_time_or_batched(tmp_path):
-    s = _sweep({"set": {"duration": 0.5, "network.delay.model": "random", "network.delay.bound": 0.1},
+    # packet semantics: runs the compiled chunks do not cover, so the batched runner takes them
+    s = _sweep({"set": {"duration": 0.5, "network.delay.model": "random", "network.delay.bound": 0.1,
+                        "network.semantics": "packet"},
                 "grid": {"network.delay.tau": [0.3, 0.5], "seed": [0, 1]}})
     a = pq.read_table(runner.run(s, tmp_path / "a", workers=1, batched=False).table).to_pylist()
     b = pq.read_table(runner.run(s, tmp_path / "b", workers=1, batched=True).table).to_pylist()
@@ -152,6 +154,19 @@ def test_same_rows_one_at_a_time_or_batched(tmp_path):
     assert w[0] == w[1] and w[2] == w[3] and w[1] != w[2]
     assert len({r["wall_time"] for r in a}) == 4
     assert len({r["final_error"] for r in a}) == 4  # the runs differ: the comparison can fail
+    for ra, rb in zip(a, b):
+        assert {k: ra[k] for k in table.DETERMINISTIC} == {k: rb[k] for k in table.DETERMINISTIC}
+
+
+def test_runs_the_compiled_chunks_cover_go_one_at_a_time_with_the_same_rows(tmp_path):
+    # signal semantics on MuJoCo: each run alone in compiled chunks is cheaper than a batch
+    s = _sweep({"set": {"duration": 0.5, "network.delay.model": "random", "network.delay.bound": 0.1},
+                "grid": {"network.delay.tau": [0.3, 0.5], "seed": [0, 1]}})
+    assert executors._compiled_alone(s.points[0].scenario)
+    a = pq.read_table(runner.run(s, tmp_path / "a", workers=1, batched=False).table).to_pylist()
+    b = pq.read_table(runner.run(s, tmp_path / "b", workers=1, batched=True).table).to_pylist()
+    assert len({r["wall_time"] for r in b}) == 4  # each run timed alone, not half of a batch's
+    assert len({r["final_error"] for r in a}) == 4
     for ra, rb in zip(a, b):
         assert {k: ra[k] for k in table.DETERMINISTIC} == {k: rb[k] for k in table.DETERMINISTIC}
 

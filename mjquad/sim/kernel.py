@@ -443,7 +443,7 @@ _I = ("counts", "readers", "receivers", "starts", "has_in", "sent", "delivered",
 (NUM, DEN, ANG, SARG, TANC, S, NU, STACKED, TAN_STACKED, U, VIRTUAL, ACT, CHAINS, DIFF, PARAMS, LK, WEIGHTS, INITIAL,
  INITIAL_TAN, TIMES, TARG, LAST_READ, D, TRIG) = range(len(_F))
 COUNTS, READERS, RECEIVERS, STARTS, HAS_IN, SENT, DELIVERED, REORDERED = range(len(_I))
-_PROBLEM, _LAW_PENDING = 4, -1
+_PROBLEM, _LAW_PENDING, _CONSENSUS = 4, -1, 5
 
 
 def _shapes(n: int, e: int, n_in: int) -> tuple[dict, dict]:
@@ -591,11 +591,17 @@ def consensus_error(s):
 
 @numba.njit(cache=True)
 def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own_delay, period, max_tilt, warnings,
-          badqacc, out, half_hold, xfrc_mode, delays, nat, call, model, data, nstep):
+          badqacc, out, half_hold, xfrc_mode, delays, nat, call, model, data, nstep, every, last, rec, r, overdue, limit):
     """Ticks ``ka..kb`` as :meth:`FusedTick.tick` computes them, with MuJoCo's ``mj_step`` called
     ``nstep`` times between ticks (and before ``ka`` when ``lead``) and numpy's own float64 loops
     for arctan2, arcsin and tan (``nat``, see :func:`native`); ``delays[k - ka]`` the channels'
-    delays of tick k (interpolated deliveries). Returns (code, the tick it stopped at)."""
+    delays of tick k (interpolated deliveries; a whole-period constant delay: ``delays[0]``).
+
+    Record ticks (``k % every == 0`` or ``k == last``): with ``rec`` = the Recorder's (times,
+    states, inputs, actuators, delays, lost) arrays, row ``r`` onwards is written here as
+    Recorder.add writes it, and a consensus error beyond ``limit`` stops the chunk (_CONSENSUS);
+    with empty arrays the chunk stops at its first record tick for Python to record.
+    Returns (code, the tick it stopped at, the next row)."""
     n = qpos.shape[0]
     V, W = views(F, fo, I, io)
     ang, num, den = _v1(F, fo, ANG), _v1(F, fo, NUM), _v1(F, fo, DEN)
@@ -615,11 +621,35 @@ def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own
         code = _front(V, W, qpos, qvel, hist, hist_tan, k, lag, k / rate, own_delay, period, max_tilt,
                       warnings[badqacc] > 0, out, half_hold, xfrc_mode)
         if code > _OK:
-            return code, k
+            return code, k, r
         if code == _LAW_PENDING:
             _ufunc(nat[4], nat[5], call, targ, none, tan_st)
             _law(V, out, qpos, qvel, half_hold, xfrc_mode)
-    return _OK, kb
+        if k % every == 0 or k == last:
+            if rec[0].size == 0:
+                return _OK, k, r
+            _row(rec, r, k / rate, V, delays[k - ka] if lag < 0 else delays[0], overdue)
+            r += 1
+            if consensus_error(V[0]) > limit:
+                return _CONSENSUS, k, r
+    return _OK, kb, r
+
+
+@numba.njit(cache=True)
+def _row(rec, r, t, V, d, overdue):
+    """Recorder._row of a tick with its command and delivery."""
+    times, states, inputs, actuators, delays, lost = rec
+    s, u, act = V[0], V[13], V[15]
+    times[r] = t
+    for i in range(s.shape[0]):
+        for j in range(12):
+            states[r, i, j] = s[i, j]
+        for j in range(4):
+            inputs[r, i, j] = u[i, j]
+            actuators[r, i, j] = act[i, j]
+    for c in range(d.size):
+        delays[r, c] = d[c]
+        lost[r, c] = d[c] > overdue
 
 
 def _entry(fn, *args):
@@ -629,6 +659,19 @@ def _entry(fn, *args):
     sig = tuple(numba.typeof(a) for a in args)
     fn.compile(sig)
     return fn.overloads[sig].entry_point
+
+
+_NO_ROWS = tuple(np.zeros((0,) * d) for d in (1, 3, 3, 3, 2)) + (np.zeros((0, 0), dtype=bool),)
+
+
+def _recorder_rows(rec):
+    """The in-memory Recorder's row arrays for :func:`k_run` (times, states, inputs, actuators,
+    delays, lost), or None for any other recorder (streamed, or with extra columns)."""
+    from mjquad.sim.recorder import Recorder
+
+    if type(rec) is not Recorder or rec.extras:
+        return None
+    return rec.times, rec.states, rec.inputs, rec.actuators, rec.delays, rec.lost
 
 
 def eligible(plant, ctrl, net, setup) -> bool:
@@ -694,56 +737,66 @@ class FusedTick:
         self.tick = self._tick_function()
         self.nat = native()
         if self.nat is not None:  # whole chunks of ticks in one compiled call (run_chunks)
-            self._D = np.zeros((self.every, e))
+            # ticks a chunk when the kernel writes the records: ~1 s of simulation, its delays at most 4 MB
+            self.chunk = self.every * max(1, min(int(round(self.rate / self.every)), (1 << 19) // max(1, e * self.every)))
+            self._D = np.zeros((self.chunk, e))
             self._call = np.zeros(7, np.int64)
             self._run = _entry(k_run, q, v, self.F, self.fo, self.I, self.io, hist.buffer, self.hist_tan, 0, 0, False,
                                self.lag, float(self.rate), self.own_delay, self.period, self.max_tilt, plant._warnings,
                                plant._badqacc, self.out, self.half_hold, self.xfrc, self._D, self.nat, self._call,
-                               plant.model._address, plant.data._address, loop.sc.steps_per_control)
+                               plant.model._address, plant.data._address, loop.sc.steps_per_control, self.every,
+                               self.last, _NO_ROWS, 0, 0.0, 0.0)  # the row arrays' types: the recorder comes later
 
     def run_chunks(self, bar) -> tuple[str, float | None, str]:
-        """:meth:`mjquad.sim.loop._Loop.run` in compiled chunks, one record tick to the next (the
-        same floats as ticking from Python: the same calls in the same order, numpy's own loops).
-        Python runs once a chunk: the delay samplers (called tick by tick, as the tick does), the
-        record, the progress bar; Ctrl-C is seen between chunks (``every`` ticks)."""
+        """:meth:`mjquad.sim.loop._Loop.run` in compiled chunks (the same floats as ticking from
+        Python: the same calls in the same order, numpy's own loops). An in-memory recorder's rows
+        are written by the kernel, about a simulated second a chunk; any other recorder is called
+        from Python at each record tick (a chunk ends there). Python fills each chunk's delays
+        (the sampler called in tick order, or its vectorised ``block``) and updates the progress
+        bar; Ctrl-C is seen between chunks."""
         loop, net, hist, plant = self.loop, self.net, self.net.history, self.plant
-        rate, every, last, n, lag, D = self.rate, self.every, self.last, self.n, self.lag, self._D
-        delays, record, s, stacked, cmd = net._delays, loop.record, self.f["s"], self.f["stacked"], self.cmd
+        rate, every, last, n, lag, D, rec = self.rate, self.every, self.last, self.n, self.lag, self._D, loop.rec
+        delays, s, stacked, cmd = net._delays, self.f["s"], self.f["stacked"], self.cmd
         q, v, F, fo, I, io, hist_tan, out = plant._qpos, plant._qvel, self.F, self.fo, self.I, self.io, self.hist_tan, self.out
-        args = (self.own_delay, self.period, self.max_tilt, plant._warnings, plant._badqacc, out, self.half_hold,
-                self.xfrc, D, self.nat, self._call, plant.model._address, plant.data._address, loop.sc.steps_per_control)
         from mjquad.sim.loop import MAX_CONSENSUS_ERROR as limit
 
-        run, ka, add = self._run, 0, loop.rec.add
+        mine = _recorder_rows(rec)  # None: the recorder is called from Python at each record tick
+        rows = mine if mine is not None else _NO_ROWS
+        args = (self.own_delay, self.period, self.max_tilt, plant._warnings, plant._badqacc, out, self.half_hold,
+                self.xfrc, D, self.nat, self._call, plant.model._address, plant.data._address, loop.sc.steps_per_control,
+                every, last, rows)
+        tail = (float(getattr(rec, "overdue", 0.0)), float(limit))
+        run, ka = self._run, 0
         block = getattr(delays, "block", None)  # a sampler's vectorised form (network.delays.RandomDelay)
         try:
             while True:
-                kb = min(last, -(-ka // every) * every)  # the next record tick
-                if lag < 0 and block is not None:
+                kb = min(last, ka + self.chunk - 1) if mine is not None else min(last, -(-ka // every) * every)
+                if lag >= 0:
+                    D[0] = delays(ka / rate)  # a constant delay: the same row at every time
+                elif block is not None:
                     block(np.arange(ka, kb + 1) / rate, D[:kb - ka + 1])
-                elif lag < 0:
+                else:
                     for j in range(kb - ka + 1):
                         D[j] = delays((ka + j) / rate)
-                code, k = run(q, v, F, fo, I, io, hist.buffer, hist_tan, ka, kb, ka > 0, lag, rate, *args)
+                code, k, r = run(q, v, F, fo, I, io, hist.buffer, hist_tan, ka, kb, ka > 0, lag, rate, *args,
+                                 rec.n if mine is not None else 0, *tail)
                 t = k / rate
-                d = D[k - ka].copy() if lag < 0 else None
-                if lag < 0:
-                    net.age = d
+                if mine is not None:
+                    rec.n = r
+                net.age = D[k - ka if lag < 0 else 0].copy()
+                if code == _CONSENSUS:
+                    return "diverged", t, f"consensus error beyond {limit:g} m"
                 if code > _OK:
                     hist.latest = k - 1
                     if code == _AHEAD:
                         raise RuntimeError("history read ahead of the newest published sample")
-                    reason = record(k, t, s, None, None, REASONS.get(code) or plant.problem())
-                    return "diverged", t, reason
+                    return "diverged", t, loop.record(k, t, s, None, None, REASONS.get(code) or plant.problem())
                 hist.latest = k
-                if d is None:
-                    d = delays(t)
-                net.age = d
-                add(t, s, cmd, Delivery(stacked, n, d))  # loop.record of a plain run, its check compiled
-                if consensus_error(s) > limit:
-                    return "diverged", t, f"consensus error beyond {limit:g} m"
-                if k % every == 0:
-                    bar.update(t)
+                if mine is None:  # the recorder's own add, its consensus check compiled
+                    rec.add(t, s, cmd, Delivery(stacked, n, net.age))
+                    if consensus_error(s) > limit:
+                        return "diverged", t, f"consensus error beyond {limit:g} m"
+                bar.update(t)
                 if k == last:
                     return "completed", None, ""
                 ka = k + 1

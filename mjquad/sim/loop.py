@@ -412,8 +412,8 @@ class _Loop:
         k = 0
         step = self.plant.step if self.fused is None else self.fused.step
         with Progress(sc.duration, f"{sc.name} ({self.plant.name})", " s", force=progress) as bar:
-            if self.fused is not None and self.fused.nat is not None:  # compiled chunks of ticks, same floats
-                return self.fused.run_chunks(bar)
+            if self.fused is not None and self.fused.nat is not None and type(self).tick is _TICK:
+                return self.fused.run_chunks(bar)  # compiled chunks of ticks, same floats (unless tick is hooked)
             try:
                 for k in range(self.n_ticks + 1):
                     reason = self.tick(k)
@@ -481,6 +481,9 @@ class _Loop:
                              "python": platform.python_version()},
             },
         )
+
+
+_TICK = _Loop.tick  # a subclass or a test that replaces tick gets it called, tick by tick
 
 
 def run(scenario: Scenario, *, plant: str | None = None, gains: Gains | None = None,
