@@ -168,3 +168,38 @@ def test_matmul_is_the_sequential_fma_chain_and_reduceat_the_pairwise_sum():
         for j in range(10):
             got = diff[a, j] if b - a == 1 else diff[a, j] + kernel._pairwise(diff, a + 1, b - a - 1, j)
             assert got == want[h, j], (a, b, j)
+
+
+def test_compiled_chunks_call_numpys_own_loops_and_mj_step():
+    """The chunk path is the one taken (not a silent fallback), and the loops it calls give
+    numpy's floats at every size and offset (a table read wrongly would not)."""
+    nat = kernel.native()
+    assert nat is not None
+    rng = np.random.default_rng(3)
+    call, none = np.zeros(7, np.int64), np.empty(0)
+    for n in (1, 3, 8, 17, 2048):
+        a, b, s = rng.normal(size=n), rng.normal(size=n), rng.uniform(-1, 1, n)
+        out = np.empty((3, n))
+        kernel._ufunc(nat[0], nat[1], call, a, b, out[0])
+        kernel._ufunc(nat[2], nat[3], call, s, none, out[1])
+        kernel._ufunc(nat[4], nat[5], call, a, none, out[2])
+        np.testing.assert_array_equal(out, [np.arctan2(a, b), np.arcsin(s), np.tan(a)])
+    lp = sim._Loop(sim.resolve(_short("thesis-f", 0.05)), None)
+    assert lp.fused is not None and lp.fused.nat is not None
+    t0 = lp.plant.data.time
+    status, _, _ = lp.run(False)
+    assert status == "completed" and lp.plant.data.time == pytest.approx(t0 + 0.05)  # mj_step ran 50 times
+    assert lp.rec.n == 6 and np.all(lp.rec.times[:6] == np.arange(6) / 100.0)  # rows written in the kernel
+
+
+def test_random_delay_block_gives_the_per_tick_draws():
+    from mjquad.network.delays import RandomDelay
+
+    model = RandomDelay(tau=0.5, bound=0.1, rate=10.0)
+    one, many = model.sampler(5, np.random.default_rng(7)), model.sampler(5, np.random.default_rng(7))
+    times = np.arange(0, 2500) / 1000.0
+    want = np.array([one(t) for t in times])
+    got = np.empty_like(want)
+    for a in range(0, times.size, 333):  # chunks that straddle hold segments
+        many.block(times[a:a + 333], got[a:a + 333])
+    np.testing.assert_array_equal(got, want)
