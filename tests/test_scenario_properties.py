@@ -77,7 +77,8 @@ def fault_schedules(draw, duration: float):
     """Up to 3 faults that never overlap (each in its own third of the run), of any kind."""
     out = []
     for k in range(draw(st.integers(0, 3))):
-        lo, hi = duration * k / 3, duration * (k + 1) / 3
+        # the last third ends at the duration itself: duration * 3 / 3 can round an ulp above it
+        lo, hi = duration * k / 3, duration if k == 2 else duration * (k + 1) / 3
         t = draw(st.floats(lo, hi, exclude_max=True))
         until = draw(st.none() | st.floats(t, hi, exclude_min=True)) if k < 2 else draw(st.none() | st.just(duration))
         if until is None and k < 2:
