@@ -277,9 +277,11 @@ def test_a_scheduler_that_accepts_but_never_answers_is_refused_within_10_s():
     assert "\n" not in str(e.value) and 4.5 < took < 7.0, took  # 5 s: Dask's client alone hangs here
 
 
-@pytest.mark.slow  # 12 runs of 3 s, twice started: about 30 s on 2 shared cores
+@pytest.mark.slow  # 12 runs of 30 s, twice started: about 30 s on 2 cores
 def test_cli_interrupted_sweep_resumes_without_rerunning_a_finished_run(tmp_path):
-    f = _write(tmp_path / "s.toml", 'base = "thesis-f"\n[set]\nduration = 3.0\n[grid]\nseed = { range = [0, 12] }\n')
+    # 30 s runs (about a second each in compiled chunks): the second batch is still running when
+    # the signal arrives (3 s runs all finished before it)
+    f = _write(tmp_path / "s.toml", 'base = "thesis-f"\n[set]\nduration = 30.0\n[grid]\nseed = { range = [0, 12] }\n')
     out = tmp_path / "out"
 
     def parts():
