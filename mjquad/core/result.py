@@ -31,7 +31,8 @@ from mjquad.core import metrics
 from mjquad.core.errors import ConfigError
 
 SCHEMA = "mjquad.result/1"
-STATUSES = ("completed", "diverged", "interrupted", "collided")  # collided: mjquad/vehicles/contacts.py
+STATUSES = ("completed", "diverged", "interrupted", "collided", "failed")  # collided: mjquad/vehicles/contacts.py;
+# failed: a stage produced a non-finite value, or MuJoCo raised (reason names which, the agent and the time)
 NPZ = "trajectory.npz"  # an ordinary result's arrays
 STREAM_DIR = "trajectory"  # a streamed result's arrays: one .npy per array
 BLOCK_BYTES = 8 << 20  # bytes of a mapped array read at a time by the chunked evaluations
@@ -46,7 +47,7 @@ class Result:
         states: ``(T, N, 12)`` thesis-order states [m, rad, m/s, rad/s].
         inputs: ``(T, N, 4)`` thesis inputs ``[T/m, phi_dd, theta_dd, psi_dd]`` held at each instant.
         actuators: ``(T, N, 4)`` thrust [N] and body torques [N m] sent to the plant.
-        status: ``completed``, ``diverged`` or ``interrupted``.
+        status: one of :data:`STATUSES`.
         status_time: simulated time at which a run diverged or was interrupted [s], else None.
         reason: why it diverged (empty otherwise).
         plant: ``mujoco`` or ``reference``.

@@ -62,6 +62,7 @@ from mjquad.network.batch import BatchNetwork
 from mjquad.scenario.config import Scenario, build_topology
 from mjquad.sim import loop as solo
 from mjquad.sim.recorder import sample_count
+from mjquad.vehicles import mjwarnings
 from mjquad.vehicles.mujoco_plant import MujocoPlant
 
 # Keys that may differ between the scenarios of one batch (gains: compared once resolved).
@@ -69,7 +70,6 @@ FREE_KEYS = ("name", "seed", "network.delay", "network.loss", "gains")
 # Beyond this magnitude a state is checked by the solo test: below it no sum of a fleet's values
 # overflows, so "every element within it" implies loop._divergence's finite sum (a safe superset).
 _BIG = 1e150
-BADQACC = "MuJoCo reported an unstable acceleration (mjWARN_BADQACC)"  # MujocoPlant.problem's reason
 
 
 # -- which scenarios batch together ---------------------------------------------------------------
@@ -186,7 +186,7 @@ class _MujocoFleets:
         self._wrench = None  # xfrc mode: the last applied (thrust, torques), (B, N) and (B, N, 3)
         self.model = plant.model
         self._nu = np.zeros((b, n, 3))
-        self._badqacc = int(mujoco.mjtWarning.mjWARN_BADQACC)
+        self._fatal = mjwarnings.FATAL_INDEX
 
     def state(self) -> np.ndarray:
         """(B, N, 12) thesis-order states: MujocoPlant.state with a fleet axis."""
@@ -229,8 +229,16 @@ class _MujocoFleets:
         self._qvel[:, 0, 3:6] = W(s[3:6]) @ s[9:12]
 
     def problems(self) -> np.ndarray:
-        """(B,) True where MuJoCo reported an unstable acceleration."""
-        return self.batch.warning[:, self._badqacc, 0] > 0
+        """(B,) True where a fatal MuJoCo warning rose (mjwarnings.FATAL)."""
+        return (self.batch.warning[:, self._fatal, 0] > 0).any(axis=1)
+
+    def problem(self, f: int) -> str:
+        """Fleet f's MujocoPlant.problem."""
+        return mjwarnings.reason(self.batch.warning[f, :, 0])
+
+    def warnings(self, f: int) -> dict[str, int]:
+        """Fleet f's MujocoPlant.warnings."""
+        return mjwarnings.counts(self.batch.warning[f, :, 0])
 
 
 class _ReferenceFleets:
@@ -258,6 +266,12 @@ class _ReferenceFleets:
 
     def problems(self) -> np.ndarray:
         return np.zeros(self.plant.x.shape[0], dtype=bool)
+
+    def problem(self, f: int) -> str:
+        return ""
+
+    def warnings(self, f: int) -> dict[str, int]:
+        return {}
 
 
 # -- the recording --------------------------------------------------------------------------------
@@ -355,7 +369,7 @@ class _BatchLoop:
                 return self._none, []  # the usual tick: every fleet finite and level enough
             flag = ~(a <= _BIG).all(axis=(1, 2)) | (a[..., 3:5].max(axis=(1, 2)) > solo.MAX_TILT)
         idx = np.nonzero((flag | problems) & self.alive)[0]
-        reasons = [solo._divergence(s[f]) or (BADQACC if problems[f] else "") for f in idx]
+        reasons = [solo._divergence(s[f]) or self.plant.problem(f) for f in idx]
         keep = [i for i, why in enumerate(reasons) if why]  # the batched test is a superset of the solo one
         return idx[keep], [reasons[i] for i in keep]
 
@@ -423,6 +437,7 @@ class _BatchLoop:
                 "delay": sc.network.delay.tau, "delay_model": sc.network.delay.model, "semantics": sc.network.semantics,
                 "loss_model": sc.network.loss.model, "leader_motion": sc.leader.motion, "seed": sc.seed,
                 "wall_time": wall_time, "batch": {"size": len(self.alive), "index": int(f)},
+                "mujoco_warnings": self.plant.warnings(f), "mujoco_warning_text": [],
                 "versions": {"mjquad": mjquad.__version__, "mujoco": mujoco.__version__, "numpy": np.__version__,
                              "python": platform.python_version()},
             },

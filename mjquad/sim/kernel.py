@@ -579,6 +579,15 @@ def k_front(qpos, qvel, F, fo, I, io, hist, hist_tan, k, lag, t, own_delay, peri
 
 
 @numba.njit(cache=True)
+def _any(warnings, fatal):
+    """Whether any of MuJoCo's warning counters ``warnings[fatal]`` rose (mjwarnings.FATAL)."""
+    for i in fatal:
+        if warnings[i] > 0:
+            return True
+    return False
+
+
+@numba.njit(cache=True)
 def consensus_error(s):
     """metrics.consensus_error of one (N, 12) state (the mean follower distance to the leader [m]),
     to rounding: only its comparison with the loop's divergence limit is used."""
@@ -591,7 +600,7 @@ def consensus_error(s):
 
 @numba.njit(cache=True)
 def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own_delay, period, max_tilt, warnings,
-          badqacc, out, half_hold, xfrc_mode, delays, nat, call, model, data, nstep, every, last, rec, r, overdue, limit):
+          fatal, out, half_hold, xfrc_mode, delays, nat, call, model, data, nstep, every, last, rec, r, overdue, limit):
     """Ticks ``ka..kb`` as :meth:`FusedTick.tick` computes them, with MuJoCo's ``mj_step`` called
     ``nstep`` times between ticks (and before ``ka`` when ``lead``) and numpy's own float64 loops
     for arctan2, arcsin and tan (``nat``, see :func:`native`); ``delays[k - ka]`` the channels'
@@ -619,7 +628,7 @@ def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own
         if lag < 0:
             d_buf[:] = delays[k - ka]
         code = _front(V, W, qpos, qvel, hist, hist_tan, k, lag, k / rate, own_delay, period, max_tilt,
-                      warnings[badqacc] > 0, out, half_hold, xfrc_mode)
+                      _any(warnings, fatal), out, half_hold, xfrc_mode)
         if code > _OK:
             return code, k, r
         if code == _LAW_PENDING:
@@ -730,7 +739,7 @@ class FusedTick:
         q, v, hist = plant._qpos, plant._qvel, net.history
         self._euler = _entry(k_euler, q, self.F, self.fo)
         self._front = _entry(k_front, q, v, self.F, self.fo, self.I, self.io, hist.buffer, self.hist_tan, 0, self.lag,
-                             0.0, float(net.own_delay), float(net.period), self.max_tilt, plant._warnings[0] > 0,
+                             0.0, float(net.own_delay), float(net.period), self.max_tilt, False,
                              self.out, self.half_hold, self.xfrc)
         self._law = _entry(k_law, self.F, self.fo, self.I, self.io, self.out, q, v, self.half_hold, self.xfrc)
         self.step = functools.partial(mujoco.mj_step, plant.model, plant.data)  # (nstep=n): no plant frame
@@ -743,7 +752,7 @@ class FusedTick:
             self._call = np.zeros(7, np.int64)
             self._run = _entry(k_run, q, v, self.F, self.fo, self.I, self.io, hist.buffer, self.hist_tan, 0, 0, False,
                                self.lag, float(self.rate), self.own_delay, self.period, self.max_tilt, plant._warnings,
-                               plant._badqacc, self.out, self.half_hold, self.xfrc, self._D, self.nat, self._call,
+                               plant._fatal, self.out, self.half_hold, self.xfrc, self._D, self.nat, self._call,
                                plant.model._address, plant.data._address, loop.sc.steps_per_control, self.every,
                                self.last, _NO_ROWS, 0, 0.0, 0.0)  # the row arrays' types: the recorder comes later
 
@@ -762,7 +771,7 @@ class FusedTick:
 
         mine = _recorder_rows(rec)  # None: the recorder is called from Python at each record tick
         rows = mine if mine is not None else _NO_ROWS
-        args = (self.own_delay, self.period, self.max_tilt, plant._warnings, plant._badqacc, out, self.half_hold,
+        args = (self.own_delay, self.period, self.max_tilt, plant._warnings, plant._fatal, out, self.half_hold,
                 self.xfrc, D, self.nat, self._call, plant.model._address, plant.data._address, loop.sc.steps_per_control,
                 every, last, rows)
         tail = (float(getattr(rec, "overdue", 0.0)), float(limit))
@@ -808,7 +817,7 @@ class FusedTick:
         buffers (a tick then looks up locals, not some thirty attributes)."""
         f, net, plant, loop = self.f, self.net, self.plant, self.loop
         F, fo, I, io, hist, hist_tan, out = self.F, self.fo, self.I, self.io, net.history, self.hist_tan, self.out
-        q, v, warnings, badqacc = plant._qpos, plant._qvel, plant._warnings, plant._badqacc
+        q, v, warnings, fatal = plant._qpos, plant._qvel, plant._warnings, plant._fatal
         num, den, sarg, tanc, targ, tan_stacked = f["num"], f["den"], f["sarg"], f["tanc"], f["targ"], f["tan_stacked"][:2]
         ang_a, ang_b, ang_tan, d_buf, s, stacked = self._ang_a, self._ang_b, self._ang_tan, f["d"], f["s"], f["stacked"]
         euler_, front, law_ = self._euler, self._front, self._law
@@ -829,7 +838,7 @@ class FusedTick:
                 d_buf[:] = d
                 net.age = d
             code = front(q, v, F, fo, I, io, hist.buffer, hist_tan, k, lag, t, own_delay, period, max_tilt,
-                         warnings[badqacc] > 0, out, half_hold, xfrc)
+                         bool(warnings[fatal].any()), out, half_hold, xfrc)
             if code > _OK:
                 if code == _AHEAD:
                     raise RuntimeError("history read ahead of the newest published sample")

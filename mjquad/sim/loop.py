@@ -37,6 +37,7 @@ from mjquad.network.layer import Network
 from mjquad.control.gains import Gains
 from mjquad.scenario.config import Scenario, build_gains, build_topology
 from mjquad.sim.recorder import Recorder, StreamRecorder, rotor_extras, sample_count, stream_directory, wind_extras
+from mjquad.vehicles import mjwarnings
 from mjquad.vehicles.plant import Plant, PlantContext
 from mjquad.vehicles.registry import PLANTS, VEHICLES
 from mjquad.vehicles.spec import VehicleSpec
@@ -232,6 +233,15 @@ def _monitored(sc: Scenario) -> bool:
     return sc.fleet.vehicle_contacts or sc.safety.mode != "off" or sc.formation.active
 
 
+def _non_finite(values: np.ndarray, stage: str, name: str, t: float) -> str:
+    """'' when every value of ``(N, ...)`` is finite, else a reason naming the stage, the first agent
+    with a non-finite value and the time."""
+    if math.isfinite(values.sum()):  # one reduction: any inf or NaN makes the sum non-finite
+        return ""
+    agent = int(np.argmin(np.isfinite(values).reshape(values.shape[0], -1).all(axis=1)))
+    return f"{stage} ({name}) produced a non-finite value for agent {agent} at t = {t:.6g} s"
+
+
 def _divergence(state: np.ndarray) -> str:
     if not math.isfinite(state.sum()):  # one reduction: any inf or NaN makes the sum non-finite
         return "non-finite state"
@@ -249,6 +259,7 @@ class _Realism:
         from mjquad.vehicles import aero, mismatch, sensors, wind
 
         self.sensors = self.wind = self.aero = self.mismatch = None  # mismatch: what was compiled
+        self.rate = sc.control_rate
         needs_model = sc.mismatch.enabled or sc.aero.enabled
         if needs_model and not hasattr(plant, "apply_external"):
             raise ConfigError(f"plant = {plant.name!r}: [aero] and [mismatch] need the MuJoCo plant (plant = 'mujoco')")
@@ -272,18 +283,23 @@ class _Realism:
             return None
         return self.wind.step() if k and k % self._wind_hold == 0 else self.wind.current()
 
-    def push(self, k: int, s: np.ndarray, plant) -> None:
-        """Tick k's aerodynamic wrench from the true state ``s`` onto the plant."""
+    def push(self, k: int, s: np.ndarray, plant) -> str:
+        """Tick k's aerodynamic wrench from the true state ``s`` onto the plant ('' when done, else
+        why it is not finite and was not applied)."""
         w = self.wind_now(k)
         if self.aero is None:
-            return
+            return ""
         thrusts = plant.rotor_thrusts() if self._thrusts else None
         R = plant.rotation()
         f, tb = self.aero.joint_wrench(s[:, 0:3], s[:, 6:9], R, thrusts, w, k % self._hold == 0)
+        bad = _non_finite(np.concatenate([f, tb], axis=1), "the aerodynamics", "[aero] and [wind]", k / self.rate)
+        if bad:
+            return bad
         if hasattr(plant, "apply_joint_wrench"):  # qfrc_applied: no per-body Jacobians in mj_step
             plant.apply_joint_wrench(f, tb)
         else:
             plant.apply_external(f, np.matmul(R, tb[:, :, None])[:, :, 0])
+        return ""
 
 
 class _Loop:
@@ -305,6 +321,8 @@ class _Loop:
         if any(f.rotor is not None for f in sc.faults) and not hasattr(self.plant, "cut_rotors"):
             raise ConfigError(f"faults: one rotor's failure needs a plant with rotors; plant {self.plant.name!r} has none")
         self.controller_name = _label(sc.controller if controller is None else controller)
+        self.failure = None  # why a stage stopped the run (status "failed"), else None
+        self.warning_text: list[str] = []  # MuJoCo's warning messages (mjwarnings.captured)
         self.n_ticks = int(round(sc.duration * sc.control_rate))
         self.real = _Realism(sc, self.plant, topo.n_agents)  # issue 10 C: sensing, wind, aero, mismatch
         self.fused = None  # the compiled tick (mjquad.sim.kernel) where it computes the same floats; built before
@@ -366,18 +384,33 @@ class _Loop:
         if not reason:
             m, nu = (s, self.plant.body_rates()) if self.real.sensors is None else \
                 self.real.sensors(k, s, self.plant.body_rates())  # measured (sensing) or true
+            if self.real.sensors is not None:
+                bad = _non_finite(np.concatenate([m, nu], axis=1), "the sensors", "[sensing]", t)
+                if bad:
+                    return self.fail(k, t, s, bad)
             if self.gate is not None:  # faults, radio range, switching graphs
                 m, nu = self._gate_tick(t, s, m, nu)
             self.net.publish(t, m)
             d = self.net.deliver(t)
             cmd = self.ctrl(t, m, d, nu)
+            bad = _non_finite(cmd.actuators, "the controller", self.controller_name, t)
+            if bad:
+                return self.fail(k, t, s, bad)
             if self.gate is not None and self.gate.cut.any():
                 cmd = self._cut(cmd)
             self.plant.apply(cmd.thrust, cmd.torques)
             if self.gate is not None and self.gate.rotor_cut.any():  # one rotor stopped, the others mixed as ever
                 self.plant.cut_rotors(self.gate.rotor_cut)
-            self.real.push(k, s, self.plant)
+            bad = self.real.push(k, s, self.plant)
+            if bad:
+                return self.fail(k, t, s, bad)
         return self.record(k, t, s, cmd, d, reason)
+
+    def fail(self, k: int, t: float, s: np.ndarray, why: str) -> str:
+        """Stop at tick k because a stage produced a non-finite value (status ``failed``): the
+        state of tick k is recorded, no command of it reaches the plant."""
+        self.failure = why
+        return self.record(k, t, s, None, None, why)
 
     def record(self, k: int, t: float, s: np.ndarray, cmd, d, reason: str) -> str:
         """Record tick k when it is due (and a divergence); a consensus-error reason or ``reason``."""
@@ -418,14 +451,21 @@ class _Loop:
                 for k in range(self.n_ticks + 1):
                     reason = self.tick(k)
                     if reason:
-                        return "diverged", k / sc.control_rate, reason
+                        return ("diverged" if self.failure is None else "failed"), k / sc.control_rate, reason
                     if k % sc.controls_per_record == 0:
                         bar.update(k / sc.control_rate)
                     if k < self.n_ticks:
                         step(sc.steps_per_control)
             except KeyboardInterrupt:
                 return "interrupted", k / sc.control_rate, ""
+            except mujoco.FatalError as e:  # mju_error inside mj_step: the samples so far are kept
+                return "failed", k / sc.control_rate, f"MuJoCo error in mj_step: {' '.join(str(e).split())}"
         return "completed", None, ""
+
+    def _warnings_meta(self) -> dict:
+        """MuJoCo's warnings of the run: ``{name: count}`` and the text of the first of each kind."""
+        counts = self.plant.warnings() if hasattr(self.plant, "warnings") else {}
+        return {"mujoco_warnings": counts, "mujoco_warning_text": list(self.warning_text)}
 
     def _safety_meta(self) -> dict:
         """Formation, contacts, separation and filter figures for the result's meta (empty when unused)."""
@@ -476,7 +516,7 @@ class _Loop:
                 **({"actuation": sc.fleet.actuation, "motor_tau": sc.fleet.motor_tau} if self.rotors else {}),
                 "delay": sc.network.delay.tau, "delay_model": sc.network.delay.model, "semantics": sc.network.semantics,
                 "loss_model": sc.network.loss.model, "leader_motion": sc.leader.motion, "seed": sc.seed,
-                "wall_time": wall_time, **meta,
+                "wall_time": wall_time, **meta, **self._warnings_meta(),
                 "versions": {"mjquad": mjquad.__version__, "mujoco": mujoco.__version__, "numpy": np.__version__,
                              "python": platform.python_version()},
             },
@@ -518,7 +558,8 @@ def run(scenario: Scenario, *, plant: str | None = None, gains: Gains | None = N
     preflight.check(scenario, plant=plant, stream=stream, max_memory=max_memory)
     loop = _Loop(resolve(scenario, gains), plant, controller, stream, fused)
     try:
-        status, status_time, reason = loop.run(progress)
+        with mjwarnings.captured() as loop.warning_text:
+            status, status_time, reason = loop.run(progress)
         return loop.result(status, status_time, reason, time.perf_counter() - wall0)
     except BaseException:
         loop.rec.discard()

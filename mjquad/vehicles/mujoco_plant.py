@@ -18,6 +18,7 @@ import numpy as np
 from mjquad.control.mixer import Mixer
 from mjquad.core.rotation import W, body_rate_to_euler_rate, euler_to_quat, quat_to_euler, quat_to_matrix
 from mjquad.vehicles import fleet as fleet_mod
+from mjquad.vehicles import mjwarnings
 from mjquad.vehicles.plant import PlantContext
 
 def _actuation(ctx: PlantContext) -> str:
@@ -51,7 +52,7 @@ class MujocoPlant:
         self._qvel = self.data.qvel.reshape(n, 6)
         self._ctrl = self.data.ctrl.reshape(n, 4) if fleet.actuated else None
         self._nu = np.zeros((n, 3))
-        self._badqacc = int(mujoco.mjtWarning.mjWARN_BADQACC)
+        self._fatal = mjwarnings.FATAL_INDEX  # the warnings that stop a run
         self._warnings = self.data.warning.number  # a live view: one index per tick, not a struct
         self.rotors = spec.actuation == "rotors"
         self._allocation = allocation
@@ -200,6 +201,9 @@ class MujocoPlant:
         self._qvel[i, 3:6] = W(s[3:6]) @ s[9:12]
 
     def problem(self) -> str:
-        if self._warnings[self._badqacc] > 0:
-            return "MuJoCo reported an unstable acceleration (mjWARN_BADQACC)"
-        return ""
+        """Why the physics can no longer be trusted (a fatal MuJoCo warning rose), or ''."""
+        return mjwarnings.reason(self._warnings)
+
+    def warnings(self) -> dict[str, int]:
+        """``{name: count}`` of MuJoCo's warnings issued so far (data.warning)."""
+        return mjwarnings.counts(self._warnings)

@@ -1,0 +1,126 @@
+"""Failing closed: a stage's non-finite output stops the run with a status that names the stage, the
+agent and the time; MuJoCo's warnings are counted into the summary (never only printed), and the
+ones after which the physics is not what was asked for stop the run; the partial result is saved."""
+
+import dataclasses
+import json
+import subprocess
+import sys
+
+import mujoco
+import numpy as np
+import pytest
+
+from mjquad.core.result import Result
+from mjquad.scenario import config as scenario
+from mjquad.sim import loop as sim
+from mjquad.vehicles import mjwarnings
+
+
+def _short(name="thesis-f", duration=3.0, **kw):
+    return dataclasses.replace(scenario.preset(name), duration=duration, **kw)
+
+
+def _breaking(value, at=1.0, agent=2):
+    """A user's controller: the thesis law, whose thrust for ``agent`` becomes ``value`` from ``at`` s."""
+
+    def factory(ctx):
+        from mjquad.control.thesis import ThesisController
+
+        inner = ThesisController(ctx)
+
+        def law(t, m, d, nu):
+            w = inner(t, m, d, nu)
+            if t >= at:
+                w.actuators[agent, 0] = value
+            return w
+
+        return law
+
+    return factory
+
+
+@pytest.mark.parametrize("value", [np.nan, np.inf, -np.inf])
+@pytest.mark.parametrize("plant", ["mujoco", "reference"])
+def test_a_controller_s_non_finite_thrust_fails_the_run_naming_the_controller_agent_and_time(value, plant, tmp_path,
+                                                                                             capfd):
+    r = sim.run(_short(), plant=plant, controller=_breaking(value))
+    assert r.status == "failed"
+    assert r.status_time == pytest.approx(1.0, abs=1e-12)
+    assert "the controller" in r.reason and "agent 2" in r.reason and "t = 1 s" in r.reason, r.reason
+    # the samples up to the failure are there and finite, and none of the bad command was applied
+    assert r.times[-1] == pytest.approx(1.0, abs=1e-12)
+    assert np.isfinite(r.states).all()
+    assert r.meta["mujoco_warnings"] == {}
+    out = r.save(tmp_path / "run")
+    back = Result.load(out)
+    assert back.status == "failed" and back.reason == r.reason
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "failed" and s["mujoco_warnings"] == {}
+    err = capfd.readouterr().err
+    assert "WARNING" not in err and "RuntimeWarning" not in err, err
+
+
+def test_a_huge_finite_command_is_mujoco_s_bad_ctrl_a_divergence_with_its_count_not_a_completed_run(capfd):
+    r = sim.run(_short(), controller=_breaking(1e12))  # finite: passes our check, MuJoCo refuses it
+    assert r.status == "diverged"
+    assert "mjWARN_BADCTRL" in r.reason
+    # MuJoCo counts the bad control in each physics step of the tick it was held for
+    assert r.meta["mujoco_warnings"]["mjWARN_BADCTRL"] >= 1
+    assert r.status_time == pytest.approx(1.0, abs=2e-3)  # stopped at the next tick (1 kHz)
+    assert any("CTRL" in m for m in r.meta["mujoco_warning_text"])
+    assert "CTRL" not in capfd.readouterr().err  # captured, not printed
+
+
+def test_the_same_run_without_the_fault_completes_with_no_warnings():
+    r = sim.run(_short(), controller=_breaking(np.nan, at=1e9))
+    assert r.status == "completed"
+    assert r.meta["mujoco_warnings"] == {} and r.meta["mujoco_warning_text"] == []
+
+
+def test_the_cli_saves_the_failed_run_and_exits_zero(tmp_path):
+    plugin = tmp_path / "nanlaw.py"
+    plugin.write_text(
+        "import numpy as np\n"
+        "from mjquad.control.registry import CONTROLLERS\n"
+        "from mjquad.control.thesis import ThesisController\n"
+        "@CONTROLLERS.register('nan-after-1s')\n"
+        "class NanLaw(ThesisController):\n"
+        "    def __call__(self, t, m, d, nu):\n"
+        "        w = super().__call__(t, m, d, nu)\n"
+        "        if t >= 1.0:\n"
+        "            w.actuators[3, 1] = np.nan\n"
+        "        return w\n")
+    code = ("import sys; sys.path.insert(0, %r); import nanlaw; from mjquad.cli import main; "
+            "sys.exit(main(['run', 'thesis-f', '--set', 'duration=2', '--set', 'controller=nan-after-1s', "
+            "'--out', %r]))") % (str(tmp_path), str(tmp_path / "out"))
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    assert "Traceback" not in p.stderr and "WARNING" not in p.stderr, p.stderr
+    s = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert s["status"] == "failed" and "agent 3" in s["reason"] and "t = 1 s" in s["reason"]
+
+
+def test_fatal_warnings_name_their_warning_and_counts_read_every_counter():
+    number = np.zeros(len(mjwarnings.NAMES) + 1, dtype=np.int64)
+    assert mjwarnings.reason(number) == "" and mjwarnings.counts(number) == {}
+    number[int(mujoco.mjtWarning.mjWARN_CNSTRFULL)] = 3
+    assert "mjWARN_CNSTRFULL" in mjwarnings.reason(number)
+    assert mjwarnings.counts(number) == {"mjWARN_CNSTRFULL": 3}
+    number[int(mujoco.mjtWarning.mjWARN_INERTIA)] = 1  # reported, but not a reason to stop
+    assert mjwarnings.counts(number) == {"mjWARN_INERTIA": 1, "mjWARN_CNSTRFULL": 3}
+    assert "mjWARN_INERTIA" not in mjwarnings.reason(number)
+
+
+def test_a_capture_restores_mujoco_s_own_handler_and_collects_only_its_thread_s_warnings():
+    before = mujoco.get_mju_user_warning()
+    m = mujoco.MjModel.from_xml_string(
+        '<mujoco><worldbody><body><freejoint/><geom size=".1"/><site name="s"/></body></worldbody>'
+        '<actuator><motor site="s"/></actuator></mujoco>')
+    d = mujoco.MjData(m)
+    with mjwarnings.captured() as outer:
+        with mjwarnings.captured() as inner:
+            d.ctrl[0] = np.nan
+            mujoco.mj_step(m, d)
+        assert len(inner) == 1 and "CTRL" in inner[0] and outer == []
+    assert mujoco.get_mju_user_warning() is before
