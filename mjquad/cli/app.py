@@ -11,6 +11,7 @@ import argparse
 import importlib
 import pkgutil
 import sys
+from pathlib import Path
 
 import mjquad
 from mjquad.core.errors import MjquadError
@@ -26,9 +27,8 @@ class OneLineParser(argparse.ArgumentParser):
 
 
 def _command_modules():
-    from mjquad import cli
-
-    names = sorted(m.name for m in pkgutil.iter_modules(cli.__path__) if m.name != "app")
+    here = [str(Path(__file__).parent)]  # this package's folder: one module per sub-command
+    names = sorted(m.name for m in pkgutil.iter_modules(here) if m.name != "app")
     return [importlib.import_module(f"mjquad.cli.{n}") for n in names]
 
 

@@ -33,11 +33,11 @@ def _summary(res) -> str:
 
 def _report(a: argparse.Namespace) -> int:
     from mjquad.core.errors import ConfigError
-    from mjquad.sweep import claims
+    from mjquad.sweep import maps
 
     if a.map is not None:
         raise ConfigError("--report: takes map directories, not a map file; mjquad map --report DIR [DIR ...] --out REPORT.md")
-    text = claims.report(a.report)
+    text = maps.report(a.report)
     out = Path(a.out)
     tmp = out.with_name(f".{out.name}.tmp")
     tmp.write_text(text)
@@ -54,7 +54,7 @@ def cmd_map(a: argparse.Namespace) -> int:
         return _report(a)
     if a.map is None:
         raise ConfigError("MAP.toml: missing; mjquad map MAP.toml --out DIR (or --report DIR ... --out REPORT.md)")
-    from mjquad.sweep import maps, runner
+    from mjquad.sweep import mapplot, maps, runner
 
     extra = dict(parse_assignment(text) for text in a.set)
     spec = maps.load(a.map, extra_set=extra)
@@ -69,7 +69,7 @@ def cmd_map(a: argparse.Namespace) -> int:
     elif not (Path(a.out) / "runs.parquet").exists():
         raise ConfigError(f"--replot: {str(a.out)!r} has no runs.parquet; run the map first (without --replot)")
     res = maps.summarise(spec, a.out)
-    js, png = maps.write(res, a.out)
+    js, png = mapplot.write(res, a.out)
     print(_summary(res))
     print(f"map {js}, {png}")
     return 0

@@ -699,12 +699,13 @@ class FusedTick:
     The network's counters and its last-read times become views of the workspace (the kernel
     updates them; ``channel_report`` reads them as before)."""
 
-    def __init__(self, loop, max_tilt: float):
+    def __init__(self, loop, max_tilt: float, max_error: float):
         plant, net, ctrl = loop.plant, loop.net, loop.ctrl
         lw = ctrl.law
         self.loop, self.plant, self.net, self.sc = loop, plant, net, loop.sc
         n, e = net.n_agents, net.n_channels
         self.n, self.max_tilt, self.rate = n, float(max_tilt), loop.sc.control_rate
+        self.max_error = float(max_error)  # m: the consensus error that stops a run
         self.own_delay, self.period = float(net.own_delay), float(net.period)
         self.F, self.fo, f = _pack(*_shapes(n, e, lw._has_in.size)[:1], _F, np.float64)
         self.I, self.io, i = _pack(_shapes(n, e, lw._has_in.size)[1], _I, np.int64)
@@ -767,7 +768,7 @@ class FusedTick:
         rate, every, last, n, lag, D, rec = self.rate, self.every, self.last, self.n, self.lag, self._D, loop.rec
         delays, s, stacked, cmd = net._delays, self.f["s"], self.f["stacked"], self.cmd
         q, v, F, fo, I, io, hist_tan, out = plant._qpos, plant._qvel, self.F, self.fo, self.I, self.io, self.hist_tan, self.out
-        from mjquad.sim.loop import MAX_CONSENSUS_ERROR as limit
+        limit = self.max_error
 
         mine = _recorder_rows(rec)  # None: the recorder is called from Python at each record tick
         rows = mine if mine is not None else _NO_ROWS

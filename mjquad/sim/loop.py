@@ -331,7 +331,7 @@ class _Loop:
             from mjquad.sim import kernel
 
             if self._plain() and kernel.eligible(self.plant, self.ctrl, self.net, setup):
-                self.fused = kernel.FusedTick(self, MAX_TILT)
+                self.fused = kernel.FusedTick(self, MAX_TILT, MAX_CONSENSUS_ERROR)
             elif fused:
                 raise ConfigError("fused = True: this run is not one the fused tick covers (mjquad.sim.kernel.eligible)")
         overdue = _overdue_age(sc, self.net)

@@ -24,9 +24,7 @@ verdict, "holds" or "does not hold", per claim.
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
-from pathlib import Path
 from typing import Sequence
 
 import numpy as np
@@ -204,34 +202,3 @@ def evaluate(claim: dict, r: Rows, other: str) -> Verdict:
     if claim["kind"] == "decreasing-delay":
         return decreasing_delay(r, t, lmi)
     return insensitive(r, t, claim.get("metrics", ["median_tc"]), float(claim.get("tolerance", 0.1)))
-
-
-def map_rows(out: str | Path) -> tuple[dict, Rows]:
-    """A finished map directory's ``map.json`` and its rows, re-aggregated from ``runs.parquet``."""
-    from mjquad.sweep import maps
-
-    out = Path(out)
-    try:
-        meta = json.loads((out / maps.JSON_FILE).read_text())
-    except (OSError, ValueError):
-        raise ConfigError(f"--report {str(out)!r}: no readable {maps.JSON_FILE}; run 'mjquad map MAP.toml --out DIR' first") from None
-    x, y, xv, yv = meta["x"], meta["y"], tuple(meta["x_values"]), tuple(meta["y_values"])
-    cells = maps.aggregate(maps.read_rows(out), x, y, xv, yv)
-    grids = {k: getattr(cells, k) for k in ("converged", "diverged", "median_tc", "median_tilt", "median_l2")}
-    margins = meta["margin"]["values"] or [None] * (len(yv) if x == DELAY_KEY else len(xv))
-    return meta, rows_of(x, xv, yv, grids, margins)
-
-
-def report(dirs: Sequence[str | Path]) -> str:
-    """A markdown report: one section per map directory with a [claim], verdict from its rows."""
-    parts = ["# Robustness maps: the thesis's qualitative claims on MuJoCo", ""]
-    for d in dirs:
-        meta, r = map_rows(d)
-        other = meta["y"] if meta["x"] == DELAY_KEY else meta["x"]
-        parts.append(f"## {Path(d).name}: {meta['base']}, {meta['runs']} runs ({other} x {DELAY_KEY}, {meta['repeats']} a cell)")
-        parts.append("")
-        if not meta.get("claim"):
-            parts += ["No [claim] in this map.", ""]
-            continue
-        parts += [evaluate(meta["claim"], r, other).markdown(), f"Fixed keys: `{json.dumps(meta.get('fixed', {}))}`", ""]
-    return "\n".join(parts)

@@ -9,11 +9,14 @@ range is drawn as an arrow at the edge it lies beyond.
 
 from __future__ import annotations
 
+import json
 import math
+import os
+from pathlib import Path
 
 import numpy as np
 
-from mjquad.sweep.maps import MapResult
+from mjquad.sweep import maps
 
 _PANELS = (("converged", "fraction converged", "RdYlGn", (0.0, 1.0), "{:.2f}"),
            ("median_tc", "median t_c [s]", "viridis_r", None, "{:.0f}"),
@@ -37,7 +40,7 @@ def _position(delay_values: tuple, m: float) -> float | None:
     return float(pos)
 
 
-def _margin_segments(res: MapResult) -> list[tuple[float, float]]:
+def _margin_segments(res: maps.MapResult) -> list[tuple[float, float]]:
     """(row index, position on the delay axis) of every row with a margin."""
     line = res.margin
     if line.kind == "none":
@@ -53,7 +56,7 @@ def _margin_segments(res: MapResult) -> list[tuple[float, float]]:
     return out
 
 
-def _draw_margin(ax, res: MapResult, numeric_other: bool, label: bool) -> None:
+def _draw_margin(ax, res: maps.MapResult, numeric_other: bool, label: bool) -> None:
     segs = _margin_segments(res)
     if not segs:
         return
@@ -84,7 +87,7 @@ def _numeric(values) -> bool:
     return all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
 
 
-def _panel(fig, ax, res: MapResult, attr: str, title: str, cmap: str, limits, fmt: str, first: bool) -> None:
+def _panel(fig, ax, res: maps.MapResult, attr: str, title: str, cmap: str, limits, fmt: str, first: bool) -> None:
     a = getattr(res.cells, attr)
     finite = a[np.isfinite(a)]
     lo, hi = limits or ((float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0))
@@ -99,7 +102,7 @@ def _panel(fig, ax, res: MapResult, attr: str, title: str, cmap: str, limits, fm
     _draw_margin(ax, res, _numeric(other) and len(other) > 1, first)
 
 
-def figure(res: MapResult):
+def figure(res: maps.MapResult):
     """A detached matplotlib Figure (no pyplot) of the three heat maps."""
     from matplotlib.figure import Figure
 
@@ -114,3 +117,27 @@ def figure(res: MapResult):
     fig.suptitle(f"{s.sweep.base_label}: {res.runs} runs, {s.repeats} a cell", fontsize=9)
     fig.tight_layout(rect=(0, 0, 1, 0.985))  # room for the suptitle above the first panel
     return fig
+
+
+def _write_text_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def write(result: maps.MapResult, out: str | Path) -> tuple[Path, Path]:
+    """``out/map.json`` and ``out/map.png``, each written to a temporary name and renamed."""
+    out = Path(out)
+    js = out / maps.JSON_FILE
+    _write_text_atomic(js, json.dumps(result.as_dict(), indent=1, default=_json_default) + "\n")
+    png = out / maps.FIGURE
+    tmp = out / f".{maps.FIGURE}.tmp.png"
+    figure(result).savefig(tmp, dpi=110)
+    os.replace(tmp, png)
+    return js, png
+
+
+def _json_default(v):
+    if isinstance(v, (np.integer, np.floating)):
+        return v.item()
+    return str(v)

@@ -37,7 +37,7 @@ import numpy as np
 
 from mjquad.core.errors import ConfigError
 from mjquad.scenario import config as S
-from mjquad.sweep import grid as G
+from mjquad.sweep import claims, grid as G
 
 MAP_KEYS = ("x", "y", "repeats")
 DELAY_KEY = "network.delay.tau"
@@ -114,8 +114,6 @@ def from_dict(data: Mapping, base_dir: Path | None = None, extra_set: Mapping[st
     data.pop("map")
     data["grid"] = grid
     sweep = G.from_dict(data, base_dir, extra_set=extra_set)
-    from mjquad.sweep import claims  # a bad [claim] is refused before any run, too
-
     claims.check(claim, x, y)
     return MapSpec(sweep, x, y, repeats, claim)
 
@@ -277,27 +275,30 @@ def summarise(spec: MapSpec, out: str | Path) -> MapResult:
     return MapResult(spec, xs, ys, aggregate(rows, spec.x, spec.y, xs, ys), margin_line(spec), len(rows))
 
 
-def _write_text_atomic(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-
-
-def write(result: MapResult, out: str | Path) -> tuple[Path, Path]:
-    """``out/map.json`` and ``out/map.png``, each written to a temporary name and renamed."""
-    from mjquad.sweep import mapplot
-
+def map_rows(out: str | Path) -> tuple[dict, "claims.Rows"]:
+    """A finished map directory's ``map.json`` and its rows, re-aggregated from ``runs.parquet``."""
     out = Path(out)
-    js = out / JSON_FILE
-    _write_text_atomic(js, json.dumps(result.as_dict(), indent=1, default=_json_default) + "\n")
-    png = out / FIGURE
-    tmp = out / f".{FIGURE}.tmp.png"
-    mapplot.figure(result).savefig(tmp, dpi=110)
-    os.replace(tmp, png)
-    return js, png
+    try:
+        meta = json.loads((out / JSON_FILE).read_text())
+    except (OSError, ValueError):
+        raise ConfigError(f"--report {str(out)!r}: no readable {JSON_FILE}; run 'mjquad map MAP.toml --out DIR' first") from None
+    x, y, xv, yv = meta["x"], meta["y"], tuple(meta["x_values"]), tuple(meta["y_values"])
+    cells = aggregate(read_rows(out), x, y, xv, yv)
+    grids = {k: getattr(cells, k) for k in ("converged", "diverged", "median_tc", "median_tilt", "median_l2")}
+    margins = meta["margin"]["values"] or [None] * (len(yv) if x == claims.DELAY_KEY else len(xv))
+    return meta, claims.rows_of(x, xv, yv, grids, margins)
 
 
-def _json_default(v):
-    if isinstance(v, (np.integer, np.floating)):
-        return v.item()
-    return str(v)
+def report(dirs: Sequence[str | Path]) -> str:
+    """A markdown report: one section per map directory with a [claim], verdict from its rows."""
+    parts = ["# Robustness maps: the thesis's qualitative claims on MuJoCo", ""]
+    for d in dirs:
+        meta, r = map_rows(d)
+        other = meta["y"] if meta["x"] == claims.DELAY_KEY else meta["x"]
+        parts.append(f"## {Path(d).name}: {meta['base']}, {meta['runs']} runs ({other} x {claims.DELAY_KEY}, {meta['repeats']} a cell)")
+        parts.append("")
+        if not meta.get("claim"):
+            parts += ["No [claim] in this map.", ""]
+            continue
+        parts += [claims.evaluate(meta["claim"], r, other).markdown(), f"Fixed keys: `{json.dumps(meta.get('fixed', {}))}`", ""]
+    return "\n".join(parts)

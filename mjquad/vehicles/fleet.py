@@ -38,7 +38,7 @@ import numpy as np
 from dm_control import mjcf
 
 from mjquad.vehicles import names
-from mjquad.vehicles.registry import vehicle as _vehicle_spec
+from mjquad.vehicles.catalog import vehicle as _vehicle_spec
 from mjquad.vehicles.spec import VehicleSpec, check_hover
 from mjquad.core.rotation import euler_to_quat
 from mjquad.core.errors import ConfigError
