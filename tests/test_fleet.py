@@ -10,6 +10,8 @@ from mjquad.vehicles import fleet as F
 from mjquad.vehicles import names
 from mjquad.cli.app import main as cli_main
 from mjquad.core.errors import ConfigError
+from mjquad.scenario import config as scenario
+from mjquad.scenario.overrides import override_assignments
 
 
 def _spec(n=4, **kw):
@@ -219,21 +221,62 @@ def test_write_xml_compiles_in_plain_mujoco(tmp_path):
     assert (model.nq, model.nv, model.nu, model.nbody) == (built.nq, built.nv, built.nu, built.nbody)
 
 
-def test_cli_model_writes_a_compiling_fleet(tmp_path, capsys):
+def _run_model(sc):
+    """The compiled model a run of ``sc`` steps (mismatch applied as the run applies it)."""
+    from mjquad.sim import loop
+
+    lp = loop._Loop(loop.resolve(sc), None)
+    return lp.plant.model
+
+
+@pytest.mark.parametrize("name, sets", [
+    ("thesis-f", []),
+    ("thesis-f-realistic", []),  # rotors, lag, limits, [mismatch] of the inertia
+    ("thesis-f", ["mismatch.mass=0.05", "mismatch.spread=0.02", "mismatch.com_spread=0.004"]),  # drawn per vehicle
+    ("crazyflie-f", ["fleet.vehicle_contacts=true"]),
+    ("thesis-ring6", ["fleet.transmission=xfrc"]),
+])
+def test_cli_model_writes_the_compiled_model_a_run_of_the_scenario_steps(name, sets, tmp_path, capsys):
     out = tmp_path / "f.xml"
-    assert cli_main(["model", "--agents", "4", "-o", str(out)]) == 0
-    model = mujoco.MjModel.from_xml_path(str(out))
-    assert model.njnt == 4 and all(model.jnt_type == mujoco.mjtJoint.mjJNT_FREE)
-    assert not model.actuator_ctrllimited.any()
-    assert cli_main(["model", "--agents", "3", "-o", str(out), "--limits", "--contacts"]) == 0
-    model = mujoco.MjModel.from_xml_path(str(out))
-    assert model.njnt == 3 and model.actuator_ctrllimited.all()
+    argv = ["model", name, "-o", str(out)] + [x for kv in sets for x in ("--set", kv)]
+    assert cli_main(argv) == 0
+    written = mujoco.MjModel.from_xml_path(str(out))
+    ran = _run_model(override_assignments(scenario.preset(name), sets))
+    for f in ("nq", "nv", "nu", "na", "nbody", "ngeom", "nsensor"):
+        assert getattr(written, f) == getattr(ran, f), f
+    for f in ("body_mass", "body_inertia", "body_ipos", "actuator_gear", "actuator_dynprm", "actuator_ctrlrange",
+              "actuator_ctrllimited", "geom_contype", "geom_conaffinity"):
+        np.testing.assert_allclose(getattr(written, f), getattr(ran, f), rtol=1e-12, atol=1e-15, err_msg=f)
+    assert (written.opt.timestep, written.opt.integrator) == (ran.opt.timestep, ran.opt.integrator)
+    # plain mj_step runs it from the hover keyframe
+    d = mujoco.MjData(written)
+    mujoco.mj_resetDataKeyframe(written, d, 0)
+    mujoco.mj_step(written, d, 10)
+    assert np.isfinite(d.qpos).all()
 
 
-def test_cli_model_bad_input_exit_2(tmp_path, capsys):
-    assert cli_main(["model", "--agents", "0", "-o", str(tmp_path / "f.xml")]) == 2
+@pytest.mark.parametrize("argv, words", [
+    (["model", "nope", "-o", "f.xml"], "scenario 'nope'"),
+    (["model", "thesis-f", "-o", "f.mjb"], "ending in .xml"),
+    (["model", "thesis-f", "-o", "no/such/f.xml"], "does not exist"),
+    (["model", "thesis-f", "-o", "f.xml", "--plant", "reference"], "plant = 'reference'"),
+    (["model", "thesis-f", "-o", "f.xml", "--set", "fleet.transmission=wires"], "fleet.transmission"),
+])
+def test_cli_model_bad_input_exit_2(argv, words, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert cli_main(argv) == 2
     err = capsys.readouterr().err
-    assert "agents" in err and err.count("\n") == 1
+    assert words in err and err.count("\n") == 1, err
+    assert list(tmp_path.iterdir()) == []  # nothing written
+
+
+def test_cli_model_keeps_an_existing_file_without_force(tmp_path, capsys):
+    out = tmp_path / "f.xml"
+    out.write_text("mine")
+    assert cli_main(["model", "thesis-f", "-o", str(out)]) == 2
+    assert out.read_text() == "mine" and "--force" in capsys.readouterr().err
+    assert cli_main(["model", "thesis-f", "-o", str(out), "--force"]) == 0
+    assert mujoco.MjModel.from_xml_path(str(out)).nbody == 9
 
 
 def test_fleet_track_camera_follows_the_fleet_centre(site_fleet):
@@ -252,4 +295,4 @@ def test_cli_model_help_shows_an_example(capsys):
     with pytest.raises(SystemExit) as info:
         cli_main(["model", "--help"])
     assert info.value.code == 0
-    assert "mjquad model --agents 4 -o fleet.xml" in capsys.readouterr().out
+    assert "mjquad model thesis-f -o fleet.xml" in capsys.readouterr().out

@@ -89,7 +89,7 @@ def test_cli_chooses_egl_only_when_the_user_chose_nothing(tmp_path):
 
 def test_mjquad_command_runs_headless_with_nothing_set(tmp_path):
     """The command with no MUJOCO_GL picks EGL itself, before mujoco is imported (here `mjquad model`)."""
-    code = ("import os, sys; from mjquad.cli.app import main; rc = main(['model', '--agents', '2', '-o', 'f.xml']); "
+    code = ("import os, sys; from mjquad.cli.app import main; rc = main(['model', 'thesis-f', '-o', 'f.xml']); "
             "import mujoco.rendering.classic.gl_context as g; print(rc, g._MUJOCO_GL)")
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=_clean_env(), cwd=tmp_path,
                        timeout=300)

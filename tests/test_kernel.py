@@ -53,6 +53,17 @@ def test_fused_tick_gives_the_numpy_ticks_bits(name):
     assert sa == sb
 
 
+def test_fused_tick_through_strided_xfrc_rows_agrees_with_the_numpy_tick():
+    """xfrc_applied's vehicle rows are a strided view at six agents (the compiled signature of such a
+    view must be found, not only compiled). The kernel's xfrc writer and the numpy one round the
+    turned wrench differently (measured: 9e-16 m at most over 2 s): agreement within 1e-12."""
+    sc = _fleet(_short("thesis-ring6"), transmission="xfrc")
+    a, b = sim.run(sc, fused=False), sim.run(sc, fused=True)
+    assert a.status == b.status == "completed"
+    for key in ("states", "inputs", "actuators"):
+        np.testing.assert_allclose(getattr(b, key), getattr(a, key), rtol=1e-9, atol=1e-12, err_msg=key)
+
+
 def test_fused_tick_covers_only_what_it_computes_the_same():
     sc = _short("thesis-f", duration=0.1)
     assert sim._Loop(sim.resolve(sc), None).fused is not None

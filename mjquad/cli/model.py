@@ -1,50 +1,81 @@
-"""``mjquad model``: write the MuJoCo fleet as one MJCF file that plain ``mujoco`` compiles."""
+"""``mjquad model``: write the compiled MuJoCo fleet of any scenario as one MJCF file that plain ``mujoco`` compiles."""
 
 from __future__ import annotations
 
 import argparse
+import os
+from pathlib import Path
 
 from mjquad.core.errors import ConfigError
 
 EXAMPLE = """\
 example:
-  mjquad model --agents 4 -o fleet.xml      # Table 5.1 initial conditions, unlimited actuators
-  mjquad model --agents 7 -o ring7.xml --limits --contacts
+  mjquad model thesis-f -o fleet.xml                       # the fleet thesis-f flies
+  mjquad model crazyflie-f -o cf.xml --set fleet.vehicle_contacts=true
+  mjquad model thesis-ring6 --topology ring:64 --set fleet.transmission=xfrc -o ring64.xml
   python -m mujoco.viewer --mjcf fleet.xml
 
-Initial poses: N = 4 uses the thesis's Table 5.1; other N use (5.6) (leader at the origin,
-followers on a circle of radius 10 m at z = 10 m). The floor is at z = -2 m."""
+The file is the model a run of the scenario composes and compiles (vehicle, rotors and their lag,
+limits, contacts, transmission, timestep, integrator), with the vehicles at the scenario's initial
+poses ([mismatch]: each vehicle's drawn mass, inertia and centre of mass, as the run draws them).
+What the loop adds at run time is not in it: the commands, and with fleet.transmission =
+"xfrc" or [aero]/[wind] the forces written into xfrc_applied/qfrc_applied each tick."""
 
 
 def register(subparsers) -> None:
+    from mjquad.cli.run import add_scenario_overrides
+    from mjquad.scenario import config as scenario_mod
+
     p = subparsers.add_parser(
         "model",
-        help="write the fleet as one MJCF file",
+        help="write a scenario's compiled fleet as one MJCF file",
         description=__doc__.split("\n")[0].strip("`").replace("``", ""),
         epilog=EXAMPLE,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--agents", type=int, default=4, metavar="N", help="number of vehicles, leader included (default 4)")
-    p.add_argument("-o", "--output", required=True, metavar="PATH", help="MJCF file to write")
-    p.add_argument("--limits", action="store_true", help="clamp ctrl to the rotor limits (default: unlimited, as the thesis)")
-    p.add_argument("--contacts", action="store_true", help="let vehicles collide with each other (default: off)")
-    p.add_argument("--actuation", choices=("site", "xfrc"), default="site",
-                   help="site motors (default) or no actuators, for a loop that writes xfrc_applied")
+    p.add_argument("scenario", help=f"a preset ({', '.join(scenario_mod.PRESETS)}) or a scenario .toml file")
+    p.add_argument("-o", "--output", required=True, metavar="PATH", help="MJCF file to write (.xml)")
+    p.add_argument("--force", action="store_true", help="overwrite an existing file")
+    add_scenario_overrides(p)
     p.set_defaults(func=run)
 
 
-def run(args: argparse.Namespace) -> int:
-    from mjquad.vehicles import fleet  # imports mujoco / dm_control only when the command runs
+def _check_output(path: Path, force: bool) -> None:
+    if path.suffix.lower() != ".xml":
+        raise ConfigError(f"-o {str(path)!r}: expected an MJCF file name ending in .xml")
+    if path.exists() and not force:
+        raise ConfigError(f"-o {str(path)!r}: exists; pass --force to overwrite it")
+    if not path.parent.is_dir():
+        raise ConfigError(f"-o {str(path)!r}: the folder {str(path.parent)!r} does not exist")
 
-    if args.agents < 1:
-        raise ConfigError(f"--agents = {args.agents}: expected an integer >= 1")
-    positions, euler = fleet.default_layout(args.agents)
-    spec = fleet.FleetSpec(positions=positions, euler=euler, actuator_limits=args.limits,
-                           vehicle_contacts=args.contacts, actuation=args.actuation)
+
+def run(args: argparse.Namespace) -> int:
+    from mjquad.cli.run import apply_overrides, load_scenario
+    from mjquad.sim import loop
+    from mjquad.vehicles import fleet, mismatch, mujoco_plant
+
+    out = Path(args.output)
+    _check_output(out, args.force)
+    sc = apply_overrides(load_scenario(args.scenario), args)
+    if sc.plant != "mujoco":
+        raise ConfigError(f"plant = {sc.plant!r}: has no MuJoCo model; mjquad model writes plant = 'mujoco' fleets")
+    setup = loop.resolve(sc)
+    ctx = loop.plant_context(setup)
+    spec = mujoco_plant.fleet_spec(ctx)
+    inertials = None
+    if sc.mismatch.enabled:  # the run's per-vehicle masses, inertias and centres of mass (same seed)
+        built = fleet.build(spec)
+        drawn = mismatch.apply(built.model, built.body_id, sc.mismatch, sc.seed)
+        inertials = (drawn.mass, drawn.inertia, drawn.com)
+    tmp = out.with_name(f".{out.name}.tmp")
     try:
-        fleet.write_xml(spec, args.output)
+        fleet.write_xml(spec, tmp, inertials)
+        os.replace(tmp, out)
     except OSError as exc:
-        raise ConfigError(f"-o {args.output}: cannot write ({exc.strerror})") from None
-    print(f"wrote {args.output}: {args.agents} quadrotors ({args.actuation} actuation, "
-          f"limits {'on' if args.limits else 'off'}, vehicle contacts {'on' if args.contacts else 'off'})")
+        tmp.unlink(missing_ok=True)
+        raise ConfigError(f"-o {str(out)!r}: cannot write ({exc.strerror})") from None
+    fc = sc.fleet
+    print(f"wrote {out}: {setup.topology.n_agents} x {ctx.vehicle.name} ({sc.name}; fleet.actuation = {fc.actuation!r}, "
+          f"fleet.transmission = {fc.transmission!r}, actuator limits {'on' if fc.actuator_limits else 'off'}, "
+          f"vehicle contacts {'on' if fc.vehicle_contacts else 'off'}, {sc.integrator} at {1.0 / sc.physics_dt:g} Hz)")
     return 0

@@ -666,8 +666,9 @@ def _entry(fn, *args):
     compiled wrapper without the dispatcher's per-call type resolution (about a third of the cost
     of a call here). The tick passes arguments of exactly these types every time."""
     sig = tuple(numba.typeof(a) for a in args)
-    fn.compile(sig)
-    return fn.overloads[sig].entry_point
+    # compile's own return: an overload loaded from numba's disk cache may be keyed by the cached
+    # signature's types (a strided 'A' array's flags), so fn.overloads[sig] can miss it
+    return fn.compile(sig)
 
 
 _NO_ROWS = tuple(np.zeros((0,) * d) for d in (1, 3, 3, 3, 2)) + (np.zeros((0, 0), dtype=bool),)

@@ -86,6 +86,26 @@ def vehicle_spec(sc: Scenario) -> VehicleSpec:
     return VEHICLES.get(sc.fleet.vehicle)
 
 
+def plant_context(setup: Setup) -> PlantContext:
+    """What a plant factory is built from, resolved from the scenario (the vehicles at their initial poses)."""
+    sc = setup.scenario
+    fc = sc.fleet
+    return PlantContext(
+        vehicle=vehicle_spec(sc),
+        positions=setup.positions,
+        euler=setup.euler,
+        state0=initial_state(setup.positions, setup.euler, setup.leader),
+        gravity=sc.gravity,
+        timestep=sc.physics_dt,
+        actuator_limits=fc.actuator_limits,
+        vehicle_contacts=fc.vehicle_contacts,
+        actuation=fc.actuation, motor_tau=fc.motor_tau, motor_tau_down=fc.motor_tau_down,
+        allocation=fc.allocation, rotor_max_thrust=fc.rotor_max_thrust,
+        integrator=sc.integrator,
+        transmission=fc.transmission,
+    )
+
+
 def make_plant(setup: Setup, plant: str | None = None) -> Plant:
     """The plant called ``plant`` (default ``scenario.plant``) from ``PLANTS``, at the initial poses."""
     sc = setup.scenario
@@ -94,21 +114,7 @@ def make_plant(setup: Setup, plant: str | None = None) -> Plant:
     if name == "reference" and sc.fleet.actuation != "wrench":
         raise ConfigError(f"fleet.actuation = {sc.fleet.actuation!r}: the reference plant is the thesis model (3.24), "
                           "driven by the wrench; rotors need plant = 'mujoco'")
-    fc = sc.fleet
-    return factory(PlantContext(
-        vehicle=vehicle_spec(sc),
-        positions=setup.positions,
-        euler=setup.euler,
-        state0=initial_state(setup.positions, setup.euler, setup.leader),
-        gravity=sc.gravity,
-        timestep=sc.physics_dt,
-        actuator_limits=sc.fleet.actuator_limits,
-        vehicle_contacts=sc.fleet.vehicle_contacts,
-        actuation=fc.actuation, motor_tau=fc.motor_tau, motor_tau_down=fc.motor_tau_down,
-        allocation=fc.allocation, rotor_max_thrust=fc.rotor_max_thrust,
-        integrator=sc.integrator,
-        transmission=sc.fleet.transmission,
-    ))
+    return factory(plant_context(setup))
 
 
 def controller_context(setup: Setup, own_delay: float | None = None) -> ControllerContext:

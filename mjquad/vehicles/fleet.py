@@ -289,12 +289,19 @@ def build_mjcf(spec: FleetSpec) -> mjcf.RootElement:
     return arena
 
 
-def write_xml(spec: FleetSpec, path: str | os.PathLike) -> None:
+def write_xml(spec: FleetSpec, path: str | os.PathLike, inertials=None) -> None:
     """Write the fleet as one self-contained MJCF file that plain ``mujoco`` compiles.
 
-    The asset uses only builtin textures, so no asset file has to travel with it.
+    The asset uses only builtin textures, so no asset file has to travel with it. ``inertials``:
+    ``(mass (N,), inertia (N, 3), com (N, 3))`` written into each vehicle body's explicit inertial
+    (a plant that differs from the nominal vehicle, ``[mismatch]``); None keeps the asset's.
     """
     root = build_mjcf(spec)
+    if inertials is not None:
+        mass, inertia, com = (np.asarray(a, dtype=float) for a in inertials)
+        for i in range(spec.n_agents):
+            el = root.find("body", names.scoped(i, spec.vehicle.body)).inertial
+            el.mass, el.diaginertia, el.pos = mass[i], inertia[i], com[i]
     if root.get_assets():  # pragma: no cover - guards a future asset with files
         raise ConfigError("the fleet references asset files; write it with mjcf.export_with_assets")
     with open(path, "w", encoding="utf-8") as f:

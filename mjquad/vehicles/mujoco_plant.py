@@ -28,6 +28,16 @@ def _actuation(ctx: PlantContext) -> str:
     return "rotors" if ctx.actuation == "rotors" else ctx.transmission
 
 
+def fleet_spec(ctx: PlantContext) -> fleet_mod.FleetSpec:
+    """The fleet a run on this plant composes and compiles (``mjquad model`` writes the same)."""
+    return fleet_mod.FleetSpec(
+        positions=ctx.positions, euler=ctx.euler, actuator_limits=ctx.actuator_limits,
+        vehicle_contacts=ctx.vehicle_contacts, gravity=ctx.gravity, timestep=ctx.timestep, vehicle=ctx.vehicle,
+        actuation=_actuation(ctx), motor_tau=ctx.motor_tau, integrator=ctx.integrator,
+        motor_tau_down=ctx.motor_tau_down, rotor_max_thrust=ctx.rotor_max_thrust,
+    )
+
+
 class MujocoPlant:
     """N free bodies of one compiled :class:`~mjquad.vehicles.fleet.Fleet` (a :class:`Plant`).
 
@@ -77,13 +87,7 @@ class MujocoPlant:
 
     @classmethod
     def from_context(cls, ctx: PlantContext) -> "MujocoPlant":
-        spec = fleet_mod.FleetSpec(
-            positions=ctx.positions, euler=ctx.euler, actuator_limits=ctx.actuator_limits,
-            vehicle_contacts=ctx.vehicle_contacts, gravity=ctx.gravity, timestep=ctx.timestep, vehicle=ctx.vehicle,
-            actuation=_actuation(ctx), motor_tau=ctx.motor_tau, integrator=ctx.integrator,
-            motor_tau_down=ctx.motor_tau_down, rotor_max_thrust=ctx.rotor_max_thrust,
-        )
-        return cls(fleet_mod.build_cached(spec), ctx.allocation)
+        return cls(fleet_mod.build_cached(fleet_spec(ctx)), ctx.allocation)
 
     def state(self) -> np.ndarray:
         """(N, 12) thesis-order states from the free joints (world linear, body angular velocity)."""
