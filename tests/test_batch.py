@@ -42,7 +42,7 @@ def _check_batch(scenarios, **kw):
     results = batch.run_batch(scenarios, nthread=2, **kw)
     assert len(results) == len(scenarios)
     for sc, got in zip(scenarios, results):
-        _assert_same(sim.run(sc, **kw), got)
+        _assert_same(sim.run(sc, fused=False, **kw), got)  # the numpy tick: the batch computes its floats
     return results
 
 
@@ -265,6 +265,6 @@ def test_run_grouped_runs_any_list_in_batches_and_keeps_its_order():
     got = batch.run_grouped(scs, batch_size=2)
     assert [r.meta["batch"]["size"] for r in got] == [2, 1, 2, 1]  # [0, 2], [1], [3]
     for sc, r in zip(scs, got):
-        _assert_same(sim.run(sc), r)
+        _assert_same(sim.run(sc, fused=False), r)
     with pytest.raises(ConfigError, match="batch_size = 0"):
         batch.run_grouped(scs, batch_size=0)

@@ -1,5 +1,6 @@
 """The fused tick (mjquad.sim.kernel) against the numpy tick, and the xfrc transmission against
-the site motors: same bits where the kernel claims them, same accelerations to 1e-9."""
+the site motors: the same run to rounding (two implementations, within stated tolerances), the
+same bits run after run (one implementation, one machine), the same accelerations to 1e-9."""
 
 import dataclasses
 
@@ -37,26 +38,50 @@ CASES = {
 }
 
 
+# Two implementations of the tick (numpy's SIMD loops and the BLAS against numba's libm math and
+# sums in order) round differently in the last bit; over these seconds of flight the largest
+# difference measured is below 1e-13 relative to each array's scale. Stated: 1e-9 of the scale.
+REL = 1e-9
+
+
+def _close(got, want, key):
+    scale = max(float(np.abs(want).max()), 1e-300)
+    assert np.abs(np.asarray(got) - np.asarray(want)).max() <= REL * scale, key
+
+
 @pytest.mark.parametrize("name", list(CASES))
-def test_fused_tick_gives_the_numpy_ticks_bits(name):
+def test_fused_tick_agrees_with_the_numpy_tick_to_rounding(name):
     sc = CASES[name]
     a, b = sim.run(sc, fused=False), sim.run(sc, fused=True)
-    for key in ("times", "states", "inputs", "actuators"):
-        np.testing.assert_array_equal(getattr(b, key), getattr(a, key), err_msg=key)
+    assert (a.status, a.status_time, a.reason) == (b.status, b.status_time, b.reason)
+    np.testing.assert_array_equal(b.times, a.times)
+    for key in ("states", "inputs", "actuators"):
+        _close(getattr(b, key), getattr(a, key), key)
     for key in ("delays", "lost"):
         np.testing.assert_array_equal(b.extra[key], a.extra[key], err_msg=key)
     for key, value in a.channels.items():
         np.testing.assert_array_equal(b.channels[key], value, err_msg=key)
     sa, sb = a.summary(), b.summary()
-    for key in ("wall_time",):
-        sa.pop(key), sb.pop(key)
-    assert sa == sb
+    for key in ("wall_time", "versions"):
+        sa.pop(key, None), sb.pop(key, None)
+    assert set(sa) == set(sb)
+    for key, value in sa.items():
+        if isinstance(value, float) or (isinstance(value, list) and value and isinstance(value[0], float)):
+            np.testing.assert_allclose(sb[key], value, rtol=REL, atol=1e-12, err_msg=key)
+        else:
+            assert sb[key] == value, key
+
+
+@pytest.mark.parametrize("name", ["thesis-tv-random (held random delays)", "rgg:40:6 (14 links each: numpy's pairwise sums)"])
+def test_the_fused_tick_gives_the_same_bits_run_after_run(name):
+    a, b = sim.run(CASES[name], fused=True), sim.run(CASES[name], fused=True)
+    for key in ("times", "states", "inputs", "actuators"):
+        np.testing.assert_array_equal(getattr(b, key), getattr(a, key), err_msg=key)
 
 
 def test_fused_tick_through_strided_xfrc_rows_agrees_with_the_numpy_tick():
     """xfrc_applied's vehicle rows are a strided view at six agents (the compiled signature of such a
-    view must be found, not only compiled). The kernel's xfrc writer and the numpy one round the
-    turned wrench differently (measured: 9e-16 m at most over 2 s): agreement within 1e-12."""
+    view must be found, not only compiled)."""
     sc = _fleet(_short("thesis-ring6"), transmission="xfrc")
     a, b = sim.run(sc, fused=False), sim.run(sc, fused=True)
     assert a.status == b.status == "completed"
@@ -83,7 +108,7 @@ def test_fused_tick_diverges_like_the_numpy_tick():
     a, b = sim.run(sc, fused=False), sim.run(sc, fused=True)
     assert a.status == b.status == "diverged"
     assert (a.status_time, a.reason) == (b.status_time, b.reason)
-    np.testing.assert_array_equal(a.states, b.states)
+    _close(b.states, a.states, "states")
 
 
 def _pair(n=6, seed=0):
@@ -131,72 +156,10 @@ def test_xfrc_transmission_over_a_run_stays_far_below_a_centimetre():
     np.testing.assert_allclose(sim.run(short, fused=False).states, sim.run(short).states, rtol=0, atol=1e-9)
 
 
-# The facts the kernel's bit-exactness rests on, checked on this machine's numpy and BLAS (when one
-# fails, the fused-vs-numpy tests above fail too; these name the reason).
-def test_numpy_transcendentals_do_not_depend_on_an_elements_position():
-    rng = np.random.default_rng(3)
-    x, y = rng.uniform(-1.4, 1.4, 301), rng.uniform(0.1, 1.0, 301)
-    for f, args in ((np.tan, (x,)), (np.arcsin, (x / 1.5,)), (np.arctan2, (x, y))):
-        whole = f(*args)
-        for start, length in ((0, 1), (5, 3), (17, 8), (100, 13), (290, 11)):
-            part = f(*(a[start: start + length] for a in args))
-            np.testing.assert_array_equal(part, whole[start: start + length], err_msg=f.__name__)
-        strided = f(*(a[::3] for a in args))
-        np.testing.assert_array_equal(strided, whole[::3], err_msg=f.__name__)
-
-
-def test_numpy_cos_and_sin_are_libms():
-    import math
-
-    x = np.random.default_rng(4).normal(scale=0.7, size=2000)
-    assert np.array_equal(np.cos(x), [math.cos(v) for v in x]) and np.array_equal(np.sin(x), [math.sin(v) for v in x])
-
-
-def test_matmul_is_the_sequential_fma_chain_and_reduceat_the_pairwise_sum():
-    import numba
-
-    @numba.njit
-    def chain(s, L, out):
-        for i in range(s.shape[0]):
-            for c in range(L.shape[1]):
-                acc = 0.0
-                for j in range(L.shape[0]):
-                    acc = kernel._fma(s[i, j], L[j, c], acc)
-                out[i, c] = acc
-
-    rng = np.random.default_rng(5)
-    L = np.zeros((10, 3))
-    L[[0, 1], 0], L[[6, 7, 8, 9], 1], L[[2, 3, 4, 5], 2] = rng.normal(size=2), rng.normal(size=4), rng.normal(size=4)
-    for n in (2, 4, 7, 64, 1024):
-        s, out = rng.normal(size=(n, 10)), np.empty((n, 3))
-        chain(s, L, out)
-        np.testing.assert_array_equal(out, s @ L, err_msg=f"N = {n}")
-    diff = rng.normal(size=(300, 10))
-    starts = np.array([0, 1, 3, 12, 40, 200])
-    want = np.add.reduceat(diff, starts, axis=-2)
-    ends = list(starts[1:]) + [300]
-    for h, (a, b) in enumerate(zip(starts, ends)):
-        for j in range(10):
-            got = diff[a, j] if b - a == 1 else diff[a, j] + kernel._pairwise(diff, a + 1, b - a - 1, j)
-            assert got == want[h, j], (a, b, j)
-
-
-def test_compiled_chunks_call_numpys_own_loops_and_mj_step():
-    """The chunk path is the one taken (not a silent fallback), and the loops it calls give
-    numpy's floats at every size and offset (a table read wrongly would not)."""
-    nat = kernel.native()
-    assert nat is not None
-    rng = np.random.default_rng(3)
-    call, none = np.zeros(7, np.int64), np.empty(0)
-    for n in (1, 3, 8, 17, 2048):
-        a, b, s = rng.normal(size=n), rng.normal(size=n), rng.uniform(-1, 1, n)
-        out = np.empty((3, n))
-        kernel._ufunc(nat[0], nat[1], call, a, b, out[0])
-        kernel._ufunc(nat[2], nat[3], call, s, none, out[1])
-        kernel._ufunc(nat[4], nat[5], call, a, none, out[2])
-        np.testing.assert_array_equal(out, [np.arctan2(a, b), np.arcsin(s), np.tan(a)])
+def test_compiled_chunks_are_the_path_taken_and_call_mj_step():
+    """The chunk path is the one taken (not a silent fallback)."""
     lp = sim._Loop(sim.resolve(_short("thesis-f", 0.05)), None)
-    assert lp.fused is not None and lp.fused.nat is not None
+    assert lp.fused is not None
     t0 = lp.plant.data.time
     status, _, _ = lp.run(False)
     assert status == "completed" and lp.plant.data.time == pytest.approx(t0 + 0.05)  # mj_step ran 50 times
@@ -214,3 +177,94 @@ def test_random_delay_block_gives_the_per_tick_draws():
     for a in range(0, times.size, 333):  # chunks that straddle hold segments
         many.block(times[a:a + 333], got[a:a + 333])
     np.testing.assert_array_equal(got, want)
+
+
+@pytest.mark.parametrize("topology, actuation, given, route", [
+    ("ring:4", "wrench", "auto", "site"),
+    ("ring:7", "wrench", "auto", "site"),
+    ("ring:8", "wrench", "auto", "xfrc"),
+    ("ring:64", "wrench", "auto", "xfrc"),
+    ("ring:64", "wrench", "site", "site"),
+    ("ring:4", "wrench", "xfrc", "xfrc"),
+    ("ring:64", "rotors", "auto", "site"),  # rotor lag is MuJoCo's actuator state
+])
+def test_the_default_transmission_takes_xfrc_from_eight_vehicles(topology, actuation, given, route):
+    from mjquad.scenario.schema import AUTO_XFRC_AGENTS
+
+    assert AUTO_XFRC_AGENTS == 8
+    sc = dataclasses.replace(_short("thesis-ring6", 0.01), topology=topology)
+    sc = _fleet(sc, actuation=actuation, transmission=given)
+    assert scenario.preset("thesis-ring6").fleet.transmission == "auto"
+    plant = sim.make_plant(sim.resolve(sc))
+    assert (plant.model.nu == 0) == (route == "xfrc")  # xfrc_applied: no actuators in the model
+    r = sim.run(sc)
+    assert r.status == "completed"
+
+
+_SWITCH_RUN = """
+import json, sys
+import numpy as np
+from mjquad.scenario import config as scenario
+from mjquad.sim import loop as sim
+import dataclasses
+sc = dataclasses.replace(scenario.preset("thesis-tv-sine"), duration=1.0)
+lp = sim._Loop(sim.resolve(sc), None)
+r = sim.run(sc)
+from mjquad.sim import kernel
+np.save(sys.argv[1], r.states)
+print(json.dumps({"compiled": kernel.COMPILED, "fused": lp.fused is not None,
+                  "chunks": bool(lp.fused is not None and lp.fused.chunks), "status": r.status}))
+"""
+
+
+def _switched(tmp_path, env, name):
+    import json
+    import os
+    import subprocess
+    import sys
+
+    out = tmp_path / f"{name}.npy"
+    p = subprocess.run([sys.executable, "-c", _SWITCH_RUN, str(out)], capture_output=True, text=True, timeout=600,
+                       env={**os.environ, **env})
+    assert p.returncode == 0, p.stderr[-3000:]
+    return json.loads(p.stdout.strip().splitlines()[-1]), np.load(out), p.stderr
+
+
+def test_mjquad_no_compile_runs_the_same_code_as_plain_python(tmp_path):
+    on, a, _ = _switched(tmp_path, {"MJQUAD_NO_COMPILE": "0"}, "compiled")
+    off, b, err = _switched(tmp_path, {"MJQUAD_NO_COMPILE": "1"}, "plain")
+    assert on == {"compiled": True, "fused": True, "chunks": True, "status": "completed"}
+    assert off == {"compiled": False, "fused": True, "chunks": False, "status": "completed"}
+    _close(b, a, "states")  # the same code: libm's math in both, sums in the same order
+    print("uncompiled == compiled bit for bit:", np.array_equal(a, b))
+
+
+def test_without_numba_a_run_ticks_in_numpy_and_says_so_in_one_line(tmp_path):
+    import subprocess
+    import sys
+
+    code = "import sys; sys.modules['numba'] = None\n" + _SWITCH_RUN.replace(
+        "from mjquad.sim import kernel\n", "").replace('"compiled": kernel.COMPILED, ', "")
+    out = tmp_path / "numpy.npy"
+    p = subprocess.run([sys.executable, "-c", code, str(out)], capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr[-3000:]
+    assert '"fused": false' in p.stdout and '"status": "completed"' in p.stdout
+    lines = [x for x in p.stderr.splitlines() if x.startswith("mjquad:")]
+    assert len(lines) == 1 and "numba cannot be imported" in lines[0] and "ticking in numpy" in lines[0], p.stderr
+    assert "Traceback" not in p.stderr
+
+
+def test_cli_no_compile_flag(tmp_path):
+    import json
+    import os
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k != "MJQUAD_NO_COMPILE"}
+    code = ("import sys; from mjquad.cli import main; rc = main(sys.argv[1:]); "
+            "from mjquad.sim import kernel; print('COMPILED', kernel.COMPILED); sys.exit(rc)")
+    p = subprocess.run([sys.executable, "-c", code, "run", "thesis-f", "--set", "duration=0.5", "--no-compile", "-q",
+                        "--out", str(tmp_path / "r")], capture_output=True, text=True, timeout=600, env=env)
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert "COMPILED False" in p.stdout
+    assert json.loads((tmp_path / "r" / "summary.json").read_text())["status"] == "completed"

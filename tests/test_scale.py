@@ -15,7 +15,7 @@ def test_xfrc_fleet_of_64_on_rgg_fused_matches_the_numpy_tick():
     a, b = sim.run(sc, fused=False), sim.run(sc)
     assert a.status == b.status == "completed"
     np.testing.assert_allclose(b.states, a.states, rtol=0, atol=1e-9)
-    np.testing.assert_array_equal(b.inputs[0], a.inputs[0])
+    np.testing.assert_allclose(b.inputs[0], a.inputs[0], rtol=1e-12, atol=1e-15)  # two implementations: rounding
 
 
 def test_preflight_costs_the_xfrc_route_without_actuators_or_n_squared_steps():

@@ -2,8 +2,8 @@
 
 For each N and each graph (``ring:N``, and ``rgg:N:R`` with R = 2.5 times the neighbour spacing
 of the sphere-5.6 circle, so every follower keeps about four links at any N), the closed loop
-(thesis-ring6's gains and delay, ``fleet.transmission = "xfrc"``: site motors make MuJoCo O(N^2))
-is timed against bare ``mj_step`` of the same compiled model, alternated
+(thesis-ring6's gains and delay, default settings: ``fleet.transmission = "auto"`` takes site
+motors at 4 vehicles and xfrc_applied from 8, where site motors would make MuJoCo O(N^2)) is timed against bare ``mj_step`` of the same compiled model, alternated
 (:func:`mjquad.bench.sim.alternate`). The per-vehicle cost is the loop's wall time per physics
 step divided by N; the goal is that of 1024 vehicles within 2x that of 4. A fleet is composed
 once per N (``fleet.build_cached``) and shared by both graphs. Last, one 1024-vehicle run of 10
@@ -30,7 +30,7 @@ def rgg_radius(n: int) -> float:
     return 2.5 * 20.0 * math.sin(math.pi / (n - 1))
 
 
-def scenario_for(n: int, graph: str, seconds: float, transmission: str = "xfrc") -> scenario.Scenario:
+def scenario_for(n: int, graph: str, seconds: float, transmission: str = "auto") -> scenario.Scenario:
     base = scenario.preset("thesis-ring6")
     topo = f"ring:{n}" if graph == "ring" else f"rgg:{n}:{rgg_radius(n):.6g}"
     return dataclasses.replace(base, name=f"scale-{graph}-{n}", topology=topo, duration=seconds,
@@ -42,7 +42,7 @@ def _seconds(n: int) -> float:
     return max(0.1, round(20.0 / n, 1))
 
 
-def per_vehicle(n: int, graph: str, repeats: int, transmission: str = "xfrc") -> dict:
+def per_vehicle(n: int, graph: str, repeats: int, transmission: str = "auto") -> dict:
     from mjquad.bench.sim import _bare
 
     sc = scenario_for(n, graph, _seconds(n), transmission)
@@ -52,6 +52,7 @@ def per_vehicle(n: int, graph: str, repeats: int, transmission: str = "xfrc") ->
     compose = time.perf_counter() - t0
     r = alternate(lambda: sim.run(sc), bare, repeats)
     return {"topology": sim.resolve(sc).topology.name, "channels": sim.resolve(sc).topology.n_channels,
+            "transmission": sc.fleet.transmission_for(n),
             "loop_us_per_vehicle_step": 1e6 * r["subject_s"] / (steps * n),
             "bare_us_per_vehicle_step": 1e6 * r["baseline_s"] / (steps * n),
             "loop_cpu_us_per_vehicle_step": 1e6 * r["subject_cpu_s"] / (steps * n),
@@ -71,7 +72,7 @@ def big_run(n: int = 1024, seconds: float = 10.0) -> dict:
 
 
 def bench(repeats: int = 3, sizes=SIZES, big: bool = True) -> dict:
-    out = {"load": load(), "transmission": "xfrc", "goal_1024_over_4": GOAL_PER_VEHICLE_RATIO}
+    out = {"load": load(), "transmission": "auto", "goal_1024_over_4": GOAL_PER_VEHICLE_RATIO}
     for graph in ("ring", "rgg"):
         rows = {n: per_vehicle(n, graph, repeats) for n in sizes}
         out[graph] = rows
@@ -84,7 +85,7 @@ def bench(repeats: int = 3, sizes=SIZES, big: bool = True) -> dict:
                                                           / rows[lo]["loop_cpu_us_per_vehicle_step"])
     out["goal_met"] = all(out[f"{g}_per_vehicle_{max(sizes)}_over_{min(sizes)}"] <= GOAL_PER_VEHICLE_RATIO
                           for g in ("ring", "rgg"))
-    out["site_motors_4"] = per_vehicle(min(sizes), "ring", repeats, "site")
+    out["xfrc_4"] = per_vehicle(min(sizes), "ring", repeats, "xfrc")  # the same route at every size
     if big:
         out["big_run"] = big_run()
     out["load_after"] = load()

@@ -76,6 +76,6 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"-o {str(out)!r}: cannot write ({exc.strerror})") from None
     fc = sc.fleet
     print(f"wrote {out}: {setup.topology.n_agents} x {ctx.vehicle.name} ({sc.name}; fleet.actuation = {fc.actuation!r}, "
-          f"fleet.transmission = {fc.transmission!r}, actuator limits {'on' if fc.actuator_limits else 'off'}, "
+          f"fleet.transmission = {ctx.transmission!r}, actuator limits {'on' if fc.actuator_limits else 'off'}, "
           f"vehicle contacts {'on' if fc.vehicle_contacts else 'off'}, {sc.integrator} at {1.0 / sc.physics_dt:g} Hz)")
     return 0

@@ -14,6 +14,7 @@ import argparse
 import dataclasses
 import datetime
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -293,7 +294,21 @@ def _exit_code(result: Result, strict: bool) -> int:
     return EXIT_OK
 
 
+NO_COMPILE_HELP = ("run the compiled tick's code as plain Python, for debugging (pdb, prints; tens of times "
+                   "slower); the same as MJQUAD_NO_COMPILE=1")
+
+
+def _no_compile(a: argparse.Namespace) -> None:
+    """--no-compile: set the switch before the compiled tick's module is first imported."""
+    if a.no_compile:
+        os.environ["MJQUAD_NO_COMPILE"] = "1"
+        if "mjquad.sim.kernel" in sys.modules and sys.modules["mjquad.sim.kernel"].COMPILED:
+            raise ConfigError("--no-compile: the compiled tick is already loaded in this process; "
+                              "set MJQUAD_NO_COMPILE=1 before it starts")
+
+
 def cmd_run(a: argparse.Namespace) -> int:
+    _no_compile(a)
     sc = apply_overrides(load_scenario(a.scenario), a)
     out = Path(a.out) if a.out else Path("mjquad-out") / sc.name
     result = execute(sc, out, a.force, progress=not a.quiet, stream=a.stream, max_memory=a.max_memory)
@@ -307,6 +322,7 @@ def cmd_run(a: argparse.Namespace) -> int:
 
 
 def cmd_demo(a: argparse.Namespace) -> int:
+    _no_compile(a)
     sc = apply_overrides(scenario_mod.preset(scenario_mod.DEFAULT_PRESET), a)
     out = Path(a.out)
     # The demo may replace its own earlier output, never anything else.
@@ -345,6 +361,7 @@ def register(sub) -> None:
     p.add_argument("--plots", action="store_true", help="also write the figures as PNG into DIR")
     p.add_argument("--stream", action="store_true", help=STREAM_HELP)
     p.add_argument("--max-memory", metavar="SIZE", help=MAX_MEMORY_HELP)
+    p.add_argument("--no-compile", action="store_true", help=NO_COMPILE_HELP)
     add_scenario_overrides(p)
     p.set_defaults(func=cmd_run)
 
@@ -361,5 +378,6 @@ def register(sub) -> None:
     d.add_argument("--no-video", action="store_true", help="skip the video (plots and metrics only)")
     d.add_argument("--stream", action="store_true", help=STREAM_HELP)
     d.add_argument("--max-memory", metavar="SIZE", help=MAX_MEMORY_HELP)
+    d.add_argument("--no-compile", action="store_true", help=NO_COMPILE_HELP)
     add_scenario_overrides(d)
     d.set_defaults(func=cmd_demo)

@@ -312,6 +312,13 @@ class LeaderConfig:
         return None
 
 
+# fleet.transmission = "auto" takes xfrc_applied from this many vehicles. Measured here (bare RK4
+# mj_step, CPU time, a loaded 2-core machine): site / xfrc 1.3 at 4 vehicles, 1.7 at 8, 2.3 at 12,
+# 3.9 at 16, 5.0 at 64, and 48x per vehicle-tick at ring:1024; below 8, where the difference is
+# small, the site motors keep every preset (at most 6 vehicles) on the route its golden values had.
+AUTO_XFRC_AGENTS = 8
+
+
 @dataclasses.dataclass(frozen=True)
 class FleetConfig:
     """Vehicle options (``[fleet]``): the vehicle, rotor limits, contacts, torque map, erratum 1."""
@@ -338,8 +345,16 @@ class FleetConfig:
                                            example=6.0)
     # why a choice: site motors make MuJoCo build a dense site Jacobian per actuator (O(N^2) a step);
     # xfrc writes the same wrench into xfrc_applied (O(N)), held in world axes over a physics step
-    transmission: str = entry("site", "str", "MuJoCo wrench route: site motors, or xfrc_applied (no actuators, "
-                              "linear in N; the same accelerations at the step's start)", choices=("site", "xfrc"))
+    transmission: str = entry("auto", "str", "MuJoCo wrench route: site motors, or xfrc_applied (no actuators, "
+                              "linear in N; the same accelerations at the step's start); auto: site motors below "
+                              f"{AUTO_XFRC_AGENTS} vehicles and for rotors, xfrc_applied from there",
+                              choices=("auto", "site", "xfrc"))
+
+    def transmission_for(self, n_agents: int) -> str:
+        """The concrete route (``"site"`` or ``"xfrc"``) for a fleet of ``n_agents`` vehicles."""
+        if self.transmission != "auto":
+            return self.transmission
+        return "xfrc" if self.actuation == "wrench" and n_agents >= AUTO_XFRC_AGENTS else "site"
 
     def __post_init__(self):
         fields.check(self, "fleet")

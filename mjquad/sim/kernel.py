@@ -4,34 +4,23 @@ the command write, compiled with numba, for the common case of the closed loop
 ``signal`` semantics, no virtual leader, ``derivative_source = "delayed"``, N >= 2).
 
 Why: a numpy tick is about 150 small calls (about 140 us for 4 vehicles, 7x bare ``mj_step``).
-Here a tick is two compiled calls and three numpy ufunc calls (an interpolated delivery: one
-more of each). Where the rest goes (CPU time, loaded machine, thesis-f): the tick alone 6.5 us
-(3 ufuncs 1.0, state and law 3.4, a record every 10 ticks 1.0 a tick, Python the rest) against
-26.5 us of RK4 ``mj_step``; interleaved with ``mj_step`` it costs about twice that (each evicts
-the other's code and data from the caches).
+Here a tick is one compiled call from the free joints to the command (:func:`k_front`); in
+chunks, none from Python at all.
 
 Whole chunks of ticks, one record tick to the next, run in one compiled call (:func:`k_run`,
 :meth:`FusedTick.run_chunks`): MuJoCo's C ``mj_step`` is called from the compiled code (the
-bindings' ``_address`` of the model and data), and so are numpy's own float64 inner loops of
-arctan2, arcsin and tan (read from each ufunc's loop table, checked against numpy at first use:
-:func:`native`), so a chunk computes exactly what ticking from Python computes. Python runs
-once a chunk: the delay sampler (tick by tick, in order), the record, the progress bar.
+bindings' ``_address`` of the model and data). Python runs once a chunk: the delay sampler (tick
+by tick, in order), the record, the progress bar. Ticked from Python (a hooked tick, a streamed
+recorder), a tick is one compiled call (:func:`k_front`) of the same code.
 
-Same floats as the numpy path, operation for operation (tests/test_kernel.py checks them bit for
-bit, tests/test_golden.py the presets):
-
-- ``tan``, ``arctan2`` and ``arcsin`` stay numpy calls: numpy's SIMD versions of them differ from
-  libm's in the last bit on this machine, so they are computed by numpy on gathered arguments
-  (numpy's results do not depend on an element's position in the array, which is checked);
-  ``sin``/``cos`` are libm's in both.
-- ``s @ L`` is the sequential fused multiply-add over the 10 chain coordinates that OpenBLAS's
-  dgemm computes here (an FMA intrinsic; numba never contracts a multiply and an add itself);
-  numpy forwards a one-row product to gemv, so N = 1 stays on the numpy path.
-- ``np.add.reduceat`` over a receiver's channels is ``first + pairwise_sum(rest)`` of numpy's
-  reduction loop (8 accumulators past 8 terms, halved past 128).
-- the tangents and cosines of delayed rows are those computed when the row was published (kept
-  beside the history): a delayed state is a published state, so they are the same numbers; an
-  interpolated delivery computes them afresh.
+Floats: the compiled code is its own implementation, with numba's math (libm's atan2, asin, tan,
+sin, cos) and sums in their written order. It agrees with the numpy tick of
+:mod:`mjquad.sim.loop` to rounding (tests/test_kernel.py: relative 1e-9 over seconds of flight),
+not bit for bit: numpy's SIMD loops and the BLAS round differently, and emulating them would tie
+the results to one CPU and library build. The same run on the same machine gives the same bits.
+The tangents and cosines of delayed rows are those computed when the row was published (kept
+beside the history): a delayed state is a published state, so they are the same numbers; an
+interpolated delivery computes them afresh.
 """
 
 from __future__ import annotations
@@ -55,19 +44,20 @@ from mjquad.control.protocol import Wrench
 from mjquad.control.thesis import ThesisController
 from mjquad.network.layer import Delivery
 
+NO_COMPILE_ENV = "MJQUAD_NO_COMPILE"
+
+# One switch runs this module's code as plain Python, for debugging (pdb, prints): the environment
+# variable MJQUAD_NO_COMPILE=1, set by the CLI's --no-compile; read when the module is imported.
+COMPILED = os.environ.get(NO_COMPILE_ENV, "0") in ("", "0")
+
+
+def _njit(**options):
+    """numba.njit(**options), or the function itself when not COMPILED."""
+    return numba.njit(**options) if COMPILED else (lambda fn: fn)
+
+
 _OK, _NON_FINITE, _TILT, _AHEAD = 0, 1, 2, 3
 REASONS = {_NON_FINITE: "non-finite state", _TILT: "roll or pitch beyond 85 deg"}
-
-
-@intrinsic
-def _fma(typingctx, a, b, c):
-    """``a * b + c`` rounded once (llvm.fma): what OpenBLAS's dgemm kernel does per term."""
-    sig = types.float64(types.float64, types.float64, types.float64)
-
-    def codegen(context, builder, signature, args):
-        return builder.fma(*args)
-
-    return sig, codegen
 
 
 def _indirect(n: int):
@@ -92,92 +82,28 @@ def _call2(typingctx, fn, a, b):
     return _indirect(2)(typingctx, fn, a, b)
 
 
-@intrinsic
-def _call4(typingctx, fn, a, b, c, d):
-    return _indirect(4)(typingctx, fn, a, b, c, d)
-
-
-class _UFunc(ctypes.Structure):
-    """The head of numpy's PyUFuncObject (numpy/ufuncobject.h, stable C API): its loop table."""
-
-    _fields_ = [("ob_refcnt", ctypes.c_ssize_t), ("ob_type", ctypes.c_void_p), ("nin", ctypes.c_int),
-                ("nout", ctypes.c_int), ("nargs", ctypes.c_int), ("identity", ctypes.c_int),
-                ("functions", ctypes.POINTER(ctypes.c_void_p)), ("data", ctypes.POINTER(ctypes.c_void_p)),
-                ("ntypes", ctypes.c_int), ("reserved1", ctypes.c_int), ("name", ctypes.c_char_p),
-                ("types", ctypes.POINTER(ctypes.c_char))]
-
-
-def _double_loop(uf) -> tuple[int, int]:
-    """(address, data) of ``uf``'s all-float64 inner loop: the very loop numpy runs for float64
-    arrays, SIMD dispatch included (so its floats are numpy's, not libm's)."""
-    s = _UFunc.from_address(id(uf))
-    if s.name is None or s.name.decode() != uf.__name__ or s.nargs != uf.nargs:
-        raise RuntimeError(f"numpy.{uf.__name__}: unexpected PyUFuncObject layout")
-    want = bytes([np.dtype(np.float64).num]) * s.nargs
-    for i in range(s.ntypes):
-        if bytes(s.types[i * s.nargs:(i + 1) * s.nargs]) == want:
-            return int(s.functions[i]), int(s.data[i] or 0)
-    raise RuntimeError(f"numpy.{uf.__name__}: no float64 loop")
-
-
 def _mj_step_address() -> int:
     """The address of MuJoCo's C ``mj_step`` (the library the bindings load: one process, one copy)."""
     lib = os.path.join(os.path.dirname(mujoco.__file__), f"libmujoco.so.{mujoco.__version__}")
     return ctypes.cast(ctypes.CDLL(lib).mj_step, ctypes.c_void_p).value
 
 
-@numba.njit(cache=True)
-def _ufunc(fn, data, call, a, b, out):
-    """numpy's inner loop ``fn`` over 1-D contiguous float64 ``a`` (and ``b``, two-input loops) into
-    ``out``; ``call`` = [args (3), dimensions (1), steps (3)] scratch."""
-    call[3] = out.size
-    call[4] = call[5] = call[6] = 8
-    call[0] = a.ctypes.data
-    if b.size:
-        call[1], call[2] = b.ctypes.data, out.ctypes.data
-    else:
-        call[1] = out.ctypes.data
-    _call4(fn, call.ctypes.data, call.ctypes.data + 24, call.ctypes.data + 32, data)
-
-
-def _check_loops(loops: np.ndarray) -> bool:
-    """Whether the loops found give numpy's own results (a wrong table would not)."""
-    rng = np.random.default_rng(1)
-    a, b, s = rng.normal(size=9), rng.normal(size=9), rng.uniform(-1, 1, 9)
-    out, call, none = np.empty((3, 9)), np.zeros(7, np.int64), np.empty(0)
-    _ufunc(loops[0], loops[1], call, a, b, out[0])
-    _ufunc(loops[2], loops[3], call, s, none, out[1])
-    _ufunc(loops[4], loops[5], call, a, none, out[2])
-    return bool(np.array_equal(out, [np.arctan2(a, b), np.arcsin(s), np.tan(a)]))
-
-
-@functools.cache
-def native() -> np.ndarray | None:
-    """[arctan2, arcsin, tan (address, data each), mj_step] for :func:`k_run`, or None where they
-    cannot be found or do not give numpy's floats (the run then ticks from Python, same floats)."""
-    try:
-        loops = np.array([*_double_loop(np.arctan2), *_double_loop(np.arcsin), *_double_loop(np.tan),
-                          _mj_step_address()], dtype=np.int64)
-        return loops if _check_loops(loops) else None
-    except (OSError, RuntimeError, AttributeError, ValueError, TypeError):
-        return None
-
-
-@numba.njit(cache=True)
-def euler_arguments(qpos, num, den, sarg):
-    """quat_to_euler's arguments: arctan2 (num, den) for [psi (N), phi (N)], arcsin's clipped one."""
+@_njit(cache=True)
+def angles(qpos, ang, tanc):
+    """quat_to_euler of the free joints: ``ang`` = [psi (N), phi (N), theta (N)] (the arcsine's
+    argument clipped to [-1, 1]), ``tanc`` = [tan phi, tan theta]."""
     n = qpos.shape[0]
     for i in range(n):
         w, x, y, z = qpos[i, 3], qpos[i, 4], qpos[i, 5], qpos[i, 6]
-        num[n + i] = 2.0 * (y * z + w * x)
-        den[n + i] = 1.0 - 2.0 * (x * x + y * y)
-        num[i] = 2.0 * (x * y + w * z)
-        den[i] = 1.0 - 2.0 * (y * y + z * z)
+        ang[n + i] = math.atan2(2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y))
+        ang[i] = math.atan2(2.0 * (x * y + w * z), 1.0 - 2.0 * (y * y + z * z))
         a = 2.0 * (w * y - x * z)
-        sarg[i] = min(max(a, -1.0), 1.0)  # np.clip (NaN passes through)
+        ang[2 * n + i] = math.asin(min(max(a, -1.0), 1.0)) if a == a else a  # NaN passes through
+    for i in range(2 * n):
+        tanc[i] = math.tan(ang[n + i])
 
 
-@numba.njit(cache=True)
+@_njit(cache=True)
 def assemble(qpos, qvel, ang, tanc, s, nu, trig, max_tilt):
     """The (N, 12) thesis state from the free joints and the angles ``ang`` = [psi, phi, theta]
     (N each) with ``tanc`` = [tan phi, tan theta]; ``trig`` = [cos phi, sin phi, cos theta,
@@ -209,7 +135,7 @@ def assemble(qpos, qvel, ang, tanc, s, nu, trig, max_tilt):
     return _OK
 
 
-@numba.njit(cache=True)
+@_njit(cache=True)
 def publish_sample(s, tanc, trig, hist, hist_tan, slot, k_src, initial, initial_tan, readers, stacked, tan_stacked):
     """Write state, tangents and cosines [tan phi, tan theta, cos phi, cos theta] into history
     slot ``slot``; deliver published sample ``k_src`` (the initial fill when negative) of
@@ -238,7 +164,7 @@ def publish_sample(s, tanc, trig, hist, hist_tan, slot, k_src, initial, initial_
                 tan_stacked[j, r] = initial_tan[j, a]
 
 
-@numba.njit(cache=True)
+@_njit(cache=True)
 def _position(t, period):
     """History.read's place of time ``t``: (sample k0, fraction p) with ``t = (k0 + p) period``,
     snapped to a whole sample within 1e-7."""
@@ -250,10 +176,10 @@ def _position(t, period):
     return k0, pr - k0
 
 
-@numba.njit(cache=True)
+@_njit(cache=True)
 def publish_interpolate(s, k, hist, initial, readers, times, period, last_read, reordered, stacked, targ, tan_stacked):
     """Write state into slot k; History.read of ``readers`` at ``times`` (linear interpolation);
-    the reordered count; ``targ`` = [phi, theta] of the delivered rows (for np.tan), their
+    the reordered count; ``targ`` = [phi, theta] of the delivered rows (for their tangents), their
     cosines into rows 2 and 3 of ``tan_stacked``; a code (_AHEAD). The places are computed twice
     (a check pass, then the reads: the same numbers) rather than kept in arrays allocated a tick."""
     n, m = s.shape[0], readers.size
@@ -289,7 +215,7 @@ def publish_interpolate(s, k, hist, initial, readers, times, period, last_read, 
     return _OK
 
 
-@numba.njit(cache=True)
+@_njit(cache=True)
 def _chains(x, r, tphi, ttheta, cp, ct, g, out, o):
     """chain_coordinates of state row ``x[r]`` (12,) with its tangents and cosines -> ``out[o]``
     (10,). Rows by index, not as views: each view of a workspace array costs two atomic
@@ -303,34 +229,7 @@ def _chains(x, r, tphi, ttheta, cp, ct, g, out, o):
     out[o, 9] = -g * x[r, 9] / (cp * cp)
 
 
-@numba.njit(cache=True)
-def _pairwise(a, start, n, col):
-    """numpy's pairwise_sum of rows start..start+n-1 of column ``col``."""
-    if n < 8:
-        res = -0.0
-        for i in range(n):
-            res = res + a[start + i, col]
-        return res
-    if n <= 128:
-        r0, r1, r2, r3 = a[start, col], a[start + 1, col], a[start + 2, col], a[start + 3, col]
-        r4, r5, r6, r7 = a[start + 4, col], a[start + 5, col], a[start + 6, col], a[start + 7, col]
-        i = 8
-        while i < n - (n % 8):
-            b = start + i
-            r0, r1, r2, r3 = r0 + a[b, col], r1 + a[b + 1, col], r2 + a[b + 2, col], r3 + a[b + 3, col]
-            r4, r5, r6, r7 = r4 + a[b + 4, col], r5 + a[b + 5, col], r6 + a[b + 6, col], r7 + a[b + 7, col]
-            i += 8
-        res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
-        while i < n:
-            res = res + a[start + i, col]
-            i += 1
-        return res
-    n2 = n // 2
-    n2 -= n2 % 8
-    return _pairwise(a, start, n2, col) + _pairwise(a, start + n2, n - n2, col)
-
-
-@numba.njit(cache=True)
+@_njit(cache=True)
 def law(s, nu, stacked, tanc, trig, tan_stacked, g, L, K, receivers, weights, starts, has_in, kp, kd, mass, inertia,
         thesis_map, u, virtual, act, chains, diff):
     """ConsensusController (delayed derivatives) and ThesisController.wrench for one fleet."""
@@ -349,17 +248,17 @@ def law(s, nu, stacked, tanc, trig, tan_stacked, g, L, K, receivers, weights, st
     for h in range(has_in.size):
         a, b = starts[h], (starts[h + 1] if h + 1 < starts.size else e)
         for j in range(10):
-            v = diff[a, j]
-            if b - a > 1:
-                v = v + _pairwise(diff, a + 1, b - a - 1, j)
+            v = 0.0
+            for c in range(a, b):
+                v += diff[c, j]
             net[has_in[h], j] = v
     gg = g * g
     for i in range(n):
         for col in range(3):
             al, ak = 0.0, 0.0
             for j in range(10):
-                al = _fma(chains[i, j], L[j, col], al)
-                ak = _fma(net[i, j], K[j, col], ak)
+                al += chains[i, j] * L[j, col]
+                ak += net[i, j] * K[j, col]
             virtual[i, col] = al - ak
         v, vd, w, wd = chains[i, 4], chains[i, 5], chains[i, 8], chains[i, 9]
         cp, sp, ct, st = trig[0, i], trig[1, i], trig[2, i], trig[3, i]
@@ -384,7 +283,7 @@ def law(s, nu, stacked, tanc, trig, tan_stacked, g, L, K, receivers, weights, st
         act[i, 1], act[i, 2], act[i, 3] = t0, t1, t2
 
 
-@numba.njit(cache=True)
+@_njit(cache=True)
 def write_ctrl(act, ctrl):
     """Site motors: ctrl = [T, tau_B]."""
     for i in range(act.shape[0]):
@@ -392,7 +291,7 @@ def write_ctrl(act, ctrl):
             ctrl[i, j] = act[i, j]
 
 
-@numba.njit(cache=True)
+@_njit(cache=True)
 def _turn(k0, k1, k2, c, sn, v0, v1, v2):
     """Rodrigues: v turned by the angle (cos c, sin sn) about the unit axis k."""
     kv = k0 * v0 + k1 * v1 + k2 * v2
@@ -401,7 +300,7 @@ def _turn(k0, k1, k2, c, sn, v0, v1, v2):
             v2 * c + x2 * sn + k2 * kv * (1.0 - c))
 
 
-@numba.njit(cache=True)
+@_njit(cache=True)
 def write_xfrc(act, qpos, qvel, half_hold, xfrc):
     """The wrench in world axes at each body's centre of mass: force ``R' e3 T``, torque
     ``R' tau_B``, with ``R'`` the attitude ``half_hold`` seconds ahead at the current body rate
@@ -437,18 +336,18 @@ def write_xfrc(act, qpos, qvel, half_hold, xfrc):
 # Every buffer of a run lives in one float and one int array, sliced by offsets inside the
 # compiled code: numba unboxes each argument of a call (about 60 ns an array), so a tick passes a
 # handful of arrays, not forty.
-_F = ("num", "den", "ang", "sarg", "tanc", "s", "nu", "stacked", "tan_stacked", "u", "virtual", "act", "chains",
+_F = ("ang", "tanc", "s", "nu", "stacked", "tan_stacked", "u", "virtual", "act", "chains",
       "diff", "params", "LK", "weights", "initial", "initial_tan", "times", "targ", "last_read", "d", "trig")
 _I = ("counts", "readers", "receivers", "starts", "has_in", "sent", "delivered", "reordered")
-(NUM, DEN, ANG, SARG, TANC, S, NU, STACKED, TAN_STACKED, U, VIRTUAL, ACT, CHAINS, DIFF, PARAMS, LK, WEIGHTS, INITIAL,
+(ANG, TANC, S, NU, STACKED, TAN_STACKED, U, VIRTUAL, ACT, CHAINS, DIFF, PARAMS, LK, WEIGHTS, INITIAL,
  INITIAL_TAN, TIMES, TARG, LAST_READ, D, TRIG) = range(len(_F))
 COUNTS, READERS, RECEIVERS, STARTS, HAS_IN, SENT, DELIVERED, REORDERED = range(len(_I))
-_PROBLEM, _LAW_PENDING, _CONSENSUS = 4, -1, 5
+_PROBLEM, _CONSENSUS = 4, 5
 
 
 def _shapes(n: int, e: int, n_in: int) -> tuple[dict, dict]:
     m = n + e
-    f = {"num": (2 * n,), "den": (2 * n,), "ang": (3 * n,), "sarg": (n,), "tanc": (2 * n,), "s": (n, 12),
+    f = {"ang": (3 * n,), "tanc": (2 * n,), "s": (n, 12),
          "nu": (n, 3), "stacked": (m, 12), "tan_stacked": (4, m), "u": (n, 4), "virtual": (n, 3), "act": (n, 4),
          "chains": (n + m, 10), "diff": (e, 10), "params": (8,), "LK": (2, 10, 3), "weights": (e,),
          "initial": (n, 12), "initial_tan": (4, n), "times": (m,), "targ": (2, m), "last_read": (e,), "d": (e,),
@@ -468,7 +367,7 @@ def _pack(shapes: dict, order: tuple, dtype) -> tuple[np.ndarray, np.ndarray, di
     return ws, offsets, views
 
 
-@numba.njit(cache=True)
+@_njit(cache=True)
 def _v1(ws, off, j):
     return ws[off[j]: off[j + 1]]
 
@@ -496,17 +395,17 @@ def _rows(typingctx, a, cols):
     return ret(a, cols), codegen
 
 
-@numba.njit(cache=True)
+if not COMPILED:
+    def _rows(a, cols):  # noqa: F811 - the intrinsic's plain form
+        return a.reshape(-1, cols)
+
+
+@_njit(cache=True)
 def _v2(ws, off, j, cols):
     return _rows(ws[off[j]: off[j + 1]], cols)
 
 
-@numba.njit(cache=True)
-def k_euler(qpos, F, fo):
-    euler_arguments(qpos, _v1(F, fo, NUM), _v1(F, fo, DEN), _v1(F, fo, SARG))
-
-
-@numba.njit(cache=True)
+@_njit(cache=True)
 def views(F, fo, I, io):
     """The workspace's named views, made once (a chunk of ticks reuses them; each view of a
     workspace array costs a reshape and two atomic reference-count updates)."""
@@ -522,7 +421,7 @@ def views(F, fo, I, io):
     return law_views, front_views
 
 
-@numba.njit(cache=True, inline="always")  # the views stay local: no tuple passed by value
+@_njit(cache=True, inline="always")  # the views stay local: no tuple passed by value
 def _law(V, out, qpos, qvel, half_hold, xfrc_mode):
     s, nu, stacked, tanc, trig, tan_stacked, p, Lm, Km, receivers, weights, starts, has_in, u, virtual, act, chains, diff = V
     law(s, nu, stacked, tanc, trig, tan_stacked, p[0], Lm, Km, receivers, weights, starts, has_in, p[1], p[2], p[3],
@@ -533,18 +432,12 @@ def _law(V, out, qpos, qvel, half_hold, xfrc_mode):
         write_ctrl(act, out)
 
 
-@numba.njit(cache=True)
-def k_law(F, fo, I, io, out, qpos, qvel, half_hold, xfrc_mode):
-    """The law and the torque map from the delivered rows; the command into ctrl (site motors)
-    or, ``xfrc_mode``, into the xfrc_applied rows ``out``."""
-    _law(views(F, fo, I, io)[0], out, qpos, qvel, half_hold, xfrc_mode)
-
-
-@numba.njit(cache=True, inline="always")
+@_njit(cache=True, inline="always")
 def _front(V, W, qpos, qvel, hist, hist_tan, k, lag, t, own_delay, period, max_tilt, problem, out, half_hold, xfrc_mode):
     s, nu, stacked, tanc, trig, tan_stacked = V[0], V[1], V[2], V[3], V[4], V[5]
     ang, sent, delivered, readers, initial, initial_tan, times, d, last_read, reordered, targ = W
     n, m = qpos.shape[0], readers.size
+    angles(qpos, ang, tanc)
     code = assemble(qpos, qvel, ang, tanc, s, nu, trig, max_tilt)
     if code != _OK:
         return code
@@ -564,21 +457,26 @@ def _front(V, W, qpos, qvel, hist, hist_tan, k, lag, t, own_delay, period, max_t
         times[n + c] = t - d[c]
     code = publish_interpolate(s, k, hist, initial, readers, times, period, last_read, reordered, stacked, targ,
                                tan_stacked)
-    return code if code != _OK else _LAW_PENDING
+    if code != _OK:
+        return code
+    for r in range(m):  # the delivered rows' tangents (their cosines: publish_interpolate)
+        tan_stacked[0, r], tan_stacked[1, r] = math.tan(targ[0, r]), math.tan(targ[1, r])
+    _law(V, out, qpos, qvel, half_hold, xfrc_mode)
+    return _OK
 
 
-@numba.njit(cache=True)
+@_njit(cache=True)
 def k_front(qpos, qvel, F, fo, I, io, hist, hist_tan, k, lag, t, own_delay, period, max_tilt, problem, out, half_hold,
             xfrc_mode):
-    """assemble and the divergence code; publish and deliver: a whole-period constant delay
-    (``lag >= 0``) reads published rows and their tangents and runs the law too (returns _OK), an
-    interpolated read returns _LAW_PENDING (np.tan of the delivered angles, then :func:`k_law`)."""
+    """One tick from the free joints to the command: the state and the divergence code; publish and
+    deliver (a whole-period constant delay reads published rows and their tangents, an interpolated
+    read computes them); the law and the command write. Returns _OK or a stop code."""
     V, W = views(F, fo, I, io)
     return _front(V, W, qpos, qvel, hist, hist_tan, k, lag, t, own_delay, period, max_tilt, problem, out, half_hold,
                   xfrc_mode)
 
 
-@numba.njit(cache=True)
+@_njit(cache=True)
 def _any(warnings, fatal):
     """Whether any of MuJoCo's warning counters ``warnings[fatal]`` rose (mjwarnings.FATAL)."""
     for i in fatal:
@@ -587,7 +485,7 @@ def _any(warnings, fatal):
     return False
 
 
-@numba.njit(cache=True)
+@_njit(cache=True)
 def consensus_error(s):
     """metrics.consensus_error of one (N, 12) state (the mean follower distance to the leader [m]),
     to rounding: only its comparison with the loop's divergence limit is used."""
@@ -598,13 +496,13 @@ def consensus_error(s):
     return total / (s.shape[0] - 1)
 
 
-@numba.njit(cache=True)
+@_njit(cache=True)
 def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own_delay, period, max_tilt, warnings,
-          fatal, out, half_hold, xfrc_mode, delays, nat, call, model, data, nstep, every, last, rec, r, overdue, limit):
-    """Ticks ``ka..kb`` as :meth:`FusedTick.tick` computes them, with MuJoCo's ``mj_step`` called
-    ``nstep`` times between ticks (and before ``ka`` when ``lead``) and numpy's own float64 loops
-    for arctan2, arcsin and tan (``nat``, see :func:`native`); ``delays[k - ka]`` the channels'
-    delays of tick k (interpolated deliveries; a whole-period constant delay: ``delays[0]``).
+          fatal, out, half_hold, xfrc_mode, delays, step, model, data, nstep, every, last, rec, r, overdue, limit):
+    """Ticks ``ka..kb`` as :func:`k_front` computes them, with MuJoCo's ``mj_step`` (at address
+    ``step``) called ``nstep`` times between ticks (and before ``ka`` when ``lead``);
+    ``delays[k - ka]`` the channels' delays of tick k (interpolated deliveries; a whole-period
+    constant delay: ``delays[0]``).
 
     Record ticks (``k % every == 0`` or ``k == last``): with ``rec`` = the Recorder's (times,
     states, inputs, actuators, delays, lost) arrays, row ``r`` onwards is written here as
@@ -613,27 +511,17 @@ def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own
     Returns (code, the tick it stopped at, the next row)."""
     n = qpos.shape[0]
     V, W = views(F, fo, I, io)
-    ang, num, den = _v1(F, fo, ANG), _v1(F, fo, NUM), _v1(F, fo, DEN)
-    sarg, tanc, targ, d_buf = _v1(F, fo, SARG), _v1(F, fo, TANC), _v1(F, fo, TARG), _v1(F, fo, D)
-    tan_st = _v1(F, fo, TAN_STACKED)[:targ.size]  # rows 0 and 1: tan of the delivered phi, theta
-    none = ang[:0]
+    d_buf = _v1(F, fo, D)
     for k in range(ka, kb + 1):
         if k > ka or lead:
             for _ in range(nstep):
-                _call2(nat[6], model, data)
-        euler_arguments(qpos, num, den, sarg)
-        _ufunc(nat[0], nat[1], call, num, den, ang[:2 * n])
-        _ufunc(nat[2], nat[3], call, sarg, none, ang[2 * n:])
-        _ufunc(nat[4], nat[5], call, ang[n:], none, tanc)
+                _call2(step, model, data)
         if lag < 0:
             d_buf[:] = delays[k - ka]
         code = _front(V, W, qpos, qvel, hist, hist_tan, k, lag, k / rate, own_delay, period, max_tilt,
                       _any(warnings, fatal), out, half_hold, xfrc_mode)
         if code > _OK:
             return code, k, r
-        if code == _LAW_PENDING:
-            _ufunc(nat[4], nat[5], call, targ, none, tan_st)
-            _law(V, out, qpos, qvel, half_hold, xfrc_mode)
         if k % every == 0 or k == last:
             if rec[0].size == 0:
                 return _OK, k, r
@@ -644,7 +532,7 @@ def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own
     return _OK, kb, r
 
 
-@numba.njit(cache=True)
+@_njit(cache=True)
 def _row(rec, r, t, V, d, overdue):
     """Recorder._row of a tick with its command and delivery."""
     times, states, inputs, actuators, delays, lost = rec
@@ -665,6 +553,8 @@ def _entry(fn, *args):
     """``fn`` compiled for the types of ``args`` (without calling it), as its entry point: the
     compiled wrapper without the dispatcher's per-call type resolution (about a third of the cost
     of a call here). The tick passes arguments of exactly these types every time."""
+    if not COMPILED:
+        return fn
     sig = tuple(numba.typeof(a) for a in args)
     # compile's own return: an overload loaded from numba's disk cache may be keyed by the cached
     # signature's types (a strided 'A' array's flags), so fn.overloads[sig] can miss it
@@ -712,8 +602,8 @@ class FusedTick:
         self.I, self.io, i = _pack(_shapes(n, e, lw._has_in.size)[1], _I, np.int64)
         hist = net.history
         f["initial"][:] = hist.initial
-        f["initial_tan"][:2] = np.tan(np.stack([hist.initial[:, 3], hist.initial[:, 4]]))
-        f["initial_tan"][2:] = [[math.cos(x) for x in hist.initial[:, j]] for j in (3, 4)]  # libm's, as numba's
+        f["initial_tan"][:] = [[fn(x) for x in hist.initial[:, j]] for fn, j in
+                               ((math.tan, 3), (math.tan, 4), (math.cos, 3), (math.cos, 4))]  # libm's, as numba's
         f["LK"][0], f["LK"][1] = lw._L, lw._K
         f["weights"][:] = lw.weights[:, 0]
         kp, kd = lw.config.gains.yaw_pd
@@ -729,8 +619,6 @@ class FusedTick:
         net._last_read = f["last_read"]
         self.f = f
         self.hist_tan = np.empty((hist.size, 4, n))  # [tan phi, tan theta, cos phi, cos theta] of each slot
-        n2 = 2 * n
-        self._ang_a, self._ang_b, self._ang_tan = f["ang"][:n2], f["ang"][n2:], f["ang"][n:]
         self.lag = -1 if net._lag is None else int(net._lag)
         self.cmd = Wrench(f["act"], f["u"], f["virtual"])
         self.xfrc = plant._ctrl is None
@@ -739,28 +627,25 @@ class FusedTick:
         plant._nu = f["nu"]  # body_rates() reads the kernel's
         self.every, self.last = loop.sc.controls_per_record, loop.n_ticks
         q, v, hist = plant._qpos, plant._qvel, net.history
-        self._euler = _entry(k_euler, q, self.F, self.fo)
         self._front = _entry(k_front, q, v, self.F, self.fo, self.I, self.io, hist.buffer, self.hist_tan, 0, self.lag,
                              0.0, float(net.own_delay), float(net.period), self.max_tilt, False,
                              self.out, self.half_hold, self.xfrc)
-        self._law = _entry(k_law, self.F, self.fo, self.I, self.io, self.out, q, v, self.half_hold, self.xfrc)
         self.step = functools.partial(mujoco.mj_step, plant.model, plant.data)  # (nstep=n): no plant frame
         self.tick = self._tick_function()
-        self.nat = native()
-        if self.nat is not None:  # whole chunks of ticks in one compiled call (run_chunks)
-            # ticks a chunk when the kernel writes the records: ~1 s of simulation, its delays at most 4 MB
-            self.chunk = self.every * max(1, min(int(round(self.rate / self.every)), (1 << 19) // max(1, e * self.every)))
-            self._D = np.zeros((self.chunk, e))
-            self._call = np.zeros(7, np.int64)
-            self._run = _entry(k_run, q, v, self.F, self.fo, self.I, self.io, hist.buffer, self.hist_tan, 0, 0, False,
-                               self.lag, float(self.rate), self.own_delay, self.period, self.max_tilt, plant._warnings,
-                               plant._fatal, self.out, self.half_hold, self.xfrc, self._D, self.nat, self._call,
-                               plant.model._address, plant.data._address, loop.sc.steps_per_control, self.every,
-                               self.last, _NO_ROWS, 0, 0.0, 0.0)  # the row arrays' types: the recorder comes later
+        self.chunks = COMPILED  # uncompiled, the ticks go from Python (mj_step through the bindings)
+        self.mj_step = _mj_step_address()
+        # ticks a chunk when the kernel writes the records: ~1 s of simulation, its delays at most 4 MB
+        self.chunk = self.every * max(1, min(int(round(self.rate / self.every)), (1 << 19) // max(1, e * self.every)))
+        self._D = np.zeros((self.chunk, e))
+        self._run = _entry(k_run, q, v, self.F, self.fo, self.I, self.io, hist.buffer, self.hist_tan, 0, 0, False,
+                           self.lag, float(self.rate), self.own_delay, self.period, self.max_tilt, plant._warnings,
+                           plant._fatal, self.out, self.half_hold, self.xfrc, self._D, self.mj_step,
+                           plant.model._address, plant.data._address, loop.sc.steps_per_control, self.every,
+                           self.last, _NO_ROWS, 0, 0.0, 0.0)  # the row arrays' types: the recorder comes later
 
     def run_chunks(self, bar) -> tuple[str, float | None, str]:
         """:meth:`mjquad.sim.loop._Loop.run` in compiled chunks (the same floats as ticking from
-        Python: the same calls in the same order, numpy's own loops). An in-memory recorder's rows
+        Python: the same compiled code, called in the same order). An in-memory recorder's rows
         are written by the kernel, about a simulated second a chunk; any other recorder is called
         from Python at each record tick (a chunk ends there). Python fills each chunk's delays
         (the sampler called in tick order, or its vectorised ``block``) and updates the progress
@@ -774,7 +659,7 @@ class FusedTick:
         mine = _recorder_rows(rec)  # None: the recorder is called from Python at each record tick
         rows = mine if mine is not None else _NO_ROWS
         args = (self.own_delay, self.period, self.max_tilt, plant._warnings, plant._fatal, out, self.half_hold,
-                self.xfrc, D, self.nat, self._call, plant.model._address, plant.data._address, loop.sc.steps_per_control,
+                self.xfrc, D, self.mj_step, plant.model._address, plant.data._address, loop.sc.steps_per_control,
                 every, last, rows)
         tail = (float(getattr(rec, "overdue", 0.0)), float(limit))
         run, ka = self._run, 0
@@ -815,25 +700,18 @@ class FusedTick:
             return "interrupted", ka / rate, ""
 
     def _tick_function(self):
-        """:meth:`mjquad.sim.loop._Loop.tick` for this run (same floats), as a closure over its
+        """:meth:`mjquad.sim.loop._Loop.tick` for this run (:func:`k_front`), as a closure over its
         buffers (a tick then looks up locals, not some thirty attributes)."""
         f, net, plant, loop = self.f, self.net, self.plant, self.loop
         F, fo, I, io, hist, hist_tan, out = self.F, self.fo, self.I, self.io, net.history, self.hist_tan, self.out
         q, v, warnings, fatal = plant._qpos, plant._qvel, plant._warnings, plant._fatal
-        num, den, sarg, tanc, targ, tan_stacked = f["num"], f["den"], f["sarg"], f["tanc"], f["targ"], f["tan_stacked"][:2]
-        ang_a, ang_b, ang_tan, d_buf, s, stacked = self._ang_a, self._ang_b, self._ang_tan, f["d"], f["s"], f["stacked"]
-        euler_, front, law_ = self._euler, self._front, self._law
-        arctan2, arcsin, tan = np.arctan2, np.arcsin, np.tan
+        d_buf, s, stacked, front = f["d"], f["s"], f["stacked"], self._front
         rate, lag, own_delay, period, max_tilt = self.rate, self.lag, self.own_delay, self.period, self.max_tilt
         half_hold, xfrc, every, last, n, cmd = self.half_hold, self.xfrc, self.every, self.last, self.n, self.cmd
         record, delays = loop.record, net._delays
 
         def tick(k: int) -> str:
             t = k / rate
-            euler_(q, F, fo)
-            arctan2(num, den, out=ang_a)
-            arcsin(sarg, out=ang_b)
-            tan(ang_tan, out=tanc)
             d = None
             if lag < 0:  # a whole-period constant delay needs no times (its sampler is a constant)
                 d = delays(t)
@@ -846,9 +724,6 @@ class FusedTick:
                     raise RuntimeError("history read ahead of the newest published sample")
                 return record(k, t, s, None, None, REASONS.get(code) or plant.problem())
             hist.latest = k
-            if code == _LAW_PENDING:
-                tan(targ, out=tan_stacked)
-                law_(F, fo, I, io, out, q, v, half_hold, xfrc)
             if k % every == 0 or k == last:
                 if d is None:
                     d = delays(t)

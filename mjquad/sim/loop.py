@@ -18,6 +18,7 @@ import math
 import os
 import platform
 import shutil
+import sys
 import time
 import weakref
 
@@ -28,7 +29,7 @@ import mjquad
 from mjquad.control.protocol import Controller, ControllerContext, ControllerFactory, Wrench
 from mjquad.control.registry import CONTROLLERS
 from mjquad.core import metrics
-from mjquad.core.errors import ConfigError
+from mjquad.core.errors import ConfigError, MjquadError
 from mjquad.core.progress import Progress
 from mjquad.core.result import Result
 from mjquad.network import faults as faults_mod
@@ -102,7 +103,7 @@ def plant_context(setup: Setup) -> PlantContext:
         actuation=fc.actuation, motor_tau=fc.motor_tau, motor_tau_down=fc.motor_tau_down,
         allocation=fc.allocation, rotor_max_thrust=fc.rotor_max_thrust,
         integrator=sc.integrator,
-        transmission=fc.transmission,
+        transmission=fc.transmission_for(len(setup.positions)),
     )
 
 
@@ -308,6 +309,38 @@ class _Realism:
         return ""
 
 
+_said: set[str] = set()  # what the compiled tick's absence was already reported for
+
+
+def _unavailable(what: str, exc: BaseException) -> None:
+    """One line on stderr, once a process: the compiled tick cannot be used, runs tick in numpy."""
+    line = f"mjquad: {what} ({type(exc).__name__}: {' '.join(str(exc).split())[:200]}); ticking in numpy instead"
+    if line not in _said:
+        _said.add(line)
+        print(line, file=sys.stderr)
+
+
+def _kernel():
+    """mjquad.sim.kernel, or None when numba cannot be imported (said once on stderr)."""
+    try:
+        from mjquad.sim import kernel
+    except Exception as exc:  # numba missing, or built against another numpy
+        _unavailable("numba cannot be imported, so the compiled tick is unavailable", exc)
+        return None
+    return kernel
+
+
+def _compiled(kernel, loop):
+    """The run's compiled tick, or None when numba cannot compile it (said once on stderr)."""
+    try:
+        return kernel.FusedTick(loop, MAX_TILT, MAX_CONSENSUS_ERROR)
+    except Exception as exc:  # a numba typing or lowering error: a bug, reported, never a crash
+        if isinstance(exc, MjquadError):
+            raise
+        _unavailable("numba could not compile the tick", exc)
+        return None
+
+
 class _Loop:
     """One run's plant, network, controller and recorder, stepped tick by tick."""
 
@@ -331,15 +364,15 @@ class _Loop:
         self.warning_text: list[str] = []  # MuJoCo's warning messages (mjwarnings.captured)
         self.n_ticks = int(round(sc.duration * sc.control_rate))
         self.real = _Realism(sc, self.plant, topo.n_agents)  # issue 10 C: sensing, wind, aero, mismatch
-        self.fused = None  # the compiled tick (mjquad.sim.kernel) where it computes the same floats; built before
+        self.fused = None  # the compiled tick (mjquad.sim.kernel) where it covers the run; built before
         # the recorder, so a streamed run's files appear once the ticks are about to start
         if fused is not False and (fused or self.plant.name == "mujoco"):  # numba only imported for MuJoCo
-            from mjquad.sim import kernel
-
-            if self._plain() and kernel.eligible(self.plant, self.ctrl, self.net, setup):
-                self.fused = kernel.FusedTick(self, MAX_TILT, MAX_CONSENSUS_ERROR)
-            elif fused:
-                raise ConfigError("fused = True: this run is not one the fused tick covers (mjquad.sim.kernel.eligible)")
+            kernel = _kernel()
+            if kernel is not None and self._plain() and kernel.eligible(self.plant, self.ctrl, self.net, setup):
+                self.fused = _compiled(kernel, self)
+            if fused and self.fused is None:
+                raise ConfigError("fused = True: this run is not one the fused tick covers (mjquad.sim.kernel.eligible), "
+                                  "or numba is unavailable")
         overdue = _overdue_age(sc, self.net)
         self.rotors = bool(getattr(self.plant, "rotors", False))  # rotor mode: rotor thrusts are recorded
         extras = rotor_extras(topo.n_agents) if self.rotors else None
@@ -375,7 +408,7 @@ class _Loop:
 
     def tick(self, k: int) -> str:
         """Control tick k: sense, publish, deliver, control, record; a divergence reason or ''."""
-        if self.fused is not None:  # the compiled tick (same floats)
+        if self.fused is not None:  # the compiled tick
             return self.fused.tick(k)
         t = k / self.sc.control_rate
         if self.setup.leader is not None:
@@ -451,8 +484,8 @@ class _Loop:
         k = 0
         step = self.plant.step if self.fused is None else self.fused.step
         with Progress(sc.duration, f"{sc.name} ({self.plant.name})", " s", force=progress) as bar:
-            if self.fused is not None and self.fused.nat is not None and type(self).tick is _TICK:
-                return self.fused.run_chunks(bar)  # compiled chunks of ticks, same floats (unless tick is hooked)
+            if self.fused is not None and self.fused.chunks and type(self).tick is _TICK:
+                return self.fused.run_chunks(bar)  # compiled chunks of ticks (unless tick is hooked)
             try:
                 for k in range(self.n_ticks + 1):
                     reason = self.tick(k)
@@ -553,7 +586,7 @@ def run(scenario: Scenario, *, plant: str | None = None, gains: Gains | None = N
     streams, or a MuJoCo fleet too large to compose.
 
     ``fused``: None (default) runs the compiled tick of :mod:`mjquad.sim.kernel` where it covers
-    the run (same floats as the numpy tick, several times faster), False the numpy tick, True
+    the run (the numpy tick's floats to rounding, several times faster), False the numpy tick, True
     insists on the compiled one (ConfigError where it does not cover the run).
     """
     wall0 = time.perf_counter()

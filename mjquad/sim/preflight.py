@@ -345,7 +345,7 @@ def estimate(scenario, *, plant: str | None = None, topology=None, stream: bool 
     row_bytes = F8 + n * (STATE + INPUTS + ACTUATORS) * F8 + e * (F8 + 1)
     slots, hist_bytes, notes = _history(sc, n, e, sc.network.delay.build())
     if plant == "mujoco":
-        xfrc = getattr(sc.fleet, "transmission", "site") == "xfrc"
+        xfrc = sc.fleet.transmission_for(n) == "xfrc"
         bodies = 1 + MUJOCO_BODIES_PER_VEHICLE * n
         actuators = 0 if xfrc else MUJOCO_ACTUATORS_PER_VEHICLE * n
         model_bytes = MUJOCO_BASE_BYTES + MUJOCO_BYTES_PER_VEHICLE * n

@@ -134,7 +134,7 @@ def _compiled_alone(sc: Scenario) -> bool:
         fused = loop._Loop(loop.resolve(sc), None).fused
     except Exception:  # the runs themselves will report it, each in its row
         return False
-    return fused is not None and fused.nat is not None
+    return fused is not None
 
 
 def run_batch(tasks: list[RunTask], batched: bool = True) -> list[dict]:
