@@ -99,6 +99,33 @@ def chain_coordinates(state: np.ndarray, g: float, rates_from: np.ndarray | None
     return out
 
 
+@dataclasses.dataclass(frozen=True)
+class LawArrays:
+    """The thesis law as arrays, for a compiled tick (:meth:`ThesisController.arrays`).
+
+    Attributes:
+        L, K: (10, 3) chain coordinates -> [u'_1 (z), u'_2 (y), u'_3 (x)], local and network gains.
+        receivers, weights: (E,) the channels' receivers (sorted) and weights a_ij.
+        has_in, starts: (H,) the agents that receive, and where their channels start.
+        g: gravity [m/s^2]; yaw_pd: (kp, kd) of the yaw loop (5.1); mass [kg]; inertia (3,) [kg m^2].
+        thesis_map: the torque map as printed, (3.13) (erratum 2), instead of the exact one.
+        derivative_source: ``"delayed"`` or ``"current"`` (erratum 1).
+    """
+
+    L: np.ndarray
+    K: np.ndarray
+    receivers: np.ndarray
+    weights: np.ndarray
+    has_in: np.ndarray
+    starts: np.ndarray
+    g: float
+    yaw_pd: tuple
+    mass: float
+    inertia: np.ndarray
+    thesis_map: bool
+    derivative_source: str
+
+
 class ConsensusController:
     """(5.1)-(5.4) for a fixed graph, gains and config; call :meth:`__call__` every control tick.
 
@@ -225,6 +252,14 @@ class ThesisController:
             from mjquad.control.formation import FormationTerms
 
             self.formation = FormationTerms(ctx.formation, topo.senders, ctx.own_delay, ctx.leader)
+
+    def arrays(self) -> LawArrays:
+        """The law's gains, graph and vehicle figures as arrays (copies), for a compiled tick."""
+        lw = self.law
+        c = lw.config
+        return LawArrays(lw._L.copy(), lw._K.copy(), lw.receivers.copy(), lw.weights[:, 0].copy(), lw._has_in.copy(),
+                         lw._starts.copy(), float(c.g), tuple(map(float, c.gains.yaw_pd)), self.mass,
+                         self.inertia.copy(), c.torque_map == "thesis", c.derivative_source)
 
     def feedforward(self, t: float) -> np.ndarray | None:
         """A virtual leader's input beyond its local law, ``r = u_L - l x_L`` (6.4.2), or None."""

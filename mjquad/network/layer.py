@@ -388,6 +388,34 @@ class Network:
     def sent(self) -> np.ndarray:
         return self.counters["sent"]
 
+    @property
+    def readers(self) -> np.ndarray:
+        """(N + E,) the agent whose state each delivered row holds: own rows 0..N-1, then each channel's sender."""
+        return self._readers
+
+    @property
+    def lag(self) -> int | None:
+        """A constant delay of whole control periods (signal semantics), else None (interpolated reads)."""
+        return self._lag
+
+    def delays_at(self, t: float) -> np.ndarray:
+        """(E,) the channels' delays [s] at time ``t`` (the delay model's sampler: call it in time order)."""
+        return self._delays(t)
+
+    @property
+    def delay_block(self):
+        """The sampler's vectorised form ``block(times, out)`` (same draws, same order), or None."""
+        return getattr(self._delays, "block", None)
+
+    def bind(self, counters: dict, last_read: np.ndarray) -> None:
+        """Keep ``counters`` (name -> (E,) int array) and the channels' last-read times ``(E,)``
+        in the given arrays from now on (a compiled tick's workspace): their values are copied in."""
+        for name, arr in counters.items():
+            arr[:] = self.counters[name]
+            self.counters[name] = arr
+        last_read[:] = self._last_read
+        self._last_read = last_read
+
     def channel_report(self) -> dict:
         """Per-channel arrays for the result: receivers, senders, counters and final age [s]."""
         return {"receivers": self.receivers, "senders": self.senders, **{k: v.copy() for k, v in self.counters.items()},

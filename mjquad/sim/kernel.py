@@ -26,6 +26,7 @@ interpolated delivery computes them afresh.
 from __future__ import annotations
 
 import ctypes
+import dataclasses
 import functools
 import math
 import os
@@ -578,55 +579,71 @@ def eligible(plant, ctrl, net, setup) -> bool:
     """Whether :class:`FusedTick` computes what the numpy path computes for this run."""
     from mjquad.vehicles.mujoco_plant import MujocoPlant
 
-    law_ = getattr(ctrl, "law", None)
     return (type(plant) is MujocoPlant and type(ctrl) is ThesisController and setup.leader is None
             and net.semantics == "signal" and net.n_agents >= 2 and net.history.buffer.ndim == 3
-            and law_.config.derivative_source == "delayed")
+            and ctrl.arrays().derivative_source == "delayed")
+
+
+@dataclasses.dataclass(frozen=True)
+class Timing:
+    """A run's clock and stop limits, for :class:`FusedTick`.
+
+    Attributes:
+        control_rate: ticks per second [Hz]; steps_per_control: physics steps a tick;
+        physics_dt: the physics step [s]; controls_per_record: ticks between records;
+        n_ticks: the last tick (the run's duration times the control rate);
+        max_tilt: roll or pitch that stops a run [rad]; max_error: consensus error that stops it [m].
+    """
+
+    control_rate: float
+    steps_per_control: int
+    physics_dt: float
+    controls_per_record: int
+    n_ticks: int
+    max_tilt: float
+    max_error: float
 
 
 class FusedTick:
-    """One run's workspace and the tick of :class:`mjquad.sim.loop._Loop`, fused (module docstring).
+    """One run's workspace and its tick, compiled (module docstring), built from public views: the
+    plant's arrays (:meth:`MujocoPlant.arrays`), the network, the law's arrays
+    (:meth:`ThesisController.arrays`), the clock and the loop's ``record(k, t, s, cmd, d, reason)``.
 
-    The network's counters and its last-read times become views of the workspace (the kernel
-    updates them; ``channel_report`` reads them as before)."""
+    The network's counters and its last-read times become views of the workspace
+    (:meth:`Network.bind`: the kernel updates them; ``channel_report`` reads them as before)."""
 
-    def __init__(self, loop, max_tilt: float, max_error: float):
-        plant, net, ctrl = loop.plant, loop.net, loop.ctrl
-        lw = ctrl.law
-        self.loop, self.plant, self.net, self.sc = loop, plant, net, loop.sc
+    def __init__(self, plant, net, law, timing: Timing, record):
+        self.plant, self.net, self.record = plant, net, record
+        pa = plant.arrays()
         n, e = net.n_agents, net.n_channels
-        self.n, self.max_tilt, self.rate = n, float(max_tilt), loop.sc.control_rate
-        self.max_error = float(max_error)  # m: the consensus error that stops a run
+        self.n, self.max_tilt, self.rate = n, float(timing.max_tilt), float(timing.control_rate)
+        self.max_error = float(timing.max_error)  # m: the consensus error that stops a run
         self.own_delay, self.period = float(net.own_delay), float(net.period)
-        self.F, self.fo, f = _pack(*_shapes(n, e, lw._has_in.size)[:1], _F, np.float64)
-        self.I, self.io, i = _pack(_shapes(n, e, lw._has_in.size)[1], _I, np.int64)
+        self.F, self.fo, f = _pack(*_shapes(n, e, law.has_in.size)[:1], _F, np.float64)
+        self.I, self.io, i = _pack(_shapes(n, e, law.has_in.size)[1], _I, np.int64)
         hist = net.history
         f["initial"][:] = hist.initial
         f["initial_tan"][:] = [[fn(x) for x in hist.initial[:, j]] for fn, j in
                                ((math.tan, 3), (math.tan, 4), (math.cos, 3), (math.cos, 4))]  # libm's, as numba's
-        f["LK"][0], f["LK"][1] = lw._L, lw._K
-        f["weights"][:] = lw.weights[:, 0]
-        kp, kd = lw.config.gains.yaw_pd
-        f["params"][:] = (lw.config.g, kp, kd, ctrl.mass, *np.asarray(ctrl.inertia, dtype=float),
-                          float(lw.config.torque_map == "thesis"))
-        i["counts"][:] = (e, lw._has_in.size)
-        i["readers"][:], i["receivers"][:] = net._readers, lw.receivers
-        i["starts"][:], i["has_in"][:] = lw._starts, lw._has_in
-        for name in ("sent", "delivered", "reordered"):
-            i[name][:] = net.counters[name]
-            net.counters[name] = i[name]
-        f["last_read"][:] = net._last_read
-        net._last_read = f["last_read"]
+        f["LK"][0], f["LK"][1] = law.L, law.K
+        f["weights"][:] = law.weights
+        kp, kd = law.yaw_pd
+        f["params"][:] = (law.g, kp, kd, law.mass, *law.inertia, float(law.thesis_map))
+        i["counts"][:] = (e, law.has_in.size)
+        i["readers"][:], i["receivers"][:] = net.readers, law.receivers
+        i["starts"][:], i["has_in"][:] = law.starts, law.has_in
+        net.bind({name: i[name] for name in ("sent", "delivered", "reordered")}, f["last_read"])
         self.f = f
         self.hist_tan = np.empty((hist.size, 4, n))  # [tan phi, tan theta, cos phi, cos theta] of each slot
-        self.lag = -1 if net._lag is None else int(net._lag)
+        self.lag = -1 if net.lag is None else int(net.lag)
         self.cmd = Wrench(f["act"], f["u"], f["virtual"])
-        self.xfrc = plant._ctrl is None
-        self.half_hold = 0.5 * loop.sc.steps_per_control * loop.sc.physics_dt  # the wrench is held this long
-        self.out = plant.data.xfrc_applied[plant.fleet.body_rows] if self.xfrc else plant._ctrl
-        plant._nu = f["nu"]  # body_rates() reads the kernel's
-        self.every, self.last = loop.sc.controls_per_record, loop.n_ticks
-        q, v, hist = plant._qpos, plant._qvel, net.history
+        self.xfrc = pa.ctrl is None
+        self.half_hold = 0.5 * timing.steps_per_control * timing.physics_dt  # the wrench is held this long
+        self.out = pa.xfrc if self.xfrc else pa.ctrl
+        plant.bind_body_rates(f["nu"])  # body_rates() reads the kernel's
+        self.every, self.last, self.nstep = timing.controls_per_record, timing.n_ticks, timing.steps_per_control
+        self.pa = pa
+        q, v, hist = pa.qpos, pa.qvel, net.history
         self._front = _entry(k_front, q, v, self.F, self.fo, self.I, self.io, hist.buffer, self.hist_tan, 0, self.lag,
                              0.0, float(net.own_delay), float(net.period), self.max_tilt, False,
                              self.out, self.half_hold, self.xfrc)
@@ -638,32 +655,31 @@ class FusedTick:
         self.chunk = self.every * max(1, min(int(round(self.rate / self.every)), (1 << 19) // max(1, e * self.every)))
         self._D = np.zeros((self.chunk, e))
         self._run = _entry(k_run, q, v, self.F, self.fo, self.I, self.io, hist.buffer, self.hist_tan, 0, 0, False,
-                           self.lag, float(self.rate), self.own_delay, self.period, self.max_tilt, plant._warnings,
-                           plant._fatal, self.out, self.half_hold, self.xfrc, self._D, self.mj_step,
-                           plant.model._address, plant.data._address, loop.sc.steps_per_control, self.every,
+                           self.lag, float(self.rate), self.own_delay, self.period, self.max_tilt, pa.warnings,
+                           pa.fatal, self.out, self.half_hold, self.xfrc, self._D, self.mj_step,
+                           pa.model._address, pa.data._address, self.nstep, self.every,
                            self.last, _NO_ROWS, 0, 0.0, 0.0)  # the row arrays' types: the recorder comes later
 
-    def run_chunks(self, bar) -> tuple[str, float | None, str]:
-        """:meth:`mjquad.sim.loop._Loop.run` in compiled chunks (the same floats as ticking from
+    def run_chunks(self, bar, rec) -> tuple[str, float | None, str]:
+        """The run's ticks in compiled chunks (the same floats as ticking from
         Python: the same compiled code, called in the same order). An in-memory recorder's rows
         are written by the kernel, about a simulated second a chunk; any other recorder is called
         from Python at each record tick (a chunk ends there). Python fills each chunk's delays
         (the sampler called in tick order, or its vectorised ``block``) and updates the progress
-        bar; Ctrl-C is seen between chunks."""
-        loop, net, hist, plant = self.loop, self.net, self.net.history, self.plant
-        rate, every, last, n, lag, D, rec = self.rate, self.every, self.last, self.n, self.lag, self._D, loop.rec
-        delays, s, stacked, cmd = net._delays, self.f["s"], self.f["stacked"], self.cmd
-        q, v, F, fo, I, io, hist_tan, out = plant._qpos, plant._qvel, self.F, self.fo, self.I, self.io, self.hist_tan, self.out
+        bar; Ctrl-C is seen between chunks. ``rec``: the run's recorder."""
+        net, hist, plant, pa = self.net, self.net.history, self.plant, self.pa
+        rate, every, last, n, lag, D = self.rate, self.every, self.last, self.n, self.lag, self._D
+        delays, s, stacked, cmd = net.delays_at, self.f["s"], self.f["stacked"], self.cmd
+        q, v, F, fo, I, io, hist_tan, out = pa.qpos, pa.qvel, self.F, self.fo, self.I, self.io, self.hist_tan, self.out
         limit = self.max_error
 
         mine = _recorder_rows(rec)  # None: the recorder is called from Python at each record tick
         rows = mine if mine is not None else _NO_ROWS
-        args = (self.own_delay, self.period, self.max_tilt, plant._warnings, plant._fatal, out, self.half_hold,
-                self.xfrc, D, self.mj_step, plant.model._address, plant.data._address, loop.sc.steps_per_control,
-                every, last, rows)
+        args = (self.own_delay, self.period, self.max_tilt, pa.warnings, pa.fatal, out, self.half_hold,
+                self.xfrc, D, self.mj_step, pa.model._address, pa.data._address, self.nstep, every, last, rows)
         tail = (float(getattr(rec, "overdue", 0.0)), float(limit))
         run, ka = self._run, 0
-        block = getattr(delays, "block", None)  # a sampler's vectorised form (network.delays.RandomDelay)
+        block = net.delay_block  # a sampler's vectorised form (network.delays.RandomDelay), or None
         try:
             while True:
                 kb = min(last, ka + self.chunk - 1) if mine is not None else min(last, -(-ka // every) * every)
@@ -686,7 +702,7 @@ class FusedTick:
                     hist.latest = k - 1
                     if code == _AHEAD:
                         raise RuntimeError("history read ahead of the newest published sample")
-                    return "diverged", t, loop.record(k, t, s, None, None, REASONS.get(code) or plant.problem())
+                    return "diverged", t, self.record(k, t, s, None, None, REASONS.get(code) or plant.problem())
                 hist.latest = k
                 if mine is None:  # the recorder's own add, its consensus check compiled
                     rec.add(t, s, cmd, Delivery(stacked, n, net.age))
@@ -700,15 +716,15 @@ class FusedTick:
             return "interrupted", ka / rate, ""
 
     def _tick_function(self):
-        """:meth:`mjquad.sim.loop._Loop.tick` for this run (:func:`k_front`), as a closure over its
+        """One tick of this run from Python (:func:`k_front`), as a closure over its
         buffers (a tick then looks up locals, not some thirty attributes)."""
-        f, net, plant, loop = self.f, self.net, self.plant, self.loop
+        f, net, plant, pa = self.f, self.net, self.plant, self.pa
         F, fo, I, io, hist, hist_tan, out = self.F, self.fo, self.I, self.io, net.history, self.hist_tan, self.out
-        q, v, warnings, fatal = plant._qpos, plant._qvel, plant._warnings, plant._fatal
+        q, v, warnings, fatal = pa.qpos, pa.qvel, pa.warnings, pa.fatal
         d_buf, s, stacked, front = f["d"], f["s"], f["stacked"], self._front
         rate, lag, own_delay, period, max_tilt = self.rate, self.lag, self.own_delay, self.period, self.max_tilt
         half_hold, xfrc, every, last, n, cmd = self.half_hold, self.xfrc, self.every, self.last, self.n, self.cmd
-        record, delays = loop.record, net._delays
+        record, delays = self.record, net.delays_at
 
         def tick(k: int) -> str:
             t = k / rate

@@ -333,7 +333,10 @@ def _kernel():
 def _compiled(kernel, loop):
     """The run's compiled tick, or None when numba cannot compile it (said once on stderr)."""
     try:
-        return kernel.FusedTick(loop, MAX_TILT, MAX_CONSENSUS_ERROR)
+        sc = loop.sc
+        timing = kernel.Timing(sc.control_rate, sc.steps_per_control, sc.physics_dt, sc.controls_per_record,
+                               loop.n_ticks, MAX_TILT, MAX_CONSENSUS_ERROR)
+        return kernel.FusedTick(loop.plant, loop.net, loop.ctrl.arrays(), timing, loop.record)
     except Exception as exc:  # a numba typing or lowering error: a bug, reported, never a crash
         if isinstance(exc, MjquadError):
             raise
@@ -485,7 +488,7 @@ class _Loop:
         step = self.plant.step if self.fused is None else self.fused.step
         with Progress(sc.duration, f"{sc.name} ({self.plant.name})", " s", force=progress) as bar:
             if self.fused is not None and self.fused.chunks and type(self).tick is _TICK:
-                return self.fused.run_chunks(bar)  # compiled chunks of ticks (unless tick is hooked)
+                return self.fused.run_chunks(bar, self.rec)  # compiled chunks of ticks (unless tick is hooked)
             try:
                 for k in range(self.n_ticks + 1):
                     reason = self.tick(k)

@@ -11,6 +11,7 @@ vehicle need: :meth:`MujocoPlant.rotor_commands`, :meth:`~MujocoPlant.rotor_thru
 from __future__ import annotations
 
 import copy
+import dataclasses
 
 import mujoco
 import numpy as np
@@ -26,6 +27,28 @@ def _actuation(ctx: PlantContext) -> str:
     actuators (always MuJoCo actuators: their lag is MuJoCo's actuator state), else the wrench
     through site motors or xfrc_applied."""
     return "rotors" if ctx.actuation == "rotors" else ctx.transmission
+
+
+@dataclasses.dataclass(frozen=True)
+class PlantArrays:
+    """A MuJoCo plant's arrays for a compiled tick (views into its MjData, shared, not copies).
+
+    Attributes:
+        qpos, qvel: (N, 7) and (N, 6) the free joints' rows.
+        ctrl: (N, 4) actuator commands (site motors or rotors), or None (xfrc transmission).
+        xfrc: (N, 6) the vehicles' xfrc_applied rows (xfrc transmission), or None.
+        warnings: MuJoCo's warning counters (``data.warning.number``); fatal: the indices that stop a run.
+        model, data: the MjModel (the run's private copy) and MjData.
+    """
+
+    qpos: np.ndarray
+    qvel: np.ndarray
+    ctrl: np.ndarray | None
+    xfrc: np.ndarray | None
+    warnings: np.ndarray
+    fatal: np.ndarray
+    model: mujoco.MjModel
+    data: mujoco.MjData
 
 
 def fleet_spec(ctx: PlantContext) -> fleet_mod.FleetSpec:
@@ -203,6 +226,16 @@ class MujocoPlant:
         self._qpos[i, 3:7] = euler_to_quat(s[3:6])
         self._qvel[i, 0:3] = s[6:9]
         self._qvel[i, 3:6] = W(s[3:6]) @ s[9:12]
+
+    def arrays(self) -> PlantArrays:
+        """Views of the state, command and warning arrays, for a compiled tick that writes the
+        command and reads the state in place (see :class:`PlantArrays`)."""
+        xfrc = self.data.xfrc_applied[self.fleet.body_rows] if self._ctrl is None else None
+        return PlantArrays(self._qpos, self._qvel, self._ctrl, xfrc, self._warnings, self._fatal, self.model, self.data)
+
+    def bind_body_rates(self, rates: np.ndarray) -> None:
+        """:meth:`body_rates` reads ``rates`` (N, 3) from now on (a compiled tick writes them)."""
+        self._nu = rates
 
     def problem(self) -> str:
         """Why the physics can no longer be trusted (a fatal MuJoCo warning rose), or ''."""

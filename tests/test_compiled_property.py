@@ -1,0 +1,110 @@
+"""Random scenarios: the compiled run against the same code run uncompiled (MJQUAD_NO_COMPILE=1),
+within the stated tolerance, for every key the compiled tick covers (topology, delay model and its
+parameters, torque map, transmission, rates, integrator, gains, seed). Runs the tick does not cover
+take the numpy tick in both modes (tests/test_kernel.py checks that path against the compiled one).
+
+Drawn with a fixed seed: a few cases in the quick suite, more under ``-m slow``.
+"""
+
+import dataclasses
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from mjquad.scenario import config as S
+from mjquad.sim import loop as sim
+
+REL = 1e-9  # of each array's scale: the same code, libm's math in both, sums in the same order
+
+TOPOLOGIES = ["a", "c", "d", "e", "f", "h", "k", "ring:3", "ring:5", "ring:8", "rgg:12:6"]
+GAINS = ["thesis-f-0.5", "thesis-ring6-0.3", "thesis-e-0.3"]
+
+
+def draw(rng: np.random.Generator) -> dict:
+    """A scenario as ``--set`` assignments, from the keys the compiled tick covers."""
+    model = str(rng.choice(["constant", "constant-periods", "sine", "random"]))
+    control = float(rng.choice([200.0, 500.0, 1000.0]))
+    sets = {"topology": str(rng.choice(TOPOLOGIES)), "seed": int(rng.integers(0, 2**31)),
+            "control_rate": control, "physics_rate": control * int(rng.choice([1, 2])),
+            "integrator": str(rng.choice(["RK4", "Euler"])),
+            "fleet.torque_map": str(rng.choice(["exact", "thesis"])),
+            "fleet.transmission": str(rng.choice(["auto", "site", "xfrc"])),
+            "gains": str(rng.choice(GAINS)), "duration": 0.6}
+    if sets["topology"] not in "abcdefghijk":  # Table 5.1 is four agents; (5.6) any number
+        sets["initial.preset"] = "sphere-5.6"
+    if model == "constant-periods":  # a whole number of control periods: the published-row path
+        sets["network.delay.tau"] = int(rng.integers(0, 200)) / control
+    else:
+        sets["network.delay.model"] = model
+        tau = float(rng.uniform(0.05, 0.9))
+        sets["network.delay.tau"] = tau
+        if model != "constant":
+            sets["network.delay.bound"] = float(rng.uniform(0.0, tau))
+    return sets
+
+
+def _scenario(sets: dict) -> S.Scenario:
+    return S.override(S.preset("thesis-f"), sets)
+
+
+_UNCOMPILED = """
+import json, sys
+import numpy as np
+from mjquad.scenario import config as S
+from mjquad.sim import kernel, loop as sim
+assert not kernel.COMPILED
+cases = json.loads(open(sys.argv[1]).read())
+out = {}
+for i, sets in enumerate(cases):
+    sc = S.override(S.preset("thesis-f"), sets)
+    assert sim._Loop(sim.resolve(sc), None).fused is not None, sets
+    r = sim.run(sc)
+    out[f"states{i}"], out[f"inputs{i}"], out[f"actuators{i}"] = r.states, r.inputs, r.actuators
+    out[f"status{i}"] = np.array(r.status)
+np.savez(sys.argv[2], **out)
+"""
+
+
+def _check(cases, tmp_path):
+    spec, got = tmp_path / "cases.json", tmp_path / "uncompiled.npz"
+    spec.write_text(json.dumps(cases))
+    p = subprocess.run([sys.executable, "-c", _UNCOMPILED, str(spec), str(got)], capture_output=True, text=True,
+                       timeout=1800, env={**os.environ, "MJQUAD_NO_COMPILE": "1"})
+    assert p.returncode == 0, p.stderr[-3000:]
+    plain = np.load(got)
+    for i, sets in enumerate(cases):
+        sc = _scenario(sets)
+        assert sim._Loop(sim.resolve(sc), None).fused is not None, sets  # the compiled tick covers it
+        r = sim.run(sc)
+        assert str(plain[f"status{i}"]) == r.status, sets
+        for key in ("states", "inputs", "actuators"):
+            want, have = plain[f"{key}{i}"], getattr(r, key)
+            assert have.shape == want.shape, (key, sets)
+            scale = max(float(np.abs(want).max()), 1e-300)
+            assert np.abs(have - want).max() <= REL * scale, (key, sets)
+
+
+def test_random_scenarios_compiled_equal_uncompiled_within_tolerance(tmp_path):
+    rng = np.random.default_rng(20261219)
+    _check([draw(rng) for _ in range(4)], tmp_path)
+
+
+@pytest.mark.slow
+def test_many_random_scenarios_compiled_equal_uncompiled_within_tolerance(tmp_path):
+    rng = np.random.default_rng(1219)
+    _check([draw(rng) for _ in range(40)], tmp_path)
+
+
+def test_the_draws_cover_every_kind_they_name():
+    rng = np.random.default_rng(0)
+    cases = [draw(rng) for _ in range(200)]
+    for key, values in (("topology", TOPOLOGIES), ("gains", GAINS), ("fleet.transmission", ["auto", "site", "xfrc"]),
+                        ("integrator", ["RK4", "Euler"]), ("fleet.torque_map", ["exact", "thesis"])):
+        assert {c[key] for c in cases} == set(values), key
+    assert {c.get("network.delay.model", "constant") for c in cases} == {"constant", "sine", "random"}
+    for c in cases[:20]:
+        dataclasses.replace(_scenario(c))  # every draw is a valid scenario
