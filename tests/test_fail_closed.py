@@ -124,3 +124,28 @@ def test_a_capture_restores_mujoco_s_own_handler_and_collects_only_its_thread_s_
             mujoco.mj_step(m, d)
         assert len(inner) == 1 and "CTRL" in inner[0] and outer == []
     assert mujoco.get_mju_user_warning() is before
+
+
+def test_mujoco_raising_in_mj_step_fails_the_run_with_its_samples_saved(tmp_path):
+    """A user's plant whose model MuJoCo refuses mid-run (an integrator it does not know: mju_error
+    in mj_step, raised by the bindings as FatalError): status 'failed', the samples up to it kept."""
+    from mjquad.vehicles import fleet
+    from mjquad.vehicles.mujoco_plant import MujocoPlant, fleet_spec
+    from mjquad.vehicles.registry import PLANTS
+
+    class BreaksAtOneSecond(MujocoPlant):
+        def step(self, n):
+            if self.data.time >= 1.0:
+                self.model.opt.integrator = 77  # not an mjtIntegrator
+            super().step(n)
+
+    name = "test-breaks-at-1s"
+    if name not in PLANTS:
+        PLANTS.register(name, lambda ctx: BreaksAtOneSecond(fleet.build_cached(fleet_spec(ctx)), ctx.allocation))
+    r = sim.run(_short(), plant=name)
+    assert r.status == "failed"
+    assert "MuJoCo error in mj_step" in r.reason and "invalid integrator" in r.reason, r.reason
+    assert r.status_time == pytest.approx(1.0, abs=2e-3)
+    assert r.times[-1] == pytest.approx(1.0, abs=2e-3) and np.isfinite(r.states).all()
+    back = Result.load(r.save(tmp_path / "run"))
+    assert back.status == "failed" and back.times.size == r.times.size
