@@ -30,6 +30,7 @@ _LAZY = {
     "presets": ("mjquad.api", "presets"),
     "load_scenario": ("mjquad.api", "load_scenario"),
     "run": ("mjquad.api", "run"),
+    "run_many": ("mjquad.api", "run_many"),
     "design_gains": ("mjquad.api", "design_gains"),
     "tau_max": ("mjquad.api", "tau_max"),
     "delay_margin": ("mjquad.api", "delay_margin"),

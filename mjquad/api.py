@@ -70,6 +70,18 @@ def run(scenario: _sc.Scenario | str | Path = "thesis-f", *, controller=None, pr
     return loop.run(sc, progress=progress, stream=stream, max_memory=max_memory, **kw)
 
 
+def run_many(scenarios, *, threads: int | None = None, **overrides: Any) -> list[Result]:
+    """:func:`run` of each scenario (Scenario, preset name or TOML path), in order, on ``threads``
+    threads (default: the CPUs): compiled runs step side by side (numba releases the GIL), each
+    result bit for bit that of its run alone. ``overrides`` apply to every scenario."""
+    from mjquad.viz.render import choose_gl_backend
+
+    choose_gl_backend()
+    from mjquad.sim import loop
+
+    return loop.run_many([with_overrides(sc, **overrides) for sc in scenarios], threads=threads)
+
+
 def topology(spec: str | Topology) -> Topology:
     """A communication graph: a catalog case ``a``-``k``, ``ring:N`` or an adjacency file."""
     from mjquad.network import topology as _topo

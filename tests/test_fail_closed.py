@@ -149,3 +149,16 @@ def test_mujoco_raising_in_mj_step_fails_the_run_with_its_samples_saved(tmp_path
     assert r.times[-1] == pytest.approx(1.0, abs=2e-3) and np.isfinite(r.states).all()
     back = Result.load(r.save(tmp_path / "run"))
     assert back.status == "failed" and back.times.size == r.times.size
+
+
+def test_mujoco_warnings_inside_compiled_chunks_on_threads_reach_each_run_s_own_summary(capfd):
+    # network gains of 1e13: the first command is ~1e14 N, beyond MuJoCo's 1e10: mjWARN_BADCTRL
+    base = _short(duration=1.0, gains="k2=1e13,1e13;k4=0.7886,1.4242,0.6958,0.1174")
+    assert sim._Loop(sim.resolve(base), None).fused is not None  # the compiled chunks (GIL released)
+    runs = sim.run_many([dataclasses.replace(base, seed=i) for i in range(4)], threads=2)
+    for r in runs:
+        assert r.status == "diverged" and "mjWARN_BADCTRL" in r.reason
+        assert r.meta["mujoco_warnings"] == runs[0].meta["mujoco_warnings"]  # the same run, the same count
+        assert r.meta["mujoco_warnings"]["mjWARN_BADCTRL"] >= 1
+        assert len(r.meta["mujoco_warning_text"]) == 1 and "CTRL" in r.meta["mujoco_warning_text"][0]
+    assert "CTRL" not in capfd.readouterr().err

@@ -268,3 +268,17 @@ def test_cli_no_compile_flag(tmp_path):
     assert p.returncode == 0, p.stderr[-2000:]
     assert "COMPILED False" in p.stdout
     assert json.loads((tmp_path / "r" / "summary.json").read_text())["status"] == "completed"
+
+
+def test_runs_on_threads_give_the_runs_alone_bits():
+    base = _short("thesis-tv-random", 1.0)
+    scs = [dataclasses.replace(base, seed=s) for s in range(4)]
+    alone = [sim.run(sc) for sc in scs]
+    together = sim.run_many(scs, threads=2)
+    assert len({r.states.tobytes() for r in alone}) == 4  # the runs differ: the comparison can fail
+    for a, b in zip(alone, together):
+        for key in ("times", "states", "inputs", "actuators"):
+            np.testing.assert_array_equal(b.__dict__[key], a.__dict__[key], err_msg=key)
+        assert a.status == b.status == "completed"
+    with pytest.raises(ConfigError, match="threads = 0"):
+        sim.run_many(scs, threads=0)

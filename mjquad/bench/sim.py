@@ -117,9 +117,31 @@ def bench(repeats: int = 3, sim_seconds: float = 10.0, gap: bool = True) -> dict
                         "euler_real_time_ge_50": out["euler_fused"]["real_time_factor"] >= GOAL_REAL_TIME,
                         "euler_cpu_real_time_ge_50": out["euler_fused"]["cpu_real_time_factor"] >= GOAL_REAL_TIME,
                         "rk4_real_time_ge_50": out["rk4_fused"]["real_time_factor"] >= GOAL_REAL_TIME}
+    out["threads"] = threads(sc)
     out["realistic"] = realistic(max(5, repeats), min(sim_seconds, 5.0))
     out["load_after"] = load()
     return out
+
+
+def threads(sc: scenario.Scenario, runs: int = 4) -> dict:
+    """``runs`` runs of ``sc`` (seeds 0..runs-1) one after another, then on two threads
+    (:func:`mjquad.sim.loop.run_many`), alternated twice: wall and CPU time, and whether the
+    threaded results equal the sequential ones bit for bit."""
+    scs = [dataclasses.replace(sc, seed=i) for i in range(runs)]
+    rows, same = [], True
+    for _ in range(2):
+        for label, go in (("sequential", lambda: [sim.run(x) for x in scs]), ("threads_2", lambda: sim.run_many(scs, threads=2))):
+            t0, c0 = time.perf_counter(), time.process_time()
+            res = go()
+            rows.append((label, time.perf_counter() - t0, time.process_time() - c0, res))
+    seq = [r for r in rows if r[0] == "sequential"]
+    thr = [r for r in rows if r[0] == "threads_2"]
+    for a, b in zip(seq[-1][3], thr[-1][3]):
+        same = same and np.array_equal(a.states, b.states)
+    wall = {k: statistics.median(r[1] for r in rows if r[0] == k) for k in ("sequential", "threads_2")}
+    cpu = {k: statistics.median(r[2] for r in rows if r[0] == k) for k in ("sequential", "threads_2")}
+    return {"runs": runs, "sim_seconds_each": sc.duration, "wall_s": wall, "cpu_s": cpu,
+            "speedup_wall": wall["sequential"] / wall["threads_2"], "bit_identical": bool(same)}
 
 
 REALISTIC_GOAL = 1.5  # issue 10: the realistic loop costs at most 1.5x the ideal one

@@ -497,7 +497,7 @@ def consensus_error(s):
     return total / (s.shape[0] - 1)
 
 
-@_njit(cache=True)
+@_njit(cache=True, nogil=True)  # other threads run while a chunk steps: fleets on threads, one MjData each
 def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own_delay, period, max_tilt, warnings,
           fatal, out, half_hold, xfrc_mode, delays, step, model, data, nstep, every, last, rec, r, overdue, limit):
     """Ticks ``ka..kb`` as :func:`k_front` computes them, with MuJoCo's ``mj_step`` (at address

@@ -606,3 +606,21 @@ def run(scenario: Scenario, *, plant: str | None = None, gains: Gains | None = N
     except BaseException:
         loop.rec.discard()
         raise
+
+
+def run_many(scenarios, *, threads: int | None = None, **kw) -> list[Result]:
+    """:func:`run` of each scenario, in order, on ``threads`` threads (default: the CPUs). Runs in
+    compiled chunks release the GIL while they step (each its own MjData), so they run side by
+    side; the results are those of the runs one after another, bit for bit. ``kw``: run's options."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    scenarios = list(scenarios)
+    if threads is None:
+        threads = os.cpu_count() or 1
+    if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+        raise ConfigError(f"threads = {threads!r}: expected an integer >= 1")
+    if threads == 1 or len(scenarios) < 2:
+        return [run(sc, **kw) for sc in scenarios]
+    with ThreadPoolExecutor(min(threads, len(scenarios))) as pool:
+        return list(pool.map(lambda sc: run(sc, **kw), scenarios))
+
