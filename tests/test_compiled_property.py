@@ -1,6 +1,6 @@
 """Random scenarios: the compiled run against the same code run uncompiled (MJQUAD_NO_COMPILE=1),
 within the stated tolerance, for every key the compiled tick covers (topology, delay model and its
-parameters, torque map, transmission, rates, integrator, gains, seed). Runs the tick does not cover
+parameters, torque map, transmission, rates, integrator, gains, seed, a virtual leader). Runs the tick does not cover
 take the numpy tick in both modes (tests/test_kernel.py checks that path against the compiled one).
 
 Drawn with a fixed seed: a few cases in the quick suite, more under ``-m slow``.
@@ -34,6 +34,8 @@ def draw(rng: np.random.Generator) -> dict:
             "fleet.torque_map": str(rng.choice(["exact", "thesis"])),
             "fleet.transmission": str(rng.choice(["auto", "site", "xfrc"])),
             "gains": str(rng.choice(GAINS)), "duration": 0.6}
+    if rng.random() < 0.3:  # a virtual leader on the helix (6.1): its rows and feedforward each tick
+        sets["leader.motion"] = "helix"
     if sets["topology"] not in "abcdefghijk":  # Table 5.1 is four agents; (5.6) any number
         sets["initial.preset"] = "sphere-5.6"
     if model == "constant-periods":  # a whole number of control periods: the published-row path
@@ -106,5 +108,6 @@ def test_the_draws_cover_every_kind_they_name():
                         ("integrator", ["RK4", "Euler"]), ("fleet.torque_map", ["exact", "thesis"])):
         assert {c[key] for c in cases} == set(values), key
     assert {c.get("network.delay.model", "constant") for c in cases} == {"constant", "sine", "random"}
+    assert {c.get("leader.motion", "none") for c in cases} == {"none", "helix"}
     for c in cases[:20]:
         dataclasses.replace(_scenario(c))  # every draw is a valid scenario

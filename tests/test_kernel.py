@@ -35,6 +35,9 @@ CASES = {
     "rgg:40:6 (14 links each: numpy's pairwise sums)": dataclasses.replace(_short("thesis-ring6", 1.0), topology="rgg:40:6"),
     "physics at 2 kHz, records at 50 Hz": _short("thesis-f", 1.0, physics_rate=2000.0, record_rate=50.0),
     "two agents": dataclasses.replace(_short("thesis-ring6"), topology=GraphConfig(adjacency=((0, 0), (1, 0)))),
+    "thesis-helix (virtual leader, feedforward)": _short("thesis-helix"),
+    "thesis-waypoints (virtual leader jumping)": dataclasses.replace(
+        _short("thesis-waypoints"), leader=dataclasses.replace(scenario.preset("thesis-waypoints").leader, dwell=1.0)),
 }
 
 
@@ -100,7 +103,7 @@ def test_fused_tick_covers_only_what_it_computes_the_same():
     current = _fleet(sc, derivative_source="current")
     assert sim._Loop(sim.resolve(current), None).fused is None
     leader = dataclasses.replace(_short("thesis-waypoints", duration=0.1))
-    assert sim._Loop(sim.resolve(leader), None).fused is None
+    assert sim._Loop(sim.resolve(leader), None).fused is not None  # a virtual leader: compiled
 
 
 def test_fused_tick_diverges_like_the_numpy_tick():

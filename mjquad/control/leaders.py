@@ -19,7 +19,9 @@ from mjquad.core.errors import ConfigError, require_positive
 
 class LeaderMotion(abc.ABC):
     """Prescribed leader: ``state(t)`` (12,) thesis order, ``chain_input(t)`` (3,) = chain
-    accelerations ``(z'', y'''', x'''')`` driving its z, y and x integrator chains."""
+    accelerations ``(z'', y'''', x'''')`` driving its z, y and x integrator chains. Both take a
+    time [s] or a 1-D array of times (then ``(T, 12)`` and ``(T, 3)``: a compiled run asks for a
+    chunk of ticks at once)."""
 
     @abc.abstractmethod
     def state(self, t: float) -> np.ndarray: ...
@@ -42,13 +44,14 @@ class Waypoints(LeaderMotion):
         require_positive("leader.dwell", self.dwell, "s")
 
     def state(self, t):
-        k = min(int(math.floor(t / self.dwell + 1e-9)), len(self.points) - 1)
-        s = np.zeros(12)
-        s[:3] = self.points[k]
+        t = np.asarray(t, dtype=float)
+        k = np.minimum(np.floor(t / self.dwell + 1e-9).astype(np.int64), len(self.points) - 1)
+        s = np.zeros(t.shape + (12,))
+        s[..., :3] = np.asarray(self.points, dtype=float)[k]
         return s
 
     def chain_input(self, t):
-        return np.zeros(3)
+        return np.zeros(np.shape(t) + (3,))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -72,20 +75,25 @@ class Helix(LeaderMotion):
 
     def _derivatives(self, t):
         w = 2.0 * math.pi / self.period
-        c, s = math.cos(w * t), math.sin(w * t)
+        c, s = np.cos(w * t), np.sin(w * t)
         r = self.radius
         x = [r * c, -r * w * s, -r * w**2 * c, r * w**3 * s, r * w**4 * c]
         y = [r * s, r * w * c, -r * w**2 * s, -r * w**3 * c, r * w**4 * s]
         return x, y
 
     def state(self, t):
+        t = np.asarray(t, dtype=float)
         x, y = self._derivatives(t)
         g = self.g
-        theta, phi = math.atan(x[2] / g), math.atan(-y[2] / g)
-        return np.array(
-            [x[0], y[0], self.climb * t, phi, theta, 0.0, x[1], y[1], self.climb, 0.0, 0.0, 0.0]
-        ) + np.array([0.0] * 9 + [-y[3] * math.cos(phi) ** 2 / g, x[3] * math.cos(theta) ** 2 / g, 0.0])
+        theta, phi = np.arctan(x[2] / g), np.arctan(-y[2] / g)
+        out = np.zeros(t.shape + (12,))
+        out[..., 0], out[..., 1], out[..., 2], out[..., 3], out[..., 4] = x[0], y[0], self.climb * t, phi, theta
+        out[..., 6], out[..., 7], out[..., 8] = x[1], y[1], self.climb
+        out[..., 9], out[..., 10] = -y[3] * np.cos(phi) ** 2 / g, x[3] * np.cos(theta) ** 2 / g
+        return out
 
     def chain_input(self, t):
-        x, y = self._derivatives(t)
-        return np.array([0.0, y[4], x[4]])
+        x, y = self._derivatives(np.asarray(t, dtype=float))
+        out = np.zeros(np.shape(t) + (3,))
+        out[..., 1], out[..., 2] = y[4], x[4]
+        return out

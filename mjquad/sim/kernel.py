@@ -1,7 +1,7 @@
 """The fused control tick: state extraction, publish, delivery, the thesis law, the torque map and
 the command write, compiled with numba, for the common case of the closed loop
 (:class:`~mjquad.vehicles.mujoco_plant.MujocoPlant`, :class:`~mjquad.control.thesis.ThesisController`,
-``signal`` semantics, no virtual leader, ``derivative_source = "delayed"``, N >= 2).
+``signal`` semantics, a physical or virtual leader, ``derivative_source = "delayed"``, N >= 2).
 
 Why: a numpy tick is about 150 small calls (about 140 us for 4 vehicles, 7x bare ``mj_step``).
 Here a tick is one compiled call from the free joints to the command (:func:`k_front`); in
@@ -232,8 +232,9 @@ def _chains(x, r, tphi, ttheta, cp, ct, g, out, o):
 
 @_njit(cache=True)
 def law(s, nu, stacked, tanc, trig, tan_stacked, g, L, K, receivers, weights, starts, has_in, kp, kd, mass, inertia,
-        thesis_map, u, virtual, act, chains, diff):
-    """ConsensusController (delayed derivatives) and ThesisController.wrench for one fleet."""
+        thesis_map, u, virtual, act, chains, diff, has_ff, ff):
+    """ConsensusController (delayed derivatives) and ThesisController.wrench for one fleet;
+    ``has_ff``: a virtual leader's feedforward ``ff`` (3,) added to every follower's virtual input."""
     n = s.shape[0]
     m = stacked.shape[0]
     for r in range(m):
@@ -261,6 +262,8 @@ def law(s, nu, stacked, tanc, trig, tan_stacked, g, L, K, receivers, weights, st
                 al += chains[i, j] * L[j, col]
                 ak += net[i, j] * K[j, col]
             virtual[i, col] = al - ak
+            if has_ff and i > 0:
+                virtual[i, col] += ff[col]
         v, vd, w, wd = chains[i, 4], chains[i, 5], chains[i, 8], chains[i, 9]
         cp, sp, ct, st = trig[0, i], trig[1, i], trig[2, i], trig[3, i]
         u[i, 0] = (virtual[i, 0] + g) / (cp * ct)
@@ -338,10 +341,10 @@ def write_xfrc(act, qpos, qvel, half_hold, xfrc):
 # compiled code: numba unboxes each argument of a call (about 60 ns an array), so a tick passes a
 # handful of arrays, not forty.
 _F = ("ang", "tanc", "s", "nu", "stacked", "tan_stacked", "u", "virtual", "act", "chains",
-      "diff", "params", "LK", "weights", "initial", "initial_tan", "times", "targ", "last_read", "d", "trig")
+      "diff", "params", "LK", "weights", "initial", "initial_tan", "times", "targ", "last_read", "d", "trig", "ff")
 _I = ("counts", "readers", "receivers", "starts", "has_in", "sent", "delivered", "reordered")
 (ANG, TANC, S, NU, STACKED, TAN_STACKED, U, VIRTUAL, ACT, CHAINS, DIFF, PARAMS, LK, WEIGHTS, INITIAL,
- INITIAL_TAN, TIMES, TARG, LAST_READ, D, TRIG) = range(len(_F))
+ INITIAL_TAN, TIMES, TARG, LAST_READ, D, TRIG, FF) = range(len(_F))
 COUNTS, READERS, RECEIVERS, STARTS, HAS_IN, SENT, DELIVERED, REORDERED = range(len(_I))
 _PROBLEM, _CONSENSUS = 4, 5
 
@@ -350,9 +353,9 @@ def _shapes(n: int, e: int, n_in: int) -> tuple[dict, dict]:
     m = n + e
     f = {"ang": (3 * n,), "tanc": (2 * n,), "s": (n, 12),
          "nu": (n, 3), "stacked": (m, 12), "tan_stacked": (4, m), "u": (n, 4), "virtual": (n, 3), "act": (n, 4),
-         "chains": (n + m, 10), "diff": (e, 10), "params": (8,), "LK": (2, 10, 3), "weights": (e,),
+         "chains": (n + m, 10), "diff": (e, 10), "params": (9,), "LK": (2, 10, 3), "weights": (e,),
          "initial": (n, 12), "initial_tan": (4, n), "times": (m,), "targ": (2, m), "last_read": (e,), "d": (e,),
-         "trig": (4, n)}
+         "trig": (4, n), "ff": (3,)}
     i = {"counts": (2,), "readers": (m,), "receivers": (e,), "starts": (n_in,), "has_in": (n_in,),
          "sent": (e,), "delivered": (e,), "reordered": (e,)}
     return f, i
@@ -415,7 +418,8 @@ def views(F, fo, I, io):
     law_views = (s, _v2(F, fo, NU, 3), _v2(F, fo, STACKED, 12), _v1(F, fo, TANC), _v2(F, fo, TRIG, n),
                  _v2(F, fo, TAN_STACKED, m), _v1(F, fo, PARAMS), _rows(lk[:30], 3), _rows(lk[30:], 3),
                  _v1(I, io, RECEIVERS), _v1(F, fo, WEIGHTS), _v1(I, io, STARTS), _v1(I, io, HAS_IN), _v2(F, fo, U, 4),
-                 _v2(F, fo, VIRTUAL, 3), _v2(F, fo, ACT, 4), _v2(F, fo, CHAINS, 10), _v2(F, fo, DIFF, 10))
+                 _v2(F, fo, VIRTUAL, 3), _v2(F, fo, ACT, 4), _v2(F, fo, CHAINS, 10), _v2(F, fo, DIFF, 10),
+                 _v1(F, fo, FF))
     front_views = (_v1(F, fo, ANG), _v1(I, io, SENT), _v1(I, io, DELIVERED), _v1(I, io, READERS),
                    _v2(F, fo, INITIAL, 12), _v2(F, fo, INITIAL_TAN, n), _v1(F, fo, TIMES), _v1(F, fo, D),
                    _v1(F, fo, LAST_READ), _v1(I, io, REORDERED), _v2(F, fo, TARG, m))
@@ -424,9 +428,9 @@ def views(F, fo, I, io):
 
 @_njit(cache=True, inline="always")  # the views stay local: no tuple passed by value
 def _law(V, out, qpos, qvel, half_hold, xfrc_mode):
-    s, nu, stacked, tanc, trig, tan_stacked, p, Lm, Km, receivers, weights, starts, has_in, u, virtual, act, chains, diff = V
+    s, nu, stacked, tanc, trig, tan_stacked, p, Lm, Km, receivers, weights, starts, has_in, u, virtual, act, chains, diff, ff = V
     law(s, nu, stacked, tanc, trig, tan_stacked, p[0], Lm, Km, receivers, weights, starts, has_in, p[1], p[2], p[3],
-        p[4:7], p[7] != 0.0, u, virtual, act, chains, diff)
+        p[4:7], p[7] != 0.0, u, virtual, act, chains, diff, p[8] != 0.0, ff)
     if xfrc_mode:
         write_xfrc(act, qpos, qvel, half_hold, out)
     else:
@@ -499,11 +503,13 @@ def consensus_error(s):
 
 @_njit(cache=True, nogil=True)  # other threads run while a chunk steps: fleets on threads, one MjData each
 def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own_delay, period, max_tilt, warnings,
-          fatal, out, half_hold, xfrc_mode, delays, step, model, data, nstep, every, last, rec, r, overdue, limit):
+          fatal, out, half_hold, xfrc_mode, delays, step, model, data, nstep, every, last, rec, r, overdue, limit,
+          lead_q, lead_v, lead_ff):
     """Ticks ``ka..kb`` as :func:`k_front` computes them, with MuJoCo's ``mj_step`` (at address
     ``step``) called ``nstep`` times between ticks (and before ``ka`` when ``lead``);
     ``delays[k - ka]`` the channels' delays of tick k (interpolated deliveries; a whole-period
-    constant delay: ``delays[0]``).
+    constant delay: ``delays[0]``). A virtual leader (``lead_q`` not empty): agent 0's free joint
+    set to ``lead_q[k - ka]``, ``lead_v[k - ka]`` before tick k, the feedforward ``lead_ff[k - ka]``.
 
     Record ticks (``k % every == 0`` or ``k == last``): with ``rec`` = the Recorder's (times,
     states, inputs, actuators, delays, lost) arrays, row ``r`` onwards is written here as
@@ -512,11 +518,20 @@ def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own
     Returns (code, the tick it stopped at, the next row)."""
     n = qpos.shape[0]
     V, W = views(F, fo, I, io)
-    d_buf = _v1(F, fo, D)
+    d_buf, ff = _v1(F, fo, D), _v1(F, fo, FF)
+    leader = lead_q.shape[0] > 0
     for k in range(ka, kb + 1):
         if k > ka or lead:
             for _ in range(nstep):
                 _call2(step, model, data)
+        if leader:
+            j = k - ka
+            for c in range(7):
+                qpos[0, c] = lead_q[j, c]
+            for c in range(6):
+                qvel[0, c] = lead_v[j, c]
+            for c in range(3):
+                ff[c] = lead_ff[j, c]
         if lag < 0:
             d_buf[:] = delays[k - ka]
         code = _front(V, W, qpos, qvel, hist, hist_tan, k, lag, k / rate, own_delay, period, max_tilt,
@@ -579,7 +594,7 @@ def eligible(plant, ctrl, net, setup) -> bool:
     """Whether :class:`FusedTick` computes what the numpy path computes for this run."""
     from mjquad.vehicles.mujoco_plant import MujocoPlant
 
-    return (type(plant) is MujocoPlant and type(ctrl) is ThesisController and setup.leader is None
+    return (type(plant) is MujocoPlant and type(ctrl) is ThesisController
             and net.semantics == "signal" and net.n_agents >= 2 and net.history.buffer.ndim == 3
             and ctrl.arrays().derivative_source == "delayed")
 
@@ -612,8 +627,11 @@ class FusedTick:
     The network's counters and its last-read times become views of the workspace
     (:meth:`Network.bind`: the kernel updates them; ``channel_report`` reads them as before)."""
 
-    def __init__(self, plant, net, law, timing: Timing, record):
+    def __init__(self, plant, net, law, timing: Timing, record, leader=None, feedforward=None):
+        """``leader``: a virtual leader's motion (``state(times)``), with the law's
+        ``feedforward(times)`` (``ThesisController.feedforward``), or None."""
         self.plant, self.net, self.record = plant, net, record
+        self.leader, self.feedforward = leader, feedforward
         pa = plant.arrays()
         n, e = net.n_agents, net.n_channels
         self.n, self.max_tilt, self.rate = n, float(timing.max_tilt), float(timing.control_rate)
@@ -628,7 +646,7 @@ class FusedTick:
         f["LK"][0], f["LK"][1] = law.L, law.K
         f["weights"][:] = law.weights
         kp, kd = law.yaw_pd
-        f["params"][:] = (law.g, kp, kd, law.mass, *law.inertia, float(law.thesis_map))
+        f["params"][:] = (law.g, kp, kd, law.mass, *law.inertia, float(law.thesis_map), float(leader is not None))
         i["counts"][:] = (e, law.has_in.size)
         i["readers"][:], i["receivers"][:] = net.readers, law.receivers
         i["starts"][:], i["has_in"][:] = law.starts, law.has_in
@@ -654,11 +672,22 @@ class FusedTick:
         # ticks a chunk when the kernel writes the records: ~1 s of simulation, its delays at most 4 MB
         self.chunk = self.every * max(1, min(int(round(self.rate / self.every)), (1 << 19) // max(1, e * self.every)))
         self._D = np.zeros((self.chunk, e))
+        rows = self.chunk if leader is not None else 0  # a virtual leader's free-joint rows and feedforward a tick
+        self._lead = (np.zeros((rows, 7)), np.zeros((rows, 6)), np.zeros((rows, 3)))
         self._run = _entry(k_run, q, v, self.F, self.fo, self.I, self.io, hist.buffer, self.hist_tan, 0, 0, False,
                            self.lag, float(self.rate), self.own_delay, self.period, self.max_tilt, pa.warnings,
                            pa.fatal, self.out, self.half_hold, self.xfrc, self._D, self.mj_step,
                            pa.model._address, pa.data._address, self.nstep, self.every,
-                           self.last, _NO_ROWS, 0, 0.0, 0.0)  # the row arrays' types: the recorder comes later
+                           self.last, _NO_ROWS, 0, 0.0, 0.0, *self._lead)  # the row arrays' types: the recorder comes later
+
+    def _leader_rows(self, ka: int, kb: int) -> None:
+        """The virtual leader's free-joint rows and feedforward of ticks ka..kb (one vectorised call each)."""
+        from mjquad.vehicles.mujoco_plant import free_joint_rows
+
+        times = np.arange(ka, kb + 1) / self.rate
+        q, v, ff = self._lead
+        q[:times.size], v[:times.size] = free_joint_rows(self.leader.state(times))
+        ff[:times.size] = self.feedforward(times)
 
     def run_chunks(self, bar, rec) -> tuple[str, float | None, str]:
         """The run's ticks in compiled chunks (the same floats as ticking from
@@ -690,8 +719,10 @@ class FusedTick:
                 else:
                     for j in range(kb - ka + 1):
                         D[j] = delays((ka + j) / rate)
+                if self.leader is not None:
+                    self._leader_rows(ka, kb)
                 code, k, r = run(q, v, F, fo, I, io, hist.buffer, hist_tan, ka, kb, ka > 0, lag, rate, *args,
-                                 rec.n if mine is not None else 0, *tail)
+                                 rec.n if mine is not None else 0, *tail, *self._lead)
                 t = k / rate
                 if mine is not None:
                     rec.n = r
@@ -725,9 +756,13 @@ class FusedTick:
         rate, lag, own_delay, period, max_tilt = self.rate, self.lag, self.own_delay, self.period, self.max_tilt
         half_hold, xfrc, every, last, n, cmd = self.half_hold, self.xfrc, self.every, self.last, self.n, self.cmd
         record, delays = self.record, net.delays_at
+        leader, feedforward, ff = self.leader, self.feedforward, f["ff"]
 
         def tick(k: int) -> str:
             t = k / rate
+            if leader is not None:
+                plant.set_agent_state(0, leader.state(t))
+                ff[:] = feedforward(t)
             d = None
             if lag < 0:  # a whole-period constant delay needs no times (its sampler is a constant)
                 d = delays(t)

@@ -336,7 +336,8 @@ def _compiled(kernel, loop):
         sc = loop.sc
         timing = kernel.Timing(sc.control_rate, sc.steps_per_control, sc.physics_dt, sc.controls_per_record,
                                loop.n_ticks, MAX_TILT, MAX_CONSENSUS_ERROR)
-        return kernel.FusedTick(loop.plant, loop.net, loop.ctrl.arrays(), timing, loop.record)
+        return kernel.FusedTick(loop.plant, loop.net, loop.ctrl.arrays(), timing, loop.record, loop.setup.leader,
+                                loop.ctrl.feedforward)
     except Exception as exc:  # a numba typing or lowering error: a bug, reported, never a crash
         if isinstance(exc, MjquadError):
             raise

@@ -51,6 +51,16 @@ class PlantArrays:
     data: mujoco.MjData
 
 
+def free_joint_rows(states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A free joint's ``qpos`` (..., 7) and ``qvel`` (..., 6) rows for thesis-order states (..., 12):
+    position, the ZYX Euler angles as a quaternion, world linear velocity, body angular velocity
+    ``W(eta) eta_dot``."""
+    s = np.asarray(states, dtype=float)
+    qpos = np.concatenate([s[..., 0:3], euler_to_quat(s[..., 3:6])], axis=-1)
+    qvel = np.concatenate([s[..., 6:9], np.matmul(W(s[..., 3:6]), s[..., 9:12, None])[..., 0]], axis=-1)
+    return qpos, qvel
+
+
 def fleet_spec(ctx: PlantContext) -> fleet_mod.FleetSpec:
     """The fleet a run on this plant composes and compiles (``mjquad model`` writes the same)."""
     return fleet_mod.FleetSpec(
@@ -222,10 +232,7 @@ class MujocoPlant:
 
     def set_agent_state(self, i: int, s: np.ndarray) -> None:
         """Prescribe agent i's state (a virtual leader): pose and velocities of its free joint."""
-        self._qpos[i, 0:3] = s[0:3]
-        self._qpos[i, 3:7] = euler_to_quat(s[3:6])
-        self._qvel[i, 0:3] = s[6:9]
-        self._qvel[i, 3:6] = W(s[3:6]) @ s[9:12]
+        self._qpos[i], self._qvel[i] = free_joint_rows(s)
 
     def arrays(self) -> PlantArrays:
         """Views of the state, command and warning arrays, for a compiled tick that writes the
