@@ -162,3 +162,19 @@ def test_mujoco_warnings_inside_compiled_chunks_on_threads_reach_each_run_s_own_
         assert r.meta["mujoco_warnings"]["mjWARN_BADCTRL"] >= 1
         assert len(r.meta["mujoco_warning_text"]) == 1 and "CTRL" in r.meta["mujoco_warning_text"][0]
     assert "CTRL" not in capfd.readouterr().err
+
+
+@pytest.mark.parametrize("name, key, value, stage", [
+    ("rendezvous-avoid", "safety.distance", 1e300, "the safety filter ([safety])"),  # its arithmetic overflows
+    ("thesis-f-realistic", "wind.sigma", 1e300, "the aerodynamics ([aero] and [wind])"),  # inf gusts
+])
+def test_an_absurd_value_fails_the_run_naming_its_stage_not_a_symptom_and_numpy_stays_quiet(name, key, value, stage,
+                                                                                             capfd):
+    from mjquad.scenario.overrides import override
+
+    sc = override(_short(name, duration=1.0), {key: value})
+    r = sim.run(sc)
+    assert r.status == "failed", (r.status, r.reason)
+    assert r.reason.startswith(stage) and "agent" in r.reason and "t = " in r.reason, r.reason
+    err = capfd.readouterr().err
+    assert "RuntimeWarning" not in err and "overflow" not in err, err

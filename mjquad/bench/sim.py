@@ -123,6 +123,21 @@ def bench(repeats: int = 3, sim_seconds: float = 10.0, gap: bool = True) -> dict
     return out
 
 
+def presets(repeats: int = 3, sim_seconds: float = 5.0) -> dict:
+    """Each preset for ``sim_seconds`` on its default path against bare mj_step of the same
+    compiled model and integrator (:func:`loop_vs_bare`), and which path it took."""
+    out = {"sim_seconds": sim_seconds, "load": load(), "goal_ratio": GOAL_RATIO}
+    for name in scenario.PRESETS:
+        sc = dataclasses.replace(scenario.preset(name), duration=sim_seconds)
+        compiled = sim._Loop(sim.resolve(sc), None).fused is not None
+        row = loop_vs_bare(sc, repeats)
+        out[name] = {"path": "compiled" if compiled else "numpy tick", "ratio_to_bare_mj_step": row["ratio_to_bare_mj_step"],
+                     "ratio_spread": row["ratio_spread"], "cpu_ratio_to_bare_mj_step": row["cpu_ratio_to_bare_mj_step"]}
+    out["at_most_goal"] = sorted(n for n in scenario.PRESETS if out[n]["cpu_ratio_to_bare_mj_step"] <= GOAL_RATIO)
+    out["load_after"] = load()
+    return out
+
+
 def threads(sc: scenario.Scenario, runs: int = 4) -> dict:
     """``runs`` runs of ``sc`` (seeds 0..runs-1) one after another, then on two threads
     (:func:`mjquad.sim.loop.run_many`), alternated twice: wall and CPU time, and whether the

@@ -10,6 +10,7 @@ DEFAULT_SECTIONS = ("sim", "design", "render")  # stream takes minutes: only whe
 SECTIONS += ("batch",)  # issue 12 goal 3: batched fleets per fleet-tick vs bare mj_step (its own line: merges)
 DEFAULT_SECTIONS += ("batch",)
 SECTIONS += ("sweep", "montecarlo")  # issue 12 goal 4: sweep parent memory, the 256-run Monte Carlo (only when asked)
+SECTIONS += ("presets",)  # every preset's loop against bare mj_step of its own model (minutes: only when asked)
 SECTIONS += ("scale",)  # issue 12 goal 2: per-vehicle cost at 4 ... 1024 vehicles, ring and rgg (minutes: only when asked)
 
 
@@ -20,6 +21,10 @@ def cmd_bench(a: argparse.Namespace) -> int:
         from mjquad.bench import sim as bench_sim
 
         out["sim"] = bench_sim.bench(repeats=a.repeats)
+    if "presets" in only:
+        from mjquad.bench import sim as bench_sim
+
+        out["presets"] = bench_sim.presets(repeats=a.repeats)
     if "design" in only:
         from mjquad.bench import design as bench_design
 

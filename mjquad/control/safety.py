@@ -40,7 +40,7 @@ import numpy as np
 from mjquad.control.protocol import ControllerContext, Wrench
 from mjquad.control.thesis import Command, ThesisController
 from mjquad.control.torque import body_torque
-from mjquad.core.errors import ConfigError
+from mjquad.core.errors import ConfigError, StageFailure
 
 MODES = ("off", "delay-unaware", "delay-aware")
 
@@ -211,6 +211,9 @@ class SafetyFilter:
             self.dv[:] = 0.0
         else:
             self.dv[:, 0], self.dv[:, 1], self.dv[:, 2] = da[:, 2], self.k_a * da[:, 1], self.k_a * da[:, 0]
+        if not np.isfinite(self.dv).all():
+            bad = int(np.argmin(np.isfinite(self.dv).all(axis=1)))
+            raise StageFailure("the safety filter ([safety])", bad, t)
 
     def _corrected(self, cmd: Command, dv: np.ndarray, state: np.ndarray) -> Command:
         """Virtual inputs ``+ dv`` and (5.2)-(5.4), which are linear in them."""

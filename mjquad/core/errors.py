@@ -30,6 +30,15 @@ class DesignError(MjquadError):
     """An LMI design that cannot be carried out as asked (e.g. infeasible at the given delay)."""
 
 
+class StageFailure(Exception):
+    """A stage of the closed loop produced a non-finite value: the run stops with status ``failed``
+    and this reason (the stage, the first agent, the time), never a downstream symptom."""
+
+    def __init__(self, stage: str, agent: int, t: float):
+        self.stage, self.agent, self.t = stage, int(agent), float(t)
+        super().__init__(f"{stage} produced a non-finite value for agent {self.agent} at t = {self.t:.6g} s")
+
+
 def require_finite(name: str, value: Any) -> float:
     """Return ``value`` as a float, or raise ConfigError if it is not a finite real number."""
     try:

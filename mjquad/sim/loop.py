@@ -29,7 +29,7 @@ import mjquad
 from mjquad.control.protocol import Controller, ControllerContext, ControllerFactory, Wrench
 from mjquad.control.registry import CONTROLLERS
 from mjquad.core import metrics
-from mjquad.core.errors import ConfigError, MjquadError
+from mjquad.core.errors import ConfigError, MjquadError, StageFailure
 from mjquad.core.progress import Progress
 from mjquad.core.result import Result
 from mjquad.network import faults as faults_mod
@@ -246,7 +246,7 @@ def _non_finite(values: np.ndarray, stage: str, name: str, t: float) -> str:
     if math.isfinite(values.sum()):  # one reduction: any inf or NaN makes the sum non-finite
         return ""
     agent = int(np.argmin(np.isfinite(values).reshape(values.shape[0], -1).all(axis=1)))
-    return f"{stage} ({name}) produced a non-finite value for agent {agent} at t = {t:.6g} s"
+    return str(StageFailure(f"{stage} ({name})", agent, t))
 
 
 def _divergence(state: np.ndarray) -> str:
@@ -492,7 +492,11 @@ class _Loop:
                 return self.fused.run_chunks(bar, self.rec)  # compiled chunks of ticks (unless tick is hooked)
             try:
                 for k in range(self.n_ticks + 1):
-                    reason = self.tick(k)
+                    try:
+                        reason = self.tick(k)
+                    except StageFailure as e:  # a stage named its own non-finite output
+                        self.failure = str(e)
+                        reason = self.record(k, k / sc.control_rate, self.plant.state(), None, None, str(e))
                     if reason:
                         return ("diverged" if self.failure is None else "failed"), k / sc.control_rate, reason
                     if k % sc.controls_per_record == 0:
@@ -601,7 +605,9 @@ def run(scenario: Scenario, *, plant: str | None = None, gains: Gains | None = N
     preflight.check(scenario, plant=plant, stream=stream, max_memory=max_memory)
     loop = _Loop(resolve(scenario, gains), plant, controller, stream, fused)
     try:
-        with mjwarnings.captured() as loop.warning_text:
+        # numpy's floating-point warnings are not printed: a non-finite value they would announce
+        # stops the run with the stage that made it (_non_finite, StageFailure)
+        with mjwarnings.captured() as loop.warning_text, np.errstate(all="ignore"):
             status, status_time, reason = loop.run(progress)
         return loop.result(status, status_time, reason, time.perf_counter() - wall0)
     except BaseException:
