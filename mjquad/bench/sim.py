@@ -128,7 +128,12 @@ def presets(repeats: int = 3, sim_seconds: float = 5.0) -> dict:
     compiled model and integrator (:func:`loop_vs_bare`), and which path it took."""
     out = {"sim_seconds": sim_seconds, "load": load(), "goal_ratio": GOAL_RATIO}
     for name in scenario.PRESETS:
-        sc = dataclasses.replace(scenario.preset(name), duration=sim_seconds)
+        sc = scenario.preset(name)
+        # faults inside the timed window (faults-f's first is at 5 s): the faulted path is what is timed
+        faults = tuple(dataclasses.replace(fl, until=min(fl.until, 0.9 * sim_seconds) if fl.until is not None else None,
+                                           time=min(fl.time, sim_seconds / 2)) for fl in sc.faults
+                       if fl.time < sc.duration)[:1]
+        sc = dataclasses.replace(sc, duration=sim_seconds, faults=faults)
         compiled = sim._Loop(sim.resolve(sc), None).fused is not None
         row = loop_vs_bare(sc, repeats)
         out[name] = {"path": "compiled" if compiled else "numpy tick", "ratio_to_bare_mj_step": row["ratio_to_bare_mj_step"],
