@@ -6,8 +6,12 @@ network, let the network deliver the delayed states, ask the controller (a
 thrust and body torques, hand them to the plant (a :class:`~mjquad.vehicles.plant.Plant`, by name
 from ``PLANTS``) and step the physics until the next tick with those commands held. A recorder
 samples at ``record_rate``. A run that diverges (non-finite state, roll or pitch beyond 85 deg,
-consensus error beyond 1e3 m, or a MuJoCo instability warning) stops with status ``diverged`` and
-its time; Ctrl-C stops it with status ``interrupted``. Either way a valid :class:`Result` returns.
+consensus error beyond 1e3 m, or a MuJoCo warning after which the physics is not what was asked
+for: :mod:`mjquad.vehicles.mjwarnings`) stops with status ``diverged`` and its time; a stage that
+produces a non-finite value (the controller, the sensors, the aerodynamics, the safety filter) or
+MuJoCo raising in ``mj_step`` stops it with status ``failed``, the reason naming the stage, the
+agent and the time; Ctrl-C stops it with status ``interrupted``. Whatever the end, a valid
+:class:`Result` returns, with MuJoCo's warnings counted in its meta (``mujoco_warnings``).
 """
 
 from __future__ import annotations
