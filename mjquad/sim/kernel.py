@@ -708,6 +708,7 @@ class FusedTick:
                 self.xfrc, D, self.mj_step, pa.model._address, pa.data._address, self.nstep, every, last, rows)
         tail = (float(getattr(rec, "overdue", 0.0)), float(limit))
         run, ka = self._run, 0
+        stop = 0  # the last tick run: Ctrl-C from here on stops the run there (its record done or not)
         block = net.delay_block  # a sampler's vectorised form (network.delays.RandomDelay), or None
         try:
             while True:
@@ -723,9 +724,12 @@ class FusedTick:
                     self._leader_rows(ka, kb)
                 code, k, r = run(q, v, F, fo, I, io, hist.buffer, hist_tan, ka, kb, ka > 0, lag, rate, *args,
                                  rec.n if mine is not None else 0, *tail, *self._lead)
-                t = k / rate
+                # no call before these three: CPython sees a pending Ctrl-C at a call, so the kernel's
+                # rows and the stop tick are taken together
+                stop = k
                 if mine is not None:
                     rec.n = r
+                t = k / rate
                 net.age = D[k - ka if lag < 0 else 0].copy()
                 if code == _CONSENSUS:
                     return "diverged", t, f"consensus error beyond {limit:g} m"
@@ -744,7 +748,7 @@ class FusedTick:
                     return "completed", None, ""
                 ka = k + 1
         except KeyboardInterrupt:
-            return "interrupted", ka / rate, ""
+            return "interrupted", stop / rate, ""
 
     def _tick_function(self):
         """One tick of this run from Python (:func:`k_front`), as a closure over its
