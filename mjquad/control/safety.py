@@ -211,9 +211,7 @@ class SafetyFilter:
             self.dv[:] = 0.0
         else:
             self.dv[:, 0], self.dv[:, 1], self.dv[:, 2] = da[:, 2], self.k_a * da[:, 1], self.k_a * da[:, 0]
-        if not np.isfinite(self.dv).all():
-            bad = int(np.argmin(np.isfinite(self.dv).all(axis=1)))
-            raise StageFailure("the safety filter ([safety])", bad, t)
+        StageFailure.check("the safety filter ([safety])", self.dv, t)
 
     def _corrected(self, cmd: Command, dv: np.ndarray, state: np.ndarray) -> Command:
         """Virtual inputs ``+ dv`` and (5.2)-(5.4), which are linear in them."""

@@ -10,6 +10,8 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import numpy as np
+
 
 class MjquadError(Exception):
     """Bad input: a one-line message naming the value and what is accepted."""
@@ -37,6 +39,14 @@ class StageFailure(Exception):
     def __init__(self, stage: str, agent: int, t: float):
         self.stage, self.agent, self.t = stage, int(agent), float(t)
         super().__init__(f"{stage} produced a non-finite value for agent {self.agent} at t = {self.t:.6g} s")
+
+    @classmethod
+    def check(cls, stage: str, values: np.ndarray, t: float) -> None:
+        """Raise one naming ``stage``, the first agent (row) of ``values`` ``(N, ...)`` holding a NaN
+        or inf, and the time ``t`` [s]; nothing when every value is finite."""
+        if math.isfinite(values.sum()):  # one reduction: any inf or NaN makes the sum non-finite
+            return
+        raise cls(stage, int(np.argmin(np.isfinite(values).reshape(values.shape[0], -1).all(axis=1))), t)
 
 
 def require_finite(name: str, value: Any) -> float:

@@ -312,10 +312,11 @@ class LeaderConfig:
         return None
 
 
-# fleet.transmission = "auto" takes xfrc_applied from this many vehicles. Measured here (bare RK4
-# mj_step, CPU time, a loaded 2-core machine): site / xfrc 1.3 at 4 vehicles, 1.7 at 8, 2.3 at 12,
-# 3.9 at 16, 5.0 at 64, and 48x per vehicle-tick at ring:1024; below 8, where the difference is
-# small, the site motors keep every preset (at most 6 vehicles) on the route its golden values had.
+# fleet.transmission = "auto" takes xfrc_applied from this many vehicles. Site motors cost O(N^2)
+# a step (a site Jacobian per actuator): at ring:1024 48x ring:4 per vehicle-tick (measured before
+# this default), against 0.41x through xfrc (mjquad.bench.scale, the default route at each size). xfrc is cheaper at 4 vehicles
+# too (5.6 against 12.3 us a vehicle-step, the same bench's xfrc_4), but below 8 the site motors
+# keep every preset (at most 6 vehicles) on the route its golden values were written with.
 AUTO_XFRC_AGENTS = 8
 
 

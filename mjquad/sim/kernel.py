@@ -37,6 +37,7 @@ import numpy as np
 from llvmlite import ir
 from numba.core import types
 from numba.core import cgutils
+from numba.core import errors as numba_errors
 from numba.core.imputils import impl_ret_borrowed
 from numba.extending import intrinsic
 from numba.np.arrayobj import make_array, populate_array
@@ -56,6 +57,8 @@ def _njit(**options):
     """numba.njit(**options), or the function itself when not COMPILED."""
     return numba.njit(**options) if COMPILED else (lambda fn: fn)
 
+
+COMPILE_ERRORS = (numba_errors.NumbaError,)  # what numba raises when it cannot type or lower a function
 
 _OK, _NON_FINITE, _TILT, _AHEAD = 0, 1, 2, 3
 REASONS = {_NON_FINITE: "non-finite state", _TILT: "roll or pitch beyond 85 deg"}

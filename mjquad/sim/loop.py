@@ -33,7 +33,7 @@ import mjquad
 from mjquad.control.protocol import Controller, ControllerContext, ControllerFactory, Wrench
 from mjquad.control.registry import CONTROLLERS
 from mjquad.core import metrics
-from mjquad.core.errors import ConfigError, MjquadError, StageFailure
+from mjquad.core.errors import ConfigError, StageFailure
 from mjquad.core.progress import Progress
 from mjquad.core.result import Result
 from mjquad.network import faults as faults_mod
@@ -244,15 +244,6 @@ def _monitored(sc: Scenario) -> bool:
     return sc.fleet.vehicle_contacts or sc.safety.mode != "off" or sc.formation.active
 
 
-def _non_finite(values: np.ndarray, stage: str, name: str, t: float) -> str:
-    """'' when every value of ``(N, ...)`` is finite, else a reason naming the stage, the first agent
-    with a non-finite value and the time."""
-    if math.isfinite(values.sum()):  # one reduction: any inf or NaN makes the sum non-finite
-        return ""
-    agent = int(np.argmin(np.isfinite(values).reshape(values.shape[0], -1).all(axis=1)))
-    return str(StageFailure(f"{stage} ({name})", agent, t))
-
-
 def _divergence(state: np.ndarray) -> str:
     if not math.isfinite(state.sum()):  # one reduction: any inf or NaN makes the sum non-finite
         return "non-finite state"
@@ -294,23 +285,20 @@ class _Realism:
             return None
         return self.wind.step() if k and k % self._wind_hold == 0 else self.wind.current()
 
-    def push(self, k: int, s: np.ndarray, plant) -> str:
-        """Tick k's aerodynamic wrench from the true state ``s`` onto the plant ('' when done, else
-        why it is not finite and was not applied)."""
+    def push(self, k: int, s: np.ndarray, plant) -> None:
+        """Tick k's aerodynamic wrench from the true state ``s`` onto the plant (StageFailure, and
+        nothing applied, when it is not finite)."""
         w = self.wind_now(k)
         if self.aero is None:
-            return ""
+            return
         thrusts = plant.rotor_thrusts() if self._thrusts else None
         R = plant.rotation()
         f, tb = self.aero.joint_wrench(s[:, 0:3], s[:, 6:9], R, thrusts, w, k % self._hold == 0)
-        bad = _non_finite(np.concatenate([f, tb], axis=1), "the aerodynamics", "[aero] and [wind]", k / self.rate)
-        if bad:
-            return bad
+        StageFailure.check("the aerodynamics ([aero] and [wind])", np.concatenate([f, tb], axis=1), k / self.rate)
         if hasattr(plant, "apply_joint_wrench"):  # qfrc_applied: no per-body Jacobians in mj_step
             plant.apply_joint_wrench(f, tb)
         else:
             plant.apply_external(f, np.matmul(R, tb[:, :, None])[:, :, 0])
-        return ""
 
 
 _said: set[str] = set()  # what the compiled tick's absence was already reported for
@@ -342,9 +330,7 @@ def _compiled(kernel, loop):
                                loop.n_ticks, MAX_TILT, MAX_CONSENSUS_ERROR)
         return kernel.FusedTick(loop.plant, loop.net, loop.ctrl.arrays(), timing, loop.record, loop.setup.leader,
                                 loop.ctrl.feedforward)
-    except Exception as exc:  # a numba typing or lowering error: a bug, reported, never a crash
-        if isinstance(exc, MjquadError):
-            raise
+    except kernel.COMPILE_ERRORS as exc:  # a numba typing or lowering error: reported, never a crash
         _unavailable("numba could not compile the tick", exc)
         return None
 
@@ -432,32 +418,20 @@ class _Loop:
             m, nu = (s, self.plant.body_rates()) if self.real.sensors is None else \
                 self.real.sensors(k, s, self.plant.body_rates())  # measured (sensing) or true
             if self.real.sensors is not None:
-                bad = _non_finite(np.concatenate([m, nu], axis=1), "the sensors", "[sensing]", t)
-                if bad:
-                    return self.fail(k, t, s, bad)
+                StageFailure.check("the sensors ([sensing])", np.concatenate([m, nu], axis=1), t)
             if self.gate is not None:  # faults, radio range, switching graphs
                 m, nu = self._gate_tick(t, s, m, nu)
             self.net.publish(t, m)
             d = self.net.deliver(t)
             cmd = self.ctrl(t, m, d, nu)
-            bad = _non_finite(cmd.actuators, "the controller", self.controller_name, t)
-            if bad:
-                return self.fail(k, t, s, bad)
+            StageFailure.check(f"the controller ({self.controller_name})", cmd.actuators, t)
             if self.gate is not None and self.gate.cut.any():
                 cmd = self._cut(cmd)
             self.plant.apply(cmd.thrust, cmd.torques)
             if self.gate is not None and self.gate.rotor_cut.any():  # one rotor stopped, the others mixed as ever
                 self.plant.cut_rotors(self.gate.rotor_cut)
-            bad = self.real.push(k, s, self.plant)
-            if bad:
-                return self.fail(k, t, s, bad)
+            self.real.push(k, s, self.plant)
         return self.record(k, t, s, cmd, d, reason)
-
-    def fail(self, k: int, t: float, s: np.ndarray, why: str) -> str:
-        """Stop at tick k because a stage produced a non-finite value (status ``failed``): the
-        state of tick k is recorded, no command of it reaches the plant."""
-        self.failure = why
-        return self.record(k, t, s, None, None, why)
 
     def record(self, k: int, t: float, s: np.ndarray, cmd, d, reason: str) -> str:
         """Record tick k when it is due (and a divergence); a consensus-error reason or ``reason``."""
@@ -498,7 +472,7 @@ class _Loop:
                 for k in range(self.n_ticks + 1):
                     try:
                         reason = self.tick(k)
-                    except StageFailure as e:  # a stage named its own non-finite output
+                    except StageFailure as e:  # a stage's non-finite output: tick k's state recorded, not stepped
                         self.failure = str(e)
                         reason = self.record(k, k / sc.control_rate, self.plant.state(), None, None, str(e))
                     if reason:
@@ -610,7 +584,7 @@ def run(scenario: Scenario, *, plant: str | None = None, gains: Gains | None = N
     loop = _Loop(resolve(scenario, gains), plant, controller, stream, fused)
     try:
         # numpy's floating-point warnings are not printed: a non-finite value they would announce
-        # stops the run with the stage that made it (_non_finite, StageFailure)
+        # stops the run with the stage that made it (StageFailure)
         with mjwarnings.captured() as loop.warning_text, np.errstate(all="ignore"):
             status, status_time, reason = loop.run(progress)
         return loop.result(status, status_time, reason, time.perf_counter() - wall0)
