@@ -167,8 +167,13 @@ def test_still_at_time_via_cli(tmp_path, result_dir):
     assert p.returncode == 0, p.stderr
     img = np.asarray(Image.open(png))
     assert img.shape == (90, 160, 3) and img.std() > 10
+    # Two processes' GL contexts need not shade every pixel alike (seen on CI: the same code, one
+    # worker's frame off from the CLI's), so the still must match the frame at 1.5 s to within 2
+    # levels on 99.5 % of its pixels, and its neighbours (0.27 s away, ~7 % of pixels moved) must not.
     with render.Replay(result_dir, width=160, height=90, camera="workspace") as rep:
-        assert np.array_equal(img, rep.frame_at(rep.frame_index(1.5)))  # PNG is lossless
+        k = rep.frame_index(1.5)
+        off = [(np.abs(rep.frame_at(j).astype(int) - img).max(axis=2) > 2).mean() for j in (k - 1, k, k + 1)]
+    assert off[1] <= 0.005 and min(off[0], off[2]) > 0.02, off
 
 
 @pytest.mark.parametrize("out, needle", [("doc.txt", ".mp4"), ("sub", ".mp4")])
