@@ -69,6 +69,24 @@ def register(sub) -> None:
                         "a comma-separated list prints the margin for each (default 0: ideal actuators)")
     p.set_defaults(func=_margin)
 
+    p = _parser(sub, "tune", "gains with the largest exact delay margin (or fastest decay), started from Theorem 1's "
+                "design and reported beside it, with t_c of both on MuJoCo",
+                "mjquad tune --topology f --json\n  mjquad tune --topology e --tau 0.3 --objective decay --no-run\n  "
+                "mjquad tune --topology f --motor-tau 0.05 --min-decay 0.08")
+    _common(p)
+    p.add_argument("--tau", type=float, default=0.5, help="operating delay [s], > 0, where the LMI design is made, "
+                   "the decay rate is measured and t_c is run (default 0.5)")
+    p.add_argument("--objective", default="margin", help="margin: largest exact margin at no slower decay; decay: "
+                   "fastest decay at no smaller margin (default margin)")
+    p.add_argument("--motor-tau", type=float, default=0.0, metavar="S",
+                   help="first-order actuator lag [s] in the margin, the decay and the MuJoCo runs (rotors), >= 0")
+    p.add_argument("--min-decay", type=float, help="objective margin: decay rate to keep [1/s], > 0 "
+                   "(default: the LMI design's)")
+    p.add_argument("--min-margin", type=float, help="objective decay: exact margin to keep [s], > 0 "
+                   "(default: the LMI design's)")
+    p.add_argument("--no-run", action="store_true", help="skip the two MuJoCo runs (t_c reported as null)")
+    p.set_defaults(func=_tune)
+
     # Declared here, not in mjquad.design.scans: importing scans imports the LMI module and cvxpy
     # (about a second), which `mjquad --help` must not pay.
     p = _parser(
@@ -211,3 +229,49 @@ def _margin_table(args, results) -> int:
     lines += [f"| {r.motor_tau:g} | {sec(r.margin)} | {sec(r.z.margin)} | {sec(r.xy.margin)} |" for r in results]
     print("\n".join(lines))
     return 0
+
+
+def _tune(args) -> int:
+    from mjquad.design import tune
+    from mjquad.network import topology
+
+    if args.objective not in tune.OBJECTIVES:
+        raise ConfigError(f"--objective {args.objective!r}: expected one of {', '.join(tune.OBJECTIVES)}")
+    require_positive("--tau", args.tau, "s")
+    require_nonnegative("--motor-tau", args.motor_tau, "s")
+    top = topology.resolve(args.topology)
+    r = tune.tune(top, args.tau, objective=args.objective, motor_tau=args.motor_tau,
+                  min_decay=args.min_decay, min_margin=args.min_margin)
+    t_c = {"lmi": None, "tuned": None} if args.no_run else _mujoco_t_c(r, top)
+    d = r.as_dict()
+    d["lmi"]["t_c"], d["tuned"]["t_c"] = t_c["lmi"], t_c["tuned"]
+    if args.json:
+        print(json.dumps(d))
+        return 0
+    sec = lambda x: "-" if x is None else f"{x:.3f} s"  # noqa: E731
+    kept = (f"decay >= {r.constraint:.4f} 1/s" if r.objective == "margin" else f"margin >= {r.constraint:.4f} s")
+    lines = [f"topology {top.name}, tau = {r.tau:g} s" + (f", motor lag {r.motor_tau:g} s" if r.motor_tau else "")
+             + f", objective {r.objective} ({kept})",
+             "| gains | k2 | k4 | exact margin | decay [1/s] | t_c on MuJoCo |", "|---|---|---|---|---|---|"]
+    for name, a in (("lmi", r.lmi), ("tuned", r.tuned)):
+        k2 = ", ".join(f"{x:.4f}" for x in a.gains.k2)
+        k4 = ", ".join(f"{x:.4f}" for x in a.gains.k4)
+        lines.append(f"| {name} | {k2} | {k4} | {sec(a.margin)} | {a.decay:.4f} | {sec(t_c[name])} |")
+    lines.append(f"Theorem 1's tau_max on {top.name}: {r.lmi_tau_max * 1000:.0f} ms")
+    print("\n".join(lines))
+    return 0
+
+
+def _mujoco_t_c(result, top) -> dict:
+    """``{"lmi": t_c, "tuned": t_c}`` [s] (None: not settled) of both gain sets on MuJoCo: thesis-f's
+    initial conditions (Table 5.1) for four agents, (5.6)'s circle otherwise, at the operating
+    delay; per-rotor actuation behind the lag when there is one."""
+    from mjquad.scenario import config as C
+    from mjquad.sim import loop
+
+    sc = C.override(C.preset("thesis-f" if top.n_agents == 4 else "thesis-ring6"),
+                    {"topology": top.name, "network.delay.tau": result.tau})
+    if result.motor_tau > 0:
+        sc = C.override(sc, {"fleet.actuation": "rotors", "fleet.motor_tau": result.motor_tau})
+    runs = [loop.run(sc, gains=a.gains) for a in (result.lmi, result.tuned)]
+    return {name: r.summary()["t_c"] for name, r in zip(("lmi", "tuned"), runs)}

@@ -119,7 +119,7 @@ class MarginResult:
         }
 
 
-def _polys(local_gain, k, lam, motor_tau: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+def characteristic(local_gain, k, lam, motor_tau: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """(d, q) coefficient arrays in s, highest power first; ``d_S = S s^(n+1) + d`` with a lag S."""
     d = np.concatenate([[1.0], -np.asarray(local_gain, dtype=float)[::-1]]).astype(complex)
     q = lam * np.asarray(k, dtype=float)[::-1].astype(complex)
@@ -170,7 +170,7 @@ def _events(d, q, omegas) -> list[tuple[float, int, float]]:
 def loop_margin(local_gain, k, lam: complex, motor_tau: float = 0.0) -> EigenMargin:
     """Exact delay margin [s] of ``e' = (A + B l) e + lam B k e(t - tau)``, the input behind a
     first-order lag of ``motor_tau`` [s] (0: none)."""
-    d, q = _polys(local_gain, k, lam, require_nonnegative("motor_tau", motor_tau, "s"))
+    d, q = characteristic(local_gain, k, lam, require_nonnegative("motor_tau", motor_tau, "s"))
     roots0 = np.roots(np.polysub(d, q))
     unstable0 = int(np.sum(roots0.real >= 0))
     omegas = _crossovers(d, q)
