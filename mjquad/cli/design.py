@@ -67,6 +67,9 @@ def register(sub) -> None:
     p.add_argument("--motor-tau", default="0", metavar="S",
                    help="first-order actuator lag [s] in front of every chain (thrust and torques), >= 0; "
                         "a comma-separated list prints the margin for each (default 0: ideal actuators)")
+    p.add_argument("--observer", metavar="D,B",
+                   help="the loop flown on an onboard observer's estimates (position measured only): its LMI gains "
+                        "for decay D and bandwidth B [1/s] (e.g. 2,10), and the loop's margin (separation)")
     p.set_defaults(func=_margin)
 
     p = _parser(sub, "tune", "gains with the largest exact delay margin (or fastest decay), started from Theorem 1's "
@@ -192,12 +195,25 @@ def _margin(args) -> int:
     from mjquad.network import topology
 
     lags = _lags(args.motor_tau)
+    observer = _observer(args.observer) if args.observer is not None else None
     top = topology.resolve(args.topology)
     g = gains.parse_gains(args.gains)
     if len(lags) > 1:
+        if observer is not None:
+            raise ConfigError("--observer takes one --motor-tau value")
         return _margin_table(args, [margin.delay_margin(top, g, s) for s in lags])
     r = margin.delay_margin(top, g, lags[0])
     d = r.as_dict()
+    if observer is not None:
+        from mjquad.design.observer import observer_loop_margin
+
+        loop_margin, _ = observer_loop_margin(top, g, observer, lags[0])
+        d["observer"], d["observer_loop_margin"] = observer.as_dict(), loop_margin
+        if not args.json:
+            poles = ", ".join(f"{p.real:.4g}{p.imag:+.4g}j" for p in observer.poles)
+            print(f"observer (position only; decay {observer.decay:g}, bandwidth {observer.bandwidth:g} 1/s): "
+                  f"l1 = {observer.l1:.6g} 1/s, l2 = {observer.l2:.6g} 1/s^2, poles {poles}; the loop on its "
+                  f"estimates: margin {loop_margin:.4f} s (the plain loop's: separation)")
     fmt = lambda x, w: "inf (stable for every delay)" if not math.isfinite(x) else f"{x:.4f} s at {w:.4f} rad/s"  # noqa: E731
     lag = f" with a {r.motor_tau:g} s actuator lag" if r.motor_tau else ""
     lines = [f"exact delay margin of {r.gains} on {top.name}{lag}: {fmt(r.margin, min((r.z, r.xy), key=lambda m: m.margin).omega)}",
@@ -275,3 +291,13 @@ def _mujoco_t_c(result, top) -> dict:
         sc = C.override(sc, {"fleet.actuation": "rotors", "fleet.motor_tau": result.motor_tau})
     runs = [loop.run(sc, gains=a.gains) for a in (result.lmi, result.tuned)]
     return {name: r.summary()["t_c"] for name, r in zip(("lmi", "tuned"), runs)}
+
+
+def _observer(text: str):
+    from mjquad.design.observer import design_observer
+
+    try:
+        decay, bandwidth = (float(x) for x in text.split(","))
+    except ValueError:
+        raise ConfigError(f"--observer {text!r}: expected DECAY,BANDWIDTH in 1/s, e.g. 2,10") from None
+    return design_observer(decay, bandwidth)

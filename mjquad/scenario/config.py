@@ -16,7 +16,7 @@ from mjquad.scenario.schema import (
     INITIAL_PRESETS, LEADER_MOTIONS, DelayConfig, FaultConfig, FleetConfig, GainsConfig, GraphConfig, InitialConfig, LeaderConfig,
     LossConfig, NetworkConfig, RadioConfig, Scenario, SwitchingConfig, build_gains, build_topology, models_taking,
 )
-from mjquad.scenario.schema import FormationConfig, SafetyConfig
+from mjquad.scenario.schema import FormationConfig, ObserverConfig, SafetyConfig
 from mjquad.scenario.toml import (
     SCENARIO_SCHEMA, apply, from_dict, input_files, load_toml, read_text, table_specs, to_toml,
 )
@@ -27,5 +27,5 @@ __all__ = [
     "SwitchingConfig", "build_gains",
     "build_topology", "models_taking", "DEFAULT_PRESET", "PRESETS", "preset", "SCENARIO_SCHEMA", "apply", "from_dict", "input_files",
     "load_toml", "read_text", "table_specs", "to_toml", "key_spec", "override", "override_assignments",
-    "parse_assignment", "FormationConfig", "SafetyConfig",
+    "parse_assignment", "FormationConfig", "ObserverConfig", "SafetyConfig",
 ]

@@ -855,6 +855,38 @@ class SensingConfig:
         return noisy or self.rate is not None or self.latency > 0
 
 
+OBSERVER_SOURCES = ("full", "observer")
+
+
+@dataclasses.dataclass(frozen=True)
+class ObserverConfig:
+    """What the law acts on (``[observer]``, :mod:`mjquad.control.observer`): every state as sensed
+    (``full``, the thesis), or the position only, with position and velocity estimated onboard from
+    the sensed position, the sensed attitude and the vehicle's own thrust (``observer``; gains from
+    the LMI of :mod:`mjquad.design.observer`). Off by default."""
+
+    state_source: str = entry("full", "str", "the law's state: every state as sensed, or position only with an "
+                              "observer's estimates", choices=OBSERVER_SOURCES)
+    decay: float = entry(2.0, "float", "the observer error's guaranteed decay rate (every pole Re s < -decay)", "1/s",
+                         low=0.0, open_low=True, high=1000.0)
+    bandwidth: float = entry(10.0, "float", "the fastest observer pole (Re s > -bandwidth): bounds the gain and the "
+                             "noise it passes; above decay, at most a tenth of control_rate", "1/s",
+                             low=0.0, open_low=True, high=10000.0)
+    initial_error: tuple = entry(_ZERO3, "floats", "the position estimate's error at t = 0, every vehicle (the "
+                                 "velocity estimate starts at rest)", "m")
+
+    def __post_init__(self):
+        fields.check(self, "observer")
+        _check_vector("observer.initial_error", self.initial_error)
+        if not self.bandwidth > self.decay:
+            raise ConfigError(f"observer.bandwidth = {self.bandwidth!r}: expected a rate above observer.decay = "
+                              f"{self.decay!r} 1/s")
+
+    @property
+    def enabled(self) -> bool:
+        return self.state_source == "observer"
+
+
 @dataclasses.dataclass(frozen=True)
 class MismatchConfig:
     """The plant differs from the controller's nominal vehicle (``[mismatch]``): relative mass and
@@ -913,6 +945,8 @@ class Scenario:
                                    factory=SensingConfig)
     mismatch: MismatchConfig = entry(kind="table", doc="plant vs nominal vehicle (off: the thesis)",
                                      factory=MismatchConfig)
+    observer: ObserverConfig = entry(kind="table", doc="position-only measurement and an onboard observer "
+                                     "(off: every state sensed, the thesis)", factory=ObserverConfig)
     duration: float = entry(120.0, "float", "simulated time (at most 1e9 s, about 32 years: beyond it the tick "
                             "times k / control_rate lose their exactness; the pre-flight check refuses what memory "
                             "cannot hold and shows the wall time of a long run)", "s", low=0.0, open_low=True, high=MAX_DURATION)
@@ -953,6 +987,9 @@ class Scenario:
             _require_divides("network.message_rate", self.network.message_rate, "control_rate", self.control_rate)
         if self.sensing.rate is not None:
             _require_divides("sensing.rate", self.sensing.rate, "control_rate", self.control_rate)
+        if self.observer.enabled and self.observer.bandwidth > 0.1 * self.control_rate:
+            raise ConfigError(f"observer.bandwidth = {self.observer.bandwidth!r}: expected at most a tenth of "
+                              f"control_rate ({0.1 * self.control_rate:g} 1/s): the observer is stepped once a tick")
         if self.safety.mode != "off":
             _require_divides("safety.update_rate", self.safety.update_rate, "control_rate", self.control_rate)
         delay = self.network.delay.build()

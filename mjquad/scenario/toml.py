@@ -20,7 +20,7 @@ from mjquad.scenario.schema import (
     GRAPH_TABLE_KEYS, DelayConfig, FleetConfig, GainsConfig, GraphConfig, InitialConfig, LeaderConfig, LossConfig,
     NetworkConfig, RadioConfig, Scenario, SwitchingConfig, FormationConfig, SafetyConfig,
 )
-from mjquad.scenario.schema import REALISM_TABLES, AeroConfig, MismatchConfig, SensingConfig, WindConfig
+from mjquad.scenario.schema import REALISM_TABLES, AeroConfig, MismatchConfig, ObserverConfig, SensingConfig, WindConfig
 
 SCENARIO_SCHEMA = "mjquad.scenario/1"
 
@@ -34,7 +34,7 @@ SECTIONS = {"": Scenario, "network": NetworkConfig, "network.delay": DelayConfig
             "fleet": FleetConfig, "initial": InitialConfig, "leader": LeaderConfig, "topology": GraphConfig,
             "gains": GainsConfig, "aero": AeroConfig, "wind": WindConfig, "sensing": SensingConfig,
             "mismatch": MismatchConfig, "network.radio": RadioConfig, "network.switching": SwitchingConfig,
-            "formation": FormationConfig, "safety": SafetyConfig}
+            "formation": FormationConfig, "safety": SafetyConfig, "observer": ObserverConfig}
 _MODEL_REGISTRIES = {"network.delay": DELAY_MODELS, "network.loss": LOSS_MODELS}
 _REQUIRED = ("topology", "gains", "duration", "network.delay.model", "network.delay.tau", "initial")
 
@@ -124,7 +124,7 @@ def apply(base: Scenario, data: dict, base_dir: Path | None = None) -> Scenario:
             vals = fields.read_table(net.pop(sub), f"network.{sub}", table_specs(f"network.{sub}"))
             net[sub] = dataclasses.replace(getattr(base.network, sub), **vals)
     changes = {}
-    for name in ("fleet", "initial", "leader", *REALISM_TABLES, "formation", "safety"):
+    for name in ("fleet", "initial", "leader", *REALISM_TABLES, "observer", "formation", "safety"):
         vals = fields.read_table(top.pop(name, {}), name, table_specs(name))
         if name == "initial" and "positions" in vals and "preset" not in vals:
             vals["preset"] = None
@@ -288,6 +288,7 @@ def _toml_vehicles(sc: Scenario, files: dict) -> list[str]:
         *_lines(sc.initial, "initial", files),
         "", "[leader]", *_lines(sc.leader, "leader", files),
         *[x for name in REALISM_TABLES for x in ("", f"[{name}]", *_lines(getattr(sc, name), name, files))],
+        "", "[observer]  # position-only measurement, velocities from an onboard observer", *_lines(sc.observer, "observer", files),
         "", "[formation]  # offsets from the leader; unset shape and offsets: none", *_lines(sc.formation, "formation", files),
         "", "[safety]  # collision avoidance on delayed information", *_lines(sc.safety, "safety", files),
     ]

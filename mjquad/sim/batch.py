@@ -113,7 +113,7 @@ def unsupported(sc: Scenario) -> str | None:
     queues, faults, radio range and switching graphs (the channel gate). Such a
     scenario runs alone (:func:`groups` puts it in a group of its own; :func:`run_batch` refuses it)."""
     checks = (("fleet.actuation", sc.fleet.actuation != "wrench"), ("fleet.vehicle_contacts", sc.fleet.vehicle_contacts),
-              *((t, getattr(getattr(sc, t, None), "enabled", False)) for t in ("aero", "wind", "sensing", "mismatch")),
+              *((t, getattr(getattr(sc, t, None), "enabled", False)) for t in ("aero", "wind", "sensing", "mismatch", "observer")),
               ("formation", getattr(sc.formation, "active", False)), ("safety.mode", sc.safety.mode != "off"),
               ("network.capacity", sc.network.capacity is not None))
     key = next((key for key, on in checks if on), None)

@@ -41,7 +41,8 @@ from mjquad.network import topology
 from mjquad.network.layer import Network
 from mjquad.control.gains import Gains
 from mjquad.scenario.config import Scenario, build_gains, build_topology
-from mjquad.sim.recorder import Recorder, StreamRecorder, rotor_extras, sample_count, stream_directory, wind_extras
+from mjquad.sim.recorder import (Recorder, StreamRecorder, observer_extras, rotor_extras, sample_count,
+                                 stream_directory, wind_extras)
 from mjquad.vehicles import mjwarnings
 from mjquad.vehicles.plant import Plant, PlantContext
 from mjquad.vehicles.registry import PLANTS, VEHICLES
@@ -269,6 +270,15 @@ class _Realism:
             self.mismatch = mismatch.apply(plant.model, plant.fleet.body_id, sc.mismatch, sc.seed)
         if sc.sensing.enabled:
             self.sensors = sensors.Sensors(sc.sensing, n, sc.control_rate, sc.seed)
+        self.observer = None
+        if sc.observer.enabled:  # position only: the law and the network get the observer's estimates
+            from mjquad.control.observer import PositionObserver
+            from mjquad.design.observer import design_observer
+
+            gain = design_observer(sc.observer.decay, sc.observer.bandwidth)
+            start = plant.state()[:, 0:3] + np.asarray(sc.observer.initial_error, dtype=float)
+            self.observer = PositionObserver(gain.l1, gain.l2, 1.0 / sc.control_rate, vehicle_spec(sc).mass,
+                                             sc.gravity, start)
         if sc.wind.enabled:  # gusts drawn at wind.UPDATE_RATE (or each tick, if slower) and held
             self._wind_hold = max(1, int(round(sc.control_rate / wind.UPDATE_RATE)))
             self.wind = wind.Wind(sc.wind, n, self._wind_hold / sc.control_rate, sc.seed)
@@ -372,6 +382,8 @@ class _Loop:
         extras = rotor_extras(topo.n_agents) if self.rotors else None
         if self.real.wind is not None:  # the wind at each vehicle is recorded
             extras = {**(extras or {}), **wind_extras(topo.n_agents)}
+        if self.real.observer is not None:  # estimate minus truth is recorded
+            extras = {**(extras or {}), **observer_extras(topo.n_agents)}
         if stream is False or stream is None:
             n_rec = sample_count(sc.duration, sc.control_rate, sc.controls_per_record)  # record ticks and the final one
             self.rec = Recorder(n_rec, topo.n_agents, topo.n_channels, overdue, extras)
@@ -386,7 +398,7 @@ class _Loop:
         real = self.real
         return (not getattr(self.plant, "rotors", False) and self.separation is None and self.gate is None
                 and getattr(self.ctrl, "formation", None) is None
-                and all(x is None for x in (real.sensors, real.wind, real.aero, real.mismatch)))
+                and all(x is None for x in (real.sensors, real.observer, real.wind, real.aero, real.mismatch)))
 
     def _monitors(self) -> None:
         """Collision events from MuJoCo's contacts and the separation at the control rate."""
@@ -421,12 +433,18 @@ class _Loop:
                 StageFailure.check("the sensors ([sensing])", np.concatenate([m, nu], axis=1), t)
             if self.gate is not None:  # faults, radio range, switching graphs
                 m, nu = self._gate_tick(t, s, m, nu)
+            sensed = m
+            if self.real.observer is not None:
+                m = self.real.observer.estimate(sensed)
             self.net.publish(t, m)
             d = self.net.deliver(t)
             cmd = self.ctrl(t, m, d, nu)
             StageFailure.check(f"the controller ({self.controller_name})", cmd.actuators, t)
             if self.gate is not None and self.gate.cut.any():
                 cmd = self._cut(cmd)
+            if self.real.observer is not None:  # the vehicle's own thrust, as commanded, drives its estimate
+                self.real.observer.advance(sensed[:, 0:3], sensed[:, 3:6], cmd.thrust)
+                StageFailure.check("the observer ([observer])", np.concatenate([self.real.observer.p, self.real.observer.v], axis=1), t)
             self.plant.apply(cmd.thrust, cmd.torques)
             if self.gate is not None and self.gate.rotor_cut.any():  # one rotor stopped, the others mixed as ever
                 self.plant.cut_rotors(self.gate.rotor_cut)
@@ -439,6 +457,9 @@ class _Loop:
             extra = self._rotor_record() if self.rotors and cmd is not None else None
             if self.real.wind is not None:
                 extra = {**(extra or {}), "wind": self.real.wind.current()}
+            if self.real.observer is not None:
+                truth = np.concatenate([s[:, 0:3], s[:, 6:9]], axis=1)
+                extra = {**(extra or {}), "observer_error": self.real.observer.shown - truth}
             self.rec.add(t, s, cmd, d, extra)
             if not reason and metrics.consensus_error(s) > MAX_CONSENSUS_ERROR:
                 reason = f"consensus error beyond {MAX_CONSENSUS_ERROR:g} m"
@@ -502,6 +523,10 @@ class _Loop:
             out.update(self.separation.summary())
         if self.contacts is not None:
             out.update(self.contacts.summary())
+        if self.real.observer is not None:
+            from mjquad.design.observer import design_observer
+
+            out["observer"] = design_observer(sc.observer.decay, sc.observer.bandwidth).as_dict()
         if sc.safety.mode != "off":
             f = self.ctrl
             out["safety"] = {"mode": sc.safety.mode, "distance": safety_distance(sc), "v_max": sc.safety.v_max,

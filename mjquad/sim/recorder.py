@@ -75,6 +75,11 @@ def wind_extras(n_agents: int) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
     return {"wind": ((n_agents, 3), np.dtype(np.float64))}
 
 
+def observer_extras(n_agents: int) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
+    """The record of a run with ``[observer]``: estimate minus truth, position [m] then velocity [m/s]."""
+    return {"observer_error": ((n_agents, 6), np.dtype(np.float64))}
+
+
 class Recorder:
     """Samples of the loop at the recording rate, preallocated for the whole run.
 
