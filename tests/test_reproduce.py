@@ -8,7 +8,8 @@ from mjquad.cli import app as cli
 
 TABLES = ("Tables 5.2-5.4", "ring tau_max for 4-10 agents", "Table 5.5", "Section 5.4.2", "Section 6.2.1",
           "Section 6.2.2", "Section 6.2.3", "Section 6.3", "packet loss", "signal vs packet", "Errata",
-          "Beyond the thesis: real vehicles: exact delay margin", "Beyond the thesis: real vehicles: the realism ladder")
+          "Beyond the thesis: real vehicles: exact delay margin", "Beyond the thesis: real vehicles: the realism ladder",
+          "Beyond the thesis: its future work")
 VERDICT = re.compile(r"^(matches|differs|qualitative)")
 
 

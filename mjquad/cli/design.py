@@ -47,11 +47,24 @@ def register(sub) -> None:
                         "the whole fleet, also for directed follower links (beyond the thesis)")
     p.set_defaults(func=_taumax)
 
-    p = _parser(sub, "design", "network gains k2, k4 from Theorem 1 (or Theorem 2 with --time-varying)",
+    p = _parser(sub, "design", "network gains k2, k4 from Theorem 1 (or Theorem 2 with --time-varying); with --loss P, "
+                "the largest delay certified under packet loss P (tau_max) and, with --tau, gains designed for it",
                 "mjquad design --topology f --tau 0.5 --json\n  "
-                "mjquad design --topology e --tau 0.1 --time-varying --gamma 0.01 --s 0.18")
+                "mjquad design --topology e --tau 0.1 --time-varying --gamma 0.01 --s 0.18\n  "
+                "mjquad design --topology f --loss 0.3 --message-rate 20 --json\n  "
+                "mjquad design --topology f --loss 0.3 --message-rate 20 --gains thesis-f-0.5")
     _common(p)
-    p.add_argument("--tau", required=True, type=float, help="design delay [s], > 0")
+    p.add_argument("--tau", type=float, help="design delay [s], > 0 (needed without --loss)")
+    p.add_argument("--loss", type=float, metavar="P", help="per-message loss probability in [0, 1), the receiver holding "
+                   "the last message (mjquad.design.loss)")
+    p.add_argument("--message-rate", type=float, default=1000.0, metavar="HZ",
+                   help="with --loss: messages a second per channel (default 1000, the control rate)")
+    p.add_argument("--duration", type=float, default=120.0, metavar="S",
+                   help="with --loss: the run length whose loss runs are bounded (default 120)")
+    p.add_argument("--confidence", type=float, default=0.99,
+                   help="with --loss: probability that no loss run in --duration exceeds the bound (default 0.99)")
+    p.add_argument("--gains", metavar="G", help="with --loss: certify this gain set (preset or 'k2=..;k4=..') "
+                   "instead of the best over all gains")
     p.add_argument("--time-varying", action="store_true", help="Theorem 2 (4.19) instead of Theorem 1")
     p.add_argument("--gamma", type=float, help="Theorem 2's gamma, > 0")
     p.add_argument("--s", type=float, help="Theorem 2's S = s I, s >= 0")
@@ -95,15 +108,19 @@ def register(sub) -> None:
     p = _parser(
         sub, "scan", "theta-pair tau_max scan (Figs 5.27-5.38) or Theorem 2 (gamma, s) feasibility scan (Fig 6.1)",
         "mjquad scan theta --topology e --out scans/theta\n  "
-        "mjquad scan gamma-s --topology e --tau 0.1 --out scans/gamma_s --gammas log:1e-3:1:13 --ss 0:1:21",
+        "mjquad scan gamma-s --topology e --tau 0.1 --out scans/gamma_s --gammas log:1e-3:1:13 --ss 0:1:21\n  "
+        "mjquad scan loss --topology f --out scans/loss --ps 0:0.9:10 --message-rate 20 --gains thesis-f-0.5",
     )
-    p.add_argument("kind", choices=("theta", "gamma-s"))
+    p.add_argument("kind", choices=("theta", "gamma-s", "loss"))
     p.add_argument("--topology", default="e", metavar="T", help="catalog name or adjacency file (default e)")
     p.add_argument("--out", required=True, help="directory for <scan>.npz and <scan>.png")
     p.add_argument("--values", default="0.5:1.5:11", help="theta grid (default 0.5:1.5:11)")
     p.add_argument("--tau", type=float, default=0.1, help="gamma-s: delay [s] (default 0.1)")
     p.add_argument("--gammas", default="log:1e-3:1:13", help="gamma-s: gamma grid (default log:1e-3:1:13)")
     p.add_argument("--ss", default="0:1:21", help="gamma-s: s grid (default 0:1:21)")
+    p.add_argument("--ps", default="0:0.9:10", help="loss: loss probability grid (default 0:0.9:10)")
+    p.add_argument("--message-rate", type=float, default=1000.0, help="loss: messages a second (default 1000)")
+    p.add_argument("--gains", metavar="G", help="loss: also certify this gain set (preset or 'k2=..;k4=..')")
     p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
     p.set_defaults(func=_scan)
 
@@ -121,7 +138,7 @@ def _floats(text: str, what: str) -> list[float]:
         raise ConfigError(f"{what} {text!r}: expected a,b,c or start:stop:count or log:start:stop:count") from None
 
 
-SCAN_FILES = {f"{name}.{ext}" for name in ("theta_scan", "gamma_s_scan") for ext in ("npz", "png")}
+SCAN_FILES = {f"{name}.{ext}" for name in ("theta_scan", "gamma_s_scan", "loss_scan") for ext in ("npz", "png")}
 
 
 def _holds_only_scans(path) -> bool:
@@ -140,6 +157,12 @@ def _scan(args) -> int:
     top = resolve(args.topology)
     if args.kind == "theta":
         scan = scans.theta_scan(top, _floats(args.values, "--values"), workers=args.workers, progress=True)
+    elif args.kind == "loss":
+        from mjquad.control.gains import parse_gains
+
+        g = parse_gains(args.gains) if args.gains is not None else None
+        scan = scans.loss_scan(top, _floats(args.ps, "--ps"), args.message_rate, gains=g, workers=args.workers,
+                               progress=True)
     else:
         scan = scans.gamma_s_scan(top, args.tau, _floats(args.gammas, "--gammas"), _floats(args.ss, "--ss"),
                                   workers=args.workers, progress=True)
@@ -174,6 +197,13 @@ def _design(args) -> int:
     from mjquad.design import lmi as design
     from mjquad.network import topology
 
+    if args.loss is not None:
+        return _design_loss(args)
+    if args.gains is not None or any(getattr(args, k) != d for k, d in
+                                     (("message_rate", 1000.0), ("duration", 120.0), ("confidence", 0.99))):
+        raise ConfigError("--gains, --message-rate, --duration and --confidence go with --loss P")
+    if args.tau is None:
+        raise ConfigError("--tau: the design delay is needed (or --loss P for the delay certified under loss)")
     require_positive("--tau", args.tau, "s")
     theorem, gamma, s = 1, None, None
     if args.time_varying:
@@ -301,3 +331,33 @@ def _observer(text: str):
     except ValueError:
         raise ConfigError(f"--observer {text!r}: expected DECAY,BANDWIDTH in 1/s, e.g. 2,10") from None
     return design_observer(decay, bandwidth)
+
+
+def _design_loss(args) -> int:
+    """``design --loss P``: tau_max certified under loss (the best gains, or ``--gains``), and gains at ``--tau``."""
+    from mjquad.control import gains as gains_mod
+    from mjquad.design import lmi as design
+    from mjquad.design import loss as loss_mod
+    from mjquad.network import topology
+
+    if args.time_varying or args.gamma is not None or args.s is not None:
+        raise ConfigError("--loss extends Theorem 1 (constant delay); drop --time-varying, --gamma and --s")
+    if args.tau is not None:
+        require_positive("--tau", args.tau, "s")
+    fixed = gains_mod.parse_gains(args.gains) if args.gains is not None else None
+    if fixed is not None and args.tau is not None:
+        raise ConfigError("--gains certifies a given gain set; --tau designs one: give one of them")
+    top = topology.resolve(args.topology)
+    bound = loss_mod.loss_bound(top, args.loss, args.message_rate, args.duration, args.confidence)
+    r = design.tau_max(top, theta=_theta(args.theta), loss=bound, gains=fixed)
+    d = {**r.as_dict(), "designed": None}
+    lines = [f"topology {top.name}, loss p = {bound.p:g} at {bound.message_rate:g} Hz (held): loss runs up to "
+             f"{bound.run} messages ({bound.age * 1000:.0f} ms) certified for {bound.duration:g} s at confidence "
+             f"{bound.confidence:g}",
+             f"  tau_max = {r.tau_max * 1000:.0f} ms" + (f" for gains {fixed.name}" if fixed else " (best gains)")
+             + f" (z {r.z.tau_max * 1000:.0f} ms, x, y {r.xy.tau_max * 1000:.0f} ms)"]
+    if args.tau is not None:
+        g = design.design_gains(top, args.tau, theta=_theta(args.theta), loss=bound)
+        d["designed"] = g.as_dict()
+        lines += [f"  gains at tau = {args.tau:g} s: k2 = {list(g.k2)}", f"                      k4 = {list(g.k4)}"]
+    return _print(args, d, lines)

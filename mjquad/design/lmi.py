@@ -181,6 +181,19 @@ def _assemble(lower: dict, size: int, bmat, zeros) -> Any:
     return bmat(rows)
 
 
+def _loss_extend(lower: dict, v: dict, p: dict, lift: Callable, b, ones) -> dict:
+    """Packet loss (:mod:`mjquad.design.loss`): ``+ mu a_bar^2 c I`` on the derivative block (2, 2)
+    and a last block row for the staleness ``Delta``: ``[theta_i (B Y)^T ..., -mu I]``."""
+    out = dict(lower)
+    out[(2, 2)] = lower[(2, 2)] + lift(v["mu"] * p["loss_gain"] * ones)
+    row = max(i for i, _ in lower) + 1
+    yb = v["Y"].T @ b.T
+    for j in range(5):
+        out[(row, j)] = lift(p["theta"][j] * yb)
+    out[(row, row)] = lift(-v["mu"] * ones)
+    return out
+
+
 def _theorem2_extend(lower: dict, v: dict, p: dict, lift: Callable, m: int, n: int, ones) -> dict:
     """(4.19): ``+ S`` on block (1,1) and a sixth block row ``[theta_i X, ..., -1/gamma I]``."""
     out = dict(lower)
@@ -195,8 +208,10 @@ def _theorem2_extend(lower: dict, v: dict, p: dict, lift: Callable, m: int, n: i
 _SYM = ("P11", "P22", "Q11", "Q22", "R11", "R22")
 
 
-def _variables(n: int) -> dict:
+def _variables(n: int, loss: bool = False) -> dict:
     v = {k: cp.Variable((n, n), symmetric=True, name=k) for k in _SYM}
+    if loss:
+        v["mu"] = cp.Variable(nonneg=True, name="mu")  # the S-procedure multiplier of the loss bound
     v.update({f"N{i}": cp.Variable((n, n), name=f"N{i}") for i in range(1, 6)})
     v["X"] = cp.Variable((n, n), name="X")  # full, "non-singular" (not symmetric)
     v["Y"] = cp.Variable((1, n), name="Y")
@@ -213,6 +228,8 @@ class _Spec:
     method: str  # "decomposed" | "full"
     L: tuple | None = None  # full size only: the (N-1)^2 entries of L, row major
     n_lambdas: int = 2  # decomposed only: one LMI per eigenvalue (2: the extremes)
+    loss: bool = False  # the packet-loss block (mjquad.design.loss)
+    fixed: bool = False  # the gain is given (Y = k X^T): a certificate for it, not a design
 
     @property
     def n(self) -> int:
@@ -248,12 +265,14 @@ def _block_matrices(spec: _Spec, v: dict, p: dict, backend: str) -> list:
     else:
         kron, bmat = np.kron, np.block
     lift, couples, m = _fleet_ops(spec, p, kron, bmat)
-    blocks = 6 if spec.theorem == 2 else 5
+    blocks = (6 if spec.theorem == 2 else 5) + (1 if spec.loss else 0)
     out = []
     for couple in couples:
         lower = _h_lower(v, p, acl, b, lift, couple)
         if spec.theorem == 2:
             lower = _theorem2_extend(lower, v, p, lift, m, spec.n, np.eye(spec.n))
+        if spec.loss:
+            lower = _loss_extend(lower, v, p, lift, b, np.eye(spec.n))
         out.append(_assemble(lower, blocks, bmat, np.zeros((m, m))))
     return out
 
@@ -273,18 +292,25 @@ class _Lmi:
             "inv_gamma": cp.Parameter(nonneg=True, name="inv_gamma"),
             "s": cp.Parameter(nonneg=True, name="s"),
             "margin": cp.Parameter(nonneg=True, name="margin"),
+            "loss_gain": cp.Parameter(nonneg=True, name="loss_gain"),
         }
+        if spec.fixed:
+            p["k_fixed"] = cp.Parameter((1, n), name="k_fixed")
         self.params = p
-        self.v = _variables(n)
+        self.v = _variables(n, spec.loss)
         expr = {**p, "c": c, "c_tau": c * p["tau"], "c_inv_tau": c * p["inv_tau"]}
         cons = []
         for mat in _block_matrices(spec, self.v, expr, "cvxpy"):
             sym = (mat + mat.T) / 2  # symmetric by construction; say so to cvxpy
             cons.append(sym << -p["margin"] * np.eye(sym.shape[0]))
         cons += [self.v[k] >> p["margin"] * np.eye(n) for k in _SYM]
+        if spec.loss:
+            cons.append(self.v["mu"] >= p["margin"])
+        if spec.fixed:
+            cons.append(self.v["Y"] == p["k_fixed"] @ self.v["X"].T)
         self.problem = cp.Problem(cp.Minimize(0), cons)
 
-    def values(self, tau, theta, lambdas, gamma, s, margin) -> dict:
+    def values(self, tau, theta, lambdas, gamma, s, margin, loss_gain=0.0, k_fixed=None) -> dict:
         """Numeric parameter values; also sets the cvxpy parameters."""
         th = np.asarray(theta, dtype=float)
         k = self.spec.n_lambdas
@@ -292,7 +318,10 @@ class _Lmi:
         num = {
             "tau": tau, "inv_tau": 1.0 / tau, "theta": th, "theta_lambda": [th * x for x in lam],
             "inv_gamma": 0.0 if gamma is None else 1.0 / gamma, "s": 0.0 if s is None else s, "margin": margin,
+            "loss_gain": float(loss_gain),
         }
+        if self.spec.fixed:
+            num["k_fixed"] = np.asarray(k_fixed, dtype=float).reshape(1, -1)
         for key, par in self.params.items():
             if key == "theta_lambda":
                 for j in range(k):
@@ -305,6 +334,8 @@ class _Lmi:
     def numeric_blocks(self, num: dict) -> list[np.ndarray]:
         """The LMI matrices rebuilt in numpy from the solver's values (for the residual check)."""
         v = {k: np.asarray(x.value, dtype=float) for k, x in self.v.items()}
+        if self.spec.fixed:  # the given gain exactly, not the solver's Y: the certificate is for k itself
+            v["Y"] = num["k_fixed"] @ v["X"].T
         return _block_matrices(self.spec, v, num, "numpy")
 
 
@@ -341,6 +372,8 @@ def _check(lmi: _Lmi, num: dict) -> tuple[float, str]:
         worst = max(worst, float(np.linalg.eigvalsh((mat + mat.T) / 2)[-1]))
     for key in _SYM:
         worst = max(worst, -float(np.linalg.eigvalsh(np.asarray(lmi.v[key].value))[0]))
+    if "mu" in lmi.v:
+        worst = max(worst, -float(lmi.v["mu"].value))
     return worst, ("" if worst < 0 else f"residual check failed (largest eigenvalue {worst:.3g} >= 0)")
 
 
@@ -388,7 +421,8 @@ def _method(top: Topology, method: str) -> str:
     return method
 
 
-def _spec(top: Topology, local_gain: tuple, theorem: int, method: str, n_lambdas: int = 2) -> _Spec:
+def _spec(top: Topology, local_gain: tuple, theorem: int, method: str, n_lambdas: int = 2, loss: bool = False,
+          fixed: bool = False) -> _Spec:
     if top.n_agents < 3:
         raise DesignError(
             f"topology {top.name}: {top.n_agents} agents; the LMIs need N >= 3 (their blocks scale with N - 2)"
@@ -399,7 +433,7 @@ def _spec(top: Topology, local_gain: tuple, theorem: int, method: str, n_lambdas
             f"posed only up to {FULL_MAX_AGENTS} agents; for symmetric follower links use --method decomposed"
         )
     L = tuple(float(x) for x in top.thesis_L.ravel()) if method == "full" else None
-    return _Spec(tuple(local_gain), theorem, top.n_agents, method, L, n_lambdas)
+    return _Spec(tuple(local_gain), theorem, top.n_agents, method, L, n_lambdas, loss, fixed)
 
 
 def distinct_eigenvalues(top: Topology) -> tuple[float, ...]:
@@ -441,6 +475,8 @@ class Problem:
     method: str = "decomposed"
     margin: float = STRICTNESS_MARGIN
     eigenvalues: str = "extreme"  # decomposed: "extreme" (the thesis's two LMIs) or "all" (one per distinct)
+    loss_gain: float = 0.0  # a_bar^2 c of mjquad.design.loss [s^2]; 0: no loss block (Theorem 1 itself)
+    fixed_k: tuple[float, ...] | None = None  # a given gain to certify (Y = k X^T), or None: design one
 
     def lambdas(self) -> tuple[float, ...]:
         if self.method == "decomposed" and self.eigenvalues == "all":
@@ -449,21 +485,35 @@ class Problem:
 
     def lmi(self) -> _Lmi:
         k = len(self.lambdas()) if self.eigenvalues == "all" and self.method == "decomposed" else 2
-        return _lmi(_spec(self.topology, self.subsystem.local_gain, self.theorem, self.method, k))
+        return _lmi(_spec(self.topology, self.subsystem.local_gain, self.theorem, self.method, k,
+                          self.loss_gain > 0, self.fixed_k is not None))
 
     def solve(self, tau: float) -> SolveResult:
         lmi = self.lmi()
-        return _solve(lmi, lmi.values(tau, self.theta, self.lambdas(), self.gamma, self.s, self.margin))
+        return _solve(lmi, lmi.values(tau, self.theta, self.lambdas(), self.gamma, self.s, self.margin,
+                                      self.loss_gain, self.fixed_k))
 
 
 def problem(topology, subsystem: Subsystem, *, theorem=1, theta=THETA_DEFAULT, gamma=None, s=None,
-            method="auto", margin=STRICTNESS_MARGIN, eigenvalues="extreme") -> Problem:
-    """A validated :class:`Problem` (bad theta, gamma, s, method or eigenvalues raise one-line errors)."""
+            method="auto", margin=STRICTNESS_MARGIN, eigenvalues="extreme", loss_gain=0.0, fixed_k=None) -> Problem:
+    """A validated :class:`Problem` (bad theta, gamma, s, method or eigenvalues raise one-line errors).
+
+    ``loss_gain`` [s^2]: ``a_bar^2 c`` of a :class:`mjquad.design.loss.LossBound` (Theorem 1,
+    decomposed only); ``fixed_k``: certify this gain instead of designing one."""
     top = _as_topology(topology)
     gamma, s = _check_theorem(theorem, gamma, s)
     if eigenvalues not in EIGENVALUE_SETS:
         raise ConfigError(f"eigenvalues = {eigenvalues!r}: expected one of {', '.join(EIGENVALUE_SETS)}")
-    return Problem(top, subsystem, theorem, _theta(theta), gamma, s, _method(top, method), float(margin), eigenvalues)
+    method = _method(top, method)
+    loss_gain = require_nonnegative("loss_gain", loss_gain, "s^2")
+    if loss_gain > 0 and (theorem != 1 or method != "decomposed"):
+        raise ConfigError("--loss: the loss LMI extends Theorem 1's decomposed LMIs (symmetric follower links)")
+    if fixed_k is not None:
+        fixed_k = tuple(float(x) for x in fixed_k)
+        if len(fixed_k) != subsystem.n:
+            raise ConfigError(f"fixed_k = {fixed_k!r}: expected {subsystem.n} numbers for subsystem {subsystem.name}")
+    return Problem(top, subsystem, theorem, _theta(theta), gamma, s, method, float(margin), eigenvalues,
+                   loss_gain, fixed_k)
 
 
 # --------------------------------------------------------------------------- tau_max
@@ -559,6 +609,8 @@ class TauMaxResult:
     z: SubsystemTauMax
     xy: SubsystemTauMax
     eigenvalues_complete: bool = True  # False: only (lambda_1, lambda_{N-1}) (fleets above DENSE_MAX_AGENTS)
+    loss: dict | None = None  # the LossBound certified (mjquad.design.loss), or None
+    gains: str | None = None  # the gain set certified (fixed gains), or None: the best over all gains
 
     @property
     def tau_max(self) -> float:
@@ -580,11 +632,14 @@ class TauMaxResult:
             "resolution": TAU_RESOLUTION,
             "solver": SOLVER,
             "margin": STRICTNESS_MARGIN,
+            **({"loss": self.loss} if self.loss is not None else {}),
+            **({"gains": self.gains} if self.gains is not None else {}),
         }
 
 
 def tau_max(topology, *, theta=THETA_DEFAULT, method="auto", theorem=1, gamma=None, s=None,
-            margin=STRICTNESS_MARGIN, subsystems=(Z, XY), eigenvalues="extreme") -> TauMaxResult:
+            margin=STRICTNESS_MARGIN, subsystems=(Z, XY), eigenvalues="extreme", loss=None,
+            gains: Gains | None = None) -> TauMaxResult:
     """Largest delay [s] for which the LMI of ``theorem`` is feasible, per subsystem, to 1 ms.
 
     ``topology``: a :class:`Topology` or a catalog name / adjacency file path. ``method``:
@@ -596,33 +651,40 @@ def tau_max(topology, *, theta=THETA_DEFAULT, method="auto", theorem=1, gamma=No
     ``DENSE_MAX_AGENTS`` agents, the two extremes above (``eigenvalues_complete``).
     """
     top = _as_topology(topology)
+    gain = 0.0 if loss is None else loss.gain
+    fixed = {sub.name: None for sub in subsystems} if gains is None else {"z": gains.k2, "xy": gains.k4}
     probs = [problem(top, sub, theorem=theorem, theta=theta, gamma=gamma, s=s, method=method, margin=margin,
-                     eigenvalues=eigenvalues) for sub in subsystems]
+                     eigenvalues=eigenvalues, loss_gain=gain, fixed_k=fixed[sub.name]) for sub in subsystems]
     first = subsystem_tau_max(probs[0])
     second = subsystem_tau_max(probs[1], guess=first.tau_max)  # the two are usually close
     p0 = probs[0]
     lam, complete = reported_eigenvalues(top)
-    return TauMaxResult(top.name, p0.method, theorem, p0.theta, p0.gamma, p0.s, lam, first, second, complete)
+    return TauMaxResult(top.name, p0.method, theorem, p0.theta, p0.gamma, p0.s, lam, first, second, complete,
+                        None if loss is None else loss.as_dict(), None if gains is None else gains.name)
 
 
 # --------------------------------------------------------------------------- gains
-def design_gains(topology, tau, *, theorem=1, theta=THETA_DEFAULT, gamma=None, s=None, method="auto") -> Gains:
+def design_gains(topology, tau, *, theorem=1, theta=THETA_DEFAULT, gamma=None, s=None, method="auto",
+                 loss=None) -> Gains:
     """Network gains k2 (z) and k4 (x, y) from Theorem 1 or 2 at delay ``tau`` [s].
 
     ``k = Y (X^T)^-1`` from one feasible point of each subsystem's LMI (Clarabel's, not MATLAB
     feasp's: compare gains by what they do, not digit by digit). Raises :class:`DesignError` when
-    an LMI is infeasible at ``tau``. ``gamma`` [-] and ``s`` [-] are Theorem 2's (4.19).
+    an LMI is infeasible at ``tau``. ``gamma`` [-] and ``s`` [-] are Theorem 2's (4.19). ``loss``: a
+    :class:`mjquad.design.loss.LossBound` the gains must also tolerate (Theorem 1 only).
     """
     tau = require_positive("tau", tau, "s")
     top = _as_topology(topology)
     ks, checks = {}, {}
     for sub in (Z, XY):
-        prob = problem(top, sub, theorem=theorem, theta=theta, gamma=gamma, s=s, method=method)
+        prob = problem(top, sub, theorem=theorem, theta=theta, gamma=gamma, s=s, method=method,
+                       loss_gain=0.0 if loss is None else loss.gain)
         r = prob.solve(tau)
         if not r.feasible:
+            at = "" if loss is None else f" under loss p = {loss.p:g} (runs of {loss.run} messages)"
             raise DesignError(
                 f"Theorem {theorem} LMI of subsystem {sub.name} on topology {top.name} is not feasible at "
-                f"tau = {tau:g} s ({r.reason}); see 'mjquad taumax --topology {top.name}'"
+                f"tau = {tau:g} s{at} ({r.reason}); see 'mjquad taumax --topology {top.name}'"
             )
         ks[sub.name], checks[sub.name] = r.k, r.max_eig
     provenance = {
@@ -630,5 +692,6 @@ def design_gains(topology, tau, *, theorem=1, theta=THETA_DEFAULT, gamma=None, s
         "gamma": prob.gamma, "s": prob.s, "topology": top.name, "method": prob.method,
         "eigenvalues": list(reported_eigenvalues(top)[0]), "solver": SOLVER, "margin": prob.margin,
         "max_eig": checks,
+        **({"loss": loss.as_dict()} if loss is not None else {}),
     }
     return Gains(ks["z"], ks["xy"], Z.local_gain, XY.local_gain, YAW_PD_THESIS, "designed", provenance)

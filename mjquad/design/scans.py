@@ -24,6 +24,15 @@ THETA_VALUES = tuple(np.round(np.linspace(0.5, 1.5, 11), 10))  # 0.5, 0.6, ..., 
 S_RESOLUTION = 1e-3  # of largest_s
 
 
+def _save_npz(out: str | Path, name: str, **arrays) -> Path:
+    """``out/<name>.npz`` (the folder made if needed)."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    npz = out / f"{name}.npz"
+    np.savez(npz, **arrays)
+    return npz
+
+
 # --------------------------------------------------------------------------- theta pairs
 @dataclasses.dataclass(frozen=True)
 class ThetaScan:
@@ -41,12 +50,9 @@ class ThetaScan:
     tau_max_xy: np.ndarray
 
     def save(self, out: str | Path, name: str = "theta_scan") -> tuple[Path, Path]:
-        out = Path(out)
-        out.mkdir(parents=True, exist_ok=True)
-        npz = out / f"{name}.npz"
-        np.savez(npz, topology=self.topology, pairs=self.pairs, values=self.values, tau_max=self.tau_max,
-                 tau_max_z=self.tau_max_z, tau_max_xy=self.tau_max_xy)
-        return npz, _plot_theta(self, out / f"{name}.png")
+        npz = _save_npz(out, name, topology=self.topology, pairs=self.pairs, values=self.values,
+                        tau_max=self.tau_max, tau_max_z=self.tau_max_z, tau_max_xy=self.tau_max_xy)
+        return npz, _plot_theta(self, npz.with_suffix(".png"))
 
 
 def _theta_point(arg) -> tuple[float, float]:
@@ -114,12 +120,9 @@ class GammaSScan:
         return self.feasible_z & self.feasible_xy
 
     def save(self, out: str | Path, name: str = "gamma_s_scan") -> tuple[Path, Path]:
-        out = Path(out)
-        out.mkdir(parents=True, exist_ok=True)
-        npz = out / f"{name}.npz"
-        np.savez(npz, topology=self.topology, tau=self.tau, gammas=self.gammas, ss=self.ss,
-                 feasible_z=self.feasible_z, feasible_xy=self.feasible_xy, feasible=self.feasible)
-        return npz, _plot_gamma_s(self, out / f"{name}.png")
+        npz = _save_npz(out, name, topology=self.topology, tau=self.tau, gammas=self.gammas, ss=self.ss,
+                        feasible_z=self.feasible_z, feasible_xy=self.feasible_xy, feasible=self.feasible)
+        return npz, _plot_gamma_s(self, npz.with_suffix(".png"))
 
 
 def _gamma_s_point(arg) -> tuple[bool, bool]:
@@ -171,6 +174,79 @@ def _plot_gamma_s(scan: GammaSScan, path: Path) -> Path:
         ax.set_ylabel("s [-]  (S = s I)")
         ax.set_title(f"{name}: feasible (green)")
     fig.suptitle(f"Theorem 2 (4.19) feasibility, topology {scan.topology}, tau = {scan.tau:g} s (Fig 6.1)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    return path
+
+
+# --------------------------------------------------------------------------- tau_max under loss
+@dataclasses.dataclass(frozen=True)
+class LossScan:
+    """tau_max [s] certified under packet loss p (:mod:`mjquad.design.loss`), per p.
+
+    ``tau_max[i]``: the best over all gains at ``ps[i]``; ``tau_gains[i]``: that of the gain set
+    ``gains`` (nan without one); ``runs[i]``: the loss run certified (messages).
+    """
+
+    topology: str
+    message_rate: float
+    duration: float
+    confidence: float
+    gains: str
+    ps: np.ndarray
+    runs: np.ndarray
+    tau_max: np.ndarray
+    tau_gains: np.ndarray
+
+    def save(self, out: str | Path, name: str = "loss_scan") -> tuple[Path, Path]:
+        npz = _save_npz(out, name, topology=self.topology, message_rate=self.message_rate, duration=self.duration,
+                        confidence=self.confidence, gains=self.gains, ps=self.ps, runs=self.runs,
+                        tau_max=self.tau_max, tau_gains=self.tau_gains)
+        return npz, _plot_loss(self, npz.with_suffix(".png"))
+
+
+def _loss_point(arg) -> tuple[float, float, int]:
+    from mjquad.design import loss
+
+    from mjquad.control.gains import Gains
+
+    top, p, rate, duration, confidence, spec = arg
+    gains = None if spec is None else Gains(*spec)  # Gains' read-only provenance does not pickle
+    bound = loss.loss_bound(top, p, rate, duration, confidence)
+    best = design.tau_max(top, loss=bound).tau_max
+    given = design.tau_max(top, loss=bound, gains=gains).tau_max if gains is not None else float("nan")
+    return best, given, bound.run
+
+
+def loss_scan(topology: Topology, ps, message_rate: float, duration: float = 120.0, confidence: float = 0.99,
+              gains=None, workers: int | None = None, progress: bool = False) -> LossScan:
+    """tau_max certified at each loss probability in ``ps`` (and that of ``gains``, if given)."""
+    from mjquad.design import loss
+
+    for p in ps:  # every bad value refused before any solve
+        loss.loss_bound(topology, p, message_rate, duration, confidence)
+    spec = None if gains is None else (gains.k2, gains.k4, gains.l2, gains.l4, gains.yaw_pd, gains.name)
+    points = [(topology, float(p), message_rate, duration, confidence, spec) for p in ps]
+    res = pool_map(_loss_point, points, workers, "loss scan", progress)
+    best, given, runs = (np.array(x) for x in zip(*res))
+    return LossScan(topology.name, float(message_rate), float(duration), float(confidence),
+                    "" if gains is None else gains.name, np.asarray(ps, dtype=float), runs.astype(int), best, given)
+
+
+def _plot_loss(scan: LossScan, path: Path) -> Path:
+    from matplotlib.figure import Figure  # a detached figure: no pyplot, no global backend
+
+    fig = Figure(figsize=(6, 4))
+    ax = fig.subplots()
+    ax.plot(scan.ps, scan.tau_max * 1000, "o-", label="best gains (LMI design)")
+    if np.isfinite(scan.tau_gains).any():
+        ax.plot(scan.ps, scan.tau_gains * 1000, "s--", label=f"gains {scan.gains}")
+    ax.set_xlabel("loss probability p (per message, last message held)")
+    ax.set_ylabel("certified tau_max [ms]")
+    ax.set_title(f"topology {scan.topology}: {scan.message_rate:g} Hz messages, runs bounded over "
+                 f"{scan.duration:g} s at {scan.confidence:g}", fontsize=8)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     return path

@@ -76,6 +76,31 @@ def _draw_margin(ax, res: maps.MapResult, numeric_other: bool, label: bool) -> N
         ax.legend(fontsize=6, loc="upper right", framealpha=0.8)
 
 
+def _draw_loss(ax, res: maps.MapResult, label: bool) -> None:
+    """The loss design's certified delay, a dashed step over the loss rows (delay x loss maps)."""
+    line = res.loss
+    if line is None:
+        return
+    delay_x = res.spec.x == maps.DELAY_KEY
+    delays = res.x_values if delay_x else res.y_values
+    xs, ys = [], []
+    for i, v in enumerate(line.values):
+        if v is None:
+            continue
+        p = _position(delays, v)
+        if p is None:
+            continue
+        seg = ([p, p], [i - 0.5, i + 0.5]) if delay_x else ([i - 0.5, i + 0.5], [p, p])
+        xs += seg[0]
+        ys += seg[1]
+    if xs:
+        ax.plot(xs, ys, color="w", lw=1.8, ls="--")
+        ax.plot(xs, ys, color="k", lw=0.8, ls="--")
+        if label:
+            ax.plot([], [], color="k", lw=1.2, ls="--", label=line.note)
+            ax.legend(fontsize=6, loc="upper right", framealpha=0.8)
+
+
 def _annotate(ax, a: np.ndarray, fmt: str, lo: float, hi: float) -> None:
     for (r, c), v in np.ndenumerate(a):
         text = "-" if not math.isfinite(v) else fmt.format(v)
@@ -100,6 +125,7 @@ def _panel(fig, ax, res: maps.MapResult, attr: str, title: str, cmap: str, limit
     ax.set(xlabel=res.spec.x, ylabel=res.spec.y, title=title)
     other = res.y_values if res.margin.delay_axis == "x" else res.x_values
     _draw_margin(ax, res, _numeric(other) and len(other) > 1, first)
+    _draw_loss(ax, res, first)
 
 
 def figure(res: maps.MapResult):

@@ -233,6 +233,49 @@ def margin_line(spec: MapSpec) -> MarginLine:
     return MarginLine(axis, other, kind, values, tuple(lags[v] for v in rows), note)
 
 
+LOSS_KEY = "network.loss.p"
+
+
+@dataclasses.dataclass(frozen=True)
+class LossLine:
+    """The delay certified under packet loss (:mod:`mjquad.design.loss`) over a delay x loss map:
+    ``values[i]`` [s] at the i-th loss value, for the runs' own gains, message rate and duration
+    (None where the runs are not Bernoulli packets or their gains cannot be built)."""
+
+    values: tuple
+    runs: tuple  # the loss run (messages) each value certifies
+    note: str
+
+    def as_dict(self) -> dict:
+        return {"values": list(self.values), "runs": list(self.runs), "note": self.note}
+
+
+def _certified(sc: S.Scenario, p: float) -> tuple[float | None, int | None]:
+    from mjquad.design import lmi, loss
+
+    net = sc.network
+    if net.semantics != "packet" or net.loss.model != "bernoulli":
+        return None, None
+    try:
+        topo = S.build_topology(sc.topology)
+        bound = loss.loss_bound(topo, p, net.message_rate or sc.control_rate, sc.duration)
+        return float(lmi.tau_max(topo, loss=bound, gains=S.build_gains(sc, topo)).tau_max), bound.run
+    except Exception:  # an infeasible design or an unsupported graph: no curve to draw, the runs still tell
+        return None, None
+
+
+def loss_line(spec: MapSpec) -> LossLine | None:
+    """The certified delay per loss row of a ``network.delay.tau`` x ``network.loss.p`` map, else None."""
+    if {spec.x, spec.y} != {DELAY_KEY, LOSS_KEY}:
+        return None
+    first = {}
+    for pt in spec.sweep.points:
+        first.setdefault(float(dict(pt.values)[LOSS_KEY]), pt.scenario)
+    got = [_certified(first[float(p)], float(p)) for p in spec.axis_values(LOSS_KEY)]
+    return LossLine(tuple(v for v, _ in got), tuple(r for _, r in got),
+                    "delay certified under loss (held messages; loss runs bounded over the run at 0.99)")
+
+
 # --------------------------------------------------------------------------- map.json, map.png
 @dataclasses.dataclass(frozen=True)
 class MapResult:
@@ -244,6 +287,7 @@ class MapResult:
     cells: Cells
     margin: MarginLine
     runs: int
+    loss: LossLine | None = None  # a delay x loss map: the loss design's certified delay per row
 
     def as_dict(self) -> dict:
         c = self.cells
@@ -251,7 +295,8 @@ class MapResult:
         s = self.spec
         return {"schema": SCHEMA_TAG, "base": s.sweep.base_label, "x": s.x, "y": s.y, "repeats": s.repeats,
                 "x_values": list(self.x_values), "y_values": list(self.y_values), "runs": self.runs, "cells": grids,
-                "margin": self.margin.as_dict(), "claim": s.claim, "fixed": dict(s.sweep.fixed)}
+                "margin": self.margin.as_dict(), "claim": s.claim, "fixed": dict(s.sweep.fixed),
+                **({"loss_design": self.loss.as_dict()} if self.loss is not None else {})}
 
 
 def _json_grid(a: np.ndarray) -> list:
@@ -272,7 +317,8 @@ def summarise(spec: MapSpec, out: str | Path) -> MapResult:
     xs, ys = spec.axis_values(spec.x), spec.axis_values(spec.y)
     hashes = {p.hash for p in spec.sweep.points}
     rows = [r for r in read_rows(out) if r["scenario_hash"] in hashes]
-    return MapResult(spec, xs, ys, aggregate(rows, spec.x, spec.y, xs, ys), margin_line(spec), len(rows))
+    return MapResult(spec, xs, ys, aggregate(rows, spec.x, spec.y, xs, ys), margin_line(spec), len(rows),
+                     loss_line(spec))
 
 
 def map_rows(out: str | Path) -> tuple[dict, "claims.Rows"]:

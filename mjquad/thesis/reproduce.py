@@ -505,6 +505,89 @@ def table_real_vehicles(settings: Settings, figures: Path, sc: S.Scenario | None
     return t
 
 
+# --------------------------------------------------------------------------- the thesis's future work
+FUTURE_TITLE = "Beyond the thesis: its future work (output feedback, design under loss, tuned gains)"
+_NEAR = ((0.0, 0.0, 1.0), (1.0, 0.0, 1.0), (0.0, 1.0, 1.5), (0.0, -1.0, 1.0))  # one follower 0.5 m up: z excited
+_LOSS_MAP = {"integrator": "Euler", "physics_rate": 200.0, "control_rate": 200.0, "network.semantics": "packet",
+             "network.message_rate": 20.0, "network.loss.model": "bernoulli"}  # scripts/map-delay-loss-f.toml's
+
+
+def _future_scenarios(settings: Settings, obs_margin: float, certified: dict) -> dict[str, S.Scenario]:
+    """The runs that confirm each future-work result: thesis-f on MuJoCo (quick: 200 Hz control)."""
+    base = S.preset("thesis-f")
+    fast = {"control_rate": 200.0, "record_rate": 10.0} if settings.quick else {}
+    obs = {"observer.state_source": "observer"}
+    jobs = {"full": S.override(base, fast), "observer": S.override(base, {**fast, **obs}),
+            "observer+noise": S.override(base, {**fast, **obs, "sensing.position_noise": 0.005, "sensing.rate": 100.0})}
+    near = dataclasses.replace(base.initial, preset=None, positions=_NEAR)
+    for frac in (0.9, 1.1):
+        sc = S.override(base, {**fast, **obs, "network.delay.tau": frac * obs_margin, "record_rate": 10.0})
+        jobs[f"observer at {frac:g}x margin"] = dataclasses.replace(sc, initial=near)
+    for p, tau in certified.items():
+        if p > 0 and tau > 0:
+            jobs[f"loss {p:g}"] = S.override(base, {**_LOSS_MAP, "network.loss.p": p, "network.delay.tau": 0.9 * tau})
+    return jobs
+
+
+def table_future_work(settings: Settings) -> Table:
+    """The thesis's future-work items 3 and 5 and gains tuned on the exact margin, each with its runs."""
+    from mjquad.control.gains import PRESETS
+    from mjquad.design import lmi, loss, tune
+    from mjquad.design import observer as obs
+    from mjquad.network import topology
+
+    top, g = topology.case("f"), PRESETS["thesis-f-0.5"]
+    ob = obs.design_observer(2.0, 10.0)
+    obs_margin, plain = obs.observer_loop_margin(top, g, ob)
+    ps = (0.0, 0.1, 0.3) if settings.quick else (0.0, 0.1, 0.2, 0.3, 0.5)
+    bounds = {p: loss.loss_bound(top, p, 20.0) for p in ps}
+    certified = {p: lmi.tau_max(top, loss=b, gains=g).tau_max for p, b in bounds.items()}
+    best = {p: lmi.tau_max(top, loss=b).tau_max for p, b in bounds.items()}
+    jobs = _future_scenarios(settings, obs_margin, certified)
+    tuned = tune.tune(top, 0.5)
+    runs = ex.run_all(list(jobs.values()), settings.workers, settings.progress, "future work")
+    r = dict(zip(jobs, runs))
+    sc_tc = S.override(S.preset("thesis-f"), {"control_rate": 200.0, "record_rate": 10.0} if settings.quick else {})
+    tc = {name: ex.summarize_run(dataclasses.replace(sc_tc, gains=_explicit(a.gains)))["t_c"]
+          for name, a in (("lmi", tuned.lmi), ("tuned", tuned.tuned))}
+    t = Table(FUTURE_TITLE, ["item", "result", "confirming runs (thesis-f, MuJoCo)", "verdict"])
+    tcs = {k: r[k]["t_c"] for k in ("full", "observer", "observer+noise")}
+    t.add("(3) output feedback: position measured only, onboard observer (decay 2, bandwidth 10 1/s)",
+          f"t_c {s_or_never(tcs['full'])} full state, {s_or_never(tcs['observer'])} on the observer, "
+          f"{s_or_never(tcs['observer+noise'])} with 5 mm noise at 100 Hz",
+          "three runs", qualitative(all(v is not None for v in tcs.values()), "converges on position only"))
+    below, above = r["observer at 0.9x margin"], r["observer at 1.1x margin"]
+    t.add("(3) the observer loop's exact margin (separation: the plain loop's)",
+          f"{obs_margin:.4f} s (plain {plain.margin:.4f} s)",
+          f"0.9x: {below['status']}, t_c {s_or_never(below['t_c'])}; 1.1x: {above['status']}, t_c {s_or_never(above['t_c'])}",
+          qualitative(below["converged"] and not above["converged"], "bracketed by 0.9x and 1.1x"))
+    t.add("(5) loss design at p = 0 is Theorem 1", f"{best[0.0] * 1000:.0f} ms", "none (an LMI)",
+          verdict(THESIS_TAU_MAX_MS["f"] / 1000, best[0.0], TOL_TAU_MAX, "s"))
+    for p in ps[1:]:
+        key = f"loss {p:g}"
+        run = r.get(key)
+        t.add(f"(5) delay certified at loss {p:g} (20 Hz, held; runs <= {bounds[p].run})",
+              f"best gains {best[p] * 1000:.0f} ms; thesis-f-0.5 {certified[p] * 1000:.0f} ms",
+              "no certified delay for these gains" if run is None else
+              f"0.9x certified: {run['status']}, t_c {s_or_never(run['t_c'])}",
+              qualitative(run is None or run["converged"], "runs inside the certified region converge"))
+    t.add("tuned gains, case f at 0.5 s (objective margin, same decay)",
+          f"exact margin {tuned.lmi.margin:.3f} s (LMI) -> {tuned.tuned.margin:.3f} s (tuned); "
+          f"decay {tuned.tuned.decay:.4f} 1/s", f"t_c {s_or_never(tc['lmi'])} (LMI), {s_or_never(tc['tuned'])} (tuned)",
+          qualitative(tuned.tuned.margin >= tuned.lmi.margin, "the tuned margin is at least the LMI design's"))
+    t.notes += ["Observer: mjquad/design/observer.py (LMI region, residual-checked), [observer] state_source = "
+                "'observer'; bracket runs start one follower 0.5 m up (the z mode that sets case f's margin).",
+                "Loss: mjquad/design/loss.py (loss runs bounded over 120 s at confidence 0.99, Theorem 1 plus one "
+                "S-procedure block); the runs use the delay x loss map's settings (Euler, 200 Hz, packets at 20 Hz). "
+                "`mjquad scan loss --topology f --out DIR --message-rate 20 --gains thesis-f-0.5` draws tau_max vs p.",
+                "Tuning: mjquad/design/tune.py (`mjquad tune --topology f`)."]
+    return t
+
+
+def _explicit(gains) -> str:
+    return explicit(gains.k2, gains.k4)
+
+
 # --------------------------------------------------------------------------- figures
 def _line_figure(path: Path, series: dict, xlabel: str, ylabel: str, title: str, logy: bool = False) -> str:
     from matplotlib.figure import Figure  # a detached figure: no pyplot, no global backend
@@ -558,6 +641,7 @@ def reproduce(out_dir: str | Path, settings: Settings) -> Path:
         table_errata(runs),
         stage("margin vs motor lag", table_margin_lag),
         stage("real vehicles (ablate)", lambda: table_real_vehicles(settings, out)),
+        stage("future work", lambda: table_future_work(settings)),
     ]
     wall = time.perf_counter() - t0
     (out / "report.md").write_text(render(tables, settings, wall, log))
