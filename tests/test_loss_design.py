@@ -163,3 +163,21 @@ def test_mujoco_runs_inside_the_certified_region_converge():
             r = loop.run(sc, gains=g)
             assert r.status == "completed" and r.summary()["t_c"] is not None, (p, seed, tau, r.status)
             assert sum(r.channels["dropped"]) > 0.5 * p * sum(r.channels["sent"])  # the losses happened
+
+
+def test_cli_scan_loss_writes_the_curve_and_refuses_bad_input_leaving_nothing(tmp_path):
+    out = tmp_path / "scan"
+    p = subprocess.run([sys.executable, "-m", "mjquad", "scan", "loss", "--topology", "f", "--out", str(out),
+                        "--ps", "0,0.3", "--message-rate", "20", "--gains", "thesis-f-0.5", "--workers", "1"],
+                       capture_output=True, text=True, timeout=300, env=ENV)
+    assert p.returncode == 0, p.stderr
+    d = np.load(out / "loss_scan.npz")
+    assert d["tau_max"].tolist() == [0.768, 0.373] and d["tau_gains"].tolist() == [0.641, 0.23]
+    assert (out / "loss_scan.png").stat().st_size > 10_000
+    for args, needle in ((["--ps", "0,1.0"], "--ps: 1.0"), (["--message-rate", "0"], "--message-rate = 0"),
+                         (["--gains", "zzz"], "gains 'zzz'")):
+        bad = tmp_path / f"bad{len(args[1])}"
+        p = subprocess.run([sys.executable, "-m", "mjquad", "scan", "loss", "--topology", "f", "--out", str(bad), *args],
+                           capture_output=True, text=True, timeout=120, env=ENV)
+        assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1 and needle in p.stderr, p.stderr
+        assert not bad.exists()

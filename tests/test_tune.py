@@ -135,3 +135,11 @@ def test_mujoco_brackets_the_tuned_margin():
     above, env = _bracket_run(1.1)  # measured: 1.58, 2.89, 3.15, 3.19, 3.20 m (grows, then a bounded swing)
     assert above.summary()["t_c"] is None
     assert env[1] > 1.5 * env[0] and min(env) > 1.0, env
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", list("abcdefghijk"))
+def test_every_catalogue_case_tunes_to_at_least_the_lmi_margin_at_the_same_decay(case):
+    r = tune.tune(topology.case(case), 0.5)
+    assert r.tuned.margin >= r.lmi.margin and r.tuned.decay >= r.lmi.decay - 1e-9
+    assert r.tuned.margin > 1.2 * r.lmi.margin  # measured: 1.29x (a) to 6.5x (d)

@@ -224,6 +224,8 @@ def loss_scan(topology: Topology, ps, message_rate: float, duration: float = 120
     from mjquad.design import loss
 
     for p in ps:  # every bad value refused before any solve
+        if not (isinstance(p, (int, float)) and 0.0 <= p < 1.0):
+            raise ConfigError(f"--ps: {p!r}: expected loss probabilities in [0, 1)")
         loss.loss_bound(topology, p, message_rate, duration, confidence)
     spec = None if gains is None else (gains.k2, gains.k4, gains.l2, gains.l4, gains.yaw_pd, gains.name)
     points = [(topology, float(p), message_rate, duration, confidence, spec) for p in ps]
