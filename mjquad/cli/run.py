@@ -244,6 +244,7 @@ def execute(sc, out: Path, force: bool, progress: bool, stream: bool = False, ma
     from mjquad.sim import loop as sim  # mujoco import only once arguments are valid
 
     check_output_dir(out, force)
+    _report_leftovers(out)
     topo = scenario_mod.build_topology(sc.topology)
     estimate = _preflight(sc, topo, out, stream, max_memory)  # what memory, disk or MuJoCo cannot hold: refused now
     gains = scenario_mod.build_gains(sc, topo)  # a designed gain solves its LMI here, before any output
@@ -258,6 +259,16 @@ def execute(sc, out: Path, force: bool, progress: bool, stream: bool = False, ma
                        _files=files)
     result.save(out, force=force)  # every file in one atomic step
     return result
+
+
+def _report_leftovers(out: Path) -> None:
+    """A line on stderr for each folder a killed run left beside ``out`` (never kept silently)."""
+    from mjquad.cli import result as result_cli
+
+    for p in result_cli.leftovers(out):
+        text, alive = result_cli.describe(p)
+        if alive is False:
+            print(f"mjquad: {out.parent / text} (mjquad result check {out})", file=sys.stderr)
 
 
 def _auto_stream(sc, topo) -> bool:

@@ -35,6 +35,7 @@ STATUSES = ("completed", "diverged", "interrupted", "collided", "failed")  # col
 # failed: a stage produced a non-finite value, or MuJoCo raised (reason names which, the agent and the time)
 NPZ = "trajectory.npz"  # an ordinary result's arrays
 STREAM_DIR = "trajectory"  # a streamed result's arrays: one .npy per array
+PARTIAL = "partial.json"  # a streaming run's own record of itself, until it is saved (mjquad result check)
 BLOCK_BYTES = 8 << 20  # bytes of a mapped array read at a time by the chunked evaluations
 
 
@@ -189,6 +190,7 @@ class Result:
             for k, v in self.channels.items():
                 np.save(tmp / STREAM_DIR / f"channel_{k}.npy", np.asarray(v))
             self._write_rest(tmp)
+            (tmp / PARTIAL).unlink(missing_ok=True)  # a saved result, not a run's unfinished folder
             _swap_into_place(tmp, out)
         except BaseException:
             if not own:
@@ -209,9 +211,15 @@ class Result:
 
     @classmethod
     def load(cls, out_dir: str | Path) -> "Result":
-        """Read a saved result directory; a streamed one's arrays are memory-mapped, not read."""
+        """Read a saved result directory; a streamed one's arrays are memory-mapped, not read.
+
+        The folder a streamed run was writing into when it was killed (``partial.json``, no
+        ``summary.json``) loads too: the samples written so far, status ``interrupted``, the reason
+        saying where they stop (``meta["partial"]``: the run's own record)."""
         d = Path(out_dir)
         streamed = (d / STREAM_DIR).is_dir()
+        if streamed and not (d / "summary.json").is_file() and (d / PARTIAL).is_file():
+            return cls._load_partial(d)
         if not (d / "summary.json").is_file() or not ((d / NPZ).is_file() or streamed):
             raise ConfigError(f"result {str(d)!r}: expected a directory with summary.json and trajectory.npz "
                               "(or trajectory/ of a streamed run)")
@@ -234,6 +242,24 @@ class Result:
             plant=summary.get("plant", ""), cutoff=summary["cutoff"], channels=channels, meta=meta, extra=extra,
             storage=d if streamed else None,
         )
+
+
+    @classmethod
+    def _load_partial(cls, d: Path) -> "Result":
+        try:
+            info = json.loads((d / PARTIAL).read_text())
+            arr = load_arrays(d / STREAM_DIR)
+        except (OSError, ValueError) as exc:
+            raise ConfigError(f"result {str(d)!r}: a run's unfinished folder that cannot be read ({exc})") from None
+        times = arr["times"]
+        last = float(times[-1]) if len(times) else None
+        until = "before its first sample" if last is None else f"after t = {last:g} s"
+        reason = f"the run stopped {until} of {info.get('duration', float('nan')):g} s without saving (killed or crashed)"
+        extra = {k[6:]: v for k, v in arr.items() if k.startswith("extra_")}
+        return cls(times=times, states=arr["states"], inputs=arr["inputs"], actuators=arr["actuators"],
+                   status="interrupted", status_time=last, reason=reason, plant=info.get("plant", ""),
+                   cutoff=float(info.get("cutoff", 0.1)), channels={}, extra=extra, storage=d,
+                   meta={"scenario": info.get("scenario"), "partial": info})
 
 
 ROTOR_SUMMARY = ("saturated_fraction", "peak_rotor_thrust")

@@ -25,6 +25,7 @@ import shutil
 import sys
 import time
 import weakref
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -40,7 +41,7 @@ from mjquad.network import faults as faults_mod
 from mjquad.network import topology
 from mjquad.network.layer import Network
 from mjquad.control.gains import Gains
-from mjquad.scenario.config import Scenario, build_gains, build_topology
+from mjquad.scenario.config import Scenario, build_gains, build_topology, to_toml
 from mjquad.sim.recorder import (Recorder, StreamRecorder, observer_extras, rotor_extras, sample_count,
                                  stream_directory, wind_extras)
 from mjquad.vehicles import mjwarnings
@@ -608,6 +609,8 @@ def run(scenario: Scenario, *, plant: str | None = None, gains: Gains | None = N
     preflight.check(scenario, plant=plant, stream=stream, max_memory=max_memory)
     loop = _Loop(resolve(scenario, gains), plant, controller, stream, fused)
     try:
+        if isinstance(stream, (str, os.PathLike)):  # a kill leaves a folder that says what it holds
+            loop.rec.write_partial(_partial_info(loop, stream), {"scenario.toml": to_toml(scenario, loop.setup.gains)})
         # numpy's floating-point warnings are not printed: a non-finite value they would announce
         # stops the run with the stage that made it (StageFailure)
         with mjwarnings.captured() as loop.warning_text, np.errstate(all="ignore"):
@@ -616,6 +619,18 @@ def run(scenario: Scenario, *, plant: str | None = None, gains: Gains | None = N
     except BaseException:
         loop.rec.discard()
         raise
+
+
+def _partial_info(loop: _Loop, out) -> dict:
+    """A streaming run's record of itself (``partial.json``): which run, whose process, where to."""
+    import datetime
+    import socket
+
+    sc = loop.sc
+    return {"schema": "mjquad.partial/1", "scenario": sc.name, "out": str(Path(out).resolve()), "pid": os.getpid(),
+            "host": socket.gethostname(), "duration": sc.duration, "record_rate": sc.record_rate, "cutoff": sc.cutoff,
+            "plant": loop.plant.name, "n_agents": loop.setup.topology.n_agents,
+            "started": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")}
 
 
 def run_many(scenarios, *, threads: int | None = None, **kw) -> list[Result]:

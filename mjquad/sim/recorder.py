@@ -15,21 +15,24 @@ what ``np.load(..., mmap_mode="r")`` maps directly, with no index of chunks to s
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import struct
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
 
 from mjquad.core.errors import ConfigError
-from mjquad.core.result import STREAM_DIR, load_arrays
+from mjquad.core.result import PARTIAL, STREAM_DIR, load_arrays
 
 CHUNK_BYTES = 4 << 20  # bytes of samples (all arrays together) buffered before a chunk is written ...
 CHUNK_ROWS = 4096  # ... and at most this many rows (preflight.STREAM_CHUNK_ROWS counts on it)
 HEADER_BYTES = 128  # a streamed .npy header, fixed so that it is rewritten in place as rows are added
 AUTO_STREAM_BYTES = 1 << 30  # the CLI streams on its own past this estimated recording size
+FLUSH_SECONDS = 1.0  # wall time between flushes at most: a killed run loses at most this much of its samples
 
 
 def _row_shapes(n_agents: int, n_channels: int, extras: dict | None = None) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
@@ -159,6 +162,7 @@ class StreamRecorder(Recorder):
         self.storage = self.dir
         self.rows = rows
         self.written = 0  # rows on disk (and in every header)
+        self._flushed = time.monotonic()
         self._fds: dict[str, int] = {}
         for name, (shape, dt) in self.shapes.items():
             fd = os.open(self.dir / STREAM_DIR / f"{name}.npy", os.O_RDWR | os.O_CREAT | os.O_TRUNC, 0o644)
@@ -177,7 +181,7 @@ class StreamRecorder(Recorder):
             a[r] = _blank(a.dtype)
         self._row(r, t, state, cmd, delivery, extra)
         self.n += 1
-        if self.n - self.written == self.rows:
+        if self.n - self.written == self.rows or time.monotonic() - self._flushed > FLUSH_SECONDS:
             self.flush()
 
     def flush(self) -> None:
@@ -196,6 +200,16 @@ class StreamRecorder(Recorder):
         for name, (shape, dt) in self.shapes.items():
             os.pwrite(self._fds[name], npy_header(dt, (self.n, *shape)), 0)
         self.written = self.n
+        self._flushed = time.monotonic()
+
+    def write_partial(self, info: dict, files: dict[str, str]) -> None:
+        """``partial.json`` (what run this is, and whose process) and ``files`` (e.g. the scenario)
+        into the directory before the first tick, each written whole and renamed: after a kill, the
+        directory says what it holds (``mjquad result check``)."""
+        for name, text in {**files, PARTIAL: json.dumps(info, indent=1) + "\n"}.items():
+            tmp = self.dir / f".{name}.tmp"
+            tmp.write_text(text)
+            os.replace(tmp, self.dir / name)
 
     def close(self) -> None:
         """Write what is buffered, cut every file to its rows and close it."""

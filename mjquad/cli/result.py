@@ -1,0 +1,125 @@
+"""``mjquad result check | recover | clean DIR``: what a result directory holds, and what a killed run left.
+
+A streamed run (``mjquad run --stream --out DIR``) writes into a hidden sibling ``.DIR.<id>.tmp``:
+its ``scenario.toml`` and ``partial.json`` (which run, whose process) before the first tick, then
+its samples at least once a second (:mod:`mjquad.sim.recorder`). Killed, that folder stays: ``check``
+finds it and says where its samples stop, ``recover`` saves those samples as DIR (status
+``interrupted``; plots and renders work on it), ``clean`` removes what no live run is writing.
+Exit codes of ``check``: 0 a finished result (or a run still writing), 1 only what a killed run
+left, 2 nothing of an mjquad result at DIR.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import socket
+from pathlib import Path
+
+from mjquad.core.errors import ConfigError
+
+
+def register(sub) -> None:
+    p = sub.add_parser("result", help="check a result directory, or recover / clean what a killed run left",
+                       description=__doc__.split("\n\n")[1], formatter_class=__import__("argparse").RawDescriptionHelpFormatter,
+                       epilog="examples:\n  mjquad result check runs/soak\n  mjquad result recover runs/soak\n"
+                              "  mjquad result clean runs/soak")
+    p.add_argument("action", choices=("check", "recover", "clean"))
+    p.add_argument("dir", help="the result directory (the --out of the run)")
+    p.set_defaults(func=_main)
+
+
+def leftovers(out: Path) -> list[Path]:
+    """Hidden siblings ``.NAME.*.tmp`` of ``out`` (a streaming run's folder, or an unfinished save)."""
+    parent = out.parent if str(out.parent) else Path(".")
+    if not parent.is_dir():
+        return []
+    return sorted((p for p in parent.glob(f".{out.name}.*.tmp") if p.is_dir()), key=lambda p: p.stat().st_mtime)
+
+
+def _alive(info: dict) -> bool | None:
+    """Whether the process that wrote ``partial.json`` still runs (None: another host's)."""
+    if info.get("host") != socket.gethostname():
+        return None
+    try:
+        os.kill(int(info["pid"]), 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, KeyError, ValueError, TypeError):
+        return None
+    return True
+
+
+def _size(p: Path) -> int:
+    return sum(f.stat().st_size for f in p.rglob("*") if f.is_file())
+
+
+def describe(p: Path) -> tuple[str, bool | None]:
+    """One line on a leftover folder, and whether its writer is alive."""
+    from mjquad.core.result import PARTIAL, Result
+
+    mb = f"{_size(p) / 2**20:.1f} MB"
+    if not (p / PARTIAL).is_file():
+        return f"{p.name}: an unfinished save or an older run's folder ({mb}), no readable samples", False
+    info = json.loads((p / PARTIAL).read_text())
+    alive = _alive(info)
+    try:
+        r = Result.load(p)
+        n, last = len(r.times), (f"t = {float(r.times[-1]):g} s" if len(r.times) else "no sample yet")
+    except ConfigError as exc:
+        return f"{p.name}: {exc}", alive
+    who = {True: f"still running (pid {info['pid']})", False: f"killed (pid {info['pid']} is gone)",
+           None: f"written by pid {info.get('pid')} on {info.get('host')}"}[alive]
+    return (f"{p.name}: {info.get('scenario')} {who}; {n} samples up to {last} of {info.get('duration'):g} s ({mb})",
+            alive)
+
+
+def _main(args) -> int:
+    from mjquad.core.result import Result, is_result_dir
+
+    out = Path(args.dir)
+    left = leftovers(out)
+    finished = is_result_dir(out)
+    if args.action == "check":
+        lines = []
+        if finished:
+            r = Result.load(out)
+            lines.append(f"{out}: a saved result, status {r.status}, {len(r.times)} samples up to "
+                         f"t = {float(r.times[-1]):g} s" if len(r.times) else f"{out}: a saved result with no samples")
+        notes = [describe(p) for p in left]
+        lines += [f"  left beside it: {text}" for text, _ in notes]
+        if not finished and not left:
+            raise ConfigError(f"{out}: no saved result there and nothing a run left beside it (.{out.name}.*.tmp)")
+        dead = [p for p, (_, alive) in zip(left, notes) if alive is False]
+        if dead:
+            lines.append(f"  'mjquad result recover {out}' saves the newest killed run's samples there; "
+                         f"'mjquad result clean {out}' removes what killed runs left")
+        print("\n".join(lines))
+        return 0 if finished or any(alive for _, alive in notes) else 1
+    if args.action == "recover":
+        from mjquad.core.result import PARTIAL
+
+        dead = [p for p in left if (p / PARTIAL).is_file() and describe(p)[1] is False]
+        if not dead:
+            raise ConfigError(f"{out}: nothing a killed run left beside it to recover (mjquad result check {out})")
+        src = dead[-1]
+        r = Result.load(src)
+        saved = r.save(out)  # refuses an occupied DIR; the folder is renamed into place
+        print(f"{saved}: recovered {len(r.times)} samples ({r.reason})")
+        return 0
+    gone = 0
+    for p in left:
+        text, alive = describe(p)
+        if alive is False:
+            size = _size(p)
+            shutil.rmtree(p)
+            gone += size
+            print(f"removed {text}")
+        else:
+            print(f"kept {text}")
+    if not left:
+        print(f"{out}: nothing left beside it")
+    elif gone:
+        print(f"{gone / 2**20:.1f} MB freed")
+    return 0

@@ -1,0 +1,118 @@
+"""Crash-safe streamed runs: SIGKILL at any moment leaves a folder that `mjquad result check` reads,
+holding a prefix of the uninterrupted run's samples bit for bit, that `result recover` saves as a
+result (plots and renders work on it) and `result clean` removes."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mjquad.core.result import PARTIAL, STREAM_DIR, Result
+
+ENV = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+RUN = ["thesis-f", "--duration", "40", "--stream", "-q"]  # 4001 samples at 100 Hz
+
+
+def _mjquad(*args, timeout=300):
+    return subprocess.run([sys.executable, "-m", "mjquad", *args], capture_output=True, text=True, timeout=timeout,
+                          env=ENV)
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ref") / "full"
+    p = _mjquad("run", *RUN, "--out", str(out))
+    assert p.returncode == 0, p.stderr
+    return Result.load(out)
+
+
+def _rows(folder: Path) -> int:
+    f = folder / STREAM_DIR / "times.npy"
+    try:
+        return np.load(f, mmap_mode="r").shape[0]
+    except (OSError, ValueError):
+        return -1
+
+
+def _kill_at(out: Path, rows: int | None) -> None:
+    """Start the run, SIGKILL it once its folder holds ``rows`` samples (None: once partial.json exists)."""
+    proc = subprocess.Popen([sys.executable, "-m", "mjquad", "run", *RUN, "--out", str(out)], env=ENV,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 240
+    try:
+        while time.monotonic() < deadline and proc.poll() is None:
+            left = list(out.parent.glob(f".{out.name}.*.tmp"))
+            if left and (left[0] / PARTIAL).is_file() and (rows is None or _rows(left[0]) >= rows):
+                break
+            time.sleep(0.005)
+        proc.send_signal(signal.SIGKILL)
+    finally:
+        proc.wait(timeout=60)
+
+
+def _check_prefix(out: Path, reference: Result) -> int:
+    """`result check` and `Result.load` on what the kill left; the samples equal the reference's."""
+    finished = (out / "summary.json").is_file()
+    p = _mjquad("result", "check", str(out))
+    assert p.returncode == (0 if finished else 1), (p.returncode, p.stdout, p.stderr)
+    if finished:  # the kill came after the rename: the run is whole
+        r = Result.load(out)
+        assert r.status == "completed" and len(r.times) == len(reference.times)
+        return len(r.times)
+    assert "killed" in p.stdout and "samples up to" in p.stdout, p.stdout
+    (left,) = out.parent.glob(f".{out.name}.*.tmp")
+    r = Result.load(left)
+    n = len(r.times)
+    assert r.status == "interrupted" and (n == 0 or r.status_time == float(r.times[-1]))
+    assert np.array_equal(r.times, reference.times[:n]) and np.array_equal(r.states, reference.states[:n])
+    assert np.array_equal(r.actuators, reference.actuators[:n])
+    return n
+
+
+@pytest.mark.parametrize("rows", [None, 1500])
+def test_a_kill_leaves_a_readable_prefix_that_recovers_into_a_result(tmp_path, reference, rows):
+    out = tmp_path / "run"
+    _kill_at(out, rows)
+    n = _check_prefix(out, reference)
+    assert rows is None or n >= rows
+    p = _mjquad("result", "recover", str(out))
+    assert p.returncode == 0, p.stderr
+    r = Result.load(out)
+    assert r.status == "interrupted" and len(r.times) == n and not (out / PARTIAL).exists()
+    if n >= 2:
+        p = _mjquad("plot", str(out))
+        assert p.returncode == 0 and (out / "plots" / "consensus_error.png").is_file(), p.stderr
+    assert list(tmp_path.glob(".run.*.tmp")) == []  # the folder became the result
+
+
+def test_a_new_run_reports_what_a_killed_one_left_and_clean_removes_it(tmp_path):
+    out = tmp_path / "run"
+    _kill_at(out, 200)
+    p = _mjquad("run", "thesis-f", "--duration", "0.5", "-q", "--out", str(out))
+    assert p.returncode == 0 and "killed" in p.stderr and "mjquad result check" in p.stderr, p.stderr
+    p = _mjquad("result", "clean", str(out))
+    assert p.returncode == 0 and "removed" in p.stdout and "MB freed" in p.stdout, p.stdout
+    assert list(tmp_path.glob(".run.*.tmp")) == [] and Result.load(out).status == "completed"
+
+
+def test_result_commands_refuse_what_is_not_there(tmp_path):
+    for action in ("check", "recover"):
+        p = _mjquad("result", action, str(tmp_path / "none"))
+        assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1 and "none" in p.stderr, p.stderr
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("rows", [0, 1, 100, 500, 1000, 2000, 3000, 3900, 3995, 4001])
+def test_kills_at_ten_points_each_leave_a_bit_exact_prefix(tmp_path, reference, rows):
+    """From before the first sample to the last (4001: during the final write and rename)."""
+    out = tmp_path / "run"
+    _kill_at(out, rows)
+    n = _check_prefix(out, reference)
+    assert n >= rows
