@@ -1,6 +1,7 @@
-"""Crash-safe streamed runs: SIGKILL at any moment leaves a folder that `mjquad result check` reads,
-holding a prefix of the uninterrupted run's samples bit for bit, that `result recover` saves as a
-result (plots and renders work on it) and `result clean` removes."""
+"""Crash-safe runs: SIGKILL at any moment of `mjquad run` (streamed, or not: the CLI streams every run
+into a hidden sibling and packs those not asked to stream) leaves a folder that `mjquad result
+check` reads, holding a prefix of the uninterrupted run's samples bit for bit, that `result
+recover` saves as a result (plots and renders work on it) and `result clean` removes."""
 
 from __future__ import annotations
 
@@ -17,7 +18,7 @@ import pytest
 from mjquad.core.result import PARTIAL, STREAM_DIR, Result
 
 ENV = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
-RUN = ["thesis-f", "--duration", "40", "--stream", "-q"]  # 4001 samples at 100 Hz
+RUN = ["thesis-f", "--duration", "40", "-q"]  # 4001 samples at 100 Hz
 
 
 def _mjquad(*args, timeout=300):
@@ -30,6 +31,8 @@ def reference(tmp_path_factory):
     out = tmp_path_factory.mktemp("ref") / "full"
     p = _mjquad("run", *RUN, "--out", str(out))
     assert p.returncode == 0, p.stderr
+    assert (out / "trajectory.npz").is_file() and not (out / STREAM_DIR).exists()  # packed as ever
+    assert list(out.parent.glob(".full.*")) == []
     return Result.load(out)
 
 
@@ -41,9 +44,10 @@ def _rows(folder: Path) -> int:
         return -1
 
 
-def _kill_at(out: Path, rows: int | None) -> None:
+def _kill_at(out: Path, rows: int | None, stream: bool = True) -> None:
     """Start the run, SIGKILL it once its folder holds ``rows`` samples (None: once partial.json exists)."""
-    proc = subprocess.Popen([sys.executable, "-m", "mjquad", "run", *RUN, "--out", str(out)], env=ENV,
+    flags = ["--stream"] if stream else []
+    proc = subprocess.Popen([sys.executable, "-m", "mjquad", "run", *RUN, *flags, "--out", str(out)], env=ENV,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + 240
     try:
@@ -64,10 +68,12 @@ def _check_prefix(out: Path, reference: Result) -> int:
     assert p.returncode == (0 if finished else 1), (p.returncode, p.stdout, p.stderr)
     if finished:  # the kill came after the rename: the run is whole
         r = Result.load(out)
-        assert r.status == "completed" and len(r.times) == len(reference.times)
+        assert r.status == "completed" and np.array_equal(r.states, reference.states)
         return len(r.times)
     assert "killed" in p.stdout and "samples up to" in p.stdout, p.stdout
-    (left,) = out.parent.glob(f".{out.name}.*.tmp")
+    left = [d for d in out.parent.glob(f".{out.name}.*.tmp") if (d / PARTIAL).is_file()]
+    assert len(left) == 1, left
+    left = left[0]
     r = Result.load(left)
     n = len(r.times)
     assert r.status == "interrupted" and (n == 0 or r.status_time == float(r.times[-1]))
@@ -76,10 +82,11 @@ def _check_prefix(out: Path, reference: Result) -> int:
     return n
 
 
-@pytest.mark.parametrize("rows", [None, 1500])
-def test_a_kill_leaves_a_readable_prefix_that_recovers_into_a_result(tmp_path, reference, rows):
+@pytest.mark.parametrize("rows, stream", [pytest.param(None, True, marks=pytest.mark.slow), (1500, True),
+                                         (1500, False)])
+def test_a_kill_leaves_a_readable_prefix_that_recovers_into_a_result(tmp_path, reference, rows, stream):
     out = tmp_path / "run"
-    _kill_at(out, rows)
+    _kill_at(out, rows, stream)
     n = _check_prefix(out, reference)
     assert rows is None or n >= rows
     p = _mjquad("result", "recover", str(out))
@@ -109,10 +116,11 @@ def test_result_commands_refuse_what_is_not_there(tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("stream", [True, False])
 @pytest.mark.parametrize("rows", [0, 1, 100, 500, 1000, 2000, 3000, 3900, 3995, 4001])
-def test_kills_at_ten_points_each_leave_a_bit_exact_prefix(tmp_path, reference, rows):
-    """From before the first sample to the last (4001: during the final write and rename)."""
+def test_kills_at_ten_points_each_leave_a_bit_exact_prefix(tmp_path, reference, rows, stream):
+    """From before the first sample to the last (4001: during the final write, packing and rename)."""
     out = tmp_path / "run"
-    _kill_at(out, rows)
+    _kill_at(out, rows, stream)
     n = _check_prefix(out, reference)
     assert n >= rows

@@ -27,11 +27,19 @@ ENV = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
 
 @pytest.mark.parametrize("case", list("abcdefghijk"))
 def test_at_p_zero_the_loss_lmi_is_theorem_1(case):
+    """The problem posed is Theorem 1's own (the same cached LMI), so its tau_max is Theorem 1's:
+    the thesis's Tables 5.2-5.4 within 2 ms (THESIS.md), and equal to `lmi.tau_max` on e and f."""
+    from mjquad.thesis.constants import TAU_MAX_MS
+
     top = topology.case(case)
     bound = loss.loss_bound(top, 0.0, 20.0)
     assert bound.run == 0 and bound.gain == 0.0
-    got, thm1 = lmi.tau_max(top, loss=bound), lmi.tau_max(top)
-    assert (got.z.tau_max, got.xy.tau_max) == (thm1.z.tau_max, thm1.xy.tau_max)
+    got = lmi.tau_max(top, loss=bound)
+    assert lmi.problem(top, lmi.XY, loss_gain=bound.gain).lmi() is lmi.problem(top, lmi.XY).lmi()
+    assert got.tau_max * 1000 == pytest.approx(TAU_MAX_MS[case], abs=2.0)
+    if case in "ef":
+        thm1 = lmi.tau_max(top)
+        assert (got.z.tau_max, got.xy.tau_max) == (thm1.z.tau_max, thm1.xy.tau_max)
 
 
 @pytest.mark.parametrize("case", ["e", "f"])
@@ -168,11 +176,11 @@ def test_mujoco_runs_inside_the_certified_region_converge():
 def test_cli_scan_loss_writes_the_curve_and_refuses_bad_input_leaving_nothing(tmp_path):
     out = tmp_path / "scan"
     p = subprocess.run([sys.executable, "-m", "mjquad", "scan", "loss", "--topology", "f", "--out", str(out),
-                        "--ps", "0,0.3", "--message-rate", "20", "--gains", "thesis-f-0.5", "--workers", "1"],
+                        "--ps", "0.3", "--message-rate", "20", "--gains", "thesis-f-0.5", "--workers", "1"],
                        capture_output=True, text=True, timeout=300, env=ENV)
     assert p.returncode == 0, p.stderr
     d = np.load(out / "loss_scan.npz")
-    assert d["tau_max"].tolist() == [0.768, 0.373] and d["tau_gains"].tolist() == [0.641, 0.23]
+    assert d["tau_max"].tolist() == [0.373] and d["tau_gains"].tolist() == [0.23] and d["runs"].tolist() == [11]
     assert (out / "loss_scan.png").stat().st_size > 10_000
     for args, needle in ((["--ps", "0,1.0"], "--ps: 1.0"), (["--message-rate", "0"], "--message-rate = 0"),
                          (["--gains", "zzz"], "gains 'zzz'")):

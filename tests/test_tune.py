@@ -50,6 +50,7 @@ def test_the_discretisation_agrees_with_a_three_times_finer_one(tau, lag):
             assert abs(np.polyval(d, coarse) - np.polyval(q, coarse) * np.exp(-coarse * tau)) < 1e-9  # a root
 
 
+@pytest.mark.slow
 def test_decay_objective_keeps_the_margin_and_decays_faster_same_bits_twice():
     top = topology.case("f")
     r = tune.tune(top, 0.5, objective="decay")

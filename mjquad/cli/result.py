@@ -67,8 +67,8 @@ def describe(p: Path) -> tuple[str, bool | None]:
     try:
         r = Result.load(p)
         n, last = len(r.times), (f"t = {float(r.times[-1]):g} s" if len(r.times) else "no sample yet")
-    except ConfigError as exc:
-        return f"{p.name}: {exc}", alive
+    except (ConfigError, OSError, ValueError, EOFError) as exc:
+        return f"{p.name}: unreadable ({' '.join(str(exc).split())[:200]})", alive
     who = {True: f"still running (pid {info['pid']})", False: f"killed (pid {info['pid']} is gone)",
            None: f"written by pid {info.get('pid')} on {info.get('host')}"}[alive]
     return (f"{p.name}: {info.get('scenario')} {who}; {n} samples up to {last} of {info.get('duration'):g} s ({mb})",

@@ -254,10 +254,12 @@ def execute(sc, out: Path, force: bool, progress: bool, stream: bool = False, ma
     files = {"scenario.toml": scenario_mod.to_toml(sc, gains, files={key: rel for key, (_, rel) in inputs.items()})}
     files.update({rel: src.read_bytes() for src, rel in inputs.values()})  # the bytes this run reads
     started = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
-    result = sim.run(sc, gains=gains, progress=progress, stream=out if stream else False, max_memory=max_memory)
+    # Every run streams into a hidden sibling of out, so that a kill leaves what it ran
+    # (mjquad result check); one the user did not ask to stream is packed into trajectory.npz.
+    result = sim.run(sc, gains=gains, progress=progress, stream=out, max_memory=max_memory)
     result.meta.update(topology=_topology_label(sc, topo), started=started, scenario_file="scenario.toml",
                        _files=files)
-    result.save(out, force=force)  # every file in one atomic step
+    result.save(out, force=force, pack=not stream)  # every file in one atomic step
     return result
 
 

@@ -141,19 +141,24 @@ class Result:
         }
         return _clean(out)
 
-    def save(self, out_dir: str | Path, force: bool = False) -> Path:
+    def save(self, out_dir: str | Path, force: bool = False, pack: bool = False) -> Path:
         """Write ``trajectory.npz`` and ``summary.json`` into ``out_dir`` atomically.
 
         The files go into a temporary sibling directory first. With ``force``, an earlier result at
         ``out_dir`` (and only a result: see :func:`check_output_dir`) is renamed aside, the new one
         renamed into place, and the old one removed only then; a failure at any point leaves the
         old result where it was and no temporary directory behind.
+
+        ``pack``: a memory-mapped result is written as ``trajectory.npz`` like an in-memory one (the
+        CLI streams every run for crash safety, and packs those the user did not ask to stream);
+        its arrays are read into memory then.
         """
         out = Path(out_dir)
         check_output_dir(out, force)
         out.parent.mkdir(parents=True, exist_ok=True)
-        if self.storage is not None and self.mapped:
+        if self.storage is not None and self.mapped and not pack:
             return self._save_streamed(out)
+        streamed_into = self._unmap() if self.storage is not None and pack else None
         tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
         try:
             arrays = {
@@ -170,7 +175,18 @@ class Result:
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
             raise
+        if streamed_into is not None:  # only once the packed copy is in place: a kill before keeps the samples
+            shutil.rmtree(streamed_into, ignore_errors=True)
         return out
+
+    def _unmap(self) -> Path | None:
+        """Read a streamed result's arrays into memory; the folder it streamed into when that is a
+        hidden ``.NAME.*.tmp`` sibling (for the caller to remove), else None (never a saved result)."""
+        for name in ("times", "states", "inputs", "actuators"):
+            setattr(self, name, np.array(getattr(self, name)))
+        self.extra = {k: np.array(v) for k, v in self.extra.items()}
+        src, self.storage = Path(self.storage), None
+        return src if src.name.startswith(".") and src.name.endswith(".tmp") else None
 
     def _save_streamed(self, out: Path) -> Path:
         """Save a memory-mapped result: its ``trajectory/`` folder is renamed into place when it is
@@ -187,8 +203,11 @@ class Result:
                 for f in sorted((src / STREAM_DIR).glob("*.npy")):
                     if not f.name.startswith("channel_"):
                         shutil.copyfile(f, tmp / STREAM_DIR / f.name)  # streamed by the OS, never loaded
-            for k, v in self.channels.items():
-                np.save(tmp / STREAM_DIR / f"channel_{k}.npy", np.asarray(v))
+            for k, v in self.channels.items():  # each written whole, then renamed: a kill leaves no half file
+                part = tmp / STREAM_DIR / f".channel_{k}.part"
+                with open(part, "wb") as fh:
+                    np.save(fh, np.asarray(v))
+                os.replace(part, tmp / STREAM_DIR / f"channel_{k}.npy")
             self._write_rest(tmp)
             (tmp / PARTIAL).unlink(missing_ok=True)  # a saved result, not a run's unfinished folder
             _swap_into_place(tmp, out)
@@ -201,7 +220,9 @@ class Result:
 
     def _write_rest(self, tmp: Path) -> None:
         """summary.json and the result's own files (``meta['_files']``) into ``tmp``."""
-        (tmp / "summary.json").write_text(json.dumps(self.summary(), indent=2) + "\n")
+        part = tmp / ".summary.json.part"  # written whole, then renamed
+        part.write_text(json.dumps(self.summary(), indent=2) + "\n")
+        os.replace(part, tmp / "summary.json")
         for name, content in self.meta.get("_files", {}).items():  # relative paths: str or bytes
             dest = tmp / name
             if dest.resolve().parent != tmp.resolve() and tmp.resolve() not in dest.resolve().parents:
@@ -218,7 +239,7 @@ class Result:
         saying where they stop (``meta["partial"]``: the run's own record)."""
         d = Path(out_dir)
         streamed = (d / STREAM_DIR).is_dir()
-        if streamed and not (d / "summary.json").is_file() and (d / PARTIAL).is_file():
+        if streamed and (d / PARTIAL).is_file():  # removed only as a save renames the folder into place
             return cls._load_partial(d)
         if not (d / "summary.json").is_file() or not ((d / NPZ).is_file() or streamed):
             raise ConfigError(f"result {str(d)!r}: expected a directory with summary.json and trajectory.npz "
@@ -248,7 +269,10 @@ class Result:
     def _load_partial(cls, d: Path) -> "Result":
         try:
             info = json.loads((d / PARTIAL).read_text())
-            arr = load_arrays(d / STREAM_DIR)
+            names = [f.stem for f in sorted((d / STREAM_DIR).glob("*.npy")) if not f.name.startswith("channel_")]
+            arr = load_arrays(d / STREAM_DIR, names=names)
+            if not {"times", "states", "inputs", "actuators"} <= set(arr):
+                raise ValueError("its trajectory/ lacks the recorded arrays")
         except (OSError, ValueError) as exc:
             raise ConfigError(f"result {str(d)!r}: a run's unfinished folder that cannot be read ({exc})") from None
         times = arr["times"]
@@ -288,8 +312,8 @@ def load_arrays(folder: str | Path, names=None) -> dict[str, np.ndarray]:
     for f in files:
         try:
             a = np.load(f, mmap_mode=None if f.name.startswith("channel_") else "r")
-        except (OSError, ValueError) as exc:
-            raise ConfigError(f"result array {str(f)!r}: not a readable .npy file ({exc})") from None
+        except (OSError, ValueError, EOFError) as exc:  # EOFError: an empty file
+            raise ConfigError(f"result array {str(f)!r}: not a readable .npy file ({exc or type(exc).__name__})") from None
         out[f.stem] = a
     for k in ("times", "states", "inputs", "actuators"):
         if names is None and k not in out:
