@@ -29,7 +29,7 @@ CASES = [("e", "thesis-tv-e"), ("f", "thesis-f-0.5"), ("e", "thesis-e-0.1"), ("r
 @pytest.mark.parametrize("case, name", CASES)
 def test_the_rightmost_root_crosses_the_axis_at_the_exact_margin(case, name):
     top, g = topology.case(case) if ":" not in case else topology.resolve(case), PRESETS[name]
-    lam = tune.eigenvalues_of(top)
+    lam = margin.loop_eigenvalues(top)
     m = margin.delay_margin(top, g)
     for local, k, mm in ((g.l2, g.k2, m.z.margin), (g.l4, g.k4, m.xy.margin)):
         assert tune.abscissa(local, k, lam, 0.98 * mm) < 0 < tune.abscissa(local, k, lam, 1.02 * mm)

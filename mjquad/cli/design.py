@@ -57,11 +57,11 @@ def register(sub) -> None:
     p.add_argument("--tau", type=float, help="design delay [s], > 0 (needed without --loss)")
     p.add_argument("--loss", type=float, metavar="P", help="per-message loss probability in [0, 1), the receiver holding "
                    "the last message (mjquad.design.loss)")
-    p.add_argument("--message-rate", type=float, default=1000.0, metavar="HZ",
+    p.add_argument("--message-rate", type=float, metavar="HZ",
                    help="with --loss: messages a second per channel (default 1000, the control rate)")
-    p.add_argument("--duration", type=float, default=120.0, metavar="S",
+    p.add_argument("--duration", type=float, metavar="S",
                    help="with --loss: the run length whose loss runs are bounded (default 120)")
-    p.add_argument("--confidence", type=float, default=0.99,
+    p.add_argument("--confidence", type=float,
                    help="with --loss: probability that no loss run in --duration exceeds the bound (default 0.99)")
     p.add_argument("--gains", metavar="G", help="with --loss: certify this gain set (preset or 'k2=..;k4=..') "
                    "instead of the best over all gains")
@@ -199,8 +199,7 @@ def _design(args) -> int:
 
     if args.loss is not None:
         return _design_loss(args)
-    if args.gains is not None or any(getattr(args, k) != d for k, d in
-                                     (("message_rate", 1000.0), ("duration", 120.0), ("confidence", 0.99))):
+    if any(getattr(args, k) is not None for k in ("gains", "message_rate", "duration", "confidence")):
         raise ConfigError("--gains, --message-rate, --duration and --confidence go with --loss P")
     if args.tau is None:
         raise ConfigError("--tau: the design delay is needed (or --loss P for the delay certified under loss)")
@@ -281,10 +280,6 @@ def _tune(args) -> int:
     from mjquad.design import tune
     from mjquad.network import topology
 
-    if args.objective not in tune.OBJECTIVES:
-        raise ConfigError(f"--objective {args.objective!r}: expected one of {', '.join(tune.OBJECTIVES)}")
-    require_positive("--tau", args.tau, "s")
-    require_nonnegative("--motor-tau", args.motor_tau, "s")
     top = topology.resolve(args.topology)
     r = tune.tune(top, args.tau, objective=args.objective, motor_tau=args.motor_tau,
                   min_decay=args.min_decay, min_margin=args.min_margin)
@@ -348,7 +343,9 @@ def _design_loss(args) -> int:
     if fixed is not None and args.tau is not None:
         raise ConfigError("--gains certifies a given gain set; --tau designs one: give one of them")
     top = topology.resolve(args.topology)
-    bound = loss_mod.loss_bound(top, args.loss, args.message_rate, args.duration, args.confidence)
+    given = lambda value, default: default if value is None else value  # noqa: E731
+    bound = loss_mod.loss_bound(top, args.loss, given(args.message_rate, loss_mod.MESSAGE_RATE),
+                                given(args.duration, loss_mod.DURATION), given(args.confidence, loss_mod.CONFIDENCE))
     r = design.tau_max(top, theta=_theta(args.theta), loss=bound, gains=fixed)
     d = {**r.as_dict(), "designed": None}
     lines = [f"topology {top.name}, loss p = {bound.p:g} at {bound.message_rate:g} Hz (held): loss runs up to "

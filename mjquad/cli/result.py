@@ -1,8 +1,9 @@
 """``mjquad result check | recover | clean DIR``: what a result directory holds, and what a killed run left.
 
-A streamed run (``mjquad run --stream --out DIR``) writes into a hidden sibling ``.DIR.<id>.tmp``:
-its ``scenario.toml`` and ``partial.json`` (which run, whose process) before the first tick, then
-its samples at least once a second (:mod:`mjquad.sim.recorder`). Killed, that folder stays: ``check``
+Every ``mjquad run --out DIR`` streams into a hidden sibling ``.DIR.<id>.tmp`` (packed into
+``trajectory.npz`` at the save unless ``--stream``): its ``scenario.toml`` and ``partial.json``
+(which run, whose process) before the first tick, then its samples at least once a second
+(:mod:`mjquad.sim.recorder`). Killed, that folder stays: ``check``
 finds it and says where its samples stop, ``recover`` saves those samples as DIR (status
 ``interrupted``; plots and renders work on it), ``clean`` removes what no live run is writing.
 Exit codes of ``check``: 0 a finished result (or a run still writing), 1 only what a killed run
@@ -11,6 +12,7 @@ left, 2 nothing of an mjquad result at DIR.
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import shutil
@@ -22,7 +24,7 @@ from mjquad.core.errors import ConfigError
 
 def register(sub) -> None:
     p = sub.add_parser("result", help="check a result directory, or recover / clean what a killed run left",
-                       description=__doc__.split("\n\n")[1], formatter_class=__import__("argparse").RawDescriptionHelpFormatter,
+                       description=__doc__.split("\n\n")[1], formatter_class=argparse.RawDescriptionHelpFormatter,
                        epilog="examples:\n  mjquad result check runs/soak\n  mjquad result recover runs/soak\n"
                               "  mjquad result clean runs/soak")
     p.add_argument("action", choices=("check", "recover", "clean"))
@@ -62,7 +64,10 @@ def describe(p: Path) -> tuple[str, bool | None]:
     mb = f"{_size(p) / 2**20:.1f} MB"
     if not (p / PARTIAL).is_file():
         return f"{p.name}: an unfinished save or an older run's folder ({mb}), no readable samples", False
-    info = json.loads((p / PARTIAL).read_text())
+    try:
+        info = json.loads((p / PARTIAL).read_text())
+    except (OSError, ValueError) as exc:
+        return f"{p.name}: its {PARTIAL} is unreadable ({' '.join(str(exc).split())[:200]}) ({mb})", False
     alive = _alive(info)
     try:
         r = Result.load(p)

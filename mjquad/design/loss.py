@@ -40,6 +40,7 @@ import numpy as np
 from mjquad.core.errors import ConfigError, require_positive, require_probability
 from mjquad.network.topology import Topology
 
+MESSAGE_RATE = 1000.0  # Hz, default: a message every control tick at the presets' 1 kHz
 CONFIDENCE = 0.99  # default: a 1 % chance that a run of the scenario's length holds a longer loss run
 DURATION = 120.0  # s, the thesis runs' length
 MAX_RUN = 10**6  # messages: beyond this the certified age covers any delay worth designing for

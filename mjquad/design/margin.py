@@ -211,6 +211,14 @@ def subsystem_margin(name: str, local_gain, k, eigenvalues, motor_tau: float = 0
     )
 
 
+def loop_eigenvalues(topology: Topology) -> np.ndarray:
+    """Every eigenvalue of L (4.6), real where its imaginary part is below 1e-12, in a fixed order
+    (same input, same bits): one error loop each."""
+    lam = np.linalg.eigvals(topology.thesis_L)
+    lam = np.where(np.abs(lam.imag) < 1e-12, lam.real, lam)
+    return lam[np.lexsort((lam.imag, lam.real))]
+
+
 def delay_margin(topology: Topology, gains: Gains, motor_tau: float = 0.0) -> MarginResult:
     """Exact delay margin [s] of ``gains`` on ``topology`` (every eigenvalue of L, not only extremes),
     with a first-order actuator lag of ``motor_tau`` [s] in front of every chain (0: ideal actuators).
@@ -227,9 +235,7 @@ def delay_margin(topology: Topology, gains: Gains, motor_tau: float = 0.0) -> Ma
             f"of L (dense, one loop each) and is computed only up to {MARGIN_MAX_AGENTS} agents; "
             "use 'mjquad taumax' (extreme eigenvalues only) for larger fleets"
         )
-    lam = np.linalg.eigvals(topology.thesis_L)
-    lam = np.where(np.abs(lam.imag) < 1e-12, lam.real, lam)
-    lam = lam[np.lexsort((lam.imag, lam.real))]  # a fixed order: same input, same bits
+    lam = loop_eigenvalues(topology)
     z = subsystem_margin("z", gains.l2, gains.k2, lam, motor_tau)
     xy = subsystem_margin("xy", gains.l4, gains.k4, lam, motor_tau)
     return MarginResult(topology.name, gains.name, z, xy, motor_tau)

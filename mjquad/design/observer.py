@@ -33,7 +33,6 @@ the delay into the error dynamics.
 from __future__ import annotations
 
 import dataclasses
-import math
 from functools import lru_cache
 
 import numpy as np
@@ -110,8 +109,3 @@ def observer_loop_margin(topology, gains, observer: ObserverGain, motor_tau: flo
     plain = margin.delay_margin(topology, gains, motor_tau)
     stable = all(p.real < 0 for p in observer.poles)
     return plain.margin if stable else 0.0, plain
-
-
-def observer_decay_seen(observer: ObserverGain) -> float:
-    """The slowest pole's decay rate [1/s] (>= ``observer.decay``)."""
-    return -max(p.real for p in observer.poles) if observer.poles else math.nan

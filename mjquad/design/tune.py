@@ -43,8 +43,8 @@ _MAX_EVALS = 300  # per round and subsystem
 
 
 # --------------------------------------------------------------------------- rightmost roots
-def _cheb(m: int) -> tuple[np.ndarray, np.ndarray]:
-    """Chebyshev extremal nodes x_i = cos(i pi / m) on [-1, 1] and their differentiation matrix
+def _cheb(m: int) -> np.ndarray:
+    """The differentiation matrix on the Chebyshev extremal nodes x_i = cos(i pi / m) of [-1, 1]
     (Trefethen, Spectral Methods in MATLAB, cheb.m)."""
     x = np.cos(np.pi * np.arange(m + 1) / m)
     c = np.ones(m + 1)
@@ -53,7 +53,7 @@ def _cheb(m: int) -> tuple[np.ndarray, np.ndarray]:
     dx = x[:, None] - x[None, :]
     d = np.outer(c, 1.0 / c) / (dx + np.eye(m + 1))
     d -= np.diag(d.sum(axis=1))
-    return x, d
+    return d
 
 
 def _loop_matrices(d: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -80,8 +80,8 @@ def rightmost_root(d: np.ndarray, q: np.ndarray, tau: float, nodes: int = NODES)
         return complex(roots[np.argmax(roots.real)])
     a0, a1 = _loop_matrices(d, q)
     n = a0.shape[0]
-    x, dm = _cheb(nodes)
-    real = not (np.iscomplexobj(a1) and np.any(a1.imag)) and not np.any(a0.imag)
+    dm = _cheb(nodes)
+    real = not (np.any(a0.imag) or np.any(a1.imag))
     a0, a1 = (a0.real, a1.real) if real else (a0, a1)  # real loops (symmetric L): a real, faster eig
     gen = np.kron(dm * (2.0 / tau), np.eye(n)).astype(a0.dtype)  # theta = tau (x - 1) / 2: 0 (x = 1) to -tau
     gen[:n] = 0.0
@@ -116,12 +116,6 @@ def abscissa(local_gain, k, eigenvalues, tau: float, motor_tau: float = 0.0) -> 
     return max(rightmost_root(*margin_mod.characteristic(local_gain, k, lam, motor_tau), tau).real for lam in eigenvalues)
 
 
-def eigenvalues_of(topology: Topology) -> np.ndarray:
-    lam = np.linalg.eigvals(topology.thesis_L)
-    lam = np.where(np.abs(lam.imag) < 1e-12, lam.real, lam)
-    return lam[np.lexsort((lam.imag, lam.real))]
-
-
 # --------------------------------------------------------------------------- the search
 @dataclasses.dataclass(frozen=True)
 class Assessment:
@@ -144,7 +138,7 @@ class Assessment:
 
 def assess(topology: Topology, gains: Gains, tau: float, motor_tau: float = 0.0) -> Assessment:
     """Exact margin and decay rate at delay ``tau`` [s] of ``gains`` on ``topology``."""
-    lam = eigenvalues_of(topology)
+    lam = margin_mod.loop_eigenvalues(topology)
     m = margin_mod.delay_margin(topology, gains, motor_tau)
     dz = -abscissa(gains.l2, gains.k2, lam, tau, motor_tau)
     dxy = -abscissa(gains.l4, gains.k4, lam, tau, motor_tau)
@@ -223,7 +217,7 @@ def tune(topology: Topology, tau: float, *, objective: str = "margin", motor_tau
         bound = base.decay if min_decay is None else float(min_decay)
     else:
         bound = base.margin if min_margin is None else float(min_margin)
-    lam = eigenvalues_of(topology)
+    lam = margin_mod.loop_eigenvalues(topology)
     k2 = _subsystem_search(g0.l2, g0.k2, lam, tau, motor_tau, objective, bound)
     k4 = _subsystem_search(g0.l4, g0.k4, lam, tau, motor_tau, objective, bound)
     prov = {"source": "mjquad tune", "objective": objective, "tau": tau, "motor_tau": motor_tau,

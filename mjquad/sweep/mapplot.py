@@ -40,20 +40,24 @@ def _position(delay_values: tuple, m: float) -> float | None:
     return float(pos)
 
 
-def _margin_segments(res: maps.MapResult) -> list[tuple[float, float]]:
-    """(row index, position on the delay axis) of every row with a margin."""
-    line = res.margin
-    if line.kind == "none":
-        return []
-    delays = res.x_values if line.delay_axis == "x" else res.y_values
+def _row_positions(values, delays: tuple) -> list[tuple[float, float]]:
+    """(row index, position on the delay axis) of every row whose delay [s] in ``values`` is drawn."""
     out = []
-    for i, m in enumerate(line.values):
+    for i, m in enumerate(values):
         if m is None or not math.isfinite(m):
             continue
         p = _position(delays, m)
         if p is not None:
             out.append((i, p))
     return out
+
+
+def _margin_segments(res: maps.MapResult) -> list[tuple[float, float]]:
+    """(row index, position on the delay axis) of every row with a margin."""
+    line = res.margin
+    if line.kind == "none":
+        return []
+    return _row_positions(line.values, res.x_values if line.delay_axis == "x" else res.y_values)
 
 
 def _draw_margin(ax, res: maps.MapResult, numeric_other: bool, label: bool) -> None:
@@ -82,14 +86,8 @@ def _draw_loss(ax, res: maps.MapResult, label: bool) -> None:
     if line is None:
         return
     delay_x = res.spec.x == maps.DELAY_KEY
-    delays = res.x_values if delay_x else res.y_values
     xs, ys = [], []
-    for i, v in enumerate(line.values):
-        if v is None:
-            continue
-        p = _position(delays, v)
-        if p is None:
-            continue
+    for i, p in _row_positions(line.values, res.x_values if delay_x else res.y_values):
         seg = ([p, p], [i - 0.5, i + 0.5]) if delay_x else ([i - 0.5, i + 0.5], [p, p])
         xs += seg[0]
         ys += seg[1]

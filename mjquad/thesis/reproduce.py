@@ -545,11 +545,11 @@ def table_future_work(settings: Settings) -> Table:
     best = {p: lmi.tau_max(top, loss=b).tau_max for p, b in bounds.items()}
     jobs = _future_scenarios(settings, obs_margin, certified)
     tuned = tune.tune(top, 0.5)
+    for name, a in (("lmi", tuned.lmi), ("tuned", tuned.tuned)):  # thesis-f flown on each gain set
+        jobs[f"gains {name}"] = dataclasses.replace(jobs["full"], gains=explicit(a.gains.k2, a.gains.k4))
     runs = ex.run_all(list(jobs.values()), settings.workers, settings.progress, "future work")
     r = dict(zip(jobs, runs))
-    sc_tc = S.override(S.preset("thesis-f"), {"control_rate": 200.0, "record_rate": 10.0} if settings.quick else {})
-    tc = {name: ex.summarize_run(dataclasses.replace(sc_tc, gains=_explicit(a.gains)))["t_c"]
-          for name, a in (("lmi", tuned.lmi), ("tuned", tuned.tuned))}
+    tc = {name: r[f"gains {name}"]["t_c"] for name in ("lmi", "tuned")}
     t = Table(FUTURE_TITLE, ["item", "result", "confirming runs (thesis-f, MuJoCo)", "verdict"])
     tcs = {k: r[k]["t_c"] for k in ("full", "observer", "observer+noise")}
     t.add("(3) output feedback: position measured only, onboard observer (decay 2, bandwidth 10 1/s)",
@@ -582,10 +582,6 @@ def table_future_work(settings: Settings) -> Table:
                 "`mjquad scan loss --topology f --out DIR --message-rate 20 --gains thesis-f-0.5` draws tau_max vs p.",
                 "Tuning: mjquad/design/tune.py (`mjquad tune --topology f`)."]
     return t
-
-
-def _explicit(gains) -> str:
-    return explicit(gains.k2, gains.k4)
 
 
 # --------------------------------------------------------------------------- figures
