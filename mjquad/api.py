@@ -52,12 +52,15 @@ def with_overrides(scenario: _sc.Scenario | str | Path, **overrides: Any) -> _sc
 
 
 def run(scenario: _sc.Scenario | str | Path = "thesis-f", *, controller=None, progress: bool = False,
-        stream: bool | str | Path = False, max_memory: int | str | None = None, **overrides: Any) -> Result:
+        stream: bool | str | Path = False, max_memory: int | str | None = None, checkpoint: float | None = None,
+        **overrides: Any) -> Result:
     """Simulate a scenario (a :class:`Scenario`, a preset name or a TOML path) and return its
     :class:`Result`; ``overrides`` as in :func:`with_overrides`. ``controller``: a controller
     object or factory to fly instead of the scenario's named one (see ``mjquad.control.protocol``).
     ``stream``: write the samples to disk as the run goes (True, or the output directory);
-    ``max_memory``: the pre-flight limit (bytes or ``"8G"``; default half the available memory).
+    ``max_memory``: the pre-flight limit (bytes or ``"8G"``; default half the available memory);
+    ``checkpoint``: with ``stream`` a directory, seconds of wall time between checkpoints of the
+    run's whole state, from which ``mjquad run --resume DIR`` finishes it after a kill.
     A run that diverges returns a Result with ``status = "diverged"``; it never raises for that.
     A run that would not fit is refused before it starts (ConfigError, one line)."""
     from mjquad.viz.render import choose_gl_backend
@@ -67,7 +70,7 @@ def run(scenario: _sc.Scenario | str | Path = "thesis-f", *, controller=None, pr
 
     sc = with_overrides(scenario, **overrides)
     kw = {} if controller is None else {"controller": controller}
-    return loop.run(sc, progress=progress, stream=stream, max_memory=max_memory, **kw)
+    return loop.run(sc, progress=progress, stream=stream, max_memory=max_memory, checkpoint=checkpoint, **kw)
 
 
 def run_many(scenarios, *, threads: int | None = None, **overrides: Any) -> list[Result]:

@@ -50,9 +50,9 @@ def test_diverging_run_exit_codes(tmp_path):
     "args,needles",
     [
         (["run", "thesis-x"], ["thesis-x", "thesis-f"]),
-        (["run", "thesis-f", "--delay", "-0.5"], ["-0.5", ">= 0"]),
+        (["run", "thesis-f", "--delay", "-0.5"], ["-0.5", "in [0, 60] s"]),
         (["run", "thesis-f", "--control-rate", "300"], ["control_rate", "300", "physics_rate"]),
-        (["run", "thesis-f", "--record-rate", "0"], ["record_rate", "> 0"]),
+        (["run", "thesis-f", "--record-rate", "0"], ["record_rate", "in [0.001, 100000] Hz"]),
         (["run", "thesis-f", "--gains", "k2=1;k4=1,2,3,4"], ["k2", "2 finite numbers"]),
         (["run", "thesis-f", "--topology", "ring:2"], ["ring:2"]),
         (["run", "thesis-f", "--delay", "abc"], ["--delay", "abc"]),

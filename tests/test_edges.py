@@ -70,20 +70,22 @@ def test_duration_1e300_is_one_line(tmp_path):
 def test_physics_rate_1e12_is_refused_at_once(tmp_path):
     out = tmp_path / "out"
     p = mjquad("run", "thesis-f", "--physics-rate", "1e12", "--out", str(out), cwd=tmp_path)
-    refused(p, out, "physics_rate = 1000000000000.0", "expected a number in (0, 100000] Hz")
+    refused(p, out, "physics_rate = 1000000000000.0", "expected a number in [1, 100000] Hz")
 
 
 def test_control_rate_has_the_same_bound(tmp_path):
     out = tmp_path / "out"
     p = mjquad("run", "thesis-f", "--control-rate", "1e6", "--out", str(out), cwd=tmp_path)
-    refused(p, out, "control_rate = 1000000.0", "(0, 100000] Hz")
+    refused(p, out, "control_rate = 1000000.0", "[1, 100000] Hz")
 
 
-def test_delay_1e6_runs_with_a_history_sized_by_the_run(tmp_path):
-    """The delay is longer than the run: nothing is delivered, which is said on stderr; the history
-    holds the run's 2 s, not 1e6 s (358 GiB before)."""
+def test_a_delay_longer_than_the_run_runs_with_a_history_sized_by_the_run(tmp_path):
+    """The delay (60 s, the key's upper bound) is longer than the run: nothing is delivered, which
+    is said on stderr; the history holds the run's 2 s, not 60 s. 1e6 s is refused by its range."""
     out = tmp_path / "out"
     p = mjquad("run", "thesis-f", "--delay", "1e6", "--duration", "2", "-q", "--out", str(out), cwd=tmp_path)
+    refused(p, out, "network.delay.tau = 1000000.0", "expected a number in [0, 60] s")
+    p = mjquad("run", "thesis-f", "--delay", "60", "--duration", "2", "-q", "--out", str(out), cwd=tmp_path)
     assert p.returncode == 0, p.stderr
     assert "Traceback" not in p.stderr
     assert "longer than the run" in p.stderr
@@ -91,15 +93,16 @@ def test_delay_1e6_runs_with_a_history_sized_by_the_run(tmp_path):
 
 
 @pytest.mark.slow
-def test_delay_1e6_on_the_preset_duration_is_bounded(tmp_path):
-    """The exact command of the issue: the whole 120 s (about 30 s of wall time), history sized by the run."""
+def test_the_longest_delay_on_the_preset_duration_is_bounded(tmp_path):
+    """The whole 120 s (about 30 s of wall time) under the longest delay the key takes (60 s, half
+    the run), history sized by the delay, memory bounded."""
     import resource
 
     out = tmp_path / "out"
-    p = mjquad("run", "thesis-f", "--delay", "1e6", "-q", "--out", str(out), cwd=tmp_path, timeout=300)
+    p = mjquad("run", "thesis-f", "--delay", "60", "-q", "--out", str(out), cwd=tmp_path, timeout=300)
     assert resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss < 2 * 2**20  # KiB: under 2 GiB (358 GiB before)
     assert p.returncode == 0, p.stderr
-    assert "Traceback" not in p.stderr and "longer than the run" in p.stderr
+    assert "Traceback" not in p.stderr
 
 
 def test_ring_20000_on_mujoco_is_refused_up_front(tmp_path):
@@ -229,9 +232,9 @@ def test_stream_chunk_is_the_recorders():
 
 
 def test_estimate_of_a_delay_longer_than_the_run():
-    sc = dataclasses.replace(S.preset("thesis-f"), duration=2.0).with_delay(1e6)
+    sc = dataclasses.replace(S.preset("thesis-f"), duration=2.0).with_delay(60.0)
     est = preflight.estimate(sc)
-    assert est.history_slots == 2002  # the run's 2 s at 1 kHz, + 2; not 1e9
+    assert est.history_slots == 2002  # the run's 2 s at 1 kHz, + 2; not 60 000
     assert any("longer than the run" in n for n in est.notes)
 
 
@@ -333,3 +336,53 @@ def test_history_estimate_is_what_the_network_allocates(tau, duration, rate, sem
     slots = net.history.size + (net._stamp.size if semantics == "packet" else 0)
     assert est.history_slots == slots
     assert slots <= 2 * (duration * rate + 3)  # never more than the run itself
+
+
+# --------------------------------------------------------------------------- graph sizes, counted before they are built
+@settings(max_examples=150, deadline=None, derandomize=True)
+@given(n=st.integers(3, 400), radius=st.floats(0.05, 30.0))
+def test_graph_sizes_are_counted_without_building_them(n, radius):
+    """ring's and rgg's channel counts from their layouts alone equal the built graphs' (rgg's but
+    where a pair's distance equals the radius to rounding)."""
+    from mjquad.network import topology as T
+
+    assert T.ring(n).n_channels == T.ring_channels(n)
+    pos = T.sphere_layout(n)[1:]
+    d = np.linalg.norm(pos[:, None] - pos[None], axis=-1)
+    if np.min(np.abs(d[np.triu_indices(n - 1, 1)] - radius)) < 1e-9:
+        return  # a tie: the k-d tree and the closed form may round it either way
+    try:
+        built = T.rgg(n, radius)
+    except T.TopologyError as exc:  # a follower no path reaches: refused once built
+        assert "does not reach" in str(exc)
+        return
+    assert built.n_channels == T.rgg_channels(n, radius)
+
+
+@pytest.mark.parametrize("spec, words", [
+    ("ring:5000000", ["5,000,000 agents, over the 1,000,000"]),
+    ("rgg:200000:0.5", ["636,396,819 channels, over the 10,000,000", "lower the radius or the agents"]),
+    ("rgg:100000:4", ["1,281,787,183 channels"]),
+])
+def test_a_graph_too_large_to_build_is_refused_before_anything_is_allocated(spec, words):
+    """What took 23 s (a ring of five million) or ended in a MemoryError after 51 s (636 million
+    links): one line, from the count alone, in milliseconds."""
+    import time
+
+    t0 = time.perf_counter()
+    with pytest.raises(ConfigError) as exc:
+        S.override(S.preset("thesis-ring6"), {"topology": spec})
+    assert time.perf_counter() - t0 < 1.0
+    msg = str(exc.value)
+    assert "\n" not in msg and msg.startswith(f"topology {spec!r}") and all(w in msg for w in words), msg
+
+
+def test_the_estimate_counts_the_graph_s_own_arrays():
+    import types
+
+    sc = S.override(S.preset("thesis-ring6"), {"plant": "reference", "duration": 0.01})
+    big = types.SimpleNamespace(n_agents=10_000, n_channels=9_500_000)  # rgg:10000:3's size
+    est = preflight.estimate(sc, topology=big)
+    assert est.graph_bytes == preflight.GRAPH_BYTES_PER_CHANNEL * 9_500_000 + preflight.GRAPH_BYTES_PER_AGENT * 10_000
+    why = est.refusal((1 << 30, "--max-memory"))
+    assert why.startswith("topology") and "10,000 agents and 9,500,000 channels" in why and "network and controller" in why

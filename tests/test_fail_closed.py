@@ -11,6 +11,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from mjquad.core.errors import ConfigError
 from mjquad.core.result import Result
 from mjquad.scenario import config as scenario
 from mjquad.sim import loop as sim
@@ -164,16 +165,32 @@ def test_mujoco_warnings_inside_compiled_chunks_on_threads_reach_each_run_s_own_
     assert "CTRL" not in capfd.readouterr().err
 
 
-@pytest.mark.parametrize("name, key, value, stage", [
-    ("rendezvous-avoid", "safety.distance", 1e300, "the safety filter ([safety])"),  # its arithmetic overflows
-    ("thesis-f-realistic", "wind.sigma", 1e300, "the aerodynamics ([aero] and [wind])"),  # inf gusts
+@pytest.mark.parametrize("name, key, value, stage, patch", [
+    ("rendezvous-avoid", "safety.distance", 1e300, "the safety filter ([safety])",
+     ("mjquad.control.safety", "SafetyFilter", "correction")),
+    ("thesis-f-realistic", "wind.sigma", 1e300, "the aerodynamics ([aero] and [wind])",
+     ("mjquad.vehicles.wind", "Wind", "current")),
 ])
-def test_an_absurd_value_fails_the_run_naming_its_stage_not_a_symptom_and_numpy_stays_quiet(name, key, value, stage,
-                                                                                             capfd):
+def test_an_absurd_value_is_refused_and_a_stage_s_non_finite_output_fails_the_run_naming_it(name, key, value, stage,
+                                                                                            patch, monkeypatch, capfd):
+    """1e300 m or m/s is outside the key's physical range: refused before anything runs. A stage
+    whose arithmetic does overflow (made to, here: its output times inf) fails the run naming that
+    stage, its agent and the time, not a downstream symptom, and numpy says nothing on stderr."""
+    import importlib
+
     from mjquad.scenario.overrides import override
 
-    sc = override(_short(name, duration=1.0), {key: value})
-    r = sim.run(sc)
+    with pytest.raises(ConfigError, match=rf"{key.replace('.', '[.]')} = 1e\+300: expected a number in [(\[]0, "):
+        override(_short(name, duration=1.0), {key: value})
+    module, cls, method = patch
+    owner = getattr(importlib.import_module(module), cls)
+    real = getattr(owner, method)
+    def overflowing(*a, **k):  # the stage's output (a quiet filter's None: no correction) times inf
+        out = real(*a, **k)
+        return (np.zeros((a[2].shape[0], 3)) if out is None else out) * np.inf
+
+    monkeypatch.setattr(owner, method, overflowing)
+    r = sim.run(_short(name, duration=1.0))
     assert r.status == "failed", (r.status, r.reason)
     assert r.reason.startswith(stage) and "agent" in r.reason and "t = " in r.reason, r.reason
     err = capfd.readouterr().err

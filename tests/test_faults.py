@@ -195,7 +195,7 @@ def test_faults_round_trip_toml_and_set():
 
 @pytest.mark.parametrize("flag, message", [
     ("outage@200", "faults[0].time = 200.0: outside the run"),
-    ("outage@-1", "faults[0].time = -1.0: expected a number >= 0"),
+    ("outage@-1", "faults[0].time = -1.0: expected a number in [0, 1e+07] s"),
     ("link-down@10:5:3,1", "faults[0].until = 5.0"),
     ("link-down@10:40:3,0", "faults[0].links: [3, 0] is not a channel"),
     ("motor-failure@30::7", "faults[0].agent = 7: unknown agent"),

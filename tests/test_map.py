@@ -46,7 +46,7 @@ BAD = [
     ({"claim": {"kind": "fastest"}}, ["claim.kind = 'fastest'", "most-delay"]),
     ({"claim": {"kind": "most-delay"}}, ["claim.row: missing"]),
     ({"claim": {"kind": "insensitive", "tolerance": 0}}, ["claim.tolerance = 0"]),
-    ({"grid": {"network.delay.tau": [0.5, -1.0], "network.loss.p": [0.0]}}, ["network.delay.tau = -1.0", ">= 0"]),
+    ({"grid": {"network.delay.tau": [0.5, -1.0], "network.loss.p": [0.0]}}, ["network.delay.tau = -1.0", "in [0, 60] s"]),
 ]
 
 

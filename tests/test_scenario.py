@@ -169,6 +169,6 @@ def test_scenario_keys_lists_every_key_with_its_value(capsys):
     keys = {line.split()[0]: line.split()[1] for line in out.splitlines()}
     assert keys["network.delay.model"] == '"sine"' and keys["network.delay.bound"] == "0.01"
     assert keys["fleet.vehicle"] == '"hummingbird"' and keys["controller"] == '"thesis"'
-    assert "one of hold, zero" in out and "a number > 0 Hz" in out
+    assert "one of hold, zero" in out and "a number in [1, 100000] Hz" in out
     for key in keys:  # every listed key is one --set accepts
         S.key_spec(S.preset("thesis-tv-sine"), key)

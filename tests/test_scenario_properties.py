@@ -69,7 +69,8 @@ def initials(draw):
     if draw(st.booleans()):
         return S.InitialConfig(preset="table-5.1")
     pos = draw(st.tuples(*[rows] * 4))
-    return S.InitialConfig(preset=None, positions=pos, euler_deg=draw(st.none() | st.tuples(*[rows] * 4)))
+    angles = st.tuples(*[st.floats(-360.0, 360.0)] * 3)  # one turn either way (the key's range)
+    return S.InitialConfig(preset=None, positions=pos, euler_deg=draw(st.none() | st.tuples(*[angles] * 4)))
 
 
 @st.composite

@@ -3,6 +3,7 @@
 Runs are tiny (thesis-f for a fraction of a second); the Dask tests are in test_sweep_dask.py.
 """
 
+import contextlib
 import json
 import math
 import os
@@ -90,7 +91,7 @@ def test_scenario_hash_is_of_the_resolved_scenario():
     ({}, ["grid: empty"]),
     ({"grid": {"network.delay.tau": []}}, ["grid.network.delay.tau = []: empty"]),
     ({"grid": {"seed": {"range": [3, 3]}}}, ["no values"]),
-    ({"grid": {"network.delay.tau": [0.5, -1.0]}}, ["grid point 1", "network.delay.tau = -1.0", ">= 0"]),
+    ({"grid": {"network.delay.tau": [0.5, -1.0]}}, ["grid point 1", "network.delay.tau = -1.0", "in [0, 60] s"]),
     ({"grid": {"duration": [1, 2]}, "set": {"duration": 3}}, ["both swept and set"]),
     ({"grid": {"network.delay.tau": [0.5, 0.5]}}, ["grid points 0 and 1", "same scenario"]),
     ({"grid": {"seed": {"uniform": [0, 1]}}}, ["count: missing"]),
@@ -308,6 +309,77 @@ def test_cli_interrupted_sweep_resumes_without_rerunning_a_finished_run(tmp_path
     assert [x["seed"] for x in rows] == list(range(12)) and len({x["scenario_hash"] for x in rows}) == 12
     again = {x["scenario_hash"]: x for x in rows}
     assert all(again[x["scenario_hash"]] == x for x in first)  # wall_time included: not rerun
+
+
+@pytest.mark.slow  # 12 runs of 30 s, twice started
+def test_a_sweep_whose_parent_is_sigkilled_resumes_with_every_row_exactly_once(tmp_path):
+    """SIGKILL (no handler runs: what the OOM killer or a pre-emption does) once a batch is on disk;
+    the same command then finishes the sweep: 12 rows, each once, the finished ones not rerun."""
+    f = _write(tmp_path / "s.toml", 'base = "thesis-f"\n[set]\nduration = 30.0\n[grid]\nseed = { range = [0, 12] }\n')
+    out = tmp_path / "out"
+
+    def parts():
+        return sorted((out / table.PARTS).glob("part-*.parquet")) if (out / table.PARTS).exists() else []
+
+    proc = subprocess.Popen([*MJQUAD, "sweep", str(f), "--out", str(out), "--workers", "1"], cwd=ROOT,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while not parts():
+            assert proc.poll() is None and time.monotonic() < deadline, "no batch finished"
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=60)
+    finally:
+        proc.kill()
+    done = [row for p in parts() for row in pq.read_table(p).to_pylist()]
+    assert 1 <= len(done) < 12, len(done)  # killed mid-sweep
+    r = _mjquad("sweep", f, "--out", out, "--workers", "2")
+    assert r.returncode == 0, r.stderr
+    rows = pq.read_table(out / table.TABLE).to_pylist()
+    assert sorted(x["seed"] for x in rows) == list(range(12)) and len({x["scenario_hash"] for x in rows}) == 12
+    again = {x["scenario_hash"]: x for x in rows}
+    assert all(again[x["scenario_hash"]] == x for x in done)  # wall_time included: not rerun
+    assert f"skipped {len(done)} finished earlier" in r.stdout
+
+
+@pytest.mark.slow  # two 40 s realistic runs (~20 s each), one killed at ~70 % and resumed
+def test_a_long_run_killed_inside_a_sweep_resumes_from_its_checkpoint(tmp_path):
+    """--checkpoint 1: a run expected to take over a second streams into DIR/.checkpoints and
+    checkpoints every second. SIGKILL to the sweep and its workers (a pre-emption); the same command
+    then resumes the killed run from its checkpoint: its row equals an uninterrupted sweep's (but
+    the wall time, which is shorter: it did not start over), and nothing is left in .checkpoints."""
+    from mjquad.core.result import CHECKPOINT, PARTIAL, STREAM_DIR
+
+    text = 'base = "thesis-f-realistic"\n[set]\nduration = 40.0\n[grid]\nseed = [0, 1]\n'
+    f = _write(tmp_path / "s.toml", text)
+    ref = _mjquad("sweep", f, "--out", tmp_path / "ref", "--workers", "1", "--no-batched", "--checkpoint", "0")
+    assert ref.returncode == 0, ref.stderr
+    out = tmp_path / "out"
+    proc = subprocess.Popen([*MJQUAD, "sweep", str(f), "--out", str(out), "--workers", "1", "--checkpoint", "1"],
+                            cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 240
+        while True:
+            assert proc.poll() is None and time.monotonic() < deadline, "the run ended before the kill"
+            folders = list((out / ".checkpoints").glob(".*.tmp"))
+            ready = [d for d in folders if (d / CHECKPOINT).is_file() and (d / PARTIAL).is_file()]
+            if ready and np.load(ready[0] / STREAM_DIR / "times.npy", mmap_mode="r").shape[0] > 2800:
+                break
+            time.sleep(0.1)
+        os.killpg(proc.pid, signal.SIGKILL)  # the parent and its workers at once
+        proc.wait(timeout=60)
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+    r = _mjquad("sweep", f, "--out", out, "--workers", "1", "--checkpoint", "1")
+    assert r.returncode == 0, r.stderr
+    rows = sorted(pq.read_table(out / table.TABLE).to_pylist(), key=lambda x: x["seed"])
+    want = sorted(pq.read_table(tmp_path / "ref" / table.TABLE).to_pylist(), key=lambda x: x["seed"])
+    assert [{k: v for k, v in x.items() if k != "wall_time"} for x in rows] == \
+        [{k: v for k, v in x.items() if k != "wall_time"} for x in want]
+    assert rows[0]["wall_time"] < 0.75 * want[0]["wall_time"], (rows[0]["wall_time"], want[0]["wall_time"])
+    assert list((out / ".checkpoints").iterdir()) == []
 
 
 def test_cli_sweep_plot_and_keep_trajectories(tmp_path):

@@ -4,7 +4,8 @@ Every ``mjquad run --out DIR`` streams into a hidden sibling ``.DIR.<id>.tmp`` (
 ``trajectory.npz`` at the save unless ``--stream``): its ``scenario.toml`` and ``partial.json``
 (which run, whose process) before the first tick, then its samples at least once a second
 (:mod:`mjquad.sim.recorder`). Killed, that folder stays: ``check``
-finds it and says where its samples stop, ``recover`` saves those samples as DIR (status
+finds it and says where its samples stop, ``mjquad run --resume DIR`` finishes it from its last
+checkpoint (the loop's whole state, every minute of wall time by default), ``recover`` saves those samples as DIR (status
 ``interrupted``; plots and renders work on it), ``clean`` removes what no live run is writing.
 Exit codes of ``check``: 0 a finished result (or a run still writing), 1 only what a killed run
 left, 2 nothing of an mjquad result at DIR.
@@ -59,7 +60,7 @@ def _size(p: Path) -> int:
 
 def describe(p: Path) -> tuple[str, bool | None]:
     """One line on a leftover folder, and whether its writer is alive."""
-    from mjquad.core.result import PARTIAL, Result
+    from mjquad.core.result import CHECKPOINT, PARTIAL, Result
 
     mb = f"{_size(p) / 2**20:.1f} MB"
     if not (p / PARTIAL).is_file():
@@ -76,8 +77,9 @@ def describe(p: Path) -> tuple[str, bool | None]:
         return f"{p.name}: unreadable ({' '.join(str(exc).split())[:200]})", alive
     who = {True: f"still running (pid {info['pid']})", False: f"killed (pid {info['pid']} is gone)",
            None: f"written by pid {info.get('pid')} on {info.get('host')}"}[alive]
-    return (f"{p.name}: {info.get('scenario')} {who}; {n} samples up to {last} of {info.get('duration'):g} s ({mb})",
-            alive)
+    mark = " with a checkpoint" if (p / CHECKPOINT).is_file() else ""
+    return (f"{p.name}: {info.get('scenario')} {who}; {n} samples up to {last} of {info.get('duration'):g} s ({mb})"
+            f"{mark}", alive)
 
 
 def _main(args) -> int:
@@ -98,8 +100,9 @@ def _main(args) -> int:
             raise ConfigError(f"{out}: no saved result there and nothing a run left beside it (.{out.name}.*.tmp)")
         dead = [p for p, (_, alive) in zip(left, notes) if alive is False]
         if dead:
-            lines.append(f"  'mjquad result recover {out}' saves the newest killed run's samples there; "
-                         f"'mjquad result clean {out}' removes what killed runs left")
+            lines.append(f"  'mjquad run --resume {out}' finishes the newest killed run (from its last checkpoint, "
+                         f"to the uninterrupted run's result); 'mjquad result recover {out}' saves its samples "
+                         f"as they are; 'mjquad result clean {out}' removes what killed runs left")
         print("\n".join(lines))
         return 0 if finished or any(alive for _, alive in notes) else 1
     if args.action == "recover":

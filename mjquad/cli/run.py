@@ -14,6 +14,7 @@ import argparse
 import dataclasses
 import datetime
 import json
+import math
 import os
 import sys
 from pathlib import Path
@@ -24,6 +25,10 @@ from mjquad.core.result import Result, check_output_dir
 from mjquad.network.topology import CATALOG_CASES
 
 EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
+DEFAULT_CHECKPOINT = 60.0  # s of wall time between checkpoints: a kill loses at most about this much work
+CHECKPOINT_HELP = ("seconds of wall time between checkpoints of the run's whole state, from which --resume "
+                   "finishes a killed run (default 60; 0: none)")
+_OVERRIDE_DESTS: set[str] = set()  # the scenario flags' destinations (refused with --resume)
 INPUTS = "inputs"  # the result directory's copies of the scenario's input files
 STREAM_HELP = ("write the samples to DIR/trajectory/*.npy in chunks as the run goes (flat memory for any duration; "
                "on by itself past 1 GiB of samples)")
@@ -229,7 +234,8 @@ def _print_notes(est) -> None:
             print(f"mjquad: note: {note}", file=sys.stderr)
 
 
-def execute(sc, out: Path, force: bool, progress: bool, stream: bool = False, max_memory=None) -> Result:
+def execute(sc, out: Path, force: bool, progress: bool, stream: bool = False, max_memory=None,
+            checkpoint: float | None = None) -> Result:
     """Run ``sc`` and save it to ``out`` (checked before the run, so bad input writes nothing).
 
     With ``stream`` (``--stream``), or on its own when the recording would exceed
@@ -248,19 +254,70 @@ def execute(sc, out: Path, force: bool, progress: bool, stream: bool = False, ma
     topo = scenario_mod.build_topology(sc.topology)
     estimate = _preflight(sc, topo, out, stream, max_memory)  # what memory, disk or MuJoCo cannot hold: refused now
     gains = scenario_mod.build_gains(sc, topo)  # a designed gain solves its LMI here, before any output
+    files = _files(sc, gains)  # the bytes this run reads, read now: an unreadable file is refused before the run
     _print_notes(estimate)
-    inputs = _inputs(sc)
     stream = stream or _auto_stream(sc, topo)
-    files = {"scenario.toml": scenario_mod.to_toml(sc, gains, files={key: rel for key, (_, rel) in inputs.items()})}
-    files.update({rel: src.read_bytes() for src, rel in inputs.values()})  # the bytes this run reads
     started = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
     # Every run streams into a hidden sibling of out, so that a kill leaves what it ran
     # (mjquad result check); one the user did not ask to stream is packed into trajectory.npz.
-    result = sim.run(sc, gains=gains, progress=progress, stream=out, max_memory=max_memory)
+    result = sim.run(sc, gains=gains, progress=progress, stream=out, max_memory=max_memory,
+                     checkpoint=DEFAULT_CHECKPOINT if checkpoint is None else checkpoint,
+                     info={"pack": not stream, "started": started})
+    return _save(result, sc, topo, files, out, force, not stream, started)
+
+
+def _files(sc, gains) -> dict[str, str | bytes]:
+    """scenario.toml (pointing at the copies) and the bytes of each file the scenario refers to."""
+    inputs = _inputs(sc)
+    files: dict[str, str | bytes] = {
+        "scenario.toml": scenario_mod.to_toml(sc, gains, files={key: rel for key, (_, rel) in inputs.items()})}
+    for key, (src, rel) in inputs.items():
+        try:
+            files[rel] = src.read_bytes()
+        except OSError as exc:
+            raise ConfigError(f"{key} = {str(src)!r}: cannot be read ({exc.strerror}); expected a file") from None
+    return files
+
+
+def _save(result: Result, sc, topo, files: dict, out: Path, force: bool, pack: bool, started: str) -> Result:
+    """The run's files (scenario.toml, its inputs) with its result into ``out``, in one atomic step."""
     result.meta.update(topology=_topology_label(sc, topo), started=started, scenario_file="scenario.toml",
                        _files=files)
-    result.save(out, force=force, pack=not stream)  # every file in one atomic step
+    result.save(out, force=force, pack=pack)
     return result
+
+
+def resume(out: Path, progress: bool, max_memory=None, checkpoint: float | None = None) -> tuple[Result, Path]:
+    """Finish the run a kill left beside ``out`` (``mjquad run --resume``): from its last
+    checkpoint (none: from its start, in the same folder), to the uninterrupted run's result."""
+    from mjquad.cli import result as result_cli
+    from mjquad.core.result import PARTIAL, is_result_dir
+    from mjquad.sim import loop as sim
+
+    folder = out if out.name.startswith(".") and (out / PARTIAL).is_file() else None
+    if folder is None:
+        if is_result_dir(out):
+            raise ConfigError(f"--resume {str(out)!r}: already a finished result (mjquad result check {out})")
+        notes = [(p, *result_cli.describe(p)) for p in result_cli.leftovers(out) if (p / PARTIAL).is_file()]
+        live = [text for _, text, alive in notes if alive is not False]
+        dead = [p for p, _, alive in notes if alive is False]
+        if not dead:
+            why = f"; {live[-1]}" if live else f" (no .{out.name}.*.tmp folder with a {PARTIAL})"
+            raise ConfigError(f"--resume {str(out)!r}: no killed run to resume there{why}")
+        folder = dead[-1]
+    info = json.loads((folder / PARTIAL).read_text())
+    out = Path(info.get("out", out))
+    check_output_dir(out, False)
+    sc = load_scenario(str(folder / "scenario.toml"))
+    topo = scenario_mod.build_topology(sc.topology)
+    gains = scenario_mod.build_gains(sc, topo)
+    pack = bool(info.get("pack", True))
+    started = info.get("started") or datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+    files = _files(sc, gains)
+    result = sim.run(sc, gains=gains, progress=progress, resume=folder, max_memory=max_memory,
+                     checkpoint=DEFAULT_CHECKPOINT if checkpoint is None else checkpoint,
+                     info={"pack": pack, "started": started})
+    return _save(result, sc, topo, files, out, False, pack, started), out
 
 
 def _report_leftovers(out: Path) -> None:
@@ -320,11 +377,39 @@ def _no_compile(a: argparse.Namespace) -> None:
                               "set MJQUAD_NO_COMPILE=1 before it starts")
 
 
+def _checkpoint_seconds(value: str) -> float:
+    try:
+        x = float(value)
+    except ValueError:
+        x = math.nan
+    if not (math.isfinite(x) and 0.0 <= x <= 86400.0):
+        raise ConfigError(f"--checkpoint {value!r}: expected seconds of wall time in [0, 86400] (0: no checkpoints)")
+    return x
+
+
+def _resume_refusals(a: argparse.Namespace) -> None:
+    """--resume takes the killed run's own scenario: a scenario, --out or an override is refused."""
+    given = [a.scenario] if a.scenario is not None else []
+    given += [flag for flag, on in (("--out", a.out), ("--force", a.force), ("--stream", a.stream)) if on]
+    given += [f"--{k.replace('_', '-')}" for k in sorted(_OVERRIDE_DESTS) if getattr(a, k, None) not in (None, False, [])]
+    if given:
+        raise ConfigError(f"--resume {a.resume!r}: finishes the killed run as it was; {' '.join(given)} "
+                          "cannot be given with it")
+
+
 def cmd_run(a: argparse.Namespace) -> int:
     _no_compile(a)
-    sc = apply_overrides(load_scenario(a.scenario), a)
-    out = Path(a.out) if a.out else Path("mjquad-out") / sc.name
-    result = execute(sc, out, a.force, progress=not a.quiet, stream=a.stream, max_memory=a.max_memory)
+    checkpoint = _checkpoint_seconds(a.checkpoint) if a.checkpoint is not None else None
+    if a.resume is not None:
+        _resume_refusals(a)
+        result, out = resume(Path(a.resume), progress=not a.quiet, max_memory=a.max_memory, checkpoint=checkpoint)
+    else:
+        if a.scenario is None:
+            raise ConfigError("mjquad run: expected a scenario (a preset or a .toml file), or --resume DIR")
+        sc = apply_overrides(load_scenario(a.scenario), a)
+        out = Path(a.out) if a.out else Path("mjquad-out") / sc.name
+        result = execute(sc, out, a.force, progress=not a.quiet, stream=a.stream, max_memory=a.max_memory,
+                         checkpoint=checkpoint)
     done = result.status != "interrupted"
     made = make_media(result, out, a.video and done, a.plots and done, progress=not a.quiet)
     summary = json.loads((out / "summary.json").read_text())
@@ -364,7 +449,7 @@ def register(sub) -> None:
         "did not settle with --strict, 2 bad input (nothing written), 130 interrupted (Ctrl-C:\n"
         "the partial result is saved with status 'interrupted').",
     )
-    p.add_argument("scenario", help=f"a preset ({', '.join(scenario_mod.PRESETS)}) or a scenario .toml file")
+    p.add_argument("scenario", nargs="?", help=f"a preset ({', '.join(scenario_mod.PRESETS)}) or a scenario .toml file")
     p.add_argument("--out", "-o", metavar="DIR", help="result directory (default mjquad-out/<scenario>)")
     p.add_argument("--force", action="store_true", help="overwrite a non-empty --out directory")
     p.add_argument("--strict", action="store_true", help="exit 1 if the run diverged or never settled")
@@ -375,7 +460,12 @@ def register(sub) -> None:
     p.add_argument("--stream", action="store_true", help=STREAM_HELP)
     p.add_argument("--max-memory", metavar="SIZE", help=MAX_MEMORY_HELP)
     p.add_argument("--no-compile", action="store_true", help=NO_COMPILE_HELP)
+    p.add_argument("--checkpoint", metavar="SECONDS", help=CHECKPOINT_HELP)
+    p.add_argument("--resume", metavar="DIR", help="finish the run a kill left beside DIR (its --out) from its last "
+                   "checkpoint, to the uninterrupted run's result (mjquad result check DIR)")
+    before = {x.dest for x in p._actions}
     add_scenario_overrides(p)
+    _OVERRIDE_DESTS.update({x.dest for x in p._actions} - before)
     p.set_defaults(func=cmd_run)
 
     d = sub.add_parser(

@@ -81,7 +81,8 @@ def _key_rows(section: str, cfg, prefix: str = "") -> list[tuple[str, str, str]]
                          f"{each} (their meaning: mjquad scenario show faults-f)"))
             continue
         shown = "table" if not isinstance(value, (str, int, float, tuple, type(None))) else fields.literal(value) if value is not None else "unset"
-        rows.append((path, shown, f"{fields.accepted(spec)}: {spec.doc}" if spec.kind != "any" else spec.doc))
+        why = f" (range: {spec.why})" if spec.why else ""
+        rows.append((path, shown, f"{fields.accepted(spec)}: {spec.doc}{why}" if spec.kind != "any" else spec.doc))
     return rows
 
 

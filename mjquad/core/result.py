@@ -35,6 +35,7 @@ STATUSES = ("completed", "diverged", "interrupted", "collided", "failed")  # col
 # failed: a stage produced a non-finite value, or MuJoCo raised (reason names which, the agent and the time)
 NPZ = "trajectory.npz"  # an ordinary result's arrays
 STREAM_DIR = "trajectory"  # a streamed result's arrays: one .npy per array
+CHECKPOINT = "checkpoint.pkl"  # a streaming run's state for --resume (mjquad.sim.checkpoint)
 PARTIAL = "partial.json"  # a streaming run's own record of itself, until it is saved (mjquad result check)
 BLOCK_BYTES = 8 << 20  # bytes of a mapped array read at a time by the chunked evaluations
 
@@ -210,6 +211,7 @@ class Result:
                 os.replace(part, tmp / STREAM_DIR / f"channel_{k}.npy")
             self._write_rest(tmp)
             (tmp / PARTIAL).unlink(missing_ok=True)  # a saved result, not a run's unfinished folder
+            (tmp / CHECKPOINT).unlink(missing_ok=True)  # nor one to resume
             _swap_into_place(tmp, out)
         except BaseException:
             if not own:

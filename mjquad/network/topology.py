@@ -51,6 +51,12 @@ _CASES: dict[str, tuple[tuple[tuple[int, int], ...], tuple[int, ...]]] = {
 }
 CATALOG_CASES: tuple[str, ...] = tuple(_CASES)
 RING_MIN_AGENTS = 3
+# The largest graphs built at all (counted before anything is allocated, :func:`size`); the
+# pre-flight (mjquad.sim.preflight) refuses far smaller ones where memory is short.
+MAX_AGENTS = 1_000_000  # a million vehicles: past any fleet flown or simulated
+# directed channels: rgg:60000:0.1 (11.4 million) takes 8.5 s and 1.1 GB at its peak to build here
+MAX_CHANNELS = 10_000_000
+MAX_FILE_BYTES = 64 << 20  # an adjacency text file: a dense DENSE_MAX_AGENTS^2 matrix is ~8 MB
 DENSE_MAX_AGENTS = 2000  # adjacency, thesis_L, eigenvalues(): N x N doubles (32 MB at 2000)
 EIG_DENSE_MAX_AGENTS = 400  # extreme_eigenvalues(): dense eigvalsh up to here, closed form / eigsh above
 _EIGSH_MIN_SIZE = 64  # sparse_extreme_eigenvalues() on smaller L: dense eigvalsh
@@ -325,11 +331,41 @@ def case(name: str) -> Topology:
     return _from_links(name, 4, links, leader_to)
 
 
+def ring_channels(n_agents: int) -> int:
+    """Directed channels of :func:`ring` (each follower link both ways, and the leader's one)."""
+    m = int(n_agents) - 1
+    return 2 * (m if m > 2 else m - 1) + 1
+
+
+def rgg_channels(n_agents: int, radius: float) -> int:
+    """Directed channels of :func:`rgg`, counted from its layout without building it: followers
+    ``k`` places apart on the circle of radius 10 m are ``20 sin(pi k / m)`` m apart, so the
+    ``m = N - 1`` followers have ``m K`` links within ``radius`` (``K`` the largest such k; half as
+    many at ``k = m / 2``), and the leader, 10 sqrt 2 m from each, sends to all or to one. Equal to
+    the built graph's count but where a distance equals ``radius`` to rounding."""
+    m = int(n_agents) - 1
+    half = m // 2
+    k = half if radius >= 20.0 else min(half, int(math.floor(m * math.asin(radius / 20.0) / math.pi)))
+    pairs = m * k - (m // 2 if m % 2 == 0 and k == half and half > 0 else 0)
+    return 2 * pairs + (m if radius >= 10.0 * math.sqrt(2.0) else 1)
+
+
+def _check_size(spec: str, n: int, channels: int, knob: str) -> None:
+    """Refuse, before anything is allocated, a graph beyond MAX_AGENTS or MAX_CHANNELS."""
+    if n > MAX_AGENTS:
+        raise ConfigError(f"topology {spec!r}: {n:,} agents, over the {MAX_AGENTS:,} a graph may have "
+                          "(a million vehicles: past any fleet)")
+    if channels > MAX_CHANNELS:
+        raise ConfigError(f"topology {spec!r}: {channels:,} channels, over the {MAX_CHANNELS:,} a graph may have "
+                          f"(~{24 * channels / 2**30:.3g} GiB of edges); {knob}")
+
+
 def ring(n_agents: int) -> Topology:
     """Fig 5.10: followers 2..N in an undirected ring, the leader sends to agent 2 only (O(N) edges)."""
     if isinstance(n_agents, bool) or not isinstance(n_agents, (int, np.integer)) or n_agents < RING_MIN_AGENTS:
         raise ConfigError(f"ring:{n_agents}: expected an integer number of agents >= {RING_MIN_AGENTS}")
     n = int(n_agents)
+    _check_size(f"ring:{n}", n, ring_channels(n), "use fewer agents")
     f = np.arange(2, n + 1)  # thesis numbering
     nxt = np.roll(f, -1)
     links = np.stack([np.minimum(f, nxt), np.maximum(f, nxt)], axis=1)
@@ -364,6 +400,8 @@ def rgg(n_agents: int, radius: float) -> Topology:
         raise ConfigError(f"rgg:{n_agents}: expected an integer number of agents >= 2")
     if not (math.isfinite(radius) and radius > 0):
         raise ConfigError(f"rgg:{n}:{radius}: expected a radius R > 0 m")
+    _check_size(f"rgg:{n}:{radius:g}", n, rgg_channels(n, radius) if n <= MAX_AGENTS else 0,
+                "lower the radius or the agents")
     pos = sphere_layout(n)
     pairs = cKDTree(pos[1:]).query_pairs(radius, output_type="ndarray") + 2  # thesis numbering
     near = np.nonzero(np.linalg.norm(pos[1:], axis=1) <= radius)[0] + 2
@@ -406,6 +444,13 @@ def load_adjacency_file(path: str | Path) -> Topology:
     Row i lists what agent i receives; the leader's row comes first. ``#`` starts a comment.
     """
     p = Path(path)
+    try:
+        big = p.stat().st_size > MAX_FILE_BYTES
+    except OSError:
+        big = False  # read_user_text says why it cannot be read
+    if big:
+        raise ConfigError(f"topology file {str(p)!r}: {p.stat().st_size:,} bytes, over the {MAX_FILE_BYTES >> 20} MB "
+                          f"an adjacency matrix of at most {DENSE_MAX_AGENTS} agents needs")
     text = read_user_text(p, "topology file")
     rows = []
     for lineno, line in enumerate(text.splitlines(), 1):

@@ -33,7 +33,8 @@ class Spec:
 
     ``low``/``high``: inclusive bounds (``open_low``: exclusive); ``choices``: accepted names, or a
     callable returning them; ``optional``: None is accepted (written commented out, with
-    ``example``); ``file``: the value is a path to a file the scenario refers to.
+    ``example``); ``file``: the value is a path to a file the scenario refers to; ``why``: the
+    physical reason for the range.
     """
 
     kind: str
@@ -47,6 +48,7 @@ class Spec:
     example: Any = None
     file: bool = False
     item: Any = None  # kind "tables": the config dataclass of one table
+    why: str = ""  # the physical reason for low/high, said when a value is outside them
 
     def names(self) -> tuple[str, ...] | None:
         """The accepted names now (a registry's names include the user's entries)."""
@@ -152,11 +154,11 @@ def _check_range(path: str, v, spec: Spec) -> None:
         raise ConfigError(f"{path} = {v!r}: expected one of {', '.join(names)}")
     if spec.kind not in ("float", "int"):
         return
-    x = float(v)
+    x = int(v) if spec.kind == "int" else float(v)  # an integer compared exactly (2**63 is not 2**63 - 1)
     too_low = spec.low is not None and (x <= spec.low if spec.open_low else x < spec.low)
     too_high = spec.high is not None and x > spec.high
     if too_low or too_high:
-        raise ConfigError(f"{path} = {v!r}: expected {accepted(spec)}")
+        raise ConfigError(f"{path} = {v!r}: expected {accepted(spec)}{f' ({spec.why})' if spec.why else ''}")
 
 
 def accepted(spec: Spec) -> str:
@@ -169,11 +171,15 @@ def accepted(spec: Spec) -> str:
             "floats": "a list of numbers", "matrix": "a list of rows of numbers, e.g. [[0, 0, 0], [10, 0, 10]]",
             "table": "a table", "any": "a value", "strs": "a list of strings",
             "tables": "an array of tables"}[spec.kind]
+    if spec.kind in ("floats", "matrix") and spec.high is not None:
+        what = "a list of rows of numbers" if spec.kind == "matrix" else what
+        return f"{what} each {accepted(dataclasses.replace(spec, kind='float'))[len('a number '):]}"
     if spec.kind in ("float", "int"):
+        g = (lambda x: f"{int(x)}") if spec.kind == "int" else (lambda x: f"{x:g}")
         if spec.low is not None and spec.high is not None:
-            return f"{what} in {'(' if spec.open_low else '['}{spec.low:g}, {spec.high:g}]{unit}"
+            return f"{what} in {'(' if spec.open_low else '['}{g(spec.low)}, {g(spec.high)}]{unit}"
         if spec.low is not None:
-            return f"{what} {'>' if spec.open_low else '>='} {spec.low:g}{unit}"
+            return f"{what} {'>' if spec.open_low else '>='} {g(spec.low)}{unit}"
         return f"{what}{unit}" if not unit else f"{what} [{spec.unit}]"
     if spec.kind == "floats" and unit:
         return f"{what} [{spec.unit}]"

@@ -101,17 +101,17 @@ class DelayConfig:
     """
 
     model: str = entry("constant", "str", "the per-channel delay model", choices=DELAY_MODELS.names)
-    tau: float = entry(0.5, "float", "nominal delay (constant: every channel; own state always)", "s", low=0.0)
-    bound: float = entry(0.0, "float", "sine amplitude / random half-width d, <= tau", "s", low=0.0)
+    tau: float = entry(0.5, "float", "nominal delay (constant: every channel; own state always)", "s", low=0.0, high=60.0, why='a minute: past any network a fleet is flown over')
+    bound: float = entry(0.0, "float", "sine amplitude / random half-width d, <= tau", "s", low=0.0, high=60.0, why='at most tau, itself at most a minute')
     frequencies: tuple | None = entry(None, "floats", "sine: one frequency per channel; unset: drawn from frequency_range",
-                                      "Hz", optional=True, example=(0.5,))
-    frequency_range: tuple = entry((0.1, 1.0), "floats", "sine: [low, high] the frequencies are drawn from", "Hz")
+                                      "Hz", optional=True, example=(0.5,), low=0.0, high=1000.0, why='a delay varying faster than any control rate aliases')
+    frequency_range: tuple = entry((0.1, 1.0), "floats", "sine: [low, high] the frequencies are drawn from", "Hz", low=0.0, high=1000.0, why='a delay varying faster than any control rate aliases')
     rate: float = entry(10.0, "float", "random: redraws per second, held in between (at most 100 kHz, the fastest "
                         "control rate: the delay is read once a tick, and every redraw is kept)", "Hz", low=0.0,
                         open_low=True, high=1e5)
     trace: str | None = entry(None, "str", "trace: CSV file of time [s], delay [s] rows", optional=True,
                               example="delays.csv", file=True)
-    spread: float = entry(0.0, "float", "trace: each channel starts up to this far into the trace", "s", low=0.0)
+    spread: float = entry(0.0, "float", "trace: each channel starts up to this far into the trace", "s", low=0.0, high=86400.0, why='a day of trace')
     params: tuple = ()
 
     def __post_init__(self):
@@ -174,9 +174,9 @@ class RadioConfig:
     range: no radio model (every channel always in range)."""
 
     range: float | None = entry(None, "float", "links exist only within this distance; unset: unlimited", "m",
-                                low=0.0, open_low=True, optional=True, example=15.0)
-    exponent: float = entry(2.0, "float", "path-loss exponent n (2 free space, 3-4 cluttered)", low=0.0, open_low=True)
-    shadowing: float = entry(0.0, "float", "log-normal shadowing sigma; > 0 needs semantics = 'packet'", "dB", low=0.0)
+                                low=0.0, open_low=True, optional=True, example=15.0, high=1000000.0, why='1000 km: past any radio link (unset: unlimited)')
+    exponent: float = entry(2.0, "float", "path-loss exponent n (2 free space, 3-4 cluttered)", low=0.0, open_low=True, high=10.0, why='measured path-loss exponents stay below 6')
+    shadowing: float = entry(0.0, "float", "log-normal shadowing sigma; > 0 needs semantics = 'packet'", "dB", low=0.0, high=30.0, why='measured shadowing sigmas are 4-12 dB')
 
     def __post_init__(self):
         fields.check(self, "network.radio")
@@ -204,8 +204,8 @@ class SwitchingConfig:
                       choices=SWITCHING_MODES)
     graphs: tuple = entry((), "strs", "the graphs switched among (sub-graphs of the topology): catalog names, "
                           "ring:N, or adjacency files by absolute path (not copied into a result's inputs/)")
-    times: tuple = entry((), "floats", "schedule: when each graph takes over (the first 0)", "s")
-    dwell: float = entry(10.0, "float", "markov: mean time in a graph", "s", low=0.0, open_low=True)
+    times: tuple = entry((), "floats", "schedule: when each graph takes over (the first 0)", "s", low=0.0, high=10000000.0, why='the longest run, about 115 days')
+    dwell: float = entry(10.0, "float", "markov: mean time in a graph", "s", low=0.0, open_low=True, high=10000000.0, why='the longest run, about 115 days')
 
     def __post_init__(self):
         fields.check(self, "network.switching")
@@ -260,14 +260,15 @@ class NetworkConfig:
     semantics: str = entry("signal", "str", "continuous, interpolated signal, or sampled, lossy packets",
                            choices=("signal", "packet"))
     message_rate: float | None = entry(None, "float", "packet rate, must divide control_rate; unset: the control rate",
-                                       "Hz", low=0.0, open_low=True, optional=True, example=100.0)
+                                       "Hz", low=1e-3, optional=True, example=100.0, high=100000.0,
+                                       why="a message every 1000 s at least; at most the control rate, itself at most 100 kHz")
     initial_history: str = entry("hold", "str", "the history before t = 0: the initial state held, or zero (Simulink, erratum 4)",
                                  choices=("hold", "zero"))
     capacity: int | None = entry(None, "int", "packet: messages a channel's queue holds (with channel_rate); unset: "
-                                 "no queue", optional=True, example=4, low=1)
+                                 "no queue", optional=True, example=4, low=1, high=1000000, why='a million queued messages a channel: an unbounded queue in practice')
     channel_rate: float | None = entry(None, "float", "packet: messages a channel sends per second, the rest wait "
                                        "(late) or overflow (dropped); unset: no limit", "Hz", low=0.0, open_low=True,
-                                       optional=True, example=50.0)
+                                       optional=True, example=50.0, high=100000.0, why='at most the control rate, itself at most 100 kHz')
     radio: RadioConfig = entry(kind="table", doc="radio range and path loss", factory=RadioConfig)
     switching: SwitchingConfig = entry(kind="table", doc="switching graphs", factory=SwitchingConfig)
 
@@ -291,11 +292,11 @@ class LeaderConfig:
 
     motion: str = entry("physical", "str", "agent 0 flies the law, or a virtual leader", choices=LEADER_MOTIONS)
     waypoints: tuple = entry(((0.0, 0.0, 20.0), (20.0, 0.0, 20.0), (20.0, 20.0, 20.0), (0.0, 20.0, 20.0)),
-                             "matrix", "waypoints: [x, y, z] rows", "m")
-    dwell: float = entry(30.0, "float", "waypoints: time at each", "s", low=0.0, open_low=True)
-    radius: float = entry(10.0, "float", "helix: radius", "m", low=0.0, open_low=True)
-    period: float = entry(60.0, "float", "helix: period", "s", low=0.0, open_low=True)
-    climb: float = entry(0.1, "float", "helix: climb rate", "m/s")
+                             "matrix", "waypoints: [x, y, z] rows", "m", low=-1000000.0, high=1000000.0, why='1000 km from the origin: float64 still resolves 0.1 nm there')
+    dwell: float = entry(30.0, "float", "waypoints: time at each", "s", low=0.0, open_low=True, high=10000000.0, why='the longest run, about 115 days')
+    radius: float = entry(10.0, "float", "helix: radius", "m", low=0.0, open_low=True, high=1000000.0, why='1000 km: float64 still resolves 0.1 nm there')
+    period: float = entry(60.0, "float", "helix: period", "s", low=0.0, open_low=True, high=10000000.0, why='the longest run, about 115 days')
+    climb: float = entry(0.1, "float", "helix: climb rate", "m/s", low=-100.0, high=100.0, why='no multirotor climbs or sinks faster than 100 m/s')
 
     def __post_init__(self):
         fields.check(self, "leader")
@@ -336,14 +337,14 @@ class FleetConfig:
     actuation: str = entry("wrench", "str", "thrust and body torques act directly (the thesis), or are mixed "
                            "into four rotor thrusts (rotor limits and motor lag apply to these)", choices=ACTUATIONS)
     motor_tau: float = entry(0.0, "float", "rotors: first-order motor lag time constant (spin-up); 0 = instant",
-                             "s", low=0.0)
+                             "s", low=0.0, high=10.0, why='motor time constants are tens of milliseconds')
     motor_tau_down: float | None = entry(None, "float", "rotors: spin-down time constant; unset: motor_tau", "s",
-                                         low=0.0, optional=True, example=0.025)
+                                         low=0.0, optional=True, example=0.025, high=10.0, why='motor time constants are tens of milliseconds')
     allocation: str = entry("yaw-first", "str", "rotors: an infeasible command gives up yaw, then roll/pitch, never "
                             "thrust (yaw-first), or each rotor is clamped alone (clip)", choices=ALLOCATIONS)
     rotor_max_thrust: float | None = entry(None, "float", "rotors: the rotor thrust limit f_max; unset: the "
                                            "vehicle's (its MJCF)", "N", low=0.0, open_low=True, optional=True,
-                                           example=6.0)
+                                           example=6.0, high=10000.0, why='a heavy-lift rotor gives about 1 kN')
     # why a choice: site motors make MuJoCo build a dense site Jacobian per actuator (O(N^2) a step);
     # xfrc writes the same wrench into xfrc_applied (O(N)), held in world axes over a physics step
     transmission: str = entry("auto", "str", "MuJoCo wrench route: site motors, or xfrc_applied (no actuators, "
@@ -397,13 +398,13 @@ class FormationConfig:
     shape: str | None = entry(None, "str", "line, v, circle, grid, or explicit offsets; unset: no formation",
                               choices=FORMATION_SHAPES, optional=True, example="v")
     spacing: float = entry(2.0, "float", "distance between neighbouring slots (circle: its radius)", "m",
-                           low=0.0, open_low=True)
+                           low=0.0, open_low=True, high=10000.0, why='10 km: beyond any radio link of a fleet')
     offsets: tuple | None = entry(None, "matrix", "explicit: N rows of [x, y, z], leader first, its row zeros",
-                                  "m", optional=True, example=((0.0, 0.0, 0.0), (-2.0, 1.0, 0.5)))
+                                  "m", optional=True, example=((0.0, 0.0, 0.0), (-2.0, 1.0, 0.5)), low=-10000.0, high=10000.0, why='10 km: beyond any radio link of a fleet')
     frame: str = entry("world", "str", "offsets in world axes, or turning with the leader's heading",
                        choices=("world", "leader"))
     yaw: float = entry(0.0, "float", "a named shape turned by this about z in its frame (0: the shape "
-                       "points along +x, the followers behind)", "deg")
+                       "points along +x, the followers behind)", "deg", low=-360.0, high=360.0, why='one turn either way')
 
     def __post_init__(self):
         fields.check(self, "formation")
@@ -445,17 +446,18 @@ class SafetyConfig:
     mode: str = entry("off", "str", "no filter, the filter on delayed states as if current, or with the delay margin",
                       choices=SAFETY_MODES)
     distance: float | None = entry(None, "float", "safety distance D between centres; unset: twice the vehicle's "
-                                   "rotor-tip radius", "m", low=0.0, open_low=True, optional=True, example=0.6)
-    v_max: float = entry(2.0, "float", "speed bound of a neighbour, for the delay margin", "m/s", low=0.0)
-    a_max: float = entry(1.5, "float", "acceleration bound of a neighbour, for the delay margin", "m/s^2", low=0.0)
+                                   "rotor-tip radius", "m", low=0.0, open_low=True, optional=True, example=0.6, high=100.0, why='100 m between centres: a safety distance, not a formation')
+    v_max: float = entry(2.0, "float", "speed bound of a neighbour, for the delay margin", "m/s", low=0.0, high=100.0, why='no multirotor flies at 100 m/s')
+    a_max: float = entry(1.5, "float", "acceleration bound of a neighbour, for the delay margin", "m/s^2", low=0.0, high=1000.0, why='100 g')
     rate: float = entry(1.0, "float", "barrier rate lambda: h'' + 2 lambda h' + lambda^2 h >= 0", "1/s",
-                        low=0.0, open_low=True)
+                        low=0.0, open_low=True, high=10000.0, why='a barrier faster than the fastest control rate is not sampled')
     accel_limit: float = entry(4.0, "float", "largest correction of a follower's acceleration", "m/s^2",
-                               low=0.0, open_low=True)
+                               low=0.0, open_low=True, high=1000.0, why='100 g')
     damping: float = entry(0.0, "float", "on an active pair, damping of the relative velocity across the pair's line",
-                           "1/s", low=0.0)
+                           "1/s", low=0.0, high=10000.0, why='a damping faster than the fastest control rate is not sampled')
     update_rate: float = entry(100.0, "float", "how often the filter recomputes its correction (held in between); "
-                               "divides control_rate", "Hz", low=0.0, open_low=True)
+                               "divides control_rate", "Hz", low=1e-3, high=100000.0,
+                               why="a sample every 1000 s at least; at most the control rate, itself at most 100 kHz")
     graph: str = entry("all", "str", "whose states the filter hears: every agent (beacons over the scenario's "
                        "delay model) or the consensus graph's channels", choices=("all", "consensus"))
 
@@ -483,9 +485,9 @@ class InitialConfig:
     preset: str | None = entry("table-5.1", "str", "a thesis set of initial conditions", choices=INITIAL_PRESETS,
                                optional=True)
     positions: tuple | None = entry(None, "matrix", "N rows of [x, y, z], leader first", "m", optional=True,
-                                    example=((0.0, 0.0, 0.0), (10.0, 0.0, 10.0)))
+                                    example=((0.0, 0.0, 0.0), (10.0, 0.0, 10.0)), low=-1000000.0, high=1000000.0, why='1000 km from the origin: float64 still resolves 0.1 nm there')
     euler_deg: tuple | None = entry(None, "matrix", "N rows of [roll, pitch, yaw]; unset: level", "deg", optional=True,
-                                    example=((0.0, 0.0, 0.0), (0.0, 0.0, 60.0)))
+                                    example=((0.0, 0.0, 0.0), (0.0, 0.0, 60.0)), low=-360.0, high=360.0, why='one turn either way')
 
     def __post_init__(self):
         fields.check(self, "initial")
@@ -689,18 +691,18 @@ class FaultConfig:
     (motor-failure, sensor-freeze); outage and leader-loss take neither. Checked against the
     topology and the duration by the :class:`Scenario`."""
 
-    time: float = entry(0.0, "float", "when the fault begins", "s", low=0.0)
+    time: float = entry(0.0, "float", "when the fault begins", "s", low=0.0, high=10000000.0, why='the longest run, about 115 days')
     kind: str = entry("link-down", "str", "what fails", choices=FAULT_KINDS)
     until: float | None = entry(None, "float", "when it ends; unset: it lasts to the end of the run", "s",
-                                optional=True, example=40.0)
+                                optional=True, example=40.0, low=0.0, high=10000000.0, why='the longest run, about 115 days')
     links: tuple | None = entry(None, "matrix", "link-down: the channels [receiver, sender] (0 = leader)",
-                                optional=True, example=((3.0, 1.0),))
+                                optional=True, example=((3.0, 1.0),), low=0.0, high=1000000.0, why='agent indices; the largest fleet is far below a million')
     agent: int | None = entry(None, "int", "motor-failure, sensor-freeze: the agent (0 = leader)", optional=True,
-                              example=2, low=0)
+                              example=2, low=0, high=1000000, why='agent indices; the largest fleet is far below a million')
     silence: str = entry("drop", "str", "a silent channel's receiver drops the term (the edge leaves the graph) or "
                          "holds the last message (stale data)", choices=SILENCES)
     rotor: int | None = entry(None, "int", "motor-failure: the one rotor that stops (needs fleet.actuation = 'rotors'); "
-                              "unset: every rotor", optional=True, example=0, low=0)
+                              "unset: every rotor", optional=True, example=0, low=0, high=3, why="a quadrotor's rotors 0-3")
 
     def __post_init__(self):
         for key in ("time", "until"):  # 10 and 10.0 are one time (and one TOML literal)
@@ -772,11 +774,11 @@ class AeroConfig:
     ground_effect: bool = entry(False, "bool", "Cheeseman-Bennett thrust gain 1/(1 - (R/4h)^2) per rotor above the floor (z = -2 m)")
     downwash: bool = entry(False, "bool", "downward force on a vehicle below another (gym-pybullet-drones' fit)")
     rotor_drag_coefficient: float | None = entry(None, "float", "c_rd; unset: the vehicle's", "kg/rad", low=0.0,
-                                                 optional=True, example=8.06e-5)
+                                                 optional=True, example=8.06e-5, high=1.0, why="10^4 times the Hummingbird's 8.06e-5 kg/rad")
     body_drag_coefficients: tuple | None = entry(None, "floats", "c_D per body axis x, y, z; unset: the vehicle's",
-                                                 "N/(m/s)^2", optional=True, example=(0.005, 0.005, 0.01))
+                                                 "N/(m/s)^2", optional=True, example=(0.005, 0.005, 0.01), low=0.0, high=10.0, why="10^3 times the Hummingbird's 1e-2 N/(m/s)^2")
     downwash_coefficients: tuple | None = entry(None, "floats", "c1 [N], c2 [-], c3 [m] of the downwash fit; unset: the "
-                                                "vehicle's", optional=True, example=(2267.18, 0.16, -0.11))
+                                                "vehicle's", optional=True, example=(2267.18, 0.16, -0.11), low=-1e7, high=1e7, why="10^3 times the Crazyflie fit's c1 = 2267 N")
 
     def __post_init__(self):
         fields.check(self, "aero")
@@ -798,15 +800,15 @@ class WindConfig:
     vertical intensity ``sigma``, one independent gust per vehicle, seeded from the scenario's seed
     (its own child stream). It acts through the ``[aero]`` terms only."""
 
-    mean: tuple = entry((0.0, 0.0, 0.0), "floats", "constant wind velocity, world frame", "m/s")
+    mean: tuple = entry((0.0, 0.0, 0.0), "floats", "constant wind velocity, world frame", "m/s", low=-100.0, high=100.0, why='hurricane force is 33 m/s; no multirotor flies in 100 m/s')
     sigma: float = entry(0.0, "float", "turbulence intensity sigma_w (vertical; horizontal sigma_u = sigma_v from "
-                         "MIL-F-8785C's low-altitude ratio); 0: no turbulence", "m/s", low=0.0)
+                         "MIL-F-8785C's low-altitude ratio); 0: no turbulence", "m/s", low=0.0, high=30.0, why="MIL-F-8785C's severe low-altitude turbulence is sigma_w = 7 m/s")
     altitude: float = entry(10.0, "float", "height above ground of the MIL-F-8785C length scales (at least 10 ft)", "m",
-                            low=3.048)
+                            low=3.048, high=304.8, why="MIL-F-8785C's low-altitude model holds below 1000 ft")
     length_scale: tuple | None = entry(None, "floats", "L_u, L_v, L_w; unset: MIL-F-8785C at altitude", "m",
-                                       optional=True, example=(67.0, 67.0, 10.0))
+                                       optional=True, example=(67.0, 67.0, 10.0), low=0.0, high=100000.0, why="100 km: MIL-F-8785C's largest scale is 533 m")
     airspeed: float | None = entry(None, "float", "speed the frozen turbulence passes a vehicle at; unset: "
-                                   "max(|mean|, 1 m/s)", "m/s", low=0.0, open_low=True, optional=True, example=5.0)
+                                   "max(|mean|, 1 m/s)", "m/s", low=0.0, open_low=True, optional=True, example=5.0, high=100.0, why='no multirotor flies at 100 m/s')
 
     def __post_init__(self):
         fields.check(self, "wind")
@@ -830,16 +832,17 @@ class SensingConfig:
     and white Gaussian noise per state group, sampled at ``rate`` and held, delivered ``latency``
     later. Divergence checks, metrics and the recording use the true state. Off by default."""
 
-    position_noise: float = entry(0.0, "float", "noise standard deviation of x, y, z", "m", low=0.0)
-    attitude_noise: float = entry(0.0, "float", "noise standard deviation of roll, pitch, yaw", "rad", low=0.0)
-    velocity_noise: float = entry(0.0, "float", "noise standard deviation of the world velocity", "m/s", low=0.0)
-    rate_noise: float = entry(0.0, "float", "noise standard deviation of the body rates (gyro)", "rad/s", low=0.0)
-    position_bias: tuple = entry(_ZERO3, "floats", "constant bias of x, y, z", "m")
-    attitude_bias: tuple = entry(_ZERO3, "floats", "constant bias of roll, pitch, yaw", "rad")
-    velocity_bias: tuple = entry(_ZERO3, "floats", "constant bias of the world velocity", "m/s")
-    rate_bias: tuple = entry(_ZERO3, "floats", "constant bias of the body rates", "rad/s")
+    position_noise: float = entry(0.0, "float", "noise standard deviation of x, y, z", "m", low=0.0, high=100.0, why='GNSS alone gives metres; 100 m is no measurement')
+    attitude_noise: float = entry(0.0, "float", "noise standard deviation of roll, pitch, yaw", "rad", low=0.0, high=3.14159, why='half a turn is no measurement')
+    velocity_noise: float = entry(0.0, "float", "noise standard deviation of the world velocity", "m/s", low=0.0, high=100.0, why='no multirotor flies at 100 m/s')
+    rate_noise: float = entry(0.0, "float", "noise standard deviation of the body rates (gyro)", "rad/s", low=0.0, high=100.0, why='gyros saturate near 35 rad/s (2000 deg/s)')
+    position_bias: tuple = entry(_ZERO3, "floats", "constant bias of x, y, z", "m", low=-1000.0, high=1000.0, why='a kilometre is no measurement')
+    attitude_bias: tuple = entry(_ZERO3, "floats", "constant bias of roll, pitch, yaw", "rad", low=-3.14159, high=3.14159, why='half a turn either way')
+    velocity_bias: tuple = entry(_ZERO3, "floats", "constant bias of the world velocity", "m/s", low=-100.0, high=100.0, why='no multirotor flies at 100 m/s')
+    rate_bias: tuple = entry(_ZERO3, "floats", "constant bias of the body rates", "rad/s", low=-100.0, high=100.0, why='gyros saturate near 35 rad/s (2000 deg/s)')
     rate: float | None = entry(None, "float", "sample rate, held between samples; divides control_rate; unset: every "
-                               "control tick", "Hz", low=0.0, open_low=True, optional=True, example=100.0)
+                               "control tick", "Hz", low=1e-3, optional=True, example=100.0, high=100000.0,
+                               why="a sample every 1000 s at least; at most the control rate, itself at most 100 kHz")
     latency: float = entry(0.0, "float", "age of a measurement when the controller gets it (whole control ticks)", "s",
                            low=0.0, high=10.0)
 
@@ -873,7 +876,7 @@ class ObserverConfig:
                              "noise it passes; above decay, at most a tenth of control_rate", "1/s",
                              low=0.0, open_low=True, high=10000.0)
     initial_error: tuple = entry(_ZERO3, "floats", "the position estimate's error at t = 0, every vehicle (the "
-                                 "velocity estimate starts at rest)", "m")
+                                 "velocity estimate starts at rest)", "m", low=-1000.0, high=1000.0, why='a kilometre off is no estimate')
 
     def __post_init__(self):
         fields.check(self, "observer")
@@ -895,13 +898,13 @@ class MismatchConfig:
     controller keeps the nominal mass and inertia. Off by default."""
 
     mass: float = entry(0.0, "float", "relative mass error (0.05: 5 % heavier)", "", low=-0.9, high=10.0)
-    inertia: tuple = entry(_ZERO3, "floats", "relative errors of Ixx, Iyy, Izz")
-    com_offset: tuple = entry(_ZERO3, "floats", "centre-of-mass offset from the thrust axis, body frame", "m")
+    inertia: tuple = entry(_ZERO3, "floats", "relative errors of Ixx, Iyy, Izz", low=-0.9, high=10.0, why="from a tenth to eleven times the model's, as mismatch.mass")
+    com_offset: tuple = entry(_ZERO3, "floats", "centre-of-mass offset from the thrust axis, body frame", "m", low=-1.0, high=1.0, why="a metre is outside any multirotor's airframe")
     spread: float = entry(0.0, "float", "per-vehicle relative standard deviation of mass and inertia", "", low=0.0,
                           high=0.3)
     com_spread: float = entry(0.0, "float", "per-vehicle standard deviation of the centre-of-mass offset", "m", low=0.0,
                               high=0.1)
-    payload: float = entry(0.0, "float", "extra point mass at the centre of mass", "kg", low=0.0)
+    payload: float = entry(0.0, "float", "extra point mass at the centre of mass", "kg", low=0.0, high=100.0, why="200 times the Hummingbird's mass")
 
     def __post_init__(self):
         fields.check(self, "mismatch")
@@ -952,20 +955,24 @@ class Scenario:
                             "cannot hold and shows the wall time of a long run)", "s", low=0.0, open_low=True, high=MAX_DURATION)
     physics_rate: float = entry(1000.0, "float", "physics steps per second (at most 100 kHz: a finer MuJoCo step gains "
                                 "nothing for these vehicles, whose fastest motion takes milliseconds, and costs a step "
-                                "per 10 us simulated)", "Hz", low=0.0, open_low=True, high=MAX_PHYSICS_RATE)
+                                "per 10 us simulated)", "Hz", low=1.0, high=MAX_PHYSICS_RATE,
+                                why="at least a step a second: a multirotor's attitude moves in milliseconds")
     control_rate: float = entry(1000.0, "float", "control ticks per second; divides physics_rate (at most 100 kHz, "
                                 "the physics bound: a tick runs at least one physics step)", "Hz",
-                                low=0.0, open_low=True, high=MAX_PHYSICS_RATE)
+                                low=1.0, high=MAX_PHYSICS_RATE,
+                                why="at least a tick a second: a multirotor's attitude moves in milliseconds")
     record_rate: float = entry(100.0, "float", "recorded samples per second; divides control_rate", "Hz",
-                               low=0.0, open_low=True)
+                               low=1e-3, high=100000.0,
+                               why="a sample every 1000 s at least; at most the control rate, itself at most 100 kHz")
     # why a key: RK4 (the presets, golden numbers) costs four model evaluations a step; Euler one
     integrator: str = entry("RK4", "str", "MuJoCo's integrator (the thesis presets: RK4)",
                             choices=("RK4", "Euler", "implicit", "implicitfast"))
-    cutoff: float = entry(0.1, "float", "consensus cutoff for t_c", "m", low=0.0, open_low=True)
-    gravity: float = entry(9.8, "float", "gravity; the thesis uses 9.8 (erratum 6)", "m/s^2", low=0.0, open_low=True)
+    cutoff: float = entry(0.1, "float", "consensus cutoff for t_c", "m", low=0.0, open_low=True, high=1000.0, why='a run stops when the consensus error passes 1000 m')
+    gravity: float = entry(9.8, "float", "gravity; the thesis uses 9.8 (erratum 6)", "m/s^2", low=0.1, high=100.0,
+                           why="from a small moon's (the Moon's is 1.62 m/s^2) to ten Earth gravities")
     plant: str = entry("mujoco", "str", "the plant: rigid bodies (mujoco) or the thesis model (3.24) (reference)",
                        choices=_registry_names("mjquad.vehicles.registry", "PLANTS"))
-    seed: int = entry(0, "int", "the run's one RNG seed (delay frequencies, random delays, losses)", low=0)
+    seed: int = entry(0, "int", "the run's one RNG seed (delay frequencies, random delays, losses)", low=0, high=2**63 - 1, why="TOML's integers are 64-bit")
     controller: str = entry("thesis", "str", "the control law every follower flies",
                             choices=_registry_names("mjquad.control.registry", "CONTROLLERS"))
     formation: FormationConfig = entry(kind="table", doc="formation offsets from the leader", factory=FormationConfig)

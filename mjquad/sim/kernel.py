@@ -692,13 +692,15 @@ class FusedTick:
         q[:times.size], v[:times.size] = free_joint_rows(self.leader.state(times))
         ff[:times.size] = self.feedforward(times)
 
-    def run_chunks(self, bar, rec) -> tuple[str, float | None, str]:
+    def run_chunks(self, bar, rec, start: int = 0, after=None) -> tuple[str, float | None, str]:
         """The run's ticks in compiled chunks (the same floats as ticking from
         Python: the same compiled code, called in the same order). An in-memory recorder's rows
         are written by the kernel, about a simulated second a chunk; any other recorder is called
         from Python at each record tick (a chunk ends there). Python fills each chunk's delays
         (the sampler called in tick order, or its vectorised ``block``) and updates the progress
-        bar; Ctrl-C is seen between chunks. ``rec``: the run's recorder."""
+        bar; Ctrl-C is seen between chunks. ``rec``: the run's recorder; ``start``: the first tick
+        (a resumed run's, its previous tick recorded and not yet stepped); ``after(k)``: called at
+        the end of a chunk, before its last tick's physics steps (checkpoints)."""
         net, hist, plant, pa = self.net, self.net.history, self.plant, self.pa
         rate, every, last, n, lag, D = self.rate, self.every, self.last, self.n, self.lag, self._D
         delays, s, stacked, cmd = net.delays_at, self.f["s"], self.f["stacked"], self.cmd
@@ -710,8 +712,8 @@ class FusedTick:
         args = (self.own_delay, self.period, self.max_tilt, pa.warnings, pa.fatal, out, self.half_hold,
                 self.xfrc, D, self.mj_step, pa.model._address, pa.data._address, self.nstep, every, last, rows)
         tail = (float(getattr(rec, "overdue", 0.0)), float(limit))
-        run, ka = self._run, 0
-        stop = 0  # the last tick run: Ctrl-C from here on stops the run there (its record done or not)
+        run, ka = self._run, start
+        stop = start  # the last tick run: Ctrl-C from here on stops the run there (its record done or not)
         block = net.delay_block  # a sampler's vectorised form (network.delays.RandomDelay), or None
         try:
             while True:
@@ -749,6 +751,8 @@ class FusedTick:
                 bar.update(t)
                 if k == last:
                     return "completed", None, ""
+                if after is not None:
+                    after(k)
                 ka = k + 1
         except KeyboardInterrupt:
             return "interrupted", stop / rate, ""

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import inspect
+import json
 import math
 import os
 import platform
@@ -36,7 +37,7 @@ from mjquad.control.registry import CONTROLLERS
 from mjquad.core import metrics
 from mjquad.core.errors import ConfigError, StageFailure
 from mjquad.core.progress import Progress
-from mjquad.core.result import Result
+from mjquad.core.result import PARTIAL, Result
 from mjquad.network import faults as faults_mod
 from mjquad.network import topology
 from mjquad.network.layer import Network
@@ -349,7 +350,9 @@ def _compiled(kernel, loop):
 class _Loop:
     """One run's plant, network, controller and recorder, stepped tick by tick."""
 
-    def __init__(self, setup: Setup, plant: str | None, controller=None, stream=False, fused: bool | None = None):
+    def __init__(self, setup: Setup, plant: str | None, controller=None, stream=False, fused: bool | None = None,
+                 keep: int | None = None):
+        """``keep``: ``stream`` is a killed run's folder, resumed from its checkpoint's ``keep`` rows."""
         sc, topo = setup.scenario, setup.topology
         self.setup, self.sc = setup, sc
         self.plant = make_plant(setup, plant)
@@ -388,6 +391,8 @@ class _Loop:
         if stream is False or stream is None:
             n_rec = sample_count(sc.duration, sc.control_rate, sc.controls_per_record)  # record ticks and the final one
             self.rec = Recorder(n_rec, topo.n_agents, topo.n_channels, overdue, extras)
+        elif keep is not None:
+            self.rec = StreamRecorder(topo.n_agents, topo.n_channels, overdue, Path(stream), extras=extras, keep=keep)
         else:
             self.rec = StreamRecorder(topo.n_agents, topo.n_channels, overdue, stream_directory(stream), extras=extras)
 
@@ -482,16 +487,21 @@ class _Loop:
         pl = self.plant
         return {"rotor_commands": pl.rotor_commands(), "rotor_thrusts": pl.rotor_thrusts(), "saturated": pl.saturated()}
 
-    def run(self, progress: bool) -> tuple[str, float | None, str]:
-        """(status, status time [s], reason)."""
+    def run(self, progress: bool, start: int = 0, after=None) -> tuple[str, float | None, str]:
+        """(status, status time [s], reason). ``start``: the first tick (a resumed run: tick
+        ``start - 1`` was recorded, its physics not yet stepped). ``after(k)``: called once tick k
+        is recorded and before its physics steps (checkpoints)."""
         sc = self.sc
-        k = 0
+        k = start
         step = self.plant.step if self.fused is None else self.fused.step
         with Progress(sc.duration, f"{sc.name} ({self.plant.name})", " s", force=progress) as bar:
             if self.fused is not None and self.fused.chunks and type(self).tick is _TICK:
-                return self.fused.run_chunks(bar, self.rec)  # compiled chunks of ticks (unless tick is hooked)
+                # compiled chunks of ticks (unless tick is hooked)
+                return self.fused.run_chunks(bar, self.rec, start, after)
             try:
-                for k in range(self.n_ticks + 1):
+                if start:
+                    step(sc.steps_per_control)
+                for k in range(start, self.n_ticks + 1):
                     try:
                         reason = self.tick(k)
                     except StageFailure as e:  # a stage's non-finite output: tick k's state recorded, not stepped
@@ -501,6 +511,8 @@ class _Loop:
                         return ("diverged" if self.failure is None else "failed"), k / sc.control_rate, reason
                     if k % sc.controls_per_record == 0:
                         bar.update(k / sc.control_rate)
+                        if after is not None and k < self.n_ticks:
+                            after(k)
                     if k < self.n_ticks:
                         step(sc.steps_per_control)
             except KeyboardInterrupt:
@@ -579,7 +591,8 @@ _TICK = _Loop.tick  # a subclass or a test that replaces tick gets it called, ti
 
 def run(scenario: Scenario, *, plant: str | None = None, gains: Gains | None = None,
         controller: str | Controller | ControllerFactory | None = None, progress: bool = False,
-        stream=False, max_memory=None, fused: bool | None = None) -> Result:
+        stream=False, max_memory=None, fused: bool | None = None, checkpoint: float | None = None,
+        resume=None, info: dict | None = None) -> Result:
     """Simulate ``scenario`` and return its :class:`Result` (never raises for a divergent run).
 
     ``plant`` and ``controller`` override the scenario's: a registered name, or for ``controller``
@@ -597,6 +610,13 @@ def run(scenario: Scenario, *, plant: str | None = None, gains: Gains | None = N
     ``$MJQUAD_MAX_MEMORY``, else half the available memory), more disk than is free for what it
     streams, or a MuJoCo fleet too large to compose.
 
+    ``checkpoint``: with ``stream`` an output directory, the loop's whole state is written into
+    the streaming folder every ``checkpoint`` seconds of wall time (:mod:`mjquad.sim.checkpoint`).
+    ``resume``: a killed run's streaming folder (``stream`` then ignored): the run is built again,
+    its state read back from the folder's checkpoint (none: it starts over there) and stepped on,
+    so that its result equals the uninterrupted run's, bit for bit on the same machine.
+    ``info``: more keys for the streaming folder's ``partial.json``.
+
     ``fused``: None (default) runs the compiled tick of :mod:`mjquad.sim.kernel` where it covers
     the run (the numpy tick's floats to rounding, several times faster), False the numpy tick, True
     insists on the compiled one (ConfigError where it does not cover the run).
@@ -606,18 +626,39 @@ def run(scenario: Scenario, *, plant: str | None = None, gains: Gains | None = N
         stream_directory(stream)  # the one-line ConfigError, before anything is built
     from mjquad.sim import preflight
 
-    preflight.check(scenario, plant=plant, stream=stream, max_memory=max_memory)
-    loop = _Loop(resolve(scenario, gains), plant, controller, stream, fused)
+    from mjquad.sim import checkpoint as ckpt
+
+    if checkpoint is not None and not (isinstance(checkpoint, (int, float)) and 0.0 <= checkpoint < math.inf):
+        raise ConfigError(f"checkpoint = {checkpoint!r}: expected seconds of wall time >= 0 (0 or None: none)")
+    if checkpoint and resume is None and not isinstance(stream, (str, os.PathLike)):
+        raise ConfigError(f"checkpoint = {checkpoint!r}: needs stream = the output directory (the checkpoint "
+                          "lives in the folder the run streams into)")
+    ck, out = None, stream
+    if resume is not None:
+        ck = ckpt.read(resume)  # None: killed before its first checkpoint, so it starts over there
+        out = json.loads((Path(resume) / PARTIAL).read_text()).get("out", resume)
+    preflight.check(scenario, plant=plant, stream=stream if resume is None else resume, max_memory=max_memory)
+    loop = _Loop(resolve(scenario, gains), plant, controller, stream if resume is None else resume, fused,
+                 keep=None if resume is None else (ck["rows"] if ck else 0))
     try:
-        if isinstance(stream, (str, os.PathLike)):  # a kill leaves a folder that says what it holds
-            loop.rec.write_partial(_partial_info(loop, stream), {"scenario.toml": to_toml(scenario, loop.setup.gains)})
+        if isinstance(out, (str, os.PathLike)):  # a kill leaves a folder that says what it holds
+            loop.rec.write_partial({**_partial_info(loop, out), **(info or {})},
+                                   {"scenario.toml": to_toml(scenario, loop.setup.gains)})
         # numpy's floating-point warnings are not printed: a non-finite value they would announce
         # stops the run with the stage that made it (StageFailure)
         with mjwarnings.captured() as loop.warning_text, np.errstate(all="ignore"):
-            status, status_time, reason = loop.run(progress)
+            if ck is not None:
+                ckpt.restore(loop, ck["state"])  # MuJoCo's warning text too, into the list just bound
+            after = None
+            if checkpoint and isinstance(out, (str, os.PathLike)):
+                after = ckpt.Checkpointer(loop, loop.rec.dir, checkpoint)
+            status, status_time, reason = loop.run(progress, 0 if ck is None else ck["tick"] + 1, after)
         return loop.result(status, status_time, reason, time.perf_counter() - wall0)
     except BaseException:
-        loop.rec.discard()
+        if resume is None:
+            loop.rec.discard()
+        else:  # a killed run's folder is the user's: kept as it was at its checkpoint
+            loop.rec.close()
         raise
 
 

@@ -3,8 +3,8 @@
 :func:`estimate` returns an :class:`Estimate` (frozen): the physics steps and control ticks, the
 samples the recorder keeps (rows x bytes per row of times, states, inputs, actuators, delays and
 lost flags), the network's history slots and bytes, the MuJoCo model (bodies, actuators, bytes, the
-time dm_control takes to compose it), the working memory of the result's metrics, and the memory
-all of them need, with an expected wall time. :func:`check` refuses, with one line naming the cost
+time dm_control takes to compose it), the working memory of the result's metrics, the graph's own
+arrays, and the memory all of them need, with an expected wall time. :func:`check` refuses, with one line naming the cost
 and the knob that lowers it, a run that
 
 - needs more memory than the limit (:func:`memory_limit`: ``--max-memory SIZE``, else the
@@ -62,6 +62,11 @@ MUJOCO_STEP_S = (10e-6, 4e-6, 2e-7)  # one mj_step: a + b N + c N^2
 # on this machine under a load of 7 (about twice the idle figures): linear, no site Jacobians
 MUJOCO_XFRC_STEP_S = (10e-6, 8e-6, 0.0)
 REFERENCE_STEP_S = (40e-6, 0.3e-6)  # one RK4 step of (3.24) in numpy: a + b N
+# The graph's own arrays once a run is built (topology, network counters and masks, the law's
+# edge lists), beyond the history: measured with tracemalloc on ring:100000 (200k channels) and
+# rgg:2000:3 (380k channels), reference plant: ~97 B a channel and ~184 B an agent, rounded up.
+GRAPH_BYTES_PER_CHANNEL = 128
+GRAPH_BYTES_PER_AGENT = 256
 TICK_S = (200e-6, 0.8e-6)  # one control tick besides the physics: a + b (N + E)
 
 MAX_COMPOSE_S = 120.0  # a MuJoCo fleet that takes longer to compose is refused (about 2400 vehicles)
@@ -194,6 +199,7 @@ class Estimate:
     compose_s: float
     wall_s: float
     notes: tuple[str, ...] = ()
+    graph_bytes: int = 0
 
     @property
     def sample_bytes(self) -> int:
@@ -211,7 +217,7 @@ class Estimate:
 
     @property
     def memory_bytes(self) -> int:
-        return self.held_sample_bytes + self.network_bytes + self.model_bytes + self.metrics_bytes
+        return self.held_sample_bytes + self.network_bytes + self.model_bytes + self.metrics_bytes + self.graph_bytes
 
     def lines(self, limit: tuple[int, str] | None = None) -> list[str]:
         """The estimate as text (``mjquad scenario check``)."""
@@ -223,7 +229,8 @@ class Estimate:
             f"{self.control_ticks:,} control ticks at {n(self.control_rate)} Hz",
             f"  samples   {self.record_rows:,} rows at {n(self.record_rate)} Hz x {self.row_bytes:,} B = "
             f"{size_text(self.sample_bytes)} ({held})",
-            f"  network   {self.history_slots:,} history slots, {size_text(self.network_bytes)}",
+            f"  network   {self.history_slots:,} history slots, {size_text(self.network_bytes)}; the graph's arrays "
+            f"{size_text(self.graph_bytes)}",
             f"  metrics   ~{size_text(self.metrics_bytes)} at the end (pairwise separation of {self.n_agents} vehicles)",
         ]
         if self.plant == "mujoco":
@@ -254,7 +261,7 @@ class Estimate:
         if self.memory_bytes <= cap:
             return None
         parts = {"samples": self.held_sample_bytes, "network": self.network_bytes, "model": self.model_bytes,
-                 "metrics": self.metrics_bytes}
+                 "metrics": self.metrics_bytes, "graph": self.graph_bytes}
         worst = max(parts, key=parts.get)
         in_all = f" ({size_text(self.memory_bytes)} in all)" if parts[worst] < 0.9 * self.memory_bytes else ""
         over = f"over the {size_text(cap)} limit ({source})"
@@ -267,6 +274,10 @@ class Estimate:
             return (f"topology {self.topology}: the result's metrics need ~{size_text(self.metrics_bytes)} "
                     f"(min_separation compares all {pairs:,} pairs of {self.n_agents} vehicles){in_all}, {over}; "
                     "use fewer agents")
+        if worst == "graph":
+            return (f"topology {self.topology}: its {self.n_agents:,} agents and {self.n_channels:,} channels need "
+                    f"~{size_text(self.graph_bytes)} of network and controller arrays{in_all}, {over}; "
+                    "use fewer agents or links")
         if worst == "network" and self.delay_draws_bytes > self.history_bytes:
             return (f"the random delay redrawn over {n(self.duration)} s on {self.n_channels} channels needs "
                     f"{size_text(self.delay_draws_bytes)}{in_all}, {over}; lower network.delay.rate or shorten the run")
@@ -365,6 +376,7 @@ def estimate(scenario, *, plant: str | None = None, topology=None, stream: bool 
         history_slots=slots, history_bytes=hist_bytes, delay_draws_bytes=_delay_draws(sc, e), metrics_bytes=_metrics_bytes(n, rows),
         model_bodies=bodies,
         model_actuators=actuators, model_bytes=model_bytes, compose_s=compose, wall_s=wall, notes=tuple(notes),
+        graph_bytes=GRAPH_BYTES_PER_CHANNEL * e + GRAPH_BYTES_PER_AGENT * n,
     )
 
 

@@ -150,7 +150,9 @@ class StreamRecorder(Recorder):
     """
 
     def __init__(self, n_agents: int, n_channels: int, overdue: float, directory: str | os.PathLike | None = None,
-                 chunk_bytes: int | None = None, extras: dict | None = None):
+                 chunk_bytes: int | None = None, extras: dict | None = None, keep: int | None = None):
+        """``keep``: resume into ``directory``, whose files hold at least this many rows (a
+        checkpoint's): they are cut back to them and appended to from there."""
         self.shapes = _row_shapes(n_agents, n_channels, extras)
         row = sum(int(np.prod(shape, dtype=np.int64)) * dt.itemsize for shape, dt in self.shapes.values())
         rows = max(1, min(CHUNK_ROWS, int(CHUNK_BYTES if chunk_bytes is None else chunk_bytes) // row))
@@ -161,13 +163,19 @@ class StreamRecorder(Recorder):
         (self.dir / STREAM_DIR).mkdir(exist_ok=True)
         self.storage = self.dir
         self.rows = rows
-        self.written = 0  # rows on disk (and in every header)
+        self.written = self.n = keep or 0  # rows on disk (and in every header)
         self._flushed = time.monotonic()
         self._fds: dict[str, int] = {}
         for name, (shape, dt) in self.shapes.items():
-            fd = os.open(self.dir / STREAM_DIR / f"{name}.npy", os.O_RDWR | os.O_CREAT | os.O_TRUNC, 0o644)
+            path = self.dir / STREAM_DIR / f"{name}.npy"
+            fd = os.open(path, os.O_RDWR | os.O_CREAT | (0 if keep else os.O_TRUNC), 0o644)
             self._fds[name] = fd
-            os.pwrite(fd, npy_header(dt, (0, *shape)), 0)
+            if keep:
+                row_bytes = int(np.prod(shape, dtype=np.int64)) * dt.itemsize
+                if os.fstat(fd).st_size < HEADER_BYTES + keep * row_bytes:
+                    raise ConfigError(f"{path}: holds fewer than the checkpoint's {keep} rows; it cannot be resumed")
+                os.ftruncate(fd, HEADER_BYTES + keep * row_bytes)
+            os.pwrite(fd, npy_header(dt, (self.written, *shape)), 0)
 
     def _buffers(self) -> dict[str, np.ndarray]:
         return {"times": self.times, "states": self.states, "inputs": self.inputs, "actuators": self.actuators,

@@ -54,6 +54,8 @@ class RunTask:
     hash: str
     scenario: Scenario
     keep_dir: str | None = None  # save the run's result directory under here (named by its hash)
+    checkpoint_dir: str | None = None  # a long run streams here, checkpointed, and resumes after a kill
+    checkpoint: float = 60.0  # s of wall time between its checkpoints
 
 
 def batched_available() -> bool:
@@ -75,13 +77,17 @@ def batches(tasks: list[RunTask], workers: int, batched: bool | None = None) -> 
     physics steps a batch (a long run travels alone) and a few batches per worker."""
     if not tasks:
         return []
+    alone = [[t] for t in tasks if t.checkpoint_dir is not None]  # a long, checkpointed run travels alone
+    tasks = [t for t in tasks if t.checkpoint_dir is None]
+    if not tasks:
+        return alone
     batched = batched_available() if batched is None else batched
     if batched:
         size = max(1, min(MAX_FLEETS, math.ceil(len(tasks) / (2 * max(1, workers)))))
     else:
         steps = max(1.0, max(t.scenario.duration * t.scenario.physics_rate for t in tasks))
         size = max(1, min(MAX_BATCH, int(BATCH_STEPS // steps), math.ceil(len(tasks) / (4 * max(1, workers)))))
-    return [tasks[i:i + size] for i in range(0, len(tasks), size)]
+    return alone + [tasks[i:i + size] for i in range(0, len(tasks), size)]
 
 
 def _one_line(exc: BaseException) -> str:
@@ -105,9 +111,57 @@ def _run_one(task: RunTask) -> dict:
 
     t0 = time.perf_counter()
     try:
-        return _row(task, loop.run(task.scenario), time.perf_counter() - t0)
+        if task.checkpoint_dir is None:
+            return _row(task, loop.run(task.scenario), time.perf_counter() - t0)
+        return _checkpointed(task, t0)
     except Exception as exc:  # the run's failure is its row's; the sweep goes on
         return {**error_rows([task], _one_line(exc))[0], "wall_time": time.perf_counter() - t0}
+
+
+def _checkpointed(task: RunTask, t0: float) -> dict:
+    """A long run streamed into ``checkpoint_dir/<hash16>``'s hidden sibling and checkpointed:
+    the newest folder a killed worker left for this run is resumed from its checkpoint (the same
+    result as uninterrupted), the others removed; the folder goes once the row is made."""
+    import shutil
+
+    from mjquad.core.result import PARTIAL
+    from mjquad.sim import loop
+
+    target = Path(task.checkpoint_dir) / task.hash[:16]
+    left = sorted((p for p in target.parent.glob(f".{target.name}.*.tmp") if (p / PARTIAL).is_file()
+                   and not _writing(p / PARTIAL)), key=lambda p: p.stat().st_mtime)
+    for old in left[:-1]:
+        shutil.rmtree(old, ignore_errors=True)
+    try:
+        if left:
+            result = loop.run(task.scenario, resume=left[-1], checkpoint=task.checkpoint)
+        else:
+            result = loop.run(task.scenario, stream=target, checkpoint=task.checkpoint)
+    except Exception:  # an error row is final: nothing of this run is resumed later
+        for p in left:
+            shutil.rmtree(p, ignore_errors=True)
+        raise
+    try:
+        return _row(task, result, time.perf_counter() - t0)
+    finally:
+        shutil.rmtree(result.storage, ignore_errors=True)
+
+
+def _writing(partial: Path) -> bool:
+    """Whether the process that wrote ``partial`` (a streaming run's partial.json) is alive here."""
+    import json
+    import socket
+
+    try:
+        info = json.loads(partial.read_text())
+        if info.get("host") != socket.gethostname():
+            return True  # another machine's: never taken from it
+        os.kill(int(info["pid"]), 0)
+    except ProcessLookupError:
+        return False
+    except (OSError, ValueError, KeyError, TypeError):
+        return True
+    return True
 
 
 def _run_group(batch_mod, group: list[RunTask]) -> list[dict]:
@@ -150,8 +204,8 @@ def run_batch(tasks: list[RunTask], batched: bool = True) -> list[dict]:
             from mjquad.sim import batch as batch_mod
         except ImportError:
             pass
-    if batch_mod is None or len(tasks) < 2:
-        return [_run_one(t) for t in tasks]
+    if batch_mod is None or len(tasks) < 2 or any(t.checkpoint_dir is not None for t in tasks):
+        return [_run_one(t) for t in tasks]  # a checkpointed run ticks alone (runs.batches sends it alone)
     rows: list = [None] * len(tasks)
     for idx in batch_mod.groups([t.scenario for t in tasks]):
         for i, row in zip(idx, _run_group(batch_mod, [tasks[i] for i in idx])):

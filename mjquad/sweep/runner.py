@@ -19,6 +19,8 @@ from mjquad.sweep.grid import Sweep, column_value
 from mjquad.sweep.table import SweepTable, is_sweep_dir
 
 KEEP = "runs"  # DIR/runs/<hash16>/: each run's result directory with --keep-trajectories
+CHECKPOINTS = ".checkpoints"  # DIR/.checkpoints/: the long runs' streaming folders, until their rows are in
+CHECKPOINT_S = 60.0  # s: a run expected to take longer checkpoints this often, and resumes after a kill
 
 
 @dataclasses.dataclass(frozen=True)
@@ -37,12 +39,17 @@ def _check_out(out: Path) -> None:
 
 
 def run(sweep: Sweep, out: str | Path, *, workers: int | None = None, scheduler: str | None = None,
-        keep_trajectories: bool = False, progress: bool = False, client=None, batched: bool | None = None) -> Outcome:
+        keep_trajectories: bool = False, progress: bool = False, client=None, batched: bool | None = None,
+        checkpoint: float = CHECKPOINT_S) -> Outcome:
     """Run every point of ``sweep`` not yet in ``out``'s table, on local processes (``workers``,
     default every core) or the Dask scheduler at ``scheduler`` (or a ready ``client``).
     ``batched``: run compatible runs together through :mod:`mjquad.sim.batch` (default: when it
-    is installed); False: one run at a time (same rows, bit for bit)."""
+    is installed); False: one run at a time (same rows, bit for bit). ``checkpoint``: a run whose
+    pre-flight estimate is over this many seconds of wall time streams into ``out/.checkpoints``
+    and checkpoints that often; a killed sweep's next start resumes it there (0: none)."""
     out = Path(out)
+    if isinstance(checkpoint, bool) or not isinstance(checkpoint, (int, float)) or not 0 <= checkpoint <= 86400:
+        raise ConfigError(f"--checkpoint {checkpoint!r}: expected seconds of wall time in [0, 86400] (0: none)")
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise ConfigError(f"--workers = {workers!r}: expected an integer >= 1")
     if scheduler is not None and workers is not None:
@@ -53,19 +60,30 @@ def run(sweep: Sweep, out: str | Path, *, workers: int | None = None, scheduler:
         client = ex.connect(scheduler)  # unreachable: a ConfigError here, before anything is written
     try:
         batched = ex.batched_available() if batched is None else bool(batched)
-        return _run(sweep, out, workers or ex.default_workers(), client, keep_trajectories, progress, batched)
+        return _run(sweep, out, workers or ex.default_workers(), client, keep_trajectories, progress, batched,
+                    float(checkpoint))
     finally:
         if own_client:
             client.close()
 
 
-def _run(sweep: Sweep, out: Path, workers: int, client, keep: bool, progress: bool, batched: bool) -> Outcome:
+def _long(scenario, checkpoint: float) -> bool:
+    """Whether the pre-flight's wall-time estimate of a run is over ``checkpoint`` seconds."""
+    from mjquad.sim import preflight  # pure: no physics in the parent
+
+    return checkpoint > 0 and preflight.estimate(scenario).wall_s > checkpoint
+
+
+def _run(sweep: Sweep, out: Path, workers: int, client, keep: bool, progress: bool, batched: bool,
+         checkpoint: float) -> Outcome:
     kinds = sweep.column_kinds()
     table = SweepTable(out, kinds)
     table.prepare(sweep.base_label)
     done = table.done_hashes()
     keep_dir = str((out / KEEP).resolve()) if keep else None
-    tasks = [ex.RunTask(p.index, p.hash, p.scenario, keep_dir) for p in sweep.points if p.hash not in done]
+    ck_dir = str((out / CHECKPOINTS).resolve())
+    tasks = [ex.RunTask(p.index, p.hash, p.scenario, keep_dir, ck_dir if _long(p.scenario, checkpoint) else None,
+                        checkpoint) for p in sweep.points if p.hash not in done]
     keys = {p.index: {k: column_value(kinds[k], v) for k, v in p.values} for p in sweep.points}
     statuses: dict[str, int] = {}
     with Progress(len(tasks), "sweep", " runs", force=progress, rate=True) as bar:

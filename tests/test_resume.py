@@ -1,0 +1,186 @@
+"""Checkpoints and resume: a run checkpointed at a tick, built afresh and restored there, ends
+with the uninterrupted run's result bit for bit (every recorded array, channel counter, status
+and meta but the wall time), on every preset's path (the compiled tick, the numpy tick, rotors,
+sensing, wind, faults, radio, formations, the safety filter, a virtual leader) and on features no
+preset has; `mjquad run --resume` finishes a SIGKILLed run from its folder."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mjquad.core.result import CHECKPOINT, PARTIAL, STREAM_DIR, Result
+from mjquad.scenario.overrides import override
+from mjquad.scenario.presets import PRESETS, preset
+from mjquad.sim import checkpoint as ckpt
+from mjquad.sim import loop as sim
+
+ENV = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+
+
+def _mjquad(*args, timeout=300):
+    return subprocess.run([sys.executable, "-m", "mjquad", *args], capture_output=True, text=True, timeout=timeout,
+                          env=ENV)
+
+
+def _short(sc, seconds: float = 4.0):
+    """The scenario cut to ``seconds`` (past its last fault, so that every fault happens)."""
+    last = max((f.time for f in sc.faults), default=0.0)
+    return dataclasses.replace(sc, duration=min(sc.duration, max(seconds, last + 3.0)))
+
+
+def _differences(a: Result, b: Result) -> list[str]:
+    bad = [k for k in ("times", "states", "inputs", "actuators")
+           if not np.array_equal(np.asarray(getattr(a, k)), np.asarray(getattr(b, k)), equal_nan=True)]
+    bad += [f"extra.{k}" for k in a.extra | b.extra
+            if k not in a.extra or k not in b.extra
+            or not np.array_equal(np.asarray(a.extra[k]), np.asarray(b.extra[k]), equal_nan=True)]
+    bad += [f"channels.{k}" for k in a.channels if not np.array_equal(np.asarray(a.channels[k]), np.asarray(b.channels[k]))]
+    ma, mb = ({k: repr(v) for k, v in r.meta.items() if k not in ("wall_time", "started")} for r in (a, b))
+    bad += [f"meta.{k}" for k in ma.keys() | mb.keys() if ma.get(k) != mb.get(k)]
+    bad += [] if (a.status, a.status_time, a.reason) == (b.status, b.status_time, b.reason) else ["status"]
+    return bad
+
+
+def _resumed(sc, tmp_path: Path, at: float) -> tuple[Result, Result, int]:
+    """(the uninterrupted run, the run checkpointed at the first record tick past ``at`` s and
+    resumed from there in a fresh loop, the checkpoint's tick)."""
+    ref = sim.run(sc, stream=tmp_path / "ref")
+    taken = []
+
+    class Once(ckpt.Checkpointer):
+        def __call__(self, k):
+            if not taken and k / sc.control_rate >= at:
+                self.save(k)
+                taken.append(k)
+
+    real, ckpt.Checkpointer = ckpt.Checkpointer, Once
+    try:
+        first = sim.run(sc, stream=tmp_path / "a", checkpoint=3600.0)
+    finally:
+        ckpt.Checkpointer = real
+    assert taken, "no checkpoint was taken"
+    assert (Path(first.storage) / CHECKPOINT).is_file()
+    return ref, sim.run(sc, resume=Path(first.storage)), taken[0]
+
+
+QUICK = ("thesis-f", "thesis-f-realistic")  # the compiled tick; the numpy tick with rotors, sensing, wind, aero
+EXTRA = {  # features no preset combines: packets with loss, the observer, beacons, switching graphs
+    "packets-loss": ("thesis-tv-random", {"network.semantics": "packet", "network.message_rate": 50.0,
+                                          "network.loss.model": "bernoulli", "network.loss.p": 0.2}),
+    "observer": ("thesis-f-realistic", {"observer.state_source": "observer"}),
+    "switching": ("thesis-ring6", {"network.switching.mode": "markov", "network.switching.dwell": 0.5,
+                                   "network.switching.graphs": ["ring:6"]}),
+}
+
+
+@pytest.mark.parametrize("name", QUICK)
+def test_a_resumed_run_equals_the_uninterrupted_one_bit_for_bit(tmp_path, name):
+    sc = _short(preset(name), 3.0)
+    ref, resumed, k = _resumed(sc, tmp_path, 0.4 * sc.duration)
+    assert 0 < k < round(sc.duration * sc.control_rate)
+    assert _differences(ref, resumed) == []
+    assert resumed.status == "completed" and len(resumed.times) == len(ref.times)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", [p for p in PRESETS if p not in QUICK] + list(EXTRA))
+def test_every_path_resumes_bit_for_bit(tmp_path, name):
+    base, changes = EXTRA.get(name, (name, {}))
+    sc = _short(override(preset(base), changes) if changes else preset(base))
+    ref, resumed, k = _resumed(sc, tmp_path, 0.45 * sc.duration)
+    assert _differences(ref, resumed) == [], name
+
+
+def test_a_checkpoint_is_refused_where_it_was_not_written_by_this_run(tmp_path):
+    sc = _short(preset("thesis-f"), 1.0)
+    first = sim.run(sc, stream=tmp_path / "a", checkpoint=1e-9)  # one at every record tick
+    folder = Path(first.storage)
+    (folder / CHECKPOINT).write_bytes(b"not a pickle")
+    with pytest.raises(Exception, match="unreadable checkpoint"):
+        sim.run(sc, resume=folder)
+    assert (folder / PARTIAL).is_file() and (folder / STREAM_DIR / "times.npy").is_file()  # kept as it was
+
+
+# --- `mjquad run --resume` after SIGKILL -------------------------------------------------------
+
+RUN = ["thesis-f-realistic", "--duration", "8", "-q", "--checkpoint", "0.5"]  # 801 samples, ~4 s on 2 cores
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ref") / "full"
+    p = _mjquad("run", *RUN, "--out", str(out))
+    assert p.returncode == 0, p.stderr
+    return Result.load(out)
+
+
+def _rows(folder: Path) -> int:
+    try:
+        return np.load(folder / STREAM_DIR / "times.npy", mmap_mode="r").shape[0]
+    except (OSError, ValueError):
+        return -1
+
+
+def _kill_at(out: Path, rows: int, stream: bool) -> None:
+    proc = subprocess.Popen([sys.executable, "-m", "mjquad", "run", *RUN, *(["--stream"] if stream else []),
+                             "--out", str(out)], env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 240
+    try:
+        while time.monotonic() < deadline and proc.poll() is None:
+            left = list(out.parent.glob(f".{out.name}.*.tmp"))
+            if left and (left[0] / PARTIAL).is_file() and _rows(left[0]) >= rows:
+                break
+            time.sleep(0.005)
+        proc.send_signal(signal.SIGKILL)
+    finally:
+        proc.wait(timeout=60)
+
+
+def _kill_and_resume(tmp_path: Path, reference: Result, rows: int, stream: bool) -> None:
+    out = tmp_path / "run"
+    _kill_at(out, rows, stream)
+    if (out / "summary.json").is_file():  # killed after the save: whole already, and --resume says so
+        p = _mjquad("run", "--resume", str(out))
+        assert p.returncode == 2 and "already a finished result" in p.stderr, p.stderr
+    else:
+        p = _mjquad("result", "check", str(out))
+        assert p.returncode == 1 and "killed" in p.stdout, p.stdout
+        p = _mjquad("run", "--resume", str(out), "-q")
+        assert p.returncode == 0, p.stderr
+    r = Result.load(out)
+    assert _differences(reference, r) == []
+    assert (out / STREAM_DIR).is_dir() == stream and not (out / CHECKPOINT).exists() and not (out / PARTIAL).exists()
+    assert [p for p in tmp_path.glob(".run.*.tmp") if (p / PARTIAL).is_file()] == []
+
+
+def test_run_resume_finishes_a_killed_run_to_the_uninterrupted_bits(tmp_path, reference):
+    _kill_and_resume(tmp_path, reference, 500, stream=False)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("stream", [True, False])
+@pytest.mark.parametrize("rows", [0, 1, 50, 150, 300, 450, 600, 700, 780, 801])
+def test_kills_at_ten_points_each_resume_to_the_uninterrupted_bits(tmp_path, reference, rows, stream):
+    """From before the first sample and checkpoint to the last sample (801: during the final write)."""
+    _kill_and_resume(tmp_path, reference, rows, stream)
+
+
+def test_resume_refuses_what_it_cannot_finish(tmp_path):
+    p = _mjquad("run", "--resume", str(tmp_path / "none"))
+    assert p.returncode == 2 and "no killed run to resume" in p.stderr and len(p.stderr.strip().splitlines()) == 1
+    p = _mjquad("run", "thesis-f", "--resume", str(tmp_path / "none"))
+    assert p.returncode == 2 and "cannot be given with it" in p.stderr, p.stderr
+    p = _mjquad("run", "--resume", str(tmp_path / "none"), "--delay", "0.3")
+    assert p.returncode == 2 and "--delay" in p.stderr, p.stderr
+    for bad in ("-1", "nan", "1e9", "x"):
+        p = _mjquad("run", "thesis-f", "--checkpoint", bad, "--out", str(tmp_path / "c"))
+        assert p.returncode == 2 and f"--checkpoint {bad!r}" in p.stderr and not (tmp_path / "c").exists(), p.stderr
