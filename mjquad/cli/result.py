@@ -17,7 +17,6 @@ import argparse
 import json
 import os
 import shutil
-import socket
 from pathlib import Path
 
 from mjquad.core.errors import ConfigError
@@ -41,26 +40,13 @@ def leftovers(out: Path) -> list[Path]:
     return sorted((p for p in parent.glob(f".{out.name}.*.tmp") if p.is_dir()), key=lambda p: p.stat().st_mtime)
 
 
-def _alive(info: dict) -> bool | None:
-    """Whether the process that wrote ``partial.json`` still runs (None: another host's)."""
-    if info.get("host") != socket.gethostname():
-        return None
-    try:
-        os.kill(int(info["pid"]), 0)
-    except ProcessLookupError:
-        return False
-    except (PermissionError, KeyError, ValueError, TypeError):
-        return None
-    return True
-
-
 def _size(p: Path) -> int:
     return sum(f.stat().st_size for f in p.rglob("*") if f.is_file())
 
 
 def describe(p: Path) -> tuple[str, bool | None]:
     """One line on a leftover folder, and whether its writer is alive."""
-    from mjquad.core.result import CHECKPOINT, PARTIAL, Result
+    from mjquad.core.result import CHECKPOINT, PARTIAL, Result, writer_alive
 
     mb = f"{_size(p) / 2**20:.1f} MB"
     if not (p / PARTIAL).is_file():
@@ -69,7 +55,7 @@ def describe(p: Path) -> tuple[str, bool | None]:
         info = json.loads((p / PARTIAL).read_text())
     except (OSError, ValueError) as exc:
         return f"{p.name}: its {PARTIAL} is unreadable ({' '.join(str(exc).split())[:200]}) ({mb})", False
-    alive = _alive(info)
+    alive = writer_alive(info)
     try:
         r = Result.load(p)
         n, last = len(r.times), (f"t = {float(r.times[-1]):g} s" if len(r.times) else "no sample yet")

@@ -476,6 +476,22 @@ def _protected(p: Path) -> str | None:
     return None
 
 
+def writer_alive(info: dict) -> bool | None:
+    """Whether the process that wrote a streaming run's ``partial.json`` (``info``) still runs:
+    None when that cannot be told from here (another host's, or no pid)."""
+    import socket
+
+    if info.get("host") != socket.gethostname():
+        return None
+    try:
+        os.kill(int(info["pid"]), 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, KeyError, ValueError, TypeError, OverflowError):
+        return None
+    return True
+
+
 def check_output_dir(out: str | Path, force: bool, accept=is_result_dir, kind: str = "an mjquad result",
                      flag: str = "--out") -> None:
     """Refuse an output directory that would overwrite something not ours.

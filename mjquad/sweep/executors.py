@@ -148,20 +148,15 @@ def _checkpointed(task: RunTask, t0: float) -> dict:
 
 
 def _writing(partial: Path) -> bool:
-    """Whether the process that wrote ``partial`` (a streaming run's partial.json) is alive here."""
+    """Whether a live process (or one this host cannot see) may still write ``partial``'s folder."""
     import json
-    import socket
+
+    from mjquad.core.result import writer_alive
 
     try:
-        info = json.loads(partial.read_text())
-        if info.get("host") != socket.gethostname():
-            return True  # another machine's: never taken from it
-        os.kill(int(info["pid"]), 0)
-    except ProcessLookupError:
-        return False
-    except (OSError, ValueError, KeyError, TypeError):
+        return writer_alive(json.loads(partial.read_text())) is not False
+    except (OSError, ValueError, AttributeError):
         return True
-    return True
 
 
 def _run_group(batch_mod, group: list[RunTask]) -> list[dict]:
