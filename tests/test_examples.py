@@ -23,7 +23,7 @@ def _run(name: str, *args: str, cwd: Path) -> str:
 
 
 def test_every_example_is_tested():
-    tested = {"run_preset.py", "change_delay.py", "design_own_graph.py", "own_controller.py"}
+    tested = {"run_preset.py", "change_delay.py", "design_own_graph.py", "own_controller.py", "learn_rollouts.py"}
     assert {p.name for p in EXAMPLES.glob("*.py")} == tested
 
 
@@ -61,3 +61,13 @@ def test_own_controller_flies_thesis_f_through_the_delayed_network_and_renders(t
     still = tmp_path / "r" / "still.png"
     assert still.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and still.stat().st_size > 10_000
     assert len(list((tmp_path / "r").glob("*.png"))) >= 5
+
+
+def test_learn_rollouts_scripted_beats_random_in_both_apis(tmp_path):
+    """The scripted policy holds the fleet aloft to the end and earns more than the random one."""
+    lines = [l for l in _run("learn_rollouts.py", "2", cwd=tmp_path).splitlines() if " return " in l]
+    got = {tuple(l.split()[:2]): (float(l.split()[3]), l.split("(", 1)[1]) for l in lines}
+    assert set(got) == {(api, p) for api in ("gymnasium", "pettingzoo") for p in ("scripted", "random")}
+    for api in ("gymnasium", "pettingzoo"):
+        assert got[(api, "scripted")][1] == "ran to the end)"
+        assert got[(api, "scripted")][0] > got[(api, "random")][0]

@@ -24,7 +24,7 @@ import warnings
 from pathlib import Path
 
 import pytest
-from hypothesis import HealthCheck, event, given, seed, settings
+from hypothesis import HealthCheck, Phase, event, given, seed, settings
 from hypothesis import strategies as st
 
 import mjquad
@@ -252,6 +252,8 @@ def _api_case(pairs) -> None:
 
 
 ROUTES = st.sampled_from(["set", "check", "run-file", "api"])
+# no "explain" phase: its line tracer slows a run tenfold, past the guard
+PHASES = (Phase.explicit, Phase.reuse, Phase.generate, Phase.shrink)
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -263,6 +265,8 @@ def _compiled_once():
 
 
 def _one(pairs, route) -> None:
+    if route != "check" and any(k == "duration" for k, _, _ in pairs):
+        route = "check"  # a fuzzed duration is estimated, never run (a run is capped at a few ticks)
     if route == "api":
         _api_case(pairs)
     else:
@@ -270,7 +274,7 @@ def _one(pairs, route) -> None:
 
 
 @seed(20261220)
-@settings(max_examples=300, deadline=None, database=None, suppress_health_check=list(HealthCheck))
+@settings(max_examples=300, deadline=None, database=None, suppress_health_check=list(HealthCheck), phases=PHASES)
 @given(pairs=_case(), route=ROUTES)
 def test_every_key_over_its_whole_type_exits_cleanly(pairs, route):
     _one(pairs, route)
@@ -278,7 +282,7 @@ def test_every_key_over_its_whole_type_exits_cleanly(pairs, route):
 
 @pytest.mark.slow
 @seed(20261221)
-@settings(max_examples=3000, deadline=None, database=None, suppress_health_check=list(HealthCheck))
+@settings(max_examples=3000, deadline=None, database=None, suppress_health_check=list(HealthCheck), phases=PHASES)
 @given(pairs=_case(), route=ROUTES)
 def test_every_key_over_its_whole_type_exits_cleanly_thousands(pairs, route):
     _one(pairs, route)

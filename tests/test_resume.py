@@ -6,6 +6,7 @@ preset has; `mjquad run --resume` finishes a SIGKILLed run from its folder."""
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import os
 import signal
@@ -79,6 +80,9 @@ EXTRA = {  # features no preset combines: packets with loss, the observer, beaco
     "observer": ("thesis-f-realistic", {"observer.state_source": "observer"}),
     "switching": ("thesis-ring6", {"network.switching.mode": "markov", "network.switching.dwell": 0.5,
                                    "network.switching.graphs": ["ring:6"]}),
+    # state made during the run: the frozen sensor's held tuple, the mixer built on first use
+    "sensor-freeze": ("thesis-f", {"faults": [{"time": 0.5, "kind": "sensor-freeze", "agent": 2}]}),
+    "aero-wrench": ("thesis-f", {"aero.rotor_drag": True}),
 }
 
 
@@ -98,6 +102,62 @@ def test_every_path_resumes_bit_for_bit(tmp_path, name):
     sc = _short(override(preset(base), changes) if changes else preset(base))
     ref, resumed, k = _resumed(sc, tmp_path, 0.45 * sc.duration)
     assert _differences(ref, resumed) == [], name
+
+
+class _Part:
+    def __init__(self):
+        self.a = np.zeros(3)
+
+
+@dataclasses.dataclass(frozen=True)
+class _Config:
+    gain: float = 1.0
+
+
+class _Loop:
+    """A stand-in loop whose state changes shape during its run, as stages may."""
+
+    def __init__(self):
+        self.queue = collections.deque([np.zeros(2)])
+        self.table = {"x": np.zeros(2), "gone": np.ones(2)}
+        self.one, self.two = _Part(), _Part()
+        self.cfg = _Config()
+        self.lazy = None
+        self.pair = (np.zeros(1), 0)
+        self.rng = np.random.default_rng(1)
+
+    def run(self):
+        self.queue.append(np.full(2, 7.0))
+        del self.table["gone"]
+        self.two = self.one  # shared from now on
+        self.one.a[:] = 5.0
+        self.cfg = _Config(gain=2.0)
+        self.lazy = _Part()
+        self.lazy.a[:] = 3.0
+        self.pair = (self.pair[0] + 1.0, 4)
+        self.rng.random(5)
+
+
+def test_the_walk_restores_state_that_changed_shape_during_the_run():
+    """A grown queue, a removed key, an object shared from some tick on, a frozen configuration
+    rebound, an object made on first use, a rebuilt tuple, a random stream: all as they were."""
+    ran, fresh = _Loop(), _Loop()
+    ran.run()
+    ckpt.restore(fresh, ckpt.capture(ran))
+    assert len(fresh.queue) == 2 and np.array_equal(fresh.queue[1], [7.0, 7.0])
+    assert list(fresh.table) == ["x"]
+    assert fresh.two is fresh.one and np.array_equal(fresh.one.a, [5.0] * 3)
+    assert fresh.cfg == _Config(2.0)
+    assert isinstance(fresh.lazy, _Part) and np.array_equal(fresh.lazy.a, [3.0] * 3)
+    assert isinstance(fresh.pair, tuple) and fresh.pair[1] == 4 and fresh.pair[0][0] == 1.0
+    assert fresh.rng.random() == ran.rng.random()
+
+
+def test_a_generator_in_the_loop_is_refused_by_name():
+    loop = _Loop()
+    loop.stream = iter(range(3))
+    with pytest.raises(Exception, match="stream is a range_iterator"):
+        ckpt.capture(loop)
 
 
 def test_a_checkpoint_is_refused_where_it_was_not_written_by_this_run(tmp_path):

@@ -313,6 +313,22 @@ class _Realism:
             plant.apply_external(f, np.matmul(R, tb[:, :, None])[:, :, 0])
 
 
+@dataclasses.dataclass(frozen=True)
+class Sensed:
+    """A tick's state up to the controller (:meth:`_Loop.sense`): time [s], the true state
+    ``(N, 12)``, what the law gets (measured, or the observer's estimates), what the sensors
+    measured, the body rates ``(N, 3)``, the network's delivery; ``reason`` when the run diverged
+    (then only ``t`` and ``s`` are set)."""
+
+    t: float
+    s: np.ndarray
+    m: np.ndarray | None
+    sensed: np.ndarray | None
+    nu: np.ndarray | None
+    d: object
+    reason: str
+
+
 _said: set[str] = set()  # what the compiled tick's absence was already reported for
 
 
@@ -422,6 +438,14 @@ class _Loop:
         """Control tick k: sense, publish, deliver, control, record; a divergence reason or ''."""
         if self.fused is not None:  # the compiled tick
             return self.fused.tick(k)
+        seen = self.sense(k)
+        if seen.reason:
+            return self.record(k, seen.t, seen.s, None, None, seen.reason)
+        return self.act(k, seen, self.ctrl(seen.t, seen.m, seen.d, seen.nu))
+
+    def sense(self, k: int) -> "Sensed":
+        """Tick k up to the controller: the true state, the monitors and the divergence checks, the
+        sensors, the gate and the observer, the network's publish and deliver."""
         t = k / self.sc.control_rate
         if self.setup.leader is not None:
             self.plant.set_agent_state(0, self.setup.leader.state(t))
@@ -431,31 +455,35 @@ class _Loop:
             if self.contacts is not None:
                 self.contacts.tick(t)
         reason = _divergence(s if self.gate is None else s[self.gate.flying()]) or self.plant.problem()
-        cmd = d = None
-        if not reason:
-            m, nu = (s, self.plant.body_rates()) if self.real.sensors is None else \
-                self.real.sensors(k, s, self.plant.body_rates())  # measured (sensing) or true
-            if self.real.sensors is not None:
-                StageFailure.check("the sensors ([sensing])", np.concatenate([m, nu], axis=1), t)
-            if self.gate is not None:  # faults, radio range, switching graphs
-                m, nu = self._gate_tick(t, s, m, nu)
-            sensed = m
-            if self.real.observer is not None:
-                m = self.real.observer.estimate(sensed)
-            self.net.publish(t, m)
-            d = self.net.deliver(t)
-            cmd = self.ctrl(t, m, d, nu)
-            StageFailure.check(f"the controller ({self.controller_name})", cmd.actuators, t)
-            if self.gate is not None and self.gate.cut.any():
-                cmd = self._cut(cmd)
-            if self.real.observer is not None:  # the vehicle's own thrust, as commanded, drives its estimate
-                self.real.observer.advance(sensed[:, 0:3], sensed[:, 3:6], cmd.thrust)
-                StageFailure.check("the observer ([observer])", np.concatenate([self.real.observer.p, self.real.observer.v], axis=1), t)
-            self.plant.apply(cmd.thrust, cmd.torques)
-            if self.gate is not None and self.gate.rotor_cut.any():  # one rotor stopped, the others mixed as ever
-                self.plant.cut_rotors(self.gate.rotor_cut)
-            self.real.push(k, s, self.plant)
-        return self.record(k, t, s, cmd, d, reason)
+        if reason:
+            return Sensed(t, s, None, None, None, None, reason)
+        m, nu = (s, self.plant.body_rates()) if self.real.sensors is None else \
+            self.real.sensors(k, s, self.plant.body_rates())  # measured (sensing) or true
+        if self.real.sensors is not None:
+            StageFailure.check("the sensors ([sensing])", np.concatenate([m, nu], axis=1), t)
+        if self.gate is not None:  # faults, radio range, switching graphs
+            m, nu = self._gate_tick(t, s, m, nu)
+        sensed = m
+        if self.real.observer is not None:
+            m = self.real.observer.estimate(sensed)
+        self.net.publish(t, m)
+        return Sensed(t, s, m, sensed, nu, self.net.deliver(t), "")
+
+    def act(self, k: int, seen: "Sensed", cmd) -> str:
+        """Tick k from the controller's command on: its check, the fault cuts, the observer, the
+        plant's actuation and the external forces, the record."""
+        t = seen.t
+        StageFailure.check(f"the controller ({self.controller_name})", cmd.actuators, t)
+        if self.gate is not None and self.gate.cut.any():
+            cmd = self._cut(cmd)
+        if self.real.observer is not None:  # the vehicle's own thrust, as commanded, drives its estimate
+            self.real.observer.advance(seen.sensed[:, 0:3], seen.sensed[:, 3:6], cmd.thrust)
+            StageFailure.check("the observer ([observer])", np.concatenate([self.real.observer.p, self.real.observer.v], axis=1), t)
+        self.plant.apply(cmd.thrust, cmd.torques)
+        if self.gate is not None and self.gate.rotor_cut.any():  # one rotor stopped, the others mixed as ever
+            self.plant.cut_rotors(self.gate.rotor_cut)
+        self.real.push(k, seen.s, self.plant)
+        return self.record(k, t, seen.s, cmd, seen.d, "")
 
     def record(self, k: int, t: float, s: np.ndarray, cmd, d, reason: str) -> str:
         """Record tick k when it is due (and a divergence); a consensus-error reason or ``reason``."""

@@ -132,10 +132,14 @@ def _checkpointed(task: RunTask, t0: float) -> dict:
                    and not _writing(p / PARTIAL)), key=lambda p: p.stat().st_mtime)
     for old in left[:-1]:
         shutil.rmtree(old, ignore_errors=True)
+    result = None
     try:
         if left:
-            result = loop.run(task.scenario, resume=left[-1], checkpoint=task.checkpoint)
-        else:
+            try:
+                result = loop.run(task.scenario, resume=left[-1], checkpoint=task.checkpoint)
+            except ConfigError:  # a checkpoint this mjquad cannot restore: the run starts over
+                shutil.rmtree(left[-1], ignore_errors=True)
+        if result is None:
             result = loop.run(task.scenario, stream=target, checkpoint=task.checkpoint)
     except Exception:  # an error row is final: nothing of this run is resumed later
         for p in left:
