@@ -32,27 +32,13 @@ from mjquad.cli import main
 from mjquad.core.errors import ConfigError
 from mjquad.scenario import fields
 from mjquad.scenario.schema import FaultConfig
-from mjquad.scenario.toml import _MODEL_REGISTRIES, SECTIONS, table_specs
+from mjquad.scenario.toml import every_key
 
 OK_CODES = {0, 1, 2, 130}
 GUARD_S = 20
 
 
-def _keys() -> list[tuple[str, fields.Spec, str | None]]:
-    """(key path, spec, the delay or loss model it belongs to) of every key, every model's too."""
-    out, seen = [], set()
-    for section in SECTIONS:
-        for model in [None, *(_MODEL_REGISTRIES.get(section) or ())]:
-            for key, spec in table_specs(section, model).items():
-                path = fields.path_of(section, key)
-                if spec.kind == "table" or path in seen or path in ("schema", "base"):
-                    continue
-                seen.add(path)
-                out.append((path, spec, model))
-    return out
-
-
-KEYS = _keys()
+KEYS = [(path, spec, model) for path, spec, model, _ in every_key()]  # every described key
 FAULT_KEYS = fields.specs(FaultConfig)
 
 # --- values over each kind's whole type, as TOML literals --------------------------------------

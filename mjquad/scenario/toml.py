@@ -52,6 +52,25 @@ def table_specs(section: str, model: str | None = None) -> dict[str, Spec]:
     return out
 
 
+def every_key() -> list[tuple[str, Spec, str | None, object]]:
+    """(key path, Spec, the delay or loss model it belongs to or None, default) of every key of
+    every table, every registered model's own parameters included, in table order: what the
+    reference pages list and the fuzzer draws."""
+    out, seen = [], set()
+    for section, cls in SECTIONS.items():
+        defaults = {f.name: (f.default if f.default is not dataclasses.MISSING else
+                             f.default_factory() if f.default_factory is not dataclasses.MISSING else None)
+                    for f in dataclasses.fields(cls)}
+        for model in [None, *(_MODEL_REGISTRIES.get(section) or ())]:
+            for key, spec in table_specs(section, model).items():
+                path = fields.path_of(section, key)
+                if spec.kind == "table" or path in seen or path in FILE_KEYS:
+                    continue
+                seen.add(path)
+                out.append((path, spec, model, defaults.get(key, spec.example)))
+    return out
+
+
 # --------------------------------------------------------------------------- reading
 def _relative(path: str, base_dir: Path | None) -> str:
     p = Path(path)
