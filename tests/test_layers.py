@@ -31,3 +31,78 @@ def test_a_control_module_importing_mujoco_breaks_the_contract(tmp_path):
     assert "BROKEN" in r.stdout
     assert "mjquad.control.leaders -> mujoco" in r.stdout
     assert "mjquad.control.leaders -> mjquad.sim.loop" in r.stdout
+
+
+def _import_graph(root: Path, package: str) -> dict[str, set[str]]:
+    """Module -> the package's modules it imports, anywhere in its source (function-level too)."""
+    import ast
+
+    mods = {}
+    for f in root.rglob("*.py"):
+        parts = f.relative_to(root.parent).with_suffix("").parts
+        mods[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = f
+    graph = {m: set() for m in mods}
+
+    def owner(name: str) -> str | None:
+        while name and name not in mods:
+            name = name.rpartition(".")[0]
+        return name or None
+
+    for m, f in mods.items():
+        pkg = m if f.name == "__init__.py" else m.rpartition(".")[0]
+        for node in ast.walk(ast.parse(f.read_text(encoding="utf-8"))):
+            names = []
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                base = node.module or ""
+                if node.level:
+                    base = ".".join(pkg.split(".")[: len(pkg.split(".")) - node.level + 1] + ([base] if base else []))
+                names = [f"{base}.{a.name}" if f"{base}.{a.name}" in mods else base for a in node.names]
+            graph[m] |= {o for o in map(owner, names) if o is not None and o != m and o.startswith(package)}
+    return graph
+
+
+def _circles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components of more than one module (Tarjan), each sorted."""
+    index, low, stack, on, out = {}, {}, [], set(), []
+
+    def visit(v):
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in graph[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(sorted(comp))
+
+    for v in graph:
+        if v not in index:
+            visit(v)
+    return out
+
+
+def test_no_import_circle_in_mjquad(tmp_path):
+    """No module imports itself through others, counting imports inside functions (import-linter's
+    layers allow circles within a layer). The finder is shown to find one first."""
+    pkg = tmp_path / "circ"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("")
+    (pkg / "a.py").write_text("from circ import b\n")
+    (pkg / "b.py").write_text("def f():\n    from circ.c import g\n")
+    (pkg / "c.py").write_text("import circ.a\n")
+    assert _circles(_import_graph(pkg, "circ")) == [["circ.a", "circ.b", "circ.c"]]
+    root = Path(__file__).resolve().parents[1] / "mjquad"
+    assert _circles(_import_graph(root, "mjquad")) == []
