@@ -124,3 +124,25 @@ def test_kills_at_ten_points_each_leave_a_bit_exact_prefix(tmp_path, reference, 
     _kill_at(out, rows, stream)
     n = _check_prefix(out, reference)
     assert n >= rows
+
+
+def test_a_killed_writer_not_yet_reaped_is_not_alive():
+    """A zombie (killed, not yet reaped by its parent or init) writes nothing: its folder may be
+    resumed or cleaned; a live process is alive; another host's cannot be told."""
+    import socket
+
+    from mjquad.core.result import writer_alive
+
+    host = socket.gethostname()
+    pid = os.fork()
+    if pid == 0:
+        os._exit(0)
+    try:
+        deadline = time.monotonic() + 10
+        while writer_alive({"host": host, "pid": pid}) and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert writer_alive({"host": host, "pid": pid}) is False  # exited, unreaped: a zombie
+    finally:
+        os.waitpid(pid, 0)
+    assert writer_alive({"host": host, "pid": os.getpid()}) is True
+    assert writer_alive({"host": "elsewhere", "pid": os.getpid()}) is None

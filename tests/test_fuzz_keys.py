@@ -29,7 +29,7 @@ from hypothesis import strategies as st
 
 import mjquad
 from mjquad.cli import main
-from mjquad.core.errors import ConfigError
+from mjquad.core.errors import MjquadError
 from mjquad.scenario import fields
 from mjquad.scenario.schema import FaultConfig
 from mjquad.scenario.toml import every_key
@@ -228,9 +228,9 @@ def _api_case(pairs) -> None:
         try:
             r = mjquad.run("thesis-f", **flat)
             event(f"api {r.status}")
-        except ConfigError as exc:
+        except MjquadError as exc:  # ConfigError, TopologyError: the one-line errors of bad input
             assert "\n" not in str(exc).strip(), exc
-            event("api ConfigError")
+            event(f"api {type(exc).__name__}")
             r = None
     _quiet(err.getvalue())
     if r is not None:

@@ -484,12 +484,17 @@ def writer_alive(info: dict) -> bool | None:
     if info.get("host") != socket.gethostname():
         return None
     try:
-        os.kill(int(info["pid"]), 0)
+        pid = int(info["pid"])
+        os.kill(pid, 0)
     except ProcessLookupError:
         return False
     except (PermissionError, KeyError, ValueError, TypeError, OverflowError):
         return None
-    return True
+    try:  # Linux: a killed process not yet reaped (a zombie) writes nothing
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return True
+    return stat.rpartition(")")[2].split()[:1] != ["Z"]
 
 
 def check_output_dir(out: str | Path, force: bool, accept=is_result_dir, kind: str = "an mjquad result",
