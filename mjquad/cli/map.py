@@ -54,8 +54,10 @@ def cmd_map(a: argparse.Namespace) -> int:
         return _report(a)
     if a.map is None:
         raise ConfigError("MAP.toml: missing; mjquad map MAP.toml --out DIR (or --report DIR ... --out REPORT.md)")
+    from mjquad.cli.run import checkpoint_seconds
     from mjquad.sweep import mapplot, maps, runner
 
+    checkpoint = checkpoint_seconds(a.checkpoint)  # refused before anything is printed or run
     extra = dict(parse_assignment(text) for text in a.set)
     spec = maps.load(a.map, extra_set=extra)
     sweep = spec.sweep
@@ -64,7 +66,7 @@ def cmd_map(a: argparse.Namespace) -> int:
               file=sys.stderr)
         outcome = runner.run(sweep, a.out, workers=a.workers, scheduler=a.scheduler,
                              keep_trajectories=a.keep_trajectories, progress=True, batched=a.batched,
-                             checkpoint=a.checkpoint)
+                             checkpoint=checkpoint)
         counts = ", ".join(f"{n} {s}" for s, n in sorted(outcome.statuses.items())) or "none"
         print(f"ran {outcome.ran} ({counts}); skipped {outcome.skipped} finished earlier; table {outcome.table}")
     elif not (Path(a.out) / "runs.parquet").exists():

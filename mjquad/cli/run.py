@@ -377,7 +377,8 @@ def _no_compile(a: argparse.Namespace) -> None:
                               "set MJQUAD_NO_COMPILE=1 before it starts")
 
 
-def _checkpoint_seconds(value: str) -> float:
+def checkpoint_seconds(value: str) -> float:
+    """``--checkpoint``'s seconds of wall time, or the one-line ConfigError."""
     try:
         x = float(value)
     except ValueError:
@@ -399,7 +400,7 @@ def _resume_refusals(a: argparse.Namespace) -> None:
 
 def cmd_run(a: argparse.Namespace) -> int:
     _no_compile(a)
-    checkpoint = _checkpoint_seconds(a.checkpoint) if a.checkpoint is not None else None
+    checkpoint = checkpoint_seconds(a.checkpoint) if a.checkpoint is not None else None
     if a.resume is not None:
         _resume_refusals(a)
         result, out = resume(Path(a.resume), progress=not a.quiet, max_memory=a.max_memory, checkpoint=checkpoint)

@@ -14,9 +14,11 @@ import sys
 
 
 def cmd_sweep(a: argparse.Namespace) -> int:
+    from mjquad.cli.run import checkpoint_seconds
     from mjquad.scenario.overrides import parse_assignment
     from mjquad.sweep import grid, runner
 
+    checkpoint = checkpoint_seconds(a.checkpoint)  # refused before anything is printed or run
     extra = dict(parse_assignment(text) for text in a.set)
     sweep = grid.load(a.sweep, extra_set=extra)
     if a.plot:
@@ -26,7 +28,7 @@ def cmd_sweep(a: argparse.Namespace) -> int:
     print(f"mjquad sweep: {len(sweep.points)} runs of {sweep.base_label} over {', '.join(sweep.keys)}", file=sys.stderr)
     outcome = runner.run(sweep, a.out, workers=a.workers, scheduler=a.scheduler,
                          keep_trajectories=a.keep_trajectories, progress=True, batched=a.batched,
-                         checkpoint=a.checkpoint)
+                         checkpoint=checkpoint)
     counts = ", ".join(f"{n} {s}" for s, n in sorted(outcome.statuses.items())) or "none"
     print(f"ran {outcome.ran} ({counts}); skipped {outcome.skipped} finished earlier; table {outcome.table}")
     if a.plot:
@@ -44,16 +46,6 @@ def _workers(text: str) -> int:
     return n
 
 
-def _seconds(text: str) -> float:
-    try:
-        x = float(text)
-    except ValueError:
-        x = -1.0
-    if not 0.0 <= x <= 86400.0:  # nan fails too
-        raise argparse.ArgumentTypeError(f"{text!r}: expected seconds of wall time in [0, 86400] (0: none)")
-    return x
-
-
 def add_run_options(p) -> None:
     """Where and how a sweep's runs go (``mjquad sweep`` and ``mjquad map``)."""
     where = p.add_mutually_exclusive_group()
@@ -65,7 +57,7 @@ def add_run_options(p) -> None:
     p.add_argument("--batched", action=argparse.BooleanOptionalAction, default=None,
                    help="run compatible runs together in one process (mjquad.sim.batch; default: when installed); "
                    "--no-batched: one run at a time (same rows)")
-    p.add_argument("--checkpoint", type=_seconds, default=60.0, metavar="SECONDS",
+    p.add_argument("--checkpoint", default="60", metavar="SECONDS",
                    help="a run expected to take longer than SECONDS of wall time checkpoints that often into "
                    "DIR/.checkpoints, and the next start of a killed sweep resumes it from there (default 60; 0: none)")
 

@@ -106,6 +106,10 @@ class FleetEnv(Rendering, gym.Env):
             "time": spaces.Box(0.0, inf, (1,), np.float64),
         })
         self.episode, self._done, self._renderer = None, True, None
+        from mjquad.sim.loop import vehicle_spec
+
+        self.hover = np.zeros((self.n, 4))
+        self.hover[:, 0] = vehicle_spec(self.sc).mass * self.sc.gravity  # thrust against gravity, no torque
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -148,8 +152,4 @@ class FleetEnv(Rendering, gym.Env):
                 "time": np.array([ep.seen.t])}
 
     def _info(self, reason: str) -> dict:
-        from mjquad.sim.loop import vehicle_spec
-
-        hover = np.zeros((self.n, 4))
-        hover[:, 0] = vehicle_spec(self.sc).mass * self.sc.gravity
-        return {"t": float(self.episode.seen.t), "reason": reason, "error": self._error(), "hover": hover}
+        return {"t": float(self.episode.seen.t), "reason": reason, "error": self._error(), "hover": self.hover.copy()}

@@ -318,12 +318,11 @@ def restore(root, state: dict) -> None:
     r.finish()
 
 
-def write(directory: Path, tick: int, rows: int, state: dict, warnings: list[str]) -> None:
+def write(directory: Path, tick: int, rows: int, state: dict) -> None:
     """``checkpoint.pkl`` in ``directory``: written whole, synced, renamed over the last one."""
     part = Path(directory) / f".{CHECKPOINT}.part"
     with open(part, "wb") as fh:
-        pickle.dump({"format": FORMAT, "tick": int(tick), "rows": int(rows), "state": state,
-                     "warnings": list(warnings)}, fh, protocol=pickle.HIGHEST_PROTOCOL)
+        pickle.dump({"format": FORMAT, "tick": int(tick), "rows": int(rows), "state": state}, fh, protocol=pickle.HIGHEST_PROTOCOL)
         fh.flush()
         os.fsync(fh.fileno())
     os.replace(part, Path(directory) / CHECKPOINT)
@@ -373,6 +372,6 @@ class Checkpointer:
             print(f"mjquad: checkpoints off for this run: {exc}", file=sys.stderr)
             self.every = None
             return
-        write(self.dir, k, rec.n, state, self.loop.warning_text)
+        write(self.dir, k, rec.n, state)
         self.count += 1
         self.last = self.clock()
