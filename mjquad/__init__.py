@@ -25,7 +25,7 @@ __version__ = "0.1.0"
 # neither mujoco nor cvxpy and sets nothing.
 _LAZY = {
     "Scenario": ("mjquad.scenario.config", "Scenario"),
-    "Result": ("mjquad.core.result", "Result"),
+    "Result": ("mjquad.viz.render", "Result"),  # through the renderer, which gives it frames() and video()
     "preset": ("mjquad.api", "preset"),
     "presets": ("mjquad.api", "presets"),
     "load_scenario": ("mjquad.api", "load_scenario"),

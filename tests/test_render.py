@@ -133,7 +133,8 @@ def test_video_reads_back_with_frame_count_size_fps_and_content(tmp_path, result
 
 
 def test_video_writer_touches_nothing_but_its_output(tmp_path, monkeypatch):
-    """No shim in $TMPDIR, no library global patched, a failed encode leaves the earlier file."""
+    """mediapy's writer through the bundled ffmpeg: no shim in $TMPDIR, a failed encode leaves the
+    earlier file."""
     scratch = tmp_path / "tmpdir"
     scratch.mkdir()
     monkeypatch.setenv("TMPDIR", str(scratch))
@@ -155,6 +156,40 @@ def test_video_writer_touches_nothing_but_its_output(tmp_path, monkeypatch):
     with pytest.raises(RuntimeError, match="render failed"):
         render.write_video(failing(), out, 48, 32, 8.0)
     assert out.read_bytes() == before and sorted(p.name for p in out.parent.iterdir()) == ["g.mp4"]
+
+
+def test_notebook_frames_and_video_play_in_mediapy(result):
+    """Result.frames() and Result.video() as a notebook uses them: mediapy.show_video's page holds
+    an mp4 whose frames are the replay's, at the video's frame rate."""
+    import base64
+    import re
+
+    import mediapy
+
+    opts = dict(width=160, height=96, fps=10, speed=1.5)
+    frames = result.frames(**opts)
+    assert frames.shape == (21, 96, 160, 3) and frames.metadata.fps == 10
+    with render.Replay(result, **opts) as rep:
+        assert np.array_equal(frames[7], rep.frame_at(7))
+    for shown in (frames, result.video(**opts)):
+        page = mediapy.show_video(shown, return_html=True)
+        mp4 = base64.b64decode(re.search(r'src="data:video/mp4;base64,([^"]+)"', page).group(1))
+        import tempfile
+
+        with tempfile.NamedTemporaryFile(suffix=".mp4") as f:
+            f.write(mp4)
+            f.flush()
+            video, meta = render.read_video(f.name)
+        assert video.shape == frames.shape and meta["fps"] == pytest.approx(10)
+        assert np.abs(video.astype(float) - frames).mean() < 4.0  # two H.264 encodes (crf 15, then mediapy's qp 20)
+        assert np.abs(video.astype(float) - frames[::-1]).mean() > 8.0  # control: the order matters
+    v = result.video(**opts)
+    assert 'src="data:video/mp4;base64,' in v._repr_html_()  # shown inline as a cell's last line
+
+
+def test_frames_refuses_what_memory_cannot_hold(result):
+    with pytest.raises(ConfigError, match=r"frames\(\): .* GiB, over 2 GiB; use video\(\)"):
+        result.frames(width=4096, height=4096, fps=200)
 
 
 def test_still_at_time_via_cli(tmp_path, result_dir):

@@ -35,6 +35,22 @@ STATUSES = ("completed", "diverged", "interrupted", "collided", "failed")  # col
 # failed: a stage produced a non-finite value, or MuJoCo raised (reason names which, the agent and the time)
 NPZ = "trajectory.npz"  # an ordinary result's arrays
 STREAM_DIR = "trajectory"  # a streamed result's arrays: one .npy per array
+# The rendering layer (mjquad.viz.render, above this one) registers Result.frames and Result.video
+# here when it is imported; ``mjquad.run``, ``mjquad.Result`` and the CLI import it.
+_VIEWS: dict[str, Any] = {}
+
+
+def provide_view(name: str, fn) -> None:
+    """Register ``fn(result, **options)`` as ``Result.<name>`` (``frames`` or ``video``)."""
+    _VIEWS[name] = fn
+
+
+def _view(name: str):
+    if name not in _VIEWS:
+        raise ConfigError(f"Result.{name}() renders through mjquad.viz.render: import it first (import mjquad.viz.render)")
+    return _VIEWS[name]
+
+
 CHECKPOINT = "checkpoint.pkl"  # a streaming run's state for --resume (mjquad.sim.checkpoint)
 PARTIAL = "partial.json"  # a streaming run's own record of itself, until it is saved (mjquad result check)
 BLOCK_BYTES = 8 << 20  # bytes of a mapped array read at a time by the chunked evaluations
@@ -119,6 +135,17 @@ class Result:
         if self.mapped:
             self.__dict__["_finite_rows"] = (self.states, n)
         return n
+
+    def frames(self, **options) -> np.ndarray:
+        """Every video frame, ``(F, H, W, 3)`` uint8, carrying the frame rate that
+        ``mediapy.show_video(result.frames())`` plays it at; ``options``: the video's
+        (``mjquad.viz.render.RenderOptions``: width, height, fps, speed, camera...)."""
+        return _view("frames")(self, **options)
+
+    def video(self, path: str | Path | None = None, **options):
+        """The H.264 video of the run (``mjquad.viz.render.Video``): shown inline as the last
+        line of a notebook cell, played by ``mediapy.show_video``, written to ``path`` if given."""
+        return _view("video")(self, path, **options)
 
     def decimation(self, max_points: int, n: int | None = None) -> np.ndarray:
         """Indices of at most about ``max_points`` samples evenly spread over the first ``n``

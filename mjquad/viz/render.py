@@ -19,8 +19,12 @@ Backend: mujoco picks its OpenGL backend once, when it is first imported, from `
 Importing this module changes nothing (no environment variable, no mujoco import); the entry
 points (:class:`Replay`, :func:`render_video`, :func:`render_still`) and the ``mjquad`` command
 call :func:`choose_gl_backend`, which picks EGL (Mesa's llvmpipe on a machine without a GPU) only
-when the user set no ``MUJOCO_GL``, and then import mujoco. Videos are written through
-imageio-ffmpeg's own ffmpeg binary (H.264, yuv420p); no global of any library is patched.
+when the user set no ``MUJOCO_GL``, and then import mujoco. Videos are written by mediapy's
+``VideoWriter`` (H.264, yuv420p) through imageio-ffmpeg's own ffmpeg binary, named to mediapy with
+its public ``set_ffmpeg`` (the only library setting touched); they are read back through
+imageio-ffmpeg, since mediapy's reader passes ``-vsync``, which that ffmpeg (9.x) refuses.
+In a notebook: ``mediapy.show_video(result.frames())`` (:func:`frames`) or ``result.video()``
+(:func:`video`, an mp4 that displays itself).
 """
 
 from __future__ import annotations
@@ -38,7 +42,7 @@ import numpy as np
 from mjquad.core import metrics
 from mjquad.core.errors import ConfigError, MjquadError
 from mjquad.core.progress import Progress
-from mjquad.core.result import Result, release_pages, take
+from mjquad.core.result import Result, provide_view, release_pages, take
 from mjquad.core.rotation import euler_to_quat
 
 
@@ -640,37 +644,37 @@ def _ffmpeg_exe() -> str:
     return imageio_ffmpeg.get_ffmpeg_exe()
 
 
-VIDEO_QUALITY = 7  # imageio-ffmpeg's 0-10 scale; 7 is x264 CRF 15 (visually lossless for these scenes)
+VIDEO_CRF = 15  # x264's constant rate factor: visually lossless for these scenes (18 is the usual "transparent")
+
+
+def _mediapy():
+    """mediapy, told to use imageio-ffmpeg's binary (no system ffmpeg needed)."""
+    import mediapy
+
+    mediapy.set_ffmpeg(_ffmpeg_exe())
+    return mediapy
 
 
 def write_video(frames, out_path: str | os.PathLike, width: int, height: int, fps: float) -> Path:
     """Encode ``frames`` ((height, width, 3) uint8 each) as an H.264 (yuv420p) mp4 at ``out_path``.
 
-    The frames stream into ffmpeg (imageio-ffmpeg's ``write_frames``) and go to a hidden sibling of
+    The frames stream into ffmpeg (mediapy's ``VideoWriter``) and go to a hidden sibling of
     ``out_path`` renamed into place at the end, so a reader never sees half a video and a failure
     leaves no file behind (an earlier video at ``out_path`` survives it).
     """
-    import imageio_ffmpeg
-
     out = Path(out_path)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
-    writer = imageio_ffmpeg.write_frames(
-        str(tmp), (width, height), pix_fmt_in="rgb24", pix_fmt_out="yuv420p", fps=fps, codec="libx264",
-        quality=VIDEO_QUALITY, macro_block_size=2,  # the sizes are even (RenderOptions): never rescaled
-        ffmpeg_log_level="error", output_params=["-f", "mp4"],  # the container whatever the suffix
-    )
     try:
-        writer.send(None)  # start ffmpeg
-        for frame in frames:
-            f = np.ascontiguousarray(frame, dtype=np.uint8)
-            if f.shape != (height, width, 3):
-                raise ValueError(f"frame of shape {f.shape}: expected ({height}, {width}, 3)")
-            writer.send(f)
-        writer.close()  # waits for ffmpeg to finish the file
+        with _mediapy().VideoWriter(tmp, (height, width), codec="h264", fps=fps, crf=VIDEO_CRF,
+                                    ffmpeg_args=["-f", "mp4"]) as writer:  # the container whatever the suffix
+            for frame in frames:
+                f = np.ascontiguousarray(frame, dtype=np.uint8)
+                if f.shape != (height, width, 3):
+                    raise ValueError(f"frame of shape {f.shape}: expected ({height}, {width}, 3)")
+                writer.add_image(f)
         os.replace(tmp, out)
     except BaseException:
-        writer.close()
         tmp.unlink(missing_ok=True)
         raise
     return out
@@ -685,6 +689,83 @@ def read_video(path: str | os.PathLike) -> tuple[np.ndarray, dict]:
     w, h = meta["size"]
     frames = [np.frombuffer(b, dtype=np.uint8).reshape(h, w, 3) for b in gen]
     return (np.stack(frames) if frames else np.zeros((0, h, w, 3), np.uint8)), meta
+
+FRAMES_MAX_BYTES = 2 << 30  # frames() holds the whole video in memory; longer videos go to a file
+
+
+class Frames(np.ndarray):
+    """``(F, H, W, 3)`` uint8 frames with mediapy's ``metadata`` (its frame rate), which
+    ``mediapy.show_video`` reads; numpy operations return plain arrays' behaviour."""
+
+    metadata = None
+
+
+def frames(result: Result | str | os.PathLike, **options) -> Frames:
+    """Every video frame of ``result`` (as :func:`render_video` would encode them), in memory;
+    refused (one line) where they would exceed :data:`FRAMES_MAX_BYTES`."""
+    result = _load(result)
+    o = dataclasses.replace(RenderOptions(), **options)
+    n = len(frame_times(result, o))
+    need = n * o.height * o.width * 3
+    if need > FRAMES_MAX_BYTES:
+        raise ConfigError(f"frames(): {n} frames of {o.width}x{o.height} need {need / 2**30:.1f} GiB, over "
+                          f"{FRAMES_MAX_BYTES / 2**30:g} GiB; use video() (a file), a smaller size, or a higher speed")
+    out = np.empty((n, o.height, o.width, 3), np.uint8).view(Frames)
+    with Replay(result, o) as rep:
+        for k in range(n):
+            out[k] = rep.frame_at(k)
+    out.metadata = _mediapy().VideoMetadata(n, (o.height, o.width), o.fps, None)
+    return out
+
+
+@dataclasses.dataclass(frozen=True, repr=False)
+class Video:
+    """An encoded H.264 mp4: ``data`` its bytes, ``fps`` its frame rate, ``path`` where it was
+    written (or None). A notebook shows it inline (``_repr_html_``); ``mediapy.show_video(v)``
+    plays its frames (iterated, decoded) at ``metadata.fps``."""
+
+    data: bytes
+    fps: float
+    width: int
+    height: int
+    path: Path | None = None
+
+    @property
+    def metadata(self):
+        return _mediapy().VideoMetadata(-1, (self.height, self.width), self.fps, None)
+
+    def __iter__(self):
+        import tempfile
+
+        with tempfile.NamedTemporaryFile(suffix=".mp4") as f:
+            f.write(self.data)
+            f.flush()
+            yield from read_video(f.name)[0]
+
+    def __repr__(self) -> str:
+        return f"Video({self.width}x{self.height}, {self.fps:g} fps, {len(self.data)} bytes, path={self.path})"
+
+    def _repr_html_(self) -> str:
+        import base64
+
+        src = base64.b64encode(self.data).decode("ascii")
+        return (f'<video controls loop muted width="{self.width}" height="{self.height}" '
+                f'src="data:video/mp4;base64,{src}"></video>')
+
+
+def video(result: Result | str | os.PathLike, path: str | os.PathLike | None = None, **options) -> Video:
+    """``result``'s video (:func:`render_video`'s), as a :class:`Video`; written to ``path`` too
+    when given (else only held in memory)."""
+    import tempfile
+
+    o = dataclasses.replace(RenderOptions(), **options)
+    if path is not None:
+        out = render_video(result, path, **options)
+        return Video(out.read_bytes(), o.fps, o.width, o.height, out)
+    with tempfile.TemporaryDirectory(prefix="mjquad-video-") as tmp:
+        out = render_video(result, Path(tmp) / "video.mp4", **options)
+        return Video(out.read_bytes(), o.fps, o.width, o.height, None)
+
 
 
 def render_video(result: Result | str | os.PathLike, out_path: str | os.PathLike, *, progress: bool = False,
@@ -723,3 +804,7 @@ def render_still(result: Result | str | os.PathLike, t: float, out_path: str | o
     finally:
         tmp.unlink(missing_ok=True)
     return out
+
+
+provide_view("frames", frames)
+provide_view("video", video)
