@@ -16,7 +16,12 @@ DRIVER = r"""
 import importlib, json, os, pkgutil, sys
 before = dict(os.environ)
 import mjquad
-names = ["mjquad"] + sorted(m.name for m in pkgutil.walk_packages(mjquad.__path__, "mjquad."))
+def walk(path, prefix):  # the module names, found from the files (walk_packages would import the packages)
+    for m in pkgutil.iter_modules(path, prefix):
+        yield m.name
+        if m.ispkg:
+            yield from walk([os.path.join(path[0], m.name.rsplit(".", 1)[-1])], m.name + ".")
+names = ["mjquad"] + sorted(walk(mjquad.__path__, "mjquad."))
 changed = {}
 for name in names:
     importlib.import_module(name)
@@ -33,7 +38,7 @@ print(json.dumps({"modules": names, "changed": changed, "backend": backend,
                   "pyplot": "matplotlib.pyplot" in sys.modules}))
 """
 
-SCRUB = ("MUJOCO_GL", "PYOPENGL_PLATFORM", "MPLBACKEND")
+SCRUB = ("MUJOCO_GL", "PYOPENGL_PLATFORM", "MPLBACKEND", "PYGAME_HIDE_SUPPORT_PROMPT", "SDL_AUDIODRIVER")
 
 
 def _clean_env():
@@ -55,18 +60,16 @@ def test_every_module_was_imported(report):
     assert len(names) >= 40
 
 
-# vehicles/fleet.py sets MUJOCO_GL at import (to keep dm_control.mjcf quiet without a display); that
-# file belongs to another layer's owner and is reported for a fix. Strict: this fails once it is fixed,
-# so the marker is removed then.
-KNOWN_OFFENDERS = {"mjquad.vehicles.fleet"}
-
-
-def test_no_module_but_the_known_offender_sets_environment_variables(report):
-    assert set(report["changed"]) <= KNOWN_OFFENDERS, json.dumps(report["changed"])
+# The learning environments import gymnasium and pettingzoo, which set these two variables (pygame's
+# banner, SDL's audio driver) at their own import; nothing else may change.
+THIRD_PARTY = {"PYGAME_HIDE_SUPPORT_PROMPT", "SDL_AUDIODRIVER"}
 
 
 def test_importing_sets_no_environment_variable(report):
-    assert report["changed"] == {}, "modules that change os.environ at import: " + json.dumps(report["changed"])
+    learn = {k: v for k, v in report["changed"].items() if k == "mjquad.envs" or k.startswith("mjquad.envs.")}
+    rest = {k: v for k, v in report["changed"].items() if k not in learn}
+    assert rest == {}, "modules that change os.environ at import: " + json.dumps(report["changed"])
+    assert all(set(v) <= THIRD_PARTY for v in learn.values()), learn
 
 
 def test_importing_forces_no_matplotlib_backend(report):

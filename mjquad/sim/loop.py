@@ -620,7 +620,7 @@ _TICK = _Loop.tick  # a subclass or a test that replaces tick gets it called, ti
 def run(scenario: Scenario, *, plant: str | None = None, gains: Gains | None = None,
         controller: str | Controller | ControllerFactory | None = None, progress: bool = False,
         stream=False, max_memory=None, fused: bool | None = None, checkpoint: float | None = None,
-        resume=None, info: dict | None = None) -> Result:
+        resume=None, info: dict | None = None, watch=None) -> Result:
     """Simulate ``scenario`` and return its :class:`Result` (never raises for a divergent run).
 
     ``plant`` and ``controller`` override the scenario's: a registered name, or for ``controller``
@@ -648,8 +648,17 @@ def run(scenario: Scenario, *, plant: str | None = None, gains: Gains | None = N
     ``fused``: None (default) runs the compiled tick of :mod:`mjquad.sim.kernel` where it covers
     the run (the numpy tick's floats to rounding, several times faster), False the numpy tick, True
     insists on the compiled one (ConfigError where it does not cover the run).
+
+    ``watch(view)``: called at each record tick once it is recorded, before its physics steps,
+    with a :class:`Watched` view (a live viewer: ``mjquad view``); the run then ticks from Python
+    (``fused=False``: a call per record tick) in memory. A KeyboardInterrupt from it stops the run
+    (status ``interrupted``, the samples so far kept).
     """
     wall0 = time.perf_counter()
+    if watch is not None:
+        if stream is not False or checkpoint or resume is not None:
+            raise ConfigError("watch: a watched run is kept in memory (no stream, checkpoint or resume)")
+        fused = False
     if stream is not False and stream is not None and stream is not True and not isinstance(stream, (str, os.PathLike)):
         stream_directory(stream)  # the one-line ConfigError, before anything is built
     from mjquad.sim import preflight
@@ -680,6 +689,8 @@ def run(scenario: Scenario, *, plant: str | None = None, gains: Gains | None = N
             after = None
             if checkpoint and isinstance(out, (str, os.PathLike)):
                 after = ckpt.Checkpointer(loop, loop.rec.dir, checkpoint)
+            if watch is not None:
+                after = _watcher(loop, watch)
             status, status_time, reason = loop.run(progress, 0 if ck is None else ck["tick"] + 1, after)
         return loop.result(status, status_time, reason, time.perf_counter() - wall0)
     except BaseException:
@@ -688,6 +699,36 @@ def run(scenario: Scenario, *, plant: str | None = None, gains: Gains | None = N
         else:  # a killed run's folder is the user's: kept as it was at its checkpoint
             loop.rec.close()
         raise
+
+
+@dataclasses.dataclass(frozen=True)
+class Watched:
+    """A running loop as a watcher sees it at a record tick: the MuJoCo ``model`` and ``data``
+    being stepped, the samples so far (``times[:n]`` [s], ``states[:n]``, thesis order), the
+    channels' ``receivers`` and ``senders``, the vehicle's rotor-tip ``radius`` [m] and ``t`` [s]."""
+
+    model: object
+    data: object
+    times: np.ndarray
+    states: np.ndarray
+    n: int
+    receivers: np.ndarray
+    senders: np.ndarray
+    radius: float
+    t: float
+
+
+def _watcher(loop: _Loop, watch):
+    plant = loop.plant
+    if getattr(plant, "data", None) is None:
+        raise ConfigError(f"plant = {plant.name!r}: has no MuJoCo model to watch; expected plant = 'mujoco'")
+    topo, rate = loop.setup.topology, loop.sc.control_rate
+    radius = float(plant.fleet.spec.vehicle.radius)
+
+    def after(k: int) -> None:
+        rec = loop.rec
+        watch(Watched(plant.model, plant.data, rec.times, rec.states, rec.n, topo.receivers, topo.senders, radius, k / rate))
+    return after
 
 
 def _partial_info(loop: _Loop, out) -> dict:

@@ -239,9 +239,13 @@ def _collision_marks(result: Result) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _link_pairs(result: Result) -> tuple[np.ndarray, list[np.ndarray]]:
+    return link_pairs(result.channels.get("receivers", []), result.channels.get("senders", []))
+
+
+def link_pairs(receivers, senders) -> tuple[np.ndarray, list[np.ndarray]]:
     """Unordered vehicle pairs that talk, and for each pair the channel indices it carries."""
-    rx = np.asarray(result.channels.get("receivers", []), dtype=int)
-    tx = np.asarray(result.channels.get("senders", []), dtype=int)
+    rx = np.asarray(receivers, dtype=int)
+    tx = np.asarray(senders, dtype=int)
     pairs: dict[tuple[int, int], list[int]] = {}
     for e, (a, b) in enumerate(zip(rx, tx)):
         if a != b:
@@ -287,7 +291,7 @@ def camera_path(positions: np.ndarray, opts: RenderOptions, fovy_deg: float,
     return look, dist
 
 
-def _free_camera_pos(look: np.ndarray, dist: float, azimuth: float, elevation: float) -> np.ndarray:
+def free_camera_pos(look: np.ndarray, dist: float, azimuth: float, elevation: float) -> np.ndarray:
     """World position [m] of MuJoCo's free camera (mjv_cameraInModel conventions)."""
     az, el = math.radians(azimuth), math.radians(elevation)
     forward = np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
@@ -363,6 +367,84 @@ def _make_renderer(model, height: int, width: int, max_geom: int):
         ) from None
 
 
+def fleet_colors(n: int) -> np.ndarray:
+    """``(n, 4)`` RGBA: the leader orange, the followers in turn from FOLLOWER_RGBA."""
+    return np.array([_fleet().LEADER_RGBA] + [FOLLOWER_RGBA[i % len(FOLLOWER_RGBA)] for i in range(n - 1)])
+
+
+class Decorations:
+    """What a frame adds to MuJoCo's scene: links between the vehicles that talk, a fading trail
+    per vehicle, a halo where a vehicle is too small to see (the leader in orange), a flash at each
+    contact. Drawn into any ``MjvScene`` (a video frame's, the live viewer's user scene) from the
+    samples ``times`` (K,) [s] and ``states`` (K, N, 12) given to :meth:`draw`."""
+
+    def __init__(self, colors: np.ndarray, pairs, hits, vehicle_radius: float, opts: RenderOptions, fovy_deg: float):
+        self.colors, self.pairs, self.hits = colors, pairs, hits
+        self.vehicle_radius, self.opts, self.fovy = vehicle_radius, opts, fovy_deg
+        self.n_agents = len(colors)
+        self.line_px = max(1.0, opts.height / 360)  # link width [px]; trails are twice as wide
+
+    def metres_per_px(self, cam_pos: np.ndarray, points: np.ndarray) -> np.ndarray:
+        """Size of one pixel [m] at each point's distance from the camera."""
+        d = np.linalg.norm(points - cam_pos, axis=-1)
+        return 2.0 * d * math.tan(math.radians(self.fovy) / 2) / self.opts.height
+
+    def draw(self, scn, times: np.ndarray, states: np.ndarray, i: int, n: int, cam_pos: np.ndarray,
+             dropping: np.ndarray | None = None) -> None:
+        """Sample ``i`` of the first ``n`` (finite) ones; ``dropping``: per pair, its channel drops packets."""
+        o = self.opts
+        pos = states[i, :, :3]
+        mpp = self.metres_per_px(cam_pos, pos)
+        if o.links and len(self.pairs):
+            for p, (a, b) in enumerate(self.pairs):
+                rgba = np.array(LINK_RGBA)
+                if dropping is not None and dropping[p]:
+                    rgba[3] *= 0.25  # dimmed while the channel drops packets
+                _connector(scn, pos[a], pos[b], self.line_px, rgba)
+        if o.trail > 0:
+            self._trails(scn, times, states, i, n)
+        # A halo where the vehicle itself is too small to see; it fades out as the vehicle grows
+        # on screen (full up to the halo size, gone at twice that) so it never hides the vehicle.
+        radius = np.maximum(self.vehicle_radius, 0.5 * o.halo_px * mpp)
+        vehicle_px = 2 * self.vehicle_radius / mpp
+        fade = np.clip(2.0 - vehicle_px / o.halo_px, 0.0, 1.0)
+        for a in np.nonzero(fade > 0)[0]:
+            rgba = np.array(self.colors[a])
+            rgba[3] = (0.75 if a == 0 else 0.45) * fade[a]  # the leader's more opaque: it reads as orange
+            _sphere(scn, pos[a], radius[a], rgba)
+        self._collision_flash(scn, times[i], cam_pos)
+
+    def _collision_flash(self, scn, t: float, cam_pos: np.ndarray) -> None:
+        """A red flash at each contact for COLLISION_FLASH s after it began (grows and fades)."""
+        times, where = self.hits
+        if not len(times):
+            return
+        age = t - times
+        recent = np.nonzero((age >= 0) & (age < COLLISION_FLASH))[0]
+        for e in recent:
+            grow = age[e] / COLLISION_FLASH
+            mpp = self.metres_per_px(cam_pos, where[e][None])[0]
+            radius = max(2.0 * self.vehicle_radius, 0.6 * self.opts.halo_px * mpp) * (0.6 + 0.8 * grow)
+            _sphere(scn, where[e], radius, np.array([1.0, 0.1, 0.05, 0.7 * (1.0 - grow)]))
+
+    def _trails(self, scn, times: np.ndarray, states: np.ndarray, i: int, n: int) -> None:
+        o = self.opts
+        ts = times[i] - o.trail * np.arange(o.trail_segments + 1) / o.trail_segments
+        ts = ts[ts >= times[0] - 1e-12]
+        if len(ts) < 2:
+            return
+        idx = _sample_index(times, ts, n)
+        idx[0] = i
+        pts = states[idx, :, :3]  # (S+1, N, 3), newest first
+        fade = 1.0 - np.arange(len(ts) - 1) / o.trail_segments
+        width = 2.0 * self.line_px
+        for a in range(self.n_agents):
+            for j in range(len(ts) - 1):
+                rgba = np.array(self.colors[a])
+                rgba[3] = 0.9 * fade[j]
+                _connector(scn, pts[j, a], pts[j + 1, a], width, rgba)
+
+
 class Replay:
     """Frames of one result, rendered off-screen. Use as a context manager (frees the GL context).
 
@@ -371,7 +453,8 @@ class Replay:
     so a still at time T looks exactly like the video frame at T.
     """
 
-    def __init__(self, result: Result | str | os.PathLike, options: RenderOptions | None = None, **overrides):
+    def __init__(self, result: Result | str | os.PathLike, options: RenderOptions | None = None, *,
+                 offscreen: bool = True, **overrides):
         mujoco, fleet_mod = _mujoco(), _fleet()
         self.result = _load(result)
         self.opts = dataclasses.replace(options or RenderOptions(), **overrides)
@@ -402,9 +485,10 @@ class Replay:
         self.pairs, self.pair_channels = _link_pairs(r)
         self.hits = _collision_marks(r)  # (times (K,), positions (K, 3)) of contact events, for the flash
         self.loss = _loss_flags(r, self.index)  # (F, E) at each video frame, or None
-        self.colors = np.array([fleet_mod.LEADER_RGBA] + [FOLLOWER_RGBA[i % len(FOLLOWER_RGBA)] for i in range(self.n_agents - 1)])
+        self.colors = fleet_colors(self.n_agents)
         extra_geoms = self.n_agents * (o.trail_segments + 1) + len(self.pairs) + len(self.hits[0])
-        self.renderer = _make_renderer(self.model, o.height, o.width, max_geom=2000 + extra_geoms)
+        # offscreen=False: no GL context (a window shows the model: mjquad.viz.viewer)
+        self.renderer = _make_renderer(self.model, o.height, o.width, max_geom=2000 + extra_geoms) if offscreen else None
         self._cam = None
         if o.chase is not None and o.chase >= self.n_agents:
             raise ConfigError(f"chase = {o.chase}: expected an agent index in 0..{self.n_agents - 1}")
@@ -421,8 +505,8 @@ class Replay:
         else:
             self._cam_id = self.model.camera(o.camera).id
             self._fovy = float(self.model.cam_fovy[self._cam_id])
+        self.decor = Decorations(self.colors, self.pairs, self.hits, self.vehicle_radius, o, self._fovy)
         self._px = max(11, round(o.height * 0.042))  # text height [px]: 15 at 360p, 30 at 720p
-        self._line_px = max(1.0, o.height / 360)  # link width [px]; trails are twice as wide
         # A fresh context's first frame shades the floor slightly differently from every later
         # one; render one here so that all video frames match (and a still matches the video).
         self._warm = False
@@ -447,9 +531,18 @@ class Replay:
         return len(self.times)
 
     # -- per frame
+    @property
+    def n_finite(self) -> int:
+        """The leading samples with finite states (those a frame may show)."""
+        return self._n
+
     def pose(self, k: int) -> None:
         """Set the model to the recorded state of frame k (kinematics only, no dynamics)."""
-        st = self.result.states[self.index[k]]
+        self.pose_sample(self.index[k])
+
+    def pose_sample(self, i: int) -> None:
+        """Set the model to recorded sample i (kinematics only, no dynamics)."""
+        st = self.result.states[i]
         q = self.data.qpos.reshape(self.n_agents, 7)
         q[:, :3] = st[:, :3]
         q[:, 3:] = euler_to_quat(st[:, 3:6])
@@ -463,7 +556,7 @@ class Replay:
             return self._cam_id, self.data.cam_xpos[self._cam_id].copy()
         self._cam.lookat[:] = self.look[k]
         self._cam.distance = float(self.dist[k])
-        return self._cam, _free_camera_pos(self.look[k], float(self.dist[k]), self.opts.azimuth, self.opts.elevation)
+        return self._cam, free_camera_pos(self.look[k], float(self.dist[k]), self.opts.azimuth, self.opts.elevation)
 
     def frame_at(self, k: int) -> np.ndarray:
         """Render video frame k: (height, width, 3) uint8."""
@@ -506,69 +599,11 @@ class Replay:
         """The video frame nearest simulated time t [s]."""
         return int(np.argmin(np.abs(self.times - t)))
 
-    # -- scene decoration
-    def _metres_per_px(self, cam_pos: np.ndarray, points: np.ndarray) -> np.ndarray:
-        """Size of one pixel [m] at each point's distance from the camera."""
-        d = np.linalg.norm(points - cam_pos, axis=-1)
-        return 2.0 * d * math.tan(math.radians(self._fovy) / 2) / self.opts.height
-
     def _decorate(self, scn, k: int, cam_pos: np.ndarray) -> None:
-        r, o = self.result, self.opts
-        i = self.index[k]
-        pos = r.states[i, :, :3]
-        mpp = self._metres_per_px(cam_pos, pos)
-        if o.links and len(self.pairs):
-            dropping = None
-            if self.loss is not None:
-                dropping = np.array([self.loss[k, ch].any() for ch in self.pair_channels])
-            for p, (a, b) in enumerate(self.pairs):
-                rgba = np.array(LINK_RGBA)
-                if dropping is not None and dropping[p]:
-                    rgba[3] *= 0.25  # dimmed while the channel drops packets
-                _connector(scn, pos[a], pos[b], self._line_px, rgba)
-        if o.trail > 0:
-            self._trails(scn, i, mpp)
-        # A halo where the vehicle itself is too small to see; it fades out as the vehicle grows
-        # on screen (full up to the halo size, gone at twice that) so it never hides the vehicle.
-        radius = np.maximum(self.vehicle_radius, 0.5 * o.halo_px * mpp)
-        vehicle_px = 2 * self.vehicle_radius / mpp
-        fade = np.clip(2.0 - vehicle_px / o.halo_px, 0.0, 1.0)
-        for a in np.nonzero(fade > 0)[0]:
-            rgba = np.array(self.colors[a])
-            rgba[3] = (0.75 if a == 0 else 0.45) * fade[a]  # the leader's more opaque: it reads as orange
-            _sphere(scn, pos[a], radius[a], rgba)
-        self._collision_flash(scn, r.times[i], cam_pos)
-
-    def _collision_flash(self, scn, t: float, cam_pos: np.ndarray) -> None:
-        """A red flash at each contact for COLLISION_FLASH s after it began (grows and fades)."""
-        times, where = self.hits
-        if not len(times):
-            return
-        age = t - times
-        recent = np.nonzero((age >= 0) & (age < COLLISION_FLASH))[0]
-        for e in recent:
-            grow = age[e] / COLLISION_FLASH
-            mpp = self._metres_per_px(cam_pos, where[e][None])[0]
-            radius = max(2.0 * self.vehicle_radius, 0.6 * self.opts.halo_px * mpp) * (0.6 + 0.8 * grow)
-            _sphere(scn, where[e], radius, np.array([1.0, 0.1, 0.05, 0.7 * (1.0 - grow)]))
-
-    def _trails(self, scn, i: int, mpp: np.ndarray) -> None:
-        r, o = self.result, self.opts
-        t = r.times[i]
-        ts = t - o.trail * np.arange(o.trail_segments + 1) / o.trail_segments
-        ts = ts[ts >= r.times[0] - 1e-12]
-        if len(ts) < 2:
-            return
-        idx = _sample_index(r.times, ts, self._n)
-        idx[0] = i
-        pts = r.states[idx, :, :3]  # (S+1, N, 3), newest first
-        fade = 1.0 - np.arange(len(ts) - 1) / o.trail_segments
-        width = 2.0 * self._line_px
-        for a in range(self.n_agents):
-            for j in range(len(ts) - 1):
-                rgba = np.array(self.colors[a])
-                rgba[3] = 0.9 * fade[j]
-                _connector(scn, pts[j, a], pts[j + 1, a], width, rgba)
+        dropping = None
+        if self.loss is not None and len(self.pairs):
+            dropping = np.array([self.loss[k, ch].any() for ch in self.pair_channels])
+        self.decor.draw(scn, self.result.times, self.result.states, self.index[k], self._n, cam_pos, dropping)
 
     def _draw_overlay(self, frame: np.ndarray, k: int) -> None:
         i = self.index[k]

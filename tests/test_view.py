@@ -1,0 +1,97 @@
+"""``mjquad view``: the mujoco.viewer window under Xvfb (Debian's xvfb), seen by a screenshot."""
+
+import os
+import shutil
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from mjquad.cli.app import main
+
+pytestmark = pytest.mark.render
+
+
+@pytest.fixture(scope="module")
+def display():
+    """A private X server (Xvfb picks a free display number and writes it to the pipe)."""
+    exe = shutil.which("Xvfb")
+    assert exe, "Debian's xvfb package is not installed (.ci/run installs it)"
+    r, w = os.pipe()
+    proc = subprocess.Popen([exe, "-displayfd", str(w), "-screen", "0", "1024x768x24", "-nolisten", "tcp"],
+                            pass_fds=(w,), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    os.close(w)
+    number = os.read(r, 16).decode().strip()
+    os.close(r)
+    assert number.isdigit(), "Xvfb gave no display number"
+    yield f":{number}"
+    proc.kill()
+    proc.wait()
+
+
+def _grab(display: str) -> np.ndarray:
+    from PIL import ImageGrab
+
+    return np.asarray(ImageGrab.grab(xdisplay=display).convert("RGB")).astype(int)
+
+
+def _leader_pixels(img: np.ndarray) -> int:
+    """Pixels near the leader's orange (fleet.LEADER_RGBA = 0.95, 0.55, 0.10), as in test_render."""
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    return int(((r > 140) & (g > 0.4 * r) & (g < 0.75 * r) & (b < 0.5 * g)).sum())
+
+
+def _watch(display: str, args: list[str], at: float, timeout: float = 120):
+    """Start ``mjquad view ARGS`` on ``display``, grab the screen ``at`` s later, wait for the end."""
+    env = {**os.environ, "DISPLAY": display}
+    t0 = time.perf_counter()
+    proc = subprocess.Popen([sys.executable, "-m", "mjquad", "view", *args], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(at)
+    shot = _grab(display)
+    out, err = proc.communicate(timeout=timeout)
+    return proc.returncode, out, err, shot, time.perf_counter() - t0
+
+
+@pytest.mark.slow
+def test_replay_window_shows_the_fleet_in_real_time(display, thesis_f_3s_dir):
+    blank = _grab(display)
+    assert len(np.unique(blank.reshape(-1, 3), axis=0)) == 1 and _leader_pixels(blank) == 0  # control: nothing yet
+    rc, out, err, shot, wall = _watch(display, [str(thesis_f_3s_dir), "--close"], at=2.5)
+    assert rc == 0, err
+    assert len(np.unique(shot.reshape(-1, 3), axis=0)) > 1000 and shot.std() > 20  # floor, sky, vehicles
+    assert _leader_pixels(shot) >= 5  # the leader's orange halo
+    assert 3.0 <= wall < 30.0  # 3 s of flight at 1x: paced by the wall clock, not faster
+
+
+@pytest.mark.slow
+def test_live_window_flies_the_scenario_and_saves_what_a_run_gives(display, tmp_path):
+    import mjquad
+    from mjquad.core.result import Result
+
+    out = tmp_path / "live"
+    rc, stdout, err, shot, wall = _watch(display, ["thesis-f", "--set", "duration=4", "--speed", "2", "--close",
+                                                   "--out", str(out)], at=3.0)
+    assert rc == 0, err
+    assert "thesis-f: completed at 4.00 s" in stdout
+    assert len(np.unique(shot.reshape(-1, 3), axis=0)) > 1000 and _leader_pixels(shot) >= 5
+    live = Result.load(out)
+    alone = mjquad.run("thesis-f", duration=4)
+    assert live.states.shape == alone.states.shape
+    # The window only watches: the flight is the run's (the numpy tick, to rounding of the compiled one).
+    np.testing.assert_allclose(live.states, alone.states, rtol=0, atol=1e-9)
+
+
+def test_view_without_a_display_is_one_line_exit_2(monkeypatch, capsys, thesis_f_3s_dir):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    for args, msg in ((["thesis-f"], "no display: DISPLAY and WAYLAND_DISPLAY are unset"),
+                      ([str(thesis_f_3s_dir)], "no display"),
+                      (["thesis-f", "--speed", "0"], "--speed 0.0: expected simulated seconds per wall second"),
+                      (["thesis-f", "--follow", "-2"], "--follow -2: expected a vehicle index >= 0"),
+                      (["nonesuch"], "unknown preset")):
+        assert main(["view", *args]) == 2
+        err = capsys.readouterr().err
+        assert msg in err and err.count("\n") == 1, err
