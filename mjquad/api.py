@@ -31,11 +31,7 @@ def load_scenario(path: str | Path) -> _sc.Scenario:
 
 
 def _scenario_of(spec: _sc.Scenario | str | Path) -> _sc.Scenario:
-    if isinstance(spec, _sc.Scenario):
-        return spec
-    if isinstance(spec, Path) or (isinstance(spec, str) and spec.endswith(".toml")):
-        return load_scenario(spec)
-    return preset(spec)
+    return _sc.from_spec(spec)
 
 
 def with_overrides(scenario: _sc.Scenario | str | Path, **overrides: Any) -> _sc.Scenario:

@@ -23,7 +23,8 @@ def _run(name: str, *args: str, cwd: Path) -> str:
 
 
 def test_every_example_is_tested():
-    tested = {"run_preset.py", "change_delay.py", "design_own_graph.py", "own_controller.py", "learn_rollouts.py"}
+    tested = {"run_preset.py", "change_delay.py", "design_own_graph.py", "own_controller.py", "learn_rollouts.py",
+              "train_cma.py"}
     assert {p.name for p in EXAMPLES.glob("*.py")} == tested
 
 
@@ -71,3 +72,13 @@ def test_learn_rollouts_scripted_beats_random_in_both_apis(tmp_path):
     for api in ("gymnasium", "pettingzoo"):
         assert got[(api, "scripted")][1] == "ran to the end)"
         assert got[(api, "scripted")][0] > got[(api, "random")][0]
+
+
+@pytest.mark.slow
+def test_train_cma_improves_the_fleet_s_return(tmp_path):
+    """Three generations of CMA-ES, 16 candidates flown as 16 fleets of the vector env: the gains
+    it keeps earn a higher return (less integrated consensus error) than the ones it started from."""
+    out = _run("train_cma.py", "3", "5", cwd=tmp_path)
+    assert len(re.findall(r"^generation +\d+: best return", out, flags=re.M)) == 3
+    start, trained = map(float, re.search(r"starting gains (-?[0-9.]+), of the trained gains (-?[0-9.]+)", out).groups())
+    assert trained > start + 1.0, out

@@ -11,6 +11,7 @@ SECTIONS += ("batch",)  # issue 12 goal 3: batched fleets per fleet-tick vs bare
 DEFAULT_SECTIONS += ("batch",)
 SECTIONS += ("sweep", "montecarlo")  # issue 12 goal 4: sweep parent memory, the 256-run Monte Carlo (only when asked)
 SECTIONS += ("presets",)  # every preset's loop against bare mj_step of its own model (minutes: only when asked)
+SECTIONS += ("envs",)  # the vector env's fleet-step against the batched tick alone (only when asked)
 SECTIONS += ("scale",)  # issue 12 goal 2: per-vehicle cost at 4 ... 1024 vehicles, ring and rgg (minutes: only when asked)
 
 
@@ -41,6 +42,10 @@ def cmd_bench(a: argparse.Namespace) -> int:
         from mjquad.bench import batch as bench_batch
 
         out["batch"] = bench_batch.bench(repeats=a.repeats)
+    if "envs" in only:
+        from mjquad.bench import envs as bench_envs
+
+        out["envs"] = bench_envs.bench()
     if "scale" in only:
         from mjquad.bench import scale as bench_scale
 

@@ -14,10 +14,11 @@ from mjquad.core.errors import ConfigError, StageFailure
 
 def scenario_of(scenario, overrides: dict):
     """The environment's scenario; a bad one is the ValueError the APIs prescribe."""
-    from mjquad.api import with_overrides
+    from mjquad.scenario import config
 
     try:
-        return with_overrides(scenario, **overrides)
+        sc = config.from_spec(scenario)
+        return config.override(sc, {k.replace("__", "."): v for k, v in overrides.items()}) if overrides else sc
     except ConfigError as exc:
         raise ValueError(str(exc)) from None
 

@@ -75,6 +75,26 @@ def wrench_box(sc, rows: int, residual: bool) -> spaces.Box:
     return spaces.Box(low, high, dtype=np.float64)
 
 
+def observation_space(n: int, e: int) -> spaces.Dict:
+    """The fleet's observation (module docstring): N vehicles, E channels."""
+    inf = np.inf
+    return spaces.Dict({
+        "state": spaces.Box(-inf, inf, (n, 12), np.float64),
+        "neighbours": spaces.Box(-inf, inf, (e, 12), np.float64),
+        "ages": spaces.Box(0.0, inf, (e,), np.float64),
+        "time": spaces.Box(0.0, inf, (1,), np.float64),
+    })
+
+
+def hover(sc, n: int) -> np.ndarray:
+    """``(n, 4)``: each vehicle's thrust against gravity [N], no torque (the ``info["hover"]`` action)."""
+    from mjquad.sim.loop import vehicle_spec
+
+    out = np.zeros((n, 4))
+    out[:, 0] = vehicle_spec(sc).mass * sc.gravity
+    return out
+
+
 class FleetEnv(Rendering, gym.Env):
     """One agent, the whole fleet (module docstring). ``scenario``: a preset, a TOML path or a
     :class:`~mjquad.scenario.config.Scenario`; ``ticks``: control ticks a step (the action held);
@@ -98,18 +118,9 @@ class FleetEnv(Rendering, gym.Env):
         topo = build_topology(self.sc.topology)
         self.n, self.e = topo.n_agents, topo.n_channels
         self.action_space = wrench_box(self.sc, self.n, self.residual)
-        inf = np.inf
-        self.observation_space = spaces.Dict({
-            "state": spaces.Box(-inf, inf, (self.n, 12), np.float64),
-            "neighbours": spaces.Box(-inf, inf, (self.e, 12), np.float64),
-            "ages": spaces.Box(0.0, inf, (self.e,), np.float64),
-            "time": spaces.Box(0.0, inf, (1,), np.float64),
-        })
+        self.observation_space = observation_space(self.n, self.e)
         self.episode, self._done, self._renderer = None, True, None
-        from mjquad.sim.loop import vehicle_spec
-
-        self.hover = np.zeros((self.n, 4))
-        self.hover[:, 0] = vehicle_spec(self.sc).mass * self.sc.gravity  # thrust against gravity, no torque
+        self.hover = hover(self.sc, self.n)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)

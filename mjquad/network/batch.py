@@ -267,6 +267,8 @@ class BatchHistory:
         self._flat, self._flat_initial = self.buffer.reshape(-1, 12), self.initial.reshape(-1, 12)
         self._fleet_row, self._slot_rows = (np.arange(b) * n)[:, None], b * n
         self._out: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self.start = np.zeros((b, 1), dtype=np.intp)  # per fleet: samples before this one read the initial fill
+        self._restarted = False
 
     def write(self, k: int, states: np.ndarray) -> None:
         self.buffer[k % self.size] = states
@@ -286,9 +288,15 @@ class BatchHistory:
         ``rows``: ``agents``' flat rows per fleet (B, R), when the caller has them; ``out``: where to write."""
         rows = self._fleet_row + agents if rows is None else rows
         s = self._flat.take((k % self.size) * self._slot_rows + rows, axis=0, out=out, mode="clip")  # indices valid
-        if k.min(initial=0) < 0:
-            np.copyto(s, self._flat_initial.take(rows, axis=0), where=(k < 0)[..., None])
+        early = (k < self.start) if self._restarted else (k < 0)
+        if early.any():
+            np.copyto(s, self._flat_initial.take(rows, axis=0), where=early[..., None])
         return s
+
+    def restart(self, fleets: np.ndarray, k: int) -> None:
+        """``fleets`` read their initial fill for every sample before ``k``, as a fresh history."""
+        self.start[fleets] = k
+        self._restarted = True
 
     def read(self, times: np.ndarray, agents: np.ndarray) -> np.ndarray:
         """States of ``agents`` (R,) at ``times`` (B, R) [s] -> (B, R, 12), in a buffer valid until the next read."""
@@ -365,6 +373,7 @@ class BatchNetwork:
         self.counters = {k: np.zeros(shape, dtype=np.int64) for k in ("sent", "delivered", "dropped", "reordered")}
         self.age = np.zeros(shape)
         self._last_read = np.full(shape, -np.inf)
+        self._t0 = np.zeros((self.n_fleets, 1))  # each fleet's start [s] (restart moves it)
         if semantics == "packet":
             self._init_packets(seed, message_period, min(float(self.max_delay.max()), self.duration))
 
@@ -409,10 +418,25 @@ class BatchNetwork:
             slot = best[fb, fe] % self._stamp.size
             self._held[fb, fe] = self._content[slot, fb, self.senders[fe]]
             self._newest[fb, fe] = best[fb, fe]
-        self.age = t - np.where(self._newest >= 0, self._newest * self.message_period, 0.0)
+        self.age = t - np.where(self._newest >= 0, self._newest * self.message_period, self._t0)
         return self._held  # the caller concatenates it (a copy)
 
     # -- public ----------------------------------------------------------------------------------
+    def restart(self, fleets: np.ndarray, t: float) -> None:
+        """``fleets`` start over at time ``t`` [s], as fresh networks would at 0: what they
+        published before reads as the initial history, no packet is in flight or held, counters are
+        zero, the packets' ages count from ``t``. Their delay and loss models go on from their present draws."""
+        k = int(round(t / self.period))
+        self.history.restart(fleets, k)
+        for c in self.counters.values():
+            c[fleets] = 0
+        self._last_read[fleets] = -np.inf  # (the ages are the next delivery's: self.age may be a delay model's table)
+        self._t0[fleets] = t
+        if self.semantics == "packet":
+            self._pending[:, fleets] = False
+            self._newest[fleets] = -1
+            self._held[fleets] = self.history.initial[fleets][:, self.senders]
+
     def publish(self, t: float, states: np.ndarray) -> None:
         """Every fleet's agents broadcast ``states`` (B, N, 12) at time ``t``."""
         k = int(round(t / self.period))

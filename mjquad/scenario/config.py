@@ -27,5 +27,16 @@ __all__ = [
     "SwitchingConfig", "build_gains",
     "build_topology", "models_taking", "DEFAULT_PRESET", "PRESETS", "preset", "SCENARIO_SCHEMA", "apply", "from_dict", "input_files",
     "load_toml", "read_text", "table_specs", "to_toml", "key_spec", "override", "override_assignments",
-    "parse_assignment", "FormationConfig", "ObserverConfig", "SafetyConfig",
+    "parse_assignment", "FormationConfig", "ObserverConfig", "SafetyConfig", "from_spec",
 ]
+
+
+def from_spec(spec) -> Scenario:
+    """A :class:`Scenario` as given, a scenario TOML file (a ``Path`` or a name ending ``.toml``), or a preset name."""
+    from pathlib import Path
+
+    if isinstance(spec, Scenario):
+        return spec
+    if isinstance(spec, Path) or (isinstance(spec, str) and spec.endswith(".toml")):
+        return load_toml(spec)
+    return preset(spec)

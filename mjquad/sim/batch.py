@@ -216,6 +216,10 @@ class _MujocoFleets:
         MujocoPlant._write_xfrc(flat, thrust.reshape(b * n), torques.reshape(b * n, 3), half_hold)
         self._xfrc[:, self.fleet.body_rows] = flat.data.xfrc_applied.reshape(b, n, 6)
 
+    def restart(self, fleets: np.ndarray) -> None:
+        """``fleets``' state rows back to the hover key (the initial states), as at construction."""
+        self.batch.reset(ids=fleets, keyframe=self.fleet.hover_key)
+
     def step(self, n: int, ids=None) -> None:
         if self._ctrl is None and self._wrench is not None:
             self._write_xfrc(0.5 * n * self.model.opt.timestep)
@@ -250,6 +254,7 @@ class _ReferenceFleets:
         from mjquad.vehicles.reference import ReferencePlant
 
         self.plant = ReferencePlant(state0, plant.dt, plant.g, plant.mass, plant.inertia)
+        self.x0, self.u0 = np.array(state0[0]), self.plant.u[0].copy()  # the initial state and command
         self.state, self.body_rates, self.apply = self.plant.state, self.plant.body_rates, self.plant.apply
 
     def step(self, n: int, ids=None) -> None:
@@ -263,6 +268,10 @@ class _ReferenceFleets:
 
     def set_leader(self, s: np.ndarray) -> None:
         self.plant.x[:, 0] = s
+
+    def restart(self, fleets: np.ndarray) -> None:
+        self.plant.x[fleets] = self.x0
+        self.plant.u[fleets] = self.u0
 
     def problems(self) -> np.ndarray:
         return np.zeros(self.plant.x.shape[0], dtype=bool)
@@ -325,7 +334,8 @@ def _overdue(sc: Scenario, net: BatchNetwork) -> np.ndarray:
 class _BatchLoop:
     """B fleets' plant, network, controller and recording, stepped tick by tick together."""
 
-    def __init__(self, scenarios: Sequence[Scenario], setups: Sequence[solo.Setup], plant: str | None, nthread: int):
+    def __init__(self, scenarios: Sequence[Scenario], setups: Sequence[solo.Setup], plant: str | None, nthread: int,
+                 record: bool = True):
         sc, setup = scenarios[0], setups[0]
         self.scenarios, self.setups, self.sc, self.setup = list(scenarios), list(setups), sc, setup
         b, topo = len(scenarios), setup.topology
@@ -346,7 +356,8 @@ class _BatchLoop:
                               "(vectorised over fleets); run this one with mjquad.run")
         self.n_ticks = int(round(sc.duration * sc.control_rate))
         n_rec = sample_count(sc.duration, sc.control_rate, sc.controls_per_record)
-        self.rec = _Recording(b, n_rec, topo.n_agents, topo.n_channels, _overdue(sc, self.net))
+        # record=False: nothing kept (a learning environment's fleets tick past the duration, episode after episode)
+        self.rec = _Recording(b, n_rec, topo.n_agents, topo.n_channels, _overdue(sc, self.net)) if record else None
         self.alive = np.ones(b, dtype=bool)
         self._none = np.zeros(0, dtype=np.intp)
         self.status = ["completed"] * b
@@ -379,30 +390,59 @@ class _BatchLoop:
             near = idx[metrics.consensus_error(s[idx]) > 0.999 * solo.MAX_CONSENSUS_ERROR]
         return np.array([f for f in near if metrics.consensus_error(s[f]) > solo.MAX_CONSENSUS_ERROR], dtype=np.intp)
 
-    def tick(self, k: int) -> None:
-        """Control tick k for every running fleet: sense, publish, deliver, control, record."""
-        sc = self.sc
-        t = k / sc.control_rate
+    def sense(self, k: int):
+        """Tick k's sensing for every running fleet: the leader's prescribed motion, the states
+        ``(B, N, 12)``, the divergence checks (a fleet that diverges is recorded and stopped),
+        then each fleet's publish and delivery. Returns ``(t, states, delivery)``; delivery None
+        when no fleet runs."""
+        t = k / self.sc.control_rate
         if self.setup.leader is not None:
             self.plant.set_leader(self.setup.leader.state(t))
         s = self.plant.state()
         bad, reasons = self._diverging(s)
         if bad.size:
-            self.rec.add(bad, t, s)
+            if self.rec is not None:
+                self.rec.add(bad, t, s)
             self._stop(bad, "diverged", t, reasons)
         if not self.alive.any():
-            return
+            return t, s, None
         with np.errstate(all="ignore"):  # a stopped fleet's rows may hold inf/nan; they are not used
             self.net.publish(t, s)
             d = self.net.deliver(t)
-            cmd = self.ctrl(t, s, d, self.plant.body_rates())
+        return t, s, d
+
+    def apply(self, cmd) -> None:
+        with np.errstate(all="ignore"):
             self.plant.apply(cmd.thrust, cmd.torques)
+
+    def tick(self, k: int) -> None:
+        """Control tick k for every running fleet: sense, publish, deliver, control, record."""
+        sc = self.sc
+        t, s, d = self.sense(k)
+        if d is None:
+            return
+        with np.errstate(all="ignore"):
+            cmd = self.ctrl(t, s, d, self.plant.body_rates())
+        self.apply(cmd)
         if k % sc.controls_per_record == 0 or k == self.n_ticks:
             live = np.nonzero(self.alive)[0]
             self.rec.add(live, t, s, cmd, d)
             far = self._too_far(s, live)
             if far.size:
                 self._stop(far, "diverged", t, [f"consensus error beyond {solo.MAX_CONSENSUS_ERROR:g} m"] * far.size)
+
+    def restart(self, fleets: np.ndarray, k: int) -> None:
+        """``fleets`` start over at tick k: their vehicles back at the initial state, their network
+        as fresh from tick k on (:meth:`BatchNetwork.restart`), running again. Their delay and loss
+        streams go on (not re-seeded). For learning environments, whose episodes end fleet by fleet."""
+        fleets = np.asarray(fleets, dtype=np.intp)
+        self.plant.restart(fleets)
+        if self.setup.leader is not None:
+            self.plant.set_leader(self.setup.leader.state(k / self.sc.control_rate))
+        self.net.restart(fleets, k / self.sc.control_rate)
+        self.alive[fleets] = True
+        for f in fleets:
+            self.status[f], self.status_time[f], self.reason[f] = "completed", None, ""
 
     def run(self, progress: bool) -> None:
         sc, b = self.sc, len(self.alive)
