@@ -25,12 +25,14 @@ def _z_envelope(frac: float) -> tuple[list[float], object]:
     return [float(z[(t >= a) & (t < a + 10)].max()) for a in (20, 30, 40, 50)], r
 
 
+@pytest.mark.slow  # a minute of flight each side (the slow suite runs in CI after the quick one)
 def test_decays_at_0_9_of_the_margin():
     env, r = _z_envelope(0.9)
     assert r.status == "completed"
     assert all(b < 0.8 * a for a, b in zip(env, env[1:])), env
 
 
+@pytest.mark.slow
 def test_grows_at_1_1_of_the_margin():
     env, r = _z_envelope(1.1)
     assert all(b > 1.1 * a for a, b in zip(env, env[1:])), env

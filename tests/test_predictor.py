@@ -10,6 +10,7 @@ the predictor with a looser bound.
 import dataclasses
 
 import numpy as np
+import pytest
 
 from mjquad.bench.predictor import exact_margins
 from mjquad.core import metrics
@@ -24,6 +25,7 @@ def test_tau_lies_between_the_two_exact_margins():
     assert m["thesis"] < TAU < m["predictor"]
 
 
+@pytest.mark.slow  # half a minute of flight (the slow suite runs in CI after the quick one)
 def test_predictor_converges_on_thesis_f_beyond_the_thesis_margin():
     sc = dataclasses.replace(scenario.preset("thesis-f").with_delay(TAU), duration=60.0)
     r = sim.run(sc, controller="predictor")

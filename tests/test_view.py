@@ -95,3 +95,25 @@ def test_view_without_a_display_is_one_line_exit_2(monkeypatch, capsys, thesis_f
         assert main(["view", *args]) == 2
         err = capsys.readouterr().err
         assert msg in err and err.count("\n") == 1, err
+
+
+def test_keys_pause_change_the_speed_and_cycle_what_the_camera_follows(capsys):
+    from mjquad.viz.viewer import SPEEDS, Controls
+
+    c = Controls(speed=1.0, n_agents=3)
+    c.key(32)
+    assert c.paused and "paused, 1x, following fleet" in capsys.readouterr().err
+    c.key(32)
+    assert not c.paused
+    for _ in range(8):
+        c.key(ord("="))
+    assert c.speed == SPEEDS[1] == 64.0  # doubled up to the bound, not beyond
+    c.key(ord("-"))
+    assert c.speed == 32.0
+    seen = []
+    for _ in range(6):
+        c.key(ord("L"))
+        seen.append(c.follow)
+    assert seen == [0, 1, 2, None, -1, 0]  # each vehicle, the free camera, the fleet again
+    c.key(ord("Q"))  # any other key: MuJoCo's own, nothing here
+    assert (c.paused, c.speed, c.follow) == (False, 32.0, 0)

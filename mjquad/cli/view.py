@@ -38,6 +38,8 @@ def _fly(sc, a: argparse.Namespace):
             pairs, _ = render.link_pairs(v.receivers, v.senders)
             decor = viewer.decorations(render.fleet_colors(v.states.shape[1]), pairs, v.radius, float(v.model.vis.global_.fovy))
             held["win"] = viewer.Window(v.model, v.data, decor, a.speed, a.follow)
+        if len(v.events) != len(held["win"].decor.hits[0]):  # a new contact: its flash, as in the videos
+            held["win"].decor.hits = render.collision_marks(v.events)
         if not held["win"].show(v.t, v.times, v.states, v.n - 1, v.n):
             raise KeyboardInterrupt  # the window was closed: the run stops there, its samples kept
 

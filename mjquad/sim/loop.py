@@ -705,7 +705,8 @@ def run(scenario: Scenario, *, plant: str | None = None, gains: Gains | None = N
 class Watched:
     """A running loop as a watcher sees it at a record tick: the MuJoCo ``model`` and ``data``
     being stepped, the samples so far (``times[:n]`` [s], ``states[:n]``, thesis order), the
-    channels' ``receivers`` and ``senders``, the vehicle's rotor-tip ``radius`` [m] and ``t`` [s]."""
+    channels' ``receivers`` and ``senders``, the vehicle's rotor-tip ``radius`` [m], ``t`` [s] and
+    the contact ``events`` so far (the contact monitor's, each with its ``time`` and ``position``)."""
 
     model: object
     data: object
@@ -716,6 +717,7 @@ class Watched:
     senders: np.ndarray
     radius: float
     t: float
+    events: list
 
 
 def _watcher(loop: _Loop, watch):
@@ -727,7 +729,9 @@ def _watcher(loop: _Loop, watch):
 
     def after(k: int) -> None:
         rec = loop.rec
-        watch(Watched(plant.model, plant.data, rec.times, rec.states, rec.n, topo.receivers, topo.senders, radius, k / rate))
+        events = loop.contacts.events if loop.contacts is not None else []
+        watch(Watched(plant.model, plant.data, rec.times, rec.states, rec.n, topo.receivers, topo.senders, radius, k / rate,
+                      events))
     return after
 
 

@@ -232,7 +232,11 @@ CHASE_DISTANCE = 1.2  # m from the chased vehicle: its 0.54 m rotor span fills a
 
 def _collision_marks(result: Result) -> tuple[np.ndarray, np.ndarray]:
     """Onset times [s] and positions [m] of the result's contact events (``collision_events``)."""
-    ev = result.meta.get("collision_events") or []
+    return collision_marks(result.meta.get("collision_events") or [])
+
+
+def collision_marks(ev: list[dict]) -> tuple[np.ndarray, np.ndarray]:
+    """Onset times [s] and positions [m] of contact events (the contact monitor's)."""
     times = np.array([e["time"] for e in ev], dtype=float)
     where = np.array([e["position"] for e in ev], dtype=float).reshape(-1, 3)
     return times, where
