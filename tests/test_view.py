@@ -43,27 +43,34 @@ def _leader_pixels(img: np.ndarray) -> int:
     return int(((r > 140) & (g > 0.4 * r) & (g < 0.75 * r) & (b < 0.5 * g)).sum())
 
 
-def _watch(display: str, args: list[str], at: float, timeout: float = 120):
-    """Start ``mjquad view ARGS`` on ``display``, grab the screen ``at`` s later, wait for the end."""
+def _watch(display: str, args: list[str], timeout: float = 120):
+    """Run ``mjquad view ARGS`` on ``display``, grabbing the screen every 0.3 s while it runs;
+    returns its exit code, output, the grab that shows most (the leader's orange, then colours) and
+    the wall time. (Polling, since how long the window takes to open depends on the machine's load.)"""
     env = {**os.environ, "DISPLAY": display}
     t0 = time.perf_counter()
     proc = subprocess.Popen([sys.executable, "-m", "mjquad", "view", *args], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(at)
-    shot = _grab(display)
+    best, score = None, (-1, -1)
+    while proc.poll() is None and time.perf_counter() - t0 < timeout:
+        shot = _grab(display)
+        s = (_leader_pixels(shot), len(np.unique(shot[::2, ::2].reshape(-1, 3), axis=0)))
+        if s > score:
+            best, score = shot, s
+        time.sleep(0.3)
     out, err = proc.communicate(timeout=timeout)
-    return proc.returncode, out, err, shot, time.perf_counter() - t0
+    return proc.returncode, out, err, best, time.perf_counter() - t0
 
 
 @pytest.mark.slow
 def test_replay_window_shows_the_fleet_in_real_time(display, thesis_f_3s_dir):
     blank = _grab(display)
     assert len(np.unique(blank.reshape(-1, 3), axis=0)) == 1 and _leader_pixels(blank) == 0  # control: nothing yet
-    rc, out, err, shot, wall = _watch(display, [str(thesis_f_3s_dir), "--close"], at=2.5)
+    rc, out, err, shot, wall = _watch(display, [str(thesis_f_3s_dir), "--close", "--speed", "0.5"])
     assert rc == 0, err
     assert len(np.unique(shot.reshape(-1, 3), axis=0)) > 1000 and shot.std() > 20  # floor, sky, vehicles
     assert _leader_pixels(shot) >= 5  # the leader's orange halo
-    assert 3.0 <= wall < 30.0  # 3 s of flight at 1x: paced by the wall clock, not faster
+    assert 6.0 <= wall < 60.0  # 3 s of flight at half speed: paced by the wall clock, not faster
 
 
 @pytest.mark.slow
@@ -72,8 +79,7 @@ def test_live_window_flies_the_scenario_and_saves_what_a_run_gives(display, tmp_
     from mjquad.core.result import Result
 
     out = tmp_path / "live"
-    rc, stdout, err, shot, wall = _watch(display, ["thesis-f", "--set", "duration=4", "--speed", "2", "--close",
-                                                   "--out", str(out)], at=3.0)
+    rc, stdout, err, shot, wall = _watch(display, ["thesis-f", "--set", "duration=4", "--close", "--out", str(out)])
     assert rc == 0, err
     assert "thesis-f: completed at 4.00 s" in stdout
     assert len(np.unique(shot.reshape(-1, 3), axis=0)) > 1000 and _leader_pixels(shot) >= 5
