@@ -52,6 +52,13 @@ def main(argv: list[str] | None = None) -> int:
     # The command is headless by default: EGL unless the user set MUJOCO_GL, chosen here, before
     # any sub-command imports mujoco (importing an mjquad module never sets it).
     choose_gl_backend()
+    from mjquad.core import plugins
+
+    try:  # before the parser reads the flags, so that what a plug-in registers is a valid choice
+        plugins.load_all(plugins.from_argv(sys.argv[1:] if argv is None else list(argv)))
+    except MjquadError as exc:
+        print(f"mjquad: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):

@@ -66,7 +66,7 @@ def cmd_map(a: argparse.Namespace) -> int:
               file=sys.stderr)
         outcome = runner.run(sweep, a.out, workers=a.workers, scheduler=a.scheduler,
                              keep_trajectories=a.keep_trajectories, progress=True, batched=a.batched,
-                             checkpoint=checkpoint)
+                             checkpoint=checkpoint, plugins=a.plugin)
         counts = ", ".join(f"{n} {s}" for s, n in sorted(outcome.statuses.items())) or "none"
         print(f"ran {outcome.ran} ({counts}); skipped {outcome.skipped} finished earlier; table {outcome.table}")
     elif not (Path(a.out) / "runs.parquet").exists():

@@ -44,6 +44,9 @@ def add_scenario_overrides(p: argparse.ArgumentParser) -> None:
     """Flags that change one field of the scenario (shared by run and demo); choices and help
     come from the scenario keys' descriptions and the plug-in registries."""
     g = p.add_argument_group("scenario overrides")
+    g.add_argument("--plugin", action="append", default=[], metavar="MODULE",
+                   help="import MODULE (a module name, or a .py file) first: the controllers, delay and loss models, "
+                   "vehicles or plants it registers are known by name (repeatable)")
     g.add_argument("--set", dest="set", action="append", default=[], metavar="KEY=VALUE",
                    help="set any scenario key, as in a TOML file (repeatable; after the other flags): "
                    "--set network.delay.tau=0.7 --set initial.positions='[[0,0,0],[1,0,1]]'")

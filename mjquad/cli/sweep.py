@@ -28,7 +28,7 @@ def cmd_sweep(a: argparse.Namespace) -> int:
     print(f"mjquad sweep: {len(sweep.points)} runs of {sweep.base_label} over {', '.join(sweep.keys)}", file=sys.stderr)
     outcome = runner.run(sweep, a.out, workers=a.workers, scheduler=a.scheduler,
                          keep_trajectories=a.keep_trajectories, progress=True, batched=a.batched,
-                         checkpoint=checkpoint)
+                         checkpoint=checkpoint, plugins=a.plugin)
     counts = ", ".join(f"{n} {s}" for s, n in sorted(outcome.statuses.items())) or "none"
     print(f"ran {outcome.ran} ({counts}); skipped {outcome.skipped} finished earlier; table {outcome.table}")
     if a.plot:
@@ -52,6 +52,9 @@ def add_run_options(p) -> None:
     where.add_argument("--workers", type=_workers, metavar="N", help="local processes (default: every core)")
     where.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="a Dask scheduler's address (dask scheduler)")
     p.add_argument("--keep-trajectories", action="store_true", help="also write each run's result to DIR/runs/<hash>/")
+    p.add_argument("--plugin", action="append", default=[], metavar="MODULE",
+                   help="import MODULE (a module name, or a .py file) first, here and in every worker: the controllers, delay and loss models, "
+                   "vehicles or plants it registers are known by name (repeatable)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="set a scenario key in every run, after the file's [set] (repeatable)")
     p.add_argument("--batched", action=argparse.BooleanOptionalAction, default=None,

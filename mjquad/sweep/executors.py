@@ -221,8 +221,11 @@ Done = Callable[[list[RunTask], list[dict]], None]
 
 
 # --------------------------------------------------------------------------- local processes
-def _ignore_sigint() -> None:
+def _worker_start(plugins: tuple = ()) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+    from mjquad.core import plugins as plug
+
+    plug.load_all(plugins)  # before any task is unpickled: its scenario may hold a plug-in's classes
 
 
 def _terminate(pool: cf.ProcessPoolExecutor) -> None:
@@ -235,14 +238,16 @@ def _terminate(pool: cf.ProcessPoolExecutor) -> None:
         p.join(5)
 
 
-def run_local(work: list[list[RunTask]], workers: int, on_done: Done, batched: bool = True) -> None:
-    """Run the batches on ``workers`` spawned processes; ``on_done(batch, rows)`` as each ends."""
+def run_local(work: list[list[RunTask]], workers: int, on_done: Done, batched: bool = True, plugins: tuple = ()) -> None:
+    """Run the batches on ``workers`` spawned processes, each importing ``plugins`` first;
+    ``on_done(batch, rows)`` as each ends."""
     pending = dict(enumerate(work))
     ctx = mp.get_context("spawn")
     for _ in range(POOL_ATTEMPTS):
         if not pending:
             return
-        pool = cf.ProcessPoolExecutor(max(1, min(workers, len(pending))), mp_context=ctx, initializer=_ignore_sigint)
+        pool = cf.ProcessPoolExecutor(max(1, min(workers, len(pending))), mp_context=ctx, initializer=_worker_start,
+                                      initargs=(tuple(plugins),))
         try:
             futures = {pool.submit(run_batch, b, batched): i for i, b in pending.items()}
             try:
@@ -332,9 +337,16 @@ def _probe_identity(address: str, timeout: float) -> None:
     raise OSError(_one_line(exc))
 
 
-def run_dask(client, work: list[list[RunTask]], on_done: Done, retries: int = DASK_RETRIES, batched: bool = True) -> None:
-    """Run the batches on the cluster behind ``client``; ``on_done(batch, rows)`` as each ends."""
+def run_dask(client, work: list[list[RunTask]], on_done: Done, retries: int = DASK_RETRIES, batched: bool = True,
+             plugins: tuple = ()) -> None:
+    """Run the batches on the cluster behind ``client`` (every worker importing ``plugins`` first);
+    ``on_done(batch, rows)`` as each ends."""
     from distributed import as_completed
+
+    if plugins:
+        from mjquad.sweep.dask_plugins import PluginsOnWorkers
+
+        client.register_plugin(PluginsOnWorkers(plugins))
 
     futures = {}
     for i, b in enumerate(work):

@@ -40,14 +40,18 @@ def _check_out(out: Path) -> None:
 
 def run(sweep: Sweep, out: str | Path, *, workers: int | None = None, scheduler: str | None = None,
         keep_trajectories: bool = False, progress: bool = False, client=None, batched: bool | None = None,
-        checkpoint: float = CHECKPOINT_S) -> Outcome:
+        checkpoint: float = CHECKPOINT_S, plugins=()) -> Outcome:
     """Run every point of ``sweep`` not yet in ``out``'s table, on local processes (``workers``,
     default every core) or the Dask scheduler at ``scheduler`` (or a ready ``client``).
     ``batched``: run compatible runs together through :mod:`mjquad.sim.batch` (default: when it
     is installed); False: one run at a time (same rows, bit for bit). ``checkpoint``: a run whose
     pre-flight estimate is over this many seconds of wall time streams into ``out/.checkpoints``
-    and checkpoints that often; a killed sweep's next start resumes it there (0: none)."""
+    and checkpoints that often; a killed sweep's next start resumes it there (0: none).
+    ``plugins``: modules (names or ``.py`` files, :mod:`mjquad.core.plugins`) every worker imports
+    before its first run, so that the names they register resolve there (on a cluster, each must be
+    importable, or the file present, on the workers' machines)."""
     out = Path(out)
+    plugins = tuple(plugins or ())
     if isinstance(checkpoint, bool) or not isinstance(checkpoint, (int, float)) or not 0 <= checkpoint <= 86400:
         raise ConfigError(f"--checkpoint {checkpoint!r}: expected seconds of wall time in [0, 86400] (0: none)")
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
@@ -61,7 +65,7 @@ def run(sweep: Sweep, out: str | Path, *, workers: int | None = None, scheduler:
     try:
         batched = ex.batched_available() if batched is None else bool(batched)
         return _run(sweep, out, workers or ex.default_workers(), client, keep_trajectories, progress, batched,
-                    float(checkpoint))
+                    float(checkpoint), plugins)
     finally:
         if own_client:
             client.close()
@@ -75,7 +79,7 @@ def _long(scenario, checkpoint: float) -> bool:
 
 
 def _run(sweep: Sweep, out: Path, workers: int, client, keep: bool, progress: bool, batched: bool,
-         checkpoint: float) -> Outcome:
+         checkpoint: float, plugins: tuple = ()) -> Outcome:
     kinds = sweep.column_kinds()
     table = SweepTable(out, kinds)
     table.prepare(sweep.base_label)
@@ -99,9 +103,9 @@ def _run(sweep: Sweep, out: Path, workers: int, client, keep: bool, progress: bo
         work = ex.batches(tasks, workers if client is None else _cluster_threads(client), batched)
         try:
             if client is None:
-                ex.run_local(work, workers, on_done, batched)
+                ex.run_local(work, workers, on_done, batched, plugins)
             else:
-                ex.run_dask(client, work, on_done, batched=batched)
+                ex.run_dask(client, work, on_done, batched=batched, plugins=plugins)
         finally:
             path = table.compact()  # interrupted or not: what finished is in runs.parquet
     return Outcome(path, sum(statuses.values()), len(sweep.points) - len(tasks), statuses)
