@@ -169,6 +169,12 @@ def run_page(result_dir: str | os.PathLike, *, video: bytes | None, video_width:
             "<h2>Summary</h2>", facts_table(summary)]
     if summary.get("reason"):
         body.append(f"<p>reason: {_esc(summary['reason'])}</p>")
+    for key, value in summary.items():  # the sections a feature adds (network_faults, formation, safety, ...)
+        if isinstance(value, dict) and value and key not in ("channels", "versions"):
+            rows = "".join(f"<tr><th>{_esc(k)}</th><td class=\"num\">{_esc(_num(v))}</td></tr>" for k, v in value.items()
+                           if not isinstance(v, (dict, list)) or (isinstance(v, list) and len(v) <= 12))
+            if rows:
+                body += [f"<h3>{_esc(key)}</h3>", f"<table>{rows}</table>"]
     if video is not None:
         body += ["<h2>Video</h2>", video_tag(video, video_width)]
     body += ["<h2>Events</h2>", timeline(evts, float(summary.get("sim_time", 0.0))), events_table(evts)]
