@@ -70,13 +70,24 @@ def test_sweep_workers_load_the_plugin_first(tmp_path):
     assert p.returncode == 2 and "network.delay.high: unknown key" in p.stderr and not (tmp_path / "s2").exists()
 
 
+@pytest.fixture
+def loaded():
+    """The plug-in loaded in this process, as the CLI's parent does, and unloaded afterwards: the
+    registry's names are in every scenario's TOML text, so its hash, which later tests compare."""
+    from mjquad.network.delays import DELAY_MODELS
+
+    plugins.load(str(PLUGIN))
+    yield
+    DELAY_MODELS.unregister("plug-two-level")
+    sys.modules.pop(plugins.module_name(str(PLUGIN)), None)
+
+
 @pytest.mark.slow
-def test_dask_workers_load_the_plugin_first(tmp_path):
+def test_dask_workers_load_the_plugin_first(tmp_path, loaded):
     from test_sweep_dask import Cluster
 
     from mjquad.sweep import grid, runner
 
-    plugins.load(str(PLUGIN))  # the parent validates the sweep's scenarios against the registry
     c = Cluster(tmp_path)
     try:
         s = grid.from_dict(tomllib.loads(SWEEP))

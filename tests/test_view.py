@@ -16,25 +16,40 @@ pytestmark = pytest.mark.render
 
 @pytest.fixture(scope="module")
 def display():
-    """A private X server (Xvfb picks a free display number and writes it to the pipe)."""
+    """A private X server on a free display number (tried upwards from one of this process's own,
+    so that parallel test processes do not meet), killed at the end."""
     exe = shutil.which("Xvfb")
     assert exe, "Debian's xvfb package is not installed (.ci/run installs it)"
-    r, w = os.pipe()
-    proc = subprocess.Popen([exe, "-displayfd", str(w), "-screen", "0", "1024x768x24", "-nolisten", "tcp"],
-                            pass_fds=(w,), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    os.close(w)
-    number = os.read(r, 16).decode().strip()
-    os.close(r)
-    assert number.isdigit(), "Xvfb gave no display number"
-    yield f":{number}"
-    proc.kill()
-    proc.wait()
+    first = 100 + 10 * (os.getpid() % 500)
+    for number in range(first, first + 10):
+        if os.path.exists(f"/tmp/.X{number}-lock"):
+            continue
+        # -noreset: the server does not reset when its last client leaves (a grab during a reset fails)
+        proc = subprocess.Popen([exe, f":{number}", "-screen", "0", "1024x768x24", "-nolisten", "tcp", "-noreset"],
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        for _ in range(100):  # up to 10 s for the server to listen
+            if proc.poll() is not None or os.path.exists(f"/tmp/.X11-unix/X{number}"):
+                break
+            time.sleep(0.1)
+        if proc.poll() is None:
+            _grab(f":{number}")  # it answers
+            yield f":{number}"
+            proc.kill()
+            proc.wait()
+            return
+    pytest.fail(f"no Xvfb display could be started on :{first}..:{first + 9}")
 
 
 def _grab(display: str) -> np.ndarray:
     from PIL import ImageGrab
 
-    return np.asarray(ImageGrab.grab(xdisplay=display).convert("RGB")).astype(int)
+    for attempt in range(20):  # a connection refused while the server starts: try again shortly
+        try:
+            return np.asarray(ImageGrab.grab(xdisplay=display).convert("RGB")).astype(int)
+        except OSError:
+            if attempt == 19:
+                raise
+            time.sleep(0.25)
 
 
 def _leader_pixels(img: np.ndarray) -> int:
