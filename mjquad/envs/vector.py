@@ -136,7 +136,7 @@ class FleetVectorEnv(VectorEnv):
                 "time": ((self.k - self.start) / self.rate)[:, None]}
 
     def _info(self, terminated: np.ndarray) -> dict:
-        reasons = np.array([self.loop.reason[f] if terminated[f] else "" for f in range(self.num_envs)], dtype=object)
+        reasons = np.where(terminated, np.array(self.loop.reason, dtype=object), "")
         return {"reason": reasons, "error": np.nan_to_num(_errors(self.seen[1]), nan=0.0, posinf=0.0),
                 "hover": np.broadcast_to(self.hover, (self.num_envs, self.n, 4)).copy()}
 

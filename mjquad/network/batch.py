@@ -268,7 +268,6 @@ class BatchHistory:
         self._fleet_row, self._slot_rows = (np.arange(b) * n)[:, None], b * n
         self._out: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self.start = np.zeros((b, 1), dtype=np.intp)  # per fleet: samples before this one read the initial fill
-        self._restarted = False
 
     def write(self, k: int, states: np.ndarray) -> None:
         self.buffer[k % self.size] = states
@@ -288,7 +287,7 @@ class BatchHistory:
         ``rows``: ``agents``' flat rows per fleet (B, R), when the caller has them; ``out``: where to write."""
         rows = self._fleet_row + agents if rows is None else rows
         s = self._flat.take((k % self.size) * self._slot_rows + rows, axis=0, out=out, mode="clip")  # indices valid
-        early = (k < self.start) if self._restarted else (k < 0)
+        early = k < self.start  # k < 0 until a fleet restarts
         if early.any():
             np.copyto(s, self._flat_initial.take(rows, axis=0), where=early[..., None])
         return s
@@ -296,7 +295,6 @@ class BatchHistory:
     def restart(self, fleets: np.ndarray, k: int) -> None:
         """``fleets`` read their initial fill for every sample before ``k``, as a fresh history."""
         self.start[fleets] = k
-        self._restarted = True
 
     def read(self, times: np.ndarray, agents: np.ndarray) -> np.ndarray:
         """States of ``agents`` (R,) at ``times`` (B, R) [s] -> (B, R, 12), in a buffer valid until the next read."""
