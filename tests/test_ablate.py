@@ -176,3 +176,23 @@ def test_two_workers_give_the_same_ladder(cheap_ladder):
     sc, res = cheap_ladder  # one worker, in this process
     pooled = ablate.ladder(sc, ablate.Settings(effects=("mismatch",), steps=1, workers=2))
     assert _without_wall_time(pooled) == _without_wall_time(res)
+
+
+def test_cli_ablate_flies_the_ladder_again_per_controller(tmp_path, capsys):
+    toml, pi = tmp_path / "cheap.toml", tmp_path / "pi.toml"
+    toml.write_text(C.to_toml(_cheap()))
+    pi.write_text('base = "thesis-f"\n[controller]\nstation_pole = 1.0\ndisturbance_bandwidth = [2.0, 6.0]\n')
+    out = tmp_path / "ladder"
+    assert main(["ablate", str(toml), "--out", str(out), "--effects", "mismatch", "--no-bisect", "--workers", "1",
+                 "--duration", "2", "-q", "--controller", str(pi)]) == 0
+    rows = {r["rung"]: r for r in json.loads((out / "ablate.json").read_text())["rungs"]}
+    own = [n for n in rows if "(" not in n]
+    assert own and sorted(rows) == sorted(own + [f"{n} (pi)" for n in own])
+    for n in own:
+        assert rows[n]["controller_options"] == {}
+        assert rows[f"{n} (pi)"]["controller_options"] == {"station_pole": 1.0, "disturbance_bandwidth": [2.0, 6.0]}
+        assert rows[f"{n} (pi)"]["final_error"] != rows[n]["final_error"]  # another law flew it
+    assert "ideal (pi)" in (out / "ablate.md").read_text()
+    assert main(["ablate", str(toml), "--out", str(tmp_path / "y"), "--controller", "nope.toml"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "nope.toml" in err and "\n" not in err and not (tmp_path / "y").exists()

@@ -52,6 +52,7 @@ def test_design_own_graph_designs_feasible_gains_with_margin_above_the_design_de
     assert "MuJoCo, 5 vehicles, tau = 0.3 s: completed" in out
 
 
+@pytest.mark.slow  # 45 s of flight and a video, about 20 s
 def test_own_controller_flies_thesis_f_through_the_delayed_network_and_renders(tmp_path):
     out = _run("own_controller.py", "--duration", "45", "--out", "r", cwd=tmp_path)
     m = re.search(r"delayed-pd on thesis-f \(tau = 0.5 s\): completed, t_c = ([0-9.]+), final error ([0-9.e+-]+) m", out)

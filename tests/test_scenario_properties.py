@@ -7,6 +7,8 @@ import tempfile
 import tomllib
 from pathlib import Path
 
+import pytest
+
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -139,6 +141,7 @@ def scenarios(draw):
     )
 
 
+@pytest.mark.slow  # 300 scenarios, about 50 s
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(scenarios())
 def test_toml_round_trip_of_random_scenarios(sc):

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
+from pathlib import Path
 import time
 
 from mjquad.core.errors import ConfigError
@@ -12,6 +14,7 @@ EXAMPLES = """examples:
   mjquad ablate thesis-f --out ablate/f                       # every effect; under 10 minutes on 2 cores
   mjquad ablate thesis-f --out ablate/f-lag --effects motor_lag --steps 4
   mjquad ablate my.toml --out ablate/my --bracket 0.5,2.0 --duration 60
+  mjquad ablate thesis-f --out ablate/pi --no-bisect --controller thesis-f-realistic-pi   # a ladder per controller
 exit codes: 0 written, 2 bad input (nothing written)."""
 
 
@@ -47,11 +50,16 @@ def cmd_ablate(a: argparse.Namespace) -> int:
     settings = ablate.Settings(effects=_effects(a.effects), steps=a.steps, bracket=_bracket(a.bracket),
                                bisect=not a.no_bisect, workers=a.workers, progress=not a.quiet)
     sc = apply_overrides(load_scenario(a.scenario), a)
+    # their [controller] tables, each labelled by the preset's name or the file's stem
+    controllers = {Path(text).stem if text.endswith(".toml") else text: load_scenario(text) for text in a.controller}
+    for text, other in controllers.items():
+        ablate.rungs(dataclasses.replace(sc, controller=other.controller, controller_options=other.controller_options),
+                     settings.effects)  # the controller with this scenario, checked before a run starts
     ablate.rungs(sc, settings.effects)  # every rung's overrides checked before a run starts
     # an empty folder, or one holding only an earlier ladder's files; never a folder of the user's own
     check_output_dir(a.out, force=True, accept=_holds_only_ablate, kind="an mjquad ablate")
     t0 = time.perf_counter()
-    result = ablate.ladder(sc, settings)
+    result = ablate.ladder(sc, settings, controllers)
     for path in ablate.write(result, a.out):
         print(path)
     if not a.quiet:
@@ -75,5 +83,8 @@ def register(sub) -> None:
     p.add_argument("--no-bisect", action="store_true", help="no delay search: only each rung at the scenario's delay")
     p.add_argument("--workers", type=int, default=None, metavar="N", help="processes (default: all cores)")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress lines")
+    p.add_argument("--controller", action="append", default=[], metavar="SCENARIO",
+                   help="also fly the ladder with this preset's or .toml file's controller and its [controller] "
+                        "options (repeatable; its rungs are named 'rung (NAME)', NAME the preset or the file's stem)")
     add_scenario_overrides(p)
     p.set_defaults(func=cmd_ablate)

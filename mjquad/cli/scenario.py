@@ -83,6 +83,12 @@ def _key_rows(section: str, cfg, prefix: str = "") -> list[tuple[str, str, str]]
         shown = "table" if not isinstance(value, (str, int, float, tuple, type(None))) else fields.literal(value) if value is not None else "unset"
         why = f" (range: {spec.why})" if spec.why else ""
         rows.append((path, shown, f"{fields.accepted(spec)}: {spec.doc}{why}" if spec.kind != "any" else spec.doc))
+        if not section and key == "controller":  # its options: the [controller] table's own keys
+            opts = cfg.controller_settings()
+            for sub, sp in scenario_mod.table_specs("controller", value).items():
+                if sub != "name":
+                    rows.append((f"controller.{sub}", fields.literal(getattr(opts, sub)),
+                                 f"{fields.accepted(sp)}: {sp.doc}"))
     return rows
 
 

@@ -59,12 +59,18 @@ class PredictorLaw(ConsensusController):
         return out
 
     def predicted(self, state: np.ndarray, delivered: np.ndarray, ages: np.ndarray,
-                  feedforward: np.ndarray | None = None) -> Command:
+                  feedforward: np.ndarray | None = None, terms=None) -> Command:
         """Thesis inputs from ``(..., N, 12)`` current states, the delivered rows ``(..., N + E, 12)``
-        and their ages ``(N + E,)`` [s]."""
+        and their ages ``(N + E,)`` [s]; ``terms``: the options' terms (:class:`mjquad.control.options.LawTerms`)
+        on the predicted graph sum, or None."""
         s = chain_coordinates(state, self.config.g)
         c = self._delayed_chains(delivered, state if self.config.derivative_source == "current" else None)
-        return self.decouple(state, s, self._network_sum(self.predict(c, ages)), feedforward)
+        net = self._network_sum(self.predict(c, ages))
+        if terms is None:
+            return self.decouple(state, s, net, None, feedforward)
+        cmd = self.decouple(state, s, net, None, feedforward, terms(s, s, net))
+        terms.applied(cmd.virtual)
+        return cmd
 
 
 class PredictorController(ThesisController):
@@ -79,5 +85,5 @@ class PredictorController(ThesisController):
 
     def __call__(self, t: float, state: np.ndarray, delivery: Delivery, body_rates: np.ndarray) -> Wrench:
         ages = np.concatenate([self._own, np.asarray(delivery.delays, dtype=float)])
-        cmd = self.law.predicted(state, delivery.stacked, ages, self.feedforward(t))
+        cmd = self.law.predicted(state, delivery.stacked, ages, self.feedforward(t), self.terms)
         return self.wrench(cmd, state, body_rates)

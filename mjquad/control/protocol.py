@@ -76,6 +76,9 @@ class ControllerContext:
         formation: a :class:`mjquad.control.formation.Formation` (offsets from the leader), or
             None: no offsets (the thesis law, bit for bit).
         safety: a :class:`mjquad.control.safety.SafetyFilter` settings object, or None (no filter).
+        options: the controller's options (the ``[controller]`` table's keys, built as the
+            factory's ``Options`` dataclass), or None: its defaults.
+        station: ``(3,)`` the leader's initial position [m], where station-keeping holds it.
     """
 
     topology: Topology
@@ -90,6 +93,8 @@ class ControllerContext:
     leader: Any = None
     formation: Any = None
     safety: Any = None
+    options: Any = None
+    station: Any = None
 
     @property
     def n_agents(self) -> int:

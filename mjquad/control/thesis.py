@@ -22,6 +22,7 @@ import numpy as np
 from mjquad.core.errors import ConfigError
 from mjquad.control.gains import Gains
 from mjquad.network.layer import Delivery
+from mjquad.control.options import LawTerms, ThesisOptions
 from mjquad.control.protocol import ControllerContext, Wrench
 from mjquad.control.torque import TORQUE_MAPS, body_torque  # noqa: F401  (body_torque: re-exported)
 
@@ -192,32 +193,37 @@ class ConsensusController:
         current rows, then the delivered rows (:mod:`mjquad.control.formation`); the law acts on
         ``s - offsets`` (None: no formation, the thesis law as it is).
         """
+        return self.decouple(state, *self.terms(state, delivered, offsets), feedforward)
+
+    def terms(self, state: np.ndarray, delivered: np.ndarray, offsets: np.ndarray | None = None):
+        """``(s, net, s_law)``: the current chain coordinates ``(..., N, 10)``, the graph sum and
+        what the local law acts on (``s - offsets``; None without a formation: ``s``)."""
         g, n = self.config.g, self.n_agents
         if self.config.derivative_source == "delayed":
             # one pass over current and delayed rows: numpy's per-call cost dominates at small N
             both = chain_coordinates(np.concatenate([state, delivered], axis=-2), g)
             if offsets is None:
-                s, net = both[..., :n, :], self._network_sum(both[..., n:, :])
-            else:
-                rel = both - offsets
-                s, net = both[..., :n, :], self._network_sum(rel[..., n:, :])
-                return self.decouple(state, s, net, feedforward, rel[..., :n, :])
-        else:
-            s, net = chain_coordinates(state, g), self.network_sum(delivered, state)
-            if offsets is not None:
-                net = self._network_sum(self._delayed_chains(delivered, state) - offsets[..., n:, :])
-                return self.decouple(state, s, net, feedforward, s - offsets[..., :n, :])
-        return self.decouple(state, s, net, feedforward)
+                return both[..., :n, :], self._network_sum(both[..., n:, :]), None
+            rel = both - offsets
+            return both[..., :n, :], self._network_sum(rel[..., n:, :]), rel[..., :n, :]
+        s = chain_coordinates(state, g)
+        if offsets is None:
+            return s, self.network_sum(delivered, state), None
+        net = self._network_sum(self._delayed_chains(delivered, state) - offsets[..., n:, :])
+        return s, net, s - offsets[..., :n, :]
 
-    def decouple(self, state: np.ndarray, s: np.ndarray, net: np.ndarray, feedforward: np.ndarray | None,
-                 s_law: np.ndarray | None = None) -> Command:
+    def decouple(self, state: np.ndarray, s: np.ndarray, net: np.ndarray, s_law: np.ndarray | None,
+                 feedforward: np.ndarray | None, extra: np.ndarray | None = None) -> Command:
         """The virtual inputs ``l s - k net`` and (5.1)-(5.4) from current chain coordinates ``s``
         ``(..., N, 10)`` and the graph sum ``net`` ``(..., N, 10)``; ``s_law`` (formation:
-        ``s - offsets``) replaces ``s`` in the local law, never in the inverse maps (5.2)-(5.4)."""
+        ``s - offsets``) replaces ``s`` in the local law, never in the inverse maps (5.2)-(5.4).
+        ``extra`` ``(..., N, 3)``: added to every agent's virtual inputs (:mod:`mjquad.control.options`)."""
         g = self.config.g
         virtual = (s if s_law is None else s_law) @ self._L - net @ self._K  # (..., N, 3): u'_1 (z), u'_2 (y), u'_3 (x)
         if feedforward is not None:
             virtual[..., 1:, :] += feedforward
+        if extra is not None:
+            virtual += extra
         phi, theta = state[..., 3], state[..., 4]
         v, vd, w, wd = s[..., V], s[..., VD], s[..., W_], s[..., WD]
         u = np.empty(state.shape[:-1] + (4,))
@@ -233,8 +239,11 @@ class ThesisController:
     """The thesis law as a :class:`~mjquad.control.protocol.Controller`: (5.1)-(5.4) on the
     delivered delayed states, then ``T = m u1`` and the torque map with the nominal inertia.
 
-    Built from a :class:`~mjquad.control.protocol.ControllerContext` (registered as ``"thesis"``).
+    Built from a :class:`~mjquad.control.protocol.ControllerContext` (registered as ``"thesis"``);
+    its options (the ``[controller]`` table's keys) are :class:`ThesisOptions`.
     """
+
+    Options = ThesisOptions
 
     def __init__(self, ctx: ControllerContext):
         topo = ctx.topology
@@ -252,6 +261,12 @@ class ThesisController:
             from mjquad.control.formation import FormationTerms
 
             self.formation = FormationTerms(ctx.formation, topo.senders, ctx.own_delay, ctx.leader)
+        self.options = getattr(ctx, "options", None) or ThesisOptions()
+        self.terms = None  # station-keeping and integral action (control/options.py), else the thesis law
+        if self.options.active:
+            station = getattr(ctx, "station", None)
+            self.terms = LawTerms(self.options, ctx.gains.l2, ctx.gains.l4, topo.n_agents, 1.0 / ctx.control_rate,
+                                  np.zeros(3) if station is None else station)
 
     def arrays(self) -> LawArrays:
         """The law's gains, graph and vehicle figures as arrays (copies), for a compiled tick."""
@@ -281,20 +296,21 @@ class ThesisController:
         return self.wrench(self.command(t, state, delivery), state, body_rates)
 
     def command(self, t: float, state: np.ndarray, delivery: Delivery) -> Command:
-        """The thesis inputs and virtual inputs of this tick, before the torque map."""
-        if self.formation is None:
-            ff = self.feedforward(t)
-            if self.safety_feedforward is not None:
-                ff = self.safety_feedforward if ff is None else ff + self.safety_feedforward
-            return self.law(state, delivery.stacked, ff)
-        return self._formation_law(t, state, delivery)
+        """The thesis inputs and virtual inputs of this tick, before the torque map: the law on
+        ``s - D`` with formation offsets (fed forward when they turn), a virtual leader's and a
+        safety filter's feedforward, and the options' terms where any is on."""
+        offsets, ff = None, self.feedforward(t)
+        if self.formation is not None:
+            offsets, ff_formation = self.formation(t, delivery.delays, float(delivery.own[..., 0, 5]))
+            ff = _plus(ff, ff_formation)
+        ff = _plus(ff, self.safety_feedforward)
+        if self.terms is None:
+            return self.law(state, delivery.stacked, ff, offsets)
+        s, net, s_law = self.law.terms(state, delivery.stacked, offsets)
+        cmd = self.law.decouple(state, s, net, s_law, ff, self.terms(s, s if s_law is None else s_law, net))
+        self.terms.applied(cmd.virtual)
+        return cmd
 
-    def _formation_law(self, t: float, state: np.ndarray, delivery: Delivery) -> Command:
-        """The law on ``s - D`` (formation offsets lifted to the chains, fed forward when they turn)."""
-        offsets, ff_formation = self.formation(t, delivery.delays, float(delivery.own[..., 0, 5]))
-        ff = self.feedforward(t)
-        if ff_formation is not None:
-            ff = ff_formation if ff is None else ff + ff_formation
-        if self.safety_feedforward is not None:
-            ff = self.safety_feedforward if ff is None else ff + self.safety_feedforward
-        return self.law(state, delivery.stacked, ff, offsets)
+
+def _plus(a: np.ndarray | None, b: np.ndarray | None) -> np.ndarray | None:
+    return b if a is None else a if b is None else a + b

@@ -19,7 +19,7 @@ from mjquad.scenario.schema import GainsConfig, GraphConfig, Scenario
 from mjquad.scenario.toml import FILE_KEYS, apply, table_specs
 
 # Top-level keys whose value may be a string or a sub-table of their own keys.
-_TABLE_OR_VALUE = ("topology", "gains")
+_TABLE_OR_VALUE = ("topology", "gains", "controller")
 
 
 def _model(sc: Scenario, section: str, changes: Mapping[str, Any]):
@@ -36,6 +36,8 @@ def key_spec(sc: Scenario, key: str, changes: Mapping[str, Any] | None = None) -
     for i, part in enumerate(parts):
         path = ".".join(parts[: i + 1])
         model = _model(sc, section, changes) if section in ("network.delay", "network.loss") else None
+        if section == "controller":
+            model = changes.get("controller.name", changes.get("controller", sc.controller))
         table = {k: v for k, v in table_specs(section, model).items() if not (section == "" and k in FILE_KEYS)}
         if part not in table:
             where = f"table [{section}]" if section else "top level"

@@ -167,6 +167,20 @@ PRESETS.update({
         safety=SafetyConfig(mode="delay-aware"), duration=120.0, cutoff=0.1,
     ),
 })
+# thesis-f-realistic flown by the law with its options for real vehicles (mjquad.control.options):
+# the leader holds its station (its zero poles moved to -1.5/s, with integral action), the
+# followers add a small consensus integral, and every vehicle cancels its force and torque
+# disturbances with extended-state observers (5 and 15 rad/s). The followers keep a v 2 m behind
+# the leader instead of meeting it: in consensus on one point each vehicle would hover in another's
+# downwash (the rung "aero" of the ladder), which no law flies out of.
+PRESETS["thesis-f-realistic-pi"] = Scenario(
+    name="thesis-f-realistic-pi", topology="f", gains="thesis-f-0.5", network=NetworkConfig(DelayConfig(tau=0.5)),
+    fleet=PRESETS["thesis-f-realistic"].fleet, initial=InitialConfig(preset="table-5.1"),
+    formation=FormationConfig(shape="v", spacing=2.0, yaw=180.0), duration=120.0, cutoff=0.1,
+    controller_options=(("disturbance_bandwidth", (5.0, 15.0)), ("integral_gain", (0.05, 0.05)),
+                        ("station_integral", (0.3, 2.0)), ("station_pole", 1.5)),
+    **REALISTIC_EFFECTS,
+)
 DEFAULT_PRESET = "thesis-f"
 
 

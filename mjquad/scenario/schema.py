@@ -65,6 +65,41 @@ def _params(registry, cfg, section: str) -> tuple:
     return tuple(sorted(values.items()))
 
 
+def controller_options_class(name: str):
+    """The options dataclass of the registered controller ``name`` (its factory's ``Options``), or None."""
+    from mjquad.control.registry import CONTROLLERS
+
+    cls = getattr(CONTROLLERS.get(name), "Options", None)
+    return cls if dataclasses.is_dataclass(cls) else None
+
+
+def controller_params(name: str, given) -> tuple:
+    """The ``[controller]`` table's options for the controller ``name``: checked against its
+    ``Options`` dataclass (an unknown key names the known ones) and built once (its own checks),
+    as a sorted tuple of (key, value) without the keys left at their defaults."""
+    given = dict(given)
+    cls = controller_options_class(name)
+    own = fields.param_specs(cls) if cls is not None else {}
+    for key in given:
+        if key not in own:
+            accepted = f"it takes {', '.join(own)}" if own else "it takes no options"
+            raise ConfigError(f"controller.{key}: not an option of the {name} controller; {accepted}")
+    values = {}
+    for key, v in given.items():
+        values[key] = fields.as_tuple(v)
+        fields.check_value(f"controller.{key}", values[key], own[key])
+    if cls is not None:
+        try:
+            cls(**values)
+        except ConfigError:
+            raise
+        except (TypeError, ValueError, ArithmeticError) as exc:
+            raise ConfigError(f"controller: the {name} controller refused its options: {exc}") from None
+        base = fields.defaults(cls)
+        values = {k: v for k, v in values.items() if not (k in base and fields.as_tuple(base[k]) == v)}
+    return tuple(sorted(values.items()))
+
+
 def models_taking(registry, key: str) -> tuple[str, ...]:
     """The registered models whose class takes ``key`` (in ``DELAY_MODELS``, ``bound``: sine, random)."""
     return tuple(n for n in registry.names() if key in {f.name for f in dataclasses.fields(registry.get(n)) if f.init})
@@ -973,12 +1008,15 @@ class Scenario:
     plant: str = entry("mujoco", "str", "the plant: rigid bodies (mujoco) or the thesis model (3.24) (reference)",
                        choices=_registry_names("mjquad.vehicles.registry", "PLANTS"))
     seed: int = entry(0, "int", "the run's one RNG seed (delay frequencies, random delays, losses)", low=0, high=2**63 - 1, why="TOML's integers are 64-bit")
+    # its options: a [controller] table of name and the law's own keys (controller_options)
     controller: str = entry("thesis", "str", "the control law every follower flies",
                             choices=_registry_names("mjquad.control.registry", "CONTROLLERS"))
     formation: FormationConfig = entry(kind="table", doc="formation offsets from the leader", factory=FormationConfig)
     safety: SafetyConfig = entry(kind="table", doc="collision avoidance on delayed information", factory=SafetyConfig)
     faults: tuple = entry((), "tables", "the fault schedule: [[faults]] tables of time, kind, until, links or agent, "
                           "silence (mjquad run --fault KIND@TIME[:UNTIL[:TARGETS[:SILENCE]]])", item=FaultConfig)
+    # the controller's options, (key, value) pairs of a [controller] table (keys at their defaults dropped)
+    controller_options: tuple = ()
 
     def __post_init__(self):
         if not isinstance(self.name, str) or not self.name:
@@ -1005,6 +1043,17 @@ class Scenario:
         if self.faults:
             self.fault_schedule(topo)
         self.network.switching.build(topo, self.duration, self.seed)  # sub-graphs of the topology
+        object.__setattr__(self, "controller_options", controller_params(self.controller, self.controller_options))
+        opts = self.controller_settings()
+        if getattr(opts, "station_pole", 0.0) and self.leader.motion != "physical":
+            raise ConfigError(f"controller.station_pole = {opts.station_pole:g}: station-keeping needs a physical "
+                              f"leader; leader.motion = {self.leader.motion!r} prescribes its motion")
+
+    def controller_settings(self):
+        """The controller's options (its ``Options`` dataclass built from ``controller_options``), or
+        None for a controller without options."""
+        cls = controller_options_class(self.controller)
+        return None if cls is None else cls(**dict(self.controller_options))
 
     def fault_schedule(self, topo=None):
         """The :class:`mjquad.network.faults.Schedule` of ``faults`` on the topology's channels."""

@@ -39,14 +39,27 @@ _MODEL_REGISTRIES = {"network.delay": DELAY_MODELS, "network.loss": LOSS_MODELS}
 _REQUIRED = ("topology", "gains", "duration", "network.delay.model", "network.delay.tau", "initial")
 
 
+def _controller_names() -> tuple:
+    from mjquad.control.registry import CONTROLLERS
+
+    return CONTROLLERS.names()
+
+
 def table_specs(section: str, model: str | None = None) -> dict[str, Spec]:
-    """The keys of one table and their Specs; ``model``: the delay or loss model whose own
-    parameters the table also takes."""
-    out = dict(fields.specs(SECTIONS[section]))
+    """The keys of one table and their Specs; ``model``: the delay or loss model (or for
+    ``controller``, the controller) whose own parameters the table also takes."""
+    out = dict(fields.specs(SECTIONS[section])) if section != "controller" else {}
     if section == "":
         out = {**FILE_KEYS, **out}
     elif section == "topology":
         out.update(GRAPH_TABLE_KEYS)
+    elif section == "controller":  # name, then the named controller's own options
+        from mjquad.scenario.schema import controller_options_class
+
+        out = {"name": fields.specs(Scenario)["controller"]}
+        cls = controller_options_class(model) if isinstance(model, str) and model in _controller_names() else None
+        if cls is not None:
+            out.update(fields.param_specs(cls))
     elif section in _MODEL_REGISTRIES and isinstance(model, str) and model in _MODEL_REGISTRIES[section]:
         out.update(fields.param_specs(_MODEL_REGISTRIES[section].get(model), shared=set(out)))
     return out
@@ -68,6 +81,15 @@ def every_key() -> list[tuple[str, Spec, str | None, object]]:
                     continue
                 seen.add(path)
                 out.append((path, spec, model, defaults.get(key, spec.example)))
+    from mjquad.scenario.schema import controller_options_class
+
+    for name in _controller_names():  # a [controller] table's own keys, those of each controller's Options
+        cls = controller_options_class(name)
+        for key, spec in (fields.param_specs(cls) if cls is not None else {}).items():
+            path = f"controller.{key}"
+            if path not in seen:
+                seen.add(path)
+                out.append((path, spec, None, fields.defaults(cls)[key]))
     return out
 
 
@@ -109,6 +131,21 @@ def _gains_of(v):
     return cfg
 
 
+def _controller_of(base: Scenario, v) -> tuple[str, tuple]:
+    """(name, options) from ``controller = NAME`` (a new name: its options anew) or a
+    ``[controller]`` table (name and the controller's own keys, changing the base's options)."""
+    if not isinstance(v, dict):
+        name = fields.read_table({"controller": v}, "", {"controller": fields.specs(Scenario)["controller"]})["controller"]
+        return name, (base.controller_options if name == base.controller else ())
+    name = v.get("name", base.controller)
+    vals = fields.read_table(v, "controller", table_specs("controller", name))
+    name = vals.pop("name", base.controller)
+    if name not in _controller_names():
+        raise ConfigError(f"controller.name = {name!r}: expected one of {', '.join(_controller_names())}")
+    params = {**(dict(base.controller_options) if name == base.controller else {}), **vals}
+    return name, tuple(sorted(params.items()))
+
+
 def _model_config(base, table: dict, section: str, base_dir: Path | None):
     """``base`` (a DelayConfig or LossConfig) changed by a ``[network.delay]``/``[network.loss]``
     table: shared keys replace fields, the model's own keys go to ``params`` (all of them anew
@@ -132,7 +169,11 @@ def apply(base: Scenario, data: dict, base_dir: Path | None = None) -> Scenario:
 
     A ``[topology]`` or ``[gains]`` table replaces the whole topology or gains.
     """
+    data = dict(data)
+    controller = _controller_of(base, data.pop("controller")) if "controller" in data else None
     top = fields.read_table(data, "", table_specs(""))
+    if controller is not None:
+        top["controller"], top["controller_options"] = controller
     top.pop("schema", None)
     top.pop("base", None)
     net = fields.read_table(top.pop("network", {}), "network", table_specs("network"))
@@ -188,7 +229,9 @@ def from_dict(data: dict, base_dir: Path | None = None) -> Scenario:
             raise ConfigError(f"base = {data['base']!r}: expected a preset: {', '.join(PRESETS)}")
         base = PRESETS[data["base"]]
     else:
-        fields.read_table(data, "", table_specs(""))  # unknown keys and wrong types before 'missing'
+        # unknown keys and wrong types before 'missing' (a [controller] table is read by apply)
+        fields.read_table({k: v for k, v in data.items() if not (k == "controller" and isinstance(v, dict))}, "",
+                          table_specs(""))
         _check_required(data)
         base = Scenario(name="custom")
     return apply(base, data, base_dir)
@@ -289,6 +332,20 @@ def _toml_gains_table(cfg: GainsConfig) -> list[str]:
     return _gain_lines(cfg, ["designed", "theorem", "tau", "theta", "gamma", "s", "method"])
 
 
+def _toml_controller(sc: Scenario) -> list[str]:
+    """A ``[controller]`` table where options are set (else ``controller = NAME`` is a top-level line)."""
+    if not sc.controller_options:
+        return []
+    from mjquad.scenario.schema import controller_options_class
+
+    opts = sc.controller_settings()
+    specs = table_specs("controller", sc.controller)
+    out = ["", "[controller]  # the control law and its own options", line("name", sc.controller, specs["name"].comment())]
+    for key in fields.param_specs(controller_options_class(sc.controller)):
+        out.append(line(key, getattr(opts, key), specs[key].comment(), specs[key].example))
+    return out
+
+
 def _toml_network(nc: NetworkConfig, files: dict) -> list[str]:
     return [
         "", "[network]  # the delayed-message layer", *_lines(nc, "network", files),
@@ -322,7 +379,7 @@ def to_toml(sc: Scenario, gains=None, files: dict | None = None) -> str:
     """
     files = files or {}
     inline = isinstance(sc.topology, GraphConfig)
-    top = _lines(sc, "", files, skip=("topology", "gains"))
+    top = _lines(sc, "", files, skip=("topology", "gains", *(("controller",) if sc.controller_options else ())))
     if not inline:  # the topology line sits with the run's other top-level keys, after the name
         top[1:1] = _toml_topology(sc.topology, files)
     lines = [
@@ -332,6 +389,7 @@ def to_toml(sc: Scenario, gains=None, files: dict | None = None) -> str:
         *top,
         *(_toml_topology(sc.topology, files) if inline else []),
         *_toml_gains(sc.gains, gains),
+        *_toml_controller(sc),
         *_toml_network(sc.network, files),
         *_toml_vehicles(sc, files),
         *_toml_faults(sc.faults, files),

@@ -111,11 +111,13 @@ def unsupported(sc: Scenario) -> str | None:
     """The key of the first feature a batch does not fly (it has no fleet axis for it), or None:
     rotor actuation, the realism tables, formations, the safety filter, contact monitors, channel
     queues, faults, radio range and switching graphs (the channel gate). Such a
-    scenario runs alone (:func:`groups` puts it in a group of its own; :func:`run_batch` refuses it)."""
+    scenario runs alone (:func:`groups` puts it in a group of its own; :func:`run_batch` refuses it);
+    so does one with controller options."""
     checks = (("fleet.actuation", sc.fleet.actuation != "wrench"), ("fleet.vehicle_contacts", sc.fleet.vehicle_contacts),
               *((t, getattr(getattr(sc, t, None), "enabled", False)) for t in ("aero", "wind", "sensing", "mismatch", "observer")),
               ("formation", getattr(sc.formation, "active", False)), ("safety.mode", sc.safety.mode != "off"),
-              ("network.capacity", sc.network.capacity is not None))
+              ("network.capacity", sc.network.capacity is not None),
+              ("controller", bool(sc.controller_options)))  # the options' integral sums have no fleet axis
     key = next((key for key, on in checks if on), None)
     if key is None and solo.make_gate(sc, build_topology(sc.topology)) is not None:
         key = "faults" if sc.faults else "network.radio or network.switching"

@@ -599,7 +599,8 @@ def eligible(plant, ctrl, net, setup) -> bool:
 
     return (type(plant) is MujocoPlant and type(ctrl) is ThesisController
             and net.semantics == "signal" and net.n_agents >= 2 and net.history.buffer.ndim == 3
-            and ctrl.arrays().derivative_source == "delayed")
+            and ctrl.arrays().derivative_source == "delayed"
+            and ctrl.terms is None)  # the options' terms (control/options.py) are not compiled
 
 
 @dataclasses.dataclass(frozen=True)

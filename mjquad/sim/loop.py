@@ -125,8 +125,9 @@ def make_plant(setup: Setup, plant: str | None = None) -> Plant:
     return factory(plant_context(setup))
 
 
-def controller_context(setup: Setup, own_delay: float | None = None) -> ControllerContext:
-    """What a controller factory is built from, resolved from the scenario."""
+def controller_context(setup: Setup, own_delay: float | None = None, options=None) -> ControllerContext:
+    """What a controller factory is built from, resolved from the scenario; ``options``: the
+    controller's (the scenario's ``[controller]`` keys, for the scenario's own controller)."""
     sc = setup.scenario
     vehicle = vehicle_spec(sc)
     return ControllerContext(
@@ -134,7 +135,7 @@ def controller_context(setup: Setup, own_delay: float | None = None) -> Controll
         control_rate=sc.control_rate,
         own_delay=float(sc.network.delay.build().nominal) if own_delay is None else own_delay,
         torque_map=sc.fleet.torque_map, derivative_source=sc.fleet.derivative_source, leader=setup.leader,
-        formation=sc.formation.build(setup.topology.n_agents),
+        formation=sc.formation.build(setup.topology.n_agents), options=options, station=setup.positions[0].copy(),
     )
 
 
@@ -146,19 +147,22 @@ def make_controller(setup: Setup, controller=None, own_delay: float | None = Non
     ready :class:`Controller`. ``safety`` (a :class:`mjquad.control.safety.SafetySettings`, see
     :func:`safety_settings`) wraps it in the collision-avoidance filter.
     """
+    sc = setup.scenario
+    options = sc.controller_settings() if controller is None or controller == sc.controller else None
     if controller is None:
-        controller = setup.scenario.controller
+        controller = sc.controller
     if isinstance(controller, str):
         controller = CONTROLLERS.get(controller)
     if not callable(controller):
         raise ConfigError(f"controller = {controller!r}: expected a registered name ({', '.join(CONTROLLERS)}), "
                           "a factory (context) -> controller, or a controller")
     if _is_factory(controller):
-        controller = controller(controller_context(setup, own_delay))
+        controller = controller(controller_context(setup, own_delay, options))
     if safety is not None:  # the CBF filter between the law and the vehicles (control/safety.py)
         from mjquad.control.safety import SafetyFilter
 
-        controller = SafetyFilter(controller, dataclasses.replace(controller_context(setup, own_delay), safety=safety))
+        controller = SafetyFilter(controller, dataclasses.replace(controller_context(setup, own_delay, options),
+                                                                  safety=safety))
     return controller
 
 

@@ -1,7 +1,8 @@
 """``mjquad ablate``: the realism ladder of a scenario on MuJoCo (issue 10, item 9).
 
 Rungs: the scenario as given (``ideal``), each effect of :data:`mjquad.scenario.realism.EFFECTS`
-alone on top of it, then all of them together (``all``). Per rung, one run at the scenario's own
+alone on top of it, then all of them together (``all``); with other controllers (``--controller``),
+the whole ladder again for each (its rungs named ``"rung (label)"``). Per rung, one run at the scenario's own
 delay gives t_c, the l2-norm, the final consensus error, the peak tilt, the fraction of time any
 rotor is saturated and the minimum separation; then the delay at which convergence is lost is
 bracketed by bisection over ``network.delay.tau`` (the gains are kept), every probe a real run.
@@ -158,16 +159,29 @@ class _Search:
                 "text": f"{self.lo:.3g} - {self.hi:.3g}"}
 
 
-def ladder(sc: Scenario, settings: Settings = Settings()) -> dict:
-    """Every rung's figures and delay bracket (JSON-ready); see the module docstring."""
+def ladder(sc: Scenario, settings: Settings = Settings(), controllers: dict | None = None) -> dict:
+    """Every rung's figures and delay bracket (JSON-ready); see the module docstring.
+
+    ``controllers``: ``{label: scenario}`` whose controller (``controller`` and its
+    ``[controller]`` options) flies the whole ladder again, each rung then named
+    ``"rung (label)"``; the scenario's own controller first, as ``"rung"``."""
     t0 = time.perf_counter()
-    scen = rungs(sc, settings.effects)
+    variants = {"": sc}
+    for label, other in (controllers or {}).items():
+        variants[label] = dataclasses.replace(sc, controller=other.controller,
+                                              controller_options=other.controller_options)
+    scen, effect = {}, {}
+    for label, v in variants.items():
+        for n, s in rungs(v, settings.effects).items():
+            key = f"{n} ({label})" if label else n
+            scen[key], effect[key] = s, n
     predicted = {n: linear_margin(s) for n, s in scen.items()}
     plans = {n: _plan(s, settings, predicted[n]) for n, s in scen.items()}
     done = _drive(plans, settings)
     rows = []
     for n, (base, search) in done.items():
-        row = {"rung": n, "overrides": _overrides(n, settings.effects), **base, "linear_margin": predicted[n],
+        row = {"rung": n, "controller": scen[n].controller, "controller_options": dict(scen[n].controller_options),
+               "overrides": _overrides(effect[n], settings.effects), **base, "linear_margin": predicted[n],
                "motor_lag": motor_lag(scen[n])}
         if search is not None:
             row["convergence_lost"] = {**search.report(), "probes": search.probes}
