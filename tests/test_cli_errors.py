@@ -91,6 +91,8 @@ CASES = [
     ("controller-leader-integral-alone", BASE + "[controller]\nstation_integral = [0.1, 0.1]\n", [],
      "controller.station_integral"),
     ("cli-set-negative-integral", None, ["--set", "controller.integral_gain=[-1, 0]"], "controller.integral_gain"),
+    ("controller-observer-past-the-rate", BASE + "control_rate = 100.0\nrecord_rate = 100.0\n[controller]\n"
+     "disturbance_bandwidth = [60.0, 0.0]\n", [], "controller.disturbance_bandwidth = [60.0, 0.0]: the force observer"),
     ("controller-options-virtual-leader", 'base = "thesis-helix"\n[controller]\nstation_pole = 1.0\n', [],
      "controller.station_pole = 1: station-keeping needs a physical leader"),
     ("cli-set-wrong-type", None, ["--set", "seed=1.5"], "seed"),

@@ -129,7 +129,7 @@ def test_the_observers_estimate_a_constant_force_and_torque():
     assert out[:, 2] == pytest.approx(L4_THESIS[2] * terms.force[:, 2] - terms.torque[:, 1], rel=1e-12)
 
 
-@pytest.mark.slow  # two 120 s realistic runs, about 2 minutes
+@pytest.mark.slow  # 150 s of realistic flight, about 2 minutes
 def test_the_realistic_pi_preset_holds_a_heavier_offset_fleet_where_the_thesis_law_loses_it():
     """thesis-f-realistic-pi with a 5 % mass error and a 5 mm centre-of-mass offset on top: the
     leader stays at its station and the formation forms (the turbulence keeps it tens of cm from
@@ -144,6 +144,35 @@ def test_the_realistic_pi_preset_holds_a_heavier_offset_fleet_where_the_thesis_l
     last = r.times >= r.times[-1] - 30.0
     station = np.linalg.norm(r.states[last, 0, 0:3] - r.states[0, 0, 0:3], axis=-1)
     assert station.max() < 0.3 and err[last].max() < 0.6, (station.max(), err[last].max())
-    thesis = loop.run(dataclasses.replace(sc, controller_options=()))
+    thesis = loop.run(dataclasses.replace(sc, controller_options=(), duration=30.0))  # lost well before 30 s
     drift = np.linalg.norm(thesis.states[-1, 0, 0:3] - thesis.states[0, 0, 0:3])
     assert drift > 50.0 or thesis.status == "diverged", (thesis.status, drift)
+
+
+def test_a_user_controller_reads_its_own_options_from_the_controller_table():
+    """A registered factory with an ``Options`` dataclass gets the [controller] table's keys,
+    checked against it (the seam delay and loss models have through ``params``)."""
+    from mjquad.control.registry import CONTROLLERS
+    from mjquad.control.thesis import ThesisController
+
+    @dataclasses.dataclass(frozen=True)
+    class Opts:
+        stiffness: float = dataclasses.field(default=1.0, metadata={"doc": "how stiff", "unit": "1/s^2"})
+
+    class Stiff(ThesisController):
+        Options = Opts
+
+        def __init__(self, ctx):
+            super().__init__(dataclasses.replace(ctx, options=None))
+            self.stiffness = ctx.options.stiffness
+
+    CONTROLLERS.register("test-stiff", Stiff)
+    try:
+        sc = override(preset("thesis-f"), {"controller.name": "test-stiff", "controller.stiffness": 3.5})
+        assert sc.controller == "test-stiff" and sc.controller_options == (("stiffness", 3.5),)
+        assert from_dict(tomllib.loads(to_toml(sc))) == sc
+        assert loop.make_controller(loop.resolve(sc)).stiffness == 3.5
+        with pytest.raises(ConfigError, match="controller.station_pole: not an option of the test-stiff controller"):
+            dataclasses.replace(sc, controller_options=(("station_pole", 1.0),))
+    finally:
+        CONTROLLERS.unregister("test-stiff")

@@ -146,3 +146,31 @@ def test_a_killed_writer_not_yet_reaped_is_not_alive():
         os.waitpid(pid, 0)
     assert writer_alive({"host": host, "pid": os.getpid()}) is True
     assert writer_alive({"host": "elsewhere", "pid": os.getpid()}) is None
+
+
+def test_a_kill_between_the_headers_of_one_flush_loads_the_rows_every_file_holds(tmp_path):
+    """A flush writes every file's rows, then rewrites each header in turn: a kill between two
+    headers leaves times.npy a chunk longer than states.npy. The folder loads (and `result check`
+    reports) the rows all files hold, a prefix of the run."""
+    import dataclasses
+    import json
+    import shutil
+
+    from mjquad.scenario.config import preset
+    from mjquad.sim import loop
+    from mjquad.sim.recorder import npy_header
+
+    full = loop.run(dataclasses.replace(preset("thesis-f"), duration=0.5), stream=True)
+    out = tmp_path / ".run.x.tmp"
+    shutil.copytree(Path(full.storage) / STREAM_DIR, out / STREAM_DIR)
+    (out / PARTIAL).write_text(json.dumps({"scenario": "thesis-f", "duration": 0.5, "pid": 0, "host": "elsewhere"}))
+    states = out / STREAM_DIR / "states.npy"
+    with open(states, "r+b") as f:  # the states header one flush behind: 20 rows, the data past them written
+        f.write(npy_header(np.dtype(float), (20, *full.states.shape[1:])))
+    r = Result.load(out)
+    assert len(r.times) == len(r.states) == len(r.inputs) == len(r.actuators) == 20
+    assert all(len(v) == 20 for v in r.extra.values())
+    assert np.array_equal(r.times, full.times[:20]) and np.array_equal(r.states, full.states[:20])
+    assert r.status == "interrupted" and r.status_time == float(full.times[19])
+    p = _mjquad("result", "check", str(tmp_path / "run"))  # the run's --out: its hidden sibling is what a kill left
+    assert "20 samples up to" in p.stdout, p.stdout

@@ -109,6 +109,14 @@ class ThesisOptions:
             raise ConfigError(f"controller.integral_band = {band!r}: expected an error in (0, {MAX_BAND:g}] m")
         object.__setattr__(self, "integral_band", float(band))
 
+    def check_rate(self, control_rate: float) -> None:
+        """The observers are stepped once a control tick (Euler): each bandwidth at most half the rate."""
+        for name, w in zip(("force", "torque"), self.disturbance_bandwidth):
+            if w > 0.5 * control_rate:
+                raise ConfigError(f"controller.disturbance_bandwidth = {list(self.disturbance_bandwidth)!r}: the {name} "
+                                  f"observer is stepped once a control tick; expected at most {0.5 * control_rate:g} "
+                                  "rad/s (half the control rate)")
+
     @property
     def active(self) -> bool:
         """Whether any option changes the thesis law."""
@@ -166,12 +174,7 @@ class LawTerms:
         wa, wu = options.disturbance_bandwidth
         self.gains = np.array([[2.0 * wa, wa * wa], [2.0 * wu, wu * wu]])  # (L1, L2) of each observer level
         self.observe = (wa > 0.0, wu > 0.0)
-        if wu > 0.0 and wu * dt > 0.5:
-            raise ConfigError(f"controller.disturbance_bandwidth = {list(options.disturbance_bandwidth)!r}: the torque "
-                              f"observer is stepped once a tick; expected at most {0.5 / dt:g} rad/s")
-        if wa > 0.0 and wa * dt > 0.5:
-            raise ConfigError(f"controller.disturbance_bandwidth = {list(options.disturbance_bandwidth)!r}: the force "
-                              f"observer is stepped once a tick; expected at most {0.5 / dt:g} rad/s")
+        options.check_rate(1.0 / dt)
         self.lv = np.full(n, float(l4[2]))  # each agent's local gain on the tilt v (and w)
         if self.station:
             self.lv[0] = station_gains(l4, options.station_pole)[2]

@@ -304,6 +304,10 @@ class Result:
                 raise ValueError("its trajectory/ lacks the recorded arrays")
         except (OSError, ValueError) as exc:
             raise ConfigError(f"result {str(d)!r}: a run's unfinished folder that cannot be read ({exc})") from None
+        # a kill between the headers of one flush (each file's header is rewritten in turn) leaves
+        # files a chunk apart: every array is cut to the rows all of them hold
+        n = min(len(a) for a in arr.values())
+        arr = {k: a[:n] for k, a in arr.items()}
         times = arr["times"]
         last = float(times[-1]) if len(times) else None
         until = "before its first sample" if last is None else f"after t = {last:g} s"

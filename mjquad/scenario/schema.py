@@ -1045,6 +1045,8 @@ class Scenario:
         self.network.switching.build(topo, self.duration, self.seed)  # sub-graphs of the topology
         object.__setattr__(self, "controller_options", controller_params(self.controller, self.controller_options))
         opts = self.controller_settings()
+        if hasattr(opts, "check_rate"):  # options stepped once a control tick
+            opts.check_rate(self.control_rate)
         if getattr(opts, "station_pole", 0.0) and self.leader.motion != "physical":
             raise ConfigError(f"controller.station_pole = {opts.station_pole:g}: station-keeping needs a physical "
                               f"leader; leader.motion = {self.leader.motion!r} prescribes its motion")
