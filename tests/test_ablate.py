@@ -149,6 +149,7 @@ def test_cli_ablate_writes_the_table(tmp_path, capsys):
     (["--steps", "-1"], "steps"),
     (["--workers", "0"], "--workers"),
     (["--set", "wind.sigma=-1"], "wind.sigma"),
+    (["--controller", "thesis-f-realistic-pi", "--controller", "thesis-f-realistic-pi"], "a second controller labelled"),
 ])
 def test_cli_ablate_bad_input_is_one_line_exit_2(tmp_path, capsys, args, needle):
     out = tmp_path / "x"

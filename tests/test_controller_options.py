@@ -9,6 +9,7 @@ import pytest
 
 from mjquad.control.gains import L2_THESIS, L4_THESIS
 from mjquad.control.options import LawTerms, ThesisOptions, station_gains
+from mjquad.control.thesis import ThesisController
 from mjquad.core.errors import ConfigError
 from mjquad.scenario.config import preset
 from mjquad.scenario.overrides import override, override_assignments
@@ -176,3 +177,30 @@ def test_a_user_controller_reads_its_own_options_from_the_controller_table():
             dataclasses.replace(sc, controller_options=(("station_pole", 1.0),))
     finally:
         CONTROLLERS.unregister("test-stiff")
+
+
+def test_options_go_to_a_controller_that_takes_them_and_are_refused_by_one_that_does_not():
+    sc = override(preset("thesis-f"), PI)
+    setup = loop.resolve(sc)
+    assert loop.make_controller(setup, "predictor").terms is not None  # the predictor takes the thesis options
+    assert loop.make_controller(setup, ThesisController).terms is not None
+    with pytest.raises(ConfigError, match=r"lambda_law': the scenario's \[controller\] options \(integral_gain"):
+        def lambda_law(ctx):
+            return ThesisController(ctx)
+        loop.make_controller(setup, lambda_law)
+    assert loop.make_controller(loop.resolve(preset("thesis-f")), lambda_law).terms is None  # no options: as before
+
+
+def test_observers_are_refused_where_they_would_cancel_another_correction():
+    sc = override(preset("rendezvous-avoid"), {"controller.disturbance_bandwidth": [2.0, 6.0]})
+    with pytest.raises(ConfigError, match="controller.disturbance_bandwidth: with safety.mode on"):
+        loop.run(dataclasses.replace(sc, controller="predictor", duration=0.1))
+    assert loop.run(dataclasses.replace(sc, duration=0.1)).status == "completed"  # the thesis law's fast path
+
+
+def test_inactive_options_fly_the_batch_and_the_compiled_tick():
+    from mjquad.sim import batch
+
+    sc = override(preset("thesis-f"), {"controller.integral_band": 0.2})  # changes nothing while no integral is on
+    assert sc.controller_options and batch.unsupported(sc) is None
+    assert loop.make_controller(loop.resolve(sc)).terms is None

@@ -51,7 +51,13 @@ def cmd_ablate(a: argparse.Namespace) -> int:
                                bisect=not a.no_bisect, workers=a.workers, progress=not a.quiet)
     sc = apply_overrides(load_scenario(a.scenario), a)
     # their [controller] tables, each labelled by the preset's name or the file's stem
-    controllers = {Path(text).stem if text.endswith(".toml") else text: load_scenario(text) for text in a.controller}
+    controllers = {}
+    for text in a.controller:
+        label = Path(text).stem if text.endswith(".toml") else text
+        if label in controllers:
+            raise ConfigError(f"--controller {text!r}: a second controller labelled {label!r}; expected distinct "
+                              "presets or file names")
+        controllers[label] = load_scenario(text)
     for text, other in controllers.items():
         ablate.rungs(dataclasses.replace(sc, controller=other.controller, controller_options=other.controller_options),
                      settings.effects)  # the controller with this scenario, checked before a run starts

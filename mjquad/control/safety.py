@@ -131,6 +131,10 @@ class SafetyFilter:
         self.scatter[rec, np.arange(rec.size)] = 1.0
         # the thesis controller (not a subclass with its own law) is corrected before its torque map
         self.fast = type(inner).__call__ is ThesisController.__call__
+        terms = getattr(inner, "terms", None)
+        if not self.fast and terms is not None and any(terms.observe):
+            raise ConfigError("controller.disturbance_bandwidth: with safety.mode on, only the thesis controller "
+                              "tells its observers the filter's correction (they would cancel it as a disturbance)")
         self.ticks = self.active = self.violations = 0
         # the correction is recomputed every `every` ticks and held in between (cfg.update_rate)
         self.every = max(1, int(round(ctx.control_rate / cfg.update_rate)))

@@ -40,6 +40,10 @@ class _Stage:
 
     def __init__(self, inner, n: int, rows: np.ndarray, residual: bool):
         self.inner, self.rows, self.residual = inner, rows, residual
+        terms = getattr(inner, "terms", None)
+        if residual and terms is not None and any(terms.observe):
+            raise ConfigError("controller.disturbance_bandwidth: the law's observers would cancel a residual policy's "
+                             "actions as a disturbance; set it to [0, 0] for residual = True")
         self.action = np.zeros((rows.size, 4))
 
     def __call__(self, t, state, delivery, body_rates) -> Wrench:

@@ -117,7 +117,8 @@ def unsupported(sc: Scenario) -> str | None:
               *((t, getattr(getattr(sc, t, None), "enabled", False)) for t in ("aero", "wind", "sensing", "mismatch", "observer")),
               ("formation", getattr(sc.formation, "active", False)), ("safety.mode", sc.safety.mode != "off"),
               ("network.capacity", sc.network.capacity is not None),
-              ("controller", bool(sc.controller_options)))  # the options' integral sums have no fleet axis
+              ("controller", getattr(sc.controller_settings(), "active", bool(sc.controller_options))))
+    # active options' integrals and observers have no fleet axis
     key = next((key for key, on in checks if on), None)
     if key is None and solo.make_gate(sc, build_topology(sc.topology)) is not None:
         key = "faults" if sc.faults else "network.radio or network.switching"

@@ -148,7 +148,7 @@ def make_controller(setup: Setup, controller=None, own_delay: float | None = Non
     :func:`safety_settings`) wraps it in the collision-avoidance filter.
     """
     sc = setup.scenario
-    options = sc.controller_settings() if controller is None or controller == sc.controller else None
+    given = sc.controller if controller is None else controller
     if controller is None:
         controller = sc.controller
     if isinstance(controller, str):
@@ -156,6 +156,7 @@ def make_controller(setup: Setup, controller=None, own_delay: float | None = Non
     if not callable(controller):
         raise ConfigError(f"controller = {controller!r}: expected a registered name ({', '.join(CONTROLLERS)}), "
                           "a factory (context) -> controller, or a controller")
+    options = _options_for(sc, given, controller)
     if _is_factory(controller):
         controller = controller(controller_context(setup, own_delay, options))
     if safety is not None:  # the CBF filter between the law and the vehicles (control/safety.py)
@@ -164,6 +165,20 @@ def make_controller(setup: Setup, controller=None, own_delay: float | None = Non
         controller = SafetyFilter(controller, dataclasses.replace(controller_context(setup, own_delay, options),
                                                                   safety=safety))
     return controller
+
+
+def _options_for(sc: Scenario, given, factory):
+    """The scenario's controller options for ``factory`` (the scenario's own controller, or another
+    that takes the same options class), else None; options it cannot take are refused, never dropped."""
+    from mjquad.scenario.schema import controller_options_class
+
+    cls = controller_options_class(sc.controller)
+    takes = cls is not None and _is_factory(factory) and getattr(factory, "Options", None) is cls
+    if sc.controller_options and not takes:
+        keys = ", ".join(k for k, _ in sc.controller_options)
+        raise ConfigError(f"controller = {_label(given)!r}: the scenario's [controller] options ({keys}) are the "
+                          f"{sc.controller} controller's, which this controller does not take")
+    return sc.controller_settings() if takes else None
 
 
 def _label(controller) -> str:
@@ -399,8 +414,9 @@ class _Loop:
             if kernel is not None and self._plain() and kernel.eligible(self.plant, self.ctrl, self.net, setup):
                 self.fused = _compiled(kernel, self)
             if fused and self.fused is None:
+                why = " ([controller] options run on the numpy tick)" if getattr(self.ctrl, "terms", None) else ""
                 raise ConfigError("fused = True: this run is not one the fused tick covers (mjquad.sim.kernel.eligible), "
-                                  "or numba is unavailable")
+                                  f"or numba is unavailable{why}")
         overdue = _overdue_age(sc, self.net)
         self.rotors = bool(getattr(self.plant, "rotors", False))  # rotor mode: rotor thrusts are recorded
         extras = rotor_extras(topo.n_agents) if self.rotors else None

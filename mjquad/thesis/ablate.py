@@ -303,7 +303,8 @@ def markdown(result: dict) -> str:
              + (f"{s['bracket']} s" if s["bracket"] else f"[delay, {s['hi_factor']:g} x linear margin]")
              + "; the loss lies between the last converged and the first failed probe") if s["bisect"]
             else "- convergence lost: not searched (--no-bisect)",
-            "- linear margin: mjquad margin with the rung's motor lag (the mean of spin-up and spin-down)", ""]
+            "- linear margin: mjquad margin with the rung's motor lag (the mean of spin-up and spin-down), of the "
+            "thesis law (without [controller] options)", ""]
     lines = ["| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
     lines += ["| " + " | ".join(row) + " |" for row in table_rows(result)]
     return "\n".join(head + lines) + "\n"
