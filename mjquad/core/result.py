@@ -307,7 +307,7 @@ class Result:
         # a kill between the headers of one flush (each file's header is rewritten in turn) leaves
         # files a chunk apart: every array is cut to the rows all of them hold
         n = min(len(a) for a in arr.values())
-        arr = {k: a[:n] for k, a in arr.items()}
+        arr = {k: a[:n] if len(a) > n else a for k, a in arr.items()}  # unsliced: still mapped (a[:0] is not)
         times = arr["times"]
         last = float(times[-1]) if len(times) else None
         until = "before its first sample" if last is None else f"after t = {last:g} s"
