@@ -182,3 +182,29 @@ def test_rendering_does_not_change_the_rollout():
         seen.append(obs["state"])
         env.close()
     assert np.array_equal(seen[0], seen[1])
+
+
+def test_mujoco_raising_in_mj_step_terminates_the_episode_with_the_error():
+    """A MuJoCo control callback (a user's, inside mj_step) makes the fleet model invalid from
+    t = 0.5 s: the step ends the episode (terminated, MuJoCo's message), never an exception."""
+    import mujoco
+
+    env = FleetEnv("thesis-f", ticks=100, controller="residual", overrides={"duration": 3.0})
+    _, info = env.reset(seed=0)
+    nbody = env.episode.loop.plant.model.nbody
+
+    def callback(m, d):
+        if d.time >= 0.5 and m.nbody == nbody:
+            m.opt.integrator = 77
+
+    mujoco.set_mjcb_control(callback)
+    try:
+        for _ in range(30):
+            obs, reward, term, trunc, info = env.step(np.zeros(env.action_space.shape))
+            if term or trunc:
+                break
+    finally:
+        mujoco.set_mjcb_control(None)
+    assert term and not trunc
+    assert info["reason"] == "MuJoCo error in mj_step: mj_step: invalid integrator"
+    assert info["t"] == pytest.approx(0.5, abs=0.11)

@@ -127,3 +127,27 @@ def test_bad_actions_and_a_step_before_reset():
     bad[1, 2, 0] = -1.0
     with pytest.raises(ValueError, match=r"actions\[1, 2, 0\] = -1.0: outside the action space"):
         vec.step(bad)
+
+
+def test_a_fleet_mujoco_refuses_ends_its_episode_with_the_error_and_the_others_fly_on(monkeypatch):
+    from mjquad.sim import batch
+
+    real = batch._MujocoFleets.step
+
+    def step(self, n, ids=None):  # fleet 1's model copy made invalid from t = 0.1 s: mju_error in its mj_step
+        if not hasattr(self, "_test_integrator"):
+            self._test_integrator = self.batch.expand("opt.integrator")
+        self._test_integrator[1] = 77 if self.batch.bind("time")[1] >= 0.1 else self.model.opt.integrator
+        return real(self, n, ids)
+
+    monkeypatch.setattr(batch._MujocoFleets, "step", step)
+    vec = _vec(3, ticks=20, overrides={"duration": 3.0})
+    _, info = vec.reset(seed=0)
+    for j in range(10):
+        obs, r, term, trunc, info = vec.step(info["hover"])
+        if term.any():
+            break
+    assert term.tolist() == [False, True, False] and not trunc.any()
+    assert info["reason"][1] == "MuJoCo error in mj_step: mj_step: invalid integrator"
+    assert obs["time"][1, 0] == pytest.approx(0.1, abs=0.021)
+    assert np.isfinite(obs["state"]).all()

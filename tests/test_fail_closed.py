@@ -195,3 +195,134 @@ def test_an_absurd_value_is_refused_and_a_stage_s_non_finite_output_fails_the_ru
     assert r.reason.startswith(stage) and "agent" in r.reason and "t = " in r.reason, r.reason
     err = capfd.readouterr().err
     assert "RuntimeWarning" not in err and "overflow" not in err, err
+
+
+# -- MuJoCo raising inside compiled code: the guarded step (mjquad/sim/guard.py) -------------------
+def _tiny():
+    m = mujoco.MjModel.from_xml_string('<mujoco><worldbody><body><freejoint/><geom size=".1"/></body></worldbody>'
+                                       '</mujoco>')
+    return m, mujoco.MjData(m)
+
+
+def test_the_guarded_step_steps_as_mj_step_and_turns_an_mju_error_into_the_bindings_message():
+    from mjquad.sim import guard
+
+    assert guard.address() is not None, guard.unavailable()
+    m, d = _tiny()
+    m2, d2 = _tiny()
+    ctx = guard.context()
+    assert guard.guarded_step(m, d, 25, ctx) == 0
+    mujoco.mj_step(m2, d2, 25)
+    assert d.time == d2.time and np.array_equal(d.qpos, d2.qpos)  # the same C mj_step, called 25 times
+    m.opt.integrator = m2.opt.integrator = 77  # not an mjtIntegrator: mju_error in mj_step
+    assert guard.guarded_step(m, d, 3, ctx) == 1
+    with pytest.raises(mujoco.FatalError) as bindings:
+        mujoco.mj_step(m2, d2)
+    assert guard.message(ctx) == str(bindings.value) == "mj_step: invalid integrator"
+    # the previous handler is back: the bindings still raise their own error afterwards
+    with pytest.raises(mujoco.FatalError, match="invalid integrator"):
+        mujoco.mj_step(m, d)
+
+
+def test_the_guarded_step_passes_mujoco_s_warnings_to_the_handler_that_was_active():
+    from mjquad.sim import guard
+
+    m, d = _tiny()
+    d.qvel[0] = np.nan
+    with mjwarnings.captured() as seen:
+        assert guard.guarded_step(m, d, 1, guard.context()) == 0
+    assert len(seen) == 1 and "QVEL" in seen[0]
+    assert d.warning[int(mujoco.mjtWarning.mjWARN_BADQVEL)].number == 1
+
+
+@pytest.fixture
+def breaks_at_one_second():
+    """``install(nbody)``: MuJoCo's control callback (a user's, called inside mj_step) makes the
+    fleet models of ``nbody`` bodies invalid from t = 1 s, so the mj_step of that tick ends in
+    mju_error. Installed once the models are built (the bindings cannot call a Python callback
+    while a model compiles) and removed after the test."""
+
+    def install(nbody):
+        def callback(m, d):
+            if d.time >= 1.0 and m.nbody == nbody:
+                m.opt.integrator = 77
+
+        mujoco.set_mjcb_control(callback)
+
+    yield install
+    mujoco.set_mjcb_control(None)
+
+
+def test_mujoco_raising_inside_the_compiled_chunks_fails_the_run_as_the_numpy_tick_does(breaks_at_one_second,
+                                                                                         tmp_path):
+    sc = _short()
+    loop = sim._Loop(sim.resolve(sc), None)
+    assert loop.fused is not None and loop.fused.chunks  # compiled chunks: mj_step called from compiled code
+    breaks_at_one_second(loop.plant.model.nbody)
+    compiled, numpy_tick = sim.run(sc), sim.run(sc, fused=False)
+    for r in (compiled, numpy_tick):
+        assert r.status == "failed"
+        assert r.reason == "MuJoCo error in mj_step: mj_step: invalid integrator", r.reason
+        assert r.status_time == pytest.approx(1.0, abs=2e-3)
+        assert r.times[-1] == pytest.approx(1.0, abs=2e-3) and np.isfinite(r.states).all()
+    assert compiled.status_time == numpy_tick.status_time and compiled.times.size == numpy_tick.times.size
+    np.testing.assert_allclose(compiled.states, numpy_tick.states, rtol=1e-9, atol=1e-9)
+    back = Result.load(compiled.save(tmp_path / "run"))
+    assert back.status == "failed" and back.reason == compiled.reason and back.times.size == compiled.times.size
+
+
+def test_on_threads_only_the_fleet_mujoco_refuses_fails(breaks_at_one_second):
+    from mjquad.scenario.overrides import override
+
+    good, bad = override(_short(), {"topology": "ring:6", "initial.preset": "sphere-5.6"}), _short()
+    sizes = [sim._Loop(sim.resolve(s), None).plant.model.nbody for s in (good, bad)]
+    assert sizes[0] != sizes[1]
+    breaks_at_one_second(sizes[1])
+    runs = sim.run_many([good, bad, good, bad], threads=2)
+    assert [r.status for r in runs] == ["completed", "failed", "completed", "failed"], [r.reason for r in runs]
+    assert all("invalid integrator" in r.reason for r in runs[1::2])
+    assert runs[0].times.size == runs[2].times.size and np.array_equal(runs[0].states, runs[2].states)
+
+
+def test_without_the_guard_the_compiled_tick_steps_through_the_bindings_and_says_so_once(monkeypatch, capfd):
+    from mjquad.sim import guard
+
+    monkeypatch.setattr(guard, "_built", [(None, None, "OSError: no _setjmp here")])
+    monkeypatch.setattr(sim, "_said", set())
+    loops = [sim._Loop(sim.resolve(_short(duration=0.2)), None) for _ in range(2)]
+    assert all(lp.fused is not None and not lp.fused.chunks for lp in loops)  # ticked from Python
+    err = capfd.readouterr().err.strip().splitlines()
+    assert err == ["mjquad: MuJoCo's errors cannot be caught in compiled code here (RuntimeError: OSError: no "
+                   "_setjmp here); the compiled tick steps through the bindings instead"], err
+    r = sim.run(_short(duration=0.2))
+    assert r.status == "completed"
+    np.testing.assert_allclose(r.states, sim.run(_short(duration=0.2), fused=False).states, rtol=1e-9, atol=1e-9)
+
+
+def test_a_batched_fleet_mujoco_refuses_fails_alone_and_the_others_fly_on(monkeypatch, tmp_path):
+    """mujoco.batch raises SimulationError for the simulations whose mj_step raised (they keep their
+    state, the others step): that fleet stops with status failed and its samples, as alone."""
+    from mjquad.sim import batch
+
+    real = batch._MujocoFleets.step
+
+    def step(self, n, ids=None):  # fleet 1's model copy made invalid from t = 1 s (its own integrator)
+        if self.batch.bind("time")[1] >= 1.0:
+            if not hasattr(self, "_test_integrator"):
+                self._test_integrator = self.batch.expand("opt.integrator")
+            self._test_integrator[1] = 77
+        return real(self, n, ids)
+
+    monkeypatch.setattr(batch._MujocoFleets, "step", step)
+    scs = [_short(seed=i) for i in range(3)]
+    runs = batch.run_batch(scs)
+    assert [r.status for r in runs] == ["completed", "failed", "completed"], [r.reason for r in runs]
+    bad = runs[1]
+    assert bad.reason == "MuJoCo error in mj_step: mj_step: invalid integrator"
+    assert bad.status_time == pytest.approx(1.0, abs=2e-3) and bad.times[-1] == pytest.approx(1.0, abs=2e-3)
+    assert np.isfinite(bad.states).all()
+    alone = sim.run(scs[0], fused=False)
+    np.testing.assert_allclose(runs[0].states, alone.states, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(bad.states, alone.states[:bad.times.size], rtol=1e-9, atol=1e-9)
+    back = Result.load(bad.save(tmp_path / "run"))
+    assert back.status == "failed" and back.times.size == bad.times.size

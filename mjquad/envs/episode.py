@@ -6,10 +6,12 @@ from __future__ import annotations
 
 import dataclasses
 
+import mujoco
 import numpy as np
 
 from mjquad.control.protocol import Wrench
 from mjquad.core.errors import ConfigError, StageFailure
+from mjquad.sim import guard
 
 
 def scenario_of(scenario, overrides: dict):
@@ -88,6 +90,8 @@ class Episode:
             self.seen = loop.sense(self.k)
         except StageFailure as exc:  # a non-finite command or stage output: the episode ends there
             return str(exc)
+        except mujoco.FatalError as exc:  # mju_error in mj_step: the episode ends there, as a run fails
+            return guard.reason(str(exc))
         c = loop.contacts
         return self.seen.reason or ("" if c is None or c.first_collision is None
                                     else f"collision: {c.first_collision['bodies']}")

@@ -111,7 +111,7 @@ class FleetVectorEnv(VectorEnv):
             loop.apply(cmd)
             running = loop.alive & ~ended
             if running.any():
-                loop.plant.step(self.sc.steps_per_control, None if running.all() else np.nonzero(running)[0])
+                loop.physics(self.k, running)  # a fleet MuJoCo refuses ends its episode (terminated)
             self.k += 1
             if j == self.ticks - 1 and ended.any():  # their episodes begin now: the network as fresh from this tick
                 idx = np.nonzero(ended)[0]

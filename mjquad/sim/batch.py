@@ -59,6 +59,7 @@ from mjquad.core.progress import Progress
 from mjquad.core.result import Result
 from mjquad.core.rotation import W, body_rate_to_euler_rate, euler_to_quat, quat_to_euler
 from mjquad.network.batch import BatchNetwork
+from mjquad.sim import guard
 from mjquad.scenario.config import Scenario, build_topology
 from mjquad.sim import loop as solo
 from mjquad.sim.recorder import sample_count
@@ -223,10 +224,16 @@ class _MujocoFleets:
         """``fleets``' state rows back to the hover key (the initial states), as at construction."""
         self.batch.reset(ids=fleets, keyframe=self.fleet.hover_key)
 
-    def step(self, n: int, ids=None) -> None:
+    def step(self, n: int, ids=None) -> dict[int, str]:
+        """n physics steps of fleets ``ids`` (None: all); ``{fleet: MuJoCo's error}`` of those whose
+        mj_step raised (they keep their state before the call; the others stepped)."""
         if self._ctrl is None and self._wrench is not None:
             self._write_xfrc(0.5 * n * self.model.opt.timestep)
-        self.batch.step(ids, nstep=n)
+        try:
+            self.batch.step(ids, nstep=n)
+        except mujoco.batch.SimulationError as e:
+            return {int(f): self.batch.error(int(f)) for f in e.ids}
+        return {}
 
     def set_leader(self, s: np.ndarray) -> None:
         """Every fleet's agent 0 prescribed to ``s`` (12,): MujocoPlant.set_agent_state(0, s)."""
@@ -260,14 +267,15 @@ class _ReferenceFleets:
         self.x0, self.u0 = np.array(state0[0]), self.plant.u[0].copy()  # the initial state and command
         self.state, self.body_rates, self.apply = self.plant.state, self.plant.body_rates, self.plant.apply
 
-    def step(self, n: int, ids=None) -> None:
+    def step(self, n: int, ids=None) -> dict[int, str]:
         if ids is None:
             self.plant.step(n)
-            return
+            return {}
         sub = copy.copy(self.plant)  # only the running fleets: ReferencePlant.step on their rows
         sub.x, sub.u = self.plant.x[ids], self.plant.u[ids]
         sub.step(n)
         self.plant.x[ids] = sub.x
+        return {}
 
     def set_leader(self, s: np.ndarray) -> None:
         self.plant.x[:, 0] = s
@@ -459,13 +467,22 @@ class _BatchLoop:
                     if k % sc.controls_per_record == 0:
                         bar.update(k / sc.control_rate)
                     if k < self.n_ticks:
-                        self.plant.step(sc.steps_per_control, None if self.alive.all() else np.nonzero(self.alive)[0])
+                        self.physics(k, self.alive)
+                        if not self.alive.any():
+                            break
             except KeyboardInterrupt:
                 live = np.nonzero(self.alive)[0]
                 self._stop(live, "interrupted", k / sc.control_rate, [""] * live.size)
         live = np.nonzero(self.alive)[0]
         for f in live:
             self.channels[f] = self.net.channel_report(f)
+
+    def physics(self, k: int, running: np.ndarray) -> None:
+        """The physics steps after tick k of the ``running`` fleets (a mask). A fleet whose mj_step
+        raised stops as it would alone: status ``failed`` at tick k, its samples kept."""
+        raised = self.plant.step(self.sc.steps_per_control, None if running.all() else np.nonzero(running)[0])
+        if raised:
+            self._stop(list(raised), "failed", k / self.sc.control_rate, [guard.reason(why) for why in raised.values()])
 
     def result(self, f: int, wall_time: float) -> Result:
         """Fleet f's Result: what loop._Loop.result gives for it alone (but the wall time: the batch's / B)."""

@@ -9,7 +9,8 @@ chunks, none from Python at all.
 
 Whole chunks of ticks, one record tick to the next, run in one compiled call (:func:`k_run`,
 :meth:`FusedTick.run_chunks`): MuJoCo's C ``mj_step`` is called from the compiled code (the
-bindings' ``_address`` of the model and data). Python runs once a chunk: the delay sampler (tick
+bindings' ``_address`` of the model and data) through :mod:`mjquad.sim.guard`, so an ``mju_error``
+stops the run with status ``failed`` instead of ending the process. Python runs once a chunk: the delay sampler (tick
 by tick, in order), the record, the progress bar. Ticked from Python (a hooked tick, a streamed
 recorder), a tick is one compiled call (:func:`k_front`) of the same code.
 
@@ -25,7 +26,6 @@ interpolated delivery computes them afresh.
 
 from __future__ import annotations
 
-import ctypes
 import dataclasses
 import functools
 import math
@@ -45,6 +45,7 @@ from numba.np.arrayobj import make_array, populate_array
 from mjquad.control.protocol import Wrench
 from mjquad.control.thesis import ThesisController
 from mjquad.network.layer import Delivery
+from mjquad.sim import guard
 
 NO_COMPILE_ENV = "MJQUAD_NO_COMPILE"
 
@@ -64,32 +65,19 @@ _OK, _NON_FINITE, _TILT, _AHEAD = 0, 1, 2, 3
 REASONS = {_NON_FINITE: "non-finite state", _TILT: "roll or pitch beyond 85 deg"}
 
 
-def _indirect(n: int):
-    """An intrinsic ``call(fn, p1..pn)``: the C function at address ``fn`` taking ``n`` pointers
-    (given as integers), returning nothing. The address is an argument, not a constant baked into
-    the code, so callers stay cacheable (numba refuses to cache a ctypes global)."""
+@intrinsic
+def _guarded(typingctx, fn, model, data, n, ctx):
+    """``fn(model, data, n, ctx)``: :func:`mjquad.sim.guard.guarded_step` at address ``fn`` (all
+    integers), returning its code (0, or 1 on an mju_error)."""
 
     def codegen(context, builder, signature, llargs):
-        ptr = ir.IntType(8).as_pointer()
-        f = builder.inttoptr(llargs[0], ir.FunctionType(ir.VoidType(), [ptr] * n).as_pointer())
-        builder.call(f, [builder.inttoptr(a, ptr) for a in llargs[1:]])
-        return context.get_dummy_value()
+        ptr, i64 = ir.IntType(8).as_pointer(), ir.IntType(64)
+        f = builder.inttoptr(llargs[0], ir.FunctionType(ir.IntType(32), [ptr, ptr, i64, ptr]).as_pointer())
+        m, d, count, c = llargs[1:]
+        code = builder.call(f, [builder.inttoptr(m, ptr), builder.inttoptr(d, ptr), count, builder.inttoptr(c, ptr)])
+        return builder.sext(code, i64)
 
-    def typer(typingctx, fn, *args):
-        return types.void(fn, *args), codegen
-
-    return typer
-
-
-@intrinsic
-def _call2(typingctx, fn, a, b):
-    return _indirect(2)(typingctx, fn, a, b)
-
-
-def _mj_step_address() -> int:
-    """The address of MuJoCo's C ``mj_step`` (the library the bindings load: one process, one copy)."""
-    lib = os.path.join(os.path.dirname(mujoco.__file__), f"libmujoco.so.{mujoco.__version__}")
-    return ctypes.cast(ctypes.CDLL(lib).mj_step, ctypes.c_void_p).value
+    return types.int64(fn, model, data, n, ctx), codegen
 
 
 @_njit(cache=True)
@@ -349,7 +337,7 @@ _I = ("counts", "readers", "receivers", "starts", "has_in", "sent", "delivered",
 (ANG, TANC, S, NU, STACKED, TAN_STACKED, U, VIRTUAL, ACT, CHAINS, DIFF, PARAMS, LK, WEIGHTS, INITIAL,
  INITIAL_TAN, TIMES, TARG, LAST_READ, D, TRIG, FF) = range(len(_F))
 COUNTS, READERS, RECEIVERS, STARTS, HAS_IN, SENT, DELIVERED, REORDERED = range(len(_I))
-_PROBLEM, _CONSENSUS = 4, 5
+_PROBLEM, _CONSENSUS, _MJ_ERROR = 4, 5, 6
 
 
 def _shapes(n: int, e: int, n_in: int) -> tuple[dict, dict]:
@@ -506,10 +494,11 @@ def consensus_error(s):
 
 @_njit(cache=True, nogil=True)  # other threads run while a chunk steps: fleets on threads, one MjData each
 def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own_delay, period, max_tilt, warnings,
-          fatal, out, half_hold, xfrc_mode, delays, step, model, data, nstep, every, last, rec, r, overdue, limit,
+          fatal, out, half_hold, xfrc_mode, delays, step, ctx, model, data, nstep, every, last, rec, r, overdue, limit,
           lead_q, lead_v, lead_ff):
-    """Ticks ``ka..kb`` as :func:`k_front` computes them, with MuJoCo's ``mj_step`` (at address
-    ``step``) called ``nstep`` times between ticks (and before ``ka`` when ``lead``);
+    """Ticks ``ka..kb`` as :func:`k_front` computes them, with MuJoCo's ``mj_step`` called ``nstep``
+    times between ticks (and before ``ka`` when ``lead``) through :mod:`mjquad.sim.guard` (at
+    address ``step``, its context at address ``ctx``: an mju_error stops the chunk, _MJ_ERROR);
     ``delays[k - ka]`` the channels' delays of tick k (interpolated deliveries; a whole-period
     constant delay: ``delays[0]``). A virtual leader (``lead_q`` not empty): agent 0's free joint
     set to ``lead_q[k - ka]``, ``lead_v[k - ka]`` before tick k, the feedforward ``lead_ff[k - ka]``.
@@ -524,9 +513,8 @@ def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own
     d_buf, ff = _v1(F, fo, D), _v1(F, fo, FF)
     leader = lead_q.shape[0] > 0
     for k in range(ka, kb + 1):
-        if k > ka or lead:
-            for _ in range(nstep):
-                _call2(step, model, data)
+        if (k > ka or lead) and _guarded(step, model, data, nstep, ctx) != 0:
+            return _MJ_ERROR, k, r  # mju_error in the steps after tick k - 1: the message is in ctx
         if leader:
             j = k - ka
             for c in range(7):
@@ -671,8 +659,11 @@ class FusedTick:
                              self.out, self.half_hold, self.xfrc)
         self.step = functools.partial(mujoco.mj_step, plant.model, plant.data)  # (nstep=n): no plant frame
         self.tick = self._tick_function()
-        self.chunks = COMPILED  # uncompiled, the ticks go from Python (mj_step through the bindings)
-        self.mj_step = _mj_step_address()
+        # uncompiled, or where MuJoCo's errors cannot be caught in compiled code (guard.unavailable()),
+        # the ticks go from Python, mj_step through the bindings
+        self.chunks = COMPILED and guard.address() is not None
+        self.mj_step = guard.address() or 0
+        self._ctx = guard.context()  # the guarded step's jump buffer and an error's message
         # ticks a chunk when the kernel writes the records: ~1 s of simulation, its delays at most 4 MB
         self.chunk = self.every * max(1, min(int(round(self.rate / self.every)), (1 << 19) // max(1, e * self.every)))
         self._D = np.zeros((self.chunk, e))
@@ -680,7 +671,7 @@ class FusedTick:
         self._lead = (np.zeros((rows, 7)), np.zeros((rows, 6)), np.zeros((rows, 3)))
         self._run = _entry(k_run, q, v, self.F, self.fo, self.I, self.io, hist.buffer, self.hist_tan, 0, 0, False,
                            self.lag, float(self.rate), self.own_delay, self.period, self.max_tilt, pa.warnings,
-                           pa.fatal, self.out, self.half_hold, self.xfrc, self._D, self.mj_step,
+                           pa.fatal, self.out, self.half_hold, self.xfrc, self._D, self.mj_step, self._ctx.ctypes.data,
                            pa.model._address, pa.data._address, self.nstep, self.every,
                            self.last, _NO_ROWS, 0, 0.0, 0.0, *self._lead)  # the row arrays' types: the recorder comes later
 
@@ -711,7 +702,8 @@ class FusedTick:
         mine = _recorder_rows(rec)  # None: the recorder is called from Python at each record tick
         rows = mine if mine is not None else _NO_ROWS
         args = (self.own_delay, self.period, self.max_tilt, pa.warnings, pa.fatal, out, self.half_hold,
-                self.xfrc, D, self.mj_step, pa.model._address, pa.data._address, self.nstep, every, last, rows)
+                self.xfrc, D, self.mj_step, self._ctx.ctypes.data, pa.model._address, pa.data._address, self.nstep,
+                every, last, rows)
         tail = (float(getattr(rec, "overdue", 0.0)), float(limit))
         run, ka = self._run, start
         stop = start  # the last tick run: Ctrl-C from here on stops the run there (its record done or not)
@@ -739,6 +731,9 @@ class FusedTick:
                 net.age = D[k - ka if lag < 0 else 0].copy()
                 if code == _CONSENSUS:
                     return "diverged", t, f"consensus error beyond {limit:g} m"
+                if code == _MJ_ERROR:  # in the steps after tick k - 1, as the bindings' FatalError there
+                    hist.latest = k - 1
+                    return "failed", (k - 1) / rate, guard.reason(guard.message(self._ctx))
                 if code > _OK:
                     hist.latest = k - 1
                     if code == _AHEAD:

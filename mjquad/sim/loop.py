@@ -43,6 +43,7 @@ from mjquad.network import topology
 from mjquad.network.layer import Network
 from mjquad.control.gains import Gains
 from mjquad.scenario.config import Scenario, build_gains, build_topology, to_toml
+from mjquad.sim import guard
 from mjquad.sim.recorder import (Recorder, StreamRecorder, observer_extras, rotor_extras, sample_count,
                                  stream_directory, wind_extras)
 from mjquad.vehicles import mjwarnings
@@ -351,9 +352,9 @@ class Sensed:
 _said: set[str] = set()  # what the compiled tick's absence was already reported for
 
 
-def _unavailable(what: str, exc: BaseException) -> None:
-    """One line on stderr, once a process: the compiled tick cannot be used, runs tick in numpy."""
-    line = f"mjquad: {what} ({type(exc).__name__}: {' '.join(str(exc).split())[:200]}); ticking in numpy instead"
+def _unavailable(what: str, exc: BaseException, instead: str = "ticking in numpy instead") -> None:
+    """One line on stderr, once a process: the compiled tick (or part of it) cannot be used."""
+    line = f"mjquad: {what} ({type(exc).__name__}: {' '.join(str(exc).split())[:200]}); {instead}"
     if line not in _said:
         _said.add(line)
         print(line, file=sys.stderr)
@@ -375,8 +376,12 @@ def _compiled(kernel, loop):
         sc = loop.sc
         timing = kernel.Timing(sc.control_rate, sc.steps_per_control, sc.physics_dt, sc.controls_per_record,
                                loop.n_ticks, MAX_TILT, MAX_CONSENSUS_ERROR)
-        return kernel.FusedTick(loop.plant, loop.net, loop.ctrl.arrays(), timing, loop.record, loop.setup.leader,
-                                loop.ctrl.feedforward)
+        fused = kernel.FusedTick(loop.plant, loop.net, loop.ctrl.arrays(), timing, loop.record, loop.setup.leader,
+                                 loop.ctrl.feedforward)
+        if kernel.COMPILED and not fused.chunks:
+            _unavailable("MuJoCo's errors cannot be caught in compiled code here", RuntimeError(guard.unavailable()),
+                         "the compiled tick steps through the bindings instead")
+        return fused
     except kernel.COMPILE_ERRORS as exc:  # a numba typing or lowering error: reported, never a crash
         _unavailable("numba could not compile the tick", exc)
         return None
@@ -566,7 +571,7 @@ class _Loop:
             except KeyboardInterrupt:
                 return "interrupted", k / sc.control_rate, ""
             except mujoco.FatalError as e:  # mju_error inside mj_step: the samples so far are kept
-                return "failed", k / sc.control_rate, f"MuJoCo error in mj_step: {' '.join(str(e).split())}"
+                return "failed", k / sc.control_rate, guard.reason(str(e))
         return "completed", None, ""
 
     def _warnings_meta(self) -> dict:
