@@ -197,3 +197,17 @@ def test_cli_ablate_flies_the_ladder_again_per_controller(tmp_path, capsys):
     assert main(["ablate", str(toml), "--out", str(tmp_path / "y"), "--controller", "nope.toml"]) == 2
     err = capsys.readouterr().err.strip()
     assert "nope.toml" in err and "\n" not in err and not (tmp_path / "y").exists()
+
+
+def test_cli_ablate_flies_the_ladder_again_over_a_flight_stack(tmp_path):
+    toml = tmp_path / "cheap.toml"
+    toml.write_text(C.to_toml(_cheap()))
+    out = tmp_path / "ladder"
+    assert main(["ablate", str(toml), "--out", str(out), "--effects", "mismatch", "--no-bisect", "--workers", "1",
+                 "--duration", "2", "-q", "--flight-stack", "se3"]) == 0
+    rows = {r["rung"]: r for r in json.loads((out / "ablate.json").read_text())["rungs"]}
+    own = [n for n in rows if "(" not in n]
+    assert own and sorted(rows) == sorted(own + [f"{n} (flight_stack=se3)" for n in own])
+    for n in own:
+        assert rows[n]["flight_stack"] == "none" and rows[f"{n} (flight_stack=se3)"]["flight_stack"] == "se3"
+        assert rows[f"{n} (flight_stack=se3)"]["final_error"] != rows[n]["final_error"]  # the stack flew it

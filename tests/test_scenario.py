@@ -74,7 +74,7 @@ def _assert_same_run(a, b):
     x, y = _arrays(a), _arrays(b)
     assert x.keys() == y.keys()
     for k in x:
-        assert np.array_equal(x[k], y[k]), k
+        assert np.array_equal(x[k], y[k], equal_nan=True), k  # NaN where a stage has no value (a stack's u)
 
 
 def _run(*args):

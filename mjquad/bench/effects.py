@@ -1,6 +1,6 @@
 """Cost of issue 10 C's effects in the closed loop (``mjquad bench --only effects``): thesis-f
-(4 agents, 1 kHz) with each of aerodynamics' terms, wind, sensing, mismatch and the law's options
-(station-keeping, integrals, disturbance observers) alone and the effects all together, against the same loop without them, measured alternately in one run, in blocks of 100
+(4 agents, 1 kHz) with each of aerodynamics' terms, wind, sensing, mismatch, the law's options
+(station-keeping, integrals, disturbance observers) and the se3 flight stack alone and the effects all together, against the same loop without them, measured alternately in one run, in blocks of 100
 ticks. Microseconds of the thread's CPU time per control tick (tick plus its physics steps), the
 minimum over blocks (on a shared machine the CPU time of the least disturbed block is the
 steadiest figure), and the ratio to the ideal loop."""
@@ -32,6 +32,8 @@ def cases(sim_seconds: float) -> dict:
         "mismatch": {"mismatch": S.MismatchConfig(mass=0.05, spread=0.02)},
         # the law's options (control/options.py; the numpy tick, as every effect here)
         "controller_options": {"controller_options": scenario.preset("thesis-f-realistic-pi").controller_options},
+        # the law as a 50 Hz outer loop over the se3 stack at 500 Hz (control/flight.py; the numpy tick)
+        "flight_stack_se3": {"flight_stack": S.FlightStackConfig(kind="se3")},
         "all": {"aero": S.AeroConfig(rotor_drag=True, body_drag=True, ground_effect=True, downwash=True),
                 "wind": wind, "sensing": _SENSING, "mismatch": S.MismatchConfig(inertia=(0.05, 0.05, 0.05))},
     }

@@ -9,12 +9,14 @@ from pathlib import Path
 import time
 
 from mjquad.core.errors import ConfigError
+from mjquad.scenario.schema import FLIGHT_STACKS
 
 EXAMPLES = """examples:
   mjquad ablate thesis-f --out ablate/f                       # every effect; under 10 minutes on 2 cores
   mjquad ablate thesis-f --out ablate/f-lag --effects motor_lag --steps 4
   mjquad ablate my.toml --out ablate/my --bracket 0.5,2.0 --duration 60
   mjquad ablate thesis-f --out ablate/pi --no-bisect --controller thesis-f-realistic-pi   # a ladder per controller
+  mjquad ablate crazyflie-f --out ablate/se3 --no-bisect --flight-stack se3   # the law over an onboard stack
 exit codes: 0 written, 2 bad input (nothing written)."""
 
 
@@ -58,9 +60,13 @@ def cmd_ablate(a: argparse.Namespace) -> int:
             raise ConfigError(f"--controller {text!r}: a second controller labelled {label!r}; expected distinct "
                               "presets or file names")
         controllers[label] = load_scenario(text)
+    for kind in a.flight_stack:  # the scenario's own law over each vehicle's onboard stack
+        label = f"flight_stack={kind}"
+        if label in controllers:
+            raise ConfigError(f"--flight-stack {kind!r}: given twice; expected distinct kinds")
+        controllers[label] = dataclasses.replace(sc, flight_stack=dataclasses.replace(sc.flight_stack, kind=kind))
     for text, other in controllers.items():
-        ablate.rungs(dataclasses.replace(sc, controller=other.controller, controller_options=other.controller_options),
-                     settings.effects)  # the controller with this scenario, checked before a run starts
+        ablate.rungs(ablate.with_controller(sc, other), settings.effects)  # checked before a run starts
     ablate.rungs(sc, settings.effects)  # every rung's overrides checked before a run starts
     # an empty folder, or one holding only an earlier ladder's files; never a folder of the user's own
     check_output_dir(a.out, force=True, accept=_holds_only_ablate, kind="an mjquad ablate")
@@ -92,5 +98,8 @@ def register(sub) -> None:
     p.add_argument("--controller", action="append", default=[], metavar="SCENARIO",
                    help="also fly the ladder with this preset's or .toml file's controller and its [controller] "
                         "options (repeatable; its rungs are named 'rung (NAME)', NAME the preset or the file's stem)")
+    p.add_argument("--flight-stack", action="append", default=[], metavar="KIND", choices=FLIGHT_STACKS[1:],
+                   help="also fly the ladder with the scenario's law over this onboard stack (repeatable; its rungs "
+                        "are named 'rung (flight_stack=KIND)')")
     add_scenario_overrides(p)
     p.set_defaults(func=cmd_ablate)

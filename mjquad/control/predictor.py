@@ -77,6 +77,8 @@ class PredictorController(ThesisController):
     """The predictor as a :class:`~mjquad.control.protocol.Controller` (thrust ``m u1`` and the
     torque map exactly as the thesis controller)."""
 
+    setpoints = None  # no setpoint form yet: its prediction is written for the torque-level chains
+
     def __init__(self, ctx: ControllerContext):
         super().__init__(ctx)
         base = self.law

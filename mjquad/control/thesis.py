@@ -22,6 +22,7 @@ import numpy as np
 from mjquad.core.errors import ConfigError
 from mjquad.control.gains import Gains
 from mjquad.network.layer import Delivery
+from mjquad.control.flight import Setpoints
 from mjquad.control.options import LawTerms, ThesisOptions
 from mjquad.control.protocol import ControllerContext, Wrench
 from mjquad.control.torque import TORQUE_MAPS, body_torque  # noqa: F401  (body_torque: re-exported)
@@ -310,6 +311,35 @@ class ThesisController:
         cmd = self.law.decouple(state, s, net, s_law, ff, self.terms(s, s if s_law is None else s_law, net))
         self.terms.applied(cmd.virtual)
         return cmd
+
+
+    def setpoints(self, t: float, state: np.ndarray, delivery: Delivery, position_gain: np.ndarray) -> Setpoints:
+        """The law as an outer loop over an onboard stack (:mod:`mjquad.control.flight`) whose
+        position gain is ``position_gain`` (3,) [1/s^2]. Each follower's acceleration demand is the
+        z chain's law (the double-integrator chain whose gains the LMI designed at this delay)
+        applied on x, y and z alike,
+
+            a_i = l_2 [p_i, v_i] - k_2 sum_j a_ij ([p_i, v_i](t - tau) - [p_j, v_j](t - tau_ij)),
+
+        sent as the position setpoint ``p_i + a_i / K_p`` with its own velocity (the stack's
+        position loop then demands a_i, and its integral integrates the consensus demand: a steady
+        disturbance, wind or a mass error, leaves no consensus error), yaw 0 as (5.1). The leader,
+        with no incoming channel and no position feedback in the thesis (l2[0] = 0), holds its
+        station (its initial position). Formation offsets apply."""
+        offsets = None
+        if self.formation is not None:
+            offsets, _ = self.formation(t, delivery.delays, float(delivery.own[..., 0, 5]))
+        s, net, s_law = self.law.terms(state, delivery.stacked, offsets)
+        local = s if s_law is None else s_law
+        lz, lzd, kz, kzd = (self.law._L[Z, 0], self.law._L[ZD, 0], self.law._K[Z, 0], self.law._K[ZD, 0])
+        acc = np.stack([lz * local[..., c] + lzd * local[..., cd] - kz * net[..., c] - kzd * net[..., cd]
+                        for c, cd in ((X, XD), (Y, YD), (Z, ZD))], axis=-1)
+        pos, vel = state[..., 0:3] + acc / np.asarray(position_gain, dtype=float), state[..., 6:9].copy()
+        station = getattr(self.ctx, "station", None)
+        pos[..., 0, :] = state[..., 0, 0:3] if station is None else station
+        vel[..., 0, :] = 0.0
+        n = state.shape[:-1]
+        return Setpoints(pos, vel, np.zeros(n + (3,)), np.zeros(n), np.ones(n, dtype=bool))
 
 
 def _plus(a: np.ndarray | None, b: np.ndarray | None) -> np.ndarray | None:

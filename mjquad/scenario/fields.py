@@ -117,6 +117,8 @@ def check_value(path: str, v, spec: Spec) -> None:
     if kind == "str":
         if not isinstance(v, str):
             raise ConfigError(f"{path} = {v!r}: expected {accepted(spec)}")
+        if spec.file and "\0" in v:  # no file system names one: the operating system refuses the path
+            raise ConfigError(f"{path} = {v!r}: expected a file path without NUL characters")
     elif kind == "bool":
         if not isinstance(v, (bool, np.bool_)):
             raise ConfigError(f"{path} = {v!r}: expected true or false")

@@ -5,6 +5,7 @@ from __future__ import annotations
 from mjquad.core.errors import ConfigError
 from mjquad.scenario.schema import DelayConfig, FleetConfig, FormationConfig, InitialConfig, LeaderConfig, NetworkConfig, Scenario
 from mjquad.scenario.schema import AeroConfig, FaultConfig, MismatchConfig, RadioConfig, SafetyConfig, SensingConfig, WindConfig
+from mjquad.scenario.schema import FlightStackConfig, LossConfig
 
 # RotorS hummingbird.xacro's motor time constants (up, down) [s]; the asset's rotor actuators and
 # its motor_tau_down numeric hold the same values (tests/test_rotors.py checks they agree).
@@ -180,6 +181,22 @@ PRESETS["thesis-f-realistic-pi"] = Scenario(
     controller_options=(("disturbance_bandwidth", (5.0, 15.0)), ("integral_gain", (0.05, 0.05)),
                         ("station_integral", (0.3, 2.0)), ("station_pole", 1.5)),
     **REALISTIC_EFFECTS,
+)
+# A Crazyflie 2.x fleet as real ones fly: the consensus law as a 50 Hz outer loop sending position
+# setpoints over a 50 Hz radio (0.5 s delay, 5 % of the packets lost), each vehicle tracking them with
+# the firmware's Lee controller at its 500 Hz attitude rate on its own sensed state (motion-capture
+# noise), through the rotor limits and motor lag, in a 1.1 m/s wind with turbulence and drag, in a
+# v of 0.5 m behind the leader (out of each other's downwash). The cutoff (0.1 m) is above what
+# the turbulence and the noise leave (about 3 cm).
+PRESETS["crazyflie-swarm"] = Scenario(
+    name="crazyflie-swarm", topology="f", gains="thesis-f-0.5",
+    network=NetworkConfig(DelayConfig(tau=0.5), semantics="packet", message_rate=50.0,
+                          loss=LossConfig(model="bernoulli", p=0.05)),
+    fleet=PRESETS["crazyflie-f"].fleet, initial=PRESETS["crazyflie-f"].initial,
+    aero=AeroConfig(rotor_drag=True, body_drag=True, downwash=True), wind=WindConfig(mean=(1.0, 0.5, 0.0), sigma=0.2),
+    sensing=SensingConfig(position_noise=0.001, attitude_noise=0.002, velocity_noise=0.01, rate_noise=0.01),
+    formation=FormationConfig(shape="v", spacing=0.5, yaw=180.0),
+    flight_stack=FlightStackConfig(kind="se3", rate=500.0, outer_rate=50.0), duration=120.0, cutoff=0.1,
 )
 DEFAULT_PRESET = "thesis-f"
 

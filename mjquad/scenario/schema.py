@@ -894,6 +894,7 @@ class SensingConfig:
 
 
 OBSERVER_SOURCES = ("full", "observer")
+FLIGHT_STACKS = ("none", "se3")  # mjquad.control.flight.STACKS
 
 
 @dataclasses.dataclass(frozen=True)
@@ -923,6 +924,44 @@ class ObserverConfig:
     @property
     def enabled(self) -> bool:
         return self.state_source == "observer"
+
+
+@dataclasses.dataclass(frozen=True)
+class FlightStackConfig:
+    """An onboard flight stack between the law and the vehicle (``[flight_stack]``,
+    :mod:`mjquad.control.flight`): the law then sends setpoints over the network's delays at
+    ``outer_rate``, and each vehicle tracks them at ``rate`` on its own sensed state, through the
+    allocation (the wrench, or the mixer and the rotor limits). ``none`` (default): the law's
+    wrench goes to the vehicle, as in the thesis."""
+
+    kind: str = entry("none", "str", "no stack (the law's wrench), or Lee's geometric SE(3) controller with the "
+                      "vehicle's published gains (the Crazyflie firmware's controller_lee.c, RotorPy's for the "
+                      "Hummingbird)", choices=FLIGHT_STACKS)
+    rate: float = entry(500.0, "float", "the stack's update rate (the Crazyflie firmware's attitude rate); divides "
+                        "control_rate", "Hz", low=1.0, high=MAX_PHYSICS_RATE,
+                        why="an attitude loop slower than a hertz cannot hold a multirotor level")
+    outer_rate: float = entry(50.0, "float", "how often the law sends new setpoints; divides control_rate, at most "
+                              "rate", "Hz", low=0.01, high=MAX_PHYSICS_RATE,
+                              why="a setpoint a hundred seconds old steers nothing")
+    position_gain: tuple | None = entry(None, "floats", "K_p per axis (x, y, z); unset: the vehicle's published "
+                                        "gains", "1/s^2", optional=True, example=(9.0, 9.0, 9.0), low=0.0, open_low=True, high=1e4,
+                                        why="a position loop above 100 rad/s outruns any attitude loop")
+    velocity_gain: tuple | None = entry(None, "floats", "K_v per axis; unset: the vehicle's published gains", "1/s",
+                                        optional=True, example=(7.0, 7.0, 7.0), low=0.0, high=1e3,
+                                        why="as position_gain")
+    integral_gain: tuple | None = entry(None, "floats", "K_i per axis (the position integral); unset: the vehicle's "
+                                        "published gains", "1/s^3", optional=True, example=(5.0, 5.0, 5.0), low=0.0,
+                                        high=1e5, why="as position_gain")
+
+    def __post_init__(self):
+        fields.check(self, "flight_stack")
+        for key in ("position_gain", "velocity_gain", "integral_gain"):
+            if getattr(self, key) is not None:
+                _check_vector(f"flight_stack.{key}", getattr(self, key))
+
+    @property
+    def enabled(self) -> bool:
+        return self.kind != "none"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -985,6 +1024,8 @@ class Scenario:
                                      factory=MismatchConfig)
     observer: ObserverConfig = entry(kind="table", doc="position-only measurement and an onboard observer "
                                      "(off: every state sensed, the thesis)", factory=ObserverConfig)
+    flight_stack: FlightStackConfig = entry(kind="table", doc="an onboard flight stack tracking the law's setpoints "
+                                            "(none: the law's wrench, the thesis)", factory=FlightStackConfig)
     duration: float = entry(120.0, "float", "simulated time (at most 1e9 s, about 32 years: beyond it the tick "
                             "times k / control_rate lose their exactness; the pre-flight check refuses what memory "
                             "cannot hold and shows the wall time of a long run)", "s", low=0.0, open_low=True, high=MAX_DURATION)
@@ -1050,6 +1091,26 @@ class Scenario:
         if getattr(opts, "station_pole", 0.0) and self.leader.motion != "physical":
             raise ConfigError(f"controller.station_pole = {opts.station_pole:g}: station-keeping needs a physical "
                               f"leader; leader.motion = {self.leader.motion!r} prescribes its motion")
+        if self.flight_stack.enabled:
+            self._check_stack(opts)
+
+    def _check_stack(self, opts) -> None:
+        """What a flight stack flies with: its rates against the tick, and none of the law's terms
+        written for the torque-level chains (they would be dropped in the setpoint form)."""
+        from mjquad.control.flight import check_rates
+
+        fs = self.flight_stack
+        check_rates(fs.rate, fs.outer_rate, self.control_rate)
+        refused = (("leader.motion", self.leader.motion != "physical", "a virtual leader's feedforward is a chain "
+                    "input, not a setpoint"),
+                   ("safety.mode", self.safety.mode != "off", "the safety filter corrects the torque-level law"),
+                   ("controller", bool(getattr(opts, "active", False)), "the options act on the torque-level chains"),
+                   ("formation.frame", self.formation.active and self.formation.frame == "leader",
+                    "a turning formation's feedforward is a chain input"))
+        for key, on, why in refused:
+            if on:
+                raise ConfigError(f"flight_stack.kind = {fs.kind!r} with {key} set: not flown together yet ({why}); "
+                                  f"set flight_stack.kind = 'none' or unset {key}")
 
     def controller_settings(self):
         """The controller's options (its ``Options`` dataclass built from ``controller_options``), or

@@ -21,6 +21,7 @@ from mjquad.scenario.schema import (
     NetworkConfig, RadioConfig, Scenario, SwitchingConfig, FormationConfig, SafetyConfig,
 )
 from mjquad.scenario.schema import REALISM_TABLES, AeroConfig, MismatchConfig, ObserverConfig, SensingConfig, WindConfig
+from mjquad.scenario.schema import FlightStackConfig
 
 SCENARIO_SCHEMA = "mjquad.scenario/1"
 
@@ -34,7 +35,8 @@ SECTIONS = {"": Scenario, "network": NetworkConfig, "network.delay": DelayConfig
             "fleet": FleetConfig, "initial": InitialConfig, "leader": LeaderConfig, "topology": GraphConfig,
             "gains": GainsConfig, "aero": AeroConfig, "wind": WindConfig, "sensing": SensingConfig,
             "mismatch": MismatchConfig, "network.radio": RadioConfig, "network.switching": SwitchingConfig,
-            "formation": FormationConfig, "safety": SafetyConfig, "observer": ObserverConfig}
+            "formation": FormationConfig, "safety": SafetyConfig, "observer": ObserverConfig,
+            "flight_stack": FlightStackConfig}
 _MODEL_REGISTRIES = {"network.delay": DELAY_MODELS, "network.loss": LOSS_MODELS}
 _REQUIRED = ("topology", "gains", "duration", "network.delay.model", "network.delay.tau", "initial")
 
@@ -184,7 +186,7 @@ def apply(base: Scenario, data: dict, base_dir: Path | None = None) -> Scenario:
             vals = fields.read_table(net.pop(sub), f"network.{sub}", table_specs(f"network.{sub}"))
             net[sub] = dataclasses.replace(getattr(base.network, sub), **vals)
     changes = {}
-    for name in ("fleet", "initial", "leader", *REALISM_TABLES, "observer", "formation", "safety"):
+    for name in ("fleet", "initial", "leader", *REALISM_TABLES, "observer", "formation", "safety", "flight_stack"):
         vals = fields.read_table(top.pop(name, {}), name, table_specs(name))
         if name == "initial" and "positions" in vals and "preset" not in vals:
             vals["preset"] = None
@@ -367,6 +369,9 @@ def _toml_vehicles(sc: Scenario, files: dict) -> list[str]:
         "", "[observer]  # position-only measurement, velocities from an onboard observer", *_lines(sc.observer, "observer", files),
         "", "[formation]  # offsets from the leader; unset shape and offsets: none", *_lines(sc.formation, "formation", files),
         "", "[safety]  # collision avoidance on delayed information", *_lines(sc.safety, "safety", files),
+        # written only when set: a scenario without a stack keeps its TOML text (and its sweep hashes)
+        *(("", "[flight_stack]  # the law's setpoints tracked onboard", *_lines(sc.flight_stack, "flight_stack", files))
+          if sc.flight_stack.enabled else ()),
     ]
 
 

@@ -117,7 +117,7 @@ def unsupported(sc: Scenario) -> str | None:
     checks = (("fleet.actuation", sc.fleet.actuation != "wrench"), ("fleet.vehicle_contacts", sc.fleet.vehicle_contacts),
               *((t, getattr(getattr(sc, t, None), "enabled", False)) for t in ("aero", "wind", "sensing", "mismatch", "observer")),
               ("formation", getattr(sc.formation, "active", False)), ("safety.mode", sc.safety.mode != "off"),
-              ("network.capacity", sc.network.capacity is not None),
+              ("network.capacity", sc.network.capacity is not None), ("flight_stack.kind", sc.flight_stack.enabled),
               ("controller", getattr(sc.controller_settings(), "active", bool(sc.controller_options))))
     # active options' integrals and observers have no fleet axis
     key = next((key for key, on in checks if on), None)

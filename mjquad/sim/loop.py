@@ -165,7 +165,23 @@ def make_controller(setup: Setup, controller=None, own_delay: float | None = Non
 
         controller = SafetyFilter(controller, dataclasses.replace(controller_context(setup, own_delay, options),
                                                                   safety=safety))
+    if sc.flight_stack.enabled:  # the law as an outer loop over each vehicle's onboard stack
+        controller = _stacked(sc, controller, setup.topology.n_agents)
     return controller
+
+
+def _stacked(sc: Scenario, outer, n: int):
+    """``outer`` sending setpoints to the scenario's flight stack (:mod:`mjquad.control.flight`),
+    its gains the vehicle's published ones with the scenario's overrides."""
+    from mjquad.control import flight
+
+    fs, vehicle = sc.flight_stack, vehicle_spec(sc)
+    gains = flight.se3_gains(vehicle.name, vehicle.inertia)
+    given = {k: tuple(v) for k, v in (("position", fs.position_gain), ("velocity", fs.velocity_gain),
+                                      ("integral", fs.integral_gain)) if v is not None}
+    gains = dataclasses.replace(gains, **given)
+    stack = flight.SE3Stack(gains, vehicle.mass, vehicle.inertia, sc.gravity, 1.0 / fs.rate, (n,))
+    return flight.StackController(outer, stack, sc.control_rate, fs.rate, fs.outer_rate)
 
 
 def _options_for(sc: Scenario, given, factory):

@@ -159,17 +159,22 @@ class _Search:
                 "text": f"{self.lo:.3g} - {self.hi:.3g}"}
 
 
+def with_controller(sc: Scenario, other: Scenario) -> Scenario:
+    """``sc`` flown by ``other``'s controller: its name, its ``[controller]`` options and its stack."""
+    return dataclasses.replace(sc, controller=other.controller, controller_options=other.controller_options,
+                               flight_stack=other.flight_stack)
+
+
 def ladder(sc: Scenario, settings: Settings = Settings(), controllers: dict | None = None) -> dict:
     """Every rung's figures and delay bracket (JSON-ready); see the module docstring.
 
-    ``controllers``: ``{label: scenario}`` whose controller (``controller`` and its
-    ``[controller]`` options) flies the whole ladder again, each rung then named
+    ``controllers``: ``{label: scenario}`` whose controller (``controller``, its ``[controller]``
+    options and its ``[flight_stack]``) flies the whole ladder again, each rung then named
     ``"rung (label)"``; the scenario's own controller first, as ``"rung"``."""
     t0 = time.perf_counter()
     variants = {"": sc}
     for label, other in (controllers or {}).items():
-        variants[label] = dataclasses.replace(sc, controller=other.controller,
-                                              controller_options=other.controller_options)
+        variants[label] = with_controller(sc, other)
     scen, effect = {}, {}
     for label, v in variants.items():
         for n, s in rungs(v, settings.effects).items():
@@ -181,6 +186,7 @@ def ladder(sc: Scenario, settings: Settings = Settings(), controllers: dict | No
     rows = []
     for n, (base, search) in done.items():
         row = {"rung": n, "controller": scen[n].controller, "controller_options": dict(scen[n].controller_options),
+               "flight_stack": scen[n].flight_stack.kind,
                "overrides": _overrides(effect[n], settings.effects), **base, "linear_margin": predicted[n],
                "motor_lag": motor_lag(scen[n])}
         if search is not None:
