@@ -105,6 +105,8 @@ CASES = [
      "flight_stack.rate = 2000 Hz"),
     ("stack-virtual-leader", 'base = "thesis-helix"\n[flight_stack]\nkind = "se3"\n', [],
      "flight_stack.kind = 'se3' with leader.motion set"),
+    ("stack-mellinger-hummingbird", BASE + '[flight_stack]\nkind = "mellinger"\n', [],
+     "flight_stack.kind = 'mellinger': the firmware's gains are the Crazyflie's"),
     ("stack-predictor", BASE + 'controller = "predictor"\n[flight_stack]\nkind = "se3"\n', [],
      "the controller PredictorController has no setpoint form"),
     ("cli-set-wrong-type", None, ["--set", "seed=1.5"], "seed"),

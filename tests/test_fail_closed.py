@@ -326,3 +326,60 @@ def test_a_batched_fleet_mujoco_refuses_fails_alone_and_the_others_fly_on(monkey
     np.testing.assert_allclose(bad.states, alone.states[:bad.times.size], rtol=1e-9, atol=1e-9)
     back = Result.load(bad.save(tmp_path / "run"))
     assert back.status == "failed" and back.times.size == bad.times.size
+
+
+@pytest.mark.parametrize("error", [ValueError, KeyboardInterrupt])
+def test_a_mujoco_callback_s_exception_inside_the_compiled_chunks_is_what_the_numpy_tick_gives(error):
+    """A user's mjcb_control raising inside mj_step: the bindings raise it out of mj_step (the
+    numpy tick), and the compiled chunks raise the same exception; a KeyboardInterrupt then ends the
+    run as interrupted, with the samples before its chunk."""
+    sc = _short()
+    loop = sim._Loop(sim.resolve(sc), None)
+    assert loop.fused is not None and loop.fused.chunks
+    nbody = loop.plant.model.nbody
+
+    def callback(m, d):
+        if d.time >= 1.0 and m.nbody == nbody:
+            raise error("a user's callback")
+
+    mujoco.set_mjcb_control(callback)
+    try:
+        outcomes = []
+        for fused in (None, False):
+            if error is ValueError:
+                with pytest.raises(ValueError, match="a user's callback"):
+                    sim.run(sc, fused=fused)
+            else:
+                r = sim.run(sc, fused=fused)
+                assert r.status == "interrupted" and np.isfinite(r.states).all()
+                outcomes.append(r.times[-1])
+    finally:
+        mujoco.set_mjcb_control(None)
+    if outcomes:
+        assert 0.98 <= outcomes[1] <= 1.0 and 0.0 < outcomes[0] <= outcomes[1]  # the last record before 1 s
+
+
+def test_a_guarded_step_inside_another_keeps_each_one_s_errors_and_warnings():
+    """A callback of the outer step runs a guarded step of another model (a warning there reaches
+    the capture, once); the outer step's own mju_error is still caught, with its message."""
+    from mjquad.sim import guard
+
+    m, d = _tiny()
+    m2, d2 = _tiny()
+    inner = guard.context()
+
+    def callback(model, data):
+        if model._address == m._address:
+            d2.qvel[0] = np.nan
+            assert guard.guarded_step(m2, d2, 1, inner) == 0
+            model.opt.integrator = 77  # the outer step fails after its callback
+
+    with mjwarnings.captured() as seen:
+        mujoco.set_mjcb_control(callback)
+        try:
+            outer = guard.context()
+            assert guard.guarded_step(m, d, 1, outer) == 1
+        finally:
+            mujoco.set_mjcb_control(None)
+    assert guard.message(outer) == "mj_step: invalid integrator"
+    assert len(seen) == 1 and "QVEL" in seen[0]

@@ -19,7 +19,7 @@ def _hover(n=3):
 
 def test_at_its_setpoint_level_and_still_the_stack_holds_the_weight_and_no_torque():
     j = np.array([16.6e-6, 16.7e-6, 29.3e-6])
-    stack = flight.SE3Stack(flight.se3_gains("crazyflie2", j), 0.027, j, 9.81, 1 / 500, (3,))
+    stack = flight.GeometricStack(flight.stack_gains("se3", "crazyflie2", 0.027, j), 0.027, j, 9.81, 1 / 500, (3,))
     thrust, torque = stack(np.zeros((3, 12)), np.zeros((3, 3)), _hover())
     np.testing.assert_allclose(thrust, 0.027 * 9.81, rtol=1e-15)
     np.testing.assert_array_equal(torque, 0.0)
@@ -27,8 +27,8 @@ def test_at_its_setpoint_level_and_still_the_stack_holds_the_weight_and_no_torqu
 
 def test_a_tilted_vehicle_is_torqued_back_and_its_thrust_is_the_desired_force_along_its_axis():
     j = np.array([0.0036, 0.0036, 0.0072])
-    gains = flight.se3_gains("hummingbird", j)
-    stack = flight.SE3Stack(gains, 0.5, j, 9.81, 1e-3, (1,))
+    gains = flight.stack_gains("se3", "hummingbird", 0.5, j)
+    stack = flight.GeometricStack(gains, 0.5, j, 9.81, 1e-3, (1,))
     s = np.zeros((1, 12))
     s[0, 3] = 0.1  # rolled 0.1 rad: thrust m g cos(0.1) along the tilted axis, torque -K_R sin(0.1) about x
     thrust, torque = stack(s, np.zeros((1, 3)), _hover(1))
@@ -36,15 +36,15 @@ def test_a_tilted_vehicle_is_torqued_back_and_its_thrust_is_the_desired_force_al
     np.testing.assert_allclose(torque[0], [-gains.attitude[0] * np.sin(0.1), 0.0, 0.0], rtol=1e-12, atol=1e-15)
 
 
-def _step_response(preset: str, step: float, duration: float, rate: float = 500.0):
+def _step_response(preset: str, step: float, duration: float, rate: float = 500.0, kind: str = "se3"):
     """Agent 1 of ``preset``'s fleet on the se3 stack, holding, then its x setpoint stepped by
     ``step`` at t = 1 s (MuJoCo, the scenario's actuation); the others hold. ``(t - 1 s, x / step)``."""
     sc = config.override(config.preset(preset), {"duration": duration})
     loop = sim._Loop(sim.resolve(sc), None, fused=False)
     plant, n = loop.plant, loop.setup.topology.n_agents
     v = sim.vehicle_spec(sc)
-    gains = flight.se3_gains(v.name, v.inertia)
-    stack = flight.SE3Stack(gains, v.mass, v.inertia, sc.gravity, 1.0 / rate, (n,))
+    gains = flight.stack_gains(kind, v.name, v.mass, v.inertia)
+    stack = flight.GeometricStack(gains, v.mass, v.inertia, sc.gravity, 1.0 / rate, (n,))
     s0 = plant.state()
     sp = flight.Setpoints(s0[:, 0:3].copy(), np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n), np.ones(n, dtype=bool))
     every, steps = int(round(sc.control_rate / rate)), int(round(duration * sc.control_rate))
@@ -67,7 +67,8 @@ def _cascade(gains, inertia, duration: float, dt: float = 1e-5):
     K_R/J (a_d - a) - K_w/J a' + K_I/J int (a_d - a)`` (the y-axis gains and J_yy); the unit step
     response of x."""
     kp, kd, ki = gains.position[0], gains.velocity[0], gains.integral[0]
-    wr, ww, wi = (np.asarray(getattr(gains, k))[1] / inertia[1] for k in ("attitude", "rate", "attitude_integral"))
+    j = inertia[1] + gains.rate_derivative[1]  # the rate derivative acts as added inertia
+    wr, ww, wi = (np.asarray(getattr(gains, k))[1] / j for k in ("attitude", "rate", "attitude_integral"))
     x = v = i = a = ad = ia = 0.0
     out = np.empty(int(duration / dt) + 1)
     for k in range(out.size):
@@ -117,6 +118,29 @@ def test_the_crazyflie_s_0_3_m_step_on_mujoco_is_the_firmware_gains_cascade():
     assert rise == pytest.approx(r_l, rel=0.03)
     assert over == pytest.approx(o_l, abs=0.03) and 0.25 < over < 0.35
     assert settle == pytest.approx(s_l, rel=0.3) and settle > 6.0
+
+
+def test_the_crazyflie_s_0_3_m_step_on_the_firmware_s_mellinger_is_its_cascade():
+    """controller_mellinger.c's gains, turned into SI by the legacy power distribution and the
+    Crazyflie 2.1's constants. Measured: rise 0.464 s, overshoot 5.4 %, settling 10.1 s; the cascade
+    (the rate derivative kd_omega_rp as added inertia): 0.463 s, 5.3 %, 9.9 s. The slow settling is
+    the firmware's position integral (ki_xy 0.05 N/(m s)), as with Lee."""
+    t, x, gains, v = _step_response("crazyflie-f", 0.3, 21.0, kind="mellinger")
+    tl, xl = _cascade(gains, v.inertia, 20.0)
+    rise, over, settle = _figures(t, x)
+    r_l, o_l, s_l = _figures(tl, xl)
+    assert rise == pytest.approx(r_l, rel=0.03) and 0.4 < rise < 0.55
+    assert over == pytest.approx(o_l, abs=0.01)
+    assert settle == pytest.approx(s_l, rel=0.05)
+
+
+def test_mellinger_s_gains_are_the_crazyflie_s_only():
+    with pytest.raises(ConfigError, match="flight_stack.kind = 'mellinger': the firmware's gains are the Crazyflie's"):
+        config.override(config.preset("thesis-f"), {"flight_stack.kind": "mellinger"})
+    g = flight.stack_gains("mellinger", "crazyflie2", 0.027, (1.66e-5, 1.66e-5, 2.93e-5))
+    # 70000 motor-command units a radian: 2 x (0.046 m / sqrt 2) x 0.1125 N / 65535 each, doubled for the 1/2
+    assert g.attitude[0] == pytest.approx(2 * 70000 * 2 * 0.046 / np.sqrt(2) * 0.1125 / 65535, rel=1e-12)
+    assert g.position[0] == pytest.approx(0.4 / 0.027, rel=1e-12) and not g.gyroscopic
 
 
 def test_a_stack_needs_a_controller_with_a_setpoint_form():
@@ -184,3 +208,26 @@ def test_the_crazyflie_swarm_holds_its_formation_within_10_cm_in_wind_and_loss(s
         assert s["final_error"] < 0.06
     else:
         assert s["t_c"] is None and s["final_error"] > 1.0
+
+
+def test_a_subclass_that_changes_the_law_but_not_its_setpoint_form_is_refused():
+    from mjquad.control.thesis import ThesisController
+
+    class Louder(ThesisController):  # a user's variant of the torque-level law
+        def __call__(self, t, m, d, nu):
+            return super().__call__(t, m, d, nu)
+
+    class Own(Louder):  # ... with its own setpoint form: flown
+        def setpoints(self, t, m, d, kp):
+            return ThesisController.setpoints(self, t, m, d, kp)
+
+    sc = config.override(config.preset("thesis-f"), {"flight_stack.kind": "se3", "duration": 0.05})
+    with pytest.raises(ConfigError, match="the controller Louder has no setpoint form of its own"):
+        sim.run(sc, controller=Louder)
+    assert sim.run(sc, controller=Own).status == "completed"
+
+
+def test_a_stack_s_settings_survive_a_file_while_it_is_off(tmp_path):
+    sc = config.override(config.preset("thesis-f"), {"flight_stack.rate": 250.0})
+    (tmp_path / "s.toml").write_text(config.to_toml(sc))
+    assert config.load_toml(tmp_path / "s.toml").flight_stack == sc.flight_stack

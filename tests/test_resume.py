@@ -83,6 +83,8 @@ EXTRA = {  # features no preset combines: packets with loss, the observer, beaco
     # state made during the run: the frozen sensor's held tuple, the mixer built on first use
     "sensor-freeze": ("thesis-f", {"faults": [{"time": 0.5, "kind": "sensor-freeze", "agent": 2}]}),
     "aero-wrench": ("thesis-f", {"aero.rotor_drag": True}),
+    # a stack's integrals, last rates (NaN before the first update), held setpoints and wrench
+    "mellinger": ("crazyflie-f", {"flight_stack.kind": "mellinger"}),
 }
 
 

@@ -182,10 +182,10 @@ PRESETS["thesis-f-realistic-pi"] = Scenario(
                         ("station_integral", (0.3, 2.0)), ("station_pole", 1.5)),
     **REALISTIC_EFFECTS,
 )
-# A Crazyflie 2.x fleet as real ones fly: the consensus law as a 50 Hz outer loop sending position
-# setpoints over a 50 Hz radio (0.5 s delay, 5 % of the packets lost), each vehicle tracking them with
-# the firmware's Lee controller at its 500 Hz attitude rate on its own sensed state (motion-capture
-# noise), through the rotor limits and motor lag, in a 1.1 m/s wind with turbulence and drag, in a
+# A Crazyflie 2.x fleet as real ones fly: the consensus law as a 50 Hz outer loop on each vehicle,
+# on its neighbours' states over a 50 Hz radio (0.5 s delay, 5 % of the packets lost), giving
+# position setpoints to the firmware's Lee controller at its 500 Hz attitude rate, which tracks them
+# on the vehicle's own sensed state (motion-capture noise), through the rotor limits and motor lag, in a 1.1 m/s wind with turbulence and drag, in a
 # v of 0.5 m behind the leader (out of each other's downwash). The cutoff (0.1 m) is above what
 # the turbulence and the noise leave (about 3 cm).
 PRESETS["crazyflie-swarm"] = Scenario(

@@ -894,7 +894,7 @@ class SensingConfig:
 
 
 OBSERVER_SOURCES = ("full", "observer")
-FLIGHT_STACKS = ("none", "se3")  # mjquad.control.flight.STACKS
+FLIGHT_STACKS = ("none", "se3", "mellinger")  # mjquad.control.flight.STACKS
 
 
 @dataclasses.dataclass(frozen=True)
@@ -929,14 +929,15 @@ class ObserverConfig:
 @dataclasses.dataclass(frozen=True)
 class FlightStackConfig:
     """An onboard flight stack between the law and the vehicle (``[flight_stack]``,
-    :mod:`mjquad.control.flight`): the law then sends setpoints over the network's delays at
-    ``outer_rate``, and each vehicle tracks them at ``rate`` on its own sensed state, through the
-    allocation (the wrench, or the mixer and the rotor limits). ``none`` (default): the law's
-    wrench goes to the vehicle, as in the thesis."""
+    :mod:`mjquad.control.flight`): each vehicle's law, on its neighbours' delayed states, then
+    gives its own stack setpoints at ``outer_rate``, and the stack tracks them at ``rate`` on the
+    vehicle's own sensed state, through the allocation (the wrench, or the mixer and the rotor
+    limits). ``none`` (default): the law's wrench goes to the vehicle, as in the thesis."""
 
-    kind: str = entry("none", "str", "no stack (the law's wrench), or Lee's geometric SE(3) controller with the "
+    kind: str = entry("none", "str", "no stack (the law's wrench); Lee's geometric SE(3) controller with the "
                       "vehicle's published gains (the Crazyflie firmware's controller_lee.c, RotorPy's for the "
-                      "Hummingbird)", choices=FLIGHT_STACKS)
+                      "Hummingbird); or the firmware's Mellinger controller (controller_mellinger.c, Crazyflie only)",
+                      choices=FLIGHT_STACKS)
     rate: float = entry(500.0, "float", "the stack's update rate (the Crazyflie firmware's attitude rate); divides "
                         "control_rate", "Hz", low=1.0, high=MAX_PHYSICS_RATE,
                         why="an attitude loop slower than a hertz cannot hold a multirotor level")
@@ -1101,6 +1102,9 @@ class Scenario:
 
         fs = self.flight_stack
         check_rates(fs.rate, fs.outer_rate, self.control_rate)
+        if fs.kind == "mellinger" and self.fleet.vehicle != "crazyflie2":
+            raise ConfigError(f"flight_stack.kind = 'mellinger': the firmware's gains are the Crazyflie's; "
+                              f"fleet.vehicle = {self.fleet.vehicle!r}: use kind = 'se3' (or vehicle = 'crazyflie2')")
         refused = (("leader.motion", self.leader.motion != "physical", "a virtual leader's feedforward is a chain "
                     "input, not a setpoint"),
                    ("safety.mode", self.safety.mode != "off", "the safety filter corrects the torque-level law"),

@@ -371,7 +371,7 @@ def _toml_vehicles(sc: Scenario, files: dict) -> list[str]:
         "", "[safety]  # collision avoidance on delayed information", *_lines(sc.safety, "safety", files),
         # written only when set: a scenario without a stack keeps its TOML text (and its sweep hashes)
         *(("", "[flight_stack]  # the law's setpoints tracked onboard", *_lines(sc.flight_stack, "flight_stack", files))
-          if sc.flight_stack.enabled else ()),
+          if sc.flight_stack != FlightStackConfig() else ()),
     ]
 
 

@@ -32,7 +32,7 @@ import mujoco
 import numpy as np
 
 CTX_WORDS = 512  # int64 words of one context: 4 KiB
-_JMP, _PREV, _FORWARD, _SUBJECT, _FUNC = 0, 1024, 1032, 2048, 3072  # byte offsets in a context
+_JMP, _PREV, _FORWARD, _OUTER, _SUBJECT, _FUNC = 0, 1024, 1032, 1040, 2048, 3072  # byte offsets in a context
 _SUBJECT_LEN, _FUNC_LEN = 1023, 127
 _ERROR = 3  # mjtLogLevel.mjLOG_ERROR
 _SETJMP = "mjquad_guard_setjmp"
@@ -103,7 +103,10 @@ def _ir(addr: dict[str, int], key: int, key_bits: int) -> str:
     msg = handler.args[0]
     ctx = b.call(fn(b, "pthread_getspecific"), [ir.Constant(ikey, key)])
     with b.if_then(b.icmp_unsigned("==", ctx, ir.Constant(i8p, None))):
-        b.ret_void()  # not inside guarded_step on this thread: cannot happen (the handler is ours only there)
+        # no guarded step on this thread (MuJoCo kept the handler past one): the global handler's
+        # behaviour, an error included (it exits), as without a guard
+        b.call(b.call(fn(b, "_mjPRIVATE_getGlobalLogHandler"), []), [msg])
+        b.ret_void()
     level = b.load(b.bitcast(msg, i32.as_pointer()))
     with b.if_then(b.icmp_signed("!=", level, ir.Constant(i32, _ERROR))):
         forward = b.load(at(b, ctx, _FORWARD, handler_t.as_pointer()))
@@ -122,27 +125,33 @@ def _ir(addr: dict[str, int], key: int, key_bits: int) -> str:
     guarded.attributes.add("noinline")
     model, data, n, ctx = guarded.args
     b = ir.IRBuilder(guarded.append_basic_block("entry"))
+    hp = handler_t.as_pointer()
     prev = b.call(fn(b, "_mjPRIVATE_setTlsLogHandler"), [handler])
-    b.store(prev, at(b, ctx, _PREV, handler_t.as_pointer()))  # in memory: read again after a longjmp
-    is_null = b.icmp_unsigned("==", prev, ir.Constant(handler_t.as_pointer(), None))
-    with b.if_else(is_null) as (then, otherwise):
+    b.store(prev, at(b, ctx, _PREV, hp))  # in memory: read again after a longjmp
+    outer = b.call(fn(b, "pthread_getspecific"), [ir.Constant(ikey, key)])  # a guarded step this one runs inside
+    b.store(outer, at(b, ctx, _OUTER, i8p))
+    # where warnings go: the handler that was active; inside another guarded step, where that one's go
+    nested = b.icmp_unsigned("==", prev, handler)
+    is_null = b.icmp_unsigned("==", prev, ir.Constant(hp, None))
+    with b.if_else(nested) as (then, otherwise):
         with then:
-            glob = b.call(fn(b, "_mjPRIVATE_getGlobalLogHandler"), [])
+            inherited = b.load(at(b, outer, _FORWARD, hp))
             then_block = b.block
         with otherwise:
+            glob = b.select(is_null, b.call(fn(b, "_mjPRIVATE_getGlobalLogHandler"), []), prev)
             other_block = b.block
-    forward = b.phi(handler_t.as_pointer())
-    forward.add_incoming(glob, then_block)
-    forward.add_incoming(prev, other_block)
-    b.store(forward, at(b, ctx, _FORWARD, handler_t.as_pointer()))
+    forward = b.phi(hp)
+    forward.add_incoming(inherited, then_block)
+    forward.add_incoming(glob, other_block)
+    b.store(forward, at(b, ctx, _FORWARD, hp))
     b.call(fn(b, "pthread_setspecific"), [ir.Constant(ikey, key), ctx])
     jumped = b.call(setjmp, [ctx])
     body, fail = guarded.append_basic_block("body"), guarded.append_basic_block("fail")
     b.cbranch(b.icmp_signed("==", jumped, ir.Constant(i32, 0)), body, fail)
 
     def restore(b):
-        b.call(fn(b, "_mjPRIVATE_setTlsLogHandler"), [b.load(at(b, ctx, _PREV, handler_t.as_pointer()))])
-        b.call(fn(b, "pthread_setspecific"), [ir.Constant(ikey, key), ir.Constant(i8p, None)])
+        b.call(fn(b, "_mjPRIVATE_setTlsLogHandler"), [b.load(at(b, ctx, _PREV, hp))])
+        b.call(fn(b, "pthread_setspecific"), [ir.Constant(ikey, key), b.load(at(b, ctx, _OUTER, i8p))])
 
     b = ir.IRBuilder(body)
     loop, after = guarded.append_basic_block("loop"), guarded.append_basic_block("after")
@@ -219,7 +228,20 @@ def guarded_step(model, data, n: int, ctx: np.ndarray) -> int:
     if not _callable:
         _callable.append(ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int64,
                                           ctypes.c_void_p)(address()))
-    return _callable[0](model._address, data._address, n, ctx.ctypes.data)
+    try:
+        return _callable[0](model._address, data._address, n, ctx.ctypes.data)
+    except SystemError as e:
+        raise_callback_error(e)
+
+
+def raise_callback_error(e: SystemError):
+    """A Python callback of MuJoCo's (``mjcb_*``) raised inside a guarded step: the bindings set
+    its exception and called mju_error, and the compiled caller returned with the exception set,
+    which CPython reports as this SystemError caused by it. Raise the callback's own exception, as
+    the bindings' mj_step would (a KeyboardInterrupt stays one); any other SystemError as it is."""
+    if e.__cause__ is None:
+        raise e
+    raise e.__cause__ from None
 
 
 _callable: list = []

@@ -720,8 +720,11 @@ class FusedTick:
                         D[j] = delays((ka + j) / rate)
                 if self.leader is not None:
                     self._leader_rows(ka, kb)
-                code, k, r = run(q, v, F, fo, I, io, hist.buffer, hist_tan, ka, kb, ka > 0, lag, rate, *args,
-                                 rec.n if mine is not None else 0, *tail, *self._lead)
+                try:
+                    code, k, r = run(q, v, F, fo, I, io, hist.buffer, hist_tan, ka, kb, ka > 0, lag, rate, *args,
+                                     rec.n if mine is not None else 0, *tail, *self._lead)
+                except SystemError as e:  # a MuJoCo callback's exception: the chunk's rows are not kept
+                    guard.raise_callback_error(e)
                 # no call before these three: CPython sees a pending Ctrl-C at a call, so the kernel's
                 # rows and the stop tick are taken together
                 stop = k

@@ -176,11 +176,11 @@ def _stacked(sc: Scenario, outer, n: int):
     from mjquad.control import flight
 
     fs, vehicle = sc.flight_stack, vehicle_spec(sc)
-    gains = flight.se3_gains(vehicle.name, vehicle.inertia)
+    gains = flight.stack_gains(fs.kind, vehicle.name, vehicle.mass, vehicle.inertia)
     given = {k: tuple(v) for k, v in (("position", fs.position_gain), ("velocity", fs.velocity_gain),
                                       ("integral", fs.integral_gain)) if v is not None}
     gains = dataclasses.replace(gains, **given)
-    stack = flight.SE3Stack(gains, vehicle.mass, vehicle.inertia, sc.gravity, 1.0 / fs.rate, (n,))
+    stack = flight.GeometricStack(gains, vehicle.mass, vehicle.inertia, sc.gravity, 1.0 / fs.rate, (n,))
     return flight.StackController(outer, stack, sc.control_rate, fs.rate, fs.outer_rate)
 
 
