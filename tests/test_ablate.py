@@ -211,3 +211,15 @@ def test_cli_ablate_flies_the_ladder_again_over_a_flight_stack(tmp_path):
     for n in own:
         assert rows[n]["flight_stack"] == "none" and rows[f"{n} (flight_stack=se3)"]["flight_stack"] == "se3"
         assert rows[f"{n} (flight_stack=se3)"]["final_error"] != rows[n]["final_error"]  # the stack flew it
+
+
+def test_a_stack_rung_s_linear_margin_is_the_outer_loop_s_with_an_ideal_stack():
+    from mjquad.design import margin
+    from mjquad.scenario.config import build_gains, build_topology
+
+    sc = C.override(C.preset("thesis-f"), {"flight_stack.kind": "se3"})
+    topo = build_topology(sc.topology)
+    g = build_gains(sc, topo)
+    z = margin.subsystem_margin("z", g.l2, g.k2, margin.loop_eigenvalues(topo)).margin
+    assert ablate.linear_margin(sc) == z and z == margin.delay_margin(topo, g).z.margin
+    assert ablate.linear_margin(C.preset("thesis-f")) == margin.delay_margin(topo, g).margin

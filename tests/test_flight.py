@@ -231,3 +231,77 @@ def test_a_stack_s_settings_survive_a_file_while_it_is_off(tmp_path):
     sc = config.override(config.preset("thesis-f"), {"flight_stack.rate": 250.0})
     (tmp_path / "s.toml").write_text(config.to_toml(sc))
     assert config.load_toml(tmp_path / "s.toml").flight_stack == sc.flight_stack
+
+
+def _whole_loop(name: str, kind: str):
+    from mjquad.design import margin
+    from mjquad.scenario.config import build_gains, build_topology
+
+    sc = config.preset(name)
+    topo, v = build_topology(sc.topology), sim.vehicle_spec(sc)
+    g = build_gains(sc, topo)
+    stack = flight.stack_gains(kind, v.name, v.mass, v.inertia)
+    return margin, topo, g, stack, v, sc.fleet.motor_tau
+
+
+@pytest.mark.parametrize("name, kind, expected", [("crazyflie-f", "se3", 0.6026), ("crazyflie-f", "mellinger", 1.0977),
+                                                   ("thesis-f", "se3", 1.3429)])
+def test_the_whole_loop_s_margin_is_a_root_on_the_imaginary_axis(name, kind, expected):
+    """At the margin the critical loop's characteristic d(s) - q(s) exp(-s tau) vanishes at s = j w."""
+    margin, topo, g, stack, v, lag = _whole_loop(name, kind)
+    r = margin.cascade_margin(topo, g, stack, v.inertia, lag)
+    assert r["margin"] == pytest.approx(expected, abs=1e-4)
+    m = r[r["axis"]]
+    n, den = margin.stack_transfer(stack, v.inertia, lag, "xyz".index(r["axis"]))
+    d = np.polysub(np.polymul([1.0, 0.0, 0.0], den), np.polymul(n, np.asarray(g.l2)[::-1]))
+    q = m.critical_eigenvalue * np.polymul(n, np.asarray(g.k2)[::-1])
+    s = 1j * m.omega
+    residual = np.polyval(d, s) - np.polyval(q, s) * np.exp(-s * m.margin)
+    assert abs(residual) < 1e-9 * abs(np.polyval(d, s))
+
+
+def test_a_transparent_stack_leaves_the_z_chain_s_own_margin():
+    """The Hummingbird's se3 has no position integral and no motor lag here: along z its thrust is
+    the demand, so the loop is the thesis's z chain and its margin is that chain's, exactly."""
+    margin, topo, g, stack, v, _ = _whole_loop("thesis-f", "se3")
+    r = margin.cascade_margin(topo, g, stack, v.inertia, 0.0)
+    assert r["z"].margin == margin.subsystem_margin("z", g.l2, g.k2, margin.loop_eigenvalues(topo)).margin
+    assert r["x"].margin < r["z"].margin  # the attitude loop in x and y costs margin
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("factor, converges", [(0.9, True), (1.1, False)])
+def test_mujoco_brackets_the_whole_loop_s_margin_at_0_9_and_1_1(factor, converges):
+    """crazyflie-f over se3 (rotors, limits, 50 ms lag) with the law at the stack's 500 Hz, so that
+    the outer sample-and-hold is small: the computed margin 0.6026 s (y) is bracketed. Measured:
+    at 0.542 s t_c 55.9 s, the error's 40 s envelope 0.021, 0.0037, 0.0008 m; at 0.663 s it stays
+    near 1.08 m (a limit cycle held by the tilt and rotor limits). With the law at 50 Hz the
+    loop still converges at 0.663 s (t_c 59.9 s): the hold changes the margin, and the margin
+    here does not model it."""
+    margin, topo, g, stack, v, lag = _whole_loop("crazyflie-f", "se3")
+    tau = factor * margin.cascade_margin(topo, g, stack, v.inertia, lag)["margin"]
+    sc = config.override(config.preset("crazyflie-f"), {"flight_stack.kind": "se3", "flight_stack.outer_rate": 500.0,
+                                                         "network.delay.tau": tau, "duration": 120.0})
+    s = sim.run(sc).summary()
+    if converges:
+        assert s["t_c"] is not None and s["final_error"] < 0.01
+    else:
+        assert s["t_c"] is None and s["final_error"] > 0.1
+
+
+def test_mjquad_margin_gives_the_whole_loop_s_margin_and_refuses_in_one_line(capsys):
+    import json
+
+    from mjquad.cli import main
+
+    base = ["margin", "--topology", "f", "--gains", "thesis-f-0.5", "--flight-stack", "se3"]
+    assert main([*base, "--vehicle", "crazyflie2", "--motor-tau", "0.05", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["axis"] == "y" and d["margin"] == pytest.approx(0.6026, abs=1e-4) and d["flight_stack"] == "se3"
+    for args, needle in ((["--flight-stack", "mellinger"], "flight_stack.kind = 'mellinger'"),
+                         (["--motor-tau", "0,0.05"], "--flight-stack takes one --motor-tau value"),
+                         (["--vehicle", "nope"], "fleet.vehicle = 'nope'")):
+        argv = [*base[:-2], *(args if args[0] == "--flight-stack" else ["--flight-stack", "se3", *args])]
+        assert main(argv) == 2
+        err = capsys.readouterr().err.strip()
+        assert needle in err and "\n" not in err and "Traceback" not in err

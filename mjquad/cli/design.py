@@ -83,6 +83,11 @@ def register(sub) -> None:
     p.add_argument("--observer", metavar="D,B",
                    help="the loop flown on an onboard observer's estimates (position measured only): its LMI gains "
                         "for decay D and bandwidth B [1/s] (e.g. 2,10), and the loop's margin (separation)")
+    p.add_argument("--flight-stack", metavar="KIND", choices=("se3", "mellinger"),
+                   help="the margin of the whole loop: the law's setpoint form over this onboard stack of --vehicle "
+                        "(its published gains), with --motor-tau; the outer rate's sample-and-hold is not in it")
+    p.add_argument("--vehicle", default="hummingbird", metavar="NAME",
+                   help="the vehicle whose stack gains, mass and inertia --flight-stack uses (default hummingbird)")
     p.set_defaults(func=_margin)
 
     p = _parser(sub, "tune", "gains with the largest exact delay margin (or fastest decay), started from Theorem 1's "
@@ -227,6 +232,8 @@ def _margin(args) -> int:
     observer = _observer(args.observer) if args.observer is not None else None
     top = topology.resolve(args.topology)
     g = gains.parse_gains(args.gains)
+    if args.flight_stack is not None:
+        return _cascade_margin(args, top, g, lags)
     if len(lags) > 1:
         if observer is not None:
             raise ConfigError("--observer takes one --motor-tau value")
@@ -251,6 +258,30 @@ def _margin(args) -> int:
         lines.append("  warning: unstable without delay (margin 0)")
     if d["stability_switches"]:
         lines.append("  note: stability switches (a band of larger delays is stable again)")
+    return _print(args, d, lines)
+
+
+def _cascade_margin(args, top, g, lags) -> int:
+    """``mjquad margin --flight-stack``: the law's setpoint form over the stack, per axis."""
+    from mjquad.control import flight
+    from mjquad.design import margin
+    from mjquad.vehicles.registry import VEHICLES
+
+    if len(lags) > 1 or args.observer is not None:
+        raise ConfigError("--flight-stack takes one --motor-tau value and no --observer")
+    v = VEHICLES.get(args.vehicle)
+    stack = flight.stack_gains(args.flight_stack, v.name, v.mass, v.inertia)
+    r = margin.cascade_margin(top, g, stack, v.inertia, lags[0])
+    fmt = lambda m: "inf (stable for every delay)" if not math.isfinite(m.margin) else f"{m.margin:.4f} s at {m.omega:.4f} rad/s"  # noqa: E731
+    d = {"topology": top.name, "gains": g.name, "flight_stack": args.flight_stack, "vehicle": v.name,
+         "motor_tau": lags[0], "margin": r["margin"], "axis": r["axis"], "stack_gains": stack.source,
+         **{a: {"margin": r[a].margin, "omega": r[a].omega, "stable_at_zero": r[a].stable_at_zero} for a in "xyz"}}
+    lines = [f"exact delay margin of {g.name} on {top.name} over {v.name}'s {args.flight_stack} stack"
+             f"{f' with a {lags[0]:g} s motor lag' if lags[0] else ''}: {fmt(r[r['axis']])} ({r['axis']})",
+             *(f"  {a}: {fmt(r[a])}" for a in "xyz"),
+             "  (the law's setpoint form; the outer rate's sample-and-hold is not included)"]
+    if not all(r[a].stable_at_zero for a in "xyz"):
+        lines.append("  warning: unstable without delay (margin 0)")
     return _print(args, d, lines)
 
 

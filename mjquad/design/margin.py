@@ -171,6 +171,12 @@ def loop_margin(local_gain, k, lam: complex, motor_tau: float = 0.0) -> EigenMar
     """Exact delay margin [s] of ``e' = (A + B l) e + lam B k e(t - tau)``, the input behind a
     first-order lag of ``motor_tau`` [s] (0: none)."""
     d, q = characteristic(local_gain, k, lam, require_nonnegative("motor_tau", motor_tau, "s"))
+    return quasi_margin(d, q, lam)
+
+
+def quasi_margin(d: np.ndarray, q: np.ndarray, lam: complex) -> EigenMargin:
+    """Exact delay margin [s] of the characteristic function ``d(s) - q(s) exp(-s tau)``
+    (coefficients highest first), the loop of eigenvalue ``lam``."""
     roots0 = np.roots(np.polysub(d, q))
     unstable0 = int(np.sum(roots0.real >= 0))
     omegas = _crossovers(d, q)
@@ -239,3 +245,53 @@ def delay_margin(topology: Topology, gains: Gains, motor_tau: float = 0.0) -> Ma
     z = subsystem_margin("z", gains.l2, gains.k2, lam, motor_tau)
     xy = subsystem_margin("xy", gains.l4, gains.k4, lam, motor_tau)
     return MarginResult(topology.name, gains.name, z, xy, motor_tau)
+
+
+# -- the margin of the whole loop: the law as an outer loop over an onboard stack ------------------
+def stack_transfer(stack, inertia, motor_tau: float, axis: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(N, D)``: the linearised transfer N/D from an outer law's acceleration demand to the
+    vehicle's acceleration along ``axis`` (0 x, 1 y, 2 z) through a geometric stack
+    (:mod:`mjquad.control.flight`, its gains ``stack``) at hover, the demand sent as the position
+    setpoint ``p + a / K_p`` (the stack's position PID then gives ``a (K_p s + K_i) / (K_p s)``).
+
+    x and y: the desired force is realised by the pitch (x) or roll (y) attitude PID, ``J' s^2 theta
+    = -K_R (theta - theta_d) - K_w s theta - (K_I / s) (theta - theta_d)`` with ``J' = J + K_d``
+    (the rate derivative) and the torque behind the motor lag; ``a = g theta``. z: the thrust is the
+    desired force, behind the motor lag. The outer rate's sample-and-hold is not in it."""
+    kp, ki = float(stack.position[axis]), float(stack.integral[axis])
+    # (K_p s + K_i) / (K_p s); without an integral exactly 1 (no common root at s = 0)
+    pid = (np.array([kp, ki]), np.array([kp, 0.0])) if ki else (np.array([1.0]), np.array([1.0]))
+    lag = np.array([float(motor_tau), 1.0]) if motor_tau > 0 else np.array([1.0])
+    if axis == 2:
+        return pid[0], np.polymul(pid[1], lag)
+    a = 1 - axis  # x is pitch (about y), y is roll (about x)
+    j = float(inertia[a]) + float(stack.rate_derivative[a])
+    k_r, k_w, k_i = float(stack.attitude[a]), float(stack.rate[a]), float(stack.attitude_integral[a])
+    if k_i:  # (K_R s + K_I) / (J' s^3 (S s + 1) + K_w s^2 + K_R s + K_I)
+        num, den = [k_r, k_i], np.polyadd(np.polymul(lag, [j, 0.0, 0.0, 0.0]), [k_w, k_r, k_i])
+    else:  # the same over s: K_R / (J' s^2 (S s + 1) + K_w s + K_R)
+        num, den = [k_r], np.polyadd(np.polymul(lag, [j, 0.0, 0.0]), [k_w, k_r])
+    return np.polymul(pid[0], num), np.polymul(pid[1], den)
+
+
+def cascade_margin(topology: Topology, gains: Gains, stack, inertia, motor_tau: float = 0.0) -> dict:
+    """Exact delay margin [s] of the thesis law's setpoint form (``ThesisController.setpoints``:
+    the z chain's law ``a = l_2 [p, v] - k_2 sum ...`` on every axis) over the stack: per axis and
+    eigenvalue of L, ``d = s^2 D - N l(s)``, ``q = lam N k(s)`` with the stack's transfer N/D
+    (:func:`stack_transfer`); the minimum over x, y and z. Returns ``{"margin", "axis", "x", "y",
+    "z"}`` ([s]; each axis its SubsystemMargin)."""
+    require_nonnegative("motor_tau", motor_tau, "s")
+    lam = loop_eigenvalues(topology)
+    l = np.asarray(gains.l2, dtype=float)[::-1]
+    k = np.asarray(gains.k2, dtype=float)[::-1]
+    out = {}
+    for axis, name in enumerate("xyz"):
+        n, den = stack_transfer(stack, inertia, motor_tau, axis)
+        d = np.polysub(np.polymul([1.0, 0.0, 0.0], den), np.polymul(n, l)).astype(complex)
+        loops = tuple(quasi_margin(d, lm * np.polymul(n, k).astype(complex), lm) for lm in lam)
+        worst = min(loops, key=lambda m: m.margin)
+        out[name] = SubsystemMargin(name, worst.margin, worst.omega, worst.eigenvalue,
+                                    all(m.stable_at_zero for m in loops),
+                                    any(m.stable_again_at is not None for m in loops), loops)
+    axis = min("xyz", key=lambda a: out[a].margin)
+    return {"margin": out[axis].margin, "axis": axis, **out}

@@ -95,12 +95,18 @@ def motor_lag(sc: Scenario) -> float:
 
 
 def linear_margin(sc: Scenario) -> float:
-    """The exact delay margin [s] of the rung's gains on its graph with its motor lag."""
+    """The exact delay margin [s] of the rung's gains on its graph with its motor lag. Over a
+    flight stack the law is the z chain's on every axis (control/thesis.py, ``setpoints``): the
+    margin of that loop with an ideal stack (the stack's own dynamics and its sample-and-hold are
+    not in it)."""
     from mjquad.design import margin
     from mjquad.scenario.config import build_gains, build_topology
 
     topo = build_topology(sc.topology)
-    return margin.delay_margin(topo, build_gains(sc, topo), motor_lag(sc)).margin
+    gains = build_gains(sc, topo)
+    if sc.flight_stack.enabled:
+        return margin.subsystem_margin("z", gains.l2, gains.k2, margin.loop_eigenvalues(topo)).margin
+    return margin.delay_margin(topo, gains, motor_lag(sc)).margin
 
 
 def probe(sc: Scenario) -> dict:
@@ -310,7 +316,8 @@ def markdown(result: dict) -> str:
              + "; the loss lies between the last converged and the first failed probe") if s["bisect"]
             else "- convergence lost: not searched (--no-bisect)",
             "- linear margin: mjquad margin with the rung's motor lag (the mean of spin-up and spin-down), of the "
-            "thesis law (without [controller] options)", ""]
+            "thesis law (without [controller] options); over a flight stack, of the z chain's law on every axis with an "
+            "ideal stack", ""]
     lines = ["| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
     lines += ["| " + " | ".join(row) + " |" for row in table_rows(result)]
     return "\n".join(head + lines) + "\n"
