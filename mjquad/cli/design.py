@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 
+from mjquad.control.flight import STACKS as FLIGHT_STACKS
 from mjquad.core.errors import ConfigError, require_nonnegative, require_positive
 
 _TOPOLOGY_HELP = "catalog name (a-k, ring:N) or a text file with the N x N adjacency matrix (leader first)"
@@ -83,7 +84,7 @@ def register(sub) -> None:
     p.add_argument("--observer", metavar="D,B",
                    help="the loop flown on an onboard observer's estimates (position measured only): its LMI gains "
                         "for decay D and bandwidth B [1/s] (e.g. 2,10), and the loop's margin (separation)")
-    p.add_argument("--flight-stack", metavar="KIND", choices=("se3", "mellinger"),
+    p.add_argument("--flight-stack", metavar="KIND", choices=FLIGHT_STACKS[1:],
                    help="the margin of the whole loop: the law's setpoint form over this onboard stack of --vehicle "
                         "(its published gains), with --motor-tau; the outer rate's sample-and-hold is not in it")
     p.add_argument("--vehicle", default="hummingbird", metavar="NAME",

@@ -82,26 +82,31 @@ class StackGains:
     gyroscopic: bool = True
 
 
+def check_vehicle(kind: str, vehicle: str) -> None:
+    """A one-line ConfigError where stack ``kind`` has no published gains for ``vehicle``."""
+    if kind == "mellinger" and vehicle != "crazyflie2":
+        raise ConfigError(f"flight_stack.kind = 'mellinger': the firmware's gains are the Crazyflie's; "
+                          f"fleet.vehicle = {vehicle!r}: use kind = 'se3' (or vehicle = 'crazyflie2')")
+    if kind == "se3" and vehicle not in ("crazyflie2", "hummingbird"):
+        raise ConfigError(f"flight_stack.kind = 'se3': no published gains for fleet.vehicle = {vehicle!r}; "
+                          "expected hummingbird or crazyflie2")
+    if kind not in STACKS[1:]:
+        raise ConfigError(f"flight_stack.kind = {kind!r}: expected one of {', '.join(STACKS[1:])}")
+
+
 def stack_gains(kind: str, vehicle: str, mass: float, inertia) -> StackGains:
     """The published gains of stack ``kind`` for ``vehicle`` (module docstring); ``mass`` [kg] and
     ``inertia`` (3,) [kg m^2] turn force gains and inertia-normalised gains into these units."""
+    check_vehicle(kind, vehicle)
     if kind == "mellinger":
-        if vehicle != "crazyflie2":
-            raise ConfigError(f"flight_stack.kind = 'mellinger': the firmware's gains are the Crazyflie's; "
-                              f"fleet.vehicle = {vehicle!r}: use kind = 'se3' (or vehicle = 'crazyflie2')")
         r, y = _ROLL_PER_CMD, _YAW_PER_CMD
         return StackGains(
             (0.4 / mass, 0.4 / mass, 1.25 / mass), (0.2 / mass, 0.2 / mass, 0.4 / mass),
             (0.05 / mass, 0.05 / mass, 0.05 / mass), (2.0, 2.0, 0.4),
             (2 * 70000 * r, 2 * 70000 * r, 2 * 60000 * y), (20000 * r, 20000 * r, 12000 * y),
-            (2 * 0.0 * r, 2 * 0.0 * r, 2 * 500 * y), "crazyflie-firmware src/modules/src/controller/controller_mellinger.c",
+            (0.0, 0.0, 2 * 500 * y), "crazyflie-firmware src/modules/src/controller/controller_mellinger.c",
             attitude_integral_limit=(0.5, 0.5, 750.0), rate_derivative=(200 * r, 200 * r, 0.0),
             torque_limit=(32000 * r, 32000 * r, 32000 * y), gyroscopic=False)
-    if kind != "se3":
-        raise ConfigError(f"flight_stack.kind = {kind!r}: expected one of {', '.join(STACKS[1:])}")
-    if vehicle not in ("crazyflie2", "hummingbird"):
-        raise ConfigError(f"flight_stack.kind = 'se3': no published gains for fleet.vehicle = {vehicle!r}; "
-                          "expected hummingbird or crazyflie2")
     if vehicle == "crazyflie2":
         return StackGains((9.0,) * 3, (7.0,) * 3, (5.0,) * 3, (2.0,) * 3, (0.0055, 0.0055, 0.01),
                           (0.0013, 0.0013, 0.002), (0.012, 0.018, 0.015),
@@ -205,14 +210,15 @@ def _inherited_setpoints(cls: type) -> bool:
     ``setpoints`` it inherits: that setpoint form would fly the parent's law, not this one."""
     home = _defined_in(cls, "setpoints")
     return home is not None and any(c is not None and c is not home and issubclass(c, home)
-               for c in (_defined_in(cls, "__call__"), _defined_in(cls, "command")))
+                                    for c in (_defined_in(cls, "__call__"), _defined_in(cls, "command")))
 
 
 class StackController:
     """The controller stage of a run with an onboard stack: the outer law's :class:`Setpoints`
     (its ``setpoints(t, state, delivery, position_gain)``, the stack's K_p given so that an
-    acceleration demand can be sent as the position offset it makes) every ``outer`` ticks, the stack's wrench every
-    ``every`` ticks, each held in between (a :class:`~mjquad.control.protocol.Controller`)."""
+    acceleration demand can be sent as the position offset it makes) every ``outer`` ticks, the
+    stack's wrench every ``every`` ticks, each held in between (a
+    :class:`~mjquad.control.protocol.Controller`)."""
 
     def __init__(self, outer, stack: GeometricStack, control_rate: float, rate: float, outer_rate: float):
         if not callable(getattr(outer, "setpoints", None)) or _inherited_setpoints(type(outer)):

@@ -312,7 +312,6 @@ class ThesisController:
         self.terms.applied(cmd.virtual)
         return cmd
 
-
     def setpoints(self, t: float, state: np.ndarray, delivery: Delivery, position_gain: np.ndarray) -> Setpoints:
         """The law as an outer loop over an onboard stack (:mod:`mjquad.control.flight`) whose
         position gain is ``position_gain`` (3,) [1/s^2]. Each follower's acceleration demand is the

@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 
+from mjquad.control.flight import STACKS as FLIGHT_STACKS
 from mjquad.core.errors import ConfigError
 from mjquad.network.delays import DELAY_MODELS, DelayModel
 from mjquad.network.faults import FAULT_KINDS, SILENCES
@@ -894,7 +895,6 @@ class SensingConfig:
 
 
 OBSERVER_SOURCES = ("full", "observer")
-FLIGHT_STACKS = ("none", "se3", "mellinger")  # mjquad.control.flight.STACKS
 
 
 @dataclasses.dataclass(frozen=True)
@@ -1098,13 +1098,11 @@ class Scenario:
     def _check_stack(self, opts) -> None:
         """What a flight stack flies with: its rates against the tick, and none of the law's terms
         written for the torque-level chains (they would be dropped in the setpoint form)."""
-        from mjquad.control.flight import check_rates
+        from mjquad.control.flight import check_rates, check_vehicle
 
         fs = self.flight_stack
         check_rates(fs.rate, fs.outer_rate, self.control_rate)
-        if fs.kind == "mellinger" and self.fleet.vehicle != "crazyflie2":
-            raise ConfigError(f"flight_stack.kind = 'mellinger': the firmware's gains are the Crazyflie's; "
-                              f"fleet.vehicle = {self.fleet.vehicle!r}: use kind = 'se3' (or vehicle = 'crazyflie2')")
+        check_vehicle(fs.kind, self.fleet.vehicle)
         refused = (("leader.motion", self.leader.motion != "physical", "a virtual leader's feedforward is a chain "
                     "input, not a setpoint"),
                    ("safety.mode", self.safety.mode != "off", "the safety filter corrects the torque-level law"),
