@@ -2,6 +2,7 @@
 
 import dataclasses
 import os
+import signal
 
 import pytest
 
@@ -9,6 +10,12 @@ import pytest
 # nothing at import; the `mjquad` command and the render entry points pick EGL when unset.)
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
+
+# A suite started in the background of a non-interactive shell (`./scripts/test &`) inherits Ctrl-C
+# ignored, and so would every command a test starts: the tests that send one a real SIGINT would
+# then wait on a run that never sees it. Python's handler here (each xdist worker runs this) makes
+# the commands start with SIGINT at its default, as from a terminal.
+signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @pytest.fixture(scope="session")

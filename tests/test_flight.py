@@ -4,6 +4,8 @@ gains, and the thesis law flown as an outer loop over it."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -37,14 +39,13 @@ def test_a_tilted_vehicle_is_torqued_back_and_its_thrust_is_the_desired_force_al
 
 
 def _step_response(preset: str, step: float, duration: float, rate: float = 500.0, kind: str = "se3"):
-    """Agent 1 of ``preset``'s fleet on the se3 stack, holding, then its x setpoint stepped by
+    """Agent 1 of ``preset``'s fleet on stack ``kind``, holding, then its x setpoint stepped by
     ``step`` at t = 1 s (MuJoCo, the scenario's actuation); the others hold. ``(t - 1 s, x / step)``."""
     sc = config.override(config.preset(preset), {"duration": duration})
     loop = sim._Loop(sim.resolve(sc), None, fused=False)
     plant, n = loop.plant, loop.setup.topology.n_agents
     v = sim.vehicle_spec(sc)
-    gains = flight.stack_gains(kind, v.name, v.mass, v.inertia)
-    stack = flight.GeometricStack(gains, v.mass, v.inertia, sc.gravity, 1.0 / rate, (n,))
+    stack = flight.make_stack(kind, v, sc.gravity, 1.0 / rate, (n,))
     s0 = plant.state()
     sp = flight.Setpoints(s0[:, 0:3].copy(), np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n), np.ones(n, dtype=bool))
     every, steps = int(round(sc.control_rate / rate)), int(round(duration * sc.control_rate))
@@ -58,7 +59,7 @@ def _step_response(preset: str, step: float, duration: float, rate: float = 500.
             plant.apply(*stack(s, plant.body_rates(), sp))
         plant.step(sc.steps_per_control)
     t = np.arange(steps + 1) / sc.control_rate
-    return t[t >= 1.0] - 1.0, x[t >= 1.0] / step, gains, v
+    return t[t >= 1.0] - 1.0, x[t >= 1.0] / step, stack.gains, v
 
 
 def _cascade(gains, inertia, duration: float, dt: float = 1e-5):
@@ -134,6 +135,96 @@ def test_the_crazyflie_s_0_3_m_step_on_the_firmware_s_mellinger_is_its_cascade()
     assert settle == pytest.approx(s_l, rel=0.05)
 
 
+def _pid_cascade(step: float, inertia, motor_tau: float, duration: float, dt: float = 1e-4):
+    """The firmware's PID cascade linearised (small angles, ``x'' = g theta``, ``J q' = torque``
+    behind the motor lag), written here on its own: its loops sampled at their rates (position and
+    velocity 100 Hz, attitude and rate 500 Hz) with their limits, an x step of ``step`` m; x / step."""
+    g, gains = 9.8, flight.PID_GAINS
+    pos, vel, att, rate = gains.position, gains.velocity, gains.attitude, gains.rate
+    x = v = th = q = tq = ip = iv = ia = ir = th_d = cmd = 0.0
+    prev = None
+    slow, fast = int(round(0.01 / dt)), int(round(0.002 / dt))
+    out = np.empty(int(duration / dt) + 1)
+    for k in range(out.size):
+        out[k] = x
+        if k % slow == 0:
+            e = step - x
+            ip += e * 0.01
+            v_cmd = np.clip(pos.kp[0] * e + pos.ki[0] * ip, -1.1, 1.1)
+            iv += (v_cmd - v) * 0.01
+            th_d = np.clip(vel.kp[0] * (v_cmd - v) + vel.ki[0] * iv, -20.0, 20.0)  # degrees
+        if k % fast == 0:
+            e_a = th_d - np.degrees(th)
+            ia = np.clip(ia + e_a * 0.002, -20.0, 20.0)
+            q_deg = np.degrees(q)
+            e_r = att.kp[1] * e_a + att.ki[1] * ia - q_deg
+            ir = np.clip(ir + e_r * 0.002, -33.3, 33.3)
+            deriv = 0.0 if prev is None else (prev - q_deg) / 0.002
+            prev = q_deg
+            cmd = np.clip(rate.kp[1] * e_r + rate.ki[1] * ir + rate.kd[1] * deriv, -32767, 32767)
+        tq += (cmd * gains.torque_per_cmd[1] - tq) * dt / motor_tau
+        q += tq / inertia[1] * dt
+        th += q * dt
+        v += g * th * dt
+        x += v * dt
+    return np.arange(out.size) * dt, out / step
+
+
+def test_the_crazyflie_s_0_3_m_step_on_the_firmware_s_pid_cascade_is_its_linearised_cascade():
+    """The firmware's default controller with its gains, rates and limits (rotors, 50 ms motor lag).
+    Measured on MuJoCo: rise 0.488 s, overshoot 11.2 %, settling 2.10 s; the cascade sampled at the
+    firmware's rates: 0.490 s, 11.1 %, 2.10 s; the continuous transfer the margin uses
+    (margin.stack_transfer): 0.497 s, 10.5 %, 2.10 s. The motor lag is part of it: without it the
+    sampled rate derivative (kd 2.5) rings at 250 Hz, and the cascade does not settle."""
+    from scipy import signal
+
+    from mjquad.design import margin
+
+    t, x, gains, v = _step_response("crazyflie-f", 0.3, 12.0, kind="pid")
+    tl, xl = _pid_cascade(0.3, v.inertia, 0.05, 11.0)
+    # the setpoint velocity is 0 here, so the transfer is the firmware's position mode's
+    n, d = margin.stack_transfer(dataclasses.replace(gains, velocity_feedforward=False), v.inertia, 0.05, 0, v.mass, 9.8)
+    kp = gains.position_gain(v.mass, 9.8)[0]  # a position step e is the demand a = K_p e
+    tc = np.linspace(0.0, 11.0, 110001)
+    _, xc = signal.step((kp * n, np.polyadd(np.polymul([1.0, 0.0, 0.0], d), kp * n)), T=tc)
+    rise, over, settle = _figures(t, x)
+    for r_l, o_l, s_l in (_figures(tl, xl), _figures(tc, xc)):
+        assert rise == pytest.approx(r_l, rel=0.03) and 0.45 < rise < 0.55
+        assert over == pytest.approx(o_l, abs=0.01) and 0.08 < over < 0.14
+        assert settle == pytest.approx(s_l, rel=0.05)
+
+
+def test_the_firmware_pid_differentiates_the_measurement_and_wraps_the_yaw_error():
+    """pid.c: no derivative kick on a setpoint step, the derivative of the measured value, the yaw
+    error taken the short way round (350 deg is -10 deg)."""
+    axes = flight.PidAxes((1.0,) * 3, (0.0,) * 3, (0.5,) * 3, (0.0,) * 3, (0.0,) * 3)
+    pid = flight.FirmwarePid(axes, 0.01, (1,), wrap=(False, False, True))
+    out = pid(np.array([[0.0, 0.0, 175.0]]), np.array([[0.0, 0.0, -175.0]]))
+    np.testing.assert_allclose(out, [[0.0, 0.0, -10.0]], atol=1e-12)  # the first update: no derivative
+    out = pid(np.array([[5.0, 0.0, 175.0]]), np.array([[0.0, 0.0, -175.0]]))
+    np.testing.assert_allclose(out, [[5.0, 0.0, -10.0]], atol=1e-12)  # the setpoint stepped: no kick
+    out = pid(np.array([[5.0, 0.0, 175.0]]), np.array([[1.0, 0.0, 179.0]]))  # yaw fell 6 deg across 180
+    np.testing.assert_allclose(out, [[4.0 - 0.5 * 100.0, 0.0, -4.0 + 0.5 * 600.0]], atol=1e-9)
+
+
+def test_an_untracked_vehicle_on_the_pid_stack_flies_its_acceleration_setpoint():
+    """Where Setpoints.tracked is false the stack realises the acceleration setpoint alone (the
+    firmware's velocity mode, with the velocity command v + a / D): at rest, 0.5 m/s^2 along x is a
+    pitch demand of 0.5 / g rad (and the velocity integral's first step), and the position integral
+    stays empty."""
+    v = sim.vehicle_spec(config.preset("crazyflie-f"))
+    stack = flight.make_stack("pid", v, 9.8, 1 / 500, (1,))
+    sp = flight.Setpoints(np.array([[3.0, 0.0, 0.0]]), np.zeros((1, 3)), np.array([[0.5, 0.0, 0.0]]), np.zeros(1),
+                          np.zeros(1, dtype=bool))
+    thrust, torque = stack(np.zeros((1, 12)), np.zeros((1, 3)), sp)
+    assert torque[0, 1] > 0.0  # pitching nose down, towards +x
+    # the velocity PID's first update: kp e + ki e dt with e = a / (g kp) per degree (dt 0.01 s)
+    v_pid = flight.PID_GAINS.velocity
+    np.testing.assert_allclose(stack._attitude[0], [0.0, np.degrees(0.5 / 9.8) * (1 + v_pid.ki[0] * 0.01 / v_pid.kp[0]),
+                                                    0.0], rtol=1e-12, atol=1e-15)
+    np.testing.assert_array_equal(stack._pos.integ, 0.0)
+
+
 def test_mellinger_s_gains_are_the_crazyflie_s_only():
     with pytest.raises(ConfigError, match="flight_stack.kind = 'mellinger': the firmware's gains are the Crazyflie's"):
         config.override(config.preset("thesis-f"), {"flight_stack.kind": "mellinger"})
@@ -175,12 +266,14 @@ def test_a_batch_refuses_a_stack_naming_its_key():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name, t_c, final", [("crazyflie-f", 42.57, 0.0015), ("thesis-f", 40.38, 0.0101)])
-def test_the_thesis_law_over_each_vehicle_s_stack_reaches_consensus(name, t_c, final):
-    """The law as a 50 Hz outer loop over se3 at 500 Hz, ideal otherwise. Measured t_c 42.57 s on
-    crazyflie-f (rotors, limits, 50 ms lag; the torque-level law: 43.40 s) and 40.38 s on thesis-f
-    (the torque-level law: 43.17 s)."""
-    sc = config.override(config.preset(name), {"flight_stack.kind": "se3", "duration": 60.0})
+@pytest.mark.parametrize("name, kind, t_c, final", [("crazyflie-f", "se3", 42.57, 0.0015),
+                                                   ("thesis-f", "se3", 40.38, 0.0101),
+                                                   ("crazyflie-f", "pid", 47.24, 0.0047)])
+def test_the_thesis_law_over_each_vehicle_s_stack_reaches_consensus(name, kind, t_c, final):
+    """The law as a 50 Hz outer loop over the stack at 500 Hz, ideal otherwise. Measured t_c 42.57 s
+    on crazyflie-f over se3 (rotors, limits, 50 ms lag; the torque-level law: 43.40 s), 47.24 s
+    over the firmware's PID, and 40.38 s on thesis-f over se3 (the torque-level law: 43.17 s)."""
+    sc = config.override(config.preset(name), {"flight_stack.kind": kind, "duration": 60.0})
     r = sim.run(sc)
     s = r.summary()
     assert r.status == "completed"
@@ -245,19 +338,32 @@ def _whole_loop(name: str, kind: str):
 
 
 @pytest.mark.parametrize("name, kind, expected", [("crazyflie-f", "se3", 0.6026), ("crazyflie-f", "mellinger", 1.0977),
-                                                   ("thesis-f", "se3", 1.3429)])
+                                                   ("thesis-f", "se3", 1.3429), ("crazyflie-f", "pid", 0.7251)])
 def test_the_whole_loop_s_margin_is_a_root_on_the_imaginary_axis(name, kind, expected):
     """At the margin the critical loop's characteristic d(s) - q(s) exp(-s tau) vanishes at s = j w."""
     margin, topo, g, stack, v, lag = _whole_loop(name, kind)
-    r = margin.cascade_margin(topo, g, stack, v.inertia, lag)
+    r = margin.cascade_margin(topo, g, stack, v.inertia, lag, v.mass)
     assert r["margin"] == pytest.approx(expected, abs=1e-4)
     m = r[r["axis"]]
-    n, den = margin.stack_transfer(stack, v.inertia, lag, "xyz".index(r["axis"]))
+    n, den = margin.stack_transfer(stack, v.inertia, lag, "xyz".index(r["axis"]), v.mass)
     d = np.polysub(np.polymul([1.0, 0.0, 0.0], den), np.polymul(n, np.asarray(g.l2)[::-1]))
     q = m.critical_eigenvalue * np.polymul(n, np.asarray(g.k2)[::-1])
     s = 1j * m.omega
     residual = np.polyval(d, s) - np.polyval(q, s) * np.exp(-s * m.margin)
     assert abs(residual) < 1e-9 * abs(np.polyval(d, s))
+
+
+def test_the_firmware_s_position_mode_damps_the_demand_and_slows_the_whole_loop():
+    """Without the velocity feedforward the PID's velocity loop damps the law's demand (a - 4.3 v):
+    the loop's crossing falls from 1.77 to 0.20 rad/s and the margin grows from 0.7251 to 5.5712 s;
+    the law then needs minutes (crazyflie-f: 0.027 m at 120 s)."""
+    margin, topo, g, stack, v, lag = _whole_loop("crazyflie-f", "pid")
+    fed = margin.cascade_margin(topo, g, stack, v.inertia, lag, v.mass)
+    own = margin.cascade_margin(topo, g, dataclasses.replace(stack, velocity_feedforward=False), v.inertia, lag, v.mass)
+    assert fed["margin"] == pytest.approx(0.7251, abs=1e-4) and fed["z"].omega == pytest.approx(1.7726, abs=1e-3)
+    assert own["margin"] == pytest.approx(5.5712, abs=1e-4) and own["z"].omega == pytest.approx(0.2039, abs=1e-3)
+    n, _ = margin.stack_transfer(dataclasses.replace(stack, velocity_feedforward=False), v.inertia, lag, 0, v.mass)
+    assert n[-1] == 0.0  # x and y: no steady demand becomes a steady acceleration (the velocity loop's feedback)
 
 
 def test_a_transparent_stack_leaves_the_z_chain_s_own_margin():
@@ -270,23 +376,125 @@ def test_a_transparent_stack_leaves_the_z_chain_s_own_margin():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("factor, converges", [(0.9, True), (1.1, False)])
-def test_mujoco_brackets_the_whole_loop_s_margin_at_0_9_and_1_1(factor, converges):
-    """crazyflie-f over se3 (rotors, limits, 50 ms lag) with the law at the stack's 500 Hz, so that
-    the outer sample-and-hold is small: the computed margin 0.6026 s (y) is bracketed. Measured:
+@pytest.mark.parametrize("kind, factor, converges", [("se3", 0.9, True), ("se3", 1.1, False)])
+def test_mujoco_brackets_the_whole_loop_s_margin_at_0_9_and_1_1(kind, factor, converges):
+    """crazyflie-f over the stack (rotors, limits, 50 ms lag) with the law at the stack's 500 Hz, so
+    that the outer sample-and-hold is small: the computed margin is bracketed. se3, 0.6026 s (y):
     at 0.542 s t_c 55.9 s, the error's 40 s envelope 0.021, 0.0037, 0.0008 m; at 0.663 s it stays
-    near 1.08 m (a limit cycle held by the tilt and rotor limits). With the law at 50 Hz the
-    loop still converges at 0.663 s (t_c 59.9 s): the hold changes the margin, and the margin
-    here does not model it."""
-    margin, topo, g, stack, v, lag = _whole_loop("crazyflie-f", "se3")
-    tau = factor * margin.cascade_margin(topo, g, stack, v.inertia, lag)["margin"]
-    sc = config.override(config.preset("crazyflie-f"), {"flight_stack.kind": "se3", "flight_stack.outer_rate": 500.0,
+    near 1.08 m (a limit cycle held by the tilt and rotor limits); with the law at 50 Hz the loop
+    still converges at 0.663 s (t_c 59.9 s): the hold changes the margin, and the margin here does
+    not model it (the sampled margin does: the next tests). Over pid, 0.7251 s (z), measured the same
+    way: at 0.653 s t_c 45.1 s; at 0.798 s 0.65 m at 120 s."""
+    margin, topo, g, stack, v, lag = _whole_loop("crazyflie-f", kind)
+    tau = factor * margin.cascade_margin(topo, g, stack, v.inertia, lag, v.mass)["margin"]
+    sc = config.override(config.preset("crazyflie-f"), {"flight_stack.kind": kind, "flight_stack.outer_rate": 500.0,
                                                          "network.delay.tau": tau, "duration": 120.0})
     s = sim.run(sc).summary()
     if converges:
         assert s["t_c"] is not None and s["final_error"] < 0.01
     else:
         assert s["t_c"] is None and s["final_error"] > 0.1
+
+
+def _sampled_z(gains, stack, lam, tau, rate, lag, duration=40.0, dt=4e-4):
+    """The z axis of the law's setpoint form over a geometric stack, written out on its own: the
+    law at ``rate`` reads its own [X, V] and the delayed ones (interpolated in the history), sends
+    ``p_sp = X + a / K_p``, ``v_sp = V`` and holds them; the stack's PID through the motor lag,
+    Euler steps of ``dt``; per eigenvalue, the largest |X| over the last 10 s over that over 5-15 s."""
+    kp, kv, ki = stack.position[2], stack.velocity[2], stack.integral[2]
+    (l0, l1), (k0, k1) = gains.l2, gains.k2
+    lam = np.asarray(lam, dtype=complex)
+    x, v, i, a = np.ones_like(lam), np.zeros_like(lam), np.zeros_like(lam), np.zeros_like(lam)
+    every, delay = int(round(1 / (rate * dt))), tau / dt
+    hx, hv = [], []
+    early = late = 0.0
+    for step in range(int(duration / dt)):
+        hx.append(x)
+        hv.append(v)
+        if step % every == 0:
+            j = max(step - delay, 0.0)
+            j0, f = int(j), j - int(j)
+            xd = hx[j0] * (1 - f) + hx[min(j0 + 1, step)] * f
+            vd = hv[j0] * (1 - f) + hv[min(j0 + 1, step)] * f
+            p_sp, v_sp = x + (l0 * x + l1 * v + lam * (k0 * xd + k1 * vd)) / kp, v
+        a_d = kv * (v_sp - v) + kp * (p_sp - x) + ki * i
+        i = i + (p_sp - x) * dt
+        a = a + (a_d - a) * dt / lag
+        v = v + a * dt
+        x = x + v * dt
+        t = step * dt
+        if 5.0 <= t < 15.0:
+            early = np.maximum(early, np.abs(x))
+        if t >= duration - 10.0:
+            late = np.maximum(late, np.abs(x))
+    return late / early
+
+
+def test_the_law_s_sample_and_hold_is_in_the_sampled_margin_an_eigenvalue_on_the_unit_circle():
+    """crazyflie-f over se3, the law at 50 Hz: the sampled-data loop's margin 0.7454 s (y) is above
+    the continuous 0.6026 s (the held setpoint p(t_k) + a / K_p, v(t_k) also pulls the vehicle back
+    towards where it was sampled), and at the margin the transition over one period has an
+    eigenvalue on the unit circle. A slower law has a larger margin still (25 Hz: 0.8708 s)."""
+    margin, topo, g, stack, v, lag = _whole_loop("crazyflie-f", "se3")
+    r = margin.sampled_cascade_margin(topo, g, stack, v.inertia, lag, 50.0, v.mass)
+    assert r["axis"] == "y" and r["margin"] == pytest.approx(0.7454, abs=1e-4)
+    assert r["continuous"]["margin"] == pytest.approx(0.6026, abs=1e-4)
+    resp = margin.setpoint_response(stack, v.inertia, lag, 1, v.mass)
+    loops = [margin._SampledLoop(resp, stack.position[1], g.l2, g.k2, lm, 1 / 50.0) for lm in margin.loop_eigenvalues(topo)]
+    rho = max(loop.radius(r["margin"]) for loop in loops)
+    assert abs(rho - 1.0) < 1e-6
+    assert max(loop.radius(0.99 * r["margin"]) for loop in loops) < 1.0 < max(loop.radius(1.01 * r["margin"]) for loop in loops)
+    slow = margin.sampled_cascade_margin(topo, g, stack, v.inertia, lag, 25.0, v.mass)
+    assert slow["margin"] == pytest.approx(0.8708, abs=1e-4) and slow["margin"] > r["margin"]
+
+
+def test_the_sampled_z_loop_written_out_on_its_own_decays_below_its_margin_and_grows_above():
+    """The z loop's sampled margin (0.9575 s at 50 Hz) checked by a simulation that shares nothing
+    with it (no transfer functions, no matrices): every eigenvalue's mode decays at 0.95x (measured
+    0.45, 0.03, 0.06 of its early peak after 40 s); at 1.05x the critical one (lambda = -4) grows
+    (2.1x)."""
+    margin, topo, g, stack, v, lag = _whole_loop("crazyflie-f", "se3")
+    lam = margin.loop_eigenvalues(topo)
+    z = margin.sampled_cascade_margin(topo, g, stack, v.inertia, lag, 50.0, v.mass)["z"]
+    assert z == pytest.approx(0.9575, abs=1e-4)
+    below, above = _sampled_z(g, stack, lam, 0.95 * z, 50.0, lag), _sampled_z(g, stack, lam, 1.05 * z, 50.0, lag)
+    assert np.all(below < 0.7)
+    assert above.max() > 1.5
+
+
+def test_the_rotor_drag_at_hover_is_the_h_force_per_unit_speed():
+    """The Crazyflie's rotor drag (Foerster's K_aero 9.1785e-7 N s/m per rad/s of the summed rotor
+    speeds, each at the hover speed of its 27 g share): 0.206 1/s on x and y, none on z."""
+    from mjquad.scenario import schema
+    from mjquad.vehicles import aero
+
+    v = sim.vehicle_spec(config.preset("crazyflie-f"))
+    cfg = schema.AeroConfig(rotor_drag=True)
+    p = aero.params_for(v.name, cfg, v.rotors.positions)
+    d = aero.hover_damping(aero.Aerodynamics(cfg, p, 1, v.mass, 9.8), v.mass, 9.8)
+    w = np.sqrt(v.mass * 9.8 / 4 / p.thrust_constant)
+    np.testing.assert_allclose(d, [p.rotor_drag * 4 * w / v.mass] * 2 + [0.0], rtol=1e-6, atol=1e-12)
+    assert d[0] == pytest.approx(0.206, abs=1e-3)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("factor, converges", [(0.9, True), (1.1, False)])
+def test_mujoco_brackets_the_sampled_margin_on_the_crazyflie_swarm(factor, converges):
+    """crazyflie-swarm as it is (se3 at 500 Hz, the law at 50 Hz through 5 % packet loss, wind,
+    drag, downwash, sensing noise): its margin with the hold and the rotor drag (0.206 1/s), 0.9378 s
+    (y; without the drag 0.7454 s, and 0.820 s still converges). Measured: at 0.844 s t_c 21.9 s, 0.034 m at
+    120 s; at 1.032 s a vehicle hits the floor (collided)."""
+    from mjquad.cli.design import _rotor_drag
+
+    margin, topo, g, stack, v, lag = _whole_loop("crazyflie-swarm", "se3")
+    m = margin.sampled_cascade_margin(topo, g, stack, v.inertia, lag, 50.0, v.mass, drag=_rotor_drag(v))["margin"]
+    assert m == pytest.approx(0.9378, abs=1e-4)
+    r = sim.run(config.override(config.preset("crazyflie-swarm"), {"network.delay.tau": factor * m}))
+    s = r.summary()
+    if converges:
+        assert r.status == "completed" and s["t_c"] is not None and s["final_error"] < 0.1
+    else:
+        assert r.status == "collided" or s["t_c"] is None
 
 
 def test_mjquad_margin_gives_the_whole_loop_s_margin_and_refuses_in_one_line(capsys):
@@ -298,10 +506,19 @@ def test_mjquad_margin_gives_the_whole_loop_s_margin_and_refuses_in_one_line(cap
     assert main([*base, "--vehicle", "crazyflie2", "--motor-tau", "0.05", "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
     assert d["axis"] == "y" and d["margin"] == pytest.approx(0.6026, abs=1e-4) and d["flight_stack"] == "se3"
+    assert main([*base[:-1], "pid", "--vehicle", "crazyflie2", "--motor-tau", "0.05", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["axis"] == "z" and d["margin"] == pytest.approx(0.7251, abs=1e-4) and "position_controller_pid.c" in d["stack_gains"]
+    assert main([*base, "--vehicle", "crazyflie2", "--motor-tau", "0.05", "--outer-rate", "50", "--rotor-drag", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["sampled"]["margin"] == pytest.approx(0.9378, abs=1e-4) and d["margin"] == pytest.approx(0.7804, abs=1e-4)
     for args, needle in ((["--flight-stack", "mellinger"], "flight_stack.kind = 'mellinger'"),
                          (["--motor-tau", "0,0.05"], "--flight-stack takes one --motor-tau value"),
-                         (["--vehicle", "nope"], "fleet.vehicle = 'nope'")):
+                         (["--vehicle", "nope"], "fleet.vehicle = 'nope'"),
+                         (["--outer-rate", "-5"], "--outer-rate -5")):
         argv = [*base[:-2], *(args if args[0] == "--flight-stack" else ["--flight-stack", "se3", *args])]
         assert main(argv) == 2
         err = capsys.readouterr().err.strip()
         assert needle in err and "\n" not in err and "Traceback" not in err
+    assert main([*base[:-2], "--outer-rate", "50"]) == 2  # the whole loop's setting without a stack
+    assert "--outer-rate: a setting of the whole loop's margin; it needs --flight-stack" in capsys.readouterr().err

@@ -85,6 +85,8 @@ EXTRA = {  # features no preset combines: packets with loss, the observer, beaco
     "aero-wrench": ("thesis-f", {"aero.rotor_drag": True}),
     # a stack's integrals, last rates (NaN before the first update), held setpoints and wrench
     "mellinger": ("crazyflie-f", {"flight_stack.kind": "mellinger"}),
+    # the pid stack's PIDs (integrals, last measurements), its update count and held demands
+    "pid": ("crazyflie-f", {"flight_stack.kind": "pid"}),
 }
 
 

@@ -1,7 +1,9 @@
 """Cost of issue 10 C's effects in the closed loop (``mjquad bench --only effects``): thesis-f
 (4 agents, 1 kHz) with each of aerodynamics' terms, wind, sensing, mismatch, the law's options
-(station-keeping, integrals, disturbance observers) and the se3 flight stack alone and the effects all together, against the same loop without them, measured alternately in one run, in blocks of 100
-ticks. Microseconds of the thread's CPU time per control tick (tick plus its physics steps), the
+(station-keeping, integrals, disturbance observers) and the se3 flight stack alone and the effects
+all together, against the same loop without them; and crazyflie-f (rotors, limits, lag) with each
+flight stack (se3, mellinger, pid) against crazyflie-f without one. Measured alternately in one
+run, in blocks of 100 ticks. Microseconds of the thread's CPU time per control tick (tick plus its physics steps), the
 minimum over blocks (on a shared machine the CPU time of the least disturbed block is the
 steadiest figure), and the ratio to the ideal loop."""
 
@@ -37,7 +39,17 @@ def cases(sim_seconds: float) -> dict:
         "all": {"aero": S.AeroConfig(rotor_drag=True, body_drag=True, ground_effect=True, downwash=True),
                 "wind": wind, "sensing": _SENSING, "mismatch": S.MismatchConfig(inertia=(0.05, 0.05, 0.05))},
     }
-    return {k: dataclasses.replace(base, **v) for k, v in one.items()}
+    out = {k: dataclasses.replace(base, **v) for k, v in one.items()}
+    # the firmware's stacks fly the Crazyflie: against crazyflie-f without a stack (rotors, limits, lag)
+    cf = dataclasses.replace(scenario.preset("crazyflie-f"), duration=sim_seconds)
+    out["crazyflie_ideal"] = cf
+    for kind in ("se3", "mellinger", "pid"):
+        out[f"crazyflie_stack_{kind}"] = dataclasses.replace(cf, flight_stack=S.FlightStackConfig(kind=kind))
+    return out
+
+
+def _baseline(name: str) -> str:
+    return "crazyflie_ideal" if name.startswith("crazyflie") else "ideal"
 
 
 def bench(repeats: int = 3, sim_seconds: float = 2.0, block: int = 100) -> dict:
@@ -57,5 +69,5 @@ def bench(repeats: int = 3, sim_seconds: float = 2.0, block: int = 100) -> dict:
                 lp.tick(k)
                 lp.plant.step(steps)
             best[name] = min(best[name], (clock() - t0) / block * 1e6)
-    ideal = best["ideal"]
-    return {name: {"us_per_tick": us, "ratio_to_ideal": us / ideal, "extra_us": us - ideal} for name, us in best.items()}
+    return {name: {"us_per_tick": us, "baseline": _baseline(name), "ratio_to_ideal": us / best[_baseline(name)],
+                   "extra_us": us - best[_baseline(name)]} for name, us in best.items()}

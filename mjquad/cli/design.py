@@ -86,7 +86,13 @@ def register(sub) -> None:
                         "for decay D and bandwidth B [1/s] (e.g. 2,10), and the loop's margin (separation)")
     p.add_argument("--flight-stack", metavar="KIND", choices=FLIGHT_STACKS[1:],
                    help="the margin of the whole loop: the law's setpoint form over this onboard stack of --vehicle "
-                        "(its published gains), with --motor-tau; the outer rate's sample-and-hold is not in it")
+                        "(its published gains), with --motor-tau (and --outer-rate, --rotor-drag)")
+    p.add_argument("--outer-rate", type=float, metavar="HZ",
+                   help="with --flight-stack: the law's rate [Hz], > 0; its sample-and-hold is then in the margin "
+                        "(the whole loop as a sampled-data system)")
+    p.add_argument("--rotor-drag", action="store_true",
+                   help="with --flight-stack: the vehicle's rotor drag at hover ([aero] rotor_drag) as a linear drag "
+                        "on x and y")
     p.add_argument("--vehicle", default="hummingbird", metavar="NAME",
                    help="the vehicle whose stack gains, mass and inertia --flight-stack uses (default hummingbird)")
     p.set_defaults(func=_margin)
@@ -235,6 +241,9 @@ def _margin(args) -> int:
     g = gains.parse_gains(args.gains)
     if args.flight_stack is not None:
         return _cascade_margin(args, top, g, lags)
+    for flag, given in (("--outer-rate", args.outer_rate is not None), ("--rotor-drag", args.rotor_drag)):
+        if given:
+            raise ConfigError(f"{flag}: a setting of the whole loop's margin; it needs --flight-stack KIND")
     if len(lags) > 1:
         if observer is not None:
             raise ConfigError("--observer takes one --motor-tau value")
@@ -270,20 +279,46 @@ def _cascade_margin(args, top, g, lags) -> int:
 
     if len(lags) > 1 or args.observer is not None:
         raise ConfigError("--flight-stack takes one --motor-tau value and no --observer")
+    if args.outer_rate is not None and not (0.0 < args.outer_rate < math.inf):
+        raise ConfigError(f"--outer-rate {args.outer_rate!r}: expected a rate > 0 [Hz]")
     v = VEHICLES.get(args.vehicle)
     stack = flight.stack_gains(args.flight_stack, v.name, v.mass, v.inertia)
-    r = margin.cascade_margin(top, g, stack, v.inertia, lags[0])
+    drag = _rotor_drag(v) if args.rotor_drag else (0.0, 0.0, 0.0)
+    r = margin.cascade_margin(top, g, stack, v.inertia, lags[0], v.mass, drag=drag)
     fmt = lambda m: "inf (stable for every delay)" if not math.isfinite(m.margin) else f"{m.margin:.4f} s at {m.omega:.4f} rad/s"  # noqa: E731
     d = {"topology": top.name, "gains": g.name, "flight_stack": args.flight_stack, "vehicle": v.name,
          "motor_tau": lags[0], "margin": r["margin"], "axis": r["axis"], "stack_gains": stack.source,
-         **{a: {"margin": r[a].margin, "omega": r[a].omega, "stable_at_zero": r[a].stable_at_zero} for a in "xyz"}}
+         "drag": list(drag), **{a: {"margin": r[a].margin, "omega": r[a].omega, "stable_at_zero": r[a].stable_at_zero}
+                                for a in "xyz"}}
     lines = [f"exact delay margin of {g.name} on {top.name} over {v.name}'s {args.flight_stack} stack"
-             f"{f' with a {lags[0]:g} s motor lag' if lags[0] else ''}: {fmt(r[r['axis']])} ({r['axis']})",
-             *(f"  {a}: {fmt(r[a])}" for a in "xyz"),
-             "  (the law's setpoint form; the outer rate's sample-and-hold is not included)"]
+             f"{f' with a {lags[0]:g} s motor lag' if lags[0] else ''}"
+             f"{f', rotor drag {drag[0]:.3g} 1/s' if args.rotor_drag else ''}: {fmt(r[r['axis']])} ({r['axis']})",
+             *(f"  {a}: {fmt(r[a])}" for a in "xyz")]
+    if args.outer_rate is None:
+        lines.append("  (the law's setpoint form, kept up continuously: --outer-rate HZ adds its sample-and-hold)")
+    else:
+        try:
+            s = margin.sampled_cascade_margin(top, g, stack, v.inertia, lags[0], args.outer_rate, v.mass, drag=drag)
+        except ValueError as e:
+            raise ConfigError(str(e)) from None
+        d["sampled"] = {"outer_rate": args.outer_rate, "margin": s["margin"], "axis": s["axis"],
+                        **{a: s[a] for a in "xyz"}}
+        lines += [f"with the law at {args.outer_rate:g} Hz (its sample-and-hold): {s['margin']:.4f} s ({s['axis']})",
+                  *(f"  {a}: {s[a]:.4f} s" if s[a] is not None else f"  {a}: above {s['margin']:.4f} s (beyond the "
+                    "analysis's reach)" for a in "xyz")]
     if not all(r[a].stable_at_zero for a in "xyz"):
         lines.append("  warning: unstable without delay (margin 0)")
     return _print(args, d, lines)
+
+
+def _rotor_drag(v) -> tuple:
+    """The vehicle's linear drag at hover [1/s] per axis from its rotors' H-force ([aero] rotor_drag)."""
+    from mjquad.scenario import schema
+    from mjquad.vehicles import aero
+
+    cfg = schema.AeroConfig(rotor_drag=True)
+    model = aero.Aerodynamics(cfg, aero.params_for(v.name, cfg, v.rotors.positions), 1, v.mass, 9.8)
+    return tuple(float(x) for x in aero.hover_damping(model, v.mass, 9.8))
 
 
 def _lags(text: str) -> list[float]:

@@ -6,8 +6,9 @@ with its own controller, at its own rate, on its own undelayed (sensed) state. A
 stage over ``(..., N)`` vehicles from setpoints to the wrench ``[T, tau]`` the allocation takes
 (the wrench, or the mixer and the rotor limits).
 
-Both stacks are geometric controllers on SE(3), one implementation (:class:`GeometricStack`) with
-their published gains (:func:`stack_gains`)::
+``se3`` and ``mellinger`` are geometric controllers on SE(3), one implementation
+(:class:`GeometricStack`) with their published gains (:func:`stack_gains`); ``pid`` is the
+firmware's cascade of PIDs (:class:`PidStack`, below); :func:`make_stack` builds each::
 
     F_d = a_sp + g e3 + K_v (v_sp - v) + K_p (p_sp - p) + K_i int (p_sp - p) dt     [m/s^2]
     T   = m F_d . R e3                                                             [N]
@@ -36,6 +37,30 @@ turned into N m by the legacy power distribution (power_distribution_quadrotor.c
 split in halves over the motor pairs, yaw added to one diagonal) and the Crazyflie 2.1's
 platform_defaults_cf2.h (ARM_LENGTH 0.046 m, THRUST_MAX 0.1125 N a motor at 65535,
 THRUST2TORQUE 0.005964552 m), and doubled where the file's e_R has no 1/2. No gyroscopic term.
+
+``pid``: the firmware's default cascade (controller_pid.c over position_controller_pid.c and
+attitude_pid_controller.c, commit 2a18fc2), Crazyflie only, in the firmware's own units, one
+:class:`PidStack`: at 100 Hz (POSITION_RATE) a position PID in the yaw-aligned frame (kp 2 1/s; z
+ki 0.5; output 1.1 m/s) and a velocity PID (kp 25 deg per m/s, ki 1; output 22 deg, then the tilt
+limit 20 deg; z: kp 25, ki 15 in 1000 PWM per m/s, the thrust its output times 1000 plus the base
+36000 PWM, at least 20000); at the stack's rate (ATTITUDE_RATE, 500 Hz) an attitude PID
+(roll/pitch kp 6, ki 3 deg/s per deg, integral 20; yaw kp 6, ki 1, kd 0.35, integral 360) and a
+body-rate PID (roll/pitch kp 250, ki 500, kd 2.5 per deg/s, integral 33.3; yaw kp 120, ki 16.7,
+integral 166.7; the command saturated at +-32767), each pid.c's pidUpdate (the derivative on the
+measurement, the integral clamped, then the output). The thrust and motor commands are turned into N
+and N m by the same legacy power distribution and constants as Mellinger's. A law's acceleration
+demand is sent as the position offset ``a / K_p`` of :meth:`PidGains.position_gain` with the
+vehicle's own velocity as the velocity setpoint. In position mode the firmware drops the velocity
+setpoint, and then its velocity loop damps the demand (``a - 4.3 v`` on x and y; at low
+frequencies the stack is a velocity servo): the law over it converges slowly (crazyflie-f: 0.027 m
+at 120 s against its 0.01 m cutoff). So by default (``velocity_feedforward``) the velocity setpoint
+is added to the position PID's velocity command, and the demand is realised as it is on the
+geometric stacks (crazyflie-f: t_c 47.2 s); ``flight_stack.velocity_feedforward = false`` flies
+the firmware's own position mode. Other differences on purpose: right-handed angles and rates (the firmware's legacy pitch sign and negated y gyro cancel in its
+code) and the motor command not truncated to an integer (at most one unit). As the firmware after
+it reinitialises its PIDs (its first tick is a change of setpoint mode), the first update has no
+derivative term. An untracked vehicle (``Setpoints.tracked`` false) flies the firmware's velocity
+mode with the velocity command ``v + a / D`` that realises the acceleration setpoint.
 """
 
 from __future__ import annotations
@@ -48,7 +73,7 @@ from mjquad.control.protocol import Wrench
 from mjquad.core.errors import ConfigError
 from mjquad.core.rotation import euler_to_matrix
 
-STACKS = ("none", "se3", "mellinger")
+STACKS = ("none", "se3", "mellinger", "pid")
 
 # Crazyflie 2.1 (platform_defaults_cf2.h) and its legacy power distribution: N m per motor command
 _CF_THRUST_MAX, _CF_ARM, _CF_THRUST2TORQUE, _PWM = 0.1125, 0.046, 0.005964552, 65535.0
@@ -90,6 +115,9 @@ def check_vehicle(kind: str, vehicle: str) -> None:
     if kind == "se3" and vehicle not in ("crazyflie2", "hummingbird"):
         raise ConfigError(f"flight_stack.kind = 'se3': no published gains for fleet.vehicle = {vehicle!r}; "
                           "expected hummingbird or crazyflie2")
+    if kind == "pid" and vehicle != "crazyflie2":
+        raise ConfigError(f"flight_stack.kind = 'pid': the firmware's gains are the Crazyflie's; "
+                          f"fleet.vehicle = {vehicle!r}: use kind = 'se3' (or vehicle = 'crazyflie2')")
     if kind not in STACKS[1:]:
         raise ConfigError(f"flight_stack.kind = {kind!r}: expected one of {', '.join(STACKS[1:])}")
 
@@ -98,6 +126,8 @@ def stack_gains(kind: str, vehicle: str, mass: float, inertia) -> StackGains:
     """The published gains of stack ``kind`` for ``vehicle`` (module docstring); ``mass`` [kg] and
     ``inertia`` (3,) [kg m^2] turn force gains and inertia-normalised gains into these units."""
     check_vehicle(kind, vehicle)
+    if kind == "pid":
+        return PID_GAINS
     if kind == "mellinger":
         r, y = _ROLL_PER_CMD, _YAW_PER_CMD
         return StackGains(
@@ -159,6 +189,11 @@ class GeometricStack:
         self.i_attitude = np.zeros(shape + (3,))
         self.last_rates = np.full(shape + (3,), np.nan)  # the rate derivative's previous rates (none yet)
 
+    @property
+    def position_gain(self) -> np.ndarray:
+        """K_p (3,) [1/s^2]: a demand ``a`` is sent as the position setpoint ``p + a / K_p``."""
+        return self._k["position"]
+
     def __call__(self, state: np.ndarray, body_rates: np.ndarray, sp: Setpoints) -> tuple[np.ndarray, np.ndarray]:
         """Thrust ``(..., N)`` [N] and body torques ``(..., N, 3)`` [N m] from thesis-order states
         ``(..., N, 12)`` and body rates ``(..., N, 3)`` [rad/s], both as the vehicle senses them."""
@@ -192,8 +227,171 @@ class GeometricStack:
         return thrust, torque
 
 
-def check_rates(rate: float, outer_rate: float, control_rate: float) -> None:
-    """A stack updates every whole number of ticks, and its setpoints at most as often."""
+@dataclasses.dataclass(frozen=True)
+class PidAxes:
+    """One level of the firmware's cascade: a PID per axis (pid.c), ``(3,)`` each, in the
+    firmware's units (module docstring). ``i_limit``: the integral's clamp (0: none);
+    ``output_limit``: the output's clamp (0: none)."""
+
+    kp: tuple
+    ki: tuple
+    kd: tuple
+    i_limit: tuple
+    output_limit: tuple
+
+
+@dataclasses.dataclass(frozen=True)
+class PidGains:
+    """The Crazyflie firmware's PID cascade (module docstring): position [m -> m/s] and velocity
+    [m/s -> deg, and PWM / 1000 for z] at ``position_rate`` [Hz]; attitude [deg -> deg/s] and body
+    rate [deg/s -> motor command] at the stack's rate. ``tilt_limit`` [deg] clamps the roll and pitch
+    demand; thrust [PWM]: ``thrust_base`` plus 1000 times the z velocity PID, at least ``thrust_min``;
+    ``newton_per_pwm`` [N], ``torque_per_cmd`` (3,) [N m]: the legacy power distribution's units;
+    ``velocity_feedforward``: in position mode the velocity setpoint is added to the position PID's
+    velocity command (the firmware drops it: False)."""
+
+    position: PidAxes
+    velocity: PidAxes
+    attitude: PidAxes
+    rate: PidAxes
+    position_rate: float
+    tilt_limit: float
+    thrust_base: float
+    thrust_min: float
+    newton_per_pwm: float
+    torque_per_cmd: tuple
+    source: str
+    velocity_feedforward: bool = True
+
+    def position_gain(self, mass: float, g: float) -> np.ndarray:
+        """K_p (3,) [1/s^2]: the acceleration a hovering vehicle's cascade demands per metre of
+        position error (the position and velocity proportional gains, g per radian of tilt on x and
+        y, the thrust per PWM over the mass on z), so that a demand ``a`` is sent as ``p + a / K_p``."""
+        p, v = np.asarray(self.position.kp, dtype=float), np.asarray(self.velocity.kp, dtype=float)
+        per_output = np.array([g * np.pi / 180.0, g * np.pi / 180.0, 1000.0 * self.newton_per_pwm / mass])
+        return p * v * per_output
+
+
+def _firmware_pid_gains() -> PidGains:
+    """platform_defaults.h of bitcraze/crazyflie-firmware (commit 2a18fc2, the Crazyflie 2.x's
+    defaults) and pid.h's default integral limit 5000; the output limits of
+    position_controller_pid.c (velocity 1 m/s times 1.1; tilt 20 deg times 1.1, then 20; z
+    thrust UINT16_MAX / 2 / 1000, C's integer halving: 32.767) and attitude_pid_controller.c (none; the motor command saturates at
+    +-32767)."""
+    three = lambda a, b, c: (float(a), float(b), float(c))  # noqa: E731
+    return PidGains(
+        position=PidAxes(three(2, 2, 2), three(0, 0, 0.5), three(0, 0, 0), three(5000, 5000, 5000),
+                         three(1.1, 1.1, 1.1)),
+        velocity=PidAxes(three(25, 25, 25), three(1, 1, 15), three(0, 0, 0), three(5000, 5000, 5000),
+                         three(22, 22, (65535 // 2) / 1000)),
+        attitude=PidAxes(three(6, 6, 6), three(3, 3, 1), three(0, 0, 0.35), three(20, 20, 360), three(0, 0, 0)),
+        rate=PidAxes(three(250, 250, 120), three(500, 500, 16.7), three(2.5, 2.5, 0), three(33.3, 33.3, 166.7),
+                     three(32767, 32767, 32767)),
+        position_rate=100.0, tilt_limit=20.0, thrust_base=36000.0, thrust_min=20000.0,
+        newton_per_pwm=4.0 * _CF_THRUST_MAX / _PWM, torque_per_cmd=(_ROLL_PER_CMD, _ROLL_PER_CMD, _YAW_PER_CMD),
+        source="crazyflie-firmware src/modules/src/controller/position_controller_pid.c, attitude_pid_controller.c")
+
+
+class FirmwarePid:
+    """pid.c's pidUpdate over ``(..., 3)`` axes: P on the error, D on the measurement's change (none
+    at the first update), I clamped, the sum clamped; ``wrap``: the axes whose error and change are
+    angles in degrees, taken into [-180, 180]."""
+
+    def __init__(self, axes: PidAxes, dt: float, shape: tuple, wrap=(False, False, False)):
+        self.k = {name: np.asarray(getattr(axes, name), dtype=float) for name in
+                  ("kp", "ki", "kd", "i_limit", "output_limit")}
+        self.dt, self.wrap = float(dt), np.asarray(wrap, dtype=bool)
+        self.integ = np.zeros(shape + (3,))
+        self.prev = np.full(shape + (3,), np.nan)
+
+    def _wrapped(self, x: np.ndarray) -> np.ndarray:
+        return np.where(self.wrap, (x + 180.0) % 360.0 - 180.0, x) if self.wrap.any() else x
+
+    def __call__(self, desired: np.ndarray, measured: np.ndarray) -> np.ndarray:
+        k = self.k
+        error = self._wrapped(desired - measured)
+        deriv = np.nan_to_num(self._wrapped(self.prev - measured) / self.dt, nan=0.0)
+        self.integ += error * self.dt
+        _clamp(self.integ, k["i_limit"])
+        out = k["kp"] * error + k["kd"] * deriv + k["ki"] * self.integ
+        _clamp(out, k["output_limit"])
+        self.prev[...] = measured
+        return out
+
+
+class PidStack:
+    """The firmware's PID cascade (module docstring) for ``(..., N)`` vehicles, its attitude and
+    rate loops updated every ``dt`` seconds, its position and velocity loops every
+    ``round(1 / (dt position_rate))`` updates (from the first), their thrust and attitude demand
+    held in between. Right-handed throughout (the firmware's legacy pitch sign and its negated y
+    gyro cancel)."""
+
+    def __init__(self, gains: PidGains, mass: float, g: float, dt: float, shape: tuple):
+        self.gains, self.mass, self.g, self.dt = gains, float(mass), float(g), float(dt)
+        self.position_every = max(1, int(round(1.0 / (dt * gains.position_rate))))
+        slow = self.position_every * self.dt
+        self._pos, self._vel = FirmwarePid(gains.position, slow, shape), FirmwarePid(gains.velocity, slow, shape)
+        self._att, self._rate = FirmwarePid(gains.attitude, dt, shape, (False, False, True)), FirmwarePid(gains.rate, dt, shape)
+        self._count = 0
+        self._thrust = np.zeros(shape)
+        self._attitude = np.zeros(shape + (3,))  # roll, pitch, yaw demanded [deg]
+        self.position_gain = gains.position_gain(mass, g)
+
+    def _outer(self, state: np.ndarray, sp: Setpoints) -> None:
+        """position_controller_pid.c: x and y in the yaw-aligned frame, z in the world."""
+        gains, psi = self.gains, state[..., 5]
+        c, s = np.cos(psi), np.sin(psi)
+
+        def body(v):
+            return np.stack([c * v[..., 0] + s * v[..., 1], -s * v[..., 0] + c * v[..., 1], v[..., 2]], axis=-1)
+
+        on = sp.tracked[..., None]
+        p, v, v_sp = body(state[..., 0:3]), body(state[..., 6:9]), body(sp.velocity)
+        # untracked: no position error (nothing integrates), and the acceleration alone as the
+        # velocity command v + a / D that the velocity loop turns into it (D: its gain, per axis)
+        v_pos = self._pos(np.where(on, body(sp.position), p), p)
+        v_cmd = np.where(on, v_pos + (v_sp if gains.velocity_feedforward else 0.0),
+                         v + body(sp.acceleration) * (gains.position.kp / self.position_gain))
+        out = self._vel(v_cmd, v)
+        lim = gains.tilt_limit
+        self._attitude[..., 0] = np.clip(-out[..., 1], -lim, lim)  # a roll about +x accelerates towards -y
+        self._attitude[..., 1] = np.clip(out[..., 0], -lim, lim)
+        self._attitude[..., 2] = np.degrees(sp.yaw)
+        self._thrust = np.clip(np.maximum(out[..., 2] * 1000.0 + gains.thrust_base, gains.thrust_min), 0.0, _PWM)
+
+    def __call__(self, state: np.ndarray, body_rates: np.ndarray, sp: Setpoints) -> tuple[np.ndarray, np.ndarray]:
+        """Thrust ``(..., N)`` [N] and body torques ``(..., N, 3)`` [N m] from thesis-order states
+        ``(..., N, 12)`` and body rates ``(..., N, 3)`` [rad/s], both as the vehicle senses them."""
+        if self._count % self.position_every == 0:
+            self._outer(state, sp)
+        self._count += 1
+        rates_d = self._att(self._attitude, np.degrees(state[..., 3:6]))
+        cmd = self._rate(rates_d, np.degrees(body_rates))
+        return self._thrust * self.gains.newton_per_pwm, cmd * np.asarray(self.gains.torque_per_cmd)
+
+
+PID_GAINS = _firmware_pid_gains()
+
+
+def make_stack(kind: str, vehicle, g: float, dt: float, shape: tuple, velocity_feedforward: bool = True, **given):
+    """The stack ``kind`` for ``vehicle`` (a VehicleSpec) updated every ``dt`` s over ``shape``
+    vehicles; ``given``: StackGains fields that replace the published ones (geometric stacks only);
+    ``velocity_feedforward``: the pid stack's (a geometric stack always uses its velocity setpoint)."""
+    gains = stack_gains(kind, vehicle.name, vehicle.mass, vehicle.inertia)
+    if kind == "pid":
+        if given:
+            raise ValueError(f"make_stack: {', '.join(given)}: the pid stack's gains are the firmware's PIDs")
+        return PidStack(dataclasses.replace(gains, velocity_feedforward=bool(velocity_feedforward)), vehicle.mass, g,
+                        dt, shape)
+    return GeometricStack(dataclasses.replace(gains, **given), vehicle.mass, vehicle.inertia, g, dt, shape)
+
+
+def check_rates(rate: float, outer_rate: float, control_rate: float, kind: str = "se3") -> None:
+    """A stack updates every whole number of ticks, and its setpoints at most as often; the pid
+    stack's position loops run at 100 Hz, every whole number of its updates."""
+    if kind == "pid" and abs(rate / PID_GAINS.position_rate - round(rate / PID_GAINS.position_rate)) > 1e-9:
+        raise ConfigError(f"flight_stack.rate = {rate:g} Hz with kind = 'pid': expected a multiple of "
+                          f"{PID_GAINS.position_rate:g} Hz (the firmware's position rate; its default 500)")
     for key, value, top in (("flight_stack.rate", rate, control_rate), ("flight_stack.outer_rate", outer_rate, rate)):
         ticks = control_rate / value
         if value > top or abs(ticks - round(ticks)) > 1e-9 * ticks:
@@ -220,7 +418,7 @@ class StackController:
     stack's wrench every ``every`` ticks, each held in between (a
     :class:`~mjquad.control.protocol.Controller`)."""
 
-    def __init__(self, outer, stack: GeometricStack, control_rate: float, rate: float, outer_rate: float):
+    def __init__(self, outer, stack, control_rate: float, rate: float, outer_rate: float):
         if not callable(getattr(outer, "setpoints", None)) or _inherited_setpoints(type(outer)):
             raise ConfigError(f"flight_stack.kind: the controller {type(outer).__name__} has no setpoint form of its "
                               "own (a setpoints(t, state, delivery, position_gain) method beside its __call__); use "
@@ -233,7 +431,7 @@ class StackController:
     def __call__(self, t: float, state: np.ndarray, delivery, body_rates: np.ndarray) -> Wrench:
         k = int(round(t * self.rate))
         if self.setpoint is None or k % self.outer_every == 0:
-            self.setpoint = self.outer.setpoints(t, state, delivery, self.stack.gains.position)
+            self.setpoint = self.outer.setpoints(t, state, delivery, self.stack.position_gain)
         if self._held is None or k % self.every == 0:
             self._held = Wrench.of(*self.stack(state, body_rates, self.setpoint))
         return Wrench(self._held.actuators.copy())

@@ -936,7 +936,9 @@ class FlightStackConfig:
 
     kind: str = entry("none", "str", "no stack (the law's wrench); Lee's geometric SE(3) controller with the "
                       "vehicle's published gains (the Crazyflie firmware's controller_lee.c, RotorPy's for the "
-                      "Hummingbird); or the firmware's Mellinger controller (controller_mellinger.c, Crazyflie only)",
+                      "Hummingbird); the firmware's Mellinger controller (controller_mellinger.c, Crazyflie only); or the "
+                      "firmware's PID cascade (position_controller_pid.c and attitude_pid_controller.c, its position "
+                      "and velocity loops at 100 Hz, Crazyflie only)",
                       choices=FLIGHT_STACKS)
     rate: float = entry(500.0, "float", "the stack's update rate (the Crazyflie firmware's attitude rate); divides "
                         "control_rate", "Hz", low=1.0, high=MAX_PHYSICS_RATE,
@@ -950,6 +952,11 @@ class FlightStackConfig:
     velocity_gain: tuple | None = entry(None, "floats", "K_v per axis; unset: the vehicle's published gains", "1/s",
                                         optional=True, example=(7.0, 7.0, 7.0), low=0.0, high=1e3,
                                         why="as position_gain")
+    velocity_feedforward: bool = entry(True, "bool", "the pid stack adds its velocity setpoint (the vehicle's own "
+                                       "velocity, sent with the law's position offset) to its position loop's velocity "
+                                       "command, so that the law's acceleration demand is realised; false: the "
+                                       "firmware's position mode, which drops it (its velocity loop then damps the "
+                                       "demand)")
     integral_gain: tuple | None = entry(None, "floats", "K_i per axis (the position integral); unset: the vehicle's "
                                         "published gains", "1/s^3", optional=True, example=(5.0, 5.0, 5.0), low=0.0,
                                         high=1e5, why="as position_gain")
@@ -1101,8 +1108,15 @@ class Scenario:
         from mjquad.control.flight import check_rates, check_vehicle
 
         fs = self.flight_stack
-        check_rates(fs.rate, fs.outer_rate, self.control_rate)
+        check_rates(fs.rate, fs.outer_rate, self.control_rate, fs.kind)
         check_vehicle(fs.kind, self.fleet.vehicle)
+        if fs.kind != "pid" and not fs.velocity_feedforward:
+            raise ConfigError(f"flight_stack.velocity_feedforward = false with kind = {fs.kind!r}: a geometric stack "
+                              "always tracks its velocity setpoint; only kind = 'pid' can drop it")
+        for key in ("position_gain", "velocity_gain", "integral_gain"):
+            if fs.kind == "pid" and getattr(fs, key) is not None:
+                raise ConfigError(f"flight_stack.{key} with kind = 'pid': the pid stack flies the firmware's own PIDs "
+                                  "(not a geometric stack's K_p, K_v, K_i); unset it or use kind = 'se3'")
         refused = (("leader.motion", self.leader.motion != "physical", "a virtual leader's feedforward is a chain "
                     "input, not a setpoint"),
                    ("safety.mode", self.safety.mode != "off", "the safety filter corrects the torque-level law"),

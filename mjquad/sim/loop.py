@@ -175,12 +175,11 @@ def _stacked(sc: Scenario, outer, n: int):
     its gains the vehicle's published ones with the scenario's overrides."""
     from mjquad.control import flight
 
-    fs, vehicle = sc.flight_stack, vehicle_spec(sc)
-    gains = flight.stack_gains(fs.kind, vehicle.name, vehicle.mass, vehicle.inertia)
+    fs = sc.flight_stack
     given = {k: tuple(v) for k, v in (("position", fs.position_gain), ("velocity", fs.velocity_gain),
                                       ("integral", fs.integral_gain)) if v is not None}
-    gains = dataclasses.replace(gains, **given)
-    stack = flight.GeometricStack(gains, vehicle.mass, vehicle.inertia, sc.gravity, 1.0 / fs.rate, (n,))
+    stack = flight.make_stack(fs.kind, vehicle_spec(sc), sc.gravity, 1.0 / fs.rate, (n,), fs.velocity_feedforward,
+                              **given)
     return flight.StackController(outer, stack, sc.control_rate, fs.rate, fs.outer_rate)
 
 

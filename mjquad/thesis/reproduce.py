@@ -487,13 +487,37 @@ def real_vehicles_scenario(settings: Settings) -> S.Scenario:
     return dataclasses.replace(sc, control_rate=200.0, record_rate=10.0, duration=60.0) if settings.quick else sc
 
 
-def table_real_vehicles(settings: Settings, figures: Path, sc: S.Scenario | None = None, ladder=None) -> Table:
-    """The ladder of thesis-f (or of ``sc``, with ablate Settings ``ladder``) as a report table."""
+def real_vehicles_controllers(sc: S.Scenario) -> dict[str, S.Scenario]:
+    """The laws the ladder is flown with beside the thesis's: thesis-f-realistic-pi's options
+    (station-keeping, integrals, disturbance observers) and the law as a 50 Hz outer loop over the
+    se3 stack (at the fastest rate up to 500 Hz that divides the control rate and 50 Hz divides)."""
+    from mjquad.scenario.schema import FlightStackConfig
+
+    # the fastest rate up to the firmware's 500 Hz that divides the control rate and that 50 Hz divides
+    rates = [sc.control_rate / n for n in range(1, int(sc.control_rate) + 1)]
+    rate = next((r for r in rates if r <= 500.0 and abs(r / 50.0 - round(r / 50.0)) < 1e-9), None)
+    if rate is None:
+        raise ValueError(f"control_rate = {sc.control_rate:g} Hz: no stack rate up to 500 Hz divides it with the "
+                         "law at 50 Hz")
+    se3 = FlightStackConfig(kind="se3", rate=rate, outer_rate=50.0)
+    return {"thesis-f-realistic-pi": S.preset("thesis-f-realistic-pi"),
+            "flight_stack=se3": dataclasses.replace(sc, flight_stack=se3)}
+
+
+def table_real_vehicles(settings: Settings, figures: Path, sc: S.Scenario | None = None, ladder=None,
+                        controllers: dict | None = None) -> Table:
+    """The ladder of thesis-f per law (:func:`real_vehicles_controllers`; quick mode: the thesis
+    law's alone), or of ``sc`` with ablate Settings ``ladder`` and ``controllers`` (``{label:
+    scenario}``, none by default), as a report table."""
     from mjquad.thesis import ablate
 
-    sc = real_vehicles_scenario(settings) if sc is None else sc
-    result = ablate.ladder(sc, real_vehicles_settings(settings) if ladder is None else ladder)
-    t = Table(f"{REAL_TITLE}: the realism ladder of {sc.name} (mjquad ablate)", list(ablate.COLUMNS))
+    if sc is None:
+        sc = real_vehicles_scenario(settings)
+        if controllers is None and not settings.quick:  # quick mode: the thesis law's ladder alone
+            controllers = real_vehicles_controllers(sc)
+    result = ablate.ladder(sc, real_vehicles_settings(settings) if ladder is None else ladder, controllers)
+    t = Table(f"{REAL_TITLE}: the realism ladder of {sc.name}{' per law' if controllers else ''} (mjquad ablate)",
+              list(ablate.COLUMNS))
     for row in ablate.table_rows(result):
         t.add(*row)
     t.figures.append(ablate.figure(result, figures / "ablate.png").name)
@@ -501,8 +525,21 @@ def table_real_vehicles(settings: Settings, figures: Path, sc: S.Scenario | None
                 "per-rotor actuation; the effects and their values: mjquad.scenario.realism.EFFECTS.",
                 "converged = completed and settled below the cutoff within the duration; 'convergence lost at' "
                 "brackets the delay by bisection over network.delay.tau (real runs), 'linear margin' is "
-                "mjquad margin with the rung's motor lag." + (" Quick mode: no delay search." if settings.quick else "")]
+                "mjquad margin with the rung's motor lag (over a stack: the z chain's law with an ideal stack)."
+                + (" Quick mode: no delay search, and the thesis law alone (the full report flies the ladder again "
+                   "per law: thesis-f-realistic-pi's options and the se3 stack)." if settings.quick else "")]
+    if controllers:
+        t.notes.append("Each rung again per law, named 'rung (label)': "
+                       + "; ".join(f"{label}: {_law(other)}" for label, other in controllers.items()) + ".")
     return t
+
+
+def _law(sc: S.Scenario) -> str:
+    """A law as the ladder flies it: the controller, its [controller] options and its stack."""
+    opts = ", ".join(f"{k} = {v}" for k, v in sc.controller_options)
+    fs = sc.flight_stack
+    stack = f"over the {fs.kind} stack at {fs.rate:g} Hz, the law at {fs.outer_rate:g} Hz" if fs.enabled else ""
+    return " ".join(x for x in (sc.controller, f"({opts})" if opts else "", stack) if x)
 
 
 # --------------------------------------------------------------------------- the thesis's future work

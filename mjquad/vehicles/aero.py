@@ -230,6 +230,24 @@ class Aerodynamics:
         return -f.sum(axis=1)
 
 
+def hover_damping(aero: Aerodynamics, mass: float, gravity: float) -> np.ndarray:
+    """``(3,)`` [1/s]: the linear drag per world axis of a level vehicle hovering in still air, the
+    force per unit velocity over the mass (the model's forces are linear in a small velocity: the
+    rotors' H-force; body drag, quadratic, adds nothing at zero speed)."""
+    one = Aerodynamics(aero.cfg, aero.p, 1, mass, gravity)
+    R, thrusts = np.eye(3)[None], np.full((1, 4), mass * gravity / 4.0)
+    at = np.array([[0.0, 0.0, 10.0]])  # far from the floor: no ground effect
+    dv = 1e-6
+    out = np.empty(3)
+    for axis in range(3):
+        v = np.zeros((1, 3))
+        v[0, axis] = dv
+        ahead = one.wrench(at, v, R, thrusts, None)[0].copy()  # (the model's own buffer: copied)
+        behind = one.wrench(at, -v, R, thrusts, None)[0]  # the central difference: velocity-free forces cancel
+        out[axis] = -(ahead[0, axis] - behind[0, axis]) / (2.0 * dv) / mass
+    return out
+
+
 def hover_tilt(aero: Aerodynamics, wind_speed: float, mass: float, gravity: float) -> float:
     """The tilt [rad] at which a vehicle at rest in a horizontal wind of ``wind_speed`` [m/s]
     balances the model's forces: ``F_aero(theta, T) + T R(theta) e3 = m g e3`` (the vehicle pitches
