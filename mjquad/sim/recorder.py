@@ -193,7 +193,8 @@ class StreamRecorder(Recorder):
             self.flush()
 
     def flush(self) -> None:
-        """Append the buffered rows to every file, then record the new length in every header.
+        """Append the buffered rows to every file, then record the new length in every header,
+        times.npy's last.
 
         Idempotent: rows are written at their own offsets, so a flush interrupted part way is
         simply done again by the next one."""
@@ -205,7 +206,10 @@ class StreamRecorder(Recorder):
             row_bytes = int(np.prod(shape, dtype=np.int64)) * dt.itemsize
             os.pwrite(self._fds[name], np.ascontiguousarray(bufs[name][:k]).data.cast("B"),
                       HEADER_BYTES + self.written * row_bytes)
-        for name, (shape, dt) in self.shapes.items():
+        # times.npy's header last: once it counts a row, every other file holds that row too (what
+        # a reader polling times.npy sees is already readable from all of them)
+        for name in sorted(self.shapes, key=lambda name: name == "times"):
+            shape, dt = self.shapes[name]
             os.pwrite(self._fds[name], npy_header(dt, (self.n, *shape)), 0)
         self.written = self.n
         self._flushed = time.monotonic()
