@@ -13,6 +13,8 @@ from mjquad.control.thesis import ThesisController
 from mjquad.core.errors import ConfigError
 from mjquad.scenario.config import preset
 from mjquad.scenario.overrides import override, override_assignments
+from mjquad.scenario.presets import REALISTIC_PI_OPTIONS
+from mjquad.scenario.schema import FlightStackConfig
 from mjquad.scenario.toml import from_dict, to_toml
 from mjquad.sim import loop
 
@@ -132,12 +134,13 @@ def test_the_observers_estimate_a_constant_force_and_torque():
 
 @pytest.mark.slow  # 150 s of realistic flight, about 2 minutes
 def test_the_realistic_pi_preset_holds_a_heavier_offset_fleet_where_the_thesis_law_loses_it():
-    """thesis-f-realistic-pi with a 5 % mass error and a 5 mm centre-of-mass offset on top: the
+    """thesis-f-realistic-pi's vehicles, the law with REALISTIC_PI_OPTIONS (no stack), with a 5 % mass error and a 5 mm centre-of-mass offset on top: the
     leader stays at its station and the formation forms (the turbulence keeps it tens of cm from
     its slots); the thesis law, the options off, loses the leader (it drifts at metres a second)."""
     from mjquad.core import metrics
 
-    base = preset("thesis-f-realistic-pi")
+    base = dataclasses.replace(preset("thesis-f-realistic-pi"), flight_stack=FlightStackConfig(),
+                               controller_options=REALISTIC_PI_OPTIONS)
     sc = dataclasses.replace(base, mismatch=dataclasses.replace(base.mismatch, mass=0.05, com_offset=(0.005, 0.0, 0.0)))
     r = loop.run(sc)
     assert r.status == "completed", r.reason

@@ -248,6 +248,53 @@ def test_a_stack_needs_a_controller_with_a_setpoint_form():
         sim.run(sc, controller=Torques)
 
 
+def test_the_onboard_reference_is_the_law_s_double_integrator_and_what_the_stack_tracks():
+    """flight_stack.setpoints = "reference": the law gets its own rows with the reference's position
+    and velocity, and its demand (its position setpoint less the reference, times K_p) is the
+    reference's acceleration, held between the law's ticks and integrated exactly each tick; a
+    vehicle whose setpoint holds it (the leader at its station, its velocity setpoint 0) stays."""
+    from mjquad.vehicles.registry import VEHICLES
+
+    n, rate, demand = 3, 1000.0, np.array([[0.0, 0.0, 0.0], [0.3, -0.2, 0.1], [-0.5, 0.25, 0.0]])
+    seen = []
+
+    class Law:
+        def setpoints(self, t, state, delivery, position_gain):
+            seen.append(state.copy())
+            pos, vel = state[:, 0:3] + demand / position_gain, state[:, 6:9].copy()
+            pos[0], vel[0] = (1.0, 2.0, 3.0), 0.0  # the leader's station, where it starts
+            return flight.Setpoints(pos, vel, np.zeros((n, 3)), np.zeros(n), np.ones(n, dtype=bool))
+
+    stack = flight.make_stack("se3", VEHICLES.get("hummingbird"), 9.81, 1.0 / 500.0, (n,))
+    ctrl = flight.StackController(Law(), stack, rate, 500.0, 50.0, reference=True)
+    state = np.zeros((n, 12))
+    state[:, 0:3] = [[1.0, 2.0, 3.0], [0.0, 1.0, 1.0], [2.0, 0.0, 1.0]]
+    state[:, 6:9] = [[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.0, -0.2, 0.0]]
+    p0, v0 = state[:, 0:3].copy(), state[:, 6:9].copy()
+    ticks = 100  # 0.1 s: five of the law's ticks
+    for k in range(ticks + 1):
+        ctrl(k / rate, state, None, np.zeros((n, 3)))  # the sensed state stays put: the reference runs on its own
+    t = ticks / rate
+    r, rd, a = ctrl.reference
+    np.testing.assert_allclose(a, demand, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(rd, v0 + demand * t, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(r, p0 + v0 * t + 0.5 * demand * t * t, rtol=0, atol=1e-12)
+    assert len(seen) == 6  # at t = 0, 0.02, ..., 0.1 s
+    np.testing.assert_allclose(seen[-1][:, 0:3], r, rtol=0, atol=1e-12)  # the law flies the reference
+    np.testing.assert_array_equal(seen[-1][:, 3:6], state[:, 3:6])  # and the sensed attitude
+    sp = ctrl.setpoint
+    assert sp.position is r and sp.velocity is rd and sp.acceleration is a
+    demand_mode = flight.StackController(Law(), stack, rate, 500.0, 50.0)
+    demand_mode(0.0, state, None, np.zeros((n, 3)))
+    assert demand_mode.reference is None and demand_mode.setpoint.position[1] == pytest.approx(
+        state[1, 0:3] + demand[1] / stack.position_gain, abs=1e-15)
+
+
+def test_a_bad_setpoints_mode_is_refused_naming_the_key_and_the_choices():
+    with pytest.raises(ConfigError, match=r"^flight_stack.setpoints = 'position': expected one of demand, reference$"):
+        config.override(config.preset("thesis-f"), {"flight_stack.kind": "se3", "flight_stack.setpoints": "position"})
+
+
 def test_a_scenario_with_a_stack_reads_back_and_one_without_writes_no_stack_table(tmp_path):
     sc = config.override(config.preset("thesis-f"), {"flight_stack.kind": "se3", "flight_stack.outer_rate": 20.0,
                                                       "flight_stack.position_gain": [5.0, 5.0, 8.0]})
@@ -279,6 +326,27 @@ def test_the_thesis_law_over_each_vehicle_s_stack_reaches_consensus(name, kind, 
     assert r.status == "completed"
     assert s["t_c"] == pytest.approx(t_c, abs=1.0)
     assert s["final_error"] < 2 * final
+
+
+@pytest.mark.slow  # two 120 s realistic runs, about 2 minutes each
+@pytest.mark.parametrize("sets", [{}, {"mismatch.mass": 0.05, "mismatch.com_offset": [0.005, 0.0, 0.0]}])
+def test_thesis_f_realistic_pi_holds_its_v_within_10_cm_in_turbulence(sets):
+    """thesis-f-realistic-pi (the Hummingbirds of thesis-f-realistic: rotors, limits, lag, drag,
+    ground effect, downwash, a 2 m/s wind with sigma 0.5 m/s turbulence, sensing noise and latency,
+    inertia mismatch), the law flying an onboard reference that se3 with a position integral
+    tracks. Measured: t_c 35.21 s, the largest formation error over the last 30 s 0.048 m and the
+    leader within 0.037 m of its station; with a 5 % heavier plant and a 5 mm centre-of-mass offset
+    on top: t_c 35.22 s, 0.049 m, 0.038 m. The torque-level law in the same conditions:
+    tests/test_controller_options.py (options: 0.2-0.4 m; the thesis law: its leader lost)."""
+    from mjquad.core import metrics
+
+    r = sim.run(config.override(config.preset("thesis-f-realistic-pi"), sets))
+    assert r.status == "completed", r.reason
+    last = r.times >= r.times[-1] - 30.0
+    err = metrics.consensus_error(r.states, r.meta["formation"])
+    station = np.linalg.norm(r.states[last, 0, 0:3] - r.states[0, 0, 0:3], axis=-1)
+    assert r.summary()["t_c"] == pytest.approx(35.2, abs=2.0)
+    assert err[last].max() < 0.07 and station.max() < 0.06, (err[last].max(), station.max())
 
 
 @pytest.mark.slow

@@ -9,6 +9,7 @@ from mjquad.control.gains import PRESETS
 from mjquad.design import margin
 from mjquad.network import topology
 from mjquad.scenario import config as C
+from mjquad.scenario.presets import REALISTIC_PI_OPTIONS
 from mjquad.thesis import ablate
 from mjquad.thesis import reproduce as R
 
@@ -56,10 +57,12 @@ def test_the_report_flies_the_ladder_per_law(tmp_path):
     t = R.table_real_vehicles(R.Settings(quick=True), tmp_path, sc, ablate.Settings(effects=("rotors",), bisect=False,
                                                                                     workers=1), laws)
     assert t.title == f"{R.REAL_TITLE}: the realism ladder of cheap per law (mjquad ablate)"
-    assert [r[0] for r in t.rows] == ["ideal", "rotors", "ideal (thesis-f-realistic-pi)", "rotors (thesis-f-realistic-pi)",
-                                      "ideal (flight_stack=se3)", "rotors (flight_stack=se3)"]
+    assert [r[0] for r in t.rows] == ["ideal", "rotors", "ideal (options)", "rotors (options)",
+                                      "ideal (flight_stack=se3)", "rotors (flight_stack=se3)",
+                                      "ideal (thesis-f-realistic-pi)", "rotors (thesis-f-realistic-pi)"]
     assert all(r[1] == "completed" for r in t.rows)
-    assert "over the se3 stack at 200 Hz, the law at 50 Hz" in t.notes[-1] and "station_pole = 1.5" in t.notes[-1]
+    assert "over the se3 stack at 200 Hz, the law at 50 Hz;" in t.notes[-1] and "station_pole = 1.5" in t.notes[-1]
+    assert "over the se3 stack at 200 Hz, K_i 2, 2, 4, the law at 50 Hz, flying an onboard reference" in t.notes[-1]
 
 
 def test_the_full_report_passes_every_law_to_the_ladder_and_quick_mode_none(tmp_path, monkeypatch):
@@ -80,8 +83,9 @@ def test_the_full_report_passes_every_law_to_the_ladder_and_quick_mode_none(tmp_
             assert str(e) == "stop"
     (full_sc, full_set, laws), (quick_sc, quick_set, none) = seen
     assert full_sc.control_rate == C.preset("thesis-f").control_rate and full_set.bisect
-    assert list(laws) == ["thesis-f-realistic-pi", "flight_stack=se3"]
-    assert laws["thesis-f-realistic-pi"] == C.preset("thesis-f-realistic-pi")
+    assert list(laws) == ["options", "flight_stack=se3", "thesis-f-realistic-pi"]
+    assert laws["options"] == dataclasses.replace(full_sc, controller_options=REALISTIC_PI_OPTIONS)
+    assert laws["thesis-f-realistic-pi"] == C.preset("thesis-f-realistic-pi")  # its stack at 500 Hz already
     assert laws["flight_stack=se3"].flight_stack.rate == 500.0 and laws["flight_stack=se3"].flight_stack.outer_rate == 50.0
     assert dataclasses.replace(laws["flight_stack=se3"], flight_stack=full_sc.flight_stack) == full_sc
     assert none is None and quick_sc.control_rate == 200.0 and not quick_set.bisect

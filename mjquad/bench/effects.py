@@ -13,6 +13,7 @@ import dataclasses
 import time
 
 from mjquad.scenario import config as scenario
+from mjquad.scenario.presets import REALISTIC_PI_OPTIONS
 from mjquad.scenario import schema as S
 from mjquad.sim import loop as sim
 
@@ -33,9 +34,11 @@ def cases(sim_seconds: float) -> dict:
         "sensing": {"sensing": _SENSING},
         "mismatch": {"mismatch": S.MismatchConfig(mass=0.05, spread=0.02)},
         # the law's options (control/options.py; the numpy tick, as every effect here)
-        "controller_options": {"controller_options": scenario.preset("thesis-f-realistic-pi").controller_options},
+        "controller_options": {"controller_options": REALISTIC_PI_OPTIONS},
         # the law as a 50 Hz outer loop over the se3 stack at 500 Hz (control/flight.py; the numpy tick)
         "flight_stack_se3": {"flight_stack": S.FlightStackConfig(kind="se3")},
+        # the same, the law flying an onboard reference that the stack tracks
+        "flight_stack_se3_reference": {"flight_stack": S.FlightStackConfig(kind="se3", setpoints="reference")},
         "all": {"aero": S.AeroConfig(rotor_drag=True, body_drag=True, ground_effect=True, downwash=True),
                 "wind": wind, "sensing": _SENSING, "mismatch": S.MismatchConfig(inertia=(0.05, 0.05, 0.05))},
     }

@@ -416,9 +416,18 @@ class StackController:
     (its ``setpoints(t, state, delivery, position_gain)``, the stack's K_p given so that an
     acceleration demand can be sent as the position offset it makes) every ``outer`` ticks, the
     stack's wrench every ``every`` ticks, each held in between (a
-    :class:`~mjquad.control.protocol.Controller`)."""
+    :class:`~mjquad.control.protocol.Controller`).
 
-    def __init__(self, outer, stack, control_rate: float, rate: float, outer_rate: float):
+    ``reference``: the law flies an onboard reference instead of the sensed vehicle. Each vehicle
+    keeps a double integrator ``(r, r')`` (started at its sensed position and velocity); the law
+    gets the sensed rows with ``r, r'`` in place of the position and velocity, its setpoint becomes
+    the reference's acceleration ``a = K_p (p_sp - r) + 2 sqrt(K_p) (v_sp - r') + a_sp`` (for a
+    follower, whose velocity setpoint is its own, exactly the law's demand; a leader holding its
+    station flies to it critically damped), held between the law's updates and integrated
+    exactly every tick, and the stack tracks ``(r, r', a)``. Only the neighbours' states cross the
+    network, as before; a vehicle's own deviation from its reference is the stack's to reject."""
+
+    def __init__(self, outer, stack, control_rate: float, rate: float, outer_rate: float, reference: bool = False):
         if not callable(getattr(outer, "setpoints", None)) or _inherited_setpoints(type(outer)):
             raise ConfigError(f"flight_stack.kind: the controller {type(outer).__name__} has no setpoint form of its "
                               "own (a setpoints(t, state, delivery, position_gain) method beside its __call__); use "
@@ -427,11 +436,38 @@ class StackController:
         self.every, self.outer_every = int(round(control_rate / rate)), int(round(control_rate / outer_rate))
         self.setpoint: Setpoints | None = None
         self._held = None
+        self.flies_reference = bool(reference)
+        self.reference: tuple | None = None  # (r, r', a) (..., N, 3) each, with setpoints = "reference"
+        self._law_setpoint: Setpoints | None = None
 
     def __call__(self, t: float, state: np.ndarray, delivery, body_rates: np.ndarray) -> Wrench:
         k = int(round(t * self.rate))
-        if self.setpoint is None or k % self.outer_every == 0:
+        law_tick = self.setpoint is None or k % self.outer_every == 0
+        if self.flies_reference:
+            self._fly_reference(t, state, delivery, law_tick)
+        elif law_tick:
             self.setpoint = self.outer.setpoints(t, state, delivery, self.stack.position_gain)
         if self._held is None or k % self.every == 0:
             self._held = Wrench.of(*self.stack(state, body_rates, self.setpoint))
         return Wrench(self._held.actuators.copy())
+
+    def _fly_reference(self, t: float, state: np.ndarray, delivery, law_tick: bool) -> None:
+        """Advance the reference one tick under its held acceleration; on the law's ticks, the law on
+        the reference rows gives the next acceleration; the stack's setpoint is the reference."""
+        if self.reference is None:
+            self.reference = (state[..., 0:3].copy(), state[..., 6:9].copy(), np.zeros(state.shape[:-1] + (3,)))
+        else:
+            r, rd, a = self.reference
+            h = 1.0 / self.rate
+            self.reference = (r + rd * h + a * (0.5 * h * h), rd + a * h, a)
+        r, rd, a = self.reference
+        if law_tick:
+            rows = state.copy()
+            rows[..., 0:3], rows[..., 6:9] = r, rd
+            kp = np.asarray(self.stack.position_gain, dtype=float)
+            sp = self.outer.setpoints(t, rows, delivery, kp)
+            a = kp * (sp.position - r) + 2.0 * np.sqrt(kp) * (sp.velocity - rd) + sp.acceleration
+            a = np.where(sp.tracked[..., None], a, sp.acceleration)
+            self.reference, self._law_setpoint = (r, rd, a), sp
+        sp = self._law_setpoint
+        self.setpoint = Setpoints(r, rd, a, sp.yaw, sp.tracked)

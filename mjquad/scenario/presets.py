@@ -168,18 +168,28 @@ PRESETS.update({
         safety=SafetyConfig(mode="delay-aware"), duration=120.0, cutoff=0.1,
     ),
 })
-# thesis-f-realistic flown by the law with its options for real vehicles (mjquad.control.options):
-# the leader holds its station (its zero poles moved to -1.5/s, with integral action), the
-# followers add a small consensus integral, and every vehicle cancels its force and torque
-# disturbances with extended-state observers (5 and 15 rad/s). The followers keep a v 2 m behind
-# the leader instead of meeting it: in consensus on one point each vehicle would hover in another's
-# downwash (the rung "aero" of the ladder), which no law flies out of.
+# The law's options for real vehicles (mjquad.control.options), on the torque-level chains: the
+# leader holds its station (its zero poles moved to -1.5/s, with integral action), the followers
+# add a small consensus integral, and every vehicle cancels its force and torque disturbances with
+# extended-state observers (5 and 15 rad/s). In thesis-f-realistic's turbulence they leave the v
+# 0.2-0.4 m from its slots (docs/vehicles.md): the delayed consensus is what rejects the gusts.
+REALISTIC_PI_OPTIONS = (("disturbance_bandwidth", (5.0, 15.0)), ("integral_gain", (0.05, 0.05)),
+                        ("station_integral", (0.3, 2.0)), ("station_pole", 1.5))
+# thesis-f-realistic flown as real fleets fly it: each vehicle's law, at 50 Hz on its neighbours'
+# delayed states, flies an onboard reference (flight_stack.setpoints = "reference") that Lee's
+# SE(3) controller (RotorPy's Hummingbird gains) tracks at 500 Hz on the vehicle's own sensed
+# state, through the rotor limits and motor lag. Station-keeping: the leader's stack holds it at
+# its station; integral action: the stack's position integral (K_i 2, 2, 4 1/s^3; RotorPy's
+# gains have none), which takes out the mean wind, a mass error and a centre-of-mass offset. The
+# gusts are rejected by each vehicle's own stack, not by the delayed consensus. The followers keep
+# a v 2 m behind the leader instead of meeting it: in consensus on one point each vehicle would
+# hover in another's downwash (the rung "aero" of the ladder), which no law flies out of.
 PRESETS["thesis-f-realistic-pi"] = Scenario(
     name="thesis-f-realistic-pi", topology="f", gains="thesis-f-0.5", network=NetworkConfig(DelayConfig(tau=0.5)),
     fleet=PRESETS["thesis-f-realistic"].fleet, initial=InitialConfig(preset="table-5.1"),
     formation=FormationConfig(shape="v", spacing=2.0, yaw=180.0), duration=120.0, cutoff=0.1,
-    controller_options=(("disturbance_bandwidth", (5.0, 15.0)), ("integral_gain", (0.05, 0.05)),
-                        ("station_integral", (0.3, 2.0)), ("station_pole", 1.5)),
+    flight_stack=FlightStackConfig(kind="se3", rate=500.0, outer_rate=50.0, setpoints="reference",
+                                   integral_gain=(2.0, 2.0, 4.0)),
     **REALISTIC_EFFECTS,
 )
 # A Crazyflie 2.x fleet as real ones fly: the consensus law as a 50 Hz outer loop on each vehicle,

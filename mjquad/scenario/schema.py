@@ -957,6 +957,12 @@ class FlightStackConfig:
                                        "command, so that the law's acceleration demand is realised; false: the "
                                        "firmware's position mode, which drops it (its velocity loop then damps the "
                                        "demand)")
+    setpoints: str = entry("demand", "str", "what the stack tracks: the law's acceleration demand on the vehicle's "
+                           "sensed state, sent as the position offset the stack's position loop turns into that "
+                           "demand (demand); or an onboard reference, a double integrator that the law flies on its "
+                           "own rows instead of the sensed ones and the stack tracks with its own stiffness, so that "
+                           "gusts are rejected by the stack, not by the delayed consensus (reference)",
+                           choices=("demand", "reference"))
     integral_gain: tuple | None = entry(None, "floats", "K_i per axis (the position integral); unset: the vehicle's "
                                         "published gains", "1/s^3", optional=True, example=(5.0, 5.0, 5.0), low=0.0,
                                         high=1e5, why="as position_gain")

@@ -180,7 +180,7 @@ def _stacked(sc: Scenario, outer, n: int):
                                       ("integral", fs.integral_gain)) if v is not None}
     stack = flight.make_stack(fs.kind, vehicle_spec(sc), sc.gravity, 1.0 / fs.rate, (n,), fs.velocity_feedforward,
                               **given)
-    return flight.StackController(outer, stack, sc.control_rate, fs.rate, fs.outer_rate)
+    return flight.StackController(outer, stack, sc.control_rate, fs.rate, fs.outer_rate, fs.setpoints == "reference")
 
 
 def _options_for(sc: Scenario, given, factory):

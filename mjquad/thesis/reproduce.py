@@ -488,9 +488,13 @@ def real_vehicles_scenario(settings: Settings) -> S.Scenario:
 
 
 def real_vehicles_controllers(sc: S.Scenario) -> dict[str, S.Scenario]:
-    """The laws the ladder is flown with beside the thesis's: thesis-f-realistic-pi's options
-    (station-keeping, integrals, disturbance observers) and the law as a 50 Hz outer loop over the
-    se3 stack (at the fastest rate up to 500 Hz that divides the control rate and 50 Hz divides)."""
+    """The laws the ladder is flown with beside the thesis's: its options for real vehicles
+    (station-keeping, integrals, disturbance observers: REALISTIC_PI_OPTIONS), the law as a 50 Hz
+    outer loop over the se3 stack (its demand sent as a position offset), and thesis-f-realistic-pi's
+    law (the law flying an onboard reference that the se3 stack, with its position integral,
+    tracks); each stack at the fastest rate up to 500 Hz that divides the control rate and that
+    50 Hz divides."""
+    from mjquad.scenario.presets import REALISTIC_PI_OPTIONS
     from mjquad.scenario.schema import FlightStackConfig
 
     # the fastest rate up to the firmware's 500 Hz that divides the control rate and that 50 Hz divides
@@ -499,9 +503,12 @@ def real_vehicles_controllers(sc: S.Scenario) -> dict[str, S.Scenario]:
     if rate is None:
         raise ValueError(f"control_rate = {sc.control_rate:g} Hz: no stack rate up to 500 Hz divides it with the "
                          "law at 50 Hz")
-    se3 = FlightStackConfig(kind="se3", rate=rate, outer_rate=50.0)
-    return {"thesis-f-realistic-pi": S.preset("thesis-f-realistic-pi"),
-            "flight_stack=se3": dataclasses.replace(sc, flight_stack=se3)}
+    pi = S.preset("thesis-f-realistic-pi")
+    return {"options": dataclasses.replace(sc, controller_options=REALISTIC_PI_OPTIONS),
+            "flight_stack=se3": dataclasses.replace(sc, flight_stack=FlightStackConfig(kind="se3", rate=rate,
+                                                                                     outer_rate=50.0)),
+            "thesis-f-realistic-pi": dataclasses.replace(pi, flight_stack=dataclasses.replace(pi.flight_stack,
+                                                                                             rate=rate))}
 
 
 def table_real_vehicles(settings: Settings, figures: Path, sc: S.Scenario | None = None, ladder=None,
@@ -527,7 +534,7 @@ def table_real_vehicles(settings: Settings, figures: Path, sc: S.Scenario | None
                 "brackets the delay by bisection over network.delay.tau (real runs), 'linear margin' is "
                 "mjquad margin with the rung's motor lag (over a stack: the z chain's law with an ideal stack)."
                 + (" Quick mode: no delay search, and the thesis law alone (the full report flies the ladder again "
-                   "per law: thesis-f-realistic-pi's options and the se3 stack)." if settings.quick else "")]
+                   "per law: the options, the se3 stack, and thesis-f-realistic-pi's reference over it)." if settings.quick else "")]
     if controllers:
         t.notes.append("Each rung again per law, named 'rung (label)': "
                        + "; ".join(f"{label}: {_law(other)}" for label, other in controllers.items()) + ".")
@@ -538,7 +545,9 @@ def _law(sc: S.Scenario) -> str:
     """A law as the ladder flies it: the controller, its [controller] options and its stack."""
     opts = ", ".join(f"{k} = {v}" for k, v in sc.controller_options)
     fs = sc.flight_stack
-    stack = f"over the {fs.kind} stack at {fs.rate:g} Hz, the law at {fs.outer_rate:g} Hz" if fs.enabled else ""
+    flies = ", flying an onboard reference" if fs.setpoints == "reference" else ""
+    gains = f", K_i {', '.join(f'{v:g}' for v in fs.integral_gain)}" if fs.integral_gain is not None else ""
+    stack = f"over the {fs.kind} stack at {fs.rate:g} Hz{gains}, the law at {fs.outer_rate:g} Hz{flies}" if fs.enabled else ""
     return " ".join(x for x in (sc.controller, f"({opts})" if opts else "", stack) if x)
 
 
