@@ -1,6 +1,7 @@
 """Random scenarios: the compiled run against the same code run uncompiled (MJQUAD_NO_COMPILE=1),
 within the stated tolerance, for every key the compiled tick covers (topology, delay model and its
-parameters, torque map, transmission, rates, integrator, gains, seed, a virtual leader). Runs the tick does not cover
+parameters, torque map, transmission, rates, integrator, gains, seed, a virtual leader, rotor actuators with
+their limits, allocation policy and motor lag). Runs the tick does not cover
 take the numpy tick in both modes (tests/test_kernel.py checks that path against the compiled one).
 
 Drawn with a fixed seed: a few cases in the quick suite, more under ``-m slow``.
@@ -46,6 +47,16 @@ def draw(rng: np.random.Generator) -> dict:
         sets["network.delay.tau"] = tau
         if model != "constant":
             sets["network.delay.bound"] = float(rng.uniform(0.0, tau))
+    if rng.random() < 0.4:  # rotor actuators: the mixer, its box and policy, the motor lag
+        sets.update({"fleet.actuation": "rotors", "fleet.actuator_limits": bool(rng.random() < 0.7),
+                     "fleet.allocation": str(rng.choice(["yaw-first", "clip"])),
+                     "fleet.transmission": str(rng.choice(["auto", "site"]))})
+        if rng.random() < 0.5:  # hover is 1.76 N a rotor: limits from often to seldom reached
+            sets["fleet.rotor_max_thrust"] = float(rng.uniform(2.0, 4.0))
+        if rng.random() < 0.6:
+            sets["fleet.motor_tau"] = float(rng.uniform(0.005, 0.05))
+            if rng.random() < 0.5:
+                sets["fleet.motor_tau_down"] = float(rng.uniform(0.005, 0.08))
     return sets
 
 
@@ -109,5 +120,10 @@ def test_the_draws_cover_every_kind_they_name():
         assert {c[key] for c in cases} == set(values), key
     assert {c.get("network.delay.model", "constant") for c in cases} == {"constant", "sine", "random"}
     assert {c.get("leader.motion", "none") for c in cases} == {"none", "helix"}
-    for c in cases[:20]:
+    assert {c.get("fleet.actuation", "wrench") for c in cases} == {"wrench", "rotors"}
+    rotors = [c for c in cases if c.get("fleet.actuation") == "rotors"]
+    assert {c["fleet.allocation"] for c in rotors} == {"yaw-first", "clip"}
+    assert {c["fleet.actuator_limits"] for c in rotors} == {True, False}
+    assert any("fleet.motor_tau_down" in c for c in rotors) and any("fleet.rotor_max_thrust" in c for c in rotors)
+    for c in cases[:20] + rotors[:10]:
         dataclasses.replace(_scenario(c))  # every draw is a valid scenario

@@ -38,7 +38,15 @@ CASES = {
     "thesis-helix (virtual leader, feedforward)": _short("thesis-helix"),
     "thesis-waypoints (virtual leader jumping)": dataclasses.replace(
         _short("thesis-waypoints"), leader=dataclasses.replace(scenario.preset("thesis-waypoints").leader, dwell=1.0)),
+    "crazyflie-f (rotors, limits, motor lag)": _short("crazyflie-f"),
+    # f_max 2.2 N a rotor (hover 1.76 N): about 9 % of the records at a limit, the policy mixing
+    "rotors at their limits, yaw-first, spin-up and spin-down lag": _fleet(
+        _short("thesis-f"), actuation="rotors", actuator_limits=True, motor_tau=0.02, motor_tau_down=0.04,
+        rotor_max_thrust=2.2),
+    "rotors at their limits, clipped, instant": _fleet(
+        _short("thesis-f"), actuation="rotors", actuator_limits=True, rotor_max_thrust=2.2, allocation="clip"),
 }
+SATURATING = ("rotors at their limits, yaw-first, spin-up and spin-down lag", "rotors at their limits, clipped, instant")
 
 
 # Two implementations of the tick (numpy's SIMD loops and the BLAS against numba's libm math and
@@ -60,8 +68,15 @@ def test_fused_tick_agrees_with_the_numpy_tick_to_rounding(name):
     np.testing.assert_array_equal(b.times, a.times)
     for key in ("states", "inputs", "actuators"):
         _close(getattr(b, key), getattr(a, key), key)
-    for key in ("delays", "lost"):
-        np.testing.assert_array_equal(b.extra[key], a.extra[key], err_msg=key)
+    assert set(b.extra) == set(a.extra)
+    for key in ("delays", "lost", "saturated"):
+        if key in a.extra:
+            np.testing.assert_array_equal(b.extra[key], a.extra[key], err_msg=key)
+    for key in ("rotor_commands", "rotor_thrusts"):
+        if key in a.extra:
+            _close(b.extra[key], a.extra[key], key)
+    if name in SATURATING:  # the mixer's policy is what is compared
+        assert a.extra["saturated"].mean() > 0.05
     for key, value in a.channels.items():
         np.testing.assert_array_equal(b.channels[key], value, err_msg=key)
     sa, sb = a.summary(), b.summary()
@@ -104,6 +119,7 @@ def test_fused_tick_covers_only_what_it_computes_the_same():
     assert sim._Loop(sim.resolve(current), None).fused is None
     leader = dataclasses.replace(_short("thesis-waypoints", duration=0.1))
     assert sim._Loop(sim.resolve(leader), None).fused is not None  # a virtual leader: compiled
+    assert sim._Loop(sim.resolve(_short("crazyflie-f", 0.1)), None).fused is not None  # rotors: compiled
 
 
 def test_fused_tick_diverges_like_the_numpy_tick():

@@ -76,6 +76,17 @@ class Mixer:
         object.__setattr__(self, "_t_max", float((hi / share).min()))  # largest thrust equal shares reach
         object.__setattr__(self, "_f_low", float(hi.min()))  # every rotor command below it is feasible
 
+    @property
+    def inverse(self) -> np.ndarray:
+        """``(4, R)`` ``A^-1`` (read-only): rotor thrusts per unit of each wrench component."""
+        return self._inv
+
+    @property
+    def thrust_max(self) -> float:
+        """The largest collective thrust [N] equal rotor shares reach within the box (the
+        yaw-first policy clips the thrust to ``[0, thrust_max]``)."""
+        return self._t_max
+
     def exact(self, wrench: np.ndarray) -> np.ndarray:
         """``A^-1 w``: the rotor thrusts that realise ``wrench`` exactly (no limits)."""
         return np.asarray(wrench, dtype=float) @ self._inv.T

@@ -1,5 +1,6 @@
 """The fused control tick: state extraction, publish, delivery, the thesis law, the torque map and
-the command write, compiled with numba, for the common case of the closed loop
+the command write (site motors, xfrc_applied, or rotors through the mixer with its box, policy
+and spin-up/down lag), compiled with numba, for the common case of the closed loop
 (:class:`~mjquad.vehicles.mujoco_plant.MujocoPlant`, :class:`~mjquad.control.thesis.ThesisController`,
 ``signal`` semantics, a physical or virtual leader, ``derivative_source = "delayed"``, N >= 2).
 
@@ -286,6 +287,81 @@ def write_ctrl(act, ctrl):
             ctrl[i, j] = act[i, j]
 
 
+# The mixer's figures in the workspace (:func:`mixer_table`): A^-1 row by row, the rotor limits,
+# the collective shares, then flags and scalars.
+_INV, _FMAX, _SHARE = 0, 16, 20
+_ROTORS, _LIMITED, _CLIP, _TMAX, _FLOW, _UPDOWN, _UP, _DOWN = range(24, 32)
+MIX_SIZE = 32
+
+
+def mixer_table(mixer, lag) -> np.ndarray:
+    """The workspace's mixer entry for a :class:`~mjquad.control.mixer.Mixer` (None: site motors
+    or xfrc, no rotors) and a spin-up/spin-down lag ``(up, down)`` [s] (or None)."""
+    t = np.zeros(MIX_SIZE)
+    if mixer is None:
+        return t
+    t[_INV:_INV + 16] = np.asarray(mixer.inverse, dtype=float).ravel()
+    t[_FMAX:_FMAX + 4], t[_SHARE:_SHARE + 4] = mixer.f_max, mixer.inverse[:, 0]
+    t[_ROTORS], t[_LIMITED], t[_CLIP] = 1.0, float(mixer.limited), float(mixer.policy == "clip")
+    t[_TMAX], t[_FLOW] = mixer.thrust_max, float(np.min(mixer.f_max))
+    if lag is not None:
+        t[_UPDOWN], t[_UP], t[_DOWN] = 1.0, lag[0], lag[1]
+    return t
+
+
+@_njit(cache=True)
+def _largest_step(base, d, mix):
+    """mixer._largest_step for one vehicle: the largest s in [0, 1] keeping base + s d in the box."""
+    s = math.inf
+    for r in range(4):
+        if d[r] > 0.0:
+            s = min(s, (mix[_FMAX + r] - base[r]) / d[r])
+        elif d[r] < 0.0:
+            s = min(s, (0.0 - base[r]) / d[r])
+    return min(max(s, 0.0), 1.0)
+
+
+@_njit(cache=True)
+def write_rotors(act, mix, ctrl, lag_act, dynprm):
+    """Rotor mode: control.mixer.Mixer's rotor thrusts for each wrench ``act`` into ``ctrl``
+    (N, 4), exact where inside the box, else the policy (clip, or yaw-first: thrust clipped, then
+    the largest roll/pitch, then yaw fraction); with a spin-up/down lag, each rotor's time
+    constant (``dynprm[:, 0]``) by its command against its thrust ``lag_act``, as MujocoPlant.apply."""
+    n = act.shape[0]
+    for i in range(n):
+        w0, w1, w2, w3 = act[i, 0], act[i, 1], act[i, 2], act[i, 3]
+        ok = True
+        for r in range(4):
+            j = _INV + 4 * r
+            v = w0 * mix[j] + w1 * mix[j + 1] + w2 * mix[j + 2] + w3 * mix[j + 3]
+            ctrl[i, r] = v
+            if not (v >= 0.0 and v <= mix[_FMAX + r]):
+                ok = False
+        if ok or mix[_LIMITED] == 0.0:
+            continue
+        if mix[_CLIP] != 0.0:
+            for r in range(4):
+                ctrl[i, r] = min(max(ctrl[i, r], 0.0), mix[_FMAX + r])
+            continue
+        thrust = min(max(w0, 0.0), mix[_TMAX])
+        base, d = np.empty(4), np.empty(4)
+        for r in range(4):
+            j = _INV + 4 * r
+            base[r] = thrust * mix[_SHARE + r]
+            d[r] = w1 * mix[j + 1] + w2 * mix[j + 2]
+        b = _largest_step(base, d, mix)
+        for r in range(4):
+            base[r] = base[r] + b * d[r]
+            d[r] = w3 * mix[_INV + 4 * r + 3]
+        a = _largest_step(base, d, mix)
+        for r in range(4):
+            ctrl[i, r] = min(max(base[r] + a * d[r], 0.0), mix[_FMAX + r])
+    if mix[_UPDOWN] != 0.0:
+        for i in range(n):
+            for r in range(4):
+                dynprm[4 * i + r, 0] = mix[_UP] if ctrl[i, r] >= lag_act[4 * i + r] else mix[_DOWN]
+
+
 @_njit(cache=True)
 def _turn(k0, k1, k2, c, sn, v0, v1, v2):
     """Rodrigues: v turned by the angle (cos c, sin sn) about the unit axis k."""
@@ -332,10 +408,10 @@ def write_xfrc(act, qpos, qvel, half_hold, xfrc):
 # compiled code: numba unboxes each argument of a call (about 60 ns an array), so a tick passes a
 # handful of arrays, not forty.
 _F = ("ang", "tanc", "s", "nu", "stacked", "tan_stacked", "u", "virtual", "act", "chains",
-      "diff", "params", "LK", "weights", "initial", "initial_tan", "times", "targ", "last_read", "d", "trig", "ff")
+      "diff", "params", "LK", "weights", "initial", "initial_tan", "times", "targ", "last_read", "d", "trig", "ff", "mix")
 _I = ("counts", "readers", "receivers", "starts", "has_in", "sent", "delivered", "reordered")
 (ANG, TANC, S, NU, STACKED, TAN_STACKED, U, VIRTUAL, ACT, CHAINS, DIFF, PARAMS, LK, WEIGHTS, INITIAL,
- INITIAL_TAN, TIMES, TARG, LAST_READ, D, TRIG, FF) = range(len(_F))
+ INITIAL_TAN, TIMES, TARG, LAST_READ, D, TRIG, FF, MIX) = range(len(_F))
 COUNTS, READERS, RECEIVERS, STARTS, HAS_IN, SENT, DELIVERED, REORDERED = range(len(_I))
 _PROBLEM, _CONSENSUS, _MJ_ERROR = 4, 5, 6
 
@@ -346,7 +422,7 @@ def _shapes(n: int, e: int, n_in: int) -> tuple[dict, dict]:
          "nu": (n, 3), "stacked": (m, 12), "tan_stacked": (4, m), "u": (n, 4), "virtual": (n, 3), "act": (n, 4),
          "chains": (n + m, 10), "diff": (e, 10), "params": (9,), "LK": (2, 10, 3), "weights": (e,),
          "initial": (n, 12), "initial_tan": (4, n), "times": (m,), "targ": (2, m), "last_read": (e,), "d": (e,),
-         "trig": (4, n), "ff": (3,)}
+         "trig": (4, n), "ff": (3,), "mix": (MIX_SIZE,)}
     i = {"counts": (2,), "readers": (m,), "receivers": (e,), "starts": (n_in,), "has_in": (n_in,),
          "sent": (e,), "delivered": (e,), "reordered": (e,)}
     return f, i
@@ -410,7 +486,7 @@ def views(F, fo, I, io):
                  _v2(F, fo, TAN_STACKED, m), _v1(F, fo, PARAMS), _rows(lk[:30], 3), _rows(lk[30:], 3),
                  _v1(I, io, RECEIVERS), _v1(F, fo, WEIGHTS), _v1(I, io, STARTS), _v1(I, io, HAS_IN), _v2(F, fo, U, 4),
                  _v2(F, fo, VIRTUAL, 3), _v2(F, fo, ACT, 4), _v2(F, fo, CHAINS, 10), _v2(F, fo, DIFF, 10),
-                 _v1(F, fo, FF))
+                 _v1(F, fo, FF), _v1(F, fo, MIX))
     front_views = (_v1(F, fo, ANG), _v1(I, io, SENT), _v1(I, io, DELIVERED), _v1(I, io, READERS),
                    _v2(F, fo, INITIAL, 12), _v2(F, fo, INITIAL_TAN, n), _v1(F, fo, TIMES), _v1(F, fo, D),
                    _v1(F, fo, LAST_READ), _v1(I, io, REORDERED), _v2(F, fo, TARG, m))
@@ -418,18 +494,21 @@ def views(F, fo, I, io):
 
 
 @_njit(cache=True, inline="always")  # the views stay local: no tuple passed by value
-def _law(V, out, qpos, qvel, half_hold, xfrc_mode):
-    s, nu, stacked, tanc, trig, tan_stacked, p, Lm, Km, receivers, weights, starts, has_in, u, virtual, act, chains, diff, ff = V
+def _law(V, out, qpos, qvel, half_hold, xfrc_mode, lag_act, dynprm):
+    s, nu, stacked, tanc, trig, tan_stacked, p, Lm, Km, receivers, weights, starts, has_in, u, virtual, act, chains, diff, ff, mix = V
     law(s, nu, stacked, tanc, trig, tan_stacked, p[0], Lm, Km, receivers, weights, starts, has_in, p[1], p[2], p[3],
         p[4:7], p[7] != 0.0, u, virtual, act, chains, diff, p[8] != 0.0, ff)
     if xfrc_mode:
         write_xfrc(act, qpos, qvel, half_hold, out)
+    elif mix[_ROTORS] != 0.0:
+        write_rotors(act, mix, out, lag_act, dynprm)
     else:
         write_ctrl(act, out)
 
 
 @_njit(cache=True, inline="always")
-def _front(V, W, qpos, qvel, hist, hist_tan, k, lag, t, own_delay, period, max_tilt, problem, out, half_hold, xfrc_mode):
+def _front(V, W, qpos, qvel, hist, hist_tan, k, lag, t, own_delay, period, max_tilt, problem, out, half_hold, xfrc_mode,
+           lag_act, dynprm):
     s, nu, stacked, tanc, trig, tan_stacked = V[0], V[1], V[2], V[3], V[4], V[5]
     ang, sent, delivered, readers, initial, initial_tan, times, d, last_read, reordered, targ = W
     n, m = qpos.shape[0], readers.size
@@ -445,7 +524,7 @@ def _front(V, W, qpos, qvel, hist, hist_tan, k, lag, t, own_delay, period, max_t
     if lag >= 0:
         publish_sample(s, tanc, trig, hist, hist_tan, k % hist.shape[0], k - lag, initial, initial_tan, readers,
                        stacked, tan_stacked)
-        _law(V, out, qpos, qvel, half_hold, xfrc_mode)  # one call from Python instead of two
+        _law(V, out, qpos, qvel, half_hold, xfrc_mode, lag_act, dynprm)  # one call from Python instead of two
         return _OK
     for r in range(n):
         times[r] = t - own_delay
@@ -457,19 +536,19 @@ def _front(V, W, qpos, qvel, hist, hist_tan, k, lag, t, own_delay, period, max_t
         return code
     for r in range(m):  # the delivered rows' tangents (their cosines: publish_interpolate)
         tan_stacked[0, r], tan_stacked[1, r] = math.tan(targ[0, r]), math.tan(targ[1, r])
-    _law(V, out, qpos, qvel, half_hold, xfrc_mode)
+    _law(V, out, qpos, qvel, half_hold, xfrc_mode, lag_act, dynprm)
     return _OK
 
 
 @_njit(cache=True)
 def k_front(qpos, qvel, F, fo, I, io, hist, hist_tan, k, lag, t, own_delay, period, max_tilt, problem, out, half_hold,
-            xfrc_mode):
+            xfrc_mode, lag_act, dynprm):
     """One tick from the free joints to the command: the state and the divergence code; publish and
     deliver (a whole-period constant delay reads published rows and their tangents, an interpolated
     read computes them); the law and the command write. Returns _OK or a stop code."""
     V, W = views(F, fo, I, io)
     return _front(V, W, qpos, qvel, hist, hist_tan, k, lag, t, own_delay, period, max_tilt, problem, out, half_hold,
-                  xfrc_mode)
+                  xfrc_mode, lag_act, dynprm)
 
 
 @_njit(cache=True)
@@ -494,7 +573,7 @@ def consensus_error(s):
 
 @_njit(cache=True, nogil=True)  # other threads run while a chunk steps: fleets on threads, one MjData each
 def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own_delay, period, max_tilt, warnings,
-          fatal, out, half_hold, xfrc_mode, delays, step, ctx, model, data, nstep, every, last, rec, r, overdue, limit,
+          fatal, out, half_hold, xfrc_mode, lag_act, dynprm, delays, step, ctx, model, data, nstep, every, last, rec, r, overdue, limit,
           lead_q, lead_v, lead_ff):
     """Ticks ``ka..kb`` as :func:`k_front` computes them, with MuJoCo's ``mj_step`` called ``nstep``
     times between ticks (and before ``ka`` when ``lead``) through :mod:`mjquad.sim.guard` (at
@@ -526,7 +605,7 @@ def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own
         if lag < 0:
             d_buf[:] = delays[k - ka]
         code = _front(V, W, qpos, qvel, hist, hist_tan, k, lag, k / rate, own_delay, period, max_tilt,
-                      _any(warnings, fatal), out, half_hold, xfrc_mode)
+                      _any(warnings, fatal), out, half_hold, xfrc_mode, lag_act, dynprm)
         if code > _OK:
             return code, k, r
         if k % every == 0 or k == last:
@@ -637,6 +716,8 @@ class FusedTick:
                                ((math.tan, 3), (math.tan, 4), (math.cos, 3), (math.cos, 4))]  # libm's, as numba's
         f["LK"][0], f["LK"][1] = law.L, law.K
         f["weights"][:] = law.weights
+        f["mix"][:] = mixer_table(pa.mixer, pa.lag)
+        self.lag_act, self.dynprm = pa.act, pa.dynprm
         kp, kd = law.yaw_pd
         f["params"][:] = (law.g, kp, kd, law.mass, *law.inertia, float(law.thesis_map), float(leader is not None))
         i["counts"][:] = (e, law.has_in.size)
@@ -656,7 +737,7 @@ class FusedTick:
         q, v, hist = pa.qpos, pa.qvel, net.history
         self._front = _entry(k_front, q, v, self.F, self.fo, self.I, self.io, hist.buffer, self.hist_tan, 0, self.lag,
                              0.0, float(net.own_delay), float(net.period), self.max_tilt, False,
-                             self.out, self.half_hold, self.xfrc)
+                             self.out, self.half_hold, self.xfrc, self.lag_act, self.dynprm)
         self.step = functools.partial(mujoco.mj_step, plant.model, plant.data)  # (nstep=n): no plant frame
         self.tick = self._tick_function()
         # uncompiled, or where MuJoCo's errors cannot be caught in compiled code (guard.unavailable()),
@@ -671,7 +752,7 @@ class FusedTick:
         self._lead = (np.zeros((rows, 7)), np.zeros((rows, 6)), np.zeros((rows, 3)))
         self._run = _entry(k_run, q, v, self.F, self.fo, self.I, self.io, hist.buffer, self.hist_tan, 0, 0, False,
                            self.lag, float(self.rate), self.own_delay, self.period, self.max_tilt, pa.warnings,
-                           pa.fatal, self.out, self.half_hold, self.xfrc, self._D, self.mj_step, self._ctx.ctypes.data,
+                           pa.fatal, self.out, self.half_hold, self.xfrc, self.lag_act, self.dynprm, self._D, self.mj_step, self._ctx.ctypes.data,
                            pa.model._address, pa.data._address, self.nstep, self.every,
                            self.last, _NO_ROWS, 0, 0.0, 0.0, *self._lead)  # the row arrays' types: the recorder comes later
 
@@ -702,7 +783,7 @@ class FusedTick:
         mine = _recorder_rows(rec)  # None: the recorder is called from Python at each record tick
         rows = mine if mine is not None else _NO_ROWS
         args = (self.own_delay, self.period, self.max_tilt, pa.warnings, pa.fatal, out, self.half_hold,
-                self.xfrc, D, self.mj_step, self._ctx.ctypes.data, pa.model._address, pa.data._address, self.nstep,
+                self.xfrc, self.lag_act, self.dynprm, D, self.mj_step, self._ctx.ctypes.data, pa.model._address, pa.data._address, self.nstep,
                 every, last, rows)
         tail = (float(getattr(rec, "overdue", 0.0)), float(limit))
         run, ka = self._run, start
@@ -743,10 +824,10 @@ class FusedTick:
                         raise RuntimeError("history read ahead of the newest published sample")
                     return "diverged", t, self.record(k, t, s, None, None, REASONS.get(code) or plant.problem())
                 hist.latest = k
-                if mine is None:  # the recorder's own add, its consensus check compiled
-                    rec.add(t, s, cmd, Delivery(stacked, n, net.age))
-                    if consensus_error(s) > limit:
-                        return "diverged", t, f"consensus error beyond {limit:g} m"
+                if mine is None:  # the loop's record (and its extra columns: the rotors') and its consensus check
+                    reason = self.record(k, t, s, cmd, Delivery(stacked, n, net.age), "")
+                    if reason:
+                        return "diverged", t, reason
                 bar.update(t)
                 if k == last:
                     return "completed", None, ""
@@ -767,6 +848,7 @@ class FusedTick:
         half_hold, xfrc, every, last, n, cmd = self.half_hold, self.xfrc, self.every, self.last, self.n, self.cmd
         record, delays = self.record, net.delays_at
         leader, feedforward, ff = self.leader, self.feedforward, f["ff"]
+        lag_act, dynprm = self.lag_act, self.dynprm
 
         def tick(k: int) -> str:
             t = k / rate
@@ -779,7 +861,7 @@ class FusedTick:
                 d_buf[:] = d
                 net.age = d
             code = front(q, v, F, fo, I, io, hist.buffer, hist_tan, k, lag, t, own_delay, period, max_tilt,
-                         bool(warnings[fatal].any()), out, half_hold, xfrc)
+                         bool(warnings[fatal].any()), out, half_hold, xfrc, lag_act, dynprm)
             if code > _OK:
                 if code == _AHEAD:
                     raise RuntimeError("history read ahead of the newest published sample")

@@ -453,12 +453,12 @@ class _Loop:
             self.rec = StreamRecorder(topo.n_agents, topo.n_channels, overdue, stream_directory(stream), extras=extras)
 
     def _plain(self) -> bool:
-        """No per-tick step the fused tick lacks: rotor mixing, sensing, wind and aerodynamics, model
+        """No per-tick step the fused tick lacks: sensing, wind and aerodynamics, model
         mismatch, contact and separation monitors, formation offsets, the fault/radio/switching gate
         (the safety filter is a wrapper:
         kernel.eligible refuses it by type)."""
         real = self.real
-        return (not getattr(self.plant, "rotors", False) and self.separation is None and self.gate is None
+        return (self.separation is None and self.gate is None
                 and getattr(self.ctrl, "formation", None) is None
                 and all(x is None for x in (real.sensors, real.observer, real.wind, real.aero, real.mismatch)))
 

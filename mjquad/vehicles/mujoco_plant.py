@@ -39,6 +39,13 @@ class PlantArrays:
         xfrc: (N, 6) the vehicles' xfrc_applied rows (xfrc transmission), or None.
         warnings: MuJoCo's warning counters (``data.warning.number``); fatal: the indices that stop a run.
         model, data: the MjModel (the run's private copy) and MjData.
+        mixer: rotor mode: the :class:`~mjquad.control.mixer.Mixer` that turns each wrench into
+            the rotors' ctrl; else None.
+        lag: rotor mode with separate spin-up and spin-down constants: ``(up, down)`` [s], the
+            time constant a rotor gets when its command is at or above (below) its thrust ``act``;
+            else None.
+        act: (N * 4,) the rotors' lag state (``data.act``; empty without a lag); dynprm: the
+            model's ``actuator_dynprm`` (column 0: each rotor's time constant).
     """
 
     qpos: np.ndarray
@@ -49,6 +56,10 @@ class PlantArrays:
     fatal: np.ndarray
     model: mujoco.MjModel
     data: mujoco.MjData
+    mixer: Mixer | None = None
+    lag: tuple[float, float] | None = None
+    act: np.ndarray | None = None
+    dynprm: np.ndarray | None = None
 
 
 def free_joint_rows(states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -238,7 +249,8 @@ class MujocoPlant:
         """Views of the state, command and warning arrays, for a compiled tick that writes the
         command and reads the state in place (see :class:`PlantArrays`)."""
         xfrc = self.data.xfrc_applied[self.fleet.body_rows] if self._ctrl is None else None
-        return PlantArrays(self._qpos, self._qvel, self._ctrl, xfrc, self._warnings, self._fatal, self.model, self.data)
+        return PlantArrays(self._qpos, self._qvel, self._ctrl, xfrc, self._warnings, self._fatal, self.model, self.data,
+                           self.mixer if self.rotors else None, self._updown, self.data.act, self.model.actuator_dynprm)
 
     def bind_body_rates(self, rates: np.ndarray) -> None:
         """:meth:`body_rates` reads ``rates`` (N, 3) from now on (a compiled tick writes them)."""
