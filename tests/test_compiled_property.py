@@ -1,7 +1,7 @@
 """Random scenarios: the compiled run against the same code run uncompiled (MJQUAD_NO_COMPILE=1),
 within the stated tolerance, for every key the compiled tick covers (topology, delay model and its
 parameters, torque map, transmission, rates, integrator, gains, seed, a virtual leader, rotor actuators with
-their limits, allocation policy and motor lag). Runs the tick does not cover
+their limits, allocation policy and motor lag, packets with loss models and queues). Runs the tick does not cover
 take the numpy tick in both modes (tests/test_kernel.py checks that path against the compiled one).
 
 Drawn with a fixed seed: a few cases in the quick suite, more under ``-m slow``.
@@ -47,6 +47,18 @@ def draw(rng: np.random.Generator) -> dict:
         sets["network.delay.tau"] = tau
         if model != "constant":
             sets["network.delay.bound"] = float(rng.uniform(0.0, tau))
+    if rng.random() < 0.4:  # packets: a message rate, losses, queues
+        sets["network.semantics"] = "packet"
+        sets["network.message_rate"] = control / int(rng.choice([1, 2, 5, 10]))
+        loss = str(rng.choice(["none", "bernoulli", "gilbert"]))
+        if loss == "bernoulli":
+            sets.update({"network.loss.model": loss, "network.loss.p": float(rng.uniform(0.0, 0.5))})
+        elif loss == "gilbert":
+            sets.update({"network.loss.model": loss, "network.loss.p_gb": float(rng.uniform(0.01, 0.2)),
+                         "network.loss.p_bg": float(rng.uniform(0.1, 0.6))})
+        if rng.random() < 0.3:
+            sets.update({"network.capacity": int(rng.integers(1, 4)),
+                         "network.channel_rate": float(rng.uniform(0.5, 2.0)) * sets["network.message_rate"]})
     if rng.random() < 0.4:  # rotor actuators: the mixer, its box and policy, the motor lag
         sets.update({"fleet.actuation": "rotors", "fleet.actuator_limits": bool(rng.random() < 0.7),
                      "fleet.allocation": str(rng.choice(["yaw-first", "clip"])),
@@ -78,6 +90,8 @@ for i, sets in enumerate(cases):
     r = sim.run(sc)
     out[f"states{i}"], out[f"inputs{i}"], out[f"actuators{i}"] = r.states, r.inputs, r.actuators
     out[f"status{i}"] = np.array(r.status)
+    for key, value in r.channels.items():
+        out[f"channel.{key}{i}"] = value
 np.savez(sys.argv[2], **out)
 """
 
@@ -99,6 +113,8 @@ def _check(cases, tmp_path):
             assert have.shape == want.shape, (key, sets)
             scale = max(float(np.abs(want).max()), 1e-300)
             assert np.abs(have - want).max() <= REL * scale, (key, sets)
+        for key, value in r.channels.items():  # counters: equal; ages: the same sums of the same times
+            np.testing.assert_allclose(value, plain[f"channel.{key}{i}"], rtol=REL, atol=0, err_msg=f"{key} {sets}")
 
 
 def test_random_scenarios_compiled_equal_uncompiled_within_tolerance(tmp_path):
@@ -121,9 +137,12 @@ def test_the_draws_cover_every_kind_they_name():
     assert {c.get("network.delay.model", "constant") for c in cases} == {"constant", "sine", "random"}
     assert {c.get("leader.motion", "none") for c in cases} == {"none", "helix"}
     assert {c.get("fleet.actuation", "wrench") for c in cases} == {"wrench", "rotors"}
+    packets = [c for c in cases if c.get("network.semantics") == "packet"]
+    assert {c.get("network.loss.model", "none") for c in packets} == {"none", "bernoulli", "gilbert"}
+    assert any("network.capacity" in c for c in packets)
     rotors = [c for c in cases if c.get("fleet.actuation") == "rotors"]
     assert {c["fleet.allocation"] for c in rotors} == {"yaw-first", "clip"}
     assert {c["fleet.actuator_limits"] for c in rotors} == {True, False}
     assert any("fleet.motor_tau_down" in c for c in rotors) and any("fleet.rotor_max_thrust" in c for c in rotors)
-    for c in cases[:20] + rotors[:10]:
+    for c in cases[:20] + rotors[:10] + packets[:10]:
         dataclasses.replace(_scenario(c))  # every draw is a valid scenario

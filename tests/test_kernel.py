@@ -45,6 +45,16 @@ CASES = {
         rotor_max_thrust=2.2),
     "rotors at their limits, clipped, instant": _fleet(
         _short("thesis-f"), actuation="rotors", actuator_limits=True, rotor_max_thrust=2.2, allocation="clip"),
+    # packets: sent every message period, the newest arrived kept, reordered and lost ones counted
+    "packets, held random delays (reordered)": scenario.override(_short("thesis-tv-random"), {"network.semantics": "packet"}),
+    "packets at 50 Hz, Bernoulli loss": scenario.override(_short("thesis-tv-random"), {
+        "network.semantics": "packet", "network.message_rate": 50.0, "network.loss.model": "bernoulli",
+        "network.loss.p": 0.2}),
+    "packets, Gilbert-Elliott loss, constant delay": scenario.override(_short("thesis-f"), {
+        "network.semantics": "packet", "network.message_rate": 100.0, "network.loss.model": "gilbert",
+        "network.loss.p_gb": 0.05, "network.loss.p_bg": 0.3}),
+    "packets through queues that overflow": scenario.override(_short("thesis-tv-random"), {
+        "network.semantics": "packet", "network.capacity": 2, "network.channel_rate": 600.0}),
 }
 SATURATING = ("rotors at their limits, yaw-first, spin-up and spin-down lag", "rotors at their limits, clipped, instant")
 
@@ -77,6 +87,11 @@ def test_fused_tick_agrees_with_the_numpy_tick_to_rounding(name):
             _close(b.extra[key], a.extra[key], key)
     if name in SATURATING:  # the mixer's policy is what is compared
         assert a.extra["saturated"].mean() > 0.05
+    if name.startswith("packets"):  # what is compared happened: messages reordered, lost, queued
+        assert a.channels["reordered"].sum() > 0 or a.channels["dropped"].sum() > 0
+        assert a.channels["delivered"].sum() > 0
+    if name == "packets through queues that overflow":
+        assert a.channels["queued"].sum() > 0 and a.channels["overflow"].sum() > 0
     for key, value in a.channels.items():
         np.testing.assert_array_equal(b.channels[key], value, err_msg=key)
     sa, sb = a.summary(), b.summary()
@@ -112,11 +127,11 @@ def test_fused_tick_covers_only_what_it_computes_the_same():
     assert sim._Loop(sim.resolve(sc), None).fused is not None
     assert sim._Loop(sim.resolve(sc), "reference").fused is None
     packet = dataclasses.replace(sc, network=dataclasses.replace(sc.network, semantics="packet"))
-    assert sim._Loop(sim.resolve(packet), None).fused is None
-    with pytest.raises(ConfigError, match="fused = True"):
-        sim.run(packet, fused=True)
+    assert sim._Loop(sim.resolve(packet), None).fused is not None  # packets: compiled
     current = _fleet(sc, derivative_source="current")
     assert sim._Loop(sim.resolve(current), None).fused is None
+    with pytest.raises(ConfigError, match="fused = True"):
+        sim.run(current, fused=True)
     leader = dataclasses.replace(_short("thesis-waypoints", duration=0.1))
     assert sim._Loop(sim.resolve(leader), None).fused is not None  # a virtual leader: compiled
     assert sim._Loop(sim.resolve(_short("crazyflie-f", 0.1)), None).fused is not None  # rotors: compiled

@@ -144,9 +144,9 @@ def test_local_sweep_rows_match_single_runs_and_read_in_pandas_and_polars(tmp_pa
 
 
 def test_same_rows_one_at_a_time_or_batched(tmp_path):
-    # packet semantics: runs the compiled chunks do not cover, so the batched runner takes them
+    # current-state derivatives: runs the compiled chunks do not cover, so the batched runner takes them
     s = _sweep({"set": {"duration": 0.5, "network.delay.model": "random", "network.delay.bound": 0.1,
-                        "network.semantics": "packet"},
+                        "network.semantics": "packet", "fleet.derivative_source": "current"},
                 "grid": {"network.delay.tau": [0.3, 0.5], "seed": [0, 1]}})
     a = pq.read_table(runner.run(s, tmp_path / "a", workers=1, batched=False).table).to_pylist()
     b = pq.read_table(runner.run(s, tmp_path / "b", workers=1, batched=True).table).to_pylist()

@@ -128,6 +128,36 @@ def _unfold(flat: np.ndarray, shape: tuple) -> np.ndarray:
 SEMANTICS = ("signal", "packet")
 
 
+@dataclasses.dataclass(frozen=True)
+class PacketArrays:
+    """A packet network's state as views of its own arrays, for a compiled tick that sends and
+    receives in place (:meth:`Network.packet_arrays`; ``S`` message slots, ``E`` channels).
+
+    Attributes:
+        content: ``(S, N, 12)`` the states each slot's message carries; stamp: ``(S,)`` its
+            message index (-1: empty); arrival: ``(S, E)`` when it reaches each receiver [s]
+            (inf: lost); pending: ``(S, E)`` not yet arrived; newest: ``(E,)`` the newest stamp
+            each receiver holds (-1: none); held: ``(E, 12)`` that message's sender state;
+            senders: ``(E,)``.
+        message_every: control ticks between messages; message_period: [s].
+        free_at: ``(E,)`` when each channel's queue has sent all it holds [s] (empty: no queues);
+            service: a queued message's transmission time [s]; capacity: messages a queue holds.
+    """
+
+    content: np.ndarray
+    stamp: np.ndarray
+    arrival: np.ndarray
+    pending: np.ndarray
+    newest: np.ndarray
+    held: np.ndarray
+    senders: np.ndarray
+    message_every: int
+    message_period: float
+    free_at: np.ndarray
+    service: float
+    capacity: int
+
+
 class Network:
     """Channels ``senders[e] -> receivers[e]`` with delay and loss models, fed every control tick.
 
@@ -273,18 +303,35 @@ class Network:
         self._held = flat[self.senders].copy()  # (E, F): its content (the initial fill before any)
         self._shape = seed.shape
 
+    def message_draws(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """The draws of a message sent at ``t`` (in send order): ``(E,)`` lost by the loss model,
+        and ``(E,)`` the channels' delays [s]."""
+        lost = self._lost() if self._lost is not None else np.zeros(self.n_channels, dtype=bool)
+        return lost, self._delays(t)
+
+    def packet_arrays(self) -> PacketArrays:
+        """Views of the packet state (packet semantics, no batch axes), updated in place by the
+        caller from now on; ``age`` is then set by the caller (:attr:`age`)."""
+        if self.semantics != "packet" or self._held.ndim != 2:
+            raise ValueError("packet_arrays: a packet network without batch axes only")
+        queued = self._queue_rate is not None
+        return PacketArrays(self._content, self._stamp, self._arrival, self._pending, self._newest, self._held,
+                            self.senders, self.message_every, self.message_period,
+                            self._free_at if queued else np.zeros(0), 1.0 / self._queue_rate if queued else 0.0,
+                            self.capacity if queued else 0)
+
     def _send(self, t: float, k: int, states: np.ndarray) -> None:
         m = k // self.message_every
         slot = m % self._stamp.size
         self._content[slot] = _fold(states)
         self._stamp[slot] = m
-        lost = self._lost() if self._lost is not None else np.zeros(self.n_channels, dtype=bool)
+        lost, delay = self.message_draws(t)
         if self._up is not None:  # a silent channel carries nothing; radio losses count as drops
             self.counters["blocked"] += ~self._up
             if self._extra_lost is not None:
                 lost = lost | (self._extra_lost & self._up)
             lost = lost | ~self._up
-        arrival = t + self._delays(t)
+        arrival = t + delay
         if self._queue_rate is not None:
             arrival, lost = self._queue(t, arrival, lost)
         self._arrival[slot] = np.where(lost, np.inf, arrival)

@@ -2,7 +2,9 @@
 the command write (site motors, xfrc_applied, or rotors through the mixer with its box, policy
 and spin-up/down lag), compiled with numba, for the common case of the closed loop
 (:class:`~mjquad.vehicles.mujoco_plant.MujocoPlant`, :class:`~mjquad.control.thesis.ThesisController`,
-``signal`` semantics, a physical or virtual leader, ``derivative_source = "delayed"``, N >= 2).
+``signal`` or ``packet`` semantics (packets with losses and channel queues: :func:`packet_send`,
+:func:`packet_receive` on the network's own arrays, :meth:`Network.packet_arrays`), a physical or
+virtual leader, ``derivative_source = "delayed"``, N >= 2).
 
 Why: a numpy tick is about 150 small calls (about 140 us for 4 vehicles, 7x bare ``mj_step``).
 Here a tick is one compiled call from the free joints to the command (:func:`k_front`); in
@@ -208,6 +210,72 @@ def publish_interpolate(s, k, hist, initial, readers, times, period, last_read, 
     return _OK
 
 
+# A packet network's figures in the workspace: packets on, control ticks a message, the message
+# period [s], queues on, a queued message's transmission time [s], a queue's capacity.
+_PACKET, _EVERY, _MPERIOD, _QUEUED, _SERVICE, _CAPACITY = range(6)
+
+
+@_njit(cache=True)
+def packet_send(s, k, t, P, pk, d, lost, sent, dropped, queued, overflow):
+    """Network._send of message ``k // every`` (its states ``s``), ``lost`` (E,) by the loss
+    model and delays ``d`` (E,) [s]; a full queue drops, a queued message waits."""
+    content, stamp, arrival, pending, newest, held, senders, free_at, age = P
+    m = k // int(pk[_EVERY])
+    slot = m % stamp.size
+    for i in range(s.shape[0]):
+        for j in range(12):
+            content[slot, i, j] = s[i, j]
+    stamp[slot] = m
+    for c in range(senders.size):
+        gone, a = lost[c] != 0, t + d[c]
+        if pk[_QUEUED] != 0.0:  # Network._queue
+            service = pk[_SERVICE]
+            ahead = math.ceil(max(free_at[c] - t, 0.0) / service - 1e-9)
+            full = (not gone) and ahead >= pk[_CAPACITY]
+            start = max(free_at[c], t)
+            if not gone and not full:
+                free_at[c] = start + service
+                if start - t > 1e-12:
+                    queued[c] += 1
+            if full:
+                overflow[c] += 1
+            a = a + (start - t)
+            gone = gone or full
+        arrival[slot, c] = math.inf if gone else a
+        pending[slot, c] = not gone
+        sent[c] += 1
+        if gone:
+            dropped[c] += 1
+
+
+@_njit(cache=True)
+def packet_receive(t, P, pk, delivered, reordered, n, stacked, targ, tan_stacked):
+    """Network._receive at ``t``: each receiver keeps the newest stamp arrived (older arrivals
+    counted as reordered); its sender state goes into row ``n + c`` of ``stacked`` with its angles
+    (``targ``) and their cosines; the messages' ages [s]."""
+    content, stamp, arrival, pending, newest, held, senders, free_at, age = P
+    size = stamp.size
+    for c in range(senders.size):
+        best = -1
+        for sl in range(size):
+            if pending[sl, c] and arrival[sl, c] <= t + 1e-9:
+                pending[sl, c] = False
+                delivered[c] += 1
+                if stamp[sl] < newest[c]:
+                    reordered[c] += 1
+                best = max(best, stamp[sl])
+        if best > newest[c]:
+            sl = best % size
+            for j in range(12):
+                held[c, j] = content[sl, senders[c], j]
+            newest[c] = best
+        age[c] = t - (newest[c] * pk[_MPERIOD] if newest[c] >= 0 else 0.0)
+        for j in range(12):
+            stacked[n + c, j] = held[c, j]
+        targ[0, n + c], targ[1, n + c] = held[c, 3], held[c, 4]
+        tan_stacked[2, n + c], tan_stacked[3, n + c] = math.cos(held[c, 3]), math.cos(held[c, 4])
+
+
 @_njit(cache=True)
 def _chains(x, r, tphi, ttheta, cp, ct, g, out, o):
     """chain_coordinates of state row ``x[r]`` (12,) with its tangents and cosines -> ``out[o]``
@@ -408,11 +476,12 @@ def write_xfrc(act, qpos, qvel, half_hold, xfrc):
 # compiled code: numba unboxes each argument of a call (about 60 ns an array), so a tick passes a
 # handful of arrays, not forty.
 _F = ("ang", "tanc", "s", "nu", "stacked", "tan_stacked", "u", "virtual", "act", "chains",
-      "diff", "params", "LK", "weights", "initial", "initial_tan", "times", "targ", "last_read", "d", "trig", "ff", "mix")
-_I = ("counts", "readers", "receivers", "starts", "has_in", "sent", "delivered", "reordered")
+      "diff", "params", "LK", "weights", "initial", "initial_tan", "times", "targ", "last_read", "d", "trig", "ff", "mix", "pk")
+_I = ("counts", "readers", "receivers", "starts", "has_in", "sent", "delivered", "reordered", "dropped", "queued",
+      "overflow", "lostrow")
 (ANG, TANC, S, NU, STACKED, TAN_STACKED, U, VIRTUAL, ACT, CHAINS, DIFF, PARAMS, LK, WEIGHTS, INITIAL,
- INITIAL_TAN, TIMES, TARG, LAST_READ, D, TRIG, FF, MIX) = range(len(_F))
-COUNTS, READERS, RECEIVERS, STARTS, HAS_IN, SENT, DELIVERED, REORDERED = range(len(_I))
+ INITIAL_TAN, TIMES, TARG, LAST_READ, D, TRIG, FF, MIX, PK) = range(len(_F))
+COUNTS, READERS, RECEIVERS, STARTS, HAS_IN, SENT, DELIVERED, REORDERED, DROPPED, QUEUED, OVERFLOW, LOSTROW = range(len(_I))
 _PROBLEM, _CONSENSUS, _MJ_ERROR = 4, 5, 6
 
 
@@ -422,9 +491,10 @@ def _shapes(n: int, e: int, n_in: int) -> tuple[dict, dict]:
          "nu": (n, 3), "stacked": (m, 12), "tan_stacked": (4, m), "u": (n, 4), "virtual": (n, 3), "act": (n, 4),
          "chains": (n + m, 10), "diff": (e, 10), "params": (9,), "LK": (2, 10, 3), "weights": (e,),
          "initial": (n, 12), "initial_tan": (4, n), "times": (m,), "targ": (2, m), "last_read": (e,), "d": (e,),
-         "trig": (4, n), "ff": (3,), "mix": (MIX_SIZE,)}
+         "trig": (4, n), "ff": (3,), "mix": (MIX_SIZE,), "pk": (6,)}
     i = {"counts": (2,), "readers": (m,), "receivers": (e,), "starts": (n_in,), "has_in": (n_in,),
-         "sent": (e,), "delivered": (e,), "reordered": (e,)}
+         "sent": (e,), "delivered": (e,), "reordered": (e,), "dropped": (e,), "queued": (e,), "overflow": (e,),
+         "lostrow": (e,)}
     return f, i
 
 
@@ -489,7 +559,8 @@ def views(F, fo, I, io):
                  _v1(F, fo, FF), _v1(F, fo, MIX))
     front_views = (_v1(F, fo, ANG), _v1(I, io, SENT), _v1(I, io, DELIVERED), _v1(I, io, READERS),
                    _v2(F, fo, INITIAL, 12), _v2(F, fo, INITIAL_TAN, n), _v1(F, fo, TIMES), _v1(F, fo, D),
-                   _v1(F, fo, LAST_READ), _v1(I, io, REORDERED), _v2(F, fo, TARG, m))
+                   _v1(F, fo, LAST_READ), _v1(I, io, REORDERED), _v2(F, fo, TARG, m), _v1(F, fo, PK),
+                   _v1(I, io, DROPPED), _v1(I, io, QUEUED), _v1(I, io, OVERFLOW), _v1(I, io, LOSTROW))
     return law_views, front_views
 
 
@@ -508,19 +579,22 @@ def _law(V, out, qpos, qvel, half_hold, xfrc_mode, lag_act, dynprm):
 
 @_njit(cache=True, inline="always")
 def _front(V, W, qpos, qvel, hist, hist_tan, k, lag, t, own_delay, period, max_tilt, problem, out, half_hold, xfrc_mode,
-           lag_act, dynprm):
+           lag_act, dynprm, P):
     s, nu, stacked, tanc, trig, tan_stacked = V[0], V[1], V[2], V[3], V[4], V[5]
-    ang, sent, delivered, readers, initial, initial_tan, times, d, last_read, reordered, targ = W
+    ang, sent, delivered, readers, initial, initial_tan, times, d, last_read, reordered, targ = W[:11]
+    pk, dropped, queued, overflow, lostrow = W[11], W[12], W[13], W[14], W[15]
     n, m = qpos.shape[0], readers.size
+    packet = pk[_PACKET] != 0.0
     angles(qpos, ang, tanc)
     code = assemble(qpos, qvel, ang, tanc, s, nu, trig, max_tilt)
     if code != _OK:
         return code
     if problem:
         return _PROBLEM
-    for c in range(sent.size):
-        sent[c] += 1
-        delivered[c] += 1
+    if not packet:  # a signal: every channel carries every tick
+        for c in range(sent.size):
+            sent[c] += 1
+            delivered[c] += 1
     if lag >= 0:
         publish_sample(s, tanc, trig, hist, hist_tan, k % hist.shape[0], k - lag, initial, initial_tan, readers,
                        stacked, tan_stacked)
@@ -528,12 +602,21 @@ def _front(V, W, qpos, qvel, hist, hist_tan, k, lag, t, own_delay, period, max_t
         return _OK
     for r in range(n):
         times[r] = t - own_delay
-    for c in range(m - n):
-        times[n + c] = t - d[c]
-    code = publish_interpolate(s, k, hist, initial, readers, times, period, last_read, reordered, stacked, targ,
-                               tan_stacked)
-    if code != _OK:
-        return code
+    if packet:  # own rows from the history, the channels' from the newest message arrived
+        if k % int(pk[_EVERY]) == 0:
+            packet_send(s, k, t, P, pk, d, lostrow, sent, dropped, queued, overflow)
+        code = publish_interpolate(s, k, hist, initial, readers[:n], times[:n], period, last_read, reordered, stacked,
+                                   targ, tan_stacked)
+        if code != _OK:
+            return code
+        packet_receive(t, P, pk, delivered, reordered, n, stacked, targ, tan_stacked)
+    else:
+        for c in range(m - n):
+            times[n + c] = t - d[c]
+        code = publish_interpolate(s, k, hist, initial, readers, times, period, last_read, reordered, stacked, targ,
+                                   tan_stacked)
+        if code != _OK:
+            return code
     for r in range(m):  # the delivered rows' tangents (their cosines: publish_interpolate)
         tan_stacked[0, r], tan_stacked[1, r] = math.tan(targ[0, r]), math.tan(targ[1, r])
     _law(V, out, qpos, qvel, half_hold, xfrc_mode, lag_act, dynprm)
@@ -542,13 +625,13 @@ def _front(V, W, qpos, qvel, hist, hist_tan, k, lag, t, own_delay, period, max_t
 
 @_njit(cache=True)
 def k_front(qpos, qvel, F, fo, I, io, hist, hist_tan, k, lag, t, own_delay, period, max_tilt, problem, out, half_hold,
-            xfrc_mode, lag_act, dynprm):
+            xfrc_mode, lag_act, dynprm, P):
     """One tick from the free joints to the command: the state and the divergence code; publish and
     deliver (a whole-period constant delay reads published rows and their tangents, an interpolated
     read computes them); the law and the command write. Returns _OK or a stop code."""
     V, W = views(F, fo, I, io)
     return _front(V, W, qpos, qvel, hist, hist_tan, k, lag, t, own_delay, period, max_tilt, problem, out, half_hold,
-                  xfrc_mode, lag_act, dynprm)
+                  xfrc_mode, lag_act, dynprm, P)
 
 
 @_njit(cache=True)
@@ -573,7 +656,7 @@ def consensus_error(s):
 
 @_njit(cache=True, nogil=True)  # other threads run while a chunk steps: fleets on threads, one MjData each
 def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own_delay, period, max_tilt, warnings,
-          fatal, out, half_hold, xfrc_mode, lag_act, dynprm, delays, step, ctx, model, data, nstep, every, last, rec, r, overdue, limit,
+          fatal, out, half_hold, xfrc_mode, lag_act, dynprm, P, delays, lost, step, ctx, model, data, nstep, every, last, rec, r, overdue, limit,
           lead_q, lead_v, lead_ff):
     """Ticks ``ka..kb`` as :func:`k_front` computes them, with MuJoCo's ``mj_step`` called ``nstep``
     times between ticks (and before ``ka`` when ``lead``) through :mod:`mjquad.sim.guard` (at
@@ -589,7 +672,8 @@ def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own
     Returns (code, the tick it stopped at, the next row)."""
     n = qpos.shape[0]
     V, W = views(F, fo, I, io)
-    d_buf, ff = _v1(F, fo, D), _v1(F, fo, FF)
+    d_buf, ff, lostrow = _v1(F, fo, D), _v1(F, fo, FF), _v1(I, io, LOSTROW)
+    packet = _v1(F, fo, PK)[_PACKET] != 0.0
     leader = lead_q.shape[0] > 0
     for k in range(ka, kb + 1):
         if (k > ka or lead) and _guarded(step, model, data, nstep, ctx) != 0:
@@ -604,14 +688,17 @@ def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own
                 ff[c] = lead_ff[j, c]
         if lag < 0:
             d_buf[:] = delays[k - ka]
+        if packet:
+            for c in range(lostrow.size):
+                lostrow[c] = lost[k - ka, c]
         code = _front(V, W, qpos, qvel, hist, hist_tan, k, lag, k / rate, own_delay, period, max_tilt,
-                      _any(warnings, fatal), out, half_hold, xfrc_mode, lag_act, dynprm)
+                      _any(warnings, fatal), out, half_hold, xfrc_mode, lag_act, dynprm, P)
         if code > _OK:
             return code, k, r
         if k % every == 0 or k == last:
             if rec[0].size == 0:
                 return _OK, k, r
-            _row(rec, r, k / rate, V, delays[k - ka] if lag < 0 else delays[0], overdue)
+            _row(rec, r, k / rate, V, P[8] if packet else (delays[k - ka] if lag < 0 else delays[0]), overdue)
             r += 1
             if consensus_error(V[0]) > limit:
                 return _CONSENSUS, k, r
@@ -648,6 +735,21 @@ def _entry(fn, *args):
 
 
 _NO_ROWS = tuple(np.zeros((0,) * d) for d in (1, 3, 3, 3, 2)) + (np.zeros((0, 0), dtype=bool),)
+_NO_PACKETS = (np.zeros((0, 0, 12)), np.zeros(0, np.int64), np.zeros((0, 0)), np.zeros((0, 0), dtype=bool),
+               np.zeros(0, np.int64), np.zeros((0, 12)), np.zeros(0, np.int64), np.zeros(0), np.zeros(0))
+
+
+def _packet_views(net) -> tuple[tuple, np.ndarray]:
+    """``(P, pk)``: a packet network's arrays (:meth:`Network.packet_arrays`, then its ages) and
+    figures (the _PACKET.. entries) for the kernel; a signal's: empty arrays and zeros."""
+    if net.semantics != "packet":
+        return _NO_PACKETS, np.zeros(6)
+    pa = net.packet_arrays()
+    net.age = np.array(net.age, dtype=float)  # written in place by the kernel from now on
+    P = (pa.content, pa.stamp, pa.arrival, pa.pending, pa.newest, pa.held, np.asarray(pa.senders, dtype=np.int64),
+         pa.free_at, net.age)
+    return P, np.array([1.0, pa.message_every, pa.message_period, float(pa.free_at.size > 0), pa.service,
+                        pa.capacity], dtype=float)
 
 
 def _recorder_rows(rec):
@@ -665,7 +767,7 @@ def eligible(plant, ctrl, net, setup) -> bool:
     from mjquad.vehicles.mujoco_plant import MujocoPlant
 
     return (type(plant) is MujocoPlant and type(ctrl) is ThesisController
-            and net.semantics == "signal" and net.n_agents >= 2 and net.history.buffer.ndim == 3
+            and net.n_agents >= 2 and net.history.buffer.ndim == 3
             and ctrl.arrays().derivative_source == "delayed"
             and ctrl.terms is None)  # the options' terms (control/options.py) are not compiled
 
@@ -723,7 +825,10 @@ class FusedTick:
         i["counts"][:] = (e, law.has_in.size)
         i["readers"][:], i["receivers"][:] = net.readers, law.receivers
         i["starts"][:], i["has_in"][:] = law.starts, law.has_in
-        net.bind({name: i[name] for name in ("sent", "delivered", "reordered")}, f["last_read"])
+        net.bind({name: i[name] for name in ("sent", "delivered", "reordered", "dropped", "queued", "overflow")
+                  if name in net.counters}, f["last_read"])
+        self.packet = net.semantics == "packet"
+        self.P, f["pk"][:] = _packet_views(net)
         self.f = f
         self.hist_tan = np.empty((hist.size, 4, n))  # [tan phi, tan theta, cos phi, cos theta] of each slot
         self.lag = -1 if net.lag is None else int(net.lag)
@@ -737,7 +842,7 @@ class FusedTick:
         q, v, hist = pa.qpos, pa.qvel, net.history
         self._front = _entry(k_front, q, v, self.F, self.fo, self.I, self.io, hist.buffer, self.hist_tan, 0, self.lag,
                              0.0, float(net.own_delay), float(net.period), self.max_tilt, False,
-                             self.out, self.half_hold, self.xfrc, self.lag_act, self.dynprm)
+                             self.out, self.half_hold, self.xfrc, self.lag_act, self.dynprm, self.P)
         self.step = functools.partial(mujoco.mj_step, plant.model, plant.data)  # (nstep=n): no plant frame
         self.tick = self._tick_function()
         # uncompiled, or where MuJoCo's errors cannot be caught in compiled code (guard.unavailable()),
@@ -748,13 +853,21 @@ class FusedTick:
         # ticks a chunk when the kernel writes the records: ~1 s of simulation, its delays at most 4 MB
         self.chunk = self.every * max(1, min(int(round(self.rate / self.every)), (1 << 19) // max(1, e * self.every)))
         self._D = np.zeros((self.chunk, e))
+        self._L = np.zeros((self.chunk if self.packet else 0, e), dtype=bool)  # the messages' losses a tick
         rows = self.chunk if leader is not None else 0  # a virtual leader's free-joint rows and feedforward a tick
         self._lead = (np.zeros((rows, 7)), np.zeros((rows, 6)), np.zeros((rows, 3)))
         self._run = _entry(k_run, q, v, self.F, self.fo, self.I, self.io, hist.buffer, self.hist_tan, 0, 0, False,
                            self.lag, float(self.rate), self.own_delay, self.period, self.max_tilt, pa.warnings,
-                           pa.fatal, self.out, self.half_hold, self.xfrc, self.lag_act, self.dynprm, self._D, self.mj_step, self._ctx.ctypes.data,
+                           pa.fatal, self.out, self.half_hold, self.xfrc, self.lag_act, self.dynprm, self.P, self._D, self._L, self.mj_step, self._ctx.ctypes.data,
                            pa.model._address, pa.data._address, self.nstep, self.every,
                            self.last, _NO_ROWS, 0, 0.0, 0.0, *self._lead)  # the row arrays' types: the recorder comes later
+
+    def _messages(self, ka: int, kb: int) -> None:
+        """The loss and delay draws of the messages sent in ticks ka..kb, in send order, into the
+        rows of those ticks."""
+        every, net, rate = int(self.f["pk"][_EVERY]), self.net, self.rate
+        for k in range(-(-ka // every) * every, kb + 1, every):
+            self._L[k - ka], self._D[k - ka] = net.message_draws(k / rate)
 
     def _leader_rows(self, ka: int, kb: int) -> None:
         """The virtual leader's free-joint rows and feedforward of ticks ka..kb (one vectorised call each)."""
@@ -783,7 +896,7 @@ class FusedTick:
         mine = _recorder_rows(rec)  # None: the recorder is called from Python at each record tick
         rows = mine if mine is not None else _NO_ROWS
         args = (self.own_delay, self.period, self.max_tilt, pa.warnings, pa.fatal, out, self.half_hold,
-                self.xfrc, self.lag_act, self.dynprm, D, self.mj_step, self._ctx.ctypes.data, pa.model._address, pa.data._address, self.nstep,
+                self.xfrc, self.lag_act, self.dynprm, self.P, D, self._L, self.mj_step, self._ctx.ctypes.data, pa.model._address, pa.data._address, self.nstep,
                 every, last, rows)
         tail = (float(getattr(rec, "overdue", 0.0)), float(limit))
         run, ka = self._run, start
@@ -792,7 +905,9 @@ class FusedTick:
         try:
             while True:
                 kb = min(last, ka + self.chunk - 1) if mine is not None else min(last, -(-ka // every) * every)
-                if lag >= 0:
+                if self.packet:
+                    self._messages(ka, kb)
+                elif lag >= 0:
                     D[0] = delays(ka / rate)  # a constant delay: the same row at every time
                 elif block is not None:
                     block(np.arange(ka, kb + 1) / rate, D[:kb - ka + 1])
@@ -812,7 +927,8 @@ class FusedTick:
                 if mine is not None:
                     rec.n = r
                 t = k / rate
-                net.age = D[k - ka if lag < 0 else 0].copy()
+                if not self.packet:  # (a packet network's ages are the kernel's: Network.age is its array)
+                    net.age = D[k - ka if lag < 0 else 0].copy()
                 if code == _CONSENSUS:
                     return "diverged", t, f"consensus error beyond {limit:g} m"
                 if code == _MJ_ERROR:  # in the steps after tick k - 1, as the bindings' FatalError there
@@ -848,7 +964,8 @@ class FusedTick:
         half_hold, xfrc, every, last, n, cmd = self.half_hold, self.xfrc, self.every, self.last, self.n, self.cmd
         record, delays = self.record, net.delays_at
         leader, feedforward, ff = self.leader, self.feedforward, f["ff"]
-        lag_act, dynprm = self.lag_act, self.dynprm
+        lag_act, dynprm, P, packet, lostrow = self.lag_act, self.dynprm, self.P, self.packet, self.I[self.io[LOSTROW]:self.io[LOSTROW + 1]]
+        every_msg = int(f["pk"][_EVERY])
 
         def tick(k: int) -> str:
             t = k / rate
@@ -856,21 +973,26 @@ class FusedTick:
                 plant.set_agent_state(0, leader.state(t))
                 ff[:] = feedforward(t)
             d = None
-            if lag < 0:  # a whole-period constant delay needs no times (its sampler is a constant)
+            if packet:
+                if k % every_msg == 0:
+                    lostrow[:], d_buf[:] = net.message_draws(t)
+            elif lag < 0:  # a whole-period constant delay needs no times (its sampler is a constant)
                 d = delays(t)
                 d_buf[:] = d
                 net.age = d
             code = front(q, v, F, fo, I, io, hist.buffer, hist_tan, k, lag, t, own_delay, period, max_tilt,
-                         bool(warnings[fatal].any()), out, half_hold, xfrc, lag_act, dynprm)
+                         bool(warnings[fatal].any()), out, half_hold, xfrc, lag_act, dynprm, P)
             if code > _OK:
                 if code == _AHEAD:
                     raise RuntimeError("history read ahead of the newest published sample")
                 return record(k, t, s, None, None, REASONS.get(code) or plant.problem())
             hist.latest = k
             if k % every == 0 or k == last:
-                if d is None:
-                    d = delays(t)
-                net.age = d
+                if packet:
+                    d = net.age
+                else:
+                    d = delays(t) if d is None else d
+                    net.age = d
                 return record(k, t, s, cmd, Delivery(stacked, n, d), "")
             return ""
 
