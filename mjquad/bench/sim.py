@@ -125,7 +125,8 @@ def bench(repeats: int = 3, sim_seconds: float = 10.0, gap: bool = True) -> dict
 
 def presets(repeats: int = 3, sim_seconds: float = 5.0) -> dict:
     """Each preset for ``sim_seconds`` on its default path against bare mj_step of the same
-    compiled model and integrator (:func:`loop_vs_bare`), and which path it took."""
+    compiled model and integrator (:func:`loop_vs_bare`), and which path it took; then
+    :func:`variants`."""
     out = {"sim_seconds": sim_seconds, "load": load(), "goal_ratio": GOAL_RATIO}
     for name in scenario.PRESETS:
         sc = scenario.preset(name)
@@ -139,7 +140,31 @@ def presets(repeats: int = 3, sim_seconds: float = 5.0) -> dict:
         out[name] = {"path": "compiled" if compiled else "numpy tick", "ratio_to_bare_mj_step": row["ratio_to_bare_mj_step"],
                      "ratio_spread": row["ratio_spread"], "cpu_ratio_to_bare_mj_step": row["cpu_ratio_to_bare_mj_step"]}
     out["at_most_goal"] = sorted(n for n in scenario.PRESETS if out[n]["cpu_ratio_to_bare_mj_step"] <= GOAL_RATIO)
+    out["variants"] = variants(repeats, sim_seconds)
     out["load_after"] = load()
+    return out
+
+
+VARIANTS = {  # compiled features, each on its default path and on the numpy tick
+    "crazyflie-f (rotors)": ("crazyflie-f", {}),
+    "thesis-tv-random packets": ("thesis-tv-random", {"network.semantics": "packet"}),
+    "thesis-tv-random packets 50 Hz 5 % loss": ("thesis-tv-random", {
+        "network.semantics": "packet", "network.message_rate": 50.0, "network.loss.model": "bernoulli",
+        "network.loss.p": 0.05}),
+}
+
+
+def variants(repeats: int = 3, sim_seconds: float = 5.0) -> dict:
+    """Each of :data:`VARIANTS` for ``sim_seconds``: its default path and the numpy tick, each
+    against bare mj_step of the same model (:func:`loop_vs_bare`)."""
+    out = {}
+    for name, (base, sets) in VARIANTS.items():
+        sc = scenario.override(dataclasses.replace(scenario.preset(base), duration=sim_seconds), sets)
+        compiled = sim._Loop(sim.resolve(sc), None).fused is not None
+        rows = {"default": loop_vs_bare(sc, repeats), "numpy": loop_vs_bare(sc, repeats, fused=False)}
+        out[name] = {"path": "compiled" if compiled else "numpy tick",
+                     **{f"{k}_{m}": row[m] for k, row in rows.items()
+                        for m in ("ratio_to_bare_mj_step", "ratio_spread", "cpu_ratio_to_bare_mj_step")}}
     return out
 
 

@@ -355,11 +355,11 @@ def write_ctrl(act, ctrl):
             ctrl[i, j] = act[i, j]
 
 
-# The mixer's figures in the workspace (:func:`mixer_table`): A^-1 row by row, the rotor limits,
-# the collective shares, then flags and scalars.
-_INV, _FMAX, _SHARE = 0, 16, 20
-_ROTORS, _LIMITED, _CLIP, _TMAX, _FLOW, _UPDOWN, _UP, _DOWN = range(24, 32)
-MIX_SIZE = 32
+# The mixer's figures in the workspace (:func:`mixer_table`): A^-1 row by row (its column 0: each
+# rotor's share of the collective thrust), the rotor limits, then flags and scalars.
+_INV, _FMAX = 0, 16
+_ROTORS, _LIMITED, _CLIP, _TMAX, _UPDOWN, _UP, _DOWN = range(20, 27)
+MIX_SIZE = 27
 
 
 def mixer_table(mixer, lag) -> np.ndarray:
@@ -369,9 +369,8 @@ def mixer_table(mixer, lag) -> np.ndarray:
     if mixer is None:
         return t
     t[_INV:_INV + 16] = np.asarray(mixer.inverse, dtype=float).ravel()
-    t[_FMAX:_FMAX + 4], t[_SHARE:_SHARE + 4] = mixer.f_max, mixer.inverse[:, 0]
-    t[_ROTORS], t[_LIMITED], t[_CLIP] = 1.0, float(mixer.limited), float(mixer.policy == "clip")
-    t[_TMAX], t[_FLOW] = mixer.thrust_max, float(np.min(mixer.f_max))
+    t[_FMAX:_FMAX + 4] = mixer.f_max
+    t[_ROTORS], t[_LIMITED], t[_CLIP], t[_TMAX] = 1.0, float(mixer.limited), float(mixer.policy == "clip"), mixer.thrust_max
     if lag is not None:
         t[_UPDOWN], t[_UP], t[_DOWN] = 1.0, lag[0], lag[1]
     return t
@@ -415,7 +414,7 @@ def write_rotors(act, mix, ctrl, lag_act, dynprm):
         base, d = np.empty(4), np.empty(4)
         for r in range(4):
             j = _INV + 4 * r
-            base[r] = thrust * mix[_SHARE + r]
+            base[r] = thrust * mix[j]
             d[r] = w1 * mix[j + 1] + w2 * mix[j + 2]
         b = _largest_step(base, d, mix)
         for r in range(4):
@@ -829,7 +828,7 @@ class FusedTick:
                   if name in net.counters}, f["last_read"])
         self.packet = net.semantics == "packet"
         self.P, f["pk"][:] = _packet_views(net)
-        self.f = f
+        self.f, self.i = f, i
         self.hist_tan = np.empty((hist.size, 4, n))  # [tan phi, tan theta, cos phi, cos theta] of each slot
         self.lag = -1 if net.lag is None else int(net.lag)
         self.cmd = Wrench(f["act"], f["u"], f["virtual"])
@@ -964,7 +963,7 @@ class FusedTick:
         half_hold, xfrc, every, last, n, cmd = self.half_hold, self.xfrc, self.every, self.last, self.n, self.cmd
         record, delays = self.record, net.delays_at
         leader, feedforward, ff = self.leader, self.feedforward, f["ff"]
-        lag_act, dynprm, P, packet, lostrow = self.lag_act, self.dynprm, self.P, self.packet, self.I[self.io[LOSTROW]:self.io[LOSTROW + 1]]
+        lag_act, dynprm, P, packet, lostrow = self.lag_act, self.dynprm, self.P, self.packet, self.i["lostrow"]
         every_msg = int(f["pk"][_EVERY])
 
         def tick(k: int) -> str:
