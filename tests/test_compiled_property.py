@@ -1,7 +1,8 @@
 """Random scenarios: the compiled run against the same code run uncompiled (MJQUAD_NO_COMPILE=1),
 within the stated tolerance, for every key the compiled tick covers (topology, delay model and its
 parameters, torque map, transmission, rates, integrator, gains, seed, a virtual leader, rotor actuators with
-their limits, allocation policy and motor lag, packets with loss models and queues). Runs the tick does not cover
+their limits, allocation policy and motor lag, packets with loss models and queues, world-frame formations
+with the separation and contact monitors, model mismatch). Runs the tick does not cover
 take the numpy tick in both modes (tests/test_kernel.py checks that path against the compiled one).
 
 Drawn with a fixed seed: a few cases in the quick suite, more under ``-m slow``.
@@ -69,11 +70,28 @@ def draw(rng: np.random.Generator) -> dict:
             sets["fleet.motor_tau"] = float(rng.uniform(0.005, 0.05))
             if rng.random() < 0.5:
                 sets["fleet.motor_tau_down"] = float(rng.uniform(0.005, 0.08))
+    if rng.random() < 0.3:  # a formation in the world frame, watched by the separation and contact monitors
+        sets.update({"formation.shape": str(rng.choice(["line", "v", "circle", "grid"])),
+                     "formation.spacing": float(rng.uniform(0.5, 3.0)), "formation.yaw": float(rng.uniform(0, 360)),
+                     "fleet.vehicle_contacts": bool(rng.random() < 0.7)})
+    if rng.random() < 0.3:  # the plant off the law's vehicle
+        sets.update({"mismatch.mass": float(rng.uniform(-0.1, 0.1)),
+                     "mismatch.inertia": [float(x) for x in rng.uniform(-0.1, 0.1, 3)],
+                     "mismatch.com_offset": [float(x) for x in rng.uniform(-0.005, 0.005, 3)]})
     return sets
 
 
 def _scenario(sets: dict) -> S.Scenario:
     return S.override(S.preset("thesis-f"), sets)
+
+
+_MONITORED = ("min_separation_control_rate", "min_separation_time", "time_below_safety_distance",
+              "contact_events", "collision_count", "first_collision_time", "collision_pairs")
+
+
+def _monitored(summary: dict) -> dict:
+    """The separation and contact monitors' figures of a summary."""
+    return {k: summary[k] for k in _MONITORED if k in summary}
 
 
 _UNCOMPILED = """
@@ -83,6 +101,8 @@ from mjquad.scenario import config as S
 from mjquad.sim import kernel, loop as sim
 assert not kernel.COMPILED
 cases = json.loads(open(sys.argv[1]).read())
+keys = json.loads(sys.argv[3])
+_monitored = lambda summary: {k: summary[k] for k in keys if k in summary}
 out = {}
 for i, sets in enumerate(cases):
     sc = S.override(S.preset("thesis-f"), sets)
@@ -92,6 +112,7 @@ for i, sets in enumerate(cases):
     out[f"status{i}"] = np.array(r.status)
     for key, value in r.channels.items():
         out[f"channel.{key}{i}"] = value
+    out[f"summary{i}"] = np.array(json.dumps(_monitored(r.summary())))
 np.savez(sys.argv[2], **out)
 """
 
@@ -99,7 +120,7 @@ np.savez(sys.argv[2], **out)
 def _check(cases, tmp_path):
     spec, got = tmp_path / "cases.json", tmp_path / "uncompiled.npz"
     spec.write_text(json.dumps(cases))
-    p = subprocess.run([sys.executable, "-c", _UNCOMPILED, str(spec), str(got)], capture_output=True, text=True,
+    p = subprocess.run([sys.executable, "-c", _UNCOMPILED, str(spec), str(got), json.dumps(_MONITORED)], capture_output=True, text=True,
                        timeout=1800, env={**os.environ, "MJQUAD_NO_COMPILE": "1"})
     assert p.returncode == 0, p.stderr[-3000:]
     plain = np.load(got)
@@ -115,6 +136,13 @@ def _check(cases, tmp_path):
             assert np.abs(have - want).max() <= REL * scale, (key, sets)
         for key, value in r.channels.items():  # counters: equal; ages: the same sums of the same times
             np.testing.assert_allclose(value, plain[f"channel.{key}{i}"], rtol=REL, atol=0, err_msg=f"{key} {sets}")
+        want, have = json.loads(str(plain[f"summary{i}"])), _monitored(r.summary())
+        assert set(have) == set(want), sets
+        for key, value in want.items():
+            if isinstance(value, float):
+                np.testing.assert_allclose(have[key], value, rtol=REL, atol=1e-12, err_msg=f"{key} {sets}")
+            else:
+                assert have[key] == value, (key, sets)
 
 
 def test_random_scenarios_compiled_equal_uncompiled_within_tolerance(tmp_path):
@@ -144,5 +172,9 @@ def test_the_draws_cover_every_kind_they_name():
     assert {c["fleet.allocation"] for c in rotors} == {"yaw-first", "clip"}
     assert {c["fleet.actuator_limits"] for c in rotors} == {True, False}
     assert any("fleet.motor_tau_down" in c for c in rotors) and any("fleet.rotor_max_thrust" in c for c in rotors)
-    for c in cases[:20] + rotors[:10] + packets[:10]:
+    formations = [c for c in cases if "formation.shape" in c]
+    assert {c["formation.shape"] for c in formations} == {"line", "v", "circle", "grid"}
+    assert {c["fleet.vehicle_contacts"] for c in formations} == {True, False}
+    assert any("mismatch.mass" in c for c in cases)
+    for c in cases[:20] + rotors[:10] + packets[:10] + formations[:10]:
         dataclasses.replace(_scenario(c))  # every draw is a valid scenario

@@ -83,7 +83,7 @@ def test_thesis_f_with_contacts_collides_and_reports_it(tmp_path):
     sc = dataclasses.replace(S.preset("thesis-f"), duration=9.0, fleet=S.FleetConfig(vehicle_contacts=True))
     r = sim.run(sc)
     s = r.summary()
-    assert s["status"] == "collided" and s["status_time"] == pytest.approx(7.322, abs=1e-9)
+    assert s["status"] == "collided" and s["status_time"] == pytest.approx(7.323, abs=1e-9)  # the tick the contact sensor first finds it
     assert s["collision_count"] >= 1 and s["first_collision_time"] == s["status_time"]
     assert [2, 1] in s["collision_pairs"] and "agent 2 hit agent 1" in s["reason"]
     assert s["collision_events"][0]["relative_speed"] > contacts.COLLISION_SPEED

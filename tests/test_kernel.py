@@ -55,6 +55,12 @@ CASES = {
         "network.loss.p_gb": 0.05, "network.loss.p_bg": 0.3}),
     "packets through queues that overflow": scenario.override(_short("thesis-tv-random"), {
         "network.semantics": "packet", "network.capacity": 2, "network.channel_rate": 600.0}),
+    # formations in the world frame: constant offsets; the separation and contact monitors
+    "formation-v (offsets, separation and contact monitors)": _short("formation-v"),
+    # agents 2 and 1 collide at 7.323 s: the contact monitor's ticks from Python between chunks
+    "vehicle contacts, a collision": _fleet(_short("thesis-f", 8.0), vehicle_contacts=True),
+    "mismatch (the plant's inertia, mass and centre of mass off the law's)": scenario.override(_short("thesis-f"), {
+        "mismatch.inertia": [0.05, 0.05, 0.05], "mismatch.mass": 0.05, "mismatch.com_offset": [0.005, 0.005, 0.0], "mismatch.spread": 0.02}),
 }
 SATURATING = ("rotors at their limits, yaw-first, spin-up and spin-down lag", "rotors at their limits, clipped, instant")
 
@@ -99,10 +105,25 @@ def test_fused_tick_agrees_with_the_numpy_tick_to_rounding(name):
         sa.pop(key, None), sb.pop(key, None)
     assert set(sa) == set(sb)
     for key, value in sa.items():
-        if isinstance(value, float) or (isinstance(value, list) and value and isinstance(value[0], float)):
-            np.testing.assert_allclose(sb[key], value, rtol=REL, atol=1e-12, err_msg=key)
-        else:
-            assert sb[key] == value, key
+        _same_figures(sb[key], value, key)
+    if name == "vehicle contacts, a collision":  # what is compared happened
+        assert sa["status"] == "collided" and sa["contact_events"] >= 1 and sa["collision_events"][0]["impulse"] > 0
+
+
+def _same_figures(got, want, key):
+    """Equal, floats (also inside lists and dicts: contact events) to the stated tolerance."""
+    if isinstance(want, float):
+        np.testing.assert_allclose(got, want, rtol=REL, atol=1e-12, err_msg=key)
+    elif isinstance(want, dict):
+        assert set(got) == set(want), key
+        for k in want:
+            _same_figures(got[k], want[k], f"{key}.{k}")
+    elif isinstance(want, list):
+        assert len(got) == len(want), key
+        for j, (x, y) in enumerate(zip(got, want)):
+            _same_figures(x, y, f"{key}[{j}]")
+    else:
+        assert got == want, key
 
 
 @pytest.mark.parametrize("name", ["thesis-tv-random (held random delays)", "rgg:40:6 (14 links each: numpy's pairwise sums)"])

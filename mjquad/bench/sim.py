@@ -151,6 +151,8 @@ VARIANTS = {  # compiled features, each on its default path and on the numpy tic
     "thesis-tv-random packets 50 Hz 5 % loss": ("thesis-tv-random", {
         "network.semantics": "packet", "network.message_rate": 50.0, "network.loss.model": "bernoulli",
         "network.loss.p": 0.05}),
+    "formation-v (offsets, separation and contact monitors)": ("formation-v", {}),
+    "thesis-f mismatch (inertia, mass)": ("thesis-f", {"mismatch.inertia": [0.05, 0.05, 0.05], "mismatch.mass": 0.05}),
 }
 
 

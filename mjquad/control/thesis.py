@@ -112,6 +112,9 @@ class LawArrays:
         g: gravity [m/s^2]; yaw_pd: (kp, kd) of the yaw loop (5.1); mass [kg]; inertia (3,) [kg m^2].
         thesis_map: the torque map as printed, (3.13) (erratum 2), instead of the exact one.
         derivative_source: ``"delayed"`` or ``"current"`` (erratum 1).
+        offsets: ``(2N + E, 10)`` constant formation offsets of the current then the delivered rows
+            (a formation in the world frame), zeros without a formation; None for a formation
+            whose offsets turn with the leader (computed per tick and delay).
     """
 
     L: np.ndarray
@@ -126,6 +129,7 @@ class LawArrays:
     inertia: np.ndarray
     thesis_map: bool
     derivative_source: str
+    offsets: np.ndarray | None
 
 
 class ConsensusController:
@@ -275,7 +279,16 @@ class ThesisController:
         c = lw.config
         return LawArrays(lw._L.copy(), lw._K.copy(), lw.receivers.copy(), lw.weights[:, 0].copy(), lw._has_in.copy(),
                          lw._starts.copy(), float(c.g), tuple(map(float, c.gains.yaw_pd)), self.mass,
-                         self.inertia.copy(), c.torque_map == "thesis", c.derivative_source)
+                         self.inertia.copy(), c.torque_map == "thesis", c.derivative_source, self._static_offsets())
+
+    def _static_offsets(self) -> np.ndarray | None:
+        n, e = self.law.n_agents, self.law.receivers.size
+        if self.formation is None:
+            return np.zeros((2 * n + e, 10))
+        if not self.formation.static:
+            return None
+        offsets, _ = self.formation(0.0, np.zeros(e), 0.0)
+        return np.array(offsets, dtype=float)
 
     def feedforward(self, t: float) -> np.ndarray | None:
         """A virtual leader's input beyond its local law, ``r = u_L - l x_L`` (6.4.2), or None."""

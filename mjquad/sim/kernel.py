@@ -4,7 +4,10 @@ and spin-up/down lag), compiled with numba, for the common case of the closed lo
 (:class:`~mjquad.vehicles.mujoco_plant.MujocoPlant`, :class:`~mjquad.control.thesis.ThesisController`,
 ``signal`` or ``packet`` semantics (packets with losses and channel queues: :func:`packet_send`,
 :func:`packet_receive` on the network's own arrays, :meth:`Network.packet_arrays`), a physical or
-virtual leader, ``derivative_source = "delayed"``, N >= 2).
+virtual leader, ``derivative_source = "delayed"``, N >= 2), with formation offsets in the world
+frame and the separation and contact monitors (:func:`watch`: the separation each tick in the
+monitor's own array; the chunk stops for Python's contact monitor at the ticks where the fleet's
+contact sensor finds a contact, or one was open).
 
 Why: a numpy tick is about 150 small calls (about 140 us for 4 vehicles, 7x bare ``mj_step``).
 Here a tick is one compiled call from the free joints to the command (:func:`k_front`); in
@@ -292,9 +295,11 @@ def _chains(x, r, tphi, ttheta, cp, ct, g, out, o):
 
 @_njit(cache=True)
 def law(s, nu, stacked, tanc, trig, tan_stacked, g, L, K, receivers, weights, starts, has_in, kp, kd, mass, inertia,
-        thesis_map, u, virtual, act, chains, diff, has_ff, ff):
+        thesis_map, u, virtual, act, chains, diff, has_ff, ff, off):
     """ConsensusController (delayed derivatives) and ThesisController.wrench for one fleet;
-    ``has_ff``: a virtual leader's feedforward ``ff`` (3,) added to every follower's virtual input."""
+    ``has_ff``: a virtual leader's feedforward ``ff`` (3,) added to every follower's virtual input;
+    ``off`` ``(2N + E, 10)``: formation offsets of the chain rows (zeros: none), which the local law
+    and the graph sum act on (``s - offsets``), the inverse maps (5.2)-(5.4) not."""
     n = s.shape[0]
     m = stacked.shape[0]
     for r in range(m):
@@ -305,7 +310,8 @@ def law(s, nu, stacked, tanc, trig, tan_stacked, g, L, K, receivers, weights, st
     for c in range(e):
         w = weights[c]
         for j in range(10):
-            diff[c, j] = (chains[n + receivers[c], j] - chains[2 * n + c, j]) * w
+            own, sender = n + receivers[c], 2 * n + c
+            diff[c, j] = ((chains[own, j] - off[own, j]) - (chains[sender, j] - off[sender, j])) * w
     net = np.zeros((n, 10))
     for h in range(has_in.size):
         a, b = starts[h], (starts[h + 1] if h + 1 < starts.size else e)
@@ -319,7 +325,7 @@ def law(s, nu, stacked, tanc, trig, tan_stacked, g, L, K, receivers, weights, st
         for col in range(3):
             al, ak = 0.0, 0.0
             for j in range(10):
-                al += chains[i, j] * L[j, col]
+                al += (chains[i, j] - off[i, j]) * L[j, col]
                 ak += net[i, j] * K[j, col]
             virtual[i, col] = al - ak
             if has_ff and i > 0:
@@ -475,25 +481,29 @@ def write_xfrc(act, qpos, qvel, half_hold, xfrc):
 # compiled code: numba unboxes each argument of a call (about 60 ns an array), so a tick passes a
 # handful of arrays, not forty.
 _F = ("ang", "tanc", "s", "nu", "stacked", "tan_stacked", "u", "virtual", "act", "chains",
-      "diff", "params", "LK", "weights", "initial", "initial_tan", "times", "targ", "last_read", "d", "trig", "ff", "mix", "pk")
+      "diff", "params", "LK", "weights", "initial", "initial_tan", "times", "targ", "last_read", "d", "trig", "ff", "mix", "pk",
+      "offsets", "sep", "prev_vel")
 _I = ("counts", "readers", "receivers", "starts", "has_in", "sent", "delivered", "reordered", "dropped", "queued",
-      "overflow", "lostrow")
+      "overflow", "lostrow", "pairs", "watch")
 (ANG, TANC, S, NU, STACKED, TAN_STACKED, U, VIRTUAL, ACT, CHAINS, DIFF, PARAMS, LK, WEIGHTS, INITIAL,
- INITIAL_TAN, TIMES, TARG, LAST_READ, D, TRIG, FF, MIX, PK) = range(len(_F))
-COUNTS, READERS, RECEIVERS, STARTS, HAS_IN, SENT, DELIVERED, REORDERED, DROPPED, QUEUED, OVERFLOW, LOSTROW = range(len(_I))
-_PROBLEM, _CONSENSUS, _MJ_ERROR = 4, 5, 6
+ INITIAL_TAN, TIMES, TARG, LAST_READ, D, TRIG, FF, MIX, PK, OFFSETS, SEP, PREV_VEL) = range(len(_F))
+(COUNTS, READERS, RECEIVERS, STARTS, HAS_IN, SENT, DELIVERED, REORDERED, DROPPED, QUEUED, OVERFLOW, LOSTROW, PAIRS,
+ WATCH) = range(len(_I))
+_PROBLEM, _CONSENSUS, _MJ_ERROR, _CONTACT = 4, 5, 6, 7
 
 
-def _shapes(n: int, e: int, n_in: int) -> tuple[dict, dict]:
+def _shapes(n: int, e: int, n_in: int, n_pairs: int = 0) -> tuple[dict, dict]:
+    """The workspace's buffers; ``n_pairs``: the agent pairs a separation monitor watches (0: none)."""
     m = n + e
     f = {"ang": (3 * n,), "tanc": (2 * n,), "s": (n, 12),
          "nu": (n, 3), "stacked": (m, 12), "tan_stacked": (4, m), "u": (n, 4), "virtual": (n, 3), "act": (n, 4),
          "chains": (n + m, 10), "diff": (e, 10), "params": (9,), "LK": (2, 10, 3), "weights": (e,),
          "initial": (n, 12), "initial_tan": (4, n), "times": (m,), "targ": (2, m), "last_read": (e,), "d": (e,),
-         "trig": (4, n), "ff": (3,), "mix": (MIX_SIZE,), "pk": (6,)}
+         "trig": (4, n), "ff": (3,), "mix": (MIX_SIZE,), "pk": (6,),
+         "offsets": (n + m, 10), "sep": (4,), "prev_vel": (2, n, 3) if n_pairs else (0, n, 3)}
     i = {"counts": (2,), "readers": (m,), "receivers": (e,), "starts": (n_in,), "has_in": (n_in,),
          "sent": (e,), "delivered": (e,), "reordered": (e,), "dropped": (e,), "queued": (e,), "overflow": (e,),
-         "lostrow": (e,)}
+         "lostrow": (e,), "pairs": (2, n_pairs), "watch": (2,)}
     return f, i
 
 
@@ -555,7 +565,7 @@ def views(F, fo, I, io):
                  _v2(F, fo, TAN_STACKED, m), _v1(F, fo, PARAMS), _rows(lk[:30], 3), _rows(lk[30:], 3),
                  _v1(I, io, RECEIVERS), _v1(F, fo, WEIGHTS), _v1(I, io, STARTS), _v1(I, io, HAS_IN), _v2(F, fo, U, 4),
                  _v2(F, fo, VIRTUAL, 3), _v2(F, fo, ACT, 4), _v2(F, fo, CHAINS, 10), _v2(F, fo, DIFF, 10),
-                 _v1(F, fo, FF), _v1(F, fo, MIX))
+                 _v1(F, fo, FF), _v1(F, fo, MIX), _v2(F, fo, OFFSETS, 10))
     front_views = (_v1(F, fo, ANG), _v1(I, io, SENT), _v1(I, io, DELIVERED), _v1(I, io, READERS),
                    _v2(F, fo, INITIAL, 12), _v2(F, fo, INITIAL_TAN, n), _v1(F, fo, TIMES), _v1(F, fo, D),
                    _v1(F, fo, LAST_READ), _v1(I, io, REORDERED), _v2(F, fo, TARG, m), _v1(F, fo, PK),
@@ -565,9 +575,9 @@ def views(F, fo, I, io):
 
 @_njit(cache=True, inline="always")  # the views stay local: no tuple passed by value
 def _law(V, out, qpos, qvel, half_hold, xfrc_mode, lag_act, dynprm):
-    s, nu, stacked, tanc, trig, tan_stacked, p, Lm, Km, receivers, weights, starts, has_in, u, virtual, act, chains, diff, ff, mix = V
+    s, nu, stacked, tanc, trig, tan_stacked, p, Lm, Km, receivers, weights, starts, has_in, u, virtual, act, chains, diff, ff, mix, off = V
     law(s, nu, stacked, tanc, trig, tan_stacked, p[0], Lm, Km, receivers, weights, starts, has_in, p[1], p[2], p[3],
-        p[4:7], p[7] != 0.0, u, virtual, act, chains, diff, p[8] != 0.0, ff)
+        p[4:7], p[7] != 0.0, u, virtual, act, chains, diff, p[8] != 0.0, ff, off)
     if xfrc_mode:
         write_xfrc(act, qpos, qvel, half_hold, out)
     elif mix[_ROTORS] != 0.0:
@@ -653,16 +663,55 @@ def consensus_error(s):
     return total / (s.shape[0] - 1)
 
 
+@_njit(cache=True)
+def separation(qpos, pairs, sep, t):
+    """SeparationMonitor.tick on the free joints' positions: ``pairs`` the monitor's flat (2, P)
+    agent pairs, ``sep`` its ``acc`` = [closest distance, its time, ticks below, distance]."""
+    p = pairs.size // 2
+    best = math.inf
+    for c in range(p):
+        a, b = pairs[c], pairs[p + c]
+        d0, d1, d2 = qpos[a, 0] - qpos[b, 0], qpos[a, 1] - qpos[b, 1], qpos[a, 2] - qpos[b, 2]
+        best = min(best, d0 * d0 + d1 * d1 + d2 * d2)
+    m = math.sqrt(best)
+    if m < sep[0]:
+        sep[0], sep[1] = m, t
+    if m < sep[3]:
+        sep[2] += 1.0
+
+
+@_njit(cache=True)
+def watch(qpos, qvel, pairs, sep, prev_vel, watching, found, t):
+    """The monitors of one tick: the separation, and whether the contact monitor must look
+    (the contact sensor's ``found`` > 0, or ``watching[1]``: a contact open at the previous tick);
+    else ContactMonitor's velocity shift (``prev_vel``: flat (2, N, 3)). True: Python's turn."""
+    separation(qpos, pairs, sep, t)
+    if found[0] != 0.0 or watching[1] != 0:
+        return True
+    n = qpos.shape[0]
+    for i in range(n):
+        for j in range(3):
+            prev_vel[3 * i + j] = prev_vel[3 * (n + i) + j]
+            prev_vel[3 * (n + i) + j] = qvel[i, j]
+    return False
+
+
 @_njit(cache=True, nogil=True)  # other threads run while a chunk steps: fleets on threads, one MjData each
 def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own_delay, period, max_tilt, warnings,
           fatal, out, half_hold, xfrc_mode, lag_act, dynprm, P, delays, lost, step, ctx, model, data, nstep, every, last, rec, r, overdue, limit,
-          lead_q, lead_v, lead_ff):
+          lead_q, lead_v, lead_ff, base, found, seen):
     """Ticks ``ka..kb`` as :func:`k_front` computes them, with MuJoCo's ``mj_step`` called ``nstep``
     times between ticks (and before ``ka`` when ``lead``) through :mod:`mjquad.sim.guard` (at
     address ``step``, its context at address ``ctx``: an mju_error stops the chunk, _MJ_ERROR);
-    ``delays[k - ka]`` the channels' delays of tick k (interpolated deliveries; a whole-period
+    ``delays[k - base]`` the channels' delays of tick k (interpolated deliveries; a whole-period
     constant delay: ``delays[0]``). A virtual leader (``lead_q`` not empty): agent 0's free joint
-    set to ``lead_q[k - ka]``, ``lead_v[k - ka]`` before tick k, the feedforward ``lead_ff[k - ka]``.
+    set to ``lead_q[k - base]``, ``lead_v[k - base]`` before tick k, the feedforward
+    ``lead_ff[k - base]``. The per-tick rows start at tick ``base`` (``ka``, but for a chunk called
+    again after a stop for contacts, below).
+
+    Monitored runs (``watch[0]``): each tick's :func:`watch` first; where the contact monitor must
+    look, the chunk stops at that tick (_CONTACT) before its law, and is called again from it with
+    ``seen`` (that tick's monitors done).
 
     Record ticks (``k % every == 0`` or ``k == last``): with ``rec`` = the Recorder's (times,
     states, inputs, actuators, delays, lost) arrays, row ``r`` onwards is written here as
@@ -674,22 +723,26 @@ def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own
     d_buf, ff, lostrow = _v1(F, fo, D), _v1(F, fo, FF), _v1(I, io, LOSTROW)
     packet = _v1(F, fo, PK)[_PACKET] != 0.0
     leader = lead_q.shape[0] > 0
+    watching, pairs, sep, prev_vel = _v1(I, io, WATCH), _v1(I, io, PAIRS), _v1(F, fo, SEP), _v1(F, fo, PREV_VEL)
     for k in range(ka, kb + 1):
         if (k > ka or lead) and _guarded(step, model, data, nstep, ctx) != 0:
             return _MJ_ERROR, k, r  # mju_error in the steps after tick k - 1: the message is in ctx
+        j = k - base
         if leader:
-            j = k - ka
             for c in range(7):
                 qpos[0, c] = lead_q[j, c]
             for c in range(6):
                 qvel[0, c] = lead_v[j, c]
             for c in range(3):
                 ff[c] = lead_ff[j, c]
+        if watching[0] != 0 and not (seen and k == ka) and watch(qpos, qvel, pairs, sep, prev_vel, watching, found,
+                                                                 k / rate):
+            return _CONTACT, k, r
         if lag < 0:
-            d_buf[:] = delays[k - ka]
+            d_buf[:] = delays[j]
         if packet:
             for c in range(lostrow.size):
-                lostrow[c] = lost[k - ka, c]
+                lostrow[c] = lost[j, c]
         code = _front(V, W, qpos, qvel, hist, hist_tan, k, lag, k / rate, own_delay, period, max_tilt,
                       _any(warnings, fatal), out, half_hold, xfrc_mode, lag_act, dynprm, P)
         if code > _OK:
@@ -697,7 +750,7 @@ def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own
         if k % every == 0 or k == last:
             if rec[0].size == 0:
                 return _OK, k, r
-            _row(rec, r, k / rate, V, P[8] if packet else (delays[k - ka] if lag < 0 else delays[0]), overdue)
+            _row(rec, r, k / rate, V, P[8] if packet else (delays[j] if lag < 0 else delays[0]), overdue)
             r += 1
             if consensus_error(V[0]) > limit:
                 return _CONSENSUS, k, r
@@ -768,6 +821,7 @@ def eligible(plant, ctrl, net, setup) -> bool:
     return (type(plant) is MujocoPlant and type(ctrl) is ThesisController
             and net.n_agents >= 2 and net.history.buffer.ndim == 3
             and ctrl.arrays().derivative_source == "delayed"
+            and ctrl.arrays().offsets is not None  # offsets that turn with the leader: per tick and delay
             and ctrl.terms is None)  # the options' terms (control/options.py) are not compiled
 
 
@@ -799,9 +853,11 @@ class FusedTick:
     The network's counters and its last-read times become views of the workspace
     (:meth:`Network.bind`: the kernel updates them; ``channel_report`` reads them as before)."""
 
-    def __init__(self, plant, net, law, timing: Timing, record, leader=None, feedforward=None):
+    def __init__(self, plant, net, law, timing: Timing, record, leader=None, feedforward=None, monitors=None):
         """``leader``: a virtual leader's motion (``state(times)``), with the law's
-        ``feedforward(times)`` (``ThesisController.feedforward``), or None."""
+        ``feedforward(times)`` (``ThesisController.feedforward``), or None. ``monitors``: the
+        run's ``(SeparationMonitor, ContactMonitor or None)`` (mjquad.vehicles.contacts), or None;
+        their running figures become views of the workspace, as the network's counters."""
         self.plant, self.net, self.record = plant, net, record
         self.leader, self.feedforward = leader, feedforward
         pa = plant.arrays()
@@ -809,8 +865,10 @@ class FusedTick:
         self.n, self.max_tilt, self.rate = n, float(timing.max_tilt), float(timing.control_rate)
         self.max_error = float(timing.max_error)  # m: the consensus error that stops a run
         self.own_delay, self.period = float(net.own_delay), float(net.period)
-        self.F, self.fo, f = _pack(*_shapes(n, e, law.has_in.size)[:1], _F, np.float64)
-        self.I, self.io, i = _pack(_shapes(n, e, law.has_in.size)[1], _I, np.int64)
+        separation, self.contacts = monitors if monitors is not None else (None, None)
+        shapes = _shapes(n, e, law.has_in.size, 0 if separation is None else separation.pairs.shape[1])
+        self.F, self.fo, f = _pack(shapes[0], _F, np.float64)
+        self.I, self.io, i = _pack(shapes[1], _I, np.int64)
         hist = net.history
         f["initial"][:] = hist.initial
         f["initial_tan"][:] = [[fn(x) for x in hist.initial[:, j]] for fn, j in
@@ -818,6 +876,14 @@ class FusedTick:
         f["LK"][0], f["LK"][1] = law.L, law.K
         f["weights"][:] = law.weights
         f["mix"][:] = mixer_table(pa.mixer, pa.lag)
+        f["offsets"][:] = law.offsets
+        self.found = np.zeros(1)  # the contact sensor's found (a view of sensordata where watched)
+        if separation is not None:
+            i["watch"][0], i["pairs"][:] = 1, separation.pairs
+            f["sep"][:], separation.acc = separation.acc, f["sep"]
+        if self.contacts is not None:
+            f["prev_vel"][:], self.contacts.prev_vel = self.contacts.prev_vel, f["prev_vel"]
+            self.found = self.contacts.found
         self.lag_act, self.dynprm = pa.act, pa.dynprm
         kp, kd = law.yaw_pd
         f["params"][:] = (law.g, kp, kd, law.mass, *law.inertia, float(law.thesis_map), float(leader is not None))
@@ -859,7 +925,7 @@ class FusedTick:
                            self.lag, float(self.rate), self.own_delay, self.period, self.max_tilt, pa.warnings,
                            pa.fatal, self.out, self.half_hold, self.xfrc, self.lag_act, self.dynprm, self.P, self._D, self._L, self.mj_step, self._ctx.ctypes.data,
                            pa.model._address, pa.data._address, self.nstep, self.every,
-                           self.last, _NO_ROWS, 0, 0.0, 0.0, *self._lead)  # the row arrays' types: the recorder comes later
+                           self.last, _NO_ROWS, 0, 0.0, 0.0, *self._lead, 0, self.found, False)  # the row arrays' types: the recorder comes later
 
     def _messages(self, ka: int, kb: int) -> None:
         """The loss and delay draws of the messages sent in ticks ka..kb, in send order, into the
@@ -915,16 +981,23 @@ class FusedTick:
                         D[j] = delays((ka + j) / rate)
                 if self.leader is not None:
                     self._leader_rows(ka, kb)
-                try:
-                    code, k, r = run(q, v, F, fo, I, io, hist.buffer, hist_tan, ka, kb, ka > 0, lag, rate, *args,
-                                     rec.n if mine is not None else 0, *tail, *self._lead)
-                except SystemError as e:  # a MuJoCo callback's exception: the chunk's rows are not kept
-                    guard.raise_callback_error(e)
-                # no call before these three: CPython sees a pending Ctrl-C at a call, so the kernel's
-                # rows and the stop tick are taken together
-                stop = k
-                if mine is not None:
-                    rec.n = r
+                sub, seen = ka, False  # the chunk goes on from a tick whose contacts Python looked at
+                while True:
+                    try:
+                        code, k, r = run(q, v, F, fo, I, io, hist.buffer, hist_tan, sub, kb, sub > 0 and not seen, lag,
+                                         rate, *args, rec.n if mine is not None else 0, *tail, *self._lead, ka,
+                                         self.found, seen)
+                    except SystemError as e:  # a MuJoCo callback's exception: the chunk's rows are not kept
+                        guard.raise_callback_error(e)
+                    # no call before these three: CPython sees a pending Ctrl-C at a call, so the kernel's
+                    # rows and the stop tick are taken together
+                    stop = k
+                    if mine is not None:
+                        rec.n = r
+                    if code != _CONTACT:
+                        break
+                    self._look(k)
+                    sub, seen = k, True
                 t = k / rate
                 if not self.packet:  # (a packet network's ages are the kernel's: Network.age is its array)
                     net.age = D[k - ka if lag < 0 else 0].copy()
@@ -952,6 +1025,11 @@ class FusedTick:
         except KeyboardInterrupt:
             return "interrupted", stop / rate, ""
 
+    def _look(self, k: int) -> None:
+        """The contact monitor's tick k (the kernel found contacts, or one was open)."""
+        self.contacts.tick(k / self.rate)
+        self.i["watch"][1] = int(bool(self.contacts.active))
+
     def _tick_function(self):
         """One tick of this run from Python (:func:`k_front`), as a closure over its
         buffers (a tick then looks up locals, not some thirty attributes)."""
@@ -965,12 +1043,17 @@ class FusedTick:
         leader, feedforward, ff = self.leader, self.feedforward, f["ff"]
         lag_act, dynprm, P, packet, lostrow = self.lag_act, self.dynprm, self.P, self.packet, self.i["lostrow"]
         every_msg = int(f["pk"][_EVERY])
+        watched, pairs, sep, contacts = self.i["watch"][0] != 0, self.i["pairs"].ravel(), f["sep"], self.contacts
 
         def tick(k: int) -> str:
             t = k / rate
             if leader is not None:
                 plant.set_agent_state(0, leader.state(t))
                 ff[:] = feedforward(t)
+            if watched:  # the monitors, as in the chunks (the contact monitor every tick)
+                separation(q, pairs, sep, t)
+                if contacts is not None:
+                    contacts.tick(t)
             d = None
             if packet:
                 if k % every_msg == 0:

@@ -391,8 +391,9 @@ def _compiled(kernel, loop):
         sc = loop.sc
         timing = kernel.Timing(sc.control_rate, sc.steps_per_control, sc.physics_dt, sc.controls_per_record,
                                loop.n_ticks, MAX_TILT, MAX_CONSENSUS_ERROR)
+        monitors = None if loop.separation is None else (loop.separation, loop.contacts)
         fused = kernel.FusedTick(loop.plant, loop.net, loop.ctrl.arrays(), timing, loop.record, loop.setup.leader,
-                                 loop.ctrl.feedforward)
+                                 loop.ctrl.feedforward, monitors)
         if kernel.COMPILED and not fused.chunks:
             _unavailable("MuJoCo's errors cannot be caught in compiled code here", RuntimeError(guard.unavailable()),
                          "the compiled tick steps through the bindings instead")
@@ -453,14 +454,11 @@ class _Loop:
             self.rec = StreamRecorder(topo.n_agents, topo.n_channels, overdue, stream_directory(stream), extras=extras)
 
     def _plain(self) -> bool:
-        """No per-tick step the fused tick lacks: sensing, wind and aerodynamics, model
-        mismatch, contact and separation monitors, formation offsets, the fault/radio/switching gate
-        (the safety filter is a wrapper:
-        kernel.eligible refuses it by type)."""
+        """No per-tick step the fused tick lacks: sensing, the observer, wind and aerodynamics,
+        the fault/radio/switching gate (the safety filter is a wrapper and formation offsets that
+        turn with the leader are per tick and delay: kernel.eligible refuses both)."""
         real = self.real
-        return (self.separation is None and self.gate is None
-                and getattr(self.ctrl, "formation", None) is None
-                and all(x is None for x in (real.sensors, real.observer, real.wind, real.aero, real.mismatch)))
+        return self.gate is None and all(x is None for x in (real.sensors, real.observer, real.wind, real.aero))
 
     def _monitors(self) -> None:
         """Collision events from MuJoCo's contacts and the separation at the control rate."""

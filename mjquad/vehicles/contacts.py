@@ -1,7 +1,11 @@
 """Collision events read from MuJoCo's contacts, and the fleet's separation at the control rate.
 
-Called once per control tick (after the physics steps of the previous tick). With no contact
-(``data.ncon == 0``, the usual case) a tick costs one attribute read. Otherwise the contacts are
+Called once per control tick (after the physics steps of the previous tick). Whether anything
+touches is read from the fleet's contact sensor (:data:`mjquad.vehicles.names.CONTACT_SENSOR`, its
+``found``: the number of contacts when the last step began; with RK4, ``data.ncon`` is that of the
+step's last stage and can lead it by a step at an onset), so that compiled code, which sees only
+``sensordata``, watches the same ticks. With no contact (the usual case) a tick costs one read
+and a copy of the velocities. Otherwise the contacts are
 read as arrays (``data.contact.geom``, ``efc_address``, ``dim``): each contact's two bodies are
 mapped to agent indices (``FLOOR`` = -1 for the world body, i.e. the floor), pairs are merged, and
 the normal force of each contact is the sum of its pyramid's constraint forces (MuJoCo's default
@@ -9,8 +13,8 @@ pyramidal cone; ``mj_contactForce`` gives the same normal component).
 
 An *event* is a pair (agent, agent or floor) that touches at a tick and did not at the previous
 one. It records the onset time [s], the two bodies, the relative speed of their centres of mass at
-onset [m/s] (at the previous tick, where the step that found the contact began, so before its first
-impulse) and the impulse [N s]: the normal force summed over the ticks the pair stays in
+onset [m/s] (two ticks before the tick that finds it: before its first impulse, which the previous
+step's last RK4 stage may already apply) and the impulse [N s]: the normal force summed over the ticks the pair stays in
 contact times the control period (the force sampled once a tick, held over it).
 
 A *collision* (status ``collided``) is a vehicle-vehicle event with a relative speed above
@@ -21,6 +25,8 @@ A *collision* (status ``collided``) is a vehicle-vehicle event with a relative s
 from __future__ import annotations
 
 import numpy as np
+
+from mjquad.vehicles.names import CONTACT_SENSOR
 
 FLOOR = -1  # the world body (the floor plane) in an event's body pair
 COLLISION_SPEED = 0.1  # m/s: a vehicle-vehicle contact faster than this is a collision
@@ -40,9 +46,13 @@ class ContactMonitor:
 
     def __init__(self, model, data, agent_of_body: np.ndarray, qvel: np.ndarray, period: float):
         self.model, self.data = model, data
+        adr = int(model.sensor(CONTACT_SENSOR).adr[0])
+        self.found = data.sensordata[adr: adr + 1]  # a view: the sensor's found, written by mj_step
         self.agent_of_geom = np.asarray(agent_of_body)[model.geom_bodyid]
         self.qvel = qvel
-        self.prev_vel = np.array(qvel[:, :3])  # the velocities the last step's contacts were found at
+        # (2, N, 3): the velocities two ticks and one tick back (a contact the sensor finds at a
+        # step's start may have acted in the previous step's last RK4 stage: two back precede it)
+        self.prev_vel = np.repeat(np.array(qvel[None, :, :3]), 2, axis=0)
         self.period = float(period)
         self.active: dict[tuple[int, int], int] = {}  # pair -> index of its open event
         self.events: list[dict] = []
@@ -51,10 +61,10 @@ class ContactMonitor:
 
     def tick(self, t: float) -> None:
         """Read this tick's contacts (nothing to do when there are none)."""
-        if self.data.ncon == 0:
+        if self.found[0] == 0.0:
             if self.active:
                 self.active = {}
-            np.copyto(self.prev_vel, self.qvel[:, :3])
+            self._shift()
             return
         pairs, force, pos = self._pairs()
         now = {}
@@ -66,7 +76,11 @@ class ContactMonitor:
                 self.events[idx]["impulse"] += float(force[k]) * self.period
             now[(a, b)] = idx
         self.active = now
-        np.copyto(self.prev_vel, self.qvel[:, :3])
+        self._shift()
+
+    def _shift(self) -> None:
+        np.copyto(self.prev_vel[0], self.prev_vel[1])
+        np.copyto(self.prev_vel[1], self.qvel[:, :3])
 
     def _pairs(self):
         """Unique (a, b) body pairs in contact (a > b; FLOOR last), their summed normal forces [N]
@@ -88,8 +102,8 @@ class ContactMonitor:
         return uniq, force, np.asarray(c.pos[:n])[ok][first]
 
     def _open(self, t: float, a: int, b: int, pos: np.ndarray) -> int | None:
-        va = self.prev_vel[a]  # before the contact's first impulse (its step began from them)
-        vb = self.prev_vel[b] if b != FLOOR else np.zeros(3)
+        va = self.prev_vel[0, a]  # before the contact's first impulse
+        vb = self.prev_vel[0, b] if b != FLOOR else np.zeros(3)
         speed = float(np.linalg.norm(va - vb))
         self.count += 1
         floor = b == FLOOR
@@ -133,27 +147,32 @@ def agent_of_body(model, body_ids: np.ndarray) -> np.ndarray:
 
 
 class SeparationMonitor:
-    """Closest pair distance at every control tick and the time spent below ``distance`` [m]."""
+    """Closest pair distance at every control tick and the time spent below ``distance`` [m].
+
+    Its running figures live in one array, ``acc`` = [closest distance [m], its time [s] (NaN
+    before the first tick), ticks below ``distance``, ``distance``], which a compiled tick
+    updates in place (:func:`mjquad.sim.kernel.separation`); ``pairs`` ``(2, P)``: the agent pairs."""
 
     def __init__(self, n_agents: int, distance: float, period: float):
         self.iu = np.triu_indices(n_agents, 1)
+        self.pairs = np.array(self.iu, dtype=np.int64).reshape(2, -1)
         self.distance = float(distance)
         self.period = float(period)
-        self.min = np.inf
-        self.min_time: float | None = None
-        self.below_ticks = 0
+        self.acc = np.array([np.inf, np.nan, 0.0, self.distance])
 
     def tick(self, t: float, positions: np.ndarray) -> None:
         d = positions[self.iu[0]] - positions[self.iu[1]]
         m = float(np.sqrt(np.einsum("ij,ij->i", d, d).min()))
-        if m < self.min:
-            self.min, self.min_time = m, float(t)
-        self.below_ticks += m < self.distance
+        acc = self.acc
+        if m < acc[0]:
+            acc[0], acc[1] = m, float(t)
+        acc[2] += m < self.distance
 
     def summary(self) -> dict:
+        acc = self.acc
         return {
             "safety_distance": self.distance,
-            "min_separation_control_rate": self.min,
-            "min_separation_time": self.min_time,
-            "time_below_safety_distance": self.below_ticks * self.period,
+            "min_separation_control_rate": float(acc[0]),
+            "min_separation_time": None if np.isnan(acc[1]) else float(acc[1]),
+            "time_below_safety_distance": int(acc[2]) * self.period,
         }

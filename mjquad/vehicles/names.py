@@ -38,6 +38,7 @@ CRAZYFLIE_MODEL_ASSET = "crazyflie2"  # its scene.xml's <model> asset
 
 # --- arena (scene.xml) ---
 FLOOR_GEOM = "floor"
+CONTACT_SENSOR = "contacts"  # the fleet's contact sensor: data="found", every contact (mjquad.vehicles.contacts)
 WORKSPACE_CAMERA = "workspace"  # fixed, looks at x, y in [-10, 10], z in [0, 10]
 TRACK_CAMERA = "track"  # trackcom camera on the standalone vehicle (scene.xml only)
 STANDALONE_BODY = "vehicle"  # scene.xml's free body holding one vehicle; dropped by the fleet
