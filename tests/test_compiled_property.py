@@ -2,7 +2,7 @@
 within the stated tolerance, for every key the compiled tick covers (topology, delay model and its
 parameters, torque map, transmission, rates, integrator, gains, seed, a virtual leader, rotor actuators with
 their limits, allocation policy and motor lag, packets with loss models and queues, world-frame formations
-with the separation and contact monitors, model mismatch). Runs the tick does not cover
+with the separation and contact monitors, model mismatch, the channel gate: faults and radio range). Runs the tick does not cover
 take the numpy tick in both modes (tests/test_kernel.py checks that path against the compiled one).
 
 Drawn with a fixed seed: a few cases in the quick suite, more under ``-m slow``.
@@ -78,6 +78,16 @@ def draw(rng: np.random.Generator) -> dict:
         sets.update({"mismatch.mass": float(rng.uniform(-0.1, 0.1)),
                      "mismatch.inertia": [float(x) for x in rng.uniform(-0.1, 0.1, 3)],
                      "mismatch.com_offset": [float(x) for x in rng.uniform(-0.005, 0.005, 3)]})
+    if rng.random() < 0.3 and sets.get("network.semantics") != "packet":  # the channel gate (signal semantics)
+        t0 = float(rng.uniform(0.05, 0.3))
+        faults = [{"time": t0, "kind": str(rng.choice(["outage", "leader-loss"])), "until": t0 + float(rng.uniform(0.05, 0.2)),
+                   "silence": str(rng.choice(["drop", "hold"]))}]
+        if rng.random() < 0.5:
+            faults.append({"time": faults[0]["until"] + float(rng.uniform(0.01, 0.1)), "kind": "motor-failure",
+                           "agent": 1})  # after the silence: a failed vehicle's channels drop
+        sets["faults"] = faults
+        if rng.random() < 0.5:
+            sets["network.radio.range"] = float(rng.uniform(3.0, 30.0))
     return sets
 
 
@@ -176,5 +186,8 @@ def test_the_draws_cover_every_kind_they_name():
     assert {c["formation.shape"] for c in formations} == {"line", "v", "circle", "grid"}
     assert {c["fleet.vehicle_contacts"] for c in formations} == {True, False}
     assert any("mismatch.mass" in c for c in cases)
-    for c in cases[:20] + rotors[:10] + packets[:10] + formations[:10]:
+    gated = [c for c in cases if "faults" in c]
+    assert {c["faults"][0]["kind"] for c in gated} == {"outage", "leader-loss"}
+    assert any(len(c["faults"]) == 2 for c in gated) and any("network.radio.range" in c for c in gated)
+    for c in cases[:20] + rotors[:10] + packets[:10] + formations[:10] + gated[:10]:
         dataclasses.replace(_scenario(c))  # every draw is a valid scenario

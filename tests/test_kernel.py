@@ -11,7 +11,7 @@ import pytest
 from mjquad.core.errors import ConfigError
 from mjquad.core.rotation import quat_to_matrix
 from mjquad.scenario import config as scenario
-from mjquad.scenario.schema import GraphConfig
+from mjquad.scenario.schema import FaultConfig, GraphConfig
 from mjquad.sim import kernel
 from mjquad.sim import loop as sim
 from mjquad.vehicles import fleet as fleet_mod
@@ -61,7 +61,25 @@ CASES = {
     "vehicle contacts, a collision": _fleet(_short("thesis-f", 8.0), vehicle_contacts=True),
     "mismatch (the plant's inertia, mass and centre of mass off the law's)": scenario.override(_short("thesis-f"), {
         "mismatch.inertia": [0.05, 0.05, 0.05], "mismatch.mass": 0.05, "mismatch.com_offset": [0.005, 0.005, 0.0], "mismatch.spread": 0.02}),
+    # the channel gate: updated from Python at its instants, its masks on the delivered rows
+    "faults: links down (dropped, held), an outage, a motor failure": dataclasses.replace(_short("thesis-f", 3.0), faults=(
+        FaultConfig(time=0.5, kind="link-down", until=1.2, links=((3.0, 1.0), (3.0, 2.0))),
+        FaultConfig(time=0.8, kind="link-down", until=1.25, links=((2.0, 0.0),), silence="hold"),
+        FaultConfig(time=1.3, kind="outage", until=1.6), FaultConfig(time=1.7, kind="leader-loss", until=2.2),
+        FaultConfig(time=2.1, kind="motor-failure", agent=2))),
+    "faults with interpolated delays": dataclasses.replace(_short("thesis-tv-sine"), faults=(
+        FaultConfig(time=0.4, kind="link-down", until=1.1, links=((3.0, 1.0),), silence="hold"),
+        FaultConfig(time=1.0, kind="motor-failure", agent=3))),
+    "a single rotor's failure": dataclasses.replace(_fleet(_short("crazyflie-f"), motor_tau_down=0.08), faults=(
+        FaultConfig(time=1.0, kind="motor-failure", agent=1, rotor=2),)),
+    # agents 1 and 3 start 11.2 m apart against a 12 m range: the channel goes out and in
+    "radio range": scenario.override(dataclasses.replace(scenario.preset("radio-f"), duration=6.0), {
+        "network.radio.range": 11.3}),
+    "switching graphs": scenario.override(_short("thesis-f", 2.0), {
+        "network.switching.mode": "schedule", "network.switching.graphs": ["f", "a", "f"],
+        "network.switching.times": [0.0, 0.6, 1.4]}),
 }
+GATED = [name for name in CASES if name.startswith(("faults", "radio", "switching", "a single rotor"))]
 SATURATING = ("rotors at their limits, yaw-first, spin-up and spin-down lag", "rotors at their limits, clipped, instant")
 
 
@@ -106,6 +124,11 @@ def test_fused_tick_agrees_with_the_numpy_tick_to_rounding(name):
     assert set(sa) == set(sb)
     for key, value in sa.items():
         _same_figures(sb[key], value, key)
+    if name in GATED:  # what is compared happened: masks changed, channels blocked
+        assert len(sa["events"]) >= 2 and a.channels["blocked"].sum() > 0
+    if name == "a single rotor's failure":
+        after = a.extra["rotor_commands"][np.searchsorted(a.times, 1.01), 1]  # rotor 2 stopped, the others on
+        assert after[2] == 0.0 and after.min(initial=1.0, where=np.arange(4) != 2) > 0.05
     if name == "vehicle contacts, a collision":  # what is compared happened
         assert sa["status"] == "collided" and sa["contact_events"] >= 1 and sa["collision_events"][0]["impulse"] > 0
 
@@ -156,6 +179,15 @@ def test_fused_tick_covers_only_what_it_computes_the_same():
     leader = dataclasses.replace(_short("thesis-waypoints", duration=0.1))
     assert sim._Loop(sim.resolve(leader), None).fused is not None  # a virtual leader: compiled
     assert sim._Loop(sim.resolve(_short("crazyflie-f", 0.1)), None).fused is not None  # rotors: compiled
+    faults = dataclasses.replace(sc, faults=(FaultConfig(time=0.05, kind="link-down", links=((3.0, 1.0),)),))
+    assert sim._Loop(sim.resolve(faults), None).fused is not None  # a gate: compiled
+    frozen = dataclasses.replace(sc, faults=(FaultConfig(time=0.05, kind="sensor-freeze", agent=2),))
+    assert sim._Loop(sim.resolve(frozen), None).fused is None  # the law would fly a state the record lacks
+    gated_packets = dataclasses.replace(faults, network=dataclasses.replace(sc.network, semantics="packet"))
+    assert sim._Loop(sim.resolve(gated_packets), None).fused is None
+    helix = _short("formation-helix", 0.1)  # offsets turning with the leader
+    assert sim._Loop(sim.resolve(helix), None).fused is None
+    assert sim._Loop(sim.resolve(_short("formation-v", 0.1)), None).fused is not None
 
 
 def test_fused_tick_diverges_like_the_numpy_tick():

@@ -122,7 +122,7 @@ def test_markov_switching_run_keeps_the_other_streams_bits():
     base = dataclasses.replace(S.preset("thesis-tv-random"), duration=1.0, seed=7)
     sw = S.override_assignments(base, ["network.switching.mode=\"markov\"", "network.switching.graphs=[\"e\", \"e\"]",
                                        "network.switching.dwell=0.2"])
-    plain, switched = loop.run(base, fused=False), loop.run(sw)  # switching rides on the numpy tick
+    plain, switched = loop.run(base), loop.run(sw)  # both compiled
     assert sum(e["kind"] == "switch" for e in switched.summary()["events"]) > 1
     np.testing.assert_array_equal(plain.states, switched.states)
 

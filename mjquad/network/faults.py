@@ -322,6 +322,19 @@ class Gate:
         fs, col = self._frozen_state, self.frozen[:, None]
         return np.where(col, fs[0], state), np.where(col, fs[1], rates)
 
+    def base_up(self) -> np.ndarray:
+        """``(E,)`` the channels up before radio range: no fault silences them, the graph in force has them."""
+        return ~self._fault_down & self._in_graph
+
+    def next_change(self) -> float:
+        """The time [s] of the next fault instant or graph switch not yet reached (inf: none);
+        between such times only radio range can change the masks."""
+        times = [self._instants[self._next]] if self._next < self._instants.size else []
+        sw = self.switching
+        if sw is not None and self._graph + 1 < sw.times.size:
+            times.append(sw.times[self._graph + 1])
+        return float(min(times)) if times else np.inf
+
     def flying(self) -> np.ndarray:
         """``(N,)`` True for the agents whose motors run (a falling vehicle may tumble)."""
         return ~(self.cut | self.rotor_cut.any(axis=1))

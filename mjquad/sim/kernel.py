@@ -102,10 +102,11 @@ def angles(qpos, ang, tanc):
 
 
 @_njit(cache=True)
-def assemble(qpos, qvel, ang, tanc, s, nu, trig, max_tilt):
+def assemble(qpos, qvel, ang, tanc, s, nu, trig, max_tilt, grounded):
     """The (N, 12) thesis state from the free joints and the angles ``ang`` = [psi, phi, theta]
     (N each) with ``tanc`` = [tan phi, tan theta]; ``trig`` = [cos phi, sin phi, cos theta,
-    sin theta] (libm's, computed once a tick for the law); a divergence code."""
+    sin theta] (libm's, computed once a tick for the law); a divergence code, of the agents whose
+    motors run (``grounded[n + i]`` != 0: agent i's failed at the previous tick; it may tumble)."""
     n = qpos.shape[0]
     total = 0.0
     tilt = 0.0
@@ -123,6 +124,8 @@ def assemble(qpos, qvel, ang, tanc, s, nu, trig, max_tilt):
         s[i, 9] = p + tanc[n + i] * a
         s[i, 10] = cp * q - sp * r
         s[i, 11] = a / ct
+        if grounded[n + i] != 0:
+            continue
         for j in range(12):
             total += s[i, j]
         tilt = max(tilt, abs(phi), abs(theta))
@@ -277,6 +280,90 @@ def packet_receive(t, P, pk, delivered, reordered, n, stacked, targ, tan_stacked
             stacked[n + c, j] = held[c, j]
         targ[0, n + c], targ[1, n + c] = held[c, 3], held[c, 4]
         tan_stacked[2, n + c], tan_stacked[3, n + c] = math.cos(held[c, 3]), math.cos(held[c, 4])
+
+
+@_njit(cache=True)
+def gate_rows(n, receivers, cfg, chan, blocked, delivered, stacked, tan_stacked, last, last_tan):
+    """Network._gated on the delivered rows, with the ``delivered`` and ``blocked`` counters of a
+    signal: a silent channel (``chan[0]`` = up, ``chan[1]`` = hold, flat (3, E)) shows its
+    receiver's own delayed row, or with hold the last row it carried (``last``, ``last_tan``)."""
+    e = receivers.size
+    keep, all_up = cfg[_KEEP] != 0, cfg[_ALL_UP] != 0
+    for c in range(e):
+        delivered[c] += chan[c]
+        if not all_up and chan[c] == 0:
+            blocked[c] += 1
+    if keep and cfg[_FIRST] != 0:  # the first gated tick: every channel's row is its last
+        for c in range(e):
+            _keep(stacked, tan_stacked, n + c, last, last_tan, c, False)
+        cfg[_FIRST] = 0
+    for c in range(e):
+        r = n + c
+        if chan[c] != 0:
+            if keep:
+                _keep(stacked, tan_stacked, r, last, last_tan, c, False)
+        elif chan[e + c] != 0:
+            _keep(stacked, tan_stacked, r, last, last_tan, c, True)
+        else:
+            a = receivers[c]
+            for j in range(12):
+                stacked[r, j] = stacked[a, j]
+            for j in range(4):
+                tan_stacked[j, r] = tan_stacked[j, a]
+
+
+@_njit(cache=True)
+def _keep(stacked, tan_stacked, r, last, last_tan, c, back):
+    """Row ``r`` with its tangents into channel ``c``'s last row, or (``back``) the other way."""
+    for j in range(12):
+        if back:
+            stacked[r, j] = last[c, j]
+        else:
+            last[c, j] = stacked[r, j]
+    for j in range(4):
+        if back:
+            tan_stacked[j, r] = last_tan[c, j]
+        else:
+            last_tan[c, j] = tan_stacked[j, r]
+
+
+@_njit(cache=True)
+def radio_changed(qpos, receivers, senders, chan, radio):
+    """Whether radio range (``radio[0]`` [m]) changes any channel's mask: up = base and in range."""
+    e = receivers.size
+    for c in range(e):
+        a, b = receivers[c], senders[c]
+        d0, d1, d2 = qpos[a, 0] - qpos[b, 0], qpos[a, 1] - qpos[b, 1], qpos[a, 2] - qpos[b, 2]
+        up = chan[2 * e + c] != 0 and math.sqrt(d0 * d0 + d1 * d1 + d2 * d2) <= radio[0]
+        if up != (chan[c] != 0):
+            return True
+    return False
+
+
+@_njit(cache=True)
+def cut_wrench(act, grounded):
+    """The loop's _cut: a failed vehicle's commands zero (``grounded[i]`` == 2: its motors failed;
+    1: a single rotor stopped, :func:`cut_rotors`)."""
+    n = act.shape[0]
+    for i in range(n):
+        if grounded[i] == 2:
+            for j in range(4):
+                act[i, j] = 0.0
+
+
+@_njit(cache=True)
+def cut_rotors(grounded, rotor_cut, ctrl, mix, dynprm):
+    """MujocoPlant.cut_rotors after the command write: the stopped rotors get a zero command and
+    spin down with the spin-down constant."""
+    n = ctrl.shape[0]
+    for i in range(n):
+        if grounded[i] == 0:
+            continue
+        for r in range(4):
+            if rotor_cut[i, r] != 0:
+                ctrl[i, r] = 0.0
+                if mix[_UPDOWN] != 0.0:
+                    dynprm[4 * i + r, 0] = mix[_DOWN]
 
 
 @_njit(cache=True)
@@ -482,28 +569,34 @@ def write_xfrc(act, qpos, qvel, half_hold, xfrc):
 # handful of arrays, not forty.
 _F = ("ang", "tanc", "s", "nu", "stacked", "tan_stacked", "u", "virtual", "act", "chains",
       "diff", "params", "LK", "weights", "initial", "initial_tan", "times", "targ", "last_read", "d", "trig", "ff", "mix", "pk",
-      "offsets", "sep", "prev_vel")
+      "offsets", "sep", "prev_vel", "last_nbr", "last_tan", "radio")
 _I = ("counts", "readers", "receivers", "starts", "has_in", "sent", "delivered", "reordered", "dropped", "queued",
-      "overflow", "lostrow", "pairs", "watch")
+      "overflow", "lostrow", "pairs", "watch", "chan", "blocked", "gatecfg", "grounded", "rotor_cut", "senders")
 (ANG, TANC, S, NU, STACKED, TAN_STACKED, U, VIRTUAL, ACT, CHAINS, DIFF, PARAMS, LK, WEIGHTS, INITIAL,
- INITIAL_TAN, TIMES, TARG, LAST_READ, D, TRIG, FF, MIX, PK, OFFSETS, SEP, PREV_VEL) = range(len(_F))
+ INITIAL_TAN, TIMES, TARG, LAST_READ, D, TRIG, FF, MIX, PK, OFFSETS, SEP, PREV_VEL, LAST_NBR, LAST_TAN,
+ RADIO) = range(len(_F))
 (COUNTS, READERS, RECEIVERS, STARTS, HAS_IN, SENT, DELIVERED, REORDERED, DROPPED, QUEUED, OVERFLOW, LOSTROW, PAIRS,
- WATCH) = range(len(_I))
-_PROBLEM, _CONSENSUS, _MJ_ERROR, _CONTACT = 4, 5, 6, 7
+ WATCH, CHAN, BLOCKED, GATECFG, GROUNDED, ROTOR_CUT, SENDERS) = range(len(_I))
+_PROBLEM, _CONSENSUS, _MJ_ERROR, _CONTACT, _GATE = 4, 5, 6, 7, 8
+_GATED, _NEXT, _RANGED, _KEEP, _FIRST, _ALL_UP = range(6)  # gatecfg: gated, the next tick due, radio, keep last, ...
 
 
-def _shapes(n: int, e: int, n_in: int, n_pairs: int = 0) -> tuple[dict, dict]:
-    """The workspace's buffers; ``n_pairs``: the agent pairs a separation monitor watches (0: none)."""
+def _shapes(n: int, e: int, n_in: int, n_pairs: int = 0, gated: bool = False) -> tuple[dict, dict]:
+    """The workspace's buffers; ``n_pairs``: the agent pairs a separation monitor watches (0: none);
+    ``gated``: a channel gate (faults, radio range, switching graphs)."""
     m = n + e
+    g = e if gated else 0
     f = {"ang": (3 * n,), "tanc": (2 * n,), "s": (n, 12),
          "nu": (n, 3), "stacked": (m, 12), "tan_stacked": (4, m), "u": (n, 4), "virtual": (n, 3), "act": (n, 4),
          "chains": (n + m, 10), "diff": (e, 10), "params": (9,), "LK": (2, 10, 3), "weights": (e,),
          "initial": (n, 12), "initial_tan": (4, n), "times": (m,), "targ": (2, m), "last_read": (e,), "d": (e,),
          "trig": (4, n), "ff": (3,), "mix": (MIX_SIZE,), "pk": (6,),
-         "offsets": (n + m, 10), "sep": (4,), "prev_vel": (2, n, 3) if n_pairs else (0, n, 3)}
+         "offsets": (n + m, 10), "sep": (4,), "prev_vel": (2, n, 3) if n_pairs else (0, n, 3),
+         "last_nbr": (g, 12), "last_tan": (g, 4), "radio": (1,)}
     i = {"counts": (2,), "readers": (m,), "receivers": (e,), "starts": (n_in,), "has_in": (n_in,),
          "sent": (e,), "delivered": (e,), "reordered": (e,), "dropped": (e,), "queued": (e,), "overflow": (e,),
-         "lostrow": (e,), "pairs": (2, n_pairs), "watch": (2,)}
+         "lostrow": (e,), "pairs": (2, n_pairs), "watch": (2,), "chan": (3, g), "blocked": (g,), "gatecfg": (6,),
+         "grounded": (2, n), "rotor_cut": (n, 4), "senders": (g,)}
     return f, i
 
 
@@ -569,21 +662,31 @@ def views(F, fo, I, io):
     front_views = (_v1(F, fo, ANG), _v1(I, io, SENT), _v1(I, io, DELIVERED), _v1(I, io, READERS),
                    _v2(F, fo, INITIAL, 12), _v2(F, fo, INITIAL_TAN, n), _v1(F, fo, TIMES), _v1(F, fo, D),
                    _v1(F, fo, LAST_READ), _v1(I, io, REORDERED), _v2(F, fo, TARG, m), _v1(F, fo, PK),
-                   _v1(I, io, DROPPED), _v1(I, io, QUEUED), _v1(I, io, OVERFLOW), _v1(I, io, LOSTROW))
+                   _v1(I, io, DROPPED), _v1(I, io, QUEUED), _v1(I, io, OVERFLOW), _v1(I, io, LOSTROW),
+                   _v1(I, io, GATECFG), _v1(I, io, CHAN), _v1(I, io, BLOCKED), _v1(I, io, GROUNDED), _v2(I, io, ROTOR_CUT, 4),
+                   _v2(F, fo, LAST_NBR, 12), _v2(F, fo, LAST_TAN, 4))
     return law_views, front_views
 
 
 @_njit(cache=True, inline="always")  # the views stay local: no tuple passed by value
-def _law(V, out, qpos, qvel, half_hold, xfrc_mode, lag_act, dynprm):
+def _law(V, out, qpos, qvel, half_hold, xfrc_mode, lag_act, dynprm, gated, grounded, rotor_cut):
     s, nu, stacked, tanc, trig, tan_stacked, p, Lm, Km, receivers, weights, starts, has_in, u, virtual, act, chains, diff, ff, mix, off = V
     law(s, nu, stacked, tanc, trig, tan_stacked, p[0], Lm, Km, receivers, weights, starts, has_in, p[1], p[2], p[3],
         p[4:7], p[7] != 0.0, u, virtual, act, chains, diff, p[8] != 0.0, ff, off)
+    if gated:
+        cut_wrench(act, grounded)
     if xfrc_mode:
         write_xfrc(act, qpos, qvel, half_hold, out)
     elif mix[_ROTORS] != 0.0:
         write_rotors(act, mix, out, lag_act, dynprm)
+        if gated:
+            cut_rotors(grounded, rotor_cut, out, mix, dynprm)
     else:
         write_ctrl(act, out)
+    if gated:  # the next tick's divergence check skips the vehicles whose motors fail now
+        n = act.shape[0]
+        for i in range(n):
+            grounded[n + i] = grounded[i]
 
 
 @_njit(cache=True, inline="always")
@@ -592,22 +695,27 @@ def _front(V, W, qpos, qvel, hist, hist_tan, k, lag, t, own_delay, period, max_t
     s, nu, stacked, tanc, trig, tan_stacked = V[0], V[1], V[2], V[3], V[4], V[5]
     ang, sent, delivered, readers, initial, initial_tan, times, d, last_read, reordered, targ = W[:11]
     pk, dropped, queued, overflow, lostrow = W[11], W[12], W[13], W[14], W[15]
+    cfg, chan, blocked, grounded, rotor_cut, last, last_tan = W[16], W[17], W[18], W[19], W[20], W[21], W[22]
     n, m = qpos.shape[0], readers.size
     packet = pk[_PACKET] != 0.0
+    gated = cfg[_GATED] != 0
     angles(qpos, ang, tanc)
-    code = assemble(qpos, qvel, ang, tanc, s, nu, trig, max_tilt)
+    code = assemble(qpos, qvel, ang, tanc, s, nu, trig, max_tilt, grounded)
     if code != _OK:
         return code
     if problem:
         return _PROBLEM
-    if not packet:  # a signal: every channel carries every tick
+    if not packet:  # a signal: every channel carries every tick (a gated one: those up)
         for c in range(sent.size):
             sent[c] += 1
-            delivered[c] += 1
+            if not gated:
+                delivered[c] += 1
     if lag >= 0:
         publish_sample(s, tanc, trig, hist, hist_tan, k % hist.shape[0], k - lag, initial, initial_tan, readers,
                        stacked, tan_stacked)
-        _law(V, out, qpos, qvel, half_hold, xfrc_mode, lag_act, dynprm)  # one call from Python instead of two
+        if gated:
+            gate_rows(n, V[9], cfg, chan, blocked, delivered, stacked, tan_stacked, last, last_tan)
+        _law(V, out, qpos, qvel, half_hold, xfrc_mode, lag_act, dynprm, gated, grounded, rotor_cut)
         return _OK
     for r in range(n):
         times[r] = t - own_delay
@@ -628,7 +736,9 @@ def _front(V, W, qpos, qvel, hist, hist_tan, k, lag, t, own_delay, period, max_t
             return code
     for r in range(m):  # the delivered rows' tangents (their cosines: publish_interpolate)
         tan_stacked[0, r], tan_stacked[1, r] = math.tan(targ[0, r]), math.tan(targ[1, r])
-    _law(V, out, qpos, qvel, half_hold, xfrc_mode, lag_act, dynprm)
+    if gated:
+        gate_rows(n, V[9], cfg, chan, blocked, delivered, stacked, tan_stacked, last, last_tan)
+    _law(V, out, qpos, qvel, half_hold, xfrc_mode, lag_act, dynprm, gated, grounded, rotor_cut)
     return _OK
 
 
@@ -711,7 +821,9 @@ def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own
 
     Monitored runs (``watch[0]``): each tick's :func:`watch` first; where the contact monitor must
     look, the chunk stops at that tick (_CONTACT) before its law, and is called again from it with
-    ``seen`` (that tick's monitors done).
+    ``seen`` (that tick's monitors and gate done). A gated run stops (_GATE) likewise at the ticks
+    its gate may change: a fault instant or graph switch (``gatecfg[_NEXT]``), or a channel
+    crossing radio range (:func:`radio_changed`).
 
     Record ticks (``k % every == 0`` or ``k == last``): with ``rec`` = the Recorder's (times,
     states, inputs, actuators, delays, lost) arrays, row ``r`` onwards is written here as
@@ -724,6 +836,7 @@ def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own
     packet = _v1(F, fo, PK)[_PACKET] != 0.0
     leader = lead_q.shape[0] > 0
     watching, pairs, sep, prev_vel = _v1(I, io, WATCH), _v1(I, io, PAIRS), _v1(F, fo, SEP), _v1(F, fo, PREV_VEL)
+    cfg, chan, receivers, senders, radio = W[16], W[17], V[9], _v1(I, io, SENDERS), _v1(F, fo, RADIO)
     for k in range(ka, kb + 1):
         if (k > ka or lead) and _guarded(step, model, data, nstep, ctx) != 0:
             return _MJ_ERROR, k, r  # mju_error in the steps after tick k - 1: the message is in ctx
@@ -735,9 +848,12 @@ def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own
                 qvel[0, c] = lead_v[j, c]
             for c in range(3):
                 ff[c] = lead_ff[j, c]
-        if watching[0] != 0 and not (seen and k == ka) and watch(qpos, qvel, pairs, sep, prev_vel, watching, found,
-                                                                 k / rate):
-            return _CONTACT, k, r
+        if not (seen and k == ka):
+            if watching[0] != 0 and watch(qpos, qvel, pairs, sep, prev_vel, watching, found, k / rate):
+                return _CONTACT, k, r
+            if cfg[_GATED] != 0 and (k >= cfg[_NEXT] or (cfg[_RANGED] != 0 and radio_changed(
+                    qpos, receivers, senders, chan, radio))):
+                return _GATE, k, r  # a fault instant, a graph switch or a channel in or out of range
         if lag < 0:
             d_buf[:] = delays[j]
         if packet:
@@ -814,15 +930,27 @@ def _recorder_rows(rec):
     return rec.times, rec.states, rec.inputs, rec.actuators, rec.delays, rec.lost
 
 
-def eligible(plant, ctrl, net, setup) -> bool:
+def eligible(plant, ctrl, net, setup, gate=None) -> bool:
     """Whether :class:`FusedTick` computes what the numpy path computes for this run."""
     from mjquad.vehicles.mujoco_plant import MujocoPlant
 
+    if gate is not None and not _gate_compiled(gate, plant, net):
+        return False
     return (type(plant) is MujocoPlant and type(ctrl) is ThesisController
             and net.n_agents >= 2 and net.history.buffer.ndim == 3
             and ctrl.arrays().derivative_source == "delayed"
             and ctrl.arrays().offsets is not None  # offsets that turn with the leader: per tick and delay
             and ctrl.terms is None)  # the options' terms (control/options.py) are not compiled
+
+
+def _gate_compiled(gate, plant, net) -> bool:
+    """A gate the kernel flies: signal semantics (a gated packet network's sends and in-flight
+    losses are not compiled), no sensor freeze (the law would fly a state the record does not
+    keep), no radio shadowing (a loss draw a tick), single-rotor failures only on rotor actuators."""
+    sc = gate.schedule
+    rotors = sc is not None and sc.rotor_cut is not None and bool(sc.rotor_cut.any())
+    return (net.semantics == "signal" and (sc is None or not sc.freeze.any())
+            and (gate.radio is None or gate.radio.shadowing == 0.0) and (not rotors or bool(plant.rotors)))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -853,11 +981,14 @@ class FusedTick:
     The network's counters and its last-read times become views of the workspace
     (:meth:`Network.bind`: the kernel updates them; ``channel_report`` reads them as before)."""
 
-    def __init__(self, plant, net, law, timing: Timing, record, leader=None, feedforward=None, monitors=None):
+    def __init__(self, plant, net, law, timing: Timing, record, leader=None, feedforward=None, monitors=None,
+                 gate=None):
         """``leader``: a virtual leader's motion (``state(times)``), with the law's
         ``feedforward(times)`` (``ThesisController.feedforward``), or None. ``monitors``: the
         run's ``(SeparationMonitor, ContactMonitor or None)`` (mjquad.vehicles.contacts), or None;
-        their running figures become views of the workspace, as the network's counters."""
+        their running figures become views of the workspace, as the network's counters. ``gate``:
+        the run's :class:`mjquad.network.faults.Gate` (signal semantics; no sensor freeze, no
+        radio shadowing: :func:`eligible`), updated from Python at the ticks it may change."""
         self.plant, self.net, self.record = plant, net, record
         self.leader, self.feedforward = leader, feedforward
         pa = plant.arrays()
@@ -866,7 +997,7 @@ class FusedTick:
         self.max_error = float(timing.max_error)  # m: the consensus error that stops a run
         self.own_delay, self.period = float(net.own_delay), float(net.period)
         separation, self.contacts = monitors if monitors is not None else (None, None)
-        shapes = _shapes(n, e, law.has_in.size, 0 if separation is None else separation.pairs.shape[1])
+        shapes = _shapes(n, e, law.has_in.size, 0 if separation is None else separation.pairs.shape[1], gate is not None)
         self.F, self.fo, f = _pack(shapes[0], _F, np.float64)
         self.I, self.io, i = _pack(shapes[1], _I, np.int64)
         hist = net.history
@@ -884,13 +1015,21 @@ class FusedTick:
         if self.contacts is not None:
             f["prev_vel"][:], self.contacts.prev_vel = self.contacts.prev_vel, f["prev_vel"]
             self.found = self.contacts.found
+        self.gate = gate
+        if gate is not None:  # the first tick updates it (as every tick on the numpy tick)
+            radio = gate.radio
+            i["gatecfg"][:] = (1, 0, int(radio is not None), int(gate.keeps_last), 1, 1)
+            i["senders"][:], f["radio"][0] = gate.senders, np.inf if radio is None else radio.range
         self.lag_act, self.dynprm = pa.act, pa.dynprm
         kp, kd = law.yaw_pd
         f["params"][:] = (law.g, kp, kd, law.mass, *law.inertia, float(law.thesis_map), float(leader is not None))
         i["counts"][:] = (e, law.has_in.size)
         i["readers"][:], i["receivers"][:] = net.readers, law.receivers
         i["starts"][:], i["has_in"][:] = law.starts, law.has_in
-        net.bind({name: i[name] for name in ("sent", "delivered", "reordered", "dropped", "queued", "overflow")
+        if gate is not None:  # the masks as they stand (all up until the first tick's update) make
+            # the "blocked" counter, kept by the kernel from the start (a checkpoint restores it in place)
+            net.set_channels(gate.up, gate.hold, gate.lost, gate.keeps_last)
+        net.bind({name: i[name] for name in ("sent", "delivered", "reordered", "dropped", "queued", "overflow", "blocked")
                   if name in net.counters}, f["last_read"])
         self.packet = net.semantics == "packet"
         self.P, f["pk"][:] = _packet_views(net)
@@ -994,9 +1133,9 @@ class FusedTick:
                     stop = k
                     if mine is not None:
                         rec.n = r
-                    if code != _CONTACT:
+                    if code != _CONTACT and code != _GATE:
                         break
-                    self._look(k)
+                    self._look(k, code)
                     sub, seen = k, True
                 t = k / rate
                 if not self.packet:  # (a packet network's ages are the kernel's: Network.age is its array)
@@ -1025,10 +1164,29 @@ class FusedTick:
         except KeyboardInterrupt:
             return "interrupted", stop / rate, ""
 
-    def _look(self, k: int) -> None:
-        """The contact monitor's tick k (the kernel found contacts, or one was open)."""
-        self.contacts.tick(k / self.rate)
-        self.i["watch"][1] = int(bool(self.contacts.active))
+    def _look(self, k: int, code: int) -> None:
+        """Python's part of tick k where the kernel stopped for it: the contact monitor's tick (it
+        found contacts, or one was open) and the gate's (calling it where nothing changes is
+        what the numpy tick does every tick)."""
+        if code == _CONTACT:
+            self.contacts.tick(k / self.rate)
+            self.i["watch"][1] = int(bool(self.contacts.active))
+        if self.gate is not None:
+            self._gate_tick(k)
+
+    def _gate_tick(self, k: int) -> None:
+        """The gate at tick k from the true positions, its masks onto the network and the workspace."""
+        gate, net, i, t = self.gate, self.net, self.i, k / self.rate
+        gate.update(t, self.pa.qpos[:, 0:3])
+        net.set_channels(gate.up, gate.hold, gate.lost, gate.keeps_last)
+        chan, cfg = i["chan"], i["gatecfg"]
+        chan[0], chan[1], chan[2] = gate.up, gate.hold, gate.base_up()
+        cfg[_ALL_UP] = int(bool(gate.up.all()))
+        grounded = i["grounded"]
+        grounded[0] = np.where(gate.cut, 2, np.where(gate.rotor_cut.any(axis=1), 1, 0))
+        i["rotor_cut"][:] = gate.rotor_cut  # (N, R): R is 1 (none stopped yet) or the rotors
+        nxt = gate.next_change()  # a tick at or before it (a tick early updates nothing)
+        cfg[_NEXT] = max(k + 1, int(math.floor((nxt - 1e-6) * self.rate))) if math.isfinite(nxt) else 1 << 62
 
     def _tick_function(self):
         """One tick of this run from Python (:func:`k_front`), as a closure over its
@@ -1044,6 +1202,7 @@ class FusedTick:
         lag_act, dynprm, P, packet, lostrow = self.lag_act, self.dynprm, self.P, self.packet, self.i["lostrow"]
         every_msg = int(f["pk"][_EVERY])
         watched, pairs, sep, contacts = self.i["watch"][0] != 0, self.i["pairs"].ravel(), f["sep"], self.contacts
+        gate_tick = self._gate_tick if self.gate is not None else None
 
         def tick(k: int) -> str:
             t = k / rate
@@ -1054,6 +1213,8 @@ class FusedTick:
                 separation(q, pairs, sep, t)
                 if contacts is not None:
                     contacts.tick(t)
+            if gate_tick is not None:
+                gate_tick(k)
             d = None
             if packet:
                 if k % every_msg == 0:

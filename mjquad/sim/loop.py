@@ -393,7 +393,7 @@ def _compiled(kernel, loop):
                                loop.n_ticks, MAX_TILT, MAX_CONSENSUS_ERROR)
         monitors = None if loop.separation is None else (loop.separation, loop.contacts)
         fused = kernel.FusedTick(loop.plant, loop.net, loop.ctrl.arrays(), timing, loop.record, loop.setup.leader,
-                                 loop.ctrl.feedforward, monitors)
+                                 loop.ctrl.feedforward, monitors, loop.gate)
         if kernel.COMPILED and not fused.chunks:
             _unavailable("MuJoCo's errors cannot be caught in compiled code here", RuntimeError(guard.unavailable()),
                          "the compiled tick steps through the bindings instead")
@@ -432,7 +432,7 @@ class _Loop:
         # the recorder, so a streamed run's files appear once the ticks are about to start
         if fused is not False and (fused or self.plant.name == "mujoco"):  # numba only imported for MuJoCo
             kernel = _kernel()
-            if kernel is not None and self._plain() and kernel.eligible(self.plant, self.ctrl, self.net, setup):
+            if kernel is not None and self._plain() and kernel.eligible(self.plant, self.ctrl, self.net, setup, self.gate):
                 self.fused = _compiled(kernel, self)
             if fused and self.fused is None:
                 why = " ([controller] options run on the numpy tick)" if getattr(self.ctrl, "terms", None) else ""
@@ -454,11 +454,12 @@ class _Loop:
             self.rec = StreamRecorder(topo.n_agents, topo.n_channels, overdue, stream_directory(stream), extras=extras)
 
     def _plain(self) -> bool:
-        """No per-tick step the fused tick lacks: sensing, the observer, wind and aerodynamics,
-        the fault/radio/switching gate (the safety filter is a wrapper and formation offsets that
-        turn with the leader are per tick and delay: kernel.eligible refuses both)."""
+        """No per-tick step the fused tick lacks: sensing, the observer, wind and aerodynamics (the
+        safety filter is a wrapper, formation offsets that turn with the leader are per tick and
+        delay, and a gate with packets, a sensor freeze or radio shadowing: kernel.eligible
+        refuses them)."""
         real = self.real
-        return self.gate is None and all(x is None for x in (real.sensors, real.observer, real.wind, real.aero))
+        return all(x is None for x in (real.sensors, real.observer, real.wind, real.aero))
 
     def _monitors(self) -> None:
         """Collision events from MuJoCo's contacts and the separation at the control rate."""
