@@ -2,7 +2,7 @@
 within the stated tolerance, for every key the compiled tick covers (topology, delay model and its
 parameters, torque map, transmission, rates, integrator, gains, seed, a virtual leader, rotor actuators with
 their limits, allocation policy and motor lag, packets with loss models and queues, world-frame formations
-with the separation and contact monitors, model mismatch, the channel gate: faults and radio range). Runs the tick does not cover
+with the separation and contact monitors, model mismatch, the channel gate: faults and radio range, sensing). Runs the tick does not cover
 take the numpy tick in both modes (tests/test_kernel.py checks that path against the compiled one).
 
 Drawn with a fixed seed: a few cases in the quick suite, more under ``-m slow``.
@@ -88,6 +88,13 @@ def draw(rng: np.random.Generator) -> dict:
         sets["faults"] = faults
         if rng.random() < 0.5:
             sets["network.radio.range"] = float(rng.uniform(3.0, 30.0))
+    if rng.random() < 0.3:  # sensing: noise, biases, a sample rate, latency
+        sets.update({"sensing.position_noise": float(rng.uniform(0.0, 0.01)),
+                     "sensing.attitude_noise": float(rng.uniform(0.0, 0.01)),
+                     "sensing.rate_noise": float(rng.uniform(0.0, 0.02)),
+                     "sensing.velocity_bias": [float(x) for x in rng.uniform(-0.02, 0.02, 3)],
+                     "sensing.rate": control / int(rng.choice([1, 2, 4])),
+                     "sensing.latency": int(rng.integers(0, 6)) / control})
     return sets
 
 
@@ -189,5 +196,7 @@ def test_the_draws_cover_every_kind_they_name():
     gated = [c for c in cases if "faults" in c]
     assert {c["faults"][0]["kind"] for c in gated} == {"outage", "leader-loss"}
     assert any(len(c["faults"]) == 2 for c in gated) and any("network.radio.range" in c for c in gated)
-    for c in cases[:20] + rotors[:10] + packets[:10] + formations[:10] + gated[:10]:
+    sensed = [c for c in cases if "sensing.rate" in c]
+    assert len({c["sensing.rate"] / c["control_rate"] for c in sensed}) == 3 and any(c["sensing.latency"] for c in sensed)
+    for c in cases[:20] + rotors[:10] + packets[:10] + formations[:10] + gated[:10] + sensed[:10]:
         dataclasses.replace(_scenario(c))  # every draw is a valid scenario

@@ -75,11 +75,21 @@ CASES = {
     # agents 1 and 3 start 11.2 m apart against a 12 m range: the channel goes out and in
     "radio range": scenario.override(dataclasses.replace(scenario.preset("radio-f"), duration=6.0), {
         "network.radio.range": 11.3}),
+    # sensing: the law and the network fly the sensors' samples, the record keeps the truth
+    "sensing: noise, 100 Hz samples, 10 ms latency": scenario.override(_short("thesis-f"), {
+        "sensing.position_noise": 0.005, "sensing.attitude_noise": 0.0087, "sensing.velocity_noise": 0.02,
+        "sensing.rate_noise": 0.01, "sensing.rate": 100.0, "sensing.latency": 0.01}),
+    "sensing: biases, every tick, interpolated delays, rotors": scenario.override(_short("crazyflie-f"), {
+        "sensing.position_bias": [0.01, 0.0, -0.02], "sensing.attitude_bias": [0.01, -0.02, 0.05],
+        "sensing.rate_bias": [0.0, 0.01, 0.0], "sensing.latency": 0.005, "network.delay.model": "sine"}),
+    "sensing with faults and packets off": dataclasses.replace(scenario.override(_short("thesis-tv-random"), {
+        "sensing.position_noise": 0.01, "sensing.rate": 250.0}), faults=(
+        FaultConfig(time=0.5, kind="link-down", until=1.5, links=((3.0, 1.0),), silence="hold"),)),
     "switching graphs": scenario.override(_short("thesis-f", 2.0), {
         "network.switching.mode": "schedule", "network.switching.graphs": ["f", "a", "f"],
         "network.switching.times": [0.0, 0.6, 1.4]}),
 }
-GATED = [name for name in CASES if name.startswith(("faults", "radio", "switching", "a single rotor"))]
+GATED = [name for name in CASES if name.startswith(("faults", "radio", "switching", "a single rotor", "sensing with faults"))]
 SATURATING = ("rotors at their limits, yaw-first, spin-up and spin-down lag", "rotors at their limits, clipped, instant")
 
 
@@ -188,6 +198,8 @@ def test_fused_tick_covers_only_what_it_computes_the_same():
     helix = _short("formation-helix", 0.1)  # offsets turning with the leader
     assert sim._Loop(sim.resolve(helix), None).fused is None
     assert sim._Loop(sim.resolve(_short("formation-v", 0.1)), None).fused is not None
+    sensed = scenario.override(sc, {"sensing.position_noise": 0.01})
+    assert sim._Loop(sim.resolve(sensed), None).fused is not None  # sensing: compiled
 
 
 def test_fused_tick_diverges_like_the_numpy_tick():

@@ -83,6 +83,9 @@ EXTRA = {  # features no preset combines: packets with loss, the observer, beaco
     # state made during the run: the frozen sensor's held tuple, the mixer built on first use
     "sensor-freeze": ("thesis-f", {"faults": [{"time": 0.5, "kind": "sensor-freeze", "agent": 2}]}),
     "aero-wrench": ("thesis-f", {"aero.rotor_drag": True}),
+    # compiled: the sensors' ring in the workspace, their noise drawn a chunk ahead
+    "sensing": ("thesis-f", {"sensing.position_noise": 0.005, "sensing.rate": 100.0, "sensing.latency": 0.01}),
+    "vehicle-contacts": ("formation-v", {"formation.spacing": 0.6}),
     # a stack's integrals, last rates (NaN before the first update), held setpoints and wrench
     "mellinger": ("crazyflie-f", {"flight_stack.kind": "mellinger"}),
     # the pid stack's PIDs (integrals, last measurements), its update count and held demands

@@ -153,6 +153,9 @@ VARIANTS = {  # compiled features, each on its default path and on the numpy tic
         "network.loss.p": 0.05}),
     "formation-v (offsets, separation and contact monitors)": ("formation-v", {}),
     "thesis-f mismatch (inertia, mass)": ("thesis-f", {"mismatch.inertia": [0.05, 0.05, 0.05], "mismatch.mass": 0.05}),
+    "thesis-f sensing (thesis-f-realistic's)": ("thesis-f", {
+        "sensing.position_noise": 0.005, "sensing.attitude_noise": 0.0087, "sensing.velocity_noise": 0.02,
+        "sensing.rate_noise": 0.01, "sensing.rate": 100.0, "sensing.latency": 0.01}),
 }
 
 

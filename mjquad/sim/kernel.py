@@ -7,7 +7,11 @@ and spin-up/down lag), compiled with numba, for the common case of the closed lo
 virtual leader, ``derivative_source = "delayed"``, N >= 2), with formation offsets in the world
 frame and the separation and contact monitors (:func:`watch`: the separation each tick in the
 monitor's own array; the chunk stops for Python's contact monitor at the ticks where the fleet's
-contact sensor finds a contact, or one was open).
+contact sensor finds a contact, or one was open), the channel gate of a signal network (faults,
+radio range, switching graphs: Python updates the gate at the ticks it can change, the kernel
+applies its masks and cuts: :func:`gate_rows`, :func:`cut_wrench`, :func:`cut_rotors`) and
+sensing (:func:`sense`: the law and the network fly the sensors' samples, the record keeps the
+true state).
 
 Why: a numpy tick is about 150 small calls (about 140 us for 4 vehicles, 7x bare ``mj_step``).
 Here a tick is one compiled call from the free joints to the command (:func:`k_front`); in
@@ -49,6 +53,7 @@ from numba.extending import intrinsic
 from numba.np.arrayobj import make_array, populate_array
 
 from mjquad.control.protocol import Wrench
+from mjquad.core.errors import StageFailure
 from mjquad.control.thesis import ThesisController
 from mjquad.network.layer import Delivery
 from mjquad.sim import guard
@@ -280,6 +285,52 @@ def packet_receive(t, P, pk, delivered, reordered, n, stacked, targ, tan_stacked
             stacked[n + c, j] = held[c, j]
         targ[0, n + c], targ[1, n + c] = held[c, 3], held[c, 4]
         tan_stacked[2, n + c], tan_stacked[3, n + c] = math.cos(held[c, 3]), math.cos(held[c, 4])
+
+
+@_njit(cache=True)
+def sense(k, s, nu, tanc, trig, truth, truth_nu, ring, bias, noise, cfg):
+    """vehicles.sensors.Sensors at tick k: the true state ``s`` and body rates ``nu`` kept in
+    ``truth``, ``truth_nu``; a sample taken every ``cfg[_SPERIOD]`` ticks (true + bias + the
+    tick's ``noise``) into the ``ring`` (flat (depth, N, 12)); ``s``, ``nu`` and their tangents and
+    cosines become the newest sample ``cfg[_LATENCY]`` ticks old (the Euler rates from its
+    attitude and body rates), what the law and the network see. Returns the first agent whose
+    measured values are not finite (``StageFailure`` on the numpy tick), or -1."""
+    n = s.shape[0]
+    depth, period = cfg[_DEPTH], cfg[_SPERIOD]
+    for i in range(n):
+        for j in range(12):
+            truth[i, j] = s[i, j]
+        for j in range(3):
+            truth_nu[i, j] = nu[i, j]
+    if k % period == 0:
+        cfg[_TAKEN] = k // period
+        base = (cfg[_TAKEN] % depth) * n * 12
+        for i in range(n):
+            for j in range(12):
+                x = (s[i, j] if j < 9 else nu[i, j - 9]) + bias[j]
+                ring[base + 12 * i + j] = x + noise[i, j] if cfg[_NOISY] != 0 else x
+    cfg[_HELD] = min(max((k - cfg[_LATENCY]) // period, 0), cfg[_TAKEN])
+    base = (cfg[_HELD] % depth) * n * 12
+    for i in range(n):
+        row = base + 12 * i
+        for j in range(9):
+            s[i, j] = ring[row + j]
+        p, q, r = ring[row + 9], ring[row + 10], ring[row + 11]
+        nu[i, 0], nu[i, 1], nu[i, 2] = p, q, r
+        phi, theta = s[i, 3], s[i, 4]
+        cp, sp, ct = math.cos(phi), math.sin(phi), math.cos(theta)
+        a = sp * q + cp * r
+        tt = math.tan(theta)
+        s[i, 9], s[i, 10], s[i, 11] = p + tt * a, cp * q - sp * r, a / ct
+        tanc[i], tanc[n + i] = math.tan(phi), tt
+        trig[0, i], trig[1, i], trig[2, i], trig[3, i] = cp, sp, ct, math.sin(theta)
+    for i in range(n):
+        total = nu[i, 0] + nu[i, 1] + nu[i, 2]
+        for j in range(12):
+            total += s[i, j]
+        if not math.isfinite(total):
+            return i
+    return -1
 
 
 @_njit(cache=True)
@@ -569,34 +620,39 @@ def write_xfrc(act, qpos, qvel, half_hold, xfrc):
 # handful of arrays, not forty.
 _F = ("ang", "tanc", "s", "nu", "stacked", "tan_stacked", "u", "virtual", "act", "chains",
       "diff", "params", "LK", "weights", "initial", "initial_tan", "times", "targ", "last_read", "d", "trig", "ff", "mix", "pk",
-      "offsets", "sep", "prev_vel", "last_nbr", "last_tan", "radio")
+      "offsets", "sep", "prev_vel", "last_nbr", "last_tan", "radio", "truth", "truth_nu", "ring", "bias", "noise")
 _I = ("counts", "readers", "receivers", "starts", "has_in", "sent", "delivered", "reordered", "dropped", "queued",
-      "overflow", "lostrow", "pairs", "watch", "chan", "blocked", "gatecfg", "grounded", "rotor_cut", "senders")
+      "overflow", "lostrow", "pairs", "watch", "chan", "blocked", "gatecfg", "grounded", "rotor_cut", "senders", "scfg")
 (ANG, TANC, S, NU, STACKED, TAN_STACKED, U, VIRTUAL, ACT, CHAINS, DIFF, PARAMS, LK, WEIGHTS, INITIAL,
  INITIAL_TAN, TIMES, TARG, LAST_READ, D, TRIG, FF, MIX, PK, OFFSETS, SEP, PREV_VEL, LAST_NBR, LAST_TAN,
- RADIO) = range(len(_F))
+ RADIO, TRUTH, TRUTH_NU, RING, BIAS, NOISE) = range(len(_F))
 (COUNTS, READERS, RECEIVERS, STARTS, HAS_IN, SENT, DELIVERED, REORDERED, DROPPED, QUEUED, OVERFLOW, LOSTROW, PAIRS,
- WATCH, CHAN, BLOCKED, GATECFG, GROUNDED, ROTOR_CUT, SENDERS) = range(len(_I))
+ WATCH, CHAN, BLOCKED, GATECFG, GROUNDED, ROTOR_CUT, SENDERS, SCFG) = range(len(_I))
 _PROBLEM, _CONSENSUS, _MJ_ERROR, _CONTACT, _GATE = 4, 5, 6, 7, 8
 _GATED, _NEXT, _RANGED, _KEEP, _FIRST, _ALL_UP = range(6)  # gatecfg: gated, the next tick due, radio, keep last, ...
+_SENSED, _SPERIOD, _LATENCY, _TAKEN, _HELD, _DEPTH, _NOISY, _BAD = range(8)  # scfg: the sensors' figures and state
+_SENSORS = 9  # the sensors' output is not finite (agent scfg[_BAD]): status failed, as StageFailure
 
 
-def _shapes(n: int, e: int, n_in: int, n_pairs: int = 0, gated: bool = False) -> tuple[dict, dict]:
+def _shapes(n: int, e: int, n_in: int, n_pairs: int = 0, gated: bool = False, depth: int = 0) -> tuple[dict, dict]:
     """The workspace's buffers; ``n_pairs``: the agent pairs a separation monitor watches (0: none);
-    ``gated``: a channel gate (faults, radio range, switching graphs)."""
+    ``gated``: a channel gate (faults, radio range, switching graphs); ``depth``: the sensors'
+    samples in flight (0: no sensing)."""
     m = n + e
     g = e if gated else 0
+    t = n if depth else 0
     f = {"ang": (3 * n,), "tanc": (2 * n,), "s": (n, 12),
          "nu": (n, 3), "stacked": (m, 12), "tan_stacked": (4, m), "u": (n, 4), "virtual": (n, 3), "act": (n, 4),
          "chains": (n + m, 10), "diff": (e, 10), "params": (9,), "LK": (2, 10, 3), "weights": (e,),
          "initial": (n, 12), "initial_tan": (4, n), "times": (m,), "targ": (2, m), "last_read": (e,), "d": (e,),
          "trig": (4, n), "ff": (3,), "mix": (MIX_SIZE,), "pk": (6,),
          "offsets": (n + m, 10), "sep": (4,), "prev_vel": (2, n, 3) if n_pairs else (0, n, 3),
-         "last_nbr": (g, 12), "last_tan": (g, 4), "radio": (1,)}
+         "last_nbr": (g, 12), "last_tan": (g, 4), "radio": (1,), "truth": (t, 12), "truth_nu": (t, 3),
+         "ring": (depth, n, 12), "bias": (12,), "noise": (n, 12)}
     i = {"counts": (2,), "readers": (m,), "receivers": (e,), "starts": (n_in,), "has_in": (n_in,),
          "sent": (e,), "delivered": (e,), "reordered": (e,), "dropped": (e,), "queued": (e,), "overflow": (e,),
          "lostrow": (e,), "pairs": (2, n_pairs), "watch": (2,), "chan": (3, g), "blocked": (g,), "gatecfg": (6,),
-         "grounded": (2, n), "rotor_cut": (n, 4), "senders": (g,)}
+         "grounded": (2, n), "rotor_cut": (n, 4), "senders": (g,), "scfg": (8,)}
     return f, i
 
 
@@ -664,7 +720,8 @@ def views(F, fo, I, io):
                    _v1(F, fo, LAST_READ), _v1(I, io, REORDERED), _v2(F, fo, TARG, m), _v1(F, fo, PK),
                    _v1(I, io, DROPPED), _v1(I, io, QUEUED), _v1(I, io, OVERFLOW), _v1(I, io, LOSTROW),
                    _v1(I, io, GATECFG), _v1(I, io, CHAN), _v1(I, io, BLOCKED), _v1(I, io, GROUNDED), _v2(I, io, ROTOR_CUT, 4),
-                   _v2(F, fo, LAST_NBR, 12), _v2(F, fo, LAST_TAN, 4))
+                   _v2(F, fo, LAST_NBR, 12), _v2(F, fo, LAST_TAN, 4), _v2(F, fo, TRUTH, 12), _v2(F, fo, TRUTH_NU, 3),
+                   _v1(F, fo, RING), _v1(F, fo, BIAS), _v2(F, fo, NOISE, 12), _v1(I, io, SCFG))
     return law_views, front_views
 
 
@@ -705,6 +762,11 @@ def _front(V, W, qpos, qvel, hist, hist_tan, k, lag, t, own_delay, period, max_t
         return code
     if problem:
         return _PROBLEM
+    scfg = W[28]
+    if scfg[_SENSED] != 0:  # the law and the network see the sensors' state from here on
+        scfg[_BAD] = sense(k, s, nu, tanc, trig, W[23], W[24], W[25], W[26], W[27], scfg)
+        if scfg[_BAD] >= 0:
+            return _SENSORS
     if not packet:  # a signal: every channel carries every tick (a gated one: those up)
         for c in range(sent.size):
             sent[c] += 1
@@ -809,14 +871,14 @@ def watch(qpos, qvel, pairs, sep, prev_vel, watching, found, t):
 @_njit(cache=True, nogil=True)  # other threads run while a chunk steps: fleets on threads, one MjData each
 def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own_delay, period, max_tilt, warnings,
           fatal, out, half_hold, xfrc_mode, lag_act, dynprm, P, delays, lost, step, ctx, model, data, nstep, every, last, rec, r, overdue, limit,
-          lead_q, lead_v, lead_ff, base, found, seen):
+          lead_q, lead_v, lead_ff, base, found, seen, noise):
     """Ticks ``ka..kb`` as :func:`k_front` computes them, with MuJoCo's ``mj_step`` called ``nstep``
     times between ticks (and before ``ka`` when ``lead``) through :mod:`mjquad.sim.guard` (at
     address ``step``, its context at address ``ctx``: an mju_error stops the chunk, _MJ_ERROR);
     ``delays[k - base]`` the channels' delays of tick k (interpolated deliveries; a whole-period
     constant delay: ``delays[0]``). A virtual leader (``lead_q`` not empty): agent 0's free joint
     set to ``lead_q[k - base]``, ``lead_v[k - base]`` before tick k, the feedforward
-    ``lead_ff[k - base]``. The per-tick rows start at tick ``base`` (``ka``, but for a chunk called
+    ``lead_ff[k - base]``; sensing: ``noise[k - base]`` the sensors' draw of a sample tick. The per-tick rows start at tick ``base`` (``ka``, but for a chunk called
     again after a stop for contacts, below).
 
     Monitored runs (``watch[0]``): each tick's :func:`watch` first; where the contact monitor must
@@ -837,6 +899,9 @@ def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own
     leader = lead_q.shape[0] > 0
     watching, pairs, sep, prev_vel = _v1(I, io, WATCH), _v1(I, io, PAIRS), _v1(F, fo, SEP), _v1(F, fo, PREV_VEL)
     cfg, chan, receivers, senders, radio = W[16], W[17], V[9], _v1(I, io, SENDERS), _v1(F, fo, RADIO)
+    scfg, noise_row = W[28], W[27]
+    sensed = scfg[_SENSED] != 0
+    state = W[23] if sensed else V[0]  # what is recorded: the true state
     for k in range(ka, kb + 1):
         if (k > ka or lead) and _guarded(step, model, data, nstep, ctx) != 0:
             return _MJ_ERROR, k, r  # mju_error in the steps after tick k - 1: the message is in ctx
@@ -859,6 +924,8 @@ def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own
         if packet:
             for c in range(lostrow.size):
                 lostrow[c] = lost[j, c]
+        if sensed and k % scfg[_SPERIOD] == 0 and scfg[_NOISY] != 0:
+            noise_row[:, :] = noise[j]
         code = _front(V, W, qpos, qvel, hist, hist_tan, k, lag, k / rate, own_delay, period, max_tilt,
                       _any(warnings, fatal), out, half_hold, xfrc_mode, lag_act, dynprm, P)
         if code > _OK:
@@ -866,18 +933,18 @@ def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own
         if k % every == 0 or k == last:
             if rec[0].size == 0:
                 return _OK, k, r
-            _row(rec, r, k / rate, V, P[8] if packet else (delays[j] if lag < 0 else delays[0]), overdue)
+            _row(rec, r, k / rate, state, V, P[8] if packet else (delays[j] if lag < 0 else delays[0]), overdue)
             r += 1
-            if consensus_error(V[0]) > limit:
+            if consensus_error(state) > limit:
                 return _CONSENSUS, k, r
     return _OK, kb, r
 
 
 @_njit(cache=True)
-def _row(rec, r, t, V, d, overdue):
-    """Recorder._row of a tick with its command and delivery."""
+def _row(rec, r, t, s, V, d, overdue):
+    """Recorder._row of a tick (its true state ``s``) with its command and delivery."""
     times, states, inputs, actuators, delays, lost = rec
-    s, u, act = V[0], V[13], V[15]
+    u, act = V[13], V[15]
     times[r] = t
     for i in range(s.shape[0]):
         for j in range(12):
@@ -982,13 +1049,15 @@ class FusedTick:
     (:meth:`Network.bind`: the kernel updates them; ``channel_report`` reads them as before)."""
 
     def __init__(self, plant, net, law, timing: Timing, record, leader=None, feedforward=None, monitors=None,
-                 gate=None):
+                 gate=None, sensors=None):
         """``leader``: a virtual leader's motion (``state(times)``), with the law's
         ``feedforward(times)`` (``ThesisController.feedforward``), or None. ``monitors``: the
         run's ``(SeparationMonitor, ContactMonitor or None)`` (mjquad.vehicles.contacts), or None;
         their running figures become views of the workspace, as the network's counters. ``gate``:
         the run's :class:`mjquad.network.faults.Gate` (signal semantics; no sensor freeze, no
-        radio shadowing: :func:`eligible`), updated from Python at the ticks it may change."""
+        radio shadowing: :func:`eligible`), updated from Python at the ticks it may change.
+        ``sensors``: the run's :class:`mjquad.vehicles.sensors.Sensors` (its ring of samples
+        becomes a view of the workspace; Python draws its noise in sample order)."""
         self.plant, self.net, self.record = plant, net, record
         self.leader, self.feedforward = leader, feedforward
         pa = plant.arrays()
@@ -997,7 +1066,9 @@ class FusedTick:
         self.max_error = float(timing.max_error)  # m: the consensus error that stops a run
         self.own_delay, self.period = float(net.own_delay), float(net.period)
         separation, self.contacts = monitors if monitors is not None else (None, None)
-        shapes = _shapes(n, e, law.has_in.size, 0 if separation is None else separation.pairs.shape[1], gate is not None)
+        depth = 0 if sensors is None else sensors.ring.shape[0]
+        shapes = _shapes(n, e, law.has_in.size, 0 if separation is None else separation.pairs.shape[1], gate is not None,
+                         depth)
         self.F, self.fo, f = _pack(shapes[0], _F, np.float64)
         self.I, self.io, i = _pack(shapes[1], _I, np.int64)
         hist = net.history
@@ -1015,6 +1086,13 @@ class FusedTick:
         if self.contacts is not None:
             f["prev_vel"][:], self.contacts.prev_vel = self.contacts.prev_vel, f["prev_vel"]
             self.found = self.contacts.found
+        self.sensors = sensors
+        if sensors is not None:
+            i["scfg"][:] = (1, sensors.period, sensors.latency, -1, -1, depth, int(sensors.noisy), -1)
+            f["bias"][:] = sensors.bias
+            f["ring"][:] = sensors.ring
+            sensors.ring = f["ring"]
+        self.state = f["truth"] if sensors is not None else f["s"]  # the true state, recorded
         self.gate = gate
         if gate is not None:  # the first tick updates it (as every tick on the numpy tick)
             radio = gate.radio
@@ -1040,7 +1118,7 @@ class FusedTick:
         self.xfrc = pa.ctrl is None
         self.half_hold = 0.5 * timing.steps_per_control * timing.physics_dt  # the wrench is held this long
         self.out = pa.xfrc if self.xfrc else pa.ctrl
-        plant.bind_body_rates(f["nu"])  # body_rates() reads the kernel's
+        plant.bind_body_rates(f["truth_nu"] if sensors is not None else f["nu"])  # body_rates() reads the kernel's
         self.every, self.last, self.nstep = timing.controls_per_record, timing.n_ticks, timing.steps_per_control
         self.pa = pa
         q, v, hist = pa.qpos, pa.qvel, net.history
@@ -1060,11 +1138,12 @@ class FusedTick:
         self._L = np.zeros((self.chunk if self.packet else 0, e), dtype=bool)  # the messages' losses a tick
         rows = self.chunk if leader is not None else 0  # a virtual leader's free-joint rows and feedforward a tick
         self._lead = (np.zeros((rows, 7)), np.zeros((rows, 6)), np.zeros((rows, 3)))
+        self._noise = np.zeros((self.chunk if sensors is not None and sensors.noisy else 0, n, 12))  # a sample tick's draw
         self._run = _entry(k_run, q, v, self.F, self.fo, self.I, self.io, hist.buffer, self.hist_tan, 0, 0, False,
                            self.lag, float(self.rate), self.own_delay, self.period, self.max_tilt, pa.warnings,
                            pa.fatal, self.out, self.half_hold, self.xfrc, self.lag_act, self.dynprm, self.P, self._D, self._L, self.mj_step, self._ctx.ctypes.data,
                            pa.model._address, pa.data._address, self.nstep, self.every,
-                           self.last, _NO_ROWS, 0, 0.0, 0.0, *self._lead, 0, self.found, False)  # the row arrays' types: the recorder comes later
+                           self.last, _NO_ROWS, 0, 0.0, 0.0, *self._lead, 0, self.found, False, self._noise)  # the row arrays' types: the recorder comes later
 
     def _messages(self, ka: int, kb: int) -> None:
         """The loss and delay draws of the messages sent in ticks ka..kb, in send order, into the
@@ -1072,6 +1151,15 @@ class FusedTick:
         every, net, rate = int(self.f["pk"][_EVERY]), self.net, self.rate
         for k in range(-(-ka // every) * every, kb + 1, every):
             self._L[k - ka], self._D[k - ka] = net.message_draws(k / rate)
+
+    def _draws(self, ka: int, kb: int) -> None:
+        """The sensors' noise of the sample ticks in ka..kb, drawn in sample order, into those ticks' rows."""
+        period, sensors = self.sensors.period, self.sensors
+        for k in range(-(-ka // period) * period, kb + 1, period):
+            self._noise[k - ka] = sensors.draw()
+
+    def _sensor_failure(self, t: float) -> str:
+        return str(StageFailure("the sensors ([sensing])", int(self.i["scfg"][_BAD]), t))
 
     def _leader_rows(self, ka: int, kb: int) -> None:
         """The virtual leader's free-joint rows and feedforward of ticks ka..kb (one vectorised call each)."""
@@ -1120,12 +1208,14 @@ class FusedTick:
                         D[j] = delays((ka + j) / rate)
                 if self.leader is not None:
                     self._leader_rows(ka, kb)
+                if self._noise.size:
+                    self._draws(ka, kb)
                 sub, seen = ka, False  # the chunk goes on from a tick whose contacts Python looked at
                 while True:
                     try:
                         code, k, r = run(q, v, F, fo, I, io, hist.buffer, hist_tan, sub, kb, sub > 0 and not seen, lag,
                                          rate, *args, rec.n if mine is not None else 0, *tail, *self._lead, ka,
-                                         self.found, seen)
+                                         self.found, seen, self._noise)
                     except SystemError as e:  # a MuJoCo callback's exception: the chunk's rows are not kept
                         guard.raise_callback_error(e)
                     # no call before these three: CPython sees a pending Ctrl-C at a call, so the kernel's
@@ -1145,6 +1235,9 @@ class FusedTick:
                 if code == _MJ_ERROR:  # in the steps after tick k - 1, as the bindings' FatalError there
                     hist.latest = k - 1
                     return "failed", (k - 1) / rate, guard.reason(guard.message(self._ctx))
+                if code == _SENSORS:
+                    hist.latest = k - 1
+                    return "failed", t, self.record(k, t, self.state, None, None, self._sensor_failure(t))
                 if code > _OK:
                     hist.latest = k - 1
                     if code == _AHEAD:
@@ -1152,7 +1245,7 @@ class FusedTick:
                     return "diverged", t, self.record(k, t, s, None, None, REASONS.get(code) or plant.problem())
                 hist.latest = k
                 if mine is None:  # the loop's record (and its extra columns: the rotors') and its consensus check
-                    reason = self.record(k, t, s, cmd, Delivery(stacked, n, net.age), "")
+                    reason = self.record(k, t, self.state, cmd, Delivery(stacked, n, net.age), "")
                     if reason:
                         return "diverged", t, reason
                 bar.update(t)
@@ -1203,6 +1296,8 @@ class FusedTick:
         every_msg = int(f["pk"][_EVERY])
         watched, pairs, sep, contacts = self.i["watch"][0] != 0, self.i["pairs"].ravel(), f["sep"], self.contacts
         gate_tick = self._gate_tick if self.gate is not None else None
+        sensors, noise, state = self.sensors, f["noise"], self.state
+        draws = sensors is not None and sensors.noisy
 
         def tick(k: int) -> str:
             t = k / rate
@@ -1223,8 +1318,12 @@ class FusedTick:
                 d = delays(t)
                 d_buf[:] = d
                 net.age = d
+            if draws and k % sensors.period == 0:
+                noise[:] = sensors.draw()
             code = front(q, v, F, fo, I, io, hist.buffer, hist_tan, k, lag, t, own_delay, period, max_tilt,
                          bool(warnings[fatal].any()), out, half_hold, xfrc, lag_act, dynprm, P)
+            if code == _SENSORS:  # as the numpy tick: the loop records it, status failed
+                raise StageFailure("the sensors ([sensing])", int(self.i["scfg"][_BAD]), t)
             if code > _OK:
                 if code == _AHEAD:
                     raise RuntimeError("history read ahead of the newest published sample")
@@ -1236,7 +1335,7 @@ class FusedTick:
                 else:
                     d = delays(t) if d is None else d
                     net.age = d
-                return record(k, t, s, cmd, Delivery(stacked, n, d), "")
+                return record(k, t, state, cmd, Delivery(stacked, n, d), "")
             return ""
 
         return tick

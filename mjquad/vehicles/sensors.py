@@ -33,17 +33,18 @@ class Sensors:
         self.latency = int(round(cfg.latency * control_rate))  # ticks
         self.std = np.repeat([getattr(cfg, f"{g}_noise") for g in GROUPS], 3)  # (12,): x y z, eta, v, nu
         self.bias = np.concatenate([np.asarray(getattr(cfg, f"{g}_bias"), dtype=float) for g in GROUPS])
-        self._noisy = bool(self.std.any())
+        self.noisy = bool(self.std.any())
         self._rng = np.random.default_rng([seed, SENSOR_STREAM])
         self._noise = np.empty((0, n_agents, 12))
         self._j = 0
         depth = self.latency // self.period + 2  # samples that can be in flight at once
-        self._ring = np.zeros((depth, n_agents, 12))  # [x y z, eta, v, nu] per sample
+        self.ring = np.zeros((depth, n_agents, 12))  # [x y z, eta, v, nu] per sample
         self._taken = -1  # index of the newest sample taken
         self._held = -1  # index of the sample delivered now
         self._out, self._out_nu = np.empty((n_agents, 12)), np.empty((n_agents, 3))
 
-    def _draw(self) -> np.ndarray:
+    def draw(self) -> np.ndarray:
+        """The next sample's noise ``(N, 12)`` (a view of the block), in sample order."""
         if self._j == len(self._noise):
             self._noise = self._rng.standard_normal((_BLOCK, self.n, 12)) * self.std
             self._j = 0
@@ -53,8 +54,8 @@ class Sensors:
     def _sample(self, s: np.ndarray, nu: np.ndarray) -> np.ndarray:
         m = np.concatenate([s[:, 0:9], nu], axis=1)
         m += self.bias
-        if self._noisy:
-            m += self._draw()
+        if self.noisy:
+            m += self.draw()
         return m
 
     def __call__(self, k: int, s: np.ndarray, nu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -62,10 +63,10 @@ class Sensors:
         true state ``s`` and body rates ``nu`` (ticks 0, 1, 2, ... in order)."""
         if k % self.period == 0:
             self._taken = k // self.period
-            self._ring[self._taken % len(self._ring)] = self._sample(s, nu)
+            self.ring[self._taken % len(self.ring)] = self._sample(s, nu)
         j = min(max((k - self.latency) // self.period, 0), self._taken)  # newest sample >= latency old
         if j != self._held:  # a new sample reaches the controller
-            m = self._ring[j % len(self._ring)]
+            m = self.ring[j % len(self.ring)]
             self._out[:, 0:9] = m[:, 0:9]
             self._out_nu[:] = m[:, 9:12]
             self._out[:, 9:12] = body_rate_to_euler_rate(m[:, 3:6], self._out_nu)
