@@ -2,7 +2,7 @@
 within the stated tolerance, for every key the compiled tick covers (topology, delay model and its
 parameters, torque map, transmission, rates, integrator, gains, seed, a virtual leader, rotor actuators with
 their limits, allocation policy and motor lag, packets with loss models and queues, world-frame formations
-with the separation and contact monitors, model mismatch, the channel gate: faults and radio range, sensing). Runs the tick does not cover
+with the separation and contact monitors, model mismatch, the channel gate: faults and radio range, sensing, aerodynamics and wind). Runs the tick does not cover
 take the numpy tick in both modes (tests/test_kernel.py checks that path against the compiled one).
 
 Drawn with a fixed seed: a few cases in the quick suite, more under ``-m slow``.
@@ -95,6 +95,14 @@ def draw(rng: np.random.Generator) -> dict:
                      "sensing.velocity_bias": [float(x) for x in rng.uniform(-0.02, 0.02, 3)],
                      "sensing.rate": control / int(rng.choice([1, 2, 4])),
                      "sensing.latency": int(rng.integers(0, 6)) / control})
+    if rng.random() < 0.3:  # aerodynamics and wind
+        for term in ("rotor_drag", "body_drag", "ground_effect", "downwash"):
+            sets[f"aero.{term}"] = bool(rng.random() < 0.6)
+        sets["aero.body_drag"] = not any(sets[f"aero.{t}"] for t in ("rotor_drag", "ground_effect", "downwash")) or \
+            sets["aero.body_drag"]  # at least one term
+        if rng.random() < 0.7:
+            sets.update({"wind.mean": [float(x) for x in rng.uniform(-3.0, 3.0, 3)],
+                         "wind.sigma": float(rng.uniform(0.0, 0.8))})
     return sets
 
 
@@ -196,7 +204,11 @@ def test_the_draws_cover_every_kind_they_name():
     gated = [c for c in cases if "faults" in c]
     assert {c["faults"][0]["kind"] for c in gated} == {"outage", "leader-loss"}
     assert any(len(c["faults"]) == 2 for c in gated) and any("network.radio.range" in c for c in gated)
+    aero = [c for c in cases if "aero.body_drag" in c]
+    assert all(any(c[f"aero.{t}"] for t in ("rotor_drag", "body_drag", "ground_effect", "downwash")) for c in aero)
+    assert all(any(c[f"aero.{t}"] for c in aero) for t in ("rotor_drag", "body_drag", "ground_effect", "downwash"))
+    assert any("wind.sigma" in c for c in aero)
     sensed = [c for c in cases if "sensing.rate" in c]
     assert len({c["sensing.rate"] / c["control_rate"] for c in sensed}) == 3 and any(c["sensing.latency"] for c in sensed)
-    for c in cases[:20] + rotors[:10] + packets[:10] + formations[:10] + gated[:10] + sensed[:10]:
+    for c in cases[:20] + rotors[:10] + packets[:10] + formations[:10] + gated[:10] + sensed[:10] + aero[:10]:
         dataclasses.replace(_scenario(c))  # every draw is a valid scenario

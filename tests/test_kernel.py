@@ -85,6 +85,22 @@ CASES = {
     "sensing with faults and packets off": dataclasses.replace(scenario.override(_short("thesis-tv-random"), {
         "sensing.position_noise": 0.01, "sensing.rate": 250.0}), faults=(
         FaultConfig(time=0.5, kind="link-down", until=1.5, links=((3.0, 1.0),), silence="hold"),)),
+    # aerodynamics and wind: the wrench on the free joints from each source of rotor thrusts
+    "thesis-f-realistic (rotors, lag, sensing, wind, aerodynamics, mismatch)": _short("thesis-f-realistic"),
+    "aerodynamics of site motors at their limits, wind": scenario.override(_short("thesis-f"), {
+        "aero.rotor_drag": True, "aero.ground_effect": True, "aero.downwash": True, "aero.body_drag": True,
+        "wind.mean": [1.0, 0.5, 0.0], "wind.sigma": 0.3, "fleet.actuator_limits": True}),
+    "aerodynamics through xfrc, instant rotors": scenario.override(_short("crazyflie-f"), {
+        "aero.rotor_drag": True, "aero.ground_effect": True, "fleet.motor_tau": 0.0}),
+    "aerodynamics through xfrc_applied": scenario.override(_short("thesis-f"), {
+        "aero.rotor_drag": True, "aero.ground_effect": True, "fleet.transmission": "xfrc"}),
+    # stacked 0.5 m apart just above the floor: ground effect and downwash matter
+    "ground effect and downwash, stacked near the floor": dataclasses.replace(scenario.override(
+        _short("thesis-ring6", 1.0), {"aero.ground_effect": True, "aero.downwash": True}),
+        initial=scenario.InitialConfig(preset=None, positions=((0, 0, -1.7), (0.1, 0, -1.2), (0, 0.1, -0.7),
+                                                               (-0.1, 0, -0.2), (0, -0.1, 0.3), (0.05, 0.05, 0.8)))),
+    "wind alone (recorded, no aerodynamics)": scenario.override(_short("thesis-f"), {
+        "wind.mean": [1.0, 0.5, 0.0], "wind.sigma": 0.3}),
     "switching graphs": scenario.override(_short("thesis-f", 2.0), {
         "network.switching.mode": "schedule", "network.switching.graphs": ["f", "a", "f"],
         "network.switching.times": [0.0, 0.6, 1.4]}),
@@ -200,6 +216,9 @@ def test_fused_tick_covers_only_what_it_computes_the_same():
     assert sim._Loop(sim.resolve(_short("formation-v", 0.1)), None).fused is not None
     sensed = scenario.override(sc, {"sensing.position_noise": 0.01})
     assert sim._Loop(sim.resolve(sensed), None).fused is not None  # sensing: compiled
+    assert sim._Loop(sim.resolve(_short("thesis-f-realistic", 0.1)), None).fused is not None  # realism: compiled
+    observed = scenario.override(_short("thesis-f-realistic", 0.1), {"observer.state_source": "observer"})
+    assert sim._Loop(sim.resolve(observed), None).fused is None  # the observer: the numpy tick
 
 
 def test_fused_tick_diverges_like_the_numpy_tick():

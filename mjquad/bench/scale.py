@@ -43,12 +43,12 @@ def _seconds(n: int) -> float:
 
 
 def per_vehicle(n: int, graph: str, repeats: int, transmission: str = "auto") -> dict:
-    from mjquad.bench.sim import _bare
+    from mjquad.bench.sim import hover_steps
 
     sc = scenario_for(n, graph, _seconds(n), transmission)
     steps = int(round(sc.duration * sc.physics_rate))
     t0 = time.perf_counter()
-    bare = _bare(sc, steps)  # composes (or reuses) the fleet
+    bare = hover_steps(sc, steps)  # composes (or reuses) the fleet
     compose = time.perf_counter() - t0
     r = alternate(lambda: sim.run(sc), bare, repeats)
     return {"topology": sim.resolve(sc).topology.name, "channels": sim.resolve(sc).topology.n_channels,

@@ -63,7 +63,7 @@ def alternate(subject, baseline, repeats: int = 3, max_rounds: int = 15, tol: fl
             "cpu_ratio": statistics.median(cpu_ratios), "cpu_ratio_min": min(cpu_ratios), "cpu_ratio_max": max(cpu_ratios)}
 
 
-def _bare(sc: scenario.Scenario, steps: int):
+def hover_steps(sc: scenario.Scenario, steps: int):
     """mj_step alone on a plant of the scenario's model, from the hover keyframe each call and
     holding hover (site motors: the keyframe's ctrl; xfrc: m g upwards written once), so that no
     call falls to the floor and pays for contacts the closed loop never makes."""
@@ -83,7 +83,7 @@ def _bare(sc: scenario.Scenario, steps: int):
 def loop_vs_bare(sc: scenario.Scenario, repeats: int, fused: bool | None = None) -> dict:
     """Wall per simulated second of ``sim.run(sc)`` against bare mj_step, alternated."""
     steps = int(round(sc.duration * sc.physics_rate))
-    r = alternate(lambda: sim.run(sc, fused=fused), _bare(sc, steps), repeats)
+    r = alternate(lambda: sim.run(sc, fused=fused), hover_steps(sc, steps), repeats)
     return {"integrator": sc.integrator, "loop_wall_per_sim_s": r["subject_s"] / sc.duration,
             "bare_mj_step_wall_per_sim_s": r["baseline_s"] / sc.duration, "ratio_to_bare_mj_step": r["ratio"],
             "ratio_spread": [r["ratio_min"], r["ratio_max"]], "rounds": r["rounds"],

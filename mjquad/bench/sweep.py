@@ -70,7 +70,7 @@ def memory(runs: int = 1000, duration: float = 0.1, workers: int | None = None, 
         return b[next(i for i, ti in enumerate(t) if ti >= t[0] + frac * (t[-1] - t[0]))] / MB
 
     return {
-        "runs": runs, "run_duration_s": duration, "statuses": out.statuses, "wall_s": wall, "runs_per_s": runs / wall,
+        "base": base, "runs": runs, "run_duration_s": duration, "statuses": out.statuses, "wall_s": wall, "runs_per_s": runs / wall,
         "batched_runner": executors.batched_available() if batched is None else batched,
         "parent_rss_start_mb": b[0] / MB, "parent_rss_peak_mb": max(b) / MB, "parent_rss_end_mb": b[-1] / MB,
         "parent_rss_growth_mb": (max(b) - b[0]) / MB,
@@ -81,21 +81,19 @@ def memory(runs: int = 1000, duration: float = 0.1, workers: int | None = None, 
     }
 
 
-def bare_mj_step_per_sim_s(repeats: int = 3, sim_seconds: float = 5.0, integrator: str = "RK4") -> tuple[float, float]:
-    """(wall, CPU) seconds of bare ``mj_step`` per simulated second of the thesis-f fleet (medians)."""
-    import mujoco
-
+def bare_mj_step_per_sim_s(repeats: int = 3, sim_seconds: float = 5.0, integrator: str = "RK4",
+                           base: str = "thesis-f") -> tuple[float, float]:
+    """(wall, CPU) seconds of bare ``mj_step`` per simulated second of the preset ``base``'s fleet
+    (its compiled model: rotors, lag, contacts; holding hover from its keyframe), medians."""
+    from mjquad.bench.sim import hover_steps
     from mjquad.scenario import config as S
-    from mjquad.sim import loop
 
-    sc = S.override(S.preset("thesis-f"), {"duration": sim_seconds, "integrator": integrator})
-    plant = loop.make_plant(loop.resolve(sc))
-    steps = int(round(sim_seconds * sc.physics_rate))
+    sc = S.override(S.preset(base), {"duration": sim_seconds, "integrator": integrator})
+    bare = hover_steps(sc, int(round(sim_seconds * sc.physics_rate)))
     wall, cpu = [], []
     for _ in range(repeats):
         t0, c0 = time.perf_counter(), time.process_time()
-        for _ in range(steps):
-            mujoco.mj_step(plant.model, plant.data)
+        bare()
         wall.append(time.perf_counter() - t0)
         cpu.append(time.process_time() - c0)
     return statistics.median(wall) / sim_seconds, statistics.median(cpu) / sim_seconds
@@ -110,22 +108,25 @@ def _cpu_seconds() -> float:
 
 
 def montecarlo(workers: int | None = None, runs: int = 256, batched: bool | None = None,
-               duration: float | None = None) -> dict:
+               duration: float | None = None, base: str = "thesis-f") -> dict:
     """The Monte Carlo of thesis-f (``runs`` of 120 s; 256: the sweep file's), end to end;
-    ``duration`` [s]: shorter runs (a sample whose CPU seconds per simulated second scale up).
+    ``duration`` [s]: shorter runs (a sample whose CPU seconds per simulated second scale up);
+    ``base``: another preset drawn the same way, with its own integrator (thesis-f's file flies Euler).
 
     Besides the wall time, the CPU seconds of every process of the sweep: on a shared machine the
     wall time measures the other users too, and CPU / workers is the wall time the same work takes
     on that many idle cores (perfect sharing assumed: an estimate, labelled as one)."""
     from mjquad.sweep import executors, grid, runner
 
-    spec = dict(MONTE_CARLO, grid={"seed": {"range": [0, runs]}})
+    spec = dict(MONTE_CARLO, base=base, grid={"seed": {"range": [0, runs]}})
+    if base != MONTE_CARLO["base"]:
+        spec["set"] = {k: v for k, v in spec["set"].items() if k != "integrator"}
     if duration is not None:
         spec["set"] = {**spec["set"], "duration": duration}
     s = grid.from_dict(spec)
     integrator = s.points[0].scenario.integrator
-    bare_wall, bare_cpu = bare_mj_step_per_sim_s(integrator=integrator)
-    rk4_wall, _ = bare_mj_step_per_sim_s() if integrator != "RK4" else (bare_wall, bare_cpu)
+    bare_wall, bare_cpu = bare_mj_step_per_sim_s(integrator=integrator, base=base)
+    rk4_wall, _ = bare_mj_step_per_sim_s(base=base) if integrator != "RK4" else (bare_wall, bare_cpu)
     workers = workers or executors.default_workers()
     with tempfile.TemporaryDirectory(prefix="mjquad-bench-mc-") as tmp:
         t0, c0 = time.perf_counter(), _cpu_seconds()

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import json
 
+from mjquad.scenario.presets import PRESETS
+
 SECTIONS = ("sim", "design", "render", "stream", "effects", "safety", "faults")  # effects: issue 10 C's per-tick cost
 DEFAULT_SECTIONS = ("sim", "design", "render")  # stream takes minutes: only when asked for
 SECTIONS += ("batch",)  # issue 12 goal 3: batched fleets per fleet-tick vs bare mj_step (its own line: merges)
@@ -65,7 +67,8 @@ def cmd_bench(a: argparse.Namespace) -> int:
     if "montecarlo" in only:  # 256 runs of thesis-f, 120 s each, random delays (minutes)
         from mjquad.bench import sweep as bench_sweep
 
-        out["montecarlo"] = bench_sweep.montecarlo()
+        out["montecarlo"] = bench_sweep.montecarlo(runs=a.montecarlo_runs, duration=a.montecarlo_duration,
+                                                   base=a.montecarlo_base)
     if "faults" in only:  # the channel gate's cost (issue 13): only when asked for
         from mjquad.bench import faults as bench_faults
 
@@ -84,6 +87,16 @@ def _print(out: dict, indent: str = "") -> None:
             _print(v, indent + "  ")
         else:
             print(f"{indent}{k:32s} {v:.6g}" if isinstance(v, float) else f"{indent}{k:32s} {v}")
+
+
+def _count(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        v = 0
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a whole number >= 1")
+    return v
 
 
 def _positive(text: str) -> float:
@@ -111,6 +124,11 @@ def register(sub) -> None:
         "  mjquad bench --only scale                  # per-vehicle cost at 4 ... 1024 vehicles (minutes)",
     )
     p.add_argument("--only", nargs="+", choices=SECTIONS, help="sections to run (default sim, design, render)")
+    p.add_argument("--montecarlo-base", default="thesis-f", choices=sorted(PRESETS), metavar="PRESET",
+                   help="montecarlo: the preset drawn (default thesis-f, whose sweep file flies Euler)")
+    p.add_argument("--montecarlo-runs", type=_count, default=256, metavar="N", help="montecarlo: runs (default 256)")
+    p.add_argument("--montecarlo-duration", type=_positive, default=None, metavar="S",
+                   help="montecarlo: seconds a run (default the preset's, 120)")
     p.add_argument("--stream-duration", type=_positive, default=3600.0, metavar="S",
                    help="simulated seconds of the stream section's run (default 3600)")
     p.add_argument("--stream-record-rate", type=_positive, default=1000.0, metavar="HZ",

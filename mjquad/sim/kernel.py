@@ -11,7 +11,8 @@ contact sensor finds a contact, or one was open), the channel gate of a signal n
 radio range, switching graphs: Python updates the gate at the ticks it can change, the kernel
 applies its masks and cuts: :func:`gate_rows`, :func:`cut_wrench`, :func:`cut_rotors`) and
 sensing (:func:`sense`: the law and the network fly the sensors' samples, the record keeps the
-true state).
+true state), wind and aerodynamics (:func:`aero_wrench` onto the free joints; the wind's rows
+from Python, a chunk ahead).
 
 Why: a numpy tick is about 150 small calls (about 140 us for 4 vehicles, 7x bare ``mj_step``).
 Here a tick is one compiled call from the free joints to the command (:func:`k_front`); in
@@ -57,6 +58,9 @@ from mjquad.core.errors import StageFailure
 from mjquad.control.thesis import ThesisController
 from mjquad.network.layer import Delivery
 from mjquad.sim import guard
+from mjquad.vehicles.aero import DOWNWASH_RANGE
+
+_DOWNWASH_RANGE2 = DOWNWASH_RANGE ** 2
 
 NO_COMPILE_ENV = "MJQUAD_NO_COMPILE"
 
@@ -331,6 +335,142 @@ def sense(k, s, nu, tanc, trig, truth, truth_nu, ring, bias, noise, cfg):
         if not math.isfinite(total):
             return i
     return -1
+
+
+# ------------------------------------------------------------------ aerodynamics and wind
+# the aero table (F "aero"): flags, constants, the (4, 18) H-force maps, rotor hubs, A^-1
+_AB, _AR, _AG, _AD, _AINV_KT, _AFLOOR, _ARAD, _AC1R2, _AC2, _AC3, _ADZMIN, _AHOLD, _ASRC = range(13)
+_ANEGCD, _AMS, _AHUB, _ARZ, _AAINV = 13, 16, 88, 100, 112
+AERO_SIZE = 128  # + the (N,) weights after it: see aero_table
+
+
+def aero_table(aero, hold: int, source: int, inverse) -> np.ndarray:
+    """The kernel's constants of a :class:`mjquad.vehicles.aero.Aerodynamics` (its public view,
+    :meth:`Aerodynamics.constants`); ``source``: where the rotor thrusts come from (0: the lag's
+    state, 1: the rotor commands, 2: the exact rotor image of the commanded wrench, 3: that of the
+    site motors' clipped commands); ``inverse``: A^-1 (4, 4) for sources 2 and 3."""
+    c = aero.constants()
+    t = np.zeros(AERO_SIZE + c["weight"].size)
+    t[_AB], t[_AR], t[_AG], t[_AD] = c["body"], c["rotor"], c["ground"], c["down"]
+    t[_AINV_KT], t[_AFLOOR], t[_ARAD], t[_AC1R2] = c["inv_kT"], c["floor"], c["radius"], c["c1r2"]
+    t[_AC2], t[_AC3], t[_ADZMIN], t[_AHOLD], t[_ASRC] = c["c2"], c["c3"], c["dz_min"], hold, source
+    t[_ANEGCD:_ANEGCD + 3] = c["neg_cd"]
+    t[_AMS:_AMS + 72] = c["Ms"].ravel()
+    t[_AHUB:_AHUB + 12] = c["hubs"].ravel()
+    t[_ARZ:_ARZ + 12] = c["rz"].ravel()
+    if inverse is not None:
+        t[_AAINV:_AAINV + 16] = np.asarray(inverse, dtype=float).ravel()
+    t[AERO_SIZE:] = c["weight"]
+    return t
+
+
+@_njit(cache=True)
+def aero_wrench(k, s, xmat, wind, thrust_src, act, ctrl, lag_act, crange, tab, held, qfrc):
+    """Aerodynamics.joint_wrench of tick k onto the free joints (``qfrc`` (N, 6): world force,
+    body torque, as MujocoPlant.apply_joint_wrench) from the true state ``s``, the vehicles'
+    ``xmat`` rows (N, 9), the tick's ``wind`` (N, 3) and the rotor thrusts; ``held`` (N, 5): each
+    rotor's ground-effect gain and the downwash force, re-evaluated every ``tab[_AHOLD]`` ticks.
+    Returns the first agent whose wrench is not finite, or -1."""
+    n = s.shape[0]
+    body, rotor, ground, down = tab[_AB] != 0.0, tab[_AR] != 0.0, tab[_AG] != 0.0, tab[_AD] != 0.0
+    refresh = k % int(tab[_AHOLD]) == 0
+    if down and refresh:
+        _downwash(s, tab, held)
+    th = np.empty(4)
+    for i in range(n):
+        R = xmat[i]
+        va0, va1, va2 = s[i, 6] - wind[i, 0], s[i, 7] - wind[i, 1], s[i, 8] - wind[i, 2]
+        b0 = va0 * R[0] + va1 * R[3] + va2 * R[6]  # R^T v_air
+        b1 = va0 * R[1] + va1 * R[4] + va2 * R[7]
+        b2 = va0 * R[2] + va1 * R[5] + va2 * R[8]
+        f0 = f1 = f2 = t0 = t1 = t2 = 0.0
+        if body:
+            sp = math.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
+            f0, f1, f2 = sp * tab[_ANEGCD] * b0, sp * tab[_ANEGCD + 1] * b1, sp * tab[_ANEGCD + 2] * b2
+        if rotor or ground:
+            _thrusts(i, thrust_src, act, ctrl, lag_act, crange, tab, th)
+        if rotor:
+            m = np.zeros(18)
+            for r in range(4):
+                w = math.sqrt(max(th[r], 0.0) * tab[_AINV_KT])
+                for j in range(18):
+                    m[j] += w * tab[_AMS + 18 * r + j]
+            f0 += m[0] * b0 + m[1] * b1 + m[2] * b2
+            f1 += m[3] * b0 + m[4] * b1 + m[5] * b2
+            f2 += m[6] * b0 + m[7] * b1 + m[8] * b2
+            t0, t1, t2 = m[9] * b0 + m[10] * b1 + m[11] * b2, m[12] * b0 + m[13] * b1 + m[14] * b2, \
+                m[15] * b0 + m[16] * b1 + m[17] * b2
+        if ground:
+            if refresh:
+                _ground_gain(i, s, R, tab, held)
+            g0 = g1 = g2 = 0.0
+            for r in range(4):
+                x = th[r] * held[i, r]
+                g0 += x * tab[_ARZ + 3 * r]
+                g1 += x * tab[_ARZ + 3 * r + 1]
+                g2 += x * tab[_ARZ + 3 * r + 2]
+            t0, t1, f2 = t0 + g0, t1 + g1, f2 + g2
+        qfrc[i, 0] = R[0] * f0 + R[1] * f1 + R[2] * f2
+        qfrc[i, 1] = R[3] * f0 + R[4] * f1 + R[5] * f2
+        qfrc[i, 2] = R[6] * f0 + R[7] * f1 + R[8] * f2
+        if down:
+            qfrc[i, 2] += held[i, 4]
+        qfrc[i, 3], qfrc[i, 4], qfrc[i, 5] = t0, t1, t2
+    for i in range(n):
+        if not math.isfinite(qfrc[i, 0] + qfrc[i, 1] + qfrc[i, 2] + qfrc[i, 3] + qfrc[i, 4] + qfrc[i, 5]):
+            return i
+    return -1
+
+
+@_njit(cache=True)
+def _thrusts(i, src, act, ctrl, lag_act, crange, tab, th):
+    """MujocoPlant.rotor_thrusts of vehicle i: the lag's state, the commands, or the rotor image
+    of the wrench (the site motors' clipped to their ranges)."""
+    if src == 0:
+        for r in range(4):
+            th[r] = lag_act[4 * i + r]
+    elif src == 1:
+        for r in range(4):
+            th[r] = ctrl[i, r]
+    else:
+        w = np.empty(4)
+        for c in range(4):
+            w[c] = min(max(act[i, c], crange[i, 2 * c]), crange[i, 2 * c + 1]) if src == 3 else act[i, c]
+        for r in range(4):
+            j = _AAINV + 4 * r
+            th[r] = tab[j] * w[0] + tab[j + 1] * w[1] + tab[j + 2] * w[2] + tab[j + 3] * w[3]
+
+
+@_njit(cache=True)
+def _ground_gain(i, s, R, tab, held):
+    """Aerodynamics.ground_gain of vehicle i into ``held[i, 0:4]``."""
+    rad = tab[_ARAD]
+    for r in range(4):
+        j = _AHUB + 3 * r
+        hub_z = s[i, 2] + (R[6] * tab[j] + R[7] * tab[j + 1] + R[8] * tab[j + 2])
+        h = max(hub_z - tab[_AFLOOR], 0.5 * rad)
+        q = (rad / (4.0 * h)) ** 2
+        held[i, r] = q / (1.0 - q)
+
+
+@_njit(cache=True)
+def _downwash(s, tab, held):
+    """Aerodynamics.downwash into ``held[:, 4]``: the wakes of the vehicles above each one."""
+    n = s.shape[0]
+    c2, c3, dz_min, c1r2 = tab[_AC2], tab[_AC3], tab[_ADZMIN], tab[_AC1R2]
+    for i in range(n):
+        total = 0.0
+        for j in range(n):
+            dz = s[j, 2] - s[i, 2]
+            dx, dy = s[j, 0] - s[i, 0], s[j, 1] - s[i, 1]
+            dxy2 = dx * dx + dy * dy
+            if not (dz > 0.0 and dxy2 < _DOWNWASH_RANGE2):
+                continue
+            dz = max(dz, dz_min)
+            beta = c2 * dz + c3
+            f = c1r2 / (dz * dz) * math.exp(-0.5 * dxy2 / (beta * beta))
+            total += min(f, tab[AERO_SIZE + j])
+        held[i, 4] = -total
 
 
 @_njit(cache=True)
@@ -620,18 +760,20 @@ def write_xfrc(act, qpos, qvel, half_hold, xfrc):
 # handful of arrays, not forty.
 _F = ("ang", "tanc", "s", "nu", "stacked", "tan_stacked", "u", "virtual", "act", "chains",
       "diff", "params", "LK", "weights", "initial", "initial_tan", "times", "targ", "last_read", "d", "trig", "ff", "mix", "pk",
-      "offsets", "sep", "prev_vel", "last_nbr", "last_tan", "radio", "truth", "truth_nu", "ring", "bias", "noise")
+      "offsets", "sep", "prev_vel", "last_nbr", "last_tan", "radio", "truth", "truth_nu", "ring", "bias", "noise",
+      "wind", "aero", "held", "crange")
 _I = ("counts", "readers", "receivers", "starts", "has_in", "sent", "delivered", "reordered", "dropped", "queued",
-      "overflow", "lostrow", "pairs", "watch", "chan", "blocked", "gatecfg", "grounded", "rotor_cut", "senders", "scfg")
+      "overflow", "lostrow", "pairs", "watch", "chan", "blocked", "gatecfg", "grounded", "rotor_cut", "senders", "scfg", "acfg")
 (ANG, TANC, S, NU, STACKED, TAN_STACKED, U, VIRTUAL, ACT, CHAINS, DIFF, PARAMS, LK, WEIGHTS, INITIAL,
  INITIAL_TAN, TIMES, TARG, LAST_READ, D, TRIG, FF, MIX, PK, OFFSETS, SEP, PREV_VEL, LAST_NBR, LAST_TAN,
- RADIO, TRUTH, TRUTH_NU, RING, BIAS, NOISE) = range(len(_F))
+ RADIO, TRUTH, TRUTH_NU, RING, BIAS, NOISE, WIND, AERO, HELD, CRANGE) = range(len(_F))
 (COUNTS, READERS, RECEIVERS, STARTS, HAS_IN, SENT, DELIVERED, REORDERED, DROPPED, QUEUED, OVERFLOW, LOSTROW, PAIRS,
- WATCH, CHAN, BLOCKED, GATECFG, GROUNDED, ROTOR_CUT, SENDERS, SCFG) = range(len(_I))
+ WATCH, CHAN, BLOCKED, GATECFG, GROUNDED, ROTOR_CUT, SENDERS, SCFG, ACFG) = range(len(_I))
 _PROBLEM, _CONSENSUS, _MJ_ERROR, _CONTACT, _GATE = 4, 5, 6, 7, 8
 _GATED, _NEXT, _RANGED, _KEEP, _FIRST, _ALL_UP = range(6)  # gatecfg: gated, the next tick due, radio, keep last, ...
 _SENSED, _SPERIOD, _LATENCY, _TAKEN, _HELD, _DEPTH, _NOISY, _BAD = range(8)  # scfg: the sensors' figures and state
 _SENSORS = 9  # the sensors' output is not finite (agent scfg[_BAD]): status failed, as StageFailure
+_AERO = 10  # the aerodynamic wrench is not finite (agent acfg[1]): likewise
 
 
 def _shapes(n: int, e: int, n_in: int, n_pairs: int = 0, gated: bool = False, depth: int = 0) -> tuple[dict, dict]:
@@ -648,11 +790,12 @@ def _shapes(n: int, e: int, n_in: int, n_pairs: int = 0, gated: bool = False, de
          "trig": (4, n), "ff": (3,), "mix": (MIX_SIZE,), "pk": (6,),
          "offsets": (n + m, 10), "sep": (4,), "prev_vel": (2, n, 3) if n_pairs else (0, n, 3),
          "last_nbr": (g, 12), "last_tan": (g, 4), "radio": (1,), "truth": (t, 12), "truth_nu": (t, 3),
-         "ring": (depth, n, 12), "bias": (12,), "noise": (n, 12)}
+         "ring": (depth, n, 12), "bias": (12,), "noise": (n, 12), "wind": (n, 3), "aero": (AERO_SIZE + n,),
+         "held": (n, 5), "crange": (n, 4, 2)}
     i = {"counts": (2,), "readers": (m,), "receivers": (e,), "starts": (n_in,), "has_in": (n_in,),
          "sent": (e,), "delivered": (e,), "reordered": (e,), "dropped": (e,), "queued": (e,), "overflow": (e,),
          "lostrow": (e,), "pairs": (2, n_pairs), "watch": (2,), "chan": (3, g), "blocked": (g,), "gatecfg": (6,),
-         "grounded": (2, n), "rotor_cut": (n, 4), "senders": (g,), "scfg": (8,)}
+         "grounded": (2, n), "rotor_cut": (n, 4), "senders": (g,), "scfg": (8,), "acfg": (2,)}
     return f, i
 
 
@@ -721,7 +864,8 @@ def views(F, fo, I, io):
                    _v1(I, io, DROPPED), _v1(I, io, QUEUED), _v1(I, io, OVERFLOW), _v1(I, io, LOSTROW),
                    _v1(I, io, GATECFG), _v1(I, io, CHAN), _v1(I, io, BLOCKED), _v1(I, io, GROUNDED), _v2(I, io, ROTOR_CUT, 4),
                    _v2(F, fo, LAST_NBR, 12), _v2(F, fo, LAST_TAN, 4), _v2(F, fo, TRUTH, 12), _v2(F, fo, TRUTH_NU, 3),
-                   _v1(F, fo, RING), _v1(F, fo, BIAS), _v2(F, fo, NOISE, 12), _v1(I, io, SCFG))
+                   _v1(F, fo, RING), _v1(F, fo, BIAS), _v2(F, fo, NOISE, 12), _v1(I, io, SCFG),
+                   _v2(F, fo, WIND, 3), _v1(F, fo, AERO), _v2(F, fo, HELD, 5), _v1(F, fo, CRANGE), _v1(I, io, ACFG))
     return law_views, front_views
 
 
@@ -748,7 +892,7 @@ def _law(V, out, qpos, qvel, half_hold, xfrc_mode, lag_act, dynprm, gated, groun
 
 @_njit(cache=True, inline="always")
 def _front(V, W, qpos, qvel, hist, hist_tan, k, lag, t, own_delay, period, max_tilt, problem, out, half_hold, xfrc_mode,
-           lag_act, dynprm, P):
+           lag_act, dynprm, P, xmat, qfrc):
     s, nu, stacked, tanc, trig, tan_stacked = V[0], V[1], V[2], V[3], V[4], V[5]
     ang, sent, delivered, readers, initial, initial_tan, times, d, last_read, reordered, targ = W[:11]
     pk, dropped, queued, overflow, lostrow = W[11], W[12], W[13], W[14], W[15]
@@ -778,7 +922,7 @@ def _front(V, W, qpos, qvel, hist, hist_tan, k, lag, t, own_delay, period, max_t
         if gated:
             gate_rows(n, V[9], cfg, chan, blocked, delivered, stacked, tan_stacked, last, last_tan)
         _law(V, out, qpos, qvel, half_hold, xfrc_mode, lag_act, dynprm, gated, grounded, rotor_cut)
-        return _OK
+        return _aero_stage(k, V, W, out, lag_act, xmat, qfrc)
     for r in range(n):
         times[r] = t - own_delay
     if packet:  # own rows from the history, the channels' from the newest message arrived
@@ -801,18 +945,30 @@ def _front(V, W, qpos, qvel, hist, hist_tan, k, lag, t, own_delay, period, max_t
     if gated:
         gate_rows(n, V[9], cfg, chan, blocked, delivered, stacked, tan_stacked, last, last_tan)
     _law(V, out, qpos, qvel, half_hold, xfrc_mode, lag_act, dynprm, gated, grounded, rotor_cut)
-    return _OK
+    return _aero_stage(k, V, W, out, lag_act, xmat, qfrc)
+
+
+@_njit(cache=True, inline="always")
+def _aero_stage(k, V, W, out, lag_act, xmat, qfrc):
+    """The aerodynamic wrench of tick k (where ``acfg[0]``), from the true state, after the command."""
+    acfg = W[33]
+    if acfg[0] == 0:
+        return _OK
+    tab = W[30]
+    state = W[23] if W[28][_SENSED] != 0 else V[0]
+    acfg[1] = aero_wrench(k, state, xmat, W[29], int(tab[_ASRC]), V[15], out, lag_act, _rows(W[32], 8), tab, W[31], qfrc)
+    return _AERO if acfg[1] >= 0 else _OK
 
 
 @_njit(cache=True)
 def k_front(qpos, qvel, F, fo, I, io, hist, hist_tan, k, lag, t, own_delay, period, max_tilt, problem, out, half_hold,
-            xfrc_mode, lag_act, dynprm, P):
+            xfrc_mode, lag_act, dynprm, P, xmat, qfrc):
     """One tick from the free joints to the command: the state and the divergence code; publish and
     deliver (a whole-period constant delay reads published rows and their tangents, an interpolated
     read computes them); the law and the command write. Returns _OK or a stop code."""
     V, W = views(F, fo, I, io)
     return _front(V, W, qpos, qvel, hist, hist_tan, k, lag, t, own_delay, period, max_tilt, problem, out, half_hold,
-                  xfrc_mode, lag_act, dynprm, P)
+                  xfrc_mode, lag_act, dynprm, P, xmat, qfrc)
 
 
 @_njit(cache=True)
@@ -871,14 +1027,16 @@ def watch(qpos, qvel, pairs, sep, prev_vel, watching, found, t):
 @_njit(cache=True, nogil=True)  # other threads run while a chunk steps: fleets on threads, one MjData each
 def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own_delay, period, max_tilt, warnings,
           fatal, out, half_hold, xfrc_mode, lag_act, dynprm, P, delays, lost, step, ctx, model, data, nstep, every, last, rec, r, overdue, limit,
-          lead_q, lead_v, lead_ff, base, found, seen, noise):
+          lead_q, lead_v, lead_ff, base, found, seen, noise, xmat, qfrc, winds):
     """Ticks ``ka..kb`` as :func:`k_front` computes them, with MuJoCo's ``mj_step`` called ``nstep``
     times between ticks (and before ``ka`` when ``lead``) through :mod:`mjquad.sim.guard` (at
     address ``step``, its context at address ``ctx``: an mju_error stops the chunk, _MJ_ERROR);
     ``delays[k - base]`` the channels' delays of tick k (interpolated deliveries; a whole-period
     constant delay: ``delays[0]``). A virtual leader (``lead_q`` not empty): agent 0's free joint
     set to ``lead_q[k - base]``, ``lead_v[k - base]`` before tick k, the feedforward
-    ``lead_ff[k - base]``; sensing: ``noise[k - base]`` the sensors' draw of a sample tick. The per-tick rows start at tick ``base`` (``ka``, but for a chunk called
+    ``lead_ff[k - base]``; sensing: ``noise[k - base]`` the sensors' draw of a sample tick;
+    ``winds[k - base]`` the wind at each vehicle (empty: none); ``xmat``, ``qfrc``: the vehicles'
+    rotation matrices and free-joint forces (:func:`aero_wrench`). The per-tick rows start at tick ``base`` (``ka``, but for a chunk called
     again after a stop for contacts, below).
 
     Monitored runs (``watch[0]``): each tick's :func:`watch` first; where the contact monitor must
@@ -899,7 +1057,7 @@ def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own
     leader = lead_q.shape[0] > 0
     watching, pairs, sep, prev_vel = _v1(I, io, WATCH), _v1(I, io, PAIRS), _v1(F, fo, SEP), _v1(F, fo, PREV_VEL)
     cfg, chan, receivers, senders, radio = W[16], W[17], V[9], _v1(I, io, SENDERS), _v1(F, fo, RADIO)
-    scfg, noise_row = W[28], W[27]
+    scfg, noise_row, wind_row = W[28], W[27], W[29]
     sensed = scfg[_SENSED] != 0
     state = W[23] if sensed else V[0]  # what is recorded: the true state
     for k in range(ka, kb + 1):
@@ -926,8 +1084,10 @@ def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own
                 lostrow[c] = lost[j, c]
         if sensed and k % scfg[_SPERIOD] == 0 and scfg[_NOISY] != 0:
             noise_row[:, :] = noise[j]
+        if winds.shape[0] > 0:
+            wind_row[:, :] = winds[j]
         code = _front(V, W, qpos, qvel, hist, hist_tan, k, lag, k / rate, own_delay, period, max_tilt,
-                      _any(warnings, fatal), out, half_hold, xfrc_mode, lag_act, dynprm, P)
+                      _any(warnings, fatal), out, half_hold, xfrc_mode, lag_act, dynprm, P, xmat, qfrc)
         if code > _OK:
             return code, k, r
         if k % every == 0 or k == last:
@@ -1010,6 +1170,15 @@ def eligible(plant, ctrl, net, setup, gate=None) -> bool:
             and ctrl.terms is None)  # the options' terms (control/options.py) are not compiled
 
 
+def _thrust_source(pa, plant) -> int:
+    """Where the aerodynamics read the rotor thrusts (MujocoPlant.rotor_thrusts): 0 the lag's
+    state, 1 the rotor commands, 2 the rotor image of the commanded wrench, 3 of the site
+    motors' commands clipped to their ranges."""
+    if pa.mixer is not None:
+        return 0 if pa.act is not None and pa.act.size else 1
+    return 3 if pa.ctrl is not None and plant.fleet.spec.actuator_limits else 2
+
+
 def _gate_compiled(gate, plant, net) -> bool:
     """A gate the kernel flies: signal semantics (a gated packet network's sends and in-flight
     losses are not compiled), no sensor freeze (the law would fly a state the record does not
@@ -1049,7 +1218,7 @@ class FusedTick:
     (:meth:`Network.bind`: the kernel updates them; ``channel_report`` reads them as before)."""
 
     def __init__(self, plant, net, law, timing: Timing, record, leader=None, feedforward=None, monitors=None,
-                 gate=None, sensors=None):
+                 gate=None, sensors=None, wind=None, aero=None):
         """``leader``: a virtual leader's motion (``state(times)``), with the law's
         ``feedforward(times)`` (``ThesisController.feedforward``), or None. ``monitors``: the
         run's ``(SeparationMonitor, ContactMonitor or None)`` (mjquad.vehicles.contacts), or None;
@@ -1057,7 +1226,9 @@ class FusedTick:
         the run's :class:`mjquad.network.faults.Gate` (signal semantics; no sensor freeze, no
         radio shadowing: :func:`eligible`), updated from Python at the ticks it may change.
         ``sensors``: the run's :class:`mjquad.vehicles.sensors.Sensors` (its ring of samples
-        becomes a view of the workspace; Python draws its noise in sample order)."""
+        becomes a view of the workspace; Python draws its noise in sample order). ``wind``: the
+        loop's ``wind_now(k)`` (the wind at tick k, called once a tick in order), or None;
+        ``aero``: ``(Aerodynamics, ticks between its position factors)``, or None."""
         self.plant, self.net, self.record = plant, net, record
         self.leader, self.feedforward = leader, feedforward
         pa = plant.arrays()
@@ -1093,6 +1264,12 @@ class FusedTick:
             f["ring"][:] = sensors.ring
             sensors.ring = f["ring"]
         self.state = f["truth"] if sensors is not None else f["s"]  # the true state, recorded
+        self.wind = wind
+        if aero is not None:
+            model, source = aero[0], _thrust_source(pa, plant)
+            f["aero"][:] = aero_table(model, aero[1], source, plant.mixer.inverse if source >= 2 else None)
+            f["crange"][:] = pa.model.actuator_ctrlrange.reshape(n, -1, 2)[:, :4] if source == 3 else 0.0
+            i["acfg"][:] = (1, -1)
         self.gate = gate
         if gate is not None:  # the first tick updates it (as every tick on the numpy tick)
             radio = gate.radio
@@ -1124,7 +1301,7 @@ class FusedTick:
         q, v, hist = pa.qpos, pa.qvel, net.history
         self._front = _entry(k_front, q, v, self.F, self.fo, self.I, self.io, hist.buffer, self.hist_tan, 0, self.lag,
                              0.0, float(net.own_delay), float(net.period), self.max_tilt, False,
-                             self.out, self.half_hold, self.xfrc, self.lag_act, self.dynprm, self.P)
+                             self.out, self.half_hold, self.xfrc, self.lag_act, self.dynprm, self.P, pa.xmat, pa.qfrc)
         self.step = functools.partial(mujoco.mj_step, plant.model, plant.data)  # (nstep=n): no plant frame
         self.tick = self._tick_function()
         # uncompiled, or where MuJoCo's errors cannot be caught in compiled code (guard.unavailable()),
@@ -1139,11 +1316,13 @@ class FusedTick:
         rows = self.chunk if leader is not None else 0  # a virtual leader's free-joint rows and feedforward a tick
         self._lead = (np.zeros((rows, 7)), np.zeros((rows, 6)), np.zeros((rows, 3)))
         self._noise = np.zeros((self.chunk if sensors is not None and sensors.noisy else 0, n, 12))  # a sample tick's draw
+        self._winds = np.zeros((self.chunk if wind is not None else 0, n, 3))  # each tick's wind
         self._run = _entry(k_run, q, v, self.F, self.fo, self.I, self.io, hist.buffer, self.hist_tan, 0, 0, False,
                            self.lag, float(self.rate), self.own_delay, self.period, self.max_tilt, pa.warnings,
                            pa.fatal, self.out, self.half_hold, self.xfrc, self.lag_act, self.dynprm, self.P, self._D, self._L, self.mj_step, self._ctx.ctypes.data,
                            pa.model._address, pa.data._address, self.nstep, self.every,
-                           self.last, _NO_ROWS, 0, 0.0, 0.0, *self._lead, 0, self.found, False, self._noise)  # the row arrays' types: the recorder comes later
+                           self.last, _NO_ROWS, 0, 0.0, 0.0, *self._lead, 0, self.found, False, self._noise,
+                           pa.xmat, pa.qfrc, self._winds)  # the row arrays' types: the recorder comes later
 
     def _messages(self, ka: int, kb: int) -> None:
         """The loss and delay draws of the messages sent in ticks ka..kb, in send order, into the
@@ -1158,8 +1337,11 @@ class FusedTick:
         for k in range(-(-ka // period) * period, kb + 1, period):
             self._noise[k - ka] = sensors.draw()
 
-    def _sensor_failure(self, t: float) -> str:
-        return str(StageFailure("the sensors ([sensing])", int(self.i["scfg"][_BAD]), t))
+    def _stage_failure(self, code: int, t: float) -> StageFailure:
+        """The numpy tick's StageFailure for a stage's non-finite output."""
+        if code == _SENSORS:
+            return StageFailure("the sensors ([sensing])", int(self.i["scfg"][_BAD]), t)
+        return StageFailure("the aerodynamics ([aero] and [wind])", int(self.i["acfg"][1]), t)
 
     def _leader_rows(self, ka: int, kb: int) -> None:
         """The virtual leader's free-joint rows and feedforward of ticks ka..kb (one vectorised call each)."""
@@ -1210,12 +1392,15 @@ class FusedTick:
                     self._leader_rows(ka, kb)
                 if self._noise.size:
                     self._draws(ka, kb)
+                if self.wind is not None:
+                    for j in range(kb - ka + 1):
+                        self._winds[j] = self.wind(ka + j)
                 sub, seen = ka, False  # the chunk goes on from a tick whose contacts Python looked at
                 while True:
                     try:
                         code, k, r = run(q, v, F, fo, I, io, hist.buffer, hist_tan, sub, kb, sub > 0 and not seen, lag,
                                          rate, *args, rec.n if mine is not None else 0, *tail, *self._lead, ka,
-                                         self.found, seen, self._noise)
+                                         self.found, seen, self._noise, pa.xmat, pa.qfrc, self._winds)
                     except SystemError as e:  # a MuJoCo callback's exception: the chunk's rows are not kept
                         guard.raise_callback_error(e)
                     # no call before these three: CPython sees a pending Ctrl-C at a call, so the kernel's
@@ -1235,9 +1420,9 @@ class FusedTick:
                 if code == _MJ_ERROR:  # in the steps after tick k - 1, as the bindings' FatalError there
                     hist.latest = k - 1
                     return "failed", (k - 1) / rate, guard.reason(guard.message(self._ctx))
-                if code == _SENSORS:
+                if code == _SENSORS or code == _AERO:
                     hist.latest = k - 1
-                    return "failed", t, self.record(k, t, self.state, None, None, self._sensor_failure(t))
+                    return "failed", t, self.record(k, t, self.state, None, None, str(self._stage_failure(code, t)))
                 if code > _OK:
                     hist.latest = k - 1
                     if code == _AHEAD:
@@ -1298,6 +1483,7 @@ class FusedTick:
         gate_tick = self._gate_tick if self.gate is not None else None
         sensors, noise, state = self.sensors, f["noise"], self.state
         draws = sensors is not None and sensors.noisy
+        wind, wind_row, xmat, qfrc = self.wind, f["wind"], pa.xmat, pa.qfrc
 
         def tick(k: int) -> str:
             t = k / rate
@@ -1320,10 +1506,12 @@ class FusedTick:
                 net.age = d
             if draws and k % sensors.period == 0:
                 noise[:] = sensors.draw()
+            if wind is not None:
+                wind_row[:] = wind(k)
             code = front(q, v, F, fo, I, io, hist.buffer, hist_tan, k, lag, t, own_delay, period, max_tilt,
-                         bool(warnings[fatal].any()), out, half_hold, xfrc, lag_act, dynprm, P)
-            if code == _SENSORS:  # as the numpy tick: the loop records it, status failed
-                raise StageFailure("the sensors ([sensing])", int(self.i["scfg"][_BAD]), t)
+                         bool(warnings[fatal].any()), out, half_hold, xfrc, lag_act, dynprm, P, xmat, qfrc)
+            if code == _SENSORS or code == _AERO:  # as the numpy tick: the loop records it, status failed
+                raise self._stage_failure(code, t)
             if code > _OK:
                 if code == _AHEAD:
                     raise RuntimeError("history read ahead of the newest published sample")

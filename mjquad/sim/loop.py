@@ -332,6 +332,10 @@ class _Realism:
             return None
         return self.wind.step() if k and k % self._wind_hold == 0 else self.wind.current()
 
+    def aero_stage(self):
+        """``(Aerodynamics, ticks between its position factors)`` for a compiled tick, or None."""
+        return None if self.aero is None else (self.aero, self._hold)
+
     def push(self, k: int, s: np.ndarray, plant) -> None:
         """Tick k's aerodynamic wrench from the true state ``s`` onto the plant (StageFailure, and
         nothing applied, when it is not finite)."""
@@ -393,7 +397,8 @@ def _compiled(kernel, loop):
                                loop.n_ticks, MAX_TILT, MAX_CONSENSUS_ERROR)
         monitors = None if loop.separation is None else (loop.separation, loop.contacts)
         fused = kernel.FusedTick(loop.plant, loop.net, loop.ctrl.arrays(), timing, loop.record, loop.setup.leader,
-                                 loop.ctrl.feedforward, monitors, loop.gate, loop.real.sensors)
+                                 loop.ctrl.feedforward, monitors, loop.gate, loop.real.sensors,
+                                 loop.real.wind_now if loop.real.wind is not None else None, loop.real.aero_stage())
         if kernel.COMPILED and not fused.chunks:
             _unavailable("MuJoCo's errors cannot be caught in compiled code here", RuntimeError(guard.unavailable()),
                          "the compiled tick steps through the bindings instead")
@@ -454,12 +459,12 @@ class _Loop:
             self.rec = StreamRecorder(topo.n_agents, topo.n_channels, overdue, stream_directory(stream), extras=extras)
 
     def _plain(self) -> bool:
-        """No per-tick step the fused tick lacks: the observer, wind and aerodynamics (the
+        """No per-tick step the fused tick lacks: the observer (the
         safety filter is a wrapper, formation offsets that turn with the leader are per tick and
         delay, and a gate with packets, a sensor freeze or radio shadowing: kernel.eligible
         refuses them)."""
         real = self.real
-        return all(x is None for x in (real.observer, real.wind, real.aero))
+        return real.observer is None
 
     def _monitors(self) -> None:
         """Collision events from MuJoCo's contacts and the separation at the control rate."""

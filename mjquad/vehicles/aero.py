@@ -159,6 +159,17 @@ class Aerodynamics:
         self._force = np.zeros((n_agents, 3))
         self._torque = np.zeros((n_agents, 3))
 
+    def constants(self) -> dict:
+        """The model's terms and constants as plain numbers and arrays (a compiled tick's copy):
+        the enabled terms, 1 / k_T, the floor, R, c1 (R / 4)^2, c2, c3, dz_min, minus the body
+        drag per axis, the (4, 18) H-force maps, the hubs (4, 3), their ground-effect moment arms
+        (4, 3) and each vehicle's weight (N,)."""
+        _, c2, c3 = self.p.downwash
+        return {"body": self._body, "rotor": self._rotor, "ground": self._ground, "down": self._down,
+                "inv_kT": self._inv_kT, "floor": self._floor, "radius": self.p.rotor_radius, "c1r2": self._c1r2,
+                "c2": c2, "c3": c3, "dz_min": self._dz_min, "neg_cd": self._neg_cd.copy(), "Ms": self._Ms.copy(),
+                "hubs": self._r.copy(), "rz": self._rz.copy(), "weight": self._weight.copy()}
+
     def wrench(self, pos: np.ndarray, vel: np.ndarray, R: np.ndarray, thrusts: np.ndarray,
                wind: np.ndarray | None, refresh: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """World force and torque ``(N, 3)`` from positions, world velocities [m/s], body-to-world

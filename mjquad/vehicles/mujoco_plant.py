@@ -46,6 +46,8 @@ class PlantArrays:
             else None.
         act: (N * 4,) the rotors' lag state (``data.act``; empty without a lag); dynprm: the
             model's ``actuator_dynprm`` (column 0: each rotor's time constant).
+        xmat: (N, 9) the vehicle bodies' rotation matrices (``data.xmat``, as :meth:`MujocoPlant.rotation`
+            reads them); qfrc: (N, 6) the free joints' ``qfrc_applied`` (:meth:`MujocoPlant.apply_joint_wrench`).
     """
 
     qpos: np.ndarray
@@ -60,6 +62,8 @@ class PlantArrays:
     lag: tuple[float, float] | None = None
     act: np.ndarray | None = None
     dynprm: np.ndarray | None = None
+    xmat: np.ndarray | None = None
+    qfrc: np.ndarray | None = None
 
 
 def free_joint_rows(states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -250,7 +254,8 @@ class MujocoPlant:
         command and reads the state in place (see :class:`PlantArrays`)."""
         xfrc = self.data.xfrc_applied[self.fleet.body_rows] if self._ctrl is None else None
         return PlantArrays(self._qpos, self._qvel, self._ctrl, xfrc, self._warnings, self._fatal, self.model, self.data,
-                           self.mixer if self.rotors else None, self._updown, self.data.act, self.model.actuator_dynprm)
+                           self.mixer if self.rotors else None, self._updown, self.data.act, self.model.actuator_dynprm,
+                           self.data.xmat[self.fleet.body_rows], self.data.qfrc_applied.reshape(self.n_agents, 6))
 
     def bind_body_rates(self, rates: np.ndarray) -> None:
         """:meth:`body_rates` reads ``rates`` (N, 3) from now on (a compiled tick writes them)."""
