@@ -85,6 +85,8 @@ def draw(rng: np.random.Generator) -> dict:
         if rng.random() < 0.5:
             faults.append({"time": faults[0]["until"] + float(rng.uniform(0.01, 0.1)), "kind": "motor-failure",
                            "agent": 1})  # after the silence: a failed vehicle's channels drop
+        if rng.random() < 0.4:  # a sensor freezes: the law flies stale values, the record the truth
+            faults.append({"time": float(rng.uniform(0.05, 0.5)), "kind": "sensor-freeze", "agent": 2})
         sets["faults"] = faults
         if rng.random() < 0.5:
             sets["network.radio.range"] = float(rng.uniform(3.0, 30.0))
@@ -204,6 +206,7 @@ def test_the_draws_cover_every_kind_they_name():
     gated = [c for c in cases if "faults" in c]
     assert {c["faults"][0]["kind"] for c in gated} == {"outage", "leader-loss"}
     assert any(len(c["faults"]) == 2 for c in gated) and any("network.radio.range" in c for c in gated)
+    assert any(f["kind"] == "sensor-freeze" for c in gated for f in c["faults"])
     aero = [c for c in cases if "aero.body_drag" in c]
     assert all(any(c[f"aero.{t}"] for t in ("rotor_drag", "body_drag", "ground_effect", "downwash")) for c in aero)
     assert all(any(c[f"aero.{t}"] for c in aero) for t in ("rotor_drag", "body_drag", "ground_effect", "downwash"))

@@ -101,11 +101,17 @@ CASES = {
                                                                (-0.1, 0, -0.2), (0, -0.1, 0.3), (0.05, 0.05, 0.8)))),
     "wind alone (recorded, no aerodynamics)": scenario.override(_short("thesis-f"), {
         "wind.mean": [1.0, 0.5, 0.0], "wind.sigma": 0.3}),
+    "faults: a sensor freezes, then another with sensing on": dataclasses.replace(scenario.override(
+        _short("thesis-tv-sine"), {"sensing.position_noise": 0.01, "sensing.rate": 250.0}), faults=(
+        FaultConfig(time=0.3, kind="sensor-freeze", agent=2, until=1.2), FaultConfig(time=0.9, kind="sensor-freeze", agent=1))),
+    "faults: a sensor freezes (no sensing)": dataclasses.replace(_short("thesis-f"), faults=(
+        FaultConfig(time=0.4, kind="sensor-freeze", agent=3),)),
     "switching graphs": scenario.override(_short("thesis-f", 2.0), {
         "network.switching.mode": "schedule", "network.switching.graphs": ["f", "a", "f"],
         "network.switching.times": [0.0, 0.6, 1.4]}),
 }
-GATED = [name for name in CASES if name.startswith(("faults", "radio", "switching", "a single rotor", "sensing with faults"))]
+GATED = [name for name in CASES if name.startswith(("faults", "radio", "switching", "a single rotor", "sensing with faults"))
+         and "freezes" not in name]
 SATURATING = ("rotors at their limits, yaw-first, spin-up and spin-down lag", "rotors at their limits, clipped, instant")
 
 
@@ -132,7 +138,7 @@ def test_fused_tick_agrees_with_the_numpy_tick_to_rounding(name):
     for key in ("delays", "lost", "saturated"):
         if key in a.extra:
             np.testing.assert_array_equal(b.extra[key], a.extra[key], err_msg=key)
-    for key in ("rotor_commands", "rotor_thrusts"):
+    for key in ("rotor_commands", "rotor_thrusts", "wind"):
         if key in a.extra:
             _close(b.extra[key], a.extra[key], key)
     if name in SATURATING:  # the mixer's policy is what is compared
@@ -152,6 +158,10 @@ def test_fused_tick_agrees_with_the_numpy_tick_to_rounding(name):
         _same_figures(sb[key], value, key)
     if name in GATED:  # what is compared happened: masks changed, channels blocked
         assert len(sa["events"]) >= 2 and a.channels["blocked"].sum() > 0
+    if "freezes" in name:  # a frozen agent flies on stale values; the record keeps its true motion
+        assert any(ev["kind"] == "sensor-freeze" for ev in sa["events"])
+        after = a.states[np.searchsorted(a.times, 0.5):, 2 if "then another" in name else 3]
+        assert np.ptp(after[:, 0:3], axis=0).max() > 1e-3
     if name == "a single rotor's failure":
         after = a.extra["rotor_commands"][np.searchsorted(a.times, 1.01), 1]  # rotor 2 stopped, the others on
         assert after[2] == 0.0 and after.min(initial=1.0, where=np.arange(4) != 2) > 0.05
@@ -208,7 +218,7 @@ def test_fused_tick_covers_only_what_it_computes_the_same():
     faults = dataclasses.replace(sc, faults=(FaultConfig(time=0.05, kind="link-down", links=((3.0, 1.0),)),))
     assert sim._Loop(sim.resolve(faults), None).fused is not None  # a gate: compiled
     frozen = dataclasses.replace(sc, faults=(FaultConfig(time=0.05, kind="sensor-freeze", agent=2),))
-    assert sim._Loop(sim.resolve(frozen), None).fused is None  # the law would fly a state the record lacks
+    assert sim._Loop(sim.resolve(frozen), None).fused is not None  # a frozen sensor: compiled
     gated_packets = dataclasses.replace(faults, network=dataclasses.replace(sc.network, semantics="packet"))
     assert sim._Loop(sim.resolve(gated_packets), None).fused is None
     helix = _short("formation-helix", 0.1)  # offsets turning with the leader

@@ -80,3 +80,18 @@ def test_same_seed_same_bits_other_seed_other_gusts():
     _, c = _draw(cfg, n=3, ticks=600, seed=12)
     assert np.array_equal(a, b) and not np.allclose(a, c)
     assert not np.allclose(a[:, 0], a[:, 1])  # vehicles get independent gusts
+
+
+def test_the_discretisation_exponential_agrees_with_scipys():
+    """W._expm (numpy products, no BLAS threads) against scipy.linalg.expm on the Van Loan
+    matrices of the Dryden filters, over the time constants and steps a run uses."""
+    import scipy.linalg
+
+    for T in (0.05, 0.5, 5.0, 33.0):
+        for dt in (0.001, 0.01, 0.1):
+            for A, B, _ in (W._first_order(T), W._second_order(T)):
+                n = A.shape[0]
+                M = np.zeros((2 * n, 2 * n))
+                M[:n, :n], M[:n, n:], M[n:, n:] = -A, B @ B.T, A.T
+                want = scipy.linalg.expm(M * dt)
+                assert np.abs(W._expm(M * dt) - want).max() <= 1e-12 * np.abs(want).max()

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
+from mjquad.cli.sweep import whole_number
 from mjquad.scenario.presets import PRESETS
 
 SECTIONS = ("sim", "design", "render", "stream", "effects", "safety", "faults")  # effects: issue 10 C's per-tick cost
@@ -89,16 +90,6 @@ def _print(out: dict, indent: str = "") -> None:
             print(f"{indent}{k:32s} {v:.6g}" if isinstance(v, float) else f"{indent}{k:32s} {v}")
 
 
-def _count(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        v = 0
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"{text!r}: expected a whole number >= 1")
-    return v
-
-
 def _positive(text: str) -> float:
     import math
 
@@ -126,7 +117,7 @@ def register(sub) -> None:
     p.add_argument("--only", nargs="+", choices=SECTIONS, help="sections to run (default sim, design, render)")
     p.add_argument("--montecarlo-base", default="thesis-f", choices=sorted(PRESETS), metavar="PRESET",
                    help="montecarlo: the preset drawn (default thesis-f, whose sweep file flies Euler)")
-    p.add_argument("--montecarlo-runs", type=_count, default=256, metavar="N", help="montecarlo: runs (default 256)")
+    p.add_argument("--montecarlo-runs", type=whole_number, default=256, metavar="N", help="montecarlo: runs (default 256)")
     p.add_argument("--montecarlo-duration", type=_positive, default=None, metavar="S",
                    help="montecarlo: seconds a run (default the preset's, 120)")
     p.add_argument("--stream-duration", type=_positive, default=3600.0, metavar="S",

@@ -36,7 +36,8 @@ def cmd_sweep(a: argparse.Namespace) -> int:
     return 0
 
 
-def _workers(text: str) -> int:
+def whole_number(text: str) -> int:
+    """argparse type: an integer >= 1 (workers, runs)."""
     try:
         n = int(text)
     except ValueError:
@@ -49,7 +50,7 @@ def _workers(text: str) -> int:
 def add_run_options(p) -> None:
     """Where and how a sweep's runs go (``mjquad sweep`` and ``mjquad map``)."""
     where = p.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=_workers, metavar="N", help="local processes (default: every core)")
+    where.add_argument("--workers", type=whole_number, metavar="N", help="local processes (default: every core)")
     where.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="a Dask scheduler's address (dask scheduler)")
     p.add_argument("--keep-trajectories", action="store_true", help="also write each run's result to DIR/runs/<hash>/")
     p.add_argument("--plugin", action="append", default=[], metavar="MODULE",

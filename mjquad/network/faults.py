@@ -335,6 +335,13 @@ class Gate:
             times.append(sw.times[self._graph + 1])
         return float(min(times)) if times else np.inf
 
+    def new_freezes(self) -> np.ndarray:
+        """``(N,)`` the agents whose sensors froze at the last update, taken (a compiled tick keeps
+        the frozen values itself; :meth:`sensed` takes them on the numpy tick)."""
+        new = self._freeze_new
+        self._freeze_new = np.zeros_like(new)
+        return new
+
     def flying(self) -> np.ndarray:
         """``(N,)`` True for the agents whose motors run (a falling vehicle may tumble)."""
         return ~(self.cut | self.rotor_cut.any(axis=1))

@@ -53,6 +53,7 @@ from numba.core.imputils import impl_ret_borrowed
 from numba.extending import intrinsic
 from numba.np.arrayobj import make_array, populate_array
 
+from mjquad.control.mixer import AT_LIMIT_RTOL
 from mjquad.control.protocol import Wrench
 from mjquad.core.errors import StageFailure
 from mjquad.control.thesis import ThesisController
@@ -474,6 +475,29 @@ def _downwash(s, tab, held):
 
 
 @_njit(cache=True)
+def freeze(s, nu, tanc, trig, frozen, fstate, fnu):
+    """Gate.sensed: an agent whose sensors froze (``frozen`` flat (2, N): frozen, newly frozen)
+    keeps the state and body rates of the tick they froze at, with their tangents and cosines."""
+    n = s.shape[0]
+    for i in range(n):
+        if frozen[n + i] != 0:
+            frozen[n + i] = 0
+            for j in range(12):
+                fstate[i, j] = s[i, j]
+            for j in range(3):
+                fnu[i, j] = nu[i, j]
+        if frozen[i] == 0:
+            continue
+        for j in range(12):
+            s[i, j] = fstate[i, j]
+        for j in range(3):
+            nu[i, j] = fnu[i, j]
+        phi, theta = s[i, 3], s[i, 4]
+        tanc[i], tanc[n + i] = math.tan(phi), math.tan(theta)
+        trig[0, i], trig[1, i], trig[2, i], trig[3, i] = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta)
+
+
+@_njit(cache=True)
 def gate_rows(n, receivers, cfg, chan, blocked, delivered, stacked, tan_stacked, last, last_tan):
     """Network._gated on the delivered rows, with the ``delivered`` and ``blocked`` counters of a
     signal: a silent channel (``chan[0]`` = up, ``chan[1]`` = hold, flat (3, E)) shows its
@@ -761,14 +785,14 @@ def write_xfrc(act, qpos, qvel, half_hold, xfrc):
 _F = ("ang", "tanc", "s", "nu", "stacked", "tan_stacked", "u", "virtual", "act", "chains",
       "diff", "params", "LK", "weights", "initial", "initial_tan", "times", "targ", "last_read", "d", "trig", "ff", "mix", "pk",
       "offsets", "sep", "prev_vel", "last_nbr", "last_tan", "radio", "truth", "truth_nu", "ring", "bias", "noise",
-      "wind", "aero", "held", "crange")
+      "wind", "aero", "held", "crange", "fstate", "fnu")
 _I = ("counts", "readers", "receivers", "starts", "has_in", "sent", "delivered", "reordered", "dropped", "queued",
-      "overflow", "lostrow", "pairs", "watch", "chan", "blocked", "gatecfg", "grounded", "rotor_cut", "senders", "scfg", "acfg")
+      "overflow", "lostrow", "pairs", "watch", "chan", "blocked", "gatecfg", "grounded", "rotor_cut", "senders", "scfg", "acfg", "frozen")
 (ANG, TANC, S, NU, STACKED, TAN_STACKED, U, VIRTUAL, ACT, CHAINS, DIFF, PARAMS, LK, WEIGHTS, INITIAL,
  INITIAL_TAN, TIMES, TARG, LAST_READ, D, TRIG, FF, MIX, PK, OFFSETS, SEP, PREV_VEL, LAST_NBR, LAST_TAN,
- RADIO, TRUTH, TRUTH_NU, RING, BIAS, NOISE, WIND, AERO, HELD, CRANGE) = range(len(_F))
+ RADIO, TRUTH, TRUTH_NU, RING, BIAS, NOISE, WIND, AERO, HELD, CRANGE, FSTATE, FNU) = range(len(_F))
 (COUNTS, READERS, RECEIVERS, STARTS, HAS_IN, SENT, DELIVERED, REORDERED, DROPPED, QUEUED, OVERFLOW, LOSTROW, PAIRS,
- WATCH, CHAN, BLOCKED, GATECFG, GROUNDED, ROTOR_CUT, SENDERS, SCFG, ACFG) = range(len(_I))
+ WATCH, CHAN, BLOCKED, GATECFG, GROUNDED, ROTOR_CUT, SENDERS, SCFG, ACFG, FROZEN) = range(len(_I))
 _PROBLEM, _CONSENSUS, _MJ_ERROR, _CONTACT, _GATE = 4, 5, 6, 7, 8
 _GATED, _NEXT, _RANGED, _KEEP, _FIRST, _ALL_UP = range(6)  # gatecfg: gated, the next tick due, radio, keep last, ...
 _SENSED, _SPERIOD, _LATENCY, _TAKEN, _HELD, _DEPTH, _NOISY, _BAD = range(8)  # scfg: the sensors' figures and state
@@ -776,13 +800,14 @@ _SENSORS = 9  # the sensors' output is not finite (agent scfg[_BAD]): status fai
 _AERO = 10  # the aerodynamic wrench is not finite (agent acfg[1]): likewise
 
 
-def _shapes(n: int, e: int, n_in: int, n_pairs: int = 0, gated: bool = False, depth: int = 0) -> tuple[dict, dict]:
+def _shapes(n: int, e: int, n_in: int, n_pairs: int = 0, gated: bool = False, depth: int = 0,
+            freezes: bool = False) -> tuple[dict, dict]:
     """The workspace's buffers; ``n_pairs``: the agent pairs a separation monitor watches (0: none);
     ``gated``: a channel gate (faults, radio range, switching graphs); ``depth``: the sensors'
-    samples in flight (0: no sensing)."""
+    samples in flight (0: no sensing); ``freezes``: a sensor may freeze (a fault)."""
     m = n + e
     g = e if gated else 0
-    t = n if depth else 0
+    t = n if depth or freezes else 0
     f = {"ang": (3 * n,), "tanc": (2 * n,), "s": (n, 12),
          "nu": (n, 3), "stacked": (m, 12), "tan_stacked": (4, m), "u": (n, 4), "virtual": (n, 3), "act": (n, 4),
          "chains": (n + m, 10), "diff": (e, 10), "params": (9,), "LK": (2, 10, 3), "weights": (e,),
@@ -791,11 +816,11 @@ def _shapes(n: int, e: int, n_in: int, n_pairs: int = 0, gated: bool = False, de
          "offsets": (n + m, 10), "sep": (4,), "prev_vel": (2, n, 3) if n_pairs else (0, n, 3),
          "last_nbr": (g, 12), "last_tan": (g, 4), "radio": (1,), "truth": (t, 12), "truth_nu": (t, 3),
          "ring": (depth, n, 12), "bias": (12,), "noise": (n, 12), "wind": (n, 3), "aero": (AERO_SIZE + n,),
-         "held": (n, 5), "crange": (n, 4, 2)}
+         "held": (n, 5), "crange": (n, 4, 2), "fstate": (t, 12), "fnu": (t, 3)}
     i = {"counts": (2,), "readers": (m,), "receivers": (e,), "starts": (n_in,), "has_in": (n_in,),
          "sent": (e,), "delivered": (e,), "reordered": (e,), "dropped": (e,), "queued": (e,), "overflow": (e,),
          "lostrow": (e,), "pairs": (2, n_pairs), "watch": (2,), "chan": (3, g), "blocked": (g,), "gatecfg": (6,),
-         "grounded": (2, n), "rotor_cut": (n, 4), "senders": (g,), "scfg": (8,), "acfg": (2,)}
+         "grounded": (2, n), "rotor_cut": (n, 4), "senders": (g,), "scfg": (8,), "acfg": (2,), "frozen": (2, n)}
     return f, i
 
 
@@ -865,7 +890,8 @@ def views(F, fo, I, io):
                    _v1(I, io, GATECFG), _v1(I, io, CHAN), _v1(I, io, BLOCKED), _v1(I, io, GROUNDED), _v2(I, io, ROTOR_CUT, 4),
                    _v2(F, fo, LAST_NBR, 12), _v2(F, fo, LAST_TAN, 4), _v2(F, fo, TRUTH, 12), _v2(F, fo, TRUTH_NU, 3),
                    _v1(F, fo, RING), _v1(F, fo, BIAS), _v2(F, fo, NOISE, 12), _v1(I, io, SCFG),
-                   _v2(F, fo, WIND, 3), _v1(F, fo, AERO), _v2(F, fo, HELD, 5), _v1(F, fo, CRANGE), _v1(I, io, ACFG))
+                   _v2(F, fo, WIND, 3), _v1(F, fo, AERO), _v2(F, fo, HELD, 5), _v1(F, fo, CRANGE), _v1(I, io, ACFG),
+                   _v1(I, io, FROZEN), _v2(F, fo, FSTATE, 12), _v2(F, fo, FNU, 3))
     return law_views, front_views
 
 
@@ -911,6 +937,11 @@ def _front(V, W, qpos, qvel, hist, hist_tan, k, lag, t, own_delay, period, max_t
         scfg[_BAD] = sense(k, s, nu, tanc, trig, W[23], W[24], W[25], W[26], W[27], scfg)
         if scfg[_BAD] >= 0:
             return _SENSORS
+    elif W[23].shape[0] > 0:  # a sensor may freeze: the record keeps the truth
+        W[23][:, :] = s
+        W[24][:, :] = nu
+    if gated and W[23].shape[0] > 0:
+        freeze(s, nu, tanc, trig, W[34], W[35], W[36])
     if not packet:  # a signal: every channel carries every tick (a gated one: those up)
         for c in range(sent.size):
             sent[c] += 1
@@ -955,7 +986,7 @@ def _aero_stage(k, V, W, out, lag_act, xmat, qfrc):
     if acfg[0] == 0:
         return _OK
     tab = W[30]
-    state = W[23] if W[28][_SENSED] != 0 else V[0]
+    state = W[23] if W[23].shape[0] > 0 else V[0]
     acfg[1] = aero_wrench(k, state, xmat, W[29], int(tab[_ASRC]), V[15], out, lag_act, _rows(W[32], 8), tab, W[31], qfrc)
     return _AERO if acfg[1] >= 0 else _OK
 
@@ -1059,7 +1090,7 @@ def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own
     cfg, chan, receivers, senders, radio = W[16], W[17], V[9], _v1(I, io, SENDERS), _v1(F, fo, RADIO)
     scfg, noise_row, wind_row = W[28], W[27], W[29]
     sensed = scfg[_SENSED] != 0
-    state = W[23] if sensed else V[0]  # what is recorded: the true state
+    state = W[23] if W[23].shape[0] > 0 else V[0]  # what is recorded: the true state
     for k in range(ka, kb + 1):
         if (k > ka or lead) and _guarded(step, model, data, nstep, ctx) != 0:
             return _MJ_ERROR, k, r  # mju_error in the steps after tick k - 1: the message is in ctx
@@ -1093,7 +1124,8 @@ def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own
         if k % every == 0 or k == last:
             if rec[0].size == 0:
                 return _OK, k, r
-            _row(rec, r, k / rate, state, V, P[8] if packet else (delays[j] if lag < 0 else delays[0]), overdue)
+            _row(rec, r, k / rate, state, V, P[8] if packet else (delays[j] if lag < 0 else delays[0]), overdue, out,
+                 lag_act, wind_row)
             r += 1
             if consensus_error(state) > limit:
                 return _CONSENSUS, k, r
@@ -1101,11 +1133,28 @@ def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own
 
 
 @_njit(cache=True)
-def _row(rec, r, t, s, V, d, overdue):
-    """Recorder._row of a tick (its true state ``s``) with its command and delivery."""
-    times, states, inputs, actuators, delays, lost = rec
-    u, act = V[13], V[15]
+def _row(rec, r, t, s, V, d, overdue, ctrl, lag_act, wind):
+    """Recorder._row of a tick (its true state ``s``) with its command and delivery, and the extra
+    columns it has (empty arrays: none): the rotors' commands, thrusts (the lag's state, else the
+    commands) and whether any is at its box (Mixer.at_limit), the wind."""
+    times, states, inputs, actuators, delays, lost, commands, thrusts, saturated, winds = rec
+    u, act, mix = V[13], V[15], V[19]
     times[r] = t
+    if commands.shape[0] > 0:
+        lagged = lag_act.size > 0
+        for i in range(s.shape[0]):
+            at = False
+            for j in range(4):
+                f, f_max = ctrl[i, j], mix[_FMAX + j]
+                commands[r, i, j] = f
+                thrusts[r, i, j] = lag_act[4 * i + j] if lagged else f
+                tol = AT_LIMIT_RTOL * f_max
+                at = at or f <= tol or f >= f_max - tol
+            saturated[r, i] = at
+    if winds.shape[0] > 0:
+        for i in range(s.shape[0]):
+            for j in range(3):
+                winds[r, i, j] = wind[i, j]
     for i in range(s.shape[0]):
         for j in range(12):
             states[r, i, j] = s[i, j]
@@ -1129,7 +1178,9 @@ def _entry(fn, *args):
     return fn.compile(sig)
 
 
-_NO_ROWS = tuple(np.zeros((0,) * d) for d in (1, 3, 3, 3, 2)) + (np.zeros((0, 0), dtype=bool),)
+_NO_ROWS = (tuple(np.zeros((0,) * d) for d in (1, 3, 3, 3, 2)) + (np.zeros((0, 0), dtype=bool),)
+            + (np.zeros((0, 0, 0)), np.zeros((0, 0, 0)), np.zeros((0, 0), dtype=bool), np.zeros((0, 0, 0))))
+_ROW_EXTRAS = ("rotor_commands", "rotor_thrusts", "saturated", "wind")  # the extra columns the kernel writes
 _NO_PACKETS = (np.zeros((0, 0, 12)), np.zeros(0, np.int64), np.zeros((0, 0)), np.zeros((0, 0), dtype=bool),
                np.zeros(0, np.int64), np.zeros((0, 12)), np.zeros(0, np.int64), np.zeros(0), np.zeros(0))
 
@@ -1149,12 +1200,14 @@ def _packet_views(net) -> tuple[tuple, np.ndarray]:
 
 def _recorder_rows(rec):
     """The in-memory Recorder's row arrays for :func:`k_run` (times, states, inputs, actuators,
-    delays, lost), or None for any other recorder (streamed, or with extra columns)."""
+    delays, lost, then the extra columns it writes: :data:`_ROW_EXTRAS`, empty where absent), or
+    None for any other recorder (streamed, or with other extra columns)."""
     from mjquad.sim.recorder import Recorder
 
-    if type(rec) is not Recorder or rec.extras:
+    if type(rec) is not Recorder or not set(rec.extras) <= set(_ROW_EXTRAS):
         return None
-    return rec.times, rec.states, rec.inputs, rec.actuators, rec.delays, rec.lost
+    return (rec.times, rec.states, rec.inputs, rec.actuators, rec.delays, rec.lost,
+            *(rec.extras[name] if name in rec.extras else empty for name, empty in zip(_ROW_EXTRAS, _NO_ROWS[6:])))
 
 
 def eligible(plant, ctrl, net, setup, gate=None) -> bool:
@@ -1181,12 +1234,12 @@ def _thrust_source(pa, plant) -> int:
 
 def _gate_compiled(gate, plant, net) -> bool:
     """A gate the kernel flies: signal semantics (a gated packet network's sends and in-flight
-    losses are not compiled), no sensor freeze (the law would fly a state the record does not
-    keep), no radio shadowing (a loss draw a tick), single-rotor failures only on rotor actuators."""
+    losses are not compiled), no radio shadowing (a loss draw a tick), single-rotor failures only
+    on rotor actuators."""
     sc = gate.schedule
     rotors = sc is not None and sc.rotor_cut is not None and bool(sc.rotor_cut.any())
-    return (net.semantics == "signal" and (sc is None or not sc.freeze.any())
-            and (gate.radio is None or gate.radio.shadowing == 0.0) and (not rotors or bool(plant.rotors)))
+    return (net.semantics == "signal" and (gate.radio is None or gate.radio.shadowing == 0.0)
+            and (not rotors or bool(plant.rotors)))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -1238,8 +1291,9 @@ class FusedTick:
         self.own_delay, self.period = float(net.own_delay), float(net.period)
         separation, self.contacts = monitors if monitors is not None else (None, None)
         depth = 0 if sensors is None else sensors.ring.shape[0]
+        freezes = gate is not None and gate.schedule is not None and bool(gate.schedule.freeze.any())
         shapes = _shapes(n, e, law.has_in.size, 0 if separation is None else separation.pairs.shape[1], gate is not None,
-                         depth)
+                         depth, freezes)
         self.F, self.fo, f = _pack(shapes[0], _F, np.float64)
         self.I, self.io, i = _pack(shapes[1], _I, np.int64)
         hist = net.history
@@ -1263,7 +1317,7 @@ class FusedTick:
             f["bias"][:] = sensors.bias
             f["ring"][:] = sensors.ring
             sensors.ring = f["ring"]
-        self.state = f["truth"] if sensors is not None else f["s"]  # the true state, recorded
+        self.state = f["truth"] if sensors is not None or freezes else f["s"]  # the true state, recorded
         self.wind = wind
         if aero is not None:
             model, source = aero[0], _thrust_source(pa, plant)
@@ -1295,7 +1349,7 @@ class FusedTick:
         self.xfrc = pa.ctrl is None
         self.half_hold = 0.5 * timing.steps_per_control * timing.physics_dt  # the wrench is held this long
         self.out = pa.xfrc if self.xfrc else pa.ctrl
-        plant.bind_body_rates(f["truth_nu"] if sensors is not None else f["nu"])  # body_rates() reads the kernel's
+        plant.bind_body_rates(f["truth_nu"] if sensors is not None or freezes else f["nu"])  # body_rates() reads the kernel's
         self.every, self.last, self.nstep = timing.controls_per_record, timing.n_ticks, timing.steps_per_control
         self.pa = pa
         q, v, hist = pa.qpos, pa.qvel, net.history
@@ -1413,8 +1467,11 @@ class FusedTick:
                     self._look(k, code)
                     sub, seen = k, True
                 t = k / rate
-                if not self.packet:  # (a packet network's ages are the kernel's: Network.age is its array)
-                    net.age = D[k - ka if lag < 0 else 0].copy()
+                # the ages of the last tick that delivered (a stop before tick k's delivery: k - 1, whose
+                # ages the previous chunk left when k is its first); a packet network's are the kernel's
+                done = k if code in (_OK, _CONSENSUS, _AERO) else k - 1
+                if not self.packet and done >= ka:
+                    net.age = D[done - ka if lag < 0 else 0].copy()
                 if code == _CONSENSUS:
                     return "diverged", t, f"consensus error beyond {limit:g} m"
                 if code == _MJ_ERROR:  # in the steps after tick k - 1, as the bindings' FatalError there
@@ -1463,6 +1520,9 @@ class FusedTick:
         grounded = i["grounded"]
         grounded[0] = np.where(gate.cut, 2, np.where(gate.rotor_cut.any(axis=1), 1, 0))
         i["rotor_cut"][:] = gate.rotor_cut  # (N, R): R is 1 (none stopped yet) or the rotors
+        frozen = i["frozen"]
+        frozen[0] = gate.frozen
+        frozen[1] |= gate.new_freezes()
         nxt = gate.next_change()  # a tick at or before it (a tick early updates nothing)
         cfg[_NEXT] = max(k + 1, int(math.floor((nxt - 1e-6) * self.rate))) if math.isfinite(nxt) else 1 << 62
 
@@ -1503,13 +1563,14 @@ class FusedTick:
             elif lag < 0:  # a whole-period constant delay needs no times (its sampler is a constant)
                 d = delays(t)
                 d_buf[:] = d
-                net.age = d
             if draws and k % sensors.period == 0:
                 noise[:] = sensors.draw()
             if wind is not None:
                 wind_row[:] = wind(k)
             code = front(q, v, F, fo, I, io, hist.buffer, hist_tan, k, lag, t, own_delay, period, max_tilt,
                          bool(warnings[fatal].any()), out, half_hold, xfrc, lag_act, dynprm, P, xmat, qfrc)
+            if d is not None and code in (_OK, _AERO):  # the ages of a tick that delivered
+                net.age = d
             if code == _SENSORS or code == _AERO:  # as the numpy tick: the loop records it, status failed
                 raise self._stage_failure(code, t)
             if code > _OK:

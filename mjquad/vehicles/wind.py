@@ -58,6 +58,22 @@ def _second_order(T: float):
     return A, B, C
 
 
+def _expm(M: np.ndarray) -> np.ndarray:
+    """exp(M) of a small matrix: scaling and squaring of a Taylor series, in numpy products
+    (scipy.linalg.expm starts OpenBLAS's threads, which then spin for about 0.4 s: measured, a
+    core's CPU time taken from the runs that share it)."""
+    norm = float(np.abs(M).sum(axis=0).max())
+    s = max(0, int(np.ceil(np.log2(norm))) + 1) if norm > 0.0 else 0
+    X = M / 2.0**s  # norm <= 1/2: 20 terms leave under 1e-24
+    E, term = np.eye(len(M)), np.eye(len(M))
+    for k in range(1, 21):
+        term = term @ X / k
+        E = E + term
+    for _ in range(s):
+        E = E @ E
+    return E
+
+
 def _discretise(A, B, C, sigma: float, dt: float):
     """(Ad, chol(Qd), C scaled so that the stationary output variance is sigma^2, chol(P))."""
     n = A.shape[0]
@@ -65,7 +81,7 @@ def _discretise(A, B, C, sigma: float, dt: float):
     C = C * (sigma / np.sqrt((C @ P @ C.T)[0, 0]))
     M = np.zeros((2 * n, 2 * n))  # Van Loan: expm([[-A, B B^T], [0, A^T]] dt)
     M[:n, :n], M[:n, n:], M[n:, n:] = -A, B @ B.T, A.T
-    E = scipy.linalg.expm(M * dt)
+    E = _expm(M * dt)
     Ad = E[n:, n:].T
     Qd = Ad @ E[:n, n:]
     return Ad, np.linalg.cholesky(0.5 * (Qd + Qd.T)), C, np.linalg.cholesky(P)
