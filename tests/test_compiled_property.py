@@ -2,7 +2,7 @@
 within the stated tolerance, for every key the compiled tick covers (topology, delay model and its
 parameters, torque map, transmission, rates, integrator, gains, seed, a virtual leader, rotor actuators with
 their limits, allocation policy and motor lag, packets with loss models and queues, world-frame formations
-with the separation and contact monitors, model mismatch, the channel gate: faults and radio range, sensing, aerodynamics and wind). Runs the tick does not cover
+with the separation and contact monitors, model mismatch, the channel gate: faults and radio range, sensing, aerodynamics and wind, the position observer). Runs the tick does not cover
 take the numpy tick in both modes (tests/test_kernel.py checks that path against the compiled one).
 
 Drawn with a fixed seed: a few cases in the quick suite, more under ``-m slow``.
@@ -105,6 +105,9 @@ def draw(rng: np.random.Generator) -> dict:
         if rng.random() < 0.7:
             sets.update({"wind.mean": [float(x) for x in rng.uniform(-3.0, 3.0, 3)],
                          "wind.sigma": float(rng.uniform(0.0, 0.8))})
+    if rng.random() < 0.2:  # the law flies a position observer's estimates
+        sets.update({"observer.state_source": "observer",
+                     "observer.initial_error": [float(x) for x in rng.uniform(-0.3, 0.3, 3)]})
     return sets
 
 
@@ -211,6 +214,7 @@ def test_the_draws_cover_every_kind_they_name():
     assert all(any(c[f"aero.{t}"] for t in ("rotor_drag", "body_drag", "ground_effect", "downwash")) for c in aero)
     assert all(any(c[f"aero.{t}"] for c in aero) for t in ("rotor_drag", "body_drag", "ground_effect", "downwash"))
     assert any("wind.sigma" in c for c in aero)
+    assert any(c.get("observer.state_source") == "observer" for c in cases)
     sensed = [c for c in cases if "sensing.rate" in c]
     assert len({c["sensing.rate"] / c["control_rate"] for c in sensed}) == 3 and any(c["sensing.latency"] for c in sensed)
     for c in cases[:20] + rotors[:10] + packets[:10] + formations[:10] + gated[:10] + sensed[:10] + aero[:10]:

@@ -106,6 +106,9 @@ CASES = {
         FaultConfig(time=0.3, kind="sensor-freeze", agent=2, until=1.2), FaultConfig(time=0.9, kind="sensor-freeze", agent=1))),
     "faults: a sensor freezes (no sensing)": dataclasses.replace(_short("thesis-f"), faults=(
         FaultConfig(time=0.4, kind="sensor-freeze", agent=3),)),
+    # the law flies a position observer's estimates from the sensed positions
+    "observer on thesis-f-realistic, the estimate starting off": scenario.override(_short("thesis-f-realistic"), {
+        "observer.state_source": "observer", "observer.initial_error": [0.5, -0.3, 0.2]}),
     "switching graphs": scenario.override(_short("thesis-f", 2.0), {
         "network.switching.mode": "schedule", "network.switching.graphs": ["f", "a", "f"],
         "network.switching.times": [0.0, 0.6, 1.4]}),
@@ -138,7 +141,7 @@ def test_fused_tick_agrees_with_the_numpy_tick_to_rounding(name):
     for key in ("delays", "lost", "saturated"):
         if key in a.extra:
             np.testing.assert_array_equal(b.extra[key], a.extra[key], err_msg=key)
-    for key in ("rotor_commands", "rotor_thrusts", "wind"):
+    for key in ("rotor_commands", "rotor_thrusts", "wind", "observer_error"):
         if key in a.extra:
             _close(b.extra[key], a.extra[key], key)
     if name in SATURATING:  # the mixer's policy is what is compared
@@ -228,7 +231,7 @@ def test_fused_tick_covers_only_what_it_computes_the_same():
     assert sim._Loop(sim.resolve(sensed), None).fused is not None  # sensing: compiled
     assert sim._Loop(sim.resolve(_short("thesis-f-realistic", 0.1)), None).fused is not None  # realism: compiled
     observed = scenario.override(_short("thesis-f-realistic", 0.1), {"observer.state_source": "observer"})
-    assert sim._Loop(sim.resolve(observed), None).fused is None  # the observer: the numpy tick
+    assert sim._Loop(sim.resolve(observed), None).fused is not None  # the observer: compiled
 
 
 def test_fused_tick_diverges_like_the_numpy_tick():

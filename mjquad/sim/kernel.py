@@ -11,8 +11,9 @@ contact sensor finds a contact, or one was open), the channel gate of a signal n
 radio range, switching graphs: Python updates the gate at the ticks it can change, the kernel
 applies its masks and cuts: :func:`gate_rows`, :func:`cut_wrench`, :func:`cut_rotors`) and
 sensing (:func:`sense`: the law and the network fly the sensors' samples, the record keeps the
-true state), wind and aerodynamics (:func:`aero_wrench` onto the free joints; the wind's rows
-from Python, a chunk ahead).
+true state; :func:`freeze`), the position observer (:func:`estimate`, :func:`advance`), wind
+and aerodynamics (:func:`aero_wrench` onto the free joints; the wind's rows from Python, a chunk
+ahead).
 
 Why: a numpy tick is about 150 small calls (about 140 us for 4 vehicles, 7x bare ``mj_step``).
 Here a tick is one compiled call from the free joints to the command (:func:`k_front`); in
@@ -475,6 +476,40 @@ def _downwash(s, tab, held):
 
 
 @_njit(cache=True)
+def estimate(s, obs, shown, sensed):
+    """PositionObserver.estimate: the sensed position and attitude kept (``sensed``), what the law
+    gets shown, and the state's position and velocity replaced by the estimates ``obs`` (N, 6)."""
+    for i in range(s.shape[0]):
+        for j in range(6):
+            sensed[i, j] = s[i, j]
+            shown[i, j] = obs[i, j]
+        for j in range(3):
+            s[i, j] = obs[i, j]
+            s[i, 6 + j] = obs[i, 3 + j]
+
+
+@_njit(cache=True)
+def advance(act, obs, sensed, par):
+    """PositionObserver.advance: one control period on from the sensed position and attitude and
+    the commanded thrust ``act[:, 0]``; ``par`` = [l1, l2, h, mass, g]. Returns the first agent
+    whose estimate is not finite, or -1."""
+    l1, l2, h, mass, g = par[0], par[1], par[2], par[3], par[4]
+    bad = -1
+    for i in range(act.shape[0]):
+        cp, ct, cs = math.cos(sensed[i, 3]), math.cos(sensed[i, 4]), math.cos(sensed[i, 5])
+        sp, st, ss = math.sin(sensed[i, 3]), math.sin(sensed[i, 4]), math.sin(sensed[i, 5])
+        f = act[i, 0] / mass
+        a0, a1, a2 = f * (cs * st * cp + ss * sp), f * (ss * st * cp - cs * sp), f * (ct * cp) - g
+        for j, a in ((0, a0), (1, a1), (2, a2)):
+            r = sensed[i, j] - obs[i, j]
+            obs[i, j] += h * obs[i, 3 + j] + (0.5 * h * h) * a + (h * l1) * r
+            obs[i, 3 + j] += h * a + (h * l2) * r
+        if bad < 0 and not math.isfinite(obs[i, 0] + obs[i, 1] + obs[i, 2] + obs[i, 3] + obs[i, 4] + obs[i, 5]):
+            bad = i
+    return bad
+
+
+@_njit(cache=True)
 def freeze(s, nu, tanc, trig, frozen, fstate, fnu):
     """Gate.sensed: an agent whose sensors froze (``frozen`` flat (2, N): frozen, newly frozen)
     keeps the state and body rates of the tick they froze at, with their tangents and cosines."""
@@ -785,29 +820,33 @@ def write_xfrc(act, qpos, qvel, half_hold, xfrc):
 _F = ("ang", "tanc", "s", "nu", "stacked", "tan_stacked", "u", "virtual", "act", "chains",
       "diff", "params", "LK", "weights", "initial", "initial_tan", "times", "targ", "last_read", "d", "trig", "ff", "mix", "pk",
       "offsets", "sep", "prev_vel", "last_nbr", "last_tan", "radio", "truth", "truth_nu", "ring", "bias", "noise",
-      "wind", "aero", "held", "crange", "fstate", "fnu")
+      "wind", "aero", "held", "crange", "fstate", "fnu", "obs", "obs_shown", "obs_sensed", "obs_par")
 _I = ("counts", "readers", "receivers", "starts", "has_in", "sent", "delivered", "reordered", "dropped", "queued",
-      "overflow", "lostrow", "pairs", "watch", "chan", "blocked", "gatecfg", "grounded", "rotor_cut", "senders", "scfg", "acfg", "frozen")
+      "overflow", "lostrow", "pairs", "watch", "chan", "blocked", "gatecfg", "grounded", "rotor_cut", "senders", "scfg", "acfg", "frozen", "ocfg")
 (ANG, TANC, S, NU, STACKED, TAN_STACKED, U, VIRTUAL, ACT, CHAINS, DIFF, PARAMS, LK, WEIGHTS, INITIAL,
  INITIAL_TAN, TIMES, TARG, LAST_READ, D, TRIG, FF, MIX, PK, OFFSETS, SEP, PREV_VEL, LAST_NBR, LAST_TAN,
- RADIO, TRUTH, TRUTH_NU, RING, BIAS, NOISE, WIND, AERO, HELD, CRANGE, FSTATE, FNU) = range(len(_F))
+ RADIO, TRUTH, TRUTH_NU, RING, BIAS, NOISE, WIND, AERO, HELD, CRANGE, FSTATE, FNU, OBS, OBS_SHOWN, OBS_SENSED,
+ OBS_PAR) = range(len(_F))
 (COUNTS, READERS, RECEIVERS, STARTS, HAS_IN, SENT, DELIVERED, REORDERED, DROPPED, QUEUED, OVERFLOW, LOSTROW, PAIRS,
- WATCH, CHAN, BLOCKED, GATECFG, GROUNDED, ROTOR_CUT, SENDERS, SCFG, ACFG, FROZEN) = range(len(_I))
+ WATCH, CHAN, BLOCKED, GATECFG, GROUNDED, ROTOR_CUT, SENDERS, SCFG, ACFG, FROZEN, OCFG) = range(len(_I))
 _PROBLEM, _CONSENSUS, _MJ_ERROR, _CONTACT, _GATE = 4, 5, 6, 7, 8
 _GATED, _NEXT, _RANGED, _KEEP, _FIRST, _ALL_UP = range(6)  # gatecfg: gated, the next tick due, radio, keep last, ...
 _SENSED, _SPERIOD, _LATENCY, _TAKEN, _HELD, _DEPTH, _NOISY, _BAD = range(8)  # scfg: the sensors' figures and state
 _SENSORS = 9  # the sensors' output is not finite (agent scfg[_BAD]): status failed, as StageFailure
 _AERO = 10  # the aerodynamic wrench is not finite (agent acfg[1]): likewise
+_OBSERVER = 11  # the observer's estimate is not finite (agent ocfg[1]): likewise
 
 
 def _shapes(n: int, e: int, n_in: int, n_pairs: int = 0, gated: bool = False, depth: int = 0,
-            freezes: bool = False) -> tuple[dict, dict]:
+            freezes: bool = False, observed: bool = False) -> tuple[dict, dict]:
     """The workspace's buffers; ``n_pairs``: the agent pairs a separation monitor watches (0: none);
     ``gated``: a channel gate (faults, radio range, switching graphs); ``depth``: the sensors'
-    samples in flight (0: no sensing); ``freezes``: a sensor may freeze (a fault)."""
+    samples in flight (0: no sensing); ``freezes``: a sensor may freeze (a fault); ``observed``:
+    the law flies a position observer's estimates."""
     m = n + e
     g = e if gated else 0
-    t = n if depth or freezes else 0
+    t = n if depth or freezes or observed else 0
+    o = n if observed else 0
     f = {"ang": (3 * n,), "tanc": (2 * n,), "s": (n, 12),
          "nu": (n, 3), "stacked": (m, 12), "tan_stacked": (4, m), "u": (n, 4), "virtual": (n, 3), "act": (n, 4),
          "chains": (n + m, 10), "diff": (e, 10), "params": (9,), "LK": (2, 10, 3), "weights": (e,),
@@ -816,11 +855,12 @@ def _shapes(n: int, e: int, n_in: int, n_pairs: int = 0, gated: bool = False, de
          "offsets": (n + m, 10), "sep": (4,), "prev_vel": (2, n, 3) if n_pairs else (0, n, 3),
          "last_nbr": (g, 12), "last_tan": (g, 4), "radio": (1,), "truth": (t, 12), "truth_nu": (t, 3),
          "ring": (depth, n, 12), "bias": (12,), "noise": (n, 12), "wind": (n, 3), "aero": (AERO_SIZE + n,),
-         "held": (n, 5), "crange": (n, 4, 2), "fstate": (t, 12), "fnu": (t, 3)}
+         "held": (n, 5), "crange": (n, 4, 2), "fstate": (t, 12), "fnu": (t, 3),
+         "obs": (o, 6), "obs_shown": (o, 6), "obs_sensed": (o, 6), "obs_par": (5,)}
     i = {"counts": (2,), "readers": (m,), "receivers": (e,), "starts": (n_in,), "has_in": (n_in,),
          "sent": (e,), "delivered": (e,), "reordered": (e,), "dropped": (e,), "queued": (e,), "overflow": (e,),
          "lostrow": (e,), "pairs": (2, n_pairs), "watch": (2,), "chan": (3, g), "blocked": (g,), "gatecfg": (6,),
-         "grounded": (2, n), "rotor_cut": (n, 4), "senders": (g,), "scfg": (8,), "acfg": (2,), "frozen": (2, n)}
+         "grounded": (2, n), "rotor_cut": (n, 4), "senders": (g,), "scfg": (8,), "acfg": (2,), "frozen": (2, n), "ocfg": (2,)}
     return f, i
 
 
@@ -891,7 +931,8 @@ def views(F, fo, I, io):
                    _v2(F, fo, LAST_NBR, 12), _v2(F, fo, LAST_TAN, 4), _v2(F, fo, TRUTH, 12), _v2(F, fo, TRUTH_NU, 3),
                    _v1(F, fo, RING), _v1(F, fo, BIAS), _v2(F, fo, NOISE, 12), _v1(I, io, SCFG),
                    _v2(F, fo, WIND, 3), _v1(F, fo, AERO), _v2(F, fo, HELD, 5), _v1(F, fo, CRANGE), _v1(I, io, ACFG),
-                   _v1(I, io, FROZEN), _v2(F, fo, FSTATE, 12), _v2(F, fo, FNU, 3))
+                   _v1(I, io, FROZEN), _v2(F, fo, FSTATE, 12), _v2(F, fo, FNU, 3),
+                   _v2(F, fo, OBS, 6), _v2(F, fo, OBS_SHOWN, 6), _v2(F, fo, OBS_SENSED, 6), _v1(F, fo, OBS_PAR), _v1(I, io, OCFG))
     return law_views, front_views
 
 
@@ -942,6 +983,8 @@ def _front(V, W, qpos, qvel, hist, hist_tan, k, lag, t, own_delay, period, max_t
         W[24][:, :] = nu
     if gated and W[23].shape[0] > 0:
         freeze(s, nu, tanc, trig, W[34], W[35], W[36])
+    if W[41][0] != 0:
+        estimate(s, W[37], W[38], W[39])
     if not packet:  # a signal: every channel carries every tick (a gated one: those up)
         for c in range(sent.size):
             sent[c] += 1
@@ -981,7 +1024,13 @@ def _front(V, W, qpos, qvel, hist, hist_tan, k, lag, t, own_delay, period, max_t
 
 @_njit(cache=True, inline="always")
 def _aero_stage(k, V, W, out, lag_act, xmat, qfrc):
-    """The aerodynamic wrench of tick k (where ``acfg[0]``), from the true state, after the command."""
+    """After the command: the observer's period (where ``ocfg[0]``), then the aerodynamic wrench
+    of tick k (where ``acfg[0]``) from the true state."""
+    ocfg = W[41]
+    if ocfg[0] != 0:
+        ocfg[1] = advance(V[15], W[37], W[39], W[40])
+        if ocfg[1] >= 0:
+            return _OBSERVER
     acfg = W[33]
     if acfg[0] == 0:
         return _OK
@@ -1125,7 +1174,7 @@ def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own
             if rec[0].size == 0:
                 return _OK, k, r
             _row(rec, r, k / rate, state, V, P[8] if packet else (delays[j] if lag < 0 else delays[0]), overdue, out,
-                 lag_act, wind_row)
+                 lag_act, wind_row, W[38])
             r += 1
             if consensus_error(state) > limit:
                 return _CONSENSUS, k, r
@@ -1133,11 +1182,12 @@ def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own
 
 
 @_njit(cache=True)
-def _row(rec, r, t, s, V, d, overdue, ctrl, lag_act, wind):
+def _row(rec, r, t, s, V, d, overdue, ctrl, lag_act, wind, shown):
     """Recorder._row of a tick (its true state ``s``) with its command and delivery, and the extra
     columns it has (empty arrays: none): the rotors' commands, thrusts (the lag's state, else the
-    commands) and whether any is at its box (Mixer.at_limit), the wind."""
-    times, states, inputs, actuators, delays, lost, commands, thrusts, saturated, winds = rec
+    commands) and whether any is at its box (Mixer.at_limit), the wind, the observer's shown
+    estimate minus the truth."""
+    times, states, inputs, actuators, delays, lost, commands, thrusts, saturated, winds, errors = rec
     u, act, mix = V[13], V[15], V[19]
     times[r] = t
     if commands.shape[0] > 0:
@@ -1155,6 +1205,11 @@ def _row(rec, r, t, s, V, d, overdue, ctrl, lag_act, wind):
         for i in range(s.shape[0]):
             for j in range(3):
                 winds[r, i, j] = wind[i, j]
+    if errors.shape[0] > 0:
+        for i in range(s.shape[0]):
+            for j in range(3):
+                errors[r, i, j] = shown[i, j] - s[i, j]
+                errors[r, i, 3 + j] = shown[i, 3 + j] - s[i, 6 + j]
     for i in range(s.shape[0]):
         for j in range(12):
             states[r, i, j] = s[i, j]
@@ -1179,8 +1234,9 @@ def _entry(fn, *args):
 
 
 _NO_ROWS = (tuple(np.zeros((0,) * d) for d in (1, 3, 3, 3, 2)) + (np.zeros((0, 0), dtype=bool),)
-            + (np.zeros((0, 0, 0)), np.zeros((0, 0, 0)), np.zeros((0, 0), dtype=bool), np.zeros((0, 0, 0))))
-_ROW_EXTRAS = ("rotor_commands", "rotor_thrusts", "saturated", "wind")  # the extra columns the kernel writes
+            + (np.zeros((0, 0, 0)), np.zeros((0, 0, 0)), np.zeros((0, 0), dtype=bool), np.zeros((0, 0, 0)),
+               np.zeros((0, 0, 0))))
+_ROW_EXTRAS = ("rotor_commands", "rotor_thrusts", "saturated", "wind", "observer_error")  # the kernel writes them
 _NO_PACKETS = (np.zeros((0, 0, 12)), np.zeros(0, np.int64), np.zeros((0, 0)), np.zeros((0, 0), dtype=bool),
                np.zeros(0, np.int64), np.zeros((0, 12)), np.zeros(0, np.int64), np.zeros(0), np.zeros(0))
 
@@ -1271,7 +1327,7 @@ class FusedTick:
     (:meth:`Network.bind`: the kernel updates them; ``channel_report`` reads them as before)."""
 
     def __init__(self, plant, net, law, timing: Timing, record, leader=None, feedforward=None, monitors=None,
-                 gate=None, sensors=None, wind=None, aero=None):
+                 gate=None, sensors=None, wind=None, aero=None, observer=None):
         """``leader``: a virtual leader's motion (``state(times)``), with the law's
         ``feedforward(times)`` (``ThesisController.feedforward``), or None. ``monitors``: the
         run's ``(SeparationMonitor, ContactMonitor or None)`` (mjquad.vehicles.contacts), or None;
@@ -1281,7 +1337,9 @@ class FusedTick:
         ``sensors``: the run's :class:`mjquad.vehicles.sensors.Sensors` (its ring of samples
         becomes a view of the workspace; Python draws its noise in sample order). ``wind``: the
         loop's ``wind_now(k)`` (the wind at tick k, called once a tick in order), or None;
-        ``aero``: ``(Aerodynamics, ticks between its position factors)``, or None."""
+        ``aero``: ``(Aerodynamics, ticks between its position factors)``, or None. ``observer``:
+        the run's :class:`mjquad.control.observer.PositionObserver` (its estimates become views
+        of the workspace), or None."""
         self.plant, self.net, self.record = plant, net, record
         self.leader, self.feedforward = leader, feedforward
         pa = plant.arrays()
@@ -1293,7 +1351,7 @@ class FusedTick:
         depth = 0 if sensors is None else sensors.ring.shape[0]
         freezes = gate is not None and gate.schedule is not None and bool(gate.schedule.freeze.any())
         shapes = _shapes(n, e, law.has_in.size, 0 if separation is None else separation.pairs.shape[1], gate is not None,
-                         depth, freezes)
+                         depth, freezes, observer is not None)
         self.F, self.fo, f = _pack(shapes[0], _F, np.float64)
         self.I, self.io, i = _pack(shapes[1], _I, np.int64)
         hist = net.history
@@ -1317,7 +1375,13 @@ class FusedTick:
             f["bias"][:] = sensors.bias
             f["ring"][:] = sensors.ring
             sensors.ring = f["ring"]
-        self.state = f["truth"] if sensors is not None or freezes else f["s"]  # the true state, recorded
+        if observer is not None:
+            f["obs"][:, 0:3], f["obs"][:, 3:6], f["obs_shown"][:] = observer.p, observer.v, observer.shown
+            f["obs_par"][:] = (observer.l1, observer.l2, observer.h, observer.mass, observer.g)
+            observer.p, observer.v, observer.shown = f["obs"][:, 0:3], f["obs"][:, 3:6], f["obs_shown"]
+            i["ocfg"][:] = (1, -1)
+        truth = sensors is not None or freezes or observer is not None
+        self.state = f["truth"] if truth else f["s"]  # the true state, recorded
         self.wind = wind
         if aero is not None:
             model, source = aero[0], _thrust_source(pa, plant)
@@ -1349,7 +1413,7 @@ class FusedTick:
         self.xfrc = pa.ctrl is None
         self.half_hold = 0.5 * timing.steps_per_control * timing.physics_dt  # the wrench is held this long
         self.out = pa.xfrc if self.xfrc else pa.ctrl
-        plant.bind_body_rates(f["truth_nu"] if sensors is not None or freezes else f["nu"])  # body_rates() reads the kernel's
+        plant.bind_body_rates(f["truth_nu"] if truth else f["nu"])  # body_rates() reads the kernel's
         self.every, self.last, self.nstep = timing.controls_per_record, timing.n_ticks, timing.steps_per_control
         self.pa = pa
         q, v, hist = pa.qpos, pa.qvel, net.history
@@ -1395,6 +1459,8 @@ class FusedTick:
         """The numpy tick's StageFailure for a stage's non-finite output."""
         if code == _SENSORS:
             return StageFailure("the sensors ([sensing])", int(self.i["scfg"][_BAD]), t)
+        if code == _OBSERVER:
+            return StageFailure("the observer ([observer])", int(self.i["ocfg"][1]), t)
         return StageFailure("the aerodynamics ([aero] and [wind])", int(self.i["acfg"][1]), t)
 
     def _leader_rows(self, ka: int, kb: int) -> None:
@@ -1469,7 +1535,7 @@ class FusedTick:
                 t = k / rate
                 # the ages of the last tick that delivered (a stop before tick k's delivery: k - 1, whose
                 # ages the previous chunk left when k is its first); a packet network's are the kernel's
-                done = k if code in (_OK, _CONSENSUS, _AERO) else k - 1
+                done = k if code in (_OK, _CONSENSUS, _AERO, _OBSERVER) else k - 1
                 if not self.packet and done >= ka:
                     net.age = D[done - ka if lag < 0 else 0].copy()
                 if code == _CONSENSUS:
@@ -1477,7 +1543,7 @@ class FusedTick:
                 if code == _MJ_ERROR:  # in the steps after tick k - 1, as the bindings' FatalError there
                     hist.latest = k - 1
                     return "failed", (k - 1) / rate, guard.reason(guard.message(self._ctx))
-                if code == _SENSORS or code == _AERO:
+                if code in (_SENSORS, _AERO, _OBSERVER):
                     hist.latest = k - 1
                     return "failed", t, self.record(k, t, self.state, None, None, str(self._stage_failure(code, t)))
                 if code > _OK:
@@ -1569,9 +1635,9 @@ class FusedTick:
                 wind_row[:] = wind(k)
             code = front(q, v, F, fo, I, io, hist.buffer, hist_tan, k, lag, t, own_delay, period, max_tilt,
                          bool(warnings[fatal].any()), out, half_hold, xfrc, lag_act, dynprm, P, xmat, qfrc)
-            if d is not None and code in (_OK, _AERO):  # the ages of a tick that delivered
+            if d is not None and code in (_OK, _AERO, _OBSERVER):  # the ages of a tick that delivered
                 net.age = d
-            if code == _SENSORS or code == _AERO:  # as the numpy tick: the loop records it, status failed
+            if code in (_SENSORS, _AERO, _OBSERVER):  # as the numpy tick: the loop records it, status failed
                 raise self._stage_failure(code, t)
             if code > _OK:
                 if code == _AHEAD:

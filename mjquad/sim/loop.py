@@ -398,7 +398,8 @@ def _compiled(kernel, loop):
         monitors = None if loop.separation is None else (loop.separation, loop.contacts)
         fused = kernel.FusedTick(loop.plant, loop.net, loop.ctrl.arrays(), timing, loop.record, loop.setup.leader,
                                  loop.ctrl.feedforward, monitors, loop.gate, loop.real.sensors,
-                                 loop.real.wind_now if loop.real.wind is not None else None, loop.real.aero_stage())
+                                 loop.real.wind_now if loop.real.wind is not None else None, loop.real.aero_stage(),
+                                 loop.real.observer)
         if kernel.COMPILED and not fused.chunks:
             _unavailable("MuJoCo's errors cannot be caught in compiled code here", RuntimeError(guard.unavailable()),
                          "the compiled tick steps through the bindings instead")
@@ -437,7 +438,7 @@ class _Loop:
         # the recorder, so a streamed run's files appear once the ticks are about to start
         if fused is not False and (fused or self.plant.name == "mujoco"):  # numba only imported for MuJoCo
             kernel = _kernel()
-            if kernel is not None and self._plain() and kernel.eligible(self.plant, self.ctrl, self.net, setup, self.gate):
+            if kernel is not None and kernel.eligible(self.plant, self.ctrl, self.net, setup, self.gate):
                 self.fused = _compiled(kernel, self)
             if fused and self.fused is None:
                 why = " ([controller] options run on the numpy tick)" if getattr(self.ctrl, "terms", None) else ""
@@ -457,14 +458,6 @@ class _Loop:
             self.rec = StreamRecorder(topo.n_agents, topo.n_channels, overdue, Path(stream), extras=extras, keep=keep)
         else:
             self.rec = StreamRecorder(topo.n_agents, topo.n_channels, overdue, stream_directory(stream), extras=extras)
-
-    def _plain(self) -> bool:
-        """No per-tick step the fused tick lacks: the observer (the
-        safety filter is a wrapper, formation offsets that turn with the leader are per tick and
-        delay, and a gate with packets, a sensor freeze or radio shadowing: kernel.eligible
-        refuses them)."""
-        real = self.real
-        return real.observer is None
 
     def _monitors(self) -> None:
         """Collision events from MuJoCo's contacts and the separation at the control rate."""
