@@ -251,3 +251,41 @@ def test_resume_refuses_what_it_cannot_finish(tmp_path):
     for bad in ("-1", "nan", "1e9", "x"):
         p = _mjquad("run", "thesis-f", "--checkpoint", bad, "--out", str(tmp_path / "c"))
         assert p.returncode == 2 and f"--checkpoint {bad!r}" in p.stderr and not (tmp_path / "c").exists(), p.stderr
+
+
+_RESUME_IN_A_NEW_PROCESS = """
+import dataclasses, sys
+from pathlib import Path
+import numpy as np
+from mjquad.scenario.config import preset
+from mjquad.sim import loop as sim
+r = sim.run(dataclasses.replace(preset("thesis-f-realistic"), duration=3.0), resume=Path(sys.argv[1]))
+np.savez(sys.argv[2], states=r.states, status=np.array(r.status))
+"""
+
+
+def test_a_compiled_run_resumes_in_a_new_process(tmp_path):
+    """A checkpoint carries no address of this process: the compiled tick's guarded mj_step is
+    jitted afresh in the resuming process (a kept address there was a jump into nothing)."""
+    sc = _short(preset("thesis-f-realistic"), 3.0)
+    taken = []
+
+    class Once(ckpt.Checkpointer):
+        def __call__(self, k):
+            if not taken and k / sc.control_rate >= 1.2:
+                self.save(k)
+                taken.append(k)
+
+    real, ckpt.Checkpointer = ckpt.Checkpointer, Once
+    try:
+        first = sim.run(sc, stream=tmp_path / "a", checkpoint=3600.0)
+    finally:
+        ckpt.Checkpointer = real
+    assert taken and sim._Loop(sim.resolve(sc), None).fused is not None  # compiled
+    ref = sim.run(sc)
+    p = subprocess.run([sys.executable, "-c", _RESUME_IN_A_NEW_PROCESS, str(first.storage), str(tmp_path / "r.npz")],
+                       capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, (p.returncode, p.stderr[-2000:])
+    got = np.load(tmp_path / "r.npz")
+    assert str(got["status"]) == "completed"
+    np.testing.assert_array_equal(got["states"], ref.states)

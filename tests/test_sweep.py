@@ -343,7 +343,7 @@ def test_a_sweep_whose_parent_is_sigkilled_resumes_with_every_row_exactly_once(t
     assert f"skipped {len(done)} finished earlier" in r.stdout
 
 
-@pytest.mark.slow  # two 40 s realistic runs (~20 s each), one killed at ~70 % and resumed
+@pytest.mark.slow  # two 240 s realistic runs (~9 s each, compiled), one killed at ~70 % and resumed
 def test_a_long_run_killed_inside_a_sweep_resumes_from_its_checkpoint(tmp_path):
     """--checkpoint 1: a run expected to take over a second streams into DIR/.checkpoints and
     checkpoints every second. SIGKILL to the sweep and its workers (a pre-emption); the same command
@@ -351,7 +351,7 @@ def test_a_long_run_killed_inside_a_sweep_resumes_from_its_checkpoint(tmp_path):
     the wall time, which is shorter: it did not start over), and nothing is left in .checkpoints."""
     from mjquad.core.result import CHECKPOINT, PARTIAL, STREAM_DIR
 
-    text = 'base = "thesis-f-realistic"\n[set]\nduration = 40.0\n[grid]\nseed = [0, 1]\n'
+    text = 'base = "thesis-f-realistic"\n[set]\nduration = 240.0\n[grid]\nseed = [0, 1]\n'
     f = _write(tmp_path / "s.toml", text)
     ref = _mjquad("sweep", f, "--out", tmp_path / "ref", "--workers", "1", "--no-batched", "--checkpoint", "0")
     assert ref.returncode == 0, ref.stderr
@@ -364,7 +364,7 @@ def test_a_long_run_killed_inside_a_sweep_resumes_from_its_checkpoint(tmp_path):
             assert proc.poll() is None and time.monotonic() < deadline, "the run ended before the kill"
             folders = list((out / ".checkpoints").glob(".*.tmp"))
             ready = [d for d in folders if (d / CHECKPOINT).is_file() and (d / PARTIAL).is_file()]
-            if ready and np.load(ready[0] / STREAM_DIR / "times.npy", mmap_mode="r").shape[0] > 2800:
+            if ready and np.load(ready[0] / STREAM_DIR / "times.npy", mmap_mode="r").shape[0] > 16800:
                 break
             time.sleep(0.1)
         os.killpg(proc.pid, signal.SIGKILL)  # the parent and its workers at once

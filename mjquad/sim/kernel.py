@@ -1425,7 +1425,6 @@ class FusedTick:
         # uncompiled, or where MuJoCo's errors cannot be caught in compiled code (guard.unavailable()),
         # the ticks go from Python, mj_step through the bindings
         self.chunks = COMPILED and guard.address() is not None
-        self.mj_step = guard.address() or 0
         self._ctx = guard.context()  # the guarded step's jump buffer and an error's message
         # ticks a chunk when the kernel writes the records: ~1 s of simulation, its delays at most 4 MB
         self.chunk = self.every * max(1, min(int(round(self.rate / self.every)), (1 << 19) // max(1, e * self.every)))
@@ -1437,7 +1436,7 @@ class FusedTick:
         self._winds = np.zeros((self.chunk if wind is not None else 0, n, 3))  # each tick's wind
         self._run = _entry(k_run, q, v, self.F, self.fo, self.I, self.io, hist.buffer, self.hist_tan, 0, 0, False,
                            self.lag, float(self.rate), self.own_delay, self.period, self.max_tilt, pa.warnings,
-                           pa.fatal, self.out, self.half_hold, self.xfrc, self.lag_act, self.dynprm, self.P, self._D, self._L, self.mj_step, self._ctx.ctypes.data,
+                           pa.fatal, self.out, self.half_hold, self.xfrc, self.lag_act, self.dynprm, self.P, self._D, self._L, guard.address() or 0, self._ctx.ctypes.data,
                            pa.model._address, pa.data._address, self.nstep, self.every,
                            self.last, _NO_ROWS, 0, 0.0, 0.0, *self._lead, 0, self.found, False, self._noise,
                            pa.xmat, pa.qfrc, self._winds)  # the row arrays' types: the recorder comes later
@@ -1490,7 +1489,10 @@ class FusedTick:
         mine = _recorder_rows(rec)  # None: the recorder is called from Python at each record tick
         rows = mine if mine is not None else _NO_ROWS
         args = (self.own_delay, self.period, self.max_tilt, pa.warnings, pa.fatal, out, self.half_hold,
-                self.xfrc, self.lag_act, self.dynprm, self.P, D, self._L, self.mj_step, self._ctx.ctypes.data, pa.model._address, pa.data._address, self.nstep,
+                # the guard's address read now, never kept: a checkpoint restores kept numbers, and a
+                # resumed process has the guard at another address
+                self.xfrc, self.lag_act, self.dynprm, self.P, D, self._L, guard.address() or 0, self._ctx.ctypes.data,
+                pa.model._address, pa.data._address, self.nstep,
                 every, last, rows)
         tail = (float(getattr(rec, "overdue", 0.0)), float(limit))
         run, ka = self._run, start
