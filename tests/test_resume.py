@@ -55,6 +55,13 @@ def _resumed(sc, tmp_path: Path, at: float) -> tuple[Result, Result, int]:
     """(the uninterrupted run, the run checkpointed at the first record tick past ``at`` s and
     resumed from there in a fresh loop, the checkpoint's tick)."""
     ref = sim.run(sc, stream=tmp_path / "ref")
+    first, k = _checkpointed(sc, tmp_path, at)
+    return ref, sim.run(sc, resume=Path(first.storage)), k
+
+
+def _checkpointed(sc, tmp_path: Path, at: float) -> tuple[Result, int]:
+    """(the run streamed into ``tmp_path / "a"``, checkpointed once at the first record tick
+    past ``at`` s; that tick)."""
     taken = []
 
     class Once(ckpt.Checkpointer):
@@ -70,7 +77,7 @@ def _resumed(sc, tmp_path: Path, at: float) -> tuple[Result, Result, int]:
         ckpt.Checkpointer = real
     assert taken, "no checkpoint was taken"
     assert (Path(first.storage) / CHECKPOINT).is_file()
-    return ref, sim.run(sc, resume=Path(first.storage)), taken[0]
+    return first, taken[0]
 
 
 QUICK = ("thesis-f", "thesis-f-realistic")  # the compiled tick; the numpy tick with rotors, sensing, wind, aero
@@ -268,20 +275,8 @@ def test_a_compiled_run_resumes_in_a_new_process(tmp_path):
     """A checkpoint carries no address of this process: the compiled tick's guarded mj_step is
     jitted afresh in the resuming process (a kept address there was a jump into nothing)."""
     sc = _short(preset("thesis-f-realistic"), 3.0)
-    taken = []
-
-    class Once(ckpt.Checkpointer):
-        def __call__(self, k):
-            if not taken and k / sc.control_rate >= 1.2:
-                self.save(k)
-                taken.append(k)
-
-    real, ckpt.Checkpointer = ckpt.Checkpointer, Once
-    try:
-        first = sim.run(sc, stream=tmp_path / "a", checkpoint=3600.0)
-    finally:
-        ckpt.Checkpointer = real
-    assert taken and sim._Loop(sim.resolve(sc), None).fused is not None  # compiled
+    first, _ = _checkpointed(sc, tmp_path, 1.2)
+    assert sim._Loop(sim.resolve(sc), None).fused is not None  # compiled
     ref = sim.run(sc)
     p = subprocess.run([sys.executable, "-c", _RESUME_IN_A_NEW_PROCESS, str(first.storage), str(tmp_path / "r.npz")],
                        capture_output=True, text=True, timeout=600)
