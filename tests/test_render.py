@@ -169,8 +169,8 @@ def test_notebook_frames_and_video_play_in_mediapy(result):
     opts = dict(width=160, height=96, fps=10, speed=1.5)
     frames = result.frames(**opts)
     assert frames.shape == (21, 96, 160, 3) and frames.metadata.fps == 10
-    with render.Replay(result, **opts) as rep:
-        assert np.array_equal(frames[7], rep.frame_at(7))
+    with render.Replay(result, **opts) as rep:  # a frame is a function of its own pose: any order
+        assert all(np.array_equal(frames[k], rep.frame_at(k)) for k in reversed(range(len(frames))))
     for shown in (frames, result.video(**opts)):
         page = mediapy.show_video(shown, return_html=True)
         mp4 = base64.b64decode(re.search(r'src="data:video/mp4;base64,([^"]+)"', page).group(1))
@@ -236,3 +236,15 @@ def test_bad_options_are_config_errors(bad):
 def test_still_outside_the_run_is_an_error(tmp_path, result):
     with pytest.raises(ConfigError, match="--frame"):
         render.render_still(result, 99.0, tmp_path / "x.png", **SMALL)
+
+
+def test_a_frame_does_not_depend_on_the_frame_rendered_before_it(result):
+    """With a chase inset two cameras render each frame; a frame rendered cold, or after any other,
+    is the video's frame bit for bit (MuJoCo centres the floor under the scene's previous camera
+    unless the camera is placed first: render.update_scene)."""
+    opts = dict(width=160, height=96, fps=10, speed=1.5, chase=1)
+    with render.Replay(result, **opts) as rep:
+        video = list(rep.frames())
+    order = [20, 3, 12, 0, 19, 7]
+    with render.Replay(result, **opts) as rep:
+        assert all(np.array_equal(rep.frame_at(k), video[k]) for k in order)

@@ -40,7 +40,7 @@ def bench(frames: int = 60, width: int = 640, height: int = 360) -> dict:
             ks = np.linspace(0, len(rep) - 1, frames).round().astype(int)
             rep.frame_at(int(ks[0]))  # warm both contexts (shader compile, texture upload)
             rep.pose(int(ks[0]))
-            bare.update_scene(rep.data, camera=rep.camera(int(ks[0]))[0])
+            render.update_scene(bare, rep.model, rep.data, rep.camera(int(ks[0]))[0])
             bare.render()
             t_rep, t_bare = [], []
             for k in ks:
@@ -48,7 +48,7 @@ def bench(frames: int = 60, width: int = 640, height: int = 360) -> dict:
                 rep.frame_at(int(k))
                 t1 = time.perf_counter()
                 rep.pose(int(k))  # the same pose and camera, nothing added
-                bare.update_scene(rep.data, camera=rep.camera(int(k))[0])
+                render.update_scene(bare, rep.model, rep.data, rep.camera(int(k))[0])
                 bare.render()
                 t2 = time.perf_counter()
                 t_rep.append(t1 - t0)

@@ -12,7 +12,7 @@ def frame(renderer, plant, state: np.ndarray):
     free camera looking at the fleet's centre from a distance that holds every vehicle."""
     import mujoco
 
-    from mjquad.viz.render import _make_renderer
+    from mjquad.viz.render import _make_renderer, update_scene
 
     if renderer is None:
         renderer = _make_renderer(plant.model, HEIGHT, WIDTH, 10_000)
@@ -23,7 +23,7 @@ def frame(renderer, plant, state: np.ndarray):
     cam.distance = 2.5 + 2.0 * float(np.linalg.norm(p - p.mean(axis=0), axis=1).max())
     cam.azimuth, cam.elevation = 135.0, -25.0
     mujoco.mj_kinematics(plant.model, plant.data)  # the poses of this state (the next mj_step recomputes them)
-    renderer.update_scene(plant.data, camera=cam)
+    update_scene(renderer, plant.model, plant.data, cam)
     return renderer, renderer.render()
 
 

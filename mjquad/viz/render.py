@@ -371,6 +371,22 @@ def _make_renderer(model, height: int, width: int, max_geom: int):
         ) from None
 
 
+def update_scene(renderer, model, data, camera) -> None:
+    """``renderer.update_scene(data, camera)`` with the scene's camera placed first.
+
+    mjv_updateScene draws an infinite plane (the floor) as a patch snapped to a grid under the
+    scene's camera as it stood *before* the call moves that camera, so a frame's floor would depend
+    on the frame rendered before it (a still then differs from the same video frame by up to 20
+    levels on the floor). Placing the camera first makes each frame a function of its own pose."""
+    mujoco = _mujoco()
+    if not isinstance(camera, mujoco.MjvCamera):
+        cam = mujoco.MjvCamera()
+        cam.type, cam.fixedcamid = mujoco.mjtCamera.mjCAMERA_FIXED, int(camera)
+        camera = cam
+    mujoco.mjv_updateCamera(model, data, camera, renderer.scene)
+    renderer.update_scene(data, camera=camera)
+
+
 def fleet_colors(n: int) -> np.ndarray:
     """``(n, 4)`` RGBA: the leader orange, the followers in turn from FOLLOWER_RGBA."""
     return np.array([_fleet().LEADER_RGBA] + [FOLLOWER_RGBA[i % len(FOLLOWER_RGBA)] for i in range(n - 1)])
@@ -511,9 +527,6 @@ class Replay:
             self._fovy = float(self.model.cam_fovy[self._cam_id])
         self.decor = Decorations(self.colors, self.pairs, self.hits, self.vehicle_radius, o, self._fovy)
         self._px = max(11, round(o.height * 0.042))  # text height [px]: 15 at 360p, 30 at 720p
-        # A fresh context's first frame shades the floor slightly differently from every later
-        # one; render one here so that all video frames match (and a still matches the video).
-        self._warm = False
         self._legend = _text_panel([("\u25cf leader", fleet_mod.LEADER_RGBA), ("\u25cf followers", FOLLOWER_RGBA[0]),
                                     ("\u2014 link", LINK_RGBA)] if len(self.pairs) else
                                    [("\u25cf leader", fleet_mod.LEADER_RGBA), ("\u25cf followers", FOLLOWER_RGBA[0])],
@@ -566,12 +579,9 @@ class Replay:
         """Render video frame k: (height, width, 3) uint8."""
         if not 0 <= k < len(self.times):
             raise ConfigError(f"frame {k}: expected 0 <= frame < {len(self.times)}")
-        if not self._warm:
-            self._warm = True
-            self.frame_at(k)
         self.pose(k)
         cam, cam_pos = self.camera(k)
-        self.renderer.update_scene(self.data, camera=cam)
+        update_scene(self.renderer, self.model, self.data, cam)
         self._decorate(self.renderer.scene, k, cam_pos)
         frame = self.renderer.render()
         if self.opts.chase is not None:
@@ -586,7 +596,7 @@ class Replay:
         """Render the chase view of agent ``opts.chase`` (no decorations) and paste it, a third of
         the size (3 x 3 pixel means), into the bottom-right corner with a thin frame."""
         self._chase.lookat[:] = self.result.states[self.index[k], self.opts.chase, :3]
-        self.renderer.update_scene(self.data, camera=self._chase)
+        update_scene(self.renderer, self.model, self.data, self._chase)
         view = self.renderer.render().astype(np.float32)
         h, w = (view.shape[0] // 3) // 2 * 2, (view.shape[1] // 3) // 2 * 2
         small = view[: 3 * h, : 3 * w].reshape(h, 3, w, 3, 3).mean(axis=(1, 3)).astype(np.uint8)
