@@ -1,8 +1,8 @@
 """Random scenarios: the compiled run against the same code run uncompiled (MJQUAD_NO_COMPILE=1),
 within the stated tolerance, for every key the compiled tick covers (topology, delay model and its
 parameters, torque map, transmission, rates, integrator, gains, seed, a virtual leader, rotor actuators with
-their limits, allocation policy and motor lag, packets with loss models and queues, world-frame formations
-with the separation and contact monitors, model mismatch, the channel gate: faults and radio range, sensing, aerodynamics and wind, the position observer). Runs the tick does not cover
+their limits, allocation policy and motor lag, packets with loss models and queues, formations in the
+world frame or turning with a virtual leader, with the separation and contact monitors, model mismatch, the channel gate: faults and radio range, sensing, aerodynamics and wind, the position observer). Runs the tick does not cover
 take the numpy tick in both modes (tests/test_kernel.py checks that path against the compiled one).
 
 Drawn with a fixed seed: a few cases in the quick suite, more under ``-m slow``.
@@ -108,6 +108,11 @@ def draw(rng: np.random.Generator) -> dict:
     if rng.random() < 0.2:  # the law flies a position observer's estimates
         sets.update({"observer.state_source": "observer",
                      "observer.initial_error": [float(x) for x in rng.uniform(-0.3, 0.3, 3)]})
+    if ("formation.shape" in sets and "leader.motion" in sets and "faults" not in sets
+            and sets.get("network.semantics") != "packet" and sets["seed"] % 2 == 0):
+        # half of these formations turn with the virtual leader (by the seed's parity: no draw, so
+        # the other keys' draws stay as they were): their rows a chunk ahead
+        sets["formation.frame"] = "leader"
     return sets
 
 
@@ -177,7 +182,9 @@ def _check(cases, tmp_path):
 
 def test_random_scenarios_compiled_equal_uncompiled_within_tolerance(tmp_path):
     rng = np.random.default_rng(20261219)
-    _check([draw(rng) for _ in range(4)], tmp_path)
+    turning = {"leader.motion": "helix", "formation.shape": "circle", "formation.spacing": 2.0, "formation.frame": "leader",
+               "network.delay.model": "random", "network.delay.tau": 0.2, "network.delay.bound": 0.1, "duration": 0.6}
+    _check([draw(rng) for _ in range(4)] + [turning], tmp_path)  # the draws seldom give offsets that turn
 
 
 @pytest.mark.slow
@@ -205,6 +212,7 @@ def test_the_draws_cover_every_kind_they_name():
     formations = [c for c in cases if "formation.shape" in c]
     assert {c["formation.shape"] for c in formations} == {"line", "v", "circle", "grid"}
     assert {c["fleet.vehicle_contacts"] for c in formations} == {True, False}
+    assert {c.get("formation.frame", "world") for c in formations} == {"world", "leader"}
     assert any("mismatch.mass" in c for c in cases)
     gated = [c for c in cases if "faults" in c]
     assert {c["faults"][0]["kind"] for c in gated} == {"outage", "leader-loss"}

@@ -57,6 +57,10 @@ CASES = {
         "network.semantics": "packet", "network.capacity": 2, "network.channel_rate": 600.0}),
     # formations in the world frame: constant offsets; the separation and contact monitors
     "formation-v (offsets, separation and contact monitors)": _short("formation-v"),
+    # offsets that turn with a virtual leader: their rows and feedforward a chunk ahead
+    "formation-helix (offsets turning with a virtual leader)": _short("formation-helix"),
+    "offsets turning with a virtual leader, random delays": scenario.override(_short("formation-helix"), {
+        "network.delay.model": "random", "network.delay.tau": 0.1, "network.delay.bound": 0.05}),
     # agents 2 and 1 collide at 7.323 s: the contact monitor's ticks from Python between chunks
     "vehicle contacts, a collision": _fleet(_short("thesis-f", 8.0), vehicle_contacts=True),
     "mismatch (the plant's inertia, mass and centre of mass off the law's)": scenario.override(_short("thesis-f"), {
@@ -224,8 +228,10 @@ def test_fused_tick_covers_only_what_it_computes_the_same():
     assert sim._Loop(sim.resolve(frozen), None).fused is not None  # a frozen sensor: compiled
     gated_packets = dataclasses.replace(faults, network=dataclasses.replace(sc.network, semantics="packet"))
     assert sim._Loop(sim.resolve(gated_packets), None).fused is None
-    helix = _short("formation-helix", 0.1)  # offsets turning with the leader
-    assert sim._Loop(sim.resolve(helix), None).fused is None
+    helix = _short("formation-helix", 0.1)  # offsets turning with a virtual leader: compiled
+    assert sim._Loop(sim.resolve(helix), None).fused is not None
+    turning = scenario.override(_short("formation-v", 0.1), {"formation.frame": "leader"})  # with a physical
+    assert sim._Loop(sim.resolve(turning), None).fused is None  # leader's delivered yaw, each tick
     assert sim._Loop(sim.resolve(_short("formation-v", 0.1)), None).fused is not None
     sensed = scenario.override(sc, {"sensing.position_noise": 0.01})
     assert sim._Loop(sim.resolve(sensed), None).fused is not None  # sensing: compiled

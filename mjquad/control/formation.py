@@ -125,7 +125,7 @@ class Formation:
             out[:, 0] = rotate(self.offsets, np.asarray(yaw))
             return out
         grid = times[:, None] + FD_STEP * np.arange(-2, 3)  # (R, 5) sample times
-        yaw = heading(np.array([leader.state(float(t)) for t in grid.ravel()]), "leader").reshape(grid.shape)
+        yaw = heading(leader.state(grid.ravel()), "leader").reshape(grid.shape)
         turned = rotate(self.offsets, yaw)  # (R, 5, N, 3)
         scale = FD_STEP ** -np.arange(5.0)
         return np.einsum("dk,rknc->rdnc", _STENCIL * scale[:, None], turned)
@@ -169,10 +169,19 @@ class FormationTerms:
         """(chain offsets ``(2N + E, 10)``, follower feedforward ``(N - 1, 3)`` or None)."""
         if self.static:
             return self._const, None
-        ages = np.concatenate([[0.0], [self.own_delay], np.asarray(delays, dtype=float)])
-        uniq, inv = np.unique(ages, return_inverse=True)  # a few distinct ages: one stencil each
-        deriv = self.formation.derivatives(t - uniq, self.leader, leader_yaw)  # (U, 5, N, 3)
-        chains = chain_offsets(deriv)  # (U, N, 10)
-        which = np.concatenate([np.full(self.n, inv[0]), np.full(self.n, inv[1]), inv[2:]])
-        ff = None if self.leader is None else chain_feedforward(deriv[inv[0]])[1:]
-        return chains[which, self.rows], ff
+        offsets, ff = self.block(np.array([t], dtype=float), np.asarray(delays, dtype=float)[None], leader_yaw)
+        return offsets[0], None if ff is None else ff[0, 1:]
+
+    def block(self, times: np.ndarray, delays: np.ndarray, leader_yaw: float = 0.0):
+        """The offsets of ticks at ``times`` ``(R,)`` whose channels' delays are ``delays`` ``(R, E)``
+        [s]: (chain offsets ``(R, 2N + E, 10)``, feedforward ``(R, N, 3)`` (row 0, the leader's,
+        unused) or None). A virtual leader's motion does not depend on the flight, so a compiled run
+        asks for a chunk of ticks at once."""
+        r, n = times.size, self.n
+        ages = np.concatenate([np.zeros((r, 1)), np.full((r, 1), self.own_delay), delays], axis=1)
+        uniq, inv = np.unique(times[:, None] - ages, return_inverse=True)  # a few distinct times a tick
+        inv = inv.reshape(ages.shape)
+        deriv = self.formation.derivatives(uniq, self.leader, leader_yaw)  # (U, 5, N, 3)
+        which = np.concatenate([np.repeat(inv[:, :1], n, axis=1), np.repeat(inv[:, 1:2], n, axis=1), inv[:, 2:]], axis=1)
+        offsets = chain_offsets(deriv)[which, self.rows[None, :]]
+        return offsets, None if self.leader is None else chain_feedforward(deriv[inv[:, 0]])

@@ -5,7 +5,7 @@ and spin-up/down lag), compiled with numba, for the common case of the closed lo
 ``signal`` or ``packet`` semantics (packets with losses and channel queues: :func:`packet_send`,
 :func:`packet_receive` on the network's own arrays, :meth:`Network.packet_arrays`), a physical or
 virtual leader, ``derivative_source = "delayed"``, N >= 2), with formation offsets in the world
-frame and the separation and contact monitors (:func:`watch`: the separation each tick in the
+frame or turning with a virtual leader (their rows from Python, a chunk ahead) and the separation and contact monitors (:func:`watch`: the separation each tick in the
 monitor's own array; the chunk stops for Python's contact monitor at the ticks where the fleet's
 contact sensor finds a contact, or one was open), the channel gate of a signal network (faults,
 radio range, switching graphs: Python updates the gate at the ticks it can change, the kernel
@@ -634,7 +634,8 @@ def _chains(x, r, tphi, ttheta, cp, ct, g, out, o):
 def law(s, nu, stacked, tanc, trig, tan_stacked, g, L, K, receivers, weights, starts, has_in, kp, kd, mass, inertia,
         thesis_map, u, virtual, act, chains, diff, has_ff, ff, off):
     """ConsensusController (delayed derivatives) and ThesisController.wrench for one fleet;
-    ``has_ff``: a virtual leader's feedforward ``ff`` (3,) added to every follower's virtual input;
+    ``has_ff``: a virtual leader's feedforward ``ff`` (N, 3) added to each follower's virtual input
+    (its own input beyond the local law, plus turning formation offsets' highest derivative);
     ``off`` ``(2N + E, 10)``: formation offsets of the chain rows (zeros: none), which the local law
     and the graph sum act on (``s - offsets``), the inverse maps (5.2)-(5.4) not."""
     n = s.shape[0]
@@ -666,7 +667,7 @@ def law(s, nu, stacked, tanc, trig, tan_stacked, g, L, K, receivers, weights, st
                 ak += net[i, j] * K[j, col]
             virtual[i, col] = al - ak
             if has_ff and i > 0:
-                virtual[i, col] += ff[col]
+                virtual[i, col] += ff[i, col]
         v, vd, w, wd = chains[i, 4], chains[i, 5], chains[i, 8], chains[i, 9]
         cp, sp, ct, st = trig[0, i], trig[1, i], trig[2, i], trig[3, i]
         u[i, 0] = (virtual[i, 0] + g) / (cp * ct)
@@ -851,7 +852,7 @@ def _shapes(n: int, e: int, n_in: int, n_pairs: int = 0, gated: bool = False, de
          "nu": (n, 3), "stacked": (m, 12), "tan_stacked": (4, m), "u": (n, 4), "virtual": (n, 3), "act": (n, 4),
          "chains": (n + m, 10), "diff": (e, 10), "params": (9,), "LK": (2, 10, 3), "weights": (e,),
          "initial": (n, 12), "initial_tan": (4, n), "times": (m,), "targ": (2, m), "last_read": (e,), "d": (e,),
-         "trig": (4, n), "ff": (3,), "mix": (MIX_SIZE,), "pk": (6,),
+         "trig": (4, n), "ff": (n, 3), "mix": (MIX_SIZE,), "pk": (6,),
          "offsets": (n + m, 10), "sep": (4,), "prev_vel": (2, n, 3) if n_pairs else (0, n, 3),
          "last_nbr": (g, 12), "last_tan": (g, 4), "radio": (1,), "truth": (t, 12), "truth_nu": (t, 3),
          "ring": (depth, n, 12), "bias": (12,), "noise": (n, 12), "wind": (n, 3), "aero": (AERO_SIZE + n,),
@@ -922,7 +923,7 @@ def views(F, fo, I, io):
                  _v2(F, fo, TAN_STACKED, m), _v1(F, fo, PARAMS), _rows(lk[:30], 3), _rows(lk[30:], 3),
                  _v1(I, io, RECEIVERS), _v1(F, fo, WEIGHTS), _v1(I, io, STARTS), _v1(I, io, HAS_IN), _v2(F, fo, U, 4),
                  _v2(F, fo, VIRTUAL, 3), _v2(F, fo, ACT, 4), _v2(F, fo, CHAINS, 10), _v2(F, fo, DIFF, 10),
-                 _v1(F, fo, FF), _v1(F, fo, MIX), _v2(F, fo, OFFSETS, 10))
+                 _v2(F, fo, FF, 3), _v1(F, fo, MIX), _v2(F, fo, OFFSETS, 10))
     front_views = (_v1(F, fo, ANG), _v1(I, io, SENT), _v1(I, io, DELIVERED), _v1(I, io, READERS),
                    _v2(F, fo, INITIAL, 12), _v2(F, fo, INITIAL_TAN, n), _v1(F, fo, TIMES), _v1(F, fo, D),
                    _v1(F, fo, LAST_READ), _v1(I, io, REORDERED), _v2(F, fo, TARG, m), _v1(F, fo, PK),
@@ -1107,14 +1108,15 @@ def watch(qpos, qvel, pairs, sep, prev_vel, watching, found, t):
 @_njit(cache=True, nogil=True)  # other threads run while a chunk steps: fleets on threads, one MjData each
 def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own_delay, period, max_tilt, warnings,
           fatal, out, half_hold, xfrc_mode, lag_act, dynprm, P, delays, lost, step, ctx, model, data, nstep, every, last, rec, r, overdue, limit,
-          lead_q, lead_v, lead_ff, base, found, seen, noise, xmat, qfrc, winds):
+          lead_q, lead_v, lead_ff, lead_off, base, found, seen, noise, xmat, qfrc, winds):
     """Ticks ``ka..kb`` as :func:`k_front` computes them, with MuJoCo's ``mj_step`` called ``nstep``
     times between ticks (and before ``ka`` when ``lead``) through :mod:`mjquad.sim.guard` (at
     address ``step``, its context at address ``ctx``: an mju_error stops the chunk, _MJ_ERROR);
     ``delays[k - base]`` the channels' delays of tick k (interpolated deliveries; a whole-period
     constant delay: ``delays[0]``). A virtual leader (``lead_q`` not empty): agent 0's free joint
     set to ``lead_q[k - base]``, ``lead_v[k - base]`` before tick k, the feedforward
-    ``lead_ff[k - base]``; sensing: ``noise[k - base]`` the sensors' draw of a sample tick;
+    ``lead_ff[k - base]`` (N, 3), and formation offsets that turn with it ``lead_off[k - base]``
+    (flat ``(2N + E) * 10``; empty: the workspace's constant ones); sensing: ``noise[k - base]`` the sensors' draw of a sample tick;
     ``winds[k - base]`` the wind at each vehicle (empty: none); ``xmat``, ``qfrc``: the vehicles'
     rotation matrices and free-joint forces (:func:`aero_wrench`). The per-tick rows start at tick ``base`` (``ka``, but for a chunk called
     again after a stop for contacts, below).
@@ -1132,7 +1134,8 @@ def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own
     Returns (code, the tick it stopped at, the next row)."""
     n = qpos.shape[0]
     V, W = views(F, fo, I, io)
-    d_buf, ff, lostrow = _v1(F, fo, D), _v1(F, fo, FF), _v1(I, io, LOSTROW)
+    d_buf, ff, lostrow, offsets = _v1(F, fo, D), _v2(F, fo, FF, 3), _v1(I, io, LOSTROW), _v1(F, fo, OFFSETS)
+    turning = lead_off.shape[0] > 0
     packet = _v1(F, fo, PK)[_PACKET] != 0.0
     leader = lead_q.shape[0] > 0
     watching, pairs, sep, prev_vel = _v1(I, io, WATCH), _v1(I, io, PAIRS), _v1(F, fo, SEP), _v1(F, fo, PREV_VEL)
@@ -1149,8 +1152,12 @@ def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own
                 qpos[0, c] = lead_q[j, c]
             for c in range(6):
                 qvel[0, c] = lead_v[j, c]
-            for c in range(3):
-                ff[c] = lead_ff[j, c]
+            for i in range(n):
+                for c in range(3):
+                    ff[i, c] = lead_ff[j, i, c]
+            if turning:
+                for c in range(offsets.size):
+                    offsets[c] = lead_off[j, c]
         if not (seen and k == ka):
             if watching[0] != 0 and watch(qpos, qvel, pairs, sep, prev_vel, watching, found, k / rate):
                 return _CONTACT, k, r
@@ -1275,8 +1282,17 @@ def eligible(plant, ctrl, net, setup, gate=None) -> bool:
     return (type(plant) is MujocoPlant and type(ctrl) is ThesisController
             and net.n_agents >= 2 and net.history.buffer.ndim == 3
             and ctrl.arrays().derivative_source == "delayed"
-            and ctrl.arrays().offsets is not None  # offsets that turn with the leader: per tick and delay
+            and _offsets_compiled(ctrl, net, gate)
             and ctrl.terms is None)  # the options' terms (control/options.py) are not compiled
+
+
+def _offsets_compiled(ctrl, net, gate) -> bool:
+    """Constant offsets, or offsets that turn with a virtual leader on a signal network without a
+    gate (their rows follow from the leader's motion and the drawn delays, a chunk ahead); a
+    physical leader's turn with its delivered yaw, a packet network's with the messages' ages."""
+    terms = ctrl.formation
+    return (terms is None or terms.static
+            or (terms.leader is not None and net.semantics == "signal" and gate is None))
 
 
 def _thrust_source(pa, plant) -> int:
@@ -1327,7 +1343,7 @@ class FusedTick:
     (:meth:`Network.bind`: the kernel updates them; ``channel_report`` reads them as before)."""
 
     def __init__(self, plant, net, law, timing: Timing, record, leader=None, feedforward=None, monitors=None,
-                 gate=None, sensors=None, wind=None, aero=None, observer=None):
+                 gate=None, sensors=None, wind=None, aero=None, observer=None, formation=None):
         """``leader``: a virtual leader's motion (``state(times)``), with the law's
         ``feedforward(times)`` (``ThesisController.feedforward``), or None. ``monitors``: the
         run's ``(SeparationMonitor, ContactMonitor or None)`` (mjquad.vehicles.contacts), or None;
@@ -1339,9 +1355,12 @@ class FusedTick:
         loop's ``wind_now(k)`` (the wind at tick k, called once a tick in order), or None;
         ``aero``: ``(Aerodynamics, ticks between its position factors)``, or None. ``observer``:
         the run's :class:`mjquad.control.observer.PositionObserver` (its estimates become views
-        of the workspace), or None."""
+        of the workspace), or None. ``formation``: the law's
+        :class:`mjquad.control.formation.FormationTerms` where its offsets turn with a virtual
+        leader (their rows a chunk ahead, as the leader's), or None."""
         self.plant, self.net, self.record = plant, net, record
         self.leader, self.feedforward = leader, feedforward
+        self.turning = formation if formation is not None and not formation.static else None
         pa = plant.arrays()
         n, e = net.n_agents, net.n_channels
         self.n, self.max_tilt, self.rate = n, float(timing.max_tilt), float(timing.control_rate)
@@ -1361,7 +1380,7 @@ class FusedTick:
         f["LK"][0], f["LK"][1] = law.L, law.K
         f["weights"][:] = law.weights
         f["mix"][:] = mixer_table(pa.mixer, pa.lag)
-        f["offsets"][:] = law.offsets
+        f["offsets"][:] = 0.0 if law.offsets is None else law.offsets  # turning: set each tick
         self.found = np.zeros(1)  # the contact sensor's found (a view of sensordata where watched)
         if separation is not None:
             i["watch"][0], i["pairs"][:] = 1, separation.pairs
@@ -1431,7 +1450,8 @@ class FusedTick:
         self._D = np.zeros((self.chunk, e))
         self._L = np.zeros((self.chunk if self.packet else 0, e), dtype=bool)  # the messages' losses a tick
         rows = self.chunk if leader is not None else 0  # a virtual leader's free-joint rows and feedforward a tick
-        self._lead = (np.zeros((rows, 7)), np.zeros((rows, 6)), np.zeros((rows, 3)))
+        self._lead = (np.zeros((rows, 7)), np.zeros((rows, 6)), np.zeros((rows, n, 3)),
+                      np.zeros((rows if self.turning is not None else 0, (2 * n + e) * 10)))
         self._noise = np.zeros((self.chunk if sensors is not None and sensors.noisy else 0, n, 12))  # a sample tick's draw
         self._winds = np.zeros((self.chunk if wind is not None else 0, n, 3))  # each tick's wind
         self._run = _entry(k_run, q, v, self.F, self.fo, self.I, self.io, hist.buffer, self.hist_tan, 0, 0, False,
@@ -1463,13 +1483,20 @@ class FusedTick:
         return StageFailure("the aerodynamics ([aero] and [wind])", int(self.i["acfg"][1]), t)
 
     def _leader_rows(self, ka: int, kb: int) -> None:
-        """The virtual leader's free-joint rows and feedforward of ticks ka..kb (one vectorised call each)."""
+        """The virtual leader's free-joint rows and feedforward of ticks ka..kb (one vectorised call
+        each), and formation offsets that turn with it (from the chunk's delays, filled first)."""
         from mjquad.vehicles.mujoco_plant import free_joint_rows
 
         times = np.arange(ka, kb + 1) / self.rate
-        q, v, ff = self._lead
-        q[:times.size], v[:times.size] = free_joint_rows(self.leader.state(times))
-        ff[:times.size] = self.feedforward(times)
+        q, v, ff, off = self._lead
+        r = times.size
+        q[:r], v[:r] = free_joint_rows(self.leader.state(times))
+        ff[:r] = self.feedforward(times)[:, None, :]
+        if self.turning is not None:
+            delays = self._D[:r] if self.lag < 0 else np.broadcast_to(self._D[0], (r, self._D.shape[1]))
+            rows, ff_formation = self.turning.block(times, delays)
+            off[:r] = rows.reshape(r, -1)
+            ff[:r] += ff_formation
 
     def run_chunks(self, bar, rec, start: int = 0, after=None) -> tuple[str, float | None, str]:
         """The run's ticks in compiled chunks (the same floats as ticking from
@@ -1604,7 +1631,7 @@ class FusedTick:
         rate, lag, own_delay, period, max_tilt = self.rate, self.lag, self.own_delay, self.period, self.max_tilt
         half_hold, xfrc, every, last, n, cmd = self.half_hold, self.xfrc, self.every, self.last, self.n, self.cmd
         record, delays = self.record, net.delays_at
-        leader, feedforward, ff = self.leader, self.feedforward, f["ff"]
+        leader, feedforward, ff, turning, offsets = self.leader, self.feedforward, f["ff"], self.turning, f["offsets"]
         lag_act, dynprm, P, packet, lostrow = self.lag_act, self.dynprm, self.P, self.packet, self.i["lostrow"]
         every_msg = int(f["pk"][_EVERY])
         watched, pairs, sep, contacts = self.i["watch"][0] != 0, self.i["pairs"].ravel(), f["sep"], self.contacts
@@ -1631,6 +1658,9 @@ class FusedTick:
             elif lag < 0:  # a whole-period constant delay needs no times (its sampler is a constant)
                 d = delays(t)
                 d_buf[:] = d
+            if turning is not None:
+                rows, ff_formation = turning.block(np.array([t]), np.asarray(delays(t) if d is None else d)[None])
+                offsets[:], ff[:] = rows[0], ff + ff_formation[0]
             if draws and k % sensors.period == 0:
                 noise[:] = sensors.draw()
             if wind is not None:

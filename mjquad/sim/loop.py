@@ -399,7 +399,7 @@ def _compiled(kernel, loop):
         fused = kernel.FusedTick(loop.plant, loop.net, loop.ctrl.arrays(), timing, loop.record, loop.setup.leader,
                                  loop.ctrl.feedforward, monitors, loop.gate, loop.real.sensors,
                                  loop.real.wind_now if loop.real.wind is not None else None, loop.real.aero_stage(),
-                                 loop.real.observer)
+                                 loop.real.observer, loop.ctrl.formation)
         if kernel.COMPILED and not fused.chunks:
             _unavailable("MuJoCo's errors cannot be caught in compiled code here", RuntimeError(guard.unavailable()),
                          "the compiled tick steps through the bindings instead")
