@@ -148,6 +148,7 @@ for i, sets in enumerate(cases):
     for key, value in r.channels.items():
         out[f"channel.{key}{i}"] = value
     out[f"summary{i}"] = np.array(json.dumps(_monitored(r.summary())))
+    out[f"safety{i}"] = np.array(json.dumps(r.meta.get("safety")))
 np.savez(sys.argv[2], **out)
 """
 
@@ -171,6 +172,7 @@ def _check(cases, tmp_path):
             assert np.abs(have - want).max() <= REL * scale, (key, sets)
         for key, value in r.channels.items():  # counters: equal; ages: the same sums of the same times
             np.testing.assert_allclose(value, plain[f"channel.{key}{i}"], rtol=REL, atol=0, err_msg=f"{key} {sets}")
+        assert json.loads(str(plain[f"safety{i}"])) == r.meta.get("safety"), sets  # the filter's counters
         want, have = json.loads(str(plain[f"summary{i}"])), _monitored(r.summary())
         assert set(have) == set(want), sets
         for key, value in want.items():
@@ -184,7 +186,10 @@ def test_random_scenarios_compiled_equal_uncompiled_within_tolerance(tmp_path):
     rng = np.random.default_rng(20261219)
     turning = {"leader.motion": "helix", "formation.shape": "circle", "formation.spacing": 2.0, "formation.frame": "leader",
                "network.delay.model": "random", "network.delay.tau": 0.2, "network.delay.bound": 0.1, "duration": 0.6}
-    _check([draw(rng) for _ in range(4)] + [turning], tmp_path)  # the draws seldom give offsets that turn
+    safety = {"leader.motion": "helix", "safety.mode": "delay-aware", "safety.graph": "consensus",
+              "safety.distance": 30.0, "duration": 0.6}
+    # the draws seldom give offsets that turn; the filter is not drawn (its update is Python's either way)
+    _check([draw(rng) for _ in range(4)] + [turning, safety], tmp_path)
 
 
 @pytest.mark.slow

@@ -57,6 +57,11 @@ CASES = {
         "network.semantics": "packet", "network.capacity": 2, "network.channel_rate": 600.0}),
     # formations in the world frame: constant offsets; the separation and contact monitors
     "formation-v (offsets, separation and contact monitors)": _short("formation-v"),
+    # the safety filter: chunks end at its update ticks, Python computes the correction there
+    "rendezvous-avoid (the safety filter on its beacons)": scenario.override(_short("rendezvous-avoid"), {
+        "safety.distance": 6.0, "safety.damping": 0.5}),
+    "the safety filter on the consensus graph, a virtual leader": scenario.override(_short("thesis-helix"), {
+        "safety.mode": "delay-aware", "safety.graph": "consensus", "safety.distance": 30.0}),
     # offsets that turn with a virtual leader: their rows and feedforward a chunk ahead
     "formation-helix (offsets turning with a virtual leader)": _short("formation-helix"),
     "offsets turning with a virtual leader, random delays": scenario.override(_short("formation-helix"), {
@@ -148,6 +153,9 @@ def test_fused_tick_agrees_with_the_numpy_tick_to_rounding(name):
     for key in ("rotor_commands", "rotor_thrusts", "wind", "observer_error"):
         if key in a.extra:
             _close(b.extra[key], a.extra[key], key)
+    assert a.meta.get("safety") == b.meta.get("safety")  # the filter's counters
+    if "safety filter" in name:  # what is compared happened: corrections on many ticks
+        assert a.meta["safety"]["corrected_ticks"] > 500
     if name in SATURATING:  # the mixer's policy is what is compared
         assert a.extra["saturated"].mean() > 0.05
     if name.startswith("packets"):  # what is compared happened: messages reordered, lost, queued

@@ -5,7 +5,8 @@ and spin-up/down lag), compiled with numba, for the common case of the closed lo
 ``signal`` or ``packet`` semantics (packets with losses and channel queues: :func:`packet_send`,
 :func:`packet_receive` on the network's own arrays, :meth:`Network.packet_arrays`), a physical or
 virtual leader, ``derivative_source = "delayed"``, N >= 2), with formation offsets in the world
-frame or turning with a virtual leader (their rows from Python, a chunk ahead) and the separation and contact monitors (:func:`watch`: the separation each tick in the
+frame or turning with a virtual leader (their rows from Python, a chunk ahead), the safety filter
+(Python updates its correction between chunks, at its update ticks) and the separation and contact monitors (:func:`watch`: the separation each tick in the
 monitor's own array; the chunk stops for Python's contact monitor at the ticks where the fleet's
 contact sensor finds a contact, or one was open), the channel gate of a signal network (faults,
 radio range, switching graphs: Python updates the gate at the ticks it can change, the kernel
@@ -56,6 +57,7 @@ from numba.np.arrayobj import make_array, populate_array
 
 from mjquad.control.mixer import AT_LIMIT_RTOL
 from mjquad.control.protocol import Wrench
+from mjquad.control.safety import SafetyFilter
 from mjquad.core.errors import StageFailure
 from mjquad.control.thesis import ThesisController
 from mjquad.network.layer import Delivery
@@ -821,13 +823,13 @@ def write_xfrc(act, qpos, qvel, half_hold, xfrc):
 _F = ("ang", "tanc", "s", "nu", "stacked", "tan_stacked", "u", "virtual", "act", "chains",
       "diff", "params", "LK", "weights", "initial", "initial_tan", "times", "targ", "last_read", "d", "trig", "ff", "mix", "pk",
       "offsets", "sep", "prev_vel", "last_nbr", "last_tan", "radio", "truth", "truth_nu", "ring", "bias", "noise",
-      "wind", "aero", "held", "crange", "fstate", "fnu", "obs", "obs_shown", "obs_sensed", "obs_par")
+      "wind", "aero", "held", "crange", "fstate", "fnu", "obs", "obs_shown", "obs_sensed", "obs_par", "dv")
 _I = ("counts", "readers", "receivers", "starts", "has_in", "sent", "delivered", "reordered", "dropped", "queued",
       "overflow", "lostrow", "pairs", "watch", "chan", "blocked", "gatecfg", "grounded", "rotor_cut", "senders", "scfg", "acfg", "frozen", "ocfg")
 (ANG, TANC, S, NU, STACKED, TAN_STACKED, U, VIRTUAL, ACT, CHAINS, DIFF, PARAMS, LK, WEIGHTS, INITIAL,
  INITIAL_TAN, TIMES, TARG, LAST_READ, D, TRIG, FF, MIX, PK, OFFSETS, SEP, PREV_VEL, LAST_NBR, LAST_TAN,
  RADIO, TRUTH, TRUTH_NU, RING, BIAS, NOISE, WIND, AERO, HELD, CRANGE, FSTATE, FNU, OBS, OBS_SHOWN, OBS_SENSED,
- OBS_PAR) = range(len(_F))
+ OBS_PAR, DV) = range(len(_F))
 (COUNTS, READERS, RECEIVERS, STARTS, HAS_IN, SENT, DELIVERED, REORDERED, DROPPED, QUEUED, OVERFLOW, LOSTROW, PAIRS,
  WATCH, CHAN, BLOCKED, GATECFG, GROUNDED, ROTOR_CUT, SENDERS, SCFG, ACFG, FROZEN, OCFG) = range(len(_I))
 _PROBLEM, _CONSENSUS, _MJ_ERROR, _CONTACT, _GATE = 4, 5, 6, 7, 8
@@ -857,7 +859,7 @@ def _shapes(n: int, e: int, n_in: int, n_pairs: int = 0, gated: bool = False, de
          "last_nbr": (g, 12), "last_tan": (g, 4), "radio": (1,), "truth": (t, 12), "truth_nu": (t, 3),
          "ring": (depth, n, 12), "bias": (12,), "noise": (n, 12), "wind": (n, 3), "aero": (AERO_SIZE + n,),
          "held": (n, 5), "crange": (n, 4, 2), "fstate": (t, 12), "fnu": (t, 3),
-         "obs": (o, 6), "obs_shown": (o, 6), "obs_sensed": (o, 6), "obs_par": (5,)}
+         "obs": (o, 6), "obs_shown": (o, 6), "obs_sensed": (o, 6), "obs_par": (5,), "dv": (n, 3)}
     i = {"counts": (2,), "readers": (m,), "receivers": (e,), "starts": (n_in,), "has_in": (n_in,),
          "sent": (e,), "delivered": (e,), "reordered": (e,), "dropped": (e,), "queued": (e,), "overflow": (e,),
          "lostrow": (e,), "pairs": (2, n_pairs), "watch": (2,), "chan": (3, g), "blocked": (g,), "gatecfg": (6,),
@@ -1116,7 +1118,8 @@ def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own
     constant delay: ``delays[0]``). A virtual leader (``lead_q`` not empty): agent 0's free joint
     set to ``lead_q[k - base]``, ``lead_v[k - base]`` before tick k, the feedforward
     ``lead_ff[k - base]`` (N, 3), and formation offsets that turn with it ``lead_off[k - base]``
-    (flat ``(2N + E) * 10``; empty: the workspace's constant ones); sensing: ``noise[k - base]`` the sensors' draw of a sample tick;
+    (flat ``(2N + E) * 10``; empty: the workspace's constant ones), plus a safety filter's held
+    correction (the workspace's ``dv``; without a leader Python writes it into ``ff``); sensing: ``noise[k - base]`` the sensors' draw of a sample tick;
     ``winds[k - base]`` the wind at each vehicle (empty: none); ``xmat``, ``qfrc``: the vehicles'
     rotation matrices and free-joint forces (:func:`aero_wrench`). The per-tick rows start at tick ``base`` (``ka``, but for a chunk called
     again after a stop for contacts, below).
@@ -1135,6 +1138,7 @@ def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own
     n = qpos.shape[0]
     V, W = views(F, fo, I, io)
     d_buf, ff, lostrow, offsets = _v1(F, fo, D), _v2(F, fo, FF, 3), _v1(I, io, LOSTROW), _v1(F, fo, OFFSETS)
+    dv = _v2(F, fo, DV, 3)  # a safety filter's held correction (zeros: none)
     turning = lead_off.shape[0] > 0
     packet = _v1(F, fo, PK)[_PACKET] != 0.0
     leader = lead_q.shape[0] > 0
@@ -1154,7 +1158,7 @@ def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own
                 qvel[0, c] = lead_v[j, c]
             for i in range(n):
                 for c in range(3):
-                    ff[i, c] = lead_ff[j, i, c]
+                    ff[i, c] = lead_ff[j, i, c] + dv[i, c]
             if turning:
                 for c in range(offsets.size):
                     offsets[c] = lead_off[j, c]
@@ -1273,12 +1277,21 @@ def _recorder_rows(rec):
             *(rec.extras[name] if name in rec.extras else empty for name, empty in zip(_ROW_EXTRAS, _NO_ROWS[6:])))
 
 
+def law_of(ctrl):
+    """(the law, the safety filter around it or None): a filter around the thesis controller is
+    Python's, between chunks; the law inside it is compiled."""
+    if type(ctrl) is SafetyFilter and ctrl.fast:
+        return ctrl.inner, ctrl
+    return ctrl, None
+
+
 def eligible(plant, ctrl, net, setup, gate=None) -> bool:
     """Whether :class:`FusedTick` computes what the numpy path computes for this run."""
     from mjquad.vehicles.mujoco_plant import MujocoPlant
 
     if gate is not None and not _gate_compiled(gate, plant, net):
         return False
+    ctrl = law_of(ctrl)[0]
     return (type(plant) is MujocoPlant and type(ctrl) is ThesisController
             and net.n_agents >= 2 and net.history.buffer.ndim == 3
             and ctrl.arrays().derivative_source == "delayed"
@@ -1343,7 +1356,7 @@ class FusedTick:
     (:meth:`Network.bind`: the kernel updates them; ``channel_report`` reads them as before)."""
 
     def __init__(self, plant, net, law, timing: Timing, record, leader=None, feedforward=None, monitors=None,
-                 gate=None, sensors=None, wind=None, aero=None, observer=None, formation=None):
+                 gate=None, sensors=None, wind=None, aero=None, observer=None, formation=None, safety=None):
         """``leader``: a virtual leader's motion (``state(times)``), with the law's
         ``feedforward(times)`` (``ThesisController.feedforward``), or None. ``monitors``: the
         run's ``(SeparationMonitor, ContactMonitor or None)`` (mjquad.vehicles.contacts), or None;
@@ -1357,7 +1370,11 @@ class FusedTick:
         the run's :class:`mjquad.control.observer.PositionObserver` (its estimates become views
         of the workspace), or None. ``formation``: the law's
         :class:`mjquad.control.formation.FormationTerms` where its offsets turn with a virtual
-        leader (their rows a chunk ahead, as the leader's), or None."""
+        leader (their rows a chunk ahead, as the leader's), or None. ``safety``: the
+        :class:`mjquad.control.safety.SafetyFilter` around the law, or None: chunks end at its
+        update ticks, where Python computes the new correction from that tick's state, delivery
+        and virtual inputs (the kernel adds it to the followers' virtual inputs from the next tick
+        on, as on the numpy tick; its ``dv`` becomes a view of the workspace)."""
         self.plant, self.net, self.record = plant, net, record
         self.leader, self.feedforward = leader, feedforward
         self.turning = formation if formation is not None and not formation.static else None
@@ -1414,7 +1431,13 @@ class FusedTick:
             i["senders"][:], f["radio"][0] = gate.senders, np.inf if radio is None else radio.range
         self.lag_act, self.dynprm = pa.act, pa.dynprm
         kp, kd = law.yaw_pd
-        f["params"][:] = (law.g, kp, kd, law.mass, *law.inertia, float(law.thesis_map), float(leader is not None))
+        f["params"][:] = (law.g, kp, kd, law.mass, *law.inertia, float(law.thesis_map),
+                          float(leader is not None or safety is not None))
+        self.safety = safety
+        if safety is not None:
+            f["dv"][:], safety.dv = safety.dv, f["dv"]
+            if leader is None:
+                f["ff"][:] = f["dv"]
         i["counts"][:] = (e, law.has_in.size)
         i["readers"][:], i["receivers"][:] = net.readers, law.receivers
         i["starts"][:], i["has_in"][:] = law.starts, law.has_in
@@ -1528,6 +1551,8 @@ class FusedTick:
         try:
             while True:
                 kb = min(last, ka + self.chunk - 1) if mine is not None else min(last, -(-ka // every) * every)
+                if self.safety is not None:
+                    kb = min(kb, self._next_update(ka))
                 if self.packet:
                     self._messages(ka, kb)
                 elif lag >= 0:
@@ -1585,6 +1610,13 @@ class FusedTick:
                     reason = self.record(k, t, self.state, cmd, Delivery(stacked, n, net.age), "")
                     if reason:
                         return "diverged", t, reason
+                if self.safety is not None:
+                    try:
+                        self._safety(ka, k)
+                    except StageFailure as exc:  # tick k's record stands (a record tick's, kept by the kernel)
+                        if k % every and k != last:
+                            self.record(k, t, self.state, None, None, str(exc))
+                        return "failed", t, str(exc)
                 bar.update(t)
                 if k == last:
                     return "completed", None, ""
@@ -1593,6 +1625,30 @@ class FusedTick:
                 ka = k + 1
         except KeyboardInterrupt:
             return "interrupted", stop / rate, ""
+
+    def _next_update(self, ka: int) -> int:
+        """The first tick from ka at which the safety filter updates its correction."""
+        calls, every = self.safety._k, self.safety.every
+        return ka + (-calls) % every
+
+    def _safety(self, ka: int, k: int, ages: np.ndarray | None = None) -> None:
+        """The safety filter's part of ticks ka..k, whose laws flew its held correction (a chunk
+        ends at an update tick): its counters, and at an update tick k the new correction from
+        tick k's state, delivery (its channels' ``ages``; None: the network's last) and the law's
+        own virtual inputs, applied from tick k + 1."""
+        sf, f = self.safety, self.f
+        dv, n = f["dv"], k - ka + 1
+        held = bool(dv.any())
+        update = (sf._k + n - 1) % sf.every == 0
+        sf.ticks += n
+        sf._k += n
+        sf.active += (n - 1) * held
+        if update:
+            ages = self.net.age if ages is None else ages
+            sf._update(k / self.rate, f["s"], Delivery(f["stacked"], self.n, ages), f["virtual"] - dv)
+            if self.leader is None:
+                f["ff"][:] = dv
+        sf.active += bool(dv.any()) if update else held
 
     def _look(self, k: int, code: int) -> None:
         """Python's part of tick k where the kernel stopped for it: the contact monitor's tick (it
@@ -1639,6 +1695,7 @@ class FusedTick:
         sensors, noise, state = self.sensors, f["noise"], self.state
         draws = sensors is not None and sensors.noisy
         wind, wind_row, xmat, qfrc = self.wind, f["wind"], pa.xmat, pa.qfrc
+        safety, safety_tick, dv = self.safety, self._safety, f["dv"]
 
         def tick(k: int) -> str:
             t = k / rate
@@ -1661,6 +1718,8 @@ class FusedTick:
             if turning is not None:
                 rows, ff_formation = turning.block(np.array([t]), np.asarray(delays(t) if d is None else d)[None])
                 offsets[:], ff[:] = rows[0], ff + ff_formation[0]
+            if safety is not None and leader is not None:
+                ff[:] = ff + dv
             if draws and k % sensors.period == 0:
                 noise[:] = sensors.draw()
             if wind is not None:
@@ -1669,6 +1728,9 @@ class FusedTick:
                          bool(warnings[fatal].any()), out, half_hold, xfrc, lag_act, dynprm, P, xmat, qfrc)
             if d is not None and code in (_OK, _AERO, _OBSERVER):  # the ages of a tick that delivered
                 net.age = d
+            if safety is not None and code == _OK:
+                # its StageFailure: the loop records tick k, status failed
+                safety_tick(k, k, d if d is not None else net.age if packet else delays(t))
             if code in (_SENSORS, _AERO, _OBSERVER):  # as the numpy tick: the loop records it, status failed
                 raise self._stage_failure(code, t)
             if code > _OK:

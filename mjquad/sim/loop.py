@@ -396,10 +396,11 @@ def _compiled(kernel, loop):
         timing = kernel.Timing(sc.control_rate, sc.steps_per_control, sc.physics_dt, sc.controls_per_record,
                                loop.n_ticks, MAX_TILT, MAX_CONSENSUS_ERROR)
         monitors = None if loop.separation is None else (loop.separation, loop.contacts)
-        fused = kernel.FusedTick(loop.plant, loop.net, loop.ctrl.arrays(), timing, loop.record, loop.setup.leader,
-                                 loop.ctrl.feedforward, monitors, loop.gate, loop.real.sensors,
+        law, safety = kernel.law_of(loop.ctrl)
+        fused = kernel.FusedTick(loop.plant, loop.net, law.arrays(), timing, loop.record, loop.setup.leader,
+                                 law.feedforward, monitors, loop.gate, loop.real.sensors,
                                  loop.real.wind_now if loop.real.wind is not None else None, loop.real.aero_stage(),
-                                 loop.real.observer, loop.ctrl.formation)
+                                 loop.real.observer, law.formation, safety)
         if kernel.COMPILED and not fused.chunks:
             _unavailable("MuJoCo's errors cannot be caught in compiled code here", RuntimeError(guard.unavailable()),
                          "the compiled tick steps through the bindings instead")
