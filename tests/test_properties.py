@@ -53,7 +53,11 @@ def test_history_is_linear_interpolation_of_the_published_samples(run):
         t = k * DT
         net.publish(t, states)
         d = net.deliver(t)
-        want = _interp(t - tau, x0, published[: k + 1])
+        # a read within 1e-7 periods of a sample time is that sample (History.read: the float noise
+        # of t - tau); the reference reads there too (hypothesis drew tau = 3e-12 s)
+        p = (t - tau) / DT
+        p = np.rint(p) if abs(p - np.rint(p)) < 1e-7 else p
+        want = _interp(p * DT, x0, published[: k + 1])
         np.testing.assert_allclose(d.own, want, rtol=0, atol=1e-9 * scale)
         np.testing.assert_allclose(d.neighbours, want[senders], rtol=0, atol=1e-9 * scale)
 
