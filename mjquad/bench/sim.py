@@ -194,6 +194,24 @@ def threads(sc: scenario.Scenario, runs: int = 4) -> dict:
             "speedup_wall": wall["sequential"] / wall["threads_2"], "bit_identical": bool(same)}
 
 
+def fleets(base: str = "thesis-f-realistic", b: int = 64, nthread: int = 2, sim_seconds: float = 5.0,
+           repeats: int = 3) -> dict:
+    """B runs of ``base`` (seeds 0..B-1, ``sim_seconds`` each) on ``nthread`` threads
+    (:func:`mjquad.sim.loop.run_many`: compiled chunks release the GIL) against bare ``mj_step`` of
+    one fleet of the same compiled model for B runs' steps, alternated (:func:`alternate`). The CPU
+    ratio is the cost of a fleet-tick, every thread's CPU time counted, to a bare step's (each run's
+    setup, about 10 ms of a cached model, included); the wall ratio is what the threads buy."""
+    sc = dataclasses.replace(scenario.preset(base), duration=sim_seconds)
+    scs = [dataclasses.replace(sc, seed=i) for i in range(b)]
+    steps = int(round(sim_seconds * sc.physics_rate))
+    r = alternate(lambda: sim.run_many(scs, threads=nthread), hover_steps(sc, b * steps), repeats)
+    return {"scenario": base, "fleets": b, "nthread": nthread, "sim_seconds_each": sim_seconds,
+            "cpu_per_fleet_tick_over_bare": r["cpu_ratio"], "cpu_ratio_spread": [r["cpu_ratio_min"], r["cpu_ratio_max"]],
+            "wall_over_bare": r["ratio"], "wall_ratio_spread": [r["ratio_min"], r["ratio_max"]],
+            "wall_over_bare_divided_by_threads": r["ratio"] * nthread, "rounds": r["rounds"],
+            "fleets_wall_s": r["subject_s"], "bare_wall_s": r["baseline_s"], "load": load()}
+
+
 REALISTIC_GOAL = 1.5  # issue 10: the realistic loop costs at most 1.5x the ideal one
 
 

@@ -16,6 +16,7 @@ SECTIONS += ("sweep", "montecarlo")  # issue 12 goal 4: sweep parent memory, the
 SECTIONS += ("presets",)  # every preset's loop against bare mj_step of its own model (minutes: only when asked)
 SECTIONS += ("envs",)  # the vector env's fleet-step against the batched tick alone (only when asked)
 SECTIONS += ("scale",)  # issue 12 goal 2: per-vehicle cost at 4 ... 1024 vehicles, ring and rgg (minutes: only when asked)
+SECTIONS += ("fleets",)  # B runs on threads, CPU per fleet-tick against bare mj_step (a minute or two: only when asked)
 
 
 def cmd_bench(a: argparse.Namespace) -> int:
@@ -49,6 +50,10 @@ def cmd_bench(a: argparse.Namespace) -> int:
         from mjquad.bench import envs as bench_envs
 
         out["envs"] = bench_envs.bench()
+    if "fleets" in only:
+        from mjquad.bench import sim as bench_sim
+
+        out["fleets"] = bench_sim.fleets(a.fleets_base, a.fleets, a.fleets_threads, repeats=a.repeats)
     if "scale" in only:
         from mjquad.bench import scale as bench_scale
 
@@ -112,7 +117,8 @@ def register(sub) -> None:
         "  mjquad bench --only stream --stream-duration 60\n"
         "  mjquad bench --only sweep                  # the sweep parent's memory over 1,000 runs\n"
         "  mjquad bench --only montecarlo             # 256 x 120 s runs of thesis-f (minutes)\n"
-        "  mjquad bench --only scale                  # per-vehicle cost at 4 ... 1024 vehicles (minutes)",
+        "  mjquad bench --only scale                  # per-vehicle cost at 4 ... 1024 vehicles (minutes)\n"
+        "  mjquad bench --only fleets --fleets 64     # 64 thesis-f-realistic runs on 2 threads vs bare mj_step",
     )
     p.add_argument("--only", nargs="+", choices=SECTIONS, help="sections to run (default sim, design, render)")
     p.add_argument("--montecarlo-base", default="thesis-f", choices=sorted(PRESETS), metavar="PRESET",
@@ -120,6 +126,10 @@ def register(sub) -> None:
     p.add_argument("--montecarlo-runs", type=whole_number, default=256, metavar="N", help="montecarlo: runs (default 256)")
     p.add_argument("--montecarlo-duration", type=_positive, default=None, metavar="S",
                    help="montecarlo: seconds a run (default the preset's, 120)")
+    p.add_argument("--fleets", type=whole_number, default=64, metavar="B", help="fleets: runs side by side (default 64)")
+    p.add_argument("--fleets-base", default="thesis-f-realistic", choices=sorted(PRESETS), metavar="PRESET",
+                   help="fleets: the preset run (default thesis-f-realistic)")
+    p.add_argument("--fleets-threads", type=whole_number, default=2, metavar="N", help="fleets: threads (default 2)")
     p.add_argument("--stream-duration", type=_positive, default=3600.0, metavar="S",
                    help="simulated seconds of the stream section's run (default 3600)")
     p.add_argument("--stream-record-rate", type=_positive, default=1000.0, metavar="HZ",

@@ -27,13 +27,15 @@ The abstraction (assumptions, stated once):
    speed and acceleration, the scenario's ``safety`` table; a run that breaks them voids the
    guarantee, and :attr:`SafetyFilter.violations` counts the ticks where a delivered speed did).
 
-Vectorised over the P = (number of heard pairs) channels: one gather and a few (P, 3) operations
-per tick, no loop over agents. Never imports mujoco.
+The arithmetic is one function over arrays, :func:`cbf_correction`, written in loops over the P
+heard pairs so that the compiled tick (mjquad.sim.kernel) compiles it with numba and the filter
+calls that (:attr:`SafetyFilter.solve`); uncompiled, it is plain Python. Never imports mujoco.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
@@ -93,6 +95,56 @@ class SafetySettings:
         return self.distance + self.v_max * age + 0.5 * self.a_max * age * age
 
 
+ACTIVE, SPEEDING = 1, 2  # cbf_correction's flags: a pair's constraint is active; a delivered speed broke v_max
+
+
+def cbf_correction(state, other, dist, virtual, rec, share, params, da):
+    """The filter's corrections (module docstring, assumptions 1-2) into ``da`` ``(N, 3)``
+    [m/s^2, world x, y, z; the leader's row zero]; returns the flags ``ACTIVE | SPEEDING``.
+
+    ``state`` ``(N, 12)`` the agents' own states, ``other`` ``(P, 12)`` the heard ones, ``dist``
+    ``(P,)`` each pair's distance D_ij [m], ``virtual`` ``(N, 3)`` the law's virtual inputs (z, y, x
+    chains), ``rec`` ``(P,)`` the receivers, ``share`` ``(P,)`` each pair's share, ``params`` =
+    (g, lambda, k_a, k_j, damping, accel_limit, v_max). Where no constraint is active ``da`` is zero."""
+    g, lam, k_a, k_j, damping, limit, v_max = (params[0], params[1], params[2], params[3], params[4], params[5],
+                                               params[6])
+    flags = 0
+    for i in range(da.shape[0]):
+        for c in range(3):
+            da[i, c] = 0.0
+    for q in range(rec.size):
+        i = rec[q]
+        if other[q, 6] ** 2 + other[q, 7] ** 2 + other[q, 8] ** 2 > v_max ** 2:
+            flags |= SPEEDING
+        # the implied accelerations (assumption 1): z exact, x and y through the servo
+        ax = g * math.tan(state[i, 4]) + (virtual[i, 2] + k_j * g * state[i, 10] / math.cos(state[i, 4]) ** 2) / k_a
+        ay = -g * math.tan(state[i, 3]) + (virtual[i, 1] - k_j * g * state[i, 9] / math.cos(state[i, 3]) ** 2) / k_a
+        az = virtual[i, 0]
+        px, py, pz = state[i, 0] - other[q, 0], state[i, 1] - other[q, 1], state[i, 2] - other[q, 2]
+        vx, vy, vz = state[i, 6] - other[q, 6], state[i, 7] - other[q, 7], state[i, 8] - other[q, 8]
+        pp, pv, vv = px * px + py * py + pz * pz, px * vx + py * vy + pz * vz, vx * vx + vy * vy + vz * vz
+        b = 2.0 * vv + 4.0 * lam * pv + lam * lam * (pp - dist[q] * dist[q])
+        c = 2.0 * (px * ax + py * ay + pz * az) + share[q] * b  # >= 0 is safe
+        if c >= 0.0:
+            continue
+        flags |= ACTIVE
+        k = -0.5 * c / pp  # the projection onto the half-space: da = -c p / (2 |p|^2)
+        cx, cy, cz = k * px, k * py, k * pz
+        if damping > 0.0:  # across-line damping (p . correction = 0)
+            h, w = pv / pp, share[q] * damping
+            cx, cy, cz = cx - w * (vx - h * px), cy - w * (vy - h * py), cz - w * (vz - h * pz)
+        da[i, 0] += cx
+        da[i, 1] += cy
+        da[i, 2] += cz
+    if flags & ACTIVE:
+        for i in range(da.shape[0]):
+            norm = math.sqrt(da[i, 0] ** 2 + da[i, 1] ** 2 + da[i, 2] ** 2)
+            scale = min(1.0, limit / max(norm, 1e-12))
+            for c in range(3):
+                da[i, c] = 0.0 if i == 0 else da[i, c] * scale
+    return flags
+
+
 def all_pairs(n_agents: int) -> tuple[np.ndarray, np.ndarray]:
     """Every follower hears every other agent: receiver-sorted ``(receivers, senders)``."""
     rec, snd = np.meshgrid(np.arange(1, n_agents), np.arange(n_agents), indexing="ij")
@@ -127,8 +179,9 @@ class SafetyFilter:
         if self.k_a <= 0:
             raise ConfigError(f"gains.l4 = {l4.tolist()}: the safety filter needs a stabilising local law (l4[2] < 0)")
         self.mass, self.inertia = float(ctx.mass), np.asarray(ctx.inertia, dtype=float)
-        self.scatter = np.zeros((self.n, rec.size))
-        self.scatter[rec, np.arange(rec.size)] = 1.0
+        self.params = np.array([ctx.gravity, cfg.rate, self.k_a, self.k_j, cfg.damping, cfg.accel_limit, cfg.v_max])
+        self.solve = cbf_correction  # the compiled tick sets its numba-compiled form
+        self._da = np.zeros((self.n, 3))
         # the thesis controller (not a subclass with its own law) is corrected before its torque map
         self.fast = type(inner).__call__ is ThesisController.__call__
         terms = getattr(inner, "terms", None)
@@ -149,37 +202,16 @@ class SafetyFilter:
         d = self.cfg.beacons.deliver(t)
         return d.neighbours, np.asarray(d.delays, dtype=float)
 
-    def correction(self, t: float, state: np.ndarray, delivery, virtual: np.ndarray) -> np.ndarray:
-        """``(N, 3)`` acceleration corrections da [m/s^2] (world x, y, z); the leader's row zero."""
-        g, lam = self.ctx.gravity, self.cfg.rate
+    def correction(self, t: float, state: np.ndarray, delivery, virtual: np.ndarray) -> np.ndarray | None:
+        """``(N, 3)`` acceleration corrections da [m/s^2] (world x, y, z; the leader's row zero),
+        or None where no pair's constraint is active."""
         other, age = self._neighbours(t, state, delivery)
-        # the implied accelerations (assumption 1): z exact, x and y through the servo
-        acc = np.empty((self.n, 3))
-        acc[:, 2] = virtual[:, 0]
-        c2 = np.cos(state[:, 3:5]) ** 2  # phi, theta
-        acc[:, 0] = g * np.tan(state[:, 4]) + (virtual[:, 2] + self.k_j * g * state[:, 10] / c2[:, 1]) / self.k_a
-        acc[:, 1] = -g * np.tan(state[:, 3]) + (virtual[:, 1] - self.k_j * g * state[:, 9] / c2[:, 0]) / self.k_a
-        rel = (state[self.rec] - other).reshape(-1, 4, 3)  # rows: p, angles, v, rates
-        p, v = rel[:, 0], rel[:, 2]
-        dist = self.cfg.margin(age)
-        gram = np.einsum("pik,pjk->pij", rel[:, 0:3:2], rel[:, 0:3:2])  # |p|^2, p.v, |v|^2 at once
-        pp, pv = gram[:, 0, 0], gram[:, 0, 1]
-        b = 2.0 * gram[:, 1, 1] + 4.0 * lam * pv + lam * lam * (pp - dist * dist)
-        c = 2.0 * (p * acc[self.rec]).sum(axis=1) + self.share * b  # >= 0 is safe
-        if (other[:, 6:9] ** 2).sum(axis=1).max() > self.cfg.v_max ** 2:  # the margin's speed bound broken
+        flags = self.solve(np.ascontiguousarray(state, dtype=float), np.ascontiguousarray(other, dtype=float),
+                           np.asarray(self.cfg.margin(age), dtype=float), np.ascontiguousarray(virtual, dtype=float),
+                           self.rec, self.share, self.params, self._da)
+        if flags & SPEEDING:  # the margin's speed bound broken
             self.violations += 1
-        active = c < 0
-        if not active.any():
-            return None
-        pair = (-0.5 * np.minimum(c, 0.0) / pp)[:, None] * p  # projection: da = -c p / (2 |p|^2)
-        if self.cfg.damping > 0:  # across-line damping on active pairs (p . correction = 0)
-            across = v - (pv / pp)[:, None] * p
-            pair -= (active * self.share * self.cfg.damping)[:, None] * across
-        da = self.scatter @ pair  # (N, P) @ (P, 3): each agent's sum over its pairs
-        norm = np.sqrt((da * da).sum(axis=1))
-        da *= np.minimum(1.0, self.cfg.accel_limit / np.maximum(norm, 1e-12))[:, None]
-        da[0] = 0.0
-        return da
+        return self._da if flags & ACTIVE else None
 
     def __call__(self, t: float, state: np.ndarray, delivery, body_rates: np.ndarray) -> Wrench:
         self.ticks += 1

@@ -57,7 +57,7 @@ from numba.np.arrayobj import make_array, populate_array
 
 from mjquad.control.mixer import AT_LIMIT_RTOL
 from mjquad.control.protocol import Wrench
-from mjquad.control.safety import SafetyFilter
+from mjquad.control.safety import SafetyFilter, cbf_correction
 from mjquad.core.errors import StageFailure
 from mjquad.control.thesis import ThesisController
 from mjquad.network.layer import Delivery
@@ -77,6 +77,9 @@ def _njit(**options):
     """numba.njit(**options), or the function itself when not COMPILED."""
     return numba.njit(**options) if COMPILED else (lambda fn: fn)
 
+
+# the safety filter's arithmetic (control/safety.py), compiled; the filter calls it between chunks
+cbf = _njit(cache=True)(cbf_correction)
 
 COMPILE_ERRORS = (numba_errors.NumbaError,)  # what numba raises when it cannot type or lower a function
 
@@ -1435,6 +1438,8 @@ class FusedTick:
                           float(leader is not None or safety is not None))
         self.safety = safety
         if safety is not None:
+            safety.solve = cbf
+            self._held = bool(safety.dv.any())  # whether the held correction is not zero
             f["dv"][:], safety.dv = safety.dv, f["dv"]
             if leader is None:
                 f["ff"][:] = f["dv"]
@@ -1638,7 +1643,7 @@ class FusedTick:
         own virtual inputs, applied from tick k + 1."""
         sf, f = self.safety, self.f
         dv, n = f["dv"], k - ka + 1
-        held = bool(dv.any())
+        held = self._held
         update = (sf._k + n - 1) % sf.every == 0
         sf.ticks += n
         sf._k += n
@@ -1648,7 +1653,8 @@ class FusedTick:
             sf._update(k / self.rate, f["s"], Delivery(f["stacked"], self.n, ages), f["virtual"] - dv)
             if self.leader is None:
                 f["ff"][:] = dv
-        sf.active += bool(dv.any()) if update else held
+            self._held = bool(dv.any())
+        sf.active += self._held
 
     def _look(self, k: int, code: int) -> None:
         """Python's part of tick k where the kernel stopped for it: the contact monitor's tick (it
