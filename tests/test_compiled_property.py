@@ -78,7 +78,7 @@ def draw(rng: np.random.Generator) -> dict:
         sets.update({"mismatch.mass": float(rng.uniform(-0.1, 0.1)),
                      "mismatch.inertia": [float(x) for x in rng.uniform(-0.1, 0.1, 3)],
                      "mismatch.com_offset": [float(x) for x in rng.uniform(-0.005, 0.005, 3)]})
-    if rng.random() < 0.3 and sets.get("network.semantics") != "packet":  # the channel gate (signal semantics)
+    if rng.random() < 0.3:  # the channel gate (on signals and on packets)
         t0 = float(rng.uniform(0.05, 0.3))
         faults = [{"time": t0, "kind": str(rng.choice(["outage", "leader-loss"])), "until": t0 + float(rng.uniform(0.05, 0.2)),
                    "silence": str(rng.choice(["drop", "hold"]))}]
@@ -221,6 +221,7 @@ def test_the_draws_cover_every_kind_they_name():
     assert any("mismatch.mass" in c for c in cases)
     gated = [c for c in cases if "faults" in c]
     assert {c["faults"][0]["kind"] for c in gated} == {"outage", "leader-loss"}
+    assert {c.get("network.semantics", "signal") for c in gated} == {"signal", "packet"}
     assert any(len(c["faults"]) == 2 for c in gated) and any("network.radio.range" in c for c in gated)
     assert any(f["kind"] == "sensor-freeze" for c in gated for f in c["faults"])
     aero = [c for c in cases if "aero.body_drag" in c]

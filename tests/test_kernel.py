@@ -81,6 +81,17 @@ CASES = {
         FaultConfig(time=1.0, kind="motor-failure", agent=3))),
     "a single rotor's failure": dataclasses.replace(_fleet(_short("crazyflie-f"), motor_tau_down=0.08), faults=(
         FaultConfig(time=1.0, kind="motor-failure", agent=1, rotor=2),)),
+    # a gated packet network: a silent channel sends nothing (blocked, not dropped), its messages in
+    # flight are lost with it, its row is the receiver's own or the last one it carried
+    "faults on packets: links down (dropped, held), an outage": scenario.override(dataclasses.replace(
+        _short("thesis-tv-random", 3.0), faults=(
+            FaultConfig(time=0.5, kind="link-down", until=1.2, links=((2.0, 1.0), (3.0, 2.0))),
+            FaultConfig(time=0.8, kind="link-down", until=1.25, links=((1.0, 0.0),), silence="hold"),
+            FaultConfig(time=1.3, kind="outage", until=1.6), FaultConfig(time=2.1, kind="motor-failure", agent=2))), {
+        "network.semantics": "packet", "network.message_rate": 100.0, "network.loss.model": "bernoulli",
+        "network.loss.p": 0.1}),
+    "radio range on packets through queues": scenario.override(dataclasses.replace(scenario.preset("radio-f"), duration=6.0), {
+        "network.radio.range": 11.3, "network.semantics": "packet", "network.capacity": 2, "network.channel_rate": 600.0}),
     # agents 1 and 3 start 11.2 m apart against a 12 m range: the channel goes out and in
     "radio range": scenario.override(dataclasses.replace(scenario.preset("radio-f"), duration=6.0), {
         "network.radio.range": 11.3}),
@@ -235,7 +246,9 @@ def test_fused_tick_covers_only_what_it_computes_the_same():
     frozen = dataclasses.replace(sc, faults=(FaultConfig(time=0.05, kind="sensor-freeze", agent=2),))
     assert sim._Loop(sim.resolve(frozen), None).fused is not None  # a frozen sensor: compiled
     gated_packets = dataclasses.replace(faults, network=dataclasses.replace(sc.network, semantics="packet"))
-    assert sim._Loop(sim.resolve(gated_packets), None).fused is None
+    assert sim._Loop(sim.resolve(gated_packets), None).fused is not None  # a gated packet network: compiled
+    shadowed = scenario.override(_short("radio-f", 0.1), {"network.semantics": "packet", "network.radio.shadowing": 2.0})
+    assert sim._Loop(sim.resolve(shadowed), None).fused is None  # radio shadowing: a loss draw a tick
     helix = _short("formation-helix", 0.1)  # offsets turning with a virtual leader: compiled
     assert sim._Loop(sim.resolve(helix), None).fused is not None
     turning = scenario.override(_short("formation-v", 0.1), {"formation.frame": "leader"})  # with a physical
@@ -248,12 +261,18 @@ def test_fused_tick_covers_only_what_it_computes_the_same():
     assert sim._Loop(sim.resolve(observed), None).fused is not None  # the observer: compiled
 
 
-def test_fused_tick_diverges_like_the_numpy_tick():
+@pytest.mark.parametrize("safety", [False, True])
+def test_fused_tick_diverges_like_the_numpy_tick(safety):
     sc = _short("thesis-f", duration=5.0, gains="k2=0.26,0.43;k4=11,20,9.8,1.4")  # tilts past 85 deg at 2.3 s
+    if safety:  # the filter's counters stop where the numpy tick's do
+        sc = scenario.override(sc, {"safety.mode": "delay-aware", "safety.graph": "consensus", "safety.distance": 3.0})
     a, b = sim.run(sc, fused=False), sim.run(sc, fused=True)
     assert a.status == b.status == "diverged"
     assert (a.status_time, a.reason) == (b.status_time, b.reason)
     _close(b.states, a.states, "states")
+    assert a.meta.get("safety") == b.meta.get("safety")
+    if safety:
+        assert a.meta["safety"]["corrected_ticks"] > 0
 
 
 def _pair(n=6, seed=0):

@@ -238,9 +238,10 @@ _PACKET, _EVERY, _MPERIOD, _QUEUED, _SERVICE, _CAPACITY = range(6)
 
 
 @_njit(cache=True)
-def packet_send(s, k, t, P, pk, d, lost, sent, dropped, queued, overflow):
+def packet_send(s, k, t, P, pk, d, lost, sent, dropped, queued, overflow, gated, chan, blocked):
     """Network._send of message ``k // every`` (its states ``s``), ``lost`` (E,) by the loss
-    model and delays ``d`` (E,) [s]; a full queue drops, a queued message waits."""
+    model and delays ``d`` (E,) [s]; a full queue drops, a queued message waits. ``gated``: a
+    silent channel (``chan[c]`` 0) carries nothing, counted ``blocked``, not dropped."""
     content, stamp, arrival, pending, newest, held, senders, free_at, age = P
     m = k // int(pk[_EVERY])
     slot = m % stamp.size
@@ -250,6 +251,10 @@ def packet_send(s, k, t, P, pk, d, lost, sent, dropped, queued, overflow):
     stamp[slot] = m
     for c in range(senders.size):
         gone, a = lost[c] != 0, t + d[c]
+        up = not gated or chan[c] != 0
+        if not up:
+            blocked[c] += 1
+            gone = True
         if pk[_QUEUED] != 0.0:  # Network._queue
             service = pk[_SERVICE]
             ahead = math.ceil(max(free_at[c] - t, 0.0) / service - 1e-9)
@@ -266,18 +271,24 @@ def packet_send(s, k, t, P, pk, d, lost, sent, dropped, queued, overflow):
         arrival[slot, c] = math.inf if gone else a
         pending[slot, c] = not gone
         sent[c] += 1
-        if gone:
+        if gone and up:
             dropped[c] += 1
 
 
 @_njit(cache=True)
-def packet_receive(t, P, pk, delivered, reordered, n, stacked, targ, tan_stacked):
+def packet_receive(t, P, pk, delivered, reordered, n, stacked, targ, tan_stacked, gated, chan, blocked):
     """Network._receive at ``t``: each receiver keeps the newest stamp arrived (older arrivals
     counted as reordered); its sender state goes into row ``n + c`` of ``stacked`` with its angles
-    (``targ``) and their cosines; the messages' ages [s]."""
+    (``targ``) and their cosines; the messages' ages [s]. ``gated``: the messages in flight on a
+    silent channel are lost with it (counted ``blocked``)."""
     content, stamp, arrival, pending, newest, held, senders, free_at, age = P
     size = stamp.size
     for c in range(senders.size):
+        if gated and chan[c] == 0:
+            for sl in range(size):
+                if pending[sl, c]:
+                    pending[sl, c] = False
+                    blocked[c] += 1
         best = -1
         for sl in range(size):
             if pending[sl, c] and arrival[sl, c] <= t + 1e-9:
@@ -538,13 +549,14 @@ def freeze(s, nu, tanc, trig, frozen, fstate, fnu):
 
 
 @_njit(cache=True)
-def gate_rows(n, receivers, cfg, chan, blocked, delivered, stacked, tan_stacked, last, last_tan):
+def gate_rows(n, receivers, cfg, chan, blocked, delivered, stacked, tan_stacked, last, last_tan, signal):
     """Network._gated on the delivered rows, with the ``delivered`` and ``blocked`` counters of a
-    signal: a silent channel (``chan[0]`` = up, ``chan[1]`` = hold, flat (3, E)) shows its
-    receiver's own delayed row, or with hold the last row it carried (``last``, ``last_tan``)."""
+    ``signal`` (a packet network's are its sends' and receipts'): a silent channel (``chan[0]`` =
+    up, ``chan[1]`` = hold, flat (3, E)) shows its receiver's own delayed row, or with hold the
+    last row it carried (``last``, ``last_tan``)."""
     e = receivers.size
     keep, all_up = cfg[_KEEP] != 0, cfg[_ALL_UP] != 0
-    for c in range(e):
+    for c in range(e if signal else 0):
         delivered[c] += chan[c]
         if not all_up and chan[c] == 0:
             blocked[c] += 1
@@ -1000,19 +1012,19 @@ def _front(V, W, qpos, qvel, hist, hist_tan, k, lag, t, own_delay, period, max_t
         publish_sample(s, tanc, trig, hist, hist_tan, k % hist.shape[0], k - lag, initial, initial_tan, readers,
                        stacked, tan_stacked)
         if gated:
-            gate_rows(n, V[9], cfg, chan, blocked, delivered, stacked, tan_stacked, last, last_tan)
+            gate_rows(n, V[9], cfg, chan, blocked, delivered, stacked, tan_stacked, last, last_tan, True)
         _law(V, out, qpos, qvel, half_hold, xfrc_mode, lag_act, dynprm, gated, grounded, rotor_cut)
         return _aero_stage(k, V, W, out, lag_act, xmat, qfrc)
     for r in range(n):
         times[r] = t - own_delay
     if packet:  # own rows from the history, the channels' from the newest message arrived
         if k % int(pk[_EVERY]) == 0:
-            packet_send(s, k, t, P, pk, d, lostrow, sent, dropped, queued, overflow)
+            packet_send(s, k, t, P, pk, d, lostrow, sent, dropped, queued, overflow, gated, chan, blocked)
         code = publish_interpolate(s, k, hist, initial, readers[:n], times[:n], period, last_read, reordered, stacked,
                                    targ, tan_stacked)
         if code != _OK:
             return code
-        packet_receive(t, P, pk, delivered, reordered, n, stacked, targ, tan_stacked)
+        packet_receive(t, P, pk, delivered, reordered, n, stacked, targ, tan_stacked, gated, chan, blocked)
     else:
         for c in range(m - n):
             times[n + c] = t - d[c]
@@ -1023,7 +1035,7 @@ def _front(V, W, qpos, qvel, hist, hist_tan, k, lag, t, own_delay, period, max_t
     for r in range(m):  # the delivered rows' tangents (their cosines: publish_interpolate)
         tan_stacked[0, r], tan_stacked[1, r] = math.tan(targ[0, r]), math.tan(targ[1, r])
     if gated:
-        gate_rows(n, V[9], cfg, chan, blocked, delivered, stacked, tan_stacked, last, last_tan)
+        gate_rows(n, V[9], cfg, chan, blocked, delivered, stacked, tan_stacked, last, last_tan, not packet)
     _law(V, out, qpos, qvel, half_hold, xfrc_mode, lag_act, dynprm, gated, grounded, rotor_cut)
     return _aero_stage(k, V, W, out, lag_act, xmat, qfrc)
 
@@ -1321,13 +1333,11 @@ def _thrust_source(pa, plant) -> int:
 
 
 def _gate_compiled(gate, plant, net) -> bool:
-    """A gate the kernel flies: signal semantics (a gated packet network's sends and in-flight
-    losses are not compiled), no radio shadowing (a loss draw a tick), single-rotor failures only
+    """A gate the kernel flies: no radio shadowing (a loss draw a tick), single-rotor failures only
     on rotor actuators."""
     sc = gate.schedule
     rotors = sc is not None and sc.rotor_cut is not None and bool(sc.rotor_cut.any())
-    return (net.semantics == "signal" and (gate.radio is None or gate.radio.shadowing == 0.0)
-            and (not rotors or bool(plant.rotors)))
+    return (gate.radio is None or gate.radio.shadowing == 0.0) and (not rotors or bool(plant.rotors))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -1364,7 +1374,7 @@ class FusedTick:
         ``feedforward(times)`` (``ThesisController.feedforward``), or None. ``monitors``: the
         run's ``(SeparationMonitor, ContactMonitor or None)`` (mjquad.vehicles.contacts), or None;
         their running figures become views of the workspace, as the network's counters. ``gate``:
-        the run's :class:`mjquad.network.faults.Gate` (signal semantics; no sensor freeze, no
+        the run's :class:`mjquad.network.faults.Gate` (no
         radio shadowing: :func:`eligible`), updated from Python at the ticks it may change.
         ``sensors``: the run's :class:`mjquad.vehicles.sensors.Sensors` (its ring of samples
         becomes a view of the workspace; Python draws its noise in sample order). ``wind``: the
@@ -1597,8 +1607,10 @@ class FusedTick:
                 done = k if code in (_OK, _CONSENSUS, _AERO, _OBSERVER) else k - 1
                 if not self.packet and done >= ka:
                     net.age = D[done - ka if lag < 0 else 0].copy()
-                if code == _CONSENSUS:
-                    return "diverged", t, f"consensus error beyond {limit:g} m"
+                # a run stopped in this chunk: the filter's part of the ticks whose laws ran (to `done`)
+                why = self._filter(ka, done, True) if code != _OK and done >= ka else ""
+                if code == _CONSENSUS:  # its update failing at tick k comes first, as on the numpy tick
+                    return ("failed", t, why) if why else ("diverged", t, f"consensus error beyond {limit:g} m")
                 if code == _MJ_ERROR:  # in the steps after tick k - 1, as the bindings' FatalError there
                     hist.latest = k - 1
                     return "failed", (k - 1) / rate, guard.reason(guard.message(self._ctx))
@@ -1611,17 +1623,13 @@ class FusedTick:
                         raise RuntimeError("history read ahead of the newest published sample")
                     return "diverged", t, self.record(k, t, s, None, None, REASONS.get(code) or plant.problem())
                 hist.latest = k
+                why = self._filter(ka, k, mine is not None and (k % every == 0 or k == last))
+                if why:
+                    return "failed", t, why
                 if mine is None:  # the loop's record (and its extra columns: the rotors') and its consensus check
                     reason = self.record(k, t, self.state, cmd, Delivery(stacked, n, net.age), "")
                     if reason:
                         return "diverged", t, reason
-                if self.safety is not None:
-                    try:
-                        self._safety(ka, k)
-                    except StageFailure as exc:  # tick k's record stands (a record tick's, kept by the kernel)
-                        if k % every and k != last:
-                            self.record(k, t, self.state, None, None, str(exc))
-                        return "failed", t, str(exc)
                 bar.update(t)
                 if k == last:
                     return "completed", None, ""
@@ -1630,6 +1638,20 @@ class FusedTick:
                 ka = k + 1
         except KeyboardInterrupt:
             return "interrupted", stop / rate, ""
+
+    def _filter(self, ka: int, k: int, recorded: bool) -> str:
+        """The safety filter's part of ticks ka..k (:meth:`_safety`), before tick k's record as on
+        the numpy tick: "" or, where its correction is not finite, the failure's reason (tick k
+        recorded with it unless the kernel ``recorded`` the tick already)."""
+        if self.safety is None:
+            return ""
+        try:
+            self._safety(ka, k)
+        except StageFailure as exc:
+            if not recorded:
+                self.record(k, k / self.rate, self.state, None, None, str(exc))
+            return str(exc)
+        return ""
 
     def _next_update(self, ka: int) -> int:
         """The first tick from ka at which the safety filter updates its correction."""
