@@ -152,6 +152,8 @@ VARIANTS = {  # compiled features, each on its default path and on the numpy tic
         "network.semantics": "packet", "network.message_rate": 50.0, "network.loss.model": "bernoulli",
         "network.loss.p": 0.05}),
     "formation-v (offsets, separation and contact monitors)": ("formation-v", {}),
+    "radio-f on packets at 100 Hz (a gated packet network)": ("radio-f", {
+        "network.semantics": "packet", "network.message_rate": 100.0}),
     "thesis-f mismatch (inertia, mass)": ("thesis-f", {"mismatch.inertia": [0.05, 0.05, 0.05], "mismatch.mass": 0.05}),
     "thesis-f sensing (thesis-f-realistic's)": ("thesis-f", {
         "sensing.position_noise": 0.005, "sensing.attitude_noise": 0.0087, "sensing.velocity_noise": 0.02,
