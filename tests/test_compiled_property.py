@@ -2,7 +2,7 @@
 within the stated tolerance, for every key the compiled tick covers (topology, delay model and its
 parameters, torque map, transmission, rates, integrator, gains, seed, a virtual leader, rotor actuators with
 their limits, allocation policy and motor lag, packets with loss models and queues, formations in the
-world frame or turning with a virtual leader, with the separation and contact monitors, model mismatch, the channel gate: faults and radio range, sensing, aerodynamics and wind, the position observer). Runs the tick does not cover
+world frame or turning with a virtual leader, with the separation and contact monitors, model mismatch, the channel gate: faults and radio range, sensing, aerodynamics and wind, the position observer, geometric flight stacks, the law's options, either derivative source). Runs the tick does not cover
 take the numpy tick in both modes (tests/test_kernel.py checks that path against the compiled one).
 
 Drawn with a fixed seed: a few cases in the quick suite, more under ``-m slow``.
@@ -113,6 +113,18 @@ def draw(rng: np.random.Generator) -> dict:
         # half of these formations turn with the virtual leader (by the seed's parity: no draw, so
         # the other keys' draws stay as they were): their rows a chunk ahead
         sets["formation.frame"] = "leader"
+    if "leader.motion" not in sets and "formation.frame" not in sets and sets["seed"] % 3 == 0:
+        # a third of the others fly the law over geometric flight stacks (by the seed, as above)
+        rate = control / (1 + (sets["seed"] // 3) % 2)
+        sets.update({"flight_stack.kind": "se3", "flight_stack.rate": rate,
+                     "flight_stack.outer_rate": rate / (5 * (1 + (sets["seed"] // 6) % 2)),
+                     "flight_stack.setpoints": ("demand", "reference")[(sets["seed"] // 12) % 2]})
+    elif "leader.motion" not in sets and sets["seed"] % 5 == 2:  # the law's options (control/options.py)
+        sets.update({"controller.station_pole": 0.5, "controller.integral_gain": [0.5, 0.5],
+                     "controller.integral_band": 0.05,
+                     "controller.disturbance_bandwidth": [2.0, (0.0, 5.0)[(sets["seed"] // 5) % 2]]})
+    if sets["seed"] % 7 == 3:  # erratum 1's mode: the delivered rows' vd, wd from the current rates
+        sets["fleet.derivative_source"] = "current"
     return sets
 
 
@@ -168,8 +180,11 @@ def _check(cases, tmp_path):
         for key in ("states", "inputs", "actuators"):
             want, have = plain[f"{key}{i}"], getattr(r, key)
             assert have.shape == want.shape, (key, sets)
-            scale = max(float(np.abs(want).max()), 1e-300)
-            assert np.abs(have - want).max() <= REL * scale, (key, sets)
+            np.testing.assert_array_equal(np.isnan(have), np.isnan(want), err_msg=f"{key} {sets}")  # a stack's inputs
+            if np.isnan(want).all():
+                continue
+            scale = max(float(np.nanmax(np.abs(want))), 1e-300)
+            assert np.nanmax(np.abs(have - want)) <= REL * scale, (key, sets)
         for key, value in r.channels.items():  # counters: equal; ages: the same sums of the same times
             np.testing.assert_allclose(value, plain[f"channel.{key}{i}"], rtol=REL, atol=0, err_msg=f"{key} {sets}")
         assert json.loads(str(plain[f"safety{i}"])) == r.meta.get("safety"), sets  # the filter's counters
@@ -188,8 +203,10 @@ def test_random_scenarios_compiled_equal_uncompiled_within_tolerance(tmp_path):
                "network.delay.model": "random", "network.delay.tau": 0.2, "network.delay.bound": 0.1, "duration": 0.6}
     safety = {"leader.motion": "helix", "safety.mode": "delay-aware", "safety.graph": "consensus",
               "safety.distance": 30.0, "duration": 0.6}
+    stacks = {"flight_stack.kind": "se3", "flight_stack.setpoints": "reference", "sensing.position_noise": 0.01,
+              "wind.mean": [1.0, 0.0, 0.0], "wind.sigma": 0.3, "aero.rotor_drag": True, "duration": 0.6}
     # the draws seldom give offsets that turn; the filter is not drawn (its update is Python's either way)
-    _check([draw(rng) for _ in range(4)] + [turning, safety], tmp_path)
+    _check([draw(rng) for _ in range(4)] + [turning, safety, stacks], tmp_path)
 
 
 @pytest.mark.slow
@@ -231,5 +248,12 @@ def test_the_draws_cover_every_kind_they_name():
     assert any(c.get("observer.state_source") == "observer" for c in cases)
     sensed = [c for c in cases if "sensing.rate" in c]
     assert len({c["sensing.rate"] / c["control_rate"] for c in sensed}) == 3 and any(c["sensing.latency"] for c in sensed)
-    for c in cases[:20] + rotors[:10] + packets[:10] + formations[:10] + gated[:10] + sensed[:10] + aero[:10]:
+    assert any(c.get("fleet.derivative_source") == "current" for c in cases)
+    options = [c for c in cases if "controller.station_pole" in c]
+    assert {c["controller.disturbance_bandwidth"][1] for c in options} == {0.0, 5.0}
+    stacks = [c for c in cases if "flight_stack.kind" in c]
+    assert {c["flight_stack.setpoints"] for c in stacks} == {"demand", "reference"}
+    assert {c["flight_stack.rate"] < c["control_rate"] for c in stacks} == {True, False}
+    assert {c["flight_stack.outer_rate"] * 5 < c["flight_stack.rate"] for c in stacks} == {True, False}
+    for c in cases[:20] + rotors[:10] + packets[:10] + formations[:10] + gated[:10] + sensed[:10] + aero[:10] + stacks[:10] + options[:10]:
         dataclasses.replace(_scenario(c))  # every draw is a valid scenario

@@ -81,15 +81,14 @@ def test_an_unstable_leader_integral_is_refused():
             "controller.station_pole": 0.5, "controller.station_integral": [1.0, 0.0]})))
 
 
-def test_the_batched_and_compiled_ticks_refuse_options():
+def test_the_batched_tick_refuses_options_and_the_compiled_tick_flies_them():
     from mjquad.sim import batch
 
     sc = override(dataclasses.replace(preset("thesis-f"), duration=1.0), PI)
     assert batch.unsupported(sc) == "controller"
     with pytest.raises(ConfigError, match="controller"):
         batch.run_batch([sc, sc])
-    with pytest.raises(ConfigError, match="fused = True"):
-        loop.run(sc, fused=True)
+    assert loop._Loop(loop.resolve(sc), None).fused is not None  # tests/test_kernel.py: against the numpy tick
 
 
 def _leader_sag(sc, seconds):

@@ -31,6 +31,9 @@ CASES = {
     "thesis-tv-random (held random delays)": _short("thesis-tv-random"),
     "thesis-ring6": _short("thesis-ring6"),
     "torque_map thesis": _fleet(_short("thesis-f"), torque_map="thesis"),
+    "derivative_source current (erratum 1), packets": scenario.override(_fleet(_short("thesis-tv-random"),
+                                                                               derivative_source="current"),
+                                                                        {"network.semantics": "packet"}),
     "ring:3": dataclasses.replace(_short("thesis-ring6"), topology="ring:3"),
     "rgg:40:6 (14 links each: numpy's pairwise sums)": dataclasses.replace(_short("thesis-ring6", 1.0), topology="rgg:40:6"),
     "physics at 2 kHz, records at 50 Hz": _short("thesis-f", 1.0, physics_rate=2000.0, record_rate=50.0),
@@ -129,12 +132,34 @@ CASES = {
     # the law flies a position observer's estimates from the sensed positions
     "observer on thesis-f-realistic, the estimate starting off": scenario.override(_short("thesis-f-realistic"), {
         "observer.state_source": "observer", "observer.initial_error": [0.5, -0.3, 0.2]}),
+    # the law as an outer loop over each vehicle's flight stack: its setpoints at 50 Hz, the stack at
+    # 500 Hz on the sensed state (the thesis inputs are not flown: NaN in the record on both ticks)
+    "thesis-f-realistic-pi (se3 stacks flying an onboard reference, integrals)": _short("thesis-f-realistic-pi"),
+    "crazyflie-swarm (se3 stacks on packets with loss, wind, drag, downwash)": _short("crazyflie-swarm"),
+    "mellinger stacks (torque limits, rate derivative) with a formation": scenario.override(_short("crazyflie-f"), {
+        "flight_stack.kind": "mellinger", "formation.shape": "line", "formation.spacing": 0.5}),
+    "se3 stacks at 250 Hz, setpoints at 25 Hz, interpolated delays, site motors": scenario.override(_short("thesis-f"), {
+        "flight_stack.kind": "se3", "flight_stack.rate": 250.0, "flight_stack.outer_rate": 25.0,
+        "network.delay.model": "sine", "network.delay.bound": 0.2}),
+    "se3 stacks with faults: a link down, a motor failure": dataclasses.replace(scenario.override(_short("thesis-f", 3.0), {
+        "flight_stack.kind": "se3", "flight_stack.setpoints": "reference"}), faults=(
+        FaultConfig(time=0.5, kind="link-down", until=1.2, links=((3.0, 1.0),), silence="hold"),
+        FaultConfig(time=2.1, kind="motor-failure", agent=2))),
+    # the law's options (control/options.py): their arithmetic one function, compiled here
+    "options: station-keeping with its integral, PI consensus, observers, on thesis-f-realistic": scenario.override(
+        _short("thesis-f-realistic", 3.0), {"controller.station_pole": 0.5, "controller.station_integral": [0.05, 0.05],
+                                           "controller.integral_gain": [0.5, 0.5], "controller.integral_band": 0.05,
+                                           "controller.disturbance_bandwidth": [2.0, 5.0]}),
+    "options with a formation and the safety filter on packets": scenario.override(_short("formation-v", 3.0), {
+        "controller.integral_gain": [0.3, 0.3], "controller.station_pole": 0.3, "safety.mode": "delay-aware",
+        "safety.distance": 1.5, "network.semantics": "packet", "network.message_rate": 100.0}),
     "switching graphs": scenario.override(_short("thesis-f", 2.0), {
         "network.switching.mode": "schedule", "network.switching.graphs": ["f", "a", "f"],
         "network.switching.times": [0.0, 0.6, 1.4]}),
 }
-GATED = [name for name in CASES if name.startswith(("faults", "radio", "switching", "a single rotor", "sensing with faults"))
-         and "freezes" not in name]
+GATED = [name for name in CASES if name.startswith(("faults", "radio", "switching", "a single rotor", "sensing with faults",
+                                                   "se3 stacks with faults")) and "freezes" not in name]
+STACKED = [name for name in CASES if "stacks" in name]
 SATURATING = ("rotors at their limits, yaw-first, spin-up and spin-down lag", "rotors at their limits, clipped, instant")
 
 
@@ -145,8 +170,13 @@ REL = 1e-9
 
 
 def _close(got, want, key):
-    scale = max(float(np.abs(want).max()), 1e-300)
-    assert np.abs(np.asarray(got) - np.asarray(want)).max() <= REL * scale, key
+    """Within REL of ``want``'s scale, NaN where ``want`` is NaN (a stack's record has no thesis inputs)."""
+    got, want = np.asarray(got), np.asarray(want)
+    np.testing.assert_array_equal(np.isnan(got), np.isnan(want), err_msg=key)
+    if np.isnan(want).all():
+        return
+    scale = max(float(np.nanmax(np.abs(want))), 1e-300)
+    assert np.nanmax(np.abs(got - want)) <= REL * scale, key
 
 
 @pytest.mark.parametrize("name", list(CASES))
@@ -191,6 +221,11 @@ def test_fused_tick_agrees_with_the_numpy_tick_to_rounding(name):
     if name == "a single rotor's failure":
         after = a.extra["rotor_commands"][np.searchsorted(a.times, 1.01), 1]  # rotor 2 stopped, the others on
         assert after[2] == 0.0 and after.min(initial=1.0, where=np.arange(4) != 2) > 0.05
+    if name.startswith("options"):  # what is compared happened: the options changed the flight
+        thesis = sim.run(dataclasses.replace(sc, controller_options=()), fused=True)
+        assert np.abs(thesis.states[-1, :, 0:3] - a.states[-1, :, 0:3]).max() > 1e-3
+    if name in STACKED:  # what is compared happened: the stacks flew (no thesis inputs), and moved the fleet
+        assert np.isnan(a.inputs).all() and np.ptp(a.states[:, 1:, 0:3], axis=0).max() > 0.05
     if name == "vehicle contacts, a collision":  # what is compared happened
         assert sa["status"] == "collided" and sa["contact_events"] >= 1 and sa["collision_events"][0]["impulse"] > 0
 
@@ -234,10 +269,8 @@ def test_fused_tick_covers_only_what_it_computes_the_same():
     assert sim._Loop(sim.resolve(sc), "reference").fused is None
     packet = dataclasses.replace(sc, network=dataclasses.replace(sc.network, semantics="packet"))
     assert sim._Loop(sim.resolve(packet), None).fused is not None  # packets: compiled
-    current = _fleet(sc, derivative_source="current")
-    assert sim._Loop(sim.resolve(current), None).fused is None
-    with pytest.raises(ConfigError, match="fused = True"):
-        sim.run(current, fused=True)
+    current = _fleet(sc, derivative_source="current")  # erratum 1's current rates: compiled
+    assert sim._Loop(sim.resolve(current), None).fused is not None
     leader = dataclasses.replace(_short("thesis-waypoints", duration=0.1))
     assert sim._Loop(sim.resolve(leader), None).fused is not None  # a virtual leader: compiled
     assert sim._Loop(sim.resolve(_short("crazyflie-f", 0.1)), None).fused is not None  # rotors: compiled
@@ -249,6 +282,8 @@ def test_fused_tick_covers_only_what_it_computes_the_same():
     assert sim._Loop(sim.resolve(gated_packets), None).fused is not None  # a gated packet network: compiled
     shadowed = scenario.override(_short("radio-f", 0.1), {"network.semantics": "packet", "network.radio.shadowing": 2.0})
     assert sim._Loop(sim.resolve(shadowed), None).fused is None  # radio shadowing: a loss draw a tick
+    with pytest.raises(ConfigError, match="fused = True"):
+        sim.run(shadowed, fused=True)
     helix = _short("formation-helix", 0.1)  # offsets turning with a virtual leader: compiled
     assert sim._Loop(sim.resolve(helix), None).fused is not None
     turning = scenario.override(_short("formation-v", 0.1), {"formation.frame": "leader"})  # with a physical
@@ -259,6 +294,10 @@ def test_fused_tick_covers_only_what_it_computes_the_same():
     assert sim._Loop(sim.resolve(_short("thesis-f-realistic", 0.1)), None).fused is not None  # realism: compiled
     observed = scenario.override(_short("thesis-f-realistic", 0.1), {"observer.state_source": "observer"})
     assert sim._Loop(sim.resolve(observed), None).fused is not None  # the observer: compiled
+    for name in ("thesis-f-realistic-pi", "crazyflie-swarm"):  # geometric flight stacks: compiled
+        assert sim._Loop(sim.resolve(_short(name, 0.1)), None).fused is not None
+    pid = scenario.override(_short("crazyflie-f", 0.1), {"flight_stack.kind": "pid"})
+    assert sim._Loop(sim.resolve(pid), None).fused is None  # the firmware's PID cascade: the numpy tick
 
 
 @pytest.mark.parametrize("safety", [False, True])

@@ -143,25 +143,29 @@ def test_local_sweep_rows_match_single_runs_and_read_in_pandas_and_polars(tmp_pa
     assert df["final_error"].iloc[3] != df["final_error"].iloc[4]
 
 
-def test_same_rows_one_at_a_time_or_batched(tmp_path):
-    # current-state derivatives: runs the compiled chunks do not cover, so the batched runner takes them
+def test_without_the_compiled_tick_a_worker_flies_its_runs_as_one_batch_with_the_same_rows(monkeypatch):
+    # every run a batch can fly is compiled alone now; where numba is missing, runs alone take the
+    # numpy tick, and a worker's batch ticks its fleets together in numpy: the same rows, bit for bit
+    from mjquad.sim import loop
+
+    monkeypatch.setattr(loop, "_kernel", lambda: None)
     s = _sweep({"set": {"duration": 0.5, "network.delay.model": "random", "network.delay.bound": 0.1,
                         "network.semantics": "packet", "fleet.derivative_source": "current"},
                 "grid": {"network.delay.tau": [0.3, 0.5], "seed": [0, 1]}})
-    a = pq.read_table(runner.run(s, tmp_path / "a", workers=1, batched=False).table).to_pylist()
-    b = pq.read_table(runner.run(s, tmp_path / "b", workers=1, batched=True).table).to_pylist()
-    assert executors.batched_available()
-    w = [r["wall_time"] for r in b]  # two batches of 2 fleets: each row gets half its batch's wall time
-    assert w[0] == w[1] and w[2] == w[3] and w[1] != w[2]
-    assert len({r["wall_time"] for r in a}) == 4
+    tasks = [executors.RunTask(p.index, p.hash, p.scenario) for p in s.points]
+    assert executors.batched_available() and not executors._compiled_alone(tasks[0].scenario)
+    a = [executors._run_one(t) for t in tasks]
+    b = executors.run_batch(tasks, batched=True)
+    assert len({r["wall_time"] for r in a}) == 4 and len({r["wall_time"] for r in b}) == 1  # one batch of 4
     assert len({r["final_error"] for r in a}) == 4  # the runs differ: the comparison can fail
     for ra, rb in zip(a, b):
         assert {k: ra[k] for k in table.DETERMINISTIC} == {k: rb[k] for k in table.DETERMINISTIC}
 
 
 def test_runs_the_compiled_chunks_cover_go_one_at_a_time_with_the_same_rows(tmp_path):
-    # signal semantics on MuJoCo: each run alone in compiled chunks is cheaper than a batch
-    s = _sweep({"set": {"duration": 0.5, "network.delay.model": "random", "network.delay.bound": 0.1},
+    # each run alone in compiled chunks is cheaper than a batch (erratum 1's current derivatives too)
+    s = _sweep({"set": {"duration": 0.5, "network.delay.model": "random", "network.delay.bound": 0.1,
+                        "network.semantics": "packet", "fleet.derivative_source": "current"},
                 "grid": {"network.delay.tau": [0.3, 0.5], "seed": [0, 1]}})
     assert executors._compiled_alone(s.points[0].scenario)
     a = pq.read_table(runner.run(s, tmp_path / "a", workers=1, batched=False).table).to_pylist()

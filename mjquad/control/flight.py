@@ -66,12 +66,12 @@ mode with the velocity command ``v + a / D`` that realises the acceleration setp
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
 from mjquad.control.protocol import Wrench
 from mjquad.core.errors import ConfigError
-from mjquad.core.rotation import euler_to_matrix
 
 STACKS = ("none", "se3", "mellinger", "pid")
 
@@ -161,70 +161,143 @@ class Setpoints:
     tracked: np.ndarray
 
 
-def _unit(v: np.ndarray) -> np.ndarray:
-    n = np.linalg.norm(v, axis=-1, keepdims=True)
-    return v / np.where(n > 0.0, n, 1.0)
-
-
-def _vee(m: np.ndarray) -> np.ndarray:
-    return np.stack([m[..., 2, 1], m[..., 0, 2], m[..., 1, 0]], axis=-1)
-
-
 def _clamp(x: np.ndarray, limit) -> None:
     """``x`` clamped in place to +-limit per axis where the limit is positive."""
     lim = np.asarray(limit, dtype=float)
     np.clip(x, np.where(lim > 0, -lim, -np.inf), np.where(lim > 0, lim, np.inf), out=x)
 
 
+# rows of a geometric stack's gains table (GeometricStack.table): (3,) per axis each
+(_KP, _KV, _KI, _ILIM, _KR, _KW, _KIR, _IRLIM, _KD, _TLIM) = range(10)
+SP_COLS = 11  # a setpoint row: position (3), velocity (3), acceleration (3), yaw, tracked (1 or 0)
+
+
+def geometric_update(k, mass, g, dt, inertia, gyroscopic, state, rates, sp, i_pos, i_att, last, act):
+    """One update of a geometric stack (module docstring) for each of M vehicles, in loops over
+    them: ``k`` (10, 3) the gains (:attr:`GeometricStack.table`); ``state`` (M, 12) thesis-order and
+    ``rates`` (M, 3) body rates [rad/s], as sensed; ``sp`` (M, 11) setpoint rows (:data:`SP_COLS`).
+    The integrals ``i_pos``, ``i_att`` and the previous rates ``last`` (M, 3; NaN: none yet) are
+    updated in place; ``act`` (M, 4) gets [T, tau]. Plain Python on the numpy tick; the compiled
+    tick compiles this same function (:mod:`mjquad.sim.kernel`)."""
+    for i in range(state.shape[0]):
+        on = sp[i, 10] != 0.0
+        for a in range(3):  # F_d less gravity, in act's torque columns until the torques are due
+            e_p = sp[i, a] - state[i, a] if on else 0.0
+            ip, lim = i_pos[i, a] + dt * e_p, k[_ILIM, a]
+            i_pos[i, a] = min(max(ip, -lim), lim) if lim > 0.0 else ip
+            v_term = k[_KV, a] * (sp[i, 3 + a] - state[i, 6 + a]) if on else 0.0
+            act[i, 1 + a] = sp[i, 6 + a] + v_term + k[_KP, a] * e_p + k[_KI, a] * i_pos[i, a]
+        fx, fy, fz = act[i, 1], act[i, 2], act[i, 3] + g
+        cp, ct, cs = math.cos(state[i, 3]), math.cos(state[i, 4]), math.cos(state[i, 5])
+        sn, st, ss = math.sin(state[i, 3]), math.sin(state[i, 4]), math.sin(state[i, 5])
+        # R (body to world, core.rotation.euler_to_matrix) by columns
+        r00, r10, r20 = cs * ct, ss * ct, -st
+        r01, r11, r21 = cs * st * sn - ss * cp, ss * st * sn + cs * cp, ct * sn
+        r02, r12, r22 = cs * st * cp + ss * sn, ss * st * cp - cs * sn, ct * cp
+        act[i, 0] = mass * (fx * r02 + fy * r12 + fz * r22)
+        norm = math.sqrt(fx * fx + fy * fy + fz * fz)
+        norm = norm if norm > 0.0 else 1.0
+        zx, zy, zz = fx / norm, fy / norm, fz / norm
+        c, s = math.cos(sp[i, 9]), math.sin(sp[i, 9])
+        yx, yy, yz = -zz * s, zz * c, zx * s - zy * c  # z_d x [cos psi, sin psi, 0]
+        norm = math.sqrt(yx * yx + yy * yy + yz * yz)
+        norm = norm if norm > 0.0 else 1.0
+        yx, yy, yz = yx / norm, yy / norm, yz / norm
+        xx, xy, xz = yy * zz - yz * zy, yz * zx - yx * zz, yx * zy - yy * zx
+        # M = R^T R_d (R_d's columns x_d, y_d, z_d); e_R = (M^T - M)^vee / 2
+        m12, m21 = r01 * zx + r11 * zy + r21 * zz, r02 * yx + r12 * yy + r22 * yz
+        m20, m02 = r02 * xx + r12 * xy + r22 * xz, r00 * zx + r10 * zy + r20 * zz
+        m01, m10 = r00 * yx + r10 * yy + r20 * yz, r01 * xx + r11 * xy + r21 * xz
+        e0, e1, e2 = 0.5 * (m12 - m21), 0.5 * (m20 - m02), 0.5 * (m01 - m10)
+        for a in range(3):
+            e = e0 if a == 0 else e1 if a == 1 else e2
+            ia, lim = i_att[i, a] + dt * e, k[_IRLIM, a]
+            ia = min(max(ia, -lim), lim) if lim > 0.0 else ia
+            i_att[i, a] = ia
+            w = rates[i, a]
+            change = 0.0 if math.isnan(last[i, a]) else (w - last[i, a]) / dt  # none at the first update
+            last[i, a] = w
+            act[i, 1 + a] = -k[_KR, a] * e - k[_KW, a] * w - k[_KIR, a] * ia - k[_KD, a] * change
+        if gyroscopic:
+            w0, w1, w2 = rates[i, 0], rates[i, 1], rates[i, 2]
+            h0, h1, h2 = inertia[0] * w0, inertia[1] * w1, inertia[2] * w2
+            act[i, 1] += w1 * h2 - w2 * h1
+            act[i, 2] += w2 * h0 - w0 * h2
+            act[i, 3] += w0 * h1 - w1 * h0
+        for a in range(3):
+            lim = k[_TLIM, a]
+            if lim > 0.0:
+                act[i, 1 + a] = min(max(act[i, 1 + a], -lim), lim)
+
+
+def reference_advance(ref, h):
+    """The onboard references ``ref`` (M, 9) ``[r, r', a]`` one tick of ``h`` seconds on, in place
+    (exact under the held acceleration)."""
+    for i in range(ref.shape[0]):
+        for a in range(3):
+            r, rd, acc = ref[i, a], ref[i, 3 + a], ref[i, 6 + a]
+            ref[i, a] = r + rd * h + acc * (0.5 * h * h)
+            ref[i, 3 + a] = rd + acc * h
+
+
+def reference_demand(kp, sp, ref):
+    """The references' accelerations (``ref`` (M, 9), column 6 on, in place) from the law's setpoint
+    rows ``sp`` (M, 11) at the reference: ``K_p (p_sp - r) + 2 sqrt(K_p) (v_sp - r') + a_sp`` where
+    tracked, else ``a_sp`` (:class:`StackController`)."""
+    for i in range(ref.shape[0]):
+        for a in range(3):
+            acc = kp[a] * (sp[i, a] - ref[i, a]) + 2.0 * math.sqrt(kp[a]) * (sp[i, 3 + a] - ref[i, 3 + a]) + sp[i, 6 + a]
+            ref[i, 6 + a] = acc if sp[i, 10] != 0.0 else sp[i, 6 + a]
+
+
+def setpoint_rows(sp: Setpoints, n: int) -> np.ndarray:
+    """``sp`` as ``(M, 11)`` rows (:data:`SP_COLS`) of its ``M = n`` vehicles (all leading axes)."""
+    rows = np.empty((n, SP_COLS))
+    rows[:, 0:3], rows[:, 3:6] = np.reshape(sp.position, (n, 3)), np.reshape(sp.velocity, (n, 3))
+    rows[:, 6:9] = np.reshape(sp.acceleration, (n, 3))
+    rows[:, 9], rows[:, 10] = np.reshape(sp.yaw, n), np.reshape(sp.tracked, n)
+    return rows
+
+
 class GeometricStack:
     """A geometric stack (module docstring) for ``(..., N)`` vehicles, updated every ``dt``
-    seconds; its integrals and last rates are its state (arrays updated in place)."""
+    seconds; its integrals and last rates are its state (arrays updated in place), its arithmetic
+    :func:`geometric_update` (``update``: the compiled tick sets its compiled form)."""
 
     def __init__(self, gains: StackGains, mass: float, inertia, g: float, dt: float, shape: tuple):
         self.gains, self.mass, self.g, self.dt = gains, float(mass), float(g), float(dt)
-        self.inertia = np.asarray(inertia, dtype=float)
-        self._k = {name: np.asarray(getattr(gains, name), dtype=float) for name in
-                   ("position", "velocity", "integral", "attitude", "rate", "attitude_integral", "rate_derivative")}
+        self.inertia, self.shape = np.asarray(inertia, dtype=float), tuple(shape)
+        limit = (0.0, 0.0, 0.0) if gains.torque_limit is None else gains.torque_limit
+        self.table = np.array([getattr(gains, name) for name in (
+            "position", "velocity", "integral", "integral_limit", "attitude", "rate", "attitude_integral",
+            "attitude_integral_limit", "rate_derivative")] + [limit], dtype=float)  # (10, 3): the _KP.. rows
         self.i_position = np.zeros(shape + (3,))
         self.i_attitude = np.zeros(shape + (3,))
         self.last_rates = np.full(shape + (3,), np.nan)  # the rate derivative's previous rates (none yet)
+        self.update = geometric_update
 
     @property
     def position_gain(self) -> np.ndarray:
         """K_p (3,) [1/s^2]: a demand ``a`` is sent as the position setpoint ``p + a / K_p``."""
-        return self._k["position"]
+        return self.table[_KP]
+
+    def rows(self, state: np.ndarray, body_rates: np.ndarray, sp: np.ndarray, act: np.ndarray) -> None:
+        """One update from ``(M, 12)`` states, ``(M, 3)`` rates and ``(M, 11)`` setpoint rows into
+        ``act`` ``(M, 4)`` (the stack's state viewed as M rows)."""
+        m = state.shape[0]
+        self.update(self.table, self.mass, self.g, self.dt, self.inertia, self.gains.gyroscopic, state, body_rates,
+                    sp, self.i_position.reshape(m, 3), self.i_attitude.reshape(m, 3), self.last_rates.reshape(m, 3),
+                    act)
 
     def __call__(self, state: np.ndarray, body_rates: np.ndarray, sp: Setpoints) -> tuple[np.ndarray, np.ndarray]:
         """Thrust ``(..., N)`` [N] and body torques ``(..., N, 3)`` [N m] from thesis-order states
         ``(..., N, 12)`` and body rates ``(..., N, 3)`` [rad/s], both as the vehicle senses them."""
-        k = self._k
-        on = sp.tracked[..., None]
-        e_p = np.where(on, sp.position - state[..., 0:3], 0.0)
-        self.i_position += self.dt * e_p
-        _clamp(self.i_position, self.gains.integral_limit)
-        f_d = sp.acceleration + np.where(on, k["velocity"] * (sp.velocity - state[..., 6:9]), 0.0) \
-            + k["position"] * e_p + k["integral"] * self.i_position
-        f_d[..., 2] += self.g
-        r = euler_to_matrix(state[..., 3:6])
-        thrust = self.mass * np.einsum("...i,...i->...", f_d, r[..., :, 2])
-        z_d = _unit(f_d)
-        c = np.stack([np.cos(sp.yaw), np.sin(sp.yaw), np.zeros_like(sp.yaw)], axis=-1)
-        y_d = _unit(np.cross(z_d, c))
-        r_d = np.stack([np.cross(y_d, z_d), y_d, z_d], axis=-1)
-        rt_rd = np.swapaxes(r, -1, -2) @ r_d
-        e_r = 0.5 * _vee(np.swapaxes(rt_rd, -1, -2) - rt_rd)
-        self.i_attitude += self.dt * e_r
-        _clamp(self.i_attitude, self.gains.attitude_integral_limit)
-        w = body_rates
-        rate_change = np.nan_to_num((w - self.last_rates) / self.dt, nan=0.0)  # 0 at the first update
-        self.last_rates[...] = w
-        torque = -k["attitude"] * e_r - k["rate"] * w - k["attitude_integral"] * self.i_attitude \
-            - k["rate_derivative"] * rate_change
-        if self.gains.gyroscopic:
-            torque = torque + np.cross(w, self.inertia * w)
-        if self.gains.torque_limit is not None:
-            _clamp(torque, self.gains.torque_limit)
-        return thrust, torque
+        shape = state.shape[:-1]
+        m = int(np.prod(shape))
+        act = np.empty((m, 4))
+        self.rows(np.ascontiguousarray(state, dtype=float).reshape(m, 12),
+                  np.ascontiguousarray(body_rates, dtype=float).reshape(m, 3), setpoint_rows(sp, m), act)
+        return act[:, 0].reshape(shape), act[:, 1:4].reshape(shape + (3,))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -327,7 +400,7 @@ class PidStack:
     gyro cancel)."""
 
     def __init__(self, gains: PidGains, mass: float, g: float, dt: float, shape: tuple):
-        self.gains, self.mass, self.g, self.dt = gains, float(mass), float(g), float(dt)
+        self.gains, self.mass, self.g, self.dt, self.shape = gains, float(mass), float(g), float(dt), tuple(shape)
         self.position_every = max(1, int(round(1.0 / (dt * gains.position_rate))))
         slow = self.position_every * self.dt
         self._pos, self._vel = FirmwarePid(gains.position, slow, shape), FirmwarePid(gains.velocity, slow, shape)
@@ -411,6 +484,32 @@ def _inherited_setpoints(cls: type) -> bool:
                                     for c in (_defined_in(cls, "__call__"), _defined_in(cls, "command")))
 
 
+@dataclasses.dataclass(frozen=True)
+class StackArrays:
+    """A geometric stack under its law, as arrays, for a compiled tick
+    (:meth:`StackController.arrays`).
+
+    Attributes:
+        stack: the :class:`GeometricStack` (its integrals and last rates are its state);
+        gains: its (10, 3) gains table; mass [kg]; g [m/s^2]; dt: its update period [s];
+        inertia (3,) [kg m^2]; gyroscopic: adds w x J w; every: control ticks a stack update;
+        outer_every: control ticks a law update; reference: the law flies the onboard reference;
+        tick: the control period [s] (the reference's step).
+    """
+
+    stack: "GeometricStack"
+    gains: np.ndarray
+    mass: float
+    g: float
+    dt: float
+    inertia: np.ndarray
+    gyroscopic: bool
+    every: int
+    outer_every: int
+    reference: bool
+    tick: float
+
+
 class StackController:
     """The controller stage of a run with an onboard stack: the outer law's :class:`Setpoints`
     (its ``setpoints(t, state, delivery, position_gain)``, the stack's K_p given so that an
@@ -437,8 +536,25 @@ class StackController:
         self.setpoint: Setpoints | None = None
         self._held = None
         self.flies_reference = bool(reference)
-        self.reference: tuple | None = None  # (r, r', a) (..., N, 3) each, with setpoints = "reference"
+        shape = tuple(stack.shape)
+        self._ref = np.zeros((int(np.prod(shape)), 9))  # [r, r', a] a vehicle, with setpoints = "reference"
+        self._views = tuple(self._ref[:, c:c + 3].reshape(shape + (3,)) for c in (0, 3, 6))
+        self._started = False
         self._law_setpoint: Setpoints | None = None
+
+    def arrays(self) -> StackArrays:
+        """The stack's figures for a compiled tick (a geometric stack only: TypeError otherwise)."""
+        st = self.stack
+        if not isinstance(st, GeometricStack):
+            raise TypeError(f"StackController.arrays: a {type(st).__name__} has no compiled form")
+        return StackArrays(st, st.table.copy(), st.mass, st.g, st.dt, st.inertia.copy(), bool(st.gains.gyroscopic),
+                           self.every, self.outer_every, self.flies_reference, 1.0 / self.rate)
+
+    @property
+    def reference(self) -> tuple | None:
+        """``(r, r', a)`` ``(..., N, 3)`` each (views of the reference's rows), with setpoints =
+        "reference" once the first tick started it; else None."""
+        return self._views if self._started else None
 
     def __call__(self, t: float, state: np.ndarray, delivery, body_rates: np.ndarray) -> Wrench:
         k = int(round(t * self.rate))
@@ -454,20 +570,18 @@ class StackController:
     def _fly_reference(self, t: float, state: np.ndarray, delivery, law_tick: bool) -> None:
         """Advance the reference one tick under its held acceleration; on the law's ticks, the law on
         the reference rows gives the next acceleration; the stack's setpoint is the reference."""
-        if self.reference is None:
-            self.reference = (state[..., 0:3].copy(), state[..., 6:9].copy(), np.zeros(state.shape[:-1] + (3,)))
+        ref, (r, rd, a) = self._ref, self._views
+        if not self._started:
+            r[...], rd[...], a[...] = state[..., 0:3], state[..., 6:9], 0.0
+            self._started = True
         else:
-            r, rd, a = self.reference
-            h = 1.0 / self.rate
-            self.reference = (r + rd * h + a * (0.5 * h * h), rd + a * h, a)
-        r, rd, a = self.reference
+            reference_advance(ref, 1.0 / self.rate)
         if law_tick:
             rows = state.copy()
             rows[..., 0:3], rows[..., 6:9] = r, rd
             kp = np.asarray(self.stack.position_gain, dtype=float)
             sp = self.outer.setpoints(t, rows, delivery, kp)
-            a = kp * (sp.position - r) + 2.0 * np.sqrt(kp) * (sp.velocity - rd) + sp.acceleration
-            a = np.where(sp.tracked[..., None], a, sp.acceleration)
-            self.reference, self._law_setpoint = (r, rd, a), sp
+            reference_demand(kp, setpoint_rows(sp, ref.shape[0]), ref)
+            self._law_setpoint = sp
         sp = self._law_setpoint
         self.setpoint = Setpoints(r, rd, a, sp.yaw, sp.tracked)

@@ -133,6 +133,61 @@ def station_gains(local: tuple, pole: float) -> np.ndarray:
     return -np.polymul(rest, [1.0, pole])[1:][::-1]
 
 
+# LawTerms.par: its flags and figures, for terms_step
+_STATION, _INTEGRAL, _BAND, _DT, _FA0, _FA1, _FU0, _FU1, _OBS_A, _OBS_U, _STARTED = range(11)
+PAR_SIZE = 11
+
+
+def terms_step(s, s_law, net, par, L0, ref, ki, cap, lv, sums, speed_hat, force, rate_hat, torque, last, out):
+    """The options' addition ``out`` (N, 3) [z, y, x] to the virtual inputs, from the law's current
+    chain coordinates ``s`` and ``s_law`` (``s - offsets``) and its graph sum ``net`` (N, 10); steps
+    the integral ``sums`` and the observers (state, in place) in loops over the agents. ``par``:
+    :data:`PAR_SIZE` flags and figures (its ``_STARTED`` entry is state). Plain Python where
+    :class:`LawTerms` is called; the compiled tick compiles this same function."""
+    n = s.shape[0]
+    for i in range(n):
+        for c in range(3):
+            out[i, c] = 0.0
+    for i in range(n):
+        for c in range(3):
+            e = net[i, POSITIONS[c]]  # the leader's row is zero: it hears nobody
+            if i == 0 and par[_STATION] != 0.0:
+                v = 0.0
+                for j in range(10):
+                    v += (s_law[0, j] - ref[j]) * L0[j, c]
+                out[0, c] = v
+                e = s_law[0, POSITIONS[c]] - ref[POSITIONS[c]]
+            if par[_INTEGRAL] != 0.0:  # errors clipped first: a large transient winds up slowly
+                band, lim = par[_BAND], cap[i, c]
+                x = sums[i, c] + min(max(e, -band), band) * par[_DT]
+                sums[i, c] = min(max(x, -lim), lim)
+                out[i, c] -= ki[i, c] * sums[i, c]
+    if par[_OBS_A] == 0.0 and par[_OBS_U] == 0.0:
+        return
+    dt = par[_DT]
+    for i in range(n):
+        if par[_STARTED] == 0.0:  # the observers start at the first tick's measurement
+            speed_hat[i, 0], speed_hat[i, 1], speed_hat[i, 2] = s[i, _ZD], s[i, _YD], s[i, _XD]
+            rate_hat[i, 0], rate_hat[i, 1] = s[i, _WD], s[i, _VD]
+        else:
+            if par[_OBS_A] != 0.0:  # z'' = u'_z + d_z, y'' = w + d_y, x'' = v + d_x
+                for c in range(3):
+                    speed = s[i, _ZD] if c == 0 else s[i, _YD] if c == 1 else s[i, _XD]
+                    accel = last[i, 0] if c == 0 else s[i, _W] if c == 1 else s[i, _V]
+                    inn = speed - speed_hat[i, c]
+                    speed_hat[i, c] += dt * (accel + force[i, c] + par[_FA0] * inn)
+                    force[i, c] += dt * par[_FA1] * inn
+            if par[_OBS_U] != 0.0:  # w'' = u'_y + d_w, v'' = u'_x + d_v
+                for c in range(2):
+                    inn = (s[i, _WD] if c == 0 else s[i, _VD]) - rate_hat[i, c]
+                    rate_hat[i, c] += dt * (last[i, 1 + c] + torque[i, c] + par[_FU0] * inn)
+                    torque[i, c] += dt * par[_FU1] * inn
+        out[i, 0] -= force[i, 0]
+        for c in range(2):
+            out[i, 1 + c] += lv[i] * force[i, 1 + c] - torque[i, c]
+    par[_STARTED] = 1.0
+
+
 def _hurwitz(coeffs: np.ndarray) -> bool:
     return bool(np.all(np.real(np.roots(coeffs)) < 0.0))
 
@@ -178,7 +233,11 @@ class LawTerms:
         self.lv = np.full(n, float(l4[2]))  # each agent's local gain on the tilt v (and w)
         if self.station:
             self.lv[0] = station_gains(l4, options.station_pole)[2]
-        self.started = False  # the observers start at the first tick's measurement
+        # flags and figures for terms_step; its _STARTED entry: the observers started (state)
+        self.par = np.array([float(self.station), float(self.integral), self.band, self.dt, self.gains[0, 0],
+                             self.gains[0, 1], self.gains[1, 0], self.gains[1, 1], float(self.observe[0]),
+                             float(self.observe[1]), 0.0])
+        self.step = terms_step  # the compiled tick sets its compiled form
         self.speed_hat = np.zeros((n, 3))  # [zd, yd, xd] estimates
         self.force = np.zeros((n, 3))  # [d_z, d_y, d_x] [m/s^2]
         self.rate_hat = np.zeros((n, 2))  # [wd, vd] estimates
@@ -201,39 +260,11 @@ class LawTerms:
         """The addition to the virtual inputs from the law's current chain coordinates ``(N, 10)``
         ``s`` (and ``s_law``, formation: ``s - offsets``) and its graph sum ``(N, 10)``; steps the
         integral and the observers (:meth:`applied` gives them the inputs this tick applies)."""
-        out = np.zeros((s_law.shape[-2], 3))
-        err = net[..., POSITIONS].copy()  # the leader's row is zero: it hears nobody
-        if self.station:
-            rel = s_law[..., 0, :] - self.ref
-            out[0] = rel @ self.L0
-            err[0] = rel[list(POSITIONS)]
-        if self.integral:
-            self.sums += np.clip(err, -self.band, self.band) * self.dt  # a large transient winds up slowly
-            np.clip(self.sums, -self.cap, self.cap, out=self.sums)
-            out -= self.ki * self.sums
-        if any(self.observe):
-            self._observe(s)
-            out[:, 0] -= self.force[:, 0]
-            out[:, 1:] += self.lv[:, None] * self.force[:, 1:] - self.torque
+        out = np.empty((s_law.shape[-2], 3))
+        c = np.ascontiguousarray
+        self.step(c(s, dtype=float), c(s_law, dtype=float), c(net, dtype=float), self.par, self.L0, self.ref, self.ki,
+                  self.cap, self.lv, self.sums, self.speed_hat, self.force, self.rate_hat, self.torque, self.last, out)
         return out
-
-    def _observe(self, s: np.ndarray) -> None:
-        """One Euler step of the extended-state observers from this tick's measured chains."""
-        speed, rate = s[:, [_ZD, _YD, _XD]], s[:, [_WD, _VD]]
-        if not self.started:
-            self.speed_hat[:], self.rate_hat[:] = speed, rate
-            self.started = True
-            return
-        dt, (fa, fu) = self.dt, self.gains
-        if self.observe[0]:  # z'' = u'_z + d_z, y'' = w + d_y, x'' = v + d_x
-            accel = np.stack([self.last[:, 0], s[:, _W], s[:, _V]], axis=1)
-            inn = speed - self.speed_hat
-            self.speed_hat += dt * (accel + self.force + fa[0] * inn)
-            self.force += dt * fa[1] * inn
-        if self.observe[1]:  # w'' = u'_y + d_w, v'' = u'_x + d_v
-            inn = rate - self.rate_hat
-            self.rate_hat += dt * (self.last[:, 1:] + self.torque + fu[0] * inn)
-            self.torque += dt * fu[1] * inn
 
     def applied(self, virtual: np.ndarray) -> None:
         """The virtual inputs ``(N, 3)`` this tick applies: what the observers' models are driven by."""

@@ -115,6 +115,7 @@ class LawArrays:
         offsets: ``(2N + E, 10)`` constant formation offsets of the current then the delivered rows
             (a formation in the world frame), zeros without a formation; None for a formation
             whose offsets turn with the leader (computed per tick and delay).
+        station: ``(3,)`` the leader's station [m] (:meth:`ThesisController.setpoints`), or None.
     """
 
     L: np.ndarray
@@ -130,6 +131,7 @@ class LawArrays:
     thesis_map: bool
     derivative_source: str
     offsets: np.ndarray | None
+    station: np.ndarray | None = None
 
 
 class ConsensusController:
@@ -279,7 +281,8 @@ class ThesisController:
         c = lw.config
         return LawArrays(lw._L.copy(), lw._K.copy(), lw.receivers.copy(), lw.weights[:, 0].copy(), lw._has_in.copy(),
                          lw._starts.copy(), float(c.g), tuple(map(float, c.gains.yaw_pd)), self.mass,
-                         self.inertia.copy(), c.torque_map == "thesis", c.derivative_source, self._static_offsets())
+                         self.inertia.copy(), c.torque_map == "thesis", c.derivative_source, self._static_offsets(),
+                         _copy(getattr(self.ctx, "station", None)))
 
     def _static_offsets(self) -> np.ndarray | None:
         n, e = self.law.n_agents, self.law.receivers.size
@@ -352,6 +355,10 @@ class ThesisController:
         vel[..., 0, :] = 0.0
         n = state.shape[:-1]
         return Setpoints(pos, vel, np.zeros(n + (3,)), np.zeros(n), np.ones(n, dtype=bool))
+
+
+def _copy(a) -> np.ndarray | None:
+    return None if a is None else np.array(a, dtype=float)
 
 
 def _plus(a: np.ndarray | None, b: np.ndarray | None) -> np.ndarray | None:

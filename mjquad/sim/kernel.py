@@ -4,7 +4,7 @@ and spin-up/down lag), compiled with numba, for the common case of the closed lo
 (:class:`~mjquad.vehicles.mujoco_plant.MujocoPlant`, :class:`~mjquad.control.thesis.ThesisController`,
 ``signal`` or ``packet`` semantics (packets with losses and channel queues: :func:`packet_send`,
 :func:`packet_receive` on the network's own arrays, :meth:`Network.packet_arrays`), a physical or
-virtual leader, ``derivative_source = "delayed"``, N >= 2), with formation offsets in the world
+virtual leader, either ``derivative_source``, N >= 2), with formation offsets in the world
 frame or turning with a virtual leader (their rows from Python, a chunk ahead), the safety filter
 (Python updates its correction between chunks, at its update ticks) and the separation and contact monitors (:func:`watch`: the separation each tick in the
 monitor's own array; the chunk stops for Python's contact monitor at the ticks where the fleet's
@@ -55,6 +55,9 @@ from numba.core.imputils import impl_ret_borrowed
 from numba.extending import intrinsic
 from numba.np.arrayobj import make_array, populate_array
 
+from mjquad.control import flight
+from mjquad.control.flight import GeometricStack, StackController
+from mjquad.control import options as law_options
 from mjquad.control.mixer import AT_LIMIT_RTOL
 from mjquad.control.protocol import Wrench
 from mjquad.control.safety import SafetyFilter, cbf_correction
@@ -80,6 +83,12 @@ def _njit(**options):
 
 # the safety filter's arithmetic (control/safety.py), compiled; the filter calls it between chunks
 cbf = _njit(cache=True)(cbf_correction)
+# a geometric flight stack's arithmetic and its onboard reference (control/flight.py), compiled
+geometric_update = _njit(cache=True)(flight.geometric_update)
+reference_advance = _njit(cache=True)(flight.reference_advance)
+reference_demand = _njit(cache=True)(flight.reference_demand)
+# the thesis law's options (control/options.py: station-keeping, integral action, observers), compiled
+terms_step = _njit(cache=True)(law_options.terms_step)
 
 COMPILE_ERRORS = (numba_errors.NumbaError,)  # what numba raises when it cannot type or lower a function
 
@@ -394,7 +403,7 @@ def aero_wrench(k, s, xmat, wind, thrust_src, act, ctrl, lag_act, crange, tab, h
     refresh = k % int(tab[_AHOLD]) == 0
     if down and refresh:
         _downwash(s, tab, held)
-    th = np.empty(4)
+    th, m = np.empty(4), np.empty(18)  # one allocation each a tick, not a vehicle
     for i in range(n):
         R = xmat[i]
         va0, va1, va2 = s[i, 6] - wind[i, 0], s[i, 7] - wind[i, 1], s[i, 8] - wind[i, 2]
@@ -408,7 +417,7 @@ def aero_wrench(k, s, xmat, wind, thrust_src, act, ctrl, lag_act, crange, tab, h
         if rotor or ground:
             _thrusts(i, thrust_src, act, ctrl, lag_act, crange, tab, th)
         if rotor:
-            m = np.zeros(18)
+            m[:] = 0.0
             for r in range(4):
                 w = math.sqrt(max(th[r], 0.0) * tab[_AINV_KT])
                 for j in range(18):
@@ -451,12 +460,15 @@ def _thrusts(i, src, act, ctrl, lag_act, crange, tab, th):
         for r in range(4):
             th[r] = ctrl[i, r]
     else:
-        w = np.empty(4)
-        for c in range(4):
-            w[c] = min(max(act[i, c], crange[i, 2 * c]), crange[i, 2 * c + 1]) if src == 3 else act[i, c]
+        w0, w1, w2, w3 = act[i, 0], act[i, 1], act[i, 2], act[i, 3]
+        if src == 3:
+            w0 = min(max(w0, crange[i, 0]), crange[i, 1])
+            w1 = min(max(w1, crange[i, 2]), crange[i, 3])
+            w2 = min(max(w2, crange[i, 4]), crange[i, 5])
+            w3 = min(max(w3, crange[i, 6]), crange[i, 7])
         for r in range(4):
             j = _AAINV + 4 * r
-            th[r] = tab[j] * w[0] + tab[j + 1] * w[1] + tab[j + 2] * w[2] + tab[j + 3] * w[3]
+            th[r] = tab[j] * w0 + tab[j + 1] * w1 + tab[j + 2] * w2 + tab[j + 3] * w3
 
 
 @_njit(cache=True)
@@ -647,18 +659,23 @@ def _chains(x, r, tphi, ttheta, cp, ct, g, out, o):
     out[o, 9] = -g * x[r, 9] / (cp * cp)
 
 
-@_njit(cache=True)
-def law(s, nu, stacked, tanc, trig, tan_stacked, g, L, K, receivers, weights, starts, has_in, kp, kd, mass, inertia,
-        thesis_map, u, virtual, act, chains, diff, has_ff, ff, off):
-    """ConsensusController (delayed derivatives) and ThesisController.wrench for one fleet;
-    ``has_ff``: a virtual leader's feedforward ``ff`` (N, 3) added to each follower's virtual input
-    (its own input beyond the local law, plus turning formation offsets' highest derivative);
-    ``off`` ``(2N + E, 10)``: formation offsets of the chain rows (zeros: none), which the local law
-    and the graph sum act on (``s - offsets``), the inverse maps (5.2)-(5.4) not."""
+@_njit(cache=True, inline="always")
+def network_terms(s, stacked, tanc, trig, tan_stacked, g, receivers, weights, starts, has_in, chains, diff, off, net,
+                  current, readers):
+    """ConsensusController.terms: the chain coordinates of the current rows (``chains[:n]``) and
+    the delivered ones (``chains[n:]``), and the graph sum ``net`` (N, 10) of ``s - offsets`` over
+    the receiver-sorted channels. ``current``: the delivered rows' ``vd``, ``wd`` from the current
+    pitch, roll and rates of the agent each row reads (``readers``; derivative_source = "current",
+    erratum 1)."""
     n = s.shape[0]
     m = stacked.shape[0]
     for r in range(m):
         _chains(stacked, r, tan_stacked[0, r], tan_stacked[1, r], tan_stacked[2, r], tan_stacked[3, r], g, chains, n + r)
+        if current:
+            a = readers[r]
+            ct, cp = trig[2, a], trig[0, a]
+            chains[n + r, 5] = g * s[a, 10] / (ct * ct)
+            chains[n + r, 9] = -g * s[a, 9] / (cp * cp)
     for i in range(n):
         _chains(s, i, tanc[i], tanc[n + i], trig[0, i], trig[2, i], g, chains, i)
     e = receivers.size
@@ -667,7 +684,7 @@ def law(s, nu, stacked, tanc, trig, tan_stacked, g, L, K, receivers, weights, st
         for j in range(10):
             own, sender = n + receivers[c], 2 * n + c
             diff[c, j] = ((chains[own, j] - off[own, j]) - (chains[sender, j] - off[sender, j])) * w
-    net = np.zeros((n, 10))
+    net[:, :] = 0.0
     for h in range(has_in.size):
         a, b = starts[h], (starts[h + 1] if h + 1 < starts.size else e)
         for j in range(10):
@@ -675,6 +692,22 @@ def law(s, nu, stacked, tanc, trig, tan_stacked, g, L, K, receivers, weights, st
             for c in range(a, b):
                 v += diff[c, j]
             net[has_in[h], j] = v
+
+
+@_njit(cache=True, inline="always")
+def law(s, nu, stacked, tanc, trig, tan_stacked, g, L, K, receivers, weights, starts, has_in, kp, kd, mass, inertia,
+        thesis_map, u, virtual, act, chains, diff, has_ff, ff, off, net, T, current, readers):
+    """ConsensusController (delayed derivatives) and ThesisController.wrench for one fleet;
+    ``has_ff``: a virtual leader's feedforward ``ff`` (N, 3) added to each follower's virtual input
+    (its own input beyond the local law, plus turning formation offsets' highest derivative);
+    ``off`` ``(2N + E, 10)``: formation offsets of the chain rows (zeros: none), which the local law
+    and the graph sum act on (``s - offsets``), the inverse maps (5.2)-(5.4) not. ``T``: the
+    options' arrays (:class:`mjquad.control.options.LawTerms`; empty rows: none), whose addition
+    :func:`terms_step` gives, then told the virtual inputs applied."""
+    t_par, t_L0, t_ref, t_ki, t_cap, t_lv, t_sums, t_speed, t_force, t_rate, t_torque, t_last, t_out, s_law = T
+    n = s.shape[0]
+    network_terms(s, stacked, tanc, trig, tan_stacked, g, receivers, weights, starts, has_in, chains, diff, off, net,
+                  current, readers)
     gg = g * g
     for i in range(n):
         for col in range(3):
@@ -685,6 +718,18 @@ def law(s, nu, stacked, tanc, trig, tan_stacked, g, L, K, receivers, weights, st
             virtual[i, col] = al - ak
             if has_ff and i > 0:
                 virtual[i, col] += ff[i, col]
+    terms = t_ki.shape[0] > 0
+    if terms:
+        for i in range(n):
+            for j in range(10):
+                s_law[i, j] = chains[i, j] - off[i, j]
+        terms_step(chains[:n], s_law, net, t_par, t_L0, t_ref, t_ki, t_cap, t_lv, t_sums, t_speed, t_force, t_rate,
+                   t_torque, t_last, t_out)
+        for i in range(n):
+            for col in range(3):
+                virtual[i, col] += t_out[i, col]
+                t_last[i, col] = virtual[i, col]
+    for i in range(n):
         v, vd, w, wd = chains[i, 4], chains[i, 5], chains[i, 8], chains[i, 9]
         cp, sp, ct, st = trig[0, i], trig[1, i], trig[2, i], trig[3, i]
         u[i, 0] = (virtual[i, 0] + g) / (cp * ct)
@@ -706,6 +751,81 @@ def law(s, nu, stacked, tanc, trig, tan_stacked, g, L, K, receivers, weights, st
         if thesis_map:
             t0, t1, t2 = t0, cp * t1 - sp * t2, -st * t0 + ct * sp * t1 + ct * cp * t2
         act[i, 1], act[i, 2], act[i, 3] = t0, t1, t2
+
+
+# A flight stack's figures (stk_par): its gains table (flight.GeometricStack.table, 10 x 3), then
+# these scalars; its counters (stkcfg): on, ticks a stack update, ticks a law update, flies the
+# onboard reference, started.
+_SP_MASS, _SP_G, _SP_DT, _SP_GYRO, _SP_H, _SP_INERTIA, _SP_STATION, _SP_HAS_STATION = 30, 31, 32, 33, 34, 35, 38, 41
+STACK_PAR = 42
+_STK_ON, _STK_EVERY, _STK_OUTER, _STK_REF, _STK_STARTED = range(5)
+
+
+@_njit(cache=True)
+def thesis_setpoints(chains, net, off, L, K, s, ref, flies, kp, par, law_sp):
+    """ThesisController.setpoints from the chain coordinates and graph sum (:func:`network_terms`):
+    each vehicle's demand the z chain's law on x, y and z, sent as ``p + a / K_p`` with its own
+    velocity (``ref``'s where it ``flies`` the onboard reference); the leader (agent 0) holds its
+    station (its rows' position without one), velocity 0; yaw 0, every vehicle tracked."""
+    lz, lzd, kz, kzd = L[0, 0], L[1, 0], K[0, 0], K[1, 0]
+    for i in range(s.shape[0]):
+        for a in range(3):
+            c = 2 if a == 0 else 6 if a == 1 else 0  # the x, y, z chains' first coordinate
+            acc = lz * (chains[i, c] - off[i, c]) + lzd * (chains[i, c + 1] - off[i, c + 1]) - kz * net[i, c] \
+                - kzd * net[i, c + 1]
+            p = ref[i, a] if flies else s[i, a]
+            if i == 0:
+                law_sp[i, a] = par[_SP_STATION + a] if par[_SP_HAS_STATION] != 0.0 else p
+                law_sp[i, 3 + a] = 0.0
+            else:
+                law_sp[i, a] = p + acc / kp[a]
+                law_sp[i, 3 + a] = ref[i, 3 + a] if flies else s[i, 6 + a]
+            law_sp[i, 6 + a] = 0.0
+        law_sp[i, 9], law_sp[i, 10] = 0.0, 1.0
+
+
+@_njit(cache=True)
+def stack_step(k, s, nu, stacked, tanc, trig, tan_stacked, g, L, K, receivers, weights, starts, has_in, chains, diff,
+               off, net, cfg, par, law_sp, sp, ref, i_pos, i_att, last, held, act, current, readers):
+    """StackController for one fleet at tick k: the onboard reference advanced (where it flies
+    one); on the law's ticks the thesis setpoints on the sensed rows (the reference's position and
+    velocity in them), and the reference's new acceleration; on the stack's ticks its wrench
+    (:func:`flight.geometric_update`) into ``held``; ``act`` the held wrench."""
+    n = s.shape[0]
+    first, flies = cfg[_STK_STARTED] == 0, cfg[_STK_REF] != 0
+    kp = par[0:3]
+    if flies:
+        if first:
+            for i in range(n):
+                for a in range(3):
+                    ref[i, a], ref[i, 3 + a], ref[i, 6 + a] = s[i, a], s[i, 6 + a], 0.0
+        else:
+            reference_advance(ref, par[_SP_H])
+    if first or k % cfg[_STK_OUTER] == 0:
+        network_terms(s, stacked, tanc, trig, tan_stacked, g, receivers, weights, starts, has_in, chains, diff, off,
+                      net, current, readers)
+        if flies:  # the law's current rows fly the reference's position and velocity
+            for i in range(n):
+                chains[i, 0], chains[i, 1] = ref[i, 2], ref[i, 5]
+                chains[i, 2], chains[i, 3] = ref[i, 0], ref[i, 3]
+                chains[i, 6], chains[i, 7] = ref[i, 1], ref[i, 4]
+        thesis_setpoints(chains, net, off, L, K, s, ref, flies, kp, par, law_sp)
+        if flies:
+            reference_demand(kp, law_sp, ref)
+    src = law_sp
+    if flies:  # the stack tracks the reference (r, r', a) with the law's yaw and tracking
+        for i in range(n):
+            for c in range(9):
+                sp[i, c] = ref[i, c]
+            sp[i, 9], sp[i, 10] = law_sp[i, 9], law_sp[i, 10]
+        src = sp
+    if first or k % cfg[_STK_EVERY] == 0:
+        geometric_update(_rows(par[0:30], 3), par[_SP_MASS], par[_SP_G], par[_SP_DT], par[_SP_INERTIA:_SP_INERTIA + 3],
+                         par[_SP_GYRO] != 0.0, s, nu, src, i_pos, i_att, last, held)
+    cfg[_STK_STARTED] = 1
+    for i in range(n):
+        for c in range(4):
+            act[i, c] = held[i, c]
 
 
 @_njit(cache=True)
@@ -838,15 +958,20 @@ def write_xfrc(act, qpos, qvel, half_hold, xfrc):
 _F = ("ang", "tanc", "s", "nu", "stacked", "tan_stacked", "u", "virtual", "act", "chains",
       "diff", "params", "LK", "weights", "initial", "initial_tan", "times", "targ", "last_read", "d", "trig", "ff", "mix", "pk",
       "offsets", "sep", "prev_vel", "last_nbr", "last_tan", "radio", "truth", "truth_nu", "ring", "bias", "noise",
-      "wind", "aero", "held", "crange", "fstate", "fnu", "obs", "obs_shown", "obs_sensed", "obs_par", "dv")
+      "wind", "aero", "held", "crange", "fstate", "fnu", "obs", "obs_shown", "obs_sensed", "obs_par", "dv",
+      "stk_par", "law_sp", "stk_sp", "ref", "stk_ip", "stk_ia", "stk_last", "stk_held", "net",
+      "t_par", "t_L0", "t_ref", "t_ki", "t_cap", "t_lv", "t_sums", "t_speed", "t_force", "t_rate", "t_torque", "t_last",
+      "t_out", "s_law")
 _I = ("counts", "readers", "receivers", "starts", "has_in", "sent", "delivered", "reordered", "dropped", "queued",
-      "overflow", "lostrow", "pairs", "watch", "chan", "blocked", "gatecfg", "grounded", "rotor_cut", "senders", "scfg", "acfg", "frozen", "ocfg")
+      "overflow", "lostrow", "pairs", "watch", "chan", "blocked", "gatecfg", "grounded", "rotor_cut", "senders", "scfg", "acfg", "frozen", "ocfg",
+      "stkcfg")
 (ANG, TANC, S, NU, STACKED, TAN_STACKED, U, VIRTUAL, ACT, CHAINS, DIFF, PARAMS, LK, WEIGHTS, INITIAL,
  INITIAL_TAN, TIMES, TARG, LAST_READ, D, TRIG, FF, MIX, PK, OFFSETS, SEP, PREV_VEL, LAST_NBR, LAST_TAN,
  RADIO, TRUTH, TRUTH_NU, RING, BIAS, NOISE, WIND, AERO, HELD, CRANGE, FSTATE, FNU, OBS, OBS_SHOWN, OBS_SENSED,
- OBS_PAR, DV) = range(len(_F))
+ OBS_PAR, DV, STK_PAR, LAW_SP, STK_SP, REF, STK_IP, STK_IA, STK_LAST, STK_HELD, NET, T_PAR, T_L0, T_REF, T_KI, T_CAP,
+ T_LV, T_SUMS, T_SPEED, T_FORCE, T_RATE, T_TORQUE, T_LAST, T_OUT, S_LAW) = range(len(_F))
 (COUNTS, READERS, RECEIVERS, STARTS, HAS_IN, SENT, DELIVERED, REORDERED, DROPPED, QUEUED, OVERFLOW, LOSTROW, PAIRS,
- WATCH, CHAN, BLOCKED, GATECFG, GROUNDED, ROTOR_CUT, SENDERS, SCFG, ACFG, FROZEN, OCFG) = range(len(_I))
+ WATCH, CHAN, BLOCKED, GATECFG, GROUNDED, ROTOR_CUT, SENDERS, SCFG, ACFG, FROZEN, OCFG, STKCFG) = range(len(_I))
 _PROBLEM, _CONSENSUS, _MJ_ERROR, _CONTACT, _GATE = 4, 5, 6, 7, 8
 _GATED, _NEXT, _RANGED, _KEEP, _FIRST, _ALL_UP = range(6)  # gatecfg: gated, the next tick due, radio, keep last, ...
 _SENSED, _SPERIOD, _LATENCY, _TAKEN, _HELD, _DEPTH, _NOISY, _BAD = range(8)  # scfg: the sensors' figures and state
@@ -856,29 +981,38 @@ _OBSERVER = 11  # the observer's estimate is not finite (agent ocfg[1]): likewis
 
 
 def _shapes(n: int, e: int, n_in: int, n_pairs: int = 0, gated: bool = False, depth: int = 0,
-            freezes: bool = False, observed: bool = False) -> tuple[dict, dict]:
+            freezes: bool = False, observed: bool = False, stacked: bool = False,
+            terms: bool = False) -> tuple[dict, dict]:
     """The workspace's buffers; ``n_pairs``: the agent pairs a separation monitor watches (0: none);
     ``gated``: a channel gate (faults, radio range, switching graphs); ``depth``: the sensors'
     samples in flight (0: no sensing); ``freezes``: a sensor may freeze (a fault); ``observed``:
-    the law flies a position observer's estimates."""
+    the law flies a position observer's estimates; ``stacked``: the law is an outer loop over flight
+    stacks; ``terms``: the law has options (station-keeping, integral action, observers)."""
     m = n + e
     g = e if gated else 0
     t = n if depth or freezes or observed else 0
     o = n if observed else 0
+    h = n if stacked else 0
+    o2 = n if terms else 0
     f = {"ang": (3 * n,), "tanc": (2 * n,), "s": (n, 12),
          "nu": (n, 3), "stacked": (m, 12), "tan_stacked": (4, m), "u": (n, 4), "virtual": (n, 3), "act": (n, 4),
-         "chains": (n + m, 10), "diff": (e, 10), "params": (9,), "LK": (2, 10, 3), "weights": (e,),
+         "chains": (n + m, 10), "diff": (e, 10), "params": (10,), "LK": (2, 10, 3), "weights": (e,),
          "initial": (n, 12), "initial_tan": (4, n), "times": (m,), "targ": (2, m), "last_read": (e,), "d": (e,),
          "trig": (4, n), "ff": (n, 3), "mix": (MIX_SIZE,), "pk": (6,),
          "offsets": (n + m, 10), "sep": (4,), "prev_vel": (2, n, 3) if n_pairs else (0, n, 3),
          "last_nbr": (g, 12), "last_tan": (g, 4), "radio": (1,), "truth": (t, 12), "truth_nu": (t, 3),
          "ring": (depth, n, 12), "bias": (12,), "noise": (n, 12), "wind": (n, 3), "aero": (AERO_SIZE + n,),
          "held": (n, 5), "crange": (n, 4, 2), "fstate": (t, 12), "fnu": (t, 3),
-         "obs": (o, 6), "obs_shown": (o, 6), "obs_sensed": (o, 6), "obs_par": (5,), "dv": (n, 3)}
+         "obs": (o, 6), "obs_shown": (o, 6), "obs_sensed": (o, 6), "obs_par": (5,), "dv": (n, 3),
+         "stk_par": (STACK_PAR,), "law_sp": (h, flight.SP_COLS), "stk_sp": (h, flight.SP_COLS), "ref": (h, 9),
+         "stk_ip": (h, 3), "stk_ia": (h, 3), "stk_last": (h, 3), "stk_held": (h, 4), "net": (n, 10),
+         "t_par": (law_options.PAR_SIZE,), "t_L0": (10, 3), "t_ref": (10,), "t_ki": (o2, 3), "t_cap": (o2, 3),
+         "t_lv": (o2,), "t_sums": (o2, 3), "t_speed": (o2, 3), "t_force": (o2, 3), "t_rate": (o2, 2),
+         "t_torque": (o2, 2), "t_last": (o2, 3), "t_out": (o2, 3), "s_law": (o2, 10)}
     i = {"counts": (2,), "readers": (m,), "receivers": (e,), "starts": (n_in,), "has_in": (n_in,),
          "sent": (e,), "delivered": (e,), "reordered": (e,), "dropped": (e,), "queued": (e,), "overflow": (e,),
          "lostrow": (e,), "pairs": (2, n_pairs), "watch": (2,), "chan": (3, g), "blocked": (g,), "gatecfg": (6,),
-         "grounded": (2, n), "rotor_cut": (n, 4), "senders": (g,), "scfg": (8,), "acfg": (2,), "frozen": (2, n), "ocfg": (2,)}
+         "grounded": (2, n), "rotor_cut": (n, 4), "senders": (g,), "scfg": (8,), "acfg": (2,), "frozen": (2, n), "ocfg": (2,), "stkcfg": (5,)}
     return f, i
 
 
@@ -950,15 +1084,34 @@ def views(F, fo, I, io):
                    _v1(F, fo, RING), _v1(F, fo, BIAS), _v2(F, fo, NOISE, 12), _v1(I, io, SCFG),
                    _v2(F, fo, WIND, 3), _v1(F, fo, AERO), _v2(F, fo, HELD, 5), _v1(F, fo, CRANGE), _v1(I, io, ACFG),
                    _v1(I, io, FROZEN), _v2(F, fo, FSTATE, 12), _v2(F, fo, FNU, 3),
-                   _v2(F, fo, OBS, 6), _v2(F, fo, OBS_SHOWN, 6), _v2(F, fo, OBS_SENSED, 6), _v1(F, fo, OBS_PAR), _v1(I, io, OCFG))
+                   _v2(F, fo, OBS, 6), _v2(F, fo, OBS_SHOWN, 6), _v2(F, fo, OBS_SENSED, 6), _v1(F, fo, OBS_PAR), _v1(I, io, OCFG),
+                   _v1(I, io, STKCFG), _v1(F, fo, STK_PAR), _v2(F, fo, LAW_SP, 11), _v2(F, fo, STK_SP, 11),
+                   _v2(F, fo, REF, 9), _v2(F, fo, STK_IP, 3), _v2(F, fo, STK_IA, 3), _v2(F, fo, STK_LAST, 3),
+                   _v2(F, fo, STK_HELD, 4), _v2(F, fo, NET, 10), _v1(F, fo, T_PAR), _v2(F, fo, T_L0, 3),
+                   _v1(F, fo, T_REF), _v2(F, fo, T_KI, 3), _v2(F, fo, T_CAP, 3), _v1(F, fo, T_LV), _v2(F, fo, T_SUMS, 3),
+                   _v2(F, fo, T_SPEED, 3), _v2(F, fo, T_FORCE, 3), _v2(F, fo, T_RATE, 2), _v2(F, fo, T_TORQUE, 2),
+                   _v2(F, fo, T_LAST, 3), _v2(F, fo, T_OUT, 3), _v2(F, fo, S_LAW, 10))
     return law_views, front_views
 
 
-@_njit(cache=True, inline="always")  # the views stay local: no tuple passed by value
-def _law(V, out, qpos, qvel, half_hold, xfrc_mode, lag_act, dynprm, gated, grounded, rotor_cut):
-    s, nu, stacked, tanc, trig, tan_stacked, p, Lm, Km, receivers, weights, starts, has_in, u, virtual, act, chains, diff, ff, mix, off = V
-    law(s, nu, stacked, tanc, trig, tan_stacked, p[0], Lm, Km, receivers, weights, starts, has_in, p[1], p[2], p[3],
-        p[4:7], p[7] != 0.0, u, virtual, act, chains, diff, p[8] != 0.0, ff, off)
+# The stages below take the workspace's arrays one by one, never its view tuples: an inlined
+# function handed a tuple that stays alive across a call increfs and decrefs every array in it
+# (about 0.7 us a tick for the seventy views; measured), where unpacked ones cost nothing.
+@_njit(cache=True, inline="always")
+def _law(k, V, S, T, out, qpos, qvel, half_hold, xfrc_mode, lag_act, dynprm, gated, grounded, rotor_cut):
+    """The law (or the stacks over it) and the command write of tick k; ``V``: the law's views,
+    ``S``: the stacks' and the graph sum's, ``T``: the options' (tuples made at the call)."""
+    s, nu, stacked, tanc, trig, tan_stacked, p, Lm, Km, receivers, weights, starts, has_in, u, virtual, act, chains, \
+        diff, ff, mix, off = V
+    stk, stk_par, law_sp, stk_sp, ref, stk_ip, stk_ia, stk_last, stk_held, net, readers = S
+    current = p[9] != 0.0  # derivative_source = "current"
+    if stk[_STK_ON] != 0:  # the law as an outer loop over each vehicle's flight stack
+        stack_step(k, s, nu, stacked, tanc, trig, tan_stacked, p[0], Lm, Km, receivers, weights, starts, has_in,
+                   chains, diff, off, net, stk, stk_par, law_sp, stk_sp, ref, stk_ip, stk_ia, stk_last, stk_held, act,
+                   current, readers)
+    else:
+        law(s, nu, stacked, tanc, trig, tan_stacked, p[0], Lm, Km, receivers, weights, starts, has_in, p[1], p[2], p[3],
+            p[4:7], p[7] != 0.0, u, virtual, act, chains, diff, p[8] != 0.0, ff, off, net, T, current, readers)
     if gated:
         cut_wrench(act, grounded)
     if xfrc_mode:
@@ -978,10 +1131,14 @@ def _law(V, out, qpos, qvel, half_hold, xfrc_mode, lag_act, dynprm, gated, groun
 @_njit(cache=True, inline="always")
 def _front(V, W, qpos, qvel, hist, hist_tan, k, lag, t, own_delay, period, max_tilt, problem, out, half_hold, xfrc_mode,
            lag_act, dynprm, P, xmat, qfrc):
-    s, nu, stacked, tanc, trig, tan_stacked = V[0], V[1], V[2], V[3], V[4], V[5]
-    ang, sent, delivered, readers, initial, initial_tan, times, d, last_read, reordered, targ = W[:11]
-    pk, dropped, queued, overflow, lostrow = W[11], W[12], W[13], W[14], W[15]
-    cfg, chan, blocked, grounded, rotor_cut, last, last_tan = W[16], W[17], W[18], W[19], W[20], W[21], W[22]
+    # every view unpacked first, before any call (the comment above _law)
+    (s, nu, stacked, tanc, trig, tan_stacked, p, Lm, Km, receivers, weights, starts, has_in, u, virtual, act, chains,
+     diff, ff, mix, off) = V
+    (ang, sent, delivered, readers, initial, initial_tan, times, d, last_read, reordered, targ, pk, dropped, queued,
+     overflow, lostrow, cfg, chan, blocked, grounded, rotor_cut, last, last_tan, truth, truth_nu, ring, bias, noise,
+     scfg, wind, tab, held, crange, acfg, frozen, fstate, fnu, obs, obs_shown, obs_sensed, obs_par, ocfg, stk,
+     stk_par, law_sp, stk_sp, ref, stk_ip, stk_ia, stk_last, stk_held, net, t_par, t_L0, t_ref, t_ki, t_cap, t_lv,
+     t_sums, t_speed, t_force, t_rate, t_torque, t_last, t_out, s_law) = W
     n, m = qpos.shape[0], readers.size
     packet = pk[_PACKET] != 0.0
     gated = cfg[_GATED] != 0
@@ -991,70 +1148,69 @@ def _front(V, W, qpos, qvel, hist, hist_tan, k, lag, t, own_delay, period, max_t
         return code
     if problem:
         return _PROBLEM
-    scfg = W[28]
     if scfg[_SENSED] != 0:  # the law and the network see the sensors' state from here on
-        scfg[_BAD] = sense(k, s, nu, tanc, trig, W[23], W[24], W[25], W[26], W[27], scfg)
+        scfg[_BAD] = sense(k, s, nu, tanc, trig, truth, truth_nu, ring, bias, noise, scfg)
         if scfg[_BAD] >= 0:
             return _SENSORS
-    elif W[23].shape[0] > 0:  # a sensor may freeze: the record keeps the truth
-        W[23][:, :] = s
-        W[24][:, :] = nu
-    if gated and W[23].shape[0] > 0:
-        freeze(s, nu, tanc, trig, W[34], W[35], W[36])
-    if W[41][0] != 0:
-        estimate(s, W[37], W[38], W[39])
+    elif truth.shape[0] > 0:  # a sensor may freeze: the record keeps the truth
+        truth[:, :] = s
+        truth_nu[:, :] = nu
+    if gated and truth.shape[0] > 0:
+        freeze(s, nu, tanc, trig, frozen, fstate, fnu)
+    if ocfg[0] != 0:
+        estimate(s, obs, obs_shown, obs_sensed)
     if not packet:  # a signal: every channel carries every tick (a gated one: those up)
         for c in range(sent.size):
             sent[c] += 1
             if not gated:
                 delivered[c] += 1
-    if lag >= 0:
+    if lag >= 0:  # a whole-period constant delay on a signal: published rows and their tangents
         publish_sample(s, tanc, trig, hist, hist_tan, k % hist.shape[0], k - lag, initial, initial_tan, readers,
                        stacked, tan_stacked)
-        if gated:
-            gate_rows(n, V[9], cfg, chan, blocked, delivered, stacked, tan_stacked, last, last_tan, True)
-        _law(V, out, qpos, qvel, half_hold, xfrc_mode, lag_act, dynprm, gated, grounded, rotor_cut)
-        return _aero_stage(k, V, W, out, lag_act, xmat, qfrc)
-    for r in range(n):
-        times[r] = t - own_delay
-    if packet:  # own rows from the history, the channels' from the newest message arrived
-        if k % int(pk[_EVERY]) == 0:
-            packet_send(s, k, t, P, pk, d, lostrow, sent, dropped, queued, overflow, gated, chan, blocked)
-        code = publish_interpolate(s, k, hist, initial, readers[:n], times[:n], period, last_read, reordered, stacked,
-                                   targ, tan_stacked)
-        if code != _OK:
-            return code
-        packet_receive(t, P, pk, delivered, reordered, n, stacked, targ, tan_stacked, gated, chan, blocked)
     else:
-        for c in range(m - n):
-            times[n + c] = t - d[c]
-        code = publish_interpolate(s, k, hist, initial, readers, times, period, last_read, reordered, stacked, targ,
-                                   tan_stacked)
-        if code != _OK:
-            return code
-    for r in range(m):  # the delivered rows' tangents (their cosines: publish_interpolate)
-        tan_stacked[0, r], tan_stacked[1, r] = math.tan(targ[0, r]), math.tan(targ[1, r])
+        for r in range(n):
+            times[r] = t - own_delay
+        if packet:  # own rows from the history, the channels' from the newest message arrived
+            if k % int(pk[_EVERY]) == 0:
+                packet_send(s, k, t, P, pk, d, lostrow, sent, dropped, queued, overflow, gated, chan, blocked)
+            code = publish_interpolate(s, k, hist, initial, readers[:n], times[:n], period, last_read, reordered,
+                                       stacked, targ, tan_stacked)
+            if code != _OK:
+                return code
+            packet_receive(t, P, pk, delivered, reordered, n, stacked, targ, tan_stacked, gated, chan, blocked)
+        else:
+            for c in range(m - n):
+                times[n + c] = t - d[c]
+            code = publish_interpolate(s, k, hist, initial, readers, times, period, last_read, reordered, stacked,
+                                       targ, tan_stacked)
+            if code != _OK:
+                return code
+        for r in range(m):  # the delivered rows' tangents (their cosines: publish_interpolate)
+            tan_stacked[0, r], tan_stacked[1, r] = math.tan(targ[0, r]), math.tan(targ[1, r])
     if gated:
-        gate_rows(n, V[9], cfg, chan, blocked, delivered, stacked, tan_stacked, last, last_tan, not packet)
-    _law(V, out, qpos, qvel, half_hold, xfrc_mode, lag_act, dynprm, gated, grounded, rotor_cut)
-    return _aero_stage(k, V, W, out, lag_act, xmat, qfrc)
+        gate_rows(n, receivers, cfg, chan, blocked, delivered, stacked, tan_stacked, last, last_tan, not packet)
+    _law(k, (s, nu, stacked, tanc, trig, tan_stacked, p, Lm, Km, receivers, weights, starts, has_in, u, virtual, act,
+             chains, diff, ff, mix, off),
+         (stk, stk_par, law_sp, stk_sp, ref, stk_ip, stk_ia, stk_last, stk_held, net, readers),
+         (t_par, t_L0, t_ref, t_ki, t_cap, t_lv, t_sums, t_speed, t_force, t_rate, t_torque, t_last, t_out, s_law),
+         out, qpos, qvel, half_hold, xfrc_mode, lag_act, dynprm, gated, grounded, rotor_cut)
+    return _aero_stage(k, ocfg, acfg, act, obs, obs_sensed, obs_par, tab, truth, s, wind, crange, held, out, lag_act,
+                       xmat, qfrc)
 
 
 @_njit(cache=True, inline="always")
-def _aero_stage(k, V, W, out, lag_act, xmat, qfrc):
+def _aero_stage(k, ocfg, acfg, act, obs, obs_sensed, obs_par, tab, truth, s, wind, crange, held, out, lag_act, xmat,
+                qfrc):
     """After the command: the observer's period (where ``ocfg[0]``), then the aerodynamic wrench
-    of tick k (where ``acfg[0]``) from the true state."""
-    ocfg = W[41]
+    of tick k (where ``acfg[0]``) from the true state (``truth``, else ``s``)."""
     if ocfg[0] != 0:
-        ocfg[1] = advance(V[15], W[37], W[39], W[40])
+        ocfg[1] = advance(act, obs, obs_sensed, obs_par)
         if ocfg[1] >= 0:
             return _OBSERVER
-    acfg = W[33]
     if acfg[0] == 0:
         return _OK
-    tab = W[30]
-    state = W[23] if W[23].shape[0] > 0 else V[0]
-    acfg[1] = aero_wrench(k, state, xmat, W[29], int(tab[_ASRC]), V[15], out, lag_act, _rows(W[32], 8), tab, W[31], qfrc)
+    state = truth if truth.shape[0] > 0 else s
+    acfg[1] = aero_wrench(k, state, xmat, wind, int(tab[_ASRC]), act, out, lag_act, _rows(crange, 8), tab, held, qfrc)
     return _AERO if acfg[1] >= 0 else _OK
 
 
@@ -1162,6 +1318,7 @@ def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own
     scfg, noise_row, wind_row = W[28], W[27], W[29]
     sensed = scfg[_SENSED] != 0
     state = W[23] if W[23].shape[0] > 0 else V[0]  # what is recorded: the true state
+    u, act, mix, shown = V[13], V[15], V[19], W[38]
     for k in range(ka, kb + 1):
         if (k > ka or lead) and _guarded(step, model, data, nstep, ctx) != 0:
             return _MJ_ERROR, k, r  # mju_error in the steps after tick k - 1: the message is in ctx
@@ -1199,8 +1356,8 @@ def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own
         if k % every == 0 or k == last:
             if rec[0].size == 0:
                 return _OK, k, r
-            _row(rec, r, k / rate, state, V, P[8] if packet else (delays[j] if lag < 0 else delays[0]), overdue, out,
-                 lag_act, wind_row, W[38])
+            _row(rec, r, k / rate, state, u, act, mix, P[8] if packet else (delays[j] if lag < 0 else delays[0]),
+                 overdue, out, lag_act, wind_row, shown)
             r += 1
             if consensus_error(state) > limit:
                 return _CONSENSUS, k, r
@@ -1208,13 +1365,12 @@ def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own
 
 
 @_njit(cache=True)
-def _row(rec, r, t, s, V, d, overdue, ctrl, lag_act, wind, shown):
+def _row(rec, r, t, s, u, act, mix, d, overdue, ctrl, lag_act, wind, shown):
     """Recorder._row of a tick (its true state ``s``) with its command and delivery, and the extra
     columns it has (empty arrays: none): the rotors' commands, thrusts (the lag's state, else the
     commands) and whether any is at its box (Mixer.at_limit), the wind, the observer's shown
     estimate minus the truth."""
     times, states, inputs, actuators, delays, lost, commands, thrusts, saturated, winds, errors = rec
-    u, act, mix = V[13], V[15], V[19]
     times[r] = t
     if commands.shape[0] > 0:
         lagged = lag_act.size > 0
@@ -1293,11 +1449,14 @@ def _recorder_rows(rec):
 
 
 def law_of(ctrl):
-    """(the law, the safety filter around it or None): a filter around the thesis controller is
-    Python's, between chunks; the law inside it is compiled."""
+    """(the law, the safety filter around it or None, the flight stack's controller over it or
+    None): a filter around the thesis controller is Python's, between chunks, the law inside it
+    compiled; a law over geometric flight stacks is compiled with them."""
+    if type(ctrl) is StackController and type(ctrl.stack) is GeometricStack:
+        return ctrl.outer, None, ctrl
     if type(ctrl) is SafetyFilter and ctrl.fast:
-        return ctrl.inner, ctrl
-    return ctrl, None
+        return ctrl.inner, ctrl, None
+    return ctrl, None, None
 
 
 def eligible(plant, ctrl, net, setup, gate=None) -> bool:
@@ -1306,12 +1465,10 @@ def eligible(plant, ctrl, net, setup, gate=None) -> bool:
 
     if gate is not None and not _gate_compiled(gate, plant, net):
         return False
-    ctrl = law_of(ctrl)[0]
+    ctrl = law_of(ctrl)[0]  # a pid stack (not compiled) stays a StackController here
     return (type(plant) is MujocoPlant and type(ctrl) is ThesisController
             and net.n_agents >= 2 and net.history.buffer.ndim == 3
-            and ctrl.arrays().derivative_source == "delayed"
-            and _offsets_compiled(ctrl, net, gate)
-            and ctrl.terms is None)  # the options' terms (control/options.py) are not compiled
+            and _offsets_compiled(ctrl, net, gate))
 
 
 def _offsets_compiled(ctrl, net, gate) -> bool:
@@ -1369,7 +1526,8 @@ class FusedTick:
     (:meth:`Network.bind`: the kernel updates them; ``channel_report`` reads them as before)."""
 
     def __init__(self, plant, net, law, timing: Timing, record, leader=None, feedforward=None, monitors=None,
-                 gate=None, sensors=None, wind=None, aero=None, observer=None, formation=None, safety=None):
+                 gate=None, sensors=None, wind=None, aero=None, observer=None, formation=None, safety=None,
+                 stack=None, terms=None):
         """``leader``: a virtual leader's motion (``state(times)``), with the law's
         ``feedforward(times)`` (``ThesisController.feedforward``), or None. ``monitors``: the
         run's ``(SeparationMonitor, ContactMonitor or None)`` (mjquad.vehicles.contacts), or None;
@@ -1378,7 +1536,7 @@ class FusedTick:
         radio shadowing: :func:`eligible`), updated from Python at the ticks it may change.
         ``sensors``: the run's :class:`mjquad.vehicles.sensors.Sensors` (its ring of samples
         becomes a view of the workspace; Python draws its noise in sample order). ``wind``: the
-        loop's ``wind_now(k)`` (the wind at tick k, called once a tick in order), or None;
+        loop's ``wind_rows(ka, kb, out)`` (the wind at ticks ka..kb, called for ticks in order), or None;
         ``aero``: ``(Aerodynamics, ticks between its position factors)``, or None. ``observer``:
         the run's :class:`mjquad.control.observer.PositionObserver` (its estimates become views
         of the workspace), or None. ``formation``: the law's
@@ -1387,7 +1545,10 @@ class FusedTick:
         :class:`mjquad.control.safety.SafetyFilter` around the law, or None: chunks end at its
         update ticks, where Python computes the new correction from that tick's state, delivery
         and virtual inputs (the kernel adds it to the followers' virtual inputs from the next tick
-        on, as on the numpy tick; its ``dv`` becomes a view of the workspace)."""
+        on, as on the numpy tick; its ``dv`` becomes a view of the workspace). ``stack``: the
+        :class:`mjquad.control.flight.StackController` over the law (its geometric stack's
+        integrals become views of the workspace), or None. ``terms``: the law's
+        :class:`mjquad.control.options.LawTerms` (its state becomes views of the workspace), or None."""
         self.plant, self.net, self.record = plant, net, record
         self.leader, self.feedforward = leader, feedforward
         self.turning = formation if formation is not None and not formation.static else None
@@ -1400,7 +1561,7 @@ class FusedTick:
         depth = 0 if sensors is None else sensors.ring.shape[0]
         freezes = gate is not None and gate.schedule is not None and bool(gate.schedule.freeze.any())
         shapes = _shapes(n, e, law.has_in.size, 0 if separation is None else separation.pairs.shape[1], gate is not None,
-                         depth, freezes, observer is not None)
+                         depth, freezes, observer is not None, stack is not None, terms is not None)
         self.F, self.fo, f = _pack(shapes[0], _F, np.float64)
         self.I, self.io, i = _pack(shapes[1], _I, np.int64)
         hist = net.history
@@ -1445,7 +1606,11 @@ class FusedTick:
         self.lag_act, self.dynprm = pa.act, pa.dynprm
         kp, kd = law.yaw_pd
         f["params"][:] = (law.g, kp, kd, law.mass, *law.inertia, float(law.thesis_map),
-                          float(leader is not None or safety is not None))
+                          float(leader is not None or safety is not None), float(law.derivative_source == "current"))
+        if stack is not None:
+            self._bind_stack(stack.arrays(), f, i, law)
+        if terms is not None:
+            self._bind_terms(terms, f)
         self.safety = safety
         if safety is not None:
             safety.solve = cbf
@@ -1474,9 +1639,13 @@ class FusedTick:
         self.every, self.last, self.nstep = timing.controls_per_record, timing.n_ticks, timing.steps_per_control
         self.pa = pa
         q, v, hist = pa.qpos, pa.qvel, net.history
-        self._front = _entry(k_front, q, v, self.F, self.fo, self.I, self.io, hist.buffer, self.hist_tan, 0, self.lag,
-                             0.0, float(net.own_delay), float(net.period), self.max_tilt, False,
-                             self.out, self.half_hold, self.xfrc, self.lag_act, self.dynprm, self.P, pa.xmat, pa.qfrc)
+        # the tick from Python (k_front) is compiled at its first use: most runs never tick from Python,
+        # and each compiled entry costs tens of seconds the first time a fleet shape is flown
+        self._front = None
+        self._compile_front = functools.partial(
+            _entry, k_front, q, v, self.F, self.fo, self.I, self.io, hist.buffer, self.hist_tan, 0, self.lag, 0.0,
+            float(net.own_delay), float(net.period), self.max_tilt, False, self.out, self.half_hold, self.xfrc,
+            self.lag_act, self.dynprm, self.P, pa.xmat, pa.qfrc)
         self.step = functools.partial(mujoco.mj_step, plant.model, plant.data)  # (nstep=n): no plant frame
         self.tick = self._tick_function()
         # uncompiled, or where MuJoCo's errors cannot be caught in compiled code (guard.unavailable()),
@@ -1499,6 +1668,32 @@ class FusedTick:
                            self.last, _NO_ROWS, 0, 0.0, 0.0, *self._lead, 0, self.found, False, self._noise,
                            pa.xmat, pa.qfrc, self._winds)  # the row arrays' types: the recorder comes later
 
+    @staticmethod
+    def _bind_stack(sa, f: dict, i: dict, law) -> None:
+        """A flight stack's figures into the workspace and its state onto it (``sa``:
+        :meth:`StackController.arrays`); its inputs ``u`` are not the thesis's: NaN, as recorded."""
+        station = law.station
+        f["stk_par"][:] = (*sa.gains.ravel(), sa.mass, sa.g, sa.dt, float(sa.gyroscopic), sa.tick, *sa.inertia,
+                           *(np.zeros(3) if station is None else station), float(station is not None))
+        i["stkcfg"][:] = (1, sa.every, sa.outer_every, int(sa.reference), 0)
+        for name, key in (("i_position", "stk_ip"), ("i_attitude", "stk_ia"), ("last_rates", "stk_last")):
+            f[key][:] = getattr(sa.stack, name)
+            setattr(sa.stack, name, f[key])
+        f["u"][:] = np.nan
+
+    @staticmethod
+    def _bind_terms(terms, f: dict) -> None:
+        """The law's options' figures into the workspace and their state onto it; the compiled
+        tick calls their arithmetic (``terms.step``) compiled."""
+        f["t_par"][:], f["t_L0"][:], f["t_ref"][:] = terms.par, terms.L0, terms.ref
+        for name, key in (("ki", "t_ki"), ("cap", "t_cap"), ("lv", "t_lv"), ("sums", "t_sums"),
+                          ("speed_hat", "t_speed"), ("force", "t_force"), ("rate_hat", "t_rate"),
+                          ("torque", "t_torque"), ("last", "t_last")):
+            f[key][:] = getattr(terms, name)
+            setattr(terms, name, f[key])
+        terms.par = f["t_par"]
+        terms.step = terms_step
+
     def _messages(self, ka: int, kb: int) -> None:
         """The loss and delay draws of the messages sent in ticks ka..kb, in send order, into the
         rows of those ticks."""
@@ -1509,8 +1704,10 @@ class FusedTick:
     def _draws(self, ka: int, kb: int) -> None:
         """The sensors' noise of the sample ticks in ka..kb, drawn in sample order, into those ticks' rows."""
         period, sensors = self.sensors.period, self.sensors
-        for k in range(-(-ka // period) * period, kb + 1, period):
-            self._noise[k - ka] = sensors.draw()
+        first = -(-ka // period) * period
+        count = len(range(first, kb + 1, period))
+        if count:
+            self._noise[first - ka:kb - ka + 1:period] = sensors.draws(count)
 
     def _stage_failure(self, code: int, t: float) -> StageFailure:
         """The numpy tick's StageFailure for a stage's non-finite output."""
@@ -1582,8 +1779,7 @@ class FusedTick:
                 if self._noise.size:
                     self._draws(ka, kb)
                 if self.wind is not None:
-                    for j in range(kb - ka + 1):
-                        self._winds[j] = self.wind(ka + j)
+                    self.wind(ka, kb, self._winds)
                 sub, seen = ka, False  # the chunk goes on from a tick whose contacts Python looked at
                 while True:
                     try:
@@ -1711,7 +1907,7 @@ class FusedTick:
         f, net, plant, pa = self.f, self.net, self.plant, self.pa
         F, fo, I, io, hist, hist_tan, out = self.F, self.fo, self.I, self.io, net.history, self.hist_tan, self.out
         q, v, warnings, fatal = pa.qpos, pa.qvel, pa.warnings, pa.fatal
-        d_buf, s, stacked, front = f["d"], f["s"], f["stacked"], self._front
+        d_buf, s, stacked = f["d"], f["s"], f["stacked"]
         rate, lag, own_delay, period, max_tilt = self.rate, self.lag, self.own_delay, self.period, self.max_tilt
         half_hold, xfrc, every, last, n, cmd = self.half_hold, self.xfrc, self.every, self.last, self.n, self.cmd
         record, delays = self.record, net.delays_at
@@ -1751,8 +1947,10 @@ class FusedTick:
             if draws and k % sensors.period == 0:
                 noise[:] = sensors.draw()
             if wind is not None:
-                wind_row[:] = wind(k)
-            code = front(q, v, F, fo, I, io, hist.buffer, hist_tan, k, lag, t, own_delay, period, max_tilt,
+                wind(k, k, wind_row[None])
+            if self._front is None:
+                self._front = self._compile_front()
+            code = self._front(q, v, F, fo, I, io, hist.buffer, hist_tan, k, lag, t, own_delay, period, max_tilt,
                          bool(warnings[fatal].any()), out, half_hold, xfrc, lag_act, dynprm, P, xmat, qfrc)
             if d is not None and code in (_OK, _AERO, _OBSERVER):  # the ages of a tick that delivered
                 net.age = d

@@ -332,6 +332,16 @@ class _Realism:
             return None
         return self.wind.step() if k and k % self._wind_hold == 0 else self.wind.current()
 
+    def wind_rows(self, ka: int, kb: int, out: np.ndarray) -> None:
+        """The wind at ticks ka..kb into ``out[:kb - ka + 1]``: :meth:`wind_now` called at the ticks
+        it steps, its value held between (ticks in order, as wind_now's)."""
+        hold, k = self._wind_hold, ka
+        while k <= kb:
+            out[k - ka] = self.wind_now(k)
+            nxt = min(kb + 1, (k // hold + 1) * hold)  # the next tick the wind steps at, or past kb
+            out[k - ka + 1:nxt - ka] = out[k - ka]
+            k = nxt
+
     def aero_stage(self):
         """``(Aerodynamics, ticks between its position factors)`` for a compiled tick, or None."""
         return None if self.aero is None else (self.aero, self._hold)
@@ -396,11 +406,11 @@ def _compiled(kernel, loop):
         timing = kernel.Timing(sc.control_rate, sc.steps_per_control, sc.physics_dt, sc.controls_per_record,
                                loop.n_ticks, MAX_TILT, MAX_CONSENSUS_ERROR)
         monitors = None if loop.separation is None else (loop.separation, loop.contacts)
-        law, safety = kernel.law_of(loop.ctrl)
+        law, safety, stack = kernel.law_of(loop.ctrl)
         fused = kernel.FusedTick(loop.plant, loop.net, law.arrays(), timing, loop.record, loop.setup.leader,
                                  law.feedforward, monitors, loop.gate, loop.real.sensors,
-                                 loop.real.wind_now if loop.real.wind is not None else None, loop.real.aero_stage(),
-                                 loop.real.observer, law.formation, safety)
+                                 loop.real.wind_rows if loop.real.wind is not None else None, loop.real.aero_stage(),
+                                 loop.real.observer, law.formation, safety, stack, law.terms)
         if kernel.COMPILED and not fused.chunks:
             _unavailable("MuJoCo's errors cannot be caught in compiled code here", RuntimeError(guard.unavailable()),
                          "the compiled tick steps through the bindings instead")
@@ -442,9 +452,8 @@ class _Loop:
             if kernel is not None and kernel.eligible(self.plant, self.ctrl, self.net, setup, self.gate):
                 self.fused = _compiled(kernel, self)
             if fused and self.fused is None:
-                why = " ([controller] options run on the numpy tick)" if getattr(self.ctrl, "terms", None) else ""
                 raise ConfigError("fused = True: this run is not one the fused tick covers (mjquad.sim.kernel.eligible), "
-                                  f"or numba is unavailable{why}")
+                                  "or numba is unavailable")
         overdue = _overdue_age(sc, self.net)
         self.rotors = bool(getattr(self.plant, "rotors", False))  # rotor mode: rotor thrusts are recorded
         extras = rotor_extras(topo.n_agents) if self.rotors else None

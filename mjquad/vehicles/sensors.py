@@ -51,6 +51,19 @@ class Sensors:
         self._j += 1
         return self._noise[self._j - 1]
 
+    def draws(self, count: int) -> np.ndarray:
+        """The next ``count`` samples' noise ``(count, N, 12)``: what ``count`` calls of :meth:`draw` give."""
+        out, done = np.empty((count, self.n, 12)), 0
+        while done < count:
+            if self._j == len(self._noise):
+                self._noise = self._rng.standard_normal((_BLOCK, self.n, 12)) * self.std
+                self._j = 0
+            take = min(count - done, len(self._noise) - self._j)
+            out[done:done + take] = self._noise[self._j:self._j + take]
+            self._j += take
+            done += take
+        return out
+
     def _sample(self, s: np.ndarray, nu: np.ndarray) -> np.ndarray:
         m = np.concatenate([s[:, 0:9], nu], axis=1)
         m += self.bias
