@@ -262,7 +262,7 @@ def setpoint_rows(sp: Setpoints, n: int) -> np.ndarray:
 class GeometricStack:
     """A geometric stack (module docstring) for ``(..., N)`` vehicles, updated every ``dt``
     seconds; its integrals and last rates are its state (arrays updated in place), its arithmetic
-    :func:`geometric_update` (``update``: the compiled tick sets its compiled form)."""
+    :func:`geometric_update` (``update``), which the compiled tick compiles and calls itself."""
 
     def __init__(self, gains: StackGains, mass: float, inertia, g: float, dt: float, shape: tuple):
         self.gains, self.mass, self.g, self.dt = gains, float(mass), float(g), float(dt)
