@@ -697,7 +697,7 @@ def network_terms(s, stacked, tanc, trig, tan_stacked, g, receivers, weights, st
 @_njit(cache=True, inline="always")
 def law(s, nu, stacked, tanc, trig, tan_stacked, g, L, K, receivers, weights, starts, has_in, kp, kd, mass, inertia,
         thesis_map, u, virtual, act, chains, diff, has_ff, ff, off, net, T, current, readers):
-    """ConsensusController (delayed derivatives) and ThesisController.wrench for one fleet;
+    """ConsensusController (either derivative source: ``current``) and ThesisController.wrench for one fleet;
     ``has_ff``: a virtual leader's feedforward ``ff`` (N, 3) added to each follower's virtual input
     (its own input beyond the local law, plus turning formation offsets' highest derivative);
     ``off`` ``(2N + E, 10)``: formation offsets of the chain rows (zeros: none), which the local law

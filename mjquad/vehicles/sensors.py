@@ -43,11 +43,15 @@ class Sensors:
         self._held = -1  # index of the sample delivered now
         self._out, self._out_nu = np.empty((n_agents, 12)), np.empty((n_agents, 3))
 
-    def draw(self) -> np.ndarray:
-        """The next sample's noise ``(N, 12)`` (a view of the block), in sample order."""
+    def _refill(self) -> None:
+        """The next block of noise, once the current one is used up."""
         if self._j == len(self._noise):
             self._noise = self._rng.standard_normal((_BLOCK, self.n, 12)) * self.std
             self._j = 0
+
+    def draw(self) -> np.ndarray:
+        """The next sample's noise ``(N, 12)`` (a view of the block), in sample order."""
+        self._refill()
         self._j += 1
         return self._noise[self._j - 1]
 
@@ -55,9 +59,7 @@ class Sensors:
         """The next ``count`` samples' noise ``(count, N, 12)``: what ``count`` calls of :meth:`draw` give."""
         out, done = np.empty((count, self.n, 12)), 0
         while done < count:
-            if self._j == len(self._noise):
-                self._noise = self._rng.standard_normal((_BLOCK, self.n, 12)) * self.std
-                self._j = 0
+            self._refill()
             take = min(count - done, len(self._noise) - self._j)
             out[done:done + take] = self._noise[self._j:self._j + take]
             self._j += take
