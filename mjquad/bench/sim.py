@@ -202,7 +202,7 @@ def fleets(base: str = "thesis-f-realistic", b: int = 64, nthread: int = 2, sim_
     (:func:`mjquad.sim.loop.run_many`: compiled chunks release the GIL) against bare ``mj_step`` of
     one fleet of the same compiled model for B runs' steps, alternated (:func:`alternate`). The CPU
     ratio is the cost of a fleet-tick, every thread's CPU time counted, to a bare step's (each run's
-    setup, about 10 ms of a cached model, included); the wall ratio is what the threads buy."""
+    setup, about 3 ms of a cached model, included); the wall ratio is what the threads buy."""
     sc = dataclasses.replace(scenario.preset(base), duration=sim_seconds)
     scs = [dataclasses.replace(sc, seed=i) for i in range(b)]
     steps = int(round(sim_seconds * sc.physics_rate))

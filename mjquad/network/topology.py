@@ -25,6 +25,7 @@ definite); a directed (non-symmetric) L above that size is refused.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from pathlib import Path
 
@@ -472,16 +473,23 @@ def load_adjacency_file(path: str | Path) -> Topology:
     return Topology.from_dense(str(p), np.array(rows))
 
 
+@functools.lru_cache(maxsize=64)
+def _catalog(spec: str) -> Topology:
+    """A catalog case or ring, built once: a Topology is immutable, and a sweep's every run (and
+    every ``dataclasses.replace`` of its scenario, which validates the topology) asks for it."""
+    if spec in _CASES:
+        return case(spec)
+    tail = spec[5:]
+    if not tail.isdigit():
+        raise ConfigError(f"topology {spec!r}: expected ring:N with an integer N >= {RING_MIN_AGENTS}")
+    return ring(int(tail))
+
+
 def resolve(spec: str) -> Topology:
     """A catalog name (``a``-``k``, ``ring:N``, ``rgg:N:R``) or a path to an adjacency text file."""
     spec = str(spec).strip()
-    if spec in _CASES:
-        return case(spec)
-    if spec.startswith("ring:"):
-        tail = spec[5:]
-        if not tail.isdigit():
-            raise ConfigError(f"topology {spec!r}: expected ring:N with an integer N >= {RING_MIN_AGENTS}")
-        return ring(int(tail))
+    if spec in _CASES or spec.startswith("ring:"):
+        return _catalog(spec)
     if spec.startswith("rgg:"):
         return _rgg_spec(spec)
     if Path(spec).exists():

@@ -12,6 +12,7 @@ looked up when a value is checked), so plug-ins registered after import are acce
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
 import typing
@@ -258,6 +259,13 @@ def read_table(data: dict, section: str, table: dict[str, Spec]) -> dict:
 def param_specs(cls, shared: Iterable[str] = ()) -> dict[str, Spec]:
     """The Specs of a plug-in class's own parameters (its dataclass init fields not in ``shared``):
     kind from the type hint, ``doc``, ``unit`` and ``file`` from the field's metadata."""
+    return dict(_param_specs(cls, tuple(shared)))
+
+
+@functools.lru_cache(maxsize=256)
+def _param_specs(cls, shared: tuple[str, ...]) -> dict[str, Spec]:
+    """:func:`param_specs`, once a class: every scenario built or replaced checks its plug-ins'
+    options, and reading a class's type hints costs about half a millisecond."""
     try:
         hints = typing.get_type_hints(cls)
     except Exception:  # an unresolvable annotation: accept any TOML value for it

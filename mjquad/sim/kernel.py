@@ -1020,7 +1020,7 @@ def _pack(shapes: dict, order: tuple, dtype) -> tuple[np.ndarray, np.ndarray, di
     """One array holding every buffer, the offsets (len(order) + 1), and named views of it."""
     offsets = np.zeros(len(order) + 1, dtype=np.int64)
     for j, name in enumerate(order):
-        offsets[j + 1] = offsets[j] + int(np.prod(shapes[name]))
+        offsets[j + 1] = offsets[j] + math.prod(shapes[name])
     ws = np.zeros(int(offsets[-1]), dtype=dtype)
     views = {name: ws[offsets[j]: offsets[j + 1]].reshape(shapes[name]) for j, name in enumerate(order)}
     return ws, offsets, views
@@ -1409,10 +1409,28 @@ def _entry(fn, *args):
     of a call here). The tick passes arguments of exactly these types every time."""
     if not COMPILED:
         return fn
-    sig = tuple(numba.typeof(a) for a in args)
-    # compile's own return: an overload loaded from numba's disk cache may be keyed by the cached
-    # signature's types (a strided 'A' array's flags), so fn.overloads[sig] can miss it
-    return fn.compile(sig)
+    key = (fn, tuple(_kind(a) for a in args))
+    entry = _ENTRIES.get(key)
+    if entry is None:
+        sig = tuple(numba.typeof(a) for a in args)
+        # compile's own return: an overload loaded from numba's disk cache may be keyed by the cached
+        # signature's types (a strided 'A' array's flags), so fn.overloads[sig] can miss it
+        entry = _ENTRIES[key] = fn.compile(sig)
+    return entry
+
+
+_ENTRIES: dict = {}  # (fn, the arguments' kinds) -> entry point: numba.typeof of ~50 arguments costs ~1.5 ms a run
+
+
+def _kind(a):
+    """A hashable key that tells apart every pair of arguments numba types differently (dtype,
+    dimensions, contiguity, writeability, alignment of an array; a tuple's items; else the type)."""
+    if isinstance(a, np.ndarray):
+        f = a.flags
+        return a.dtype.str, a.ndim, f.c_contiguous, f.f_contiguous, f.writeable, f.aligned
+    if isinstance(a, tuple):
+        return tuple(_kind(x) for x in a)
+    return type(a)
 
 
 _NO_ROWS = (tuple(np.zeros((0,) * d) for d in (1, 3, 3, 3, 2)) + (np.zeros((0, 0), dtype=bool),)

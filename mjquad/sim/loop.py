@@ -304,7 +304,12 @@ class _Realism:
         if needs_model and not hasattr(plant, "apply_external"):
             raise ConfigError(f"plant = {plant.name!r}: [aero] and [mismatch] need the MuJoCo plant (plant = 'mujoco')")
         if sc.mismatch.enabled:
-            self.mismatch = mismatch.apply(plant.model, plant.fleet.body_id, sc.mismatch, sc.seed)
+            model, data, what = plant.model, plant.data, mujoco.mjtState.mjSTATE_INTEGRATION
+            state = np.empty(mujoco.mj_stateSize(model, what))
+            mujoco.mj_getState(model, data, state, what)
+            self.mismatch = mismatch.apply(model, plant.fleet.body_id, sc.mismatch, sc.seed, data)  # data: scratch
+            mujoco.mj_setState(model, data, state, what)
+            mujoco.mj_forward(model, data)
         if sc.sensing.enabled:
             self.sensors = sensors.Sensors(sc.sensing, n, sc.control_rate, sc.seed)
         self.observer = None

@@ -47,12 +47,15 @@ def draw(cfg, mass: np.ndarray, inertia: np.ndarray, com: np.ndarray, seed: int)
     return Applied(m, J, c)
 
 
-def apply(model: mujoco.MjModel, body_id: np.ndarray, cfg, seed: int) -> Applied:
-    """Edit the compiled ``model`` in place for the vehicles' bodies ``body_id (N,)``; returns the values."""
+def apply(model: mujoco.MjModel, body_id: np.ndarray, cfg, seed: int, data: mujoco.MjData | None = None) -> Applied:
+    """Edit the compiled ``model`` in place for the vehicles' bodies ``body_id (N,)``; returns the values.
+
+    ``data``: the scratch of ``mj_setConst`` (its state is overwritten; the caller resets it), or
+    None for a fresh one (an MjData's arena is megabytes: a run passes its own)."""
     ids = np.asarray(body_id)
     out = draw(cfg, model.body_mass[ids].copy(), model.body_inertia[ids].copy(), model.body_ipos[ids].copy(), seed)
     model.body_mass[ids] = out.mass
     model.body_inertia[ids] = out.inertia
     model.body_ipos[ids] = out.com
-    mujoco.mj_setConst(model, mujoco.MjData(model))
+    mujoco.mj_setConst(model, mujoco.MjData(model) if data is None else data)
     return out

@@ -26,6 +26,8 @@ scenario's seed that no other consumer draws from (the network's delays keep the
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import scipy.linalg
 
@@ -87,6 +89,18 @@ def _discretise(A, B, C, sigma: float, dt: float):
     return Ad, np.linalg.cholesky(0.5 * (Qd + Qd.T)), C, np.linalg.cholesky(P)
 
 
+@functools.lru_cache(maxsize=32)
+def _system(t_u: float, t_v: float, t_w: float, s_u: float, s_v: float, s_w: float, dt: float) -> tuple:
+    """(Ad, chol(Qd), C, chol(P)) of the block-diagonal 5-state system, states [u | v1 v2 | w1 w2],
+    read-only: memoised, since every run of a sweep discretises the same filters (about 1 ms)."""
+    blocks = [_discretise(*_first_order(t_u), s_u, dt), _discretise(*_second_order(t_v), s_v, dt),
+              _discretise(*_second_order(t_w), s_w, dt)]
+    out = tuple(scipy.linalg.block_diag(*[b[j] for b in blocks]) for j in range(4))
+    for a in out:
+        a.setflags(write=False)
+    return out
+
+
 class Wind:
     """The wind ``(N, 3)`` [m/s] at N vehicles, advanced one control tick per :meth:`step`."""
 
@@ -102,14 +116,9 @@ class Wind:
             L = np.asarray(cfg.length_scale, dtype=float)
         V = cfg.airspeed if cfg.airspeed is not None else max(float(np.linalg.norm(self.mean)), MIN_SPEED)
         self.sigma, self.length_scale, self.speed = sig, L, V
-        blocks = [_discretise(*_first_order(L[0] / V), sig[0], dt),
-                  _discretise(*_second_order(L[1] / V), sig[1], dt),
-                  _discretise(*_second_order(L[2] / V), sig[2], dt)]
-        # One block-diagonal 5-state system: states [u | v1 v2 | w1 w2].
-        self._Ad = scipy.linalg.block_diag(*[b[0] for b in blocks])
-        self._Lq = scipy.linalg.block_diag(*[b[1] for b in blocks])
-        self._C = scipy.linalg.block_diag(*[b[2] for b in blocks])  # (3, 5)
-        Lp = scipy.linalg.block_diag(*[b[3] for b in blocks])
+        T = L / V
+        self._Ad, self._Lq, self._C, Lp = _system(float(T[0]), float(T[1]), float(T[2]), float(sig[0]), float(sig[1]),
+                                                  float(sig[2]), float(dt))
         self._rng = np.random.default_rng([seed, WIND_STREAM])
         self._x = self._rng.standard_normal((n_agents, 5)) @ Lp.T  # stationary start
         self._noise = np.empty((0, n_agents, 5))
