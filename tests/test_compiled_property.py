@@ -205,8 +205,10 @@ def test_random_scenarios_compiled_equal_uncompiled_within_tolerance(tmp_path):
               "safety.distance": 30.0, "duration": 0.6}
     stacks = {"flight_stack.kind": "se3", "flight_stack.setpoints": "reference", "sensing.position_noise": 0.01,
               "wind.mean": [1.0, 0.0, 0.0], "wind.sigma": 0.3, "aero.rotor_drag": True, "duration": 0.6}
+    pid = {"fleet.vehicle": "crazyflie2", "fleet.actuation": "rotors", "flight_stack.kind": "pid", "sensing.position_noise": 0.005,
+           "flight_stack.setpoints": ("demand", "reference")[int(rng.integers(2))], "duration": 0.6}
     # the draws seldom give offsets that turn; the filter is not drawn (its update is Python's either way)
-    _check([draw(rng) for _ in range(4)] + [turning, safety, stacks], tmp_path)
+    _check([draw(rng) for _ in range(4)] + [turning, safety, stacks, pid], tmp_path)
 
 
 @pytest.mark.slow

@@ -196,14 +196,23 @@ def test_the_crazyflie_s_0_3_m_step_on_the_firmware_s_pid_cascade_is_its_lineari
 
 def test_the_firmware_pid_differentiates_the_measurement_and_wraps_the_yaw_error():
     """pid.c: no derivative kick on a setpoint step, the derivative of the measured value, the yaw
-    error taken the short way round (350 deg is -10 deg)."""
-    axes = flight.PidAxes((1.0,) * 3, (0.0,) * 3, (0.5,) * 3, (0.0,) * 3, (0.0,) * 3)
-    pid = flight.FirmwarePid(axes, 0.01, (1,), wrap=(False, False, True))
-    out = pid(np.array([[0.0, 0.0, 175.0]]), np.array([[0.0, 0.0, -175.0]]))
-    np.testing.assert_allclose(out, [[0.0, 0.0, -10.0]], atol=1e-12)  # the first update: no derivative
-    out = pid(np.array([[5.0, 0.0, 175.0]]), np.array([[0.0, 0.0, -175.0]]))
-    np.testing.assert_allclose(out, [[5.0, 0.0, -10.0]], atol=1e-12)  # the setpoint stepped: no kick
-    out = pid(np.array([[5.0, 0.0, 175.0]]), np.array([[1.0, 0.0, 179.0]]))  # yaw fell 6 deg across 180
+    error taken the short way round (350 deg is -10 deg). The attitude level alone (kp 1, kd 0.5)
+    under a unit rate level, with the demand held (no position update)."""
+    tab = np.zeros((flight.PID_ROWS, 3))
+    tab[10], tab[12] = 1.0, 0.5  # the attitude level's kp and kd
+    tab[15], tab[20], tab[23, 0] = 1.0, 1.0, 1.0  # the rate level's kp, a torque and a newton per unit
+    integ, prev, act = np.zeros((4, 1, 3)), np.full((4, 1, 3), np.nan), np.zeros((1, 4))
+
+    def attitude(desired, measured):
+        state = np.zeros((1, 12))
+        state[0, 3:6] = np.radians(measured)
+        demand = np.array([[0.0, *desired]])
+        flight.pid_update(tab, 0.01, 0.01, False, state, np.zeros((1, 3)), np.zeros((1, 11)), integ, prev, demand, act)
+        return act[:, 1:4]
+
+    np.testing.assert_allclose(attitude([0.0, 0.0, 175.0], [0.0, 0.0, -175.0]), [[0.0, 0.0, -10.0]], atol=1e-9)  # no derivative yet
+    np.testing.assert_allclose(attitude([5.0, 0.0, 175.0], [0.0, 0.0, -175.0]), [[5.0, 0.0, -10.0]], atol=1e-9)  # no kick
+    out = attitude([5.0, 0.0, 175.0], [1.0, 0.0, 179.0])  # yaw fell 6 deg across 180
     np.testing.assert_allclose(out, [[4.0 - 0.5 * 100.0, 0.0, -4.0 + 0.5 * 600.0]], atol=1e-9)
 
 
@@ -220,9 +229,9 @@ def test_an_untracked_vehicle_on_the_pid_stack_flies_its_acceleration_setpoint()
     assert torque[0, 1] > 0.0  # pitching nose down, towards +x
     # the velocity PID's first update: kp e + ki e dt with e = a / (g kp) per degree (dt 0.01 s)
     v_pid = flight.PID_GAINS.velocity
-    np.testing.assert_allclose(stack._attitude[0], [0.0, np.degrees(0.5 / 9.8) * (1 + v_pid.ki[0] * 0.01 / v_pid.kp[0]),
+    np.testing.assert_allclose(stack.demand[0, 1:4], [0.0, np.degrees(0.5 / 9.8) * (1 + v_pid.ki[0] * 0.01 / v_pid.kp[0]),
                                                     0.0], rtol=1e-12, atol=1e-15)
-    np.testing.assert_array_equal(stack._pos.integ, 0.0)
+    np.testing.assert_array_equal(stack.integ[0], 0.0)
 
 
 def test_mellinger_s_gains_are_the_crazyflie_s_only():

@@ -138,6 +138,11 @@ CASES = {
     "crazyflie-swarm (se3 stacks on packets with loss, wind, drag, downwash)": _short("crazyflie-swarm"),
     "mellinger stacks (torque limits, rate derivative) with a formation": scenario.override(_short("crazyflie-f"), {
         "flight_stack.kind": "mellinger", "formation.shape": "line", "formation.spacing": 0.5}),
+    "pid stacks (the firmware's cascade, its position loop at 100 Hz) on crazyflie-f": scenario.override(
+        _short("crazyflie-f"), {"flight_stack.kind": "pid"}),
+    "pid stacks in the firmware's position mode flying an onboard reference, on packets": scenario.override(
+        _short("crazyflie-f"), {"flight_stack.kind": "pid", "flight_stack.setpoints": "reference",
+                                "flight_stack.velocity_feedforward": False, "network.semantics": "packet"}),
     "se3 stacks at 250 Hz, setpoints at 25 Hz, interpolated delays, site motors": scenario.override(_short("thesis-f"), {
         "flight_stack.kind": "se3", "flight_stack.rate": 250.0, "flight_stack.outer_rate": 25.0,
         "network.delay.model": "sine", "network.delay.bound": 0.2}),
@@ -297,7 +302,7 @@ def test_fused_tick_covers_only_what_it_computes_the_same():
     for name in ("thesis-f-realistic-pi", "crazyflie-swarm"):  # geometric flight stacks: compiled
         assert sim._Loop(sim.resolve(_short(name, 0.1)), None).fused is not None
     pid = scenario.override(_short("crazyflie-f", 0.1), {"flight_stack.kind": "pid"})
-    assert sim._Loop(sim.resolve(pid), None).fused is None  # the firmware's PID cascade: the numpy tick
+    assert sim._Loop(sim.resolve(pid), None).fused is not None  # the firmware's PID cascade: compiled
 
 
 @pytest.mark.parametrize("safety", [False, True])

@@ -161,12 +161,6 @@ class Setpoints:
     tracked: np.ndarray
 
 
-def _clamp(x: np.ndarray, limit) -> None:
-    """``x`` clamped in place to +-limit per axis where the limit is positive."""
-    lim = np.asarray(limit, dtype=float)
-    np.clip(x, np.where(lim > 0, -lim, -np.inf), np.where(lim > 0, lim, np.inf), out=x)
-
-
 # rows of a geometric stack's gains table (GeometricStack.table): (3,) per axis each
 (_KP, _KV, _KI, _ILIM, _KR, _KW, _KIR, _IRLIM, _KD, _TLIM) = range(10)
 SP_COLS = 11  # a setpoint row: position (3), velocity (3), acceleration (3), yaw, tracked (1 or 0)
@@ -259,7 +253,21 @@ def setpoint_rows(sp: Setpoints, n: int) -> np.ndarray:
     return rows
 
 
-class GeometricStack:
+class _RowStack:
+    """A stack's call over ``(..., N)`` vehicles: its ``rows`` update on the inputs as ``M`` rows."""
+
+    def __call__(self, state: np.ndarray, body_rates: np.ndarray, sp: Setpoints) -> tuple[np.ndarray, np.ndarray]:
+        """Thrust ``(..., N)`` [N] and body torques ``(..., N, 3)`` [N m] from thesis-order states
+        ``(..., N, 12)`` and body rates ``(..., N, 3)`` [rad/s], both as the vehicle senses them."""
+        shape = state.shape[:-1]
+        m = int(np.prod(shape))
+        act = np.empty((m, 4))
+        self.rows(np.ascontiguousarray(state, dtype=float).reshape(m, 12),
+                  np.ascontiguousarray(body_rates, dtype=float).reshape(m, 3), setpoint_rows(sp, m), act)
+        return act[:, 0].reshape(shape), act[:, 1:4].reshape(shape + (3,))
+
+
+class GeometricStack(_RowStack):
     """A geometric stack (module docstring) for ``(..., N)`` vehicles, updated every ``dt``
     seconds; its integrals and last rates are its state (arrays updated in place), its arithmetic
     :func:`geometric_update` (``update``), which the compiled tick compiles and calls itself."""
@@ -288,16 +296,6 @@ class GeometricStack:
         self.update(self.table, self.mass, self.g, self.dt, self.inertia, self.gains.gyroscopic, state, body_rates,
                     sp, self.i_position.reshape(m, 3), self.i_attitude.reshape(m, 3), self.last_rates.reshape(m, 3),
                     act)
-
-    def __call__(self, state: np.ndarray, body_rates: np.ndarray, sp: Setpoints) -> tuple[np.ndarray, np.ndarray]:
-        """Thrust ``(..., N)`` [N] and body torques ``(..., N, 3)`` [N m] from thesis-order states
-        ``(..., N, 12)`` and body rates ``(..., N, 3)`` [rad/s], both as the vehicle senses them."""
-        shape = state.shape[:-1]
-        m = int(np.prod(shape))
-        act = np.empty((m, 4))
-        self.rows(np.ascontiguousarray(state, dtype=float).reshape(m, 12),
-                  np.ascontiguousarray(body_rates, dtype=float).reshape(m, 3), setpoint_rows(sp, m), act)
-        return act[:, 0].reshape(shape), act[:, 1:4].reshape(shape + (3,))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -365,82 +363,112 @@ def _firmware_pid_gains() -> PidGains:
         source="crazyflie-firmware src/modules/src/controller/position_controller_pid.c, attitude_pid_controller.c")
 
 
-class FirmwarePid:
-    """pid.c's pidUpdate over ``(..., 3)`` axes: P on the error, D on the measurement's change (none
-    at the first update), I clamped, the sum clamped; ``wrap``: the axes whose error and change are
-    angles in degrees, taken into [-180, 180]."""
-
-    def __init__(self, axes: PidAxes, dt: float, shape: tuple, wrap=(False, False, False)):
-        self.k = {name: np.asarray(getattr(axes, name), dtype=float) for name in
-                  ("kp", "ki", "kd", "i_limit", "output_limit")}
-        self.dt, self.wrap = float(dt), np.asarray(wrap, dtype=bool)
-        self.integ = np.zeros(shape + (3,))
-        self.prev = np.full(shape + (3,), np.nan)
-
-    def _wrapped(self, x: np.ndarray) -> np.ndarray:
-        return np.where(self.wrap, (x + 180.0) % 360.0 - 180.0, x) if self.wrap.any() else x
-
-    def __call__(self, desired: np.ndarray, measured: np.ndarray) -> np.ndarray:
-        k = self.k
-        error = self._wrapped(desired - measured)
-        deriv = np.nan_to_num(self._wrapped(self.prev - measured) / self.dt, nan=0.0)
-        self.integ += error * self.dt
-        _clamp(self.integ, k["i_limit"])
-        out = k["kp"] * error + k["kd"] * deriv + k["ki"] * self.integ
-        _clamp(out, k["output_limit"])
-        self.prev[...] = measured
-        return out
+# rows of a pid stack's table (PidStack.table), (3,) per axis each: five a PID level (kp, ki, kd,
+# i_limit, output_limit) for position, velocity, attitude and rate (_PID_LEVEL apart); then the
+# torque per motor command, K_p, (tilt limit, thrust base, thrust min), (N per PWM, velocity
+# feedforward 1 or 0, the largest PWM)
+_PID_LEVEL, _PID_TORQUE, _PID_KP, _PID_THRUST, _PID_UNITS = 5, 20, 21, 22, 23
+PID_ROWS = 24
+_DEG = 180.0 / math.pi
 
 
-class PidStack:
+def pid_update(tab, dt, slow, outer, state, rates, sp, integ, prev, demand, act):
+    """One update of the firmware's PID cascade (:class:`PidStack`) for each of M vehicles, in loops
+    over them: ``tab`` (24, 3) the gains (:data:`PID_ROWS`); ``dt`` the stack's period and ``slow``
+    the position loop's [s]; ``outer``: the position and velocity levels update now (the thrust and
+    attitude demand ``demand`` (M, 4) [PWM, deg] are held otherwise); ``state`` (M, 12), ``rates``
+    (M, 3) [rad/s] as sensed, ``sp`` (M, 11) setpoint rows (:data:`SP_COLS`). Each level is pid.c's
+    pidUpdate: P on the error, D on the measurement's change (none at the first update: ``prev``
+    NaN), I clamped, the sum clamped; the yaw attitude error and change taken into [-180, 180] deg.
+    ``integ`` and ``prev`` (4, M, 3), one a level, are updated in place; ``act`` (M, 4) gets [T, tau].
+    Plain Python on the numpy tick; the compiled tick compiles this same function."""
+    for i in range(state.shape[0]):
+        psi = state[i, 5]
+        c, s = math.cos(psi), math.sin(psi)
+        on = sp[i, 10] != 0.0
+        # position_controller_pid.c: x and y in the yaw-aligned frame, z in the world
+        px, py = c * state[i, 0] + s * state[i, 1], -s * state[i, 0] + c * state[i, 1]
+        vx, vy = c * state[i, 6] + s * state[i, 7], -s * state[i, 6] + c * state[i, 7]
+        spx, spy = c * sp[i, 0] + s * sp[i, 1], -s * sp[i, 0] + c * sp[i, 1]
+        svx, svy = c * sp[i, 3] + s * sp[i, 4], -s * sp[i, 3] + c * sp[i, 4]
+        sax, say = c * sp[i, 6] + s * sp[i, 7], -s * sp[i, 6] + c * sp[i, 7]
+        for lv in range(4):
+            if lv < 2 and not outer:
+                continue
+            h, r0 = (slow if lv < 2 else dt), _PID_LEVEL * lv
+            for a in range(3):
+                if lv == 0:  # untracked: no position error (nothing integrates)
+                    meas = px if a == 0 else py if a == 1 else state[i, 2]
+                    des = (spx if a == 0 else spy if a == 1 else sp[i, 2]) if on else meas
+                elif lv == 1:  # untracked: the velocity command v + a / D that realises the acceleration
+                    meas = vx if a == 0 else vy if a == 1 else state[i, 8]
+                    if on:
+                        ff = (svx if a == 0 else svy if a == 1 else sp[i, 5]) if tab[_PID_UNITS, 1] != 0.0 else 0.0
+                        des = demand[i, 1 + a] + ff  # the position level's output, kept there
+                    else:
+                        acc = sax if a == 0 else say if a == 1 else sp[i, 8]
+                        des = meas + acc * (tab[0, a] / tab[_PID_KP, a])
+                elif lv == 2:
+                    meas, des = state[i, 3 + a] * _DEG, demand[i, 1 + a]
+                else:
+                    meas, des = rates[i, a] * _DEG, act[i, 1 + a]  # the attitude level's output, kept there
+                e, change = des - meas, prev[lv, i, a] - meas
+                if lv == 2 and a == 2:
+                    e, change = (e + 180.0) % 360.0 - 180.0, (change + 180.0) % 360.0 - 180.0
+                change = change / h
+                if math.isnan(change):
+                    change = 0.0
+                ig, lim = integ[lv, i, a] + e * h, tab[r0 + 3, a]
+                ig = min(max(ig, -lim), lim) if lim > 0.0 else ig
+                integ[lv, i, a] = ig
+                out, lim = tab[r0, a] * e + tab[r0 + 2, a] * change + tab[r0 + 1, a] * ig, tab[r0 + 4, a]
+                out = min(max(out, -lim), lim) if lim > 0.0 else out
+                prev[lv, i, a] = meas
+                if lv < 2:
+                    demand[i, 1 + a] = out
+                else:
+                    act[i, 1 + a] = out * tab[_PID_TORQUE, a] if lv == 3 else out
+            if lv == 1:  # the velocity level's output: the tilt (a roll about +x accelerates towards -y) and thrust
+                lim = tab[_PID_THRUST, 0]
+                ox, oy, oz = demand[i, 1], demand[i, 2], demand[i, 3]
+                demand[i, 1], demand[i, 2], demand[i, 3] = min(max(-oy, -lim), lim), min(max(ox, -lim), lim), sp[i, 9] * _DEG
+                demand[i, 0] = min(max(max(oz * 1000.0 + tab[_PID_THRUST, 1], tab[_PID_THRUST, 2]), 0.0), tab[_PID_UNITS, 2])
+        act[i, 0] = demand[i, 0] * tab[_PID_UNITS, 0]
+
+
+class PidStack(_RowStack):
     """The firmware's PID cascade (module docstring) for ``(..., N)`` vehicles, its attitude and
     rate loops updated every ``dt`` seconds, its position and velocity loops every
     ``round(1 / (dt position_rate))`` updates (from the first), their thrust and attitude demand
     held in between. Right-handed throughout (the firmware's legacy pitch sign and its negated y
-    gyro cancel)."""
+    gyro cancel). Its PIDs' integrals and previous measurements (``integ``, ``prev``), the held
+    ``demand`` and the update count are its state (arrays updated in place); its arithmetic
+    :func:`pid_update` (``update``), which the compiled tick compiles and calls itself."""
 
     def __init__(self, gains: PidGains, mass: float, g: float, dt: float, shape: tuple):
         self.gains, self.mass, self.g, self.dt, self.shape = gains, float(mass), float(g), float(dt), tuple(shape)
         self.position_every = max(1, int(round(1.0 / (dt * gains.position_rate))))
-        slow = self.position_every * self.dt
-        self._pos, self._vel = FirmwarePid(gains.position, slow, shape), FirmwarePid(gains.velocity, slow, shape)
-        self._att, self._rate = FirmwarePid(gains.attitude, dt, shape, (False, False, True)), FirmwarePid(gains.rate, dt, shape)
-        self._count = 0
-        self._thrust = np.zeros(shape)
-        self._attitude = np.zeros(shape + (3,))  # roll, pitch, yaw demanded [deg]
+        self.slow = self.position_every * self.dt
         self.position_gain = gains.position_gain(mass, g)
+        levels = [getattr(getattr(gains, lv), k) for lv in ("position", "velocity", "attitude", "rate")
+                  for k in ("kp", "ki", "kd", "i_limit", "output_limit")]
+        self.table = np.array(levels + [gains.torque_per_cmd, self.position_gain,
+                                        (gains.tilt_limit, gains.thrust_base, gains.thrust_min),
+                                        (gains.newton_per_pwm, float(gains.velocity_feedforward), _PWM)], dtype=float)
+        self.integ = np.zeros((4,) + self.shape + (3,))
+        self.prev = np.full((4,) + self.shape + (3,), np.nan)  # the derivative's last measurements (none yet)
+        self.demand = np.zeros(self.shape + (4,))  # thrust [PWM], roll, pitch, yaw demanded [deg]
+        self.count = np.zeros(1, dtype=np.int64)  # updates so far (the position loop's clock)
+        self.update = pid_update
 
-    def _outer(self, state: np.ndarray, sp: Setpoints) -> None:
-        """position_controller_pid.c: x and y in the yaw-aligned frame, z in the world."""
-        gains, psi = self.gains, state[..., 5]
-        c, s = np.cos(psi), np.sin(psi)
-
-        def body(v):
-            return np.stack([c * v[..., 0] + s * v[..., 1], -s * v[..., 0] + c * v[..., 1], v[..., 2]], axis=-1)
-
-        on = sp.tracked[..., None]
-        p, v, v_sp = body(state[..., 0:3]), body(state[..., 6:9]), body(sp.velocity)
-        # untracked: no position error (nothing integrates), and the acceleration alone as the
-        # velocity command v + a / D that the velocity loop turns into it (D: its gain, per axis)
-        v_pos = self._pos(np.where(on, body(sp.position), p), p)
-        v_cmd = np.where(on, v_pos + (v_sp if gains.velocity_feedforward else 0.0),
-                         v + body(sp.acceleration) * (gains.position.kp / self.position_gain))
-        out = self._vel(v_cmd, v)
-        lim = gains.tilt_limit
-        self._attitude[..., 0] = np.clip(-out[..., 1], -lim, lim)  # a roll about +x accelerates towards -y
-        self._attitude[..., 1] = np.clip(out[..., 0], -lim, lim)
-        self._attitude[..., 2] = np.degrees(sp.yaw)
-        self._thrust = np.clip(np.maximum(out[..., 2] * 1000.0 + gains.thrust_base, gains.thrust_min), 0.0, _PWM)
-
-    def __call__(self, state: np.ndarray, body_rates: np.ndarray, sp: Setpoints) -> tuple[np.ndarray, np.ndarray]:
-        """Thrust ``(..., N)`` [N] and body torques ``(..., N, 3)`` [N m] from thesis-order states
-        ``(..., N, 12)`` and body rates ``(..., N, 3)`` [rad/s], both as the vehicle senses them."""
-        if self._count % self.position_every == 0:
-            self._outer(state, sp)
-        self._count += 1
-        rates_d = self._att(self._attitude, np.degrees(state[..., 3:6]))
-        cmd = self._rate(rates_d, np.degrees(body_rates))
-        return self._thrust * self.gains.newton_per_pwm, cmd * np.asarray(self.gains.torque_per_cmd)
+    def rows(self, state: np.ndarray, body_rates: np.ndarray, sp: np.ndarray, act: np.ndarray) -> None:
+        """One update from ``(M, 12)`` states, ``(M, 3)`` rates and ``(M, 11)`` setpoint rows into
+        ``act`` ``(M, 4)`` (the stack's state viewed as M rows)."""
+        m = state.shape[0]
+        outer = int(self.count[0]) % self.position_every == 0
+        self.count[0] += 1
+        self.update(self.table, self.dt, self.slow, outer, state, body_rates, sp, self.integ.reshape(4, m, 3),
+                    self.prev.reshape(4, m, 3), self.demand.reshape(m, 4), act)
 
 
 PID_GAINS = _firmware_pid_gains()
@@ -486,18 +514,19 @@ def _inherited_setpoints(cls: type) -> bool:
 
 @dataclasses.dataclass(frozen=True)
 class StackArrays:
-    """A geometric stack under its law, as arrays, for a compiled tick
+    """A flight stack under its law, as arrays, for a compiled tick
     (:meth:`StackController.arrays`).
 
     Attributes:
-        stack: the :class:`GeometricStack` (its integrals and last rates are its state);
-        gains: its (10, 3) gains table; mass [kg]; g [m/s^2]; dt: its update period [s];
-        inertia (3,) [kg m^2]; gyroscopic: adds w x J w; every: control ticks a stack update;
+        stack: the :class:`GeometricStack` (its integrals and last rates are its state) or
+        :class:`PidStack` (its PIDs' integrals and last measurements, held demand and count);
+        gains: its gains table ((10, 3) or (24, 3)); mass [kg]; g [m/s^2]; dt: its update period [s];
+        inertia (3,) [kg m^2]; gyroscopic: adds w x J w (a pid stack: False); every: control ticks a stack update;
         outer_every: control ticks a law update; reference: the law flies the onboard reference;
         tick: the control period [s] (the reference's step).
     """
 
-    stack: "GeometricStack"
+    stack: "GeometricStack | PidStack"
     gains: np.ndarray
     mass: float
     g: float
@@ -543,8 +572,11 @@ class StackController:
         self._law_setpoint: Setpoints | None = None
 
     def arrays(self) -> StackArrays:
-        """The stack's figures for a compiled tick (a geometric stack only: TypeError otherwise)."""
+        """The stack's figures for a compiled tick (TypeError for a stack of another kind)."""
         st = self.stack
+        if type(st) is PidStack:
+            return StackArrays(st, st.table.copy(), st.mass, st.g, st.dt, np.zeros(3), False, self.every,
+                               self.outer_every, self.flies_reference, 1.0 / self.rate)
         if not isinstance(st, GeometricStack):
             raise TypeError(f"StackController.arrays: a {type(st).__name__} has no compiled form")
         return StackArrays(st, st.table.copy(), st.mass, st.g, st.dt, st.inertia.copy(), bool(st.gains.gyroscopic),

@@ -56,7 +56,7 @@ from numba.extending import intrinsic
 from numba.np.arrayobj import make_array, populate_array
 
 from mjquad.control import flight
-from mjquad.control.flight import GeometricStack, StackController
+from mjquad.control.flight import GeometricStack, PidStack, StackController
 from mjquad.control import options as law_options
 from mjquad.control.mixer import AT_LIMIT_RTOL
 from mjquad.control.protocol import Wrench
@@ -85,6 +85,7 @@ def _njit(**options):
 cbf = _njit(cache=True)(cbf_correction)
 # a geometric flight stack's arithmetic and its onboard reference (control/flight.py), compiled
 geometric_update = _njit(cache=True)(flight.geometric_update)
+pid_update = _njit(cache=True)(flight.pid_update)  # the firmware's PID cascade's
 reference_advance = _njit(cache=True)(flight.reference_advance)
 reference_demand = _njit(cache=True)(flight.reference_demand)
 # the thesis law's options (control/options.py: station-keeping, integral action, observers), compiled
@@ -753,12 +754,18 @@ def law(s, nu, stacked, tanc, trig, tan_stacked, g, L, K, receivers, weights, st
         act[i, 1], act[i, 2], act[i, 3] = t0, t1, t2
 
 
-# A flight stack's figures (stk_par): its gains table (flight.GeometricStack.table, 10 x 3), then
-# these scalars; its counters (stkcfg): on, ticks a stack update, ticks a law update, flies the
-# onboard reference, started.
-_SP_MASS, _SP_G, _SP_DT, _SP_GYRO, _SP_H, _SP_INERTIA, _SP_STATION, _SP_HAS_STATION = 30, 31, 32, 33, 34, 35, 38, 41
-STACK_PAR = 42
-_STK_ON, _STK_EVERY, _STK_OUTER, _STK_REF, _STK_STARTED = range(5)
+# A flight stack's figures (stk_par): its gains table (flight.GeometricStack.table, 10 x 3, or
+# flight.PidStack.table, 24 x 3) in the first 72, then these scalars (K_p (3,), the pid's position
+# loop period); its counters (stkcfg): on, ticks a stack update, ticks a law update, flies the
+# onboard reference, started, the kind (0 geometric, 1 pid), pid updates a position update, pid
+# updates so far. Its state (stk_int, stk_prev: (4, M, 3)): a geometric stack's position and
+# attitude integrals in levels 0 and 1 and its last rates in stk_prev's level 0; a pid stack's
+# four PIDs' integrals and last measurements, its held demand in stk_dem.
+_SP_TABLE = 72
+_SP_MASS, _SP_G, _SP_DT, _SP_GYRO, _SP_H, _SP_INERTIA, _SP_STATION, _SP_HAS_STATION = 72, 73, 74, 75, 76, 77, 80, 83
+_SP_KP, _SP_SLOW = 84, 87
+STACK_PAR = 88
+_STK_ON, _STK_EVERY, _STK_OUTER, _STK_REF, _STK_STARTED, _STK_KIND, _STK_POS_EVERY, _STK_COUNT = range(8)
 
 
 @_njit(cache=True)
@@ -786,14 +793,14 @@ def thesis_setpoints(chains, net, off, L, K, s, ref, flies, kp, par, law_sp):
 
 @_njit(cache=True)
 def stack_step(k, s, nu, stacked, tanc, trig, tan_stacked, g, L, K, receivers, weights, starts, has_in, chains, diff,
-               off, net, cfg, par, law_sp, sp, ref, i_pos, i_att, last, held, act, current, readers):
+               off, net, cfg, par, law_sp, sp, ref, ints, prevs, demand, held, act, current, readers):
     """StackController for one fleet at tick k: the onboard reference advanced (where it flies
     one); on the law's ticks the thesis setpoints on the sensed rows (the reference's position and
     velocity in them), and the reference's new acceleration; on the stack's ticks its wrench
-    (:func:`flight.geometric_update`) into ``held``; ``act`` the held wrench."""
+    (:func:`flight.geometric_update` or :func:`flight.pid_update`) into ``held``; ``act`` the held wrench."""
     n = s.shape[0]
     first, flies = cfg[_STK_STARTED] == 0, cfg[_STK_REF] != 0
-    kp = par[0:3]
+    kp = par[_SP_KP:_SP_KP + 3]
     if flies:
         if first:
             for i in range(n):
@@ -819,9 +826,13 @@ def stack_step(k, s, nu, stacked, tanc, trig, tan_stacked, g, L, K, receivers, w
                 sp[i, c] = ref[i, c]
             sp[i, 9], sp[i, 10] = law_sp[i, 9], law_sp[i, 10]
         src = sp
-    if first or k % cfg[_STK_EVERY] == 0:
+    if (first or k % cfg[_STK_EVERY] == 0) and cfg[_STK_KIND] == 0:
         geometric_update(_rows(par[0:30], 3), par[_SP_MASS], par[_SP_G], par[_SP_DT], par[_SP_INERTIA:_SP_INERTIA + 3],
-                         par[_SP_GYRO] != 0.0, s, nu, src, i_pos, i_att, last, held)
+                         par[_SP_GYRO] != 0.0, s, nu, src, ints[0], ints[1], prevs[0], held)
+    elif first or k % cfg[_STK_EVERY] == 0:
+        outer = cfg[_STK_COUNT] % cfg[_STK_POS_EVERY] == 0
+        cfg[_STK_COUNT] += 1
+        pid_update(_rows(par[0:_SP_TABLE], 3), par[_SP_DT], par[_SP_SLOW], outer, s, nu, src, ints, prevs, demand, held)
     cfg[_STK_STARTED] = 1
     for i in range(n):
         for c in range(4):
@@ -959,7 +970,7 @@ _F = ("ang", "tanc", "s", "nu", "stacked", "tan_stacked", "u", "virtual", "act",
       "diff", "params", "LK", "weights", "initial", "initial_tan", "times", "targ", "last_read", "d", "trig", "ff", "mix", "pk",
       "offsets", "sep", "prev_vel", "last_nbr", "last_tan", "radio", "truth", "truth_nu", "ring", "bias", "noise",
       "wind", "aero", "held", "crange", "fstate", "fnu", "obs", "obs_shown", "obs_sensed", "obs_par", "dv",
-      "stk_par", "law_sp", "stk_sp", "ref", "stk_ip", "stk_ia", "stk_last", "stk_held", "net",
+      "stk_par", "law_sp", "stk_sp", "ref", "stk_int", "stk_prev", "stk_dem", "stk_held", "net",
       "t_par", "t_L0", "t_ref", "t_ki", "t_cap", "t_lv", "t_sums", "t_speed", "t_force", "t_rate", "t_torque", "t_last",
       "t_out", "s_law")
 _I = ("counts", "readers", "receivers", "starts", "has_in", "sent", "delivered", "reordered", "dropped", "queued",
@@ -968,7 +979,7 @@ _I = ("counts", "readers", "receivers", "starts", "has_in", "sent", "delivered",
 (ANG, TANC, S, NU, STACKED, TAN_STACKED, U, VIRTUAL, ACT, CHAINS, DIFF, PARAMS, LK, WEIGHTS, INITIAL,
  INITIAL_TAN, TIMES, TARG, LAST_READ, D, TRIG, FF, MIX, PK, OFFSETS, SEP, PREV_VEL, LAST_NBR, LAST_TAN,
  RADIO, TRUTH, TRUTH_NU, RING, BIAS, NOISE, WIND, AERO, HELD, CRANGE, FSTATE, FNU, OBS, OBS_SHOWN, OBS_SENSED,
- OBS_PAR, DV, STK_PAR, LAW_SP, STK_SP, REF, STK_IP, STK_IA, STK_LAST, STK_HELD, NET, T_PAR, T_L0, T_REF, T_KI, T_CAP,
+ OBS_PAR, DV, STK_PAR, LAW_SP, STK_SP, REF, STK_INT, STK_PREV, STK_DEM, STK_HELD, NET, T_PAR, T_L0, T_REF, T_KI, T_CAP,
  T_LV, T_SUMS, T_SPEED, T_FORCE, T_RATE, T_TORQUE, T_LAST, T_OUT, S_LAW) = range(len(_F))
 (COUNTS, READERS, RECEIVERS, STARTS, HAS_IN, SENT, DELIVERED, REORDERED, DROPPED, QUEUED, OVERFLOW, LOSTROW, PAIRS,
  WATCH, CHAN, BLOCKED, GATECFG, GROUNDED, ROTOR_CUT, SENDERS, SCFG, ACFG, FROZEN, OCFG, STKCFG) = range(len(_I))
@@ -1005,14 +1016,14 @@ def _shapes(n: int, e: int, n_in: int, n_pairs: int = 0, gated: bool = False, de
          "held": (n, 5), "crange": (n, 4, 2), "fstate": (t, 12), "fnu": (t, 3),
          "obs": (o, 6), "obs_shown": (o, 6), "obs_sensed": (o, 6), "obs_par": (5,), "dv": (n, 3),
          "stk_par": (STACK_PAR,), "law_sp": (h, flight.SP_COLS), "stk_sp": (h, flight.SP_COLS), "ref": (h, 9),
-         "stk_ip": (h, 3), "stk_ia": (h, 3), "stk_last": (h, 3), "stk_held": (h, 4), "net": (n, 10),
+         "stk_int": (4, h, 3), "stk_prev": (4, h, 3), "stk_dem": (h, 4), "stk_held": (h, 4), "net": (n, 10),
          "t_par": (law_options.PAR_SIZE,), "t_L0": (10, 3), "t_ref": (10,), "t_ki": (o2, 3), "t_cap": (o2, 3),
          "t_lv": (o2,), "t_sums": (o2, 3), "t_speed": (o2, 3), "t_force": (o2, 3), "t_rate": (o2, 2),
          "t_torque": (o2, 2), "t_last": (o2, 3), "t_out": (o2, 3), "s_law": (o2, 10)}
     i = {"counts": (2,), "readers": (m,), "receivers": (e,), "starts": (n_in,), "has_in": (n_in,),
          "sent": (e,), "delivered": (e,), "reordered": (e,), "dropped": (e,), "queued": (e,), "overflow": (e,),
          "lostrow": (e,), "pairs": (2, n_pairs), "watch": (2,), "chan": (3, g), "blocked": (g,), "gatecfg": (6,),
-         "grounded": (2, n), "rotor_cut": (n, 4), "senders": (g,), "scfg": (8,), "acfg": (2,), "frozen": (2, n), "ocfg": (2,), "stkcfg": (5,)}
+         "grounded": (2, n), "rotor_cut": (n, 4), "senders": (g,), "scfg": (8,), "acfg": (2,), "frozen": (2, n), "ocfg": (2,), "stkcfg": (8,)}
     return f, i
 
 
@@ -1065,6 +1076,12 @@ def _v2(ws, off, j, cols):
 
 
 @_njit(cache=True)
+def _v3(ws, off, j, cols):
+    a = ws[off[j]: off[j + 1]]
+    return a.reshape((4, a.size // (4 * cols), cols))  # four levels of rows (a chunk's views: made once)
+
+
+@_njit(cache=True)
 def views(F, fo, I, io):
     """The workspace's named views, made once (a chunk of ticks reuses them; each view of a
     workspace array costs a reshape and two atomic reference-count updates)."""
@@ -1086,7 +1103,7 @@ def views(F, fo, I, io):
                    _v1(I, io, FROZEN), _v2(F, fo, FSTATE, 12), _v2(F, fo, FNU, 3),
                    _v2(F, fo, OBS, 6), _v2(F, fo, OBS_SHOWN, 6), _v2(F, fo, OBS_SENSED, 6), _v1(F, fo, OBS_PAR), _v1(I, io, OCFG),
                    _v1(I, io, STKCFG), _v1(F, fo, STK_PAR), _v2(F, fo, LAW_SP, 11), _v2(F, fo, STK_SP, 11),
-                   _v2(F, fo, REF, 9), _v2(F, fo, STK_IP, 3), _v2(F, fo, STK_IA, 3), _v2(F, fo, STK_LAST, 3),
+                   _v2(F, fo, REF, 9), _v3(F, fo, STK_INT, 3), _v3(F, fo, STK_PREV, 3), _v2(F, fo, STK_DEM, 4),
                    _v2(F, fo, STK_HELD, 4), _v2(F, fo, NET, 10), _v1(F, fo, T_PAR), _v2(F, fo, T_L0, 3),
                    _v1(F, fo, T_REF), _v2(F, fo, T_KI, 3), _v2(F, fo, T_CAP, 3), _v1(F, fo, T_LV), _v2(F, fo, T_SUMS, 3),
                    _v2(F, fo, T_SPEED, 3), _v2(F, fo, T_FORCE, 3), _v2(F, fo, T_RATE, 2), _v2(F, fo, T_TORQUE, 2),
@@ -1103,11 +1120,11 @@ def _law(k, V, S, T, out, qpos, qvel, half_hold, xfrc_mode, lag_act, dynprm, gat
     ``S``: the stacks' and the graph sum's, ``T``: the options' (tuples made at the call)."""
     s, nu, stacked, tanc, trig, tan_stacked, p, Lm, Km, receivers, weights, starts, has_in, u, virtual, act, chains, \
         diff, ff, mix, off = V
-    stk, stk_par, law_sp, stk_sp, ref, stk_ip, stk_ia, stk_last, stk_held, net, readers = S
+    stk, stk_par, law_sp, stk_sp, ref, stk_int, stk_prev, stk_dem, stk_held, net, readers = S
     current = p[9] != 0.0  # derivative_source = "current"
     if stk[_STK_ON] != 0:  # the law as an outer loop over each vehicle's flight stack
         stack_step(k, s, nu, stacked, tanc, trig, tan_stacked, p[0], Lm, Km, receivers, weights, starts, has_in,
-                   chains, diff, off, net, stk, stk_par, law_sp, stk_sp, ref, stk_ip, stk_ia, stk_last, stk_held, act,
+                   chains, diff, off, net, stk, stk_par, law_sp, stk_sp, ref, stk_int, stk_prev, stk_dem, stk_held, act,
                    current, readers)
     else:
         law(s, nu, stacked, tanc, trig, tan_stacked, p[0], Lm, Km, receivers, weights, starts, has_in, p[1], p[2], p[3],
@@ -1137,7 +1154,7 @@ def _front(V, W, qpos, qvel, hist, hist_tan, k, lag, t, own_delay, period, max_t
     (ang, sent, delivered, readers, initial, initial_tan, times, d, last_read, reordered, targ, pk, dropped, queued,
      overflow, lostrow, cfg, chan, blocked, grounded, rotor_cut, last, last_tan, truth, truth_nu, ring, bias, noise,
      scfg, wind, tab, held, crange, acfg, frozen, fstate, fnu, obs, obs_shown, obs_sensed, obs_par, ocfg, stk,
-     stk_par, law_sp, stk_sp, ref, stk_ip, stk_ia, stk_last, stk_held, net, t_par, t_L0, t_ref, t_ki, t_cap, t_lv,
+     stk_par, law_sp, stk_sp, ref, stk_int, stk_prev, stk_dem, stk_held, net, t_par, t_L0, t_ref, t_ki, t_cap, t_lv,
      t_sums, t_speed, t_force, t_rate, t_torque, t_last, t_out, s_law) = W
     n, m = qpos.shape[0], readers.size
     packet = pk[_PACKET] != 0.0
@@ -1191,7 +1208,7 @@ def _front(V, W, qpos, qvel, hist, hist_tan, k, lag, t, own_delay, period, max_t
         gate_rows(n, receivers, cfg, chan, blocked, delivered, stacked, tan_stacked, last, last_tan, not packet)
     _law(k, (s, nu, stacked, tanc, trig, tan_stacked, p, Lm, Km, receivers, weights, starts, has_in, u, virtual, act,
              chains, diff, ff, mix, off),
-         (stk, stk_par, law_sp, stk_sp, ref, stk_ip, stk_ia, stk_last, stk_held, net, readers),
+         (stk, stk_par, law_sp, stk_sp, ref, stk_int, stk_prev, stk_dem, stk_held, net, readers),
          (t_par, t_L0, t_ref, t_ki, t_cap, t_lv, t_sums, t_speed, t_force, t_rate, t_torque, t_last, t_out, s_law),
          out, qpos, qvel, half_hold, xfrc_mode, lag_act, dynprm, gated, grounded, rotor_cut)
     return _aero_stage(k, ocfg, acfg, act, obs, obs_sensed, obs_par, tab, truth, s, wind, crange, held, out, lag_act,
@@ -1469,8 +1486,8 @@ def _recorder_rows(rec):
 def law_of(ctrl):
     """(the law, the safety filter around it or None, the flight stack's controller over it or
     None): a filter around the thesis controller is Python's, between chunks, the law inside it
-    compiled; a law over geometric flight stacks is compiled with them."""
-    if type(ctrl) is StackController and type(ctrl.stack) is GeometricStack:
+    compiled; a law over flight stacks is compiled with them."""
+    if type(ctrl) is StackController and type(ctrl.stack) in (GeometricStack, PidStack):
         return ctrl.outer, None, ctrl
     if type(ctrl) is SafetyFilter and ctrl.fast:
         return ctrl.inner, ctrl, None
@@ -1483,7 +1500,7 @@ def eligible(plant, ctrl, net, setup, gate=None) -> bool:
 
     if gate is not None and not _gate_compiled(gate, plant, net):
         return False
-    ctrl = law_of(ctrl)[0]  # a pid stack (not compiled) stays a StackController here
+    ctrl = law_of(ctrl)[0]
     return (type(plant) is MujocoPlant and type(ctrl) is ThesisController
             and net.n_agents >= 2 and net.history.buffer.ndim == 3
             and _offsets_compiled(ctrl, net, gate))
@@ -1690,13 +1707,21 @@ class FusedTick:
     def _bind_stack(sa, f: dict, i: dict, law) -> None:
         """A flight stack's figures into the workspace and its state onto it (``sa``:
         :meth:`StackController.arrays`); its inputs ``u`` are not the thesis's: NaN, as recorded."""
-        station = law.station
-        f["stk_par"][:] = (*sa.gains.ravel(), sa.mass, sa.g, sa.dt, float(sa.gyroscopic), sa.tick, *sa.inertia,
-                           *(np.zeros(3) if station is None else station), float(station is not None))
-        i["stkcfg"][:] = (1, sa.every, sa.outer_every, int(sa.reference), 0)
-        for name, key in (("i_position", "stk_ip"), ("i_attitude", "stk_ia"), ("last_rates", "stk_last")):
-            f[key][:] = getattr(sa.stack, name)
-            setattr(sa.stack, name, f[key])
+        station, st, pid = law.station, sa.stack, type(sa.stack) is PidStack
+        f["stk_par"][:sa.gains.size] = sa.gains.ravel()
+        f["stk_par"][_SP_MASS:] = (sa.mass, sa.g, sa.dt, float(sa.gyroscopic), sa.tick, *sa.inertia,
+                                   *(np.zeros(3) if station is None else station), float(station is not None),
+                                   *st.position_gain, st.slow if pid else sa.dt)
+        i["stkcfg"][:] = (1, sa.every, sa.outer_every, int(sa.reference), 0, int(pid),
+                          st.position_every if pid else 1, int(st.count[0]) if pid else 0)
+        ints, prevs = f["stk_int"], f["stk_prev"]
+        if pid:  # its state becomes views of the workspace
+            ints[:], prevs[:], f["stk_dem"][:] = st.integ, st.prev, st.demand
+            st.integ, st.prev, st.demand, st.count = ints, prevs, f["stk_dem"], i["stkcfg"][_STK_COUNT:]
+        else:
+            for name, view in (("i_position", ints[0]), ("i_attitude", ints[1]), ("last_rates", prevs[0])):
+                view[:] = getattr(st, name)
+                setattr(st, name, view)
         f["u"][:] = np.nan
 
     @staticmethod
