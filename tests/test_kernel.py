@@ -11,7 +11,7 @@ import pytest
 from mjquad.core.errors import ConfigError
 from mjquad.core.rotation import quat_to_matrix
 from mjquad.scenario import config as scenario
-from mjquad.scenario.schema import FaultConfig, GraphConfig
+from mjquad.scenario.schema import FaultConfig, GraphConfig, InitialConfig
 from mjquad.sim import kernel
 from mjquad.sim import loop as sim
 from mjquad.vehicles import fleet as fleet_mod
@@ -25,6 +25,8 @@ def _fleet(sc, **changes):
     return dataclasses.replace(sc, fleet=dataclasses.replace(sc.fleet, **changes))
 
 
+YAWED = InitialConfig(preset=None, positions=((0.0, 0.0, 1.0), (-3.0, 2.0, 1.0), (-3.0, -2.0, 1.5), (-6.0, 0.0, 1.0)),
+                      euler_deg=((0.0, 0.0, 40.0), (0.0, 0.0, 0.0), (0.0, 0.0, 10.0), (0.0, 0.0, -20.0)))
 CASES = {
     "thesis-f (whole-period constant delay)": _short("thesis-f"),
     "thesis-tv-sine (interpolated reads)": _short("thesis-tv-sine"),
@@ -138,6 +140,16 @@ CASES = {
     "crazyflie-swarm (se3 stacks on packets with loss, wind, drag, downwash)": _short("crazyflie-swarm"),
     "mellinger stacks (torque limits, rate derivative) with a formation": scenario.override(_short("crazyflie-f"), {
         "flight_stack.kind": "mellinger", "formation.shape": "line", "formation.spacing": 0.5}),
+    # offsets turned with a physical leader's heading as its own delayed row delivers it, each tick
+    # (the leader starts yawed 40 deg and turns back to 0)
+    "formation-v turning with its physical leader, interpolated delays": dataclasses.replace(scenario.override(
+        _short("formation-v"), {"formation.frame": "leader", "network.delay.model": "sine", "network.delay.bound": 0.2}),
+        initial=YAWED),
+    "a turning formation on packets with loss, the safety filter, faults": dataclasses.replace(scenario.override(
+        _short("formation-v", 3.0), {"formation.frame": "leader", "network.semantics": "packet", "network.message_rate": 100.0,
+                                     "network.loss.model": "bernoulli", "network.loss.p": 0.1, "safety.mode": "delay-aware",
+                                     "safety.distance": 1.5}), initial=YAWED,
+        faults=(FaultConfig(time=0.5, kind="link-down", until=1.5, links=((3.0, 1.0),), silence="hold"),)),
     "pid stacks (the firmware's cascade, its position loop at 100 Hz) on crazyflie-f": scenario.override(
         _short("crazyflie-f"), {"flight_stack.kind": "pid"}),
     "pid stacks in the firmware's position mode flying an onboard reference, on packets": scenario.override(
@@ -226,6 +238,9 @@ def test_fused_tick_agrees_with_the_numpy_tick_to_rounding(name):
     if name == "a single rotor's failure":
         after = a.extra["rotor_commands"][np.searchsorted(a.times, 1.01), 1]  # rotor 2 stopped, the others on
         assert after[2] == 0.0 and after.min(initial=1.0, where=np.arange(4) != 2) > 0.05
+    if "turning" in name:  # what is compared happened: the turned offsets changed the flight
+        world = sim.run(scenario.override(sc, {"formation.frame": "world"}), fused=True)
+        assert np.abs(world.states[-1, :, 0:3] - a.states[-1, :, 0:3]).max() > 1e-2
     if name.startswith("options"):  # what is compared happened: the options changed the flight
         thesis = sim.run(dataclasses.replace(sc, controller_options=()), fused=True)
         assert np.abs(thesis.states[-1, :, 0:3] - a.states[-1, :, 0:3]).max() > 1e-3
@@ -292,7 +307,7 @@ def test_fused_tick_covers_only_what_it_computes_the_same():
     helix = _short("formation-helix", 0.1)  # offsets turning with a virtual leader: compiled
     assert sim._Loop(sim.resolve(helix), None).fused is not None
     turning = scenario.override(_short("formation-v", 0.1), {"formation.frame": "leader"})  # with a physical
-    assert sim._Loop(sim.resolve(turning), None).fused is None  # leader's delivered yaw, each tick
+    assert sim._Loop(sim.resolve(turning), None).fused is not None  # leader's delivered yaw, each tick: compiled
     assert sim._Loop(sim.resolve(_short("formation-v", 0.1)), None).fused is not None
     sensed = scenario.override(sc, {"sensing.position_noise": 0.01})
     assert sim._Loop(sim.resolve(sensed), None).fused is not None  # sensing: compiled

@@ -5,7 +5,8 @@ and spin-up/down lag), compiled with numba, for the common case of the closed lo
 ``signal`` or ``packet`` semantics (packets with losses and channel queues: :func:`packet_send`,
 :func:`packet_receive` on the network's own arrays, :meth:`Network.packet_arrays`), a physical or
 virtual leader, either ``derivative_source``, N >= 2), with formation offsets in the world
-frame or turning with a virtual leader (their rows from Python, a chunk ahead), the safety filter
+frame, turning with a physical leader's delivered heading (:func:`turn_offsets`) or with a virtual
+leader (their rows from Python, a chunk ahead), the flight stacks, the law's options, the safety filter
 (Python updates its correction between chunks, at its update ticks) and the separation and contact monitors (:func:`watch`: the separation each tick in the
 monitor's own array; the chunk stops for Python's contact monitor at the ticks where the fleet's
 contact sensor finds a contact, or one was open), the channel gate of a signal network (faults,
@@ -972,17 +973,17 @@ _F = ("ang", "tanc", "s", "nu", "stacked", "tan_stacked", "u", "virtual", "act",
       "wind", "aero", "held", "crange", "fstate", "fnu", "obs", "obs_shown", "obs_sensed", "obs_par", "dv",
       "stk_par", "law_sp", "stk_sp", "ref", "stk_int", "stk_prev", "stk_dem", "stk_held", "net",
       "t_par", "t_L0", "t_ref", "t_ki", "t_cap", "t_lv", "t_sums", "t_speed", "t_force", "t_rate", "t_torque", "t_last",
-      "t_out", "s_law")
+      "t_out", "s_law", "f_base")
 _I = ("counts", "readers", "receivers", "starts", "has_in", "sent", "delivered", "reordered", "dropped", "queued",
       "overflow", "lostrow", "pairs", "watch", "chan", "blocked", "gatecfg", "grounded", "rotor_cut", "senders", "scfg", "acfg", "frozen", "ocfg",
-      "stkcfg")
+      "stkcfg", "f_rows")
 (ANG, TANC, S, NU, STACKED, TAN_STACKED, U, VIRTUAL, ACT, CHAINS, DIFF, PARAMS, LK, WEIGHTS, INITIAL,
  INITIAL_TAN, TIMES, TARG, LAST_READ, D, TRIG, FF, MIX, PK, OFFSETS, SEP, PREV_VEL, LAST_NBR, LAST_TAN,
  RADIO, TRUTH, TRUTH_NU, RING, BIAS, NOISE, WIND, AERO, HELD, CRANGE, FSTATE, FNU, OBS, OBS_SHOWN, OBS_SENSED,
  OBS_PAR, DV, STK_PAR, LAW_SP, STK_SP, REF, STK_INT, STK_PREV, STK_DEM, STK_HELD, NET, T_PAR, T_L0, T_REF, T_KI, T_CAP,
- T_LV, T_SUMS, T_SPEED, T_FORCE, T_RATE, T_TORQUE, T_LAST, T_OUT, S_LAW) = range(len(_F))
+ T_LV, T_SUMS, T_SPEED, T_FORCE, T_RATE, T_TORQUE, T_LAST, T_OUT, S_LAW, F_BASE) = range(len(_F))
 (COUNTS, READERS, RECEIVERS, STARTS, HAS_IN, SENT, DELIVERED, REORDERED, DROPPED, QUEUED, OVERFLOW, LOSTROW, PAIRS,
- WATCH, CHAN, BLOCKED, GATECFG, GROUNDED, ROTOR_CUT, SENDERS, SCFG, ACFG, FROZEN, OCFG, STKCFG) = range(len(_I))
+ WATCH, CHAN, BLOCKED, GATECFG, GROUNDED, ROTOR_CUT, SENDERS, SCFG, ACFG, FROZEN, OCFG, STKCFG, F_ROWS) = range(len(_I))
 _PROBLEM, _CONSENSUS, _MJ_ERROR, _CONTACT, _GATE = 4, 5, 6, 7, 8
 _GATED, _NEXT, _RANGED, _KEEP, _FIRST, _ALL_UP = range(6)  # gatecfg: gated, the next tick due, radio, keep last, ...
 _SENSED, _SPERIOD, _LATENCY, _TAKEN, _HELD, _DEPTH, _NOISY, _BAD = range(8)  # scfg: the sensors' figures and state
@@ -993,12 +994,13 @@ _OBSERVER = 11  # the observer's estimate is not finite (agent ocfg[1]): likewis
 
 def _shapes(n: int, e: int, n_in: int, n_pairs: int = 0, gated: bool = False, depth: int = 0,
             freezes: bool = False, observed: bool = False, stacked: bool = False,
-            terms: bool = False) -> tuple[dict, dict]:
+            terms: bool = False, turned: bool = False) -> tuple[dict, dict]:
     """The workspace's buffers; ``n_pairs``: the agent pairs a separation monitor watches (0: none);
     ``gated``: a channel gate (faults, radio range, switching graphs); ``depth``: the sensors'
     samples in flight (0: no sensing); ``freezes``: a sensor may freeze (a fault); ``observed``:
     the law flies a position observer's estimates; ``stacked``: the law is an outer loop over flight
-    stacks; ``terms``: the law has options (station-keeping, integral action, observers)."""
+    stacks; ``terms``: the law has options (station-keeping, integral action, observers);
+    ``turned``: formation offsets turn with a physical leader's delivered heading."""
     m = n + e
     g = e if gated else 0
     t = n if depth or freezes or observed else 0
@@ -1019,11 +1021,13 @@ def _shapes(n: int, e: int, n_in: int, n_pairs: int = 0, gated: bool = False, de
          "stk_int": (4, h, 3), "stk_prev": (4, h, 3), "stk_dem": (h, 4), "stk_held": (h, 4), "net": (n, 10),
          "t_par": (law_options.PAR_SIZE,), "t_L0": (10, 3), "t_ref": (10,), "t_ki": (o2, 3), "t_cap": (o2, 3),
          "t_lv": (o2,), "t_sums": (o2, 3), "t_speed": (o2, 3), "t_force": (o2, 3), "t_rate": (o2, 2),
-         "t_torque": (o2, 2), "t_last": (o2, 3), "t_out": (o2, 3), "s_law": (o2, 10)}
+         "t_torque": (o2, 2), "t_last": (o2, 3), "t_out": (o2, 3), "s_law": (o2, 10),
+         "f_base": (n if turned else 0, 3)}
     i = {"counts": (2,), "readers": (m,), "receivers": (e,), "starts": (n_in,), "has_in": (n_in,),
          "sent": (e,), "delivered": (e,), "reordered": (e,), "dropped": (e,), "queued": (e,), "overflow": (e,),
          "lostrow": (e,), "pairs": (2, n_pairs), "watch": (2,), "chan": (3, g), "blocked": (g,), "gatecfg": (6,),
-         "grounded": (2, n), "rotor_cut": (n, 4), "senders": (g,), "scfg": (8,), "acfg": (2,), "frozen": (2, n), "ocfg": (2,), "stkcfg": (8,)}
+         "grounded": (2, n), "rotor_cut": (n, 4), "senders": (g,), "scfg": (8,), "acfg": (2,), "frozen": (2, n), "ocfg": (2,), "stkcfg": (8,),
+         "f_rows": (n + m if turned else 0,)}
     return f, i
 
 
@@ -1107,7 +1111,8 @@ def views(F, fo, I, io):
                    _v2(F, fo, STK_HELD, 4), _v2(F, fo, NET, 10), _v1(F, fo, T_PAR), _v2(F, fo, T_L0, 3),
                    _v1(F, fo, T_REF), _v2(F, fo, T_KI, 3), _v2(F, fo, T_CAP, 3), _v1(F, fo, T_LV), _v2(F, fo, T_SUMS, 3),
                    _v2(F, fo, T_SPEED, 3), _v2(F, fo, T_FORCE, 3), _v2(F, fo, T_RATE, 2), _v2(F, fo, T_TORQUE, 2),
-                   _v2(F, fo, T_LAST, 3), _v2(F, fo, T_OUT, 3), _v2(F, fo, S_LAW, 10))
+                   _v2(F, fo, T_LAST, 3), _v2(F, fo, T_OUT, 3), _v2(F, fo, S_LAW, 10),
+                   _v2(F, fo, F_BASE, 3), _v1(I, io, F_ROWS))
     return law_views, front_views
 
 
@@ -1155,7 +1160,7 @@ def _front(V, W, qpos, qvel, hist, hist_tan, k, lag, t, own_delay, period, max_t
      overflow, lostrow, cfg, chan, blocked, grounded, rotor_cut, last, last_tan, truth, truth_nu, ring, bias, noise,
      scfg, wind, tab, held, crange, acfg, frozen, fstate, fnu, obs, obs_shown, obs_sensed, obs_par, ocfg, stk,
      stk_par, law_sp, stk_sp, ref, stk_int, stk_prev, stk_dem, stk_held, net, t_par, t_L0, t_ref, t_ki, t_cap, t_lv,
-     t_sums, t_speed, t_force, t_rate, t_torque, t_last, t_out, s_law) = W
+     t_sums, t_speed, t_force, t_rate, t_torque, t_last, t_out, s_law, f_base, f_rows) = W
     n, m = qpos.shape[0], readers.size
     packet = pk[_PACKET] != 0.0
     gated = cfg[_GATED] != 0
@@ -1206,6 +1211,8 @@ def _front(V, W, qpos, qvel, hist, hist_tan, k, lag, t, own_delay, period, max_t
             tan_stacked[0, r], tan_stacked[1, r] = math.tan(targ[0, r]), math.tan(targ[1, r])
     if gated:
         gate_rows(n, receivers, cfg, chan, blocked, delivered, stacked, tan_stacked, last, last_tan, not packet)
+    if f_rows.size > 0:  # offsets turned with the physical leader's heading as its own row delivers it
+        turn_offsets(stacked[0, 5], f_base, f_rows, off)
     _law(k, (s, nu, stacked, tanc, trig, tan_stacked, p, Lm, Km, receivers, weights, starts, has_in, u, virtual, act,
              chains, diff, ff, mix, off),
          (stk, stk_par, law_sp, stk_sp, ref, stk_int, stk_prev, stk_dem, stk_held, net, readers),
@@ -1213,6 +1220,19 @@ def _front(V, W, qpos, qvel, hist, hist_tan, k, lag, t, own_delay, period, max_t
          out, qpos, qvel, half_hold, xfrc_mode, lag_act, dynprm, gated, grounded, rotor_cut)
     return _aero_stage(k, ocfg, acfg, act, obs, obs_sensed, obs_par, tab, truth, s, wind, crange, held, out, lag_act,
                        xmat, qfrc)
+
+
+@_njit(cache=True)
+def turn_offsets(yaw, base, rows, off):
+    """FormationTerms for a physical leader: every chain row's offset its vehicle's slot ``base``
+    (N, 3) [m] turned by ``yaw`` [rad] about z (``rows`` (2N + E,): each row's vehicle), its
+    derivatives zero (the heading held)."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    for r in range(rows.size):
+        a = rows[r]
+        off[r, 0] = base[a, 2]
+        off[r, 2] = c * base[a, 0] - s * base[a, 1]
+        off[r, 6] = s * base[a, 0] + c * base[a, 1]
 
 
 @_njit(cache=True, inline="always")
@@ -1507,12 +1527,13 @@ def eligible(plant, ctrl, net, setup, gate=None) -> bool:
 
 
 def _offsets_compiled(ctrl, net, gate) -> bool:
-    """Constant offsets, or offsets that turn with a virtual leader on a signal network without a
-    gate (their rows follow from the leader's motion and the drawn delays, a chunk ahead); a
-    physical leader's turn with its delivered yaw, a packet network's with the messages' ages."""
+    """Constant offsets; offsets that turn with a physical leader (the kernel turns them with its
+    delivered heading, :func:`turn_offsets`); or with a virtual leader on a signal network without
+    a gate (their rows follow from the leader's motion and the drawn delays, a chunk ahead; on
+    packets they would turn with the messages' ages)."""
     terms = ctrl.formation
-    return (terms is None or terms.static
-            or (terms.leader is not None and net.semantics == "signal" and gate is None))
+    return (terms is None or terms.static or terms.leader is None
+            or (net.semantics == "signal" and gate is None))
 
 
 def _thrust_source(pa, plant) -> int:
@@ -1586,7 +1607,10 @@ class FusedTick:
         :class:`mjquad.control.options.LawTerms` (its state becomes views of the workspace), or None."""
         self.plant, self.net, self.record = plant, net, record
         self.leader, self.feedforward = leader, feedforward
-        self.turning = formation if formation is not None and not formation.static else None
+        # offsets turning with a virtual leader: rows from Python, a chunk ahead; with a physical
+        # leader the kernel turns them itself, each tick, with the heading delivered
+        self.turning = formation if formation is not None and not formation.static and formation.leader is not None else None
+        turned = formation is not None and not formation.static and formation.leader is None
         pa = plant.arrays()
         n, e = net.n_agents, net.n_channels
         self.n, self.max_tilt, self.rate = n, float(timing.max_tilt), float(timing.control_rate)
@@ -1596,7 +1620,7 @@ class FusedTick:
         depth = 0 if sensors is None else sensors.ring.shape[0]
         freezes = gate is not None and gate.schedule is not None and bool(gate.schedule.freeze.any())
         shapes = _shapes(n, e, law.has_in.size, 0 if separation is None else separation.pairs.shape[1], gate is not None,
-                         depth, freezes, observer is not None, stack is not None, terms is not None)
+                         depth, freezes, observer is not None, stack is not None, terms is not None, turned)
         self.F, self.fo, f = _pack(shapes[0], _F, np.float64)
         self.I, self.io, i = _pack(shapes[1], _I, np.int64)
         hist = net.history
@@ -1607,6 +1631,8 @@ class FusedTick:
         f["weights"][:] = law.weights
         f["mix"][:] = mixer_table(pa.mixer, pa.lag)
         f["offsets"][:] = 0.0 if law.offsets is None else law.offsets  # turning: set each tick
+        if turned:
+            f["f_base"][:], i["f_rows"][:] = formation.formation.offsets, formation.rows
         self.found = np.zeros(1)  # the contact sensor's found (a view of sensordata where watched)
         if separation is not None:
             i["watch"][0], i["pairs"][:] = 1, separation.pairs
