@@ -140,6 +140,10 @@ CASES = {
     "crazyflie-swarm (se3 stacks on packets with loss, wind, drag, downwash)": _short("crazyflie-swarm"),
     "mellinger stacks (torque limits, rate derivative) with a formation": scenario.override(_short("crazyflie-f"), {
         "flight_stack.kind": "mellinger", "formation.shape": "line", "formation.spacing": 0.5}),
+    # log-normal shadowing: a uniform draw a channel a tick (the gate's stream, drawn a chunk ahead),
+    # a loss where it falls below the probability at the true distance
+    "radio shadowing on packets at 100 Hz": scenario.override(_short("radio-f", 3.0), {
+        "network.semantics": "packet", "network.message_rate": 100.0, "network.radio.shadowing": 6.0}),
     # offsets turned with a physical leader's heading as its own delayed row delivers it, each tick
     # (the leader starts yawed 40 deg and turns back to 0)
     "formation-v turning with its physical leader, interpolated delays": dataclasses.replace(scenario.override(
@@ -216,6 +220,9 @@ def test_fused_tick_agrees_with_the_numpy_tick_to_rounding(name):
         assert a.meta["safety"]["corrected_ticks"] > 500
     if name in SATURATING:  # the mixer's policy is what is compared
         assert a.extra["saturated"].mean() > 0.05
+    if name.startswith("radio shadowing"):  # what is compared happened: messages lost to shadowing
+        plain = sim.run(scenario.override(sc, {"network.radio.shadowing": 0.0}), fused=True)
+        assert a.channels["dropped"].sum() > plain.channels["dropped"].sum() + 100
     if name.startswith("packets"):  # what is compared happened: messages reordered, lost, queued
         assert a.channels["reordered"].sum() > 0 or a.channels["dropped"].sum() > 0
         assert a.channels["delivered"].sum() > 0
@@ -301,9 +308,7 @@ def test_fused_tick_covers_only_what_it_computes_the_same():
     gated_packets = dataclasses.replace(faults, network=dataclasses.replace(sc.network, semantics="packet"))
     assert sim._Loop(sim.resolve(gated_packets), None).fused is not None  # a gated packet network: compiled
     shadowed = scenario.override(_short("radio-f", 0.1), {"network.semantics": "packet", "network.radio.shadowing": 2.0})
-    assert sim._Loop(sim.resolve(shadowed), None).fused is None  # radio shadowing: a loss draw a tick
-    with pytest.raises(ConfigError, match="fused = True"):
-        sim.run(shadowed, fused=True)
+    assert sim._Loop(sim.resolve(shadowed), None).fused is not None  # radio shadowing: its draws a chunk ahead
     helix = _short("formation-helix", 0.1)  # offsets turning with a virtual leader: compiled
     assert sim._Loop(sim.resolve(helix), None).fused is not None
     turning = scenario.override(_short("formation-v", 0.1), {"formation.frame": "leader"})  # with a physical

@@ -42,8 +42,9 @@ mujoco.
 from __future__ import annotations
 
 import dataclasses
+import math
+
 import numpy as np
-from scipy.special import ndtr
 
 from mjquad.core.errors import ConfigError
 from mjquad.network.topology import _unreachable
@@ -195,12 +196,28 @@ class Radio:
     exponent: float = 2.0
     shadowing: float = 0.0
 
+    @property
+    def figures(self) -> np.ndarray:
+        """``(range [m], exponent, shadowing [dB])``, as :func:`loss_probabilities` takes them."""
+        return np.array([self.range, self.exponent, self.shadowing])
+
     def loss_probability(self, d: np.ndarray) -> np.ndarray:
         """``(E,)`` probability that a message over distance ``d`` [m] (inside the range) is lost."""
-        if self.shadowing <= 0.0:
-            return np.zeros_like(d)
-        margin_db = 10.0 * self.exponent * np.log10(np.maximum(d, 1e-9) / self.range)
-        return ndtr(margin_db / self.shadowing)
+        d = np.asarray(d, dtype=float)
+        p = np.zeros(d.size)
+        if self.shadowing > 0.0:
+            loss_probabilities(d.ravel(), self.figures, p)
+        return p.reshape(d.shape)
+
+
+def loss_probabilities(d, radio, p):
+    """``p[c] = Phi(10 n log10(d[c] / range) / sigma)`` for each channel's distance ``d[c]`` [m],
+    ``radio`` = (range, n, sigma): a loop over the channels, plain Python here and compiled by the
+    compiled tick (its radio shadowing)."""
+    scale = 1.0 / (radio[2] * math.sqrt(2.0))
+    for c in range(d.size):
+        margin = 10.0 * radio[1] * math.log10(max(d[c], 1e-9) / radio[0])
+        p[c] = 0.5 * math.erfc(-margin * scale)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -279,6 +296,9 @@ class Gate:
         self._reached = np.ones(n, dtype=bool)
         self._first = True
         self.lost = None  # (E,) this tick's radio losses (packet semantics), or None
+        # whether update draws the shadowing's losses; the compiled tick draws the same stream a
+        # chunk ahead (shadow_draws) and applies them itself
+        self.draws = True
         self.keeps_last = schedule is not None and bool(schedule.hold.any())  # may a channel hold?
 
     # -- per tick --------------------------------------------------------------------------------
@@ -297,8 +317,8 @@ class Gate:
         if self.radio is not None:
             d = np.linalg.norm(positions[self.receivers] - positions[self.senders], axis=-1)
             up &= d <= self.radio.range
-            if self.radio.shadowing > 0.0:
-                self.lost = self.rng.random(self.n_channels) < self.radio.loss_probability(d)
+            if self.radio.shadowing > 0.0 and self.draws:
+                self.lost = self.shadow_draws(1)[0] < self.radio.loss_probability(d)
         changed = self._first or not np.array_equal(up, self.up)
         if changed:  # new arrays only on a change: the network reuses what it derived from the old
             self._graph_changed(t, up)
@@ -321,6 +341,10 @@ class Gate:
             return state, rates
         fs, col = self._frozen_state, self.frozen[:, None]
         return np.where(col, fs[0], state), np.where(col, fs[1], rates)
+
+    def shadow_draws(self, count: int) -> np.ndarray:
+        """``(count, E)`` the shadowing's uniform draws of ``count`` ticks, in tick order."""
+        return self.rng.random((count, self.n_channels))
 
     def base_up(self) -> np.ndarray:
         """``(E,)`` the channels up before radio range: no fault silences them, the graph in force has them."""

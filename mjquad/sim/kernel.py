@@ -10,7 +10,7 @@ leader (their rows from Python, a chunk ahead), the flight stacks, the law's opt
 (Python updates its correction between chunks, at its update ticks) and the separation and contact monitors (:func:`watch`: the separation each tick in the
 monitor's own array; the chunk stops for Python's contact monitor at the ticks where the fleet's
 contact sensor finds a contact, or one was open), the channel gate of a signal network (faults,
-radio range, switching graphs: Python updates the gate at the ticks it can change, the kernel
+radio range and shadowing, switching graphs: Python updates the gate at the ticks it can change, the kernel
 applies its masks and cuts: :func:`gate_rows`, :func:`cut_wrench`, :func:`cut_rotors`) and
 sensing (:func:`sense`: the law and the network fly the sensors' samples, the record keeps the
 true state; :func:`freeze`), the position observer (:func:`estimate`, :func:`advance`), wind
@@ -64,6 +64,7 @@ from mjquad.control.protocol import Wrench
 from mjquad.control.safety import SafetyFilter, cbf_correction
 from mjquad.core.errors import StageFailure
 from mjquad.control.thesis import ThesisController
+from mjquad.network import faults
 from mjquad.network.layer import Delivery
 from mjquad.sim import guard
 from mjquad.vehicles.aero import DOWNWASH_RANGE
@@ -87,6 +88,8 @@ cbf = _njit(cache=True)(cbf_correction)
 # a geometric flight stack's arithmetic and its onboard reference (control/flight.py), compiled
 geometric_update = _njit(cache=True)(flight.geometric_update)
 pid_update = _njit(cache=True)(flight.pid_update)  # the firmware's PID cascade's
+# radio shadowing's loss probabilities (network/faults.py), compiled
+loss_probabilities = _njit(cache=True)(faults.loss_probabilities)
 reference_advance = _njit(cache=True)(flight.reference_advance)
 reference_demand = _njit(cache=True)(flight.reference_demand)
 # the thesis law's options (control/options.py: station-keeping, integral action, observers), compiled
@@ -973,7 +976,7 @@ _F = ("ang", "tanc", "s", "nu", "stacked", "tan_stacked", "u", "virtual", "act",
       "wind", "aero", "held", "crange", "fstate", "fnu", "obs", "obs_shown", "obs_sensed", "obs_par", "dv",
       "stk_par", "law_sp", "stk_sp", "ref", "stk_int", "stk_prev", "stk_dem", "stk_held", "net",
       "t_par", "t_L0", "t_ref", "t_ki", "t_cap", "t_lv", "t_sums", "t_speed", "t_force", "t_rate", "t_torque", "t_last",
-      "t_out", "s_law", "f_base")
+      "t_out", "s_law", "f_base", "shadow")
 _I = ("counts", "readers", "receivers", "starts", "has_in", "sent", "delivered", "reordered", "dropped", "queued",
       "overflow", "lostrow", "pairs", "watch", "chan", "blocked", "gatecfg", "grounded", "rotor_cut", "senders", "scfg", "acfg", "frozen", "ocfg",
       "stkcfg", "f_rows")
@@ -981,7 +984,7 @@ _I = ("counts", "readers", "receivers", "starts", "has_in", "sent", "delivered",
  INITIAL_TAN, TIMES, TARG, LAST_READ, D, TRIG, FF, MIX, PK, OFFSETS, SEP, PREV_VEL, LAST_NBR, LAST_TAN,
  RADIO, TRUTH, TRUTH_NU, RING, BIAS, NOISE, WIND, AERO, HELD, CRANGE, FSTATE, FNU, OBS, OBS_SHOWN, OBS_SENSED,
  OBS_PAR, DV, STK_PAR, LAW_SP, STK_SP, REF, STK_INT, STK_PREV, STK_DEM, STK_HELD, NET, T_PAR, T_L0, T_REF, T_KI, T_CAP,
- T_LV, T_SUMS, T_SPEED, T_FORCE, T_RATE, T_TORQUE, T_LAST, T_OUT, S_LAW, F_BASE) = range(len(_F))
+ T_LV, T_SUMS, T_SPEED, T_FORCE, T_RATE, T_TORQUE, T_LAST, T_OUT, S_LAW, F_BASE, SHADOW) = range(len(_F))
 (COUNTS, READERS, RECEIVERS, STARTS, HAS_IN, SENT, DELIVERED, REORDERED, DROPPED, QUEUED, OVERFLOW, LOSTROW, PAIRS,
  WATCH, CHAN, BLOCKED, GATECFG, GROUNDED, ROTOR_CUT, SENDERS, SCFG, ACFG, FROZEN, OCFG, STKCFG, F_ROWS) = range(len(_I))
 _PROBLEM, _CONSENSUS, _MJ_ERROR, _CONTACT, _GATE = 4, 5, 6, 7, 8
@@ -994,13 +997,14 @@ _OBSERVER = 11  # the observer's estimate is not finite (agent ocfg[1]): likewis
 
 def _shapes(n: int, e: int, n_in: int, n_pairs: int = 0, gated: bool = False, depth: int = 0,
             freezes: bool = False, observed: bool = False, stacked: bool = False,
-            terms: bool = False, turned: bool = False) -> tuple[dict, dict]:
+            terms: bool = False, turned: bool = False, shadowed: bool = False) -> tuple[dict, dict]:
     """The workspace's buffers; ``n_pairs``: the agent pairs a separation monitor watches (0: none);
     ``gated``: a channel gate (faults, radio range, switching graphs); ``depth``: the sensors'
     samples in flight (0: no sensing); ``freezes``: a sensor may freeze (a fault); ``observed``:
     the law flies a position observer's estimates; ``stacked``: the law is an outer loop over flight
     stacks; ``terms``: the law has options (station-keeping, integral action, observers);
-    ``turned``: formation offsets turn with a physical leader's delivered heading."""
+    ``turned``: formation offsets turn with a physical leader's delivered heading; ``shadowed``:
+    radio shadowing loses messages (a uniform draw a channel a tick)."""
     m = n + e
     g = e if gated else 0
     t = n if depth or freezes or observed else 0
@@ -1013,7 +1017,7 @@ def _shapes(n: int, e: int, n_in: int, n_pairs: int = 0, gated: bool = False, de
          "initial": (n, 12), "initial_tan": (4, n), "times": (m,), "targ": (2, m), "last_read": (e,), "d": (e,),
          "trig": (4, n), "ff": (n, 3), "mix": (MIX_SIZE,), "pk": (6,),
          "offsets": (n + m, 10), "sep": (4,), "prev_vel": (2, n, 3) if n_pairs else (0, n, 3),
-         "last_nbr": (g, 12), "last_tan": (g, 4), "radio": (1,), "truth": (t, 12), "truth_nu": (t, 3),
+         "last_nbr": (g, 12), "last_tan": (g, 4), "radio": (3,), "truth": (t, 12), "truth_nu": (t, 3),
          "ring": (depth, n, 12), "bias": (12,), "noise": (n, 12), "wind": (n, 3), "aero": (AERO_SIZE + n,),
          "held": (n, 5), "crange": (n, 4, 2), "fstate": (t, 12), "fnu": (t, 3),
          "obs": (o, 6), "obs_shown": (o, 6), "obs_sensed": (o, 6), "obs_par": (5,), "dv": (n, 3),
@@ -1022,7 +1026,7 @@ def _shapes(n: int, e: int, n_in: int, n_pairs: int = 0, gated: bool = False, de
          "t_par": (law_options.PAR_SIZE,), "t_L0": (10, 3), "t_ref": (10,), "t_ki": (o2, 3), "t_cap": (o2, 3),
          "t_lv": (o2,), "t_sums": (o2, 3), "t_speed": (o2, 3), "t_force": (o2, 3), "t_rate": (o2, 2),
          "t_torque": (o2, 2), "t_last": (o2, 3), "t_out": (o2, 3), "s_law": (o2, 10),
-         "f_base": (n if turned else 0, 3)}
+         "f_base": (n if turned else 0, 3), "shadow": (e if shadowed else 0,)}
     i = {"counts": (2,), "readers": (m,), "receivers": (e,), "starts": (n_in,), "has_in": (n_in,),
          "sent": (e,), "delivered": (e,), "reordered": (e,), "dropped": (e,), "queued": (e,), "overflow": (e,),
          "lostrow": (e,), "pairs": (2, n_pairs), "watch": (2,), "chan": (3, g), "blocked": (g,), "gatecfg": (6,),
@@ -1112,7 +1116,7 @@ def views(F, fo, I, io):
                    _v1(F, fo, T_REF), _v2(F, fo, T_KI, 3), _v2(F, fo, T_CAP, 3), _v1(F, fo, T_LV), _v2(F, fo, T_SUMS, 3),
                    _v2(F, fo, T_SPEED, 3), _v2(F, fo, T_FORCE, 3), _v2(F, fo, T_RATE, 2), _v2(F, fo, T_TORQUE, 2),
                    _v2(F, fo, T_LAST, 3), _v2(F, fo, T_OUT, 3), _v2(F, fo, S_LAW, 10),
-                   _v2(F, fo, F_BASE, 3), _v1(I, io, F_ROWS))
+                   _v2(F, fo, F_BASE, 3), _v1(I, io, F_ROWS), _v1(F, fo, RADIO), _v1(F, fo, SHADOW))
     return law_views, front_views
 
 
@@ -1160,7 +1164,7 @@ def _front(V, W, qpos, qvel, hist, hist_tan, k, lag, t, own_delay, period, max_t
      overflow, lostrow, cfg, chan, blocked, grounded, rotor_cut, last, last_tan, truth, truth_nu, ring, bias, noise,
      scfg, wind, tab, held, crange, acfg, frozen, fstate, fnu, obs, obs_shown, obs_sensed, obs_par, ocfg, stk,
      stk_par, law_sp, stk_sp, ref, stk_int, stk_prev, stk_dem, stk_held, net, t_par, t_L0, t_ref, t_ki, t_cap, t_lv,
-     t_sums, t_speed, t_force, t_rate, t_torque, t_last, t_out, s_law, f_base, f_rows) = W
+     t_sums, t_speed, t_force, t_rate, t_torque, t_last, t_out, s_law, f_base, f_rows, radio, shadow) = W
     n, m = qpos.shape[0], readers.size
     packet = pk[_PACKET] != 0.0
     gated = cfg[_GATED] != 0
@@ -1194,6 +1198,8 @@ def _front(V, W, qpos, qvel, hist, hist_tan, k, lag, t, own_delay, period, max_t
             times[r] = t - own_delay
         if packet:  # own rows from the history, the channels' from the newest message arrived
             if k % int(pk[_EVERY]) == 0:
+                if shadow.size > 0:  # radio shadowing: this tick's losses at the true distances
+                    shadow_losses(qpos, receivers, P[6], radio, shadow, lostrow)
                 packet_send(s, k, t, P, pk, d, lostrow, sent, dropped, queued, overflow, gated, chan, blocked)
             code = publish_interpolate(s, k, hist, initial, readers[:n], times[:n], period, last_read, reordered,
                                        stacked, targ, tan_stacked)
@@ -1220,6 +1226,23 @@ def _front(V, W, qpos, qvel, hist, hist_tan, k, lag, t, own_delay, period, max_t
          out, qpos, qvel, half_hold, xfrc_mode, lag_act, dynprm, gated, grounded, rotor_cut)
     return _aero_stage(k, ocfg, acfg, act, obs, obs_sensed, obs_par, tab, truth, s, wind, crange, held, out, lag_act,
                        xmat, qfrc)
+
+
+@_njit(cache=True)
+def shadow_losses(qpos, receivers, senders, radio, u, lost):
+    """Gate.update's shadowing: channel c's message lost (``lost[c]`` set) where its uniform draw
+    ``u[c]`` falls below the loss probability at the distance between its vehicles (``qpos``'s
+    positions: the true ones, as the gate sees them); a silent channel loses it anyway."""
+    e = receivers.size
+    d, p = np.empty(e), np.empty(e)
+    for c in range(e):
+        a, b = receivers[c], senders[c]
+        d0, d1, d2 = qpos[a, 0] - qpos[b, 0], qpos[a, 1] - qpos[b, 1], qpos[a, 2] - qpos[b, 2]
+        d[c] = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    loss_probabilities(d, radio, p)
+    for c in range(e):
+        if u[c] < p[c]:
+            lost[c] = 1
 
 
 @_njit(cache=True)
@@ -1318,7 +1341,7 @@ def watch(qpos, qvel, pairs, sep, prev_vel, watching, found, t):
 @_njit(cache=True, nogil=True)  # other threads run while a chunk steps: fleets on threads, one MjData each
 def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own_delay, period, max_tilt, warnings,
           fatal, out, half_hold, xfrc_mode, lag_act, dynprm, P, delays, lost, step, ctx, model, data, nstep, every, last, rec, r, overdue, limit,
-          lead_q, lead_v, lead_ff, lead_off, base, found, seen, noise, xmat, qfrc, winds):
+          lead_q, lead_v, lead_ff, lead_off, base, found, seen, noise, xmat, qfrc, winds, shadows):
     """Ticks ``ka..kb`` as :func:`k_front` computes them, with MuJoCo's ``mj_step`` called ``nstep``
     times between ticks (and before ``ka`` when ``lead``) through :mod:`mjquad.sim.guard` (at
     address ``step``, its context at address ``ctx``: an mju_error stops the chunk, _MJ_ERROR);
@@ -1328,7 +1351,8 @@ def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own
     ``lead_ff[k - base]`` (N, 3), and formation offsets that turn with it ``lead_off[k - base]``
     (flat ``(2N + E) * 10``; empty: the workspace's constant ones), plus a safety filter's held
     correction (the workspace's ``dv``; without a leader Python writes it into ``ff``); sensing: ``noise[k - base]`` the sensors' draw of a sample tick;
-    ``winds[k - base]`` the wind at each vehicle (empty: none); ``xmat``, ``qfrc``: the vehicles'
+    ``winds[k - base]`` the wind at each vehicle (empty: none); ``shadows[k - base]`` the radio
+    shadowing's uniform draws (empty: none); ``xmat``, ``qfrc``: the vehicles'
     rotation matrices and free-joint forces (:func:`aero_wrench`). The per-tick rows start at tick ``base`` (``ka``, but for a chunk called
     again after a stop for contacts, below).
 
@@ -1352,7 +1376,7 @@ def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own
     leader = lead_q.shape[0] > 0
     watching, pairs, sep, prev_vel = _v1(I, io, WATCH), _v1(I, io, PAIRS), _v1(F, fo, SEP), _v1(F, fo, PREV_VEL)
     cfg, chan, receivers, senders, radio = W[16], W[17], V[9], _v1(I, io, SENDERS), _v1(F, fo, RADIO)
-    scfg, noise_row, wind_row = W[28], W[27], W[29]
+    scfg, noise_row, wind_row, shadow_row = W[28], W[27], W[29], W[-1]
     sensed = scfg[_SENSED] != 0
     state = W[23] if W[23].shape[0] > 0 else V[0]  # what is recorded: the true state
     u, act, mix, shown = V[13], V[15], V[19], W[38]
@@ -1386,6 +1410,8 @@ def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own
             noise_row[:, :] = noise[j]
         if winds.shape[0] > 0:
             wind_row[:, :] = winds[j]
+        if shadows.shape[0] > 0:
+            shadow_row[:] = shadows[j]
         code = _front(V, W, qpos, qvel, hist, hist_tan, k, lag, k / rate, own_delay, period, max_tilt,
                       _any(warnings, fatal), out, half_hold, xfrc_mode, lag_act, dynprm, P, xmat, qfrc)
         if code > _OK:
@@ -1546,11 +1572,10 @@ def _thrust_source(pa, plant) -> int:
 
 
 def _gate_compiled(gate, plant, net) -> bool:
-    """A gate the kernel flies: no radio shadowing (a loss draw a tick), single-rotor failures only
-    on rotor actuators."""
+    """A gate the kernel flies: single-rotor failures only on rotor actuators."""
     sc = gate.schedule
     rotors = sc is not None and sc.rotor_cut is not None and bool(sc.rotor_cut.any())
-    return (gate.radio is None or gate.radio.shadowing == 0.0) and (not rotors or bool(plant.rotors))
+    return not rotors or bool(plant.rotors)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -1588,8 +1613,8 @@ class FusedTick:
         ``feedforward(times)`` (``ThesisController.feedforward``), or None. ``monitors``: the
         run's ``(SeparationMonitor, ContactMonitor or None)`` (mjquad.vehicles.contacts), or None;
         their running figures become views of the workspace, as the network's counters. ``gate``:
-        the run's :class:`mjquad.network.faults.Gate` (no
-        radio shadowing: :func:`eligible`), updated from Python at the ticks it may change.
+        the run's :class:`mjquad.network.faults.Gate`, updated from Python at the ticks it may
+        change (its radio shadowing's draws a chunk ahead, the losses here: :func:`shadow_losses`).
         ``sensors``: the run's :class:`mjquad.vehicles.sensors.Sensors` (its ring of samples
         becomes a view of the workspace; Python draws its noise in sample order). ``wind``: the
         loop's ``wind_rows(ka, kb, out)`` (the wind at ticks ka..kb, called for ticks in order), or None;
@@ -1611,6 +1636,7 @@ class FusedTick:
         # leader the kernel turns them itself, each tick, with the heading delivered
         self.turning = formation if formation is not None and not formation.static and formation.leader is not None else None
         turned = formation is not None and not formation.static and formation.leader is None
+        shadowed = gate is not None and gate.radio is not None and gate.radio.shadowing > 0.0  # packets only
         pa = plant.arrays()
         n, e = net.n_agents, net.n_channels
         self.n, self.max_tilt, self.rate = n, float(timing.max_tilt), float(timing.control_rate)
@@ -1620,7 +1646,8 @@ class FusedTick:
         depth = 0 if sensors is None else sensors.ring.shape[0]
         freezes = gate is not None and gate.schedule is not None and bool(gate.schedule.freeze.any())
         shapes = _shapes(n, e, law.has_in.size, 0 if separation is None else separation.pairs.shape[1], gate is not None,
-                         depth, freezes, observer is not None, stack is not None, terms is not None, turned)
+                         depth, freezes, observer is not None, stack is not None, terms is not None, turned,
+                         shadowed)
         self.F, self.fo, f = _pack(shapes[0], _F, np.float64)
         self.I, self.io, i = _pack(shapes[1], _I, np.int64)
         hist = net.history
@@ -1663,7 +1690,8 @@ class FusedTick:
         if gate is not None:  # the first tick updates it (as every tick on the numpy tick)
             radio = gate.radio
             i["gatecfg"][:] = (1, 0, int(radio is not None), int(gate.keeps_last), 1, 1)
-            i["senders"][:], f["radio"][0] = gate.senders, np.inf if radio is None else radio.range
+            i["senders"][:], f["radio"][:] = gate.senders, (np.inf, 2.0, 0.0) if radio is None else radio.figures
+            gate.draws = not shadowed  # the kernel draws the shadowing's stream, a chunk ahead
         self.lag_act, self.dynprm = pa.act, pa.dynprm
         kp, kd = law.yaw_pd
         f["params"][:] = (law.g, kp, kd, law.mass, *law.inertia, float(law.thesis_map),
@@ -1722,12 +1750,13 @@ class FusedTick:
                       np.zeros((rows if self.turning is not None else 0, (2 * n + e) * 10)))
         self._noise = np.zeros((self.chunk if sensors is not None and sensors.noisy else 0, n, 12))  # a sample tick's draw
         self._winds = np.zeros((self.chunk if wind is not None else 0, n, 3))  # each tick's wind
+        self._shadows = np.zeros((self.chunk if shadowed else 0, e))  # each tick's shadowing draws
         self._run = _entry(k_run, q, v, self.F, self.fo, self.I, self.io, hist.buffer, self.hist_tan, 0, 0, False,
                            self.lag, float(self.rate), self.own_delay, self.period, self.max_tilt, pa.warnings,
                            pa.fatal, self.out, self.half_hold, self.xfrc, self.lag_act, self.dynprm, self.P, self._D, self._L, guard.address() or 0, self._ctx.ctypes.data,
                            pa.model._address, pa.data._address, self.nstep, self.every,
                            self.last, _NO_ROWS, 0, 0.0, 0.0, *self._lead, 0, self.found, False, self._noise,
-                           pa.xmat, pa.qfrc, self._winds)  # the row arrays' types: the recorder comes later
+                           pa.xmat, pa.qfrc, self._winds, self._shadows)  # the row arrays' types: the recorder comes later
 
     @staticmethod
     def _bind_stack(sa, f: dict, i: dict, law) -> None:
@@ -1849,12 +1878,14 @@ class FusedTick:
                     self._draws(ka, kb)
                 if self.wind is not None:
                     self.wind(ka, kb, self._winds)
+                if self._shadows.size:
+                    self._shadows[:kb - ka + 1] = self.gate.shadow_draws(kb - ka + 1)
                 sub, seen = ka, False  # the chunk goes on from a tick whose contacts Python looked at
                 while True:
                     try:
                         code, k, r = run(q, v, F, fo, I, io, hist.buffer, hist_tan, sub, kb, sub > 0 and not seen, lag,
                                          rate, *args, rec.n if mine is not None else 0, *tail, *self._lead, ka,
-                                         self.found, seen, self._noise, pa.xmat, pa.qfrc, self._winds)
+                                         self.found, seen, self._noise, pa.xmat, pa.qfrc, self._winds, self._shadows)
                     except SystemError as e:  # a MuJoCo callback's exception: the chunk's rows are not kept
                         guard.raise_callback_error(e)
                     # no call before these three: CPython sees a pending Ctrl-C at a call, so the kernel's
@@ -1989,6 +2020,7 @@ class FusedTick:
         draws = sensors is not None and sensors.noisy
         wind, wind_row, xmat, qfrc = self.wind, f["wind"], pa.xmat, pa.qfrc
         safety, safety_tick, dv = self.safety, self._safety, f["dv"]
+        shadow, shadowed = f["shadow"], f["shadow"].size > 0
 
         def tick(k: int) -> str:
             t = k / rate
@@ -2017,6 +2049,8 @@ class FusedTick:
                 noise[:] = sensors.draw()
             if wind is not None:
                 wind(k, k, wind_row[None])
+            if shadowed:
+                shadow[:] = self.gate.shadow_draws(1)[0]
             if self._front is None:
                 self._front = self._compile_front()
             code = self._front(q, v, F, fo, I, io, hist.buffer, hist_tan, k, lag, t, own_delay, period, max_tilt,
