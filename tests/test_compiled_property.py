@@ -153,7 +153,8 @@ _monitored = lambda summary: {k: summary[k] for k in keys if k in summary}
 out = {}
 for i, sets in enumerate(cases):
     sc = S.override(S.preset("thesis-f"), sets)
-    assert sim._Loop(sim.resolve(sc), None).fused is not None, sets
+    fused = sim._Loop(sim.resolve(sc), None).fused
+    assert fused is not None and fused.python is None, sets
     r = sim.run(sc)
     out[f"states{i}"], out[f"inputs{i}"], out[f"actuators{i}"] = r.states, r.inputs, r.actuators
     out[f"status{i}"] = np.array(r.status)
@@ -174,7 +175,8 @@ def _check(cases, tmp_path):
     plain = np.load(got)
     for i, sets in enumerate(cases):
         sc = _scenario(sets)
-        assert sim._Loop(sim.resolve(sc), None).fused is not None, sets  # the compiled tick covers it
+        fused = sim._Loop(sim.resolve(sc), None).fused
+        assert fused is not None and fused.python is None, sets  # the compiled tick covers it, law and all
         r = sim.run(sc)
         assert str(plain[f"status{i}"]) == r.status, sets
         for key in ("states", "inputs", "actuators"):

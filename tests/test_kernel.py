@@ -323,6 +323,48 @@ def test_fused_tick_covers_only_what_it_computes_the_same():
         assert sim._Loop(sim.resolve(_short(name, 0.1)), None).fused is not None
     pid = scenario.override(_short("crazyflie-f", 0.1), {"flight_stack.kind": "pid"})
     assert sim._Loop(sim.resolve(pid), None).fused is not None  # the firmware's PID cascade: compiled
+    for name in ("thesis-f", "crazyflie-swarm", "rendezvous-avoid", "thesis-f-realistic-pi"):  # the kernel's own law
+        assert sim._Loop(sim.resolve(_short(name, 0.1)), None).fused.python is None
+    user = sim._Loop(sim.resolve(sc), None, _wrapped).fused  # a user's controller: Python's, the rest compiled
+    assert user is not None and user.python is not None
+
+
+def _wrapped(ctx):
+    """A user's controller: the thesis law, called through a plain function (the kernel cannot see into it)."""
+    from mjquad.control.thesis import ThesisController
+
+    inner = ThesisController(ctx)
+    return lambda t, m, d, nu: inner(t, m, d, nu)
+
+
+PYTHON_CASES = {  # runs whose controller stage is Python's, between the compiled halves of each tick
+    "a user's controller on thesis-f-realistic (rotors, lag, aerodynamics, wind, sensing)": (
+        _short("thesis-f-realistic"), _wrapped),
+    "a user's controller on packets with loss, a gate and radio shadowing": (scenario.override(_short("radio-f", 3.0), {
+        "network.semantics": "packet", "network.message_rate": 100.0, "network.loss.model": "bernoulli",
+        "network.loss.p": 0.05, "network.radio.shadowing": 4.0}), _wrapped),
+    "a user's controller with a virtual leader and the observer": (scenario.override(_short("thesis-helix"), {
+        "observer.state_source": "observer", "observer.initial_error": [0.2, -0.1, 0.1]}), _wrapped),
+    "offsets turning with a virtual leader on packets (the thesis law, Python's)": (scenario.override(
+        _short("formation-helix"), {"network.semantics": "packet", "network.message_rate": 100.0}), None),
+}
+
+
+@pytest.mark.parametrize("name", list(PYTHON_CASES))
+def test_a_python_controller_stage_between_the_compiled_halves_agrees_with_the_numpy_tick(name):
+    sc, ctrl = PYTHON_CASES[name]
+    loop = sim._Loop(sim.resolve(sc), None, ctrl)
+    assert loop.fused is not None and loop.fused.python is not None and not loop.fused.chunks
+    a, b = sim.run(sc, controller=ctrl, fused=False), sim.run(sc, controller=ctrl, fused=True)
+    assert a.status == b.status == "completed"
+    for key in ("states", "inputs", "actuators"):
+        _close(getattr(b, key), getattr(a, key), key)
+    for key in ("delays", "lost"):
+        np.testing.assert_array_equal(b.extra[key], a.extra[key], err_msg=key)
+    for key, value in a.channels.items():
+        np.testing.assert_array_equal(b.channels[key], value, err_msg=key)
+    if ctrl is not None:  # what is compared happened: the user's stage flew the thesis law's flight
+        _close(b.states, sim.run(sc, fused=True).states, "states")
 
 
 @pytest.mark.parametrize("safety", [False, True])

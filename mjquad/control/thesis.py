@@ -133,6 +133,16 @@ class LawArrays:
     offsets: np.ndarray | None
     station: np.ndarray | None = None
 
+    @classmethod
+    def inert(cls, topology, g: float, mass: float, inertia) -> "LawArrays":
+        """No law: the graph's channels and the vehicle's figures, zero gains (a compiled tick
+        whose controller stage is Python's still delivers on the graph)."""
+        r = np.array(topology.receivers, dtype=np.intp)
+        has_in, starts = np.unique(r, return_index=True)
+        return cls(np.zeros((10, 3)), np.zeros((10, 3)), r, np.array(topology.weights, dtype=float), has_in, starts,
+                   float(g), (0.0, 0.0), float(mass), np.array(inertia, dtype=float), False, "delayed",
+                   np.zeros((2 * topology.n_agents + r.size, 10)))
+
 
 class ConsensusController:
     """(5.1)-(5.4) for a fixed graph, gains and config; call :meth:`__call__` every control tick.

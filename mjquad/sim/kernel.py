@@ -26,7 +26,9 @@ Whole chunks of ticks, one record tick to the next, run in one compiled call (:f
 bindings' ``_address`` of the model and data) through :mod:`mjquad.sim.guard`, so an ``mju_error``
 stops the run with status ``failed`` instead of ending the process. Python runs once a chunk: the delay sampler (tick
 by tick, in order), the record, the progress bar. Ticked from Python (a hooked tick, a streamed
-recorder), a tick is one compiled call (:func:`k_front`) of the same code.
+recorder), a tick is one compiled call (:func:`k_front`) of the same code. A controller stage the
+kernel does not compile (:func:`python_stage`: a user's controller) is called from Python between
+:func:`k_front` (which stops before it) and :func:`k_back` (the command write on), each tick.
 
 Floats: the compiled code is its own implementation, with numba's math (libm's atan2, asin, tan,
 sin, cos) and sums in their written order. It agrees with the numpy tick of
@@ -993,6 +995,7 @@ _SENSED, _SPERIOD, _LATENCY, _TAKEN, _HELD, _DEPTH, _NOISY, _BAD = range(8)  # s
 _SENSORS = 9  # the sensors' output is not finite (agent scfg[_BAD]): status failed, as StageFailure
 _AERO = 10  # the aerodynamic wrench is not finite (agent acfg[1]): likewise
 _OBSERVER = 11  # the observer's estimate is not finite (agent ocfg[1]): likewise
+_CALL = 12  # k_front stopped before a Python controller stage (k_back goes on after it)
 
 
 def _shapes(n: int, e: int, n_in: int, n_pairs: int = 0, gated: bool = False, depth: int = 0,
@@ -1138,6 +1141,13 @@ def _law(k, V, S, T, out, qpos, qvel, half_hold, xfrc_mode, lag_act, dynprm, gat
     else:
         law(s, nu, stacked, tanc, trig, tan_stacked, p[0], Lm, Km, receivers, weights, starts, has_in, p[1], p[2], p[3],
             p[4:7], p[7] != 0.0, u, virtual, act, chains, diff, p[8] != 0.0, ff, off, net, T, current, readers)
+    _command(act, mix, out, qpos, qvel, half_hold, xfrc_mode, lag_act, dynprm, gated, grounded, rotor_cut)
+
+
+@_njit(cache=True, inline="always")
+def _command(act, mix, out, qpos, qvel, half_hold, xfrc_mode, lag_act, dynprm, gated, grounded, rotor_cut):
+    """The command write of a tick's ``act`` [T, tau]: the fault cuts, then the site motors,
+    xfrc_applied or the rotors through the mixer."""
     if gated:
         cut_wrench(act, grounded)
     if xfrc_mode:
@@ -1156,7 +1166,7 @@ def _law(k, V, S, T, out, qpos, qvel, half_hold, xfrc_mode, lag_act, dynprm, gat
 
 @_njit(cache=True, inline="always")
 def _front(V, W, qpos, qvel, hist, hist_tan, k, lag, t, own_delay, period, max_tilt, problem, out, half_hold, xfrc_mode,
-           lag_act, dynprm, P, xmat, qfrc):
+           lag_act, dynprm, P, xmat, qfrc, call=False):
     # every view unpacked first, before any call (the comment above _law)
     (s, nu, stacked, tanc, trig, tan_stacked, p, Lm, Km, receivers, weights, starts, has_in, u, virtual, act, chains,
      diff, ff, mix, off) = V
@@ -1219,6 +1229,8 @@ def _front(V, W, qpos, qvel, hist, hist_tan, k, lag, t, own_delay, period, max_t
         gate_rows(n, receivers, cfg, chan, blocked, delivered, stacked, tan_stacked, last, last_tan, not packet)
     if f_rows.size > 0:  # offsets turned with the physical leader's heading as its own row delivers it
         turn_offsets(stacked[0, 5], f_base, f_rows, off)
+    if call:  # the controller stage is Python's: it runs now, then k_back
+        return _CALL
     _law(k, (s, nu, stacked, tanc, trig, tan_stacked, p, Lm, Km, receivers, weights, starts, has_in, u, virtual, act,
              chains, diff, ff, mix, off),
          (stk, stk_par, law_sp, stk_sp, ref, stk_int, stk_prev, stk_dem, stk_held, net, readers),
@@ -1276,13 +1288,27 @@ def _aero_stage(k, ocfg, acfg, act, obs, obs_sensed, obs_par, tab, truth, s, win
 
 @_njit(cache=True)
 def k_front(qpos, qvel, F, fo, I, io, hist, hist_tan, k, lag, t, own_delay, period, max_tilt, problem, out, half_hold,
-            xfrc_mode, lag_act, dynprm, P, xmat, qfrc):
+            xfrc_mode, lag_act, dynprm, P, xmat, qfrc, call):
     """One tick from the free joints to the command: the state and the divergence code; publish and
     deliver (a whole-period constant delay reads published rows and their tangents, an interpolated
-    read computes them); the law and the command write. Returns _OK or a stop code."""
+    read computes them); the law and the command write. Returns _OK or a stop code. ``call``: the
+    controller stage is Python's; the tick stops before it (_CALL), and :func:`k_back` goes on."""
     V, W = views(F, fo, I, io)
     return _front(V, W, qpos, qvel, hist, hist_tan, k, lag, t, own_delay, period, max_tilt, problem, out, half_hold,
-                  xfrc_mode, lag_act, dynprm, P, xmat, qfrc)
+                  xfrc_mode, lag_act, dynprm, P, xmat, qfrc, call)
+
+
+@_njit(cache=True)
+def k_back(qpos, qvel, F, fo, I, io, k, out, half_hold, xfrc_mode, lag_act, dynprm, xmat, qfrc):
+    """The rest of tick k after a Python controller stage wrote its command into the workspace's
+    ``act`` (and ``u``, ``virtual``): the command write, the observer, the aerodynamics; _OK or a
+    stop code, as :func:`k_front`'s."""
+    V, W = views(F, fo, I, io)
+    act, mix, gated, grounded, rotor_cut = V[15], V[19], W[16][_GATED] != 0, W[19], W[20]
+    _command(act, mix, out, qpos, qvel, half_hold, xfrc_mode, lag_act, dynprm, gated, grounded, rotor_cut)
+    # W: the observer's (37, 39, 40, 41), the aerodynamics' (30-33), the truth (23), the wind (29)
+    return _aero_stage(k, W[41], W[33], act, W[37], W[39], W[40], W[30], W[23], V[0], W[29], W[32], W[31], out,
+                       lag_act, xmat, qfrc)
 
 
 @_njit(cache=True)
@@ -1413,7 +1439,7 @@ def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own
         if shadows.shape[0] > 0:
             shadow_row[:] = shadows[j]
         code = _front(V, W, qpos, qvel, hist, hist_tan, k, lag, k / rate, own_delay, period, max_tilt,
-                      _any(warnings, fatal), out, half_hold, xfrc_mode, lag_act, dynprm, P, xmat, qfrc)
+                      _any(warnings, fatal), out, half_hold, xfrc_mode, lag_act, dynprm, P, xmat, qfrc, False)
         if code > _OK:
             return code, k, r
         if k % every == 0 or k == last:
@@ -1541,15 +1567,23 @@ def law_of(ctrl):
 
 
 def eligible(plant, ctrl, net, setup, gate=None) -> bool:
-    """Whether :class:`FusedTick` computes what the numpy path computes for this run."""
+    """Whether :class:`FusedTick` flies this run: a MuJoCo plant, its controller stage compiled or
+    Python's between the compiled halves of each tick (:func:`python_stage`)."""
     from mjquad.vehicles.mujoco_plant import MujocoPlant
 
     if gate is not None and not _gate_compiled(gate, plant, net):
         return False
-    ctrl = law_of(ctrl)[0]
-    return (type(plant) is MujocoPlant and type(ctrl) is ThesisController
-            and net.n_agents >= 2 and net.history.buffer.ndim == 3
-            and _offsets_compiled(ctrl, net, gate))
+    return type(plant) is MujocoPlant and net.n_agents >= 2 and net.history.buffer.ndim == 3
+
+
+def python_stage(ctrl, net, gate=None):
+    """The controller to call from Python between :func:`k_front` and :func:`k_back`, or None
+    where the kernel computes it: the thesis law (under a fast safety filter, over flight stacks,
+    with its options) with offsets it turns itself. A user's controller, a subclass, a filter or
+    stack around another law, and offsets turning with a virtual leader on packets or behind a
+    gate (their turn follows the messages' ages) are Python's."""
+    law = law_of(ctrl)[0]
+    return None if type(law) is ThesisController and _offsets_compiled(law, net, gate) else ctrl
 
 
 def _offsets_compiled(ctrl, net, gate) -> bool:
@@ -1608,8 +1642,12 @@ class FusedTick:
 
     def __init__(self, plant, net, law, timing: Timing, record, leader=None, feedforward=None, monitors=None,
                  gate=None, sensors=None, wind=None, aero=None, observer=None, formation=None, safety=None,
-                 stack=None, terms=None):
-        """``leader``: a virtual leader's motion (``state(times)``), with the law's
+                 stack=None, terms=None, python=None, label: str = ""):
+        """``python``: a controller stage in Python (a user's controller, or one the kernel does not
+        compile: :func:`python_stage`), called each tick between :func:`k_front` and
+        :func:`k_back` with what it would get on the numpy tick; then ``law`` holds only the graph
+        and vehicle figures (:meth:`LawArrays.inert`), the ticks go from Python, and ``label``
+        names the controller in a non-finite command's status. ``leader``: a virtual leader's motion (``state(times)``), with the law's
         ``feedforward(times)`` (``ThesisController.feedforward``), or None. ``monitors``: the
         run's ``(SeparationMonitor, ContactMonitor or None)`` (mjquad.vehicles.contacts), or None;
         their running figures become views of the workspace, as the network's counters. ``gate``:
@@ -1734,12 +1772,15 @@ class FusedTick:
         self._compile_front = functools.partial(
             _entry, k_front, q, v, self.F, self.fo, self.I, self.io, hist.buffer, self.hist_tan, 0, self.lag, 0.0,
             float(net.own_delay), float(net.period), self.max_tilt, False, self.out, self.half_hold, self.xfrc,
-            self.lag_act, self.dynprm, self.P, pa.xmat, pa.qfrc)
+            self.lag_act, self.dynprm, self.P, pa.xmat, pa.qfrc, python is not None)
+        self.python, self.label, self._back = python, label, None
+        self._compile_back = functools.partial(_entry, k_back, q, v, self.F, self.fo, self.I, self.io, 0, self.out,
+                                               self.half_hold, self.xfrc, self.lag_act, self.dynprm, pa.xmat, pa.qfrc)
         self.step = functools.partial(mujoco.mj_step, plant.model, plant.data)  # (nstep=n): no plant frame
         self.tick = self._tick_function()
         # uncompiled, or where MuJoCo's errors cannot be caught in compiled code (guard.unavailable()),
         # the ticks go from Python, mj_step through the bindings
-        self.chunks = COMPILED and guard.address() is not None
+        self.chunks = COMPILED and guard.address() is not None and python is None
         self._ctx = guard.context()  # the guarded step's jump buffer and an error's message
         # ticks a chunk when the kernel writes the records: ~1 s of simulation, its delays at most 4 MB
         self.chunk = self.every * max(1, min(int(round(self.rate / self.every)), (1 << 19) // max(1, e * self.every)))
@@ -2001,6 +2042,22 @@ class FusedTick:
         nxt = gate.next_change()  # a tick at or before it (a tick early updates nothing)
         cfg[_NEXT] = max(k + 1, int(math.floor((nxt - 1e-6) * self.rate))) if math.isfinite(nxt) else 1 << 62
 
+    def _call(self, k: int, t: float, ages) -> int:
+        """The Python controller stage of tick k between :func:`k_front` and :func:`k_back`: what
+        the numpy tick hands it (copies: it may keep them), its command checked and written into
+        the workspace; the back half's code."""
+        f = self.f
+        delivery = Delivery(f["stacked"].copy(), self.n, np.array(ages, dtype=float))
+        cmd = self.python(t, f["s"].copy(), delivery, f["nu"].copy())
+        StageFailure.check(f"the controller ({self.label})", cmd.actuators, t)
+        f["act"][:] = cmd.actuators
+        f["u"][:] = np.nan if cmd.u is None else cmd.u
+        f["virtual"][:] = np.nan if cmd.virtual is None else cmd.virtual
+        if self._back is None:
+            self._back = self._compile_back()
+        return self._back(self.pa.qpos, self.pa.qvel, self.F, self.fo, self.I, self.io, k, self.out, self.half_hold,
+                          self.xfrc, self.lag_act, self.dynprm, self.pa.xmat, self.pa.qfrc)
+
     def _tick_function(self):
         """One tick of this run from Python (:func:`k_front`), as a closure over its
         buffers (a tick then looks up locals, not some thirty attributes)."""
@@ -2021,12 +2078,14 @@ class FusedTick:
         wind, wind_row, xmat, qfrc = self.wind, f["wind"], pa.xmat, pa.qfrc
         safety, safety_tick, dv = self.safety, self._safety, f["dv"]
         shadow, shadowed = f["shadow"], f["shadow"].size > 0
+        call = self.python is not None
 
         def tick(k: int) -> str:
             t = k / rate
             if leader is not None:
                 plant.set_agent_state(0, leader.state(t))
-                ff[:] = feedforward(t)
+                if feedforward is not None:  # the kernel's law's (a Python controller has its own)
+                    ff[:] = feedforward(t)
             if watched:  # the monitors, as in the chunks (the contact monitor every tick)
                 separation(q, pairs, sep, t)
                 if contacts is not None:
@@ -2054,7 +2113,9 @@ class FusedTick:
             if self._front is None:
                 self._front = self._compile_front()
             code = self._front(q, v, F, fo, I, io, hist.buffer, hist_tan, k, lag, t, own_delay, period, max_tilt,
-                         bool(warnings[fatal].any()), out, half_hold, xfrc, lag_act, dynprm, P, xmat, qfrc)
+                         bool(warnings[fatal].any()), out, half_hold, xfrc, lag_act, dynprm, P, xmat, qfrc, call)
+            if code == _CALL:
+                code = self._call(k, t, net.age if packet else delays(t) if d is None else d)
             if d is not None and code in (_OK, _AERO, _OBSERVER):  # the ages of a tick that delivered
                 net.age = d
             if safety is not None and code == _OK:

@@ -42,6 +42,7 @@ from mjquad.network import faults as faults_mod
 from mjquad.network import topology
 from mjquad.network.layer import Network
 from mjquad.control.gains import Gains
+from mjquad.control.thesis import LawArrays
 from mjquad.scenario.config import Scenario, build_gains, build_topology, to_toml
 from mjquad.sim import guard
 from mjquad.sim.recorder import (Recorder, StreamRecorder, observer_extras, rotor_extras, sample_count,
@@ -411,12 +412,19 @@ def _compiled(kernel, loop):
         timing = kernel.Timing(sc.control_rate, sc.steps_per_control, sc.physics_dt, sc.controls_per_record,
                                loop.n_ticks, MAX_TILT, MAX_CONSENSUS_ERROR)
         monitors = None if loop.separation is None else (loop.separation, loop.contacts)
-        law, safety, stack = kernel.law_of(loop.ctrl)
-        fused = kernel.FusedTick(loop.plant, loop.net, law.arrays(), timing, loop.record, loop.setup.leader,
-                                 law.feedforward, monitors, loop.gate, loop.real.sensors,
-                                 loop.real.wind_rows if loop.real.wind is not None else None, loop.real.aero_stage(),
-                                 loop.real.observer, law.formation, safety, stack, law.terms)
-        if kernel.COMPILED and not fused.chunks:
+        real = (loop.gate, loop.real.sensors, loop.real.wind_rows if loop.real.wind is not None else None,
+                loop.real.aero_stage(), loop.real.observer)
+        python = kernel.python_stage(loop.ctrl, loop.net, loop.gate)
+        if python is None:  # the kernel's own law
+            law, safety, stack = kernel.law_of(loop.ctrl)
+            fused = kernel.FusedTick(loop.plant, loop.net, law.arrays(), timing, loop.record, loop.setup.leader,
+                                     law.feedforward, monitors, *real, law.formation, safety, stack, law.terms)
+        else:  # called from Python between the compiled halves of each tick
+            v = vehicle_spec(sc)
+            fused = kernel.FusedTick(loop.plant, loop.net, LawArrays.inert(loop.setup.topology, sc.gravity, v.mass, v.inertia),
+                                     timing, loop.record, loop.setup.leader, None, monitors, *real, python=python,
+                                     label=loop.controller_name)
+        if kernel.COMPILED and not fused.chunks and python is None:
             _unavailable("MuJoCo's errors cannot be caught in compiled code here", RuntimeError(guard.unavailable()),
                          "the compiled tick steps through the bindings instead")
         return fused
