@@ -123,6 +123,15 @@ def bench(repeats: int = 3, sim_seconds: float = 10.0, gap: bool = True) -> dict
     return out
 
 
+def path(sc: scenario.Scenario) -> str:
+    """Which tick a run of ``sc`` takes: ``compiled``, ``compiled around a Python controller``
+    (its controller stage called between the compiled halves of each tick) or ``numpy tick``."""
+    fused = sim._Loop(sim.resolve(sc), None).fused
+    if fused is None:
+        return "numpy tick"
+    return "compiled" if fused.python is None else "compiled around a Python controller"
+
+
 def presets(repeats: int = 3, sim_seconds: float = 5.0) -> dict:
     """Each preset for ``sim_seconds`` on its default path against bare mj_step of the same
     compiled model and integrator (:func:`loop_vs_bare`), and which path it took; then
@@ -135,9 +144,8 @@ def presets(repeats: int = 3, sim_seconds: float = 5.0) -> dict:
                                            time=min(fl.time, sim_seconds / 2)) for fl in sc.faults
                        if fl.time < sc.duration)[:1]
         sc = dataclasses.replace(sc, duration=sim_seconds, faults=faults)
-        compiled = sim._Loop(sim.resolve(sc), None).fused is not None
         row = loop_vs_bare(sc, repeats)
-        out[name] = {"path": "compiled" if compiled else "numpy tick", "ratio_to_bare_mj_step": row["ratio_to_bare_mj_step"],
+        out[name] = {"path": path(sc), "ratio_to_bare_mj_step": row["ratio_to_bare_mj_step"],
                      "ratio_spread": row["ratio_spread"], "cpu_ratio_to_bare_mj_step": row["cpu_ratio_to_bare_mj_step"]}
     out["at_most_goal"] = sorted(n for n in scenario.PRESETS if out[n]["cpu_ratio_to_bare_mj_step"] <= GOAL_RATIO)
     out["variants"] = variants(repeats, sim_seconds)
@@ -167,9 +175,8 @@ def variants(repeats: int = 3, sim_seconds: float = 5.0) -> dict:
     out = {}
     for name, (base, sets) in VARIANTS.items():
         sc = scenario.override(dataclasses.replace(scenario.preset(base), duration=sim_seconds), sets)
-        compiled = sim._Loop(sim.resolve(sc), None).fused is not None
         rows = {"default": loop_vs_bare(sc, repeats), "numpy": loop_vs_bare(sc, repeats, fused=False)}
-        out[name] = {"path": "compiled" if compiled else "numpy tick",
+        out[name] = {"path": path(sc),
                      **{f"{k}_{m}": row[m] for k, row in rows.items()
                         for m in ("ratio_to_bare_mj_step", "ratio_spread", "cpu_ratio_to_bare_mj_step")}}
     return out
