@@ -11,6 +11,7 @@ import numpy as np
 
 from mjquad.control.protocol import Wrench
 from mjquad.core.errors import ConfigError, StageFailure
+from mjquad.network.layer import Delivery
 from mjquad.sim import guard
 
 
@@ -59,40 +60,64 @@ class _Stage:
 
 
 class Episode:
-    """The loop of ``sc`` at ``seed``; ``rows``: the vehicles the agents command."""
+    """The loop of ``sc`` at ``seed``; ``rows``: the vehicles the agents command. On the MuJoCo
+    plant the compiled tick flies it, the agents' stage called between its halves: an observation
+    is what the first half of the next tick gives the stage."""
 
     def __init__(self, sc, seed: int, rows: np.ndarray, residual: bool):
         from mjquad.sim import loop as sim
 
         self.sc = dataclasses.replace(sc, seed=seed)
-        self.loop = sim._Loop(sim.resolve(self.sc), None, fused=False)
-        self.stage = _Stage(self.loop.ctrl, self.loop.setup.topology.n_agents, rows, residual)
-        self.loop.ctrl = self.stage
+        n = sim.resolve(self.sc).topology.n_agents
+        self.loop = sim._Loop(sim.resolve(self.sc), None, stage=lambda inner: _Stage(inner, n, rows, residual))
+        self.stage, self.fused = self.loop.ctrl, self.loop.fused
         self.k = 0
-        self.seen = self.loop.sense(0)
+        self.seen = self._sense(0)
 
     @property
     def last(self) -> bool:
         return self.k >= self.loop.n_ticks
+
+    def _sense(self, k: int):
+        """Tick k up to the agents' stage: the loop's Sensed (on the compiled tick, its first half's
+        state, delivery and code)."""
+        from mjquad.sim.loop import Sensed
+
+        if self.fused is None:
+            return self.loop.sense(k)
+        fu = self.fused
+        self._front = fu.front(k)
+        f, t = fu.f, k / fu.rate
+        truth = fu.state.copy()
+        if self._front[0] != fu.CALL:  # stopped before the stage: diverged (its reason in the back half)
+            return Sensed(t, truth, None, None, None, None, "stopped")
+        d = fu.net.age if fu.packet else fu.net.delays_at(t) if self._front[1] is None else self._front[1]
+        delivery = Delivery(f["stacked"].copy(), fu.n, np.array(d, dtype=float))
+        return Sensed(t, truth, f["s"].copy(), None, f["nu"].copy(), delivery, "")
 
     def tick(self) -> str:
         """The current tick with the held action, the physics to the next and its sensing; a
         reason the episode ends (divergence, a stage's non-finite output, a collision) or ''."""
         loop, k, seen = self.loop, self.k, self.seen
         try:
-            if seen.reason:
+            if self.fused is not None:
+                reason = self.fused.back(k, *self._front)
+            elif seen.reason:
                 return loop.record(k, seen.t, seen.s, None, None, seen.reason)
-            reason = loop.act(k, seen, loop.ctrl(seen.t, seen.m, seen.d, seen.nu))
+            else:
+                reason = loop.act(k, seen, loop.ctrl(seen.t, seen.m, seen.d, seen.nu))
             if reason:
                 return reason
-            loop.plant.step(self.sc.steps_per_control)
+            (loop.plant.step if self.fused is None else self.fused.step)(self.sc.steps_per_control)
             self.k = k + 1
-            self.seen = loop.sense(self.k)
+            self.seen = self._sense(self.k)
         except StageFailure as exc:  # a non-finite command or stage output: the episode ends there
             return str(exc)
         except mujoco.FatalError as exc:  # mju_error in mj_step: the episode ends there, as a run fails
             return guard.reason(str(exc))
         c = loop.contacts
+        if self.fused is not None and self.seen.reason:  # the back half records it and says why
+            return self.tick()
         return self.seen.reason or ("" if c is None or c.first_collision is None
                                     else f"collision: {c.first_collision['bodies']}")
 

@@ -1638,7 +1638,13 @@ class FusedTick:
     (:meth:`ThesisController.arrays`), the clock and the loop's ``record(k, t, s, cmd, d, reason)``.
 
     The network's counters and its last-read times become views of the workspace
-    (:meth:`Network.bind`: the kernel updates them; ``channel_report`` reads them as before)."""
+    (:meth:`Network.bind`: the kernel updates them; ``channel_report`` reads them as before).
+
+    ``tick(k)`` is ``back(k, *front(k))``: ``front`` runs tick k up to a Python controller stage
+    (returning :data:`CALL` there; the whole tick otherwise), ``back`` the stage and the rest; a
+    learning environment calls them apart, its observation taken between."""
+
+    CALL = _CALL
 
     def __init__(self, plant, net, law, timing: Timing, record, leader=None, feedforward=None, monitors=None,
                  gate=None, sensors=None, wind=None, aero=None, observer=None, formation=None, safety=None,
@@ -2080,7 +2086,9 @@ class FusedTick:
         shadow, shadowed = f["shadow"], f["shadow"].size > 0
         call = self.python is not None
 
-        def tick(k: int) -> str:
+        def front(k: int):
+            """Tick k up to its controller stage (all of it where the kernel's law is the stage):
+            (the code, the delays drawn or None)."""
             t = k / rate
             if leader is not None:
                 plant.set_agent_state(0, leader.state(t))
@@ -2114,6 +2122,12 @@ class FusedTick:
                 self._front = self._compile_front()
             code = self._front(q, v, F, fo, I, io, hist.buffer, hist_tan, k, lag, t, own_delay, period, max_tilt,
                          bool(warnings[fatal].any()), out, half_hold, xfrc, lag_act, dynprm, P, xmat, qfrc, call)
+            return code, d
+
+        def back(k: int, code: int, d) -> str:
+            """Tick k from its controller stage on (a Python stage called here), the record: a
+            reason the run stops, or ''."""
+            t = k / rate
             if code == _CALL:
                 code = self._call(k, t, net.age if packet else delays(t) if d is None else d)
             if d is not None and code in (_OK, _AERO, _OBSERVER):  # the ages of a tick that delivered
@@ -2137,4 +2151,5 @@ class FusedTick:
                 return record(k, t, state, cmd, Delivery(stacked, n, d), "")
             return ""
 
-        return tick
+        self.front, self.back = front, back
+        return lambda k: back(k, *front(k))

@@ -437,8 +437,10 @@ class _Loop:
     """One run's plant, network, controller and recorder, stepped tick by tick."""
 
     def __init__(self, setup: Setup, plant: str | None, controller=None, stream=False, fused: bool | None = None,
-                 keep: int | None = None):
-        """``keep``: ``stream`` is a killed run's folder, resumed from its checkpoint's ``keep`` rows."""
+                 keep: int | None = None, stage=None):
+        """``keep``: ``stream`` is a killed run's folder, resumed from its checkpoint's ``keep`` rows;
+        ``stage(controller)``: the controller stage flown, made from the one built (a learning
+        environment's agents' actions over it)."""
         sc, topo = setup.scenario, setup.topology
         self.setup, self.sc = setup, sc
         self.plant = make_plant(setup, plant)
@@ -447,6 +449,8 @@ class _Loop:
             self.plant.set_agent_state(0, x0[0])
         self.net = make_network(sc, topo, x0)
         self.ctrl = make_controller(setup, controller, self.net.own_delay, safety_settings(sc, topo, x0))
+        if stage is not None:
+            self.ctrl = stage(self.ctrl)
         self.contacts = self.separation = None
         if _monitored(sc):
             self._monitors()
