@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from mjquad.cli import app as cli
+from mjquad.core.errors import ConfigError
 from mjquad.scenario import config as S
 
 ENV = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
@@ -172,3 +173,14 @@ def test_scenario_keys_lists_every_key_with_its_value(capsys):
     assert "one of hold, zero" in out and "a number in [1, 100000] Hz" in out
     for key in keys:  # every listed key is one --set accepts
         S.key_spec(S.preset("thesis-tv-sine"), key)
+
+
+def test_attitudes_over_a_preset_are_refused_not_dropped():
+    """initial.euler_deg alone over a preset's poses would be ignored (the preset sets its own): refused."""
+    with pytest.raises(ConfigError, match="initial.euler_deg: given with initial.preset = 'table-5.1'"):
+        S.override(S.preset("formation-v"), {"initial.euler_deg": [[0.0, 0.0, 40.0]] + [[0.0, 0.0, 0.0]] * 3})
+    poses = S.override(S.preset("formation-v"), {"initial.positions": [[0.0, 0.0, 1.0], [1.0, 0.0, 1.0], [0.0, 1.0, 1.0],
+                                                                       [0.0, -1.0, 1.0]],
+                                                 "initial.euler_deg": [[0.0, 0.0, 40.0]] + [[0.0, 0.0, 0.0]] * 3})
+    assert poses.initial.preset is None and poses.initial.arrays(4)[1][0, 2] == pytest.approx(np.radians(40.0))
+

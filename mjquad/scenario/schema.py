@@ -528,6 +528,9 @@ class InitialConfig:
     def __post_init__(self):
         fields.check(self, "initial")
         if self.preset is not None:
+            if self.euler_deg is not None:  # the preset's own attitudes would win: refused, never dropped
+                raise ConfigError(f"initial.euler_deg: given with initial.preset = {self.preset!r}, which sets the "
+                                  "attitudes itself; give initial.positions with it (explicit poses, no preset)")
             return
         if self.positions is None:
             raise ConfigError("initial.positions: missing; give initial.preset or explicit positions")
