@@ -202,12 +202,14 @@ def test_the_firmware_pid_differentiates_the_measurement_and_wraps_the_yaw_error
     tab[10], tab[12] = 1.0, 0.5  # the attitude level's kp and kd
     tab[15], tab[20], tab[23, 0] = 1.0, 1.0, 1.0  # the rate level's kp, a torque and a newton per unit
     integ, prev, act = np.zeros((4, 1, 3)), np.full((4, 1, 3), np.nan), np.zeros((1, 4))
+    count = np.ones(1, dtype=np.int64)
 
     def attitude(desired, measured):
         state = np.zeros((1, 12))
         state[0, 3:6] = np.radians(measured)
         demand = np.array([[0.0, *desired]])
-        flight.pid_update(tab, 0.01, 0.01, False, state, np.zeros((1, 3)), np.zeros((1, 11)), integ, prev, demand, act)
+        flight.pid_update(tab, 0.01, 0.01, 1 << 30, count, state, np.zeros((1, 3)), np.zeros((1, 11)), integ, prev,
+                          demand, act)  # the position loop not due: the demand held
         return act[:, 1:4]
 
     np.testing.assert_allclose(attitude([0.0, 0.0, 175.0], [0.0, 0.0, -175.0]), [[0.0, 0.0, -10.0]], atol=1e-9)  # no derivative yet

@@ -80,10 +80,11 @@ def hover_steps(sc: scenario.Scenario, steps: int):
     return bare
 
 
-def loop_vs_bare(sc: scenario.Scenario, repeats: int, fused: bool | None = None) -> dict:
-    """Wall per simulated second of ``sim.run(sc)`` against bare mj_step, alternated."""
+def loop_vs_bare(sc: scenario.Scenario, repeats: int, fused: bool | None = None, controller=None) -> dict:
+    """Wall per simulated second of ``sim.run(sc)`` (with ``controller``, a factory, where given)
+    against bare mj_step, alternated."""
     steps = int(round(sc.duration * sc.physics_rate))
-    r = alternate(lambda: sim.run(sc, fused=fused), hover_steps(sc, steps), repeats)
+    r = alternate(lambda: sim.run(sc, fused=fused, controller=controller), hover_steps(sc, steps), repeats)
     return {"integrator": sc.integrator, "loop_wall_per_sim_s": r["subject_s"] / sc.duration,
             "bare_mj_step_wall_per_sim_s": r["baseline_s"] / sc.duration, "ratio_to_bare_mj_step": r["ratio"],
             "ratio_spread": [r["ratio_min"], r["ratio_max"]], "rounds": r["rounds"],
@@ -149,6 +150,7 @@ def presets(repeats: int = 3, sim_seconds: float = 5.0) -> dict:
                      "ratio_spread": row["ratio_spread"], "cpu_ratio_to_bare_mj_step": row["cpu_ratio_to_bare_mj_step"]}
     out["at_most_goal"] = sorted(n for n in scenario.PRESETS if out[n]["cpu_ratio_to_bare_mj_step"] <= GOAL_RATIO)
     out["variants"] = variants(repeats, sim_seconds)
+    out["python_stage"] = python_stage(repeats, sim_seconds)
     out["load_after"] = load()
     return out
 
@@ -166,7 +168,37 @@ VARIANTS = {  # compiled features, each on its default path and on the numpy tic
     "thesis-f sensing (thesis-f-realistic's)": ("thesis-f", {
         "sensing.position_noise": 0.005, "sensing.attitude_noise": 0.0087, "sensing.velocity_noise": 0.02,
         "sensing.rate_noise": 0.01, "sensing.rate": 100.0, "sensing.latency": 0.01}),
+    "crazyflie-f on the firmware's pid stacks": ("crazyflie-f", {"flight_stack.kind": "pid"}),
+    "formation-v turning with its physical leader (yawed 40 deg)": ("formation-v", {
+        "formation.frame": "leader", "initial.positions": [[0.0, 0.0, 1.0], [-3.0, 2.0, 1.0], [-3.0, -2.0, 1.5],
+                                                           [-6.0, 0.0, 1.0]],
+        "initial.euler_deg": [[0.0, 0.0, 40.0], [0.0, 0.0, 0.0], [0.0, 0.0, 10.0], [0.0, 0.0, -20.0]]}),
+    "radio-f on packets at 100 Hz with 6 dB shadowing": ("radio-f", {
+        "network.semantics": "packet", "network.message_rate": 100.0, "network.radio.shadowing": 6.0}),
 }
+
+
+def _hover(ctx):
+    """A user's controller that only holds hover (the Python stage's own cost is then nil)."""
+    from mjquad.control.protocol import Wrench
+
+    w = np.zeros((ctx.topology.n_agents, 4))
+    w[:, 0] = ctx.mass * ctx.gravity
+    return lambda t, m, d, nu: Wrench(w.copy())
+
+
+def python_stage(repeats: int = 3, sim_seconds: float = 5.0) -> dict:
+    """A hover controller in Python on thesis-f and thesis-f-realistic: called between the compiled
+    halves of each tick (the default) and on the numpy tick, each against bare mj_step; microseconds
+    a tick beside the ratios."""
+    out = {}
+    for name in ("thesis-f", "thesis-f-realistic"):
+        sc = dataclasses.replace(scenario.preset(name), duration=sim_seconds)
+        rows = {"default": loop_vs_bare(sc, repeats, controller=_hover),
+                "numpy": loop_vs_bare(sc, repeats, fused=False, controller=_hover)}
+        out[name] = {f"{k}_{m}": row[m] for k, row in rows.items() for m in ("ratio_to_bare_mj_step", "ratio_spread")}
+        out[name].update({f"{k}_us_per_tick": 1e6 * row["loop_wall_per_sim_s"] / sc.control_rate for k, row in rows.items()})
+    return out
 
 
 def variants(repeats: int = 3, sim_seconds: float = 5.0) -> dict:

@@ -372,16 +372,19 @@ PID_ROWS = 24
 _DEG = 180.0 / math.pi
 
 
-def pid_update(tab, dt, slow, outer, state, rates, sp, integ, prev, demand, act):
+def pid_update(tab, dt, slow, every, count, state, rates, sp, integ, prev, demand, act):
     """One update of the firmware's PID cascade (:class:`PidStack`) for each of M vehicles, in loops
     over them: ``tab`` (24, 3) the gains (:data:`PID_ROWS`); ``dt`` the stack's period and ``slow``
-    the position loop's [s]; ``outer``: the position and velocity levels update now (the thrust and
-    attitude demand ``demand`` (M, 4) [PWM, deg] are held otherwise); ``state`` (M, 12), ``rates``
+    the position loop's [s]; the position and velocity levels update every ``every`` updates from
+    the first, ``count`` (1,) the updates so far, advanced here (the thrust and attitude demand
+    ``demand`` (M, 4) [PWM, deg] are held in between); ``state`` (M, 12), ``rates``
     (M, 3) [rad/s] as sensed, ``sp`` (M, 11) setpoint rows (:data:`SP_COLS`). Each level is pid.c's
     pidUpdate: P on the error, D on the measurement's change (none at the first update: ``prev``
     NaN), I clamped, the sum clamped; the yaw attitude error and change taken into [-180, 180] deg.
     ``integ`` and ``prev`` (4, M, 3), one a level, are updated in place; ``act`` (M, 4) gets [T, tau].
     Plain Python on the numpy tick; the compiled tick compiles this same function."""
+    outer = count[0] % every == 0
+    count[0] += 1
     for i in range(state.shape[0]):
         psi = state[i, 5]
         c, s = math.cos(psi), math.sin(psi)
@@ -465,10 +468,8 @@ class PidStack(_RowStack):
         """One update from ``(M, 12)`` states, ``(M, 3)`` rates and ``(M, 11)`` setpoint rows into
         ``act`` ``(M, 4)`` (the stack's state viewed as M rows)."""
         m = state.shape[0]
-        outer = int(self.count[0]) % self.position_every == 0
-        self.count[0] += 1
-        self.update(self.table, self.dt, self.slow, outer, state, body_rates, sp, self.integ.reshape(4, m, 3),
-                    self.prev.reshape(4, m, 3), self.demand.reshape(m, 4), act)
+        self.update(self.table, self.dt, self.slow, self.position_every, self.count, state, body_rates, sp,
+                    self.integ.reshape(4, m, 3), self.prev.reshape(4, m, 3), self.demand.reshape(m, 4), act)
 
 
 PID_GAINS = _firmware_pid_gains()

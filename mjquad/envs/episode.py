@@ -11,7 +11,6 @@ import numpy as np
 
 from mjquad.control.protocol import Wrench
 from mjquad.core.errors import ConfigError, StageFailure
-from mjquad.network.layer import Delivery
 from mjquad.sim import guard
 
 
@@ -68,8 +67,9 @@ class Episode:
         from mjquad.sim import loop as sim
 
         self.sc = dataclasses.replace(sc, seed=seed)
-        n = sim.resolve(self.sc).topology.n_agents
-        self.loop = sim._Loop(sim.resolve(self.sc), None, stage=lambda inner: _Stage(inner, n, rows, residual))
+        setup = sim.resolve(self.sc)
+        n = setup.topology.n_agents
+        self.loop = sim._Loop(setup, None, stage=lambda inner: _Stage(inner, n, rows, residual))
         self.stage, self.fused = self.loop.ctrl, self.loop.fused
         self.k = 0
         self.seen = self._sense(0)
@@ -87,13 +87,12 @@ class Episode:
             return self.loop.sense(k)
         fu = self.fused
         self._front = fu.front(k)
-        f, t = fu.f, k / fu.rate
+        t = k / fu.rate
         truth = fu.state.copy()
         if self._front[0] != fu.CALL:  # stopped before the stage: diverged (its reason in the back half)
             return Sensed(t, truth, None, None, None, None, "stopped")
-        d = fu.net.age if fu.packet else fu.net.delays_at(t) if self._front[1] is None else self._front[1]
-        delivery = Delivery(f["stacked"].copy(), fu.n, np.array(d, dtype=float))
-        return Sensed(t, truth, f["s"].copy(), None, f["nu"].copy(), delivery, "")
+        m, delivery, nu = fu.stage_inputs(t, self._front[1])
+        return Sensed(t, truth, m, None, nu, delivery, "")
 
     def tick(self) -> str:
         """The current tick with the held action, the physics to the next and its sensing; a

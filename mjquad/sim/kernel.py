@@ -836,9 +836,8 @@ def stack_step(k, s, nu, stacked, tanc, trig, tan_stacked, g, L, K, receivers, w
         geometric_update(_rows(par[0:30], 3), par[_SP_MASS], par[_SP_G], par[_SP_DT], par[_SP_INERTIA:_SP_INERTIA + 3],
                          par[_SP_GYRO] != 0.0, s, nu, src, ints[0], ints[1], prevs[0], held)
     elif first or k % cfg[_STK_EVERY] == 0:
-        outer = cfg[_STK_COUNT] % cfg[_STK_POS_EVERY] == 0
-        cfg[_STK_COUNT] += 1
-        pid_update(_rows(par[0:_SP_TABLE], 3), par[_SP_DT], par[_SP_SLOW], outer, s, nu, src, ints, prevs, demand, held)
+        pid_update(_rows(par[0:_SP_TABLE], 3), par[_SP_DT], par[_SP_SLOW], cfg[_STK_POS_EVERY],
+                   cfg[_STK_COUNT:_STK_COUNT + 1], s, nu, src, ints, prevs, demand, held)
     cfg[_STK_STARTED] = 1
     for i in range(n):
         for c in range(4):
@@ -1798,7 +1797,8 @@ class FusedTick:
         self._noise = np.zeros((self.chunk if sensors is not None and sensors.noisy else 0, n, 12))  # a sample tick's draw
         self._winds = np.zeros((self.chunk if wind is not None else 0, n, 3))  # each tick's wind
         self._shadows = np.zeros((self.chunk if shadowed else 0, e))  # each tick's shadowing draws
-        self._run = _entry(k_run, q, v, self.F, self.fo, self.I, self.io, hist.buffer, self.hist_tan, 0, 0, False,
+        # the chunks' entry (compiled for a new fleet shape in about a minute): only where chunks run
+        self._run = None if not self.chunks else _entry(k_run, q, v, self.F, self.fo, self.I, self.io, hist.buffer, self.hist_tan, 0, 0, False,
                            self.lag, float(self.rate), self.own_delay, self.period, self.max_tilt, pa.warnings,
                            pa.fatal, self.out, self.half_hold, self.xfrc, self.lag_act, self.dynprm, self.P, self._D, self._L, guard.address() or 0, self._ctx.ctypes.data,
                            pa.model._address, pa.data._address, self.nstep, self.every,
@@ -2048,13 +2048,22 @@ class FusedTick:
         nxt = gate.next_change()  # a tick at or before it (a tick early updates nothing)
         cfg[_NEXT] = max(k + 1, int(math.floor((nxt - 1e-6) * self.rate))) if math.isfinite(nxt) else 1 << 62
 
-    def _call(self, k: int, t: float, ages) -> int:
-        """The Python controller stage of tick k between :func:`k_front` and :func:`k_back`: what
-        the numpy tick hands it (copies: it may keep them), its command checked and written into
-        the workspace; the back half's code."""
+    def stage_inputs(self, t: float, d) -> tuple:
+        """What a Python controller stage gets at time ``t`` after :func:`k_front` stopped before it
+        (``d``: the delays ``front`` drew, or None): copies of the sensed state, the delivery (its
+        ages: the messages' on packets, the sampler's delays on a signal) and the body rates, as
+        on the numpy tick."""
         f = self.f
-        delivery = Delivery(f["stacked"].copy(), self.n, np.array(ages, dtype=float))
-        cmd = self.python(t, f["s"].copy(), delivery, f["nu"].copy())
+        ages = self.net.age if self.packet else self.net.delays_at(t) if d is None else d
+        return f["s"].copy(), Delivery(f["stacked"].copy(), self.n, np.array(ages, dtype=float)), f["nu"].copy()
+
+    def _call(self, k: int, t: float, d) -> int:
+        """The Python controller stage of tick k between :func:`k_front` and :func:`k_back`: called
+        with :meth:`stage_inputs`, its command checked and written into the workspace; the back
+        half's code."""
+        f = self.f
+        state, delivery, nu = self.stage_inputs(t, d)
+        cmd = self.python(t, state, delivery, nu)
         StageFailure.check(f"the controller ({self.label})", cmd.actuators, t)
         f["act"][:] = cmd.actuators
         f["u"][:] = np.nan if cmd.u is None else cmd.u
@@ -2129,7 +2138,7 @@ class FusedTick:
             reason the run stops, or ''."""
             t = k / rate
             if code == _CALL:
-                code = self._call(k, t, net.age if packet else delays(t) if d is None else d)
+                code = self._call(k, t, d)
             if d is not None and code in (_OK, _AERO, _OBSERVER):  # the ages of a tick that delivered
                 net.age = d
             if safety is not None and code == _OK:
