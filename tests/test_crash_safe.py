@@ -18,7 +18,8 @@ import pytest
 from mjquad.core.result import PARTIAL, STREAM_DIR, Result
 
 ENV = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
-RUN = ["thesis-f", "--duration", "40", "-q"]  # 4001 samples at 100 Hz
+RUN = ["thesis-f", "--duration", "120", "-q"]  # 12001 samples at 100 Hz: about 4 s of ticks here, so a kill
+# at the first flush (a second in, recorder.FLUSH_SECONDS) lands mid-run
 
 
 def _mjquad(*args, timeout=300):
@@ -87,9 +88,16 @@ def _check_prefix(out: Path, reference: Result) -> int:
 def test_a_kill_leaves_a_readable_prefix_that_recovers_into_a_result(tmp_path, reference, rows, stream):
     out = tmp_path / "run"
     _kill_at(out, rows, stream)
+    finished = (out / "summary.json").is_file()
     n = _check_prefix(out, reference)
     assert rows is None or n >= rows
     p = _mjquad("result", "recover", str(out))
+    if finished:  # the kill came after the rename (a fast run's last flush is its close): nothing to recover
+        assert p.returncode == 2 and "already a saved result" in p.stderr, (p.returncode, p.stderr)
+        assert len(p.stderr.strip().splitlines()) == 1 and Result.load(out).status == "completed"
+        assert _mjquad("result", "clean", str(out)).returncode == 0
+        assert list(tmp_path.glob(".run.*.tmp")) == []
+        return
     assert p.returncode == 0, p.stderr
     r = Result.load(out)
     assert r.status == "interrupted" and len(r.times) == n and not (out / PARTIAL).exists()
@@ -109,6 +117,16 @@ def test_a_new_run_reports_what_a_killed_one_left_and_clean_removes_it(tmp_path)
     assert list(tmp_path.glob(".run.*.tmp")) == [] and Result.load(out).status == "completed"
 
 
+def test_recover_refuses_a_saved_result(tmp_path, reference):
+    """A run killed after its rename is whole: `recover` refuses it, one line, exit 2, the result kept."""
+    out = tmp_path / "run"
+    reference.save(out)
+    p = _mjquad("result", "recover", str(out))
+    assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1, p.stderr
+    assert "already a saved result" in p.stderr and str(out) in p.stderr, p.stderr
+    assert Result.load(out).status == "completed" and len(Result.load(out).times) == len(reference.times)
+
+
 def test_result_commands_refuse_what_is_not_there(tmp_path):
     for action in ("check", "recover"):
         p = _mjquad("result", action, str(tmp_path / "none"))
@@ -117,9 +135,9 @@ def test_result_commands_refuse_what_is_not_there(tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("stream", [True, False])
-@pytest.mark.parametrize("rows", [0, 1, 100, 500, 1000, 2000, 3000, 3900, 3995, 4001])
+@pytest.mark.parametrize("rows", [0, 1, 1000, 3000, 5000, 7000, 9000, 11000, 11995, 12001])
 def test_kills_at_ten_points_each_leave_a_bit_exact_prefix(tmp_path, reference, rows, stream):
-    """From before the first sample to the last (4001: during the final write, packing and rename)."""
+    """From before the first sample to the last (12001: during the final write, packing and rename)."""
     out = tmp_path / "run"
     _kill_at(out, rows, stream)
     n = _check_prefix(out, reference)

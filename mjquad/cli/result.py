@@ -94,6 +94,9 @@ def _main(args) -> int:
     if args.action == "recover":
         from mjquad.core.result import PARTIAL
 
+        if finished:  # the run was saved whole; whatever is beside it is for `clean`
+            raise ConfigError(f"{out}: already a saved result, nothing to recover (mjquad result clean {out} "
+                              f"removes what a killed run left beside it)")
         dead = [p for p in left if (p / PARTIAL).is_file() and describe(p)[1] is False]
         if not dead:
             raise ConfigError(f"{out}: nothing a killed run left beside it to recover (mjquad result check {out})")

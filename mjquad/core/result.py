@@ -204,6 +204,9 @@ class Result:
             shutil.rmtree(tmp, ignore_errors=True)
             raise
         if streamed_into is not None:  # only once the packed copy is in place: a kill before keeps the samples
+            # its record first: a kill part way through the removal leaves a folder that no longer
+            # claims to be a killed run's (check and clean call it an unfinished save)
+            (streamed_into / PARTIAL).unlink(missing_ok=True)
             shutil.rmtree(streamed_into, ignore_errors=True)
         return out
 
