@@ -9,7 +9,7 @@ no GPU). The policy: each vehicle flies to the mean of the positions its network
 leader holds its start), through a cascaded law with six gains (position and climb PD, attitude P,
 rate D); CMA-ES searches their logarithms. The fitness is the episode's return (minus the
 integrated consensus error, minus the crash penalty), the 16 candidates of a generation flown as
-16 fleets of one vector env, in one batched tick. Each line: generation, best and mean return.
+16 fleets of one vector env. Each line: generation, best and mean return.
 """
 
 import sys

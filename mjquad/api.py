@@ -116,7 +116,7 @@ def delay_margin(topology_spec: str | Topology, gains: Gains | str, motor_tau: f
 
 def sweep(base: _sc.Scenario | str | Path, grid: dict, *, out: str | Path | None = None, draws: dict | None = None,
           fixed: dict | None = None, draw_seed: int = 0, workers: int | None = None, scheduler: str | None = None,
-          keep_trajectories: bool = False, progress: bool = False, batched: bool | None = None, plugins=()):
+          keep_trajectories: bool = False, progress: bool = False, plugins=()):
     """Run a grid of scenarios and return its table as a pandas DataFrame (one row per run).
 
     ``base``: a Scenario, a preset name or a scenario TOML path. ``grid``: key path -> values, as a
@@ -124,8 +124,7 @@ def sweep(base: _sc.Scenario | str | Path, grid: dict, *, out: str | Path | None
     ``{"uniform": [a, b], "count": n}``), crossed in order; ``draws``: key path -> ``{"uniform":
     [a, b]}``, one value per run; ``fixed``: overrides of every run. ``out``: the sweep directory
     (resumed when it holds this sweep; default a temporary one, removed). ``workers`` local
-    processes, or the Dask ``scheduler`` address; ``batched``: compatible runs together in one
-    process (default: when mjquad.sim.batch is installed); ``plugins``: modules every worker process
+    processes, or the Dask ``scheduler`` address; ``plugins``: modules every worker process
     imports first (``--plugin``: names or .py files whose registrations the scenarios use).
     Same as ``mjquad sweep`` (mjquad.sweep.grid).
     """
@@ -143,5 +142,5 @@ def sweep(base: _sc.Scenario | str | Path, grid: dict, *, out: str | Path | None
     with tempfile.TemporaryDirectory(prefix="mjquad-sweep-") as tmp:
         outcome = _runner.run(spec, out if out is not None else Path(tmp) / "sweep", workers=workers,
                               scheduler=scheduler, keep_trajectories=keep_trajectories, progress=progress,
-                              batched=batched, plugins=plugins)
+                              plugins=plugins)
         return pd.read_parquet(outcome.table)

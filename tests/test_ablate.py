@@ -1,4 +1,4 @@
-"""The realism ladder (issue 10, item 9): the effects table, the ladder's machinery on a cheap
+"""The realism ladder: the effects table, the ladder's machinery on a cheap
 scenario (a few seconds of flight at 500 Hz, in-process), and ``mjquad ablate``."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Issue 10 C: the aerodynamic terms (mjquad.vehicles.aero) against their formulas, and in MuJoCo."""
+"""The aerodynamic terms (mjquad.vehicles.aero) against their formulas, and in MuJoCo."""
 
 import math
 

@@ -1,4 +1,4 @@
-"""Issue 10 C acceptance, on MuJoCo through the closed loop: a vehicle holding position in a
+"""On MuJoCo through the closed loop: a vehicle holding position in a
 constant wind settles at the tilt its drag model predicts (within 5 %); with drag off it does
 not tilt. Ground effect and downwash checked as force balances on the compiled fleet."""
 

@@ -1,4 +1,4 @@
-"""Collision avoidance on delayed information (issue 11): the CBF filter's closed form and margin
+"""Collision avoidance on delayed information: the CBF filter's closed form and margin
 rule, and the closed-loop acceptance runs (rendezvous-avoid; delay-unaware vs delay-aware at
 tau = 0.5 s)."""
 

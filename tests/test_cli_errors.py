@@ -1,5 +1,5 @@
 """A catalogue of malformed inputs: each exits 2 with one stderr line naming the key, no
-traceback, and leaves no result directory behind (issue 6 acceptance)."""
+traceback, and leaves no result directory behind."""
 
 import os
 import subprocess

@@ -1,4 +1,4 @@
-"""Physical collisions (issue 11): the collision geometry, contact events read from MuJoCo, the
+"""Physical collisions: the collision geometry, contact events read from MuJoCo, the
 ``collided`` status and its exit code."""
 
 import dataclasses

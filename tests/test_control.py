@@ -192,3 +192,24 @@ def test_predictor_propagates_by_the_local_closed_loop():
     d4 = (law.transitions(ages + h)[1] - law.transitions(ages - h)[1]) / (2 * h)
     np.testing.assert_allclose(d4, a4 @ phi4, rtol=1e-6, atol=1e-8)
     np.testing.assert_allclose(phi2[0] @ [1.0, 0.0], [1.0, 0.0])  # no local position feedback: a held position stays
+
+
+@pytest.mark.parametrize("n", [1, 2, 4, 14, 40])
+def test_the_thesis_law_on_a_fleet_axis_gives_each_fleet_its_solo_floats(n):
+    # the law vectorised over a leading fleet axis (B, N, ...), here on complete graphs
+    # (in-degree up to 39: reduceat's pairwise sums past 8 terms) and N = 1 (numpy's gemv path)
+    from mjquad.control.thesis import ConsensusController, ControllerConfig
+
+    rec = np.repeat(np.arange(1, n), n - 1)
+    snd = np.array([j for i in range(1, n) for j in range(n) if j != i], dtype=np.intp)
+    from mjquad.scenario.config import preset
+    from mjquad.sim import loop as sim
+
+    gains = sim.resolve(preset("thesis-f")).gains
+    law = ConsensusController(ControllerConfig(gains, 9.8), rec, snd, np.random.default_rng(2).uniform(0.5, 2, rec.size), n)
+    rng = np.random.default_rng(1)
+    s, stacked = rng.normal(scale=0.3, size=(6, n, 12)), rng.normal(scale=0.3, size=(6, n + rec.size, 12))
+    got = law(s, stacked)
+    for b in range(6):
+        want = law(s[b], stacked[b])
+        assert np.array_equal(want.u, got.u[b]) and np.array_equal(want.virtual, got.virtual[b])

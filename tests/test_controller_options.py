@@ -81,13 +81,8 @@ def test_an_unstable_leader_integral_is_refused():
             "controller.station_pole": 0.5, "controller.station_integral": [1.0, 0.0]})))
 
 
-def test_the_batched_tick_refuses_options_and_the_compiled_tick_flies_them():
-    from mjquad.sim import batch
-
+def test_the_compiled_tick_flies_the_options():
     sc = override(dataclasses.replace(preset("thesis-f"), duration=1.0), PI)
-    assert batch.unsupported(sc) == "controller"
-    with pytest.raises(ConfigError, match="controller"):
-        batch.run_batch([sc, sc])
     assert loop._Loop(loop.resolve(sc), None).fused is not None  # tests/test_kernel.py: against the numpy tick
 
 
@@ -200,9 +195,7 @@ def test_observers_are_refused_where_they_would_cancel_another_correction():
     assert loop.run(dataclasses.replace(sc, duration=0.1)).status == "completed"  # the thesis law's fast path
 
 
-def test_inactive_options_fly_the_batch_and_the_compiled_tick():
-    from mjquad.sim import batch
-
+def test_inactive_options_fly_the_compiled_tick():
     sc = override(preset("thesis-f"), {"controller.integral_band": 0.2})  # changes nothing while no integral is on
-    assert sc.controller_options and batch.unsupported(sc) is None
+    assert sc.controller_options
     assert loop.make_controller(loop.resolve(sc)).terms is None

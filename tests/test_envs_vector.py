@@ -1,4 +1,4 @@
-"""The vector env: many fleets on the batched tick, each what mjquad/Fleet-v0 would give alone."""
+"""The vector env: many fleets in one process, each what mjquad/Fleet-v0 gives alone."""
 
 from __future__ import annotations
 
@@ -23,12 +23,14 @@ def _actions(env, rng, steps):
     return [hover + scale * rng.uniform(-1, 1, hover.shape) for _ in range(steps)]
 
 
-def test_each_fleet_of_the_vector_env_is_the_env_alone():
-    """thesis-f has no random draw: fleet b under actions a_b flies as FleetEnv does under a_b
-    (the batched tick and the run's loop agree to rounding)."""
-    vec = _vec(3, ticks=10, overrides={"duration": 2.0})
+@pytest.mark.parametrize("scenario", ["thesis-f", "thesis-f-realistic"])
+def test_each_fleet_of_the_vector_env_is_the_env_alone(scenario):
+    """Fleet b under actions a_b flies as FleetEnv seeded with fleet b's draw does under a_b, bit for bit
+    (thesis-f-realistic: sensor noise, wind and rotor lag, so the seeds matter)."""
+    vec = _vec(3, scenario, ticks=10, overrides={"duration": 2.0})
     acts = _actions(vec, np.random.default_rng(1), 30)
     obs_v, _ = vec.reset(seed=0)
+    seeds = np.random.default_rng(0).integers(0, 2**63 - 1, size=3)  # the vector env's draws for its fleets
     assert vec.observation_space.contains(obs_v)
     rec_v = [obs_v]
     rewards_v = []
@@ -38,13 +40,13 @@ def test_each_fleet_of_the_vector_env_is_the_env_alone():
         rec_v.append(obs_v)
         rewards_v.append(r)
     for b in (0, 2):
-        env = FleetEnv("thesis-f", ticks=10, overrides={"duration": 2.0})
-        obs, _ = env.reset(seed=0)
+        env = FleetEnv(scenario, ticks=10, overrides={"duration": 2.0})
+        obs, _ = env.reset(seed=int(seeds[b]))
         for j, a in enumerate(acts):
             for key in obs:
-                np.testing.assert_allclose(rec_v[j][key][b], obs[key], rtol=0, atol=1e-9, err_msg=f"{key} at step {j}")
+                assert np.array_equal(rec_v[j][key][b], obs[key]), f"{key} at step {j}"
             obs, r, *_ = env.step(a[b])
-            assert rewards_v[j][b] == pytest.approx(r, rel=1e-9, abs=1e-12)
+            assert rewards_v[j][b] == r
     assert np.abs(rec_v[-1]["state"][0] - rec_v[-1]["state"][2]).max() > 1e-4  # control: the fleets differ
 
 
@@ -104,11 +106,11 @@ def test_the_same_seed_gives_the_same_rollout():
 
 
 @pytest.mark.parametrize("kw, match", [
-    (dict(scenario="thesis-f-realistic"), r"scenario 'thesis-f-realistic' sets \w+.*which the batched tick does not fly"),
-    (dict(scenario="thesis-helix"), r"sets leader.motion"),
     (dict(scenario="nonesuch"), r"nonesuch"),
     (dict(num_envs=0), r"num_envs = 0: expected an integer >= 1"),
     (dict(ticks=0), r"ticks = 0: expected an integer >= 1"),
+    (dict(controller="pid"), r"controller = 'pid': expected one of direct, residual"),
+    (dict(render_mode="human"), r"render_mode = 'human': the vector env does not render"),
 ])
 def test_bad_arguments_are_value_errors_naming_the_value(kw, match):
     args = {"scenario": "thesis-f", "num_envs": 2, **kw}
@@ -129,21 +131,12 @@ def test_bad_actions_and_a_step_before_reset():
         vec.step(bad)
 
 
-def test_a_fleet_mujoco_refuses_ends_its_episode_with_the_error_and_the_others_fly_on(monkeypatch):
-    from mjquad.sim import batch
-
-    real = batch._MujocoFleets.step
-
-    def step(self, n, ids=None):  # fleet 1's model copy made invalid from t = 0.1 s: mju_error in its mj_step
-        if not hasattr(self, "_test_integrator"):
-            self._test_integrator = self.batch.expand("opt.integrator")
-        self._test_integrator[1] = 77 if self.batch.bind("time")[1] >= 0.1 else self.model.opt.integrator
-        return real(self, n, ids)
-
-    monkeypatch.setattr(batch._MujocoFleets, "step", step)
+def test_a_fleet_mujoco_refuses_ends_its_episode_with_the_error_and_the_others_fly_on():
     vec = _vec(3, ticks=20, overrides={"duration": 3.0})
     _, info = vec.reset(seed=0)
     for j in range(10):
+        if j == 5:  # fleet 1's own model copy made invalid from t = 0.1 s: mju_error in its mj_step
+            vec.unwrapped.envs[1].episode.loop.plant.model.opt.integrator = 77
         obs, r, term, trunc, info = vec.step(info["hover"])
         if term.any():
             break
@@ -151,3 +144,16 @@ def test_a_fleet_mujoco_refuses_ends_its_episode_with_the_error_and_the_others_f
     assert info["reason"][1] == "MuJoCo error in mj_step: mj_step: invalid integrator"
     assert obs["time"][1, 0] == pytest.approx(0.1, abs=0.021)
     assert np.isfinite(obs["state"]).all()
+
+
+def test_the_vector_env_flies_what_the_env_flies():
+    """A formation (refused by the old batched tick): under the scenario's own controller (residual,
+    zero actions) each fleet closes on its slots."""
+    vec = _vec(2, "formation-v", ticks=100, controller="residual", reward="formation", overrides={"duration": 3.0})
+    obs, info = vec.reset(seed=0)
+    start = info["error"]
+    for _ in range(20):
+        obs, r, term, trunc, info = vec.step(np.zeros(vec.action_space.shape))
+    assert not term.any() and np.isfinite(r).all() and (r <= 0).all()
+    t = 20 * 100 / vec.unwrapped.sc.control_rate
+    assert obs["time"][:, 0] == pytest.approx([t, t]) and (info["error"] < start - 0.5).all(), (start, info["error"])

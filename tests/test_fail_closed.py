@@ -299,35 +299,6 @@ def test_without_the_guard_the_compiled_tick_steps_through_the_bindings_and_says
     np.testing.assert_allclose(r.states, sim.run(_short(duration=0.2), fused=False).states, rtol=1e-9, atol=1e-9)
 
 
-def test_a_batched_fleet_mujoco_refuses_fails_alone_and_the_others_fly_on(monkeypatch, tmp_path):
-    """mujoco.batch raises SimulationError for the simulations whose mj_step raised (they keep their
-    state, the others step): that fleet stops with status failed and its samples, as alone."""
-    from mjquad.sim import batch
-
-    real = batch._MujocoFleets.step
-
-    def step(self, n, ids=None):  # fleet 1's model copy made invalid from t = 1 s (its own integrator)
-        if self.batch.bind("time")[1] >= 1.0:
-            if not hasattr(self, "_test_integrator"):
-                self._test_integrator = self.batch.expand("opt.integrator")
-            self._test_integrator[1] = 77
-        return real(self, n, ids)
-
-    monkeypatch.setattr(batch._MujocoFleets, "step", step)
-    scs = [_short(seed=i) for i in range(3)]
-    runs = batch.run_batch(scs)
-    assert [r.status for r in runs] == ["completed", "failed", "completed"], [r.reason for r in runs]
-    bad = runs[1]
-    assert bad.reason == "MuJoCo error in mj_step: mj_step: invalid integrator"
-    assert bad.status_time == pytest.approx(1.0, abs=2e-3) and bad.times[-1] == pytest.approx(1.0, abs=2e-3)
-    assert np.isfinite(bad.states).all()
-    alone = sim.run(scs[0], fused=False)
-    np.testing.assert_allclose(runs[0].states, alone.states, rtol=1e-9, atol=1e-9)
-    np.testing.assert_allclose(bad.states, alone.states[:bad.times.size], rtol=1e-9, atol=1e-9)
-    back = Result.load(bad.save(tmp_path / "run"))
-    assert back.status == "failed" and back.times.size == bad.times.size
-
-
 @pytest.mark.parametrize("error", [ValueError, KeyboardInterrupt])
 def test_a_mujoco_callback_s_exception_inside_the_compiled_chunks_is_what_the_numpy_tick_gives(error):
     """A user's mjcb_control raising inside mj_step: the bindings raise it out of mj_step (the

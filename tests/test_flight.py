@@ -316,13 +316,6 @@ def test_a_scenario_with_a_stack_reads_back_and_one_without_writes_no_stack_tabl
     assert back.flight_stack == sc.flight_stack and back.flight_stack.position_gain == (5.0, 5.0, 8.0)
 
 
-def test_a_batch_refuses_a_stack_naming_its_key():
-    from mjquad.sim import batch
-
-    sc = config.override(config.preset("thesis-f"), {"flight_stack.kind": "se3", "duration": 0.1})
-    assert batch.unsupported(sc) == "flight_stack.kind"
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("name, kind, t_c, final", [("crazyflie-f", "se3", 42.57, 0.0015),
                                                    ("thesis-f", "se3", 40.38, 0.0101),

@@ -1,4 +1,4 @@
-"""Formation offsets (issue 11): shapes, the lifted offsets, the formation error, TOML and errors,
+"""Formation offsets: shapes, the lifted offsets, the formation error, TOML and errors,
 and the closed-loop acceptance runs (formation-v, formation-helix, an explicit 3-D shape)."""
 
 import dataclasses

@@ -1,4 +1,4 @@
-"""Exact delay margin with a first-order actuator lag (issue 10, item 8).
+"""Exact delay margin with a first-order actuator lag.
 
 Checked by residuals on the lagged characteristic equation and by a direct simulation of the
 linear delayed system with the lag as an extra state, on both sides of the margin.

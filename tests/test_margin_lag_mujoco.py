@@ -1,4 +1,4 @@
-"""The lag's cost is predicted and seen (issue 10): with a 0.1 s motor lag the exact margin of the
+"""The lag's cost is predicted and seen: with a 0.1 s motor lag the exact margin of the
 lagged linear model brackets what MuJoCo does, at a delay where the same run without lag converges.
 
 Case e with Table 6.1's gains: lag-free margin 0.301 s, lagged (0.1 s) margin 0.213 s (the z loop

@@ -1,4 +1,4 @@
-"""Issue 10 C: model mismatch: the compiled plant has the asked mass, inertia and centre of
+"""Model mismatch: the compiled plant has the asked mass, inertia and centre of
 mass (and they act physically in MuJoCo), while the controller keeps the nominal values."""
 
 import dataclasses

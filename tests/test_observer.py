@@ -92,14 +92,6 @@ def test_the_observer_table_round_trips_through_toml():
     assert C.from_dict(tomllib.loads(C.to_toml(sc))) == sc
 
 
-def test_a_batch_refuses_the_observer():
-    from mjquad.sim import batch
-
-    sc = C.override(C.preset("thesis-f"), {"observer.state_source": "observer", "duration": 1.0})
-    assert batch.unsupported(sc) == "observer"
-    with pytest.raises(ConfigError, match="observer"):
-        batch.run_batch([sc, sc])
-
 
 def _run(extra: dict, duration: float):
     from mjquad.sim import loop

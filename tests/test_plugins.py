@@ -62,7 +62,7 @@ def test_bad_plugins_are_one_line_exit_2(tmp_path, capsys, monkeypatch):
 @pytest.mark.slow
 def test_sweep_workers_load_the_plugin_first(tmp_path):
     (tmp_path / "sweep.toml").write_text(SWEEP)
-    p = _mjquad("sweep", "sweep.toml", "--out", "s", "--plugin", str(PLUGIN), "--workers", "2", "--no-batched", cwd=tmp_path)
+    p = _mjquad("sweep", "sweep.toml", "--out", "s", "--plugin", str(PLUGIN), "--workers", "2", cwd=tmp_path)
     assert p.returncode == 0, p.stderr
     rows = pq.read_table(tmp_path / "s" / "runs.parquet").to_pylist()
     assert [r["status"] for r in rows] == ["completed", "completed"] and [r["network.delay.high"] for r in rows] == [0.5, 0.7]

@@ -1,4 +1,4 @@
-"""Issue 10 C: the [aero], [wind], [sensing] and [mismatch] tables: off by default, round-trip
+"""The [aero], [wind], [sensing] and [mismatch] tables: off by default, round-trip
 through TOML and --set, and bad values exit 2 with one stderr line naming the key."""
 
 import dataclasses

@@ -1,4 +1,4 @@
-"""Bad rotor parameters (issue 10): each exits 2 with one stderr line naming the key, no traceback,
+"""Bad rotor parameters: each exits 2 with one stderr line naming the key, no traceback,
 and no result directory (the contract of tests/test_cli_errors.py)."""
 
 import pytest

@@ -1,4 +1,4 @@
-"""Rotor actuation on MuJoCo (issue 10): the motor lag's step response, rotor limits in realistic
+"""Rotor actuation on MuJoCo: the motor lag's step response, rotor limits in realistic
 runs, the recorded rotor arrays, the Crazyflie's hover, and the plant's extra seams."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Issue 10 C in the closed loop: the controller and the network see the measured state, the
+"""The realistic effects in the closed loop: the controller and the network see the measured state, the
 recording keeps the true one; the wind is recorded (also when streamed); same seed, same bits."""
 
 import dataclasses

@@ -1,4 +1,4 @@
-"""Issue 10 C: measured states (mjquad.vehicles.sensors): noise std and bias from samples,
+"""Measured states (mjquad.vehicles.sensors): noise std and bias from samples,
 sample-and-hold at the sensor rate, latency as a shift, seeded bits."""
 
 import numpy as np

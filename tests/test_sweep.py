@@ -143,35 +143,17 @@ def test_local_sweep_rows_match_single_runs_and_read_in_pandas_and_polars(tmp_pa
     assert df["final_error"].iloc[3] != df["final_error"].iloc[4]
 
 
-def test_without_the_compiled_tick_a_worker_flies_its_runs_as_one_batch_with_the_same_rows(monkeypatch):
-    # every run a batch can fly is compiled alone now; where numba is missing, runs alone take the
-    # numpy tick, and a worker's batch ticks its fleets together in numpy: the same rows, bit for bit
-    from mjquad.sim import loop
-
-    monkeypatch.setattr(loop, "_kernel", lambda: None)
+def test_a_workers_batch_gives_each_run_its_own_row_as_alone(tmp_path):
+    # a batch of four runs on one worker: each row that run's alone, timed alone (erratum 1's current
+    # derivatives and packets too)
     s = _sweep({"set": {"duration": 0.5, "network.delay.model": "random", "network.delay.bound": 0.1,
                         "network.semantics": "packet", "fleet.derivative_source": "current"},
                 "grid": {"network.delay.tau": [0.3, 0.5], "seed": [0, 1]}})
     tasks = [executors.RunTask(p.index, p.hash, p.scenario) for p in s.points]
-    assert executors.batched_available() and not executors._compiled_alone(tasks[0].scenario)
     a = [executors._run_one(t) for t in tasks]
-    b = executors.run_batch(tasks, batched=True)
-    assert len({r["wall_time"] for r in a}) == 4 and len({r["wall_time"] for r in b}) == 1  # one batch of 4
+    b = pq.read_table(runner.run(s, tmp_path / "b", workers=1).table).to_pylist()
+    assert len({r["wall_time"] for r in b}) == 4  # each run timed alone, not a share of its batch's
     assert len({r["final_error"] for r in a}) == 4  # the runs differ: the comparison can fail
-    for ra, rb in zip(a, b):
-        assert {k: ra[k] for k in table.DETERMINISTIC} == {k: rb[k] for k in table.DETERMINISTIC}
-
-
-def test_runs_the_compiled_chunks_cover_go_one_at_a_time_with_the_same_rows(tmp_path):
-    # each run alone in compiled chunks is cheaper than a batch (erratum 1's current derivatives too)
-    s = _sweep({"set": {"duration": 0.5, "network.delay.model": "random", "network.delay.bound": 0.1,
-                        "network.semantics": "packet", "fleet.derivative_source": "current"},
-                "grid": {"network.delay.tau": [0.3, 0.5], "seed": [0, 1]}})
-    assert executors._compiled_alone(s.points[0].scenario)
-    a = pq.read_table(runner.run(s, tmp_path / "a", workers=1, batched=False).table).to_pylist()
-    b = pq.read_table(runner.run(s, tmp_path / "b", workers=1, batched=True).table).to_pylist()
-    assert len({r["wall_time"] for r in b}) == 4  # each run timed alone, not half of a batch's
-    assert len({r["final_error"] for r in a}) == 4
     for ra, rb in zip(a, b):
         assert {k: ra[k] for k in table.DETERMINISTIC} == {k: rb[k] for k in table.DETERMINISTIC}
 
@@ -227,13 +209,10 @@ def test_out_refuses_a_directory_of_other_files(tmp_path):
 def test_batches_group_cheap_runs_and_keep_long_runs_alone():
     cheap = _sweep({"set": {"duration": 0.1}, "grid": {"seed": {"range": [0, 100]}}})
     tasks = [executors.RunTask(p.index, p.hash, p.scenario) for p in cheap.points]
-    b = executors.batches(tasks, 2, batched=False)
+    b = executors.batches(tasks, 2)
     assert [t.index for bb in b for t in bb] == list(range(100)) and 1 < len(b[0]) <= executors.MAX_BATCH
     long = [executors.RunTask(p.index, p.hash, p.scenario) for p in _sweep({"grid": {"seed": [0, 1, 2]}}).points]  # 120 s
-    assert [len(bb) for bb in executors.batches(long, 2, batched=False)] == [1, 1, 1]
-    # the batched runner: fleets tick together, so long runs batch too; two batches per worker at least
-    assert [len(bb) for bb in executors.batches(tasks, 2, batched=True)] == [25, 25, 25, 25]
-    assert [len(bb) for bb in executors.batches(long, 2, batched=True)] == [1, 1, 1]
+    assert [len(bb) for bb in executors.batches(long, 2)] == [1, 1, 1]
 
 
 # --------------------------------------------------------------------------- the command
@@ -357,7 +336,7 @@ def test_a_long_run_killed_inside_a_sweep_resumes_from_its_checkpoint(tmp_path):
 
     text = 'base = "thesis-f-realistic"\n[set]\nduration = 240.0\n[grid]\nseed = [0, 1]\n'
     f = _write(tmp_path / "s.toml", text)
-    ref = _mjquad("sweep", f, "--out", tmp_path / "ref", "--workers", "1", "--no-batched", "--checkpoint", "0")
+    ref = _mjquad("sweep", f, "--out", tmp_path / "ref", "--workers", "1", "--checkpoint", "0")
     assert ref.returncode == 0, ref.stderr
     out = tmp_path / "out"
     proc = subprocess.Popen([*MJQUAD, "sweep", str(f), "--out", str(out), "--workers", "1", "--checkpoint", "1"],

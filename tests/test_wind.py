@@ -1,4 +1,4 @@
-"""Issue 10 C: Dryden turbulence (mjquad.vehicles.wind): variance, correlation and spectrum of a
+"""Dryden turbulence (mjquad.vehicles.wind): variance, correlation and spectrum of a
 long draw against the model, MIL-F-8785C's scales, same seed same bits."""
 
 import math

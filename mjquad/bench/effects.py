@@ -1,4 +1,4 @@
-"""Cost of issue 10 C's effects in the closed loop (``mjquad bench --only effects``): thesis-f
+"""Cost of the realistic effects in the closed loop (``mjquad bench --only effects``): thesis-f
 (4 agents, 1 kHz) with each of aerodynamics' terms, wind, sensing, mismatch, the law's options
 (station-keeping, integrals, disturbance observers) and the se3 flight stack alone and the effects
 all together, against the same loop without them; and crazyflie-f (rotors, limits, lag) with each

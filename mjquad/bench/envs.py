@@ -1,81 +1,50 @@
-"""The vector env (``mjquad bench --only envs``): the cost per fleet-step of
-:class:`mjquad.envs.vector.FleetVectorEnv` against the batched tick alone, measured alternately.
+"""The vector env (``mjquad bench --only envs``): the cost of a fleet-tick of
+:class:`mjquad.envs.vector.FleetVectorEnv` against bare ``mj_step`` of one fleet of the same model,
+alternated (:func:`mjquad.bench.sim.alternate`: median and spread, CPU beside wall).
 
-B fleets of thesis-f (one seed each) in both: the vector env steps them with the hover action
-(``ticks`` control ticks a step: sensing, network, the agents' wrenches, physics, rewards and
-observations); the batched tick alone (:class:`mjquad.sim.batch._BatchLoop`, as ``run_batch``
-ticks it: sense, network, the thesis controller, record, physics) runs the same number of control
-ticks. The first 0.75 s (past the delay) run untimed in both. The rest is cut into slices; in each
-slice, in turn, the env's steps and the batch's ticks, so that load that comes and goes on a
-shared machine largely cancels in the per-slice ratio, reported as median, min and max, for CPU
-time (the process's, every thread's) and wall time. Not part of the tests.
+B fleets of a preset (thesis-f by default) are stepped with the hover action, ``ticks`` control
+ticks a step: sensing, network, the agent's wrenches as the controller stage, physics, rewards and
+observations. Each round steps every fleet ``steps`` times and, in turn, runs bare ``mj_step`` for
+the same number of physics steps (B fleets' worth). The first 0.75 s of every fleet (past the
+delay) run untimed; episodes are long enough that none ends while timed. Not part of the tests.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import statistics
-import time
 
-import numpy as np
-
+from mjquad.bench.sim import alternate, hover_steps, load
 from mjquad.scenario import config as scenario
-from mjquad.sim import batch as sim_batch
-from mjquad.sim import loop as sim
 
-GOAL_RATIO = 1.5  # the vector env's fleet-step at most 1.5x the batched tick's (its ticks alone)
+WARM_S = 0.75  # s of each fleet before timing: past the delay, into the steady state
 
 
-def _timed(fn) -> np.ndarray:
-    w0, c0 = time.perf_counter(), time.process_time()
-    fn()
-    return np.array([time.perf_counter() - w0, time.process_time() - c0])
-
-
-def bench(n_fleets: int = 64, ticks: int = 10, slices: int = 9, steps_per_slice: int = 10, nthread: int | None = None) -> dict:
-    """Per fleet-step seconds of the vector env and of the batched tick alone, and their ratio."""
+def bench(base: str = "thesis-f", n_fleets: int = 16, ticks: int = 10, steps: int = 10, repeats: int = 3) -> dict:
+    """Per fleet-tick seconds of the vector env against bare mj_step's, and their ratio."""
     import gymnasium as gym
 
     import mjquad.envs  # noqa: F401 - registers mjquad/Fleet-v0
 
-    sc = scenario.preset("thesis-f")
-    warm_ticks = int(round(0.75 * sc.control_rate))
-    total = warm_ticks + slices * steps_per_slice * ticks
-    sc = dataclasses.replace(sc, duration=(total + ticks) / sc.control_rate)
+    sc = scenario.preset(base)
+    rate = float(sc.control_rate)
+    warm = int(round(WARM_S * rate / ticks))
+    rounds = 2 * 15 + 2  # alternate's most rounds (subject and baseline) and its warm-up
+    sc = dataclasses.replace(sc, duration=(warm + rounds * steps + 1) * ticks / rate)
     env = gym.make_vec("mjquad/Fleet-v0", num_envs=n_fleets, vectorization_mode="vector_entry_point",
-                       scenario=sc, ticks=ticks, nthread=nthread)
+                       scenario=sc, ticks=ticks)
     _, info = env.reset(seed=0)
     hover = info["hover"]
-    scs = [dataclasses.replace(sc, seed=i) for i in range(n_fleets)]
-    loop = sim_batch._BatchLoop(scs, [sim.resolve(x) for x in scs], None, env.threads)
-    spc, state = sc.steps_per_control, {"k": 0}
 
-    def batched(n: int) -> None:
-        for k in range(state["k"], state["k"] + n):
-            loop.tick(k)
-            loop.plant.step(spc)
-        state["k"] += n
+    def stepped() -> None:
+        for _ in range(steps):
+            _, _, term, trunc, _ = env.step(hover)
+            if term.any() or trunc.any():  # pragma: no cover - the episodes outlast the rounds
+                raise RuntimeError("bench fleets ended while timed")
 
-    def stepped(n: int) -> None:
-        for _ in range(n):
-            env.step(hover)
-
-    batched(warm_ticks)
-    stepped(warm_ticks // ticks)
-    rows = []
-    for _ in range(slices):
-        e = _timed(lambda: stepped(steps_per_slice)) / (n_fleets * steps_per_slice)
-        b = _timed(lambda: batched(steps_per_slice * ticks)) / (n_fleets * steps_per_slice)
-        rows.append((e, b))
-    if not loop.alive.all():  # pragma: no cover - thesis-f is stable
-        raise RuntimeError(f"bench fleets did not complete: {loop.status}")
-    ratio = [[float(e[j] / b[j]) for e, b in rows] for j in (0, 1)]
-    med = lambda i, j: 1e6 * float(statistics.median(r[i][j] for r in rows))  # noqa: E731
-    return {
-        "fleets": n_fleets, "ticks_per_step": ticks, "nthread": env.threads, "slices": slices,
-        "cpu_env_fleet_step_us": med(0, 1), "cpu_batched_ticks_us": med(1, 1),
-        "cpu_ratio": statistics.median(ratio[1]), "cpu_ratio_min": min(ratio[1]), "cpu_ratio_max": max(ratio[1]),
-        "wall_env_fleet_step_us": med(0, 0), "wall_batched_ticks_us": med(1, 0),
-        "wall_ratio": statistics.median(ratio[0]), "wall_ratio_min": min(ratio[0]), "wall_ratio_max": max(ratio[0]),
-        "goal_ratio": GOAL_RATIO,
-    }
+    for _ in range(warm):
+        env.step(hover)
+    r = alternate(stepped, hover_steps(sc, n_fleets * steps * ticks * sc.steps_per_control), repeats)
+    return {"scenario": base, "fleets": n_fleets, "ticks_per_step": ticks, "rounds": r["rounds"],
+            "cpu_fleet_tick_over_bare": r["cpu_ratio"], "cpu_ratio_spread": [r["cpu_ratio_min"], r["cpu_ratio_max"]],
+            "wall_fleet_tick_over_bare": r["ratio"], "wall_ratio_spread": [r["ratio_min"], r["ratio_max"]],
+            "fleet_tick_wall_us": 1e6 * r["subject_s"] / (n_fleets * steps * ticks), "load": load()}

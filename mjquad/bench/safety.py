@@ -1,4 +1,4 @@
-"""Cost of collision avoidance (issue 11): the closed loop of ``rendezvous-avoid`` with its
+"""Cost of collision avoidance: the closed loop of ``rendezvous-avoid`` with its
 delay-aware filter against the same loop without it (``safety.mode = "off"``, contacts on in
 both), measured alternately in the same run (A, B, A, B, ...) so that load drifts hit both;
 the ratio's median and spread, and the filter's own cost per agent-tick (plain dicts, seconds

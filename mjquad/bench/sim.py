@@ -253,7 +253,7 @@ def fleets(base: str = "thesis-f-realistic", b: int = 64, nthread: int = 2, sim_
             "fleets_wall_s": r["subject_s"], "bare_wall_s": r["baseline_s"], "load": load()}
 
 
-REALISTIC_GOAL = 1.5  # issue 10: the realistic loop costs at most 1.5x the ideal one
+REALISTIC_GOAL = 1.5  # the realistic loop costs at most 1.5x the ideal one
 
 
 def _effects(sc: scenario.Scenario) -> list[str]:

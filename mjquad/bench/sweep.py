@@ -53,15 +53,15 @@ class _RssSampler:
         return False
 
 
-def memory(runs: int = 1000, duration: float = 0.1, workers: int | None = None, batched: bool | None = None) -> dict:
+def memory(runs: int = 1000, duration: float = 0.1, workers: int | None = None) -> dict:
     """Resident memory of the sweep's parent process over ``runs`` thesis-f runs of ``duration`` s."""
-    from mjquad.sweep import executors, grid, runner
+    from mjquad.sweep import grid, runner
 
     s = grid.from_dict({"base": "thesis-f", "set": {"duration": duration}, "grid": {"seed": {"range": [0, runs]}}})
     with tempfile.TemporaryDirectory(prefix="mjquad-bench-sweep-") as tmp:
         t0 = time.perf_counter()
         with _RssSampler() as rss:
-            out = runner.run(s, Path(tmp) / "sweep", workers=workers, batched=batched)
+            out = runner.run(s, Path(tmp) / "sweep", workers=workers)
         wall = time.perf_counter() - t0
     t = [a for a, _ in rss.samples]
     b = [v for _, v in rss.samples]
@@ -71,7 +71,6 @@ def memory(runs: int = 1000, duration: float = 0.1, workers: int | None = None, 
 
     return {
         "base": base, "runs": runs, "run_duration_s": duration, "statuses": out.statuses, "wall_s": wall, "runs_per_s": runs / wall,
-        "batched_runner": executors.batched_available() if batched is None else batched,
         "parent_rss_start_mb": b[0] / MB, "parent_rss_peak_mb": max(b) / MB, "parent_rss_end_mb": b[-1] / MB,
         "parent_rss_growth_mb": (max(b) - b[0]) / MB,
         # flat means: no growth from a quarter of the way (pyarrow's writer loaded) to the end
@@ -107,7 +106,7 @@ def _cpu_seconds() -> float:
     return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
 
 
-def montecarlo(workers: int | None = None, runs: int = 256, batched: bool | None = None,
+def montecarlo(workers: int | None = None, runs: int = 256,
                duration: float | None = None, base: str = "thesis-f") -> dict:
     """The Monte Carlo of thesis-f (``runs`` of 120 s; 256: the sweep file's), end to end;
     ``duration`` [s]: shorter runs (a sample whose CPU seconds per simulated second scale up);
@@ -130,12 +129,12 @@ def montecarlo(workers: int | None = None, runs: int = 256, batched: bool | None
     workers = workers or executors.default_workers()
     with tempfile.TemporaryDirectory(prefix="mjquad-bench-mc-") as tmp:
         t0, c0 = time.perf_counter(), _cpu_seconds()
-        out = runner.run(s, Path(tmp) / "sweep", workers=workers, batched=batched)
+        out = runner.run(s, Path(tmp) / "sweep", workers=workers)
         wall, cpu = time.perf_counter() - t0, _cpu_seconds() - c0
     sim_s = runs * s.points[0].scenario.duration
     return {
         "runs": runs, "run_duration_s": s.points[0].scenario.duration, "statuses": out.statuses,
-        "batched_runner": executors.batched_available() if batched is None else batched, "workers": workers,
+        "workers": workers,
         "wall_s": wall, "goal_wall_s_for_256": 300.0, "wall_per_run_s": wall / runs,
         "cpu_s": cpu, "cpu_per_run_s": cpu / runs, "idle_wall_estimate_s": cpu / workers,
         "idle_wall_estimate_for_256_runs_of_120_s": cpu / workers * (256 * 120.0) / sim_s,
@@ -147,6 +146,5 @@ def montecarlo(workers: int | None = None, runs: int = 256, batched: bool | None
 
 
 def bench(runs: int = 1000, duration: float = 0.1) -> dict:
-    """``mjquad bench --only sweep``: the parent's memory over ``runs`` cheap runs, batched (when
-    mjquad.sim.batch is installed) and one run at a time (more, smaller parts)."""
-    return {"memory": memory(runs, duration), "memory_one_at_a_time": memory(runs, duration, batched=False)}
+    """``mjquad bench --only sweep``: the parent's memory over ``runs`` cheap runs."""
+    return {"memory": memory(runs, duration)}

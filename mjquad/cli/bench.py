@@ -8,14 +8,12 @@ import json
 from mjquad.cli.sweep import whole_number
 from mjquad.scenario.presets import PRESETS
 
-SECTIONS = ("sim", "design", "render", "stream", "effects", "safety", "faults")  # effects: issue 10 C's per-tick cost
+SECTIONS = ("sim", "design", "render", "stream", "effects", "safety", "faults")  # effects: the realistic effects' per-tick cost
 DEFAULT_SECTIONS = ("sim", "design", "render")  # stream takes minutes: only when asked for
-SECTIONS += ("batch",)  # issue 12 goal 3: batched fleets per fleet-tick vs bare mj_step (its own line: merges)
-DEFAULT_SECTIONS += ("batch",)
-SECTIONS += ("sweep", "montecarlo")  # issue 12 goal 4: sweep parent memory, the 256-run Monte Carlo (only when asked)
+SECTIONS += ("sweep", "montecarlo")  # sweep parent memory, the 256-run Monte Carlo (only when asked)
 SECTIONS += ("presets",)  # every preset's loop against bare mj_step of its own model (minutes: only when asked)
-SECTIONS += ("envs",)  # the vector env's fleet-step against the batched tick alone (only when asked)
-SECTIONS += ("scale",)  # issue 12 goal 2: per-vehicle cost at 4 ... 1024 vehicles, ring and rgg (minutes: only when asked)
+SECTIONS += ("envs",)  # the vector env's fleet-tick against bare mj_step (only when asked)
+SECTIONS += ("scale",)  # per-vehicle cost at 4 ... 1024 vehicles, ring and rgg (minutes: only when asked)
 SECTIONS += ("fleets",)  # B runs on threads, CPU per fleet-tick against bare mj_step (a minute or two: only when asked)
 
 
@@ -42,14 +40,10 @@ def cmd_bench(a: argparse.Namespace) -> int:
         from mjquad.bench import effects as bench_effects
 
         out["effects"] = bench_effects.bench(repeats=a.repeats)
-    if "batch" in only:
-        from mjquad.bench import batch as bench_batch
-
-        out["batch"] = bench_batch.bench(repeats=a.repeats)
     if "envs" in only:
         from mjquad.bench import envs as bench_envs
 
-        out["envs"] = bench_envs.bench()
+        out["envs"] = bench_envs.bench(repeats=a.repeats)
     if "fleets" in only:
         from mjquad.bench import sim as bench_sim
 
@@ -62,7 +56,7 @@ def cmd_bench(a: argparse.Namespace) -> int:
         from mjquad.bench import stream as bench_stream
 
         out["stream"] = bench_stream.bench(duration=a.stream_duration, record_rate=a.stream_record_rate)
-    if "safety" in only:  # issue 11: the avoidance filter's cost, only when asked for
+    if "safety" in only:  # the avoidance filter's cost, only when asked for
         from mjquad.bench import safety as bench_safety
 
         out["safety"] = bench_safety.bench()
@@ -75,7 +69,7 @@ def cmd_bench(a: argparse.Namespace) -> int:
 
         out["montecarlo"] = bench_sweep.montecarlo(runs=a.montecarlo_runs, duration=a.montecarlo_duration,
                                                    base=a.montecarlo_base)
-    if "faults" in only:  # the channel gate's cost (issue 13): only when asked for
+    if "faults" in only:  # the channel gate's cost: only when asked for
         from mjquad.bench import faults as bench_faults
 
         out["faults"] = bench_faults.bench(repeats=a.repeats)

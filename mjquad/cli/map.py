@@ -65,7 +65,7 @@ def cmd_map(a: argparse.Namespace) -> int:
         print(f"mjquad map: {len(sweep.points)} runs of {sweep.base_label}: {spec.y} x {spec.x}, {spec.repeats} a cell",
               file=sys.stderr)
         outcome = runner.run(sweep, a.out, workers=a.workers, scheduler=a.scheduler,
-                             keep_trajectories=a.keep_trajectories, progress=True, batched=a.batched,
+                             keep_trajectories=a.keep_trajectories, progress=True,
                              checkpoint=checkpoint, plugins=a.plugin)
         counts = ", ".join(f"{n} {s}" for s, n in sorted(outcome.statuses.items())) or "none"
         print(f"ran {outcome.ran} ({counts}); skipped {outcome.skipped} finished earlier; table {outcome.table}")

@@ -27,7 +27,7 @@ def cmd_sweep(a: argparse.Namespace) -> int:
         plot.check(sweep)
     print(f"mjquad sweep: {len(sweep.points)} runs of {sweep.base_label} over {', '.join(sweep.keys)}", file=sys.stderr)
     outcome = runner.run(sweep, a.out, workers=a.workers, scheduler=a.scheduler,
-                         keep_trajectories=a.keep_trajectories, progress=True, batched=a.batched,
+                         keep_trajectories=a.keep_trajectories, progress=True,
                          checkpoint=checkpoint, plugins=a.plugin)
     counts = ", ".join(f"{n} {s}" for s, n in sorted(outcome.statuses.items())) or "none"
     print(f"ran {outcome.ran} ({counts}); skipped {outcome.skipped} finished earlier; table {outcome.table}")
@@ -58,9 +58,6 @@ def add_run_options(p) -> None:
                    "vehicles or plants it registers are known by name (repeatable)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="set a scenario key in every run, after the file's [set] (repeatable)")
-    p.add_argument("--batched", action=argparse.BooleanOptionalAction, default=None,
-                   help="run compatible runs together in one process (mjquad.sim.batch; default: when installed); "
-                   "--no-batched: one run at a time (same rows)")
     p.add_argument("--checkpoint", default="60", metavar="SECONDS",
                    help="a run expected to take longer than SECONDS of wall time checkpoints that often into "
                    "DIR/.checkpoints, and the next start of a killed sweep resumes it from there (default 60; 0: none)")

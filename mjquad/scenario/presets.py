@@ -12,7 +12,7 @@ from mjquad.scenario.schema import FlightStackConfig, LossConfig
 HUMMINGBIRD_MOTOR_TAU = (0.0125, 0.025)
 CRAZYFLIE_MOTOR_TAU = 0.05  # s: the lower end of the 0.05-0.14 s measured (assets/crazyflie2/README.md)
 
-# Issue 10 C's effects in thesis-f-realistic: the Hummingbird's aerodynamics (asset README), a
+# The realistic effects in thesis-f-realistic: the Hummingbird's aerodynamics (asset README), a
 # 2 m/s wind with light Dryden turbulence (sigma_w = 0.5 m/s at 10 m), motion-capture / IMU grade
 # sensing (5 mm, 0.5 deg, 2 cm/s, 0.01 rad/s at 100 Hz, 10 ms old; scenario/realism.EFFECTS' values)
 # and a 5 % inertia mismatch. No mass or centre-of-mass mismatch: the thesis's physical leader has
@@ -86,8 +86,8 @@ PRESETS: dict[str, Scenario] = {
         duration=200.0,
         cutoff=0.5,
     ),
-    # Beyond the thesis (issue 10): thesis-f on the real Hummingbird: four rotors through the mixer,
-    # each limited to [0, f_max] (6.00 N), with RotorS's motor lag. Issue 10's aerodynamics, wind,
+    # Beyond the thesis: thesis-f on the real Hummingbird: four rotors through the mixer,
+    # each limited to [0, f_max] (6.00 N), with RotorS's motor lag. The aerodynamics, wind,
     # sensing and model mismatch join this preset as they are added.
     "thesis-f-realistic": Scenario(
         name="thesis-f-realistic",
@@ -119,7 +119,7 @@ PRESETS: dict[str, Scenario] = {
         duration=120.0,
         cutoff=0.01,
     ),
-    # Issue 13's network faults (not thesis runs). Agent 3 of topology f hears agents 1 and 2 only.
+    # Network faults (not thesis runs). Agent 3 of topology f hears agents 1 and 2 only.
     "faults-f": Scenario(
         name="faults-f",
         topology="f",
@@ -142,7 +142,7 @@ PRESETS: dict[str, Scenario] = {
         cutoff=0.1,
     ),
 }
-# Issue 11: formations, physical collisions and delay-aware avoidance (vehicle contacts on).
+# Formations, physical collisions and delay-aware avoidance (vehicle contacts on).
 PRESETS.update({
     # thesis-f in a V of 2 m spacing, opening towards +x (yaw 180 deg), so that each follower's slot
     # lies on its own side of the leader: no two paths cross (closest approach 2.0 m).

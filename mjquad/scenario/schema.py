@@ -369,7 +369,7 @@ class FleetConfig:
                                    choices=("delayed", "current"))
     vehicle: str = entry("hummingbird", "str", "the vehicle model of every agent",
                          choices=_registry_names("mjquad.vehicles.registry", "VEHICLES"))
-    # Issue 10: real vehicles. All off by default (the thesis presets command the wrench directly).
+    # Real vehicles. All off by default (the thesis presets command the wrench directly).
     actuation: str = entry("wrench", "str", "thrust and body torques act directly (the thesis), or are mixed "
                            "into four rotor thrusts (rotor limits and motor lag apply to these)", choices=ACTUATIONS)
     motor_tau: float = entry(0.0, "float", "rotors: first-order motor lag time constant (spin-up); 0 = instant",
@@ -794,7 +794,7 @@ class FaultConfig:
                      self.agent, self.silence, self.rotor)
 
 
-# --------------------------------------------------------------------------- realism (issue 10, part C)
+# --------------------------------------------------------------------------- realism
 # Aerodynamics, wind, sensing and model mismatch: every key off (or zero) by default, so a scenario
 # that does not name them runs bit for bit as before. The models are mjquad.vehicles.{aero, wind,
 # sensors, mismatch}; the vehicle constants they use are in each asset's README.

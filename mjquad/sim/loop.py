@@ -292,7 +292,7 @@ def _divergence(state: np.ndarray) -> str:
 
 
 class _Realism:
-    """Issue 10 C's effects of one run (each None when its table is off): mismatch edits the
+    """The realistic effects of one run (each None when its table is off): mismatch edits the
     compiled plant once; per tick the sensors turn the true state into the measured one, and the
     wind and aerodynamics give an external wrench held over the tick's physics steps."""
 
@@ -461,7 +461,7 @@ class _Loop:
         self.failure = None  # why a stage stopped the run (status "failed"), else None
         self.warning_text: list[str] = []  # MuJoCo's warning messages (mjwarnings.captured)
         self.n_ticks = int(round(sc.duration * sc.control_rate))
-        self.real = _Realism(sc, self.plant, topo.n_agents)  # issue 10 C: sensing, wind, aero, mismatch
+        self.real = _Realism(sc, self.plant, topo.n_agents)  # sensing, wind, aero, mismatch
         self.fused = None  # the compiled tick (mjquad.sim.kernel) where it covers the run; built before
         # the recorder, so a streamed run's files appear once the ticks are about to start
         if fused is not False and (fused or self.plant.name == "mujoco"):  # numba only imported for MuJoCo

@@ -4,9 +4,8 @@ The unit of work is a *batch*: a few runs sent to a worker together (cheap runs 
 the cost of a round trip is paid once per batch; a long run travels alone, so a finished run is
 on disk within seconds of its end). :func:`run_batch` runs on the worker and returns one row of
 measurements per run; a run that raises gives a row with status ``error`` and the exception's
-one-line text, and the batch goes on. Where :mod:`mjquad.sim.batch` is installed, the runs of a
-batch that may fly together (same fleet, rates and duration; seeds, delays and losses free) run
-as one batched simulation on the worker, each fleet's result bit-identical to its run alone.
+one-line text, and the batch goes on. A worker runs its batch's runs one after another, each
+``mjquad.run``'s own (the compiled tick: one core per worker process).
 
 Local: a :class:`concurrent.futures.ProcessPoolExecutor` on spawned processes (a forked child
 inherits the parent's solver state: DESIGN.md); the workers ignore SIGINT, so Ctrl-C reaches the
@@ -42,7 +41,6 @@ DASK_RETRIES = 3  # Dask reruns of a batch whose task raised (a dead worker's ta
 CONNECT_TIMEOUT = 5.0  # s: an unreachable scheduler is reported within this (the command, started, within 10 s)
 BATCH_STEPS = 20_000  # physics steps per batch (about a second of wall time): cheap runs travel together
 MAX_BATCH = 32  # runs a batch, one at a time
-MAX_FLEETS = 64  # runs a batch through the batched runner (B fleets ticking together)
 _SUMMARY_KEYS = ("t_c", "l2_norm", "final_error", "max_tilt_deg", "min_separation", "status_time", "sim_time")
 
 
@@ -58,35 +56,17 @@ class RunTask:
     checkpoint: float = 60.0  # s of wall time between its checkpoints
 
 
-def batched_available() -> bool:
-    """Whether the batched runner (:mod:`mjquad.sim.batch`: B fleets in one process) is installed;
-    found without importing it, so the parent process never imports the physics."""
-    import importlib.util
-
-    try:
-        return importlib.util.find_spec("mjquad.sim.batch") is not None
-    except (ImportError, ValueError):
-        return False
-
-
-def batches(tasks: list[RunTask], workers: int, batched: bool | None = None) -> list[list[RunTask]]:
-    """Tasks in grid order, grouped into the batches sent to the workers.
-
-    Batched runner: up to :data:`MAX_FLEETS` runs a batch, at least two batches per worker (the
-    runs of a batch tick in lockstep and finish together). Otherwise: about :data:`BATCH_STEPS`
-    physics steps a batch (a long run travels alone) and a few batches per worker."""
+def batches(tasks: list[RunTask], workers: int) -> list[list[RunTask]]:
+    """Tasks in grid order, grouped into the batches sent to the workers: about
+    :data:`BATCH_STEPS` physics steps a batch (a long run travels alone) and a few batches per worker."""
     if not tasks:
         return []
     alone = [[t] for t in tasks if t.checkpoint_dir is not None]  # a long, checkpointed run travels alone
     tasks = [t for t in tasks if t.checkpoint_dir is None]
     if not tasks:
         return alone
-    batched = batched_available() if batched is None else batched
-    if batched:
-        size = max(1, min(MAX_FLEETS, math.ceil(len(tasks) / (2 * max(1, workers)))))
-    else:
-        steps = max(1.0, max(t.scenario.duration * t.scenario.physics_rate for t in tasks))
-        size = max(1, min(MAX_BATCH, int(BATCH_STEPS // steps), math.ceil(len(tasks) / (4 * max(1, workers)))))
+    steps = max(1.0, max(t.scenario.duration * t.scenario.physics_rate for t in tasks))
+    size = max(1, min(MAX_BATCH, int(BATCH_STEPS // steps), math.ceil(len(tasks) / (4 * max(1, workers)))))
     return alone + [tasks[i:i + size] for i in range(0, len(tasks), size)]
 
 
@@ -163,53 +143,12 @@ def _writing(partial: Path) -> bool:
         return True
 
 
-def _run_group(batch_mod, group: list[RunTask]) -> list[dict]:
-    """Compatible runs as one batch (each fleet's result bit-identical to its run alone); if the
-    batch refuses or raises, each run alone, so every run gets its own row and error."""
-    if len(group) == 1 or _compiled_alone(group[0].scenario):
-        return [_run_one(t) for t in group]
-    t0 = time.perf_counter()
-    try:
-        results = batch_mod.run_batch([t.scenario for t in group], nthread=1)  # one core per worker process
-    except Exception:
-        return [_run_one(t) for t in group]
-    wall = (time.perf_counter() - t0) / len(group)
-    return [_row(t, r, wall) for t, r in zip(group, results)]
-
-
-def _compiled_alone(sc: Scenario) -> bool:
-    """Whether a run of ``sc`` alone ticks in compiled chunks (mjquad.sim.kernel: about 1.3x bare
-    mj_step, against the batch's 1.5x): then its group runs one at a time (the same rows, bit for
-    bit). A group differs only in seeds, delays, losses and gains, so one scenario decides."""
-    from mjquad.sim import loop
-
-    try:
-        fused = loop._Loop(loop.resolve(sc), None).fused
-    except Exception:  # the runs themselves will report it, each in its row
-        return False
-    return fused is not None
-
-
-def run_batch(tasks: list[RunTask], batched: bool = True) -> list[dict]:
-    """Run a batch on this worker; one row per task, in order. With ``batched``, uses
-    :mod:`mjquad.sim.batch` for the runs it can take together (:func:`mjquad.sim.batch.groups`);
-    one run at a time otherwise."""
+def run_batch(tasks: list[RunTask]) -> list[dict]:
+    """Run a batch on this worker, one run at a time; one row per task, in order."""
     from mjquad.viz.render import choose_gl_backend
 
     choose_gl_backend()  # a worker is an entry point: headless before mujoco is imported
-    batch_mod = None
-    if batched:
-        try:
-            from mjquad.sim import batch as batch_mod
-        except ImportError:
-            pass
-    if batch_mod is None or len(tasks) < 2 or any(t.checkpoint_dir is not None for t in tasks):
-        return [_run_one(t) for t in tasks]  # a checkpointed run ticks alone (runs.batches sends it alone)
-    rows: list = [None] * len(tasks)
-    for idx in batch_mod.groups([t.scenario for t in tasks]):
-        for i, row in zip(idx, _run_group(batch_mod, [tasks[i] for i in idx])):
-            rows[i] = row
-    return rows
+    return [_run_one(t) for t in tasks]
 
 
 def error_rows(tasks: list[RunTask], why: str) -> list[dict]:
@@ -238,7 +177,7 @@ def _terminate(pool: cf.ProcessPoolExecutor) -> None:
         p.join(5)
 
 
-def run_local(work: list[list[RunTask]], workers: int, on_done: Done, batched: bool = True, plugins: tuple = ()) -> None:
+def run_local(work: list[list[RunTask]], workers: int, on_done: Done, plugins: tuple = ()) -> None:
     """Run the batches on ``workers`` spawned processes, each importing ``plugins`` first;
     ``on_done(batch, rows)`` as each ends."""
     pending = dict(enumerate(work))
@@ -249,7 +188,7 @@ def run_local(work: list[list[RunTask]], workers: int, on_done: Done, batched: b
         pool = cf.ProcessPoolExecutor(max(1, min(workers, len(pending))), mp_context=ctx, initializer=_worker_start,
                                       initargs=(tuple(plugins),))
         try:
-            futures = {pool.submit(run_batch, b, batched): i for i, b in pending.items()}
+            futures = {pool.submit(run_batch, b): i for i, b in pending.items()}
             try:
                 for fut in cf.as_completed(futures):
                     on_done(pending.pop(futures[fut]), fut.result())
@@ -337,7 +276,7 @@ def _probe_identity(address: str, timeout: float) -> None:
     raise OSError(_one_line(exc))
 
 
-def run_dask(client, work: list[list[RunTask]], on_done: Done, retries: int = DASK_RETRIES, batched: bool = True,
+def run_dask(client, work: list[list[RunTask]], on_done: Done, retries: int = DASK_RETRIES,
              plugins: tuple = ()) -> None:
     """Run the batches on the cluster behind ``client`` (every worker importing ``plugins`` first);
     ``on_done(batch, rows)`` as each ends."""
@@ -351,7 +290,7 @@ def run_dask(client, work: list[list[RunTask]], on_done: Done, retries: int = DA
     futures = {}
     for i, b in enumerate(work):
         key = f"mjquad-sweep-{b[0].hash[:12]}-{uuid.uuid4().hex}"  # unique: seeded runs are never deduplicated
-        futures[client.submit(run_batch, b, batched, key=key, pure=False, retries=retries)] = i
+        futures[client.submit(run_batch, b, key=key, pure=False, retries=retries)] = i
     try:
         for fut in as_completed(list(futures), loop=client.loop):
             i = futures.pop(fut)

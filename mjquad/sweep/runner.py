@@ -39,12 +39,11 @@ def _check_out(out: Path) -> None:
 
 
 def run(sweep: Sweep, out: str | Path, *, workers: int | None = None, scheduler: str | None = None,
-        keep_trajectories: bool = False, progress: bool = False, client=None, batched: bool | None = None,
+        keep_trajectories: bool = False, progress: bool = False, client=None,
         checkpoint: float = CHECKPOINT_S, plugins=()) -> Outcome:
     """Run every point of ``sweep`` not yet in ``out``'s table, on local processes (``workers``,
     default every core) or the Dask scheduler at ``scheduler`` (or a ready ``client``).
-    ``batched``: run compatible runs together through :mod:`mjquad.sim.batch` (default: when it
-    is installed); False: one run at a time (same rows, bit for bit). ``checkpoint``: a run whose
+    ``checkpoint``: a run whose
     pre-flight estimate is over this many seconds of wall time streams into ``out/.checkpoints``
     and checkpoints that often; a killed sweep's next start resumes it there (0: none).
     ``plugins``: modules (names or ``.py`` files, :mod:`mjquad.core.plugins`) every worker imports
@@ -63,8 +62,7 @@ def run(sweep: Sweep, out: str | Path, *, workers: int | None = None, scheduler:
     if own_client:
         client = ex.connect(scheduler)  # unreachable: a ConfigError here, before anything is written
     try:
-        batched = ex.batched_available() if batched is None else bool(batched)
-        return _run(sweep, out, workers or ex.default_workers(), client, keep_trajectories, progress, batched,
+        return _run(sweep, out, workers or ex.default_workers(), client, keep_trajectories, progress,
                     float(checkpoint), plugins)
     finally:
         if own_client:
@@ -78,7 +76,7 @@ def _long(scenario, checkpoint: float) -> bool:
     return checkpoint > 0 and preflight.estimate(scenario).wall_s > checkpoint
 
 
-def _run(sweep: Sweep, out: Path, workers: int, client, keep: bool, progress: bool, batched: bool,
+def _run(sweep: Sweep, out: Path, workers: int, client, keep: bool, progress: bool,
          checkpoint: float, plugins: tuple = ()) -> Outcome:
     kinds = sweep.column_kinds()
     table = SweepTable(out, kinds)
@@ -100,12 +98,12 @@ def _run(sweep: Sweep, out: Path, workers: int, client, keep: bool, progress: bo
                 statuses[r["status"]] = statuses.get(r["status"], 0) + 1
             bar.update(bar.done + len(batch))
 
-        work = ex.batches(tasks, workers if client is None else _cluster_threads(client), batched)
+        work = ex.batches(tasks, workers if client is None else _cluster_threads(client))
         try:
             if client is None:
-                ex.run_local(work, workers, on_done, batched, plugins)
+                ex.run_local(work, workers, on_done, plugins)
             else:
-                ex.run_dask(client, work, on_done, batched=batched, plugins=plugins)
+                ex.run_dask(client, work, on_done, plugins=plugins)
         finally:
             path = table.compact()  # interrupted or not: what finished is in runs.parquet
     return Outcome(path, sum(statuses.values()), len(sweep.points) - len(tasks), statuses)

@@ -1,4 +1,4 @@
-"""``mjquad ablate``: the realism ladder of a scenario on MuJoCo (issue 10, item 9).
+"""``mjquad ablate``: the realism ladder of a scenario on MuJoCo.
 
 Rungs: the scenario as given (``ideal``), each effect of :data:`mjquad.scenario.realism.EFFECTS`
 alone on top of it, then all of them together (``all``); with other controllers (``--controller``),

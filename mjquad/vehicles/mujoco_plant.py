@@ -181,7 +181,7 @@ class MujocoPlant:
         call, as the free joints' generalised forces (``qfrc_applied``: translational dofs in world
         axes, rotational ones in body axes). The same as :meth:`apply_external` when the centre of
         mass is at the origin, without the per-body Jacobians ``xfrc_applied`` costs MuJoCo each
-        step (measured 8 us of a 36 us RK4 step of 4 vehicles). Issue 10 C's aerodynamics."""
+        step (measured 8 us of a 36 us RK4 step of 4 vehicles). The realistic aerodynamics."""
         q = self.data.qfrc_applied.reshape(self.n_agents, 6)
         q[:, 0:3] = force_world
         q[:, 3:6] = torque_body
