@@ -3,6 +3,7 @@ the site motors: the same run to rounding (two implementations, within stated to
 same bits run after run (one implementation, one machine), the same accelerations to 1e-9."""
 
 import dataclasses
+import json
 
 import mujoco
 import numpy as np
@@ -44,6 +45,9 @@ CASES = {
     "thesis-waypoints (virtual leader jumping)": dataclasses.replace(
         _short("thesis-waypoints"), leader=dataclasses.replace(scenario.preset("thesis-waypoints").leader, dwell=1.0)),
     "crazyflie-f (rotors, limits, motor lag)": _short("crazyflie-f"),
+    "the reference plant (3.24), driven through the Plant protocol": _short("thesis-f", plant="reference"),
+    "the reference plant on packets with a virtual leader": scenario.override(_short("thesis-helix", plant="reference"),
+                                                                             {"network.semantics": "packet"}),
     # f_max 2.2 N a rotor (hover 1.76 N): about 9 % of the records at a limit, the policy mixing
     "rotors at their limits, yaw-first, spin-up and spin-down lag": _fleet(
         _short("thesis-f"), actuation="rotors", actuator_limits=True, motor_tau=0.02, motor_tau_down=0.04,
@@ -290,10 +294,10 @@ def test_fused_tick_through_strided_xfrc_rows_agrees_with_the_numpy_tick():
         np.testing.assert_allclose(getattr(b, key), getattr(a, key), rtol=1e-9, atol=1e-12, err_msg=key)
 
 
-def test_fused_tick_covers_only_what_it_computes_the_same():
+def test_every_run_takes_the_compiled_tick():
     sc = _short("thesis-f", duration=0.1)
     assert sim._Loop(sim.resolve(sc), None).fused is not None
-    assert sim._Loop(sim.resolve(sc), "reference").fused is None
+    assert sim._Loop(sim.resolve(sc), "reference").fused.stepped  # any other plant: through the Plant protocol
     packet = dataclasses.replace(sc, network=dataclasses.replace(sc.network, semantics="packet"))
     assert sim._Loop(sim.resolve(packet), None).fused is not None  # packets: compiled
     current = _fleet(sc, derivative_source="current")  # erratum 1's current rates: compiled
@@ -509,19 +513,21 @@ def test_mjquad_no_compile_runs_the_same_code_as_plain_python(tmp_path):
     print("uncompiled == compiled bit for bit:", np.array_equal(a, b))
 
 
-def test_without_numba_a_run_ticks_in_numpy_and_says_so_in_one_line(tmp_path):
+def test_without_numba_the_same_tick_runs_as_python_and_says_so_in_one_line(tmp_path):
     import subprocess
     import sys
 
-    code = "import sys; sys.modules['numba'] = None\n" + _SWITCH_RUN.replace(
-        "from mjquad.sim import kernel\n", "").replace('"compiled": kernel.COMPILED, ', "")
-    out = tmp_path / "numpy.npy"
+    _, compiled, _ = _switched(tmp_path, {"MJQUAD_NO_COMPILE": "0"}, "compiled")
+    code = "import sys; sys.modules['numba'] = None\n" + _SWITCH_RUN
+    out = tmp_path / "python.npy"
     p = subprocess.run([sys.executable, "-c", code, str(out)], capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, p.stderr[-3000:]
-    assert '"fused": false' in p.stdout and '"status": "completed"' in p.stdout
+    assert json.loads(p.stdout.strip().splitlines()[-1]) == {"compiled": False, "fused": True, "chunks": False,
+                                                            "status": "completed"}
     lines = [x for x in p.stderr.splitlines() if x.startswith("mjquad:")]
-    assert len(lines) == 1 and "numba cannot be imported" in lines[0] and "ticking in numpy" in lines[0], p.stderr
+    assert len(lines) == 1 and "numba cannot be imported" in lines[0] and "runs as plain Python" in lines[0], p.stderr
     assert "Traceback" not in p.stderr
+    _close(np.load(out), compiled, "states")
 
 
 def test_cli_no_compile_flag(tmp_path):

@@ -1,7 +1,8 @@
 """The fused control tick: state extraction, publish, delivery, the thesis law, the torque map and
 the command write (site motors, xfrc_applied, or rotors through the mixer with its box, policy
-and spin-up/down lag), compiled with numba, for the common case of the closed loop
-(:class:`~mjquad.vehicles.mujoco_plant.MujocoPlant`, :class:`~mjquad.control.thesis.ThesisController`,
+and spin-up/down lag), compiled with numba, for every run: MuJoCo's plant in place, any other
+plant driven through the Plant protocol from Python each tick (:func:`stepped_arrays`), the
+kernel's own law (:class:`~mjquad.control.thesis.ThesisController`,
 ``signal`` or ``packet`` semantics (packets with losses and channel queues: :func:`packet_send`,
 :func:`packet_receive` on the network's own arrays, :meth:`Network.packet_arrays`), a physical or
 virtual leader, either ``derivative_source``, N >= 2), with formation offsets in the world
@@ -48,15 +49,21 @@ import math
 import os
 
 import mujoco
-import numba
 import numpy as np
-from llvmlite import ir
-from numba.core import types
-from numba.core import cgutils
-from numba.core import errors as numba_errors
-from numba.core.imputils import impl_ret_borrowed
-from numba.extending import intrinsic
-from numba.np.arrayobj import make_array, populate_array
+
+try:
+    import numba
+    from llvmlite import ir
+    from numba.core import types
+    from numba.core import cgutils
+    from numba.core import errors as numba_errors
+    from numba.core.imputils import impl_ret_borrowed
+    from numba.extending import intrinsic
+    from numba.np.arrayobj import make_array, populate_array
+except ImportError as exc:  # numba missing, or built against another numpy: this code runs as Python
+    numba, NUMBA_MISSING = None, exc
+else:
+    NUMBA_MISSING = None
 
 from mjquad.control import flight
 from mjquad.control.flight import GeometricStack, PidStack, StackController
@@ -64,7 +71,7 @@ from mjquad.control import options as law_options
 from mjquad.control.mixer import AT_LIMIT_RTOL
 from mjquad.control.protocol import Wrench
 from mjquad.control.safety import SafetyFilter, cbf_correction
-from mjquad.core.errors import StageFailure
+from mjquad.core.errors import ConfigError, StageFailure
 from mjquad.control.thesis import ThesisController
 from mjquad.network import faults
 from mjquad.network.layer import Delivery
@@ -77,7 +84,8 @@ NO_COMPILE_ENV = "MJQUAD_NO_COMPILE"
 
 # One switch runs this module's code as plain Python, for debugging (pdb, prints): the environment
 # variable MJQUAD_NO_COMPILE=1, set by the CLI's --no-compile; read when the module is imported.
-COMPILED = os.environ.get(NO_COMPILE_ENV, "0") in ("", "0")
+# Without numba the same code runs as Python too (mjquad.sim.loop says so on stderr, once).
+COMPILED = numba is not None and os.environ.get(NO_COMPILE_ENV, "0") in ("", "0")
 
 
 def _njit(**options):
@@ -97,25 +105,28 @@ reference_demand = _njit(cache=True)(flight.reference_demand)
 # the thesis law's options (control/options.py: station-keeping, integral action, observers), compiled
 terms_step = _njit(cache=True)(law_options.terms_step)
 
-COMPILE_ERRORS = (numba_errors.NumbaError,)  # what numba raises when it cannot type or lower a function
+# what numba raises when it cannot type or lower a function
+COMPILE_ERRORS = (numba_errors.NumbaError,) if numba is not None else ()
 
 _OK, _NON_FINITE, _TILT, _AHEAD = 0, 1, 2, 3
+STATE_COLUMNS = 12  # a plant stepped from Python hands the tick its (N, 12) thesis state as qpos
 REASONS = {_NON_FINITE: "non-finite state", _TILT: "roll or pitch beyond 85 deg"}
 
 
-@intrinsic
-def _guarded(typingctx, fn, model, data, n, ctx):
-    """``fn(model, data, n, ctx)``: :func:`mjquad.sim.guard.guarded_step` at address ``fn`` (all
-    integers), returning its code (0, or 1 on an mju_error)."""
+if COMPILED:
+    @intrinsic
+    def _guarded(typingctx, fn, model, data, n, ctx):
+        """``fn(model, data, n, ctx)``: :func:`mjquad.sim.guard.guarded_step` at address ``fn`` (all
+        integers), returning its code (0, or 1 on an mju_error)."""
 
-    def codegen(context, builder, signature, llargs):
-        ptr, i64 = ir.IntType(8).as_pointer(), ir.IntType(64)
-        f = builder.inttoptr(llargs[0], ir.FunctionType(ir.IntType(32), [ptr, ptr, i64, ptr]).as_pointer())
-        m, d, count, c = llargs[1:]
-        code = builder.call(f, [builder.inttoptr(m, ptr), builder.inttoptr(d, ptr), count, builder.inttoptr(c, ptr)])
-        return builder.sext(code, i64)
+        def codegen(context, builder, signature, llargs):
+            ptr, i64 = ir.IntType(8).as_pointer(), ir.IntType(64)
+            f = builder.inttoptr(llargs[0], ir.FunctionType(ir.IntType(32), [ptr, ptr, i64, ptr]).as_pointer())
+            m, d, count, c = llargs[1:]
+            code = builder.call(f, [builder.inttoptr(m, ptr), builder.inttoptr(d, ptr), count, builder.inttoptr(c, ptr)])
+            return builder.sext(code, i64)
 
-    return types.int64(fn, model, data, n, ctx), codegen
+        return types.int64(fn, model, data, n, ctx), codegen
 
 
 @_njit(cache=True)
@@ -156,6 +167,35 @@ def assemble(qpos, qvel, ang, tanc, s, nu, trig, max_tilt, grounded):
         s[i, 9] = p + tanc[n + i] * a
         s[i, 10] = cp * q - sp * r
         s[i, 11] = a / ct
+        if grounded[n + i] != 0:
+            continue
+        for j in range(12):
+            total += s[i, j]
+        tilt = max(tilt, abs(phi), abs(theta))
+    if not math.isfinite(total):
+        return _NON_FINITE
+    if tilt > max_tilt:
+        return _TILT
+    return _OK
+
+
+@_njit(cache=True)
+def assemble_state(x, rates, ang, tanc, s, nu, trig, max_tilt, grounded):
+    """A plant stepped from Python (:func:`stepped_arrays`): its (N, 12) thesis state ``x`` and body
+    rates ``rates`` (N, 3) as the tick's state, with ``ang``, ``tanc`` and ``trig`` as
+    :func:`angles` and :func:`assemble` make them; a divergence code, as assemble's."""
+    n = x.shape[0]
+    total = 0.0
+    tilt = 0.0
+    for i in range(n):
+        for j in range(12):
+            s[i, j] = x[i, j]
+        for j in range(3):
+            nu[i, j] = rates[i, j]
+        phi, theta = x[i, 3], x[i, 4]
+        ang[i], ang[n + i], ang[2 * n + i] = x[i, 5], phi, theta
+        tanc[i], tanc[n + i] = math.tan(phi), math.tan(theta)
+        trig[0, i], trig[1, i], trig[2, i], trig[3, i] = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta)
         if grounded[n + i] != 0:
             continue
         for j in range(12):
@@ -1052,31 +1092,30 @@ def _v1(ws, off, j):
     return ws[off[j]: off[j + 1]]
 
 
-@intrinsic
-def _rows(typingctx, a, cols):
-    """The contiguous 1-D ``a`` viewed as ``(a.size // cols, cols)``: what ``a.reshape((-1,
-    cols))`` gives, without its runtime call (numba's reshape calls a C helper, about 60 ns: a
-    tick takes some twenty such views)."""
-    if not (isinstance(a, types.Array) and a.ndim == 1 and a.layout == "C" and isinstance(cols, types.Integer)):
-        return None
-    ret = types.Array(a.dtype, 2, "C")
+if COMPILED:
+    @intrinsic
+    def _rows(typingctx, a, cols):
+        """The contiguous 1-D ``a`` viewed as ``(a.size // cols, cols)``: what ``a.reshape((-1,
+        cols))`` gives, without its runtime call (numba's reshape calls a C helper, about 60 ns: a
+        tick takes some twenty such views)."""
+        if not (isinstance(a, types.Array) and a.ndim == 1 and a.layout == "C" and isinstance(cols, types.Integer)):
+            return None
+        ret = types.Array(a.dtype, 2, "C")
 
-    def codegen(context, builder, signature, args):
-        src = make_array(signature.args[0])(context, builder, args[0])
-        out = make_array(ret)(context, builder)
-        intp = context.get_value_type(types.intp)
-        ncols = context.cast(builder, args[1], signature.args[1], types.intp)
-        shape = cgutils.pack_array(builder, [builder.sdiv(src.nitems, ncols), ncols], ty=intp)
-        strides = cgutils.pack_array(builder, [builder.mul(ncols, src.itemsize), src.itemsize], ty=intp)
-        populate_array(out, data=src.data, shape=shape, strides=strides, itemsize=src.itemsize, meminfo=src.meminfo,
-                       parent=src.parent)
-        return impl_ret_borrowed(context, builder, ret, out._getvalue())
+        def codegen(context, builder, signature, args):
+            src = make_array(signature.args[0])(context, builder, args[0])
+            out = make_array(ret)(context, builder)
+            intp = context.get_value_type(types.intp)
+            ncols = context.cast(builder, args[1], signature.args[1], types.intp)
+            shape = cgutils.pack_array(builder, [builder.sdiv(src.nitems, ncols), ncols], ty=intp)
+            strides = cgutils.pack_array(builder, [builder.mul(ncols, src.itemsize), src.itemsize], ty=intp)
+            populate_array(out, data=src.data, shape=shape, strides=strides, itemsize=src.itemsize, meminfo=src.meminfo,
+                           parent=src.parent)
+            return impl_ret_borrowed(context, builder, ret, out._getvalue())
 
-    return ret(a, cols), codegen
-
-
-if not COMPILED:
-    def _rows(a, cols):  # noqa: F811 - the intrinsic's plain form
+        return ret(a, cols), codegen
+else:
+    def _rows(a, cols):  # the intrinsic's plain form
         return a.reshape(-1, cols)
 
 
@@ -1177,8 +1216,11 @@ def _front(V, W, qpos, qvel, hist, hist_tan, k, lag, t, own_delay, period, max_t
     n, m = qpos.shape[0], readers.size
     packet = pk[_PACKET] != 0.0
     gated = cfg[_GATED] != 0
-    angles(qpos, ang, tanc)
-    code = assemble(qpos, qvel, ang, tanc, s, nu, trig, max_tilt, grounded)
+    if qpos.shape[1] == STATE_COLUMNS:  # a plant stepped from Python: its state as it gave it
+        code = assemble_state(qpos, qvel, ang, tanc, s, nu, trig, max_tilt, grounded)
+    else:  # MuJoCo's free joints
+        angles(qpos, ang, tanc)
+        code = assemble(qpos, qvel, ang, tanc, s, nu, trig, max_tilt, grounded)
     if code != _OK:
         return code
     if problem:
@@ -1565,14 +1607,31 @@ def law_of(ctrl):
     return ctrl, None, None
 
 
-def eligible(plant, ctrl, net, setup, gate=None) -> bool:
-    """Whether :class:`FusedTick` flies this run: a MuJoCo plant, its controller stage compiled or
-    Python's between the compiled halves of each tick (:func:`python_stage`)."""
+_PROTOCOL = ("state", "body_rates", "apply", "step", "set_agent_state")  # the Plant protocol's methods
+
+
+def stepped(plant) -> bool:
+    """Whether the tick drives ``plant`` through the Plant protocol from Python: any plant but
+    MuJoCo's own (whose arrays it reads and writes in place), including a MujocoPlant subclass
+    that overrides a method of the protocol (the tick would bypass it)."""
     from mjquad.vehicles.mujoco_plant import MujocoPlant
 
-    if gate is not None and not _gate_compiled(gate, plant, net):
-        return False
-    return type(plant) is MujocoPlant and net.n_agents >= 2 and net.history.buffer.ndim == 3
+    return not isinstance(plant, MujocoPlant) or any(getattr(type(plant), m) is not getattr(MujocoPlant, m)
+                                                     for m in _PROTOCOL)
+
+
+def stepped_arrays(plant):
+    """The arrays a plant stepped from Python shares with the tick (a :class:`PlantArrays`): its
+    (N, 12) state as ``qpos`` and its body rates (N, 3) as ``qvel``, copied in before each tick's
+    front half; the wrench ``[T, tau]`` (N, 4) as ``ctrl``, applied before its steps; no MuJoCo
+    model. Laid out as a MuJoCo plant's views, so that both share the compiled entries."""
+    from mjquad.vehicles.mujoco_plant import PlantArrays
+
+    n = plant.n_agents
+    q = np.array(plant.state(), dtype=np.float64)
+    v = np.array(plant.body_rates(), dtype=np.float64)
+    return PlantArrays(q, v, np.zeros((n, 4)), None, np.zeros(2 * 7, np.int32)[::2], np.zeros(0, np.int64), None, None,
+                       act=np.zeros(0), dynprm=np.zeros((0, 10)), xmat=np.zeros((n, 18))[:, :9], qfrc=np.zeros((n, 6)))
 
 
 def python_stage(ctrl, net, gate=None):
@@ -1602,13 +1661,6 @@ def _thrust_source(pa, plant) -> int:
     if pa.mixer is not None:
         return 0 if pa.act is not None and pa.act.size else 1
     return 3 if pa.ctrl is not None and plant.fleet.spec.actuator_limits else 2
-
-
-def _gate_compiled(gate, plant, net) -> bool:
-    """A gate the kernel flies: single-rotor failures only on rotor actuators."""
-    sc = gate.schedule
-    rotors = sc is not None and sc.rotor_cut is not None and bool(sc.rotor_cut.any())
-    return not rotors or bool(plant.rotors)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -1680,7 +1732,11 @@ class FusedTick:
         self.turning = formation if formation is not None and not formation.static and formation.leader is not None else None
         turned = formation is not None and not formation.static and formation.leader is None
         shadowed = gate is not None and gate.radio is not None and gate.radio.shadowing > 0.0  # packets only
-        pa = plant.arrays()
+        self.stepped = stepped(plant)
+        if self.stepped and aero is not None:
+            raise ConfigError(f"[aero]: plant {plant.name!r} is driven through the Plant protocol; the compiled "
+                              "aerodynamics act on MujocoPlant's own arrays (plant = 'mujoco', no method overridden)")
+        pa = stepped_arrays(plant) if self.stepped else plant.arrays()
         n, e = net.n_agents, net.n_channels
         self.n, self.max_tilt, self.rate = n, float(timing.max_tilt), float(timing.control_rate)
         self.max_error = float(timing.max_error)  # m: the consensus error that stops a run
@@ -1767,7 +1823,8 @@ class FusedTick:
         self.xfrc = pa.ctrl is None
         self.half_hold = 0.5 * timing.steps_per_control * timing.physics_dt  # the wrench is held this long
         self.out = pa.xfrc if self.xfrc else pa.ctrl
-        plant.bind_body_rates(f["truth_nu"] if truth else f["nu"])  # body_rates() reads the kernel's
+        if not self.stepped:
+            plant.bind_body_rates(f["truth_nu"] if truth else f["nu"])  # body_rates() reads the kernel's
         self.every, self.last, self.nstep = timing.controls_per_record, timing.n_ticks, timing.steps_per_control
         self.pa = pa
         q, v, hist = pa.qpos, pa.qvel, net.history
@@ -1781,11 +1838,12 @@ class FusedTick:
         self.python, self.label, self._back = python, label, None
         self._compile_back = functools.partial(_entry, k_back, q, v, self.F, self.fo, self.I, self.io, 0, self.out,
                                                self.half_hold, self.xfrc, self.lag_act, self.dynprm, pa.xmat, pa.qfrc)
-        self.step = functools.partial(mujoco.mj_step, plant.model, plant.data)  # (nstep=n): no plant frame
+        # (nstep=n): no plant frame; a plant driven from Python steps itself (its wrench applied by back)
+        self.step = plant.step if self.stepped else functools.partial(mujoco.mj_step, plant.model, plant.data)
         self.tick = self._tick_function()
         # uncompiled, or where MuJoCo's errors cannot be caught in compiled code (guard.unavailable()),
         # the ticks go from Python, mj_step through the bindings
-        self.chunks = COMPILED and guard.address() is not None and python is None
+        self.chunks = COMPILED and guard.address() is not None and python is None and not self.stepped
         self._ctx = guard.context()  # the guarded step's jump buffer and an error's message
         # ticks a chunk when the kernel writes the records: ~1 s of simulation, its delays at most 4 MB
         self.chunk = self.every * max(1, min(int(round(self.rate / self.every)), (1 << 19) // max(1, e * self.every)))
@@ -2093,7 +2151,8 @@ class FusedTick:
         wind, wind_row, xmat, qfrc = self.wind, f["wind"], pa.xmat, pa.qfrc
         safety, safety_tick, dv = self.safety, self._safety, f["dv"]
         shadow, shadowed = f["shadow"], f["shadow"].size > 0
-        call = self.python is not None
+        call, from_python = self.python is not None, self.stepped
+        cuts = self.gate if from_python and self.gate is not None else None
 
         def front(k: int):
             """Tick k up to its controller stage (all of it where the kernel's law is the stage):
@@ -2103,6 +2162,8 @@ class FusedTick:
                 plant.set_agent_state(0, leader.state(t))
                 if feedforward is not None:  # the kernel's law's (a Python controller has its own)
                     ff[:] = feedforward(t)
+            if from_python:  # the plant's state and body rates as it gives them
+                q[:], v[:] = plant.state(), plant.body_rates()
             if watched:  # the monitors, as in the chunks (the contact monitor every tick)
                 separation(q, pairs, sep, t)
                 if contacts is not None:
@@ -2150,6 +2211,10 @@ class FusedTick:
                 if code == _AHEAD:
                     raise RuntimeError("history read ahead of the newest published sample")
                 return record(k, t, s, None, None, REASONS.get(code) or plant.problem())
+            if from_python:  # the plant gets the tick's wrench (and a gate's rotor cuts), as on MuJoCo's ctrl
+                plant.apply(out[:, 0].copy(), out[:, 1:4].copy())
+                if cuts is not None and cuts.rotor_cut.any():
+                    plant.cut_rotors(cuts.rotor_cut)
             hist.latest = k
             if k % every == 0 or k == last:
                 if packet:

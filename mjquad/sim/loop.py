@@ -387,7 +387,7 @@ class Sensed:
 _said: set[str] = set()  # what the compiled tick's absence was already reported for
 
 
-def _unavailable(what: str, exc: BaseException, instead: str = "ticking in numpy instead") -> None:
+def _unavailable(what: str, exc: BaseException, instead: str) -> None:
     """One line on stderr, once a process: the compiled tick (or part of it) cannot be used."""
     line = f"mjquad: {what} ({type(exc).__name__}: {' '.join(str(exc).split())[:200]}); {instead}"
     if line not in _said:
@@ -396,17 +396,18 @@ def _unavailable(what: str, exc: BaseException, instead: str = "ticking in numpy
 
 
 def _kernel():
-    """mjquad.sim.kernel, or None when numba cannot be imported (said once on stderr)."""
-    try:
-        from mjquad.sim import kernel
-    except Exception as exc:  # numba missing, or built against another numpy
-        _unavailable("numba cannot be imported, so the compiled tick is unavailable", exc)
-        return None
+    """mjquad.sim.kernel; without numba its code runs as plain Python (said once on stderr)."""
+    from mjquad.sim import kernel
+
+    if kernel.NUMBA_MISSING is not None:
+        _unavailable("numba cannot be imported, so the tick is not compiled", kernel.NUMBA_MISSING,
+                     "it runs as plain Python (tens of times slower)")
     return kernel
 
 
 def _compiled(kernel, loop):
-    """The run's compiled tick, or None when numba cannot compile it (said once on stderr)."""
+    """The run's tick (:class:`mjquad.sim.kernel.FusedTick`); numba's failure to compile it is a
+    one-line ConfigError."""
     try:
         sc = loop.sc
         timing = kernel.Timing(sc.control_rate, sc.steps_per_control, sc.physics_dt, sc.controls_per_record,
@@ -424,13 +425,13 @@ def _compiled(kernel, loop):
             fused = kernel.FusedTick(loop.plant, loop.net, LawArrays.inert(loop.setup.topology, sc.gravity, v.mass, v.inertia),
                                      timing, loop.record, loop.setup.leader, None, monitors, *real, python=python,
                                      label=loop.controller_name)
-        if kernel.COMPILED and not fused.chunks and python is None:
+        if kernel.COMPILED and not fused.chunks and python is None and not fused.stepped:
             _unavailable("MuJoCo's errors cannot be caught in compiled code here", RuntimeError(guard.unavailable()),
                          "the compiled tick steps through the bindings instead")
         return fused
-    except kernel.COMPILE_ERRORS as exc:  # a numba typing or lowering error: reported, never a crash
-        _unavailable("numba could not compile the tick", exc)
-        return None
+    except kernel.COMPILE_ERRORS as exc:  # a numba typing or lowering error: one line, never a crash
+        raise ConfigError(f"numba could not compile the tick ({type(exc).__name__}: {' '.join(str(exc).split())[:200]}); "
+                          f"--no-compile (MJQUAD_NO_COMPILE=1) runs it as plain Python") from None
 
 
 class _Loop:
@@ -455,8 +456,9 @@ class _Loop:
         if _monitored(sc):
             self._monitors()
         self.gate = make_gate(sc, topo)
-        if any(f.rotor is not None for f in sc.faults) and not hasattr(self.plant, "cut_rotors"):
-            raise ConfigError(f"faults: one rotor's failure needs a plant with rotors; plant {self.plant.name!r} has none")
+        if any(f.rotor is not None for f in sc.faults) and not getattr(self.plant, "rotors", False):
+            raise ConfigError(f"faults: one rotor's failure needs rotors (fleet.actuation = 'rotors' on plant 'mujoco'); "
+                              f"plant {self.plant.name!r} with actuation {sc.fleet.actuation!r} has none")
         self.controller_name = _label(sc.controller if controller is None else controller)
         self.failure = None  # why a stage stopped the run (status "failed"), else None
         self.warning_text: list[str] = []  # MuJoCo's warning messages (mjwarnings.captured)
@@ -464,13 +466,8 @@ class _Loop:
         self.real = _Realism(sc, self.plant, topo.n_agents)  # sensing, wind, aero, mismatch
         self.fused = None  # the compiled tick (mjquad.sim.kernel) where it covers the run; built before
         # the recorder, so a streamed run's files appear once the ticks are about to start
-        if fused is not False and (fused or self.plant.name == "mujoco"):  # numba only imported for MuJoCo
-            kernel = _kernel()
-            if kernel is not None and kernel.eligible(self.plant, self.ctrl, self.net, setup, self.gate):
-                self.fused = _compiled(kernel, self)
-            if fused and self.fused is None:
-                raise ConfigError("fused = True: this run is not one the fused tick covers (mjquad.sim.kernel.eligible), "
-                                  "or numba is unavailable")
+        if fused is not False:
+            self.fused = _compiled(_kernel(), self)
         overdue = _overdue_age(sc, self.net)
         self.rotors = bool(getattr(self.plant, "rotors", False))  # rotor mode: rotor thrusts are recorded
         extras = rotor_extras(topo.n_agents) if self.rotors else None
