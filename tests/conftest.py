@@ -31,3 +31,37 @@ def thesis_f_3s():
 def thesis_f_3s_dir(thesis_f_3s, tmp_path_factory):
     """:func:`thesis_f_3s` saved as a result directory (treat as read-only; copy it to change it)."""
     return thesis_f_3s.save(tmp_path_factory.mktemp("shared") / "thesis-f-3s")
+
+
+_UNCOMPILED_RUN = """
+import pathlib, sys
+from mjquad.scenario import config
+from mjquad.sim import kernel, loop
+assert not kernel.COMPILED
+for folder in sys.argv[1:]:
+    d = pathlib.Path(folder)
+    loop.run(config.load_toml(d / "scenario.toml")).save(d / "result")
+"""
+
+
+def uncompiled(scenarios, folder):
+    """The Results of ``scenarios`` run by the same code uncompiled (MJQUAD_NO_COMPILE=1, one
+    subprocess; each scenario through its TOML, as a user would give it), saved under ``folder``
+    and loaded back: the reference a compiled run is compared with."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from mjquad.core.result import Result
+    from mjquad.scenario import config
+
+    dirs = []
+    for i, sc in enumerate(scenarios):
+        d = Path(folder) / f"uncompiled-{i}"
+        d.mkdir(parents=True)
+        (d / "scenario.toml").write_text(config.to_toml(sc))
+        dirs.append(d)
+    p = subprocess.run([sys.executable, "-c", _UNCOMPILED_RUN, *map(str, dirs)], capture_output=True, text=True,
+                       timeout=1800, env={**os.environ, "MJQUAD_NO_COMPILE": "1"})
+    assert p.returncode == 0, p.stderr[-3000:]
+    return [Result.load(d / "result") for d in dirs]

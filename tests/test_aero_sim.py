@@ -84,7 +84,9 @@ def _still_pair(aero_cfg, positions, vehicle="hummingbird"):
     m = loop.vehicle_spec(sc).mass
     plant.apply(np.full(2, m * G), np.zeros((2, 3)))
     real = loop._Realism(sc, plant, 2)
-    real.push(0, plant.state(), plant)
+    s = plant.state()  # tick 0's wrench from the model, onto the free joints (as the kernel's aero_wrench)
+    f, tb = real.aero.joint_wrench(s[:, 0:3], s[:, 6:9], plant.rotation(), plant.rotor_thrusts(), None, True)
+    plant.apply_joint_wrench(f, tb)
     mujoco.mj_forward(plant.model, plant.data)
     return plant, real, m
 

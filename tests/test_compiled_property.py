@@ -3,7 +3,7 @@ within the stated tolerance, for every key the compiled tick covers (topology, d
 parameters, torque map, transmission, rates, integrator, gains, seed, a virtual leader, rotor actuators with
 their limits, allocation policy and motor lag, packets with loss models and queues, formations in the
 world frame or turning with a virtual leader, with the separation and contact monitors, model mismatch, the channel gate: faults and radio range, sensing, aerodynamics and wind, the position observer, geometric flight stacks, the law's options, either derivative source). Runs the tick does not cover
-take the numpy tick in both modes (tests/test_kernel.py checks that path against the compiled one).
+are Python's between the compiled halves in both modes (tests/test_kernel.py, PYTHON_CASES).
 
 Drawn with a fixed seed: a few cases in the quick suite, more under ``-m slow``.
 """

@@ -83,7 +83,7 @@ def test_an_unstable_leader_integral_is_refused():
 
 def test_the_compiled_tick_flies_the_options():
     sc = override(dataclasses.replace(preset("thesis-f"), duration=1.0), PI)
-    assert loop._Loop(loop.resolve(sc), None).fused is not None  # tests/test_kernel.py: against the numpy tick
+    assert loop._Loop(loop.resolve(sc), None).fused.python is None  # compiled (tests/test_kernel.py: against uncompiled)
 
 
 def _leader_sag(sc, seconds):

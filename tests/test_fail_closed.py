@@ -253,20 +253,24 @@ def breaks_at_one_second():
     mujoco.set_mjcb_control(None)
 
 
-def test_mujoco_raising_inside_the_compiled_chunks_fails_the_run_as_the_numpy_tick_does(breaks_at_one_second,
-                                                                                         tmp_path):
+def _ticked(sc, **kw):
+    """``sc`` ticked from Python (a watched run: never in chunks), mj_step through the bindings."""
+    return sim.run(sc, watch=lambda view: None, **kw)
+
+
+def test_mujoco_raising_inside_the_compiled_chunks_fails_the_run_as_the_bindings_do(breaks_at_one_second, tmp_path):
     sc = _short()
     loop = sim._Loop(sim.resolve(sc), None)
     assert loop.fused is not None and loop.fused.chunks  # compiled chunks: mj_step called from compiled code
     breaks_at_one_second(loop.plant.model.nbody)
-    compiled, numpy_tick = sim.run(sc), sim.run(sc, fused=False)
-    for r in (compiled, numpy_tick):
+    compiled, ticked = sim.run(sc), _ticked(sc)
+    for r in (compiled, ticked):
         assert r.status == "failed"
         assert r.reason == "MuJoCo error in mj_step: mj_step: invalid integrator", r.reason
         assert r.status_time == pytest.approx(1.0, abs=2e-3)
         assert r.times[-1] == pytest.approx(1.0, abs=2e-3) and np.isfinite(r.states).all()
-    assert compiled.status_time == numpy_tick.status_time and compiled.times.size == numpy_tick.times.size
-    np.testing.assert_allclose(compiled.states, numpy_tick.states, rtol=1e-9, atol=1e-9)
+    assert compiled.status_time == ticked.status_time and compiled.times.size == ticked.times.size
+    assert np.array_equal(compiled.states, ticked.states)  # the same code, stepped from C or from Python
     back = Result.load(compiled.save(tmp_path / "run"))
     assert back.status == "failed" and back.reason == compiled.reason and back.times.size == compiled.times.size
 
@@ -296,14 +300,15 @@ def test_without_the_guard_the_compiled_tick_steps_through_the_bindings_and_says
                    "_setjmp here); the compiled tick steps through the bindings instead"], err
     r = sim.run(_short(duration=0.2))
     assert r.status == "completed"
-    np.testing.assert_allclose(r.states, sim.run(_short(duration=0.2), fused=False).states, rtol=1e-9, atol=1e-9)
+    monkeypatch.undo()
+    assert np.array_equal(r.states, sim.run(_short(duration=0.2)).states)  # the chunks' bits
 
 
 @pytest.mark.parametrize("error", [ValueError, KeyboardInterrupt])
-def test_a_mujoco_callback_s_exception_inside_the_compiled_chunks_is_what_the_numpy_tick_gives(error):
-    """A user's mjcb_control raising inside mj_step: the bindings raise it out of mj_step (the
-    numpy tick), and the compiled chunks raise the same exception; a KeyboardInterrupt then ends the
-    run as interrupted, with the samples before its chunk."""
+def test_a_mujoco_callback_s_exception_inside_the_compiled_chunks_is_what_the_bindings_give(error):
+    """A user's mjcb_control raising inside mj_step: the bindings raise it out of mj_step (a run
+    ticked from Python), and the compiled chunks raise the same exception; a KeyboardInterrupt then
+    ends the run as interrupted, with the samples before its chunk."""
     sc = _short()
     loop = sim._Loop(sim.resolve(sc), None)
     assert loop.fused is not None and loop.fused.chunks
@@ -316,12 +321,12 @@ def test_a_mujoco_callback_s_exception_inside_the_compiled_chunks_is_what_the_nu
     mujoco.set_mjcb_control(callback)
     try:
         outcomes = []
-        for fused in (None, False):
+        for run in (sim.run, _ticked):  # in compiled chunks, and ticked from Python through the bindings
             if error is ValueError:
                 with pytest.raises(ValueError, match="a user's callback"):
-                    sim.run(sc, fused=fused)
+                    run(sc)
             else:
-                r = sim.run(sc, fused=fused)
+                r = run(sc)
                 assert r.status == "interrupted" and np.isfinite(r.states).all()
                 outcomes.append(r.times[-1])
     finally:

@@ -110,7 +110,7 @@ def test_silent_channel_drops_the_term_or_holds_the_last_message(semantics):
 
 def test_until_its_time_a_fault_changes_no_bit_of_the_run():
     base = dataclasses.replace(S.preset("thesis-f"), duration=2.0)
-    plain = loop.run(base)  # both compiled (tests/test_kernel.py: the gate against the numpy tick)
+    plain = loop.run(base)  # (tests/test_kernel.py: the gate compiled against uncompiled)
     gated = loop.run(dataclasses.replace(base, faults=(FaultConfig(time=1.0, kind="link-down", until=1.5,
                                                                    links=((1.0, 0.0),)),)))
     i = int(np.searchsorted(plain.times, 1.0))

@@ -42,8 +42,8 @@ def _step_response(preset: str, step: float, duration: float, rate: float = 500.
     """Agent 1 of ``preset``'s fleet on stack ``kind``, holding, then its x setpoint stepped by
     ``step`` at t = 1 s (MuJoCo, the scenario's actuation); the others hold. ``(t - 1 s, x / step)``."""
     sc = config.override(config.preset(preset), {"duration": duration})
-    loop = sim._Loop(sim.resolve(sc), None, fused=False)
-    plant, n = loop.plant, loop.setup.topology.n_agents
+    setup = sim.resolve(sc)
+    plant, n = sim.make_plant(setup), setup.topology.n_agents
     v = sim.vehicle_spec(sc)
     stack = flight.make_stack(kind, v, sc.gravity, 1.0 / rate, (n,))
     s0 = plant.state()

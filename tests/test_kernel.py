@@ -1,6 +1,7 @@
-"""The fused tick (mjquad.sim.kernel) against the numpy tick, and the xfrc transmission against
-the site motors: the same run to rounding (two implementations, within stated tolerances), the
-same bits run after run (one implementation, one machine), the same accelerations to 1e-9."""
+"""The tick (mjquad.sim.kernel) compiled against the same code uncompiled (MJQUAD_NO_COMPILE=1), and
+the xfrc transmission against the site motors: the same run to rounding (numba's code against
+Python's, within a stated tolerance), the same bits run after run (one implementation, one
+machine), the same accelerations to 1e-9."""
 
 import dataclasses
 import json
@@ -16,6 +17,8 @@ from mjquad.scenario.schema import FaultConfig, GraphConfig, InitialConfig
 from mjquad.sim import kernel
 from mjquad.sim import loop as sim
 from mjquad.vehicles import fleet as fleet_mod
+
+from conftest import uncompiled
 
 
 def _short(name: str, duration: float = 2.0, **changes) -> scenario.Scenario:
@@ -188,9 +191,9 @@ STACKED = [name for name in CASES if "stacks" in name]
 SATURATING = ("rotors at their limits, yaw-first, spin-up and spin-down lag", "rotors at their limits, clipped, instant")
 
 
-# Two implementations of the tick (numpy's SIMD loops and the BLAS against numba's libm math and
-# sums in order) round differently in the last bit; over these seconds of flight the largest
-# difference measured is below 1e-13 relative to each array's scale. Stated: 1e-9 of the scale.
+# The same code compiled and as Python (numba's LLVM may contract a multiply and an add, or reorder
+# nothing else): over these seconds of flight the largest difference measured is below 1e-13
+# relative to each array's scale. Stated: 1e-9 of the scale.
 REL = 1e-9
 
 
@@ -205,9 +208,9 @@ def _close(got, want, key):
 
 
 @pytest.mark.parametrize("name", list(CASES))
-def test_fused_tick_agrees_with_the_numpy_tick_to_rounding(name):
+def test_the_compiled_tick_agrees_with_the_same_code_uncompiled(name, tmp_path):
     sc = CASES[name]
-    a, b = sim.run(sc, fused=False), sim.run(sc, fused=True)
+    (a,), b = uncompiled([sc], tmp_path), sim.run(sc)
     assert (a.status, a.status_time, a.reason) == (b.status, b.status_time, b.reason)
     np.testing.assert_array_equal(b.times, a.times)
     for key in ("states", "inputs", "actuators"):
@@ -225,7 +228,7 @@ def test_fused_tick_agrees_with_the_numpy_tick_to_rounding(name):
     if name in SATURATING:  # the mixer's policy is what is compared
         assert a.extra["saturated"].mean() > 0.05
     if name.startswith("radio shadowing"):  # what is compared happened: messages lost to shadowing
-        plain = sim.run(scenario.override(sc, {"network.radio.shadowing": 0.0}), fused=True)
+        plain = sim.run(scenario.override(sc, {"network.radio.shadowing": 0.0}))
         assert a.channels["dropped"].sum() > plain.channels["dropped"].sum() + 100
     if name.startswith("packets"):  # what is compared happened: messages reordered, lost, queued
         assert a.channels["reordered"].sum() > 0 or a.channels["dropped"].sum() > 0
@@ -250,10 +253,10 @@ def test_fused_tick_agrees_with_the_numpy_tick_to_rounding(name):
         after = a.extra["rotor_commands"][np.searchsorted(a.times, 1.01), 1]  # rotor 2 stopped, the others on
         assert after[2] == 0.0 and after.min(initial=1.0, where=np.arange(4) != 2) > 0.05
     if "turning" in name:  # what is compared happened: the turned offsets changed the flight
-        world = sim.run(scenario.override(sc, {"formation.frame": "world"}), fused=True)
+        world = sim.run(scenario.override(sc, {"formation.frame": "world"}))
         assert np.abs(world.states[-1, :, 0:3] - a.states[-1, :, 0:3]).max() > 1e-2
     if name.startswith("options"):  # what is compared happened: the options changed the flight
-        thesis = sim.run(dataclasses.replace(sc, controller_options=()), fused=True)
+        thesis = sim.run(dataclasses.replace(sc, controller_options=()))
         assert np.abs(thesis.states[-1, :, 0:3] - a.states[-1, :, 0:3]).max() > 1e-3
     if name in STACKED:  # what is compared happened: the stacks flew (no thesis inputs), and moved the fleet
         assert np.isnan(a.inputs).all() and np.ptp(a.states[:, 1:, 0:3], axis=0).max() > 0.05
@@ -279,16 +282,16 @@ def _same_figures(got, want, key):
 
 @pytest.mark.parametrize("name", ["thesis-tv-random (held random delays)", "rgg:40:6 (14 links each: numpy's pairwise sums)"])
 def test_the_fused_tick_gives_the_same_bits_run_after_run(name):
-    a, b = sim.run(CASES[name], fused=True), sim.run(CASES[name], fused=True)
+    a, b = sim.run(CASES[name]), sim.run(CASES[name])
     for key in ("times", "states", "inputs", "actuators"):
         np.testing.assert_array_equal(getattr(b, key), getattr(a, key), err_msg=key)
 
 
-def test_fused_tick_through_strided_xfrc_rows_agrees_with_the_numpy_tick():
+def test_the_tick_through_strided_xfrc_rows_agrees_uncompiled(tmp_path):
     """xfrc_applied's vehicle rows are a strided view at six agents (the compiled signature of such a
     view must be found, not only compiled)."""
     sc = _fleet(_short("thesis-ring6"), transmission="xfrc")
-    a, b = sim.run(sc, fused=False), sim.run(sc, fused=True)
+    (a,), b = uncompiled([sc], tmp_path), sim.run(sc)
     assert a.status == b.status == "completed"
     for key in ("states", "inputs", "actuators"):
         np.testing.assert_allclose(getattr(b, key), getattr(a, key), rtol=1e-9, atol=1e-12, err_msg=key)
@@ -355,11 +358,17 @@ PYTHON_CASES = {  # runs whose controller stage is Python's, between the compile
 
 
 @pytest.mark.parametrize("name", list(PYTHON_CASES))
-def test_a_python_controller_stage_between_the_compiled_halves_agrees_with_the_numpy_tick(name):
+def test_a_python_controller_stage_between_the_compiled_halves_agrees_with_the_compiled_law(name, tmp_path):
+    """A user's function around the thesis law flies as the kernel's own law does (its numpy law
+    against the compiled one, to rounding); the thesis law that is Python's stage (offsets turning
+    on packets) as the same code uncompiled."""
     sc, ctrl = PYTHON_CASES[name]
     loop = sim._Loop(sim.resolve(sc), None, ctrl)
     assert loop.fused is not None and loop.fused.python is not None and not loop.fused.chunks
-    a, b = sim.run(sc, controller=ctrl, fused=False), sim.run(sc, controller=ctrl, fused=True)
+    b = sim.run(sc, controller=ctrl)
+    a = uncompiled([sc], tmp_path)[0] if ctrl is None else sim.run(sc)
+    if ctrl is not None:
+        assert sim._Loop(sim.resolve(sc), None).fused.python is None  # the reference: the kernel's own law
     assert a.status == b.status == "completed"
     for key in ("states", "inputs", "actuators"):
         _close(getattr(b, key), getattr(a, key), key)
@@ -367,16 +376,14 @@ def test_a_python_controller_stage_between_the_compiled_halves_agrees_with_the_n
         np.testing.assert_array_equal(b.extra[key], a.extra[key], err_msg=key)
     for key, value in a.channels.items():
         np.testing.assert_array_equal(b.channels[key], value, err_msg=key)
-    if ctrl is not None:  # what is compared happened: the user's stage flew the thesis law's flight
-        _close(b.states, sim.run(sc, fused=True).states, "states")
 
 
 @pytest.mark.parametrize("safety", [False, True])
-def test_fused_tick_diverges_like_the_numpy_tick(safety):
+def test_the_compiled_tick_diverges_as_uncompiled(safety, tmp_path):
     sc = _short("thesis-f", duration=5.0, gains="k2=0.26,0.43;k4=11,20,9.8,1.4")  # tilts past 85 deg at 2.3 s
-    if safety:  # the filter's counters stop where the numpy tick's do
+    if safety:  # the filter's counters stop where the uncompiled run's do
         sc = scenario.override(sc, {"safety.mode": "delay-aware", "safety.graph": "consensus", "safety.distance": 3.0})
-    a, b = sim.run(sc, fused=False), sim.run(sc, fused=True)
+    (a,), b = uncompiled([sc], tmp_path), sim.run(sc)
     assert a.status == b.status == "diverged"
     assert (a.status_time, a.reason) == (b.status_time, b.reason)
     _close(b.states, a.states, "states")
@@ -426,8 +433,27 @@ def test_xfrc_transmission_over_a_run_stays_far_below_a_centimetre():
     gap = np.abs(site.states[..., :3] - xfrc.states[..., :3]).max()
     print(f"site vs xfrc over 20 s: {gap:.3g} m")
     assert 0.0 < gap < 1e-4, gap
-    short = _fleet(_short("thesis-f", duration=3.0), transmission="xfrc")  # the numpy route writes the same wrench
-    np.testing.assert_allclose(sim.run(short, fused=False).states, sim.run(short).states, rtol=0, atol=1e-9)
+    # MujocoPlant.apply's own xfrc write (numpy: a subclass overriding the protocol is driven
+    # through it) gives the kernel's to rounding
+    short = _fleet(_short("thesis-f", duration=3.0), transmission="xfrc")
+    np.testing.assert_allclose(sim.run(short, plant=_through_the_protocol()).states, sim.run(short).states, rtol=0,
+                               atol=1e-9)
+
+
+def _through_the_protocol() -> str:
+    """A registered plant: MujocoPlant with ``step`` overridden (the same steps), so the tick drives
+    it through the Plant protocol, its own ``apply`` writing the command."""
+    from mjquad.vehicles.mujoco_plant import MujocoPlant, fleet_spec
+    from mjquad.vehicles.registry import PLANTS
+
+    class Protocol(MujocoPlant):
+        def step(self, n):
+            super().step(n)
+
+    name = "test-mujoco-through-the-protocol"
+    if name not in PLANTS:
+        PLANTS.register(name, lambda ctx: Protocol(fleet_mod.build_cached(fleet_spec(ctx)), ctx.allocation))
+    return name
 
 
 def test_compiled_chunks_are_the_path_taken_and_call_mj_step():

@@ -1,6 +1,6 @@
 """Checkpoints and resume: a run checkpointed at a tick, built afresh and restored there, ends
 with the uninterrupted run's result bit for bit (every recorded array, channel counter, status
-and meta but the wall time), on every preset's path (the compiled tick, the numpy tick, rotors,
+and meta but the wall time), on every preset (the compiled chunks, a Python controller stage, rotors,
 sensing, wind, faults, radio, formations, the safety filter, a virtual leader) and on features no
 preset has; `mjquad run --resume` finishes a SIGKILLed run from its folder."""
 
@@ -80,7 +80,7 @@ def _checkpointed(sc, tmp_path: Path, at: float) -> tuple[Result, int]:
     return first, taken[0]
 
 
-QUICK = ("thesis-f", "thesis-f-realistic")  # the compiled tick; the numpy tick with rotors, sensing, wind, aero
+QUICK = ("thesis-f", "thesis-f-realistic")  # the ideal vehicle; rotors, sensing, wind, aero
 EXTRA = {  # features no preset combines: packets with loss, the observer, beacons, switching graphs
     "packets-loss": ("thesis-tv-random", {"network.semantics": "packet", "network.message_rate": 50.0,
                                           "network.loss.model": "bernoulli", "network.loss.p": 0.2}),

@@ -1,5 +1,6 @@
 """rgg:N:R, the geometric graph on the sphere-5.6 layout: links exactly the pairs within R."""
 
+import dataclasses
 import itertools
 
 import numpy as np
@@ -64,3 +65,15 @@ def test_rgg_bad_specs_are_one_line_config_errors(spec):
 def test_rgg_with_followers_out_of_reach_is_refused():
     with pytest.raises(TopologyError, match="does not reach"):
         topology.resolve("rgg:64:0.5")
+
+
+def test_a_scenario_file_names_an_rgg_topology(tmp_path):
+    """``topology = "rgg:N:R"`` in a TOML file is the catalog's graph, not a path beside the file."""
+    from mjquad.scenario import config
+    from mjquad.sim import loop
+
+    sc = dataclasses.replace(config.preset("thesis-ring6"), topology="rgg:12:6.5")
+    (tmp_path / "s.toml").write_text(config.to_toml(sc))
+    back = config.load_toml(tmp_path / "s.toml")
+    assert back.topology == "rgg:12:6.5" and back == sc
+    assert loop.resolve(back).topology.n_agents == 12

@@ -9,13 +9,15 @@ from mjquad.bench.scale import scenario_for
 from mjquad.sim import loop as sim
 from mjquad.sim import preflight
 
+from conftest import uncompiled
 
-def test_xfrc_fleet_of_64_on_rgg_fused_matches_the_numpy_tick():
+
+def test_xfrc_fleet_of_64_on_rgg_compiled_matches_the_same_code_uncompiled(tmp_path):
     sc = scenario_for(64, "rgg", 0.3)
-    a, b = sim.run(sc, fused=False), sim.run(sc)
+    (a,), b = uncompiled([sc], tmp_path), sim.run(sc)
     assert a.status == b.status == "completed"
     np.testing.assert_allclose(b.states, a.states, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(b.inputs[0], a.inputs[0], rtol=1e-12, atol=1e-15)  # two implementations: rounding
+    np.testing.assert_allclose(b.inputs[0], a.inputs[0], rtol=1e-12, atol=1e-15)  # numba's code against Python's
 
 
 def test_preflight_costs_the_xfrc_route_without_actuators_or_n_squared_steps():

@@ -69,7 +69,7 @@ def neighbour_pd():
     CONTROLLERS.unregister("test-neighbour-pd")
 
 
-@pytest.mark.slow  # 120 s of thesis-f on the numpy tick, about 25 s
+@pytest.mark.slow  # 60 s of thesis-f, the user's controller between the compiled halves
 def test_user_controller_by_name_flies_thesis_f_through_the_delayed_network(neighbour_pd):
     sc = dataclasses.replace(scenario.preset("thesis-f"), duration=60.0)
     r = sim.run(dataclasses.replace(sc, controller=neighbour_pd))  # by name, from the scenario

@@ -101,7 +101,7 @@ def test_live_window_flies_the_scenario_and_saves_what_a_run_gives(display, tmp_
     live = Result.load(out)
     alone = mjquad.run("thesis-f", duration=4)
     assert live.states.shape == alone.states.shape
-    # The window only watches: the flight is the run's (the numpy tick, to rounding of the compiled one).
+    # The window only watches: the flight is the run's (ticked from Python, the same code as the chunks).
     np.testing.assert_allclose(live.states, alone.states, rtol=0, atol=1e-9)
 
 

@@ -33,9 +33,9 @@ def cases(sim_seconds: float) -> dict:
         "dryden_wind+body_drag": {"aero": S.AeroConfig(body_drag=True), "wind": wind},
         "sensing": {"sensing": _SENSING},
         "mismatch": {"mismatch": S.MismatchConfig(mass=0.05, spread=0.02)},
-        # the law's options (control/options.py; the numpy tick, as every effect here)
+        # the law's options (control/options.py)
         "controller_options": {"controller_options": REALISTIC_PI_OPTIONS},
-        # the law as a 50 Hz outer loop over the se3 stack at 500 Hz (control/flight.py; the numpy tick)
+        # the law as a 50 Hz outer loop over the se3 stack at 500 Hz (control/flight.py)
         "flight_stack_se3": {"flight_stack": S.FlightStackConfig(kind="se3")},
         # the same, the law flying an onboard reference that the stack tracks
         "flight_stack_se3_reference": {"flight_stack": S.FlightStackConfig(kind="se3", setpoints="reference")},

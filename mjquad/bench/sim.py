@@ -7,8 +7,7 @@ load falls on both alike; medians and the spread (min, max) of the ratios are re
 time and of this process's CPU time (the figure that holds on a loaded machine).
 
 Figures: the presets' path (RK4 at 1 kHz, the fused tick, golden bits), the same with
-``integrator = "Euler"`` (one model evaluation a step instead of four), the numpy tick (the
-figure before the fused tick), and for each integrator the largest position gap to the reference
+``integrator = "Euler"`` (one model evaluation a step instead of four), and for each integrator the largest position gap to the reference
 plant (3.24) over the full 120 s run (the goal: 1 cm). Plain dicts, seconds.
 """
 
@@ -80,11 +79,11 @@ def hover_steps(sc: scenario.Scenario, steps: int):
     return bare
 
 
-def loop_vs_bare(sc: scenario.Scenario, repeats: int, fused: bool | None = None, controller=None) -> dict:
+def loop_vs_bare(sc: scenario.Scenario, repeats: int, controller=None) -> dict:
     """Wall per simulated second of ``sim.run(sc)`` (with ``controller``, a factory, where given)
     against bare mj_step, alternated."""
     steps = int(round(sc.duration * sc.physics_rate))
-    r = alternate(lambda: sim.run(sc, fused=fused, controller=controller), hover_steps(sc, steps), repeats)
+    r = alternate(lambda: sim.run(sc, controller=controller), hover_steps(sc, steps), repeats)
     return {"integrator": sc.integrator, "loop_wall_per_sim_s": r["subject_s"] / sc.duration,
             "bare_mj_step_wall_per_sim_s": r["baseline_s"] / sc.duration, "ratio_to_bare_mj_step": r["ratio"],
             "ratio_spread": [r["ratio_min"], r["ratio_max"]], "rounds": r["rounds"],
@@ -100,15 +99,14 @@ def reference_gap(sc: scenario.Scenario, reference=None) -> tuple[float, object]
 
 
 def bench(repeats: int = 3, sim_seconds: float = 10.0, gap: bool = True) -> dict:
-    """thesis-f for ``sim_seconds``: the presets' path, Euler, and the numpy tick, each against
-    bare mj_step of its own model; the reference-plant gaps over 120 s when ``gap``."""
+    """thesis-f for ``sim_seconds``: RK4 and Euler, each against bare mj_step of its own model; the
+    reference-plant gaps over 120 s when ``gap``."""
     base = scenario.preset("thesis-f")
     sc = dataclasses.replace(base, duration=sim_seconds)
     out = {"scenario": "thesis-f", "sim_seconds": sim_seconds, "load": load(),
            "goal_ratio": GOAL_RATIO, "goal_real_time_factor": GOAL_REAL_TIME}
     out["rk4_fused"] = loop_vs_bare(sc, repeats)
     out["euler_fused"] = loop_vs_bare(dataclasses.replace(sc, integrator="Euler"), repeats)
-    out["rk4_numpy_tick"] = loop_vs_bare(sc, max(1, repeats - 1), fused=False)
     if gap:
         g_rk4, ref = reference_gap(base)
         g_euler, _ = reference_gap(dataclasses.replace(base, integrator="Euler"), ref)
@@ -125,11 +123,9 @@ def bench(repeats: int = 3, sim_seconds: float = 10.0, gap: bool = True) -> dict
 
 
 def path(sc: scenario.Scenario) -> str:
-    """Which tick a run of ``sc`` takes: ``compiled``, ``compiled around a Python controller``
-    (its controller stage called between the compiled halves of each tick) or ``numpy tick``."""
+    """How the tick flies a run of ``sc``: ``compiled``, or ``compiled around a Python controller``
+    (its controller stage called between the compiled halves of each tick)."""
     fused = sim._Loop(sim.resolve(sc), None).fused
-    if fused is None:
-        return "numpy tick"
     return "compiled" if fused.python is None else "compiled around a Python controller"
 
 
@@ -155,7 +151,7 @@ def presets(repeats: int = 3, sim_seconds: float = 5.0) -> dict:
     return out
 
 
-VARIANTS = {  # compiled features, each on its default path and on the numpy tick
+VARIANTS = {  # features beyond the presets, each against bare mj_step
     "crazyflie-f (rotors)": ("crazyflie-f", {}),
     "thesis-tv-random packets": ("thesis-tv-random", {"network.semantics": "packet"}),
     "thesis-tv-random packets 50 Hz 5 % loss": ("thesis-tv-random", {
@@ -188,26 +184,24 @@ def _hover(ctx):
 
 
 def python_stage(repeats: int = 3, sim_seconds: float = 5.0) -> dict:
-    """A hover controller in Python on thesis-f and thesis-f-realistic: called between the compiled
-    halves of each tick (the default) and on the numpy tick, each against bare mj_step; microseconds
-    a tick beside the ratios."""
+    """A hover controller in Python on thesis-f and thesis-f-realistic, called between the compiled
+    halves of each tick, against bare mj_step; microseconds a tick beside the ratios."""
     out = {}
     for name in ("thesis-f", "thesis-f-realistic"):
         sc = dataclasses.replace(scenario.preset(name), duration=sim_seconds)
-        rows = {"default": loop_vs_bare(sc, repeats, controller=_hover),
-                "numpy": loop_vs_bare(sc, repeats, fused=False, controller=_hover)}
+        rows = {"default": loop_vs_bare(sc, repeats, controller=_hover)}
         out[name] = {f"{k}_{m}": row[m] for k, row in rows.items() for m in ("ratio_to_bare_mj_step", "ratio_spread")}
         out[name].update({f"{k}_us_per_tick": 1e6 * row["loop_wall_per_sim_s"] / sc.control_rate for k, row in rows.items()})
     return out
 
 
 def variants(repeats: int = 3, sim_seconds: float = 5.0) -> dict:
-    """Each of :data:`VARIANTS` for ``sim_seconds``: its default path and the numpy tick, each
-    against bare mj_step of the same model (:func:`loop_vs_bare`)."""
+    """Each of :data:`VARIANTS` for ``sim_seconds`` against bare mj_step of the same model
+    (:func:`loop_vs_bare`)."""
     out = {}
     for name, (base, sets) in VARIANTS.items():
         sc = scenario.override(dataclasses.replace(scenario.preset(base), duration=sim_seconds), sets)
-        rows = {"default": loop_vs_bare(sc, repeats), "numpy": loop_vs_bare(sc, repeats, fused=False)}
+        rows = {"default": loop_vs_bare(sc, repeats)}
         out[name] = {"path": path(sc),
                      **{f"{k}_{m}": row[m] for k, row in rows.items()
                         for m in ("ratio_to_bare_mj_step", "ratio_spread", "cpu_ratio_to_bare_mj_step")}}
@@ -266,21 +260,15 @@ def _effects(sc: scenario.Scenario) -> list[str]:
 
 
 def realistic(repeats: int = 5, sim_seconds: float = 5.0) -> dict:
-    """``thesis-f-realistic`` against ``thesis-f``, alternated (:func:`alternate`). The like-for-like
-    baseline is the ideal loop on the same numpy tick (``fused=False``): the realistic run's extra
-    steps (mixer, lag, aerodynamics, wind, sensing) have no compiled form, so it never takes the
-    fused tick; the ratio to the fused ideal loop is reported beside it."""
+    """``thesis-f-realistic`` against ``thesis-f``, alternated (:func:`alternate`): what the realistic
+    run's extra stages (mixer, lag, aerodynamics, wind, sensing, mismatch) cost on the one tick."""
     ideal = dataclasses.replace(scenario.preset("thesis-f"), duration=sim_seconds)
     real = dataclasses.replace(scenario.preset("thesis-f-realistic"), duration=sim_seconds)
-    same_tick = alternate(lambda: sim.run(real), lambda: sim.run(ideal, fused=False), repeats)
-    fused = alternate(lambda: sim.run(real), lambda: sim.run(ideal), max(1, repeats - 2))
+    r = alternate(lambda: sim.run(real), lambda: sim.run(ideal), repeats)
     return {
         "effects": ", ".join(_effects(real)), "sim_seconds": sim_seconds,
-        "realistic_wall_per_sim_s": same_tick["subject_s"] / sim_seconds,
-        "ideal_numpy_tick_wall_per_sim_s": same_tick["baseline_s"] / sim_seconds,
-        "ratio_realistic_to_ideal": same_tick["ratio"], "ratio_spread": [same_tick["ratio_min"], same_tick["ratio_max"]],
-        "cpu_ratio_realistic_to_ideal": same_tick["cpu_ratio"],
-        "cpu_ratio_spread": [same_tick["cpu_ratio_min"], same_tick["cpu_ratio_max"]], "rounds": same_tick["rounds"],
-        "ratio_to_fused_ideal": fused["ratio"], "cpu_ratio_to_fused_ideal": fused["cpu_ratio"],
-        "goal_ratio": REALISTIC_GOAL,
+        "realistic_wall_per_sim_s": r["subject_s"] / sim_seconds, "ideal_wall_per_sim_s": r["baseline_s"] / sim_seconds,
+        "ratio_realistic_to_ideal": r["ratio"], "ratio_spread": [r["ratio_min"], r["ratio_max"]],
+        "cpu_ratio_realistic_to_ideal": r["cpu_ratio"], "cpu_ratio_spread": [r["cpu_ratio_min"], r["cpu_ratio_max"]],
+        "rounds": r["rounds"], "goal_ratio": REALISTIC_GOAL,
     }

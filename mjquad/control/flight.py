@@ -171,8 +171,8 @@ def geometric_update(k, mass, g, dt, inertia, gyroscopic, state, rates, sp, i_po
     them: ``k`` (10, 3) the gains (:attr:`GeometricStack.table`); ``state`` (M, 12) thesis-order and
     ``rates`` (M, 3) body rates [rad/s], as sensed; ``sp`` (M, 11) setpoint rows (:data:`SP_COLS`).
     The integrals ``i_pos``, ``i_att`` and the previous rates ``last`` (M, 3; NaN: none yet) are
-    updated in place; ``act`` (M, 4) gets [T, tau]. Plain Python on the numpy tick; the compiled
-    tick compiles this same function (:mod:`mjquad.sim.kernel`)."""
+    updated in place; ``act`` (M, 4) gets [T, tau]. The tick compiles this function
+    (:mod:`mjquad.sim.kernel`); ``MJQUAD_NO_COMPILE=1`` runs it as written."""
     for i in range(state.shape[0]):
         on = sp[i, 10] != 0.0
         for a in range(3):  # F_d less gravity, in act's torque columns until the torques are due
@@ -382,7 +382,7 @@ def pid_update(tab, dt, slow, every, count, state, rates, sp, integ, prev, deman
     pidUpdate: P on the error, D on the measurement's change (none at the first update: ``prev``
     NaN), I clamped, the sum clamped; the yaw attitude error and change taken into [-180, 180] deg.
     ``integ`` and ``prev`` (4, M, 3), one a level, are updated in place; ``act`` (M, 4) gets [T, tau].
-    Plain Python on the numpy tick; the compiled tick compiles this same function."""
+    The tick compiles this function (:mod:`mjquad.sim.kernel`)."""
     outer = count[0] % every == 0
     count[0] += 1
     for i in range(state.shape[0]):

@@ -58,10 +58,24 @@ class _Stage:
         return Wrench(act, w.u, w.virtual)
 
 
+@dataclasses.dataclass(frozen=True)
+class Sensed:
+    """A tick's state up to the agents' stage: time [s], the true state ``(N, 12)``, what the law
+    would get (measured, or the observer's estimates), the body rates ``(N, 3)``, the network's
+    delivery; ``reason`` when the episode stopped there (then only ``t`` and ``s`` are set)."""
+
+    t: float
+    s: np.ndarray
+    m: np.ndarray | None
+    nu: np.ndarray | None
+    d: object
+    reason: str
+
+
 class Episode:
-    """The loop of ``sc`` at ``seed``; ``rows``: the vehicles the agents command. On the MuJoCo
-    plant the compiled tick flies it, the agents' stage called between its halves: an observation
-    is what the first half of the next tick gives the stage."""
+    """The loop of ``sc`` at ``seed``; ``rows``: the vehicles the agents command. The compiled tick
+    flies it, the agents' stage called between its halves: an observation is what the first half
+    of the next tick gives the stage."""
 
     def __init__(self, sc, seed: int, rows: np.ndarray, residual: bool):
         from mjquad.sim import loop as sim
@@ -78,36 +92,26 @@ class Episode:
     def last(self) -> bool:
         return self.k >= self.loop.n_ticks
 
-    def _sense(self, k: int):
-        """Tick k up to the agents' stage: the loop's Sensed (on the compiled tick, its first half's
-        state, delivery and code)."""
-        from mjquad.sim.loop import Sensed
-
-        if self.fused is None:
-            return self.loop.sense(k)
+    def _sense(self, k: int) -> Sensed:
+        """Tick k up to the agents' stage: the first half's state, delivery and code."""
         fu = self.fused
         self._front = fu.front(k)
         t = k / fu.rate
         truth = fu.state.copy()
         if self._front[0] != fu.CALL:  # stopped before the stage: diverged (its reason in the back half)
-            return Sensed(t, truth, None, None, None, None, "stopped")
+            return Sensed(t, truth, None, None, None, "stopped")
         m, delivery, nu = fu.stage_inputs(t, self._front[1])
-        return Sensed(t, truth, m, None, nu, delivery, "")
+        return Sensed(t, truth, m, nu, delivery, "")
 
     def tick(self) -> str:
         """The current tick with the held action, the physics to the next and its sensing; a
         reason the episode ends (divergence, a stage's non-finite output, a collision) or ''."""
-        loop, k, seen = self.loop, self.k, self.seen
+        loop, k = self.loop, self.k
         try:
-            if self.fused is not None:
-                reason = self.fused.back(k, *self._front)
-            elif seen.reason:
-                return loop.record(k, seen.t, seen.s, None, None, seen.reason)
-            else:
-                reason = loop.act(k, seen, loop.ctrl(seen.t, seen.m, seen.d, seen.nu))
+            reason = self.fused.back(k, *self._front)
             if reason:
                 return reason
-            (loop.plant.step if self.fused is None else self.fused.step)(self.sc.steps_per_control)
+            self.fused.step(self.sc.steps_per_control)
             self.k = k + 1
             self.seen = self._sense(self.k)
         except StageFailure as exc:  # a non-finite command or stage output: the episode ends there
@@ -115,7 +119,7 @@ class Episode:
         except mujoco.FatalError as exc:  # mju_error in mj_step: the episode ends there, as a run fails
             return guard.reason(str(exc))
         c = loop.contacts
-        if self.fused is not None and self.seen.reason:  # the back half records it and says why
+        if self.seen.reason:  # the back half records it and says why
             return self.tick()
         return self.seen.reason or ("" if c is None or c.first_collision is None
                                     else f"collision: {c.first_collision['bodies']}")

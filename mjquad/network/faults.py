@@ -360,8 +360,8 @@ class Gate:
         return float(min(times)) if times else np.inf
 
     def new_freezes(self) -> np.ndarray:
-        """``(N,)`` the agents whose sensors froze at the last update, taken (a compiled tick keeps
-        the frozen values itself; :meth:`sensed` takes them on the numpy tick)."""
+        """``(N,)`` the agents whose sensors froze at the last update, taken (the tick keeps the
+        frozen values itself; :meth:`sensed` takes them from Python)."""
         new = self._freeze_new
         self._freeze_new = np.zeros_like(new)
         return new

@@ -109,7 +109,7 @@ def _catalog() -> tuple:
 
 def _topology_of(v, base_dir: Path | None):
     if isinstance(v, str):
-        return _relative(v, base_dir) if v not in _catalog() and not v.startswith("ring:") else v
+        return _relative(v, base_dir) if v not in _catalog() and not v.startswith(("ring:", "rgg:")) else v
     t = fields.read_table(fields.read("topology", v, Spec("table", "")), "topology", table_specs("topology"))
     name = t.get("name", "inline")
     if "adjacency" in t:

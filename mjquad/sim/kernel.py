@@ -18,7 +18,7 @@ true state; :func:`freeze`), the position observer (:func:`estimate`, :func:`adv
 and aerodynamics (:func:`aero_wrench` onto the free joints; the wind's rows from Python, a chunk
 ahead).
 
-Why: a numpy tick is about 150 small calls (about 140 us for 4 vehicles, 7x bare ``mj_step``).
+Why: a tick in numpy was about 150 small calls (about 140 us for 4 vehicles, 7x bare ``mj_step``).
 Here a tick is one compiled call from the free joints to the command (:func:`k_front`); in
 chunks, none from Python at all.
 
@@ -31,11 +31,10 @@ recorder), a tick is one compiled call (:func:`k_front`) of the same code. A con
 kernel does not compile (:func:`python_stage`: a user's controller) is called from Python between
 :func:`k_front` (which stops before it) and :func:`k_back` (the command write on), each tick.
 
-Floats: the compiled code is its own implementation, with numba's math (libm's atan2, asin, tan,
-sin, cos) and sums in their written order. It agrees with the numpy tick of
-:mod:`mjquad.sim.loop` to rounding (tests/test_kernel.py: relative 1e-9 over seconds of flight),
-not bit for bit: numpy's SIMD loops and the BLAS round differently, and emulating them would tie
-the results to one CPU and library build. The same run on the same machine gives the same bits.
+Floats: numba's math (libm's atan2, asin, tan, sin, cos) and sums in their written order; nothing
+of numpy's SIMD loops or a BLAS is emulated. The same code run as Python (``MJQUAD_NO_COMPILE=1``)
+agrees to rounding (tests/test_kernel.py: relative 1e-9 over seconds of flight); the same run on
+the same machine gives the same bits.
 The tangents and cosines of delayed rows are those computed when the row was published (kept
 beside the history): a delayed state is a published state, so they are the same numbers; an
 interpolated delivery computes them afresh.
@@ -145,14 +144,31 @@ def angles(qpos, ang, tanc):
 
 
 @_njit(cache=True)
+def _diverging(s, grounded, max_tilt):
+    """The tick's divergence code from the (N, 12) state ``s``, of the agents whose motors run
+    (``grounded[n + i]`` != 0: agent i's failed at the previous tick; it may tumble)."""
+    n = s.shape[0]
+    total = 0.0
+    tilt = 0.0
+    for i in range(n):
+        if grounded[n + i] != 0:
+            continue
+        for j in range(12):
+            total += s[i, j]
+        tilt = max(tilt, abs(s[i, 3]), abs(s[i, 4]))
+    if not math.isfinite(total):
+        return _NON_FINITE
+    if tilt > max_tilt:
+        return _TILT
+    return _OK
+
+
+@_njit(cache=True)
 def assemble(qpos, qvel, ang, tanc, s, nu, trig, max_tilt, grounded):
     """The (N, 12) thesis state from the free joints and the angles ``ang`` = [psi, phi, theta]
     (N each) with ``tanc`` = [tan phi, tan theta]; ``trig`` = [cos phi, sin phi, cos theta,
-    sin theta] (libm's, computed once a tick for the law); a divergence code, of the agents whose
-    motors run (``grounded[n + i]`` != 0: agent i's failed at the previous tick; it may tumble)."""
+    sin theta] (libm's, computed once a tick for the law); a divergence code (:func:`_diverging`)."""
     n = qpos.shape[0]
-    total = 0.0
-    tilt = 0.0
     for i in range(n):
         phi, theta, psi = ang[n + i], ang[2 * n + i], ang[i]
         for j in range(3):
@@ -167,16 +183,7 @@ def assemble(qpos, qvel, ang, tanc, s, nu, trig, max_tilt, grounded):
         s[i, 9] = p + tanc[n + i] * a
         s[i, 10] = cp * q - sp * r
         s[i, 11] = a / ct
-        if grounded[n + i] != 0:
-            continue
-        for j in range(12):
-            total += s[i, j]
-        tilt = max(tilt, abs(phi), abs(theta))
-    if not math.isfinite(total):
-        return _NON_FINITE
-    if tilt > max_tilt:
-        return _TILT
-    return _OK
+    return _diverging(s, grounded, max_tilt)
 
 
 @_njit(cache=True)
@@ -185,8 +192,6 @@ def assemble_state(x, rates, ang, tanc, s, nu, trig, max_tilt, grounded):
     rates ``rates`` (N, 3) as the tick's state, with ``ang``, ``tanc`` and ``trig`` as
     :func:`angles` and :func:`assemble` make them; a divergence code, as assemble's."""
     n = x.shape[0]
-    total = 0.0
-    tilt = 0.0
     for i in range(n):
         for j in range(12):
             s[i, j] = x[i, j]
@@ -196,16 +201,7 @@ def assemble_state(x, rates, ang, tanc, s, nu, trig, max_tilt, grounded):
         ang[i], ang[n + i], ang[2 * n + i] = x[i, 5], phi, theta
         tanc[i], tanc[n + i] = math.tan(phi), math.tan(theta)
         trig[0, i], trig[1, i], trig[2, i], trig[3, i] = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta)
-        if grounded[n + i] != 0:
-            continue
-        for j in range(12):
-            total += s[i, j]
-        tilt = max(tilt, abs(phi), abs(theta))
-    if not math.isfinite(total):
-        return _NON_FINITE
-    if tilt > max_tilt:
-        return _TILT
-    return _OK
+    return _diverging(s, grounded, max_tilt)
 
 
 @_njit(cache=True)
@@ -372,7 +368,7 @@ def sense(k, s, nu, tanc, trig, truth, truth_nu, ring, bias, noise, cfg):
     tick's ``noise``) into the ``ring`` (flat (depth, N, 12)); ``s``, ``nu`` and their tangents and
     cosines become the newest sample ``cfg[_LATENCY]`` ticks old (the Euler rates from its
     attitude and body rates), what the law and the network see. Returns the first agent whose
-    measured values are not finite (``StageFailure`` on the numpy tick), or -1."""
+    measured values are not finite (the loop's ``StageFailure``), or -1."""
     n = s.shape[0]
     depth, period = cfg[_DEPTH], cfg[_SPERIOD]
     for i in range(n):
@@ -1702,7 +1698,7 @@ class FusedTick:
                  stack=None, terms=None, python=None, label: str = ""):
         """``python``: a controller stage in Python (a user's controller, or one the kernel does not
         compile: :func:`python_stage`), called each tick between :func:`k_front` and
-        :func:`k_back` with what it would get on the numpy tick; then ``law`` holds only the graph
+        :func:`k_back` with the sensed state, the delivery and the body rates; then ``law`` holds only the graph
         and vehicle figures (:meth:`LawArrays.inert`), the ticks go from Python, and ``label``
         names the controller in a non-finite command's status. ``leader``: a virtual leader's motion (``state(times)``), with the law's
         ``feedforward(times)`` (``ThesisController.feedforward``), or None. ``monitors``: the
@@ -1721,7 +1717,7 @@ class FusedTick:
         :class:`mjquad.control.safety.SafetyFilter` around the law, or None: chunks end at its
         update ticks, where Python computes the new correction from that tick's state, delivery
         and virtual inputs (the kernel adds it to the followers' virtual inputs from the next tick
-        on, as on the numpy tick; its ``dv`` becomes a view of the workspace). ``stack``: the
+        on; its ``dv`` becomes a view of the workspace). ``stack``: the
         :class:`mjquad.control.flight.StackController` over the law (its geometric stack's
         integrals become views of the workspace), or None. ``terms``: the law's
         :class:`mjquad.control.options.LawTerms` (its state becomes views of the workspace), or None."""
@@ -1786,7 +1782,7 @@ class FusedTick:
             f["crange"][:] = pa.model.actuator_ctrlrange.reshape(n, -1, 2)[:, :4] if source == 3 else 0.0
             i["acfg"][:] = (1, -1)
         self.gate = gate
-        if gate is not None:  # the first tick updates it (as every tick on the numpy tick)
+        if gate is not None:  # the first tick updates it
             radio = gate.radio
             i["gatecfg"][:] = (1, 0, int(radio is not None), int(gate.keeps_last), 1, 1)
             i["senders"][:], f["radio"][:] = gate.senders, (np.inf, 2.0, 0.0) if radio is None else radio.figures
@@ -1913,7 +1909,7 @@ class FusedTick:
             self._noise[first - ka:kb - ka + 1:period] = sensors.draws(count)
 
     def _stage_failure(self, code: int, t: float) -> StageFailure:
-        """The numpy tick's StageFailure for a stage's non-finite output."""
+        """The StageFailure for a stage's non-finite output (its reason names the stage)."""
         if code == _SENSORS:
             return StageFailure("the sensors ([sensing])", int(self.i["scfg"][_BAD]), t)
         if code == _OBSERVER:
@@ -2010,7 +2006,7 @@ class FusedTick:
                     net.age = D[done - ka if lag < 0 else 0].copy()
                 # a run stopped in this chunk: the filter's part of the ticks whose laws ran (to `done`)
                 why = self._filter(ka, done, True) if code != _OK and done >= ka else ""
-                if code == _CONSENSUS:  # its update failing at tick k comes first, as on the numpy tick
+                if code == _CONSENSUS:  # its update failing at tick k comes first
                     return ("failed", t, why) if why else ("diverged", t, f"consensus error beyond {limit:g} m")
                 if code == _MJ_ERROR:  # in the steps after tick k - 1, as the bindings' FatalError there
                     hist.latest = k - 1
@@ -2041,8 +2037,7 @@ class FusedTick:
             return "interrupted", stop / rate, ""
 
     def _filter(self, ka: int, k: int, recorded: bool) -> str:
-        """The safety filter's part of ticks ka..k (:meth:`_safety`), before tick k's record as on
-        the numpy tick: "" or, where its correction is not finite, the failure's reason (tick k
+        """The safety filter's part of ticks ka..k (:meth:`_safety`), before tick k's record: "" or, where its correction is not finite, the failure's reason (tick k
         recorded with it unless the kernel ``recorded`` the tick already)."""
         if self.safety is None:
             return ""
@@ -2081,8 +2076,8 @@ class FusedTick:
 
     def _look(self, k: int, code: int) -> None:
         """Python's part of tick k where the kernel stopped for it: the contact monitor's tick (it
-        found contacts, or one was open) and the gate's (calling it where nothing changes is
-        what the numpy tick does every tick)."""
+        found contacts, or one was open) and the gate's (called where nothing changes, it changes
+        nothing)."""
         if code == _CONTACT:
             self.contacts.tick(k / self.rate)
             self.i["watch"][1] = int(bool(self.contacts.active))
@@ -2109,8 +2104,7 @@ class FusedTick:
     def stage_inputs(self, t: float, d) -> tuple:
         """What a Python controller stage gets at time ``t`` after :func:`k_front` stopped before it
         (``d``: the delays ``front`` drew, or None): copies of the sensed state, the delivery (its
-        ages: the messages' on packets, the sampler's delays on a signal) and the body rates, as
-        on the numpy tick."""
+        ages: the messages' on packets, the sampler's delays on a signal) and the body rates."""
         f = self.f
         ages = self.net.age if self.packet else self.net.delays_at(t) if d is None else d
         return f["s"].copy(), Delivery(f["stacked"].copy(), self.n, np.array(ages, dtype=float)), f["nu"].copy()
@@ -2205,7 +2199,7 @@ class FusedTick:
             if safety is not None and code == _OK:
                 # its StageFailure: the loop records tick k, status failed
                 safety_tick(k, k, d if d is not None else net.age if packet else delays(t))
-            if code in (_SENSORS, _AERO, _OBSERVER):  # as the numpy tick: the loop records it, status failed
+            if code in (_SENSORS, _AERO, _OBSERVER):  # the loop records it, status failed
                 raise self._stage_failure(code, t)
             if code > _OK:
                 if code == _AHEAD:

@@ -283,14 +283,6 @@ def _monitored(sc: Scenario) -> bool:
     return sc.fleet.vehicle_contacts or sc.safety.mode != "off" or sc.formation.active
 
 
-def _divergence(state: np.ndarray) -> str:
-    if not math.isfinite(state.sum()):  # one reduction: any inf or NaN makes the sum non-finite
-        return "non-finite state"
-    if np.abs(state[:, 3:5]).max() > MAX_TILT:
-        return "roll or pitch beyond 85 deg"
-    return ""
-
-
 class _Realism:
     """The realistic effects of one run (each None when its table is off): mismatch edits the
     compiled plant once; per tick the sensors turn the true state into the measured one, and the
@@ -300,7 +292,6 @@ class _Realism:
         from mjquad.vehicles import aero, mismatch, sensors, wind
 
         self.sensors = self.wind = self.aero = self.mismatch = None  # mismatch: what was compiled
-        self.rate = sc.control_rate
         needs_model = sc.mismatch.enabled or sc.aero.enabled
         if needs_model and not hasattr(plant, "apply_external"):
             raise ConfigError(f"plant = {plant.name!r}: [aero] and [mismatch] need the MuJoCo plant (plant = 'mujoco')")
@@ -329,7 +320,6 @@ class _Realism:
             spec = vehicle_spec(sc)
             params = aero.params_for(spec.name, sc.aero, spec.rotors.positions)
             self.aero = aero.Aerodynamics(sc.aero, params, n, spec.mass, sc.gravity)
-            self._thrusts = sc.aero.rotor_drag or sc.aero.ground_effect
             self._hold = max(1, int(round(aero.HOLD * sc.control_rate)))  # ticks between position factors
 
     def wind_now(self, k: int):
@@ -351,38 +341,6 @@ class _Realism:
     def aero_stage(self):
         """``(Aerodynamics, ticks between its position factors)`` for a compiled tick, or None."""
         return None if self.aero is None else (self.aero, self._hold)
-
-    def push(self, k: int, s: np.ndarray, plant) -> None:
-        """Tick k's aerodynamic wrench from the true state ``s`` onto the plant (StageFailure, and
-        nothing applied, when it is not finite)."""
-        w = self.wind_now(k)
-        if self.aero is None:
-            return
-        thrusts = plant.rotor_thrusts() if self._thrusts else None
-        R = plant.rotation()
-        f, tb = self.aero.joint_wrench(s[:, 0:3], s[:, 6:9], R, thrusts, w, k % self._hold == 0)
-        StageFailure.check("the aerodynamics ([aero] and [wind])", np.concatenate([f, tb], axis=1), k / self.rate)
-        if hasattr(plant, "apply_joint_wrench"):  # qfrc_applied: no per-body Jacobians in mj_step
-            plant.apply_joint_wrench(f, tb)
-        else:
-            plant.apply_external(f, np.matmul(R, tb[:, :, None])[:, :, 0])
-
-
-@dataclasses.dataclass(frozen=True)
-class Sensed:
-    """A tick's state up to the controller (:meth:`_Loop.sense`): time [s], the true state
-    ``(N, 12)``, what the law gets (measured, or the observer's estimates), what the sensors
-    measured, the body rates ``(N, 3)``, the network's delivery; ``reason`` when the run diverged
-    (then only ``t`` and ``s`` are set)."""
-
-    t: float
-    s: np.ndarray
-    m: np.ndarray | None
-    sensed: np.ndarray | None
-    nu: np.ndarray | None
-    d: object
-    reason: str
-
 
 _said: set[str] = set()  # what the compiled tick's absence was already reported for
 
@@ -437,8 +395,8 @@ def _compiled(kernel, loop):
 class _Loop:
     """One run's plant, network, controller and recorder, stepped tick by tick."""
 
-    def __init__(self, setup: Setup, plant: str | None, controller=None, stream=False, fused: bool | None = None,
-                 keep: int | None = None, stage=None):
+    def __init__(self, setup: Setup, plant: str | None, controller=None, stream=False, keep: int | None = None,
+                 stage=None):
         """``keep``: ``stream`` is a killed run's folder, resumed from its checkpoint's ``keep`` rows;
         ``stage(controller)``: the controller stage flown, made from the one built (a learning
         environment's agents' actions over it)."""
@@ -464,10 +422,10 @@ class _Loop:
         self.warning_text: list[str] = []  # MuJoCo's warning messages (mjwarnings.captured)
         self.n_ticks = int(round(sc.duration * sc.control_rate))
         self.real = _Realism(sc, self.plant, topo.n_agents)  # sensing, wind, aero, mismatch
-        self.fused = None  # the compiled tick (mjquad.sim.kernel) where it covers the run; built before
-        # the recorder, so a streamed run's files appear once the ticks are about to start
-        if fused is not False:
-            self.fused = _compiled(_kernel(), self)
+        # the tick (mjquad.sim.kernel), built before the recorder, so a streamed run's files appear
+        # once the ticks are about to start
+        self.fused = _compiled(_kernel(), self)
+        self.per_tick = False  # True: ticked from Python, never in chunks (a watched run)
         overdue = _overdue_age(sc, self.net)
         self.rotors = bool(getattr(self.plant, "rotors", False))  # rotor mode: rotor thrusts are recorded
         extras = rotor_extras(topo.n_agents) if self.rotors else None
@@ -497,54 +455,7 @@ class _Loop:
 
     def tick(self, k: int) -> str:
         """Control tick k: sense, publish, deliver, control, record; a divergence reason or ''."""
-        if self.fused is not None:  # the compiled tick
-            return self.fused.tick(k)
-        seen = self.sense(k)
-        if seen.reason:
-            return self.record(k, seen.t, seen.s, None, None, seen.reason)
-        return self.act(k, seen, self.ctrl(seen.t, seen.m, seen.d, seen.nu))
-
-    def sense(self, k: int) -> "Sensed":
-        """Tick k up to the controller: the true state, the monitors and the divergence checks, the
-        sensors, the gate and the observer, the network's publish and deliver."""
-        t = k / self.sc.control_rate
-        if self.setup.leader is not None:
-            self.plant.set_agent_state(0, self.setup.leader.state(t))
-        s = self.plant.state()
-        if self.separation is not None:
-            self.separation.tick(t, s[:, :3])
-            if self.contacts is not None:
-                self.contacts.tick(t)
-        reason = _divergence(s if self.gate is None else s[self.gate.flying()]) or self.plant.problem()
-        if reason:
-            return Sensed(t, s, None, None, None, None, reason)
-        m, nu = (s, self.plant.body_rates()) if self.real.sensors is None else \
-            self.real.sensors(k, s, self.plant.body_rates())  # measured (sensing) or true
-        if self.real.sensors is not None:
-            StageFailure.check("the sensors ([sensing])", np.concatenate([m, nu], axis=1), t)
-        if self.gate is not None:  # faults, radio range, switching graphs
-            m, nu = self._gate_tick(t, s, m, nu)
-        sensed = m
-        if self.real.observer is not None:
-            m = self.real.observer.estimate(sensed)
-        self.net.publish(t, m)
-        return Sensed(t, s, m, sensed, nu, self.net.deliver(t), "")
-
-    def act(self, k: int, seen: "Sensed", cmd) -> str:
-        """Tick k from the controller's command on: its check, the fault cuts, the observer, the
-        plant's actuation and the external forces, the record."""
-        t = seen.t
-        StageFailure.check(f"the controller ({self.controller_name})", cmd.actuators, t)
-        if self.gate is not None and self.gate.cut.any():
-            cmd = self._cut(cmd)
-        if self.real.observer is not None:  # the vehicle's own thrust, as commanded, drives its estimate
-            self.real.observer.advance(seen.sensed[:, 0:3], seen.sensed[:, 3:6], cmd.thrust)
-            StageFailure.check("the observer ([observer])", np.concatenate([self.real.observer.p, self.real.observer.v], axis=1), t)
-        self.plant.apply(cmd.thrust, cmd.torques)
-        if self.gate is not None and self.gate.rotor_cut.any():  # one rotor stopped, the others mixed as ever
-            self.plant.cut_rotors(self.gate.rotor_cut)
-        self.real.push(k, seen.s, self.plant)
-        return self.record(k, t, seen.s, cmd, seen.d, "")
+        return self.fused.tick(k)
 
     def record(self, k: int, t: float, s: np.ndarray, cmd, d, reason: str) -> str:
         """Record tick k when it is due (and a divergence); a consensus-error reason or ``reason``."""
@@ -560,18 +471,6 @@ class _Loop:
                 reason = f"consensus error beyond {MAX_CONSENSUS_ERROR:g} m"
         return reason
 
-    def _gate_tick(self, t: float, s: np.ndarray, m: np.ndarray, nu: np.ndarray):
-        """The gate's masks onto the network (from the true positions) and the agents' sensed
-        values with frozen sensors held; returns (m, nu)."""
-        gate = self.gate
-        gate.update(t, s[:, 0:3])
-        self.net.set_channels(gate.up, gate.hold, gate.lost, gate.keeps_last)
-        return gate.sensed(m, nu)
-
-    def _cut(self, cmd):
-        """A failed vehicle's commands cut: zero thrust and torque (every rotor commanded to stop)."""
-        return dataclasses.replace(cmd, actuators=np.where(self.gate.cut[:, None], 0.0, cmd.actuators))
-
     def _rotor_record(self) -> dict:
         pl = self.plant
         return {"rotor_commands": pl.rotor_commands(), "rotor_thrusts": pl.rotor_thrusts(), "saturated": pl.saturated()}
@@ -582,9 +481,9 @@ class _Loop:
         is recorded and before its physics steps (checkpoints)."""
         sc = self.sc
         k = start
-        step = self.plant.step if self.fused is None else self.fused.step
+        step = self.fused.step
         with Progress(sc.duration, f"{sc.name} ({self.plant.name})", " s", force=progress) as bar:
-            if self.fused is not None and self.fused.chunks and type(self).tick is _TICK:
+            if self.fused.chunks and type(self).tick is _TICK and not self.per_tick:
                 # compiled chunks of ticks (unless tick is hooked)
                 return self.fused.run_chunks(bar, self.rec, start, after)
             try:
@@ -680,7 +579,7 @@ _TICK = _Loop.tick  # a subclass or a test that replaces tick gets it called, ti
 
 def run(scenario: Scenario, *, plant: str | None = None, gains: Gains | None = None,
         controller: str | Controller | ControllerFactory | None = None, progress: bool = False,
-        stream=False, max_memory=None, fused: bool | None = None, checkpoint: float | None = None,
+        stream=False, max_memory=None, checkpoint: float | None = None,
         resume=None, info: dict | None = None, watch=None) -> Result:
     """Simulate ``scenario`` and return its :class:`Result` (never raises for a divergent run).
 
@@ -706,20 +605,15 @@ def run(scenario: Scenario, *, plant: str | None = None, gains: Gains | None = N
     so that its result equals the uninterrupted run's, bit for bit on the same machine.
     ``info``: more keys for the streaming folder's ``partial.json``.
 
-    ``fused``: None (default) runs the compiled tick of :mod:`mjquad.sim.kernel` where it covers
-    the run (the numpy tick's floats to rounding, several times faster), False the numpy tick, True
-    insists on the compiled one (ConfigError where it does not cover the run).
-
     ``watch(view)``: called at each record tick once it is recorded, before its physics steps,
     with a :class:`Watched` view (a live viewer: ``mjquad view``); the run then ticks from Python
-    (``fused=False``: a call per record tick) in memory. A KeyboardInterrupt from it stops the run
+    (never in chunks: a call per record tick) in memory. A KeyboardInterrupt from it stops the run
     (status ``interrupted``, the samples so far kept).
     """
     wall0 = time.perf_counter()
     if watch is not None:
         if stream is not False or checkpoint or resume is not None:
             raise ConfigError("watch: a watched run is kept in memory (no stream, checkpoint or resume)")
-        fused = False
     if stream is not False and stream is not None and stream is not True and not isinstance(stream, (str, os.PathLike)):
         stream_directory(stream)  # the one-line ConfigError, before anything is built
     from mjquad.sim import preflight
@@ -736,7 +630,7 @@ def run(scenario: Scenario, *, plant: str | None = None, gains: Gains | None = N
         ck = ckpt.read(resume)  # None: killed before its first checkpoint, so it starts over there
         out = json.loads((Path(resume) / PARTIAL).read_text()).get("out", resume)
     preflight.check(scenario, plant=plant, stream=stream if resume is None else resume, max_memory=max_memory)
-    loop = _Loop(resolve(scenario, gains), plant, controller, stream if resume is None else resume, fused,
+    loop = _Loop(resolve(scenario, gains), plant, controller, stream if resume is None else resume,
                  keep=None if resume is None else (ck["rows"] if ck else 0))
     try:
         if isinstance(out, (str, os.PathLike)):  # a kill leaves a folder that says what it holds
@@ -751,7 +645,7 @@ def run(scenario: Scenario, *, plant: str | None = None, gains: Gains | None = N
             if checkpoint and isinstance(out, (str, os.PathLike)):
                 after = ckpt.Checkpointer(loop, loop.rec.dir, checkpoint)
             if watch is not None:
-                after = _watcher(loop, watch)
+                after, loop.per_tick = _watcher(loop, watch), True
             status, status_time, reason = loop.run(progress, 0 if ck is None else ck["tick"] + 1, after)
         return loop.result(status, status_time, reason, time.perf_counter() - wall0)
     except BaseException:
