@@ -291,7 +291,7 @@ class Gate:
         self._fault_down = np.zeros(e, dtype=bool)
         self._fault_hold = np.zeros(e, dtype=bool)
         self._in_graph = np.ones(e, dtype=bool)
-        self._frozen_state = None
+        self._frozen_state, self._frozen_rates = np.zeros((n, 12)), np.zeros((n, 3))  # what a frozen sensor holds
         self._freeze_new = np.zeros(n, dtype=bool)
         self._reached = np.ones(n, dtype=bool)
         self._first = True
@@ -330,17 +330,13 @@ class Gate:
 
     def sensed(self, state: np.ndarray, rates: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``state (N, 12)`` and body ``rates (N, 3)`` as the agents sense them: an agent whose
-        sensors froze keeps the values of the tick they froze at."""
-        if self._freeze_new.any():
-            if self._frozen_state is None:
-                self._frozen_state = (state.copy(), rates.copy())
-            new = self._freeze_new
-            self._frozen_state[0][new], self._frozen_state[1][new] = state[new], rates[new]
-            self._freeze_new = np.zeros_like(new)
-        if not self.frozen.any():
-            return state, rates
-        fs, col = self._frozen_state, self.frozen[:, None]
-        return np.where(col, fs[0], state), np.where(col, fs[1], rates)
+        sensors froze keeps the values of the tick they froze at (:func:`freeze_rows`, the
+        arithmetic the compiled tick runs)."""
+        m, nu = np.array(state, dtype=float), np.array(rates, dtype=float)
+        n = m.shape[0]
+        flags = np.concatenate([self.frozen, self.new_freezes()]).astype(np.int64)
+        freeze_rows(m, nu, np.empty(2 * n), np.empty((4, n)), flags, self._frozen_state, self._frozen_rates)
+        return m, nu
 
     def shadow_draws(self, count: int) -> np.ndarray:
         """``(count, E)`` the shadowing's uniform draws of ``count`` ticks, in tick order."""
@@ -360,8 +356,8 @@ class Gate:
         return float(min(times)) if times else np.inf
 
     def new_freezes(self) -> np.ndarray:
-        """``(N,)`` the agents whose sensors froze at the last update, taken (the tick keeps the
-        frozen values itself; :meth:`sensed` takes them from Python)."""
+        """``(N,)`` the agents whose sensors froze at the last update, taken (by :meth:`sensed`, or
+        the compiled tick, which keeps the frozen values itself)."""
         new = self._freeze_new
         self._freeze_new = np.zeros_like(new)
         return new
@@ -447,3 +443,27 @@ def summary(gate: Gate, times: np.ndarray, states: np.ndarray, cutoff: float) ->
         out["t_c_flying"] = metrics.consensus_time(np.asarray(times[:n])[ok], err[ok], cutoff) if ok.any() else None
         out["final_error_flying"] = float(err[ok][-1]) if ok.any() else None
     return {"events": list(gate.events), "network_faults": out}
+
+
+def freeze_rows(s, nu, tanc, trig, frozen, fstate, fnu):
+    """Frozen sensors: an agent whose sensors froze (``frozen`` flat (2N,): frozen, newly frozen;
+    the second half cleared here) keeps the state ``s`` and body rates ``nu`` of the tick they
+    froze at (``fstate`` (N, 12), ``fnu`` (N, 3)), with their tangents ``tanc`` (2N) and cosines
+    ``trig`` (4, N)."""
+    n = s.shape[0]
+    for i in range(n):
+        if frozen[n + i] != 0:
+            frozen[n + i] = 0
+            for j in range(12):
+                fstate[i, j] = s[i, j]
+            for j in range(3):
+                fnu[i, j] = nu[i, j]
+        if frozen[i] == 0:
+            continue
+        for j in range(12):
+            s[i, j] = fstate[i, j]
+        for j in range(3):
+            nu[i, j] = fnu[i, j]
+        phi, theta = s[i, 3], s[i, 4]
+        tanc[i], tanc[n + i] = math.tan(phi), math.tan(theta)
+        trig[0, i], trig[1, i], trig[2, i], trig[3, i] = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta)

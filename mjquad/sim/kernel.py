@@ -66,6 +66,7 @@ else:
 
 from mjquad.control import flight
 from mjquad.control.flight import GeometricStack, PidStack, StackController
+from mjquad.control import observer as position_observer
 from mjquad.control import options as law_options
 from mjquad.control.mixer import AT_LIMIT_RTOL
 from mjquad.control.protocol import Wrench
@@ -75,6 +76,7 @@ from mjquad.control.thesis import ThesisController
 from mjquad.network import faults
 from mjquad.network.layer import Delivery
 from mjquad.sim import guard
+from mjquad.vehicles import sensors as sensors_mod
 from mjquad.vehicles.aero import DOWNWASH_RANGE
 
 _DOWNWASH_RANGE2 = DOWNWASH_RANGE ** 2
@@ -103,6 +105,11 @@ reference_advance = _njit(cache=True)(flight.reference_advance)
 reference_demand = _njit(cache=True)(flight.reference_demand)
 # the thesis law's options (control/options.py: station-keeping, integral action, observers), compiled
 terms_step = _njit(cache=True)(law_options.terms_step)
+# the sensors (vehicles/sensors.py) and the position observer (control/observer.py), compiled
+sense = _njit(cache=True)(sensors_mod.sense_rows)
+freeze = _njit(cache=True)(faults.freeze_rows)  # frozen sensors (network/faults.py Gate.sensed)
+estimate = _njit(cache=True)(position_observer.estimate_rows)
+advance = _njit(cache=True)(position_observer.advance_rows)
 
 # what numba raises when it cannot type or lower a function
 COMPILE_ERRORS = (numba_errors.NumbaError,) if numba is not None else ()
@@ -361,52 +368,6 @@ def packet_receive(t, P, pk, delivered, reordered, n, stacked, targ, tan_stacked
         tan_stacked[2, n + c], tan_stacked[3, n + c] = math.cos(held[c, 3]), math.cos(held[c, 4])
 
 
-@_njit(cache=True)
-def sense(k, s, nu, tanc, trig, truth, truth_nu, ring, bias, noise, cfg):
-    """vehicles.sensors.Sensors at tick k: the true state ``s`` and body rates ``nu`` kept in
-    ``truth``, ``truth_nu``; a sample taken every ``cfg[_SPERIOD]`` ticks (true + bias + the
-    tick's ``noise``) into the ``ring`` (flat (depth, N, 12)); ``s``, ``nu`` and their tangents and
-    cosines become the newest sample ``cfg[_LATENCY]`` ticks old (the Euler rates from its
-    attitude and body rates), what the law and the network see. Returns the first agent whose
-    measured values are not finite (the loop's ``StageFailure``), or -1."""
-    n = s.shape[0]
-    depth, period = cfg[_DEPTH], cfg[_SPERIOD]
-    for i in range(n):
-        for j in range(12):
-            truth[i, j] = s[i, j]
-        for j in range(3):
-            truth_nu[i, j] = nu[i, j]
-    if k % period == 0:
-        cfg[_TAKEN] = k // period
-        base = (cfg[_TAKEN] % depth) * n * 12
-        for i in range(n):
-            for j in range(12):
-                x = (s[i, j] if j < 9 else nu[i, j - 9]) + bias[j]
-                ring[base + 12 * i + j] = x + noise[i, j] if cfg[_NOISY] != 0 else x
-    cfg[_HELD] = min(max((k - cfg[_LATENCY]) // period, 0), cfg[_TAKEN])
-    base = (cfg[_HELD] % depth) * n * 12
-    for i in range(n):
-        row = base + 12 * i
-        for j in range(9):
-            s[i, j] = ring[row + j]
-        p, q, r = ring[row + 9], ring[row + 10], ring[row + 11]
-        nu[i, 0], nu[i, 1], nu[i, 2] = p, q, r
-        phi, theta = s[i, 3], s[i, 4]
-        cp, sp, ct = math.cos(phi), math.sin(phi), math.cos(theta)
-        a = sp * q + cp * r
-        tt = math.tan(theta)
-        s[i, 9], s[i, 10], s[i, 11] = p + tt * a, cp * q - sp * r, a / ct
-        tanc[i], tanc[n + i] = math.tan(phi), tt
-        trig[0, i], trig[1, i], trig[2, i], trig[3, i] = cp, sp, ct, math.sin(theta)
-    for i in range(n):
-        total = nu[i, 0] + nu[i, 1] + nu[i, 2]
-        for j in range(12):
-            total += s[i, j]
-        if not math.isfinite(total):
-            return i
-    return -1
-
-
 # ------------------------------------------------------------------ aerodynamics and wind
 # the aero table (F "aero"): flags, constants, the (4, 18) H-force maps, rotor hubs, A^-1
 _AB, _AR, _AG, _AD, _AINV_KT, _AFLOOR, _ARAD, _AC1R2, _AC2, _AC3, _ADZMIN, _AHOLD, _ASRC = range(13)
@@ -544,63 +505,6 @@ def _downwash(s, tab, held):
             f = c1r2 / (dz * dz) * math.exp(-0.5 * dxy2 / (beta * beta))
             total += min(f, tab[AERO_SIZE + j])
         held[i, 4] = -total
-
-
-@_njit(cache=True)
-def estimate(s, obs, shown, sensed):
-    """PositionObserver.estimate: the sensed position and attitude kept (``sensed``), what the law
-    gets shown, and the state's position and velocity replaced by the estimates ``obs`` (N, 6)."""
-    for i in range(s.shape[0]):
-        for j in range(6):
-            sensed[i, j] = s[i, j]
-            shown[i, j] = obs[i, j]
-        for j in range(3):
-            s[i, j] = obs[i, j]
-            s[i, 6 + j] = obs[i, 3 + j]
-
-
-@_njit(cache=True)
-def advance(act, obs, sensed, par):
-    """PositionObserver.advance: one control period on from the sensed position and attitude and
-    the commanded thrust ``act[:, 0]``; ``par`` = [l1, l2, h, mass, g]. Returns the first agent
-    whose estimate is not finite, or -1."""
-    l1, l2, h, mass, g = par[0], par[1], par[2], par[3], par[4]
-    bad = -1
-    for i in range(act.shape[0]):
-        cp, ct, cs = math.cos(sensed[i, 3]), math.cos(sensed[i, 4]), math.cos(sensed[i, 5])
-        sp, st, ss = math.sin(sensed[i, 3]), math.sin(sensed[i, 4]), math.sin(sensed[i, 5])
-        f = act[i, 0] / mass
-        a0, a1, a2 = f * (cs * st * cp + ss * sp), f * (ss * st * cp - cs * sp), f * (ct * cp) - g
-        for j, a in ((0, a0), (1, a1), (2, a2)):
-            r = sensed[i, j] - obs[i, j]
-            obs[i, j] += h * obs[i, 3 + j] + (0.5 * h * h) * a + (h * l1) * r
-            obs[i, 3 + j] += h * a + (h * l2) * r
-        if bad < 0 and not math.isfinite(obs[i, 0] + obs[i, 1] + obs[i, 2] + obs[i, 3] + obs[i, 4] + obs[i, 5]):
-            bad = i
-    return bad
-
-
-@_njit(cache=True)
-def freeze(s, nu, tanc, trig, frozen, fstate, fnu):
-    """Gate.sensed: an agent whose sensors froze (``frozen`` flat (2, N): frozen, newly frozen)
-    keeps the state and body rates of the tick they froze at, with their tangents and cosines."""
-    n = s.shape[0]
-    for i in range(n):
-        if frozen[n + i] != 0:
-            frozen[n + i] = 0
-            for j in range(12):
-                fstate[i, j] = s[i, j]
-            for j in range(3):
-                fnu[i, j] = nu[i, j]
-        if frozen[i] == 0:
-            continue
-        for j in range(12):
-            s[i, j] = fstate[i, j]
-        for j in range(3):
-            nu[i, j] = fnu[i, j]
-        phi, theta = s[i, 3], s[i, 4]
-        tanc[i], tanc[n + i] = math.tan(phi), math.tan(theta)
-        trig[0, i], trig[1, i], trig[2, i], trig[3, i] = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta)
 
 
 @_njit(cache=True)
@@ -1026,7 +930,10 @@ _I = ("counts", "readers", "receivers", "starts", "has_in", "sent", "delivered",
  WATCH, CHAN, BLOCKED, GATECFG, GROUNDED, ROTOR_CUT, SENDERS, SCFG, ACFG, FROZEN, OCFG, STKCFG, F_ROWS) = range(len(_I))
 _PROBLEM, _CONSENSUS, _MJ_ERROR, _CONTACT, _GATE = 4, 5, 6, 7, 8
 _GATED, _NEXT, _RANGED, _KEEP, _FIRST, _ALL_UP = range(6)  # gatecfg: gated, the next tick due, radio, keep last, ...
-_SENSED, _SPERIOD, _LATENCY, _TAKEN, _HELD, _DEPTH, _NOISY, _BAD = range(8)  # scfg: the sensors' figures and state
+# scfg: the sensors' figures and state (Sensors.cfg)
+_SENSED, _SPERIOD, _LATENCY, _TAKEN, _HELD, _DEPTH, _NOISY, _BAD = (sensors_mod.SENSED, sensors_mod.PERIOD,
+                                                                   sensors_mod.LATENCY, sensors_mod.TAKEN, sensors_mod.HELD,
+                                                                   sensors_mod.DEPTH, sensors_mod.NOISY, sensors_mod.BAD)
 _SENSORS = 9  # the sensors' output is not finite (agent scfg[_BAD]): status failed, as StageFailure
 _AERO = 10  # the aerodynamic wrench is not finite (agent acfg[1]): likewise
 _OBSERVER = 11  # the observer's estimate is not finite (agent ocfg[1]): likewise
@@ -1764,14 +1671,14 @@ class FusedTick:
             self.found = self.contacts.found
         self.sensors = sensors
         if sensors is not None:
-            i["scfg"][:] = (1, sensors.period, sensors.latency, -1, -1, depth, int(sensors.noisy), -1)
+            i["scfg"][:] = sensors.cfg
             f["bias"][:] = sensors.bias
             f["ring"][:] = sensors.ring
             sensors.ring = f["ring"]
         if observer is not None:
-            f["obs"][:, 0:3], f["obs"][:, 3:6], f["obs_shown"][:] = observer.p, observer.v, observer.shown
+            f["obs"][:], f["obs_shown"][:] = observer.obs, observer.shown
             f["obs_par"][:] = (observer.l1, observer.l2, observer.h, observer.mass, observer.g)
-            observer.p, observer.v, observer.shown = f["obs"][:, 0:3], f["obs"][:, 3:6], f["obs_shown"]
+            observer.obs, observer.shown = f["obs"], f["obs_shown"]
             i["ocfg"][:] = (1, -1)
         truth = sensors is not None or freezes or observer is not None
         self.state = f["truth"] if truth else f["s"]  # the true state, recorded

@@ -15,9 +15,9 @@ seed, drawn in blocks (one ``(block, N, 12)`` array per 256 samples).
 
 from __future__ import annotations
 
-import numpy as np
+import math
 
-from mjquad.core.rotation import body_rate_to_euler_rate
+import numpy as np
 
 SENSOR_STREAM = 0x73656E73  # "sens"
 _BLOCK = 256
@@ -39,9 +39,8 @@ class Sensors:
         self._j = 0
         depth = self.latency // self.period + 2  # samples that can be in flight at once
         self.ring = np.zeros((depth, n_agents, 12))  # [x y z, eta, v, nu] per sample
-        self._taken = -1  # index of the newest sample taken
-        self._held = -1  # index of the sample delivered now
-        self._out, self._out_nu = np.empty((n_agents, 12)), np.empty((n_agents, 3))
+        self.cfg = np.array([1, self.period, self.latency, -1, -1, depth, int(self.noisy), -1], dtype=np.int64)
+        self._quiet = np.zeros((n_agents, 12))  # the noise of a tick without a sample
 
     def _refill(self) -> None:
         """The next block of noise, once the current one is used up."""
@@ -66,24 +65,62 @@ class Sensors:
             done += take
         return out
 
-    def _sample(self, s: np.ndarray, nu: np.ndarray) -> np.ndarray:
-        m = np.concatenate([s[:, 0:9], nu], axis=1)
-        m += self.bias
-        if self.noisy:
-            m += self.draw()
-        return m
-
     def __call__(self, k: int, s: np.ndarray, nu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(measured state ``(N, 12)``, measured body rates ``(N, 3)``) at control tick ``k``, from the
-        true state ``s`` and body rates ``nu`` (ticks 0, 1, 2, ... in order)."""
-        if k % self.period == 0:
-            self._taken = k // self.period
-            self.ring[self._taken % len(self.ring)] = self._sample(s, nu)
-        j = min(max((k - self.latency) // self.period, 0), self._taken)  # newest sample >= latency old
-        if j != self._held:  # a new sample reaches the controller
-            m = self.ring[j % len(self.ring)]
-            self._out[:, 0:9] = m[:, 0:9]
-            self._out_nu[:] = m[:, 9:12]
-            self._out[:, 9:12] = body_rate_to_euler_rate(m[:, 3:6], self._out_nu)
-            self._held = j
-        return self._out.copy(), self._out_nu.copy()  # copies: the network keeps what it is given
+        true state ``s`` and body rates ``nu`` (ticks 0, 1, 2, ... in order): :func:`sense_rows`,
+        the arithmetic the compiled tick runs."""
+        m, m_nu = np.array(s, dtype=float), np.array(nu, dtype=float)
+        noise = self.draw() if self.noisy and k % self.period == 0 else self._quiet
+        n = self.n
+        sense_rows(k, m, m_nu, np.empty(2 * n), np.empty((4, n)), np.empty((n, 12)), np.empty((n, 3)),
+                   self.ring.reshape(-1), self.bias, noise, self.cfg)
+        return m, m_nu
+
+
+# the sensors' figures and state, one int64 array (``Sensors.cfg``; the compiled tick keeps it in its workspace)
+SENSED, PERIOD, LATENCY, TAKEN, HELD, DEPTH, NOISY, BAD = range(8)
+
+
+def sense_rows(k, s, nu, tanc, trig, truth, truth_nu, ring, bias, noise, cfg):
+    """The sensors at tick k: the true state ``s`` and body rates ``nu`` kept in ``truth``,
+    ``truth_nu``; a sample taken every ``cfg[PERIOD]`` ticks (true + bias + the tick's ``noise``)
+    into the ``ring`` (flat (depth, N, 12)); ``s``, ``nu`` and their tangents ``tanc`` (2N) and
+    cosines ``trig`` (4, N) become the newest sample ``cfg[LATENCY]`` ticks old (the Euler rates
+    from its attitude and body rates), what the law and the network see. Returns the first agent
+    whose measured values are not finite, or -1."""
+    n = s.shape[0]
+    depth, period = cfg[DEPTH], cfg[PERIOD]
+    for i in range(n):
+        for j in range(12):
+            truth[i, j] = s[i, j]
+        for j in range(3):
+            truth_nu[i, j] = nu[i, j]
+    if k % period == 0:
+        cfg[TAKEN] = k // period
+        base = (cfg[TAKEN] % depth) * n * 12
+        for i in range(n):
+            for j in range(12):
+                x = (s[i, j] if j < 9 else nu[i, j - 9]) + bias[j]
+                ring[base + 12 * i + j] = x + noise[i, j] if cfg[NOISY] != 0 else x
+    cfg[HELD] = min(max((k - cfg[LATENCY]) // period, 0), cfg[TAKEN])
+    base = (cfg[HELD] % depth) * n * 12
+    for i in range(n):
+        row = base + 12 * i
+        for j in range(9):
+            s[i, j] = ring[row + j]
+        p, q, r = ring[row + 9], ring[row + 10], ring[row + 11]
+        nu[i, 0], nu[i, 1], nu[i, 2] = p, q, r
+        phi, theta = s[i, 3], s[i, 4]
+        cp, sp, ct = math.cos(phi), math.sin(phi), math.cos(theta)
+        a = sp * q + cp * r
+        tt = math.tan(theta)
+        s[i, 9], s[i, 10], s[i, 11] = p + tt * a, cp * q - sp * r, a / ct
+        tanc[i], tanc[n + i] = math.tan(phi), tt
+        trig[0, i], trig[1, i], trig[2, i], trig[3, i] = cp, sp, ct, math.sin(theta)
+    for i in range(n):
+        total = nu[i, 0] + nu[i, 1] + nu[i, 2]
+        for j in range(12):
+            total += s[i, j]
+        if not math.isfinite(total):
+            return i
+    return -1
