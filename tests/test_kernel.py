@@ -207,7 +207,21 @@ def _close(got, want, key):
     assert np.nanmax(np.abs(got - want)) <= REL * scale, key
 
 
-@pytest.mark.parametrize("name", list(CASES))
+# a case of each kind in the quick suite; every case under -m slow
+QUICK_CASES = ("thesis-tv-sine (interpolated reads)", "derivative_source current (erratum 1), packets",
+               "crazyflie-f (rotors, limits, motor lag)", "the reference plant (3.24), driven through the Plant protocol",
+               "packets through queues that overflow", "rendezvous-avoid (the safety filter on its beacons)",
+               "faults: links down (dropped, held), an outage, a motor failure", "radio shadowing on packets at 100 Hz",
+               "thesis-f-realistic (rotors, lag, sensing, wind, aerodynamics, mismatch)",
+               "observer on thesis-f-realistic, the estimate starting off",
+               "crazyflie-swarm (se3 stacks on packets with loss, wind, drag, downwash)",
+               "pid stacks (the firmware's cascade, its position loop at 100 Hz) on crazyflie-f",
+               "formation-v turning with its physical leader, interpolated delays",
+               "options: station-keeping with its integral, PI consensus, observers, on thesis-f-realistic")
+
+
+@pytest.mark.parametrize("name", [name if name in QUICK_CASES else pytest.param(name, marks=pytest.mark.slow)
+                                  for name in CASES])
 def test_the_compiled_tick_agrees_with_the_same_code_uncompiled(name, tmp_path):
     sc = CASES[name]
     (a,), b = uncompiled([sc], tmp_path), sim.run(sc)
