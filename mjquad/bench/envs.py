@@ -28,7 +28,7 @@ def bench(base: str = "thesis-f", n_fleets: int = 16, ticks: int = 10, steps: in
     sc = scenario.preset(base)
     rate = float(sc.control_rate)
     warm = int(round(WARM_S * rate / ticks))
-    rounds = 2 * 15 + 2  # alternate's most rounds (subject and baseline) and its warm-up
+    rounds = 15 + 1  # the subject steps in alternate's warm-up and in at most 15 rounds
     sc = dataclasses.replace(sc, duration=(warm + rounds * steps + 1) * ticks / rate)
     env = gym.make_vec("mjquad/Fleet-v0", num_envs=n_fleets, vectorization_mode="vector_entry_point",
                        scenario=sc, ticks=ticks)

@@ -32,7 +32,7 @@ import mujoco
 import numpy as np
 
 import mjquad
-from mjquad.control.protocol import Controller, ControllerContext, ControllerFactory, Wrench
+from mjquad.control.protocol import Controller, ControllerContext, ControllerFactory
 from mjquad.control.registry import CONTROLLERS
 from mjquad.core import metrics
 from mjquad.core.errors import ConfigError, StageFailure
