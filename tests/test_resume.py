@@ -248,6 +248,35 @@ def test_kills_at_ten_points_each_resume_to_the_uninterrupted_bits(tmp_path, ref
     _kill_and_resume(tmp_path, reference, rows, stream)
 
 
+_CUT_SAVE = """
+import os, signal, sys
+from pathlib import Path
+from mjquad.cli import run as run_cli
+from mjquad.scenario.presets import preset
+real = Path.write_text
+def cut(path, text, *args, **kwargs):
+    if path.name in ("scenario.toml", ".scenario.toml.part"):  # the save's write (the run's is .scenario.toml.tmp)
+        real(path, text[: len(text) // 2], *args, **kwargs)
+        os.kill(os.getpid(), signal.SIGKILL)
+    return real(path, text, *args, **kwargs)
+Path.write_text = cut
+run_cli.execute(preset("thesis-f"), Path(sys.argv[1]), force=False, progress=False, stream=True)
+"""
+
+
+def test_a_save_killed_while_writing_the_scenario_leaves_a_folder_that_resumes(tmp_path):
+    """A streamed run saves into the folder it streamed into, rewriting the scenario.toml that a
+    resume reads; a SIGKILL half way through that write must leave the whole file there."""
+    out = tmp_path / "run"
+    p = subprocess.run([sys.executable, "-c", _CUT_SAVE, str(out)], env=ENV, capture_output=True, text=True, timeout=300)
+    assert p.returncode == -signal.SIGKILL, p.stderr
+    left = list(tmp_path.glob(".run.*.tmp"))
+    assert len(left) == 1 and (left[0] / PARTIAL).is_file() and not out.exists()
+    p = _mjquad("run", "--resume", str(out), "-q")
+    assert p.returncode == 0, p.stderr
+    assert Result.load(out).summary()["status"] == "completed"
+
+
 def test_resume_refuses_what_it_cannot_finish(tmp_path):
     p = _mjquad("run", "--resume", str(tmp_path / "none"))
     assert p.returncode == 2 and "no killed run to resume" in p.stderr and len(p.stderr.strip().splitlines()) == 1

@@ -260,7 +260,11 @@ class Result:
             if dest.resolve().parent != tmp.resolve() and tmp.resolve() not in dest.resolve().parents:
                 raise ValueError(f"result file {name!r}: expected a path inside the result directory")
             dest.parent.mkdir(parents=True, exist_ok=True)
-            dest.write_bytes(content) if isinstance(content, bytes) else dest.write_text(content)
+            # whole, then renamed: a save into the folder the run streamed into replaces the
+            # scenario.toml a kill's resume reads, and a kill mid-write must not leave it cut short
+            part = dest.with_name(f".{dest.name}.part")
+            part.write_bytes(content) if isinstance(content, bytes) else part.write_text(content)
+            os.replace(part, dest)
 
     @classmethod
     def load(cls, out_dir: str | Path) -> "Result":
