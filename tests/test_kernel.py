@@ -480,6 +480,27 @@ def test_compiled_chunks_are_the_path_taken_and_call_mj_step():
     assert lp.rec.n == 6 and np.all(lp.rec.times[:6] == np.arange(6) / 100.0)  # rows written in the kernel
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("name, seconds", [("thesis-f-realistic", 3.0), ("radio-f", 8.0), ("faults-f", 72.0),
+                                           ("thesis-tv-random", 3.0), ("crazyflie-f", 3.0), ("thesis-helix", 8.0)])
+def test_a_tick_from_python_draws_its_inputs_as_a_one_tick_chunk(name, seconds):
+    """A watched run ticks from Python, each tick's inputs (delays, message losses, noise, wind,
+    shadowing, a virtual leader's rows) drawn by the chunks' own code for a chunk of one tick: the
+    same bits as the chunks; a virtual leader's rows within 1e-12 m (numpy's trig over a chunk's
+    times or one time)."""
+    sc = _short(name, seconds)
+    lp = sim._Loop(sim.resolve(sc), None)
+    assert lp.fused.chunks
+    chunked = sim.run(sc)
+    ticked = sim.run(sc, watch=lambda view: None)
+    assert chunked.status == ticked.status == "completed" and chunked.times.size == ticked.times.size
+    if sc.leader.motion == "physical":
+        assert np.array_equal(chunked.states, ticked.states) and np.array_equal(chunked.inputs, ticked.inputs)
+        assert np.array_equal(chunked.extra["delays"], ticked.extra["delays"])
+    else:
+        assert np.max(np.abs(chunked.states - ticked.states)) < 1e-12
+
+
 def test_random_delay_block_gives_the_per_tick_draws():
     from mjquad.network.delays import RandomDelay
 

@@ -1232,12 +1232,17 @@ def _aero_stage(k, ocfg, acfg, act, obs, obs_sensed, obs_par, tab, truth, s, win
 
 @_njit(cache=True)
 def k_front(qpos, qvel, F, fo, I, io, hist, hist_tan, k, lag, t, own_delay, period, max_tilt, problem, out, half_hold,
-            xfrc_mode, lag_act, dynprm, P, xmat, qfrc, call):
-    """One tick from the free joints to the command: the state and the divergence code; publish and
-    deliver (a whole-period constant delay reads published rows and their tangents, an interpolated
-    read computes them); the law and the command write. Returns _OK or a stop code. ``call``: the
-    controller stage is Python's; the tick stops before it (_CALL), and :func:`k_back` goes on."""
+            xfrc_mode, lag_act, dynprm, P, xmat, qfrc, call, delays, lost, lead_ff, lead_off, noise, winds, shadows):
+    """One tick from the free joints to the command: its inputs from the first row of a one-tick
+    chunk's (:func:`k_run`'s, a virtual leader's free joint already set); the state and the
+    divergence code; publish and deliver (a whole-period constant delay reads published rows and
+    their tangents, an interpolated read computes them); the law and the command write. Returns
+    _OK or a stop code. ``call``: the controller stage is Python's; the tick stops before it
+    (_CALL), and :func:`k_back` goes on."""
     V, W = views(F, fo, I, io)
+    _load(0, k, lag, _v1(F, fo, PK)[_PACKET] != 0.0, _v1(F, fo, D), delays, _v1(I, io, LOSTROW), lost,
+          _v2(F, fo, FF, 3), _v2(F, fo, DV, 3), lead_ff, _v1(F, fo, OFFSETS), lead_off, W[28], W[27], noise, W[29],
+          winds, W[-1], shadows)
     return _front(V, W, qpos, qvel, hist, hist_tan, k, lag, t, own_delay, period, max_tilt, problem, out, half_hold,
                   xfrc_mode, lag_act, dynprm, P, xmat, qfrc, call)
 
@@ -1308,6 +1313,42 @@ def watch(qpos, qvel, pairs, sep, prev_vel, watching, found, t):
     return False
 
 
+@_njit(cache=True, inline="always")
+def _lead_joint(qpos, qvel, lead_q, lead_v, j):
+    """A virtual leader's free joint (agent 0) set to its rows of the tick ``j`` of a chunk."""
+    for c in range(7):
+        qpos[0, c] = lead_q[j, c]
+    for c in range(6):
+        qvel[0, c] = lead_v[j, c]
+
+
+@_njit(cache=True, inline="always")
+def _load(j, k, lag, packet, d_buf, delays, lostrow, lost, ff, dv, lead_ff, offsets, lead_off, scfg, noise_row, noise,
+          wind_row, winds, shadow_row, shadows):
+    """Tick k's inputs that Python drew for its chunk (row ``j`` of each; an empty array: none)
+    into the workspace: the channels' delays (interpolated deliveries), the messages' losses, a
+    virtual leader's feedforward (plus a safety filter's held correction ``dv``) and the offsets
+    turning with it, the sensors' draw of a sample tick, the wind, the radio shadowing's draws."""
+    if lag < 0:
+        d_buf[:] = delays[j]
+    if packet:
+        for c in range(lostrow.size):
+            lostrow[c] = lost[j, c]
+    if lead_ff.shape[0] > 0:
+        for i in range(ff.shape[0]):
+            for c in range(3):
+                ff[i, c] = lead_ff[j, i, c] + dv[i, c]
+        if lead_off.shape[0] > 0:
+            for c in range(offsets.size):
+                offsets[c] = lead_off[j, c]
+    if scfg[_SENSED] != 0 and k % scfg[_SPERIOD] == 0 and scfg[_NOISY] != 0:
+        noise_row[:, :] = noise[j]
+    if winds.shape[0] > 0:
+        wind_row[:, :] = winds[j]
+    if shadows.shape[0] > 0:
+        shadow_row[:] = shadows[j]
+
+
 @_njit(cache=True, nogil=True)  # other threads run while a chunk steps: fleets on threads, one MjData each
 def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own_delay, period, max_tilt, warnings,
           fatal, out, half_hold, xfrc_mode, lag_act, dynprm, P, delays, lost, step, ctx, model, data, nstep, every, last, rec, r, overdue, limit,
@@ -1337,17 +1378,14 @@ def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own
     Recorder.add writes it, and a consensus error beyond ``limit`` stops the chunk (_CONSENSUS);
     with empty arrays the chunk stops at its first record tick for Python to record.
     Returns (code, the tick it stopped at, the next row)."""
-    n = qpos.shape[0]
     V, W = views(F, fo, I, io)
     d_buf, ff, lostrow, offsets = _v1(F, fo, D), _v2(F, fo, FF, 3), _v1(I, io, LOSTROW), _v1(F, fo, OFFSETS)
     dv = _v2(F, fo, DV, 3)  # a safety filter's held correction (zeros: none)
-    turning = lead_off.shape[0] > 0
     packet = _v1(F, fo, PK)[_PACKET] != 0.0
     leader = lead_q.shape[0] > 0
     watching, pairs, sep, prev_vel = _v1(I, io, WATCH), _v1(I, io, PAIRS), _v1(F, fo, SEP), _v1(F, fo, PREV_VEL)
     cfg, chan, receivers, senders, radio = W[16], W[17], V[9], _v1(I, io, SENDERS), _v1(F, fo, RADIO)
     scfg, noise_row, wind_row, shadow_row = W[28], W[27], W[29], W[-1]
-    sensed = scfg[_SENSED] != 0
     state = W[23] if W[23].shape[0] > 0 else V[0]  # what is recorded: the true state
     u, act, mix, shown = V[13], V[15], V[19], W[38]
     for k in range(ka, kb + 1):
@@ -1355,33 +1393,15 @@ def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own
             return _MJ_ERROR, k, r  # mju_error in the steps after tick k - 1: the message is in ctx
         j = k - base
         if leader:
-            for c in range(7):
-                qpos[0, c] = lead_q[j, c]
-            for c in range(6):
-                qvel[0, c] = lead_v[j, c]
-            for i in range(n):
-                for c in range(3):
-                    ff[i, c] = lead_ff[j, i, c] + dv[i, c]
-            if turning:
-                for c in range(offsets.size):
-                    offsets[c] = lead_off[j, c]
+            _lead_joint(qpos, qvel, lead_q, lead_v, j)
         if not (seen and k == ka):
             if watching[0] != 0 and watch(qpos, qvel, pairs, sep, prev_vel, watching, found, k / rate):
                 return _CONTACT, k, r
             if cfg[_GATED] != 0 and (k >= cfg[_NEXT] or (cfg[_RANGED] != 0 and radio_changed(
                     qpos, receivers, senders, chan, radio))):
                 return _GATE, k, r  # a fault instant, a graph switch or a channel in or out of range
-        if lag < 0:
-            d_buf[:] = delays[j]
-        if packet:
-            for c in range(lostrow.size):
-                lostrow[c] = lost[j, c]
-        if sensed and k % scfg[_SPERIOD] == 0 and scfg[_NOISY] != 0:
-            noise_row[:, :] = noise[j]
-        if winds.shape[0] > 0:
-            wind_row[:, :] = winds[j]
-        if shadows.shape[0] > 0:
-            shadow_row[:] = shadows[j]
+        _load(j, k, lag, packet, d_buf, delays, lostrow, lost, ff, dv, lead_ff, offsets, lead_off, scfg, noise_row,
+              noise, wind_row, winds, shadow_row, shadows)
         code = _front(V, W, qpos, qvel, hist, hist_tan, k, lag, k / rate, own_delay, period, max_tilt,
                       _any(warnings, fatal), out, half_hold, xfrc_mode, lag_act, dynprm, P, xmat, qfrc, False)
         if code > _OK:
@@ -1734,16 +1754,11 @@ class FusedTick:
         # the tick from Python (k_front) is compiled at its first use: most runs never tick from Python,
         # and each compiled entry costs tens of seconds the first time a fleet shape is flown
         self._front = None
-        self._compile_front = functools.partial(
-            _entry, k_front, q, v, self.F, self.fo, self.I, self.io, hist.buffer, self.hist_tan, 0, self.lag, 0.0,
-            float(net.own_delay), float(net.period), self.max_tilt, False, self.out, self.half_hold, self.xfrc,
-            self.lag_act, self.dynprm, self.P, pa.xmat, pa.qfrc, python is not None)
         self.python, self.label, self._back = python, label, None
         self._compile_back = functools.partial(_entry, k_back, q, v, self.F, self.fo, self.I, self.io, 0, self.out,
                                                self.half_hold, self.xfrc, self.lag_act, self.dynprm, pa.xmat, pa.qfrc)
         # (nstep=n): no plant frame; a plant driven from Python steps itself (its wrench applied by back)
         self.step = plant.step if self.stepped else functools.partial(mujoco.mj_step, plant.model, plant.data)
-        self.tick = self._tick_function()
         # uncompiled, or where MuJoCo's errors cannot be caught in compiled code (guard.unavailable()),
         # the ticks go from Python, mj_step through the bindings
         self.chunks = COMPILED and guard.address() is not None and python is None and not self.stepped
@@ -1758,6 +1773,13 @@ class FusedTick:
         self._noise = np.zeros((self.chunk if sensors is not None and sensors.noisy else 0, n, 12))  # a sample tick's draw
         self._winds = np.zeros((self.chunk if wind is not None else 0, n, 3))  # each tick's wind
         self._shadows = np.zeros((self.chunk if shadowed else 0, e))  # each tick's shadowing draws
+        # a tick from Python (k_front) reads its inputs from the first row of these, filled as a chunk's
+        self._compile_front = functools.partial(
+            _entry, k_front, q, v, self.F, self.fo, self.I, self.io, hist.buffer, self.hist_tan, 0, self.lag, 0.0,
+            float(net.own_delay), float(net.period), self.max_tilt, False, self.out, self.half_hold, self.xfrc,
+            self.lag_act, self.dynprm, self.P, pa.xmat, pa.qfrc, python is not None, self._D, self._L, self._lead[2],
+            self._lead[3], self._noise, self._winds, self._shadows)
+        self.tick = self._tick_function()
         # the chunks' entry (compiled for a new fleet shape in about a minute): only where chunks run
         self._run = None if not self.chunks else _entry(k_run, q, v, self.F, self.fo, self.I, self.io, hist.buffer, self.hist_tan, 0, 0, False,
                            self.lag, float(self.rate), self.own_delay, self.period, self.max_tilt, pa.warnings,
@@ -1832,25 +1854,49 @@ class FusedTick:
         q, v, ff, off = self._lead
         r = times.size
         q[:r], v[:r] = free_joint_rows(self.leader.state(times))
-        ff[:r] = self.feedforward(times)[:, None, :]
+        # the kernel's law's feedforward (a Python controller stage has its own)
+        ff[:r] = 0.0 if self.feedforward is None else self.feedforward(times)[:, None, :]
         if self.turning is not None:
             delays = self._D[:r] if self.lag < 0 else np.broadcast_to(self._D[0], (r, self._D.shape[1]))
             rows, ff_formation = self.turning.block(times, delays)
             off[:r] = rows.reshape(r, -1)
             ff[:r] += ff_formation
 
+    def _fill(self, ka: int, kb: int) -> None:
+        """The inputs Python draws for ticks ka..kb (a chunk, or the one tick a tick from Python
+        runs), in tick order, into their rows: the channels' delays (the sampler called in tick
+        order, or its vectorised ``block``; a constant delay: row 0), the messages' draws, a
+        virtual leader's rows, the sensors' noise, the wind and the radio shadowing's draws."""
+        D, rate, block = self._D, self.rate, self.net.delay_block  # block: a sampler's vectorised form, or None
+        if self.packet:
+            self._messages(ka, kb)
+        elif self.lag >= 0:
+            D[0] = self.net.delays_at(ka / rate)  # a constant delay: the same row at every time
+        elif block is not None:
+            block(np.arange(ka, kb + 1) / rate, D[:kb - ka + 1])
+        else:
+            for j in range(kb - ka + 1):
+                D[j] = self.net.delays_at((ka + j) / rate)
+        if self.leader is not None:
+            self._leader_rows(ka, kb)
+        if self._noise.size:
+            self._draws(ka, kb)
+        if self.wind is not None:
+            self.wind(ka, kb, self._winds)
+        if self._shadows.size:
+            self._shadows[:kb - ka + 1] = self.gate.shadow_draws(kb - ka + 1)
+
     def run_chunks(self, bar, rec, start: int = 0, after=None) -> tuple[str, float | None, str]:
         """The run's ticks in compiled chunks (the same floats as ticking from
         Python: the same compiled code, called in the same order). An in-memory recorder's rows
         are written by the kernel, about a simulated second a chunk; any other recorder is called
-        from Python at each record tick (a chunk ends there). Python fills each chunk's delays
-        (the sampler called in tick order, or its vectorised ``block``) and updates the progress
-        bar; Ctrl-C is seen between chunks. ``rec``: the run's recorder; ``start``: the first tick
+        from Python at each record tick (a chunk ends there). Python draws each chunk's inputs
+        (:meth:`_fill`, as for a tick from Python) and updates the progress bar; Ctrl-C is seen between chunks. ``rec``: the run's recorder; ``start``: the first tick
         (a resumed run's, its previous tick recorded and not yet stepped); ``after(k)``: called at
         the end of a chunk, before its last tick's physics steps (checkpoints)."""
         net, hist, plant, pa = self.net, self.net.history, self.plant, self.pa
         rate, every, last, n, lag, D = self.rate, self.every, self.last, self.n, self.lag, self._D
-        delays, s, stacked, cmd = net.delays_at, self.f["s"], self.f["stacked"], self.cmd
+        s, stacked, cmd = self.f["s"], self.f["stacked"], self.cmd
         q, v, F, fo, I, io, hist_tan, out = pa.qpos, pa.qvel, self.F, self.fo, self.I, self.io, self.hist_tan, self.out
         limit = self.max_error
 
@@ -1865,29 +1911,12 @@ class FusedTick:
         tail = (float(getattr(rec, "overdue", 0.0)), float(limit))
         run, ka = self._run, start
         stop = start  # the last tick run: Ctrl-C from here on stops the run there (its record done or not)
-        block = net.delay_block  # a sampler's vectorised form (network.delays.RandomDelay), or None
         try:
             while True:
                 kb = min(last, ka + self.chunk - 1) if mine is not None else min(last, -(-ka // every) * every)
                 if self.safety is not None:
                     kb = min(kb, self._next_update(ka))
-                if self.packet:
-                    self._messages(ka, kb)
-                elif lag >= 0:
-                    D[0] = delays(ka / rate)  # a constant delay: the same row at every time
-                elif block is not None:
-                    block(np.arange(ka, kb + 1) / rate, D[:kb - ka + 1])
-                else:
-                    for j in range(kb - ka + 1):
-                        D[j] = delays((ka + j) / rate)
-                if self.leader is not None:
-                    self._leader_rows(ka, kb)
-                if self._noise.size:
-                    self._draws(ka, kb)
-                if self.wind is not None:
-                    self.wind(ka, kb, self._winds)
-                if self._shadows.size:
-                    self._shadows[:kb - ka + 1] = self.gate.shadow_draws(kb - ka + 1)
+                self._fill(ka, kb)
                 sub, seen = ka, False  # the chunk goes on from a tick whose contacts Python looked at
                 while True:
                     try:
@@ -2038,31 +2067,30 @@ class FusedTick:
         f, net, plant, pa = self.f, self.net, self.plant, self.pa
         F, fo, I, io, hist, hist_tan, out = self.F, self.fo, self.I, self.io, net.history, self.hist_tan, self.out
         q, v, warnings, fatal = pa.qpos, pa.qvel, pa.warnings, pa.fatal
-        d_buf, s, stacked = f["d"], f["s"], f["stacked"]
+        s, stacked, D = f["s"], f["stacked"], self._D
         rate, lag, own_delay, period, max_tilt = self.rate, self.lag, self.own_delay, self.period, self.max_tilt
         half_hold, xfrc, every, last, n, cmd = self.half_hold, self.xfrc, self.every, self.last, self.n, self.cmd
-        record, delays = self.record, net.delays_at
-        leader, feedforward, ff, turning, offsets = self.leader, self.feedforward, f["ff"], self.turning, f["offsets"]
-        lag_act, dynprm, P, packet, lostrow = self.lag_act, self.dynprm, self.P, self.packet, self.i["lostrow"]
-        every_msg = int(f["pk"][_EVERY])
+        record, fill, leader, (lead_q, lead_v, lead_ff, lead_off) = self.record, self._fill, self.leader, self._lead
+        lag_act, dynprm, P, packet = self.lag_act, self.dynprm, self.P, self.packet
         watched, pairs, sep, contacts = self.i["watch"][0] != 0, self.i["pairs"].ravel(), f["sep"], self.contacts
         gate_tick = self._gate_tick if self.gate is not None else None
-        sensors, noise, state = self.sensors, f["noise"], self.state
-        draws = sensors is not None and sensors.noisy
-        wind, wind_row, xmat, qfrc = self.wind, f["wind"], pa.xmat, pa.qfrc
-        safety, safety_tick, dv = self.safety, self._safety, f["dv"]
-        shadow, shadowed = f["shadow"], f["shadow"].size > 0
+        state, xmat, qfrc = self.state, pa.xmat, pa.qfrc
+        safety, safety_tick = self.safety, self._safety
+        noise, winds, shadows, lost = self._noise, self._winds, self._shadows, self._L
         call, from_python = self.python is not None, self.stepped
         cuts = self.gate if from_python and self.gate is not None else None
 
         def front(k: int):
             """Tick k up to its controller stage (all of it where the kernel's law is the stage):
-            (the code, the delays drawn or None)."""
+            (the code, the channels' delays of a signal network or None), its inputs drawn as a
+            one-tick chunk's."""
             t = k / rate
-            if leader is not None:
-                plant.set_agent_state(0, leader.state(t))
-                if feedforward is not None:  # the kernel's law's (a Python controller has its own)
-                    ff[:] = feedforward(t)
+            fill(k, k)
+            if leader is not None:  # as the chunks set its free joint; a plant from Python is told
+                if from_python:
+                    plant.set_agent_state(0, leader.state(t))
+                else:
+                    q[0], v[0] = lead_q[0], lead_v[0]
             if from_python:  # the plant's state and body rates as it gives them
                 q[:], v[:] = plant.state(), plant.body_rates()
             if watched:  # the monitors, as in the chunks (the contact monitor every tick)
@@ -2071,29 +2099,12 @@ class FusedTick:
                     contacts.tick(t)
             if gate_tick is not None:
                 gate_tick(k)
-            d = None
-            if packet:
-                if k % every_msg == 0:
-                    lostrow[:], d_buf[:] = net.message_draws(t)
-            elif lag < 0:  # a whole-period constant delay needs no times (its sampler is a constant)
-                d = delays(t)
-                d_buf[:] = d
-            if turning is not None:
-                rows, ff_formation = turning.block(np.array([t]), np.asarray(delays(t) if d is None else d)[None])
-                offsets[:], ff[:] = rows[0], ff + ff_formation[0]
-            if safety is not None and leader is not None:
-                ff[:] = ff + dv
-            if draws and k % sensors.period == 0:
-                noise[:] = sensors.draw()
-            if wind is not None:
-                wind(k, k, wind_row[None])
-            if shadowed:
-                shadow[:] = self.gate.shadow_draws(1)[0]
             if self._front is None:
                 self._front = self._compile_front()
             code = self._front(q, v, F, fo, I, io, hist.buffer, hist_tan, k, lag, t, own_delay, period, max_tilt,
-                         bool(warnings[fatal].any()), out, half_hold, xfrc, lag_act, dynprm, P, xmat, qfrc, call)
-            return code, d
+                               bool(warnings[fatal].any()), out, half_hold, xfrc, lag_act, dynprm, P, xmat, qfrc, call,
+                               D, lost, lead_ff, lead_off, noise, winds, shadows)
+            return code, (None if packet else D[0].copy())
 
         def back(k: int, code: int, d) -> str:
             """Tick k from its controller stage on (a Python stage called here), the record: a
@@ -2105,7 +2116,7 @@ class FusedTick:
                 net.age = d
             if safety is not None and code == _OK:
                 # its StageFailure: the loop records tick k, status failed
-                safety_tick(k, k, d if d is not None else net.age if packet else delays(t))
+                safety_tick(k, k, net.age if packet else d)
             if code in (_SENSORS, _AERO, _OBSERVER):  # the loop records it, status failed
                 raise self._stage_failure(code, t)
             if code > _OK:
@@ -2121,7 +2132,6 @@ class FusedTick:
                 if packet:
                     d = net.age
                 else:
-                    d = delays(t) if d is None else d
                     net.age = d
                 return record(k, t, state, cmd, Delivery(stacked, n, d), "")
             return ""
