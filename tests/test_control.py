@@ -196,8 +196,8 @@ def test_predictor_propagates_by_the_local_closed_loop():
 
 @pytest.mark.parametrize("n", [1, 2, 4, 14, 40])
 def test_the_thesis_law_on_a_fleet_axis_gives_each_fleet_its_solo_floats(n):
-    # the law vectorised over a leading fleet axis (B, N, ...), here on complete graphs
-    # (in-degree up to 39: reduceat's pairwise sums past 8 terms) and N = 1 (numpy's gemv path)
+    # the law over a leading fleet axis (B, N, ...), here on complete graphs (in-degree up to 39)
+    # and N = 1
     from mjquad.control.thesis import ConsensusController, ControllerConfig
 
     rec = np.repeat(np.arange(1, n), n - 1)
@@ -213,3 +213,35 @@ def test_the_thesis_law_on_a_fleet_axis_gives_each_fleet_its_solo_floats(n):
     for b in range(6):
         want = law(s[b], stacked[b])
         assert np.array_equal(want.u, got.u[b]) and np.array_equal(want.virtual, got.virtual[b])
+
+
+def test_the_law_from_python_is_the_ticks_stages_compiled_with_the_floats_of_the_code_as_written(monkeypatch):
+    """ThesisController called from Python runs the stages the compiled tick composes
+    (mjquad.control.stages, registered by the kernel); those compiled forms give the floats of
+    the same code interpreted, bit for bit, on the law, the torque map and the setpoints."""
+    from mjquad.control import stages
+    from mjquad.control.thesis import ThesisController
+    from mjquad.network.layer import Delivery
+    from mjquad.scenario.config import preset
+    from mjquad.sim import kernel
+    from mjquad.sim import loop as sim
+
+    assert kernel.COMPILED and stages.form(stages.chain_rows) is kernel.chain_rows
+    assert {fn.__name__ for fn in (stages.graph_rows, stages.virtual_rows, stages.inverse_rows, stages.torque_rows,
+                                   stages.setpoint_rows)} < set(stages.COMPILED)
+    ctrl = ThesisController(sim.controller_context(sim.resolve(preset("thesis-f"))))
+    n, e = 4, ctrl.law.receivers.size
+    rng = np.random.default_rng(5)
+    state, nu = rng.normal(scale=0.3, size=(n, 12)), rng.normal(scale=0.3, size=(n, 3))
+    d = Delivery(rng.normal(scale=0.3, size=(n + e, 12)), n, np.full(e, 0.3))
+
+    def outputs():
+        w = ctrl(0.0, state, d, nu)
+        sp = ctrl.setpoints(0.0, state, d, np.array([2.0, 2.0, 4.0]))
+        return w.actuators, w.u, w.virtual, sp.position, sp.velocity
+
+    compiled = outputs()
+    monkeypatch.setattr(stages, "COMPILED", {})
+    written = outputs()
+    for a, b in zip(compiled, written):
+        assert np.isfinite(a).all() and np.array_equal(a, b)

@@ -373,9 +373,10 @@ PYTHON_CASES = {  # runs whose controller stage is Python's, between the compile
 
 @pytest.mark.parametrize("name", list(PYTHON_CASES))
 def test_a_python_controller_stage_between_the_compiled_halves_agrees_with_the_compiled_law(name, tmp_path):
-    """A user's function around the thesis law flies as the kernel's own law does (its numpy law
-    against the compiled one, to rounding); the thesis law that is Python's stage (offsets turning
-    on packets) as the same code uncompiled."""
+    """A user's function around the thesis law flies as the kernel's own law does (the law's
+    stages called from Python against the compiled tick's, to rounding: numpy's trigonometry
+    beside libm's); the thesis law that is Python's stage (offsets turning on packets) as the same
+    code uncompiled."""
     sc, ctrl = PYTHON_CASES[name]
     loop = sim._Loop(sim.resolve(sc), None, ctrl)
     assert loop.fused is not None and loop.fused.python is not None and not loop.fused.chunks

@@ -1,4 +1,4 @@
-"""The thesis's consensus controller (5.1)-(5.4), vectorised over agents and any batch axis.
+"""The thesis's consensus controller (5.1)-(5.4), on ``(..., N, 12)`` states.
 
 State per agent, thesis order (Appendix A.2): ``[x y z, phi theta psi, xd yd zd, phid thetad psid]``.
 Each vehicle is decoupled (3.30)-(3.34) into a z chain ``[z, zd]``, an x chain ``[x, xd, v, vd]``
@@ -10,6 +10,10 @@ double integrator. The law (4.2)/(4.7) for chain c of agent i is
 and (5.2)-(5.4) map the virtual inputs back to ``u1 = T/m`` and ``eta_dd = (u2, u3, u4)``.
 The torque map (:mod:`mjquad.control.torque`) turns ``eta_dd`` into body torques for a rigid
 body; :class:`ThesisController` combines both into the wrench the plant receives.
+
+Each step of the law is written once, in loop form over one fleet's rows
+(:mod:`mjquad.control.stages`): the compiled tick composes those functions, and this module calls
+the same ones (their compiled forms where the kernel is loaded) on each fleet of its arguments.
 This module never imports mujoco.
 """
 
@@ -22,7 +26,8 @@ import numpy as np
 from mjquad.core.errors import ConfigError
 from mjquad.control.gains import Gains
 from mjquad.network.layer import Delivery
-from mjquad.control.flight import Setpoints
+from mjquad.control import stages
+from mjquad.control.flight import SP_COLS, Setpoints
 from mjquad.control.options import LawTerms, ThesisOptions
 from mjquad.control.protocol import ControllerContext, Wrench
 from mjquad.control.torque import TORQUE_MAPS, body_torque  # noqa: F401  (body_torque: re-exported)
@@ -78,27 +83,42 @@ class Command:
     virtual: np.ndarray
 
 
+def _tangents(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """tan phi, tan theta, cos phi, cos theta (R,) of state rows ``x`` (R, 12)."""
+    phi, theta = x[:, 3], x[:, 4]
+    return np.tan(phi), np.tan(theta), np.cos(phi), np.cos(theta)
+
+
+def _trig(x: np.ndarray) -> np.ndarray:
+    """(4, R) cos phi, sin phi, cos theta, sin theta of state rows ``x`` (R, 12)."""
+    phi, theta = x[:, 3], x[:, 4]
+    return np.array([np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta)])
+
+
+def _rows(a, width: int) -> np.ndarray:
+    """``a`` (..., width) as contiguous float rows (R, width)."""
+    return np.ascontiguousarray(a, dtype=float).reshape(-1, width)
+
+
 def chain_coordinates(state: np.ndarray, g: float, rates_from: np.ndarray | None = None) -> np.ndarray:
-    """(..., 12) states -> (..., 10) chain coordinates ``[z zd, x xd v vd, y yd w wd]``.
+    """(..., 12) states -> (..., 10) chain coordinates ``[z zd, x xd v vd, y yd w wd]``
+    (:func:`mjquad.control.stages.chain_rows`).
 
     ``rates_from`` (same shape as ``state``) supplies the pitch/roll and their rates used for
     ``vd``/``wd`` (erratum 1's thesis mode); by default ``state`` itself.
     """
-    src = state if rates_from is None else rates_from
-    phi, theta = state[..., 3], state[..., 4]
-    out = np.empty(state.shape[:-1] + (10,))
-    out[..., Z] = state[..., 2]
-    out[..., ZD] = state[..., 8]
-    out[..., X] = state[..., 0]
-    out[..., XD] = state[..., 6]
-    out[..., V] = g * np.tan(theta)
-    out[..., Y] = state[..., 1]
-    out[..., YD] = state[..., 7]
-    out[..., W_] = -g * np.tan(phi)
-    ct, cp = np.cos(src[..., 4]), np.cos(src[..., 3])
-    out[..., VD] = g * src[..., 10] / (ct * ct)
-    out[..., WD] = -g * src[..., 9] / (cp * cp)
-    return out
+    x = _rows(state, 12)
+    out = np.empty((x.shape[0], 10))
+    stages.form(stages.chain_rows)(x, *_tangents(x), float(g), out, 0)
+    if rates_from is not None:
+        src = chain_coordinates(rates_from, g).reshape(-1, 10)
+        out[:, VD], out[:, WD] = src[:, VD], src[:, WD]
+    return out.reshape(np.shape(state)[:-1] + (10,))
+
+
+def _fleets(shape: tuple) -> list[tuple]:
+    """The indices of each fleet of a leading batch ``shape`` (``[()]`` for one fleet)."""
+    return list(np.ndindex(*shape)) if shape else [()]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -173,7 +193,10 @@ class ConsensusController:
 
     def local_law(self, state: np.ndarray) -> np.ndarray:
         """``l s`` per chain for ``(..., 12)`` states -> ``(..., 3)`` [z, y, x]."""
-        return chain_coordinates(state, self.config.g) @ self._L
+        c = chain_coordinates(state, self.config.g).reshape(-1, 10)
+        zeros, out = np.zeros_like(c), np.empty((c.shape[0], 3))
+        stages.form(stages.virtual_rows)(c, zeros, zeros, self._L, self._K, False, np.zeros_like(out), out)
+        return out.reshape(np.shape(state)[:-1] + (3,))
 
     def network_sum(self, delivered: np.ndarray, current: np.ndarray | None = None) -> np.ndarray:
         """``sum_j a_ij (s_i(t - tau) - s_j(t - tau_ij))`` in chain coordinates, ``(..., N, 10)``.
@@ -191,13 +214,20 @@ class ConsensusController:
             rates = np.concatenate([current, current[..., self.senders, :]], axis=-2)
         return chain_coordinates(delivered, self.config.g, rates)
 
-    def _network_sum(self, c: np.ndarray) -> np.ndarray:
-        """The graph sum from (..., N + E, 10) delayed chain coordinates (own rows, then channels)."""
-        n = self.n_agents
-        out = np.zeros(c.shape[:-2] + (n, 10))
-        if self.receivers.size:
-            diff = (c[..., self.receivers, :] - c[..., n:, :]) * self.weights
-            out[..., self._has_in, :] = np.add.reduceat(diff, self._starts, axis=-2)
+    def _network_sum(self, c: np.ndarray, offsets: np.ndarray | None = None) -> np.ndarray:
+        """The graph sum (:func:`mjquad.control.stages.graph_rows`) from (..., N + E, 10) delayed
+        chain coordinates (own rows, then channels), less the offsets of those rows ``(N + E, 10)``."""
+        n, e = self.n_agents, self.receivers.size
+        lead = np.shape(c)[:-2]
+        out, graph = np.empty(lead + (n, 10)), stages.form(stages.graph_rows)
+        full, off, diff = np.zeros((2 * n + e, 10)), np.zeros((2 * n + e, 10)), np.empty((e, 10))
+        if offsets is not None:
+            off[n:] = offsets
+        net = np.empty((n, 10))
+        for b in _fleets(lead):
+            full[n:] = c[b]
+            graph(full, off, n, self.receivers, self.weights[:, 0], self._starts, self._has_in, diff, net)
+            out[b] = net
         return out
 
     def __call__(self, state: np.ndarray, delivered: np.ndarray, feedforward: np.ndarray | None = None,
@@ -215,40 +245,37 @@ class ConsensusController:
     def terms(self, state: np.ndarray, delivered: np.ndarray, offsets: np.ndarray | None = None):
         """``(s, net, s_law)``: the current chain coordinates ``(..., N, 10)``, the graph sum and
         what the local law acts on (``s - offsets``; None without a formation: ``s``)."""
-        g, n = self.config.g, self.n_agents
-        if self.config.derivative_source == "delayed":
-            # one pass over current and delayed rows: numpy's per-call cost dominates at small N
-            both = chain_coordinates(np.concatenate([state, delivered], axis=-2), g)
-            if offsets is None:
-                return both[..., :n, :], self._network_sum(both[..., n:, :]), None
-            rel = both - offsets
-            return both[..., :n, :], self._network_sum(rel[..., n:, :]), rel[..., :n, :]
-        s = chain_coordinates(state, g)
+        n = self.n_agents
+        s = chain_coordinates(state, self.config.g)
+        c = self._delayed_chains(delivered, state)
         if offsets is None:
-            return s, self.network_sum(delivered, state), None
-        net = self._network_sum(self._delayed_chains(delivered, state) - offsets[..., n:, :])
-        return s, net, s - offsets[..., :n, :]
+            return s, self._network_sum(c), None
+        return s, self._network_sum(c, offsets[..., n:, :]), s - offsets[..., :n, :]
 
     def decouple(self, state: np.ndarray, s: np.ndarray, net: np.ndarray, s_law: np.ndarray | None,
                  feedforward: np.ndarray | None, extra: np.ndarray | None = None) -> Command:
-        """The virtual inputs ``l s - k net`` and (5.1)-(5.4) from current chain coordinates ``s``
-        ``(..., N, 10)`` and the graph sum ``net`` ``(..., N, 10)``; ``s_law`` (formation:
+        """The virtual inputs ``l s - k net`` (:func:`mjquad.control.stages.virtual_rows`) and
+        (5.1)-(5.4) (:func:`~mjquad.control.stages.inverse_rows`) from current chain coordinates
+        ``s`` ``(..., N, 10)`` and the graph sum ``net`` ``(..., N, 10)``; ``s_law`` (formation:
         ``s - offsets``) replaces ``s`` in the local law, never in the inverse maps (5.2)-(5.4).
         ``extra`` ``(..., N, 3)``: added to every agent's virtual inputs (:mod:`mjquad.control.options`)."""
-        g = self.config.g
-        virtual = (s if s_law is None else s_law) @ self._L - net @ self._K  # (..., N, 3): u'_1 (z), u'_2 (y), u'_3 (x)
-        if feedforward is not None:
-            virtual[..., 1:, :] += feedforward
-        if extra is not None:
-            virtual += extra
-        phi, theta = state[..., 3], state[..., 4]
-        v, vd, w, wd = s[..., V], s[..., VD], s[..., W_], s[..., WD]
-        u = np.empty(state.shape[:-1] + (4,))
-        u[..., 0] = (virtual[..., 0] + g) / (np.cos(phi) * np.cos(theta))  # (5.2)
-        u[..., 1] = (virtual[..., 1] - 2.0 * wd * wd * w / (g * g + w * w)) / -(g + w * w / g)  # (5.3)
-        u[..., 2] = (virtual[..., 2] - 2.0 * vd * vd * v / (g * g + v * v)) / (g + v * v / g)  # (5.4)
+        g, n = self.config.g, self.n_agents
         kp, kd = self.config.gains.yaw_pd
-        u[..., 3] = -kp * state[..., 5] - kd * state[..., 11]  # (5.1)
+        lead = np.shape(state)[:-2]
+        virtual, u = np.empty(lead + (n, 3)), np.empty(lead + (n, 4))
+        ff, zeros = np.zeros((n, 3)), np.zeros((n, 10))
+        if feedforward is not None:
+            ff[1:] = feedforward
+        local = s if s_law is None else s_law
+        v, w = np.empty((n, 3)), np.empty((n, 4))
+        for b in _fleets(lead):
+            x = _rows(state[b], 12)
+            stages.form(stages.virtual_rows)(_rows(local[b], 10), zeros, _rows(net[b], 10), self._L, self._K,
+                                             feedforward is not None, ff, v)
+            if extra is not None:
+                v += extra[b]
+            stages.form(stages.inverse_rows)(x, _rows(s[b], 10), v, _trig(x), g, float(kp), float(kd), w)
+            virtual[b], u[b] = v, w
         return Command(u=u, virtual=virtual)
 
 
@@ -313,10 +340,13 @@ class ThesisController:
     def wrench(self, cmd: Command, state: np.ndarray, body_rates: np.ndarray) -> Wrench:
         """Thrust ``m u1`` [N] and the body torques [N m] realising ``eta_dd = u[1:4]``."""
         u = cmd.u
-        act = np.empty_like(u)
-        act[..., 0] = self.mass * u[..., 0]
-        act[..., 1:4] = body_torque(state[..., 3:6], state[..., 9:12], u[..., 1:4], body_rates, self.inertia,
-                                    self.law.config.torque_map)
+        act = np.empty(np.shape(u))
+        thesis_map, out = self.law.config.torque_map == "thesis", np.empty((self.law.n_agents, 4))
+        for b in _fleets(np.shape(u)[:-2]):
+            x = _rows(state[b], 12)
+            stages.form(stages.torque_rows)(x, _rows(body_rates[b], 3), _rows(u[b], 4), _trig(x), self.mass,
+                                            self.inertia, thesis_map, out)
+            act[b] = out
         return Wrench(act, u, cmd.virtual)
 
     def __call__(self, t: float, state: np.ndarray, delivery: Delivery, body_rates: np.ndarray) -> Wrench:
@@ -354,17 +384,16 @@ class ThesisController:
         offsets = None
         if self.formation is not None:
             offsets, _ = self.formation(t, delivery.delays, float(delivery.own[..., 0, 5]))
-        s, net, s_law = self.law.terms(state, delivery.stacked, offsets)
-        local = s if s_law is None else s_law
-        lz, lzd, kz, kzd = (self.law._L[Z, 0], self.law._L[ZD, 0], self.law._K[Z, 0], self.law._K[ZD, 0])
-        acc = np.stack([lz * local[..., c] + lzd * local[..., cd] - kz * net[..., c] - kzd * net[..., cd]
-                        for c, cd in ((X, XD), (Y, YD), (Z, ZD))], axis=-1)
-        pos, vel = state[..., 0:3] + acc / np.asarray(position_gain, dtype=float), state[..., 6:9].copy()
+        s, net, _ = self.law.terms(state, delivery.stacked, offsets)
+        n = self.law.n_agents
+        off = np.zeros((n, 10)) if offsets is None else _rows(offsets[:n], 10)
         station = getattr(self.ctx, "station", None)
-        pos[..., 0, :] = state[..., 0, 0:3] if station is None else station
-        vel[..., 0, :] = 0.0
-        n = state.shape[:-1]
-        return Setpoints(pos, vel, np.zeros(n + (3,)), np.zeros(n), np.ones(n, dtype=bool))
+        rows = np.empty((n, SP_COLS))
+        stages.form(stages.setpoint_rows)(_rows(s, 10), _rows(net, 10), off, self.law._L, self.law._K,
+                                          _rows(state, 12), np.zeros((n, 9)), False,
+                                          np.asarray(position_gain, dtype=float), np.zeros(3) if station is None
+                                          else np.asarray(station, dtype=float), station is not None, rows)
+        return Setpoints(rows[:, 0:3], rows[:, 3:6], rows[:, 6:9], rows[:, 9], rows[:, 10] != 0.0)
 
 
 def _copy(a) -> np.ndarray | None:

@@ -1,5 +1,5 @@
 """The torque map: body torques [N m] that realise commanded Euler-angle accelerations on a rigid
-body, for either map of the thesis (``exact`` or ``thesis``, erratum 2). Pure numpy.
+body, for either map of the thesis (``exact`` or ``thesis``, erratum 2). Never imports mujoco.
 
 Controllers call it on their side with the vehicle's *nominal* inertia and the measured body rates;
 the plant only receives the resulting wrench.
@@ -8,6 +8,8 @@ the plant only receives the resulting wrench.
 from __future__ import annotations
 
 import numpy as np
+
+from mjquad.control import stages
 
 TORQUE_MAPS = ("exact", "thesis")
 
@@ -20,29 +22,20 @@ def body_torque(
     ``exact``: ``tau_B = I (W eta_dd + Wdot eta_d) + nu x (I nu)``, from ``nu = W eta_d`` and Euler's
     equations. ``thesis``: ``W^T`` times that, which equals ``J eta_dd + C eta_d`` of (3.11)/(3.13)
     with ``J = W^T I W`` -- the generalised torque, used by the thesis as the body torque (erratum 2).
-    All arguments ``(..., 3)``; written out per component to keep the per-step path short.
+    All arguments ``(..., 3)``: :func:`mjquad.control.stages.torque_rows`, the law's own, on their rows.
     """
-    phi, theta = eta[..., 0], eta[..., 1]
-    dphi, dtheta, dpsi = eta_dot[..., 0], eta_dot[..., 1], eta_dot[..., 2]
-    a1, a2, a3 = eta_ddot[..., 0], eta_ddot[..., 1], eta_ddot[..., 2]
-    cp, sp, ct, st = np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta)
-    # nu_dot = W eta_dd + Wdot eta_d (W and Wdot of rotation.py written out)
-    nd = np.empty(eta.shape)
-    nd[..., 0] = a1 - st * a3 - ct * dtheta * dpsi
-    nd[..., 1] = cp * a2 + ct * sp * a3 - sp * dphi * dtheta + (ct * cp * dphi - st * sp * dtheta) * dpsi
-    nd[..., 2] = -sp * a2 + ct * cp * a3 - cp * dphi * dtheta - (st * cp * dtheta + ct * sp * dphi) * dpsi
-    h = inertia * nu  # angular momentum in body axes
-    tau = inertia * nd
-    tau[..., 0] += nu[..., 1] * h[..., 2] - nu[..., 2] * h[..., 1]  # + nu x (I nu)
-    tau[..., 1] += nu[..., 2] * h[..., 0] - nu[..., 0] * h[..., 2]
-    tau[..., 2] += nu[..., 0] * h[..., 1] - nu[..., 1] * h[..., 0]
-    if torque_map == "exact":
-        return tau
-    gen = np.empty(tau.shape)  # W^T tau: the generalised torque of the Lagrangian (3.11)
-    gen[..., 0] = tau[..., 0]
-    gen[..., 1] = cp * tau[..., 1] - sp * tau[..., 2]
-    gen[..., 2] = -st * tau[..., 0] + ct * sp * tau[..., 1] + ct * cp * tau[..., 2]
-    return gen
+    shape = np.broadcast_shapes(np.shape(eta), np.shape(eta_dot), np.shape(eta_ddot), np.shape(nu))
+    rows = int(np.prod(shape[:-1], dtype=np.int64))
+    x, u, act = np.zeros((rows, 12)), np.zeros((rows, 4)), np.empty((rows, 4))
+    x[:, 3:6] = np.broadcast_to(eta, shape).reshape(rows, 3)
+    x[:, 9:12] = np.broadcast_to(eta_dot, shape).reshape(rows, 3)
+    u[:, 1:4] = np.broadcast_to(eta_ddot, shape).reshape(rows, 3)
+    rates = np.ascontiguousarray(np.broadcast_to(nu, shape).reshape(rows, 3), dtype=float)
+    phi, theta = x[:, 3], x[:, 4]
+    trig = np.array([np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta)])
+    stages.form(stages.torque_rows)(x, rates, u, trig, 0.0, np.ascontiguousarray(inertia, dtype=float),
+                                    torque_map == "thesis", act)
+    return act[:, 1:4].reshape(shape)
 
 
 def euler_acceleration(eta: np.ndarray, eta_dot: np.ndarray, torque: np.ndarray, nu: np.ndarray,

@@ -68,6 +68,7 @@ from mjquad.control import flight
 from mjquad.control.flight import GeometricStack, PidStack, StackController
 from mjquad.control import observer as position_observer
 from mjquad.control import options as law_options
+from mjquad.control import stages
 from mjquad.control.mixer import AT_LIMIT_RTOL
 from mjquad.control.protocol import Wrench
 from mjquad.control.safety import SafetyFilter, cbf_correction
@@ -110,6 +111,16 @@ sense = _njit(cache=True)(sensors_mod.sense_rows)
 freeze = _njit(cache=True)(faults.freeze_rows)  # frozen sensors (network/faults.py Gate.sensed)
 estimate = _njit(cache=True)(position_observer.estimate_rows)
 advance = _njit(cache=True)(position_observer.advance_rows)
+# the thesis law's stages (control/stages.py), compiled; a law called from Python calls these too
+chain_rows = _njit(cache=True)(stages.chain_rows)
+graph_sum = _njit(cache=True)(stages.graph_rows)
+virtual_inputs = _njit(cache=True)(stages.virtual_rows)
+inverse = _njit(cache=True)(stages.inverse_rows)
+torques = _njit(cache=True)(stages.torque_rows)
+setpoints = _njit(cache=True)(stages.setpoint_rows)
+if COMPILED:
+    stages.COMPILED.update({fn.py_func.__name__: fn for fn in (chain_rows, graph_sum, virtual_inputs, inverse, torques,
+                                                                 setpoints)})
 
 # what numba raises when it cannot type or lower a function
 COMPILE_ERRORS = (numba_errors.NumbaError,) if numba is not None else ()
@@ -592,81 +603,39 @@ def cut_rotors(grounded, rotor_cut, ctrl, mix, dynprm):
                     dynprm[4 * i + r, 0] = mix[_DOWN]
 
 
-@_njit(cache=True)
-def _chains(x, r, tphi, ttheta, cp, ct, g, out, o):
-    """chain_coordinates of state row ``x[r]`` (12,) with its tangents and cosines -> ``out[o]``
-    (10,). Rows by index, not as views: each view of a workspace array costs two atomic
-    reference-count updates."""
-    out[o, 0], out[o, 1] = x[r, 2], x[r, 8]
-    out[o, 2], out[o, 3] = x[r, 0], x[r, 6]
-    out[o, 4] = g * ttheta
-    out[o, 5] = g * x[r, 10] / (ct * ct)
-    out[o, 6], out[o, 7] = x[r, 1], x[r, 7]
-    out[o, 8] = -g * tphi
-    out[o, 9] = -g * x[r, 9] / (cp * cp)
-
-
 @_njit(cache=True, inline="always")
-def network_terms(s, stacked, tanc, trig, tan_stacked, g, receivers, weights, starts, has_in, chains, diff, off, net,
-                  current, readers):
+def consensus(s, stacked, tanc, trig, tan_stacked, g, receivers, weights, starts, has_in, chains, diff, off, net,
+              current, readers):
     """ConsensusController.terms: the chain coordinates of the current rows (``chains[:n]``) and
-    the delivered ones (``chains[n:]``), and the graph sum ``net`` (N, 10) of ``s - offsets`` over
-    the receiver-sorted channels. ``current``: the delivered rows' ``vd``, ``wd`` from the current
-    pitch, roll and rates of the agent each row reads (``readers``; derivative_source = "current",
-    erratum 1)."""
+    the delivered ones (``chains[n:]``), and the graph sum ``net`` (N, 10) of ``s - offsets``.
+    ``current``: the delivered rows' ``vd``, ``wd`` from the current pitch, roll and rates of the
+    agent each row reads (``readers``; derivative_source = "current", erratum 1)."""
     n = s.shape[0]
-    m = stacked.shape[0]
-    for r in range(m):
-        _chains(stacked, r, tan_stacked[0, r], tan_stacked[1, r], tan_stacked[2, r], tan_stacked[3, r], g, chains, n + r)
-        if current:
-            a = readers[r]
-            ct, cp = trig[2, a], trig[0, a]
-            chains[n + r, 5] = g * s[a, 10] / (ct * ct)
-            chains[n + r, 9] = -g * s[a, 9] / (cp * cp)
-    for i in range(n):
-        _chains(s, i, tanc[i], tanc[n + i], trig[0, i], trig[2, i], g, chains, i)
-    e = receivers.size
-    for c in range(e):
-        w = weights[c]
-        for j in range(10):
-            own, sender = n + receivers[c], 2 * n + c
-            diff[c, j] = ((chains[own, j] - off[own, j]) - (chains[sender, j] - off[sender, j])) * w
-    net[:, :] = 0.0
-    for h in range(has_in.size):
-        a, b = starts[h], (starts[h + 1] if h + 1 < starts.size else e)
-        for j in range(10):
-            v = 0.0
-            for c in range(a, b):
-                v += diff[c, j]
-            net[has_in[h], j] = v
+    chain_rows(s, tanc[:n], tanc[n:], trig[0], trig[2], g, chains, 0)
+    chain_rows(stacked, tan_stacked[0], tan_stacked[1], tan_stacked[2], tan_stacked[3], g, chains, n)
+    if current:
+        for q in range(stacked.shape[0]):
+            a = readers[q]
+            chains[n + q, 5], chains[n + q, 9] = chains[a, 5], chains[a, 9]
+    graph_sum(chains, off, n, receivers, weights, starts, has_in, diff, net)
 
 
 @_njit(cache=True, inline="always")
 def law(s, nu, stacked, tanc, trig, tan_stacked, g, L, K, receivers, weights, starts, has_in, kp, kd, mass, inertia,
         thesis_map, u, virtual, act, chains, diff, has_ff, ff, off, net, T, current, readers):
-    """ConsensusController (either derivative source: ``current``) and ThesisController.wrench for one fleet;
-    ``has_ff``: a virtual leader's feedforward ``ff`` (N, 3) added to each follower's virtual input
-    (its own input beyond the local law, plus turning formation offsets' highest derivative);
-    ``off`` ``(2N + E, 10)``: formation offsets of the chain rows (zeros: none), which the local law
-    and the graph sum act on (``s - offsets``), the inverse maps (5.2)-(5.4) not. ``T``: the
-    options' arrays (:class:`mjquad.control.options.LawTerms`; empty rows: none), whose addition
-    :func:`terms_step` gives, then told the virtual inputs applied."""
+    """ThesisController for one fleet, its stages (:mod:`mjquad.control.stages`) compiled: the
+    chain rows and graph sum, the virtual inputs (``has_ff``: a virtual leader's feedforward ``ff``
+    (N, 3) added to each follower's), the options' addition (``T``: the options' arrays,
+    :class:`mjquad.control.options.LawTerms`; empty rows: none), whose state :func:`terms_step`
+    steps, then told the virtual inputs applied; (5.1)-(5.4) and the torque map. ``off``
+    ``(2N + E, 10)``: formation offsets of the chain rows (zeros: none), which the local law and
+    the graph sum act on (``s - offsets``), the inverse maps (5.2)-(5.4) not."""
     t_par, t_L0, t_ref, t_ki, t_cap, t_lv, t_sums, t_speed, t_force, t_rate, t_torque, t_last, t_out, s_law = T
     n = s.shape[0]
-    network_terms(s, stacked, tanc, trig, tan_stacked, g, receivers, weights, starts, has_in, chains, diff, off, net,
-                  current, readers)
-    gg = g * g
-    for i in range(n):
-        for col in range(3):
-            al, ak = 0.0, 0.0
-            for j in range(10):
-                al += (chains[i, j] - off[i, j]) * L[j, col]
-                ak += net[i, j] * K[j, col]
-            virtual[i, col] = al - ak
-            if has_ff and i > 0:
-                virtual[i, col] += ff[i, col]
-    terms = t_ki.shape[0] > 0
-    if terms:
+    consensus(s, stacked, tanc, trig, tan_stacked, g, receivers, weights, starts, has_in, chains, diff, off, net,
+              current, readers)
+    virtual_inputs(chains, off, net, L, K, has_ff, ff, virtual)
+    if t_ki.shape[0] > 0:
         for i in range(n):
             for j in range(10):
                 s_law[i, j] = chains[i, j] - off[i, j]
@@ -676,28 +645,8 @@ def law(s, nu, stacked, tanc, trig, tan_stacked, g, L, K, receivers, weights, st
             for col in range(3):
                 virtual[i, col] += t_out[i, col]
                 t_last[i, col] = virtual[i, col]
-    for i in range(n):
-        v, vd, w, wd = chains[i, 4], chains[i, 5], chains[i, 8], chains[i, 9]
-        cp, sp, ct, st = trig[0, i], trig[1, i], trig[2, i], trig[3, i]
-        u[i, 0] = (virtual[i, 0] + g) / (cp * ct)
-        u[i, 1] = (virtual[i, 1] - 2.0 * wd * wd * w / (gg + w * w)) / -(g + w * w / g)
-        u[i, 2] = (virtual[i, 2] - 2.0 * vd * vd * v / (gg + v * v)) / (g + v * v / g)
-        u[i, 3] = -kp * s[i, 5] - kd * s[i, 11]
-        act[i, 0] = mass * u[i, 0]
-        # torque.body_torque, term for term
-        dphi, dtheta, dpsi = s[i, 9], s[i, 10], s[i, 11]
-        a1, a2, a3 = u[i, 1], u[i, 2], u[i, 3]
-        nd0 = a1 - st * a3 - ct * dtheta * dpsi
-        nd1 = cp * a2 + ct * sp * a3 - sp * dphi * dtheta + (ct * cp * dphi - st * sp * dtheta) * dpsi
-        nd2 = -sp * a2 + ct * cp * a3 - cp * dphi * dtheta - (st * cp * dtheta + ct * sp * dphi) * dpsi
-        n0, n1, n2 = nu[i, 0], nu[i, 1], nu[i, 2]
-        h0, h1, h2 = inertia[0] * n0, inertia[1] * n1, inertia[2] * n2
-        t0 = inertia[0] * nd0 + (n1 * h2 - n2 * h1)
-        t1 = inertia[1] * nd1 + (n2 * h0 - n0 * h2)
-        t2 = inertia[2] * nd2 + (n0 * h1 - n1 * h0)
-        if thesis_map:
-            t0, t1, t2 = t0, cp * t1 - sp * t2, -st * t0 + ct * sp * t1 + ct * cp * t2
-        act[i, 1], act[i, 2], act[i, 3] = t0, t1, t2
+    inverse(s, chains, virtual, trig, g, kp, kd, u)
+    torques(s, nu, u, trig, mass, inertia, thesis_map, act)
 
 
 # A flight stack's figures (stk_par): its gains table (flight.GeometricStack.table, 10 x 3, or
@@ -712,29 +661,6 @@ _SP_MASS, _SP_G, _SP_DT, _SP_GYRO, _SP_H, _SP_INERTIA, _SP_STATION, _SP_HAS_STAT
 _SP_KP, _SP_SLOW = 84, 87
 STACK_PAR = 88
 _STK_ON, _STK_EVERY, _STK_OUTER, _STK_REF, _STK_STARTED, _STK_KIND, _STK_POS_EVERY, _STK_COUNT = range(8)
-
-
-@_njit(cache=True)
-def thesis_setpoints(chains, net, off, L, K, s, ref, flies, kp, par, law_sp):
-    """ThesisController.setpoints from the chain coordinates and graph sum (:func:`network_terms`):
-    each vehicle's demand the z chain's law on x, y and z, sent as ``p + a / K_p`` with its own
-    velocity (``ref``'s where it ``flies`` the onboard reference); the leader (agent 0) holds its
-    station (its rows' position without one), velocity 0; yaw 0, every vehicle tracked."""
-    lz, lzd, kz, kzd = L[0, 0], L[1, 0], K[0, 0], K[1, 0]
-    for i in range(s.shape[0]):
-        for a in range(3):
-            c = 2 if a == 0 else 6 if a == 1 else 0  # the x, y, z chains' first coordinate
-            acc = lz * (chains[i, c] - off[i, c]) + lzd * (chains[i, c + 1] - off[i, c + 1]) - kz * net[i, c] \
-                - kzd * net[i, c + 1]
-            p = ref[i, a] if flies else s[i, a]
-            if i == 0:
-                law_sp[i, a] = par[_SP_STATION + a] if par[_SP_HAS_STATION] != 0.0 else p
-                law_sp[i, 3 + a] = 0.0
-            else:
-                law_sp[i, a] = p + acc / kp[a]
-                law_sp[i, 3 + a] = ref[i, 3 + a] if flies else s[i, 6 + a]
-            law_sp[i, 6 + a] = 0.0
-        law_sp[i, 9], law_sp[i, 10] = 0.0, 1.0
 
 
 @_njit(cache=True)
@@ -755,14 +681,15 @@ def stack_step(k, s, nu, stacked, tanc, trig, tan_stacked, g, L, K, receivers, w
         else:
             reference_advance(ref, par[_SP_H])
     if first or k % cfg[_STK_OUTER] == 0:
-        network_terms(s, stacked, tanc, trig, tan_stacked, g, receivers, weights, starts, has_in, chains, diff, off,
-                      net, current, readers)
+        consensus(s, stacked, tanc, trig, tan_stacked, g, receivers, weights, starts, has_in, chains, diff, off, net,
+                  current, readers)
         if flies:  # the law's current rows fly the reference's position and velocity
             for i in range(n):
                 chains[i, 0], chains[i, 1] = ref[i, 2], ref[i, 5]
                 chains[i, 2], chains[i, 3] = ref[i, 0], ref[i, 3]
                 chains[i, 6], chains[i, 7] = ref[i, 1], ref[i, 4]
-        thesis_setpoints(chains, net, off, L, K, s, ref, flies, kp, par, law_sp)
+        setpoints(chains, net, off, L, K, s, ref, flies, kp, par[_SP_STATION:_SP_STATION + 3],
+                  par[_SP_HAS_STATION] != 0.0, law_sp)
         if flies:
             reference_demand(kp, law_sp, ref)
     src = law_sp
