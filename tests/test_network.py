@@ -77,16 +77,12 @@ def test_buffer_sized_from_largest_delay():
         assert np.all(got == max(k - 500, 0))
 
 
-def test_batch_axis_passes_through():
+def test_one_fleet_a_network_and_a_leading_axis_refused_by_its_shape():
+    """A network carries one fleet's states (fleets side by side are separate runs); a leading
+    batch axis is refused in one line that names the shape expected."""
     x0 = np.random.default_rng(1).normal(size=(5, 3, 12))
-    net = Network([1, 2], [0, 1], 3, ConstantDelay(0.002), DT, x0)
-    frames = [x0 + k for k in range(6)]
-    for k, f in enumerate(frames):
-        net.publish(k * DT, f)
-    d = net.deliver(5 * DT)
-    assert d.neighbours.shape == (5, 2, 12) and d.own.shape == (5, 3, 12)
-    np.testing.assert_allclose(d.neighbours, frames[3][:, [0, 1], :])
-    np.testing.assert_allclose(d.own, frames[3])
+    with pytest.raises(ConfigError, match=r"initial_state has shape \(5, 3, 12\); expected \(3, 12\)"):
+        Network([1, 2], [0, 1], 3, ConstantDelay(0.002), DT, x0)
 
 
 def test_bad_input():

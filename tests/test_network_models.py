@@ -187,3 +187,42 @@ def test_sim_records_overdue_channels_under_loss():
     assert np.all(r.channels["dropped"] > 0)
     clean = sim.run(dataclasses.replace(base, duration=3.0))
     assert not clean.extra["lost"].any()
+
+
+@pytest.mark.parametrize("semantics", ["signal", "packet"])
+def test_a_network_from_python_is_the_ticks_stages_compiled_with_the_floats_of_the_code_as_written(
+        semantics, monkeypatch):
+    """Network and History called from Python run the stages the compiled tick runs
+    (mjquad.network.stages, registered by the kernel); those compiled forms give what the same
+    code interpreted gives, bit for bit: every delivered row, age and counter, through random
+    delays, losses, a queue and channels going silent and holding."""
+    from mjquad.network import stages
+    from mjquad.sim import kernel
+
+    assert kernel.COMPILED and stages.form(stages.read_rows) is kernel.read_rows
+    frames = _frames(n_agents=4, steps=300)
+    packets = {"loss": BernoulliLoss(0.2), "capacity": 2, "channel_rate": 300.0} if semantics == "packet" else {}
+
+    def drive():
+        net = Network([1, 2, 3, 3], [0, 1, 2, 0], 4, RandomDelay(0.02, 0.015, rate=100.0), DT, frames[0],
+                      rng=np.random.default_rng(3), semantics=semantics, **packets)
+        rows, ages = [], []
+        for k, f in enumerate(frames):
+            if k == 100:  # channel 1 goes silent, channel 2 silent holding its last message
+                net.set_channels(np.array([True, False, False, True]), np.array([False, False, True, False]))
+            if k == 200:
+                net.set_channels(np.ones(4, dtype=bool), np.zeros(4, dtype=bool))
+            net.publish(k * DT, f)
+            d = net.deliver(k * DT)
+            rows.append(d.stacked.copy())
+            ages.append(np.array(d.delays, dtype=float))
+        return np.array(rows), np.array(ages), {k: v.copy() for k, v in net.counters.items()}
+
+    compiled = drive()
+    monkeypatch.setattr(stages, "COMPILED", {})
+    written = drive()
+    assert np.isfinite(compiled[0]).all() and compiled[2]["blocked"].sum() > 0 and compiled[2]["delivered"].sum() > 0
+    assert np.array_equal(compiled[0], written[0]) and np.array_equal(compiled[1], written[1])
+    assert compiled[2].keys() == written[2].keys()
+    for name in compiled[2]:
+        assert np.array_equal(compiled[2][name], written[2][name]), name

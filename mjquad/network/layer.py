@@ -10,6 +10,10 @@ largest delay the model can produce, capped by the run's duration when it is giv
 than the run delivers nothing but the initial fill (every read falls before ``t = 0``), so no slot is
 kept for time that will not be simulated, and the results are those of the uncapped buffer. This
 module never imports mujoco.
+
+Each step (an interpolated read, a packet's send and receipt with its queue, a silent channel's
+rows) is written once in loop form (:mod:`mjquad.network.stages`): the compiled tick runs those
+functions on the network's own arrays, and :class:`Network` calls the same ones from Python.
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ import numpy as np
 
 from mjquad.core.errors import ConfigError, require_positive
 from mjquad.network.delays import ConstantDelay, DelayModel
+from mjquad.network import stages
 from mjquad.network.loss import LossModel
 
 INITIAL_HISTORIES = ("hold", "zero")
@@ -53,53 +58,34 @@ class Delivery:
 
 
 class History:
-    """Ring buffer of states published every ``period`` seconds, read at arbitrary past times.
-
-    Stored as ``(H, N, F)`` with ``F`` the flattened trailing state (batch axes folded in), so a
-    read is one gather. ``initial`` fills every sample before ``t = 0``.
-    """
+    """Ring buffer of states ``(N, 12)`` published every ``period`` seconds, read at arbitrary
+    past times (:func:`mjquad.network.stages.read_rows`). ``initial`` fills every sample before ``t = 0``."""
 
     def __init__(self, initial: np.ndarray, period: float, horizon: float):
         self.period = float(period)
         self.size = int(math.ceil(horizon / self.period - 1e-9)) + 2
         self.shape = initial.shape
-        flat = _fold(initial)
-        self.initial = flat
-        self.buffer = np.repeat(flat[None], self.size, axis=0)
+        self.initial = np.array(initial, dtype=float)
+        self.buffer = np.repeat(self.initial[None], self.size, axis=0)
         self.latest = -1  # index of the newest published sample
 
     def write(self, k: int, states: np.ndarray) -> None:
-        self.buffer[k % self.size] = _fold(states)
+        self.buffer[k % self.size] = states
         self.latest = k
 
     def read(self, times: np.ndarray, agents: np.ndarray) -> np.ndarray:
-        """States of ``agents`` (E,) at ``times`` (E,) [s], linearly interpolated -> (..., E, 12)."""
-        p = times / self.period
-        snapped = np.rint(p)
-        p = np.where(np.abs(p - snapped) < 1e-7, snapped, p)  # float noise in t - tau
-        k0 = np.floor(p).astype(np.intp)
-        if k0.max(initial=-1) > self.latest:
+        """States of ``agents`` (R,) at ``times`` (R,) [s], linearly interpolated -> (R, 12)."""
+        out = np.empty((len(agents), 12))
+        if stages.form(stages.read_rows)(self.buffer, self.initial, np.asarray(agents, dtype=np.int64),
+                                         np.asarray(times, dtype=float), self.period, self.latest, out):
             raise RuntimeError("history read ahead of the newest published sample")
-        s0 = self._samples(k0, agents)
-        frac = p - k0
-        if frac.any():  # between publish instants: interpolate towards the next sample
-            s1 = self._samples(np.minimum(k0 + 1, self.latest), agents)
-            s0 = s0 + frac[:, None] * (s1 - s0)
-        return _unfold(s0, self.shape)
+        return out
 
     def sample(self, k: int, agents: np.ndarray) -> np.ndarray:
-        """Published sample ``k`` (the initial fill for k < 0) of ``agents`` -> (..., E, 12)."""
+        """Published sample ``k`` (the initial fill for k < 0) of ``agents`` -> (R, 12)."""
         if k > self.latest:
             raise RuntimeError("history read ahead of the newest published sample")
-        flat = self.buffer[k % self.size, agents] if k >= 0 else self.initial[agents]
-        return _unfold(flat, self.shape)
-
-    def _samples(self, k: np.ndarray, agents: np.ndarray) -> np.ndarray:
-        """Published samples ``k`` (E,) of ``agents``; the initial fill for k < 0."""
-        s = self.buffer[k % self.size, agents]
-        if k.min(initial=0) < 0:
-            s = np.where((k < 0)[:, None], self.initial[agents], s)
-        return s
+        return self.buffer[k % self.size, agents] if k >= 0 else self.initial[agents]
 
 
 def _whole_periods(delay: DelayModel, period: float) -> int | None:
@@ -108,21 +94,6 @@ def _whole_periods(delay: DelayModel, period: float) -> int | None:
         return None
     lag = delay.tau / period
     return int(round(lag)) if abs(lag - round(lag)) < 1e-7 else None
-
-
-def _fold(states: np.ndarray) -> np.ndarray:
-    """(..., N, 12) -> (N, prod(...) * 12)."""
-    if states.ndim == 2:
-        return states
-    return np.moveaxis(states, -2, 0).reshape(states.shape[-2], -1)
-
-
-def _unfold(flat: np.ndarray, shape: tuple) -> np.ndarray:
-    """(E, prod(...) * 12) -> (..., E, 12)."""
-    if len(shape) == 2:
-        return flat
-    e = flat.shape[0]
-    return np.moveaxis(flat.reshape((e,) + shape[:-2] + shape[-1:]), 0, -2)
 
 
 SEMANTICS = ("signal", "packet")
@@ -183,7 +154,7 @@ class Network:
         n_agents: N.
         delay: a :class:`DelayModel`.
         period: publish (control) period [s].
-        initial_state: ``(..., N, 12)`` states at ``t = 0``.
+        initial_state: ``(N, 12)`` states at ``t = 0`` (one fleet: fleets side by side are separate runs).
         initial_history: ``"hold"`` or ``"zero"`` (module docstring).
         rng: the run's generator; delay and loss models get independent child streams of it.
         loss: a :class:`LossModel` or None.
@@ -234,8 +205,8 @@ class Network:
         self._delays = delay.sampler(self.n_channels, delay_rng)
         self._lost = loss.sampler(self.n_channels, loss_rng) if loss is not None else None
         init = np.asarray(initial_state, dtype=float)
-        if init.shape[-2:] != (self.n_agents, 12):
-            raise ConfigError(f"initial_state has shape {init.shape}; expected (..., {self.n_agents}, 12)")
+        if init.shape != (self.n_agents, 12):
+            raise ConfigError(f"initial_state has shape {init.shape}; expected ({self.n_agents}, 12)")
         seed = init if initial_history == "hold" else np.zeros_like(init)
         self.duration = math.inf if duration is None else require_positive("duration", duration, "s")
         horizon = self.own_delay if semantics == "packet" else max(delay.max_delay, self.own_delay)
@@ -246,7 +217,12 @@ class Network:
         self.counters = {k: np.zeros(self.n_channels, dtype=np.int64) for k in ("sent", "delivered", "dropped", "reordered")}
         self.age = np.zeros(self.n_channels)
         self._last_read = np.full(self.n_channels, -np.inf)
-        self._up = self._hold = self._extra_lost = self._last_nbr = None  # set_channels(): faults, range, switching
+        self._up = self._hold = self._extra_lost = None  # set_channels(): faults, range, switching
+        e = self.n_channels
+        self._chan = np.zeros((3, e), dtype=np.int64)  # up, hold (and a spare row), as the gate's stage reads them
+        self._gate = np.zeros(6, dtype=np.int64)  # the gate's flags (stages.GATED ..)
+        self._last_nbr, self._last_tan = np.zeros((e, 12)), np.zeros((e, 4))  # each channel's last row carried
+        self._spare = np.zeros(e, dtype=np.int64)  # the counters a network without queues or gate does not keep
         self._queue_rate = None
         wait = 0.0
         if capacity is not None or channel_rate is not None:
@@ -270,19 +246,6 @@ class Network:
         self.counters["overflow"] = np.zeros(self.n_channels, dtype=np.int64)
         return self.capacity / self._queue_rate
 
-    def _queue(self, t: float, arrival: np.ndarray, lost: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Messages sent at ``t`` join their channels' queues: (arrival times, lost incl. overflow)."""
-        service = 1.0 / self._queue_rate
-        ahead = np.ceil(np.maximum(self._free_at - t, 0.0) / service - 1e-9)  # messages still to send
-        full = ~lost & (ahead >= self.capacity)
-        ok = ~lost & ~full
-        start = np.maximum(self._free_at, t)
-        self._free_at = np.where(ok, start + service, self._free_at)
-        wait = start - t
-        self.counters["overflow"] += full
-        self.counters["queued"] += ok & (wait > 1e-12)
-        return arrival + wait, lost | full
-
     # -- packets ---------------------------------------------------------------------------------
     def _init_packets(self, seed: np.ndarray, message_period: float | None, max_delay: float) -> None:
         mp = self.period if message_period is None else require_positive("network.message_rate (period)", message_period, "s")
@@ -294,14 +257,13 @@ class Network:
         self.message_every = int(round(ratio))
         self.message_period = mp
         slots = int(math.ceil(max_delay / mp - 1e-9)) + 2
-        flat = _fold(seed)
-        self._content = np.repeat(flat[None], slots, axis=0)  # (S, N, F) states as sent
+        flat = seed
+        self._content = np.repeat(flat[None], slots, axis=0)  # (S, N, 12) states as sent
         self._stamp = np.full(slots, -1, dtype=np.int64)  # absolute message index held in each slot
         self._arrival = np.full((slots, self.n_channels), np.inf)  # inf: lost or empty
         self._pending = np.zeros((slots, self.n_channels), dtype=bool)
         self._newest = np.full(self.n_channels, -1, dtype=np.int64)  # newest stamp each receiver holds
-        self._held = flat[self.senders].copy()  # (E, F): its content (the initial fill before any)
-        self._shape = seed.shape
+        self._held = flat[self.senders].copy()  # (E, 12): its content (the initial fill before any)
 
     def message_draws(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """The draws of a message sent at ``t`` (in send order): ``(E,)`` lost by the loss model,
@@ -310,58 +272,48 @@ class Network:
         return lost, self._delays(t)
 
     def packet_arrays(self) -> PacketArrays:
-        """Views of the packet state (packet semantics, no batch axes), updated in place by the
+        """Views of the packet state (packet semantics), updated in place by the
         caller from now on; ``age`` is then set by the caller (:attr:`age`)."""
-        if self.semantics != "packet" or self._held.ndim != 2:
-            raise ValueError("packet_arrays: a packet network without batch axes only")
+        if self.semantics != "packet":
+            raise ValueError("packet_arrays: a packet network only")
         queued = self._queue_rate is not None
         return PacketArrays(self._content, self._stamp, self._arrival, self._pending, self._newest, self._held,
                             self.senders, self.message_every, self.message_period,
                             self._free_at if queued else np.zeros(0), 1.0 / self._queue_rate if queued else 0.0,
                             self.capacity if queued else 0)
 
+    def _packets(self) -> tuple[tuple, np.ndarray]:
+        """The stages' view of the packet state (``P``) and figures (``pk``): mjquad.network.stages."""
+        pa = self.packet_arrays()
+        P = (pa.content, pa.stamp, pa.arrival, pa.pending, pa.newest, pa.held, np.asarray(pa.senders, dtype=np.int64),
+             pa.free_at, self.age)
+        return P, np.array([1.0, pa.message_every, pa.message_period, float(pa.free_at.size > 0), pa.service,
+                            pa.capacity])
+
     def _send(self, t: float, k: int, states: np.ndarray) -> None:
-        m = k // self.message_every
-        slot = m % self._stamp.size
-        self._content[slot] = _fold(states)
-        self._stamp[slot] = m
         lost, delay = self.message_draws(t)
-        if self._up is not None:  # a silent channel carries nothing; radio losses count as drops
-            self.counters["blocked"] += ~self._up
-            if self._extra_lost is not None:
-                lost = lost | (self._extra_lost & self._up)
-            lost = lost | ~self._up
-        arrival = t + delay
-        if self._queue_rate is not None:
-            arrival, lost = self._queue(t, arrival, lost)
-        self._arrival[slot] = np.where(lost, np.inf, arrival)
-        self._pending[slot] = ~lost
-        self.counters["sent"] += 1
-        self.counters["dropped"] += lost if self._up is None else lost & self._up
+        lost = np.asarray(lost, dtype=np.int64)
+        if self._up is not None and self._extra_lost is not None:  # radio losses on the channels up count as drops
+            lost = lost | (self._extra_lost & self._up)
+        c, spare = self.counters, self._spare
+        P, pk = self._packets()
+        stages.form(stages.send_rows)(np.ascontiguousarray(states, dtype=float), int(k), float(t), P, pk,
+                                      np.asarray(delay, dtype=float), lost, c["sent"], c["dropped"],
+                                      c.get("queued", spare), c.get("overflow", spare), self._up is not None,
+                                      self._chan.ravel(), c.get("blocked", spare))
 
     def _receive(self, t: float) -> np.ndarray:
-        if self._up is not None:  # messages in flight on a channel that went silent are lost with it
-            cut = self._pending & ~self._up
-            self._pending &= ~cut
-            self.counters["blocked"] += cut.sum(axis=0)
-        arrived = self._pending & (self._arrival <= t + 1e-9)
-        self._pending &= ~arrived
-        stamps = np.where(arrived, self._stamp[:, None], -1)
-        best = stamps.max(axis=0)
-        self.counters["delivered"] += arrived.sum(axis=0)
-        # overtaken: arrived after a newer message had already been delivered (not merely in the same tick)
-        self.counters["reordered"] += (arrived & (self._stamp[:, None] < self._newest)).sum(axis=0)
-        fresh = np.nonzero(best > self._newest)[0]
-        if fresh.size:
-            slot = best[fresh] % self._stamp.size
-            self._held[fresh] = self._content[slot, self.senders[fresh]]
-            self._newest[fresh] = best[fresh]
-        self.age = t - np.where(self._newest >= 0, self._newest * self.message_period, 0.0)
-        return _unfold(self._held, self._shape[:-2] + (self.n_channels, self._shape[-1]))
+        n, e = self.n_agents, self.n_channels
+        rows, targ, tangents = np.empty((n + e, 12)), np.empty((2, n + e)), np.empty((4, n + e))
+        P, pk = self._packets()
+        stages.form(stages.receive_rows)(float(t), P, pk, self.counters["delivered"], self.counters["reordered"], n,
+                                         rows, targ, tangents, self._up is not None, self._chan.ravel(),
+                                         self.counters.get("blocked", self._spare))
+        return rows[n:]
 
     # -- public ----------------------------------------------------------------------------------
     def publish(self, t: float, states: np.ndarray) -> None:
-        """Every agent broadcasts ``states`` (..., N, 12) at time ``t`` (a multiple of the period)."""
+        """Every agent broadcasts ``states`` (N, 12) at time ``t`` (a multiple of the period)."""
         k = int(round(t / self.period))
         states = np.asarray(states, dtype=float)
         self.history.write(k, states)
@@ -376,16 +328,16 @@ class Network:
         if self.semantics == "packet":
             own = self.history.read(np.full(self.n_agents, t - self.own_delay), self._readers[: self.n_agents])
             nbr = self._receive(t)
-            return self._gated(Delivery(np.concatenate([own, nbr], axis=-2), self.n_agents, self.age))
+            return self._gated(Delivery(np.concatenate([own, nbr], axis=-2), self.n_agents, self.age.copy()))
         d = self._delays(t)
-        self.counters["delivered"] += 1 if self._up is None else self._up
+        if self._up is None:  # a gated signal's are the gate's (those up)
+            self.counters["delivered"] += 1
         self.age = d
         if self._lag is not None:  # a constant delay of whole periods: one indexed read, no interpolation
             return self._gated(Delivery(self.history.sample(int(round(t / self.period)) - self._lag, self._readers), self.n_agents, d))
         self._times[: self.n_agents] = t - self.own_delay
         self._times[self.n_agents :] = t - d
-        self.counters["reordered"] += self._times[self.n_agents :] < self._last_read
-        self._last_read = self._times[self.n_agents :].copy()
+        stages.form(stages.count_reads)(self._times, self.n_agents, self._last_read, self.counters["reordered"])
         return self._gated(Delivery(self.history.read(self._times, self._readers), self.n_agents, d))
 
     # -- channel masks (mjquad.network.faults.Gate) ----------------------------------------------
@@ -403,32 +355,20 @@ class Network:
             return
         if self._up is None:
             self.counters["blocked"] = np.zeros(self.n_channels, dtype=np.int64)
-        self._up, self._hold, self._keep_last = np.asarray(up, dtype=bool), np.asarray(hold, dtype=bool), keep_last
-        self._all_up = bool(self._up.all())
-        self._silent = ~self._up  # what a tick adds to the blocked counter (signal semantics)
-        drop = np.nonzero(~self._up & ~self._hold)[0]
-        self._drop_rows, self._drop_from = self.n_agents + drop, self.receivers[drop]
-        self._hold_idx = np.nonzero(self._hold)[0]
-        self._up_idx = np.nonzero(self._up)[0]
+            self._gate[stages.GATED], self._gate[stages.FIRST] = 1, 1  # the first gated delivery keeps every row
+        self._up, self._hold = np.asarray(up, dtype=bool), np.asarray(hold, dtype=bool)
+        self._chan[0], self._chan[1] = self._up, self._hold
+        self._gate[stages.KEEP], self._gate[stages.ALL_UP] = int(keep_last), int(self._up.all())
 
     def _gated(self, d: Delivery) -> Delivery:
         """``d`` with the silent channels' rows replaced (own state, or the last one carried), in
-        place: every delivery's stacked array is a fresh gather."""
+        place (:func:`mjquad.network.stages.gate_rows`): every delivery's stacked array is a fresh one."""
         if self._up is None:
             return d
-        n, stacked = self.n_agents, d.stacked
-        if self.semantics == "signal" and not self._all_up:
-            self.counters["blocked"] += self._silent
-        if self._keep_last and self._last_nbr is None:
-            self._last_nbr = stacked[..., n:, :].copy()
-        if self._all_up:
-            if self._keep_last:
-                self._last_nbr[...] = stacked[..., n:, :]
-            return d
-        if self._keep_last:  # what each channel carries now, before the silent rows are replaced
-            self._last_nbr[..., self._up_idx, :] = stacked[..., n + self._up_idx, :]
-            stacked[..., n + self._hold_idx, :] = self._last_nbr[..., self._hold_idx, :]
-        stacked[..., self._drop_rows, :] = stacked[..., self._drop_from, :]
+        tangents = np.zeros((4, d.stacked.shape[0]))  # the rows' tangents: the compiled tick's, unused here
+        stages.form(stages.gate_rows)(self.n_agents, self.receivers, self._gate, self._chan.ravel(),
+                                      self.counters["blocked"], self.counters["delivered"], d.stacked, tangents,
+                                      self._last_nbr, self._last_tan, self.semantics == "signal")
         return d
 
     @property

@@ -75,6 +75,7 @@ from mjquad.control.safety import SafetyFilter, cbf_correction
 from mjquad.core.errors import ConfigError, StageFailure
 from mjquad.control.thesis import ThesisController
 from mjquad.network import faults
+from mjquad.network import stages as net_stages
 from mjquad.network.layer import Delivery
 from mjquad.sim import guard
 from mjquad.vehicles import sensors as sensors_mod
@@ -111,6 +112,17 @@ sense = _njit(cache=True)(sensors_mod.sense_rows)
 freeze = _njit(cache=True)(faults.freeze_rows)  # frozen sensors (network/faults.py Gate.sensed)
 estimate = _njit(cache=True)(position_observer.estimate_rows)
 advance = _njit(cache=True)(position_observer.advance_rows)
+# the network's stages (network/stages.py), compiled; a network called from Python calls these too
+read_rows = _njit(cache=True)(net_stages.read_rows)
+count_reads = _njit(cache=True)(net_stages.count_reads)
+packet_send = _njit(cache=True)(net_stages.send_rows)
+packet_receive = _njit(cache=True)(net_stages.receive_rows)
+gate_rows = _njit(cache=True)(net_stages.gate_rows)
+_PACKET, _EVERY, _MPERIOD, _QUEUED, _SERVICE, _CAPACITY = (net_stages.PACKET, net_stages.EVERY, net_stages.MPERIOD,
+                                                           net_stages.QUEUED, net_stages.SERVICE, net_stages.CAPACITY)
+if COMPILED:
+    net_stages.COMPILED.update({fn.py_func.__name__: fn for fn in (read_rows, count_reads, packet_send, packet_receive,
+                                                                   gate_rows)})
 # the thesis law's stages (control/stages.py), compiled; a law called from Python calls these too
 chain_rows = _njit(cache=True)(stages.chain_rows)
 graph_sum = _njit(cache=True)(stages.graph_rows)
@@ -251,132 +263,23 @@ def publish_sample(s, tanc, trig, hist, hist_tan, slot, k_src, initial, initial_
                 tan_stacked[j, r] = initial_tan[j, a]
 
 
-@_njit(cache=True)
-def _position(t, period):
-    """History.read's place of time ``t``: (sample k0, fraction p) with ``t = (k0 + p) period``,
-    snapped to a whole sample within 1e-7."""
-    pr = t / period
-    snapped = np.rint(pr)
-    if abs(pr - snapped) < 1e-7:
-        pr = snapped
-    k0 = int(math.floor(pr))
-    return k0, pr - k0
-
-
-@_njit(cache=True)
+@_njit(cache=True, inline="always")
 def publish_interpolate(s, k, hist, initial, readers, times, period, last_read, reordered, stacked, targ, tan_stacked):
-    """Write state into slot k; History.read of ``readers`` at ``times`` (linear interpolation);
-    the reordered count; ``targ`` = [phi, theta] of the delivered rows (for their tangents), their
-    cosines into rows 2 and 3 of ``tan_stacked``; a code (_AHEAD). The places are computed twice
-    (a check pass, then the reads: the same numbers) rather than kept in arrays allocated a tick."""
-    n, m = s.shape[0], readers.size
-    size = hist.shape[0]
-    slot = k % size
+    """Write state into slot k; History.read of ``readers`` at ``times`` (:func:`read_rows`); the
+    reordered count; ``targ`` = [phi, theta] of the delivered rows (for their tangents), their
+    cosines into rows 2 and 3 of ``tan_stacked``; a code (_AHEAD)."""
+    n = s.shape[0]
+    slot = k % hist.shape[0]
     for i in range(n):
         for j in range(12):
             hist[slot, i, j] = s[i, j]
-    e = m - n
-    for c in range(e):
-        if times[n + c] < last_read[c]:
-            reordered[c] += 1
-        last_read[c] = times[n + c]
-    any_frac = False
-    for r in range(m):
-        k0, p = _position(times[r], period)
-        if k0 > k:
-            return _AHEAD
-        any_frac = any_frac or p != 0.0
-    for r in range(m):
-        a = readers[r]
-        k0, p = _position(times[r], period)
-        k1 = min(k0 + 1, k)
-        r0, r1 = k0 % size, k1 % size  # used only where k0, k1 >= 0 (else the initial fill)
-        for j in range(12):
-            v = hist[r0, a, j] if k0 >= 0 else initial[a, j]
-            if any_frac:
-                w = hist[r1, a, j] if k1 >= 0 else initial[a, j]
-                v = v + p * (w - v)
-            stacked[r, j] = v
+    count_reads(times, n, last_read, reordered)
+    if read_rows(hist, initial, readers, times, period, k, stacked):
+        return _AHEAD
+    for r in range(readers.size):
         targ[0, r], targ[1, r] = stacked[r, 3], stacked[r, 4]
         tan_stacked[2, r], tan_stacked[3, r] = math.cos(stacked[r, 3]), math.cos(stacked[r, 4])
     return _OK
-
-
-# A packet network's figures in the workspace: packets on, control ticks a message, the message
-# period [s], queues on, a queued message's transmission time [s], a queue's capacity.
-_PACKET, _EVERY, _MPERIOD, _QUEUED, _SERVICE, _CAPACITY = range(6)
-
-
-@_njit(cache=True)
-def packet_send(s, k, t, P, pk, d, lost, sent, dropped, queued, overflow, gated, chan, blocked):
-    """Network._send of message ``k // every`` (its states ``s``), ``lost`` (E,) by the loss
-    model and delays ``d`` (E,) [s]; a full queue drops, a queued message waits. ``gated``: a
-    silent channel (``chan[c]`` 0) carries nothing, counted ``blocked``, not dropped."""
-    content, stamp, arrival, pending, newest, held, senders, free_at, age = P
-    m = k // int(pk[_EVERY])
-    slot = m % stamp.size
-    for i in range(s.shape[0]):
-        for j in range(12):
-            content[slot, i, j] = s[i, j]
-    stamp[slot] = m
-    for c in range(senders.size):
-        gone, a = lost[c] != 0, t + d[c]
-        up = not gated or chan[c] != 0
-        if not up:
-            blocked[c] += 1
-            gone = True
-        if pk[_QUEUED] != 0.0:  # Network._queue
-            service = pk[_SERVICE]
-            ahead = math.ceil(max(free_at[c] - t, 0.0) / service - 1e-9)
-            full = (not gone) and ahead >= pk[_CAPACITY]
-            start = max(free_at[c], t)
-            if not gone and not full:
-                free_at[c] = start + service
-                if start - t > 1e-12:
-                    queued[c] += 1
-            if full:
-                overflow[c] += 1
-            a = a + (start - t)
-            gone = gone or full
-        arrival[slot, c] = math.inf if gone else a
-        pending[slot, c] = not gone
-        sent[c] += 1
-        if gone and up:
-            dropped[c] += 1
-
-
-@_njit(cache=True)
-def packet_receive(t, P, pk, delivered, reordered, n, stacked, targ, tan_stacked, gated, chan, blocked):
-    """Network._receive at ``t``: each receiver keeps the newest stamp arrived (older arrivals
-    counted as reordered); its sender state goes into row ``n + c`` of ``stacked`` with its angles
-    (``targ``) and their cosines; the messages' ages [s]. ``gated``: the messages in flight on a
-    silent channel are lost with it (counted ``blocked``)."""
-    content, stamp, arrival, pending, newest, held, senders, free_at, age = P
-    size = stamp.size
-    for c in range(senders.size):
-        if gated and chan[c] == 0:
-            for sl in range(size):
-                if pending[sl, c]:
-                    pending[sl, c] = False
-                    blocked[c] += 1
-        best = -1
-        for sl in range(size):
-            if pending[sl, c] and arrival[sl, c] <= t + 1e-9:
-                pending[sl, c] = False
-                delivered[c] += 1
-                if stamp[sl] < newest[c]:
-                    reordered[c] += 1
-                best = max(best, stamp[sl])
-        if best > newest[c]:
-            sl = best % size
-            for j in range(12):
-                held[c, j] = content[sl, senders[c], j]
-            newest[c] = best
-        age[c] = t - (newest[c] * pk[_MPERIOD] if newest[c] >= 0 else 0.0)
-        for j in range(12):
-            stacked[n + c, j] = held[c, j]
-        targ[0, n + c], targ[1, n + c] = held[c, 3], held[c, 4]
-        tan_stacked[2, n + c], tan_stacked[3, n + c] = math.cos(held[c, 3]), math.cos(held[c, 4])
 
 
 # ------------------------------------------------------------------ aerodynamics and wind
@@ -516,52 +419,6 @@ def _downwash(s, tab, held):
             f = c1r2 / (dz * dz) * math.exp(-0.5 * dxy2 / (beta * beta))
             total += min(f, tab[AERO_SIZE + j])
         held[i, 4] = -total
-
-
-@_njit(cache=True)
-def gate_rows(n, receivers, cfg, chan, blocked, delivered, stacked, tan_stacked, last, last_tan, signal):
-    """Network._gated on the delivered rows, with the ``delivered`` and ``blocked`` counters of a
-    ``signal`` (a packet network's are its sends' and receipts'): a silent channel (``chan[0]`` =
-    up, ``chan[1]`` = hold, flat (3, E)) shows its receiver's own delayed row, or with hold the
-    last row it carried (``last``, ``last_tan``)."""
-    e = receivers.size
-    keep, all_up = cfg[_KEEP] != 0, cfg[_ALL_UP] != 0
-    for c in range(e if signal else 0):
-        delivered[c] += chan[c]
-        if not all_up and chan[c] == 0:
-            blocked[c] += 1
-    if keep and cfg[_FIRST] != 0:  # the first gated tick: every channel's row is its last
-        for c in range(e):
-            _keep(stacked, tan_stacked, n + c, last, last_tan, c, False)
-        cfg[_FIRST] = 0
-    for c in range(e):
-        r = n + c
-        if chan[c] != 0:
-            if keep:
-                _keep(stacked, tan_stacked, r, last, last_tan, c, False)
-        elif chan[e + c] != 0:
-            _keep(stacked, tan_stacked, r, last, last_tan, c, True)
-        else:
-            a = receivers[c]
-            for j in range(12):
-                stacked[r, j] = stacked[a, j]
-            for j in range(4):
-                tan_stacked[j, r] = tan_stacked[j, a]
-
-
-@_njit(cache=True)
-def _keep(stacked, tan_stacked, r, last, last_tan, c, back):
-    """Row ``r`` with its tangents into channel ``c``'s last row, or (``back``) the other way."""
-    for j in range(12):
-        if back:
-            stacked[r, j] = last[c, j]
-        else:
-            last[c, j] = stacked[r, j]
-    for j in range(4):
-        if back:
-            tan_stacked[j, r] = last_tan[c, j]
-        else:
-            last_tan[c, j] = tan_stacked[j, r]
 
 
 @_njit(cache=True)
@@ -856,7 +713,9 @@ _I = ("counts", "readers", "receivers", "starts", "has_in", "sent", "delivered",
 (COUNTS, READERS, RECEIVERS, STARTS, HAS_IN, SENT, DELIVERED, REORDERED, DROPPED, QUEUED, OVERFLOW, LOSTROW, PAIRS,
  WATCH, CHAN, BLOCKED, GATECFG, GROUNDED, ROTOR_CUT, SENDERS, SCFG, ACFG, FROZEN, OCFG, STKCFG, F_ROWS) = range(len(_I))
 _PROBLEM, _CONSENSUS, _MJ_ERROR, _CONTACT, _GATE = 4, 5, 6, 7, 8
-_GATED, _NEXT, _RANGED, _KEEP, _FIRST, _ALL_UP = range(6)  # gatecfg: gated, the next tick due, radio, keep last, ...
+# gatecfg: gated, the next tick due, radio, keep last, first tick, all up (network/stages.py)
+_GATED, _NEXT, _RANGED, _KEEP, _FIRST, _ALL_UP = (net_stages.GATED, net_stages.NEXT, net_stages.RANGED, net_stages.KEEP,
+                                                 net_stages.FIRST, net_stages.ALL_UP)
 # scfg: the sensors' figures and state (Sensors.cfg)
 _SENSED, _SPERIOD, _LATENCY, _TAKEN, _HELD, _DEPTH, _NOISY, _BAD = (sensors_mod.SENSED, sensors_mod.PERIOD,
                                                                    sensors_mod.LATENCY, sensors_mod.TAKEN, sensors_mod.HELD,
