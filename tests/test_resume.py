@@ -277,6 +277,39 @@ def test_a_save_killed_while_writing_the_scenario_leaves_a_folder_that_resumes(t
     assert Result.load(out).summary()["status"] == "completed"
 
 
+_KILL_AT_RENAME = """
+import os, signal, sys
+from pathlib import Path
+from mjquad.cli import run as run_cli
+from mjquad.core import result
+from mjquad.scenario.presets import preset
+result._swap_into_place = lambda new, out: os.kill(os.getpid(), signal.SIGKILL)
+run_cli.execute(preset("thesis-f"), Path(sys.argv[1]), force=False, progress=False, stream=sys.argv[2] == "stream")
+"""
+
+
+@pytest.mark.parametrize("stream", [True, False])
+def test_a_save_killed_just_before_its_rename_is_kept_and_moved_into_place(tmp_path, stream):
+    """The rename is a save's last step: a SIGKILL just before it leaves the whole result in a
+    hidden folder, which check names, clean keeps, and --resume (or recover) renames into place."""
+    out = tmp_path / "run"
+    p = subprocess.run([sys.executable, "-c", _KILL_AT_RENAME, str(out), "stream" if stream else "pack"], env=ENV,
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == -signal.SIGKILL and not out.exists(), p.stderr
+    assert [q for q in tmp_path.glob(".run.*.tmp") if (q / PARTIAL).is_file()] == []  # no killed run left
+    p = _mjquad("result", "check", str(out))
+    assert p.returncode == 1 and "a whole saved result, its save killed before the rename" in p.stdout, p.stdout
+    p = _mjquad("result", "clean", str(out))
+    assert p.returncode == 0 and "kept" in p.stdout and list(tmp_path.glob(".run.*.tmp")), p.stdout
+    p = _mjquad("run", "--resume", str(out), "-q")
+    assert p.returncode == 0, p.stderr
+    r = Result.load(out)
+    assert r.status == "completed" and r.times.size == 12001 and (out / "scenario.toml").is_file()
+    assert (out / STREAM_DIR).is_dir() == stream and (out / "trajectory.npz").is_file() != stream
+    assert not (out / PARTIAL).exists() and not (out / CHECKPOINT).exists()
+    assert [q for q in tmp_path.glob(".run.*.tmp") if (q / PARTIAL).is_file() or (q / "summary.json").is_file()] == []
+
+
 def test_resume_refuses_what_it_cannot_finish(tmp_path):
     p = _mjquad("run", "--resume", str(tmp_path / "none"))
     assert p.returncode == 2 and "no killed run to resume" in p.stderr and len(p.stderr.strip().splitlines()) == 1

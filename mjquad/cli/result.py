@@ -7,6 +7,8 @@ Every ``mjquad run --out DIR`` streams into a hidden sibling ``.DIR.<id>.tmp`` (
 finds it and says where its samples stop, ``mjquad run --resume DIR`` finishes it from its last
 checkpoint (the loop's whole state, every minute of wall time by default), ``recover`` saves those samples as DIR (status
 ``interrupted``; plots and renders work on it), ``clean`` removes what no live run is writing.
+A save killed just before its rename into place leaves the whole result there instead: ``check``
+names it, ``clean`` keeps it, ``recover`` and ``--resume`` rename it into place.
 Exit codes of ``check``: 0 a finished result (or a run still writing), 1 only what a killed run
 left, 2 nothing of an mjquad result at DIR.
 """
@@ -40,15 +42,30 @@ def leftovers(out: Path) -> list[Path]:
     return sorted((p for p in parent.glob(f".{out.name}.*.tmp") if p.is_dir()), key=lambda p: p.stat().st_mtime)
 
 
+def finish_save(out: Path) -> Path | None:
+    """The newest whole result a save killed before its rename left beside ``out``, renamed into
+    place (``out`` free); the folder it was in, or None where there is none."""
+    from mjquad.core.result import unrenamed_save
+
+    saves = [p for p in leftovers(out) if unrenamed_save(p)]
+    if not saves or os.path.lexists(out):
+        return None
+    os.replace(saves[-1], out)
+    return saves[-1]
+
+
 def _size(p: Path) -> int:
     return sum(f.stat().st_size for f in p.rglob("*") if f.is_file())
 
 
 def describe(p: Path) -> tuple[str, bool | None]:
     """One line on a leftover folder, and whether its writer is alive."""
-    from mjquad.core.result import CHECKPOINT, PARTIAL, Result, writer_alive
+    from mjquad.core.result import CHECKPOINT, PARTIAL, Result, unrenamed_save, writer_alive
 
     mb = f"{_size(p) / 2**20:.1f} MB"
+    if unrenamed_save(p):  # kept by clean: the run's whole result
+        return (f"{p.name}: a whole saved result, its save killed before the rename into place ({mb}); "
+                "'mjquad result recover' or 'mjquad run --resume' moves it there"), None
     if not (p / PARTIAL).is_file():
         return f"{p.name}: an unfinished save or an older run's folder ({mb}), no readable samples", False
     try:
@@ -97,6 +114,10 @@ def _main(args) -> int:
         if finished:  # the run was saved whole; whatever is beside it is for `clean`
             raise ConfigError(f"{out}: already a saved result, nothing to recover (mjquad result clean {out} "
                               f"removes what a killed run left beside it)")
+        saved = finish_save(out)
+        if saved is not None:
+            print(f"{out}: moved into place, the whole result a killed save left in {saved.name}")
+            return 0
         dead = [p for p in left if (p / PARTIAL).is_file() and describe(p)[1] is False]
         if not dead:
             raise ConfigError(f"{out}: nothing a killed run left beside it to recover (mjquad result check {out})")

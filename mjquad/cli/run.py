@@ -304,6 +304,8 @@ def resume(out: Path, progress: bool, max_memory=None, checkpoint: float | None 
         notes = [(p, *result_cli.describe(p)) for p in result_cli.leftovers(out) if (p / PARTIAL).is_file()]
         live = [text for _, text, alive in notes if alive is not False]
         dead = [p for p, _, alive in notes if alive is False]
+        if not dead and result_cli.finish_save(out) is not None:  # killed before its rename: whole already
+            return Result.load(out), out
         if not dead:
             why = f"; {live[-1]}" if live else f" (no .{out.name}.*.tmp folder with a {PARTIAL})"
             raise ConfigError(f"--resume {str(out)!r}: no killed run to resume there{why}")

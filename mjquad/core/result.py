@@ -188,6 +188,7 @@ class Result:
             return self._save_streamed(out)
         streamed_into = self._unmap() if self.storage is not None and pack else None
         tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
+        record = None  # the streamed folder's partial.json while the packed copy is renamed into place
         try:
             arrays = {
                 "times": self.times,
@@ -199,14 +200,18 @@ class Result:
             }
             np.savez_compressed(tmp / NPZ, **arrays)
             self._write_rest(tmp)
+            if streamed_into is not None and (streamed_into / PARTIAL).is_file():
+                # the packed copy, whole, is the run's record from here: a kill before its rename
+                # leaves it as a finished save (unrenamed_save) that recover and --resume move into place
+                record = (streamed_into / PARTIAL).read_bytes()
+                (streamed_into / PARTIAL).unlink()
             _swap_into_place(tmp, out)
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
+            if record is not None:
+                (streamed_into / PARTIAL).write_bytes(record)  # the samples stay a killed run's to resume
             raise
         if streamed_into is not None:  # only once the packed copy is in place: a kill before keeps the samples
-            # its record first: a kill part way through the removal leaves a folder that no longer
-            # claims to be a killed run's (check and clean call it an unfinished save)
-            (streamed_into / PARTIAL).unlink(missing_ok=True)
             shutil.rmtree(streamed_into, ignore_errors=True)
         return out
 
@@ -240,8 +245,8 @@ class Result:
                     np.save(fh, np.asarray(v))
                 os.replace(part, tmp / STREAM_DIR / f"channel_{k}.npy")
             self._write_rest(tmp)
+            (tmp / CHECKPOINT).unlink(missing_ok=True)  # not one to resume (a kill here: resumed from the start)
             (tmp / PARTIAL).unlink(missing_ok=True)  # a saved result, not a run's unfinished folder
-            (tmp / CHECKPOINT).unlink(missing_ok=True)  # nor one to resume
             _swap_into_place(tmp, out)
         except BaseException:
             if not own:
@@ -251,10 +256,8 @@ class Result:
         return out
 
     def _write_rest(self, tmp: Path) -> None:
-        """summary.json and the result's own files (``meta['_files']``) into ``tmp``."""
-        part = tmp / ".summary.json.part"  # written whole, then renamed
-        part.write_text(json.dumps(self.summary(), indent=2) + "\n")
-        os.replace(part, tmp / "summary.json")
+        """The result's own files (``meta['_files']``) into ``tmp``, then summary.json: each written
+        whole and renamed, summary.json last (a folder holding it holds the whole result)."""
         for name, content in self.meta.get("_files", {}).items():  # relative paths: str or bytes
             dest = tmp / name
             if dest.resolve().parent != tmp.resolve() and tmp.resolve() not in dest.resolve().parents:
@@ -265,6 +268,9 @@ class Result:
             part = dest.with_name(f".{dest.name}.part")
             part.write_bytes(content) if isinstance(content, bytes) else part.write_text(content)
             os.replace(part, dest)
+        part = tmp / ".summary.json.part"
+        part.write_text(json.dumps(self.summary(), indent=2) + "\n")
+        os.replace(part, tmp / "summary.json")
 
     @classmethod
     def load(cls, out_dir: str | Path) -> "Result":
@@ -484,6 +490,12 @@ def _l2_norm_blocks(times, error, rows: int = 1 << 18) -> float:
         terms[i:j] = metrics.l2_terms(np.asarray(times[i : j + 1]), error[i : j + 1])
         _release(times)
     return float(np.sqrt(np.sum(terms)))
+
+
+def unrenamed_save(path: str | Path) -> bool:
+    """True when ``path`` (a hidden ``.NAME.*.tmp`` folder) holds a whole saved result that was
+    killed before its rename into place: its summary.json (written last) and no partial.json."""
+    return is_result_dir(path) and not (Path(path) / PARTIAL).is_file()
 
 
 def is_result_dir(path: str | Path) -> bool:
