@@ -112,27 +112,26 @@ sense = _njit(cache=True)(sensors_mod.sense_rows)
 freeze = _njit(cache=True)(faults.freeze_rows)  # frozen sensors (network/faults.py Gate.sensed)
 estimate = _njit(cache=True)(position_observer.estimate_rows)
 advance = _njit(cache=True)(position_observer.advance_rows)
-# the network's stages (network/stages.py), compiled; a network called from Python calls these too
-read_rows = _njit(cache=True)(net_stages.read_rows)
-count_reads = _njit(cache=True)(net_stages.count_reads)
-packet_send = _njit(cache=True)(net_stages.send_rows)
-packet_receive = _njit(cache=True)(net_stages.receive_rows)
-gate_rows = _njit(cache=True)(net_stages.gate_rows)
+
+
+def _stages(module, *fns):
+    """The loop-form stages ``fns`` of ``module`` compiled, and registered in ``module.COMPILED``
+    (where the classes that call them from Python find them: ``module.form``)."""
+    out = tuple(_njit(cache=True)(fn) for fn in fns)
+    if COMPILED:
+        module.COMPILED.update({fn.__name__: c for fn, c in zip(fns, out)})
+    return out
+
+
+# the network's stages (network/stages.py) and the thesis law's (control/stages.py)
+read_rows, count_reads, packet_send, packet_receive, gate_rows = _stages(
+    net_stages, net_stages.read_rows, net_stages.count_reads, net_stages.send_rows, net_stages.receive_rows,
+    net_stages.gate_rows)
+chain_rows, graph_sum, virtual_inputs, inverse, torques, setpoints = _stages(
+    stages, stages.chain_rows, stages.graph_rows, stages.virtual_rows, stages.inverse_rows, stages.torque_rows,
+    stages.setpoint_rows)
 _PACKET, _EVERY, _MPERIOD, _QUEUED, _SERVICE, _CAPACITY = (net_stages.PACKET, net_stages.EVERY, net_stages.MPERIOD,
                                                            net_stages.QUEUED, net_stages.SERVICE, net_stages.CAPACITY)
-if COMPILED:
-    net_stages.COMPILED.update({fn.py_func.__name__: fn for fn in (read_rows, count_reads, packet_send, packet_receive,
-                                                                   gate_rows)})
-# the thesis law's stages (control/stages.py), compiled; a law called from Python calls these too
-chain_rows = _njit(cache=True)(stages.chain_rows)
-graph_sum = _njit(cache=True)(stages.graph_rows)
-virtual_inputs = _njit(cache=True)(stages.virtual_rows)
-inverse = _njit(cache=True)(stages.inverse_rows)
-torques = _njit(cache=True)(stages.torque_rows)
-setpoints = _njit(cache=True)(stages.setpoint_rows)
-if COMPILED:
-    stages.COMPILED.update({fn.py_func.__name__: fn for fn in (chain_rows, graph_sum, virtual_inputs, inverse, torques,
-                                                                 setpoints)})
 
 # what numba raises when it cannot type or lower a function
 COMPILE_ERRORS = (numba_errors.NumbaError,) if numba is not None else ()
