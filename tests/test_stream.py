@@ -110,17 +110,20 @@ def test_decimation_keeps_ends_and_bounds_points():
 
 
 def test_interrupted_streamed_run_keeps_its_chunks_and_a_valid_summary(tmp_path, monkeypatch):
-    """Ctrl-C part way (simulated at tick 3500 of a 60 s run): status interrupted, every sample up to
-    it on disk, summary.json valid; the CLI would exit 130."""
+    """Ctrl-C part way (simulated as the inputs of the ticks after 3500 of a 60 s run are drawn):
+    status interrupted at 3.5 s, every sample up to it on disk, summary.json valid; the CLI would
+    exit 130."""
+    from mjquad.sim import kernel
+
     sc = dataclasses.replace(scenario.preset("thesis-f"), duration=60.0)
-    tick = sim._Loop.tick
+    fill = kernel.FusedTick._fill
 
-    def interrupting(self, k):
-        if k == 3500:
+    def interrupting(self, ka, kb):
+        if ka == 3501:
             raise KeyboardInterrupt
-        return tick(self, k)
+        return fill(self, ka, kb)
 
-    monkeypatch.setattr(sim._Loop, "tick", interrupting)
+    monkeypatch.setattr(kernel.FusedTick, "_fill", interrupting)
     monkeypatch.setattr(recorder, "CHUNK_BYTES", 100 * recorder.estimate_bytes(1, 4, 8))
     out = tmp_path / "cut"
     r = sim.run(sc, stream=out)
@@ -129,8 +132,8 @@ def test_interrupted_streamed_run_keeps_its_chunks_and_a_valid_summary(tmp_path,
     back = Result.load(out)
     s = json.loads((out / "summary.json").read_text())
     assert s["status"] == "interrupted" and s["schema"] == "mjquad.result/1"
-    rows = 3500 // sc.controls_per_record  # ticks 0, 10, ..., 3490 were recorded
-    assert back.states.shape[0] == rows and back.times[-1] == pytest.approx(3.49)
+    rows = 3500 // sc.controls_per_record + 1  # ticks 0, 10, ..., 3500 were recorded
+    assert back.states.shape[0] == rows and back.times[-1] == pytest.approx(3.5)
     assert np.isfinite(back.states).all() and np.any(back.states[-1] != 0)
 
 
@@ -171,10 +174,12 @@ def test_cli_stream_flag_and_a_failed_streamed_run_leaves_nothing(tmp_path):
 
 
 def test_a_run_that_raises_removes_what_it_streamed(tmp_path, monkeypatch):
-    def broken(self, k):
+    from mjquad.sim import kernel
+
+    def broken(self, ka, kb):  # the first chunk's inputs
         raise RuntimeError("boom")
 
-    monkeypatch.setattr(sim._Loop, "tick", broken)
+    monkeypatch.setattr(kernel.FusedTick, "_fill", broken)
     with pytest.raises(RuntimeError):
         sim.run(dataclasses.replace(scenario.preset("thesis-f"), duration=1.0), stream=tmp_path / "x")
     assert list(tmp_path.iterdir()) == []

@@ -6,12 +6,10 @@ from __future__ import annotations
 
 import dataclasses
 
-import mujoco
 import numpy as np
 
 from mjquad.control.protocol import Wrench
-from mjquad.core.errors import ConfigError, StageFailure
-from mjquad.sim import guard
+from mjquad.core.errors import ConfigError
 
 
 def scenario_of(scenario, overrides: dict):
@@ -106,23 +104,20 @@ class Episode:
     def tick(self) -> str:
         """The current tick with the held action, the physics to the next and its sensing; a
         reason the episode ends (divergence, a stage's non-finite output, a collision) or ''."""
-        loop, k = self.loop, self.k
-        try:
-            reason = self.fused.back(k, *self._front)
-            if reason:
-                return reason
-            self.fused.step(self.sc.steps_per_control)
-            self.k = k + 1
-            self.seen = self._sense(self.k)
-        except StageFailure as exc:  # a non-finite command or stage output: the episode ends there
-            return str(exc)
-        except mujoco.FatalError as exc:  # mju_error in mj_step: the episode ends there, as a run fails
-            return guard.reason(str(exc))
-        c = loop.contacts
-        if self.seen.reason:  # the back half records it and says why
+        fu, k = self.fused, self.k
+        end = fu.outcome(k, k, fu.back(k, *self._front), False)  # as a run's tick from Python ends
+        if end is None:
+            code = fu.physics()
+            if code:  # MuJoCo's error in the steps after tick k
+                end = fu.outcome(k + 1, k + 1, code, False)
+        if end is not None:
+            return end[2] or end[0]
+        self.k = k + 1
+        self.seen = self._sense(self.k)
+        if self.seen.reason:  # stopped before the stage: the back half records it and says why
             return self.tick()
-        return self.seen.reason or ("" if c is None or c.first_collision is None
-                                    else f"collision: {c.first_collision['bodies']}")
+        c = self.loop.contacts
+        return "" if c is None or c.first_collision is None else f"collision: {c.first_collision['bodies']}"
 
     def measured(self) -> np.ndarray:
         """``(N, 12)`` what the law would get (measured, or the observer's estimates)."""

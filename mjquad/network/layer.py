@@ -282,8 +282,10 @@ class Network:
                             self._free_at if queued else np.zeros(0), 1.0 / self._queue_rate if queued else 0.0,
                             self.capacity if queued else 0)
 
-    def _packets(self) -> tuple[tuple, np.ndarray]:
-        """The stages' view of the packet state (``P``) and figures (``pk``): mjquad.network.stages."""
+    def packet_views(self) -> tuple[tuple, np.ndarray]:
+        """The stages' view of the packet state (``P``: :meth:`packet_arrays`, then the ages) and
+        figures (``pk``: the PACKET.. entries of :mod:`mjquad.network.stages`), which the stages
+        write in place."""
         pa = self.packet_arrays()
         P = (pa.content, pa.stamp, pa.arrival, pa.pending, pa.newest, pa.held, np.asarray(pa.senders, dtype=np.int64),
              pa.free_at, self.age)
@@ -296,7 +298,7 @@ class Network:
         if self._up is not None and self._extra_lost is not None:  # radio losses on the channels up count as drops
             lost = lost | (self._extra_lost & self._up)
         c, spare = self.counters, self._spare
-        P, pk = self._packets()
+        P, pk = self.packet_views()
         stages.form(stages.send_rows)(np.ascontiguousarray(states, dtype=float), int(k), float(t), P, pk,
                                       np.asarray(delay, dtype=float), lost, c["sent"], c["dropped"],
                                       c.get("queued", spare), c.get("overflow", spare), self._up is not None,
@@ -305,7 +307,7 @@ class Network:
     def _receive(self, t: float) -> np.ndarray:
         n, e = self.n_agents, self.n_channels
         rows, targ, tangents = np.empty((n + e, 12)), np.empty((2, n + e)), np.empty((4, n + e))
-        P, pk = self._packets()
+        P, pk = self.packet_views()
         stages.form(stages.receive_rows)(float(t), P, pk, self.counters["delivered"], self.counters["reordered"], n,
                                          rows, targ, tangents, self._up is not None, self._chan.ravel(),
                                          self.counters.get("blocked", self._spare))

@@ -723,6 +723,7 @@ _SENSORS = 9  # the sensors' output is not finite (agent scfg[_BAD]): status fai
 _AERO = 10  # the aerodynamic wrench is not finite (agent acfg[1]): likewise
 _OBSERVER = 11  # the observer's estimate is not finite (agent ocfg[1]): likewise
 _CALL = 12  # k_front stopped before a Python controller stage (k_back goes on after it)
+_COMMAND = 13  # the Python controller stage's command is not finite: status failed, as StageFailure
 
 
 def _shapes(n: int, e: int, n_in: int, n_pairs: int = 0, gated: bool = False, depth: int = 0,
@@ -1280,16 +1281,12 @@ _NO_PACKETS = (np.zeros((0, 0, 12)), np.zeros(0, np.int64), np.zeros((0, 0)), np
 
 
 def _packet_views(net) -> tuple[tuple, np.ndarray]:
-    """``(P, pk)``: a packet network's arrays (:meth:`Network.packet_arrays`, then its ages) and
-    figures (the _PACKET.. entries) for the kernel; a signal's: empty arrays and zeros."""
+    """``(P, pk)``: a packet network's :meth:`Network.packet_views`, its ages a fresh float array
+    the kernel writes in place from now on; a signal's: empty arrays and zeros."""
     if net.semantics != "packet":
         return _NO_PACKETS, np.zeros(6)
-    pa = net.packet_arrays()
-    net.age = np.array(net.age, dtype=float)  # written in place by the kernel from now on
-    P = (pa.content, pa.stamp, pa.arrival, pa.pending, pa.newest, pa.held, np.asarray(pa.senders, dtype=np.int64),
-         pa.free_at, net.age)
-    return P, np.array([1.0, pa.message_every, pa.message_period, float(pa.free_at.size > 0), pa.service,
-                        pa.capacity], dtype=float)
+    net.age = np.array(net.age, dtype=float)
+    return net.packet_views()
 
 
 def _recorder_rows(rec):
@@ -1564,7 +1561,8 @@ class FusedTick:
             float(net.own_delay), float(net.period), self.max_tilt, False, self.out, self.half_hold, self.xfrc,
             self.lag_act, self.dynprm, self.P, pa.xmat, pa.qfrc, python is not None, self._D, self._L, self._lead[2],
             self._lead[3], self._noise, self._winds, self._shadows)
-        self.tick = self._tick_function()
+        self._tick_function()
+        self._fatal, self._failure = "", None  # MuJoCo's error in a step from Python; the Python stage's StageFailure
         # the chunks' entry (compiled for a new fleet shape in about a minute): only where chunks run
         self._run = None if not self.chunks else _entry(k_run, q, v, self.F, self.fo, self.I, self.io, hist.buffer, self.hist_tan, 0, 0, False,
                            self.lag, float(self.rate), self.own_delay, self.period, self.max_tilt, pa.warnings,
@@ -1624,6 +1622,8 @@ class FusedTick:
 
     def _stage_failure(self, code: int, t: float) -> StageFailure:
         """The StageFailure for a stage's non-finite output (its reason names the stage)."""
+        if code == _COMMAND:
+            return self._failure
         if code == _SENSORS:
             return StageFailure("the sensors ([sensing])", int(self.i["scfg"][_BAD]), t)
         if code == _OBSERVER:
@@ -1671,43 +1671,54 @@ class FusedTick:
         if self._shadows.size:
             self._shadows[:kb - ka + 1] = self.gate.shadow_draws(kb - ka + 1)
 
-    def run_chunks(self, bar, rec, start: int = 0, after=None) -> tuple[str, float | None, str]:
-        """The run's ticks in compiled chunks (the same floats as ticking from
-        Python: the same compiled code, called in the same order). An in-memory recorder's rows
-        are written by the kernel, about a simulated second a chunk; any other recorder is called
-        from Python at each record tick (a chunk ends there). Python draws each chunk's inputs
-        (:meth:`_fill`, as for a tick from Python) and updates the progress bar; Ctrl-C is seen between chunks. ``rec``: the run's recorder; ``start``: the first tick
-        (a resumed run's, its previous tick recorded and not yet stepped); ``after(k)``: called at
-        the end of a chunk, before its last tick's physics steps (checkpoints)."""
-        net, hist, plant, pa = self.net, self.net.history, self.plant, self.pa
-        rate, every, last, n, lag, D = self.rate, self.every, self.last, self.n, self.lag, self._D
-        s, stacked, cmd = self.f["s"], self.f["stacked"], self.cmd
-        q, v, F, fo, I, io, hist_tan, out = pa.qpos, pa.qvel, self.F, self.fo, self.I, self.io, self.hist_tan, self.out
-        limit = self.max_error
-
-        mine = _recorder_rows(rec)  # None: the recorder is called from Python at each record tick
+    def run_chunks(self, bar, rec, start: int = 0, after=None, per_tick: bool = False) -> tuple[str, float | None, str]:
+        """The run's ticks, (status, status time [s], reason): in compiled chunks, or one tick at a
+        time from Python (:meth:`one`: ``per_tick``, a Python controller stage, a plant stepped
+        through the protocol, or no compiled chunks), each tick then a one-tick chunk. The same
+        compiled stages run in the same order either way, and :meth:`outcome` reads every chunk's
+        code. An in-memory recorder's rows are written by the kernel, about a simulated second a
+        chunk; any other recorder is called from Python at each record tick (a chunk ends there).
+        Python draws each chunk's inputs (:meth:`_fill`) and updates the progress bar; Ctrl-C is
+        seen between chunks. ``rec``: the run's recorder; ``start``: the first tick (a resumed
+        run's, its previous tick recorded and not yet stepped); ``after(k)``: called at the end of
+        a chunk that ends on a record tick, before its last tick's physics steps (checkpoints, a
+        watcher)."""
+        hist, pa, every, last = self.net.history, self.pa, self.every, self.last
+        q, v, F, fo, I, io, hist_tan = pa.qpos, pa.qvel, self.F, self.fo, self.I, self.io, self.hist_tan
+        single = per_tick or not self.chunks
+        mine = None if single else _recorder_rows(rec)  # None: the recorder is called from Python at each record tick
         rows = mine if mine is not None else _NO_ROWS
-        args = (self.own_delay, self.period, self.max_tilt, pa.warnings, pa.fatal, out, self.half_hold,
-                # the guard's address read now, never kept: a checkpoint restores kept numbers, and a
-                # resumed process has the guard at another address
-                self.xfrc, self.lag_act, self.dynprm, self.P, D, self._L, guard.address() or 0, self._ctx.ctypes.data,
-                pa.model._address, pa.data._address, self.nstep,
-                every, last, rows)
-        tail = (float(getattr(rec, "overdue", 0.0)), float(limit))
-        run, ka = self._run, start
+        if not single:
+            args = (self.own_delay, self.period, self.max_tilt, pa.warnings, pa.fatal, self.out, self.half_hold,
+                    # the guard's address read now, never kept: a checkpoint restores kept numbers, and a
+                    # resumed process has the guard at another address
+                    self.xfrc, self.lag_act, self.dynprm, self.P, self._D, self._L, guard.address() or 0,
+                    self._ctx.ctypes.data, pa.model._address, pa.data._address, self.nstep, every, last, rows)
+            tail = (float(getattr(rec, "overdue", 0.0)), float(self.max_error))
+        run, one, ka = self._run, self.one, start
         stop = start  # the last tick run: Ctrl-C from here on stops the run there (its record done or not)
         try:
             while True:
-                kb = min(last, ka + self.chunk - 1) if mine is not None else min(last, -(-ka // every) * every)
+                if single:
+                    kb = ka
+                elif mine is not None:
+                    kb = min(last, ka + self.chunk - 1)
+                else:
+                    kb = min(last, -(-ka // every) * every)
                 if self.safety is not None:
                     kb = min(kb, self._next_update(ka))
-                self._fill(ka, kb)
+                if not single:  # a tick from Python draws its own (front)
+                    self._fill(ka, kb)
                 sub, seen = ka, False  # the chunk goes on from a tick whose contacts Python looked at
                 while True:
                     try:
-                        code, k, r = run(q, v, F, fo, I, io, hist.buffer, hist_tan, sub, kb, sub > 0 and not seen, lag,
-                                         rate, *args, rec.n if mine is not None else 0, *tail, *self._lead, ka,
-                                         self.found, seen, self._noise, pa.xmat, pa.qfrc, self._winds, self._shadows)
+                        if single:
+                            code, k, r = one(ka, ka > 0)
+                        else:
+                            code, k, r = run(q, v, F, fo, I, io, hist.buffer, hist_tan, sub, kb, sub > 0 and not seen,
+                                             self.lag, self.rate, *args, rec.n if mine is not None else 0, *tail,
+                                             *self._lead, ka, self.found, seen, self._noise, pa.xmat, pa.qfrc,
+                                             self._winds, self._shadows)
                     except SystemError as e:  # a MuJoCo callback's exception: the chunk's rows are not kept
                         guard.raise_callback_error(e)
                     # no call before these three: CPython sees a pending Ctrl-C at a call, so the kernel's
@@ -1719,43 +1730,77 @@ class FusedTick:
                         break
                     self._look(k, code)
                     sub, seen = k, True
-                t = k / rate
-                # the ages of the last tick that delivered (a stop before tick k's delivery: k - 1, whose
-                # ages the previous chunk left when k is its first); a packet network's are the kernel's
-                done = k if code in (_OK, _CONSENSUS, _AERO, _OBSERVER) else k - 1
-                if not self.packet and done >= ka:
-                    net.age = D[done - ka if lag < 0 else 0].copy()
-                # a run stopped in this chunk: the filter's part of the ticks whose laws ran (to `done`)
-                why = self._filter(ka, done, True) if code != _OK and done >= ka else ""
-                if code == _CONSENSUS:  # its update failing at tick k comes first
-                    return ("failed", t, why) if why else ("diverged", t, f"consensus error beyond {limit:g} m")
-                if code == _MJ_ERROR:  # in the steps after tick k - 1, as the bindings' FatalError there
-                    hist.latest = k - 1
-                    return "failed", (k - 1) / rate, guard.reason(guard.message(self._ctx))
-                if code in (_SENSORS, _AERO, _OBSERVER):
-                    hist.latest = k - 1
-                    return "failed", t, self.record(k, t, self.state, None, None, str(self._stage_failure(code, t)))
-                if code > _OK:
-                    hist.latest = k - 1
-                    if code == _AHEAD:
-                        raise RuntimeError("history read ahead of the newest published sample")
-                    return "diverged", t, self.record(k, t, s, None, None, REASONS.get(code) or plant.problem())
-                hist.latest = k
-                why = self._filter(ka, k, mine is not None and (k % every == 0 or k == last))
-                if why:
-                    return "failed", t, why
-                if mine is None:  # the loop's record (and its extra columns: the rotors') and its consensus check
-                    reason = self.record(k, t, self.state, cmd, Delivery(stacked, n, net.age), "")
-                    if reason:
-                        return "diverged", t, reason
-                bar.update(t)
-                if k == last:
-                    return "completed", None, ""
-                if after is not None:
-                    after(k)
+                end = self.outcome(ka, k, code, mine is not None)
+                if end is not None:
+                    return end
+                if mine is not None or k % every == 0 or k == last:
+                    bar.update(k / self.rate)
+                    if k == last:
+                        return "completed", None, ""
+                    if after is not None:
+                        after(k)
                 ka = k + 1
         except KeyboardInterrupt:
-            return "interrupted", stop / rate, ""
+            return "interrupted", stop / self.rate, ""
+
+    def outcome(self, ka: int, k: int, code: int, written: bool) -> tuple[str, float, str] | None:
+        """What ticks ka..k make of the run, ``code`` the last one's (from the compiled chunks or
+        from Python): (status, status time [s], reason) where it stops, else None. Python's part of
+        those ticks first: the delivery's ages, the safety filter's, the newest published sample
+        and, where the kernel has not ``written`` the rows, tick k's record and consensus check."""
+        net, hist, rate, every, last = self.net, self.net.history, self.rate, self.every, self.last
+        t = k / rate
+        # the ages of the last tick that delivered (a stop before tick k's delivery: k - 1, whose
+        # ages the previous chunk left when k is its first); a packet network's are the kernel's
+        done = k if code in (_OK, _CONSENSUS, _AERO, _OBSERVER) else k - 1
+        if not self.packet and done >= ka:
+            net.age = self._D[done - ka if self.lag < 0 else 0].copy()
+        # a run stopped in this chunk: the filter's part of the ticks whose laws ran (to `done`)
+        why = self._filter(ka, done, True) if code != _OK and done >= ka else ""
+        if code == _CONSENSUS:  # its update failing at tick k comes first
+            return ("failed", t, why) if why else ("diverged", t, f"consensus error beyond {self.max_error:g} m")
+        if code == _MJ_ERROR:  # in the steps after tick k - 1, as the bindings' FatalError there
+            hist.latest = k - 1
+            return "failed", (k - 1) / rate, guard.reason(self._fatal or guard.message(self._ctx))
+        if code in (_SENSORS, _AERO, _OBSERVER, _COMMAND):
+            hist.latest = k - 1
+            return "failed", t, self.record(k, t, self.state, None, None, str(self._stage_failure(code, t)))
+        if code > _OK:
+            hist.latest = k - 1
+            if code == _AHEAD:
+                raise RuntimeError("history read ahead of the newest published sample")
+            return "diverged", t, self.record(k, t, self.f["s"], None, None, REASONS.get(code) or self.plant.problem())
+        hist.latest = k
+        why = self._filter(ka, k, written and (k % every == 0 or k == last))
+        if why:
+            return "failed", t, why
+        if not written:  # the loop's record (and its extra columns: the rotors') and its consensus check
+            reason = self.record(k, t, self.state, self.cmd, Delivery(self.f["stacked"], self.n, net.age), "")
+            if reason:
+                return "diverged", t, reason
+        return None
+
+    def physics(self) -> int:
+        """One control period's physics from Python: its code (:data:`_MJ_ERROR` where MuJoCo
+        raised, its message kept for the status)."""
+        try:
+            self.step(self.nstep)
+        except mujoco.FatalError as exc:
+            self._fatal = str(exc)
+            return _MJ_ERROR
+        return _OK
+
+    def one(self, k: int, first: bool) -> tuple[int, int, int]:
+        """Tick k from Python as a one-tick chunk, the physics from tick k - 1 first where
+        ``first``: (its code, k, 0), as a compiled chunk returns."""
+        code = self.physics() if first else _OK
+        if code == _OK:
+            code = self.back(k, *self.front(k))
+        return code, k, 0
+
+    def tick(self, k: int) -> tuple[str, float, str] | None:
+        """Tick k from Python, its physics not stepped: what it makes of the run (:meth:`outcome`)."""
+        return self.outcome(k, k, self.back(k, *self.front(k)), False)
 
     def _filter(self, ka: int, k: int, recorded: bool) -> str:
         """The safety filter's part of ticks ka..k (:meth:`_safety`), before tick k's record: "" or, where its correction is not finite, the failure's reason (tick k
@@ -1846,21 +1891,19 @@ class FusedTick:
         return self._back(self.pa.qpos, self.pa.qvel, self.F, self.fo, self.I, self.io, k, self.out, self.half_hold,
                           self.xfrc, self.lag_act, self.dynprm, self.pa.xmat, self.pa.qfrc)
 
-    def _tick_function(self):
-        """One tick of this run from Python (:func:`k_front`), as a closure over its
-        buffers (a tick then looks up locals, not some thirty attributes)."""
+    def _tick_function(self) -> None:
+        """``front`` and ``back``, the halves of a tick from Python around its controller stage
+        (:func:`k_front`, :func:`k_back`), as closures over this run's buffers (a tick then looks up
+        locals, not some thirty attributes)."""
         f, net, plant, pa = self.f, self.net, self.plant, self.pa
         F, fo, I, io, hist, hist_tan, out = self.F, self.fo, self.I, self.io, net.history, self.hist_tan, self.out
-        q, v, warnings, fatal = pa.qpos, pa.qvel, pa.warnings, pa.fatal
-        s, stacked, D = f["s"], f["stacked"], self._D
+        q, v, warnings, fatal, D = pa.qpos, pa.qvel, pa.warnings, pa.fatal, self._D
         rate, lag, own_delay, period, max_tilt = self.rate, self.lag, self.own_delay, self.period, self.max_tilt
-        half_hold, xfrc, every, last, n, cmd = self.half_hold, self.xfrc, self.every, self.last, self.n, self.cmd
-        record, fill, leader, (lead_q, lead_v, lead_ff, lead_off) = self.record, self._fill, self.leader, self._lead
+        half_hold, xfrc, fill, leader, (lead_q, lead_v, lead_ff, lead_off) = self.half_hold, self.xfrc, self._fill, self.leader, self._lead
         lag_act, dynprm, P, packet = self.lag_act, self.dynprm, self.P, self.packet
         watched, pairs, sep, contacts = self.i["watch"][0] != 0, self.i["pairs"].ravel(), f["sep"], self.contacts
         gate_tick = self._gate_tick if self.gate is not None else None
-        state, xmat, qfrc = self.state, pa.xmat, pa.qfrc
-        safety, safety_tick = self.safety, self._safety
+        xmat, qfrc = pa.xmat, pa.qfrc
         noise, winds, shadows, lost = self._noise, self._winds, self._shadows, self._L
         call, from_python = self.python is not None, self.stepped
         cuts = self.gate if from_python and self.gate is not None else None
@@ -1891,35 +1934,19 @@ class FusedTick:
                                D, lost, lead_ff, lead_off, noise, winds, shadows)
             return code, (None if packet else D[0].copy())
 
-        def back(k: int, code: int, d) -> str:
-            """Tick k from its controller stage on (a Python stage called here), the record: a
-            reason the run stops, or ''."""
-            t = k / rate
+        def back(k: int, code: int, d) -> int:
+            """Tick k from its controller stage on (a Python stage called here; its non-finite
+            command: :data:`_COMMAND`): the tick's code, for :meth:`outcome`."""
             if code == _CALL:
-                code = self._call(k, t, d)
-            if d is not None and code in (_OK, _AERO, _OBSERVER):  # the ages of a tick that delivered
-                net.age = d
-            if safety is not None and code == _OK:
-                # its StageFailure: the loop records tick k, status failed
-                safety_tick(k, k, net.age if packet else d)
-            if code in (_SENSORS, _AERO, _OBSERVER):  # the loop records it, status failed
-                raise self._stage_failure(code, t)
-            if code > _OK:
-                if code == _AHEAD:
-                    raise RuntimeError("history read ahead of the newest published sample")
-                return record(k, t, s, None, None, REASONS.get(code) or plant.problem())
-            if from_python:  # the plant gets the tick's wrench (and a gate's rotor cuts), as on MuJoCo's ctrl
+                try:
+                    code = self._call(k, k / rate, d)
+                except StageFailure as exc:
+                    self._failure = exc
+                    return _COMMAND
+            if from_python and code == _OK:  # the plant gets the tick's wrench (and a gate's rotor cuts), as on MuJoCo's ctrl
                 plant.apply(out[:, 0].copy(), out[:, 1:4].copy())
                 if cuts is not None and cuts.rotor_cut.any():
                     plant.cut_rotors(cuts.rotor_cut)
-            hist.latest = k
-            if k % every == 0 or k == last:
-                if packet:
-                    d = net.age
-                else:
-                    net.age = d
-                return record(k, t, state, cmd, Delivery(stacked, n, d), "")
-            return ""
+            return code
 
         self.front, self.back = front, back
-        return lambda k: back(k, *front(k))

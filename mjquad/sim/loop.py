@@ -35,7 +35,7 @@ import mjquad
 from mjquad.control.protocol import Controller, ControllerContext, ControllerFactory
 from mjquad.control.registry import CONTROLLERS
 from mjquad.core import metrics
-from mjquad.core.errors import ConfigError, StageFailure
+from mjquad.core.errors import ConfigError
 from mjquad.core.progress import Progress
 from mjquad.core.result import PARTIAL, Result
 from mjquad.network import faults as faults_mod
@@ -418,7 +418,6 @@ class _Loop:
             raise ConfigError(f"faults: one rotor's failure needs rotors (fleet.actuation = 'rotors' on plant 'mujoco'); "
                               f"plant {self.plant.name!r} with actuation {sc.fleet.actuation!r} has none")
         self.controller_name = _label(sc.controller if controller is None else controller)
-        self.failure = None  # why a stage stopped the run (status "failed"), else None
         self.warning_text: list[str] = []  # MuJoCo's warning messages (mjwarnings.captured)
         self.n_ticks = int(round(sc.duration * sc.control_rate))
         self.real = _Realism(sc, self.plant, topo.n_agents)  # sensing, wind, aero, mismatch
@@ -453,8 +452,9 @@ class _Loop:
                                                     contacts.agent_of_body(fleet.model, fleet.body_id),
                                                     self.plant.data.qvel.reshape(-1, 6), period)
 
-    def tick(self, k: int) -> str:
-        """Control tick k: sense, publish, deliver, control, record; a divergence reason or ''."""
+    def tick(self, k: int):
+        """Control tick k from Python (sense, publish, deliver, control, record), its physics not
+        stepped: None, or the run's (status, status time [s], reason) where it stops there."""
         return self.fused.tick(k)
 
     def record(self, k: int, t: float, s: np.ndarray, cmd, d, reason: str) -> str:
@@ -480,34 +480,8 @@ class _Loop:
         ``start - 1`` was recorded, its physics not yet stepped). ``after(k)``: called once tick k
         is recorded and before its physics steps (checkpoints)."""
         sc = self.sc
-        k = start
-        step = self.fused.step
         with Progress(sc.duration, f"{sc.name} ({self.plant.name})", " s", force=progress) as bar:
-            if self.fused.chunks and type(self).tick is _TICK and not self.per_tick:
-                # compiled chunks of ticks (unless tick is hooked)
-                return self.fused.run_chunks(bar, self.rec, start, after)
-            try:
-                if start:
-                    step(sc.steps_per_control)
-                for k in range(start, self.n_ticks + 1):
-                    try:
-                        reason = self.tick(k)
-                    except StageFailure as e:  # a stage's non-finite output: tick k's state recorded, not stepped
-                        self.failure = str(e)
-                        reason = self.record(k, k / sc.control_rate, self.plant.state(), None, None, str(e))
-                    if reason:
-                        return ("diverged" if self.failure is None else "failed"), k / sc.control_rate, reason
-                    if k % sc.controls_per_record == 0:
-                        bar.update(k / sc.control_rate)
-                        if after is not None and k < self.n_ticks:
-                            after(k)
-                    if k < self.n_ticks:
-                        step(sc.steps_per_control)
-            except KeyboardInterrupt:
-                return "interrupted", k / sc.control_rate, ""
-            except mujoco.FatalError as e:  # mju_error inside mj_step: the samples so far are kept
-                return "failed", k / sc.control_rate, guard.reason(str(e))
-        return "completed", None, ""
+            return self.fused.run_chunks(bar, self.rec, start, after, self.per_tick)
 
     def _warnings_meta(self) -> dict:
         """MuJoCo's warnings of the run: ``{name: count}`` and the text of the first of each kind."""
@@ -574,7 +548,6 @@ class _Loop:
         )
 
 
-_TICK = _Loop.tick  # a subclass or a test that replaces tick gets it called, tick by tick
 
 
 def run(scenario: Scenario, *, plant: str | None = None, gains: Gains | None = None,
