@@ -229,21 +229,46 @@ def threads(sc: scenario.Scenario, runs: int = 4) -> dict:
             "speedup_wall": wall["sequential"] / wall["threads_2"], "bit_identical": bool(same)}
 
 
+def hover_threads(sc: scenario.Scenario, fleets: int, steps: int, nthread: int):
+    """:func:`hover_steps` of ``fleets`` fleets (``steps`` each) shared out over ``nthread``
+    threads, each its own plant (MjData): what bare ``mj_step`` costs with the machine as busy as
+    the threaded runs make it (the bindings release the GIL in mj_step)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    share = [fleets // nthread + (j < fleets % nthread) for j in range(nthread)]
+    bares = [hover_steps(sc, steps) for _ in range(nthread)]
+
+    def go():
+        with ThreadPoolExecutor(nthread) as pool:
+            list(pool.map(lambda j: [bares[j]() for _ in range(share[j])], range(nthread)))
+
+    return go
+
+
 def fleets(base: str = "thesis-f-realistic", b: int = 64, nthread: int = 2, sim_seconds: float = 5.0,
            repeats: int = 3) -> dict:
     """B runs of ``base`` (seeds 0..B-1, ``sim_seconds`` each) on ``nthread`` threads
-    (:func:`mjquad.sim.loop.run_many`: compiled chunks release the GIL) against bare ``mj_step`` of
-    one fleet of the same compiled model for B runs' steps, alternated (:func:`alternate`). The CPU
-    ratio is the cost of a fleet-tick, every thread's CPU time counted, to a bare step's (each run's
-    setup, about 3 ms of a cached model, included); the wall ratio is what the threads buy."""
+    (:func:`mjquad.sim.loop.run_many`: compiled chunks release the GIL) against two baselines,
+    each alternated with them (:func:`alternate`): bare ``mj_step`` of one fleet of the same
+    compiled model for the B runs' steps on one thread, and the same steps shared out over the
+    same threads (:func:`hover_threads`). The CPU ratio is the cost of a fleet-tick, every
+    thread's CPU time counted, to a bare step's (each run's setup, about 3 ms of a cached model,
+    included). Against one thread it also counts what two busy cores cost each other (shared
+    cache and memory: bare mj_step itself costs about 13 % more CPU a step on two threads here);
+    against the same threads it is the loop's own cost. The wall ratio is what the threads buy."""
     sc = dataclasses.replace(scenario.preset(base), duration=sim_seconds)
     scs = [dataclasses.replace(sc, seed=i) for i in range(b)]
     steps = int(round(sim_seconds * sc.physics_rate))
-    r = alternate(lambda: sim.run_many(scs, threads=nthread), hover_steps(sc, b * steps), repeats)
+    go = lambda: sim.run_many(scs, threads=nthread)  # noqa: E731
+    r = alternate(go, hover_steps(sc, b * steps), repeats)
+    t = alternate(go, hover_threads(sc, b, steps, nthread), repeats)
     return {"scenario": base, "fleets": b, "nthread": nthread, "sim_seconds_each": sim_seconds,
+            "cpu_per_fleet_tick_over_bare_same_threads": t["cpu_ratio"],
+            "cpu_ratio_spread_same_threads": [t["cpu_ratio_min"], t["cpu_ratio_max"]],
             "cpu_per_fleet_tick_over_bare": r["cpu_ratio"], "cpu_ratio_spread": [r["cpu_ratio_min"], r["cpu_ratio_max"]],
+            "bare_same_threads_cpu_over_one_thread": t["baseline_cpu_s"] / r["baseline_cpu_s"],
             "wall_over_bare": r["ratio"], "wall_ratio_spread": [r["ratio_min"], r["ratio_max"]],
-            "wall_over_bare_divided_by_threads": r["ratio"] * nthread, "rounds": r["rounds"],
+            "wall_over_bare_divided_by_threads": r["ratio"] * nthread, "rounds": [r["rounds"], t["rounds"]],
             "fleets_wall_s": r["subject_s"], "bare_wall_s": r["baseline_s"], "load": load()}
 
 

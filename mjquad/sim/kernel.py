@@ -19,17 +19,18 @@ and aerodynamics (:func:`aero_wrench` onto the free joints; the wind's rows from
 ahead).
 
 Why: a tick in numpy was about 150 small calls (about 140 us for 4 vehicles, 7x bare ``mj_step``).
-Here a tick is one compiled call from the free joints to the command (:func:`k_front`); in
-chunks, none from Python at all.
+Here a tick is one compiled call from the free joints to the command (:func:`k_run`, a one-tick
+chunk); in chunks, none from Python at all.
 
 Whole chunks of ticks, one record tick to the next, run in one compiled call (:func:`k_run`,
 :meth:`FusedTick.run_chunks`): MuJoCo's C ``mj_step`` is called from the compiled code (the
 bindings' ``_address`` of the model and data) through :mod:`mjquad.sim.guard`, so an ``mju_error``
 stops the run with status ``failed`` instead of ending the process. Python runs once a chunk: the delay sampler (tick
-by tick, in order), the record, the progress bar. Ticked from Python (a hooked tick, a streamed
-recorder), a tick is one compiled call (:func:`k_front`) of the same code. A controller stage the
-kernel does not compile (:func:`python_stage`: a user's controller) is called from Python between
-:func:`k_front` (which stops before it) and :func:`k_back` (the command write on), each tick.
+by tick, in order), the record, the progress bar. Ticked from Python (a watched run, a learning
+environment, no compiled chunks), a tick is a one-tick chunk of the same code. A controller stage
+the kernel does not compile (:func:`python_stage`: a user's controller) is called from Python
+between the halves of :func:`k_run` (a one-tick chunk that stops before it, then one from the
+command write on), each tick.
 
 Floats: numba's math (libm's atan2, asin, tan, sin, cos) and sums in their written order; nothing
 of numpy's SIMD loops or a BLAS is emulated. The same code run as Python (``MJQUAD_NO_COMPILE=1``)
@@ -722,7 +723,8 @@ _SENSED, _SPERIOD, _LATENCY, _TAKEN, _HELD, _DEPTH, _NOISY, _BAD = (sensors_mod.
 _SENSORS = 9  # the sensors' output is not finite (agent scfg[_BAD]): status failed, as StageFailure
 _AERO = 10  # the aerodynamic wrench is not finite (agent acfg[1]): likewise
 _OBSERVER = 11  # the observer's estimate is not finite (agent ocfg[1]): likewise
-_CALL = 12  # k_front stopped before a Python controller stage (k_back goes on after it)
+_CALL = 12  # k_run stopped before a Python controller stage (its back half goes on after it)
+_WHOLE, _FRONT, _BACK = 0, 1, 2  # k_run's call: whole ticks; a tick up to a Python stage; the tick's rest after it
 _COMMAND = 13  # the Python controller stage's command is not finite: status failed, as StageFailure
 
 
@@ -850,126 +852,6 @@ def views(F, fo, I, io):
     return law_views, front_views
 
 
-# The stages below take the workspace's arrays one by one, never its view tuples: an inlined
-# function handed a tuple that stays alive across a call increfs and decrefs every array in it
-# (about 0.7 us a tick for the seventy views; measured), where unpacked ones cost nothing.
-@_njit(cache=True, inline="always")
-def _law(k, V, S, T, out, qpos, qvel, half_hold, xfrc_mode, lag_act, dynprm, gated, grounded, rotor_cut):
-    """The law (or the stacks over it) and the command write of tick k; ``V``: the law's views,
-    ``S``: the stacks' and the graph sum's, ``T``: the options' (tuples made at the call)."""
-    s, nu, stacked, tanc, trig, tan_stacked, p, Lm, Km, receivers, weights, starts, has_in, u, virtual, act, chains, \
-        diff, ff, mix, off = V
-    stk, stk_par, law_sp, stk_sp, ref, stk_int, stk_prev, stk_dem, stk_held, net, readers = S
-    current = p[9] != 0.0  # derivative_source = "current"
-    if stk[_STK_ON] != 0:  # the law as an outer loop over each vehicle's flight stack
-        stack_step(k, s, nu, stacked, tanc, trig, tan_stacked, p[0], Lm, Km, receivers, weights, starts, has_in,
-                   chains, diff, off, net, stk, stk_par, law_sp, stk_sp, ref, stk_int, stk_prev, stk_dem, stk_held, act,
-                   current, readers)
-    else:
-        law(s, nu, stacked, tanc, trig, tan_stacked, p[0], Lm, Km, receivers, weights, starts, has_in, p[1], p[2], p[3],
-            p[4:7], p[7] != 0.0, u, virtual, act, chains, diff, p[8] != 0.0, ff, off, net, T, current, readers)
-    _command(act, mix, out, qpos, qvel, half_hold, xfrc_mode, lag_act, dynprm, gated, grounded, rotor_cut)
-
-
-@_njit(cache=True, inline="always")
-def _command(act, mix, out, qpos, qvel, half_hold, xfrc_mode, lag_act, dynprm, gated, grounded, rotor_cut):
-    """The command write of a tick's ``act`` [T, tau]: the fault cuts, then the site motors,
-    xfrc_applied or the rotors through the mixer."""
-    if gated:
-        cut_wrench(act, grounded)
-    if xfrc_mode:
-        write_xfrc(act, qpos, qvel, half_hold, out)
-    elif mix[_ROTORS] != 0.0:
-        write_rotors(act, mix, out, lag_act, dynprm)
-        if gated:
-            cut_rotors(grounded, rotor_cut, out, mix, dynprm)
-    else:
-        write_ctrl(act, out)
-    if gated:  # the next tick's divergence check skips the vehicles whose motors fail now
-        n = act.shape[0]
-        for i in range(n):
-            grounded[n + i] = grounded[i]
-
-
-@_njit(cache=True, inline="always")
-def _front(V, W, qpos, qvel, hist, hist_tan, k, lag, t, own_delay, period, max_tilt, problem, out, half_hold, xfrc_mode,
-           lag_act, dynprm, P, xmat, qfrc, call=False):
-    # every view unpacked first, before any call (the comment above _law)
-    (s, nu, stacked, tanc, trig, tan_stacked, p, Lm, Km, receivers, weights, starts, has_in, u, virtual, act, chains,
-     diff, ff, mix, off) = V
-    (ang, sent, delivered, readers, initial, initial_tan, times, d, last_read, reordered, targ, pk, dropped, queued,
-     overflow, lostrow, cfg, chan, blocked, grounded, rotor_cut, last, last_tan, truth, truth_nu, ring, bias, noise,
-     scfg, wind, tab, held, crange, acfg, frozen, fstate, fnu, obs, obs_shown, obs_sensed, obs_par, ocfg, stk,
-     stk_par, law_sp, stk_sp, ref, stk_int, stk_prev, stk_dem, stk_held, net, t_par, t_L0, t_ref, t_ki, t_cap, t_lv,
-     t_sums, t_speed, t_force, t_rate, t_torque, t_last, t_out, s_law, f_base, f_rows, radio, shadow) = W
-    n, m = qpos.shape[0], readers.size
-    packet = pk[_PACKET] != 0.0
-    gated = cfg[_GATED] != 0
-    if qpos.shape[1] == STATE_COLUMNS:  # a plant stepped from Python: its state as it gave it
-        code = assemble_state(qpos, qvel, ang, tanc, s, nu, trig, max_tilt, grounded)
-    else:  # MuJoCo's free joints
-        angles(qpos, ang, tanc)
-        code = assemble(qpos, qvel, ang, tanc, s, nu, trig, max_tilt, grounded)
-    if code != _OK:
-        return code
-    if problem:
-        return _PROBLEM
-    if scfg[_SENSED] != 0:  # the law and the network see the sensors' state from here on
-        scfg[_BAD] = sense(k, s, nu, tanc, trig, truth, truth_nu, ring, bias, noise, scfg)
-        if scfg[_BAD] >= 0:
-            return _SENSORS
-    elif truth.shape[0] > 0:  # a sensor may freeze: the record keeps the truth
-        truth[:, :] = s
-        truth_nu[:, :] = nu
-    if gated and truth.shape[0] > 0:
-        freeze(s, nu, tanc, trig, frozen, fstate, fnu)
-    if ocfg[0] != 0:
-        estimate(s, obs, obs_shown, obs_sensed)
-    if not packet:  # a signal: every channel carries every tick (a gated one: those up)
-        for c in range(sent.size):
-            sent[c] += 1
-            if not gated:
-                delivered[c] += 1
-    if lag >= 0:  # a whole-period constant delay on a signal: published rows and their tangents
-        publish_sample(s, tanc, trig, hist, hist_tan, k % hist.shape[0], k - lag, initial, initial_tan, readers,
-                       stacked, tan_stacked)
-    else:
-        for r in range(n):
-            times[r] = t - own_delay
-        if packet:  # own rows from the history, the channels' from the newest message arrived
-            if k % int(pk[_EVERY]) == 0:
-                if shadow.size > 0:  # radio shadowing: this tick's losses at the true distances
-                    shadow_losses(qpos, receivers, P[6], radio, shadow, lostrow)
-                packet_send(s, k, t, P, pk, d, lostrow, sent, dropped, queued, overflow, gated, chan, blocked)
-            code = publish_interpolate(s, k, hist, initial, readers[:n], times[:n], period, last_read, reordered,
-                                       stacked, targ, tan_stacked)
-            if code != _OK:
-                return code
-            packet_receive(t, P, pk, delivered, reordered, n, stacked, targ, tan_stacked, gated, chan, blocked)
-        else:
-            for c in range(m - n):
-                times[n + c] = t - d[c]
-            code = publish_interpolate(s, k, hist, initial, readers, times, period, last_read, reordered, stacked,
-                                       targ, tan_stacked)
-            if code != _OK:
-                return code
-        for r in range(m):  # the delivered rows' tangents (their cosines: publish_interpolate)
-            tan_stacked[0, r], tan_stacked[1, r] = math.tan(targ[0, r]), math.tan(targ[1, r])
-    if gated:
-        gate_rows(n, receivers, cfg, chan, blocked, delivered, stacked, tan_stacked, last, last_tan, not packet)
-    if f_rows.size > 0:  # offsets turned with the physical leader's heading as its own row delivers it
-        turn_offsets(stacked[0, 5], f_base, f_rows, off)
-    if call:  # the controller stage is Python's: it runs now, then k_back
-        return _CALL
-    _law(k, (s, nu, stacked, tanc, trig, tan_stacked, p, Lm, Km, receivers, weights, starts, has_in, u, virtual, act,
-             chains, diff, ff, mix, off),
-         (stk, stk_par, law_sp, stk_sp, ref, stk_int, stk_prev, stk_dem, stk_held, net, readers),
-         (t_par, t_L0, t_ref, t_ki, t_cap, t_lv, t_sums, t_speed, t_force, t_rate, t_torque, t_last, t_out, s_law),
-         out, qpos, qvel, half_hold, xfrc_mode, lag_act, dynprm, gated, grounded, rotor_cut)
-    return _aero_stage(k, ocfg, acfg, act, obs, obs_sensed, obs_par, tab, truth, s, wind, crange, held, out, lag_act,
-                       xmat, qfrc)
-
-
 @_njit(cache=True)
 def shadow_losses(qpos, receivers, senders, radio, u, lost):
     """Gate.update's shadowing: channel c's message lost (``lost[c]`` set) where its uniform draw
@@ -998,52 +880,6 @@ def turn_offsets(yaw, base, rows, off):
         off[r, 0] = base[a, 2]
         off[r, 2] = c * base[a, 0] - s * base[a, 1]
         off[r, 6] = s * base[a, 0] + c * base[a, 1]
-
-
-@_njit(cache=True, inline="always")
-def _aero_stage(k, ocfg, acfg, act, obs, obs_sensed, obs_par, tab, truth, s, wind, crange, held, out, lag_act, xmat,
-                qfrc):
-    """After the command: the observer's period (where ``ocfg[0]``), then the aerodynamic wrench
-    of tick k (where ``acfg[0]``) from the true state (``truth``, else ``s``)."""
-    if ocfg[0] != 0:
-        ocfg[1] = advance(act, obs, obs_sensed, obs_par)
-        if ocfg[1] >= 0:
-            return _OBSERVER
-    if acfg[0] == 0:
-        return _OK
-    state = truth if truth.shape[0] > 0 else s
-    acfg[1] = aero_wrench(k, state, xmat, wind, int(tab[_ASRC]), act, out, lag_act, _rows(crange, 8), tab, held, qfrc)
-    return _AERO if acfg[1] >= 0 else _OK
-
-
-@_njit(cache=True)
-def k_front(qpos, qvel, F, fo, I, io, hist, hist_tan, k, lag, t, own_delay, period, max_tilt, problem, out, half_hold,
-            xfrc_mode, lag_act, dynprm, P, xmat, qfrc, call, delays, lost, lead_ff, lead_off, noise, winds, shadows):
-    """One tick from the free joints to the command: its inputs from the first row of a one-tick
-    chunk's (:func:`k_run`'s, a virtual leader's free joint already set); the state and the
-    divergence code; publish and deliver (a whole-period constant delay reads published rows and
-    their tangents, an interpolated read computes them); the law and the command write. Returns
-    _OK or a stop code. ``call``: the controller stage is Python's; the tick stops before it
-    (_CALL), and :func:`k_back` goes on."""
-    V, W = views(F, fo, I, io)
-    _load(0, k, lag, _v1(F, fo, PK)[_PACKET] != 0.0, _v1(F, fo, D), delays, _v1(I, io, LOSTROW), lost,
-          _v2(F, fo, FF, 3), _v2(F, fo, DV, 3), lead_ff, _v1(F, fo, OFFSETS), lead_off, W[28], W[27], noise, W[29],
-          winds, W[-1], shadows)
-    return _front(V, W, qpos, qvel, hist, hist_tan, k, lag, t, own_delay, period, max_tilt, problem, out, half_hold,
-                  xfrc_mode, lag_act, dynprm, P, xmat, qfrc, call)
-
-
-@_njit(cache=True)
-def k_back(qpos, qvel, F, fo, I, io, k, out, half_hold, xfrc_mode, lag_act, dynprm, xmat, qfrc):
-    """The rest of tick k after a Python controller stage wrote its command into the workspace's
-    ``act`` (and ``u``, ``virtual``): the command write, the observer, the aerodynamics; _OK or a
-    stop code, as :func:`k_front`'s."""
-    V, W = views(F, fo, I, io)
-    act, mix, gated, grounded, rotor_cut = V[15], V[19], W[16][_GATED] != 0, W[19], W[20]
-    _command(act, mix, out, qpos, qvel, half_hold, xfrc_mode, lag_act, dynprm, gated, grounded, rotor_cut)
-    # W: the observer's (37, 39, 40, 41), the aerodynamics' (30-33), the truth (23), the wind (29)
-    return _aero_stage(k, W[41], W[33], act, W[37], W[39], W[40], W[30], W[23], V[0], W[29], W[32], W[31], out,
-                       lag_act, xmat, qfrc)
 
 
 @_njit(cache=True)
@@ -1138,20 +974,28 @@ def _load(j, k, lag, packet, d_buf, delays, lostrow, lost, ff, dv, lead_ff, offs
 @_njit(cache=True, nogil=True)  # other threads run while a chunk steps: fleets on threads, one MjData each
 def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own_delay, period, max_tilt, warnings,
           fatal, out, half_hold, xfrc_mode, lag_act, dynprm, P, delays, lost, step, ctx, model, data, nstep, every, last, rec, r, overdue, limit,
-          lead_q, lead_v, lead_ff, lead_off, base, found, seen, noise, xmat, qfrc, winds, shadows):
-    """Ticks ``ka..kb`` as :func:`k_front` computes them, with MuJoCo's ``mj_step`` called ``nstep``
-    times between ticks (and before ``ka`` when ``lead``) through :mod:`mjquad.sim.guard` (at
-    address ``step``, its context at address ``ctx``: an mju_error stops the chunk, _MJ_ERROR);
+          lead_q, lead_v, lead_ff, lead_off, base, found, seen, noise, xmat, qfrc, winds, shadows, call):
+    """Ticks ``ka..kb``, each from the free joints to the command: the state and its divergence
+    code; the sensors and the observer; publish and deliver (a whole-period constant delay reads
+    published rows and their tangents, an interpolated read computes them; packets; the gate's
+    masks); the law and the command write; the aerodynamics. MuJoCo's ``mj_step`` is called
+    ``nstep`` times between ticks (and before ``ka`` when ``lead``) through
+    :mod:`mjquad.sim.guard` (at address ``step``, its context at address ``ctx``: an mju_error
+    stops the chunk, _MJ_ERROR). ``call``: _WHOLE; or, where the controller stage is Python's,
+    _FRONT: tick ``ka`` (a one-tick chunk) stops before it (_CALL), and _BACK: its rest, from the
+    command Python wrote into the workspace's ``act`` (``u``, ``virtual``) on.
+
     ``delays[k - base]`` the channels' delays of tick k (interpolated deliveries; a whole-period
     constant delay: ``delays[0]``). A virtual leader (``lead_q`` not empty): agent 0's free joint
     set to ``lead_q[k - base]``, ``lead_v[k - base]`` before tick k, the feedforward
     ``lead_ff[k - base]`` (N, 3), and formation offsets that turn with it ``lead_off[k - base]``
     (flat ``(2N + E) * 10``; empty: the workspace's constant ones), plus a safety filter's held
-    correction (the workspace's ``dv``; without a leader Python writes it into ``ff``); sensing: ``noise[k - base]`` the sensors' draw of a sample tick;
-    ``winds[k - base]`` the wind at each vehicle (empty: none); ``shadows[k - base]`` the radio
-    shadowing's uniform draws (empty: none); ``xmat``, ``qfrc``: the vehicles'
-    rotation matrices and free-joint forces (:func:`aero_wrench`). The per-tick rows start at tick ``base`` (``ka``, but for a chunk called
-    again after a stop for contacts, below).
+    correction (the workspace's ``dv``; without a leader Python writes it into ``ff``); sensing:
+    ``noise[k - base]`` the sensors' draw of a sample tick; ``winds[k - base]`` the wind at each
+    vehicle (empty: none); ``shadows[k - base]`` the radio shadowing's uniform draws (empty:
+    none); ``xmat``, ``qfrc``: the vehicles' rotation matrices and free-joint forces
+    (:func:`aero_wrench`). The per-tick rows start at tick ``base`` (``ka``, but for a chunk
+    called again after a stop for contacts, below).
 
     Monitored runs (``watch[0]``): each tick's :func:`watch` first; where the contact monitor must
     look, the chunk stops at that tick (_CONTACT) before its law, and is called again from it with
@@ -1165,42 +1009,140 @@ def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own
     with empty arrays the chunk stops at its first record tick for Python to record.
     Returns (code, the tick it stopped at, the next row)."""
     V, W = views(F, fo, I, io)
-    d_buf, ff, lostrow, offsets = _v1(F, fo, D), _v2(F, fo, FF, 3), _v1(I, io, LOSTROW), _v1(F, fo, OFFSETS)
-    dv = _v2(F, fo, DV, 3)  # a safety filter's held correction (zeros: none)
-    packet = _v1(F, fo, PK)[_PACKET] != 0.0
+    # unpacked once a chunk and used in the loop as they are, the stages written out here: inside the
+    # loop a view taken from a tuple, or handed to an inlined function, costs a pair of atomic
+    # reference-count updates a tick wherever it is used in one branch only (numba's pruning
+    # leaves those; about 13 ns a view, measured)
+    (s, nu, stacked, tanc, trig, tan_stacked, p, Lm, Km, receivers, weights, starts, has_in, u, virtual, act,
+     chains, diff, ff, mix, off) = V
+    (ang, sent, delivered, readers, initial, initial_tan, times, d, last_read, reordered, targ, pk, dropped, queued,
+     overflow, lostrow, cfg, chan, blocked, grounded, rotor_cut, last_nbr, last_tan, truth, truth_nu, ring, bias,
+     noise_now, scfg, wind, tab, held, crange, acfg, frozen, fstate, fnu, obs, obs_shown, obs_sensed, obs_par, ocfg,
+     stk, stk_par, law_sp, stk_sp, ref, stk_int, stk_prev, stk_dem, stk_held, net, t_par, t_L0, t_ref, t_ki, t_cap,
+     t_lv, t_sums, t_speed, t_force, t_rate, t_torque, t_last, t_out, s_law, f_base, f_rows, radio, shadow) = W
+    offsets, dv = _v1(F, fo, OFFSETS), _v2(F, fo, DV, 3)  # dv: a safety filter's held correction (zeros: none)
+    n, m = qpos.shape[0], readers.size
+    packet = pk[_PACKET] != 0.0
     leader = lead_q.shape[0] > 0
     watching, pairs, sep, prev_vel = _v1(I, io, WATCH), _v1(I, io, PAIRS), _v1(F, fo, SEP), _v1(F, fo, PREV_VEL)
-    cfg, chan, receivers, senders, radio = W[16], W[17], V[9], _v1(I, io, SENDERS), _v1(F, fo, RADIO)
-    scfg, noise_row, wind_row, shadow_row = W[28], W[27], W[29], W[-1]
-    state = W[23] if W[23].shape[0] > 0 else V[0]  # what is recorded: the true state
-    u, act, mix, shown = V[13], V[15], V[19], W[38]
+    senders = _v1(I, io, SENDERS)
+    state = truth if truth.shape[0] > 0 else s  # what is recorded: the true state
+    crows = _rows(crange, 8)
     for k in range(ka, kb + 1):
         if (k > ka or lead) and _guarded(step, model, data, nstep, ctx) != 0:
             return _MJ_ERROR, k, r  # mju_error in the steps after tick k - 1: the message is in ctx
-        j = k - base
+        j, t = k - base, k / rate
         if leader:
             _lead_joint(qpos, qvel, lead_q, lead_v, j)
         if not (seen and k == ka):
-            if watching[0] != 0 and watch(qpos, qvel, pairs, sep, prev_vel, watching, found, k / rate):
+            if watching[0] != 0 and watch(qpos, qvel, pairs, sep, prev_vel, watching, found, t):
                 return _CONTACT, k, r
             if cfg[_GATED] != 0 and (k >= cfg[_NEXT] or (cfg[_RANGED] != 0 and radio_changed(
                     qpos, receivers, senders, chan, radio))):
                 return _GATE, k, r  # a fault instant, a graph switch or a channel in or out of range
-        _load(j, k, lag, packet, d_buf, delays, lostrow, lost, ff, dv, lead_ff, offsets, lead_off, scfg, noise_row,
-              noise, wind_row, winds, shadow_row, shadows)
-        code = _front(V, W, qpos, qvel, hist, hist_tan, k, lag, k / rate, own_delay, period, max_tilt,
-                      _any(warnings, fatal), out, half_hold, xfrc_mode, lag_act, dynprm, P, xmat, qfrc, False)
-        if code > _OK:
-            return code, k, r
+        gated = cfg[_GATED] != 0
+        if call != _BACK:  # up to the controller stage (the law's own half where it is the kernel's)
+            _load(j, k, lag, packet, d, delays, lostrow, lost, ff, dv, lead_ff, offsets, lead_off, scfg, noise_now,
+                  noise, wind, winds, shadow, shadows)
+            if qpos.shape[1] == STATE_COLUMNS:  # a plant stepped from Python: its state as it gave it
+                code = assemble_state(qpos, qvel, ang, tanc, s, nu, trig, max_tilt, grounded)
+            else:  # MuJoCo's free joints
+                angles(qpos, ang, tanc)
+                code = assemble(qpos, qvel, ang, tanc, s, nu, trig, max_tilt, grounded)
+            if code != _OK:
+                return code, k, r
+            if _any(warnings, fatal):
+                return _PROBLEM, k, r
+            if scfg[_SENSED] != 0:  # the law and the network see the sensors' state from here on
+                scfg[_BAD] = sense(k, s, nu, tanc, trig, truth, truth_nu, ring, bias, noise_now, scfg)
+                if scfg[_BAD] >= 0:
+                    return _SENSORS, k, r
+            elif truth.shape[0] > 0:  # a sensor may freeze: the record keeps the truth
+                truth[:, :] = s
+                truth_nu[:, :] = nu
+            if gated and truth.shape[0] > 0:
+                freeze(s, nu, tanc, trig, frozen, fstate, fnu)
+            if ocfg[0] != 0:
+                estimate(s, obs, obs_shown, obs_sensed)
+            if not packet:  # a signal: every channel carries every tick (a gated one: those up)
+                for c in range(sent.size):
+                    sent[c] += 1
+                    if not gated:
+                        delivered[c] += 1
+            if lag >= 0:  # a whole-period constant delay on a signal: published rows and their tangents
+                publish_sample(s, tanc, trig, hist, hist_tan, k % hist.shape[0], k - lag, initial, initial_tan, readers,
+                               stacked, tan_stacked)
+            else:
+                for i in range(n):
+                    times[i] = t - own_delay
+                if packet:  # own rows from the history, the channels' from the newest message arrived
+                    if k % int(pk[_EVERY]) == 0:
+                        if shadow.size > 0:  # radio shadowing: this tick's losses at the true distances
+                            shadow_losses(qpos, receivers, P[6], radio, shadow, lostrow)
+                        packet_send(s, k, t, P, pk, d, lostrow, sent, dropped, queued, overflow, gated, chan, blocked)
+                    code = publish_interpolate(s, k, hist, initial, readers[:n], times[:n], period, last_read, reordered,
+                                               stacked, targ, tan_stacked)
+                    if code != _OK:
+                        return code, k, r
+                    packet_receive(t, P, pk, delivered, reordered, n, stacked, targ, tan_stacked, gated, chan, blocked)
+                else:
+                    for c in range(m - n):
+                        times[n + c] = t - d[c]
+                    code = publish_interpolate(s, k, hist, initial, readers, times, period, last_read, reordered, stacked,
+                                               targ, tan_stacked)
+                    if code != _OK:
+                        return code, k, r
+                for c in range(m):  # the delivered rows' tangents (their cosines: publish_interpolate)
+                    tan_stacked[0, c], tan_stacked[1, c] = math.tan(targ[0, c]), math.tan(targ[1, c])
+            if gated:
+                gate_rows(n, receivers, cfg, chan, blocked, delivered, stacked, tan_stacked, last_nbr, last_tan, not packet)
+            if f_rows.size > 0:  # offsets turned with the physical leader's heading as its own row delivers it
+                turn_offsets(stacked[0, 5], f_base, f_rows, off)
+            if call == _FRONT:  # the controller stage is Python's: it runs now, then the tick's back half
+                return _CALL, k, r
+            current = p[9] != 0.0  # derivative_source = "current"
+            if stk[_STK_ON] != 0:  # the law as an outer loop over each vehicle's flight stack
+                stack_step(k, s, nu, stacked, tanc, trig, tan_stacked, p[0], Lm, Km, receivers, weights, starts,
+                           has_in, chains, diff, off, net, stk, stk_par, law_sp, stk_sp, ref, stk_int, stk_prev, stk_dem,
+                           stk_held, act, current, readers)
+            else:
+                law(s, nu, stacked, tanc, trig, tan_stacked, p[0], Lm, Km, receivers, weights, starts, has_in, p[1],
+                    p[2], p[3], p[4:7], p[7] != 0.0, u, virtual, act, chains, diff, p[8] != 0.0, ff, off, net,
+                    (t_par, t_L0, t_ref, t_ki, t_cap, t_lv, t_sums, t_speed, t_force, t_rate, t_torque, t_last, t_out,
+                     s_law), current, readers)
+        # the command write of act [T, tau]: the fault cuts, then the site motors, xfrc_applied or the
+        # rotors through the mixer
+        if gated:
+            cut_wrench(act, grounded)
+        if xfrc_mode:
+            write_xfrc(act, qpos, qvel, half_hold, out)
+        elif mix[_ROTORS] != 0.0:
+            write_rotors(act, mix, out, lag_act, dynprm)
+            if gated:
+                cut_rotors(grounded, rotor_cut, out, mix, dynprm)
+        else:
+            write_ctrl(act, out)
+        if gated:  # the next tick's divergence check skips the vehicles whose motors fail now
+            for i in range(n):
+                grounded[n + i] = grounded[i]
+        if ocfg[0] != 0:  # the observer's period
+            ocfg[1] = advance(act, obs, obs_sensed, obs_par)
+            if ocfg[1] >= 0:
+                return _OBSERVER, k, r
+        if acfg[0] != 0:  # the aerodynamic wrench of tick k from the true state
+            acfg[1] = aero_wrench(k, state, xmat, wind, int(tab[_ASRC]), act, out, lag_act, crows, tab, held, qfrc)
+            if acfg[1] >= 0:
+                return _AERO, k, r
         if k % every == 0 or k == last:
             if rec[0].size == 0:
                 return _OK, k, r
-            _row(rec, r, k / rate, state, u, act, mix, P[8] if packet else (delays[j] if lag < 0 else delays[0]),
-                 overdue, out, lag_act, wind_row, shown)
+            _row(rec, r, t, state, u, act, mix, P[8] if packet else (delays[j] if lag < 0 else delays[0]),
+                 overdue, out, lag_act, wind, obs_shown)
             r += 1
             if consensus_error(state) > limit:
                 return _CONSENSUS, k, r
     return _OK, kb, r
+
 
 
 @_njit(cache=True)
@@ -1289,6 +1231,11 @@ def _packet_views(net) -> tuple[tuple, np.ndarray]:
     return net.packet_views()
 
 
+def _address(obj) -> int:
+    """A MuJoCo model's or data's address for compiled code (0: none, a plant stepped from Python)."""
+    return 0 if obj is None else obj._address
+
+
 def _recorder_rows(rec):
     """The in-memory Recorder's row arrays for :func:`k_run` (times, states, inputs, actuators,
     delays, lost, then the extra columns it writes: :data:`_ROW_EXTRAS`, empty where absent), or
@@ -1340,7 +1287,7 @@ def stepped_arrays(plant):
 
 
 def python_stage(ctrl, net, gate=None):
-    """The controller to call from Python between :func:`k_front` and :func:`k_back`, or None
+    """The controller to call from Python between the halves of :func:`k_run`, or None
     where the kernel computes it: the thesis law (under a fast safety filter, over flight stacks,
     with its options) with offsets it turns itself. A user's controller, a subclass, a filter or
     stack around another law, and offsets turning with a virtual leader on packets or behind a
@@ -1406,8 +1353,8 @@ class FusedTick:
                  gate=None, sensors=None, wind=None, aero=None, observer=None, formation=None, safety=None,
                  stack=None, terms=None, python=None, label: str = ""):
         """``python``: a controller stage in Python (a user's controller, or one the kernel does not
-        compile: :func:`python_stage`), called each tick between :func:`k_front` and
-        :func:`k_back` with the sensed state, the delivery and the body rates; then ``law`` holds only the graph
+        compile: :func:`python_stage`), called each tick between :func:`k_run` and
+        its back half with the sensed state, the delivery and the body rates; then ``law`` holds only the graph
         and vehicle figures (:meth:`LawArrays.inert`), the ticks go from Python, and ``label``
         names the controller in a non-finite command's status. ``leader``: a virtual leader's motion (``state(times)``), with the law's
         ``feedforward(times)`` (``ThesisController.feedforward``), or None. ``monitors``: the
@@ -1533,12 +1480,7 @@ class FusedTick:
         self.every, self.last, self.nstep = timing.controls_per_record, timing.n_ticks, timing.steps_per_control
         self.pa = pa
         q, v, hist = pa.qpos, pa.qvel, net.history
-        # the tick from Python (k_front) is compiled at its first use: most runs never tick from Python,
-        # and each compiled entry costs tens of seconds the first time a fleet shape is flown
-        self._front = None
-        self.python, self.label, self._back = python, label, None
-        self._compile_back = functools.partial(_entry, k_back, q, v, self.F, self.fo, self.I, self.io, 0, self.out,
-                                               self.half_hold, self.xfrc, self.lag_act, self.dynprm, pa.xmat, pa.qfrc)
+        self.python, self.label = python, label
         # (nstep=n): no plant frame; a plant driven from Python steps itself (its wrench applied by back)
         self.step = plant.step if self.stepped else functools.partial(mujoco.mj_step, plant.model, plant.data)
         # uncompiled, or where MuJoCo's errors cannot be caught in compiled code (guard.unavailable()),
@@ -1555,21 +1497,19 @@ class FusedTick:
         self._noise = np.zeros((self.chunk if sensors is not None and sensors.noisy else 0, n, 12))  # a sample tick's draw
         self._winds = np.zeros((self.chunk if wind is not None else 0, n, 3))  # each tick's wind
         self._shadows = np.zeros((self.chunk if shadowed else 0, e))  # each tick's shadowing draws
-        # a tick from Python (k_front) reads its inputs from the first row of these, filled as a chunk's
-        self._compile_front = functools.partial(
-            _entry, k_front, q, v, self.F, self.fo, self.I, self.io, hist.buffer, self.hist_tan, 0, self.lag, 0.0,
-            float(net.own_delay), float(net.period), self.max_tilt, False, self.out, self.half_hold, self.xfrc,
-            self.lag_act, self.dynprm, self.P, pa.xmat, pa.qfrc, python is not None, self._D, self._L, self._lead[2],
-            self._lead[3], self._noise, self._winds, self._shadows)
-        self._tick_function()
         self._fatal, self._failure = "", None  # MuJoCo's error in a step from Python; the Python stage's StageFailure
-        # the chunks' entry (compiled for a new fleet shape in about a minute): only where chunks run
-        self._run = None if not self.chunks else _entry(k_run, q, v, self.F, self.fo, self.I, self.io, hist.buffer, self.hist_tan, 0, 0, False,
-                           self.lag, float(self.rate), self.own_delay, self.period, self.max_tilt, pa.warnings,
-                           pa.fatal, self.out, self.half_hold, self.xfrc, self.lag_act, self.dynprm, self.P, self._D, self._L, guard.address() or 0, self._ctx.ctypes.data,
-                           pa.model._address, pa.data._address, self.nstep, self.every,
-                           self.last, _NO_ROWS, 0, 0.0, 0.0, *self._lead, 0, self.found, False, self._noise,
-                           pa.xmat, pa.qfrc, self._winds, self._shadows)  # the row arrays' types: the recorder comes later
+        # the ticks' entry (compiled for a new fleet shape in about a minute), for chunks and for a
+        # tick from Python (a one-tick chunk: its inputs in the first row of these) alike; built
+        # now where chunks run, else at the first tick (the row arrays' types: the recorder's later)
+        addresses = (guard.address() or 0, self._ctx.ctypes.data, _address(pa.model), _address(pa.data))  # types only
+        self._make_run = functools.partial(
+            _entry, k_run, q, v, self.F, self.fo, self.I, self.io, hist.buffer, self.hist_tan, 0, 0, False, self.lag,
+            float(self.rate), self.own_delay, self.period, self.max_tilt, pa.warnings, pa.fatal, self.out,
+            self.half_hold, self.xfrc, self.lag_act, self.dynprm, self.P, self._D, self._L, *addresses,
+            self.nstep, self.every, self.last, _NO_ROWS, 0, 0.0, 0.0, *self._lead, 0, self.found, False, self._noise,
+            pa.xmat, pa.qfrc, self._winds, self._shadows, _WHOLE)
+        self._run = self._make_run() if self.chunks else None
+        self._tick_function()
 
     @staticmethod
     def _bind_stack(sa, f: dict, i: dict, law) -> None:
@@ -1718,7 +1658,7 @@ class FusedTick:
                             code, k, r = run(q, v, F, fo, I, io, hist.buffer, hist_tan, sub, kb, sub > 0 and not seen,
                                              self.lag, self.rate, *args, rec.n if mine is not None else 0, *tail,
                                              *self._lead, ka, self.found, seen, self._noise, pa.xmat, pa.qfrc,
-                                             self._winds, self._shadows)
+                                             self._winds, self._shadows, _WHOLE)
                     except SystemError as e:  # a MuJoCo callback's exception: the chunk's rows are not kept
                         guard.raise_callback_error(e)
                     # no call before these three: CPython sees a pending Ctrl-C at a call, so the kernel's
@@ -1868,7 +1808,7 @@ class FusedTick:
         cfg[_NEXT] = max(k + 1, int(math.floor((nxt - 1e-6) * self.rate))) if math.isfinite(nxt) else 1 << 62
 
     def stage_inputs(self, t: float, d) -> tuple:
-        """What a Python controller stage gets at time ``t`` after :func:`k_front` stopped before it
+        """What a Python controller stage gets at time ``t`` after :func:`k_run` stopped before it
         (``d``: the delays ``front`` drew, or None): copies of the sensed state, the delivery (its
         ages: the messages' on packets, the sampler's delays on a signal) and the body rates."""
         f = self.f
@@ -1876,9 +1816,9 @@ class FusedTick:
         return f["s"].copy(), Delivery(f["stacked"].copy(), self.n, np.array(ages, dtype=float)), f["nu"].copy()
 
     def _call(self, k: int, t: float, d) -> int:
-        """The Python controller stage of tick k between :func:`k_front` and :func:`k_back`: called
-        with :meth:`stage_inputs`, its command checked and written into the workspace; the back
-        half's code."""
+        """The Python controller stage of tick k between the halves of :func:`k_run`: called with
+        :meth:`stage_inputs`, its command checked and written into the workspace; the back half's
+        code."""
         f = self.f
         state, delivery, nu = self.stage_inputs(t, d)
         cmd = self.python(t, state, delivery, nu)
@@ -1886,32 +1826,32 @@ class FusedTick:
         f["act"][:] = cmd.actuators
         f["u"][:] = np.nan if cmd.u is None else cmd.u
         f["virtual"][:] = np.nan if cmd.virtual is None else cmd.virtual
-        if self._back is None:
-            self._back = self._compile_back()
-        return self._back(self.pa.qpos, self.pa.qvel, self.F, self.fo, self.I, self.io, k, self.out, self.half_hold,
-                          self.xfrc, self.lag_act, self.dynprm, self.pa.xmat, self.pa.qfrc)
+        return self._tick_entry(k, _BACK)
 
     def _tick_function(self) -> None:
         """``front`` and ``back``, the halves of a tick from Python around its controller stage
-        (:func:`k_front`, :func:`k_back`), as closures over this run's buffers (a tick then looks up
+        (:func:`k_run`'s, a one-tick chunk each), as closures over this run's buffers (a tick then looks up
         locals, not some thirty attributes)."""
         f, net, plant, pa = self.f, self.net, self.plant, self.pa
         F, fo, I, io, hist, hist_tan, out = self.F, self.fo, self.I, self.io, net.history, self.hist_tan, self.out
-        q, v, warnings, fatal, D = pa.qpos, pa.qvel, pa.warnings, pa.fatal, self._D
-        rate, lag, own_delay, period, max_tilt = self.rate, self.lag, self.own_delay, self.period, self.max_tilt
+        q, v, warnings, fatal, D, lost = pa.qpos, pa.qvel, pa.warnings, pa.fatal, self._D, self._L
+        rate, fr, lag, own_delay, period, max_tilt = self.rate, float(self.rate), self.lag, self.own_delay, self.period, self.max_tilt
         half_hold, xfrc, fill, leader, (lead_q, lead_v, lead_ff, lead_off) = self.half_hold, self.xfrc, self._fill, self.leader, self._lead
-        lag_act, dynprm, P, packet = self.lag_act, self.dynprm, self.P, self.packet
+        lag_act, dynprm, P, packet, nstep, every, last = self.lag_act, self.dynprm, self.P, self.packet, self.nstep, self.every, self.last
         watched, pairs, sep, contacts = self.i["watch"][0] != 0, self.i["pairs"].ravel(), f["sep"], self.contacts
         gate_tick = self._gate_tick if self.gate is not None else None
-        xmat, qfrc = pa.xmat, pa.qfrc
-        noise, winds, shadows, lost = self._noise, self._winds, self._shadows, self._L
+        xmat, qfrc, found = pa.xmat, pa.qfrc, self.found
+        noise, winds, shadows = self._noise, self._winds, self._shadows
+        no_q, no_v = lead_q[:0], lead_v[:0]  # the leader's joint: set here, not by the kernel
+        # read in this process (never kept as figures: a resumed run has the guard at another address)
+        addresses = (guard.address() or 0, self._ctx.ctypes.data, _address(pa.model), _address(pa.data))
         call, from_python = self.python is not None, self.stepped
         cuts = self.gate if from_python and self.gate is not None else None
 
         def front(k: int):
-            """Tick k up to its controller stage (all of it where the kernel's law is the stage):
-            (the code, the channels' delays of a signal network or None), its inputs drawn as a
-            one-tick chunk's."""
+            """Tick k up to its controller stage (all of it where the kernel's law is the stage), as
+            a one-tick chunk of :func:`k_run`, its inputs drawn as a chunk's: (the code, the
+            channels' delays of a signal network or None)."""
             t = k / rate
             fill(k, k)
             if leader is not None:  # as the chunks set its free joint; a plant from Python is told
@@ -1927,12 +1867,18 @@ class FusedTick:
                     contacts.tick(t)
             if gate_tick is not None:
                 gate_tick(k)
-            if self._front is None:
-                self._front = self._compile_front()
-            code = self._front(q, v, F, fo, I, io, hist.buffer, hist_tan, k, lag, t, own_delay, period, max_tilt,
-                               bool(warnings[fatal].any()), out, half_hold, xfrc, lag_act, dynprm, P, xmat, qfrc, call,
-                               D, lost, lead_ff, lead_off, noise, winds, shadows)
-            return code, (None if packet else D[0].copy())
+            return entry(k, _FRONT if call else _WHOLE), (None if packet else D[0].copy())
+
+        def entry(k: int, mode: int) -> int:
+            """Tick k (``mode``: the whole tick, or a half around a Python stage) as a one-tick
+            chunk of :func:`k_run`: the monitors and the gate done (``seen``), the leader's joint
+            set, nothing recorded there; its code."""
+            if self._run is None:
+                self._run = self._make_run()
+            return self._run(q, v, F, fo, I, io, hist.buffer, hist_tan, k, k, False, lag, fr, own_delay, period,
+                             max_tilt, warnings, fatal, out, half_hold, xfrc, lag_act, dynprm, P, D, lost, *addresses,
+                             nstep, every, last, _NO_ROWS, 0, 0.0, 0.0, no_q, no_v, lead_ff, lead_off, k, found, True,
+                             noise, xmat, qfrc, winds, shadows, mode)[0]
 
         def back(k: int, code: int, d) -> int:
             """Tick k from its controller stage on (a Python stage called here; its non-finite
@@ -1949,4 +1895,4 @@ class FusedTick:
                     plant.cut_rotors(cuts.rotor_cut)
             return code
 
-        self.front, self.back = front, back
+        self.front, self.back, self._tick_entry = front, back, entry
