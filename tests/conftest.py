@@ -10,6 +10,10 @@ import pytest
 # nothing at import; the `mjquad` command and the render entry points pick EGL when unset.)
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
+# Mesa's llvmpipe (EGL on the CPU) rasterises on threads: a replay rendered in another order then
+# differed from the first in a few pixels of some frames about one trial in ten (measured; none in
+# 25 on one thread). The render tests assert bit-identical frames, so they render on one thread.
+os.environ.setdefault("LP_NUM_THREADS", "1")
 
 # A suite started in the background of a non-interactive shell (`./scripts/test &`) inherits Ctrl-C
 # ignored, and so would every command a test starts: the tests that send one a real SIGINT would

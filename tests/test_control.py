@@ -221,14 +221,15 @@ def test_the_law_from_python_is_the_ticks_stages_compiled_with_the_floats_of_the
     the same code interpreted, bit for bit, on the law, the torque map and the setpoints."""
     from mjquad.control import stages
     from mjquad.control.thesis import ThesisController
+    from mjquad.core import compiled as stage_forms
     from mjquad.network.layer import Delivery
     from mjquad.scenario.config import preset
     from mjquad.sim import kernel
     from mjquad.sim import loop as sim
 
     assert kernel.COMPILED and stages.form(stages.chain_rows) is kernel.chain_rows
-    assert {fn.__name__ for fn in (stages.graph_rows, stages.virtual_rows, stages.inverse_rows, stages.torque_rows,
-                                   stages.setpoint_rows)} < set(stages.COMPILED)
+    assert {stage_forms.key(fn) for fn in (stages.graph_rows, stages.virtual_rows, stages.inverse_rows,
+                                           stages.torque_rows, stages.setpoint_rows)} < set(stage_forms.COMPILED)
     ctrl = ThesisController(sim.controller_context(sim.resolve(preset("thesis-f"))))
     n, e = 4, ctrl.law.receivers.size
     rng = np.random.default_rng(5)
@@ -241,7 +242,7 @@ def test_the_law_from_python_is_the_ticks_stages_compiled_with_the_floats_of_the
         return w.actuators, w.u, w.virtual, sp.position, sp.velocity
 
     compiled = outputs()
-    monkeypatch.setattr(stages, "COMPILED", {})
+    monkeypatch.setattr(stage_forms, "COMPILED", {})
     written = outputs()
     for a, b in zip(compiled, written):
         assert np.isfinite(a).all() and np.array_equal(a, b)

@@ -196,6 +196,7 @@ def test_a_network_from_python_is_the_ticks_stages_compiled_with_the_floats_of_t
     (mjquad.network.stages, registered by the kernel); those compiled forms give what the same
     code interpreted gives, bit for bit: every delivered row, age and counter, through random
     delays, losses, a queue and channels going silent and holding."""
+    from mjquad.core import compiled as stage_forms
     from mjquad.network import stages
     from mjquad.sim import kernel
 
@@ -219,7 +220,7 @@ def test_a_network_from_python_is_the_ticks_stages_compiled_with_the_floats_of_t
         return np.array(rows), np.array(ages), {k: v.copy() for k, v in net.counters.items()}
 
     compiled = drive()
-    monkeypatch.setattr(stages, "COMPILED", {})
+    monkeypatch.setattr(stage_forms, "COMPILED", {})
     written = drive()
     assert np.isfinite(compiled[0]).all() and compiled[2]["blocked"].sum() > 0 and compiled[2]["delivered"].sum() > 0
     assert np.array_equal(compiled[0], written[0]) and np.array_equal(compiled[1], written[1])

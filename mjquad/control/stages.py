@@ -3,7 +3,7 @@
 The compiled tick (:mod:`mjquad.sim.kernel`) compiles these functions and composes them; the
 law called from Python (:class:`mjquad.control.thesis.ThesisController`, the predictor, a safety
 filter's torque map, analysis) calls the same functions through :func:`form`, which hands back
-the kernel's compiled form once the kernel has registered it in :data:`COMPILED`, else the
+the kernel's compiled form once the kernel has registered it in :data:`mjquad.core.compiled.COMPILED`, else the
 function as written (no numba, ``MJQUAD_NO_COMPILE=1``: the same floats, interpreted).
 
 Arrays, thesis order (Appendix A.2): a state row ``[x y z, phi theta psi, xd yd zd, phid thetad
@@ -14,12 +14,8 @@ indexing only: the compiled tick compiles exactly this code. Never imports mujoc
 
 from __future__ import annotations
 
-COMPILED: dict = {}  # name -> the compiled form of the stage of that name (the kernel fills it)
+from mjquad.core.compiled import form  # noqa: F401  (the classes call stages.form)
 
-
-def form(fn):
-    """The compiled form of stage ``fn`` where the kernel has registered one, else ``fn``."""
-    return COMPILED.get(fn.__name__, fn)
 
 
 def chain_rows(x, tp, tt, cp, ct, g, out, o):

@@ -3,7 +3,7 @@
 The compiled tick (:mod:`mjquad.sim.kernel`) compiles these functions; :class:`mjquad.network.layer.Network`
 and :class:`~mjquad.network.layer.History` called from Python (a safety filter's beacons, the
 network's own tests) call the same ones through :func:`form`, which hands back the kernel's
-compiled form once the kernel has registered it in :data:`COMPILED`, else the function as
+compiled form once the kernel has registered it in :data:`mjquad.core.compiled.COMPILED`, else the function as
 written. Loops, ``math`` and array indexing only. Never imports mujoco.
 
 A packet network's arrays ``P`` (:class:`mjquad.network.layer.PacketArrays`, then its ages):
@@ -14,22 +14,18 @@ the constants below.
 
 from __future__ import annotations
 
+from mjquad.core.compiled import form  # noqa: F401  (the classes call stages.form)
+
 import math
 
 import numpy as np
 
-COMPILED: dict = {}  # name -> the compiled form of the stage of that name (the kernel fills it)
 
 # pk: packets on, control ticks a message, the message period [s], queues on, a queued message's
 # transmission time [s], a queue's capacity
 PACKET, EVERY, MPERIOD, QUEUED, SERVICE, CAPACITY = range(6)
 # a gate's flags (the tick's gatecfg): gated, the next tick due, radio, keep last, first tick, all up
 GATED, NEXT, RANGED, KEEP, FIRST, ALL_UP = range(6)
-
-
-def form(fn):
-    """The compiled form of stage ``fn`` where the kernel has registered one, else ``fn``."""
-    return COMPILED.get(fn.__name__, fn)
 
 
 def read_rows(hist, initial, readers, times, period, latest, stacked):

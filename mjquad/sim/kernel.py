@@ -73,6 +73,7 @@ from mjquad.control import stages
 from mjquad.control.mixer import AT_LIMIT_RTOL
 from mjquad.control.protocol import Wrench
 from mjquad.control.safety import SafetyFilter, cbf_correction
+from mjquad.core import compiled as stage_forms
 from mjquad.core.errors import ConfigError, StageFailure
 from mjquad.control.thesis import ThesisController
 from mjquad.network import faults
@@ -80,6 +81,7 @@ from mjquad.network import stages as net_stages
 from mjquad.network.layer import Delivery
 from mjquad.sim import guard
 from mjquad.vehicles import sensors as sensors_mod
+from mjquad.vehicles import wind as wind_mod
 from mjquad.vehicles.aero import DOWNWASH_RANGE
 
 _DOWNWASH_RANGE2 = DOWNWASH_RANGE ** 2
@@ -115,21 +117,22 @@ estimate = _njit(cache=True)(position_observer.estimate_rows)
 advance = _njit(cache=True)(position_observer.advance_rows)
 
 
-def _stages(module, *fns):
-    """The loop-form stages ``fns`` of ``module`` compiled, and registered in ``module.COMPILED``
-    (where the classes that call them from Python find them: ``module.form``)."""
+def _stages(*fns):
+    """The loop-form stages ``fns`` compiled, and registered in :data:`mjquad.core.compiled.COMPILED`
+    (where the classes that call them from Python find them: ``form``)."""
     out = tuple(_njit(cache=True)(fn) for fn in fns)
     if COMPILED:
-        module.COMPILED.update({fn.__name__: c for fn, c in zip(fns, out)})
+        stage_forms.COMPILED.update({stage_forms.key(fn): c for fn, c in zip(fns, out)})
     return out
 
 
-# the network's stages (network/stages.py) and the thesis law's (control/stages.py)
+# the network's stages (network/stages.py), the wind's and the thesis law's (control/stages.py)
 read_rows, count_reads, packet_send, packet_receive, gate_rows = _stages(
-    net_stages, net_stages.read_rows, net_stages.count_reads, net_stages.send_rows, net_stages.receive_rows,
+    net_stages.read_rows, net_stages.count_reads, net_stages.send_rows, net_stages.receive_rows,
     net_stages.gate_rows)
+(gust_rows,) = _stages(wind_mod.gust_rows)  # the wind's recursion (vehicles/wind.py), called by Python a chunk ahead
 chain_rows, graph_sum, virtual_inputs, inverse, torques, setpoints = _stages(
-    stages, stages.chain_rows, stages.graph_rows, stages.virtual_rows, stages.inverse_rows, stages.torque_rows,
+    stages.chain_rows, stages.graph_rows, stages.virtual_rows, stages.inverse_rows, stages.torque_rows,
     stages.setpoint_rows)
 _PACKET, _EVERY, _MPERIOD, _QUEUED, _SERVICE, _CAPACITY = (net_stages.PACKET, net_stages.EVERY, net_stages.MPERIOD,
                                                            net_stages.QUEUED, net_stages.SERVICE, net_stages.CAPACITY)

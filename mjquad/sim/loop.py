@@ -322,21 +322,15 @@ class _Realism:
             self.aero = aero.Aerodynamics(sc.aero, params, n, spec.mass, sc.gravity)
             self._hold = max(1, int(round(aero.HOLD * sc.control_rate)))  # ticks between position factors
 
-    def wind_now(self, k: int):
-        """The wind at control tick k (called once a tick, k = 0, 1, ...), or None."""
-        if self.wind is None:
-            return None
-        return self.wind.step() if k and k % self._wind_hold == 0 else self.wind.current()
-
     def wind_rows(self, ka: int, kb: int, out: np.ndarray) -> None:
-        """The wind at ticks ka..kb into ``out[:kb - ka + 1]``: :meth:`wind_now` called at the ticks
-        it steps, its value held between (ticks in order, as wind_now's)."""
-        hold, k = self._wind_hold, ka
-        while k <= kb:
-            out[k - ka] = self.wind_now(k)
-            nxt = min(kb + 1, (k // hold + 1) * hold)  # the next tick the wind steps at, or past kb
-            out[k - ka + 1:nxt - ka] = out[k - ka]
-            k = nxt
+        """The wind at ticks ka..kb into ``out[:kb - ka + 1]`` (called for ticks in order): the
+        gusts stepped at each tick > 0 that is a multiple of the hold, held in between."""
+        hold, w = self._wind_hold, self.wind
+        first = max(hold, -(-ka // hold) * hold)  # the first tick from ka at which the gusts step
+        held = np.empty((len(range(first, kb + 1, hold)) + 1,) + w.current().shape)
+        held[0] = w.current()
+        w.advance(held[1:])
+        out[:kb - ka + 1] = held[np.maximum((np.arange(ka, kb + 1) - first) // hold + 1, 0)]
 
     def aero_stage(self):
         """``(Aerodynamics, ticks between its position factors)`` for a compiled tick, or None."""

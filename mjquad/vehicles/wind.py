@@ -1,4 +1,4 @@
-"""Wind at each vehicle: a constant mean plus Dryden turbulence (MIL-F-8785C), in numpy.
+"""Wind at each vehicle: a constant mean plus Dryden turbulence (MIL-F-8785C).
 
 The gust of each vehicle is an independent, stationary Dryden process (the vehicles are metres
 to tens of metres apart, comparable to the length scales; their gusts are taken uncorrelated).
@@ -30,6 +30,8 @@ import functools
 
 import numpy as np
 import scipy.linalg
+
+from mjquad.core.compiled import form
 
 WIND_STREAM = 0x77696E64  # "wind": the child stream's tag next to the scenario seed
 FT = 0.3048  # m
@@ -131,13 +133,45 @@ class Wind:
 
     def step(self) -> np.ndarray:
         """Advance one tick and return the new wind (a view)."""
-        if not self.turbulent:
-            return self._out
-        if self._k == len(self._noise):
-            self._noise = self._rng.standard_normal((_BLOCK, self.n, 5)) @ self._Lq.T
-            self._k = 0
-        self._x = self._x @ self._Ad.T + self._noise[self._k]
-        self._k += 1
-        np.matmul(self._x, self._C.T, out=self._out)
-        self._out += self.mean
+        self.advance(self._out[None])
         return self._out
+
+    def advance(self, out: np.ndarray) -> None:
+        """Advance ``len(out)`` ticks: ``out[j]`` (N, 3) the wind after the ``j + 1``-th (the
+        gusts' recursion in loop form, :func:`gust_rows`; the noise drawn in blocks, in order)."""
+        if not self.turbulent:
+            out[:] = self._out
+            return
+        done = 0
+        while done < len(out):
+            if self._k == len(self._noise):
+                self._noise = self._rng.standard_normal((_BLOCK, self.n, 5)) @ self._Lq.T
+                self._k = 0
+            take = min(len(out) - done, len(self._noise) - self._k)
+            form(gust_rows)(self._x, self._Ad, self._C, self.mean, self._noise[self._k:self._k + take],
+                            out[done:done + take])
+            self._k += take
+            done += take
+        if len(out):
+            self._out[:] = out[-1]
+
+
+def gust_rows(x, ad, c, mean, noise, out):
+    """The filters' states ``x`` (N, 5) stepped in place once for each row of ``noise`` (S, N, 5),
+    ``x <- x Ad^T + noise[j]``, and the wind after each step, ``out[j] = mean + x C^T`` (S, N, 3).
+    Loops only: the kernel compiles it (:func:`mjquad.core.compiled.form`)."""
+    tmp = np.empty(5)
+    for j in range(noise.shape[0]):
+        for i in range(x.shape[0]):
+            for a in range(5):
+                acc = 0.0
+                for b in range(5):
+                    acc += x[i, b] * ad[a, b]
+                tmp[a] = acc + noise[j, i, a]
+            for a in range(5):
+                x[i, a] = tmp[a]
+            for a in range(3):
+                acc = 0.0
+                for b in range(5):
+                    acc += x[i, b] * c[a, b]
+                out[j, i, a] = mean[a] + acc
