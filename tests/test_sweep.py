@@ -411,3 +411,20 @@ def test_thesis_sweep_files_are_the_runs_of_mjquad_reproduce():
     from mjquad.bench import sweep as bench_sweep  # the bench times these very runs
 
     assert [p.hash for p in grid.from_dict(bench_sweep.MONTE_CARLO).points] == [p.hash for p in mc.points]
+
+
+@pytest.mark.slow
+def test_the_monte_carlo_bench_takes_its_baseline_before_and_after_the_sweep():
+    """Its ratio is against the mean of bare mj_step sampled on both sides (a busy moment on one
+    side shows as the two sides' ratios apart), and it counts the runs' statuses."""
+    from mjquad.bench import sweep as bench_sweep
+
+    out = bench_sweep.montecarlo(workers=1, runs=2, duration=0.5)
+    assert out["statuses"] == {"completed": 2}
+    before, after = out["bare_mj_step_wall_per_sim_s_before_after"]
+    assert before > 0 and after > 0
+    sim_s = 2 * 0.5
+    ratio = out["wall_s"] * 1 / sim_s / (0.5 * (before + after))
+    assert out["wall_per_sim_s_over_bare_wall"] == pytest.approx(ratio, rel=1e-12)
+    lo, hi = sorted(out["wall_over_bare_wall_before_after"])
+    assert lo <= out["wall_per_sim_s_over_bare_wall"] <= hi

@@ -4,7 +4,7 @@
 parent's resident memory (psutil) every 0.1 s; the goal is growth under 200 MB over 1,000 runs.
 ``montecarlo``: the sweep of ``scripts/sweep-montecarlo-f.toml`` (256 runs of 120 s, random delays)
 timed end to end, with bare ``mj_step`` of the thesis-f fleet on this machine as its baseline
-(wall seconds per simulated second, one core), measured in the same call.
+(wall seconds per simulated second, one core), measured in the same call, before and after the sweep.
 """
 
 from __future__ import annotations
@@ -124,13 +124,17 @@ def montecarlo(workers: int | None = None, runs: int = 256,
         spec["set"] = {**spec["set"], "duration": duration}
     s = grid.from_dict(spec)
     integrator = s.points[0].scenario.integrator
-    bare_wall, bare_cpu = bare_mj_step_per_sim_s(integrator=integrator, base=base)
-    rk4_wall, _ = bare_mj_step_per_sim_s(base=base) if integrator != "RK4" else (bare_wall, bare_cpu)
+    # the baseline sampled before and after the sweep (one sample cannot tell a busy machine from a
+    # slow loop): the mean of the two medians, each side's reported
+    before = bare_mj_step_per_sim_s(integrator=integrator, base=base)
+    rk4_wall, _ = bare_mj_step_per_sim_s(base=base) if integrator != "RK4" else before
     workers = workers or executors.default_workers()
     with tempfile.TemporaryDirectory(prefix="mjquad-bench-mc-") as tmp:
         t0, c0 = time.perf_counter(), _cpu_seconds()
         out = runner.run(s, Path(tmp) / "sweep", workers=workers)
         wall, cpu = time.perf_counter() - t0, _cpu_seconds() - c0
+    after = bare_mj_step_per_sim_s(integrator=integrator, base=base)
+    bare_wall, bare_cpu = (0.5 * (a + b) for a, b in zip(before, after))
     sim_s = runs * s.points[0].scenario.duration
     return {
         "runs": runs, "run_duration_s": s.points[0].scenario.duration, "statuses": out.statuses,
@@ -140,6 +144,8 @@ def montecarlo(workers: int | None = None, runs: int = 256,
         "idle_wall_estimate_for_256_runs_of_120_s": cpu / workers * (256 * 120.0) / sim_s,
         "integrator": integrator, "bare_mj_step_wall_per_sim_s": bare_wall, "bare_mj_step_cpu_per_sim_s": bare_cpu,
         "bare_rk4_mj_step_wall_per_sim_s": rk4_wall,
+        "bare_mj_step_wall_per_sim_s_before_after": [before[0], after[0]],
+        "wall_over_bare_wall_before_after": [wall * workers / sim_s / before[0], wall * workers / sim_s / after[0]],
         "wall_per_sim_s_over_bare_wall": wall * workers / sim_s / bare_wall,
         "cpu_per_sim_s_over_bare_cpu": cpu / sim_s / bare_cpu,
     }

@@ -149,11 +149,11 @@ class FleetEnv(Rendering, gym.Env):
 
     def _error(self) -> float:
         """The fleet's error [m]: the consensus error, or the largest distance from a formation slot."""
-        from mjquad.core import metrics
+        from mjquad.sim import kernel
 
         if self.reward_kind == "formation":
             return float(self.episode.errors().max())
-        e = float(metrics.consensus_error(self.episode.seen.s))
+        e = float(kernel.consensus_error(self.episode.seen.s))  # compiled: a tick's (N, 12), to rounding
         return e if math.isfinite(e) else 0.0  # a non-finite state ends the episode with the crash penalty
 
     def _observation(self) -> dict:

@@ -60,6 +60,7 @@ try:
     from numba.core.imputils import impl_ret_borrowed
     from numba.extending import intrinsic
     from numba.np.arrayobj import make_array, populate_array
+    from numba.typed import List
 except ImportError as exc:  # numba missing, or built against another numpy: this code runs as Python
     numba, NUMBA_MISSING = None, exc
 else:
@@ -897,7 +898,8 @@ def _any(warnings, fatal):
 @_njit(cache=True)
 def consensus_error(s):
     """metrics.consensus_error of one (N, 12) state (the mean follower distance to the leader [m]),
-    to rounding: only its comparison with the loop's divergence limit is used."""
+    to rounding (its terms summed in another order): the loop's divergence check, and a learning
+    environment's reward a tick at a time (a numpy call costs it 5.6 us a tick, this 0.2 us)."""
     total = 0.0
     for i in range(1, s.shape[0]):
         d0, d1, d2 = s[i, 0] - s[0, 0], s[i, 1] - s[0, 1], s[i, 2] - s[0, 2]
@@ -975,10 +977,9 @@ def _load(j, k, lag, packet, d_buf, delays, lostrow, lost, ff, dv, lead_ff, offs
 
 
 @_njit(cache=True, nogil=True)  # other threads run while a chunk steps: fleets on threads, one MjData each
-def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own_delay, period, max_tilt, warnings,
-          fatal, out, half_hold, xfrc_mode, lag_act, dynprm, P, delays, lost, step, ctx, model, data, nstep, every, last, rec, r, overdue, limit,
-          lead_q, lead_v, lead_ff, lead_off, base, found, seen, noise, xmat, qfrc, winds, shadows, call):
-    """Ticks ``ka..kb``, each from the free joints to the command: the state and its divergence
+def k_run(bound, b, ka, kb, lead, r, base, seen, call):
+    """Ticks ``ka..kb`` of fleet ``b`` of ``bound`` (:func:`bind`: the run's arrays and figures, held
+    where a call does not unbox them), each from the free joints to the command: the state and its divergence
     code; the sensors and the observer; publish and deliver (a whole-period constant delay reads
     published rows and their tangents, an interpolated read computes them; packets; the gate's
     masks); the law and the command write; the aerodynamics. MuJoCo's ``mj_step`` is called
@@ -1011,6 +1012,9 @@ def k_run(qpos, qvel, F, fo, I, io, hist, hist_tan, ka, kb, lead, lag, rate, own
     Recorder.add writes it, and a consensus error beyond ``limit`` stops the chunk (_CONSENSUS);
     with empty arrays the chunk stops at its first record tick for Python to record.
     Returns (code, the tick it stopped at, the next row)."""
+    (qpos, qvel, F, fo, I, io, hist, hist_tan, lag, rate, own_delay, period, max_tilt, warnings, fatal, out, half_hold,
+     xfrc_mode, lag_act, dynprm, P, delays, lost, step, ctx, model, data, nstep, every, last, rec, overdue, limit,
+     lead_q, lead_v, lead_ff, lead_off, found, noise, xmat, qfrc, winds, shadows) = bound[b]
     V, W = views(F, fo, I, io)
     # unpacked once a chunk and used in the loop as they are, the stages written out here: inside the
     # loop a view taken from a tuple, or handed to an inlined function, costs a pair of atomic
@@ -1206,6 +1210,18 @@ def _entry(fn, *args):
 _ENTRIES: dict = {}  # (fn, the arguments' kinds) -> entry point: numba.typeof of ~50 arguments costs ~1.5 ms a run
 
 
+def _bind_list(fixed):
+    out = List() if COMPILED else []
+    out.append(fixed)
+    return out
+
+
+# ``fixed``, the arguments of k_run that stay through a run, in a one-item typed list: a call of the
+# compiled entry unboxes the list (one pointer), not some fifty arrays (about 5 us a call, twice a
+# tick from Python); compiled and cached, so that no process compiles the list's methods itself
+bind = _njit(cache=True)(_bind_list)
+
+
 def _kind(a):
     """A hashable key that tells apart every pair of arguments numba types differently (dtype,
     dimensions, contiguity, writeability, alignment of an array; a tuple's items; else the type)."""
@@ -1214,6 +1230,8 @@ def _kind(a):
         return a.dtype.str, a.ndim, f.c_contiguous, f.f_contiguous, f.writeable, f.aligned
     if isinstance(a, tuple):
         return tuple(_kind(x) for x in a)
+    if COMPILED and isinstance(a, List):  # its item type, read without a compiled call
+        return a._numba_type_
     return type(a)
 
 
@@ -1502,17 +1520,29 @@ class FusedTick:
         self._shadows = np.zeros((self.chunk if shadowed else 0, e))  # each tick's shadowing draws
         self._fatal, self._failure = "", None  # MuJoCo's error in a step from Python; the Python stage's StageFailure
         # the ticks' entry (compiled for a new fleet shape in about a minute), for chunks and for a
-        # tick from Python (a one-tick chunk: its inputs in the first row of these) alike; built
+        # tick from Python (a one-tick chunk: its inputs in the first row of these) alike; compiled
         # now where chunks run, else at the first tick (the row arrays' types: the recorder's later)
-        addresses = (guard.address() or 0, self._ctx.ctypes.data, _address(pa.model), _address(pa.data))  # types only
-        self._make_run = functools.partial(
-            _entry, k_run, q, v, self.F, self.fo, self.I, self.io, hist.buffer, self.hist_tan, 0, 0, False, self.lag,
-            float(self.rate), self.own_delay, self.period, self.max_tilt, pa.warnings, pa.fatal, self.out,
-            self.half_hold, self.xfrc, self.lag_act, self.dynprm, self.P, self._D, self._L, *addresses,
-            self.nstep, self.every, self.last, _NO_ROWS, 0, 0.0, 0.0, *self._lead, 0, self.found, False, self._noise,
-            pa.xmat, pa.qfrc, self._winds, self._shadows, _WHOLE)
-        self._run = self._make_run() if self.chunks else None
+        self._entry_fn = self._tick_call = None  # k_run's entry; a tick's, its arguments bound (_bound)
+        if self.chunks:
+            self._bound(_NO_ROWS, 0.0, 0.0, self._lead)
         self._tick_function()
+
+    def _bound(self, rows, overdue: float, limit: float, lead) -> functools.partial:
+        """:func:`k_run`'s entry with this run's arrays and figures bound (:func:`bind`), made in this
+        process (a resumed run has the guard and its arrays at other addresses; never kept by a
+        checkpoint): ``call(ka, kb, lead, r, base, seen, mode)``. ``rows``, ``overdue``, ``limit``:
+        the kernel's recorder rows and their figures (empty: Python records); ``lead``: a virtual
+        leader's rows (empty free-joint rows: Python sets the joint)."""
+        pa, hist = self.pa, self.net.history
+        bound = bind((pa.qpos, pa.qvel, self.F, self.fo, self.I, self.io, hist.buffer, self.hist_tan, self.lag,
+                      float(self.rate), self.own_delay, self.period, self.max_tilt, pa.warnings, pa.fatal, self.out,
+                      self.half_hold, self.xfrc, self.lag_act, self.dynprm, self.P, self._D, self._L,
+                      guard.address() or 0, self._ctx.ctypes.data, _address(pa.model), _address(pa.data), self.nstep,
+                      self.every, self.last, rows, float(overdue), float(limit), *lead, self.found, self._noise,
+                      pa.xmat, pa.qfrc, self._winds, self._shadows))
+        if self._entry_fn is None:
+            self._entry_fn = _entry(k_run, bound, 0, 0, 0, False, 0, 0, False, _WHOLE)
+        return functools.partial(self._entry_fn, bound, 0)
 
     @staticmethod
     def _bind_stack(sa, f: dict, i: dict, law) -> None:
@@ -1626,19 +1656,13 @@ class FusedTick:
         run's, its previous tick recorded and not yet stepped); ``after(k)``: called at the end of
         a chunk that ends on a record tick, before its last tick's physics steps (checkpoints, a
         watcher)."""
-        hist, pa, every, last = self.net.history, self.pa, self.every, self.last
-        q, v, F, fo, I, io, hist_tan = pa.qpos, pa.qvel, self.F, self.fo, self.I, self.io, self.hist_tan
+        every, last = self.every, self.last
         single = per_tick or not self.chunks
         mine = None if single else _recorder_rows(rec)  # None: the recorder is called from Python at each record tick
-        rows = mine if mine is not None else _NO_ROWS
         if not single:
-            args = (self.own_delay, self.period, self.max_tilt, pa.warnings, pa.fatal, self.out, self.half_hold,
-                    # the guard's address read now, never kept: a checkpoint restores kept numbers, and a
-                    # resumed process has the guard at another address
-                    self.xfrc, self.lag_act, self.dynprm, self.P, self._D, self._L, guard.address() or 0,
-                    self._ctx.ctypes.data, pa.model._address, pa.data._address, self.nstep, every, last, rows)
-            tail = (float(getattr(rec, "overdue", 0.0)), float(self.max_error))
-        run, one, ka = self._run, self.one, start
+            run = self._bound(mine if mine is not None else _NO_ROWS, getattr(rec, "overdue", 0.0), self.max_error,
+                              self._lead)
+        one, ka = self.one, start
         stop = start  # the last tick run: Ctrl-C from here on stops the run there (its record done or not)
         try:
             while True:
@@ -1658,10 +1682,8 @@ class FusedTick:
                         if single:
                             code, k, r = one(ka, ka > 0)
                         else:
-                            code, k, r = run(q, v, F, fo, I, io, hist.buffer, hist_tan, sub, kb, sub > 0 and not seen,
-                                             self.lag, self.rate, *args, rec.n if mine is not None else 0, *tail,
-                                             *self._lead, ka, self.found, seen, self._noise, pa.xmat, pa.qfrc,
-                                             self._winds, self._shadows, _WHOLE)
+                            code, k, r = run(sub, kb, sub > 0 and not seen, rec.n if mine is not None else 0, ka, seen,
+                                             _WHOLE)
                     except SystemError as e:  # a MuJoCo callback's exception: the chunk's rows are not kept
                         guard.raise_callback_error(e)
                     # no call before these three: CPython sees a pending Ctrl-C at a call, so the kernel's
@@ -1717,7 +1739,8 @@ class FusedTick:
         why = self._filter(ka, k, written and (k % every == 0 or k == last))
         if why:
             return "failed", t, why
-        if not written:  # the loop's record (and its extra columns: the rotors') and its consensus check
+        if not written and (k % every == 0 or k == last):  # the loop's record (and its extra columns:
+            # the rotors') and its consensus check, at a record tick
             reason = self.record(k, t, self.state, self.cmd, Delivery(self.f["stacked"], self.n, net.age), "")
             if reason:
                 return "diverged", t, reason
@@ -1835,19 +1858,14 @@ class FusedTick:
         """``front`` and ``back``, the halves of a tick from Python around its controller stage
         (:func:`k_run`'s, a one-tick chunk each), as closures over this run's buffers (a tick then looks up
         locals, not some thirty attributes)."""
-        f, net, plant, pa = self.f, self.net, self.plant, self.pa
-        F, fo, I, io, hist, hist_tan, out = self.F, self.fo, self.I, self.io, net.history, self.hist_tan, self.out
-        q, v, warnings, fatal, D, lost = pa.qpos, pa.qvel, pa.warnings, pa.fatal, self._D, self._L
-        rate, fr, lag, own_delay, period, max_tilt = self.rate, float(self.rate), self.lag, self.own_delay, self.period, self.max_tilt
-        half_hold, xfrc, fill, leader, (lead_q, lead_v, lead_ff, lead_off) = self.half_hold, self.xfrc, self._fill, self.leader, self._lead
-        lag_act, dynprm, P, packet, nstep, every, last = self.lag_act, self.dynprm, self.P, self.packet, self.nstep, self.every, self.last
+        net, plant, pa = self.net, self.plant, self.pa
+        q, v, D, out, rate, fill, leader = pa.qpos, pa.qvel, self._D, self.out, self.rate, self._fill, self.leader
+        lead_q, lead_v = self._lead[:2]
+        packet, f = self.packet, self.f
         watched, pairs, sep, contacts = self.i["watch"][0] != 0, self.i["pairs"].ravel(), f["sep"], self.contacts
         gate_tick = self._gate_tick if self.gate is not None else None
-        xmat, qfrc, found = pa.xmat, pa.qfrc, self.found
-        noise, winds, shadows = self._noise, self._winds, self._shadows
-        no_q, no_v = lead_q[:0], lead_v[:0]  # the leader's joint: set here, not by the kernel
-        # read in this process (never kept as figures: a resumed run has the guard at another address)
-        addresses = (guard.address() or 0, self._ctx.ctypes.data, _address(pa.model), _address(pa.data))
+        # the leader's joint set here, not by the kernel (empty rows)
+        no_lead = (lead_q[:0], lead_v[:0], *self._lead[2:])
         call, from_python = self.python is not None, self.stepped
         cuts = self.gate if from_python and self.gate is not None else None
 
@@ -1876,12 +1894,9 @@ class FusedTick:
             """Tick k (``mode``: the whole tick, or a half around a Python stage) as a one-tick
             chunk of :func:`k_run`: the monitors and the gate done (``seen``), the leader's joint
             set, nothing recorded there; its code."""
-            if self._run is None:
-                self._run = self._make_run()
-            return self._run(q, v, F, fo, I, io, hist.buffer, hist_tan, k, k, False, lag, fr, own_delay, period,
-                             max_tilt, warnings, fatal, out, half_hold, xfrc, lag_act, dynprm, P, D, lost, *addresses,
-                             nstep, every, last, _NO_ROWS, 0, 0.0, 0.0, no_q, no_v, lead_ff, lead_off, k, found, True,
-                             noise, xmat, qfrc, winds, shadows, mode)[0]
+            if self._tick_call is None:
+                self._tick_call = self._bound(_NO_ROWS, 0.0, 0.0, no_lead)
+            return self._tick_call(k, k, False, 0, k, True, mode)[0]
 
         def back(k: int, code: int, d) -> int:
             """Tick k from its controller stage on (a Python stage called here; its non-finite
