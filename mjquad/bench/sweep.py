@@ -70,7 +70,7 @@ def memory(runs: int = 1000, duration: float = 0.1, workers: int | None = None) 
         return b[next(i for i, ti in enumerate(t) if ti >= t[0] + frac * (t[-1] - t[0]))] / MB
 
     return {
-        "base": base, "runs": runs, "run_duration_s": duration, "statuses": out.statuses, "wall_s": wall, "runs_per_s": runs / wall,
+        "base": "thesis-f", "runs": runs, "run_duration_s": duration, "statuses": out.statuses, "wall_s": wall, "runs_per_s": runs / wall,
         "parent_rss_start_mb": b[0] / MB, "parent_rss_peak_mb": max(b) / MB, "parent_rss_end_mb": b[-1] / MB,
         "parent_rss_growth_mb": (max(b) - b[0]) / MB,
         # flat means: no growth from a quarter of the way (pyarrow's writer loaded) to the end

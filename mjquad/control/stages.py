@@ -17,7 +17,6 @@ from __future__ import annotations
 from mjquad.core.compiled import form  # noqa: F401  (the classes call stages.form)
 
 
-
 def chain_rows(x, tp, tt, cp, ct, g, out, o):
     """The chain coordinates of state rows ``x`` (R, 12) into ``out[o:o + R]`` (10 columns), from
     their tan phi ``tp``, tan theta ``tt``, cos phi ``cp`` and cos theta ``ct`` (R,) each:

@@ -14,12 +14,11 @@ the constants below.
 
 from __future__ import annotations
 
-from mjquad.core.compiled import form  # noqa: F401  (the classes call stages.form)
-
 import math
 
 import numpy as np
 
+from mjquad.core.compiled import form  # noqa: F401  (the classes call stages.form)
 
 # pk: packets on, control ticks a message, the message period [s], queues on, a queued message's
 # transmission time [s], a queue's capacity

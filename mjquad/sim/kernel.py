@@ -1197,17 +1197,16 @@ def _entry(fn, *args):
     of a call here). The tick passes arguments of exactly these types every time."""
     if not COMPILED:
         return fn
-    key = (fn, tuple(_kind(a) for a in args))
-    entry = _ENTRIES.get(key)
+    sig = tuple(numba.typeof(a) for a in args)  # a bound list's: its item type, read without a compiled call
+    entry = _ENTRIES.get((fn, sig))
     if entry is None:
-        sig = tuple(numba.typeof(a) for a in args)
         # compile's own return: an overload loaded from numba's disk cache may be keyed by the cached
         # signature's types (a strided 'A' array's flags), so fn.overloads[sig] can miss it
-        entry = _ENTRIES[key] = fn.compile(sig)
+        entry = _ENTRIES[fn, sig] = fn.compile(sig)
     return entry
 
 
-_ENTRIES: dict = {}  # (fn, the arguments' kinds) -> entry point: numba.typeof of ~50 arguments costs ~1.5 ms a run
+_ENTRIES: dict = {}  # (fn, the arguments' numba types) -> entry point
 
 
 def _bind_list(fixed):
@@ -1220,19 +1219,6 @@ def _bind_list(fixed):
 # compiled entry unboxes the list (one pointer), not some fifty arrays (about 5 us a call, twice a
 # tick from Python); compiled and cached, so that no process compiles the list's methods itself
 bind = _njit(cache=True)(_bind_list)
-
-
-def _kind(a):
-    """A hashable key that tells apart every pair of arguments numba types differently (dtype,
-    dimensions, contiguity, writeability, alignment of an array; a tuple's items; else the type)."""
-    if isinstance(a, np.ndarray):
-        f = a.flags
-        return a.dtype.str, a.ndim, f.c_contiguous, f.f_contiguous, f.writeable, f.aligned
-    if isinstance(a, tuple):
-        return tuple(_kind(x) for x in a)
-    if COMPILED and isinstance(a, List):  # its item type, read without a compiled call
-        return a._numba_type_
-    return type(a)
 
 
 _NO_ROWS = (tuple(np.zeros((0,) * d) for d in (1, 3, 3, 3, 2)) + (np.zeros((0, 0), dtype=bool),)
@@ -1500,7 +1486,6 @@ class FusedTick:
             plant.bind_body_rates(f["truth_nu"] if truth else f["nu"])  # body_rates() reads the kernel's
         self.every, self.last, self.nstep = timing.controls_per_record, timing.n_ticks, timing.steps_per_control
         self.pa = pa
-        q, v, hist = pa.qpos, pa.qvel, net.history
         self.python, self.label = python, label
         # (nstep=n): no plant frame; a plant driven from Python steps itself (its wrench applied by back)
         self.step = plant.step if self.stepped else functools.partial(mujoco.mj_step, plant.model, plant.data)
@@ -1858,7 +1843,7 @@ class FusedTick:
         """``front`` and ``back``, the halves of a tick from Python around its controller stage
         (:func:`k_run`'s, a one-tick chunk each), as closures over this run's buffers (a tick then looks up
         locals, not some thirty attributes)."""
-        net, plant, pa = self.net, self.plant, self.pa
+        plant, pa = self.plant, self.pa
         q, v, D, out, rate, fill, leader = pa.qpos, pa.qvel, self._D, self.out, self.rate, self._fill, self.leader
         lead_q, lead_v = self._lead[:2]
         packet, f = self.packet, self.f

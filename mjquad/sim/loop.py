@@ -542,8 +542,6 @@ class _Loop:
         )
 
 
-
-
 def run(scenario: Scenario, *, plant: str | None = None, gains: Gains | None = None,
         controller: str | Controller | ControllerFactory | None = None, progress: bool = False,
         stream=False, max_memory=None, checkpoint: float | None = None,
